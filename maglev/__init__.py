@@ -1,0 +1,26 @@
+"""Maglev Lab core: physics, digital control, design from specification, simulation and analysis.
+
+Quick use::
+
+    import maglev
+    result = maglev.simulate("pabst-pid", duration=1.0, overrides={"sampling.f0": 4000})
+    result.signals["x"], result.metrics["P_ex"]
+    report = maglev.design(maglev.load_config("pabst-pid"))
+    report.paper_check   # printed numbers beside the numbers our code computes
+
+No web imports here: the service in ``app/`` builds on this package, never the other way.
+"""
+
+from maglev.config import Config, ConfigError, list_presets, load_config
+from maglev.engine import Result, Simulation, simulate
+
+
+def design(cfg: Config):
+    """Design report (gains, closed-loop poles, paper check) of a configuration's controller."""
+    from maglev.engine import make_model
+
+    return make_model(cfg).design()
+
+
+__all__ = ["Config", "ConfigError", "Result", "Simulation", "design", "list_presets", "load_config", "simulate"]
+__version__ = "0.1.0"

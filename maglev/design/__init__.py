@@ -1,0 +1,1 @@
+"""Controller design from specification, one module per source, and the paper check."""

@@ -1,0 +1,166 @@
+"""The Pabst (2018) plant: a steel sphere under an electromagnet (eqs. 57-59, Table 1).
+
+Spec sheet
+----------
+State ``(x, c, i)``
+
+=====  ==========================================================  =======  ======================
+name   meaning                                                     unit     range
+=====  ==========================================================  =======  ======================
+x      distance from the coil face plane to the sphere's centre,   m        D/2 <= x <= x_max
+       positive downwards (gravity pulls x up)
+c      velocity dx/dt, positive downwards                          m/s
+i      coil current                                                A
+=====  ==========================================================  =======  ======================
+
+Input ``v``: coil voltage [V], saturated to ``[-v_max, v_max]`` by the controller's output stage.
+
+Equations (Pabst 2018)::
+
+    L(x)  = L1 + 2 k / x                                           (56)
+    dx/dt = c                                                      (57)
+    dc/dt = g - (k/m) (i/x)^2 - f_d(c)/m - f_e/m                   (58)
+    di/dt = (v - R i + 2 k i c / x^2) / L(x)                       (59)
+
+with the magnetic force ``f_mag = -k (i/x)^2`` (24), the buoyancy ``f_e = rho g pi D^3 / 6`` and the
+drag of a smooth sphere ``f_d = 1/2 rho C_d(Re) A c |c|`` with Morrison's ``C_d(Re)`` (26-29),
+``Re = rho |c| D / eta``. Written as ``3 pi eta D c + 1/2 rho A c |c| (C_d1 + C_d2 + C_d3)`` the
+Stokes part ``24/Re`` stays finite at ``c = 0`` (eq. 25); eq. 28 is evaluated as
+``0.411 r^0.06 / (1 + r^8)``, the same number without overflow at small ``r``.
+
+Limits (section 2.2): the sphere cannot enter the coil: at ``x = D/2`` contact is perfectly
+inelastic and the sphere stays on the face while the net force pushes it there. Past ``x_max`` the
+sphere has left the working range and lies on the floor (also inelastic). The engine reports both
+as events.
+
+The physics functions below are compiled with numba and called by the engine's hot loop; with
+``NUMBA_DISABLE_JIT=1`` they run as plain Python (the benchmark's baseline).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from numba import njit
+
+DRAG_NONE, DRAG_STOKES, DRAG_MORRISON = 0, 1, 2
+DRAG_CODES = {"none": DRAG_NONE, "stokes": DRAG_STOKES, "morrison": DRAG_MORRISON}
+
+_LN5 = math.log(5.0)
+_LN263000 = math.log(263000.0)
+
+
+@dataclass(frozen=True)
+class PabstParams:
+    """Table 1 of Pabst (2018), SI units. Derived values are properties."""
+
+    R: float = 5.0e-1  #: coil resistance [ohm]
+    L1: float = 6.0725e-2  #: inductance with the sphere removed [H]
+    k: float = 1.5236e-6  #: magnetic force constant k = L0 x0 / 2 [N m^2 / A^2]
+    m: float = 1.0448e-3  #: sphere mass [kg]
+    D: float = 6.340e-3  #: sphere diameter [m]
+    g: float = 9.810  #: gravitational acceleration [m/s^2]
+    rho: float = 1.2928  #: air density [kg/m^3]
+    eta: float = 1.720e-5  #: air dynamic viscosity [N s/m^2]
+    buoyancy: bool = True  #: include f_e
+    x_max: float = 0.08  #: lower travel limit [m]
+
+    @classmethod
+    def from_config(cls, plant) -> "PabstParams":
+        return cls(R=plant.R, L1=plant.L1, k=plant.k, m=plant.mass, D=plant.D, g=plant.g, rho=plant.rho,
+                   eta=plant.eta, buoyancy=plant.buoyancy, x_max=plant.x_max)
+
+    @property
+    def area(self) -> float:
+        """Frontal area A = pi D^2 / 4 [m^2]."""
+        return math.pi * self.D ** 2 / 4
+
+    @property
+    def volume(self) -> float:
+        """Sphere volume pi D^3 / 6 [m^3]."""
+        return math.pi * self.D ** 3 / 6
+
+    @property
+    def f_e(self) -> float:
+        """Buoyancy force rho g pi D^3 / 6 [N] (0 when buoyancy is off)."""
+        return self.rho * self.g * self.volume if self.buoyancy else 0.0
+
+    @property
+    def x_min(self) -> float:
+        """Closest approach: the sphere touches the coil face at x = D/2 [m]."""
+        return self.D / 2
+
+    @property
+    def stokes_pole(self) -> float:
+        """3 pi eta D / m [1/s]: the drag pole of the linearized mechanics (eq. 94)."""
+        return 3 * math.pi * self.eta * self.D / self.m
+
+    def L(self, x: float) -> float:
+        """Inductance L(x) = L1 + 2k/x [H] (eq. 56)."""
+        return self.L1 + 2 * self.k / x
+
+    def i_e(self, x_e: float) -> float:
+        """Equilibrium current i_e = x_e sqrt((m g - f_e) / k) [A] (eq. 60)."""
+        return x_e * math.sqrt((self.m * self.g - self.f_e) / self.k)
+
+    def v_e(self, x_e: float) -> float:
+        """Equilibrium voltage v_e = R i_e [V]."""
+        return self.R * self.i_e(x_e)
+
+
+# ------------------------------------------------------------------------------------------
+# Compiled physics (shared by every engine kernel that uses this plant)
+# ------------------------------------------------------------------------------------------
+@njit(cache=True, nogil=True, inline="always")
+def drag_force(c, rho, eta, D, area, model):
+    """Drag force on the sphere [N], same sign as c (it acts against the motion)."""
+    if c == 0.0 or model == DRAG_NONE:
+        return 0.0
+    ac = abs(c)
+    stokes = 3.0 * math.pi * eta * D * ac
+    if model == DRAG_STOKES:
+        f = stokes
+    elif eta == 0.0:
+        f = 0.5 * rho * area * ac * ac * 0.25  # Re -> infinity: only C_d3 -> 0.25 is left
+    else:
+        re = rho * ac * D / eta
+        if re <= 0.0:
+            f = stokes
+        else:
+            lnre = math.log(re)
+            r1 = re / 5.0
+            cd1 = 2.6 * r1 / (1.0 + math.exp(1.52 * (lnre - _LN5)))
+            ln2 = lnre - _LN263000
+            r2 = math.exp(ln2)
+            r2_2 = r2 * r2
+            r2_4 = r2_2 * r2_2
+            cd2 = 0.411 * math.exp(0.06 * ln2) / (1.0 + r2_4 * r2_4)
+            r3 = re * 1.0e-6
+            cd3 = 0.25 * r3 / (1.0 + r3)
+            f = stokes + 0.5 * rho * area * ac * ac * (cd1 + cd2 + cd3)
+    return f if c > 0.0 else -f
+
+
+def drag_force_direct(c: float, p: PabstParams) -> float:
+    """Eqs. 26-29 exactly as printed, f_d = 1/2 rho C_d A c^2 sign(c); an independent check (c != 0)."""
+    re = p.rho * abs(c) * p.D / p.eta
+    cd = (24.0 / re + 2.6 * (re / 5.0) / (1 + (re / 5.0) ** 1.52)
+          + 0.411 * (re / 263000.0) ** -7.94 / (1 + (re / 263000.0) ** -8.00)
+          + 0.25 * (re / 1e6) / (1 + re / 1e6))
+    return math.copysign(0.5 * p.rho * cd * p.area * c * c, c)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def derivatives(x, c, i, v, f_ext, R, L1, k, m, g, f_e, rho, eta, D, area, drag_model):
+    """Right-hand side of eqs. 57-59 and the two disturbance signals.
+
+    Returns ``(dx, dc, di, f_d, e_a)`` with the drag force ``f_d`` [N] and the motional EMF
+    ``e_a = 2 k i c / x^2`` [V] (the back-EMF term of eq. 59).
+    """
+    f_d = drag_force(c, rho, eta, D, area, drag_model)
+    r = i / x
+    e_a = 2.0 * k * i * c / (x * x)
+    dc = g - (k / m) * r * r - (f_d + f_e - f_ext) / m
+    di = (v - R * i + e_a) / (L1 + 2.0 * k / x)
+    return c, dc, di, f_d, e_a
