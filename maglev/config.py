@@ -61,6 +61,8 @@ class PabstPlantConfig(Section):
 
     @model_validator(mode="after")
     def _travel(self):
+        if self.drag == "morrison" and self.eta == 0:
+            raise ValueError("plant.eta must be > 0 for the Morrison drag model (Re = rho |c| D / eta); use plant.drag = 'none'")
         if self.x_max <= self.D / 2:
             raise ValueError(f"plant.x_max must be > D/2 = {self.D / 2:g} m (got {self.x_max:g})")
         return self
@@ -79,7 +81,8 @@ class SpechtPlantConfig(Section):
     r_over_l: float = _f(7.5, unit="1/s", desc="-A[1,1] = R/L", gt=0, le=1e6)
     inv_l: float = _f(2.5, unit="1/H", desc="B[1] = 1/L", gt=0, le=1e6)
     g: float = _f(9.81, unit="m/s^2", desc="gravitational acceleration", gt=0, le=100)
-    mass: float = _f(0.05, unit="kg", desc="ball mass (scales no linear entry; used for forces)", gt=0, le=10)
+    mass: float = _f(0.05, unit="kg", desc="true ball mass (live parameter; the controller keeps the printed model)", gt=0, le=10)
+    model_mass: float = _f(0.05, unit="kg", desc="mass for which the printed entries hold: fixes the magnet constant k", gt=0, le=10)
     x_min: float = _f(0.0, unit="m", desc="coil face (contact) position, absolute", ge=0, le=1)
     x_max: float = _f(0.2, unit="m", desc="lower travel limit, absolute", gt=0, le=10)
 
@@ -174,6 +177,8 @@ class InnerConfig(Section):
     tau_f: float | None = _f(None, unit="s", desc="anti-aliasing time constant (None: 1/w_b)", gt=0, le=10)
     literal_eq41: bool = Field(False, description="Discretization 1 as eq. 41 is printed: the integral without its running sum")
     literal_eq53: bool = Field(False, description="Discretization 3 with gamma from T_i, as eq. 53 is printed (instead of T_1)")
+    open_loop_x_e: float | None = _f(None, unit="m", desc="open loop (Figure 11): hold the equilibrium voltage R i_e(x_e) of"
+                                     " this position, start at i_e(x_e), no current control", gt=0, le=1)
 
 
 class OuterConfig(Section):
@@ -217,6 +222,8 @@ class StateFeedbackConfig(Section):
     design: Literal["place", "lqr"] = Field("place", description="pole placement or LQR")
     lqr_q: list[float] = Field([1.0, 1.0, 1.0], description="LQR state weights (diagonal)")
     lqr_r: float = Field(1.0, gt=0, description="LQR input weight")
+    relative: bool = Field(True, description="reference and initial.x are deviations from the operating point "
+                                             "(the source's coordinates); False: absolute positions")
 
 
 class ObserverConfig(Section):
@@ -233,8 +240,15 @@ class FuzzyConfig(Section):
     sigma: float = _f(0.2, unit="1", desc="X > sigma I (Theorem 2.2)", gt=0, le=1e6)
     mass_min: float = _f(0.0226, unit="kg", desc="lower end of the mass range", gt=0, le=10)
     mass_max: float = _f(0.05, unit="kg", desc="upper end of the mass range", gt=0, le=10)
-    x1_range: float = _f(0.02, unit="m", desc="half-width of the position range |x1| for the sector nonlinearity", gt=0, le=10)
+    y_lo: float = _f(0.0, unit="m", desc="upper end (magnet side) of the position range y of the sector nonlinearity", ge=0, le=10)
+    y_hi: float = _f(0.15, unit="m", desc="lower end of the position range y of the sector nonlinearity", gt=0, le=10)
+    output: Literal["position", "state"] = Field("position", description="performance output y = C x: C = [1 0] or I")
     gains: Literal["designed", "printed"] = Field("designed", description="our LMI gains or the paper's Table 1")
+    offset_w: bool = Field(True, description="i0^2 of eq. 10 contains the base force w(t) (the paper's model); "
+                                             "False: the controller does not know w")
+    offset_mass: float | None = _f(None, unit="kg", desc="mass in i0^2 of eq. 10 (None: the true plant mass, as in the paper)", gt=0, le=10)
+    i_max: float = _f(5.0, unit="A", desc="coil current limit: i^2 = u + i0^2 is clamped to [0, i_max^2]", gt=0, le=1e3)
+    relative: bool = Field(True, description="initial.x is the deviation x1 = y - y0 (the source's coordinates); False: absolute y")
 
 
 ARCHITECTURES = ("cascade", "state_feedback", "ts_fuzzy")

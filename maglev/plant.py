@@ -47,8 +47,6 @@ from numba import njit
 DRAG_NONE, DRAG_STOKES, DRAG_MORRISON = 0, 1, 2
 DRAG_CODES = {"none": DRAG_NONE, "stokes": DRAG_STOKES, "morrison": DRAG_MORRISON}
 
-_LN5 = math.log(5.0)
-_LN263000 = math.log(263000.0)
 
 
 @dataclass(frozen=True)
@@ -112,33 +110,68 @@ class PabstParams:
 # ------------------------------------------------------------------------------------------
 # Compiled physics (shared by every engine kernel that uses this plant)
 # ------------------------------------------------------------------------------------------
+# Morrison's drag as a table of phi(Re) = C_d(Re) Re / 24, so that f_d = 3 pi eta D c phi(Re):
+# phi = 1 is Stokes' law (eq. 25). The hot loop evaluates a log, two exps and a division per step
+# otherwise (46 ns of latency on its own); a 4-point interpolation in each octave of Re costs half
+# and agrees with eqs. 26-29 to 3e-7 relative (checked by tests and the benchmark).
+DRAG_OCT_LO, DRAG_OCT_HI, DRAG_CELLS = -20, 30, 128
+DRAG_ROW = DRAG_CELLS + 3
+DRAG_TABLE_SIZE = (DRAG_OCT_HI - DRAG_OCT_LO) * DRAG_ROW
+
+
+def phi_direct(re):
+    """phi(Re) = C_d Re / 24 from eqs. 26-29 (numpy), with eq. 28 written without overflow."""
+    import numpy as np
+
+    re = np.asarray(re, float)
+    r2 = re / 263000.0
+    rest = 2.6 * (re / 5.0) / (1 + (re / 5.0) ** 1.52) + 0.411 * r2 ** 0.06 / (1 + r2 ** 8) + 0.25 * (re / 1e6) / (1 + re / 1e6)
+    return 1.0 + re * rest / 24.0
+
+
+def drag_table():
+    """Nodes of phi over Re in [2^-21, 2^30): per octave, DRAG_CELLS cells of the mantissa plus guards."""
+    import numpy as np
+
+    tab = np.empty((DRAG_OCT_HI - DRAG_OCT_LO, DRAG_ROW))
+    j = np.arange(-1, DRAG_CELLS + 2)
+    for row, e in enumerate(range(DRAG_OCT_LO, DRAG_OCT_HI)):
+        tab[row] = phi_direct((0.5 + j / (2.0 * DRAG_CELLS)) * 2.0 ** e)
+    return tab.ravel()
+
+
 @njit(cache=True, nogil=True, inline="always")
-def drag_force(c, rho, eta, D, area, model):
-    """Drag force on the sphere [N], same sign as c (it acts against the motion)."""
+def phi(re, tab, off):
+    """phi(Re) from the table stored at ``tab[off:]`` (exact formula outside its range)."""
+    m, e = math.frexp(re)
+    if e <= DRAG_OCT_LO:
+        return 1.0  # Re < 1e-6: Stokes to 1e-8
+    if e >= DRAG_OCT_HI:
+        r2 = re / 263000.0
+        rest = (2.6 * (re / 5.0) / (1.0 + (re / 5.0) ** 1.52) + 0.411 * r2 ** 0.06 / (1.0 + r2 ** 8)
+                + 0.25 * (re * 1e-6) / (1.0 + re * 1e-6))
+        return 1.0 + re * rest / 24.0
+    u = (m - 0.5) * (2.0 * DRAG_CELLS)
+    j = int(u)
+    f = u - j
+    b = off + (e - DRAG_OCT_LO) * DRAG_ROW + j
+    y0, y1, y2, y3 = tab[b], tab[b + 1], tab[b + 2], tab[b + 3]
+    return y1 + 0.5 * f * (y2 - y0 + f * (2.0 * y0 - 5.0 * y1 + 4.0 * y2 - y3 + f * (3.0 * (y1 - y2) + y3 - y0)))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def drag_force(c, k_stokes, k_re, model, tab, off):
+    """Drag force on the sphere [N], same sign as c (it acts against the motion).
+
+    ``k_stokes = 3 pi eta D``, ``k_re = rho D / eta`` (so ``Re = k_re |c|``); the Morrison table at
+    ``tab[off:]`` (see :func:`drag_table`).
+    """
     if c == 0.0 or model == DRAG_NONE:
         return 0.0
     ac = abs(c)
-    stokes = 3.0 * math.pi * eta * D * ac
-    if model == DRAG_STOKES:
-        f = stokes
-    elif eta == 0.0:
-        f = 0.5 * rho * area * ac * ac * 0.25  # Re -> infinity: only C_d3 -> 0.25 is left
-    else:
-        re = rho * ac * D / eta
-        if re <= 0.0:
-            f = stokes
-        else:
-            lnre = math.log(re)
-            r1 = re / 5.0
-            cd1 = 2.6 * r1 / (1.0 + math.exp(1.52 * (lnre - _LN5)))
-            ln2 = lnre - _LN263000
-            r2 = math.exp(ln2)
-            r2_2 = r2 * r2
-            r2_4 = r2_2 * r2_2
-            cd2 = 0.411 * math.exp(0.06 * ln2) / (1.0 + r2_4 * r2_4)
-            r3 = re * 1.0e-6
-            cd3 = 0.25 * r3 / (1.0 + r3)
-            f = stokes + 0.5 * rho * area * ac * ac * (cd1 + cd2 + cd3)
+    f = k_stokes * ac
+    if model == DRAG_MORRISON:
+        f *= phi(k_re * ac, tab, off)
     return f if c > 0.0 else -f
 
 
@@ -152,15 +185,16 @@ def drag_force_direct(c: float, p: PabstParams) -> float:
 
 
 @njit(cache=True, nogil=True, inline="always")
-def derivatives(x, c, i, v, f_ext, R, L1, k, m, g, f_e, rho, eta, D, area, drag_model):
+def derivatives(x, c, i, v, f_ext, R, L1, k, inv_m, g, f_e, k_stokes, k_re, drag_model, tab, off):
     """Right-hand side of eqs. 57-59 and the two disturbance signals.
 
-    Returns ``(dx, dc, di, f_d, e_a)`` with the drag force ``f_d`` [N] and the motional EMF
-    ``e_a = 2 k i c / x^2`` [V] (the back-EMF term of eq. 59).
+    ``inv_m = 1/m``. Returns ``(dx, dc, di, f_d, e_a)`` with the drag force ``f_d`` [N] and the
+    motional EMF ``e_a = 2 k i c / x^2`` [V] (the back-EMF term of eq. 59).
     """
-    f_d = drag_force(c, rho, eta, D, area, drag_model)
-    r = i / x
-    e_a = 2.0 * k * i * c / (x * x)
-    dc = g - (k / m) * r * r - (f_d + f_e - f_ext) / m
-    di = (v - R * i + e_a) / (L1 + 2.0 * k / x)
+    f_d = drag_force(c, k_stokes, k_re, drag_model, tab, off)
+    inv_x = 1.0 / x
+    r = i * inv_x
+    e_a = 2.0 * k * r * c * inv_x
+    dc = g - (k * r * r + f_d + f_e - f_ext) * inv_m
+    di = (v - R * i + e_a) / (L1 + 2.0 * k * inv_x)
     return c, dc, di, f_d, e_a

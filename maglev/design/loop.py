@@ -216,7 +216,7 @@ def bode_data(loop, omega=None, *, n_points: int = 400) -> dict[str, Any]:
         ``omega`` [rad/s], ``magnitude`` [1], ``magnitude_db`` [dB], ``phase_deg`` [deg] (unwrapped),
         ``gain_margin`` [1] and ``gain_margin_db`` [dB] (``inf`` if the phase never crosses -180 deg),
         ``phase_margin_deg`` [deg], ``w_gain_crossover`` and ``w_phase_crossover`` [rad/s] (``nan``
-        when there is none), ``stability_margin`` (the minimum of ``|1 + L|``), and ``bandwidth``
+        when there is none), ``stability_margin`` (the minimum of ``|1 + L|`` over ``omega``), and ``bandwidth``
         [rad/s]: the first frequency where the closed loop ``T = L / (1 + L)`` falls 3 dB below
         its low-frequency value (``nan`` if it does not within ``omega``).
     """
@@ -253,7 +253,8 @@ def bode_data(loop, omega=None, *, n_points: int = 400) -> dict[str, Any]:
     return {"omega": w, "magnitude": mag, "magnitude_db": 20 * np.log10(np.maximum(mag, 1e-300)), "phase_deg": phase,
             "gain_margin": gm, "gain_margin_db": 20 * math.log10(gm) if gm > 0 and math.isfinite(gm) else gm,
             "phase_margin_deg": _f(pm), "w_gain_crossover": _f(wgc) if float(wgc) > 0 else math.nan,
-            "w_phase_crossover": _f(wpc) if float(wpc) > 0 else math.nan, "stability_margin": _f(sm),
+            "w_phase_crossover": _f(wpc) if float(wpc) > 0 else math.nan,
+            "stability_margin": float(np.min(np.abs(1.0 + Lj))) if Lj.size else math.nan,
             "bandwidth": bw}
 
 

@@ -1,0 +1,56 @@
+"""Signals as CSV or JSON: one format for the REST API and a live session's export."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from typing import Any, Iterable
+
+import numpy as np
+
+
+def finite_list(a: np.ndarray) -> list[float | None]:
+    """Floats for JSON; a non-finite sample becomes null (never NaN in JSON)."""
+    arr = np.asarray(a, dtype=float)
+    out = arr.tolist()
+    if not np.all(np.isfinite(arr)):
+        out = [v if math.isfinite(v) else None for v in out]
+    return out
+
+
+def jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return finite_list(value) if value.dtype.kind == "f" else value.tolist()
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, complex):
+        return {"re": value.real, "im": value.imag}
+    return value
+
+
+def signals_csv(signals: dict[str, np.ndarray], names: Iterable[str] | None = None) -> str:
+    """Header line of signal names, then one row per sample (``%.9g``)."""
+    names = list(names or signals.keys())
+    buf = io.StringIO()
+    buf.write(",".join(names) + "\n")
+    if names:
+        cols = np.column_stack([np.asarray(signals[n], dtype=float) for n in names])
+        np.savetxt(buf, cols, fmt="%.9g", delimiter=",")
+    return buf.getvalue()
+
+
+def signals_json(signals: dict[str, np.ndarray], names: Iterable[str] | None = None, **extra: Any) -> str:
+    names = list(names or signals.keys())
+    doc = dict(extra)
+    doc["signals"] = {n: finite_list(signals[n]) for n in names}
+    return json.dumps(jsonable(doc))

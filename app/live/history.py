@@ -1,0 +1,73 @@
+"""A fixed-size record of a live session's last seconds (rows of signals), for plots, spectra and export."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class History:
+    def __init__(self, names: tuple[str, ...], capacity: int):
+        self.names = tuple(names)
+        self.col = {n: j for j, n in enumerate(self.names)}
+        self.capacity = int(capacity)
+        self.buf = np.zeros((self.capacity, len(self.names)))
+        self.n = 0  # rows held (<= capacity)
+        self.head = 0  # next row to write
+
+    def clear(self) -> None:
+        self.n = 0
+        self.head = 0
+
+    def append(self, signals: dict[str, np.ndarray]) -> None:
+        rows = len(signals.get("t", ()))
+        if rows == 0:
+            return
+        block = np.empty((rows, len(self.names)))
+        for n, j in self.col.items():
+            v = signals.get(n)
+            block[:, j] = v if v is not None else np.nan
+        if rows >= self.capacity:
+            self.buf[:] = block[-self.capacity:]
+            self.head, self.n = 0, self.capacity
+            return
+        end = self.head + rows
+        if end <= self.capacity:
+            self.buf[self.head:end] = block
+        else:
+            k = self.capacity - self.head
+            self.buf[self.head:] = block[:k]
+            self.buf[:rows - k] = block[k:]
+        self.head = end % self.capacity
+        self.n = min(self.capacity, self.n + rows)
+
+    def rows(self) -> np.ndarray:
+        """All rows held, oldest first (a copy)."""
+        if self.n < self.capacity:
+            return self.buf[:self.n].copy()
+        return np.concatenate([self.buf[self.head:], self.buf[:self.head]])
+
+    def last(self, seconds: float | None = None, max_points: int | None = None,
+             rate: float | None = None) -> dict[str, np.ndarray]:
+        """Signals of the last ``seconds`` of simulated time, thinned to at most ``max_points`` rows.
+
+        ``rate`` (rows per simulated second) lets it pick the rows without copying the whole record.
+        """
+        m = self.n
+        if seconds is not None and rate:
+            m = min(self.n, int(np.ceil(seconds * rate)) + 1)
+        stride = 1
+        if max_points and m > max_points:
+            stride = int(np.ceil(m / max_points))
+        # newest row first, every stride-th, then back to oldest first
+        idx = (self.head - 1 - np.arange(0, m, stride)) % self.capacity
+        data = self.buf[idx[::-1]]
+        if seconds is not None and len(data):
+            t = data[:, self.col["t"]]
+            data = data[t >= t[-1] - seconds * (1 + 1e-9)]
+        return {n: data[:, j] for n, j in self.col.items()}
+
+    def latest(self) -> dict[str, float]:
+        if self.n == 0:
+            return {}
+        row = self.buf[(self.head - 1) % self.capacity]
+        return {n: float(row[j]) for n, j in self.col.items()}

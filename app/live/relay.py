@@ -1,0 +1,93 @@
+"""Relay a browser's websocket (on our public port) to viser's internal loopback port, byte for byte.
+
+Both directions are pumped as they come; a close frame on either side is forwarded with its code and
+reason, so the browser sees a clean close (not 1006, which makes viser's client reconnect at once).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+
+import websockets
+from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
+from websockets.asyncio.client import connect
+
+log = logging.getLogger("maglev.relay")
+
+# codes a close frame may not carry (RFC 6455 7.4.1): send 1000 / 1011 instead
+_RESERVED = {1005: 1000, 1006: 1011, 1015: 1011}
+
+
+def _sendable(code: int | None) -> int:
+    if code is None:
+        return 1000
+    return _RESERVED.get(code, code)
+
+
+def pick_subprotocol(offered: list[str]) -> str | None:
+    """viser's client offers ``viser-v<version>``; accept the first such (viser itself checks the version)."""
+    return next((p for p in offered if p.startswith("viser-v")), None)
+
+
+async def relay(ws: WebSocket, upstream_url: str, *, max_size: int = 50 * 1024 * 1024) -> None:
+    proto = pick_subprotocol(list(ws.scope.get("subprotocols") or []))
+    if proto is None:
+        await ws.close(code=1002, reason="expected subprotocol viser-v<version>")
+        return
+    try:
+        upstream = await connect(upstream_url, subprotocols=[proto], max_size=max_size, compression=None,
+                                 open_timeout=10, ping_interval=None, close_timeout=2)
+    except (OSError, websockets.InvalidHandshake, asyncio.TimeoutError) as exc:
+        log.warning("relay: viser unreachable at %s: %s", upstream_url, exc)
+        await ws.close(code=1011, reason="live view unavailable")
+        return
+    await ws.accept(subprotocol=upstream.subprotocol or proto)
+
+    async def browser_to_viser() -> None:
+        while True:
+            msg = await ws.receive()
+            kind = msg["type"]
+            if kind == "websocket.disconnect":
+                code = _sendable(msg.get("code"))
+                with contextlib.suppress(Exception):
+                    await upstream.close(code=code, reason=msg.get("reason") or "")
+                return
+            data = msg.get("bytes")
+            if data is None:
+                data = msg.get("text")
+            if data is not None:
+                await upstream.send(data)
+
+    async def viser_to_browser() -> None:
+        try:
+            async for data in upstream:
+                if isinstance(data, bytes):
+                    await ws.send_bytes(data)
+                else:
+                    await ws.send_text(data)
+        except websockets.ConnectionClosed:
+            pass
+        if ws.client_state == WebSocketState.CONNECTED:
+            with contextlib.suppress(Exception):
+                await ws.close(code=_sendable(upstream.close_code), reason=upstream.close_reason or "")
+
+    tasks = [asyncio.create_task(browser_to_viser()), asyncio.create_task(viser_to_browser())]
+    try:
+        done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        for t in done:
+            exc = t.exception()
+            if exc is not None and not isinstance(exc, (WebSocketDisconnect, websockets.ConnectionClosed, RuntimeError)):
+                log.warning("relay: %r", exc)
+        # the other direction: give a forwarded close a moment to complete, then stop it
+        if pending:
+            await asyncio.wait(pending, timeout=2)
+    finally:
+        for t in tasks:
+            t.cancel()
+        with contextlib.suppress(Exception):
+            await upstream.close()
+        if ws.client_state == WebSocketState.CONNECTED:
+            with contextlib.suppress(Exception):
+                await ws.close(code=1000)

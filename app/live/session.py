@@ -1,0 +1,208 @@
+"""One student's lab: a running Simulation, its record, and what the student chose (kept for a reload).
+
+A session lives on the server keyed by its id (in the lab URL), not by viser's client: a reload or
+reconnect is a new viser client that finds the same session and rebuilds the view from it.
+Stepping happens in the frame loop's worker threads (the compiled kernel releases the GIL); a GUI
+change calls :meth:`LabSession.apply` from viser's callback threads. One lock orders the two.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from app.exporting import jsonable, signals_csv, signals_json
+from app.live.history import History
+
+TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
+STATUSES = ("tracking", "saturated", "on_coil", "fell", "diverged")
+
+
+def run_design(engine, cfg) -> dict:
+    """The design report of ``cfg`` as JSON (``engine.design``; via the model if that name is shadowed)."""
+    fn = getattr(engine, "design", None)
+    if callable(fn):
+        report = fn(cfg)
+    else:  # ``maglev.design`` is also a subpackage name: importing it can shadow the function
+        from maglev.engine import make_model
+
+        report = make_model(cfg).design()
+    return jsonable(report.to_json() if hasattr(report, "to_json") else report)
+
+
+class LabSession:
+    def __init__(self, sid: str, preset: str, engine, settings, lang: str = "pt"):
+        self.sid = sid
+        self.engine = engine
+        self.settings = settings
+        self.lang = lang
+        self.lock = threading.RLock()
+        self.viewers: set = set()
+        self.created = time.monotonic()
+        self.last_seen = self.created
+        self.running = True
+        self.time_scale = 1.0
+        self.spectrum_signal = "x"
+        self.export_seconds = min(5.0, settings.history_seconds)
+        self.problems: list[str] = []
+        self.events: list[dict] = []
+        self.status = "tracking"
+        self.version = 0  # bumped on every configuration change
+        self.design: dict | None = None
+        self.design_error: str | None = None
+        self._last_tick: float | None = None
+        self._load(preset, {})
+
+    # -- configuration ----------------------------------------------------------------------
+    def _load(self, preset: str, overrides: dict[str, Any]) -> None:
+        rate = self.settings.record_rate
+        cfg = self.engine.load_config(preset, overrides=overrides)
+        rate = min(rate, 1.0 / cfg.integration.dt)
+        cfg = self.engine.load_config(preset, overrides={**overrides, "output.sample_rate": rate})
+        self.preset = preset
+        self.overrides = dict(overrides)
+        self.sim = self.engine.Simulation(cfg)
+        self.record_rate = rate
+        self.history = History(tuple(self.sim.signals), int(self.settings.history_seconds * rate) + 1)
+        self.status = "tracking"
+        self.problems = []
+        self.version += 1
+
+    @property
+    def cfg(self):
+        return self.sim.cfg
+
+    def switch_preset(self, preset: str) -> None:
+        with self.lock:
+            self._load(preset, {})
+
+    def apply(self, overrides: dict[str, Any]) -> list[str]:
+        """Change the running simulation; returns the problems (and changes nothing) on bad input."""
+        err_type = getattr(self.engine, "ConfigError", ValueError)
+        with self.lock:
+            try:
+                self.sim.update(overrides)
+            except err_type as exc:
+                self.problems = list(getattr(exc, "problems", [str(exc)]))
+                return self.problems
+            self.overrides.update(overrides)
+            self.problems = []
+            self.version += 1
+            return []
+
+    def poke(self, force: float, duration: float) -> list[str]:
+        """A force pulse on the sphere from now on (positive: downwards)."""
+        return self.apply({"disturbance.pulse_force": float(force),
+                           "disturbance.pulse_start": float(self.sim.time),
+                           "disturbance.pulse_duration": float(duration)})
+
+    def reset(self) -> None:
+        with self.lock:
+            self.sim.reset()
+            self.history.clear()
+            self.status = "tracking"
+            self.events = []
+            self._last_tick = None
+
+    # -- time -------------------------------------------------------------------------------
+    def tick(self, now: float) -> bool:
+        """Advance by the wall time since the last tick times the time scale; True if it moved."""
+        with self.lock:
+            last, self._last_tick = self._last_tick, now
+            if not self.running or last is None:
+                return False
+            wall = min(max(now - last, 0.0), 0.1)  # a stall never makes a huge jump
+            return self._advance(wall * self.time_scale)
+
+    def step_once(self) -> None:
+        """One controller sampling period (1/f0), while paused."""
+        with self.lock:
+            self.running = False
+            self._advance(1.0 / self.cfg.sampling.f0)
+
+    def _advance(self, seconds: float) -> bool:
+        if seconds <= 0:
+            return False
+        chunk = self.sim.advance(seconds)
+        self.history.append(chunk.signals)
+        self.status = chunk.status if chunk.status in STATUSES else "tracking"
+        if chunk.events:
+            self.events = (self.events + list(chunk.events))[-20:]
+        return len(chunk) > 0
+
+    # -- views of the record ----------------------------------------------------------------
+    def window_seconds(self) -> float:
+        """Simulated seconds on the live plots: about two seconds of wall time at any time scale."""
+        return float(min(self.settings.history_seconds, max(0.02, 2.0 * self.time_scale)))
+
+    def plot_data(self, max_points: int) -> dict[str, np.ndarray]:
+        with self.lock:
+            return self.history.last(self.window_seconds(), max_points, rate=self.record_rate)
+
+    def readout(self) -> dict[str, float]:
+        with self.lock:
+            last = self.history.latest()
+        return {k: v for k, v in last.items() if math.isfinite(v)}
+
+    def spectrum(self, signal: str | None = None, seconds: float | None = None) -> dict[str, np.ndarray]:
+        signal = signal or self.spectrum_signal
+        with self.lock:
+            data = self.history.last(seconds or self.settings.history_seconds, rate=self.record_rate)
+        t, y = data["t"], data.get(signal)
+        if y is None or len(t) < 8:
+            return {"f": np.zeros(0), "amplitude": np.zeros(0)}
+        ok = np.isfinite(y)
+        t, y = t[ok], y[ok]
+        if len(t) < 8:
+            return {"f": np.zeros(0), "amplitude": np.zeros(0)}
+        try:
+            from maglev.analysis import spectrum as core_spectrum
+        except ImportError:  # pragma: no cover - the core ships it
+            core_spectrum = None
+        if core_spectrum is not None:
+            s = core_spectrum(t, y)
+            return {"f": np.asarray(s["f"]), "amplitude": np.asarray(s["amplitude"])}
+        y = y - y.mean()
+        w = np.hanning(len(y))
+        amp = 2.0 * np.abs(np.fft.rfft(y * w)) / w.sum()
+        return {"f": np.fft.rfftfreq(len(y), float(np.median(np.diff(t)))), "amplitude": amp}
+
+    # -- design -----------------------------------------------------------------------------
+    def redesign(self) -> dict | None:
+        """Design report of the current configuration (called off the frame loop)."""
+        cfg, version = self.cfg, self.version
+        try:
+            rep = run_design(self.engine, cfg)
+            err = None
+        except Exception as exc:  # a design that cannot be made is shown, not raised
+            rep, err = None, f"{type(exc).__name__}: {exc}"
+        with self.lock:
+            if version == self.version or self.design is None:
+                self.design, self.design_error = rep, err
+        return rep
+
+    # -- export -----------------------------------------------------------------------------
+    def export(self, fmt: str = "csv", seconds: float | None = None) -> tuple[str, bytes]:
+        seconds = float(seconds or self.export_seconds)
+        with self.lock:
+            data = self.history.last(seconds, rate=self.record_rate)
+            names = list(self.history.names)
+            meta = {"session": self.sid, "preset": self.preset, "overrides": dict(self.overrides),
+                    "time": float(self.sim.time), "status": self.status, "seconds": seconds,
+                    "config": self.cfg.model_dump(mode="json")}
+        stamp = f"{self.preset}-t{meta['time']:.3f}s"
+        if fmt == "json":
+            return f"maglev-{stamp}.json", signals_json(data, names, **meta).encode()
+        return f"maglev-{stamp}.csv", signals_csv(data, names).encode()
+
+    def state(self) -> dict[str, Any]:
+        """What the student chose (for tests and the session API)."""
+        with self.lock:
+            return {"session": self.sid, "preset": self.preset, "overrides": dict(self.overrides),
+                    "running": self.running, "time_scale": self.time_scale, "lang": self.lang,
+                    "status": self.status, "time": float(self.sim.time), "viewers": len(self.viewers),
+                    "version": self.version, "problems": list(self.problems)}

@@ -1,0 +1,66 @@
+"""Request and response models of the REST API (the names are the CLI's: preset, overrides, duration)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class SimulateRequest(_Strict):
+    preset: str = Field("pabst-pid", description="preset name, as in `maglev-lab simulate --preset NAME`",
+                        examples=["pabst-pid"])
+    overrides: dict[str, Any] = Field(default_factory=dict, description="dotted overrides, as `--set key=value`",
+                                      examples=[{"sampling.f0": 4000, "limits.v_max": 100}])
+    duration: float | None = Field(None, gt=0, description="simulated seconds (default: the preset's own)")
+    format: Literal["json", "csv"] = Field("json", description="json: signals, metrics and events; csv: the signals")
+    signals: list[str] | None = Field(None, description="signal names to return (default: all)")
+
+
+class DesignRequest(_Strict):
+    preset: str = Field("pabst-pid", description="preset name")
+    overrides: dict[str, Any] = Field(default_factory=dict, description="dotted overrides")
+
+
+class PresetInfo(BaseModel):
+    name: str
+    title: str = ""
+    description: str = ""
+    architecture: str = ""
+    source: str = ""
+    lab_url: str = ""
+
+
+class SimulateResponse(BaseModel):
+    preset: str
+    duration: float
+    status: str
+    signals: dict[str, list[float]]
+    metrics: dict[str, Any]
+    events: list[dict[str, Any]]
+    config: dict[str, Any]
+
+
+class Health(BaseModel):
+    status: Literal["ok"] = "ok"
+    version: str
+    viser: str
+    live_sessions: int
+    max_sessions: int
+
+
+class ProblemItem(BaseModel):
+    loc: list[str]
+    msg: str
+    type: str = "config"
+
+
+class ProblemResponse(BaseModel):
+    """422 body: FastAPI's ``detail`` list, plus the core's one-line ``problems``."""
+
+    detail: list[ProblemItem]
+    problems: list[str]

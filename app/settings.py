@@ -1,0 +1,35 @@
+"""Service settings: environment variables ``MAGLEV_*`` first, command-line options over them."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Everything the service can be told; each field is also ``MAGLEV_<NAME>`` in the environment."""
+
+    model_config = SettingsConfigDict(env_prefix="MAGLEV_", extra="ignore")
+
+    host: str = Field("127.0.0.1", description="interface to listen on (the Docker image uses 0.0.0.0)")
+    port: int = Field(8000, ge=0, le=65535, description="the one public port (0: any free port)")
+    labs: Path | None = Field(None, description="folder of lab worksheets listed on the landing page")
+    max_sessions: int = Field(60, ge=1, le=1000, description="most live lab sessions at once")
+    frame_rate: float = Field(40.0, ge=1, le=120, description="frames per second pushed to each browser")
+    plot_points: int = Field(300, ge=20, le=5000, description="points per live plot")
+    history_seconds: float = Field(10.0, gt=0, le=120, description="simulated seconds kept for export and spectra")
+    record_rate: float = Field(5000.0, gt=0, le=100000, description="sample rate of a live session's record [Hz]")
+    session_ttl: float = Field(3600.0, gt=0, description="seconds a session without browser is kept for a reload")
+    step_workers: int = Field(2, ge=1, le=32, description="threads that step the simulations")
+    api_max_duration: float = Field(60.0, gt=0, le=3600, description="longest POST /api/simulate run [s]")
+    default_preset: str = Field("pabst-pid", description="preset of the lab that '/' opens first")
+    viser_port: int = Field(0, ge=0, le=65535, description="internal loopback port of viser (0: any free port)")
+    log_level: str = Field("info", description="uvicorn log level")
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

@@ -1,0 +1,99 @@
+"""Analysis of recorded signals: signal power (eq. 80), spectra, tracking figures.
+
+Signal power over a window ``[t0, t1]`` (Lathi 2007, eq. 80 of Pabst 2018)::
+
+    P_e = 1/(t1 - t0) * integral_{t0}^{t1} e(t)^2 dt
+
+The thesis labels these in "A^2/s", "m^2/s"; the unit of a power of ``e`` is the square of the
+unit of ``e`` (the integral over time divided by the time).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from maglev.design.loop import response_figures
+
+
+def signal_power(t: np.ndarray, e: np.ndarray, t0: float | None = None, t1: float | None = None) -> float:
+    """Mean of ``e^2`` over ``[t0, t1]`` by the trapezoidal rule (eq. 80)."""
+    t = np.asarray(t, float)
+    e = np.asarray(e, float)
+    sel = np.ones(t.shape, bool)
+    if t0 is not None:
+        sel &= t >= t0
+    if t1 is not None:
+        sel &= t <= t1
+    t, e = t[sel], e[sel]
+    if len(t) < 2 or t[-1] <= t[0]:
+        return 0.0
+    return float(np.trapezoid(e * e, t) / (t[-1] - t[0]))
+
+
+def spectrum(t: np.ndarray, y: np.ndarray, t0: float | None = None, detrend: bool = True,
+             window: str = "hann") -> dict:
+    """One-sided amplitude spectrum of ``y`` sampled at ``t`` (uniform), from ``t0`` on.
+
+    The mean is removed first (``detrend``), as for Figures 17, 21, 26 and 30. Returns ``f`` [Hz],
+    ``amplitude`` (same unit as ``y``: the amplitude of a sinusoid at that frequency) and
+    ``amplitude_db`` (20 log10 of it, floored at -300 dB).
+    """
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    if t0 is not None:
+        sel = t >= t0
+        t, y = t[sel], y[sel]
+    n = len(y)
+    if n < 4:
+        return {"f": np.zeros(0), "amplitude": np.zeros(0), "amplitude_db": np.zeros(0)}
+    dt = float(np.median(np.diff(t)))
+    if detrend:
+        y = y - y.mean()
+    w = np.hanning(n) if window == "hann" else np.ones(n)
+    Y = np.fft.rfft(y * w)
+    amp = 2.0 * np.abs(Y) / w.sum()
+    amp[0] /= 2.0
+    f = np.fft.rfftfreq(n, dt)
+    return {"f": f, "amplitude": amp, "amplitude_db": 20 * np.log10(np.maximum(amp, 1e-15))}
+
+
+def dominant_frequency(t: np.ndarray, y: np.ndarray, t0: float | None = None, f_min: float = 0.0) -> float:
+    """Frequency [Hz] of the largest spectral line above ``f_min``."""
+    sp = spectrum(t, y, t0)
+    sel = sp["f"] > f_min
+    if not np.any(sel):
+        return 0.0
+    return float(sp["f"][sel][np.argmax(sp["amplitude"][sel])])
+
+
+def peak_error(t: np.ndarray, e: np.ndarray, t0: float) -> float:
+    """Largest |e| from ``t0`` on (after the transient)."""
+    t = np.asarray(t)
+    sel = t >= t0
+    return float(np.max(np.abs(np.asarray(e)[sel]))) if np.any(sel) else 0.0
+
+
+def run_metrics(signals: dict[str, np.ndarray], cfg) -> dict:
+    """Figures of a whole run beyond the kernel's power integrals: peak error after the transient,
+    step figures (for step references), mean error of the last 20 %."""
+    t = signals.get("t")
+    if t is None or len(t) < 2:
+        return {}
+    out = {}
+    T = t[-1] - t[0]
+    transient_end = t[0] + min(max(cfg.metrics.t_start, 0.2 * T), 0.8 * T)
+    for name in ("e_x", "e_i"):
+        if name in signals:
+            out[f"peak_{name}"] = peak_error(t, signals[name], transient_end)
+            tail = t >= t[0] + 0.8 * T
+            out[f"mean_{name}_tail"] = float(np.mean(signals[name][tail]))
+    y = signals.get("x") if cfg.outer.kind != "none" or cfg.architecture != "cascade" else signals.get("i")
+    if y is not None and cfg.reference.kind == "step":
+        sel = t >= cfg.reference.step_time
+        if np.count_nonzero(sel) > 2:
+            ref_after = cfg.reference.mean + cfg.reference.amplitude
+            fig = response_figures(t[sel], y[sel], y_final=ref_after)
+            out["step"] = {k: (v if math.isfinite(v) else None) for k, v in fig.items()}
+    return out

@@ -1,0 +1,305 @@
+"""Elias et al. (2016): robust TS fuzzy state feedback by LMIs (Theorems 2.1 and 2.2), paper check.
+
+For every mass vertex ``k`` and every rule pair ``i <= j`` (eq. 3, 4)::
+
+    [ a11              -(E_ik + E_jk)/2   X (C_i + C_j)'/2 ]
+    [ *                 γ I                0               ]  >= 0,      X > 0  (Thm 2.1)
+    [ *                 *                  I               ]             X > σ I,  [β I  M_j; *  I] > 0  (Thm 2.2)
+
+    a11 = -1/2 (X A_ik' - M_j' B_ik' + A_ik X - B_ik M_j + X A_jk' - M_i' B_jk' + A_jk X - B_jk M_i)
+
+and the gains ``K_j = M_j X^-1``. By two Schur complements (``i = j``) the block says
+``(A - BK) X + X (A - BK)' + X C'C X + E E'/γ <= 0``, the bounded-real inequality with ``P = X^-1``:
+the L2 gain from ``w`` to ``y = C x`` is at most ``sqrt(γ)`` (γ sits where the bounded-real lemma has
+γ^2; the report states both). Theorem 2.2 bounds the gains: ``M_j M_j' < β`` and ``X > σ I`` give
+``K_j K_j' < β / σ^2``.
+
+The problem is built once per shape with ``cp.Parameter`` for the local models, γ, β, σ (DPP), so a
+re-design after a parameter change (mass range, γ, ...) only re-solves (milliseconds); the solver is
+Clarabel. A feasibility problem has no unique solution: our gains are one point of the feasible set
+and are not expected to equal Table 1; the paper check therefore compares what is determined (the
+local-model numbers of section 4) and checks the printed gains against the theorems' conditions
+(stability of every local closed loop over the mass range, certified attenuation with the printed
+gains fixed, gain bound).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import cvxpy as cp
+import numpy as np
+
+from maglev.design.report import DesignReport, PaperEntry
+from maglev.elias import N_RULES, PRINTED_GAINS, EliasParams, TSModel, ts_model
+
+SOURCE = "Elias et al. (2016)"
+EPS = 1e-6  #: margin that turns the strict inequalities into >= (X > 0, the Theorem 2.2 block)
+
+_CACHE: dict = {}
+
+
+def output_matrix(kind: str) -> np.ndarray:
+    """Performance output ``y = C x``: ``[1 0]`` (position, the default) or ``I`` (whole state)."""
+    return np.array([[1.0, 0.0]]) if kind == "position" else np.eye(2)
+
+
+class _LMI:
+    """The cvxpy problem of Theorem 2.1 / 2.2 for a given shape, with parameters for all data."""
+
+    def __init__(self, theorem: str, n_vert: int, ny: int, minimize_gamma: bool):
+        n, r = 2, N_RULES
+        self.A = [[cp.Parameter((n, n)) for _ in range(r)] for _ in range(n_vert)]
+        self.B = [[cp.Parameter((n, 1)) for _ in range(r)] for _ in range(n_vert)]
+        self.E = [[cp.Parameter((n, 1)) for _ in range(r)] for _ in range(n_vert)]
+        self.C = cp.Parameter((ny, n))
+        self.X = cp.Variable((n, n), symmetric=True)
+        self.M = [cp.Variable((1, n)) for _ in range(r)]
+        self.gamma = cp.Variable(nonneg=True) if minimize_gamma else cp.Parameter(nonneg=True)
+        self.beta = cp.Parameter(pos=True)
+        self.sigma = cp.Parameter(nonneg=True)
+        X, M = self.X, self.M
+        cons = [X >> (self.sigma + EPS) * np.eye(n) if theorem == "2.2" else X >> EPS * np.eye(n)]
+        for k in range(n_vert):
+            for i in range(r):
+                for j in range(i, r):
+                    Ai, Aj, Bi, Bj = self.A[k][i], self.A[k][j], self.B[k][i], self.B[k][j]
+                    Z = Ai @ X - Bi @ M[j] + Aj @ X - Bj @ M[i]
+                    a11 = -0.5 * (Z + Z.T)
+                    e = -0.5 * (self.E[k][i] + self.E[k][j])
+                    xc = X @ self.C.T
+                    blk = cp.bmat([[a11, e, xc],
+                                   [e.T, cp.reshape(self.gamma, (1, 1), order="C"), np.zeros((1, ny))],
+                                   [xc.T, np.zeros((ny, 1)), np.eye(ny)]])
+                    cons.append(0.5 * (blk + blk.T) >> 0)
+        if theorem == "2.2":
+            for j in range(r):
+                blk = cp.bmat([[cp.reshape(self.beta, (1, 1), order="C"), M[j]], [M[j].T, np.eye(n)]])
+                cons.append(0.5 * (blk + blk.T) >> EPS * np.eye(n + 1))
+        obj = cp.Minimize(self.gamma) if minimize_gamma else cp.Minimize(0)
+        self.problem = cp.Problem(obj, cons)
+
+    def solve(self, model: TSModel, C, gamma, beta, sigma):
+        for k in range(len(model.masses)):
+            for r in range(N_RULES):
+                self.A[k][r].value = model.A[k, r]
+                self.B[k][r].value = model.B[k, r]
+                self.E[k][r].value = model.E[k, r]
+        self.C.value = C
+        if isinstance(self.gamma, cp.Parameter):
+            self.gamma.value = gamma
+        self.beta.value = beta
+        self.sigma.value = sigma
+        try:
+            self.problem.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError as exc:  # numerical trouble is reported, not raised
+            return "solver_error: " + str(exc).splitlines()[0]
+        return self.problem.status
+
+
+def solve_lmi(model: TSModel, theorem: str = "2.2", gamma: float = 0.7071, beta: float = 200.0, sigma: float = 0.2,
+              output: str = "position", minimize_gamma: bool = False) -> dict:
+    """Solve Theorem 2.1 or 2.2 for the TS model; never raises on an infeasible problem.
+
+    Returns
+    -------
+    dict
+        ``feasible`` (bool), ``status`` (cvxpy's), ``K`` (8 x 2 gains, rule order of
+        :mod:`maglev.elias`, ``nan`` if infeasible), ``X``, ``gamma`` (the LMI's γ: given, or the
+        minimum when ``minimize_gamma``), ``l2_gain_bound = sqrt(γ)``, ``solve_time`` [s] and
+        ``message`` (what to relax when infeasible).
+    """
+    C = output_matrix(output)
+    key = (theorem, len(model.masses), C.shape[0], minimize_gamma)
+    if key not in _CACHE:
+        _CACHE[key] = _LMI(theorem, len(model.masses), C.shape[0], minimize_gamma)
+    lmi = _CACHE[key]
+    t0 = time.perf_counter()
+    status = lmi.solve(model, C, gamma, beta, sigma)
+    dt = time.perf_counter() - t0
+    feasible = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and lmi.X.value is not None
+    out = {"theorem": theorem, "status": status, "feasible": bool(feasible), "solve_time": dt}
+    if feasible:
+        X = lmi.X.value
+        K = np.array([(Mj.value @ np.linalg.inv(X)).ravel() for Mj in lmi.M])
+        g = float(lmi.gamma.value)
+        out.update(K=K, X=X, gamma=g, l2_gain_bound=math.sqrt(max(g, 0.0)), message="")
+        if status == cp.OPTIMAL_INACCURATE:
+            out["message"] = "solver reports an inaccurate solution; check the local closed loops"
+    else:
+        out.update(K=np.full((N_RULES, 2), math.nan), X=None, gamma=gamma, l2_gain_bound=math.nan)
+        what = (f"Theorem {theorem} LMIs are infeasible (solver status '{status}') for γ = {gamma:g}"
+                + (f", β = {beta:g}, σ = {sigma:g} (gain bound |K| < sqrt(β)/σ = {math.sqrt(beta) / sigma:.4g})" if theorem == "2.2" else "")
+                + f", masses {model.masses[0]:g}..{model.masses[-1]:g} kg, y in [{model.x1_lo + model.params.y0:g}, "
+                  f"{model.x1_hi + model.params.y0:g}] m. Relax: raise fuzzy.gamma (weaker attenuation)")
+        if theorem == "2.2":
+            what += ", raise fuzzy.beta or lower fuzzy.sigma (larger gains allowed)"
+        what += ", narrow the mass range (fuzzy.mass_min/mass_max) or the sector range (fuzzy.y_lo/y_hi)"
+        out["message"] = what
+    return out
+
+
+def certified_gamma(model: TSModel, K: np.ndarray, output: str = "position") -> float:
+    """Smallest γ for which the block of eq. 3 holds with the gains ``K`` fixed (``M_j = K_j X``).
+
+    With K fixed the conditions are LMIs in ``(X, γ)``; this certifies a given gain set (e.g. the
+    printed Table 1) against the theorem. Returns ``inf`` if no X exists (the fuzzy loop is then not
+    proven stable by a common quadratic Lyapunov function).
+    """
+    C = output_matrix(output)
+    ny = C.shape[0]
+    X = cp.Variable((2, 2), symmetric=True)
+    gamma = cp.Variable(nonneg=True)
+    cons = [X >> EPS * np.eye(2), X << 1e6 * np.eye(2)]
+    for k in range(len(model.masses)):
+        for i in range(N_RULES):
+            for j in range(i, N_RULES):
+                Ai, Aj, Bi, Bj = model.A[k, i], model.A[k, j], model.B[k, i], model.B[k, j]
+                Z = (Ai - Bi @ K[j:j + 1]) @ X + (Aj - Bj @ K[i:i + 1]) @ X
+                a11 = -0.5 * (Z + Z.T)
+                e = -0.5 * (model.E[k, i] + model.E[k, j])
+                blk = cp.bmat([[a11, e, X @ C.T], [e.T, cp.reshape(gamma, (1, 1), order="C"), np.zeros((1, ny))],
+                               [C @ X, np.zeros((ny, 1)), np.eye(ny)]])
+                cons.append(0.5 * (blk + blk.T) >> 0)
+    prob = cp.Problem(cp.Minimize(gamma), cons)
+    try:
+        prob.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError:
+        return math.inf
+    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        return math.inf
+    return float(gamma.value)
+
+
+def local_stability(model: TSModel, K: np.ndarray, m_lo: float, m_hi: float, n_mass: int = 25) -> dict:
+    """Eigenvalues of every local closed loop ``A_r(m) - B_r(m) K_r`` over a mass grid in ``[m_lo, m_hi]``.
+
+    Returns ``stable`` (all ``Re < 0``), ``max_real`` [1/s] (the least stable eigenvalue's real part),
+    ``worst`` (rule, mass) and ``poles`` (per rule, at the grid's ends and middle).
+    """
+    worst = (-1, math.nan)
+    max_re = -math.inf
+    poles = {}
+    for m in np.linspace(m_lo, m_hi, n_mass):
+        for r in range(N_RULES):
+            A, B, _ = model.local(r, m)
+            ev = np.linalg.eigvals(A - B @ K[r:r + 1])
+            if ev.real.max() > max_re:
+                max_re, worst = float(ev.real.max()), (r, float(m))
+    for r in range(N_RULES):
+        poles[f"K{r + 1}"] = [list(np.linalg.eigvals(model.local(r, m)[0] - model.local(r, m)[1] @ K[r:r + 1]))
+                              for m in (m_lo, 0.5 * (m_lo + m_hi), m_hi)]
+    return {"stable": bool(max_re < 0), "max_real": max_re, "worst": worst, "poles": poles}
+
+
+def hinf_local(model: TSModel, K: np.ndarray, m: float, output: str = "position") -> float:
+    """Largest H-infinity norm (frequency sweep) from w to y over the local closed loops at mass ``m``."""
+    C = output_matrix(output)
+    w = np.concatenate([[0.0], np.logspace(-2, 4, 600)])
+    worst = 0.0
+    for r in range(N_RULES):
+        A, B, E = model.local(r, m)
+        Acl = A - B @ K[r:r + 1]
+        if np.linalg.eigvals(Acl).real.max() >= 0:
+            return math.inf
+        for wk in w:
+            G = C @ np.linalg.solve(1j * wk * np.eye(2) - Acl, E)
+            worst = max(worst, float(np.linalg.norm(G, 2)))
+    return worst
+
+
+def model_from_config(cfg) -> TSModel:
+    fz = cfg.fuzzy
+    p = EliasParams.from_config(cfg.plant)
+    return ts_model(p, masses=(fz.mass_min, fz.mass_max), y_lo=fz.y_lo, y_hi=fz.y_hi)
+
+
+def design_elias(cfg) -> DesignReport:
+    """Design report of the ``ts_fuzzy`` architecture for a :class:`~maglev.config.Config`.
+
+    Gains K1..K8 [A^2/m, A^2 s/m] (ours from the selected theorem, and the printed Table 1 when
+    ``fuzzy.gains = "printed"``), attained attenuation, local closed-loop poles over the mass range,
+    the gain size of both theorems, the paper check, and whether the design is realizable.
+    """
+    fz = cfg.fuzzy
+    rep = DesignReport(architecture="ts_fuzzy")
+    model = model_from_config(cfg)
+    rep.gains["rules"] = [{"z1": z[0], "z2": z[1], "z3": z[2]} for z in (model.rule_premises(r) for r in range(N_RULES))]
+    rep.gains["premise_min"], rep.gains["premise_max"] = model.zmin, model.zmax
+    res = {th: solve_lmi(model, th, fz.gamma, fz.beta, fz.sigma, fz.output) for th in ("2.1", "2.2")}
+    sel = res[fz.theorem]
+    for th, rr in res.items():
+        rep.gains[f"theorem_{th}"] = {"feasible": rr["feasible"], "K": rr["K"], "gamma": rr["gamma"],
+                                      "l2_gain_bound": rr["l2_gain_bound"], "status": rr["status"],
+                                      "max_gain_norm": float(np.max(np.linalg.norm(rr["K"], axis=1))) if rr["feasible"] else math.nan}
+        if not rr["feasible"] and th == fz.theorem:
+            rep.realizable = False
+            rep.problems.append(rr["message"])
+        elif not rr["feasible"]:
+            rep.notes.append(rr["message"])
+    if res["2.1"]["feasible"] and res["2.2"]["feasible"]:
+        n21 = np.abs(res["2.1"]["K"]).max()
+        n22 = np.abs(res["2.2"]["K"]).max()
+        rep.figures["gain_size"] = {"theorem_2.1_max_abs": float(n21), "theorem_2.2_max_abs": float(n22),
+                                    "ratio": float(n21 / n22), "theorem_2.2_smaller": bool(n22 < n21),
+                                    "bound_2.2": math.sqrt(fz.beta) / fz.sigma}
+    K = PRINTED_GAINS[fz.theorem] if fz.gains == "printed" else sel["K"]
+    rep.gains["K"] = K
+    rep.gains["source"] = f"Table 1, Theorem {fz.theorem}" if fz.gains == "printed" else f"our LMI, Theorem {fz.theorem}"
+    if np.all(np.isfinite(K)):
+        st = local_stability(model, K, fz.mass_min, fz.mass_max)
+        rep.poles.update({k: v for k, v in st["poles"].items()})
+        rep.figures["local_stability"] = {"stable": st["stable"], "max_real": st["max_real"],
+                                          "worst_rule": st["worst"][0] + 1, "worst_mass": st["worst"][1]}
+        if not st["stable"]:
+            rep.realizable = False
+            rep.problems.append(f"local closed loop of rule {st['worst'][0] + 1} is unstable at m = {st['worst'][1]:.4g} kg")
+        rep.figures["hinf_local_at_plant_mass"] = hinf_local(model, K, cfg.plant.mass, fz.output)
+        rep.figures["l2_gain_bound"] = sel["l2_gain_bound"] if fz.gains == "designed" else math.nan
+    rep.notes.append("γ enters the LMI where the bounded-real lemma has γ^2: the certified L2 gain w -> y is sqrt(γ)")
+    rep.notes.append("performance output y = C x with " + ("C = [1 0] (position)" if fz.output == "position" else "C = I"))
+    if _is_paper_spec(cfg):
+        rep.paper_check = paper_check(model)
+    else:
+        rep.notes.append("paper check skipped: the configuration is not the source's specification")
+    return rep
+
+
+def _is_paper_spec(cfg) -> bool:
+    p, f = cfg.plant, cfg.fuzzy
+    return (p.g, p.friction, p.lam, p.mu, p.y0, f.mass_min, f.mass_max, f.y_lo, f.y_hi) == \
+        (9.8, 0.001, 0.46, 2.0, 0.04, 0.0226, 0.05, 0.0, 0.15)
+
+
+def paper_check(model: TSModel) -> list[PaperEntry]:
+    """The section-4 local-model numbers beside ours, and the printed gains against the theorems."""
+    E: list[PaperEntry] = []
+    p = model.params
+    lam_mu_2 = p.lam * p.mu / 2.0
+    E.append(PaperEntry.check("A_{1..4}[2,1] = max z1", "40.7680", model.zmax[0], "1/s^2", "section 4"))
+    E.append(PaperEntry.check("A_{5..8}[2,1] = min z1", "27.6024", model.zmin[0], "1/s^2", "section 4"))
+    E.append(PaperEntry.check("B_{1,2,5,6}[2] * m = -λμ/2 min z2", "-0.2722", -lam_mu_2 * model.zmin[1], "A^-2 m/s^2 kg", "section 4"))
+    E.append(PaperEntry.check("B_{3,4,7,8}[2] * m = -λμ/2 max z2", "-0.46", -lam_mu_2 * model.zmax[1], "A^-2 m/s^2 kg", "section 4"))
+    E.append(PaperEntry.check("E_{1,3,5,7}[2] * m = max z3", "0.3098", model.zmax[2], "1", "section 4"))
+    E.append(PaperEntry.check("E_{2,4,6,8}[2] * m = min z3", "-0.1664", model.zmin[2], "1", "section 4"))
+    E.append(PaperEntry.check("A[2,2] * m = -k", "-0.001", -p.friction, "N s/m", "section 4"))
+    for th in ("2.1", "2.2"):
+        Kp = PRINTED_GAINS[th]
+        st = local_stability(model, Kp, model.masses[0], model.masses[-1])
+        g = certified_gamma(model, Kp)
+        ok = math.isfinite(g) and g <= 0.7071 * (1 + 1e-3)
+        E.append(PaperEntry(quantity=f"Table 1 (Theorem {th}): γ certified by eq. 3 with the printed gains",
+                            paper="0.7071", computed=g, agrees=bool(ok), where="Table 1, eq. 3",
+                            note="" if ok else (
+                                f"with the printed gains fixed, the smallest γ satisfying eq. 3 over both mass vertices "
+                                f"is {g:.4g}" + (" (no common Lyapunov matrix exists)" if not math.isfinite(g) else "")
+                                + f"; every local closed loop is {'stable' if st['stable'] else 'NOT stable'} over the mass "
+                                  f"range (least stable eigenvalue {st['max_real']:.4g} 1/s). The printed gains do not "
+                                  "certify γ = 0.7071; they may be rounded or come from a different C or γ placement")))
+        if th == "2.2":
+            kk = float(np.max(np.sum(Kp ** 2, axis=1)))
+            E.append(PaperEntry(quantity="Table 1 (Theorem 2.2): max K K' < β/σ^2", paper="5000", computed=kk,
+                                agrees=kk < 5000.0, where="Theorem 2.2",
+                                note="" if kk < 5000 else "the printed gains exceed the bound of Theorem 2.2"))
+    return E

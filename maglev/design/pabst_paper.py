@@ -1,0 +1,113 @@
+"""Paper check of Pabst (2018): every design number the thesis prints, recomputed from its own specification.
+
+The specification is what the thesis states before it prints a result: Table 1, ``x_e = D/2`` for the
+inner design, ``t_a = 10 ms`` and ``f_b = 100 Hz`` (section 3.2.1), ``t_a = 50 ms`` with 3 % overshoot
+for the PD, a PID ten times slower than the inner loop with all modes equally dominant (section
+3.2.2), the prefilters and the x filter by the bandwidths they are said to match.
+"""
+
+from __future__ import annotations
+
+import math
+
+from maglev.design import cascade as dc
+from maglev.design.report import PaperEntry
+from maglev.linear import G_vi, G_xi, cutoff_frequency, gxi_gain, monic_first_order, passband_gain_db
+from maglev.plant import PabstParams
+
+TWO_PI = 2 * math.pi
+
+
+def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
+    """All printed design numbers of sections 3.2.1 and 3.2.2 beside ours."""
+    p = p or PabstParams()
+    x_e = p.x_min
+    out: list[PaperEntry] = []
+    add = out.append
+
+    # --- eq. 74 and Figures 14-15 -----------------------------------------------------------
+    gvi, gxi = G_vi(p, x_e), G_xi(p, x_e)
+    k_vi, p_vi = monic_first_order(gvi)
+    k_xi, _ = monic_first_order(gxi)
+    add(PaperEntry.check("G_vi gain 1/L(D/2)", "16,211", k_vi, "1/H", "eq. 74"))
+    add(PaperEntry.check("G_vi, G_xi pole R/L(D/2)", "8,1055", p_vi, "rad/s", "eq. 74"))
+    add(PaperEntry.check("G_xi gain 2 sqrt(mgk)/(x_e L)", "1,2781", k_xi, "A/m", "eq. 74"))
+    note_fc = ("a first-order section's 3 dB point is exactly its corner R/(2 pi L) = {:.4f} Hz for both"
+               " G_vi and G_xi; the printed values look read off a sampled Bode plot").format(p_vi / TWO_PI)
+    add(PaperEntry.check("G_vi cut-off (-3 dB)", "1,287", cutoff_frequency(gvi, "lowpass") / TWO_PI, "Hz",
+                         "Figure 14", note_fc))
+    add(PaperEntry.check("G_xi cut-off (-3 dB)", "1,293", cutoff_frequency(gxi, "highpass") / TWO_PI, "Hz",
+                         "Figure 15", note_fc))
+    add(PaperEntry.check("G_vi pass-band gain", "6,021", passband_gain_db(gvi, "lowpass"), "dB", "Figure 14"))
+    add(PaperEntry.check("G_xi pass-band gain", "2,131", passband_gain_db(gxi, "highpass"), "dB", "Figure 15"))
+    add(PaperEntry.check("high-frequency gain of G_xi with buoyancy in eq. 60", "1,2781", gxi_gain(p, x_e, True),
+                         "A/m", "eq. 70 vs eq. 60"))
+
+    # --- section 3.2.1: inner loop -------------------------------------------------------------
+    inner = dc.design_inner(p, 10e-3, 100.0, x_e)
+    zp, wp = 0.62781, 637.14
+    bw_printed = dc.bandwidth_second_order(zp, wp) / TWO_PI
+    note_pair = (f"t_a = 4/(zeta w_n) = 10 ms and f_b = 100 Hz give zeta = {inner.zeta:.5f}, w_n = {inner.wn:.2f} rad/s;"
+                 f" the printed pair keeps the settling time (4/(zeta w_n) = {4 / (zp * wp) * 1e3:.3f} ms) but its"
+                 f" bandwidth is {bw_printed:.1f} Hz, not 100 Hz: ours is right")
+    add(PaperEntry.check("inner zeta", "0,62781", inner.zeta, "", "section 3.2.1", note_pair))
+    add(PaperEntry.check("inner w_n", "637,14", inner.wn, "rad/s", "section 3.2.1", note_pair))
+    add(PaperEntry.check("anti-aliasing tau_f = 1/w_b", "1,5915e-3", inner.tau_f, "s", "section 3.2.1"))
+    note_g = ("follows from the wrong (zeta, w_n) pair above; eqs. 77-78 with the printed pair give the printed"
+              " value (see the entry 'from the printed zeta, w_n'), so the gain algebra is right")
+    add(PaperEntry.check("inner K_p", "196,43", inner.kp, "V/A", "section 3.2.1", note_g))
+    add(PaperEntry.check("inner T_i", "2,4644e-3", inner.ti, "s", "section 3.2.1", note_g))
+    add(PaperEntry.check("inner T_d", "1,0813e-3", inner.td, "s", "section 3.2.1", note_g))
+    kp2, ti2, td2 = dc.inner_gains(p, zp, wp, inner.tau_f, x_e)
+    add(PaperEntry.check("inner K_p from the printed zeta, w_n", "196,43", kp2, "V/A", "eqs. 77-78"))
+    add(PaperEntry.check("inner T_i from the printed zeta, w_n", "2,4644e-3", ti2, "s", "eqs. 77-78"))
+    add(PaperEntry.check("inner T_d from the printed zeta, w_n", "1,0813e-3", td2, "s", "eqs. 77-78"))
+    add(PaperEntry.check("Nyquist limit of the inner loop 2 f_b", "200,0", 2 * 100.0, "Hz", "section 3.2.1"))
+
+    # --- eq. 94 ------------------------------------------------------------------------------
+    add(PaperEntry.check("Stokes pole 3 pi eta D / m", "9,8368e-4", p.stokes_pole, "rad/s", "eq. 94"))
+    add(PaperEntry.check("Stokes corner frequency", "1,5660e-4", p.stokes_pole / TWO_PI, "Hz", "eq. 94",
+                         f"9.8368e-4 rad/s / (2 pi) = {p.stokes_pole / TWO_PI:.4e} Hz: ours is right"))
+
+    # --- section 3.2.2: PD -------------------------------------------------------------------
+    pd = dc.design_outer_pd(0.05, 0.03)
+    add(PaperEntry.check("PD zeta (3 % overshoot)", "0,74880", pd.zeta, "", "section 3.2.2",
+                         f"3 % overshoot gives zeta = {pd.zeta:.5f}; the printed w_n = 107.41 and T_d = 1.3868e-2 s"
+                         " follow from 0.74480, so 0.74880 is a misprint"))
+    add(PaperEntry.check("PD w_n", "107,41", pd.wn, "rad/s", "section 3.2.2"))
+    add(PaperEntry.check("PD K_p = w_n^2", "11536,9", pd.kp, "1/s^2", "eq. 98",
+                         f"107.41^2 = 11536.9 squares the rounded w_n; w_n = {pd.wn:.5f} gives {pd.kp:.1f}: ours is right"))
+    add(PaperEntry.check("PD T_d = 2 zeta / w_n", "1,3868e-2", pd.td, "s", "eq. 97"))
+    bw_pd = pd.bandwidth / TWO_PI
+    bw_pd_poles = dc.bandwidth_second_order(pd.zeta, pd.wn) / TWO_PI
+    add(PaperEntry.check("PD loop bandwidth f_b", "16,160", bw_pd, "Hz", "section 3.2.2",
+                         f"the closed loop (K_d s + K_p)/(s^2 + K_d s + K_p) has its 3 dB point at {bw_pd:.2f} Hz"
+                         " because of the controller zero; the all-pole second-order formula gives"
+                         f" {bw_pd_poles:.3f} Hz; neither is the printed 16.160 Hz. The closed loop's is right"))
+    add(PaperEntry.check("PD bandwidth, all-pole formula", "16,160", bw_pd_poles, "Hz", "section 3.2.2",
+                         "the printed value is near this formula but not equal to the printed precision"))
+
+    # --- section 3.2.2: PID ------------------------------------------------------------------
+    pid = dc.design_outer_pid(0.1)
+    add(PaperEntry.check("PID K (t_a 10x the inner 10 ms, sigma = 4/t_a)", "120", pid.K, "1/s", "eqs. 99-101"))
+    add(PaperEntry.check("PID a", "63.095", pid.a, "rad/s", "eqs. 99-101",
+                         f"3 a^2 - 6 sigma a + 2 sigma^2 = 0 gives a = sigma (1 + 1/sqrt 3) = {pid.a:.4f}; with a = 63.095"
+                         " eq. 99 is off by 1e-5: ours is right, the difference is rounding"))
+    add(PaperEntry.check("PID K_p = 2 a K", "4,7772e8", pid.kp, "1/s^2", "section 3.2.2",
+                         f"K (s+a)^2/s = 2aK + K s + a^2 K / s, so K_p = 2aK = {pid.kp:.5g}; the printed number is"
+                         f" 1000 x a^2 K = {pid.a ** 2 * pid.K:.5g} (the integral gain K_p/T_i): a misprint"))
+    add(PaperEntry.check("PID T_i = 2/a", "3,1698e-2", pid.ti, "s", "section 3.2.2"))
+    add(PaperEntry.check("PID T_d = 1/(2a)", "7,9246e-3", pid.td, "s", "section 3.2.2"))
+    hz = dc.hz_prefilter(pid.ti, pid.td)
+    bw_hz = cutoff_frequency(hz, "lowpass") / TWO_PI
+    tau_hz = 1 / (TWO_PI * bw_hz)
+    note_hz = (f"H_z = 1/(T_i T_d s^2 + T_i s + 1) = a^2/(s+a)^2 has its 3 dB point at a sqrt(sqrt 2 - 1)"
+               f" = {bw_hz:.4f} Hz: ours is right")
+    add(PaperEntry.check("H_z bandwidth", "6,4520", bw_hz, "Hz", "eq. 102", note_hz))
+    add(PaperEntry.check("first-order reference prefilter tau", "2,4668e-2", tau_hz, "s", "section 3.2.2",
+                         note_hz + "; the printed tau is 1/(2 pi 6.4520 Hz)"))
+    tau_x = 1.0 / pid.bandwidth
+    add(PaperEntry.check("x filter tau = 1/w_b of the PID loop", "4,6052e-3", tau_x, "s", "section 3.2.2",
+                         f"the closed PID loop K(s+a)^2/(s^3 + K s^2 + 2aK s + a^2 K) has w_b = {pid.bandwidth:.2f} rad/s;"
+                         " the printed value is 0.07 % off (a coarse frequency grid): ours is right"))
+    return out

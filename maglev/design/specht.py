@@ -1,0 +1,317 @@
+"""Specht (2025): state feedback by pole placement, reference gain, Luenberger observer, paper check.
+
+Design from the specification (sections 2.1-3.2), state order ``[Δp, Δi, Δṗ]`` of the printed
+matrices (:data:`maglev.specht.STATE_ORDER`):
+
+* desired poles: ``λ_d = -(2n + 2) / t_a`` (n-fold), ``n = 3``, ``t_a`` = ``state_feedback.settling_time``;
+* ``K`` such that ``det(λI - A + BK) = (λ - λ_d)^n`` (Ackermann, the same as the source's
+  comparison of coefficients), or LQR (``state_feedback.design = "lqr"``);
+* reference gain ``α = [C (BK - A)^-1 B]^-1`` (zero steady error for a step, ``D = 0``);
+* observer poles ``λ_obs = -(2n + 2) / t_obs``, ``t_obs = observer.time_factor * t_a``, and ``L`` with
+  ``det(λI - A + LC) = (λ - λ_obs)^n``.
+
+The controller runs digitally (sampling period ``T = 1/f0``, zero-order hold): ``K`` and ``α`` are
+applied as designed (emulation); the observer runs as the discrete predictor
+``x̂[k+1] = Φ x̂[k] + Γ u[k] + L_d (y[k] - C x̂[k])`` with ``Φ = e^{AT}``, ``Γ = ∫_0^T e^{As} ds B``
+and ``L_d`` placing ``eig(Φ - L_d C)`` at ``e^{λ_obs T}``, the exact image of the continuous
+observer poles. The report gives both ``L`` (continuous, the source's) and ``L_d`` (used).
+
+The paper check lists every number the source prints. Two findings (computed, not assumed):
+
+* the source's determinant has ``-524.633 k2`` in the constant term; the expansion gives
+  ``-2.5 * 244.75 k2 = -611.875 k2``. With it ``k1 = -452.915`` (printed ``-412.57``); the printed K
+  places the poles elsewhere (see the entry notes) and settles in about 0.9 s, not 0.5 s;
+* ``(BK - A)^-1``, ``(BK - A)^-1 B`` and ``α = -76.74`` are computed correctly from the printed K,
+  so they inherit its error: from the specification ``α = -117.09``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+import scipy.linalg as sla
+
+from maglev.design import loop
+from maglev.design.report import DesignReport, PaperEntry
+from maglev.specht import STATE_ORDER, SpechtParams, linear_model
+
+SOURCE = "Specht (2025)"
+
+#: the numbers the source prints (text, to keep their precision); used only by the paper check
+PRINTED = {
+    "lambda_d": "-16", "q": ("48", "768", "4096"),
+    "det": {"k2_l2": "2.5", "c_l2": "7.5", "k3_l1": "-34.9821", "c_l1": "-244.75", "k1_l0": "-34.9821",
+            "k2_l0": "-524.633", "c_l0": "-1835.625"},
+    "K": ("-412.57", "16.2", "-28.951"),
+    "inv": (("0,3772", "-0,0052", "0,0179"), ("6,5985", "-0,0912", "0,3842"), ("-1", "0", "0")),
+    "invB": ("-0,0130", "-0,2279", "0"), "CinvB": "-0,0130", "alpha": "-76,74",
+    "t_obs": "0.25", "lambda_obs": "-32", "q_obs": ("96", "3072", "32768"),
+    "det_obs": {"c_l2": "7.5", "l1_l1": "7.5", "c_l1": "-244.75", "l3_l0": "7.5", "l2_l0": "-13.9929",
+                "c_l0": "-1835.625"},
+    "L": ("88.5", "-1051.0", "2653.0"),
+}
+PRINTED_K = np.array([[-412.57, 16.2, -28.951]])
+PRINTED_ALPHA = -76.74
+
+
+def desired_pole(n: int, t_a: float) -> float:
+    """The source's rule for an n-fold real pole with settling time ``t_a`` [s]: ``-(2n + 2)/t_a`` [1/s]."""
+    return -(2.0 * n + 2.0) / t_a
+
+
+def char_poly_affine(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``det(λI - A + BK) = λ^n + a_{n-1} λ^{n-1} + ... + a_0`` is affine in K: ``a = a_free + G K^T``.
+
+    Returns ``(a_free, G)`` with ``a`` ordered ``[a_{n-1}, ..., a_0]`` (the source's coefficients of
+    its determinant expansion, e.g. ``G[0, 1] = 2.5``: the coefficient of ``k2`` in front of ``λ^2``).
+    Exact for a single input, where the coefficients are affine in K.
+    """
+    n = A.shape[0]
+    a_free = np.poly(A)[1:]
+    G = np.zeros((n, n))
+    for j in range(n):
+        e = np.zeros((1, n))
+        e[0, j] = 1.0
+        G[:, j] = np.poly(A - B @ e)[1:] - a_free
+    return a_free, G
+
+
+def reference_gain(A, B, C, K) -> float:
+    """``α = [C (BK - A)^-1 B]^-1`` (D = 0) [V/m]; ``nan`` when ``BK - A`` is singular or the DC gain is 0."""
+    M = B @ K - A
+    try:
+        dc = float((C @ np.linalg.solve(M, B))[0, 0])
+    except np.linalg.LinAlgError:
+        return math.nan
+    return 1.0 / dc if dc != 0.0 else math.nan
+
+
+def zoh(A, B, T):
+    """Zero-order-hold discretization ``(Φ, Γ)`` of ``dx/dt = A x + B u`` with period ``T`` [s]."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = sla.expm(M * T)
+    return E[:n, :n], E[:n, n:]
+
+
+def place(A, B, poles) -> np.ndarray:
+    """Single-input pole placement (Ackermann; allows repeated poles): K with eig(A - BK) = poles."""
+    return np.atleast_2d(np.asarray(ct.acker(A, B, poles), dtype=float).real)
+
+
+def design_specht(cfg) -> DesignReport:
+    """Design report of the ``state_feedback`` architecture (Specht 2025) for a :class:`~maglev.config.Config`.
+
+    Gains ``K`` [V/m, V/A, V s/m] in state order ``[Δp, Δi, Δṗ]``, ``alpha`` [V/m], observer ``L``
+    (continuous, [1/s, A/(m s), 1/s^2]) and ``L_d`` (discrete), the closed-loop poles (continuous and the
+    digital ones ``z`` at ``f0``), step figures of the linear closed loop, margins at the plant input,
+    the paper check, and whether the design can be realized.
+    """
+    sf, ob = cfg.state_feedback, cfg.observer
+    par = SpechtParams.from_config(cfg.plant, cfg.disturbance.mass_factor)
+    A, B, C = linear_model(par)
+    n = A.shape[0]
+    T = 1.0 / cfg.sampling.f0
+    rep = DesignReport(architecture="state_feedback")
+    rep.notes.append("state order [Δp, Δi, Δṗ] (the order of the printed A and B; the text says (Δp, Δṗ, Δi))")
+    rep.gains["state_order"] = list(STATE_ORDER)
+    rep.gains["operating_point"] = {"p0": par.p0, "i0": par.i0, "v0": par.v0, "L": par.L, "R": par.R, "k": par.k}
+
+    # ---- controllability / observability
+    if np.linalg.matrix_rank(ct.ctrb(A, B)) < n:
+        rep.realizable = False
+        rep.problems.append("(A, B) is not controllable: no state feedback can place all poles")
+    observable = np.linalg.matrix_rank(ct.obsv(A, C)) == n
+    if ob.enabled and not observable:
+        rep.realizable = False
+        rep.problems.append("(A, C) is not observable: no observer can place all error poles")
+
+    # ---- state feedback
+    lam_d = desired_pole(n, sf.settling_time)
+    poles_d = list(sf.poles) if sf.poles is not None else [lam_d] * n
+    if len(poles_d) != n:
+        rep.realizable = False
+        rep.problems.append(f"state_feedback.poles: need {n} poles (got {len(poles_d)})")
+        poles_d = [lam_d] * n
+    if sf.k is not None:
+        K = np.array([sf.k], dtype=float)
+        if K.shape != (1, n):
+            raise ValueError(f"state_feedback.k: need {n} gains in the order {STATE_ORDER}")
+        how = "given (state_feedback.k)"
+    elif sf.design == "lqr":
+        from maglev.design.lqr import lqr_design
+        lq = lqr_design(A, B, np.diag(sf.lqr_q), sf.lqr_r)
+        K = lq["K"]
+        how = "LQR"
+    elif rep.realizable:
+        K = place(A, B, poles_d)
+        how = "pole placement"
+    else:
+        K = np.zeros((1, n))
+        how = "none (uncontrollable)"
+    alpha = sf.alpha if sf.alpha is not None else reference_gain(A, B, C, K)
+    if not math.isfinite(alpha):
+        rep.realizable = False
+        rep.problems.append("BK - A is singular or C (BK - A)^-1 B = 0: no reference gain gives zero steady error")
+        alpha = 0.0
+    rep.gains.update(K=K.ravel(), alpha=alpha, design=how, lambda_d=lam_d, desired_poles=poles_d)
+    Acl = A - B @ K
+    cl = ct.ss(Acl, B * alpha, C, 0)
+    rep.poles["closed_loop"] = list(loop.closed_loop_poles(cl))
+    Phi, Gam = zoh(A, B, T)
+    rep.poles["closed_loop_digital_z"] = list(np.linalg.eigvals(Phi - Gam @ K))
+    if not np.all(np.abs(rep.poles["closed_loop_digital_z"]) < 1):
+        rep.realizable = False
+        rep.problems.append(f"the digital loop at f0 = {cfg.sampling.f0:g} Hz is unstable (|z| >= 1): raise f0 or slow the poles")
+    fig = loop.step_figures(cl)
+    rep.figures["step"] = fig
+    rep.figures["settling_time_spec"] = sf.settling_time
+    bd = loop.bode_data(loop.input_loop(A, B, K))
+    rep.figures["input_loop"] = {k: bd[k] for k in ("gain_margin", "gain_margin_db", "phase_margin_deg",
+                                                   "w_gain_crossover", "stability_margin")}
+    rep.figures["bandwidth"] = _closed_loop_bandwidth(cl)
+
+    # ---- saturation: does the first sample already hit the voltage limit?
+    x0, r0, r_step = _initial_deviation(cfg, par)
+    headroom_up, headroom_dn = cfg.limits.v_max - par.v0, cfg.limits.v_max + par.v0
+    du0 = float(-(K @ x0)[0] + alpha * r0)
+    du_step = float(alpha * r_step)
+    rep.figures["du_initial"] = du0
+    rep.figures["du_reference_step"] = du_step
+    for what, du in (("initial state", du0), ("reference step", du_step)):
+        if du > headroom_up or -du > headroom_dn:
+            rep.realizable = False
+            rep.problems.append(
+                f"the {what} alone asks for Δu = {du:.4g} V, beyond the voltage limit (v0 = {par.v0:.4g} V, "
+                f"v_max = {cfg.limits.v_max:g} V): the input saturates at once; slow the poles (raise "
+                "state_feedback.settling_time) or raise limits.v_max")
+
+    # ---- observer
+    t_obs = ob.time_factor * sf.settling_time
+    lam_obs = desired_pole(n, t_obs)
+    poles_o = list(ob.poles) if ob.poles is not None else [lam_obs] * n
+    if observable and len(poles_o) == n:
+        Lc = place(A.T, C.T, poles_o).T
+        Ld = place(Phi.T, C.T, list(np.exp(np.asarray(poles_o, dtype=complex) * T))).T
+    else:
+        Lc = np.zeros((n, 1))
+        Ld = np.zeros((n, 1))
+    rep.gains.update(L=Lc.ravel(), L_d=Ld.ravel(), t_obs=t_obs, lambda_obs=lam_obs, T=T)
+    rep.poles["observer"] = list(np.linalg.eigvals(A - Lc @ C))
+    rep.poles["observer_digital_z"] = list(np.linalg.eigvals(Phi - Ld @ C))
+
+    # ---- paper check
+    if cfg.plant.a_x == 244.75 and cfg.plant.a_i == 13.9929 and cfg.plant.r_over_l == 7.5 and cfg.plant.inv_l == 2.5 \
+            and sf.settling_time == 0.5 and ob.time_factor == 0.5:
+        rep.paper_check = paper_check(A, B, C)
+    else:
+        rep.notes.append("paper check skipped: the configuration is not the source's specification")
+    return rep
+
+
+def _closed_loop_bandwidth(cl) -> float:
+    w = np.logspace(-2, 4, 600)
+    mag = np.abs(np.asarray(ct.frequency_response(cl, w).complex).ravel())
+    ref = abs(float(np.real(ct.dcgain(cl))))
+    below = np.nonzero(mag < ref / math.sqrt(2))[0]
+    return float(w[below[0]]) if below.size else math.nan
+
+
+def _initial_deviation(cfg, par: SpechtParams):
+    """Initial deviation state ``[Δp, Δi, Δṗ]``, initial reference deviation and the reference step [m]."""
+    rel = cfg.state_feedback.relative
+    dp = cfg.initial.x if rel else cfg.initial.x - par.p0
+    di = cfg.initial.i if rel else cfg.initial.i - par.i0
+    x0 = np.array([dp, di, cfg.initial.c])
+    ref = cfg.reference
+    r0 = ref.mean if rel else ref.mean - par.p0
+    if ref.kind == "step" and ref.step_time == 0.0:
+        r0 += ref.amplitude
+    r_step = ref.amplitude if ref.kind != "constant" else 0.0
+    return x0, r0, r_step
+
+
+def paper_check(A, B, C) -> list[PaperEntry]:
+    """Every number Specht prints beside ours from the specification (t_a = 0.5 s, n = 3)."""
+    P = PRINTED
+    n = 3
+    E: list[PaperEntry] = []
+    lam = desired_pole(n, 0.5)
+    E.append(PaperEntry.check("λ_d = -(2n+2)/t_a", P["lambda_d"], lam, "1/s", "2.1"))
+    q = np.poly([lam] * n)[1:]
+    for name, txt, v in zip(("q2", "q1", "q0"), P["q"], q):
+        E.append(PaperEntry.check(f"{name} of (λ+16)^3", txt, v, "", "2.1"))
+    a_free, G = char_poly_affine(A, B)
+    d = P["det"]
+    right_k2 = G[2, 1]
+    E.append(PaperEntry.check("det(λI-A+BK): coefficient of k2 in λ^2", d["k2_l2"], G[0, 1], "", "2.2"))
+    E.append(PaperEntry.check("det(λI-A+BK): free term of λ^2", d["c_l2"], a_free[0], "", "2.2"))
+    E.append(PaperEntry.check("det(λI-A+BK): coefficient of k3 in λ", d["k3_l1"], G[1, 2], "", "2.2",
+                              note="2.5 * 13.9929 = 34.98225; the printed 34.9821 is a rounding slip (6th digit) "
+                                   "and changes k1, k3 only in the 5th digit"))
+    E.append(PaperEntry.check("det(λI-A+BK): free term of λ", d["c_l1"], a_free[1], "", "2.2"))
+    E.append(PaperEntry.check("det(λI-A+BK): coefficient of k1 in λ^0", d["k1_l0"], G[2, 0], "", "2.2",
+                              note="2.5 * 13.9929 = 34.98225 (rounding slip in the 6th digit)"))
+    E.append(PaperEntry.check(
+        "det(λI-A+BK): coefficient of k2 in λ^0", d["k2_l0"], right_k2, "", "2.2",
+        note=f"expanding the determinant gives -(B[1] A[2,0]) k2 = -2.5 * 244.75 k2 = {right_k2:.3f} k2; the printed "
+             "-524.633 is an algebra slip, and it is what makes the printed k1 wrong. The source's own matrix "
+             "also shows -13.9929 at (3,2) of λI-A+BK where -A[2,1] = +13.9929 (the expansion is right with +)"))
+    E.append(PaperEntry.check("det(λI-A+BK): free term of λ^0", d["c_l0"], a_free[2], "", "2.2"))
+    K = place(A, B, [lam] * n)
+    # what the printed K really gives
+    Kp = PRINTED_K
+    pp = np.linalg.eigvals(A - B @ Kp)
+    ap = reference_gain(A, B, C, Kp)
+    fp = loop.step_figures(ct.ss(A - B @ Kp, B * ap, C, 0))
+    pp_txt = ", ".join(f"{z.real:.3f}{z.imag:+.3f}j" if abs(z.imag) > 1e-9 else f"{z.real:.3f}" for z in sorted(pp, key=lambda z: -z.real))
+    k_note = (f"K from det(λI-A+BK) = (λ+16)^3 (exact expansion, Ackermann agrees). The printed K puts the closed-loop "
+              f"poles at {pp_txt} 1/s, not -16 (x3), and its step response settles (2 %) in {fp['settling_time']:.3f} s "
+              f"instead of 0.470 s, beyond the specified 0.5 s")
+    k3_note = (f"k3 = -(768 + 244.75)/34.98225 = {K[0, 2]:.4f}; the printed -28.951 comes from the rounded 34.9821 "
+               f"(1012.75/34.9821 = {1012.75 / 34.9821:.4f}): a 5th-digit slip with no visible effect")
+    for j, (txt, v) in enumerate(zip(P["K"], K.ravel())):
+        E.append(PaperEntry.check(f"K[{j}] = k{j + 1} ({STATE_ORDER[j]})", txt, v, ["V/m", "V/A", "V s/m"][j], "2.2",
+                                  note=k3_note if j == 2 else k_note))
+    Minv = np.linalg.inv(B @ K - A)
+    Minv_p = np.linalg.inv(B @ Kp - A)
+    for r in range(n):
+        for c in range(n):
+            E.append(PaperEntry.check(
+                f"(BK-A)^-1[{r},{c}]", P["inv"][r][c], Minv[r, c], "", "2.3",
+                note=f"follows from the wrong K; with the printed K the inverse is {Minv_p[r, c]:.4f} (the source's "
+                     "arithmetic is right, its K is not)"))
+    invB = Minv @ B
+    invB_p = Minv_p @ B
+    for r in range(n):
+        E.append(PaperEntry.check(f"((BK-A)^-1 B)[{r}]", P["invB"][r], invB[r, 0], "", "2.3",
+                                  note=f"from the printed K: {invB_p[r, 0]:.4f}; from the specification: {invB[r, 0]:.5f}"))
+    cib = float((C @ invB)[0, 0])
+    E.append(PaperEntry.check("C (BK-A)^-1 B", P["CinvB"], cib, "m/V", "2.3",
+                              note=f"from the printed K: {float((C @ invB_p)[0, 0]):.5f}"))
+    E.append(PaperEntry.check("α = [C (BK-A)^-1 B]^-1", P["alpha"], 1.0 / cib, "V/m", "2.3",
+                              note=f"the printed α = -76.74 is right for the printed K ({ap:.2f}) but K is wrong; with "
+                                   f"K from the specification α = {1.0 / cib:.2f} V/m"))
+    t_obs = 0.5 / 2
+    lam_o = desired_pole(n, t_obs)
+    E.append(PaperEntry.check("t_obs = t_a/2", P["t_obs"], t_obs, "s", "3.1"))
+    E.append(PaperEntry.check("λ_obs", P["lambda_obs"], lam_o, "1/s", "3.1"))
+    qo = np.poly([lam_o] * n)[1:]
+    for name, txt, v in zip(("q2", "q1", "q0"), P["q_obs"], qo):
+        E.append(PaperEntry.check(f"observer {name} of (λ+32)^3", txt, v, "", "3.1"))
+    ao_free, Go = char_poly_affine(A.T, C.T)  # det(λI - A + LC) = det(λI - A^T + C^T L^T)
+    do = P["det_obs"]
+    E.append(PaperEntry.check("det(λI-A+LC): free term of λ^2", do["c_l2"], ao_free[0], "", "3.2"))
+    E.append(PaperEntry.check("det(λI-A+LC): coefficient of l1 in λ", do["l1_l1"], Go[1, 0], "", "3.2"))
+    E.append(PaperEntry.check("det(λI-A+LC): free term of λ", do["c_l1"], ao_free[1], "", "3.2"))
+    E.append(PaperEntry.check("det(λI-A+LC): coefficient of l3 in λ^0", do["l3_l0"], Go[2, 2], "", "3.2"))
+    E.append(PaperEntry.check("det(λI-A+LC): coefficient of l2 in λ^0", do["l2_l0"], Go[2, 1], "", "3.2"))
+    E.append(PaperEntry.check("det(λI-A+LC): free term of λ^0", do["c_l0"], ao_free[2], "", "3.2"))
+    Lc = place(A.T, C.T, [lam_o] * n).T
+    for j, (txt, v) in enumerate(zip(P["L"], Lc.ravel())):
+        E.append(PaperEntry.check(f"L[{j}] = l{j + 1}", txt, v, ["1/s", "A/(m s)", "1/s^2"][j], "3.2"))
+    return E

@@ -1,0 +1,529 @@
+"""Compiled kernel of the Pabst (2018) digital cascade (section 3.2, Figures 12-13).
+
+Per integration step ``h`` (10 us by default):
+
+1. the analog reference ``r(t)`` (step, square, triangle, sine) passes its prefilter (exact ZOH
+   discretization at ``h``) to give ``x_ref``;
+2. at each sampling instant ``n T_0`` the controller samples ``x_s`` (x, or x through its low-pass
+   filter) and ``i_s`` (i through the anti-aliasing filter, eq. 75) synchronously, plus sensor noise;
+   the outer PD/PID (velocity form, eqs. 42-45) gives the magnetic acceleration ``u <= 0``; the
+   feedback linearization gives ``i_ref = x_s sqrt(-m u / k)`` (eq. 36); the inner PID (one of the
+   three discretizations) gives ``v``, saturated to ``+-v_max`` and held (ZOH) until the next sample;
+3. the plant (eqs. 57-59) advances by Euler or RK4 with ``v`` held; contact at the coil face and
+   the floor are inelastic; the analog filters advance exactly.
+
+With ``outer.kind = "none"`` the reference drives ``i_ref`` directly (the current loop alone,
+section 3.2.1) and ``x`` is a Gaussian random position (Figure 16) or follows the mechanics.
+Anti-windup: the velocity forms store the saturated output; form 1 integrates conditionally.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+from numba import njit
+
+from maglev.config import Config
+from maglev.design import cascade as dc
+from maglev.design.pabst_paper import paper_check
+from maglev.design.report import DesignReport
+from maglev.engine import layout as L
+from maglev.engine.base import Model, register
+from maglev.engine.rng import normal, seed_state
+from maglev.plant import DRAG_CODES, DRAG_TABLE_SIZE, PabstParams, derivatives, drag_table
+
+_TABLE = None
+
+
+def _drag_table() -> np.ndarray:
+    """phi(Re) nodes (they depend on nothing but Re, so one table serves every run)."""
+    global _TABLE
+    if _TABLE is None:
+        _TABLE = drag_table()
+    return _TABLE
+
+# ---- P: parameters (the Morrison drag table follows them, from index NP) -------------------
+_P_NAMES = """P_R P_L1 P_K P_INV_M P_G P_FE P_KSTOKES P_KRE P_DRAG P_XMIN P_XMAX
+P_DT P_METHOD P_T0S P_VMAX P_IDIV P_REF_KIND P_REF_MEAN P_REF_AMP P_REF_FREQ P_REF_TSTEP
+P_PF_ON P_PF_A00 P_PF_A01 P_PF_A10 P_PF_A11 P_PF_B0 P_PF_B1 P_PF_C0 P_PF_C1
+P_IN_FORM P_IN_Q0 P_IN_Q1 P_IN_Q2 P_IN_P1 P_IN_P2 P_IN_KP P_IN_T0TI P_IN_TDT0 P_IN_AA P_IN_AA_ALPHA
+P_IN_OPEN P_IN_VOPEN P_OUT_KIND P_OUT_Q0 P_OUT_Q1 P_OUT_Q2 P_OUT_AW P_XF_ON P_XF_ALPHA P_U_FF
+P_COMP_M P_COMP_K P_DRV_MODE P_DRV_MEAN P_DRV_STD P_DRV_STEPS
+P_PULSE_F P_PULSE_T0 P_PULSE_T1 P_VIB_A P_VIB_W P_VIB_T0 P_NOISE_X P_NOISE_I P_METRIC_T0""".split()
+(P_R, P_L1, P_K, P_INV_M, P_G, P_FE, P_KSTOKES, P_KRE, P_DRAG, P_XMIN, P_XMAX,
+ P_DT, P_METHOD, P_T0S, P_VMAX, P_IDIV, P_REF_KIND, P_REF_MEAN, P_REF_AMP, P_REF_FREQ, P_REF_TSTEP,
+ P_PF_ON, P_PF_A00, P_PF_A01, P_PF_A10, P_PF_A11, P_PF_B0, P_PF_B1, P_PF_C0, P_PF_C1,
+ P_IN_FORM, P_IN_Q0, P_IN_Q1, P_IN_Q2, P_IN_P1, P_IN_P2, P_IN_KP, P_IN_T0TI, P_IN_TDT0, P_IN_AA, P_IN_AA_ALPHA,
+ P_IN_OPEN, P_IN_VOPEN, P_OUT_KIND, P_OUT_Q0, P_OUT_Q1, P_OUT_Q2, P_OUT_AW, P_XF_ON, P_XF_ALPHA, P_U_FF,
+ P_COMP_M, P_COMP_K, P_DRV_MODE, P_DRV_MEAN, P_DRV_STD, P_DRV_STEPS,
+ P_PULSE_F, P_PULSE_T0, P_PULSE_T1, P_VIB_A, P_VIB_W, P_VIB_T0, P_NOISE_X, P_NOISE_I, P_METRIC_T0) = range(len(_P_NAMES))
+NP = len(_P_NAMES)
+
+# ---- S: state beyond the common header ----------------------------------------------------
+S_X, S_C, S_I, S_XF, S_IF, S_PF0, S_PF1, S_XREF, S_NEXT = range(L.HEADER, L.HEADER + 9)
+S_V, S_U, S_IREF = range(L.HEADER + 9, L.HEADER + 12)
+S_IE1, S_IE2, S_IU1, S_IU2, S_ISUM = range(L.HEADER + 12, L.HEADER + 17)
+S_OE1, S_OE2, S_OU1 = range(L.HEADER + 17, L.HEADER + 20)
+S_DPREV, S_DNEXT, S_DK = range(L.HEADER + 20, L.HEADER + 23)
+NS = L.HEADER + 23
+
+SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "x_f", "i_f", "f_d", "e_a", "e_x", "e_i", "contact")
+
+REF_CODES = {"constant": 0, "step": 1, "square": 2, "triangle": 3, "sine": 4}
+
+
+@njit(cache=True, nogil=True, inline="always")
+def reference(t, kind, mean, amp, freq, t_step):
+    """Analog reference r(t)."""
+    if kind == 0:
+        return mean
+    if kind == 1:
+        return mean + amp if t >= t_step else mean
+    ph = 2.0 * math.pi * freq * t
+    if kind == 2:
+        s = math.sin(ph)
+        return mean + amp if s >= 0.0 else mean - amp
+    if kind == 3:
+        return mean + amp * (2.0 / math.pi) * math.asin(math.sin(ph))
+    return mean + amp * math.sin(ph)
+
+
+@njit(cache=True, nogil=True)
+def _event(events, S, kind, t, value):
+    n = int(S[L.N_EVENTS])
+    if n < events.shape[0]:
+        events[n, 0] = kind
+        events[n, 1] = t
+        events[n, 2] = value
+    S[L.N_EVENTS] = n + 1
+
+
+@njit(cache=True, nogil=True)
+def kernel(P, S, out, events, n_steps, decim):
+    """Advance the cascade ``n_steps`` steps; write a row of ``out`` every ``decim`` steps."""
+    R, L1, k, inv_m, g, f_e = P[P_R], P[P_L1], P[P_K], P[P_INV_M], P[P_G], P[P_FE]
+    ks, kre, drag = P[P_KSTOKES], P[P_KRE], int(P[P_DRAG])
+    xmin, xmax = P[P_XMIN], P[P_XMAX]
+    h = P[P_DT]
+    rk4 = P[P_METHOD] == 1.0
+    vmax, idiv = P[P_VMAX], P[P_IDIV]
+    ref_kind = int(P[P_REF_KIND])
+    in_form = int(P[P_IN_FORM])
+    out_kind = int(P[P_OUT_KIND])
+    driven = P[P_DRV_MODE] == 1.0
+    rows = 0
+    for _ in range(n_steps):
+        t = S[L.T]
+        step = S[L.STEP]
+        x, c, i = S[S_X], S[S_C], S[S_I]
+
+        # 1. reference and its prefilter
+        r = reference(t, ref_kind, P[P_REF_MEAN], P[P_REF_AMP], P[P_REF_FREQ], P[P_REF_TSTEP])
+        if P[P_PF_ON] == 1.0:
+            z0, z1 = S[S_PF0], S[S_PF1]
+            S[S_XREF] = P[P_PF_C0] * z0 + P[P_PF_C1] * z1
+            S[S_PF0] = P[P_PF_A00] * z0 + P[P_PF_A01] * z1 + P[P_PF_B0] * r
+            S[S_PF1] = P[P_PF_A10] * z0 + P[P_PF_A11] * z1 + P[P_PF_B1] * r
+        else:
+            S[S_XREF] = r
+        xref = S[S_XREF]
+
+        # 2. sampling instant: outer loop, feedback linearization, inner loop
+        if step >= S[S_NEXT] - 0.5:
+            S[S_NEXT] += P[P_T0S]
+            S[L.N_SAMPLES] += 1.0
+            xs = S[S_XF] if P[P_XF_ON] == 1.0 else x
+            i_s = S[S_IF] if P[P_IN_AA] == 1.0 else i
+            if P[P_NOISE_X] > 0.0:
+                xs += P[P_NOISE_X] * normal(S, L.RNG)
+            if P[P_NOISE_I] > 0.0:
+                i_s += P[P_NOISE_I] * normal(S, L.RNG)
+            if out_kind > 0:
+                ex = xref - xs
+                u_raw = S[S_OU1] + P[P_OUT_Q0] * ex + P[P_OUT_Q1] * S[S_OE1] + P[P_OUT_Q2] * S[S_OE2]
+                u = u_raw + P[P_U_FF]
+                if u > 0.0:
+                    u = 0.0
+                S[S_OU1] = (u - P[P_U_FF]) if P[P_OUT_AW] == 1.0 else u_raw
+                S[S_OE2] = S[S_OE1]
+                S[S_OE1] = ex
+                S[S_U] = u
+                S[S_IREF] = max(xs, 0.0) * math.sqrt(-P[P_COMP_M] * u / P[P_COMP_K])
+            else:
+                S[S_U] = 0.0
+                S[S_IREF] = xref
+            ei = S[S_IREF] - i_s
+            if P[P_IN_OPEN] == 1.0:
+                v_raw = P[P_IN_VOPEN]
+                sat = v_raw > vmax or v_raw < -vmax
+                v = min(max(v_raw, -vmax), vmax)
+            elif in_form == 1:
+                isum = S[S_ISUM] + P[P_IN_T0TI] * (ei + S[S_IE1]) * 0.5
+                v_raw = P[P_IN_KP] * (ei + isum + P[P_IN_TDT0] * (ei - S[S_IE1]))
+                sat = v_raw > vmax or v_raw < -vmax
+                if not (sat and ei * v_raw > 0.0):
+                    S[S_ISUM] = isum
+                v = min(max(v_raw, -vmax), vmax)
+            else:
+                v_raw = (-P[P_IN_P1] * S[S_IU1] - P[P_IN_P2] * S[S_IU2] + P[P_IN_Q0] * ei
+                         + P[P_IN_Q1] * S[S_IE1] + P[P_IN_Q2] * S[S_IE2])
+                sat = v_raw > vmax or v_raw < -vmax
+                v = min(max(v_raw, -vmax), vmax)
+                S[S_IU2] = S[S_IU1]
+                S[S_IU1] = v
+            if sat:
+                S[L.N_SATURATED] += 1.0
+            S[S_IE2] = S[S_IE1]
+            S[S_IE1] = ei
+            S[S_V] = v
+        v = S[S_V]
+
+        # 3. external force: pulse and base vibration
+        f_ext = 0.0
+        if P[P_PULSE_T0] <= t < P[P_PULSE_T1]:
+            f_ext += P[P_PULSE_F]
+        if P[P_VIB_A] != 0.0 and t >= P[P_VIB_T0]:
+            f_ext += P[P_VIB_A] * math.sin(P[P_VIB_W] * (t - P[P_VIB_T0]))
+
+        # 4. plant
+        if driven:
+            steps = P[P_DRV_STEPS]
+            kk = S[S_DK]
+            if kk >= steps:
+                S[S_DPREV] = S[S_DNEXT]
+                nxt = P[P_DRV_MEAN] + P[P_DRV_STD] * normal(S, L.RNG)
+                S[S_DNEXT] = min(max(nxt, xmin), xmax)
+                kk = 0.0
+            slope = (S[S_DNEXT] - S[S_DPREV]) / steps
+            x = S[S_DPREV] + slope * kk
+            c = slope / h
+            S[S_DK] = kk + 1.0
+            dx1, dc1, di1, f_d, e_a = derivatives(x, c, i, v, f_ext, R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+            if rk4:
+                x2 = S[S_DPREV] + slope * (kk + 0.5)
+                x3 = S[S_DPREV] + slope * (kk + 1.0)
+                _, _, di2, _, _ = derivatives(x2, c, i + 0.5 * h * di1, v, f_ext, R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+                _, _, di3, _, _ = derivatives(x2, c, i + 0.5 * h * di2, v, f_ext, R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+                _, _, di4, _, _ = derivatives(x3, c, i + h * di3, v, f_ext, R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+                i_new = i + h / 6.0 * (di1 + 2.0 * di2 + 2.0 * di3 + di4)
+            else:
+                i_new = i + h * di1
+            x_new = S[S_DPREV] + slope * (kk + 1.0)
+            c_new = c
+        else:
+            dx1, dc1, di1, f_d, e_a = derivatives(x, c, i, v, f_ext, R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+            if rk4:
+                dx2, dc2, di2, _, _ = derivatives(x + 0.5 * h * dx1, c + 0.5 * h * dc1, i + 0.5 * h * di1, v, f_ext,
+                                                  R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+                dx3, dc3, di3, _, _ = derivatives(x + 0.5 * h * dx2, c + 0.5 * h * dc2, i + 0.5 * h * di2, v, f_ext,
+                                                  R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+                dx4, dc4, di4, _, _ = derivatives(x + h * dx3, c + h * dc3, i + h * di3, v, f_ext,
+                                                  R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+                x_new = x + h / 6.0 * (dx1 + 2.0 * dx2 + 2.0 * dx3 + dx4)
+                c_new = c + h / 6.0 * (dc1 + 2.0 * dc2 + 2.0 * dc3 + dc4)
+                i_new = i + h / 6.0 * (di1 + 2.0 * di2 + 2.0 * di3 + di4)
+            else:
+                x_new = x + h * dx1
+                c_new = c + h * dc1
+                i_new = i + h * di1
+
+        # 5. output row (state at the start of the step, with the controls applied over it)
+        if S[L.DECIM] == 0.0 and rows < out.shape[0]:
+            out[rows, 0] = t
+            out[rows, 1] = x
+            out[rows, 2] = xref
+            out[rows, 3] = c
+            out[rows, 4] = i
+            out[rows, 5] = S[S_IREF]
+            out[rows, 6] = v
+            out[rows, 7] = S[S_U]
+            out[rows, 8] = S[S_XF]
+            out[rows, 9] = S[S_IF]
+            out[rows, 10] = f_d
+            out[rows, 11] = e_a
+            out[rows, 12] = xref - x
+            out[rows, 13] = S[S_IREF] - i
+            out[rows, 14] = S[L.CONTACT]
+            rows += 1
+        S[L.DECIM] = S[L.DECIM] + 1.0
+        if S[L.DECIM] >= decim:
+            S[L.DECIM] = 0.0
+
+        # 6. metric integrals (eq. 80)
+        if t >= P[P_METRIC_T0]:
+            ex = xref - x
+            ei = S[S_IREF] - i
+            S[L.ACC_T] += h
+            S[L.ACC_EX] += ex * ex * h
+            S[L.ACC_EI] += ei * ei * h
+            S[L.ACC_FD] += f_d * f_d * h
+            S[L.ACC_EA] += e_a * e_a * h
+
+        # 7. analog filters before the samplers (exact for a first-order section)
+        S[S_XF] += P[P_XF_ALPHA] * (x - S[S_XF])
+        S[S_IF] += P[P_IN_AA_ALPHA] * (i - S[S_IF])
+
+        # 8. limits of travel: inelastic contact with the coil face and with the floor
+        t_new = t + h
+        contact = S[L.CONTACT]
+        if x_new <= xmin:
+            x_new = xmin
+            if c_new < 0.0:
+                c_new = 0.0
+            if contact != 1.0:
+                S[L.CONTACT] = 1.0
+                S[L.N_CONTACT] += 1.0
+                _event(events, S, L.EV_CONTACT, t_new, x_new)
+        elif x_new >= xmax:
+            x_new = xmax
+            if c_new > 0.0:
+                c_new = 0.0
+            if contact != 2.0:
+                S[L.CONTACT] = 2.0
+                S[L.N_FELL] += 1.0
+                _event(events, S, L.EV_FELL, t_new, x_new)
+        elif contact != 0.0:
+            S[L.CONTACT] = 0.0
+            _event(events, S, L.EV_RELEASE, t_new, x_new)
+
+        # 9. divergence: stop before a non-finite number is stored
+        if not (math.isfinite(x_new) and math.isfinite(c_new) and math.isfinite(i_new)) or abs(i_new) > idiv \
+                or abs(c_new) > 1.0e3:
+            S[L.STATUS] = L.STATUS_DIVERGED
+            S[L.T_DIVERGED] = t_new
+            _event(events, S, L.EV_DIVERGED, t_new, i_new if math.isfinite(i_new) else 0.0)
+            break
+        S[S_X], S[S_C], S[S_I] = x_new, c_new, i_new
+        S[L.T] = t_new
+        S[L.STEP] = step + 1.0
+    return rows
+
+
+@register("cascade")
+class CascadeModel(Model):
+    """Pabst (2018) cascade: outer PD/PID on the feedback-linearized plant, inner PID on the current."""
+
+    signals = SIGNALS
+    kernel = kernel
+
+    def __init__(self, cfg: Config):
+        super().__init__(cfg)
+        self.plant = PabstParams.from_config(cfg.plant)
+        self._design()
+
+    # -- design: gains from the specification, or the user's overrides -----------------------
+    def _design(self) -> None:
+        cfg, p = self.cfg, self.plant
+        ic, oc = cfg.inner, cfg.outer
+        T0 = 1.0 / cfg.sampling.f0
+        self.problems: list[str] = []
+        try:
+            self.inner = dc.design_inner(p, ic.settling_time, ic.bandwidth_hz, ic.design_x, ic.tau_f)
+        except dc.DesignError as exc:
+            self.inner = None
+            self.problems.append(f"inner: {exc}")
+        d = self.inner
+        kp = ic.kp if ic.kp is not None else (d.kp if d else 0.0)
+        ti = ic.ti if ic.ti is not None else (d.ti if d else 1.0)
+        td = ic.td if ic.td is not None else (d.td if d else 0.0)
+        tau_f = ic.tau_f if ic.tau_f is not None else (d.tau_f if d else 1.0 / (2 * math.pi * ic.bandwidth_hz))
+        self.inner_gains = {"kp": kp, "ti": ti, "td": td, "tau_f": tau_f}
+        try:
+            self.inner_pid = dc.pid_discrete(kp, ti, td, T0, ic.discretization, ic.t1_ratio, ic.literal_eq41, ic.literal_eq53)
+        except dc.DesignError as exc:
+            self.problems.append(f"inner: {exc}")
+            self.inner_pid = dc.pid_discrete(kp, ti, td, T0, 2)
+
+        self.outer = None
+        if oc.kind != "none":
+            spec = dc.design_outer_pid(oc.settling_time) if oc.kind == "pid" else dc.design_outer_pd(oc.settling_time, oc.overshoot)
+            if oc.kp is None and oc.ti is None and oc.td is None:
+                self.outer = spec
+            else:
+                self.outer = dc.outer_from_gains(oc.kind, oc.kp if oc.kp is not None else spec.kp,
+                                                 (oc.ti if oc.ti is not None else spec.ti) if oc.kind == "pid" else None,
+                                                 oc.td if oc.td is not None else spec.td)
+            self.outer_pid = dc.pid_discrete(self.outer.kp, self.outer.ti, self.outer.td, T0, 2)
+            try:
+                bw = self.outer.bandwidth
+            except ValueError:
+                bw = float("nan")
+                self.problems.append("outer: the closed outer loop has no 3 dB point (it is unstable): set tau_x by hand")
+            self.tau_x = oc.tau_x if oc.tau_x is not None else (1.0 / bw if math.isfinite(bw) and bw > 0 else 1e-3)
+        else:
+            self.outer_pid = None
+            self.tau_x = oc.tau_x if oc.tau_x is not None else 1e-3
+
+        # reference prefilter
+        rc = cfg.reference
+        kind = rc.prefilter
+        if kind == "auto":
+            kind = "none" if self.outer is None else "first_order"
+        self.prefilter_kind = kind
+        self.prefilter_tau = None
+        if kind == "first_order":
+            if rc.prefilter_tau is not None:
+                self.prefilter_tau = rc.prefilter_tau
+            elif self.outer is not None and self.outer.kind == "pid":
+                self.prefilter_tau = dc.hz_first_order_tau(self.outer.ti, self.outer.td)
+            elif self.outer is not None:
+                self.prefilter_tau = self.outer.td  # PD: tau = T_d (section 3.2.2)
+            else:
+                self.prefilter_tau = 1e-3
+        if kind == "hz" and (self.outer is None or self.outer.kind != "pid"):
+            self.problems.append("reference.prefilter: 'hz' needs the outer PID (it is the reciprocal of its zeros); using none")
+            self.prefilter_kind = kind = "none"
+
+    # -- vectors ------------------------------------------------------------------------------
+    def params(self) -> np.ndarray:
+        cfg, p = self.cfg, self.plant
+        h = cfg.integration.dt
+        P = np.zeros(NP + DRAG_TABLE_SIZE)
+        P[P_R], P[P_L1], P[P_K] = p.R, p.L1, p.k
+        P[P_INV_M] = 1.0 / (p.m * cfg.disturbance.mass_factor)
+        P[P_G], P[P_FE] = p.g, p.f_e
+        P[P_KSTOKES] = 3 * math.pi * p.eta * p.D
+        P[P_KRE] = p.rho * p.D / p.eta if p.eta > 0 else 0.0
+        P[P_DRAG] = DRAG_CODES[cfg.plant.drag]
+        P[NP:] = _drag_table()
+        P[P_XMIN], P[P_XMAX] = p.x_min, p.x_max
+        P[P_DT] = h
+        P[P_METHOD] = 1.0 if cfg.integration.method == "rk4" else 0.0
+        P[P_T0S] = 1.0 / (cfg.sampling.f0 * h)
+        P[P_VMAX], P[P_IDIV] = cfg.limits.v_max, cfg.limits.i_diverge
+        rc = cfg.reference
+        P[P_REF_KIND], P[P_REF_MEAN], P[P_REF_AMP] = REF_CODES[rc.kind], rc.mean, rc.amplitude
+        P[P_REF_FREQ], P[P_REF_TSTEP] = rc.frequency, rc.step_time
+        o = self.outer
+        Ad, Bd, Cd, on = dc.prefilter_discrete(self.prefilter_kind, h, self.prefilter_tau,
+                                               o.ti if o else None, o.td if o else None)
+        self.prefilter = (Ad, Bd, Cd, on)
+        P[P_PF_ON] = 1.0 if on else 0.0
+        P[P_PF_A00], P[P_PF_A01], P[P_PF_A10], P[P_PF_A11] = Ad.ravel()
+        P[P_PF_B0], P[P_PF_B1] = Bd
+        P[P_PF_C0], P[P_PF_C1] = Cd
+        ip = self.inner_pid
+        # 1: position form with its running sum; 0: the recursive (IIR) forms 2, 3 and the printed eq. 41
+        P[P_IN_FORM] = 1.0 if (ip.form == 1 and ip.integral) else 0.0
+        P[P_IN_Q0], P[P_IN_Q1], P[P_IN_Q2] = ip.num
+        P[P_IN_P1], P[P_IN_P2] = ip.den[1], ip.den[2]
+        P[P_IN_KP], P[P_IN_T0TI], P[P_IN_TDT0] = ip.position
+        P[P_IN_AA] = 1.0 if cfg.inner.anti_aliasing else 0.0
+        P[P_IN_AA_ALPHA] = 1.0 - math.exp(-h / self.inner_gains["tau_f"]) if cfg.inner.anti_aliasing else 1.0
+        if self.outer is not None:
+            op = self.outer_pid
+            P[P_OUT_KIND] = 2.0 if self.outer.kind == "pid" else 1.0
+            P[P_OUT_Q0], P[P_OUT_Q1], P[P_OUT_Q2] = op.num
+            P[P_OUT_AW] = 1.0 if op.integral else 0.0
+        P[P_XF_ON] = 1.0 if (cfg.outer.x_filter and self.outer is not None) else 0.0
+        P[P_XF_ALPHA] = 1.0 - math.exp(-h / self.tau_x) if P[P_XF_ON] == 1.0 else 1.0
+        comp_m = cfg.compensator.mass if cfg.compensator.mass is not None else p.m
+        comp_k = cfg.compensator.k if cfg.compensator.k is not None else p.k
+        P[P_COMP_M], P[P_COMP_K] = comp_m, comp_k
+        P[P_U_FF] = -(p.g - p.f_e / comp_m) if cfg.outer.gravity_feedforward else 0.0
+        dv = cfg.drive
+        P[P_DRV_MODE] = 1.0 if (self.outer is None and dv.mode == "random") else 0.0
+        P[P_DRV_MEAN] = dv.mean if dv.mean is not None else p.D
+        P[P_DRV_STD] = dv.std if dv.std is not None else p.D / 2
+        P[P_DRV_STEPS] = max(1.0, round(1.0 / (dv.rate * h)))
+        ds = cfg.disturbance
+        P[P_PULSE_F], P[P_PULSE_T0], P[P_PULSE_T1] = ds.pulse_force, ds.pulse_start, ds.pulse_start + ds.pulse_duration
+        P[P_VIB_A], P[P_VIB_W], P[P_VIB_T0] = ds.vibration_amplitude, 2 * math.pi * ds.vibration_frequency, ds.vibration_start
+        P[P_NOISE_X], P[P_NOISE_I] = ds.noise_x, ds.noise_i
+        P[P_METRIC_T0] = cfg.metrics.t_start
+        if cfg.inner.open_loop_x_e is not None:
+            P[P_IN_OPEN], P[P_IN_VOPEN] = 1.0, p.v_e(cfg.inner.open_loop_x_e)
+        self.P = P
+        return P
+
+    def _prefilter_steady(self, y: float) -> tuple[float, float]:
+        Ad, Bd, Cd, on = self.prefilter
+        if not on:
+            return 0.0, 0.0
+        z = np.linalg.solve(np.eye(2) - Ad, Bd * y)
+        return float(z[0]), float(z[1])
+
+    def initial_state(self) -> np.ndarray:
+        cfg, p = self.cfg, self.plant
+        if not hasattr(self, "P"):
+            self.params()
+        S = np.zeros(NS)
+        S[L.RNG] = seed_state(cfg.disturbance.seed)
+        rc = cfg.reference
+        r0 = float(reference(0.0, REF_CODES[rc.kind], rc.mean, rc.amplitude, rc.frequency, rc.step_time))
+        S[S_PF0], S[S_PF1] = self._prefilter_steady(r0)
+        S[S_XREF] = r0
+        x0 = min(max(cfg.initial.x, p.x_min), p.x_max)
+        i0 = cfg.initial.i if cfg.inner.open_loop_x_e is None else p.i_e(cfg.inner.open_loop_x_e)
+        S[S_X], S[S_C], S[S_I] = x0, cfg.initial.c, i0
+        S[S_XF], S[S_IF] = x0, i0
+        S[S_DPREV] = S[S_DNEXT] = x0
+        S[S_DK] = self.P[P_DRV_STEPS]  # draw a new random target on the first step
+        if x0 <= p.x_min:
+            S[L.CONTACT] = 1.0
+        elif x0 >= p.x_max:
+            S[L.CONTACT] = 2.0
+        return S
+
+    def carry_state(self, old_S: np.ndarray, old_model: "Model") -> np.ndarray:
+        S = old_S
+        if not hasattr(self, "P"):
+            self.params()
+        old_pf = getattr(old_model, "prefilter", None)
+        if old_pf is None or any(not np.array_equal(a, b) for a, b in zip(old_pf[:3], self.prefilter[:3])) \
+                or old_pf[3] != self.prefilter[3]:
+            S[S_PF0], S[S_PF1] = self._prefilter_steady(float(S[S_XREF]))
+        if (self.outer is None) != (old_model.outer is None):
+            S[S_OE1] = S[S_OE2] = S[S_OU1] = 0.0
+        if self.inner_pid.form != old_model.inner_pid.form:
+            S[S_ISUM] = 0.0
+            S[S_IU1] = S[S_IU2] = S[S_V]
+        return S
+
+    # -- report -------------------------------------------------------------------------------
+    def design(self) -> DesignReport:
+        from maglev.design import loop  # shared loop-analysis functions
+
+        cfg, p = self.cfg, self.plant
+        g = self.inner_gains
+        rep = DesignReport(architecture="cascade")
+        rep.problems = list(self.problems)
+        if self.inner is not None:
+            rep.gains["inner_spec"] = {"zeta": self.inner.zeta, "wn": self.inner.wn, "x_e": self.inner.x_e,
+                                       "L_e": self.inner.L_e}
+        ip = self.inner_pid
+        rep.gains["inner"] = {**g, "discretization": ip.form, "T0": ip.T0, "q": list(ip.num), "p": list(ip.den[1:])}
+        x_e = cfg.inner.design_x or p.x_min
+        rep.poles["inner_analog"] = list(dc.inner_closed_loop_poles(p, g["kp"], g["ti"], max(g["td"], 0.0), g["tau_f"], x_e))
+        zp = dc.discrete_inner_poles(p, ip, g["tau_f"], x_e, cfg.inner.anti_aliasing)
+        rep.poles["inner_discrete_z"] = list(zp)
+        rep.figures["inner_max_abs_z"] = float(np.max(np.abs(zp))) if len(zp) else 0.0
+        rep.figures["inner_discrete_stable"] = bool(rep.figures["inner_max_abs_z"] < 1.0)
+        if not rep.figures["inner_discrete_stable"]:
+            rep.problems.append(
+                f"inner: the sampled current loop is unstable at f0 = {cfg.sampling.f0:g} Hz"
+                f" (a closed-loop pole at |z| = {rep.figures['inner_max_abs_z']:.4f} > 1)")
+        if self.outer is not None:
+            o = self.outer
+            rep.gains["outer"] = {"kind": o.kind, "kp": o.kp, "ti": o.ti, "td": o.td, "K": o.K, "a": o.a,
+                                  "zeta": o.zeta, "wn": o.wn, "tau_x": self.tau_x,
+                                  "q": list(self.outer_pid.num)}
+            rep.poles["outer_analog"] = list(o.poles)
+            rep.figures["outer_step"] = loop.step_figures(o.closed_loop())
+            bode = loop.bode_data(o.controller() * ct.tf([1.0], [1.0, 0.0, 0.0]), np.logspace(0, 4, 200))
+            rep.figures["outer_bode"] = bode
+            rep.figures["outer_bandwidth_hz"] = bode["bandwidth"] / (2 * math.pi)
+        rep.gains["prefilter"] = {"kind": self.prefilter_kind, "tau": self.prefilter_tau}
+        rep.paper_check = paper_check()
+        rep.notes = [
+            "Eq. 41 as printed has no running sum in its integral term: no integral action. With "
+            "inner.literal_eq41 = true the lab runs it so; this explains the steady-state error the thesis"
+            " reports for Discretization 1.",
+            "Eq. 53 prints gamma = -exp(-T0/Ti); the Z transform of eq. 47 gives the lag of the derivative,"
+            " gamma = -exp(-T0/T1). inner.literal_eq53 = true runs the printed form.",
+            "The thesis's K_p = 4.7772e8 of the outer PID is a misprint of K a^2 (x 1000); we use K_p = 2 a K.",
+        ]
+        rep.realizable = not rep.problems
+        return rep
