@@ -113,8 +113,8 @@ class PabstParams:
 # Morrison's drag as a table of phi(Re) = C_d(Re) Re / 24, so that f_d = 3 pi eta D c phi(Re):
 # phi = 1 is Stokes' law (eq. 25). The hot loop evaluates a log, two exps and a division per step
 # otherwise (46 ns of latency on its own); a 4-point interpolation in each octave of Re costs half
-# and agrees with eqs. 26-29 to 3e-7 relative (checked by tests and the benchmark).
-DRAG_OCT_LO, DRAG_OCT_HI, DRAG_CELLS = -20, 30, 128
+# and agrees with eqs. 26-29 to 1e-7 relative (checked by tests and the benchmark).
+DRAG_OCT_LO, DRAG_OCT_HI, DRAG_CELLS = -20, 30, 256
 DRAG_ROW = DRAG_CELLS + 3
 DRAG_TABLE_SIZE = (DRAG_OCT_HI - DRAG_OCT_LO) * DRAG_ROW
 

@@ -3,7 +3,8 @@
 Inner current loop (section 3.2.1)
     Plant ``G(s) = G_vi(s) H_f(s)`` at ``x_e`` with the anti-aliasing filter ``H_f = 1/(tau_f s + 1)``
     (eq. 75). A second-order target ``s^2 + 2 zeta w_n s + w_n^2`` (eq. 76) meets the settling time
-    ``t_a = 4 / (zeta w_n)`` and the -3 dB bandwidth ``w_b``; ``tau_f = 1 / w_b``. The PID (eq. 39)
+    ``t_a = 4 / (zeta w_n)`` and the bandwidth ``w_b`` (3.0 dB of attenuation, the thesis's
+    definition); ``tau_f = 1 / w_b``. The PID (eq. 39)
     places a third pole at ``-5 zeta w_n`` (eq. 77); matching eq. 78 gives ``K_p, T_i, T_d``.
 
 Outer position loop (section 3.2.2), on the linearized plant ``1/s^2``
@@ -44,10 +45,16 @@ class DesignError(ValueError):
 # ------------------------------------------------------------------------------------------
 # second-order specifications
 # ------------------------------------------------------------------------------------------
-def bandwidth_second_order(zeta: float, wn: float) -> float:
-    """-3 dB bandwidth [rad/s] of ``w_n^2 / (s^2 + 2 zeta w_n s + w_n^2)``."""
-    z2 = zeta * zeta
-    return wn * math.sqrt(1 - 2 * z2 + math.sqrt(4 * z2 * z2 - 4 * z2 + 2))
+def bandwidth_second_order(zeta: float, wn: float, drop_db: float = 3.0) -> float:
+    """Bandwidth [rad/s] of ``w_n^2 / (s^2 + 2 zeta w_n s + w_n^2)``: where |T| is ``drop_db`` below 1.
+
+    The thesis takes the cut-off at an attenuation of 3.0 dB (section 3.2.1); with ``drop_db =
+    10 log10(2) = 3.0103`` this is the textbook ``w_n sqrt(1 - 2 zeta^2 + sqrt(4 zeta^4 - 4 zeta^2 + 2))``.
+    """
+    q = 10 ** (drop_db / 10)  # |T|^-2 at the cut-off
+    b = 2 - 4 * zeta * zeta
+    r = (b + math.sqrt(b * b - 4 * (1 - q))) / 2
+    return wn * math.sqrt(r)
 
 
 def zeta_from_overshoot(overshoot: float) -> float:
@@ -57,7 +64,7 @@ def zeta_from_overshoot(overshoot: float) -> float:
 
 
 def second_order_from_settling_and_bandwidth(settling_time: float, bandwidth_hz: float) -> tuple[float, float]:
-    """``(zeta, w_n)`` with ``4/(zeta w_n) = t_a`` and -3 dB bandwidth ``2 pi f_b``."""
+    """``(zeta, w_n)`` with ``4/(zeta w_n) = t_a`` and a 3.0 dB bandwidth of ``2 pi f_b``."""
     sigma = 4.0 / settling_time
     wb = 2 * math.pi * bandwidth_hz
 

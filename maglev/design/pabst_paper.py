@@ -32,8 +32,8 @@ def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
     add(PaperEntry.check("G_vi gain 1/L(D/2)", "16,211", k_vi, "1/H", "eq. 74"))
     add(PaperEntry.check("G_vi, G_xi pole R/L(D/2)", "8,1055", p_vi, "rad/s", "eq. 74"))
     add(PaperEntry.check("G_xi gain 2 sqrt(mgk)/(x_e L)", "1,2781", k_xi, "A/m", "eq. 74"))
-    note_fc = ("a first-order section's 3 dB point is exactly its corner R/(2 pi L) = {:.4f} Hz for both"
-               " G_vi and G_xi; the printed values look read off a sampled Bode plot").format(p_vi / TWO_PI)
+    note_fc = ("the thesis's cut-off is the 3.0 dB point (not the corner R/(2 pi L) = {:.4f} Hz, which is 3.01 dB"
+               " down)").format(p_vi / TWO_PI)
     add(PaperEntry.check("G_vi cut-off (-3 dB)", "1,287", cutoff_frequency(gvi, "lowpass") / TWO_PI, "Hz",
                          "Figure 14", note_fc))
     add(PaperEntry.check("G_xi cut-off (-3 dB)", "1,293", cutoff_frequency(gxi, "highpass") / TWO_PI, "Hz",
@@ -41,7 +41,9 @@ def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
     add(PaperEntry.check("G_vi pass-band gain", "6,021", passband_gain_db(gvi, "lowpass"), "dB", "Figure 14"))
     add(PaperEntry.check("G_xi pass-band gain", "2,131", passband_gain_db(gxi, "highpass"), "dB", "Figure 15"))
     add(PaperEntry.check("high-frequency gain of G_xi with buoyancy in eq. 60", "1,2781", gxi_gain(p, x_e, True),
-                         "A/m", "eq. 70 vs eq. 60"))
+                         "A/m", "eq. 70 vs eq. 60",
+                         "eq. 70 writes sqrt(m g k), leaving out the buoyancy that eq. 60 keeps; with it the gain is"
+                         f" {gxi_gain(p, x_e, True):.5f}. Both follow their own assumption; the model keeps buoyancy"))
 
     # --- section 3.2.1: inner loop -------------------------------------------------------------
     inner = dc.design_inner(p, 10e-3, 100.0, x_e)
@@ -58,7 +60,8 @@ def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
     add(PaperEntry.check("inner K_p", "196,43", inner.kp, "V/A", "section 3.2.1", note_g))
     add(PaperEntry.check("inner T_i", "2,4644e-3", inner.ti, "s", "section 3.2.1", note_g))
     add(PaperEntry.check("inner T_d", "1,0813e-3", inner.td, "s", "section 3.2.1", note_g))
-    kp2, ti2, td2 = dc.inner_gains(p, zp, wp, inner.tau_f, x_e)
+    # the thesis's algebra, fed with its own printed inputs (zeta, w_n and the rounded tau_f)
+    kp2, ti2, td2 = dc.inner_gains(p, zp, wp, 1.5915e-3, x_e)
     add(PaperEntry.check("inner K_p from the printed zeta, w_n", "196,43", kp2, "V/A", "eqs. 77-78"))
     add(PaperEntry.check("inner T_i from the printed zeta, w_n", "2,4644e-3", ti2, "s", "eqs. 77-78"))
     add(PaperEntry.check("inner T_d from the printed zeta, w_n", "1,0813e-3", td2, "s", "eqs. 77-78"))
@@ -81,11 +84,11 @@ def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
     bw_pd = pd.bandwidth / TWO_PI
     bw_pd_poles = dc.bandwidth_second_order(pd.zeta, pd.wn) / TWO_PI
     add(PaperEntry.check("PD loop bandwidth f_b", "16,160", bw_pd, "Hz", "section 3.2.2",
-                         f"the closed loop (K_d s + K_p)/(s^2 + K_d s + K_p) has its 3 dB point at {bw_pd:.2f} Hz"
-                         " because of the controller zero; the all-pole second-order formula gives"
-                         f" {bw_pd_poles:.3f} Hz; neither is the printed 16.160 Hz. The closed loop's is right"))
-    add(PaperEntry.check("PD bandwidth, all-pole formula", "16,160", bw_pd_poles, "Hz", "section 3.2.2",
-                         "the printed value is near this formula but not equal to the printed precision"))
+                         f"the closed loop (K_d s + K_p)/(s^2 + K_d s + K_p) is 3.0 dB down at {bw_pd:.2f} Hz because"
+                         " of the controller zero; the printed value is the bandwidth of the poles alone"
+                         f" (w_n^2/(s^2 + 2 zeta w_n s + w_n^2): {bw_pd_poles:.3f} Hz, next entry). The loop's is right"))
+    add(PaperEntry.check("PD bandwidth of the poles alone", "16,160", bw_pd_poles, "Hz", "section 3.2.2",
+                         "near the printed value, 0.03 % off: rounding in the thesis's (zeta, w_n)"))
 
     # --- section 3.2.2: PID ------------------------------------------------------------------
     pid = dc.design_outer_pid(0.1)
@@ -96,18 +99,19 @@ def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
     add(PaperEntry.check("PID K_p = 2 a K", "4,7772e8", pid.kp, "1/s^2", "section 3.2.2",
                          f"K (s+a)^2/s = 2aK + K s + a^2 K / s, so K_p = 2aK = {pid.kp:.5g}; the printed number is"
                          f" 1000 x a^2 K = {pid.a ** 2 * pid.K:.5g} (the integral gain K_p/T_i): a misprint"))
-    add(PaperEntry.check("PID T_i = 2/a", "3,1698e-2", pid.ti, "s", "section 3.2.2"))
-    add(PaperEntry.check("PID T_d = 1/(2a)", "7,9246e-3", pid.td, "s", "section 3.2.2"))
+    note_a = "the printed value is computed from the rounded a = 63.095: last-digit rounding"
+    add(PaperEntry.check("PID T_i = 2/a", "3,1698e-2", pid.ti, "s", "section 3.2.2", note_a))
+    add(PaperEntry.check("PID T_d = 1/(2a)", "7,9246e-3", pid.td, "s", "section 3.2.2", note_a))
     hz = dc.hz_prefilter(pid.ti, pid.td)
     bw_hz = cutoff_frequency(hz, "lowpass") / TWO_PI
     tau_hz = 1 / (TWO_PI * bw_hz)
-    note_hz = (f"H_z = 1/(T_i T_d s^2 + T_i s + 1) = a^2/(s+a)^2 has its 3 dB point at a sqrt(sqrt 2 - 1)"
-               f" = {bw_hz:.4f} Hz: ours is right")
+    note_hz = (f"H_z = 1/(T_i T_d s^2 + T_i s + 1) = a^2/(s+a)^2 is 3.0 dB down at {bw_hz:.4f} Hz"
+               " (3.01 dB at a sqrt(sqrt 2 - 1)); the printed value is 0.04 % off, as from a frequency grid: ours is right")
     add(PaperEntry.check("H_z bandwidth", "6,4520", bw_hz, "Hz", "eq. 102", note_hz))
     add(PaperEntry.check("first-order reference prefilter tau", "2,4668e-2", tau_hz, "s", "section 3.2.2",
                          note_hz + "; the printed tau is 1/(2 pi 6.4520 Hz)"))
     tau_x = 1.0 / pid.bandwidth
     add(PaperEntry.check("x filter tau = 1/w_b of the PID loop", "4,6052e-3", tau_x, "s", "section 3.2.2",
-                         f"the closed PID loop K(s+a)^2/(s^3 + K s^2 + 2aK s + a^2 K) has w_b = {pid.bandwidth:.2f} rad/s;"
-                         " the printed value is 0.07 % off (a coarse frequency grid): ours is right"))
+                         f"the closed PID loop K(s+a)^2/(s^3 + K s^2 + 2aK s + a^2 K) is 3.0 dB down at"
+                         f" {pid.bandwidth:.2f} rad/s; the printed value is 0.01 % off, as from a frequency grid: ours is right"))
     return out

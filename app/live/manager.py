@@ -1,0 +1,240 @@
+"""The live lab's machinery: the internal viser server, the sessions, and the frame loop.
+
+- viser listens on an internal loopback port only; browsers reach it through our relay
+  (:mod:`app.live.relay`) on the public port, at ``/lab/<preset>/<session id>``.
+- A session is keyed by the id in the lab URL; a new viser client (first load, reload, reconnect)
+  finds its session through the path the relay asked viser for.
+- The frame loop runs in its own thread, never on an event loop: every ``1/frame_rate`` s it steps
+  each session that has a browser open (in ``step_workers`` threads; the compiled kernel releases
+  the GIL) and pushes the new frame to that session's views.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import secrets
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor, wait
+from urllib.parse import parse_qs, urlsplit
+
+import viser
+
+from app.live import viser_compat
+from app.live.i18n import t
+from app.live.session import LabSession
+from app.live.view import LabView
+
+log = logging.getLogger("maglev.live")
+
+SID_RE = re.compile(r"^[A-Za-z0-9_-]{6,64}$")
+PRESET_RE = re.compile(r"^[A-Za-z0-9_.-]{1,80}$")
+
+
+def new_session_id() -> str:
+    return secrets.token_urlsafe(9)
+
+
+def parse_lab_path(path: str | None) -> tuple[str, str, str] | None:
+    """``/maglev/<preset>/<sid>?lang=..`` -> (preset, sid, lang)."""
+    if not path:
+        return None
+    parts = urlsplit(path)
+    seg = [s for s in parts.path.split("/") if s]
+    if len(seg) != 3 or seg[0] != "maglev" or not PRESET_RE.match(seg[1]) or not SID_RE.match(seg[2]):
+        return None
+    lang = (parse_qs(parts.query).get("lang") or ["pt"])[0]
+    return seg[1], seg[2], ("en" if lang == "en" else "pt")
+
+
+class LabManager:
+    def __init__(self, settings, engine):
+        self.settings = settings
+        self.engine = engine
+        self.sessions: dict[str, LabSession] = {}
+        self.views: dict[int, LabView] = {}
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._pool: ThreadPoolExecutor | None = None
+        self._design_pool: ThreadPoolExecutor | None = None
+        self._design_pending: dict[str, float] = {}
+        self.server: viser.ViserServer | None = None
+        self.viser_port: int | None = None
+        self.frame_times: list[float] = []  # wall seconds per frame-loop pass (last 200)
+        self._presets: list[str] | None = None
+
+    # -- lifecycle ------------------------------------------------------------------------------
+    def start(self) -> None:
+        self.server = viser.ViserServer(host="127.0.0.1", port=self.settings.viser_port, verbose=False)
+        self.viser_port = self.server.get_port()
+        self.server.gui.configure_theme(show_share_button=False, show_logo=False)
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+        self._pool = ThreadPoolExecutor(max_workers=self.settings.step_workers, thread_name_prefix="maglev-step")
+        self._design_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="maglev-design")
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._frame_loop, name="maglev-frames", daemon=True)
+        self._thread.start()
+        log.info("live lab: viser on 127.0.0.1:%s (internal)", self.viser_port)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        if self.server is not None:
+            self.server.stop()
+        for pool in (self._pool, self._design_pool):
+            if pool is not None:
+                pool.shutdown(wait=False, cancel_futures=True)
+
+    def upstream_url(self, preset: str, sid: str, lang: str) -> str:
+        return f"ws://127.0.0.1:{self.viser_port}/maglev/{preset}/{sid}?lang={lang}"
+
+    def presets(self) -> list[str]:
+        if self._presets is None:
+            self._presets = list(self.engine.list_presets())
+        return self._presets
+
+    # -- sessions -------------------------------------------------------------------------------
+    def live_count(self) -> int:
+        with self._lock:
+            return len(self.sessions)
+
+    def get_or_create(self, sid: str, preset: str, lang: str) -> LabSession | None:
+        with self._lock:
+            ses = self.sessions.get(sid)
+            if ses is not None:
+                return ses
+            self._expire(time.monotonic())
+            if len(self.sessions) >= self.settings.max_sessions:
+                return None
+            ses = LabSession(sid, preset, self.engine, self.settings, lang=lang)
+            self.sessions[sid] = ses
+        ses.redesign()
+        return ses
+
+    def _expire(self, now: float) -> None:
+        ttl = self.settings.session_ttl
+        for sid, ses in list(self.sessions.items()):
+            if not ses.viewers and now - ses.last_seen > ttl:
+                del self.sessions[sid]
+
+    def switch_preset(self, ses: LabSession, preset: str) -> None:
+        if preset == ses.preset:
+            return
+        ses.switch_preset(preset)
+        ses.redesign()
+        self.rebuild_views(ses)
+
+    def rebuild_views(self, ses: LabSession) -> None:
+        for v in list(ses.viewers):
+            v.rebuild()
+
+    # -- viser clients --------------------------------------------------------------------------
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        parsed = parse_lab_path(viser_compat.request_path(self.server, client))
+        if parsed is None:
+            # not through our relay (or an unknown path): a fresh session of the default preset
+            parsed = (self.settings.default_preset, new_session_id(), "pt")
+        preset, sid, lang = parsed
+        try:
+            ses = self.get_or_create(sid, preset, lang)
+        except Exception as exc:
+            log.exception("session %s (%s) could not start", sid, preset)
+            client.gui.configure_theme(show_share_button=False, show_logo=False)
+            client.gui.add_markdown(f"**Maglev Lab**: `{preset}`: {exc}")
+            return
+        if ses is None:
+            client.gui.configure_theme(show_share_button=False, show_logo=False)
+            client.gui.add_markdown(t("full", lang, n=self.settings.max_sessions))
+            return
+        view = LabView(client, ses, self)
+        with self._lock:
+            self.views[client.client_id] = view
+            ses.viewers.add(view)
+            ses.last_seen = time.monotonic()
+        try:
+            view.build()
+        except Exception:
+            log.exception("view of session %s", sid)
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            view = self.views.pop(client.client_id, None)
+            if view is None:
+                return
+            view.closed = True
+            view.session.viewers.discard(view)
+            view.session.last_seen = time.monotonic()
+
+    # -- design (off the frame loop, debounced) --------------------------------------------------
+    def design_soon(self, ses: LabSession, delay: float = 0.05) -> None:
+        due = time.monotonic() + delay
+        with self._lock:
+            first = ses.sid not in self._design_pending
+            self._design_pending[ses.sid] = due
+        if first and self._design_pool is not None:
+            self._design_pool.submit(self._design_job, ses)
+
+    def _design_job(self, ses: LabSession) -> None:
+        while True:
+            with self._lock:
+                due = self._design_pending.get(ses.sid)
+            if due is None:
+                return
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+                continue
+            with self._lock:
+                if self._design_pending.get(ses.sid) != due:
+                    continue
+                del self._design_pending[ses.sid]
+            ses.redesign()
+            for v in list(ses.viewers):
+                try:
+                    v.refresh_design()
+                except Exception:
+                    log.exception("design panel")
+            return
+
+    # -- frames ---------------------------------------------------------------------------------
+    def push_now(self, ses: LabSession) -> None:
+        now = time.monotonic()
+        for v in list(ses.viewers):
+            v.push_frame(now)
+
+    def _tick_session(self, ses: LabSession, now: float) -> None:
+        try:
+            ses.tick(now)
+            for v in list(ses.viewers):
+                v.push_frame(now)
+        except Exception:
+            log.exception("frame of session %s", ses.sid)
+
+    def _frame_loop(self) -> None:
+        period = 1.0 / self.settings.frame_rate
+        next_t = time.monotonic()
+        last_gc = next_t
+        while not self._stop.is_set():
+            now = time.monotonic()
+            with self._lock:
+                active = [s for s in self.sessions.values() if s.viewers]
+            if active:
+                futs = [self._pool.submit(self._tick_session, s, now) for s in active]
+                wait(futs)
+            elapsed = time.monotonic() - now
+            self.frame_times = (self.frame_times + [elapsed])[-200:]
+            if now - last_gc > 5.0:
+                last_gc = now
+                with self._lock:
+                    self._expire(now)
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < -period:  # fell behind: do not try to catch up with a burst
+                next_t = time.monotonic()
+                delay = 0.0
+            if delay > 0:
+                self._stop.wait(delay)

@@ -1,0 +1,573 @@
+"""One browser tab's view of a lab session: the 3D scene, the controls, live plots and the design panel.
+
+Everything here is per viser client (``client.scene`` / ``client.gui``): nothing a student does
+reaches another student's view. The view holds no lab state of its own: it reads the session, and a
+control writes to the session (so a reload rebuilds the same view from the session).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from typing import Any, Callable
+
+import numpy as np
+import viser
+
+from app.live.geometry import layout_for, position_range, torus
+from app.live.i18n import LANGS, t
+from app.live.session import TIME_SCALES, LabSession
+
+log = logging.getLogger("maglev.view")
+
+STEEL = (170, 176, 186)
+COPPER = (196, 112, 52)
+CORE = (90, 94, 104)
+RED = (220, 40, 40)
+GREEN = (30, 160, 70)
+BLUE = (40, 90, 220)
+GREY = (120, 120, 120)
+
+_SCALE_LABELS = {s: ("1" if s == 1 else f"1/{round(1 / s)}") for s in TIME_SCALES}
+_PLOT_SIGNALS = ("x", "x_ref", "i", "i_ref", "v", "u")
+
+
+def _dotted(cfg, key: str) -> Any:
+    obj = cfg
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _finite(v: float | None, default: float = 0.0) -> float:
+    return float(v) if v is not None and math.isfinite(v) else default
+
+
+def _fmt(v: float | None, digits: int = 4) -> str:
+    if v is None or not math.isfinite(v):
+        return "—"
+    return f"{v:.{digits}g}"
+
+
+class LabView:
+    def __init__(self, client: viser.ClientHandle, session: LabSession, manager):
+        self.client = client
+        self.session = session
+        self.manager = manager
+        self.lang = session.lang
+        self.settings = manager.settings
+        self._lock = threading.RLock()
+        self._handles: dict[str, Any] = {}
+        self._plots: dict[str, Any] = {}
+        self._built_version = -1
+        self._last_readout = 0.0
+        self._last_spectrum = 0.0
+        self._design_shown: dict | None = None
+        self.frames = 0
+        self.closed = False
+
+    # ------------------------------------------------------------------------------------
+    # building
+    # ------------------------------------------------------------------------------------
+    def build(self) -> None:
+        with self._lock:
+            c = self.client
+            c.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
+                                  brand_color=(30, 90, 170))
+            with c.atomic():
+                self._build_scene()
+                self._build_gui()
+            self._built_version = self.session.version
+            self.refresh_design()
+
+    def rebuild(self) -> None:
+        with self._lock:
+            self.client.gui.reset()
+            self.client.scene.reset()
+            self._handles.clear()
+            self._plots.clear()
+            self._design_shown = None
+            self.build()
+
+    def _L(self, key: str, **fmt) -> str:
+        return t(key, self.lang, **fmt)
+
+    def _build_scene(self) -> None:
+        s = self.client.scene
+        cfg = self.session.cfg
+        lay = layout_for(cfg, self.session.design)
+        self.layout = lay
+        # coil: iron core and windings (stacked torus turns) above the face z = 0
+        h, Rc, rc = lay.coil_height, lay.coil_radius, lay.core_radius
+        s.add_cylinder("/coil/core", radius=rc, height=h * 1.1, color=CORE, position=(0, 0, h * 0.55))
+        turns = 9
+        tube = (Rc - rc) / 4.5
+        vt, ft = torus((Rc + rc) / 2, tube, nu=40, nv=12)
+        for k in range(turns):
+            z = h * (k + 0.5) / turns
+            s.add_mesh_simple(f"/coil/turn{k}", vt, ft, color=COPPER, position=(0, 0, z), flat_shading=False)
+        s.add_label("/coil/label", self._L("coil"), position=(Rc * 1.2, 0, h * 0.8), font_screen_scale=0.9)
+        # sphere at true scale
+        x0 = _finite(self.session.readout().get("x"), cfg.initial.x if hasattr(cfg, "initial") else lay.x_max / 2)
+        self._sphere = s.add_icosphere("/sphere", radius=lay.radius, color=STEEL, subdivisions=3,
+                                       position=(0, 0, -lay.depth(x0)))
+        # reference and equilibrium markers: thin rings around the sphere's path
+        vr, fr = torus(lay.radius * 2.2, lay.radius * 0.12, nu=40, nv=8)
+        self._ref = s.add_mesh_simple("/markers/reference", vr, fr, color=RED,
+                                      position=(0, 0, -lay.depth(_finite(cfg.reference.mean, x0))))
+        if lay.x_e is not None:
+            ve, fe = torus(lay.radius * 2.6, lay.radius * 0.08, nu=40, nv=8)
+            s.add_mesh_simple("/markers/equilibrium", ve, fe, color=GREEN, position=(0, 0, -lay.depth(lay.x_e)))
+            s.add_label("/markers/equilibrium/label", self._L("eq_marker"), position=(lay.radius * 2.8, 0, 0),
+                        font_screen_scale=0.8)
+        s.add_label("/markers/reference/label", self._L("ref_marker"), position=(-lay.radius * 2.4, 0, 0),
+                    anchor="top-right", font_screen_scale=0.8)
+        # floor (end of travel)
+        depth_max = lay.depth(lay.x_max) + lay.radius
+        s.add_box("/floor", color=(205, 205, 205), dimensions=(Rc * 2.4, Rc * 2.4, 0.001),
+                  position=(0, 0, -depth_max - 0.0005))
+        # distance scale: a ruler beside the path, ticks every 5 mm, labels every 10 mm
+        yoff = -Rc * 1.25
+        top, bottom = 0.0, -depth_max
+        pts = [[[0, yoff, top], [0, yoff, bottom]]]
+        step = 0.005
+        n = int(math.floor((depth_max + 1e-9) / step))
+        for k in range(n + 1):
+            z = -k * step
+            w = 0.004 if k % 2 == 0 else 0.002
+            pts.append([[0, yoff, z], [0, yoff + w, z]])
+            if k % 2 == 0:
+                s.add_label(f"/scale/l{k}", f"{k * 5} mm", position=(0, yoff - 0.001, z), anchor="center-right",
+                            font_screen_scale=0.7)
+        s.add_line_segments("/scale/ruler", np.asarray(pts, dtype=np.float32), colors=(60, 60, 60),
+                            thickness=1.5, thickness_units="screen")
+        # camera: from the side, the whole travel in view
+        mid = -depth_max / 2 + h / 4
+        span = depth_max + h
+        cam = self.client.camera
+        cam.near = 0.001
+        cam.far = 10.0
+        cam.look_at = (0.0, 0.0, mid)
+        cam.position = (span * 1.35, span * 0.35, mid + span * 0.12)
+        cam.up_direction = (0.0, 0.0, 1.0)
+
+    def _build_gui(self) -> None:
+        g = self.client.gui
+        ses = self.session
+        cfg = ses.cfg
+        g.main_panel.dock_left()
+        g.main_panel.set_width(360)
+        self._handles["header"] = g.add_markdown(f"**{self._L('title')}**")
+        self._handles["readout"] = g.add_markdown(self._readout_text())
+        self._handles["problems"] = g.add_markdown("", visible=False)
+        tabs = g.add_tab_group()
+        with tabs.add_tab(self._L("tab_lab"), viser.Icon.FLASK):
+            self._build_lab_tab(g)
+        with tabs.add_tab(self._L("tab_controller"), viser.Icon.ADJUSTMENTS):
+            self._build_controller_tab(g, cfg)
+        with tabs.add_tab(self._L("tab_reference"), viser.Icon.TARGET):
+            self._build_reference_tab(g, cfg)
+        with tabs.add_tab(self._L("tab_disturbance"), viser.Icon.BOLT):
+            self._build_disturbance_tab(g, cfg)
+        panel = g.add_panel()
+        with panel.add_tab(self._L("tab_plots"), viser.Icon.CHART_LINE):
+            self._build_plots(g, cfg)
+        with panel.add_tab(self._L("tab_design"), viser.Icon.MATH_FUNCTION):
+            self._build_design_panel(g, cfg)
+        panel.dock_right()
+        panel.set_width(470)
+
+    # -- one control, bound to a dotted configuration key -------------------------------------
+    def _on(self, handle, fn: Callable[[Any], None]):
+        @handle.on_update
+        def _(event) -> None:
+            if event.client is None:  # a value the server set (never a student's move)
+                return
+            try:
+                fn(handle.value)
+            except Exception:  # never let a callback take the lab down
+                log.exception("control %s", getattr(handle, "label", "?"))
+        return handle
+
+    def _apply(self, overrides: dict[str, Any]) -> None:
+        problems = self.session.apply(overrides)
+        self._show_problems(problems)
+        if not problems:
+            self.manager.design_soon(self.session)
+
+    def _show_problems(self, problems: list[str]) -> None:
+        h = self._handles.get("problems")
+        if h is None:
+            return
+        if problems:
+            h.content = f"**{self._L('problem')}:** " + "; ".join(problems)
+            h.visible = True
+        else:
+            h.visible = False
+
+    def _slider(self, g, key: str, label: str, lo: float, hi: float, step: float, scale: float = 1.0,
+                value: float | None = None, hint: str | None = None):
+        cur = value if value is not None else _dotted(self.session.cfg, key)
+        cur = _finite(cur, lo / scale if scale else lo) * scale
+        lo2, hi2 = min(lo, cur), max(hi, cur)
+        cur = round(cur / step) * step if step else cur
+        h = g.add_slider(label, min=lo2, max=hi2, step=step, initial_value=min(max(cur, lo2), hi2), hint=hint or key)
+        self._handles[key] = h
+        return self._on(h, lambda v: self._apply({key: float(v) / scale}))
+
+    # -- tabs ---------------------------------------------------------------------------------
+    def _build_lab_tab(self, g) -> None:
+        ses = self.session
+        lang = g.add_dropdown(self._L("language"), tuple(LANGS.values()), initial_value=LANGS[self.lang])
+        self._handles["lang"] = lang
+        self._on(lang, lambda v: self._set_lang(next(k for k, name in LANGS.items() if name == v)))
+        presets = tuple(self.manager.presets())
+        if ses.preset not in presets:
+            presets = (ses.preset,) + presets
+        pre = g.add_dropdown(self._L("preset"), presets, initial_value=ses.preset)
+        self._handles["preset"] = pre
+        self._on(pre, lambda v: self.manager.switch_preset(ses, v))
+        tb = g.add_button_group(self._L("time"), (self._L("run"), self._L("pause"), self._L("step"), self._L("reset")))
+        self._handles["time_buttons"] = tb
+
+        @tb.on_click
+        def _(event) -> None:
+            v = event.target.value
+            if v == self._L("run"):
+                ses.running = True
+            elif v == self._L("pause"):
+                ses.running = False
+            elif v == self._L("step"):
+                ses.step_once()
+            elif v == self._L("reset"):
+                ses.reset()
+            self.manager.push_now(ses)
+
+        ts = g.add_dropdown(self._L("time_scale"), tuple(_SCALE_LABELS.values()),
+                            initial_value=_SCALE_LABELS.get(ses.time_scale, "1"))
+        self._handles["time_scale"] = ts
+
+        def set_scale(v):
+            ses.time_scale = next(s for s, lab in _SCALE_LABELS.items() if lab == v)
+        self._on(ts, set_scale)
+        with g.add_folder(self._L("export"), expand_by_default=False):
+            secs = g.add_slider(self._L("export_seconds"), min=0.1, max=float(self.settings.history_seconds),
+                                step=0.1, initial_value=float(ses.export_seconds))
+            self._handles["export_seconds"] = secs
+            self._on(secs, lambda v: setattr(ses, "export_seconds", float(v)))
+            for fmt in ("csv", "json"):
+                b = g.add_button(self._L(f"export_{fmt}"), icon=viser.Icon.DOWNLOAD)
+                b.on_click(lambda event, fmt=fmt: self._export(event, fmt))
+
+    def _export(self, event, fmt: str) -> None:
+        name, data = self.session.export(fmt)
+        (event.client or self.client).send_file_download(name, data, save_immediately=True)
+
+    def _set_lang(self, lang: str) -> None:
+        self.session.lang = lang
+        self.lang = lang
+        self.rebuild()
+
+    def _build_controller_tab(self, g, cfg) -> None:
+        with g.add_folder(self._L("sampling")):
+            self._slider(g, "sampling.f0", self._L("f0"), 200.0, 20000.0, 50.0)
+            self._slider(g, "limits.v_max", self._L("v_max"), 1.0, 200.0, 1.0)
+        arch = cfg.architecture
+        if arch == "cascade":
+            gains = ((self.session.design or {}).get("gains") or {})
+            with g.add_folder(self._L("inner")):
+                self._slider(g, "inner.settling_time", self._L("inner_ts"), 1.0, 50.0, 0.5, scale=1e3)
+                self._slider(g, "inner.bandwidth_hz", self._L("inner_bw"), 10.0, 1000.0, 5.0)
+                self._gain_inputs(g, "inner", gains.get("inner") or {})
+            with g.add_folder(self._L("outer")):
+                kinds = ("pid", "pd", "none")
+                ok = g.add_dropdown(self._L("outer_kind"), kinds, initial_value=cfg.outer.kind, hint="outer.kind")
+                self._handles["outer.kind"] = ok
+                self._on(ok, lambda v: (self._apply({"outer.kind": v}), self.manager.rebuild_views(self.session)))
+                if cfg.outer.kind != "none":
+                    self._slider(g, "outer.settling_time", self._L("outer_ts"), 20.0, 1000.0, 5.0, scale=1e3)
+                    if cfg.outer.kind == "pd":
+                        self._slider(g, "outer.overshoot", self._L("outer_os"), 0.5, 40.0, 0.5, scale=100.0)
+                    self._gain_inputs(g, "outer", gains.get("outer") or {})
+        elif arch == "state_feedback":
+            with g.add_folder(self._L("sf")):
+                self._slider(g, "state_feedback.settling_time", self._L("sf_ts"), 0.05, 3.0, 0.01)
+                d = g.add_dropdown(self._L("sf_design"), ("place", "lqr"), initial_value=cfg.state_feedback.design,
+                                   hint="state_feedback.design")
+                self._on(d, lambda v: self._apply({"state_feedback.design": v}))
+                ob = g.add_checkbox(self._L("obs_on"), initial_value=bool(cfg.observer.enabled), hint="observer.enabled")
+                self._on(ob, lambda v: self._apply({"observer.enabled": bool(v)}))
+                self._slider(g, "observer.time_factor", self._L("obs_factor"), 0.1, 2.0, 0.05)
+        elif arch == "ts_fuzzy":
+            with g.add_folder(self._L("fuzzy")):
+                self._slider(g, "fuzzy.gamma", self._L("gamma"), 0.1, 5.0, 0.01)
+                self._slider(g, "fuzzy.beta", self._L("beta"), 10.0, 1000.0, 5.0)
+                self._slider(g, "fuzzy.sigma", self._L("sigma"), 0.01, 2.0, 0.01)
+                th = g.add_dropdown(self._L("theorem"), ("2.1", "2.2"), initial_value=cfg.fuzzy.theorem, hint="fuzzy.theorem")
+                self._on(th, lambda v: self._apply({"fuzzy.theorem": v}))
+                gs = g.add_dropdown(self._L("fuzzy_gains"), ("designed", "printed"), initial_value=cfg.fuzzy.gains,
+                                    hint="fuzzy.gains")
+                self._on(gs, lambda v: self._apply({"fuzzy.gains": v}))
+
+    def _gain_inputs(self, g, loop: str, designed: dict) -> None:
+        """Kp, Ti, Td: designed values shown; typing one makes it a manual override."""
+        cfg = self.session.cfg
+        sec = getattr(cfg, loop)
+        for name in ("kp", "ti", "td"):
+            key = f"{loop}.{name}"
+            manual = getattr(sec, name)
+            val = manual if manual is not None else designed.get(name)
+            h = g.add_number(f"{name.upper()[0]}{name[1:]} ({loop})", _finite(val), hint=key)
+            self._handles[key] = h
+            self._on(h, lambda v, key=key: self._apply({key: float(v)}))
+        b = g.add_button(self._L("designed_gains"), icon=viser.Icon.REFRESH)
+        b.on_click(lambda _e, loop=loop: self._apply({f"{loop}.kp": None, f"{loop}.ti": None, f"{loop}.td": None}))
+
+    def _build_reference_tab(self, g, cfg) -> None:
+        kinds = ("constant", "step", "square", "triangle", "sine")
+        k = g.add_dropdown(self._L("ref_kind"), kinds, initial_value=cfg.reference.kind, hint="reference.kind")
+        self._handles["reference.kind"] = k
+        self._on(k, lambda v: self._apply({"reference.kind": v}))
+        current = cfg.architecture == "cascade" and cfg.outer.kind == "none"
+        if current:  # the current loop alone: the reference is a current [A]
+            self._slider(g, "reference.mean", self._L("ref_mean_a"), -2.0, 2.0, 0.01)
+            self._slider(g, "reference.amplitude", self._L("ref_amplitude_a"), 0.0, 2.0, 0.01)
+        else:
+            lo, hi = position_range(cfg)
+            self._slider(g, "reference.mean", self._L("ref_mean"), lo * 1e3, hi * 1e3, 0.1, scale=1e3)
+            self._slider(g, "reference.amplitude", self._L("ref_amplitude"), 0.0, (hi - lo) / 4 * 1e3, 0.1, scale=1e3)
+        self._slider(g, "reference.frequency", self._L("ref_frequency"), 0.1, 50.0, 0.1)
+
+    def _build_disturbance_tab(self, g, cfg) -> None:
+        ses = self.session
+        with g.add_folder(self._L("poke")):
+            f = g.add_slider(self._L("pulse_force"), min=-50.0, max=50.0, step=0.5, initial_value=10.0,
+                             hint="disturbance.pulse_force")
+            d = g.add_slider(self._L("pulse_duration"), min=1.0, max=100.0, step=1.0, initial_value=10.0,
+                             hint="disturbance.pulse_duration")
+            self._handles["pulse_force"], self._handles["pulse_duration"] = f, d
+            b = g.add_button(self._L("poke"), icon=viser.Icon.HAND_FINGER)
+            self._handles["poke"] = b
+
+            @b.on_click
+            def _(_e) -> None:
+                self._show_problems(ses.poke(f.value * 1e-3, d.value * 1e-3))
+        self._slider(g, "disturbance.vibration_amplitude", self._L("vib_amp"), 0.0, 20.0, 0.1, scale=1e3)
+        self._slider(g, "disturbance.vibration_frequency", self._L("vib_freq"), 0.5, 500.0, 0.5)
+        self._slider(g, "disturbance.mass_factor", self._L("mass_factor"), 0.5, 2.0, 0.01)
+        self._slider(g, "disturbance.noise_x", self._L("noise_x"), 0.0, 0.5, 0.001, scale=1e3)
+        self._slider(g, "disturbance.noise_i", self._L("noise_i"), 0.0, 50.0, 0.1, scale=1e3)
+
+    # -- plots ------------------------------------------------------------------------------------
+    def _build_plots(self, g, cfg) -> None:
+        empty = np.zeros(2)
+        common = dict(scales={"x": {"time": False, "auto": True}}, height=150, padding=(6, 16, 0, 0),
+                      cursor={"show": False}, legend={"show": True, "live": False})
+        xs = {"label": "t [s]"}
+
+        def series(*specs):
+            return ({"label": "t [s]"},) + tuple({"label": lab, "stroke": col, "width": w} for lab, col, w in specs)
+
+        vmax = float(cfg.limits.v_max)
+        current = cfg.architecture == "cascade" and cfg.outer.kind == "none"
+        xunit = "x [m]" if not current else "x [mm]"
+        del xs, xunit
+        self._plots["x"] = g.add_uplot((empty, empty, empty), series(("x", "#1f5fbf", 2), ("x_ref", "#d62828", 1.5)),
+                                       title=self._L("plot_x"), **common)
+        self._plots["i"] = g.add_uplot((empty, empty, empty), series(("i", "#c46a1f", 2), ("i_ref", "#7a3db8", 1.5)),
+                                       title=self._L("plot_i"), **common)
+        vcommon = dict(common)
+        vcommon["scales"] = {"x": {"time": False, "auto": True}, "y": {"auto": False, "range": [-1.15 * vmax, 1.15 * vmax]}}
+        self._plots["v"] = g.add_uplot((empty, empty, empty, empty),
+                                       series(("v", "#2a9d4b", 2), ("+v_max", "#888888", 1), ("-v_max", "#888888", 1)),
+                                       title=self._L("plot_v"), **vcommon)
+        self._plots["u"] = g.add_uplot((empty, empty), series(("u", "#444444", 1.5)), title=self._L("plot_u"), **common)
+
+    def _build_design_panel(self, g, cfg) -> None:
+        self._handles["design_md"] = g.add_markdown(self._L("design_wait"))
+        empty = np.ones(2)
+        self._plots["bode"] = g.add_uplot(
+            (np.array([1.0, 10.0]), empty * 0), ({"label": "f [Hz]"}, {"label": "|L| [dB]", "stroke": "#1f5fbf", "width": 2}),
+            title=self._L("bode"), height=170, scales={"x": {"time": False, "distr": 3}},
+            cursor={"show": False}, legend={"show": False})
+        names = tuple(n for n in ("x", "i", "v", "u", "x_ref", "i_ref", "e_x", "e_i") if n in self.session.history.names)
+        sp = g.add_dropdown(self._L("spectrum_signal"), names or ("x",),
+                            initial_value=self.session.spectrum_signal if self.session.spectrum_signal in names else names[0])
+        self._handles["spectrum_signal"] = sp
+
+        def set_sig(v):
+            self.session.spectrum_signal = v
+            self._last_spectrum = 0.0
+        self._on(sp, set_sig)
+        self._plots["spectrum"] = g.add_uplot(
+            (np.array([1.0, 10.0]), empty, empty), ({"label": "f [Hz]"}, {"label": "|Y|", "stroke": "#c46a1f", "width": 1.5},
+                                             {"label": self._L("nyquist"), "stroke": "#d62828", "width": 1}),
+            title=self._L("spectrum"), height=170, scales={"x": {"time": False, "distr": 3}, "y": {"distr": 3}},
+            cursor={"show": False}, legend={"show": True, "live": False})
+
+    # ------------------------------------------------------------------------------------
+    # per frame
+    # ------------------------------------------------------------------------------------
+    def _readout_text(self) -> str:
+        ses = self.session
+        r = ses.readout()
+        st = ses.status
+        word = self._L(st) if ses.running or st == "diverged" else f"{self._L(st)} · {self._L('paused')}"
+        color = {"tracking": "green", "saturated": "orange", "on_coil": "orange", "fell": "red",
+                 "diverged": "red"}.get(st, "gray")
+        x = r.get("x")
+        xr = r.get("x_ref")
+        current = ses.cfg.architecture == "cascade" and ses.cfg.outer.kind == "none"
+        xs = _fmt(x * 1e3 if x is not None else None) + " mm"
+        xrs = (_fmt(xr) + " A") if current else (_fmt(xr * 1e3 if xr is not None else None) + " mm")
+        return (f"{self._L('status')}: <b style='color:{color}' data-status='{st}'>{word}</b> (`{st}`)  \n"
+                f"t = {_fmt(ses.sim.time, 5)} s · x = {xs} · x_ref = {xrs}  \n"
+                f"i = {_fmt(r.get('i'))} A · v = {_fmt(r.get('v'))} V · u = {_fmt(r.get('u'))}")
+
+    def push_frame(self, now: float) -> None:
+        """Send this frame: sphere and markers, plots, and (at 10 Hz) the readout."""
+        if self.closed:
+            return
+        ses = self.session
+        if self._built_version != ses.version:
+            self._sync_controls()
+        data = ses.plot_data(self.settings.plot_points)
+        with self._lock, self.client.atomic():
+            lay = self.layout
+            t_ = data["t"]
+            if len(t_):
+                x = data["x"][-1]
+                if math.isfinite(x):
+                    self._sphere.position = (0.0, 0.0, -lay.depth(float(x)))
+                xr = data.get("x_ref")
+                current = ses.cfg.architecture == "cascade" and ses.cfg.outer.kind == "none"
+                if xr is not None and math.isfinite(xr[-1]) and not current:
+                    self._ref.position = (0.0, 0.0, -lay.depth(float(xr[-1])))
+                self._push_plots(data)
+            if now - self._last_readout >= 0.1:
+                self._last_readout = now
+                self._handles["readout"].content = self._readout_text()
+            if now - self._last_spectrum >= 1.0:
+                self._last_spectrum = now
+                self._push_spectrum()
+        self.frames += 1
+
+    def _push_plots(self, d: dict[str, np.ndarray]) -> None:
+        def clean(a):
+            a = np.asarray(a, dtype=np.float64)
+            return np.where(np.isfinite(a), a, 0.0)
+        t_ = clean(d["t"])
+        current = self.session.cfg.architecture == "cascade" and self.session.cfg.outer.kind == "none"
+        k = 1.0 if current else 1e3
+        xk = 1e3
+        self._plots["x"].data = (t_, clean(d["x"]) * xk, clean(d["x_ref"]) * k)
+        self._plots["i"].data = (t_, clean(d["i"]), clean(d["i_ref"]))
+        vmax = float(self.session.cfg.limits.v_max)
+        ones = np.ones_like(t_)
+        self._plots["v"].data = (t_, clean(d["v"]), ones * vmax, -ones * vmax)
+        self._plots["u"].data = (t_, clean(d["u"]))
+
+    def _push_spectrum(self) -> None:
+        s = self.session.spectrum()
+        f, a = s["f"], s["amplitude"]
+        sel = (f > 0) & np.isfinite(a)
+        f, a = f[sel], a[sel]
+        if len(f) < 2:
+            return
+        if len(f) > 600:  # thin on a log axis: keep every point at low f, fewer at high f
+            idx = np.unique(np.round(np.logspace(0, np.log10(len(f) - 1), 600)).astype(int))
+            f, a = f[idx], a[idx]
+        a = np.maximum(a, 1e-12)
+        nyq = np.full_like(f, np.nan)
+        f0h = self.session.cfg.sampling.f0 / 2
+        near = int(np.argmin(np.abs(f - f0h)))
+        nyq[near] = float(a.max())
+        nyq[max(0, near - 1)] = float(a.min())
+        self._plots["spectrum"].data = (f, a, np.where(np.isfinite(nyq), nyq, a.min()))
+
+    def _sync_controls(self) -> None:
+        """After a change from elsewhere (another tab of this session, a reset), show the current values."""
+        self._built_version = self.session.version
+        cfg = self.session.cfg
+        for key, h in list(self._handles.items()):
+            if "." not in key or not hasattr(h, "value"):
+                continue
+            try:
+                v = _dotted(cfg, key)
+            except AttributeError:
+                continue
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and hasattr(h, "min"):
+                continue  # sliders keep what the student set (scaled units)
+            if v is not None and isinstance(h.value, type(v)) and h.value != v:
+                h.value = v
+
+    # ------------------------------------------------------------------------------------
+    # design panel
+    # ------------------------------------------------------------------------------------
+    def refresh_design(self) -> None:
+        ses = self.session
+        rep, err = ses.design, ses.design_error
+        if rep is self._design_shown:
+            return
+        self._design_shown = rep
+        md = self._handles.get("design_md")
+        if md is None:
+            return
+        if rep is None:
+            md.content = f"*{self._L('design_failed')}*" + (f": `{err}`" if err else "")
+            return
+        lines = []
+        poles = rep.get("poles") or {}
+        if poles:
+            lines.append(f"**{self._L('poles')}**")
+            for name, ps in poles.items():
+                txt = ", ".join(_pole(p) for p in (ps or [])[:6])
+                lines.append(f"- {name}: {txt}")
+        figs = rep.get("figures") or {}
+        steps = {k: v for k, v in figs.items() if isinstance(v, dict) and "overshoot" in v}
+        for name, f in steps.items():
+            lines.append(f"**{self._L('step_figures')}** ({name}): "
+                         f"Mp = {_fmt(_pct(f.get('overshoot')), 3)} %, t_r = {_fmt(_ms(f.get('rise_time')), 3)} ms, "
+                         f"t_s = {_fmt(_ms(f.get('settling_time')), 3)} ms")
+        gains = rep.get("gains") or {}
+        for loop in ("inner", "outer"):
+            gl = gains.get(loop)
+            if isinstance(gl, dict) and "kp" in gl:
+                lines.append(f"- {loop}: Kp = {_fmt(gl.get('kp'))}, Ti = {_fmt(gl.get('ti'))} s, Td = {_fmt(gl.get('td'))} s")
+                for name in ("kp", "ti", "td"):
+                    h = self._handles.get(f"{loop}.{name}")
+                    v = gl.get(name)
+                    if h is not None and v is not None and math.isfinite(v) and getattr(ses.cfg, loop).__dict__.get(name) is None:
+                        h.value = float(v)
+        if rep.get("problems"):
+            lines.append("⚠ " + "; ".join(map(str, rep["problems"])))
+        md.content = "\n".join(lines) or "—"
+        bode = next((v for v in figs.values() if isinstance(v, dict) and "omega" in v and "magnitude_db" in v), None)
+        if bode is not None:
+            w = np.asarray(bode["omega"], dtype=float) / (2 * np.pi)
+            m = np.asarray([v if v is not None else np.nan for v in bode["magnitude_db"]], dtype=float)
+            ok = np.isfinite(w) & np.isfinite(m) & (w > 0)
+            if ok.sum() >= 2:
+                self._plots["bode"].data = (w[ok], m[ok])
+
+
+def _pole(p) -> str:
+    if isinstance(p, dict):
+        re_, im = p.get("re", 0.0), p.get("im", 0.0)
+    elif isinstance(p, (list, tuple)) and len(p) == 2:
+        re_, im = p
+    else:
+        re_, im = float(p), 0.0
+    if abs(im) < 1e-12:
+        return f"{re_:.4g}"
+    return f"{re_:.4g}{'+' if im >= 0 else '−'}{abs(im):.4g}j"
+
+
+def _pct(v):
+    return None if v is None else v * 100
+
+
+def _ms(v):
+    return None if v is None else v * 1e3

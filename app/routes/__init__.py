@@ -1,0 +1,1 @@
+"""HTTP and websocket routes: pages (landing, lab), the REST API, the live relay, health."""

@@ -1,0 +1,202 @@
+"""``maglev-lab``: the command line of Maglev Lab.
+
+    maglev-lab simulate --preset pabst-pid --set sampling.f0=4000 --duration 1 --output run.json
+    maglev-lab design --preset pabst-pid --json
+    maglev-lab presets
+    maglev-lab serve [--host H] [--port P] [--labs DIR]
+
+Bad input (an unknown preset or field, a non-finite or out-of-range value) is one line on stderr
+that names the field and its allowed range; the exit status is 2 and nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+SIGNAL_UNITS = {"t": "s", "x": "m", "x_ref": "m", "c": "m/s", "i": "A", "i_ref": "A", "v": "V", "u": "m/s^2",
+                "x_f": "m", "i_f": "A", "f_d": "N", "e_a": "V", "e_x": "m", "e_i": "A", "contact": "0 free/1 coil/2 floor"}
+
+
+class UsageError(Exception):
+    pass
+
+
+def _overrides(pairs: list[str] | None) -> dict:
+    from maglev.config import parse_value
+
+    out = {}
+    for pair in pairs or []:
+        if "=" not in pair:
+            raise UsageError(f"--set {pair!r}: expected dotted.key=value (e.g. sampling.f0=4000)")
+        key, value = pair.split("=", 1)
+        out[key.strip()] = parse_value(value.strip())
+    return out
+
+
+def _load(args):
+    from maglev.config import load_config
+
+    if args.preset is None and args.config is None:
+        raise UsageError("give --preset NAME or --config FILE (see 'maglev-lab presets')")
+    return load_config(args.preset, config_file=args.config, overrides=_overrides(args.set))
+
+
+def _jsonable(obj):
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def result_json(result) -> dict:
+    """The JSON document of a run: config, signals (SI units), metrics, events."""
+    return _jsonable({
+        "preset": result.config.name,
+        "status": result.status,
+        "units": {k: SIGNAL_UNITS.get(k, "") for k in result.signals},
+        "signals": result.signals,
+        "metrics": result.metrics,
+        "events": result.events,
+        "config": result.config.model_dump(mode="json"),
+    })
+
+
+def write_csv(result, fh) -> None:
+    names = list(result.signals)
+    w = csv.writer(fh)
+    w.writerow([f"{n} [{SIGNAL_UNITS.get(n, '')}]" if SIGNAL_UNITS.get(n) else n for n in names])
+    cols = [result.signals[n] for n in names]
+    for row in zip(*cols):
+        w.writerow([f"{v:.10g}" for v in row])
+
+
+def cmd_simulate(args) -> int:
+    from maglev.engine import simulate
+
+    cfg = _load(args)
+    out_path = Path(args.output) if args.output else None
+    if out_path is not None and out_path.suffix.lower() not in (".json", ".csv"):
+        raise UsageError(f"--output {args.output}: the file must end in .json or .csv")
+    duration = args.duration if args.duration is not None else cfg.duration
+    if not (math.isfinite(duration) and 0 < duration <= 3600):
+        raise UsageError(f"--duration: must be in (0, 3600] s (got {duration!r})")
+    result = simulate(cfg, duration=duration)
+    if out_path is not None:
+        tmp = out_path.with_name(out_path.name + ".part")
+        with open(tmp, "w", newline="") as fh:
+            if out_path.suffix.lower() == ".json":
+                json.dump(result_json(result), fh)
+            else:
+                write_csv(result, fh)
+        tmp.replace(out_path)
+    m = result.metrics
+    print(f"{cfg.name}: {duration:g} s simulated, status {result.status}")
+    for key in ("P_ex", "P_ei", "P_fd", "P_ea"):
+        print(f"  {key} = {m[key]:.5g}")
+    print(f"  contacts {m['contacts']}, fell {m['fell']}, diverged {m['diverged']}"
+          + (f" at t = {m['t_diverged']:.4g} s" if m["diverged"] else ""))
+    if out_path is not None:
+        print(f"  wrote {out_path}")
+    return 0
+
+
+def cmd_design(args) -> int:
+    import maglev
+
+    report = maglev.design(_load(args)).to_json()
+    if args.json:
+        print(json.dumps(_jsonable(report), indent=2))
+        return 0
+    print(f"architecture: {report['architecture']}")
+    for name, gains in report["gains"].items():
+        print(f"  {name}: {gains}")
+    for name, poles in report["poles"].items():
+        print(f"  poles {name}: {poles}")
+    print("paper check:")
+    for e in report["paper_check"]:
+        mark = "ok " if e["agrees"] else "DIFF"
+        print(f"  [{mark}] {e['quantity']}: paper {e['paper']} / ours {e['computed']:.6g} {e['unit']}  ({e['where']})")
+        if e["note"]:
+            print(f"         {e['note']}")
+    for p in report["problems"]:
+        print(f"  problem: {p}")
+    return 0
+
+
+def cmd_presets(args) -> int:
+    from maglev.config import list_presets, preset_data
+
+    for name in list_presets():
+        print(f"{name:24s} {preset_data(name).get('title', '')}")
+    return 0
+
+
+def cmd_serve(args) -> int:
+    from app.server import serve
+
+    serve(host=args.host, port=args.port, labs=args.labs)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="maglev-lab", description="Maglev Lab: digital control of magnetic levitation")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def config_args(p):
+        p.add_argument("--preset", help="a shipped preset (see 'maglev-lab presets')")
+        p.add_argument("--config", help="a TOML or JSON configuration file (merged over the preset)")
+        p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field by dotted path")
+
+    p = sub.add_parser("simulate", help="run a simulation and print its metrics")
+    config_args(p)
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the preset's)")
+    p.add_argument("--output", help="write signals and metrics to FILE.json or FILE.csv")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("design", help="gains, closed-loop poles and the paper check")
+    config_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_design)
+
+    p = sub.add_parser("presets", help="list the shipped presets")
+    p.set_defaults(func=cmd_presets)
+
+    p = sub.add_parser("serve", help="serve the live lab")
+    p.add_argument("--host", default=None)
+    p.add_argument("--port", type=int, default=None)
+    p.add_argument("--labs", default=None, help="folder of lab worksheets")
+    p.set_defaults(func=cmd_serve)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    from maglev.config import ConfigError
+
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, UsageError) as exc:
+        print(f"maglev-lab: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
