@@ -16,6 +16,7 @@ import re
 import secrets
 import threading
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor, wait
 from urllib.parse import parse_qs, urlsplit
 
@@ -27,6 +28,9 @@ from app.live.session import LabSession
 from app.live.view import LabView
 
 log = logging.getLogger("maglev.live")
+
+# a frame in flight when a tab closes is dropped by viser with this warning: expected, not news
+warnings.filterwarnings("ignore", message="Queued a .* on a closed connection")
 
 SID_RE = re.compile(r"^[A-Za-z0-9_-]{6,64}$")
 PRESET_RE = re.compile(r"^[A-Za-z0-9_.-]{1,80}$")
@@ -70,6 +74,10 @@ class LabManager:
         self.server = viser.ViserServer(host="127.0.0.1", port=self.settings.viser_port, verbose=False)
         self.viser_port = self.server.get_port()
         self.server.gui.configure_theme(show_share_button=False, show_logo=False)
+        cam = self.server.initial_camera  # the Pabst lab's framing; each view sets its own on connect
+        cam.position = (0.17, 0.045, -0.005)
+        cam.look_at = (0.0, 0.0, -0.025)
+        cam.near = 0.001
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
         self._pool = ThreadPoolExecutor(max_workers=self.settings.step_workers, thread_name_prefix="maglev-step")

@@ -149,9 +149,10 @@ class LabView:
         cam = self.client.camera
         cam.near = 0.001
         cam.far = 10.0
-        cam.look_at = (0.0, 0.0, mid)
-        cam.position = (span * 1.35, span * 0.35, mid + span * 0.12)
         cam.up_direction = (0.0, 0.0, 1.0)
+        # position first: viser moves look_at along with it; then the point to look at
+        cam.position = (span * 1.05, span * 0.3, mid + span * 0.1)
+        cam.look_at = (0.0, 0.0, mid)
 
     def _build_gui(self) -> None:
         g = self.client.gui

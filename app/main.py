@@ -1,0 +1,69 @@
+"""The FastAPI application: pages, REST API with offline docs, the live lab relay and /healthz."""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import Request
+from fastapi.staticfiles import StaticFiles
+from fastapi_offline import FastAPIOffline
+
+from app.engine import config_error_type, default_engine
+from app.routes import api, health, live, pages
+from app.settings import Settings, get_settings
+
+log = logging.getLogger("maglev.app")
+STATIC = Path(__file__).parent / "static"
+
+
+def create_app(settings: Settings | None = None, engine=None, live_lab: bool = True):
+    """Build the app. ``engine`` defaults to the simulation core ``maglev``; ``live_lab=False`` skips viser."""
+    settings = settings or get_settings()
+    engine = engine or default_engine()
+
+    @asynccontextmanager
+    async def lifespan(app):
+        labs = None
+        if live_lab:
+            from app.live.manager import LabManager
+
+            labs = LabManager(settings, engine)
+            labs.start()
+        app.state.labs = labs
+        try:
+            yield
+        finally:
+            if labs is not None:
+                labs.stop()
+
+    # FastAPIOffline serves Swagger UI and ReDoc from files shipped in its wheel: no CDN
+    app = FastAPIOffline(title="Maglev Lab", version=_version(), lifespan=lifespan,
+                         description="Virtual lab of digital control of magnetic levitation: REST API of the "
+                                     "simulation core and the live lab. Field names are the CLI's.")
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.labs = None
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    app.include_router(health.router)
+    app.include_router(api.router)
+    app.include_router(pages.router)
+    app.include_router(live.router)
+
+    err_type = config_error_type(engine)
+
+    @app.exception_handler(err_type)
+    async def _config_error(_request: Request, exc: Exception):
+        return api.problems_response(list(getattr(exc, "problems", [str(exc)])))
+
+    return app
+
+
+def _version() -> str:
+    try:
+        from maglev import __version__
+
+        return __version__
+    except ImportError:  # pragma: no cover
+        return "0"

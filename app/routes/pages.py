@@ -1,0 +1,120 @@
+"""Pages: the landing page (presets and worksheets) and the lab page (viser's bundled client).
+
+``/lab/<preset>`` gives a new session id and redirects to ``/lab/<preset>/<id>``: that URL is the
+student's session (a reload comes back to it). viser's client derives its websocket address from
+the page address, so the relay listens on the same path (:mod:`app.routes.live`).
+"""
+
+from __future__ import annotations
+
+import gzip
+import html
+from functools import lru_cache
+from pathlib import Path
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+
+from app.dependencies import get_app_settings, get_engine
+from app.live import viser_compat
+from app.live.i18n import lang_from_header
+from app.live.manager import PRESET_RE, SID_RE, new_session_id
+from app.routes.api import preset_info
+
+router = APIRouter(tags=["pages"])
+
+WORKSHEET_SUFFIXES = {".md", ".pdf", ".html", ".htm", ".txt", ".ipynb", ".toml", ".json", ".csv", ".png", ".svg"}
+
+
+@lru_cache(maxsize=1)
+def _page_gz() -> bytes:
+    return gzip.compress(viser_compat.client_page(), 6)
+
+
+def labs_folder(settings) -> Path | None:
+    if settings.labs is not None:
+        p = Path(settings.labs)
+        return p if p.is_dir() else None
+    p = Path.cwd() / "labs"
+    return p if p.is_dir() else None
+
+
+def worksheets(settings) -> list[str]:
+    folder = labs_folder(settings)
+    if folder is None:
+        return []
+    return sorted(p.name for p in folder.iterdir() if p.is_file() and p.suffix.lower() in WORKSHEET_SUFFIXES)
+
+
+_TEXT = {
+    "pt": {"title": "Maglev Lab — laboratório virtual de levitação magnética", "labs": "Laboratórios (presets)",
+           "open": "abrir", "sheets": "Roteiros", "none": "nenhum roteiro na pasta de laboratórios", "api": "API REST",
+           "docs": "documentação da API (offline)", "lead": "Escolha um experimento: cada aba do navegador é a sua própria"
+           " simulação em tempo real. Recarregar a página mantém seus ajustes.", "other": "English"},
+    "en": {"title": "Maglev Lab — a virtual lab of magnetic levitation", "labs": "Labs (presets)", "open": "open",
+           "sheets": "Worksheets", "none": "no worksheet in the labs folder", "api": "REST API",
+           "docs": "API documentation (offline)", "lead": "Pick an experiment: every browser tab is its own real-time"
+           " simulation. Reloading the page keeps your settings.", "other": "Português"},
+}
+
+
+@router.get("/", response_class=HTMLResponse, summary="Landing page: presets and worksheets")
+def landing(request: Request, lang: str | None = None, engine=Depends(get_engine), settings=Depends(get_app_settings)):
+    lg = lang if lang in ("pt", "en") else lang_from_header(request.headers.get("accept-language"))
+    T = _TEXT[lg]
+    rows = []
+    for name in engine.list_presets():
+        info = preset_info(engine, name)
+        rows.append(f"<li><a class='lab' href='/lab/{html.escape(name)}?lang={lg}'>{html.escape(name)}</a>"
+                    f" — {html.escape(info.title or '')}<br><small>{html.escape(info.source or '')}</small></li>")
+    sheets = worksheets(settings)
+    sheet_rows = "".join(f"<li><a href='/labs/{html.escape(s)}'>{html.escape(s)}</a></li>" for s in sheets) \
+        or f"<li><small>{T['none']}</small></li>"
+    other = "en" if lg == "pt" else "pt"
+    body = f"""<!doctype html><html lang="{'pt-BR' if lg == 'pt' else 'en'}"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1"><title>Maglev Lab</title>
+<link rel="stylesheet" href="/static/style.css"></head><body><main>
+<p class="lang"><a href="/?lang={other}">{T['other']}</a></p>
+<h1>{T['title']}</h1><p>{T['lead']}</p>
+<h2>{T['labs']}</h2><ul class="labs">{''.join(rows)}</ul>
+<h2>{T['sheets']}</h2><ul>{sheet_rows}</ul>
+<h2>{T['api']}</h2><ul><li><a href="/docs">{T['docs']}</a> · <a href="/redoc">ReDoc</a> ·
+<a href="/openapi.json">openapi.json</a></li><li><code>POST /api/simulate</code>, <code>POST /api/design</code>,
+<code>GET /api/presets</code>, <code>GET /healthz</code></li></ul>
+</main></body></html>"""
+    return HTMLResponse(body)
+
+
+@router.get("/labs/{name}", summary="A worksheet from the labs folder", include_in_schema=False)
+def worksheet(name: str, settings=Depends(get_app_settings)):
+    folder = labs_folder(settings)
+    if folder is None or name not in worksheets(settings):
+        return Response("not found", status_code=404)
+    from fastapi.responses import FileResponse
+
+    return FileResponse(folder / name)
+
+
+@router.get("/lab/{preset}", summary="Open a new lab session of a preset (redirect)")
+def open_lab(preset: str, request: Request, lang: str | None = None, engine=Depends(get_engine)):
+    if not PRESET_RE.match(preset) or preset not in engine.list_presets():
+        names = ", ".join(engine.list_presets())
+        return HTMLResponse(f"<p>unknown preset {html.escape(preset)!r}; allowed: {html.escape(names)}</p>"
+                            "<p><a href='/'>Maglev Lab</a></p>", status_code=404)
+    sid = new_session_id()
+    q = f"?lang={lang}" if lang in ("pt", "en") else ""
+    resp = RedirectResponse(f"/lab/{preset}/{sid}{q}", status_code=303)
+    if q:
+        resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
+    return resp
+
+
+@router.get("/lab/{preset}/{sid}", summary="The live lab page of one session (viser's bundled client)")
+def lab_page(preset: str, sid: str, request: Request, engine=Depends(get_engine)):
+    if not PRESET_RE.match(preset) or not SID_RE.match(sid):
+        return HTMLResponse("<p>bad lab address</p><p><a href='/'>Maglev Lab</a></p>", status_code=404)
+    headers = {"Cache-Control": "no-cache"}
+    if "gzip" in request.headers.get("accept-encoding", ""):
+        headers["Content-Encoding"] = "gzip"
+        return Response(_page_gz(), media_type="text/html; charset=utf-8", headers=headers)
+    return Response(viser_compat.client_page(), media_type="text/html; charset=utf-8", headers=headers)
