@@ -83,7 +83,7 @@ class SpechtPlantConfig(Section):
     g: float = _f(9.81, unit="m/s^2", desc="gravitational acceleration", gt=0, le=100)
     mass: float = _f(0.05, unit="kg", desc="true ball mass (live parameter; the controller keeps the printed model)", gt=0, le=10)
     model_mass: float = _f(0.05, unit="kg", desc="mass for which the printed entries hold: fixes the magnet constant k", gt=0, le=10)
-    x_min: float = _f(0.0, unit="m", desc="coil face (contact) position, absolute", ge=0, le=1)
+    x_min: float = _f(0.01, unit="m", desc="closest approach to the magnet face (contact), absolute; > 0 (force ~ 1/x^2)", gt=0, le=1)
     x_max: float = _f(0.2, unit="m", desc="lower travel limit, absolute", gt=0, le=10)
 
 
