@@ -5,7 +5,7 @@ Quick use::
     import maglev
     result = maglev.simulate("pabst-pid", duration=1.0, overrides={"sampling.f0": 4000})
     result.signals["x"], result.metrics["P_ex"]
-    report = maglev.design(maglev.load_config("pabst-pid"))
+    report = maglev.design_report(maglev.load_config("pabst-pid"))
     report.paper_check   # printed numbers beside the numbers our code computes
 
 No web imports here: the service in ``app/`` builds on this package, never the other way.
@@ -15,12 +15,12 @@ from maglev.config import Config, ConfigError, list_presets, load_config
 from maglev.engine import Result, Simulation, simulate
 
 
-def design(cfg: Config):
+def design_report(cfg: Config):
     """Design report (gains, closed-loop poles, paper check) of a configuration's controller."""
     from maglev.engine import make_model
 
     return make_model(cfg).design()
 
 
-__all__ = ["Config", "ConfigError", "Result", "Simulation", "design", "list_presets", "load_config", "simulate"]
+__all__ = ["Config", "ConfigError", "Result", "Simulation", "design_report", "list_presets", "load_config", "simulate"]
 __version__ = "0.1.0"

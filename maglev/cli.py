@@ -118,7 +118,7 @@ def cmd_simulate(args) -> int:
 def cmd_design(args) -> int:
     import maglev
 
-    report = maglev.design(_load(args)).to_json()
+    report = maglev.design_report(_load(args)).to_json()
     if args.json:
         print(json.dumps(_jsonable(report), indent=2))
         return 0

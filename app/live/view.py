@@ -403,9 +403,9 @@ class LabView:
             self._last_spectrum = 0.0
         self._on(sp, set_sig)
         self._plots["spectrum"] = g.add_uplot(
-            (np.array([1.0, 10.0]), empty, empty), ({"label": "f [Hz]"}, {"label": "|Y|", "stroke": "#c46a1f", "width": 1.5},
+            (np.array([1.0, 10.0]), empty, empty), ({"label": "f [Hz]"}, {"label": "|Y| [dB]", "stroke": "#c46a1f", "width": 1.5},
                                              {"label": self._L("nyquist"), "stroke": "#d62828", "width": 1}),
-            title=self._L("spectrum"), height=170, scales={"x": {"time": False, "distr": 3}, "y": {"distr": 3}},
+            title=self._L("spectrum"), height=170, scales={"x": {"time": False, "distr": 3}},
             cursor={"show": False}, legend={"show": True, "live": False})
 
     # ------------------------------------------------------------------------------------
@@ -480,13 +480,13 @@ class LabView:
         if len(f) > 600:  # thin on a log axis: keep every point at low f, fewer at high f
             idx = np.unique(np.round(np.logspace(0, np.log10(len(f) - 1), 600)).astype(int))
             f, a = f[idx], a[idx]
-        a = np.maximum(a, 1e-12)
-        nyq = np.full_like(f, np.nan)
-        f0h = self.session.cfg.sampling.f0 / 2
-        near = int(np.argmin(np.abs(f - f0h)))
-        nyq[near] = float(a.max())
-        nyq[max(0, near - 1)] = float(a.min())
-        self._plots["spectrum"].data = (f, a, np.where(np.isfinite(nyq), nyq, a.min()))
+        db = 20 * np.log10(np.maximum(a, 1e-15))
+        floor = max(float(db.min()), float(db.max()) - 120.0)
+        db = np.maximum(db, floor)
+        # the controller's Nyquist frequency f0/2 as a spike: what lies beyond it aliases
+        nyq = np.full_like(f, floor)
+        nyq[int(np.argmin(np.abs(f - self.session.cfg.sampling.f0 / 2)))] = float(db.max())
+        self._plots["spectrum"].data = (f, db, nyq)
 
     def _sync_controls(self) -> None:
         """After a change from elsewhere (another tab of this session, a reset), show the current values."""
@@ -529,10 +529,12 @@ class LabView:
         figs = rep.get("figures") or {}
         steps = {k: v for k, v in figs.items() if isinstance(v, dict) and "overshoot" in v}
         for name, f in steps.items():
+            lines.append("")
             lines.append(f"**{self._L('step_figures')}** ({name}): "
                          f"Mp = {_fmt(_pct(f.get('overshoot')), 3)} %, t_r = {_fmt(_ms(f.get('rise_time')), 3)} ms, "
                          f"t_s = {_fmt(_ms(f.get('settling_time')), 3)} ms")
         gains = rep.get("gains") or {}
+        lines.append("")
         for loop in ("inner", "outer"):
             gl = gains.get(loop)
             if isinstance(gl, dict) and "kp" in gl:
@@ -544,8 +546,13 @@ class LabView:
                         h.value = float(v)
         if rep.get("problems"):
             lines.append("⚠ " + "; ".join(map(str, rep["problems"])))
+        bode_name, bode = next(((k, v) for k, v in figs.items() if isinstance(v, dict) and "omega" in v
+                                and "magnitude_db" in v), (None, None))
+        if bode is not None:
+            pm, gm = bode.get("phase_margin_deg"), bode.get("gain_margin_db")
+            lines.append("")
+            lines.append(f"Bode: `{bode_name}` · PM = {_fmt(pm, 3)}° · GM = {_fmt(gm, 3)} dB")
         md.content = "\n".join(lines) or "—"
-        bode = next((v for v in figs.values() if isinstance(v, dict) and "omega" in v and "magnitude_db" in v), None)
         if bode is not None:
             w = np.asarray(bode["omega"], dtype=float) / (2 * np.pi)
             m = np.asarray([v if v is not None else np.nan for v in bode["magnitude_db"]], dtype=float)

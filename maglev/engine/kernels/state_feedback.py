@@ -47,8 +47,9 @@ REF_CODES = {"constant": 0, "step": 1, "square": 2, "triangle": 3, "sine": 4}
 NP = 49
 
 # ---- S slots after the common header
-S_X, S_C, S_I, S_XH0, S_XH1, S_XH2, S_DU, S_V, S_NEXT, S_XREF, S_R, S_W = range(L.HEADER, L.HEADER + 12)
-NS = L.HEADER + 12
+S_X, S_C, S_I, S_XH0, S_XH1, S_XH2, S_DU, S_V, S_NEXT, S_XREF, S_R, S_W, S_XP0, S_XP1, S_XP2 = \
+    range(L.HEADER, L.HEADER + 15)
+NS = L.HEADER + 15  # S_XH*: estimate x̂[k] of the current sample; S_XP*: the prediction x̂[k+1]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -111,6 +112,7 @@ def kernel(P, S, out, events, n_steps, decim):
             if P[P_NOISE_X] > 0.0:
                 dp += P[P_NOISE_X] * normal(S, L.RNG)
             if obs:
+                S[S_XH0], S[S_XH1], S[S_XH2] = S[S_XP0], S[S_XP1], S[S_XP2]
                 e0, e1, e2 = S[S_XH0], S[S_XH1], S[S_XH2]
             else:
                 di = i - i0
@@ -133,7 +135,7 @@ def kernel(P, S, out, events, n_steps, decim):
                 n0 = P[P_PHI] * e0 + P[P_PHI + 1] * e1 + P[P_PHI + 2] * e2 + P[P_GAM] * du + P[P_LD] * innov
                 n1 = P[P_PHI + 3] * e0 + P[P_PHI + 4] * e1 + P[P_PHI + 5] * e2 + P[P_GAM + 1] * du + P[P_LD + 1] * innov
                 n2 = P[P_PHI + 6] * e0 + P[P_PHI + 7] * e1 + P[P_PHI + 8] * e2 + P[P_GAM + 2] * du + P[P_LD + 2] * innov
-                S[S_XH0], S[S_XH1], S[S_XH2] = n0, n1, n2
+                S[S_XP0], S[S_XP1], S[S_XP2] = n0, n1, n2
         v = S[S_V]
         # ---- record
         if S[L.DECIM] <= 0.0:
@@ -273,6 +275,7 @@ class StateFeedbackModel(Model):
         S[S_I] = i
         if cfg.observer.initial == "plant":
             S[S_XH0], S[S_XH1], S[S_XH2] = S[S_X] - mo.p0, i - mo.i0, cfg.initial.c
+            S[S_XP0], S[S_XP1], S[S_XP2] = S[S_XH0], S[S_XH1], S[S_XH2]
         S[S_V] = mo.v0
         S[L.RNG] = seed_state(cfg.disturbance.seed)
         return S

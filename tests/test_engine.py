@@ -1,0 +1,98 @@
+"""The engine: determinism, chunking, live changes, contained divergence."""
+
+import numpy as np
+import pytest
+
+import maglev
+from conftest import run
+from maglev import ConfigError, Simulation, load_config
+
+
+def test_same_configuration_same_samples():
+    a = run("pabst-pid", 0.2, disturbance__noise_x=1e-5, disturbance__seed=7)
+    b = run("pabst-pid", 0.2, disturbance__noise_x=1e-5, disturbance__seed=7)
+    c = run("pabst-pid", 0.2, disturbance__noise_x=1e-5, disturbance__seed=8)
+    for name in a.signals:
+        assert np.array_equal(a.signals[name], b.signals[name])
+    assert not np.array_equal(a.signals["v"], c.signals["v"])
+
+
+@pytest.mark.parametrize("preset", ["pabst-pid", "pabst-inner"])
+def test_chunked_run_equals_whole_run(preset):
+    cfg = load_config(preset)
+    whole = maglev.simulate(cfg, duration=0.1)
+    pieces = maglev.simulate(cfg, duration=0.1, chunk=0.0133)
+    for name in whole.signals:
+        assert np.array_equal(whole.signals[name], pieces.signals[name]), name
+    assert whole.metrics["P_ei"] == pieces.metrics["P_ei"]
+
+
+def test_signals_and_time_grid():
+    r = run("pabst-pid", 0.05)
+    assert {"t", "x", "x_ref", "c", "i", "i_ref", "v", "u"} <= set(r.signals)
+    t = r.signals["t"]
+    assert len(t) == 500 and np.allclose(np.diff(t), 1e-4)
+    assert np.all(np.abs(r.signals["v"]) <= 50.0)
+    assert np.all(r.signals["u"] <= 0.0)
+
+
+def test_parameter_change_acts_without_restart():
+    sim = Simulation(load_config("pabst-pid"))
+    sim.advance(0.3)
+    t_before = sim.time
+    sim.update({"limits.v_max": 0.5})  # far too little voltage to hold the sphere
+    chunk = sim.advance(0.2)
+    assert chunk.signals["t"][0] == pytest.approx(t_before)
+    assert np.all(np.abs(chunk.signals["v"]) <= 0.5)
+    assert chunk.status in ("saturated", "fell", "on_coil") or sim.metrics()["fell"] == 1
+    sim.update({"limits.v_max": 50.0, "sampling.f0": 4000})
+    assert sim.cfg.sampling.f0 == 4000 and sim.time == pytest.approx(t_before + 0.2)
+
+
+def test_bad_update_changes_nothing():
+    sim = Simulation(load_config("pabst-pid"))
+    sim.advance(0.01)
+    S, P = sim.S.copy(), sim.P.copy()
+    for bad in ({"sampling.f0": -1}, {"plant.mass": float("nan")}, {"outer.nonsense": 1}, {"integration.dt": 1.0}):
+        with pytest.raises(ConfigError):
+            sim.update(bad)
+    assert np.array_equal(sim.S, S) and np.array_equal(sim.P, P)
+
+
+def test_divergence_is_contained_and_reported(finite):
+    r = run("pabst-pid", 0.5, inner__kp=-5000.0, limits__v_max=5000.0, limits__i_diverge=50.0)
+    assert r.metrics["diverged"] and r.status == "diverged"
+    assert any(e["kind"] == "diverged" for e in r.events)
+    finite(r)
+    assert r.signals["t"][-1] < 0.5
+    sim = Simulation(r.config)
+    sim.advance(0.5)
+    assert len(sim.advance(0.1)) == 0  # a diverged run stays stopped until reset
+    sim.reset()
+    assert sim.time == 0 and len(sim.advance(0.01)) > 0
+
+
+def test_euler_and_rk4_agree_on_the_closed_loop():
+    e = run("pabst-pid", 0.3)
+    k = run("pabst-pid", 0.3, integration__method="rk4")
+    assert np.max(np.abs(e.signals["x"] - k.signals["x"])) < 2e-6
+    late = e.signals["t"] > 0.1  # after the start-up ramp, where one step of 800 A/s is 8 mA
+    assert np.max(np.abs(e.signals["i"] - k.signals["i"])[late]) < 1e-4
+
+
+def test_force_pulse_pokes_the_sphere_and_the_loop_recovers():
+    r = run("pabst-pid", 0.8, reference__kind="constant", disturbance__pulse_force=0.005,
+            disturbance__pulse_start=0.3, disturbance__pulse_duration=0.01)
+    t, x = r.signals["t"], r.signals["x"]
+    before = np.abs(x[(t > 0.25) & (t < 0.3)] - 0.02).max()
+    during = np.abs(x[(t > 0.3) & (t < 0.4)] - 0.02).max()
+    after = np.abs(x[t > 0.7] - 0.02).max()
+    assert during > 20 * before and after < during / 10
+
+
+def test_mass_change_keeps_the_design_mass_in_the_compensator():
+    r = run("pabst-pid", 1.0, reference__kind="constant", disturbance__mass_factor=1.3)
+    t = r.signals["t"]
+    # the integral action absorbs the 30 % heavier sphere: no steady-state error
+    assert abs(np.mean(r.signals["e_x"][t > 0.8])) < 1e-5
+    assert r.signals["i"][-1] == pytest.approx(np.sqrt(1.3) * 0.02 * np.sqrt(1.0448e-3 * 9.81 / 1.5236e-6), rel=2e-2)
