@@ -66,7 +66,8 @@ def _lmi_blocks_psd(model, K, X, gamma, C):
                 Mi, Mj = K[i:i + 1] @ X, K[j:j + 1] @ X
                 Z = Ai @ X - Bi @ Mj + Aj @ X - Bj @ Mi
                 e = -0.5 * (model.E[k, i] + model.E[k, j])
-                blk = np.block([[-0.5 * (Z + Z.T), e, X @ C.T], [e.T, [[gamma]], [[0.0]]], [C @ X, [[0.0]], [[1.0]]]])
+                g, z, one = np.array([[gamma]]), np.zeros((1, 1)), np.ones((1, 1))
+                blk = np.block([[-0.5 * (Z + Z.T), e, X @ C.T], [e.T, g, z], [C @ X, z, one]])
                 worst = min(worst, np.linalg.eigvalsh(0.5 * (blk + blk.T)).min())
     return worst
 

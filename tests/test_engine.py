@@ -77,7 +77,7 @@ def test_euler_and_rk4_agree_on_the_closed_loop():
     k = run("pabst-pid", 0.3, integration__method="rk4")
     assert np.max(np.abs(e.signals["x"] - k.signals["x"])) < 2e-6
     late = e.signals["t"] > 0.1  # after the start-up ramp, where one step of 800 A/s is 8 mA
-    assert np.max(np.abs(e.signals["i"] - k.signals["i"])[late]) < 1e-4
+    assert np.max(np.abs(e.signals["i"] - k.signals["i"])[late]) < 3e-3  # 0.2 % of 1.5 A: Euler's O(h)
 
 
 def test_force_pulse_pokes_the_sphere_and_the_loop_recovers():

@@ -1,0 +1,126 @@
+"""A synthetic viser client on loopback, for the tests and the load benchmark (no browser needed).
+
+It speaks viser 1.1.1's wire format through our relay: it offers the ``viser-v<version>``
+subprotocol, sends a ``ViewerCameraMessage`` first (viser registers a client then), decodes the
+server's frames (``[u64 raw len][u64 zstd len][zstd msgpack][aligned binary buffers]``) and can move a
+slider by sending a ``GuiUpdateMessage``. Only for 127.0.0.1: it is a measuring tool, not a client.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgspec
+import numpy as np
+import websockets
+import zstandard
+
+from app.live.viser_compat import SUBPROTOCOL
+
+_ZSTD = zstandard.ZstdDecompressor()
+
+
+def decode_frame(raw: bytes) -> list[dict]:
+    """The messages of one server frame (binary arrays are left as placeholders)."""
+    n_raw = int.from_bytes(raw[:8], "little")
+    n_comp = int.from_bytes(raw[8:16], "little")
+    inner = _ZSTD.decompress(raw[16:16 + n_comp], max_output_size=n_raw)
+    doc = msgspec.msgpack.decode(inner)
+    return list(doc.get("messages", ()))
+
+
+def camera_message() -> bytes:
+    return msgspec.msgpack.encode({
+        "type": "ViewerCameraMessage", "wxyz": (1.0, 0.0, 0.0, 0.0), "position": (0.15, 0.04, 0.0), "fov": 1.0,
+        "near": 0.001, "far": 10.0, "image_height": 720, "image_width": 1280, "look_at": (0.0, 0.0, -0.02),
+        "up_direction": (0.0, 0.0, 1.0)})
+
+
+def gui_update_message(uuid: str, value: Any) -> bytes:
+    return msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
+
+
+@dataclass
+class ProbeClient:
+    url: str
+    frames: int = 0  #: websocket frames received
+    sphere_updates: list[float] = field(default_factory=list)  #: arrival times of sphere moves
+    marker_z: float | None = None  #: latest reference-marker height [m]
+    marker_times: list[tuple[float, float]] = field(default_factory=list)
+    controls: dict[str, dict] = field(default_factory=dict)  #: hint (dotted key) -> creation message
+    markdown: dict[str, str] = field(default_factory=dict)  #: uuid -> content
+    bytes_received: int = 0
+    close_code: int | None = None
+    connected: asyncio.Event = field(default_factory=asyncio.Event)
+    _ws: Any = None
+
+    async def run(self, seconds: float) -> None:
+        async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None, compression=None,
+                                      open_timeout=20, ping_interval=None) as ws:
+            self._ws = ws
+            await ws.send(camera_message())
+            self.connected.set()
+            end = time.monotonic() + seconds
+            try:
+                while True:
+                    left = end - time.monotonic()
+                    if left <= 0:
+                        break
+                    try:
+                        raw = await asyncio.wait_for(ws.recv(), timeout=left)
+                    except asyncio.TimeoutError:
+                        break
+                    self._handle(raw)
+            except websockets.ConnectionClosed as exc:
+                self.close_code = exc.rcvd.code if exc.rcvd else None
+            self._ws = None
+
+    def _handle(self, raw: bytes | str) -> None:
+        now = time.monotonic()
+        self.frames += 1
+        self.bytes_received += len(raw)
+        if not isinstance(raw, bytes):
+            return
+        moved = False
+        for m in decode_frame(raw):
+            kind = m.get("type", "")
+            if kind == "SetPositionMessage":
+                name = m.get("name")
+                if name == "/sphere":
+                    moved = True
+                elif name == "/markers/reference":
+                    self.marker_z = float(m["position"][2])
+                    self.marker_times.append((now, self.marker_z))
+            elif kind.startswith("Gui") and isinstance(m.get("props"), dict):
+                hint = m["props"].get("hint")
+                if hint:
+                    self.controls[hint] = m
+                if kind == "GuiMarkdownMessage":
+                    self.markdown[m["uuid"]] = m["props"].get("content", "")
+            elif kind == "GuiUpdateMessage" and "content" in (m.get("updates") or {}):
+                self.markdown[m["uuid"]] = m["updates"]["content"]
+        if moved:
+            self.sphere_updates.append(now)
+
+    async def set_control(self, hint: str, value: Any) -> float:
+        """Move the control whose hint is ``hint`` (its dotted key); returns the send time."""
+        uuid = self.controls[hint]["uuid"]
+        t0 = time.monotonic()
+        await self._ws.send(gui_update_message(uuid, value))
+        return t0
+
+    def fps(self, since: float | None = None) -> float:
+        ts = [t for t in self.sphere_updates if since is None or t >= since]
+        if len(ts) < 2:
+            return 0.0
+        return (len(ts) - 1) / (ts[-1] - ts[0])
+
+    def readout(self) -> str:
+        return next((c for c in self.markdown.values() if "data-status" in c), "")
+
+
+def percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else float("nan")
