@@ -1,26 +1,65 @@
-"""Shared test helpers."""
+"""Shared fixtures of the service tests: a real uvicorn server of the app on a free loopback port."""
 
-import numpy as np
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import httpx
 import pytest
 
-import maglev
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
-def run(preset, duration=None, **overrides):
-    """Simulate a preset with dotted overrides given as keyword arguments (dots as '__')."""
-    ov = {k.replace("__", "."): v for k, v in overrides.items()}
-    return maglev.simulate(preset, duration=duration, overrides=ov)
+class LiveServer:
+    def __init__(self, **settings):
+        import uvicorn
+
+        from app.main import create_app
+        from app.settings import Settings
+
+        self.port = free_port()
+        self.settings = Settings(host="127.0.0.1", port=self.port, **settings)
+        self.app = create_app(self.settings)
+        config = uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning",
+                                ws_per_message_deflate=False, lifespan="on")
+        self.server = uvicorn.Server(config)
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+
+    @property
+    def base(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def ws(self, path: str) -> str:
+        return f"ws://127.0.0.1:{self.port}{path}"
+
+    @property
+    def labs(self):
+        return self.app.state.labs
+
+    def __enter__(self):
+        self.thread.start()
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(self.base + "/healthz", timeout=1).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        raise RuntimeError("server did not start")
+
+    def __exit__(self, *exc):
+        self.server.should_exit = True
+        self.thread.join(timeout=15)
 
 
-def tail(result, fraction=0.4):
-    """Boolean mask of the last ``fraction`` of a run."""
-    t = result.signals["t"]
-    return t >= t[-1] - fraction * (t[-1] - t[0])
-
-
-@pytest.fixture
-def finite():
-    def check(result):
-        for name, arr in result.signals.items():
-            assert np.all(np.isfinite(arr)), f"non-finite values in {name}"
-    return check
+@pytest.fixture(scope="module")
+def live_server():
+    with LiveServer(max_sessions=6) as srv:
+        yield srv
