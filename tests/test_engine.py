@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import maglev
-from conftest import run
+from simhelp import assert_finite, run
 from maglev import ConfigError, Simulation, load_config
 
 
@@ -59,11 +59,11 @@ def test_bad_update_changes_nothing():
     assert np.array_equal(sim.S, S) and np.array_equal(sim.P, P)
 
 
-def test_divergence_is_contained_and_reported(finite):
+def test_divergence_is_contained_and_reported():
     r = run("pabst-pid", 0.5, inner__kp=-5000.0, limits__v_max=5000.0, limits__i_diverge=50.0)
     assert r.metrics["diverged"] and r.status == "diverged"
     assert any(e["kind"] == "diverged" for e in r.events)
-    finite(r)
+    assert_finite(r)
     assert r.signals["t"][-1] < 0.5
     sim = Simulation(r.config)
     sim.advance(0.5)

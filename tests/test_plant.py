@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import run
+from simhelp import run
 from maglev.plant import DRAG_MORRISON, DRAG_STOKES, PabstParams, derivatives, drag_force, drag_force_direct, drag_table
 
 P = PabstParams()
