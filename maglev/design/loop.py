@@ -218,7 +218,7 @@ def bode_data(loop, omega=None, *, n_points: int = 400) -> dict[str, Any]:
         ``phase_margin_deg`` [deg], ``w_gain_crossover`` and ``w_phase_crossover`` [rad/s] (``nan``
         when there is none), ``stability_margin`` (the minimum of ``|1 + L|`` over ``omega``), and ``bandwidth``
         [rad/s]: the first frequency where the closed loop ``T = L / (1 + L)`` falls 3 dB below
-        its low-frequency value (``nan`` if it does not within ``omega``).
+        its DC gain ``T(0)`` (``nan`` if it does not within ``omega``).
     """
     if omega is None:
         r = ct.frequency_response(loop)
@@ -239,11 +239,24 @@ def bode_data(loop, omega=None, *, n_points: int = 400) -> dict[str, Any]:
     Tmag = np.abs(Tj)
     bw = math.nan
     if Tmag.size:
-        ref = Tmag[0]
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                ref = abs(complex(np.squeeze(ct.dcgain(ct.feedback(loop, 1)))))
+            except Exception:  # pragma: no cover - improper or singular loops
+                ref = math.nan
+        if not math.isfinite(ref) or ref == 0.0:
+            ref = Tmag[0]
         below = np.nonzero(Tmag < ref / math.sqrt(2.0))[0]
         if below.size and ref > 0:
             k = int(below[0])
-            bw = float(w[k]) if k == 0 else float(np.interp(ref / math.sqrt(2.0), [Tmag[k], Tmag[k - 1]], [w[k], w[k - 1]]))
+            if k == 0:
+                bw = float(w[0])
+            else:  # interpolate the dB level in log frequency
+                lv = 20 * math.log10(ref / math.sqrt(2.0))
+                m0, m1 = 20 * math.log10(Tmag[k - 1]), 20 * math.log10(max(Tmag[k], 1e-300))
+                f = (lv - m0) / (m1 - m0) if m1 != m0 else 0.0
+                bw = float(10 ** (math.log10(w[k - 1]) + f * (math.log10(w[k]) - math.log10(w[k - 1]))))
 
     def _f(v):
         v = float(v)
