@@ -28,11 +28,14 @@ from __future__ import annotations
 import math
 import time
 
+import control as ct
 import cvxpy as cp
 import numpy as np
 
+from maglev.design import loop
+
 from maglev.design.report import DesignReport, PaperEntry
-from maglev.elias import N_RULES, PRINTED_GAINS, EliasParams, TSModel, ts_model
+from maglev.elias import N_RULES, PRINTED_GAINS, EliasParams, TSModel, eq11, ts_model
 
 SOURCE = "Elias et al. (2016)"
 EPS = 1e-6  #: margin that turns the strict inequalities into >= (X > 0, the Theorem 2.2 block)
@@ -256,6 +259,16 @@ def design_elias(cfg) -> DesignReport:
             rep.realizable = False
             rep.problems.append(f"local closed loop of rule {st['worst'][0] + 1} is unstable at m = {st['worst'][1]:.4g} kg")
         rep.figures["hinf_local_at_plant_mass"] = hinf_local(model, K, cfg.plant.mass, fz.output)
+        # the loop at the operating point x1 = 0 (gains blended by h_r(0)) for the plant mass
+        A0, B0, _E0 = eq11(0.0, cfg.plant.mass, model.params)
+        K0 = (model.memberships(0.0) @ K)[None, :]
+        Ew = np.array([[0.0], [1.0 / cfg.plant.mass]])  # a force on the ball that the controller does not know
+        cl = ct.ss(A0 - B0 @ K0, Ew, np.array([[1.0, 0.0]]), 0)
+        rep.gains["K_at_x1_0"] = K0.ravel()
+        rep.poles["at_operating_point"] = list(loop.closed_loop_poles(cl))
+        rep.figures["force_step_at_operating_point"] = loop.step_figures(cl)
+        bd = loop.bode_data(loop.input_loop(A0, B0, K0), np.logspace(-1, 3, 200))
+        rep.figures["input_loop_bode"] = bd
         rep.figures["l2_gain_bound"] = sel["l2_gain_bound"] if fz.gains == "designed" else math.nan
     rep.notes.append("γ enters the LMI where the bounded-real lemma has γ^2: the certified L2 gain w -> y is sqrt(γ)")
     rep.notes.append("performance output y = C x with " + ("C = [1 0] (position)" if fz.output == "position" else "C = I"))

@@ -170,9 +170,7 @@ def design_specht(cfg) -> DesignReport:
     fig = loop.step_figures(cl)
     rep.figures["step"] = fig
     rep.figures["settling_time_spec"] = sf.settling_time
-    bd = loop.bode_data(loop.input_loop(A, B, K))
-    rep.figures["input_loop"] = {k: bd[k] for k in ("gain_margin", "gain_margin_db", "phase_margin_deg",
-                                                   "w_gain_crossover", "stability_margin")}
+    rep.figures["input_loop_bode"] = loop.bode_data(loop.input_loop(A, B, K), np.logspace(-1, 4, 200))
     rep.figures["bandwidth"] = _closed_loop_bandwidth(cl)
 
     # ---- saturation: does the first sample already hit the voltage limit?
