@@ -59,7 +59,17 @@ class LiveServer:
         self.thread.join(timeout=15)
 
 
+def warm_core() -> None:
+    """Load the compiled kernel and the design code once, so a test's first session starts at once."""
+    import maglev
+    from app.live.session import run_design
+
+    maglev.simulate("pabst-pid", duration=0.01)
+    run_design(maglev, maglev.load_config("pabst-pid"))
+
+
 @pytest.fixture(scope="module")
 def live_server():
-    with LiveServer(max_sessions=6) as srv:
+    warm_core()
+    with LiveServer(max_sessions=8) as srv:
         yield srv

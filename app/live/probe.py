@@ -99,9 +99,15 @@ class ProbeClient:
                 if hint:
                     self.controls[hint] = m
                 if kind == "GuiMarkdownMessage":
-                    self.markdown[m["uuid"]] = m["props"].get("content", "")
-            elif kind == "GuiUpdateMessage" and "content" in (m.get("updates") or {}):
-                self.markdown[m["uuid"]] = m["updates"]["content"]
+                    self.markdown[m["uuid"]] = m["props"].get("_markdown", "")
+            elif kind == "GuiUpdateMessage":
+                upd = m.get("updates") or {}
+                if "_markdown" in upd:
+                    self.markdown[m["uuid"]] = upd["_markdown"]
+                if "value" in upd:
+                    for c in self.controls.values():
+                        if c.get("uuid") == m.get("uuid"):
+                            c["value"] = upd["value"]
         if moved:
             self.sphere_updates.append(now)
 

@@ -1,0 +1,204 @@
+"""The live lab end to end on loopback: relay, per-tab sessions, slider effect, reload, limits.
+
+A synthetic viser client (:mod:`app.live.probe`) talks to a real uvicorn server through the relay.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import httpx
+import pytest
+import websockets
+
+from app.live.manager import new_session_id, parse_lab_path
+from app.live.probe import ProbeClient
+from app.live.viser_compat import SUBPROTOCOL
+from tests.conftest import LiveServer
+
+pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+
+
+def state(srv, sid):
+    return httpx.get(f"{srv.base}/api/sessions/{sid}", timeout=5).json()
+
+
+async def _until(pred, timeout=10.0, every=0.05):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        await asyncio.sleep(every)
+    return False
+
+
+def test_parse_lab_path():
+    assert parse_lab_path("/maglev/pabst-pid/abcdefgh?lang=en") == ("pabst-pid", "abcdefgh", "en")
+    assert parse_lab_path("/maglev/pabst-pid/abcdefgh") == ("pabst-pid", "abcdefgh", "pt")
+    assert parse_lab_path("/other/pabst-pid/abcdefgh") is None
+    assert parse_lab_path("/maglev/pabst-pid/a b") is None
+    assert parse_lab_path(None) is None
+
+
+def test_stream_through_relay_and_session_is_keyed_by_url(live_server):
+    sid = new_session_id()
+    probe = ProbeClient(live_server.ws(f"/lab/pabst-pid/{sid}"))
+
+    async def main():
+        task = asyncio.create_task(probe.run(4.0))
+        await probe.connected.wait()
+        await _until(lambda: len(probe.sphere_updates) > 5)
+        mid = await asyncio.to_thread(state, live_server, sid)
+        await task
+        return mid
+
+    mid = asyncio.run(main())
+    assert mid["session"] == sid and mid["preset"] == "pabst-pid" and mid["viewers"] == 1
+    assert "sampling.f0" in probe.controls and "reference.mean" in probe.controls
+    fps = probe.fps(since=probe.sphere_updates[0] + 0.5)
+    assert fps >= 30, f"{fps:.1f} frames/s"
+    assert "nan" not in probe.readout().lower()
+    assert "tracking" in probe.readout()
+
+
+def test_slider_changes_only_its_own_session_and_reload_restores(live_server):
+    a, b = new_session_id(), new_session_id()
+    pa = ProbeClient(live_server.ws(f"/lab/pabst-pid/{a}"))
+    pb = ProbeClient(live_server.ws(f"/lab/pabst-pid/{b}"))
+
+    async def main():
+        ta, tb = asyncio.create_task(pa.run(4.0)), asyncio.create_task(pb.run(4.0))
+        await pa.connected.wait()
+        await pb.connected.wait()
+        assert await _until(lambda: "sampling.f0" in pa.controls and "reference.amplitude" in pa.controls)
+        await pa.set_control("sampling.f0", 4000.0)
+        await pa.set_control("reference.amplitude", 2.0)  # mm on the slider
+        await asyncio.sleep(0.5)
+        await asyncio.gather(ta, tb)
+
+    asyncio.run(main())
+    sa, sb = state(live_server, a), state(live_server, b)
+    assert sa["overrides"]["sampling.f0"] == 4000.0
+    assert abs(sa["overrides"]["reference.amplitude"] - 0.002) < 1e-12
+    assert sb["overrides"] == {}
+    assert live_server.labs.sessions[a].cfg.sampling.f0 == 4000.0
+    assert live_server.labs.sessions[b].cfg.sampling.f0 == 2000.0
+
+    # a reload is a new viser client on the same URL: it finds the same session and its settings
+    again = ProbeClient(live_server.ws(f"/lab/pabst-pid/{a}"))
+    asyncio.run(again.run(1.5))
+    assert again.controls["sampling.f0"]["value"] == 4000.0
+    assert abs(again.controls["reference.amplitude"]["value"] - 2.0) < 1e-9
+    assert state(live_server, a)["time"] > 1.0  # the same simulation, still running
+
+
+def test_slider_effect_within_100ms(live_server):
+    sid = new_session_id()
+    p = ProbeClient(live_server.ws(f"/lab/pabst-pid/{sid}"))
+    lat = []
+
+    async def main():
+        task = asyncio.create_task(p.run(6.0))
+        await p.connected.wait()
+        assert await _until(lambda: "reference.amplitude" in p.controls and p.marker_z is not None)
+        await p.set_control("reference.amplitude", 0.0)
+        await p.set_control("reference.kind", "constant")
+        await asyncio.sleep(0.5)
+        for target in (25.0, 15.0, 25.0, 15.0):
+            z_before = p.marker_z
+            t0 = await p.set_control("reference.mean", target)
+            # visible: the reference marker has started to move toward the new mean
+            ok = await _until(lambda: p.marker_z is not None and abs(p.marker_z - z_before) > 0.0003, timeout=2, every=0.002)
+            assert ok
+            t1 = next(t for t, z in p.marker_times if t >= t0 and abs(z - z_before) > 0.0003)
+            lat.append(t1 - t0)
+            await asyncio.sleep(0.4)
+        await task
+
+    asyncio.run(main())
+    assert max(lat) < 0.1, lat
+
+
+def test_diverged_is_shown_never_nan(live_server):
+    sid = new_session_id()
+    p = ProbeClient(live_server.ws(f"/lab/pabst-pid/{sid}"))
+
+    async def main():
+        task = asyncio.create_task(p.run(3.0))
+        await p.connected.wait()
+        assert await _until(lambda: "inner.kp" in p.controls)
+        await p.set_control("inner.kp", -5000.0)  # a destabilizing gain
+        await task
+
+    asyncio.run(main())
+    st = state(live_server, sid)
+    assert st["status"] in ("diverged", "on_coil", "fell", "saturated"), st
+    text = p.readout()
+    assert text and "nan" not in text.lower() and "inf" not in text.lower()
+
+
+def test_wrong_subprotocol_is_refused(live_server):
+    async def main():
+        with pytest.raises(websockets.InvalidStatus):
+            async with websockets.connect(live_server.ws(f"/lab/pabst-pid/{new_session_id()}"), subprotocols=["nope"]):
+                pass
+        # another viser version: accepted by the relay, closed by viser with 1002, and the close reaches us
+        async with websockets.connect(live_server.ws(f"/lab/pabst-pid/{new_session_id()}"),
+                                      subprotocols=["viser-v0.0.1"]) as ws:
+            with pytest.raises(websockets.ConnectionClosed) as exc:
+                await asyncio.wait_for(ws.recv(), 10)
+            assert exc.value.rcvd is not None and exc.value.rcvd.code == 1002
+    asyncio.run(main())
+
+
+def test_close_is_forwarded_and_session_kept(live_server):
+    sid = new_session_id()
+    p = ProbeClient(live_server.ws(f"/lab/pabst-pid/{sid}"))
+    asyncio.run(p.run(1.0))  # leaves with a clean close
+    labs = live_server.labs
+    end = time.monotonic() + 5
+    while time.monotonic() < end and labs.sessions[sid].viewers:
+        time.sleep(0.05)
+    assert not labs.sessions[sid].viewers  # viser saw the disconnect through the relay
+    assert sid in labs.sessions  # kept for a reload
+
+
+def test_lab_full():
+    with LiveServer(max_sessions=1) as srv:
+        p1 = ProbeClient(srv.ws(f"/lab/pabst-pd/{new_session_id()}"))
+        p2 = ProbeClient(srv.ws(f"/lab/pabst-pd/{new_session_id()}"))
+
+        async def main():
+            t1 = asyncio.create_task(p1.run(2.5))
+            await p1.connected.wait()
+            await asyncio.sleep(1.0)
+            await p2.run(1.0)
+            await t1
+        asyncio.run(main())
+        assert p1.sphere_updates and not p2.sphere_updates
+        assert any("full" in c.lower() or "cheio" in c.lower() for c in p2.markdown.values())
+        assert httpx.get(srv.base + "/healthz").json()["live_sessions"] == 1
+
+
+def test_request_path_of_viser_client_is_readable(live_server):
+    """viser_compat relies on viser keeping the websocket request per client (checked on upgrades)."""
+    sid = new_session_id()
+    p = ProbeClient(live_server.ws(f"/lab/pabst-pid/{sid}"))
+    asyncio.run(p.run(1.0))
+    assert p.controls, "the session's GUI was built: the request path named the session"
+    assert live_server.labs.sessions[sid].preset == "pabst-pid"
+
+
+def test_export_of_live_session(live_server):
+    sid = new_session_id()
+    p = ProbeClient(live_server.ws(f"/lab/pabst-pid/{sid}"))
+    asyncio.run(p.run(1.5))
+    r = httpx.get(f"{live_server.base}/api/sessions/{sid}/export", params={"format": "csv", "seconds": 0.5})
+    assert r.status_code == 200
+    lines = r.text.strip().splitlines()
+    assert lines[0].startswith("t,x,x_ref")
+    t_first, t_last = float(lines[1].split(",")[0]), float(lines[-1].split(",")[0])
+    assert 0.45 < t_last - t_first <= 0.5 + 1e-6
+    j = httpx.get(f"{live_server.base}/api/sessions/{sid}/export", params={"format": "json", "seconds": 0.2}).json()
+    assert j["preset"] == "pabst-pid" and len(j["signals"]["t"]) > 100 and j["config"]["sampling"]["f0"] == 2000
