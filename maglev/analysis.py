@@ -14,8 +14,6 @@ import math
 
 import numpy as np
 
-from maglev.design.loop import response_figures
-
 
 def signal_power(t: np.ndarray, e: np.ndarray, t0: float | None = None, t1: float | None = None) -> float:
     """Mean of ``e^2`` over ``[t0, t1]`` by the trapezoidal rule (eq. 80)."""
@@ -93,6 +91,8 @@ def run_metrics(signals: dict[str, np.ndarray], cfg) -> dict:
     if y is not None and cfg.reference.kind == "step":
         sel = t >= cfg.reference.step_time
         if np.count_nonzero(sel) > 2:
+            from maglev.design.loop import response_figures
+
             ref_after = cfg.reference.mean + cfg.reference.amplitude
             fig = response_figures(t[sel], y[sel], y_final=ref_after)
             out["step"] = {k: (v if math.isfinite(v) else None) for k, v in fig.items()}

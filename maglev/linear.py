@@ -20,15 +20,16 @@ from __future__ import annotations
 
 import math
 
-import control as ct
 import numpy as np
 from scipy.optimize import brentq
 
 from maglev.plant import PabstParams
 
 
-def G_vi(p: PabstParams, x_e: float) -> ct.TransferFunction:
+def G_vi(p: PabstParams, x_e: float):
     """Voltage-to-current transfer function 1 / (s L(x_e) + R) [A/V] (eq. 71)."""
+    import control as ct
+
     return ct.tf([1.0], [p.L(x_e), p.R])
 
 
@@ -38,13 +39,15 @@ def gxi_gain(p: PabstParams, x_e: float, buoyancy_in_gxi: bool = False) -> float
     return 2.0 * math.sqrt(weight * p.k) / (x_e * p.L(x_e))
 
 
-def G_xi(p: PabstParams, x_e: float, buoyancy_in_gxi: bool = False) -> ct.TransferFunction:
+def G_xi(p: PabstParams, x_e: float, buoyancy_in_gxi: bool = False):
     """Position-to-current (motional EMF) transfer function [A/m] (eq. 71)."""
+    import control as ct
+
     weight = p.m * p.g - (p.f_e if buoyancy_in_gxi else 0.0)
     return ct.tf([2.0 * math.sqrt(weight * p.k), 0.0], [x_e * p.L(x_e), x_e * p.R])
 
 
-def monic_first_order(sys: ct.TransferFunction) -> tuple[float, float]:
+def monic_first_order(sys) -> tuple[float, float]:
     """For ``b s^n / (a1 s + a0)`` return ``(b/a1, a0/a1)``: the form K/(s+p) or K s/(s+p) of eq. 74."""
     num = np.atleast_1d(np.squeeze(sys.num[0][0]))
     den = np.atleast_1d(np.squeeze(sys.den[0][0]))
@@ -52,7 +55,15 @@ def monic_first_order(sys: ct.TransferFunction) -> tuple[float, float]:
 
 
 def gain_db(sys, w: float) -> float:
-    return 20 * math.log10(abs(complex(ct.evalfr(sys, 1j * w))))
+    """|G(jw)| in dB of a python-control system or of a ``(num, den)`` pair of polynomials in s."""
+    if isinstance(sys, tuple):
+        num, den = sys
+        val = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    else:
+        import control as ct
+
+        val = ct.evalfr(sys, 1j * w)
+    return 20 * math.log10(abs(complex(val)))
 
 
 def cutoff_frequency(sys, kind: str = "lowpass", drop_db: float = 3.0) -> float:
@@ -104,13 +115,17 @@ def sensitivity_numeric(p: PabstParams, x_e: float, s: complex, dV: complex, X: 
     return x_e / dI(x_e) * d
 
 
-def mechanics_stokes(p: PabstParams) -> ct.TransferFunction:
+def mechanics_stokes(p: PabstParams):
     """dX/dU = 1 / (s (s + 3 pi eta D / m)) (eq. 94)."""
+    import control as ct
+
     return ct.tf([1.0], [1.0, p.stokes_pole, 0.0])
 
 
 def bode_data(sys, w: np.ndarray | None = None) -> dict:
     """Magnitude [dB] and phase [deg] over w [rad/s] (default 0.01 .. 1e5 rad/s, 300 points)."""
+    import control as ct
+
     if w is None:
         w = np.logspace(-2, 5, 300)
     resp = ct.frequency_response(sys, w)

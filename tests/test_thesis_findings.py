@@ -151,13 +151,15 @@ def test_voltage_limit_at_1_khz_does_not_reproduce():
     loop, whose amplitude is set by the voltage limit: it shrinks with distance (L(x) and the
     operating current change little, the force gain i/x^2 falls) and grows with v_max."""
     amp = {}
+    refs = (0.03, 0.04, 0.05, 0.06)
     for vmax in (50.0, 100.0):
-        for ref in (0.02, 0.06):
+        for ref in refs:
             r = run("pabst-pid", 1.0, sampling__f0=1000, limits__v_max=vmax, reference__kind="constant",
                     reference__mean=ref, initial__x=ref)
             amp[vmax, ref] = np.std(r.signals["x"][tail(r)])
-    assert amp[50.0, 0.06] < amp[50.0, 0.02]
-    assert amp[100.0, 0.02] > amp[50.0, 0.02]
+    # the limit cycle is chaotic in its details: compare with margins of about two
+    assert amp[50.0, 0.06] < amp[50.0, 0.03]
+    assert np.mean([amp[100.0, r] for r in refs]) > 1.5 * np.mean([amp[50.0, r] for r in refs])
 
 
 # ---------------------------------------------------------------- reference profiles, Table 3

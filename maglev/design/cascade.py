@@ -29,10 +29,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
+from scipy.linalg import expm
 from scipy.optimize import brentq
-from scipy.signal import cont2discrete
 
 from maglev.linear import cutoff_frequency
 from maglev.plant import PabstParams
@@ -144,8 +143,10 @@ class DiscretePID:
     integral: bool  #: has integral action (an integrator pole at z = 1)
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: form 1: (K_p, T_0/T_i, T_d/T_0)
 
-    def tf(self) -> ct.TransferFunction:
+    def tf(self):
         """C(z) as a python-control discrete transfer function (in powers of z)."""
+        import control as ct
+
         return ct.tf(list(self.num), list(self.den), self.T0)
 
 
@@ -181,6 +182,8 @@ def pid_discrete(kp: float, ti: float | None, td: float, T0: float, form: int, t
 
 def discrete_inner_poles(p: PabstParams, pid: DiscretePID, tau_f: float, x_e: float, anti_aliasing: bool = True) -> np.ndarray:
     """z-plane closed-loop poles of the sampled inner loop: C(z) with ZOH(G_vi H_f) at T_0."""
+    import control as ct
+
     G = ct.tf([1.0], [p.L(x_e), p.R])
     if anti_aliasing:
         G = G * ct.tf([1.0], [tau_f, 1.0])
@@ -207,20 +210,33 @@ class OuterDesign:
     sigma: float = float("nan")
     wd: float = float("nan")
 
-    def controller(self) -> ct.TransferFunction:
-        """C(s) of eq. 95 or eq. 100."""
+    def controller_polys(self) -> tuple[np.ndarray, np.ndarray]:
+        """(num, den) of C(s), eq. 95 or eq. 100."""
         if self.ti is None:
-            return ct.tf([self.kp * self.td, self.kp], [1.0])
-        return ct.tf([self.kp * self.ti * self.td, self.kp * self.ti, self.kp], [self.ti, 0.0])
+            return np.array([self.kp * self.td, self.kp]), np.array([1.0])
+        return np.array([self.kp * self.ti * self.td, self.kp * self.ti, self.kp]), np.array([self.ti, 0.0])
 
-    def closed_loop(self) -> ct.TransferFunction:
-        """X/X_ref of the loop on 1/s^2."""
-        return ct.feedback(self.controller() * ct.tf([1.0], [1.0, 0.0, 0.0]), 1)
+    def closed_loop_polys(self) -> tuple[np.ndarray, np.ndarray]:
+        """(num, den) of X/X_ref = C / (s^2 + C) on the plant 1/s^2."""
+        num, den = self.controller_polys()
+        return num, np.polyadd(np.polymul(den, [1.0, 0.0, 0.0]), num)
+
+    def controller(self):
+        """C(s) as a python-control transfer function."""
+        import control as ct
+
+        return ct.tf(*self.controller_polys())
+
+    def closed_loop(self):
+        """X/X_ref as a python-control transfer function."""
+        import control as ct
+
+        return ct.tf(*self.closed_loop_polys())
 
     @property
     def bandwidth(self) -> float:
-        """-3 dB bandwidth of the closed loop [rad/s]."""
-        return cutoff_frequency(self.closed_loop(), "lowpass")
+        """Bandwidth of the closed loop at 3.0 dB of attenuation [rad/s]."""
+        return cutoff_frequency(self.closed_loop_polys(), "lowpass")
 
 
 def design_outer_pd(settling_time: float = 0.05, overshoot: float = 0.03) -> OuterDesign:
@@ -257,14 +273,23 @@ def outer_from_gains(kind: str, kp: float, ti: float | None, td: float) -> Outer
 # ------------------------------------------------------------------------------------------
 # prefilters
 # ------------------------------------------------------------------------------------------
-def hz_prefilter(ti: float, td: float) -> ct.TransferFunction:
-    """H_z(s) = 1/(T_i T_d s^2 + T_i s + 1), the reciprocal of the PID's zeros (eq. 102)."""
-    return ct.tf([1.0], [ti * td, ti, 1.0])
+def hz_prefilter(ti: float, td: float) -> tuple[np.ndarray, np.ndarray]:
+    """(num, den) of H_z(s) = 1/(T_i T_d s^2 + T_i s + 1), the reciprocal of the PID's zeros (eq. 102)."""
+    return np.array([1.0]), np.array([ti * td, ti, 1.0])
 
 
 def hz_first_order_tau(ti: float, td: float) -> float:
-    """Time constant of the first-order low-pass with the -3 dB bandwidth of H_z [s]."""
+    """Time constant of the first-order low-pass with the bandwidth of H_z [s]."""
     return 1.0 / cutoff_frequency(hz_prefilter(ti, td), "lowpass")
+
+
+def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretization with the input held over ``h``: ``(e^{A h}, int_0^h e^{A s} ds B)``."""
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n] = A, B
+    E = expm(M * h)
+    return E[:n, :n], E[:n, n]
 
 
 def prefilter_discrete(kind: str, h: float, tau: float | None = None, ti: float | None = None,
@@ -281,7 +306,8 @@ def prefilter_discrete(kind: str, h: float, tau: float | None = None, ti: float 
         Ad[0, 0], Bd[0], Cd[0] = e, 1 - e, 1.0
         return Ad, Bd, Cd, True
     if kind == "hz":
-        sys = ct.ss(hz_prefilter(ti, td))
-        A, B, C, D, _ = cont2discrete((sys.A, sys.B, sys.C, sys.D), h, method="zoh")
-        return np.asarray(A), np.asarray(B).ravel(), np.asarray(C).ravel(), True
+        a2, a1 = ti * td, ti  # z = (y, dy/dt): a2 y'' + a1 y' + y = r
+        A = np.array([[0.0, 1.0], [-1.0 / a2, -a1 / a2]])
+        Ad, Bd = zoh(A, np.array([0.0, 1.0 / a2]), h)
+        return Ad, Bd, np.array([1.0, 0.0]), True
     raise DesignError(f"unknown prefilter '{kind}'")

@@ -102,7 +102,7 @@ def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
     note_a = "the printed value is computed from the rounded a = 63.095: last-digit rounding"
     add(PaperEntry.check("PID T_i = 2/a", "3,1698e-2", pid.ti, "s", "section 3.2.2", note_a))
     add(PaperEntry.check("PID T_d = 1/(2a)", "7,9246e-3", pid.td, "s", "section 3.2.2", note_a))
-    hz = dc.hz_prefilter(pid.ti, pid.td)
+    hz = dc.hz_prefilter(pid.ti, pid.td)  # (num, den)
     bw_hz = cutoff_frequency(hz, "lowpass") / TWO_PI
     tau_hz = 1 / (TWO_PI * bw_hz)
     note_hz = (f"H_z = 1/(T_i T_d s^2 + T_i s + 1) = a^2/(s+a)^2 is 3.0 dB down at {bw_hz:.4f} Hz"

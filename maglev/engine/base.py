@@ -17,6 +17,7 @@ The engine knows nothing of sessions or the web: :class:`Simulation` is the obje
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -75,8 +76,9 @@ def register(architecture: str):
 
 
 def make_model(cfg: Config) -> Model:
-    if not _REGISTRY:
-        import maglev.engine.kernels  # noqa: F401  (registers the architectures)
+    if cfg.architecture not in _REGISTRY:
+        # one module per architecture, imported on first use: the cascade never pays for cvxpy
+        importlib.import_module(f"maglev.engine.kernels.{cfg.architecture}")
     try:
         cls = _REGISTRY[cfg.architecture]
     except KeyError:

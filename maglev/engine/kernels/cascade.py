@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 
-import control as ct
 import numpy as np
 from numba import njit
 
@@ -484,6 +483,8 @@ class CascadeModel(Model):
 
     # -- report -------------------------------------------------------------------------------
     def design(self) -> DesignReport:
+        import control as ct
+
         from maglev.design import loop  # shared loop-analysis functions
 
         cfg, p = self.cfg, self.plant

@@ -1,0 +1,97 @@
+"""Speed of the compiled engine against a plain-Python loop of the same model, in the same run.
+
+    python benchmarks/bench_engine.py [--seconds 20]
+
+Prints, for the pabst-pid preset at 10 us steps with the full (Morrison) drag model:
+  - ns per step and simulated seconds per wall second of the compiled kernel (one core);
+  - the same for the same kernel run as plain Python (NUMBA_DISABLE_JIT=1, in a subprocess);
+  - the largest relative difference between the engine's drag and eqs. 26-29 evaluated directly;
+  - the wall time a second process needs to its first result (compiled code cached on disk).
+Targets (issue 1 of 5): >= 250 simulated s per wall s (<= 40 ns a step); drag within 1e-6; < 2 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+CHILD = r"""
+import json, time, sys
+import maglev
+cfg = maglev.load_config("pabst-pid", overrides={"output.sample_rate": 1000})
+sim = maglev.Simulation(cfg)
+n = int(sys.argv[1])
+t = time.perf_counter(); sim.advance(n * cfg.integration.dt); w = time.perf_counter() - t
+print(json.dumps({"ns_per_step": w / n * 1e9}))
+"""
+
+FIRST = "import time; t=time.perf_counter(); import maglev; maglev.simulate('pabst-pid', duration=0.01); print(time.perf_counter()-t)"
+
+
+def compiled(seconds: float) -> float:
+    import maglev
+
+    cfg = maglev.load_config("pabst-pid", overrides={"output.sample_rate": 1000})
+    sim = maglev.Simulation(cfg)
+    sim.advance(0.05)  # compile / load from cache
+    best = math.inf
+    for _ in range(3):
+        t = time.perf_counter()
+        sim.advance(seconds / 3)
+        best = min(best, (time.perf_counter() - t) / (seconds / 3 / cfg.integration.dt))
+    return best * 1e9
+
+
+def plain_python(steps: int) -> float:
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run([sys.executable, "-c", CHILD, str(steps)], capture_output=True, text=True, env=env, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])["ns_per_step"]
+
+
+def drag_agreement() -> float:
+    from maglev.plant import DRAG_MORRISON, PabstParams, drag_force, drag_force_direct, drag_table
+
+    p = PabstParams()
+    tab = drag_table()
+    ks, kre = 3 * math.pi * p.eta * p.D, p.rho * p.D / p.eta
+    worst = 0.0
+    for c in np.concatenate([np.logspace(-9, 3.5, 4000), -np.logspace(-9, 3.5, 400)]):
+        worst = max(worst, abs(drag_force(c, ks, kre, DRAG_MORRISON, tab, 0) / drag_force_direct(c, p) - 1))
+    return worst
+
+
+def second_start() -> float:
+    subprocess.run([sys.executable, "-c", FIRST], check=True, capture_output=True)  # make sure the cache is warm
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-c", FIRST], check=True, capture_output=True)
+    return time.perf_counter() - t
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds of the compiled run")
+    ap.add_argument("--python-steps", type=int, default=3000, help="steps of the plain-Python run")
+    args = ap.parse_args()
+    ns_c = compiled(args.seconds)
+    ns_p = plain_python(args.python_steps)
+    drag = drag_agreement()
+    start = second_start()
+    print("engine benchmark: pabst-pid, Euler, dt = 10 us, Morrison drag, one core")
+    print(f"  compiled kernel : {ns_c:8.1f} ns/step   {1e9 / ns_c * 1e-5:8.1f} simulated s per wall s")
+    print(f"  plain Python    : {ns_p:8.1f} ns/step   {1e9 / ns_p * 1e-5:8.3f} simulated s per wall s")
+    print(f"  speed-up        : {ns_p / ns_c:8.0f} x")
+    print(f"  drag vs eqs. 26-29 direct: max relative difference {drag:.2e}")
+    print(f"  second process to its first result: {start:.2f} s")
+    ok = ns_c <= 40 and drag <= 1e-6 and start < 2
+    print(f"  targets (<= 40 ns/step, drag <= 1e-6, start < 2 s): {'met' if ok else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
