@@ -250,6 +250,12 @@ class FuzzyConfig(Section):
     i_max: float = _f(5.0, unit="A", desc="coil current limit: i^2 = u + i0^2 is clamped to [0, i_max^2]", gt=0, le=1e3)
     relative: bool = Field(True, description="initial.x is the deviation x1 = y - y0 (the source's coordinates); False: absolute y")
 
+    @model_validator(mode="after")
+    def _ranges(self):
+        if not self.y_hi > self.y_lo:
+            raise ValueError(f"fuzzy.y_hi must be > fuzzy.y_lo (got [{self.y_lo:g}, {self.y_hi:g}] m)")
+        return self
+
 
 ARCHITECTURES = ("cascade", "state_feedback", "ts_fuzzy")
 

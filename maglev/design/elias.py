@@ -143,36 +143,56 @@ def solve_lmi(model: TSModel, theorem: str = "2.2", gamma: float = 0.7071, beta:
     return out
 
 
+class _Certify:
+    """Eq. 3 with the gains fixed: LMIs in (X, γ); parameters ``F_kij = A_ik - B_ik K_j`` keep it DPP."""
+
+    def __init__(self, n_vert: int, ny: int):
+        r = N_RULES
+        self.F = [[[cp.Parameter((2, 2)) for _ in range(r)] for _ in range(r)] for _ in range(n_vert)]
+        self.E = [[cp.Parameter((2, 1)) for _ in range(r)] for _ in range(n_vert)]
+        self.C = cp.Parameter((ny, 2))
+        self.X = cp.Variable((2, 2), symmetric=True)
+        self.gamma = cp.Variable(nonneg=True)
+        X = self.X
+        cons = [X >> EPS * np.eye(2), X << 1e6 * np.eye(2)]
+        for k in range(n_vert):
+            for i in range(r):
+                for j in range(i, r):
+                    Z = self.F[k][i][j] @ X + self.F[k][j][i] @ X
+                    e = -0.5 * (self.E[k][i] + self.E[k][j])
+                    xc = X @ self.C.T
+                    blk = cp.bmat([[-0.5 * (Z + Z.T), e, xc],
+                                   [e.T, cp.reshape(self.gamma, (1, 1), order="C"), np.zeros((1, ny))],
+                                   [xc.T, np.zeros((ny, 1)), np.eye(ny)]])
+                    cons.append(0.5 * (blk + blk.T) >> 0)
+        self.problem = cp.Problem(cp.Minimize(self.gamma), cons)
+
+
 def certified_gamma(model: TSModel, K: np.ndarray, output: str = "position") -> float:
     """Smallest γ for which the block of eq. 3 holds with the gains ``K`` fixed (``M_j = K_j X``).
 
     With K fixed the conditions are LMIs in ``(X, γ)``; this certifies a given gain set (e.g. the
     printed Table 1) against the theorem. Returns ``inf`` if no X exists (the fuzzy loop is then not
-    proven stable by a common quadratic Lyapunov function).
+    proven stable by a common quadratic Lyapunov function). The problem is built once and re-solved.
     """
     C = output_matrix(output)
-    ny = C.shape[0]
-    X = cp.Variable((2, 2), symmetric=True)
-    gamma = cp.Variable(nonneg=True)
-    cons = [X >> EPS * np.eye(2), X << 1e6 * np.eye(2)]
+    key = ("certify", len(model.masses), C.shape[0])
+    if key not in _CACHE:
+        _CACHE[key] = _Certify(len(model.masses), C.shape[0])
+    cert = _CACHE[key]
     for k in range(len(model.masses)):
         for i in range(N_RULES):
-            for j in range(i, N_RULES):
-                Ai, Aj, Bi, Bj = model.A[k, i], model.A[k, j], model.B[k, i], model.B[k, j]
-                Z = (Ai - Bi @ K[j:j + 1]) @ X + (Aj - Bj @ K[i:i + 1]) @ X
-                a11 = -0.5 * (Z + Z.T)
-                e = -0.5 * (model.E[k, i] + model.E[k, j])
-                blk = cp.bmat([[a11, e, X @ C.T], [e.T, cp.reshape(gamma, (1, 1), order="C"), np.zeros((1, ny))],
-                               [C @ X, np.zeros((ny, 1)), np.eye(ny)]])
-                cons.append(0.5 * (blk + blk.T) >> 0)
-    prob = cp.Problem(cp.Minimize(gamma), cons)
+            cert.E[k][i].value = model.E[k, i]
+            for j in range(N_RULES):
+                cert.F[k][i][j].value = model.A[k, i] - model.B[k, i] @ K[j:j + 1]
+    cert.C.value = C
     try:
-        prob.solve(solver=cp.CLARABEL)
+        cert.problem.solve(solver=cp.CLARABEL)
     except cp.error.SolverError:
         return math.inf
-    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+    if cert.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         return math.inf
-    return float(gamma.value)
+    return float(cert.gamma.value)
 
 
 def local_stability(model: TSModel, K: np.ndarray, m_lo: float, m_hi: float, n_mass: int = 25) -> dict:
@@ -269,7 +289,9 @@ def design_elias(cfg) -> DesignReport:
         rep.figures["force_step_at_operating_point"] = loop.step_figures(cl)
         bd = loop.bode_data(loop.input_loop(A0, B0, K0), np.logspace(-1, 3, 200))
         rep.figures["input_loop_bode"] = bd
-        rep.figures["l2_gain_bound"] = sel["l2_gain_bound"] if fz.gains == "designed" else math.nan
+        g_att = certified_gamma(model, K, fz.output)
+        rep.figures["gamma_attained"] = g_att  # smallest γ of eq. 3 with these gains fixed
+        rep.figures["l2_gain_bound"] = math.sqrt(g_att) if math.isfinite(g_att) else math.inf
     rep.notes.append("γ enters the LMI where the bounded-real lemma has γ^2: the certified L2 gain w -> y is sqrt(γ)")
     rep.notes.append("performance output y = C x with " + ("C = [1 0] (position)" if fz.output == "position" else "C = I"))
     if _is_paper_spec(cfg):
@@ -304,7 +326,9 @@ def paper_check(model: TSModel) -> list[PaperEntry]:
         ok = math.isfinite(g) and g <= 0.7071 * (1 + 1e-3)
         E.append(PaperEntry(quantity=f"Table 1 (Theorem {th}): γ certified by eq. 3 with the printed gains",
                             paper="0.7071", computed=g, agrees=bool(ok), where="Table 1, eq. 3",
-                            note="" if ok else (
+                            note=("a condition, not a printed number: 0.7071 is the specified γ, the value is the smallest γ "
+                                  "eq. 3 admits with the printed gains fixed; agrees = the printed gains meet the specification")
+                            if ok else (
                                 f"with the printed gains fixed, the smallest γ satisfying eq. 3 over both mass vertices "
                                 f"is {g:.4g}" + (" (no common Lyapunov matrix exists)" if not math.isfinite(g) else "")
                                 + f"; every local closed loop is {'stable' if st['stable'] else 'NOT stable'} over the mass "
@@ -314,5 +338,6 @@ def paper_check(model: TSModel) -> list[PaperEntry]:
             kk = float(np.max(np.sum(Kp ** 2, axis=1)))
             E.append(PaperEntry(quantity="Table 1 (Theorem 2.2): max K K' < β/σ^2", paper="5000", computed=kk,
                                 agrees=kk < 5000.0, where="Theorem 2.2",
-                                note="" if kk < 5000 else "the printed gains exceed the bound of Theorem 2.2"))
+                                note="a condition: 5000 = β/σ^2 from the specified β = 200, σ = 0.2; the value is the largest "
+                                     "K_r K_r' of Table 1" + ("" if kk < 5000 else "; the printed gains exceed the bound")))
     return E
