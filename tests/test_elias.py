@@ -164,3 +164,11 @@ def test_live_mass_update_keeps_running():
     sim.update({"plant.mass": 0.05, "disturbance.vibration_amplitude": 0.01})
     ch = sim.advance(1.0)
     assert ch.status == "tracking" and sim.time == pytest.approx(1.5)
+
+
+def test_chunked_run_equals_whole_run():
+    a = Simulation(CFG).advance(1.6).signals
+    sim = Simulation(CFG)
+    parts = [sim.advance(0.4) for _ in range(4)]
+    for name in ("x", "u", "w"):
+        np.testing.assert_array_equal(a[name], np.concatenate([p.signals[name] for p in parts]))
