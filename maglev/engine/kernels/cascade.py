@@ -371,6 +371,9 @@ class CascadeModel(Model):
                 self.prefilter_tau = self.outer.td  # PD: tau = T_d (section 3.2.2)
             else:
                 self.prefilter_tau = 1e-3
+        if kind == "first_order" and not self.prefilter_tau > 0:
+            self.problems.append("reference.prefilter: the first-order prefilter needs tau > 0 (T_d = 0?); using none")
+            self.prefilter_kind = kind = "none"
         if kind == "hz" and (self.outer is None or self.outer.kind != "pid"):
             self.problems.append("reference.prefilter: 'hz' needs the outer PID (it is the reciprocal of its zeros); using none")
             self.prefilter_kind = kind = "none"
