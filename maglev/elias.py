@@ -44,7 +44,6 @@ PDC law: ``u = -sum_r h_r(x1) K_r x``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -30,6 +30,7 @@ from maglev.design.pabst_paper import paper_check
 from maglev.design.report import DesignReport
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
+from maglev.engine.common import REF_CODES, external_force, pack_forces, reference, stop_diverged, travel_limits
 from maglev.engine.rng import normal, seed_state
 from maglev.plant import DRAG_CODES, DRAG_TABLE_SIZE, PabstParams, derivatives, drag_table
 
@@ -50,14 +51,14 @@ P_PF_ON P_PF_A00 P_PF_A01 P_PF_A10 P_PF_A11 P_PF_B0 P_PF_B1 P_PF_C0 P_PF_C1
 P_IN_FORM P_IN_Q0 P_IN_Q1 P_IN_Q2 P_IN_P1 P_IN_P2 P_IN_KP P_IN_T0TI P_IN_TDT0 P_IN_AA P_IN_AA_ALPHA
 P_IN_OPEN P_IN_VOPEN P_OUT_KIND P_OUT_Q0 P_OUT_Q1 P_OUT_Q2 P_OUT_AW P_XF_ON P_XF_ALPHA P_U_FF
 P_COMP_M P_COMP_K P_DRV_MODE P_DRV_MEAN P_DRV_STD P_DRV_STEPS
-P_PULSE_F P_PULSE_T0 P_PULSE_T1 P_VIB_A P_VIB_W P_VIB_T0 P_NOISE_X P_NOISE_I P_METRIC_T0""".split()
+P_FORCES _f1 _f2 _f3 _f4 _f5 P_NOISE_X P_NOISE_I P_METRIC_T0""".split()
 (P_R, P_L1, P_K, P_INV_M, P_G, P_FE, P_KSTOKES, P_KRE, P_DRAG, P_XMIN, P_XMAX,
  P_DT, P_METHOD, P_T0S, P_VMAX, P_IDIV, P_REF_KIND, P_REF_MEAN, P_REF_AMP, P_REF_FREQ, P_REF_TSTEP,
  P_PF_ON, P_PF_A00, P_PF_A01, P_PF_A10, P_PF_A11, P_PF_B0, P_PF_B1, P_PF_C0, P_PF_C1,
  P_IN_FORM, P_IN_Q0, P_IN_Q1, P_IN_Q2, P_IN_P1, P_IN_P2, P_IN_KP, P_IN_T0TI, P_IN_TDT0, P_IN_AA, P_IN_AA_ALPHA,
  P_IN_OPEN, P_IN_VOPEN, P_OUT_KIND, P_OUT_Q0, P_OUT_Q1, P_OUT_Q2, P_OUT_AW, P_XF_ON, P_XF_ALPHA, P_U_FF,
  P_COMP_M, P_COMP_K, P_DRV_MODE, P_DRV_MEAN, P_DRV_STD, P_DRV_STEPS,
- P_PULSE_F, P_PULSE_T0, P_PULSE_T1, P_VIB_A, P_VIB_W, P_VIB_T0, P_NOISE_X, P_NOISE_I, P_METRIC_T0) = range(len(_P_NAMES))
+ P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0) = range(len(_P_NAMES))
 NP = len(_P_NAMES)
 
 # ---- S: state beyond the common header ----------------------------------------------------
@@ -69,35 +70,6 @@ S_DPREV, S_DNEXT, S_DK = range(L.HEADER + 20, L.HEADER + 23)
 NS = L.HEADER + 23
 
 SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "x_f", "i_f", "f_d", "e_a", "e_x", "e_i", "contact")
-
-REF_CODES = {"constant": 0, "step": 1, "square": 2, "triangle": 3, "sine": 4}
-
-
-@njit(cache=True, nogil=True, inline="always")
-def reference(t, kind, mean, amp, freq, t_step):
-    """Analog reference r(t)."""
-    if kind == 0:
-        return mean
-    if kind == 1:
-        return mean + amp if t >= t_step else mean
-    ph = 2.0 * math.pi * freq * t
-    if kind == 2:
-        s = math.sin(ph)
-        return mean + amp if s >= 0.0 else mean - amp
-    if kind == 3:
-        return mean + amp * (2.0 / math.pi) * math.asin(math.sin(ph))
-    return mean + amp * math.sin(ph)
-
-
-@njit(cache=True, nogil=True)
-def _event(events, S, kind, t, value):
-    n = int(S[L.N_EVENTS])
-    if n < events.shape[0]:
-        events[n, 0] = kind
-        events[n, 1] = t
-        events[n, 2] = value
-    S[L.N_EVENTS] = n + 1
-
 
 @njit(cache=True, nogil=True)
 def kernel(P, S, out, events, n_steps, decim):
@@ -179,12 +151,8 @@ def kernel(P, S, out, events, n_steps, decim):
             S[S_V] = v
         v = S[S_V]
 
-        # 3. external force: pulse and base vibration
-        f_ext = 0.0
-        if P[P_PULSE_T0] <= t < P[P_PULSE_T1]:
-            f_ext += P[P_PULSE_F]
-        if P[P_VIB_A] != 0.0 and t >= P[P_VIB_T0]:
-            f_ext += P[P_VIB_A] * math.sin(P[P_VIB_W] * (t - P[P_VIB_T0]))
+        # 3. external force: base vibration and force pulse
+        f_ext = external_force(t, P, P_FORCES)
 
         # 4. plant
         if driven:
@@ -264,35 +232,12 @@ def kernel(P, S, out, events, n_steps, decim):
         S[S_XF] += P[P_XF_ALPHA] * (x - S[S_XF])
         S[S_IF] += P[P_IN_AA_ALPHA] * (i - S[S_IF])
 
-        # 8. limits of travel: inelastic contact with the coil face and with the floor
+        # 8. limits of travel (inelastic), 9. divergence: stop before a non-finite number is stored
         t_new = t + h
-        contact = S[L.CONTACT]
-        if x_new <= xmin:
-            x_new = xmin
-            if c_new < 0.0:
-                c_new = 0.0
-            if contact != 1.0:
-                S[L.CONTACT] = 1.0
-                S[L.N_CONTACT] += 1.0
-                _event(events, S, L.EV_CONTACT, t_new, x_new)
-        elif x_new >= xmax:
-            x_new = xmax
-            if c_new > 0.0:
-                c_new = 0.0
-            if contact != 2.0:
-                S[L.CONTACT] = 2.0
-                S[L.N_FELL] += 1.0
-                _event(events, S, L.EV_FELL, t_new, x_new)
-        elif contact != 0.0:
-            S[L.CONTACT] = 0.0
-            _event(events, S, L.EV_RELEASE, t_new, x_new)
-
-        # 9. divergence: stop before a non-finite number is stored
+        x_new, c_new = travel_limits(x_new, c_new, xmin, xmax, S, events, t_new)
         if not (math.isfinite(x_new) and math.isfinite(c_new) and math.isfinite(i_new)) or abs(i_new) > idiv \
                 or abs(c_new) > 1.0e3:
-            S[L.STATUS] = L.STATUS_DIVERGED
-            S[L.T_DIVERGED] = t_new
-            _event(events, S, L.EV_DIVERGED, t_new, i_new if math.isfinite(i_new) else 0.0)
+            stop_diverged(S, events, t_new, i_new)
             break
         S[S_X], S[S_C], S[S_I] = x_new, c_new, i_new
         S[L.T] = t_new
@@ -431,8 +376,7 @@ class CascadeModel(Model):
         P[P_DRV_STD] = dv.std if dv.std is not None else p.D / 2
         P[P_DRV_STEPS] = max(1.0, round(1.0 / (dv.rate * h)))
         ds = cfg.disturbance
-        P[P_PULSE_F], P[P_PULSE_T0], P[P_PULSE_T1] = ds.pulse_force, ds.pulse_start, ds.pulse_start + ds.pulse_duration
-        P[P_VIB_A], P[P_VIB_W], P[P_VIB_T0] = ds.vibration_amplitude, 2 * math.pi * ds.vibration_frequency, ds.vibration_start
+        pack_forces(P, P_FORCES, ds)
         P[P_NOISE_X], P[P_NOISE_I] = ds.noise_x, ds.noise_i
         P[P_METRIC_T0] = cfg.metrics.t_start
         if cfg.inner.open_loop_x_e is not None:

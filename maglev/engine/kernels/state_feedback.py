@@ -32,13 +32,12 @@ from maglev.design.report import DesignReport
 from maglev.design.specht import design_specht, zoh
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
+from maglev.engine.common import REF_CODES, external_force, pack_forces, reference, stop_diverged, travel_limits
 from maglev.engine.rng import normal, seed_state
 from maglev.specht import SpechtParams, derivatives, linear_model
 
 SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "x_hat", "i_hat", "c_hat", "e_x", "e_i", "e_c", "w",
            "contact")
-REF_CODES = {"constant": 0, "step": 1, "square": 2, "triangle": 3, "sine": 4}
-
 # ---- P layout
 (P_R, P_L, P_K, P_M, P_G, P_XMIN, P_XMAX, P_VMAX, P_V0, P_P0, P_I0, P_K1, P_K2, P_K3, P_ALPHA, P_OBS,
  P_PHI, _p1, _p2, _p3, _p4, _p5, _p6, _p7, _p8, P_GAM, _g1, _g2, P_LD, _l1, _l2, P_T0S, P_DT, P_METHOD,
@@ -50,42 +49,6 @@ NP = 49
 S_X, S_C, S_I, S_XH0, S_XH1, S_XH2, S_DU, S_V, S_NEXT, S_XREF, S_R, S_W, S_XP0, S_XP1, S_XP2 = \
     range(L.HEADER, L.HEADER + 15)
 NS = L.HEADER + 15  # S_XH*: estimate x̂[k] of the current sample; S_XP*: the prediction x̂[k+1]
-
-
-@njit(cache=True, nogil=True, inline="always")
-def reference(t, kind, mean, amp, freq, t_step):
-    """Reference r(t) [m]."""
-    if kind == 0:
-        return mean
-    if kind == 1:
-        return mean + amp if t >= t_step else mean
-    ph = 2.0 * math.pi * freq * t
-    if kind == 2:
-        return mean + amp if math.sin(ph) >= 0.0 else mean - amp
-    if kind == 3:
-        return mean + amp * (2.0 / math.pi) * math.asin(math.sin(ph))
-    return mean + amp * math.sin(ph)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def external_force(t, P):
-    """Pulse plus base vibration ``w(t) = A sin(ω (t - t_v))`` for ``t >= t_v`` [N] (positive downwards)."""
-    f = 0.0
-    if P[P_PULSE_F] != 0.0 and P[P_PULSE_T0] <= t < P[P_PULSE_T1]:
-        f += P[P_PULSE_F]
-    if P[P_VIB_A] != 0.0 and t >= P[P_VIB_T0]:
-        f += P[P_VIB_A] * math.sin(P[P_VIB_W] * (t - P[P_VIB_T0]))
-    return f
-
-
-@njit(cache=True, nogil=True)
-def _event(events, S, kind, t, value):
-    n = int(S[L.N_EVENTS])
-    if n < events.shape[0]:
-        events[n, 0] = kind
-        events[n, 1] = t
-        events[n, 2] = value
-    S[L.N_EVENTS] = n + 1
 
 
 @njit(cache=True, nogil=True)
@@ -161,11 +124,11 @@ def kernel(P, S, out, events, n_steps, decim):
             S[L.ACC_EX] += ex * ex * h
             S[L.ACC_EI] += ei * ei * h
         # ---- plant step
-        f = external_force(t, P)
+        f = external_force(t, P, P_VIB_A)
         S[S_W] = f
         if rk4:
-            f2 = external_force(t + 0.5 * h, P)
-            f3 = external_force(t + h, P)
+            f2 = external_force(t + 0.5 * h, P, P_VIB_A)
+            f3 = external_force(t + h, P, P_VIB_A)
             a1, b1, c1 = derivatives(x, c, i, v, f, R, Lc, k, m, g)
             a2, b2, c2 = derivatives(x + 0.5 * h * a1, c + 0.5 * h * b1, i + 0.5 * h * c1, v, f2, R, Lc, k, m, g)
             a3, b3, c3 = derivatives(x + 0.5 * h * a2, c + 0.5 * h * b2, i + 0.5 * h * c2, v, f2, R, Lc, k, m, g)
@@ -173,39 +136,14 @@ def kernel(P, S, out, events, n_steps, decim):
             xn = x + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
             cn = c + h / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
             i_n = i + h / 6.0 * (c1 + 2 * c2 + 2 * c3 + c4)
-            acc = b1
         else:
             dx, dc, di = derivatives(x, c, i, v, f, R, Lc, k, m, g)
             xn, cn, i_n = x + h * dx, c + h * dc, i + h * di
-            acc = dc
-        # ---- contact with the magnet face and the floor (inelastic)
-        contact = S[L.CONTACT]
-        if xn <= xmin:
-            xn = xmin
-            if cn < 0.0:
-                cn = 0.0
-            if contact != 1.0:
-                S[L.CONTACT] = 1.0
-                S[L.N_CONTACT] += 1.0
-                _event(events, S, L.EV_CONTACT, t + h, xn)
-        elif xn >= xmax:
-            xn = xmax
-            if cn > 0.0:
-                cn = 0.0
-            if contact != 2.0:
-                S[L.CONTACT] = 2.0
-                S[L.N_FELL] += 1.0
-                _event(events, S, L.EV_FELL, t + h, xn)
-        elif contact != 0.0:
-            S[L.CONTACT] = 0.0
-            _event(events, S, L.EV_RELEASE, t + h, xn)
-        if contact == 1.0 and xn == xmin and acc < 0.0:
-            cn = 0.0
+        # ---- limits of travel (inelastic)
+        xn, cn = travel_limits(xn, cn, xmin, xmax, S, events, t + h)
         # ---- divergence: never write a non-finite state
         if not (math.isfinite(xn) and math.isfinite(cn) and math.isfinite(i_n)) or abs(i_n) > P[P_IDIV]:
-            S[L.STATUS] = L.STATUS_DIVERGED
-            S[L.T_DIVERGED] = t + h
-            _event(events, S, L.EV_DIVERGED, t + h, i_n if math.isfinite(i_n) else 0.0)
+            stop_diverged(S, events, t + h, i_n)
             break
         S[S_X], S[S_C], S[S_I] = xn, cn, i_n
         S[L.T] = t + h
@@ -257,8 +195,7 @@ class StateFeedbackModel(Model):
         P[P_REF_KIND], P[P_REF_MEAN], P[P_REF_AMP] = REF_CODES[rc.kind], rc.mean + off, rc.amplitude
         P[P_REF_FREQ], P[P_REF_TSTEP] = rc.frequency, rc.step_time
         d = cfg.disturbance
-        P[P_VIB_A], P[P_VIB_W], P[P_VIB_T0] = d.vibration_amplitude, 2 * math.pi * d.vibration_frequency, d.vibration_start
-        P[P_PULSE_F], P[P_PULSE_T0], P[P_PULSE_T1] = d.pulse_force, d.pulse_start, d.pulse_start + d.pulse_duration
+        pack_forces(P, P_VIB_A, d)
         P[P_NOISE_X], P[P_NOISE_I] = d.noise_x, d.noise_i
         P[P_IDIV] = cfg.limits.i_diverge
         P[P_METRIC_T0] = cfg.metrics.t_start

@@ -31,6 +31,7 @@ from maglev.design.report import DesignReport
 from maglev.elias import N_RULES, PRINTED_GAINS, EliasParams, derivatives, pdc
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
+from maglev.engine.common import external_force, pack_forces, stop_diverged, travel_limits
 from maglev.engine.rng import normal, seed_state
 
 SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "u_cmd", "i_sq", "x1", "w", "contact")
@@ -42,27 +43,6 @@ NP = P_KGAIN + 2 * N_RULES
 
 S_Y, S_C, S_ISQ, S_U, S_UCMD, S_NEXT, S_W = range(L.HEADER, L.HEADER + 7)
 NS = L.HEADER + 7
-
-
-@njit(cache=True, nogil=True, inline="always")
-def external_force(t, P):
-    """Force pulse plus base vibration ``w(t)`` [N] (positive downwards)."""
-    f = 0.0
-    if P[P_PULSE_F] != 0.0 and P[P_PULSE_T0] <= t < P[P_PULSE_T1]:
-        f += P[P_PULSE_F]
-    if P[P_VIB_A] != 0.0 and t >= P[P_VIB_T0]:
-        f += P[P_VIB_A] * math.sin(P[P_VIB_W] * (t - P[P_VIB_T0]))
-    return f
-
-
-@njit(cache=True, nogil=True)
-def _event(events, S, kind, t, value):
-    n = int(S[L.N_EVENTS])
-    if n < events.shape[0]:
-        events[n, 0] = kind
-        events[n, 1] = t
-        events[n, 2] = value
-    S[L.N_EVENTS] = n + 1
 
 
 @njit(cache=True, nogil=True)
@@ -82,7 +62,7 @@ def kernel(P, S, out, events, n_steps, decim):
     for _ in range(n_steps):
         t = S[L.T]
         y, c = S[S_Y], S[S_C]
-        w = external_force(t, P)
+        w = external_force(t, P, P_VIB_A)
         S[S_W] = w
         if S[L.STEP] >= S[S_NEXT] - 0.5:
             S[S_NEXT] += P[P_T0S]
@@ -118,45 +98,21 @@ def kernel(P, S, out, events, n_steps, decim):
             S[L.ACC_EX] += ex * ex * h
             S[L.ACC_EI] += ei * ei * h
         if rk4:
-            w2 = external_force(t + 0.5 * h, P)
-            w3 = external_force(t + h, P)
+            w2 = external_force(t + 0.5 * h, P, P_VIB_A)
+            w3 = external_force(t + h, P, P_VIB_A)
             a1, b1 = derivatives(y, c, isq, w, m, g, fr, lam, mu)
             a2, b2 = derivatives(y + 0.5 * h * a1, c + 0.5 * h * b1, isq, w2, m, g, fr, lam, mu)
             a3, b3 = derivatives(y + 0.5 * h * a2, c + 0.5 * h * b2, isq, w2, m, g, fr, lam, mu)
             a4, b4 = derivatives(y + h * a3, c + h * b3, isq, w3, m, g, fr, lam, mu)
             yn = y + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
             cn = c + h / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
-            acc = b1
         else:
             dy, dc = derivatives(y, c, isq, w, m, g, fr, lam, mu)
             yn, cn = y + h * dy, c + h * dc
-            acc = dc
-        contact = S[L.CONTACT]
-        if yn <= ymin:
-            yn = ymin
-            if cn < 0.0:
-                cn = 0.0
-            if contact != 1.0:
-                S[L.CONTACT] = 1.0
-                S[L.N_CONTACT] += 1.0
-                _event(events, S, L.EV_CONTACT, t + h, yn)
-        elif yn >= ymax:
-            yn = ymax
-            if cn > 0.0:
-                cn = 0.0
-            if contact != 2.0:
-                S[L.CONTACT] = 2.0
-                S[L.N_FELL] += 1.0
-                _event(events, S, L.EV_FELL, t + h, yn)
-        elif contact != 0.0:
-            S[L.CONTACT] = 0.0
-            _event(events, S, L.EV_RELEASE, t + h, yn)
-        if contact == 1.0 and yn == ymin and acc < 0.0:
-            cn = 0.0
+        # ---- limits of travel (inelastic)
+        yn, cn = travel_limits(yn, cn, ymin, ymax, S, events, t + h)
         if not (math.isfinite(yn) and math.isfinite(cn)):
-            S[L.STATUS] = L.STATUS_DIVERGED
-            S[L.T_DIVERGED] = t + h
-            _event(events, S, L.EV_DIVERGED, t + h, 0.0)
+            stop_diverged(S, events, t + h, 0.0)
             break
         S[S_Y], S[S_C] = yn, cn
         S[L.T] = t + h
@@ -215,8 +171,7 @@ class TSFuzzyModel(Model):
         P[P_T0S] = 1.0 / (cfg.sampling.f0 * h)
         P[P_DT] = h
         P[P_METHOD] = 1.0 if cfg.integration.method == "rk4" else 0.0
-        P[P_VIB_A], P[P_VIB_W], P[P_VIB_T0] = d.vibration_amplitude, 2 * math.pi * d.vibration_frequency, d.vibration_start
-        P[P_PULSE_F], P[P_PULSE_T0], P[P_PULSE_T1] = d.pulse_force, d.pulse_start, d.pulse_start + d.pulse_duration
+        pack_forces(P, P_VIB_A, d)
         P[P_NOISE_X] = d.noise_x
         P[P_METRIC_T0] = cfg.metrics.t_start
         P[P_ZMIN:P_ZMIN + 3] = ts.zmin

@@ -1,0 +1,100 @@
+"""Compiled pieces every kernel shares: the reference profiles, the external forces, events, the
+limits of travel and the divergence stop.
+
+Forces live in a block of six parameters at a kernel's own offset ``base`` of ``P``:
+``[vibration amplitude, vibration angular frequency, vibration start, pulse force, pulse start,
+pulse end]`` (see :func:`pack_forces`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from maglev.engine import layout as L
+
+REF_CODES = {"constant": 0, "step": 1, "square": 2, "triangle": 3, "sine": 4}
+FORCE_BLOCK = 6
+
+
+@njit(cache=True, nogil=True, inline="always")
+def reference(t, kind, mean, amp, freq, t_step):
+    """Reference profile r(t): constant, step (``mean`` to ``mean + amp`` at ``t_step``), square,
+    triangle or sine of frequency ``freq`` about ``mean``."""
+    if kind == 0:
+        return mean
+    if kind == 1:
+        return mean + amp if t >= t_step else mean
+    ph = 2.0 * math.pi * freq * t
+    if kind == 2:
+        return mean + amp if math.sin(ph) >= 0.0 else mean - amp
+    if kind == 3:
+        return mean + amp * (2.0 / math.pi) * math.asin(math.sin(ph))
+    return mean + amp * math.sin(ph)
+
+
+def pack_forces(P, base: int, disturbance) -> None:
+    """Write the force block of a :class:`~maglev.config.DisturbanceConfig` at ``P[base:base + 6]``."""
+    d = disturbance
+    P[base:base + FORCE_BLOCK] = (d.vibration_amplitude, 2 * math.pi * d.vibration_frequency, d.vibration_start,
+                                  d.pulse_force, d.pulse_start, d.pulse_start + d.pulse_duration)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def external_force(t, P, base):
+    """Base vibration ``A sin(w (t - t_v))`` for ``t >= t_v`` plus the force pulse [N], positive downwards."""
+    f = 0.0
+    if P[base] != 0.0 and t >= P[base + 2]:
+        f += P[base] * math.sin(P[base + 1] * (t - P[base + 2]))
+    if P[base + 3] != 0.0 and P[base + 4] <= t < P[base + 5]:
+        f += P[base + 3]
+    return f
+
+
+@njit(cache=True, nogil=True)
+def event(events, S, kind, t, value):
+    """Append ``[kind, t, value]`` to the chunk's event buffer (counted even when it is full)."""
+    n = int(S[L.N_EVENTS])
+    if n < events.shape[0]:
+        events[n, 0] = kind
+        events[n, 1] = t
+        events[n, 2] = value
+    S[L.N_EVENTS] = n + 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def travel_limits(x, c, xmin, xmax, S, events, t):
+    """Inelastic stops at the magnet face ``xmin`` and the floor ``xmax``; reports contact, fell, release.
+
+    Returns the position and velocity after the stops.
+    """
+    contact = S[L.CONTACT]
+    if x <= xmin:
+        x = xmin
+        if c < 0.0:
+            c = 0.0
+        if contact != 1.0:
+            S[L.CONTACT] = 1.0
+            S[L.N_CONTACT] += 1.0
+            event(events, S, L.EV_CONTACT, t, x)
+    elif x >= xmax:
+        x = xmax
+        if c > 0.0:
+            c = 0.0
+        if contact != 2.0:
+            S[L.CONTACT] = 2.0
+            S[L.N_FELL] += 1.0
+            event(events, S, L.EV_FELL, t, x)
+    elif contact != 0.0:
+        S[L.CONTACT] = 0.0
+        event(events, S, L.EV_RELEASE, t, x)
+    return x, c
+
+
+@njit(cache=True, nogil=True)
+def stop_diverged(S, events, t, value):
+    """Mark the run diverged at ``t``: the kernel stops before a non-finite state is stored."""
+    S[L.STATUS] = L.STATUS_DIVERGED
+    S[L.T_DIVERGED] = t
+    event(events, S, L.EV_DIVERGED, t, value if math.isfinite(value) else 0.0)
