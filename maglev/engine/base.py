@@ -58,11 +58,13 @@ class Model:
             return "on_coil"
         if S[L.CONTACT] == 2:
             return "fell"
+        return "saturated" if self.input_saturated(chunk) else "tracking"
+
+    def input_saturated(self, chunk: dict) -> bool:
+        """True when the input sat at its limit over most of the chunk (default: the coil voltage)."""
         v = chunk.get("v")
         vmax = self.cfg.limits.v_max
-        if v is not None and len(v) and np.mean(np.abs(v) >= vmax * (1 - 1e-9)) > 0.5:
-            return "saturated"
-        return "tracking"
+        return v is not None and len(v) > 0 and np.mean(np.abs(v) >= vmax * (1 - 1e-9)) > 0.5
 
 
 _REGISTRY: dict[str, Callable[[Config], Model]] = {}

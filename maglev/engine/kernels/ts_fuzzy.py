@@ -189,14 +189,8 @@ class TSFuzzyModel(Model):
         S[L.RNG] = seed_state(cfg.disturbance.seed)
         return S
 
-    def describe_status(self, S: np.ndarray, chunk: dict) -> str:
-        if S[L.STATUS] == L.STATUS_DIVERGED:
-            return "diverged"
-        if S[L.CONTACT] == 1:
-            return "on_coil"
-        if S[L.CONTACT] == 2:
-            return "fell"
+    def input_saturated(self, chunk: dict) -> bool:
+        """The input is i^2, clamped to [0, i_max^2]."""
         isq = chunk.get("i_sq")
-        if isq is not None and len(isq) and np.mean((isq <= 0.0) | (isq >= self.cfg.fuzzy.i_max ** 2 * (1 - 1e-12))) > 0.5:
-            return "saturated"
-        return "tracking"
+        return isq is not None and len(isq) > 0 and \
+            np.mean((isq <= 0.0) | (isq >= self.cfg.fuzzy.i_max ** 2 * (1 - 1e-12))) > 0.5
