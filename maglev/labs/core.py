@@ -1,0 +1,625 @@
+"""Loading worksheets, computing their expected answers, checking a student's answer, watching a folder."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from maglev.config import Config, ConfigError, list_presets, load_config
+from maglev.labs import compute as C
+from maglev.labs.schema import LANGS, Header, LabError, Parsed, Question, split_file, validate_header
+
+# ------------------------------------------------------------------------------------------
+# text helpers
+# ------------------------------------------------------------------------------------------
+_MATH_RE = re.compile(r"(?<!\\)\$\$(.+?)(?<!\\)\$\$|(?<!\\)\$(?!\$)(.+?)(?<!\\)\$", re.S)
+
+
+def math_segments(text: str) -> list[dict]:
+    """Split Markdown into ``{"kind": "text" | "math_inline" | "math_display", "value": ...}`` pieces.
+
+    The LaTeX is returned exactly as written (without its ``$`` delimiters), for a server-side
+    converter such as ``latex2mathml``; ``\\$`` is a literal dollar sign.
+    """
+    out: list[dict] = []
+    pos = 0
+    for m in _MATH_RE.finditer(text):
+        if m.start() > pos:
+            out.append({"kind": "text", "value": text[pos:m.start()]})
+        if m.group(1) is not None:
+            out.append({"kind": "math_display", "value": m.group(1).strip()})
+        else:
+            out.append({"kind": "math_inline", "value": m.group(2)})
+        pos = m.end()
+    if pos < len(text):
+        out.append({"kind": "text", "value": text[pos:]})
+    return out
+
+
+def _dollar_problem(text: str) -> str | None:
+    bare = text.replace("\\$", "")
+    n2 = bare.count("$$")
+    if n2 % 2:
+        return "an unclosed $$ ... $$ equation"
+    if bare.replace("$$", "").count("$") % 2:
+        return "an unclosed $ ... $ equation"
+    return None
+
+
+_CTRL = {"\x08": "\\b", "\x0c": "\\f", "\r": "\\r", "\t": "\\t", "\x07": "\\a"}
+
+
+def _escape_problem(text: str) -> str | None:
+    for ch, esc in _CTRL.items():
+        if ch in text:
+            return (f"contains a control character ({esc}...): a LaTeX command like \\frac or \\beta was written in a"
+                    " double-quoted TOML string; write the text in single quotes '...' or '''...'''")
+    return None
+
+
+# ------------------------------------------------------------------------------------------
+# numbers typed by students
+# ------------------------------------------------------------------------------------------
+_NUM_RE = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)(e[+-]?\d+)?$", re.I)
+
+
+def parse_number(text: Any) -> float:
+    """A number as a student types it: ``0.0123``, ``0,0123``, ``1,23e-2``, ``1.23 x 10^-2``, ``1.23·10⁻²``.
+
+    Raises ValueError for anything else (the message is in both languages).
+    """
+    if isinstance(text, bool):
+        raise ValueError("não é um número / not a number")
+    if isinstance(text, (int, float)):
+        v = float(text)
+    else:
+        s = str(text).strip().replace(" ", "").replace("\u2212", "-").replace("×", "x").replace("·", "x").replace("*", "x")
+        sup = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹⁻", "0123456789-")
+        m = re.match(r"^(.*?)x10\^?\{?([^}]*)\}?$", s)
+        if m:
+            s = f"{m.group(1)}e{m.group(2).translate(sup)}"
+        if s.count(",") == 1 and "." not in s:
+            s = s.replace(",", ".")
+        elif "," in s:
+            raise ValueError(f"'{text}': use vírgula ou ponto decimal, sem separador de milhar / "
+                             "use one decimal comma or point, no thousands separator")
+        if not _NUM_RE.match(s):
+            raise ValueError(f"'{text}': não é um número / not a number")
+        v = float(s)
+    if not math.isfinite(v):
+        raise ValueError("o número deve ser finito / the number must be finite")
+    return v
+
+
+# ------------------------------------------------------------------------------------------
+# feedback
+# ------------------------------------------------------------------------------------------
+@dataclass
+class Feedback:
+    """The check of one answer. ``to_json(reveal)`` omits the expected value unless revealed or correct."""
+
+    question: str
+    kind: str
+    correct: bool
+    given: Any
+    expected: Any
+    relative_error: float | None = None  #: (given - expected) / |expected|, numbers only
+    direction: str | None = None  #: "high", "low" or None (numbers); the student's value against the expected
+    factor: float | None = None  #: when off by a round factor (1000, 2 pi, 100 ...): that factor
+    message: str = ""
+    hint: str | None = None
+    explain: str | None = None
+    points: float = 0.0
+    valid: bool = True  #: False when the answer could not be read (not a number, unknown choice)
+
+    def to_json(self, reveal: bool = False) -> dict:
+        d = dict(self.__dict__)
+        if not (reveal or self.correct):
+            d.pop("expected")
+        return d
+
+
+_FACTORS = [(1000.0, "1000"), (1e6, "10⁶"), (100.0, "100"), (10.0, "10"), (2 * math.pi, "2π"), (2.0, "2"),
+            (math.sqrt(2), "√2")]
+
+_MSG = {
+    "ok": {"pt": "Correto.", "en": "Correct."},
+    "ok_near": {"pt": "Correto (dentro da tolerância de {tol}).", "en": "Correct (within the tolerance of {tol})."},
+    "high": {"pt": "Seu valor está {pct} acima do esperado.", "en": "Your value is {pct} above the expected one."},
+    "low": {"pt": "Seu valor está {pct} abaixo do esperado.", "en": "Your value is {pct} below the expected one."},
+    "times": {"pt": "Seu valor é cerca de {r} vezes o esperado.", "en": "Your value is about {r} times the expected one."},
+    "factor": {"pt": " Ele difere por um fator de cerca de {f}: confira as unidades ou a fórmula.",
+               "en": " It differs by a factor of about {f}: check the units or the formula."},
+    "sign": {"pt": " O sinal está trocado.", "en": " The sign is wrong."},
+    "tol": {"pt": " (tolerância: {tol})", "en": " (tolerance: {tol})"},
+    "choice_no": {"pt": "Não é esta a alternativa.", "en": "That is not the right option."},
+    "choice_bad": {"pt": "Alternativa desconhecida: {g}. Alternativas: {ids}.", "en": "Unknown option: {g}. Options: {ids}."},
+    "nan": {"pt": "Não foi possível ler um número: {e}", "en": "Could not read a number: {e}"},
+    "zero": {"pt": "O esperado é zero; seu valor está {d} {unit} afastado.", "en": "Zero is expected; your value is {d} {unit} away."},
+}
+
+
+def _fmt_pct(x: float) -> str:
+    x = abs(x) * 100
+    return f"{x:.0f} %" if x >= 10 else f"{x:.2g} %"
+
+
+# ------------------------------------------------------------------------------------------
+# worksheets
+# ------------------------------------------------------------------------------------------
+@dataclass
+class ComputedQuestion:
+    """A question with its expected answer and the configuration it was computed on."""
+
+    step: str
+    q: Question
+    expected: Any = None  #: float (number, measure) or choice id (choice)
+    option_values: dict = field(default_factory=dict)  #: choice with pick: id -> value
+    overrides: dict = field(default_factory=dict)  #: the reference configuration's overrides over the preset
+    error: str | None = None  #: why the expected answer could not be computed
+
+
+class Worksheet:
+    """A loaded worksheet: header, texts, computed answers; one object serves both languages."""
+
+    def __init__(self, path: Path, parsed: Parsed, header: Header, digest: str):
+        self.path = path
+        self.parsed = parsed
+        self.header = header
+        self.digest = digest
+        self.questions: dict[tuple[str, str], ComputedQuestion] = {}
+        self.problems: list[str] = []  #: load problems that do not stop the worksheet (check reports them)
+        self._reproduced: dict[str, dict] = {}
+        self._lock = threading.Lock()
+
+    # -- identity ----------------------------------------------------------------------------
+    @property
+    def id(self) -> str:
+        return self.header.id
+
+    @property
+    def preset(self) -> str:
+        return self.header.preset
+
+    def text(self, section: str, lang: str) -> str:
+        return self.parsed.sections.get((section, lang), "")
+
+    # -- configurations ------------------------------------------------------------------------
+    def overrides(self, step: str | None = None, extra: dict | None = None) -> dict:
+        """Dotted overrides over the preset: the worksheet's ``set``, then the step's, then ``extra``."""
+        ov = dict(self.header.set)
+        if step is not None:
+            ov.update(self.step(step).set)
+        ov.update(extra or {})
+        return ov
+
+    def config(self, step: str | None = None, extra: dict | None = None) -> Config:
+        """The reference configuration (of a step, with extra overrides): a validated :class:`Config`."""
+        return load_config(self.preset, overrides=self.overrides(step, extra))
+
+    def step(self, step_id: str):
+        for s in self.header.steps:
+            if s.id == step_id:
+                return s
+        raise KeyError(f"worksheet {self.id}: no step '{step_id}'")
+
+    def open_controls(self, step: str | None = None) -> list[str]:
+        """Controls the student may move (the worksheet's, plus the step's); everything else is locked."""
+        out = list(self.header.open)
+        if step is not None:
+            out += [k for k in self.step(step).open if k not in out]
+        return out
+
+    # -- answers -------------------------------------------------------------------------------
+    def compute_answers(self) -> None:
+        for s in self.header.steps:
+            for i, q in enumerate(s.questions):
+                cq = ComputedQuestion(step=s.id, q=q)
+                si = self.header.steps.index(s)
+                try:
+                    if q.kind == "choice" and q.pick is not None:
+                        vals = {}
+                        for c in q.choices:
+                            vals[c.id] = self._value(s.id, c.value, cq)
+                        cq.option_values = vals
+                        cq.expected = _pick(q.pick, vals)
+                    else:
+                        val = self._value(s.id, q.answer, cq)
+                        if q.kind == "choice":
+                            cq.expected = _choice_id(q, val)
+                        else:
+                            if isinstance(val, (bool, str)):
+                                raise C.AnswerError(f"a {q.kind} question needs a number; the answer gives {val!r}")
+                            cq.expected = float(val)
+                except (C.AnswerError, ConfigError, KeyError, ValueError, ZeroDivisionError) as exc:
+                    msg = "; ".join(exc.problems) if isinstance(exc, ConfigError) else str(exc)
+                    cq.error = msg
+                    self.problems.append(f"{self.parsed.where(('steps', si, 'questions', i, 'answer'))}:"
+                                         f" question '{s.id}/{q.id}': the expected answer cannot be computed: {msg}")
+                self.questions[(s.id, q.id)] = cq
+
+    def _value(self, step_id: str, spec, cq: ComputedQuestion):
+        cfg = self.config(step_id, spec.set)
+        cq.overrides = self.overrides(step_id, spec.set)
+        return C.evaluate(spec, cfg, self.header.duration)
+
+    def expected(self, step: str, question: str, extra: dict | None = None) -> Any:
+        """The expected answer; with ``extra`` overrides (e.g. the student's live settings) it is recomputed."""
+        cq = self.questions[(step, question)]
+        if not extra:
+            if cq.error:
+                raise C.AnswerError(cq.error)
+            return cq.expected
+        tmp = ComputedQuestion(step=step, q=cq.q)
+        q = cq.q
+        if q.kind == "choice" and q.pick is not None:
+            vals = {c.id: C.evaluate(c.value, self.config(step, {**c.value.set, **extra}), self.header.duration)
+                    for c in q.choices}
+            return _pick(q.pick, vals)
+        val = C.evaluate(q.answer, self.config(step, {**q.answer.set, **extra}), self.header.duration)
+        del tmp
+        return _choice_id(q, val) if q.kind == "choice" else float(val)
+
+    def check(self, step: str, question: str, answer: Any, lang: str = "pt", attempt: int = 1,
+              extra: dict | None = None) -> Feedback:
+        """Check a student's answer (a number or text for number/measure; a choice id for choice).
+
+        ``attempt`` (1, 2, ...) selects the hint shown after a wrong answer; ``extra`` overrides make
+        the expected value that of the student's own live configuration (for measurements).
+        """
+        lang = "en" if lang == "en" else "pt"
+        cq = self.questions.get((step, question))
+        if cq is None:
+            raise KeyError(f"worksheet {self.id}: no question '{step}/{question}'")
+        q = cq.q
+        expected = self.expected(step, question, extra)
+        hint = None
+        if q.hints is not None:
+            hs = q.hints.get(lang)
+            hint = hs[min(max(attempt, 1), len(hs)) - 1] if hs else None
+        explain = q.explain.get(lang) if q.explain else None
+        if q.kind == "choice":
+            ids = [c.id for c in q.choices]
+            g = str(answer).strip()
+            if g not in ids:
+                return Feedback(question, q.kind, False, g, expected, valid=False,
+                                message=_MSG["choice_bad"][lang].format(g=g, ids=", ".join(ids)))
+            ok = g == expected
+            return Feedback(question, q.kind, ok, g, expected, message=_MSG["ok" if ok else "choice_no"][lang],
+                            hint=None if ok else hint, explain=explain if ok else None, points=q.points if ok else 0.0)
+        try:
+            v = parse_number(answer)
+        except ValueError as exc:
+            return Feedback(question, q.kind, False, answer, expected, valid=False,
+                            message=_MSG["nan"][lang].format(e=exc))
+        e = float(expected)
+        tol = q.rel_tol * abs(e) + q.abs_tolerance
+        ok = abs(v - e) <= tol
+        rel = (v - e) / abs(e) if e != 0 else None
+        direction = None if abs(v - e) <= tol else ("high" if v > e else "low")
+        tol_txt = f"{q.rel_tol * 100:g} %" + (f" + {q.abs_tolerance:g} {q.unit}" if q.abs_tolerance else "")
+        if ok:
+            msg = _MSG["ok_near" if v != e else "ok"][lang].format(tol=tol_txt)
+            return Feedback(question, q.kind, True, v, e, rel, None, None, msg, None, explain, q.points)
+        factor = None
+        if e == 0:
+            msg = _MSG["zero"][lang].format(d=f"{abs(v):.3g}", unit=q.unit)
+        else:
+            ratio_v = v / e
+            if ratio_v > 2 or (0 < ratio_v < 0.5):
+                msg = _MSG["times"][lang].format(r=f"{ratio_v:.3g}")
+            else:
+                msg = _MSG[direction][lang].format(pct=_fmt_pct(rel))
+            if v != 0 and (v > 0) != (e > 0) and abs(abs(v) - abs(e)) <= tol:
+                msg = _MSG["sign"][lang].strip()
+            else:
+                if v != 0 and (v > 0) != (e > 0):
+                    msg += _MSG["sign"][lang]
+                ratio = abs(v / e) if v != 0 else 0.0
+                for f, name in _FACTORS:
+                    for r in (f, 1 / f):
+                        if ratio and abs(ratio / r - 1) < max(2 * q.rel_tol, 0.02):
+                            factor = r
+                            msg += _MSG["factor"][lang].format(f=name if r > 1 else f"1/{name}")
+                            break
+                    if factor:
+                        break
+            msg += _MSG["tol"][lang].format(tol=tol_txt)
+        return Feedback(question, q.kind, False, v, e, rel, direction, factor, msg, hint, None, 0.0)
+
+    # -- reproductions ---------------------------------------------------------------------------
+    def reproduce(self, step: str) -> dict | None:
+        """The figure/table a step reproduces from the engine (computed on first use, then kept)."""
+        s = self.step(step)
+        if s.reproduce is None:
+            return None
+        with self._lock:
+            if step not in self._reproduced:
+                self._reproduced[step] = C.reproduce(s.reproduce, self.config(step))
+            return self._reproduced[step]
+
+    # -- for the browser -------------------------------------------------------------------------
+    def to_json(self, lang: str = "pt", answers: bool = False) -> dict:
+        """Everything the web page needs in one language; expected answers only with ``answers=True``.
+
+        Texts are Markdown with LaTeX intact; ``*_segments`` split them into text and math pieces.
+        """
+        lang = "en" if lang == "en" else "pt"
+        h = self.header
+
+        def txt(t):
+            return {"markdown": t, "segments": math_segments(t)}
+
+        steps = []
+        for s in h.steps:
+            qs = []
+            for q in s.questions:
+                cq = self.questions.get((s.id, q.id))
+                item = {"id": q.id, "kind": q.kind, "prompt": txt(q.prompt.get(lang)), "unit": q.unit,
+                        "tolerance": q.rel_tol, "abs_tolerance": q.abs_tolerance, "readout": q.readout,
+                        "points": q.points, "n_hints": len(q.hints.get(lang)) if q.hints else 0,
+                        "choices": [{"id": c.id, "label": txt(c.label.get(lang))} for c in q.choices]}
+                if answers and cq is not None:
+                    item["expected"] = cq.expected
+                    item["error"] = cq.error
+                    item["overrides"] = cq.overrides
+                qs.append(item)
+            steps.append({"id": s.id, "title": s.title.get(lang), "text": txt(self.text(s.id, lang)),
+                          "do": s.do.get(lang) if s.do else [], "set": s.set,
+                          "open": self.open_controls(s.id), "reproduce": s.reproduce,
+                          "reproduce_title": C.REPRODUCTION_TITLES.get(s.reproduce, {}).get(lang) if s.reproduce else None,
+                          "questions": qs})
+        return {"id": h.id, "lang": lang, "title": h.title.get(lang), "source": h.source, "section": h.section,
+                "preset": h.preset, "open": list(h.open), "locked": list(h.locked), "set": dict(h.set),
+                "summary": h.summary.get(lang) if h.summary else None,
+                "intro": txt(self.text("intro", lang)), "steps": steps, "digest": self.digest,
+                "file": self.path.name}
+
+
+def _pick(how: str, vals: dict) -> str:
+    if how == "true":
+        good = [k for k, v in vals.items() if bool(v)]
+        if len(good) != 1:
+            raise C.AnswerError(f"pick = 'true' needs exactly one true option; the values are {vals}")
+        return good[0]
+    for k, v in vals.items():
+        if isinstance(v, (bool, str)):
+            raise C.AnswerError(f"pick = '{how}' needs numbers; option '{k}' gives {v!r}")
+    ordered = sorted(vals.items(), key=lambda kv: kv[1], reverse=(how == "max"))
+    if len(ordered) > 1 and ordered[0][1] == ordered[1][1]:
+        raise C.AnswerError(f"pick = '{how}': options '{ordered[0][0]}' and '{ordered[1][0]}' tie at {ordered[0][1]:g}")
+    return ordered[0][0]
+
+
+def _choice_id(q: Question, val: Any) -> str:
+    ids = [c.id for c in q.choices]
+    if isinstance(val, bool):
+        for yes, no in (("yes", "no"), ("sim", "nao"), ("true", "false")):
+            if yes in ids and no in ids:
+                return yes if val else no
+        raise C.AnswerError(f"the answer is true/false: the choices must be 'yes' and 'no' (got {', '.join(ids)})")
+    if isinstance(val, str):
+        if val not in ids:
+            raise C.AnswerError(f"the answer gives '{val}', which is not a choice id ({', '.join(ids)})")
+        return val
+    raise C.AnswerError(f"a choice answer must give a choice id or true/false, not {val!r}")
+
+
+# ------------------------------------------------------------------------------------------
+# loading
+# ------------------------------------------------------------------------------------------
+def _config_keys_problems(ws: Worksheet) -> list[str]:
+    """Presets, controls and starting values that do not exist or do not validate, with their lines."""
+    P = ws.parsed
+    h = ws.header
+    out = []
+    if h.preset not in list_presets():
+        out.append(f"{P.where(('preset',))}: preset: unknown preset '{h.preset}'; allowed: {', '.join(list_presets())}")
+        return out
+    base = load_config(h.preset).model_dump(mode="json")
+
+    def exists(key: str) -> bool:
+        cur: Any = base
+        for part in key.split("."):
+            if not isinstance(cur, dict) or part not in cur:
+                return False
+            cur = cur[part]
+        return not isinstance(cur, dict)
+
+    def check_keys(keys, loc, what):
+        for j, k in enumerate(keys):
+            if not exists(k):
+                out.append(f"{P.where(loc + (j,))}: {what}: '{k}' is not a control of the configuration"
+                           f" (dotted keys of maglev.config, e.g. sampling.f0)")
+
+    check_keys(h.open, ("open",), "open")
+    check_keys(h.locked, ("locked",), "locked")
+    for k in h.set:
+        if not exists(k):
+            out.append(f"{P.where(('set', k))}: set: '{k}' is not a field of the configuration")
+    try:
+        load_config(h.preset, overrides=h.set)
+    except ConfigError as exc:
+        for prob in exc.problems:
+            key = prob.split(":")[0]
+            out.append(f"{P.where(('set', key))}: set: {prob}")
+        return out
+    for si, s in enumerate(h.steps):
+        check_keys(s.open, ("steps", si, "open"), f"steps[{si}].open")
+        for k in s.set:
+            if not exists(k):
+                out.append(f"{P.where(('steps', si, 'set'))}: step '{s.id}': set: '{k}' is not a field of the configuration")
+        try:
+            ws.config(s.id)
+        except ConfigError as exc:
+            out += [f"{P.where(('steps', si, 'set'))}: step '{s.id}': {p}" for p in exc.problems]
+        for qi, q in enumerate(s.questions):
+            specs = [("answer", q.answer)] + [(f"choices.{c.id}.value", c.value) for c in q.choices]
+            for name, spec in specs:
+                if spec is None:
+                    continue
+                for k in spec.set:
+                    if not exists(k):
+                        out.append(f"{P.where(('steps', si, 'questions', qi, 'answer'))}: question '{s.id}/{q.id}':"
+                                   f" {name}.set: '{k}' is not a field of the configuration")
+        if s.reproduce is not None and s.reproduce not in C.REPRODUCTIONS:
+            out.append(f"{P.where(('steps', si, 'reproduce'))}: step '{s.id}': reproduce: unknown figure or table"
+                       f" '{s.reproduce}'; registered: {', '.join(sorted(C.REPRODUCTIONS))}")
+    return out
+
+
+def _text_problems(ws: Worksheet) -> list[str]:
+    P, h = ws.parsed, ws.header
+    out = []
+    known = {"intro"} | {s.id for s in h.steps}
+    for (sec, lang), line in P.section_lines.items():
+        if sec not in known:
+            out.append(f"{P.path}:{line}: text for '{sec}', which is not a step id ({', '.join(sorted(known))})")
+    for sec in known:
+        have = [lg for lg in LANGS if (sec, lg) in P.sections and P.sections[(sec, lg)].strip()]
+        if sec == "intro" and not have:
+            continue
+        for lg in LANGS:
+            if lg not in have:
+                other = [l2 for l2 in have if l2 != lg]
+                where = P.section_lines.get((sec, other[0])) if other else None
+                line = where if where else P.line_of(("steps",))
+                out.append(f"{P.path}:{line}: missing translation: no text '::: {sec} {lg}'")
+    for (sec, lang), body in P.sections.items():
+        prob = _dollar_problem(body)
+        if prob:
+            out.append(f"{P.path}:{P.section_lines[(sec, lang)]}: the text of '{sec}' ({lang}) has {prob}")
+
+    def walk(obj, loc):
+        if isinstance(obj, dict):
+            for k, v in obj.items():
+                walk(v, loc + (k,))
+        elif isinstance(obj, list):
+            for j, v in enumerate(obj):
+                walk(v, loc + (j,))
+        elif isinstance(obj, str):
+            prob = _escape_problem(obj) or _dollar_problem(obj)
+            if prob:
+                out.append(f"{P.where(loc)}: {'.'.join(map(str, loc))}: {prob}")
+
+    walk(P.header, ())
+    return out
+
+
+def load_worksheet(path: str | Path, compute: bool = True) -> Worksheet:
+    """Load, validate and (by default) compute the expected answers of one worksheet file.
+
+    Raises :class:`LabError` (``file:line: ...`` problems) when the file cannot be used at all;
+    problems that leave the worksheet usable (an answer that cannot be computed) are in
+    ``worksheet.problems`` and make ``labs check`` fail.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise LabError([f"{path}: cannot be read ({exc.strerror})"]) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise LabError([f"{path}:{line}: not UTF-8 text; save the file as UTF-8"]) from None
+    parsed = split_file(text, str(path))
+    header = validate_header(parsed)
+    ws = Worksheet(path, parsed, header, hashlib.sha256(raw).hexdigest()[:16])
+    problems = _config_keys_problems(ws) + _text_problems(ws)
+    if problems:
+        raise LabError(problems)
+    if compute:
+        ws.compute_answers()
+    return ws
+
+
+# ------------------------------------------------------------------------------------------
+# a folder of worksheets, reloaded when it changes
+# ------------------------------------------------------------------------------------------
+def folder_signature(directory: str | Path) -> str:
+    """A fingerprint of the ``*.md`` worksheets in a folder (names, sizes, mtimes): it changes when any does."""
+    d = Path(directory)
+    h = hashlib.sha256()
+    for p in sorted(d.glob("*.md")):
+        try:
+            st = p.stat()
+        except OSError:
+            continue
+        h.update(f"{p.name}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()[:16]
+
+
+class LabLibrary:
+    """The worksheets of one folder for a service: ``refresh()`` reloads only the files that changed.
+
+    >>> lib = LabLibrary("labs"); lib.refresh()
+    >>> ws = lib.get("pabst-1-open-loop"); ws.check("unstable", "time", "0.12", lang="en")
+
+    A file that fails to load keeps its error in ``errors`` (file name -> problems) and its previous
+    good version, if any, stays served until it is fixed.
+    """
+
+    def __init__(self, directory: str | Path, compute: bool = True):
+        self.directory = Path(directory)
+        self.compute = compute
+        self._files: dict[str, tuple[tuple, Worksheet]] = {}  # file name -> (stat key, worksheet)
+        self._signature: str | None = None
+        self.errors: dict[str, list[str]] = {}
+        self._lock = threading.RLock()
+
+    def changed(self) -> bool:
+        """True when the folder's signature differs from the last refresh."""
+        return folder_signature(self.directory) != self._signature
+
+    def refresh(self, force: bool = False) -> list[str]:
+        """Reload changed, new and removed files; returns the names of the files that were (re)loaded."""
+        with self._lock:
+            sig = folder_signature(self.directory)
+            if sig == self._signature and not force:
+                return []
+            seen, reloaded = set(), []
+            for p in sorted(self.directory.glob("*.md")):
+                st = p.stat()
+                key = (st.st_size, st.st_mtime_ns)
+                seen.add(p.name)
+                old = self._files.get(p.name)
+                if old is not None and old[0] == key and not force:
+                    continue
+                try:
+                    ws = load_worksheet(p, compute=self.compute)
+                except LabError as exc:
+                    self.errors[p.name] = exc.problems
+                    continue
+                self.errors.pop(p.name, None)
+                if ws.problems:
+                    self.errors[p.name] = list(ws.problems)
+                self._files[p.name] = (key, ws)
+                reloaded.append(p.name)
+            for name in list(self._files):
+                if name not in seen:
+                    del self._files[name]
+            for name in list(self.errors):
+                if name not in seen:
+                    del self.errors[name]
+            self._signature = sig
+            return reloaded
+
+    def list(self) -> list[Worksheet]:
+        """The loaded worksheets, in file-name order (refreshes first if the folder changed)."""
+        self.refresh()
+        with self._lock:
+            return [ws for _, (_, ws) in sorted(self._files.items())]
+
+    def get(self, worksheet_id: str) -> Worksheet:
+        self.refresh()
+        with self._lock:
+            for _, ws in self._files.values():
+                if ws.id == worksheet_id:
+                    return ws
+        raise KeyError(f"no worksheet '{worksheet_id}' in {self.directory}")

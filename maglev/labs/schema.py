@@ -1,0 +1,430 @@
+"""The worksheet file format: TOML front matter between ``+++`` lines, then Markdown step texts.
+
+A worksheet file ``labs/NAME.md``::
+
+    +++
+    id = "pabst-1-open-loop"
+    title.pt = "..."          # every text in both languages: .pt (pt-BR) and .en
+    title.en = "..."
+    source = "Pabst (2018)"
+    section = "1, 3.1; Figure 11"
+    preset = "pabst-open-loop"
+    open = ["initial.x"]       # controls the student may move (dotted keys of maglev.config)
+    [set]                       # starting values, merged over the preset: the reference configuration
+    "initial.x" = 0.0199
+
+    [[steps]]
+    id = "unstable"
+    title.pt = "..."
+    title.en = "..."
+    do.pt = ["..."]            # things to do in the live lab
+    do.en = ["..."]
+    set = { "initial.x" = 0.0201 }   # applied when the student enters the step (and to its answers)
+    reproduce = "pabst-figure-11"    # a registered figure/table of the source, shown beside the run
+
+    [[steps.questions]]
+    id = "direction"
+    kind = "number"            # number | choice | measure
+    prompt.pt = '...$i_e$...'  # LaTeX is kept verbatim: use single quotes for text with backslashes
+    prompt.en = '...'
+    unit = "A"
+    tolerance = 0.02           # relative (default 2 %; 10 % for measure)
+    answer = { compute = "equilibrium_current", args = { x_e = 0.02 } }
+    hints.pt = ["..."]
+    hints.en = ["..."]
+    +++
+
+    ::: intro pt
+    Texto de abertura, com $$f_{mag} = \\frac{i^2}{2}\\frac{dL}{dx}$$ ...
+    ::: intro en
+    Opening text ...
+    ::: unstable pt
+    Texto do passo ...
+    ::: unstable en
+    Step text ...
+
+The expected answer is never a typed number: ``answer`` names one source (``design``, ``paper_check``,
+``simulate`` or ``compute``), evaluated when the worksheet loads (see :mod:`maglev.labs.compute`).
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+LANGS = ("pt", "en")
+ID_RE = r"^[a-z0-9][a-z0-9_-]{0,63}$"
+
+
+class LabError(ValueError):
+    """A worksheet could not be loaded; ``problems`` are ``file:line: message`` strings."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = problems
+        super().__init__("\n".join(problems))
+
+
+class _M(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=False)
+
+
+class Text(_M):
+    """A text in both languages (Markdown with LaTeX kept verbatim)."""
+
+    pt: str = Field(min_length=1)
+    en: str = Field(min_length=1)
+
+    def get(self, lang: str) -> str:
+        return self.en if lang == "en" else self.pt
+
+
+class TextList(_M):
+    """A list of texts in both languages, item by item."""
+
+    pt: list[str]
+    en: list[str]
+
+    @model_validator(mode="after")
+    def _same_length(self):
+        if len(self.pt) != len(self.en):
+            raise ValueError(f"missing translation: {len(self.pt)} items in .pt but {len(self.en)} in .en")
+        if any(not s.strip() for s in self.pt + self.en):
+            raise ValueError("empty item")
+        return self
+
+    def get(self, lang: str) -> list[str]:
+        return list(self.en if lang == "en" else self.pt)
+
+
+SIM_STATS = ("mean", "std", "min", "max", "peak", "final", "rms", "power", "p2p", "dominant_frequency",
+             "settling_time", "overshoot")
+
+
+class AnswerSpec(_M):
+    """Where an expected answer comes from: exactly one of ``design``, ``paper_check``, ``simulate``, ``compute``.
+
+    * ``design = "gains.inner.kp"`` — a value of the design report (``gains.``, ``figures.``, ``poles.``);
+    * ``paper_check = "PD zeta (3 % overshoot)"`` with ``field = "computed" | "paper" | "agrees"``;
+    * ``simulate = "P_ei"`` (a run metric, e.g. ``P_ex``, ``contacts``, ``step.overshoot``) or
+      ``simulate = "std(x)"`` (a statistic of a recorded signal: mean, std, min, max, peak, final, rms,
+      power, p2p, dominant_frequency, settling_time, overshoot) over ``window = [t0, t1]``;
+    * ``compute = "equilibrium_current"`` with ``args = { x_e = 0.02 }`` — a named computation
+      registered in :mod:`maglev.labs.compute`.
+
+    ``set`` adds question-specific overrides to the reference configuration; ``duration`` is the
+    simulated time; ``scale`` multiplies a number (e.g. 1000 for m -> mm).
+    """
+
+    design: str | None = None
+    paper_check: str | None = None
+    field: Literal["computed", "paper", "agrees"] = "computed"
+    simulate: str | None = None
+    compute: str | None = None
+    args: dict[str, Any] = Field(default_factory=dict)
+    set: dict[str, Any] = Field(default_factory=dict)
+    duration: float | None = Field(None, gt=0, le=60)
+    window: list[float] | None = None
+    f_min: float = Field(0.0, ge=0)
+    scale: float = 1.0
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        given = [k for k in ("design", "paper_check", "simulate", "compute") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("an answer names exactly one of design, paper_check, simulate, compute"
+                             f" (got {', '.join(given) or 'none'})")
+        if self.window is not None and not (1 <= len(self.window) <= 2):
+            raise ValueError("window = [t0] or [t0, t1] in seconds")
+        for k, v in self.args.items():
+            if not isinstance(v, (int, float, str, bool)):
+                raise ValueError(f"args.{k}: only numbers, text and true/false are allowed")
+        return self
+
+    @field_validator("set", mode="before")
+    @classmethod
+    def _flatten(cls, v):
+        return flatten(v) if isinstance(v, dict) else v
+
+
+class Choice(_M):
+    id: str = Field(pattern=ID_RE)
+    label: Text
+    value: AnswerSpec | None = None  #: with the question's ``pick``: the option whose value is max/min/true
+
+
+class Question(_M):
+    id: str = Field(pattern=ID_RE)
+    kind: Literal["number", "choice", "measure"]
+    prompt: Text
+    unit: str = ""
+    tolerance: float | None = Field(None, gt=0, le=10, description="relative tolerance (default 0.02; measure 0.10)")
+    abs_tolerance: float = Field(0.0, ge=0, description="absolute tolerance, added to the relative one")
+    answer: AnswerSpec | None = None
+    choices: list[Choice] = Field(default_factory=list)
+    pick: Literal["max", "min", "true"] | None = None
+    readout: str | None = Field(None, description="measure: the live signal or readout to read the value from")
+    hints: TextList | None = None
+    explain: Text | None = None
+    points: float = Field(1.0, ge=0, le=100)
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.kind in ("number", "measure"):
+            if self.answer is None:
+                raise ValueError(f"a {self.kind} question needs an answer = {{ ... }}")
+            if self.choices or self.pick:
+                raise ValueError(f"a {self.kind} question has no choices or pick")
+        else:
+            if len(self.choices) < 2:
+                raise ValueError("a choice question needs at least two choices")
+            ids = [c.id for c in self.choices]
+            if len(set(ids)) != len(ids):
+                raise ValueError("choice ids must be unique")
+            valued = [c.value is not None for c in self.choices]
+            if self.pick is not None:
+                if self.answer is not None or not all(valued):
+                    raise ValueError("with pick, every choice has a value = { ... } and the question no answer")
+            elif self.answer is None or any(valued):
+                raise ValueError("a choice question needs either answer = { ... } (giving a choice id or true/false)"
+                                 " or pick = 'max' | 'min' | 'true' with a value on every choice")
+        return self
+
+    @property
+    def rel_tol(self) -> float:
+        return self.tolerance if self.tolerance is not None else (0.10 if self.kind == "measure" else 0.02)
+
+
+class Step(_M):
+    id: str = Field(pattern=ID_RE)
+    title: Text
+    do: TextList | None = None
+    set: dict[str, Any] = Field(default_factory=dict)
+    open: list[str] = Field(default_factory=list)
+    reproduce: str | None = None
+    questions: list[Question] = Field(default_factory=list)
+
+    @field_validator("set", mode="before")
+    @classmethod
+    def _flatten(cls, v):
+        return flatten(v) if isinstance(v, dict) else v
+
+    @model_validator(mode="after")
+    def _unique(self):
+        ids = [q.id for q in self.questions]
+        if len(set(ids)) != len(ids):
+            raise ValueError("question ids must be unique within a step")
+        return self
+
+
+class Header(_M):
+    id: str = Field(pattern=ID_RE)
+    title: Text
+    source: str = Field(min_length=1, max_length=200)
+    section: str = Field(min_length=1, max_length=200)
+    preset: str = Field(min_length=1)
+    open: list[str] = Field(default_factory=list)
+    locked: list[str] = Field(default_factory=list)
+    set: dict[str, Any] = Field(default_factory=dict)
+    duration: float | None = Field(None, gt=0, le=60, description="simulated time of the answer runs (default: preset's)")
+    summary: Text | None = None
+    steps: list[Step] = Field(min_length=1)
+
+    @field_validator("set", mode="before")
+    @classmethod
+    def _flatten(cls, v):
+        return flatten(v) if isinstance(v, dict) else v
+
+    @model_validator(mode="after")
+    def _unique(self):
+        ids = [s.id for s in self.steps]
+        if len(set(ids)) != len(ids):
+            raise ValueError("step ids must be unique")
+        if "intro" in ids:
+            raise ValueError("'intro' is reserved for the opening text; choose another step id")
+        return self
+
+
+def flatten(d: dict, prefix: str = "") -> dict:
+    """``{"sampling": {"f0": 1}}`` and ``{"sampling.f0": 1}`` both give ``{"sampling.f0": 1}``."""
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# splitting a file and finding lines
+# ------------------------------------------------------------------------------------------
+SECTION_RE = re.compile(r"^:::\s*([a-z0-9][a-z0-9_-]*)\s+(pt|en)\s*$")
+
+
+class Parsed:
+    """A split worksheet file: header dictionary, body sections and where everything is."""
+
+    def __init__(self, path: str, header: dict, header_line0: int, key_lines: dict, sections: dict, section_lines: dict):
+        self.path = path
+        self.header = header
+        self.header_line0 = header_line0  #: file line of the first front-matter line (1-based)
+        self.key_lines = key_lines  #: path tuple -> line within the front matter (1-based)
+        self.sections = sections  #: (step_id, lang) -> Markdown text
+        self.section_lines = section_lines  #: (step_id, lang) -> file line of the marker
+
+    def line_of(self, loc: tuple) -> int:
+        """File line of a location ``("steps", 0, "questions", 1, "answer")`` (longest known prefix)."""
+        loc = tuple(loc)
+        while loc:
+            if loc in self.key_lines:
+                return self.header_line0 + self.key_lines[loc] - 1
+            loc = loc[:-1]
+        return self.header_line0
+
+    def where(self, loc: tuple) -> str:
+        return f"{self.path}:{self.line_of(loc)}"
+
+
+def split_file(text: str, path: str) -> Parsed:
+    lines = text.splitlines()
+    if not lines or lines[0].strip() != "+++":
+        raise LabError([f"{path}:1: a worksheet starts with a line '+++', then its TOML header, then '+++'"])
+    try:
+        end = next(i for i in range(1, len(lines)) if lines[i].strip() == "+++")
+    except StopIteration:
+        raise LabError([f"{path}:1: the header opened by '+++' on line 1 is never closed by a second '+++' line"]) from None
+    head = "\n".join(lines[1:end])
+    try:
+        header = tomllib.loads(head)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc)
+        m = re.search(r"line (\d+)", msg)
+        line = int(m.group(1)) + 1 if m else 2
+        hint = ""
+        if "escape" in msg.lower():
+            hint = " (LaTeX backslashes: write the text in single quotes '...' or '''...''', not in double quotes)"
+        raise LabError([f"{path}:{line}: the header is not valid TOML: {msg}{hint}"]) from None
+    key_lines = toml_key_lines(lines[1:end])
+    sections: dict = {}
+    section_lines: dict = {}
+    cur = None
+    buf: list[str] = []
+    problems = []
+    for n in range(end + 1, len(lines)):
+        ln = lines[n]
+        m = SECTION_RE.match(ln.strip())
+        if m:
+            if cur is not None:
+                sections[cur] = "\n".join(buf).strip()
+            cur = (m.group(1), m.group(2))
+            if cur in section_lines:
+                problems.append(f"{path}:{n + 1}: the text of '{cur[0]}' in '{cur[1]}' is given twice"
+                                f" (first on line {section_lines[cur]})")
+            section_lines[cur] = n + 1
+            buf = []
+        elif ln.strip() == ":::":
+            continue  # an optional closing fence
+        elif cur is None:
+            if ln.strip():
+                problems.append(f"{path}:{n + 1}: text before the first section marker; start it with a line"
+                                " '::: intro pt' (or '::: <step-id> pt|en')")
+        else:
+            buf.append(ln)
+    if cur is not None:
+        sections[cur] = "\n".join(buf).strip()
+    if problems:
+        raise LabError(problems)
+    return Parsed(path, header, 2, key_lines, sections, section_lines)
+
+
+_KEY_RE = re.compile(r'^\s*((?:"[^"]*"|\'[^\']*\'|[A-Za-z0-9_-]+)(?:\s*\.\s*(?:"[^"]*"|\'[^\']*\'|[A-Za-z0-9_-]+))*)\s*=')
+_PART_RE = re.compile(r'"([^"]*)"|\'([^\']*)\'|([A-Za-z0-9_-]+)')
+
+
+def _key_parts(key: str) -> list[str]:
+    return [a or b or c for a, b, c in _PART_RE.findall(key)]
+
+
+def toml_key_lines(lines: list[str]) -> dict[tuple, int]:
+    """Map each table and key of a TOML text to its line (1-based), arrays of tables by index.
+
+    A light scan, enough to point an author at the line of a schema error: ``[[steps]]`` and
+    ``[[steps.questions]]`` count their entries, ``key = value`` lines (dotted keys too) are recorded
+    under the current table, multi-line strings and arrays are skipped.
+    """
+    out: dict[tuple, int] = {}
+    counters: dict[tuple, int] = {}
+    current: tuple = ()
+    open_ml: str | None = None
+    depth = 0  # open brackets of a multi-line array / inline table
+    for n, raw in enumerate(lines, start=1):
+        line = raw
+        if open_ml is not None:
+            if open_ml in line:
+                open_ml = None
+            continue
+        if depth > 0:
+            depth += line.count("[") + line.count("{") - line.count("]") - line.count("}")
+            continue
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        if s.startswith("[["):
+            parts = _key_parts(s[2:s.find("]]")])
+            base: tuple = ()
+            for j, p in enumerate(parts):
+                base = base + (p,)
+                if j < len(parts) - 1 and base in counters:
+                    base = base + (counters[base],)
+            counters[base] = counters.get(base, -1) + 1
+            current = base + (counters[base],)
+            out.setdefault(base, n)
+            out[current] = n
+            continue
+        if s.startswith("["):
+            parts = _key_parts(s[1:s.find("]")])
+            base = ()
+            for p in parts:
+                base = base + (p,)
+                if base in counters:
+                    base = base + (counters[base],)
+            current = base
+            out[current] = n
+            continue
+        m = _KEY_RE.match(line)
+        if not m:
+            continue
+        key = current + tuple(_key_parts(m.group(1)))
+        out[key] = n
+        rest = line[m.end():].strip()
+        for delim in ('"""', "'''"):
+            if rest.startswith(delim) and rest.count(delim) == 1:
+                open_ml = delim
+        if open_ml is None:
+            # strip strings before counting brackets
+            bare = re.sub(r'"(?:[^"\\]|\\.)*"|\'[^\']*\'', "", rest)
+            depth = bare.count("[") + bare.count("{") - bare.count("]") - bare.count("}")
+            if depth < 0:
+                depth = 0
+    return out
+
+
+def validate_header(parsed: Parsed) -> Header:
+    try:
+        return Header.model_validate(parsed.header)
+    except ValidationError as err:
+        problems = []
+        for e in err.errors():
+            loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+            name = ".".join(str(p) for p in loc) or "header"
+            msg = e["msg"].removeprefix("Value error, ")
+            if e["type"] == "extra_forbidden":
+                msg = "unknown field"
+            elif e["type"] == "missing":
+                msg = "missing" + (" (a translation: every text needs .pt and .en)" if loc and loc[-1] in LANGS else "")
+            problems.append(f"{parsed.where(loc)}: {name}: {msg}")
+        raise LabError(problems) from None
