@@ -51,6 +51,9 @@ class Health(BaseModel):
     viser: str
     live_sessions: int
     max_sessions: int
+    frame_rate: float = 0.0
+    frame_loop_ms_p50: float | None = None  #: wall time of one pass of the frame loop (all sessions)
+    frame_loop_ms_p95: float | None = None
 
 
 class ProblemItem(BaseModel):

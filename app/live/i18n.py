@@ -67,7 +67,7 @@ _T: dict[str, tuple[str, str]] = {
     "plot_v": ("Tensão v e limites [V]", "Voltage v and limits [V]"),
     "plot_u": ("Saída da malha externa u [m/s²]", "Outer-loop output u [m/s²]"),
     "spectrum_signal": ("Espectro do sinal", "Spectrum of signal"),
-    "spectrum": ("Espectro de amplitude [dB] (últimos segundos)", "Amplitude spectrum [dB] (last seconds)"),
+    "spectrum": ("Espectro de amplitude [dB] (últimos 2 s)", "Amplitude spectrum [dB] (last 2 s)"),
     "bode": ("Bode da malha (ganhos atuais) [dB]", "Loop Bode (current gains) [dB]"),
     "poles": ("Polos de malha fechada", "Closed-loop poles"),
     "step_figures": ("Resposta ao degrau", "Step response"),

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import re
 import secrets
+import sys
 import threading
 import time
 import warnings
@@ -71,6 +72,11 @@ class LabManager:
 
     # -- lifecycle ------------------------------------------------------------------------------
     def start(self) -> None:
+        # Many short GIL holders (frame loop, viser's loop, the relay) and a kernel that releases the
+        # GIL on every chunk: with the default 5 ms switch interval each re-acquire can wait 5 ms and
+        # a frame of 60 sessions takes hundreds of ms (measured). A short interval keeps frames on time.
+        if self.settings.gil_switch_interval:
+            sys.setswitchinterval(self.settings.gil_switch_interval)
         self.server = viser.ViserServer(host="127.0.0.1", port=self.settings.viser_port, verbose=False)
         self.viser_port = self.server.get_port()
         self.server.gui.configure_theme(show_share_button=False, show_logo=False)

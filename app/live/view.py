@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import random
 import threading
 import time
 from typing import Any, Callable
@@ -18,6 +19,7 @@ import viser
 
 from app.live.geometry import layout_for, position_range, torus
 from app.live.i18n import LANGS, t
+from app.live.viser_compat import set_position, set_uplot_data
 from app.live.session import TIME_SCALES, LabSession
 
 log = logging.getLogger("maglev.view")
@@ -67,6 +69,10 @@ class LabView:
         self._design_shown: dict | None = None
         self.frames = 0
         self.closed = False
+        self._last_plot = 0.0
+        # spectra of many students are spread over the period, not all in one frame
+        self._last_spectrum = time.monotonic() - random.random() * manager.settings.spectrum_period
+        self._last_x = self._last_xr = math.nan
 
     # ------------------------------------------------------------------------------------
     # building
@@ -81,6 +87,12 @@ class LabView:
                 self._build_gui()
             self._built_version = self.session.version
             self.refresh_design()
+
+    @property
+    def _current_ref(self) -> bool:
+        """The current loop alone: the reference is a current, not a position."""
+        cfg = self.session.cfg
+        return cfg.architecture == "cascade" and cfg.outer.kind == "none"
 
     def rebuild(self) -> None:
         with self._lock:
@@ -434,23 +446,29 @@ class LabView:
         ses = self.session
         if self._built_version != ses.version:
             self._sync_controls()
-        data = ses.plot_data(self.settings.plot_points)
+        plots_due = now - self._last_plot >= 1.0 / self.settings.plot_rate - 1e-3
         with self._lock, self.client.atomic():
             lay = self.layout
-            t_ = data["t"]
-            if len(t_):
-                x = data["x"][-1]
-                if math.isfinite(x):
-                    self._sphere.position = (0.0, 0.0, -lay.depth(float(x)))
-                xr = data.get("x_ref")
-                current = ses.cfg.architecture == "cascade" and ses.cfg.outer.kind == "none"
-                if xr is not None and math.isfinite(xr[-1]) and not current:
-                    self._ref.position = (0.0, 0.0, -lay.depth(float(xr[-1])))
+            if plots_due:
+                data = ses.plot_data(self.settings.plot_points)
+                self._last_plot = now
+                last = {k: (float(v[-1]) if len(v) else math.nan) for k, v in data.items()}
+            else:
+                last = ses.readout()
+            x = last.get("x", math.nan)
+            if math.isfinite(x) and x != self._last_x:
+                self._last_x = x
+                set_position(self._sphere, (0.0, 0.0, -lay.depth(x)))
+            xr = last.get("x_ref", math.nan)
+            if math.isfinite(xr) and xr != self._last_xr and not self._current_ref:
+                self._last_xr = xr
+                set_position(self._ref, (0.0, 0.0, -lay.depth(xr)))
+            if plots_due and len(data["t"]):
                 self._push_plots(data)
             if now - self._last_readout >= 0.1:
                 self._last_readout = now
                 self._handles["readout"].content = self._readout_text()
-            if now - self._last_spectrum >= 1.0:
+            if now - self._last_spectrum >= self.settings.spectrum_period:
                 self._last_spectrum = now
                 self._push_spectrum()
         self.frames += 1
@@ -463,15 +481,15 @@ class LabView:
         current = self.session.cfg.architecture == "cascade" and self.session.cfg.outer.kind == "none"
         k = 1.0 if current else 1e3
         xk = 1e3
-        self._plots["x"].data = (t_, clean(d["x"]) * xk, clean(d["x_ref"]) * k)
-        self._plots["i"].data = (t_, clean(d["i"]), clean(d["i_ref"]))
+        set_uplot_data(self._plots["x"], (t_, clean(d["x"]) * xk, clean(d["x_ref"]) * k))
+        set_uplot_data(self._plots["i"], (t_, clean(d["i"]), clean(d["i_ref"])))
         vmax = float(self.session.cfg.limits.v_max)
         ones = np.ones_like(t_)
-        self._plots["v"].data = (t_, clean(d["v"]), ones * vmax, -ones * vmax)
-        self._plots["u"].data = (t_, clean(d["u"]))
+        set_uplot_data(self._plots["v"], (t_, clean(d["v"]), ones * vmax, -ones * vmax))
+        set_uplot_data(self._plots["u"], (t_, clean(d["u"])))
 
     def _push_spectrum(self) -> None:
-        s = self.session.spectrum()
+        s = self.session.spectrum(seconds=self.settings.spectrum_seconds)
         f, a = s["f"], s["amplitude"]
         sel = (f > 0) & np.isfinite(a)
         f, a = f[sel], a[sel]
@@ -486,7 +504,7 @@ class LabView:
         # the controller's Nyquist frequency f0/2 as a spike: what lies beyond it aliases
         nyq = np.full_like(f, floor)
         nyq[int(np.argmin(np.abs(f - self.session.cfg.sampling.f0 / 2)))] = float(db.max())
-        self._plots["spectrum"].data = (f, db, nyq)
+        set_uplot_data(self._plots["spectrum"], (f, db, nyq))
 
     def _sync_controls(self) -> None:
         """After a change from elsewhere (another tab of this session, a reset), show the current values."""

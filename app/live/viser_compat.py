@@ -36,3 +36,44 @@ def request_path(server: "viser.ViserServer", client: "viser.ClientHandle") -> s
     conn = live.get(client.client_id)
     request = getattr(conn, "request", None)
     return getattr(request, "path", None)
+
+
+# ---------------------------------------------------------------------------------------------
+# Per-frame fast paths. Assigning ``handle.position`` or ``uplot.data`` goes through viser's generic
+# validation (type-hint casting, ``np.allclose``): ~90-110 us each, most of a frame's cost with many
+# students. The live lab sends the same messages directly through the handle's own queue (the
+# scene path keeps viser's per-client owner stamp). Falls back to the public setters if viser's
+# internals differ; tests/test_app_live.py checks the frames still carry these updates.
+# ---------------------------------------------------------------------------------------------
+try:
+    from viser import _messages as _vm
+
+    _SetPosition = _vm.SetPositionMessage
+    _GuiUpdate = _vm.GuiUpdateMessage
+except (ImportError, AttributeError):  # pragma: no cover - another viser
+    _SetPosition = _GuiUpdate = None
+
+
+def set_position(handle, xyz: tuple[float, float, float]) -> None:
+    impl = getattr(handle, "_impl", None)
+    queue = getattr(getattr(impl, "api", None), "_queue_scene_message", None)
+    if _SetPosition is None or queue is None or getattr(impl, "removed", False):
+        handle.position = xyz
+        return
+    pos = (float(xyz[0]), float(xyz[1]), float(xyz[2]))
+    impl.position[:] = pos
+    queue(_SetPosition(impl.name, pos))
+
+
+def set_uplot_data(handle, data: tuple) -> None:
+    impl = getattr(handle, "_impl", None)
+    gui_api = getattr(impl, "gui_api", None)
+    iface = getattr(gui_api, "_websock_interface", None)
+    if _GuiUpdate is None or iface is None or getattr(impl, "removed", False):
+        handle.data = data
+        return
+    import numpy as np
+
+    arrays = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in data)
+    impl.props.data = arrays
+    iface.queue_message(_GuiUpdate(impl.uuid, {"data": arrays}))

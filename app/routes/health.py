@@ -5,7 +5,6 @@ from __future__ import annotations
 import viser
 from fastapi import APIRouter, Depends
 
-import app as _app_pkg  # noqa: F401
 from app.dependencies import get_app_settings, get_lab_manager
 from app.schemas import Health
 
@@ -18,5 +17,10 @@ def healthz(settings=Depends(get_app_settings), labs=Depends(get_lab_manager)) -
         from maglev import __version__ as version
     except ImportError:  # pragma: no cover
         version = "unknown"
+    p50 = p95 = None
+    if labs is not None and labs.frame_times:
+        ft = sorted(labs.frame_times)
+        p50, p95 = ft[len(ft) // 2] * 1e3, ft[min(len(ft) - 1, int(0.95 * len(ft)))] * 1e3
     return Health(version=version, viser=viser.__version__, live_sessions=labs.live_count() if labs else 0,
-                  max_sessions=settings.max_sessions)
+                  max_sessions=settings.max_sessions, frame_rate=settings.frame_rate,
+                  frame_loop_ms_p50=p50, frame_loop_ms_p95=p95)

@@ -1,0 +1,35 @@
+"""Warm the compiled engine's cache (``python -m app.warm``): the Docker image runs it at build time.
+
+Runs a short simulation and a design of every preset, so the numba kernels are compiled and cached
+(``NUMBA_CACHE_DIR``) before the first student arrives. Prints one line per preset; exit 1 if none ran.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+def main() -> int:
+    import maglev
+
+    from app.live.session import run_design
+
+    ok = 0
+    for name in maglev.list_presets():
+        t0 = time.perf_counter()
+        try:
+            cfg = maglev.load_config(name)
+            sim = maglev.Simulation(cfg)
+            sim.advance(0.01)
+            maglev.simulate(cfg, duration=0.01)
+            run_design(maglev, cfg)
+            ok += 1
+            print(f"warm {name}: {time.perf_counter() - t0:.1f} s", flush=True)
+        except Exception as exc:  # one preset that cannot run must not stop the image build
+            print(f"warm {name}: FAILED {type(exc).__name__}: {exc}", flush=True)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,222 @@
+"""Load benchmark of the live lab: N synthetic browser sessions on loopback, bounded in count and time.
+
+    .venv/bin/python benchmarks/bench_live.py --sessions 60 --seconds 20
+
+It starts the service (``python -m app.server``) in a child process on a free 127.0.0.1 port, opens
+N websocket sessions through the relay (each its own lab, as N students), lets them run, and prints:
+
+- frames/s received per session (all sessions count frames; a few also decode them and count the
+  sphere's moves, to check a frame is a real update),
+- slider latency: a few sessions move the reference slider and time the reference marker's first
+  move in the frames they receive (send -> visible effect, through relay, simulation and viser),
+- CPU of the service process (cores, and per session) and its memory.
+
+The synthetic clients run in this process and use CPU of the same machine: on a 2-core machine
+they take part of what the service could use (their own CPU is printed too). Everything stops by
+itself after ``--seconds``; the child process is always ended.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import resource
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import httpx  # noqa: E402
+import websockets  # noqa: E402
+
+from app.live.manager import new_session_id  # noqa: E402
+from app.live.probe import ProbeClient, camera_message, percentile  # noqa: E402
+from app.live.viser_compat import SUBPROTOCOL  # noqa: E402
+
+MAX_SESSIONS, MAX_SECONDS = 200, 300
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def proc_cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    tick = os.sysconf("SC_CLK_TCK")
+    return (int(fields[11]) + int(fields[12])) / tick  # utime + stime
+
+
+def proc_rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+class CountingClient:
+    """A light session: keeps the websocket drained and counts frames (no decoding)."""
+
+    def __init__(self, url: str):
+        self.url = url
+        self.times: list[float] = []
+        self.bytes = 0
+        self.error: str | None = None
+
+    async def run(self, seconds: float) -> None:
+        try:
+            async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None, compression=None,
+                                          open_timeout=60, ping_interval=None) as ws:
+                await ws.send(camera_message())
+                end = time.monotonic() + seconds
+                while (left := end - time.monotonic()) > 0:
+                    try:
+                        raw = await asyncio.wait_for(ws.recv(), timeout=left)
+                    except asyncio.TimeoutError:
+                        break
+                    self.times.append(time.monotonic())
+                    self.bytes += len(raw)
+        except Exception as exc:  # reported, not raised: one failed session must not hide the rest
+            self.error = f"{type(exc).__name__}: {exc}"
+
+
+async def latency_probe(p: ProbeClient, start_at: float, stop_at: float, out: list[float]) -> None:
+    while time.monotonic() < start_at:
+        await asyncio.sleep(0.05)
+    if "reference.mean" not in p.controls or p.marker_z is None:
+        return
+    await p.set_control("reference.amplitude", 0.0)
+    await p.set_control("reference.kind", "constant")
+    await asyncio.sleep(0.6)
+    target = 25.0
+    while time.monotonic() < stop_at - 1.0:
+        z0 = p.marker_z
+        t0 = await p.set_control("reference.mean", target)
+        end = t0 + 2.0
+        seen = None
+        while time.monotonic() < end:
+            hit = next((t for t, z in reversed(p.marker_times) if t >= t0 and abs(z - z0) > 3e-4), None)
+            if hit is not None:
+                seen = hit
+                break
+            await asyncio.sleep(0.002)
+        out.append((seen - t0) if seen is not None else float("inf"))
+        target = 15.0 if target == 25.0 else 25.0
+        await asyncio.sleep(0.5)
+
+
+async def run(args) -> dict:
+    port = free_port()
+    env = dict(os.environ, MAGLEV_MAX_SESSIONS=str(args.sessions + 5), MAGLEV_LOG_LEVEL="warning",
+               MAGLEV_FRAME_RATE=str(args.frame_rate))
+    server = subprocess.Popen([sys.executable, "-m", "app.server", "--host", "127.0.0.1", "--port", str(port)],
+                              cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        async with httpx.AsyncClient() as http:
+            for _ in range(600):
+                try:
+                    if (await http.get(base + "/healthz", timeout=1)).status_code == 200:
+                        break
+                except httpx.HTTPError:
+                    pass
+                await asyncio.sleep(0.1)
+            else:
+                raise RuntimeError("service did not start")
+        n_probe = min(args.probes, args.sessions)
+        url = lambda: f"ws://127.0.0.1:{port}/lab/{args.preset}/{new_session_id()}"  # noqa: E731
+        probes = [ProbeClient(url()) for _ in range(n_probe)]
+        counters = [CountingClient(url()) for _ in range(args.sessions - n_probe)]
+        total = args.ramp + args.seconds
+        t_start = time.monotonic()
+        tasks = []
+        # open the sessions over --ramp seconds (students do not all click at once)
+        everyone = [(c, c.run) for c in counters] + [(p, p.run) for p in probes]
+        for k, (_c, fn) in enumerate(everyone):
+            tasks.append(asyncio.create_task(fn(total - args.ramp * k / max(1, len(everyone)))))
+            await asyncio.sleep(args.ramp / max(1, len(everyone)))
+        t_measure = time.monotonic() + 1.0  # one settling second after the last session opened
+        lat: list[float] = []
+        for p in probes:
+            tasks.append(asyncio.create_task(latency_probe(p, t_measure, t_start + total, lat)))
+        await asyncio.sleep(max(0.0, t_measure - time.monotonic()))
+        cpu0, w0 = proc_cpu_seconds(server.pid), time.monotonic()
+        me0 = resource.getrusage(resource.RUSAGE_SELF)
+        await asyncio.sleep(max(0.5, t_start + total - 0.5 - time.monotonic()))
+        cpu1, w1 = proc_cpu_seconds(server.pid), time.monotonic()
+        me1 = resource.getrusage(resource.RUSAGE_SELF)
+        rss = proc_rss_mb(server.pid)
+        async with httpx.AsyncClient() as http:
+            health = (await http.get(base + "/healthz", timeout=5)).json()
+        await asyncio.gather(*tasks, return_exceptions=True)
+    finally:
+        os.killpg(server.pid, signal.SIGINT)
+        try:
+            server.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(server.pid, signal.SIGKILL)
+            server.wait()
+
+    def rate(ts: list[float]) -> float:
+        ts = [t for t in ts if w0 <= t <= w1]
+        return (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 1 else 0.0
+
+    fps = [rate(c.times) for c in counters] + [rate(p.sphere_updates) for p in probes]
+    errors = [c.error for c in counters if c.error]
+    kb = sum(c.bytes for c in counters) / max(1, len(counters)) / (total) / 1024
+    me_cpu = (me1.ru_utime + me1.ru_stime) - (me0.ru_utime + me0.ru_stime)
+    return {"fps": fps, "lat": lat, "cpu_cores": (cpu1 - cpu0) / (w1 - w0), "client_cores": me_cpu / (w1 - w0),
+            "rss_mb": rss, "errors": errors, "kb_s": kb, "health": health, "window": w1 - w0}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sessions", type=int, default=60, help=f"live sessions (1..{MAX_SESSIONS})")
+    ap.add_argument("--seconds", type=float, default=20.0, help=f"measured seconds (1..{MAX_SECONDS})")
+    ap.add_argument("--ramp", type=float, default=5.0, help="seconds over which the sessions open")
+    ap.add_argument("--probes", type=int, default=4, help="sessions that decode frames and move a slider")
+    ap.add_argument("--preset", default="pabst-pid")
+    ap.add_argument("--frame-rate", type=float, default=40.0, help="MAGLEV_FRAME_RATE of the service")
+    args = ap.parse_args()
+    args.sessions = max(1, min(args.sessions, MAX_SESSIONS))
+    args.seconds = max(1.0, min(args.seconds, MAX_SECONDS))
+    args.ramp = max(0.0, min(args.ramp, 60.0))
+    r = asyncio.run(run(args))
+    fps = sorted(r["fps"])
+    lat = [x for x in r["lat"] if x != float("inf")]
+    missed = len(r["lat"]) - len(lat)
+    print(f"live lab load benchmark: {args.sessions} sessions of {args.preset}, {r['window']:.1f} s measured, "
+          f"{os.cpu_count()} cores, service frame rate {args.frame_rate:g}/s")
+    print(f"frames/s per session: min {fps[0]:.1f}  p10 {percentile(fps, 10):.1f}  median {statistics.median(fps):.1f}"
+          f"  max {fps[-1]:.1f}   sessions >= 30 fps: {sum(f >= 30 for f in fps)}/{len(fps)}")
+    if lat:
+        print(f"slider latency (send -> reference marker moves): median {statistics.median(lat) * 1e3:.0f} ms"
+              f"  p95 {percentile(lat, 95) * 1e3:.0f} ms  max {max(lat) * 1e3:.0f} ms  ({len(lat)} moves"
+              f"{f', {missed} not seen within 2 s' if missed else ''})")
+    else:
+        print(f"slider latency: no move measured ({missed} not seen)")
+    print(f"service CPU: {r['cpu_cores']:.2f} cores = {r['cpu_cores'] / args.sessions * 100:.1f} % of a core per session;"
+          f" memory {r['rss_mb']:.0f} MB; {r['kb_s']:.0f} KB/s per session")
+    print(f"benchmark clients' own CPU (same machine): {r['client_cores']:.2f} cores")
+    h = r["health"]
+    if "frame_loop_ms_p95" in h:
+        print(f"service frame loop: p50 {h.get('frame_loop_ms_p50', float('nan')):.1f} ms, p95 {h['frame_loop_ms_p95']:.1f} ms"
+              f" per pass (budget {1000 / args.frame_rate:.0f} ms)")
+    if r["errors"]:
+        print(f"session errors: {len(r['errors'])}: {r['errors'][:3]}")
+    ok = fps[0] >= 30 and not r["errors"]
+    print("target (every session >= 30 frames/s): " + ("met" if ok else "NOT met"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

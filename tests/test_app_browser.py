@@ -1,0 +1,139 @@
+"""A real browser (Debian's chromium via pip playwright, headless) opens two labs and moves a slider.
+
+It checks the 3D canvas and the connection, that the slider changes this tab's session and not the
+other open tab's, and saves screenshots to artifacts/ (look at them: that is what a student sees).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.conftest import LiveServer, warm_core
+
+CHROMIUM = "/usr/bin/chromium"
+ARTIFACTS = Path(__file__).resolve().parent.parent / "artifacts"
+ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+        "--disable-background-networking", "--disable-gpu-sandbox"]
+
+pytestmark = [pytest.mark.browser,
+              pytest.mark.skipif(not os.path.exists(CHROMIUM), reason=f"no Debian chromium at {CHROMIUM} (apt-get install chromium)"),
+              pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = pytest.importorskip("playwright.sync_api", reason="pip playwright is not installed")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def server():
+    warm_core()
+    with LiveServer(max_sessions=8) as srv:
+        yield srv
+
+
+def _tab(page, name: str):
+    """A visible tab of the control panel (viser also renders hidden copies for other layouts)."""
+    page.bring_to_front()
+    loc = page.locator("[role=tab]:visible", has_text=name).first
+    loc.click()
+    return loc
+
+
+def _session_of(page) -> str:
+    return page.url.split("?")[0].rstrip("/").rsplit("/", 1)[-1]
+
+
+def _open(browser, server, outside: list[str], locale="pt-BR"):
+    ctx = browser.new_context(viewport={"width": 1600, "height": 900}, locale=locale)
+
+    def watch(route):  # nothing may leave the machine: log and refuse anything not on loopback
+        url = route.request.url
+        if not url.startswith(("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:")):
+            outside.append(url)
+            return route.abort()
+        return route.continue_()
+    ctx.route("**/*", watch)
+    page = ctx.new_page()
+    page.goto(f"{server.base}/lab/pabst-pid")
+    page.get_by_text("Connected").first.wait_for(timeout=30_000)
+    page.get_by_text("Maglev Lab").first.wait_for(timeout=30_000)
+    return page
+
+
+def _state(server, sid):
+    return httpx.get(f"{server.base}/api/sessions/{sid}", timeout=5).json()
+
+
+def test_two_tabs_slider_changes_only_its_own_session(browser, server):
+    ARTIFACTS.mkdir(exist_ok=True)
+    outside: list[str] = []
+    a = _open(browser, server, outside)
+    b = _open(browser, server, outside)
+    sa, sb = _session_of(a), _session_of(b)
+    assert sa != sb
+    # the 3D canvas is there and has a size
+    box = a.locator("canvas").first.bounding_box()
+    assert box and box["width"] > 300 and box["height"] > 300
+    # the live readout runs (simulated time advances) and speaks pt-BR
+    assert a.get_by_text("seguindo a referência").first.is_visible()
+    t0 = _state(server, sa)["time"]
+    time.sleep(1.0)
+    assert _state(server, sa)["time"] > t0 + 0.5
+
+    # move the sampling-rate slider of tab A with the keyboard: each arrow is one step (50 Hz)
+    _tab(a, "Controlador")
+    f0 = a.get_by_role("slider").first
+    assert f0.get_attribute("aria-valuenow") == "2000"
+    f0.focus()
+    for _ in range(4):
+        f0.press("ArrowRight")
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and _state(server, sa)["overrides"].get("sampling.f0") != 2200.0:
+        time.sleep(0.05)
+    assert _state(server, sa)["overrides"].get("sampling.f0") == 2200.0
+    assert server.labs.sessions[sa].cfg.sampling.f0 == 2200.0
+    # the other open tab did not change
+    assert _state(server, sb)["overrides"] == {}
+    assert server.labs.sessions[sb].cfg.sampling.f0 == 2000.0
+    _tab(b, "Controlador")
+    assert b.get_by_role("slider").first.get_attribute("aria-valuenow") == "2000"
+
+    time.sleep(1.5)  # a few frames after the change
+    a.screenshot(path=str(ARTIFACTS / "lab-controller-tab.png"))
+    _tab(a, "Projeto")
+    _tab(a, "Laboratório")
+    time.sleep(1.5)
+    a.screenshot(path=str(ARTIFACTS / "lab-design-panel.png"))
+
+    # a reload comes back to the same session with the student's setting
+    a.reload()
+    a.get_by_text("Connected").first.wait_for(timeout=30_000)
+    _tab(a, "Controlador")
+    a.get_by_role("slider").first.wait_for(timeout=10_000)
+    assert _session_of(a) == sa
+    assert a.get_by_role("slider").first.get_attribute("aria-valuenow") == "2200"
+    assert not outside, f"requests off the machine: {outside}"
+    a.context.close()
+    b.context.close()
+
+
+def test_english_and_reference_change_in_3d(browser, server):
+    outside: list[str] = []
+    page = _open(browser, server, outside, locale="en-US")
+    assert page.get_by_text("tracking").first.is_visible()
+    _tab(page, "Reference")
+    _tab(page, "Plots")
+    time.sleep(2.0)
+    page.screenshot(path=str(ARTIFACTS / "lab-english-reference.png"))
+    assert not outside, f"requests off the machine: {outside}"
+    page.context.close()
