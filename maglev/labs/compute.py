@@ -142,7 +142,7 @@ def paper_value(cfg: Config, quantity: str, field: str) -> Any:
     raise AnswerError(f"paper_check: no entry '{quantity}' (entries: {names})")
 
 
-_STAT_RE = re.compile(r"^\s*([a-z_]+)\s*\(\s*([A-Za-z_][A-Za-z0-9_]*)\s*\)\s*$")
+_STAT_RE = re.compile(r"^\s*([a-z_][a-z0-9_]*)\s*\(\s*([A-Za-z_][A-Za-z0-9_]*)\s*\)\s*$")
 
 
 def simulate_value(cfg: Config, what: str, duration: float | None, window, f_min: float) -> Any:
@@ -527,6 +527,37 @@ def _el_kn(cfg, theorem: str = "2.2", gains: str = "designed"):
     return rep.figures["gain_size"][key]
 
 
+@computation("shannon_rate")
+def _shannon(cfg, f_b: float | None = None):
+    """Smallest sampling rate 2 f_b [Hz] of Shannon's theorem; f_b defaults to inner.bandwidth_hz."""
+    return 2.0 * (cfg.inner.bandwidth_hz if f_b is None else float(f_b))
+
+
+@computation("anti_aliasing_gain_db")
+def _aa_db(cfg, f: float):
+    """Gain in dB at f [Hz] of the designed anti-aliasing filter 1/(tau_f s + 1) of the current (eq. 75)."""
+    tau = cached_design(cfg).gains["inner"]["tau_f"]
+    return _lp_db(cfg, f, tau)
+
+
+@computation("outcome")
+def _outcome(cfg, duration: float | None = None):
+    """Where the sphere is at the end of a run: 'coil' (on the magnet face), 'floor' (out of range) or 'free'."""
+    res = cached_simulate(cfg, duration)
+    last = int(res.signals["contact"][-1]) if len(res.signals["contact"]) else 0
+    return {0: "free", 1: "coil", 2: "floor"}.get(last, "free")
+
+
+@computation("contact_time")
+def _tcontact(cfg, duration: float | None = None):
+    """First time [s] the sphere touches the coil or leaves the range (nan-free: error if it never does)."""
+    res = cached_simulate(cfg, duration)
+    hit = np.nonzero(res.signals["contact"] != 0)[0]
+    if not hit.size:
+        raise AnswerError("contact_time: the sphere never touches the coil nor leaves the range in this run")
+    return float(res.signals["t"][hit[0]])
+
+
 def evaluate(spec, cfg: Config, duration: float | None = None) -> Any:
     """The value of one :class:`~maglev.labs.schema.AnswerSpec` on ``cfg`` (its ``set`` already applied)."""
     if spec.design is not None:
@@ -543,6 +574,8 @@ def evaluate(spec, cfg: Config, duration: float | None = None) -> Any:
             val = fn(cfg, **spec.args)
         except TypeError as exc:
             raise AnswerError(f"compute: {spec.compute}: {exc}") from None
+        except KeyError as exc:
+            raise AnswerError(f"compute: {spec.compute}: the design of this configuration has no {exc}") from None
     if isinstance(val, dict) and set(val) == {"re", "im"}:
         val = complex(val["re"], val["im"])
     if isinstance(val, complex):
@@ -555,6 +588,9 @@ def evaluate(spec, cfg: Config, duration: float | None = None) -> Any:
         v = float(val) * spec.scale
         if not math.isfinite(v):
             raise AnswerError(f"the computed value is {v} (not finite): the configuration does not give this quantity")
+        if spec.greater_than is not None or spec.less_than is not None:
+            return bool((spec.greater_than is None or v > spec.greater_than)
+                        and (spec.less_than is None or v < spec.less_than))
         return v
     if val is None:
         raise AnswerError("the computed value is empty (null): the configuration does not give this quantity")

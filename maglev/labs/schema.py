@@ -115,7 +115,8 @@ class AnswerSpec(_M):
       registered in :mod:`maglev.labs.compute`.
 
     ``set`` adds question-specific overrides to the reference configuration; ``duration`` is the
-    simulated time; ``scale`` multiplies a number (e.g. 1000 for m -> mm).
+    simulated time; ``scale`` multiplies a number (e.g. 1000 for m -> mm); ``greater_than`` /
+    ``less_than`` turn it into true/false (for yes/no choices).
     """
 
     design: str | None = None
@@ -129,6 +130,8 @@ class AnswerSpec(_M):
     window: list[float] | None = None
     f_min: float = Field(0.0, ge=0)
     scale: float = 1.0
+    greater_than: float | None = None  #: turn the number into true/false: value > this
+    less_than: float | None = None  #: turn the number into true/false: value < this
 
     @model_validator(mode="after")
     def _one_source(self):
