@@ -3,6 +3,7 @@
     maglev-lab simulate --preset pabst-pid --set sampling.f0=4000 --duration 1 --output run.json
     maglev-lab design --preset pabst-pid --json
     maglev-lab presets
+    maglev-lab labs check labs/        maglev-lab labs new my-worksheet
     maglev-lab serve [--host H] [--port P] [--labs DIR]
 
 Bad input (an unknown preset or field, a non-finite or out-of-range value) is one line on stderr
@@ -146,6 +147,14 @@ def cmd_presets(args) -> int:
     return 0
 
 
+def cmd_labs(args) -> int:
+    from maglev.labs import labs_check, labs_new
+
+    if args.labs_command == "check":
+        return labs_check(args.path)
+    return labs_new(args.name, args.directory)
+
+
 def cmd_serve(args) -> int:
     from app.server import serve
 
@@ -175,6 +184,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("presets", help="list the shipped presets")
     p.set_defaults(func=cmd_presets)
+
+    p = sub.add_parser("labs", help="lab worksheets: check a folder, scaffold a new one")
+    labs = p.add_subparsers(dest="labs_command", required=True)
+    q = labs.add_parser("check", help="validate every worksheet of a folder (schema, presets, controls, answers)")
+    q.add_argument("path", nargs="?", default="labs")
+    q = labs.add_parser("new", help="scaffold a worksheet that passes check")
+    q.add_argument("name")
+    q.add_argument("--directory", default="labs")
+    p.set_defaults(func=cmd_labs)
 
     p = sub.add_parser("serve", help="serve the live lab")
     p.add_argument("--host", default=None)
