@@ -89,10 +89,10 @@ class CountingClient:
 
 
 async def latency_probe(p: ProbeClient, start_at: float, stop_at: float, out: list[float]) -> None:
-    while time.monotonic() < start_at:
+    while time.monotonic() < start_at or "reference.mean" not in p.controls or p.marker_z is None:
+        if time.monotonic() > stop_at - 2.0:
+            return
         await asyncio.sleep(0.05)
-    if "reference.mean" not in p.controls or p.marker_z is None:
-        return
     await p.set_control("reference.amplitude", 0.0)
     await p.set_control("reference.kind", "constant")
     await asyncio.sleep(0.6)
@@ -115,8 +115,9 @@ async def latency_probe(p: ProbeClient, start_at: float, stop_at: float, out: li
 
 async def run(args) -> dict:
     port = free_port()
-    env = dict(os.environ, MAGLEV_MAX_SESSIONS=str(args.sessions + 5), MAGLEV_LOG_LEVEL="warning",
-               MAGLEV_FRAME_RATE=str(args.frame_rate))
+    env = dict(os.environ, MAGLEV_MAX_SESSIONS=str(args.sessions + 5), MAGLEV_LOG_LEVEL="warning")
+    if args.frame_rate:
+        env["MAGLEV_FRAME_RATE"] = str(args.frame_rate)
     server = subprocess.Popen([sys.executable, "-m", "app.server", "--host", "127.0.0.1", "--port", str(port)],
                               cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               start_new_session=True)
@@ -185,7 +186,7 @@ def main() -> int:
     ap.add_argument("--ramp", type=float, default=5.0, help="seconds over which the sessions open")
     ap.add_argument("--probes", type=int, default=4, help="sessions that decode frames and move a slider")
     ap.add_argument("--preset", default="pabst-pid")
-    ap.add_argument("--frame-rate", type=float, default=40.0, help="MAGLEV_FRAME_RATE of the service")
+    ap.add_argument("--frame-rate", type=float, default=None, help="MAGLEV_FRAME_RATE of the service (default: its own)")
     args = ap.parse_args()
     args.sessions = max(1, min(args.sessions, MAX_SESSIONS))
     args.seconds = max(1.0, min(args.seconds, MAX_SECONDS))
@@ -195,7 +196,7 @@ def main() -> int:
     lat = [x for x in r["lat"] if x != float("inf")]
     missed = len(r["lat"]) - len(lat)
     print(f"live lab load benchmark: {args.sessions} sessions of {args.preset}, {r['window']:.1f} s measured, "
-          f"{os.cpu_count()} cores, service frame rate {args.frame_rate:g}/s")
+          f"{os.cpu_count()} cores, service frame rate {r['health'].get('frame_rate', 0):g}/s")
     print(f"frames/s per session: min {fps[0]:.1f}  p10 {percentile(fps, 10):.1f}  median {statistics.median(fps):.1f}"
           f"  max {fps[-1]:.1f}   sessions >= 30 fps: {sum(f >= 30 for f in fps)}/{len(fps)}")
     if lat:
@@ -210,7 +211,7 @@ def main() -> int:
     h = r["health"]
     if "frame_loop_ms_p95" in h:
         print(f"service frame loop: p50 {h.get('frame_loop_ms_p50', float('nan')):.1f} ms, p95 {h['frame_loop_ms_p95']:.1f} ms"
-              f" per pass (budget {1000 / args.frame_rate:.0f} ms)")
+              f" per pass (budget {1000 / h.get('frame_rate', 1):.0f} ms)")
     if r["errors"]:
         print(f"session errors: {len(r['errors'])}: {r['errors'][:3]}")
     ok = fps[0] >= 30 and not r["errors"]

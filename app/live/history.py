@@ -22,10 +22,15 @@ class History:
         rows = len(signals.get("t", ()))
         if rows == 0:
             return
-        block = np.empty((rows, len(self.names)))
-        for n, j in self.col.items():
+        nan = None
+        cols = []
+        for n in self.names:
             v = signals.get(n)
-            block[:, j] = v if v is not None else np.nan
+            if v is None:
+                nan = np.full(rows, np.nan) if nan is None else nan
+                v = nan
+            cols.append(v)
+        block = np.stack(cols, axis=1)  # one copy, not one per column
         if rows >= self.capacity:
             self.buf[:] = block[-self.capacity:]
             self.head, self.n = 0, self.capacity

@@ -18,14 +18,15 @@ import sys
 import threading
 import time
 import warnings
-from concurrent.futures import ThreadPoolExecutor, wait
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, wait
 from urllib.parse import parse_qs, urlsplit
 
 import viser
 
 from app.live import viser_compat
 from app.live.i18n import t
-from app.live.session import LabSession
+from app.live.session import LabSession, design_of_dict
 from app.live.view import LabView
 
 log = logging.getLogger("maglev.live")
@@ -64,6 +65,7 @@ class LabManager:
         self._thread: threading.Thread | None = None
         self._pool: ThreadPoolExecutor | None = None
         self._design_pool: ThreadPoolExecutor | None = None
+        self._design_proc: ProcessPoolExecutor | None = None
         self._design_pending: dict[str, float] = {}
         self.server: viser.ViserServer | None = None
         self.viser_port: int | None = None
@@ -88,6 +90,13 @@ class LabManager:
         self.server.on_client_disconnect(self._on_disconnect)
         self._pool = ThreadPoolExecutor(max_workers=self.settings.step_workers, thread_name_prefix="maglev-step")
         self._design_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="maglev-design")
+        # Designs (python-control, cvxpy: tens of ms of pure Python each) run in a process of their own,
+        # so a student's slider never holds the service's GIL for them while others' frames wait.
+        self._design_proc = None
+        if self.settings.design_process and getattr(self.engine, "__name__", "") == "maglev":
+            self._design_proc = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+            self._design_proc.submit(design_of_dict, self.engine.load_config(self.settings.default_preset)
+                                     .model_dump(mode="json"))  # warm: imports and compiles now
         self._stop.clear()
         self._thread = threading.Thread(target=self._frame_loop, name="maglev-frames", daemon=True)
         self._thread.start()
@@ -99,7 +108,7 @@ class LabManager:
             self._thread.join(timeout=5)
         if self.server is not None:
             self.server.stop()
-        for pool in (self._pool, self._design_pool):
+        for pool in (self._pool, self._design_pool, self._design_proc):
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
 
@@ -126,7 +135,7 @@ class LabManager:
                 return None
             ses = LabSession(sid, preset, self.engine, self.settings, lang=lang)
             self.sessions[sid] = ses
-        ses.redesign()
+        ses.redesign(self.designer)
         return ses
 
     def _expire(self, now: float) -> None:
@@ -139,7 +148,7 @@ class LabManager:
         if preset == ses.preset:
             return
         ses.switch_preset(preset)
-        ses.redesign()
+        ses.redesign(self.designer)
         self.rebuild_views(ses)
 
     def rebuild_views(self, ses: LabSession) -> None:
@@ -184,7 +193,14 @@ class LabManager:
             view.session.last_seen = time.monotonic()
 
     # -- design (off the frame loop, debounced) --------------------------------------------------
-    def design_soon(self, ses: LabSession, delay: float = 0.05) -> None:
+    def designer(self, cfg) -> dict:
+        if self._design_proc is None:
+            from app.live.session import run_design
+
+            return run_design(self.engine, cfg)
+        return self._design_proc.submit(design_of_dict, cfg.model_dump(mode="json")).result(timeout=60)
+
+    def design_soon(self, ses: LabSession, delay: float = 0.2) -> None:
         due = time.monotonic() + delay
         with self._lock:
             first = ses.sid not in self._design_pending
@@ -206,7 +222,7 @@ class LabManager:
                 if self._design_pending.get(ses.sid) != due:
                     continue
                 del self._design_pending[ses.sid]
-            ses.redesign()
+            ses.redesign(self.designer)
             for v in list(ses.viewers):
                 try:
                     v.refresh_design()
@@ -228,6 +244,17 @@ class LabManager:
         except Exception:
             log.exception("frame of session %s", ses.sid)
 
+    def kick(self, ses: LabSession) -> None:
+        """An extra frame for one session right after a student's change (from a callback thread)."""
+        if ses.running:
+            self._tick_session(ses, time.monotonic())
+        else:
+            self.push_now(ses)
+
+    def _tick_group(self, group: list[LabSession], now: float) -> None:
+        for ses in group:
+            self._tick_session(ses, now)
+
     def _frame_loop(self) -> None:
         period = 1.0 / self.settings.frame_rate
         next_t = time.monotonic()
@@ -237,7 +264,8 @@ class LabManager:
             with self._lock:
                 active = [s for s in self.sessions.values() if s.viewers]
             if active:
-                futs = [self._pool.submit(self._tick_session, s, now) for s in active]
+                k = self.settings.step_workers
+                futs = [self._pool.submit(self._tick_group, active[i::k], now) for i in range(min(k, len(active)))]
                 wait(futs)
             elapsed = time.monotonic() - now
             self.frame_times = (self.frame_times + [elapsed])[-200:]

@@ -22,6 +22,14 @@ TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 STATUSES = ("tracking", "saturated", "on_coil", "fell", "diverged")
 
 
+def design_of_dict(cfg_data: dict) -> dict:
+    """Design report of a configuration given as its JSON dump (runs in the design process)."""
+    import maglev
+    from maglev.config import build_config
+
+    return run_design(maglev, build_config(cfg_data))
+
+
 def run_design(engine, cfg) -> dict:
     """The design report of ``cfg`` as JSON (``engine.design``; via the model if that name is shadowed)."""
     fn = getattr(engine, "design", None)
@@ -172,11 +180,14 @@ class LabSession:
         return {"f": np.fft.rfftfreq(len(y), float(np.median(np.diff(t)))), "amplitude": amp}
 
     # -- design -----------------------------------------------------------------------------
-    def redesign(self) -> dict | None:
-        """Design report of the current configuration (called off the frame loop)."""
+    def redesign(self, designer=None) -> dict | None:
+        """Design report of the current configuration (called off the frame loop).
+
+        ``designer(cfg) -> dict`` computes it elsewhere (the manager's design process); default here.
+        """
         cfg, version = self.cfg, self.version
         try:
-            rep = run_design(self.engine, cfg)
+            rep = designer(cfg) if designer is not None else run_design(self.engine, cfg)
             err = None
         except Exception as exc:  # a design that cannot be made is shown, not raised
             rep, err = None, f"{type(exc).__name__}: {exc}"

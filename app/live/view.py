@@ -209,6 +209,7 @@ class LabView:
         self._show_problems(problems)
         if not problems:
             self.manager.design_soon(self.session)
+            self.manager.kick(self.session)  # show the effect now, not at the next frame
 
     def _show_problems(self, problems: list[str]) -> None:
         h = self._handles.get("problems")
@@ -465,7 +466,7 @@ class LabView:
                 set_position(self._ref, (0.0, 0.0, -lay.depth(xr)))
             if plots_due and len(data["t"]):
                 self._push_plots(data)
-            if now - self._last_readout >= 0.1:
+            if now - self._last_readout >= 1.0 / self.settings.readout_rate:
                 self._last_readout = now
                 self._handles["readout"].content = self._readout_text()
             if now - self._last_spectrum >= self.settings.spectrum_period:
