@@ -7,6 +7,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
 
@@ -27,16 +28,22 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     async def lifespan(app):
         labs = None
         if live_lab:
-            from app.live.manager import LabManager
+            n = settings.worker_count()
+            if n >= 1 and getattr(engine, "__name__", "") == "maglev":
+                from app.live.workers import LabRouter
 
-            labs = LabManager(settings, engine)
-            labs.start()
+                labs = LabRouter(settings, n)
+            else:
+                from app.live.manager import LabManager
+
+                labs = LabManager(settings, engine)
+            await run_in_threadpool(labs.start)
         app.state.labs = labs
         try:
             yield
         finally:
             if labs is not None:
-                labs.stop()
+                await run_in_threadpool(labs.stop)
 
     # FastAPIOffline serves Swagger UI and ReDoc from files shipped in its wheel: no CDN
     app = FastAPIOffline(title="Maglev Lab", version=_version(), lifespan=lifespan,

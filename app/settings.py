@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -30,11 +31,20 @@ class Settings(BaseSettings):
     gil_switch_interval: float = Field(0.0005, ge=0, le=0.1,
                                        description="sys.setswitchinterval for the service (0: leave Python's 5 ms)")
     design_process: bool = Field(True, description="compute design reports in a separate process")
+    lab_workers: int = Field(-1, ge=-1, le=64, description="worker processes holding the live sessions: "
+                             "0 = in the public process; -1 = one per CPU core when there are 2 or more")
     step_workers: int = Field(2, ge=1, le=32, description="threads that step the simulations")
     api_max_duration: float = Field(60.0, gt=0, le=3600, description="longest POST /api/simulate run [s]")
     default_preset: str = Field("pabst-pid", description="preset of the lab that '/' opens first")
     viser_port: int = Field(0, ge=0, le=65535, description="internal loopback port of viser (0: any free port)")
     log_level: str = Field("info", description="uvicorn log level")
+
+
+    def worker_count(self) -> int:
+        if self.lab_workers >= 0:
+            return self.lab_workers
+        cores = os.cpu_count() or 1
+        return cores if cores >= 2 else 0
 
 
 @lru_cache

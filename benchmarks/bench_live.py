@@ -62,6 +62,43 @@ def proc_rss_mb(pid: int) -> float:
     return float("nan")
 
 
+def process_tree(pid: int) -> list[int]:
+    """``pid`` and all its descendants (the service's lab worker and design processes)."""
+    parent: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    tree, frontier = [pid], [pid]
+    while frontier:
+        kids = [c for c, p in parent.items() if p in frontier]
+        tree += kids
+        frontier = kids
+    return tree
+
+
+def tree_cpu_seconds(pids: list[int]) -> float:
+    total = 0.0
+    for p in pids:
+        try:
+            total += proc_cpu_seconds(p)
+        except OSError:
+            pass
+    return total
+
+
+def tree_rss_mb(pids: list[int]) -> float:
+    total = 0.0
+    for p in pids:
+        try:
+            total += proc_rss_mb(p)
+        except OSError:
+            pass
+    return total
+
+
 class CountingClient:
     """A light session: keeps the websocket drained and counts frames (no decoding)."""
 
@@ -150,12 +187,14 @@ async def run(args) -> dict:
         for p in probes:
             tasks.append(asyncio.create_task(latency_probe(p, t_measure, t_start + total, lat)))
         await asyncio.sleep(max(0.0, t_measure - time.monotonic()))
-        cpu0, w0 = proc_cpu_seconds(server.pid), time.monotonic()
+        tree = process_tree(server.pid)
+        cpu0, w0 = tree_cpu_seconds(tree), time.monotonic()
         me0 = resource.getrusage(resource.RUSAGE_SELF)
         await asyncio.sleep(max(0.5, t_start + total - 0.5 - time.monotonic()))
-        cpu1, w1 = proc_cpu_seconds(server.pid), time.monotonic()
+        cpu1, w1 = tree_cpu_seconds(tree), time.monotonic()
         me1 = resource.getrusage(resource.RUSAGE_SELF)
-        rss = proc_rss_mb(server.pid)
+        rss = tree_rss_mb(tree)
+        n_procs = len(tree)
         async with httpx.AsyncClient() as http:
             health = (await http.get(base + "/healthz", timeout=5)).json()
         await asyncio.gather(*tasks, return_exceptions=True)
@@ -176,7 +215,7 @@ async def run(args) -> dict:
     kb = sum(c.bytes for c in counters) / max(1, len(counters)) / (total) / 1024
     me_cpu = (me1.ru_utime + me1.ru_stime) - (me0.ru_utime + me0.ru_stime)
     return {"fps": fps, "lat": lat, "cpu_cores": (cpu1 - cpu0) / (w1 - w0), "client_cores": me_cpu / (w1 - w0),
-            "rss_mb": rss, "errors": errors, "kb_s": kb, "health": health, "window": w1 - w0}
+            "rss_mb": rss, "procs": n_procs, "errors": errors, "kb_s": kb, "health": health, "window": w1 - w0}
 
 
 def main() -> int:
@@ -205,7 +244,8 @@ def main() -> int:
               f"{f', {missed} not seen within 2 s' if missed else ''})")
     else:
         print(f"slider latency: no move measured ({missed} not seen)")
-    print(f"service CPU: {r['cpu_cores']:.2f} cores = {r['cpu_cores'] / args.sessions * 100:.1f} % of a core per session;"
+    print(f"service CPU ({r['procs']} processes): {r['cpu_cores']:.2f} cores = "
+          f"{r['cpu_cores'] / args.sessions * 100:.1f} % of a core per session;"
           f" memory {r['rss_mb']:.0f} MB; {r['kb_s']:.0f} KB/s per session")
     print(f"benchmark clients' own CPU (same machine): {r['client_cores']:.2f} cores")
     h = r["health"]

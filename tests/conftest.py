@@ -24,6 +24,7 @@ class LiveServer:
         from app.settings import Settings
 
         self.port = free_port()
+        settings.setdefault("lab_workers", 0)  # sessions in this process: tests read them directly
         self.settings = Settings(host="127.0.0.1", port=self.port, **settings)
         self.app = create_app(self.settings)
         config = uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning",

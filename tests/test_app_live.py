@@ -202,3 +202,28 @@ def test_export_of_live_session(live_server):
     assert 0.45 < t_last - t_first <= 0.5 + 1e-6
     j = httpx.get(f"{live_server.base}/api/sessions/{sid}/export", params={"format": "json", "seconds": 0.2}).json()
     assert j["preset"] == "pabst-pid" and len(j["signals"]["t"]) > 100 and j["config"]["sampling"]["f0"] == 2000
+
+
+def test_sessions_in_worker_processes():
+    """The default on 2+ cores: sessions live in worker processes; the relay and the API reach them."""
+    with LiveServer(max_sessions=4, lab_workers=2) as srv:
+        sids = [new_session_id() for _ in range(2)]
+        probes = [ProbeClient(srv.ws(f"/lab/pabst-pid/{s}")) for s in sids]  # a sine: the sphere always moves
+
+        async def main():
+            tasks = [asyncio.create_task(p.run(5.0)) for p in probes]
+            for p in probes:
+                await p.connected.wait()
+            assert await _until(lambda: all("sampling.f0" in p.controls for p in probes), timeout=30)
+            await probes[0].set_control("sampling.f0", 3000.0)
+            await asyncio.gather(*tasks)
+        asyncio.run(main())
+        router = srv.labs
+        assert sorted(router.assign[s] for s in sids) == [0, 1]  # one session on each worker
+        assert probes[1].fps(since=probes[1].sphere_updates[0] + 0.5) >= 25
+        a, b = state(srv, sids[0]), state(srv, sids[1])
+        assert a["overrides"] == {"sampling.f0": 3000.0} and b["overrides"] == {}
+        r = httpx.get(f"{srv.base}/api/sessions/{sids[1]}/export", params={"format": "csv", "seconds": 0.2})
+        assert r.status_code == 200 and r.text.startswith("t,x,x_ref")
+        assert httpx.get(srv.base + "/healthz").json()["live_sessions"] == 2
+        assert httpx.get(f"{srv.base}/api/sessions/{new_session_id()}").status_code == 404

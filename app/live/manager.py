@@ -120,6 +120,18 @@ class LabManager:
             self._presets = list(self.engine.list_presets())
         return self._presets
 
+    # -- the interface the routes use (also served by app.live.workers.LabRouter) ---------------
+    def session_state(self, sid: str) -> dict | None:
+        ses = self.sessions.get(sid)
+        return ses.state() if ses is not None else None
+
+    def session_export(self, sid: str, fmt: str, seconds: float | None) -> tuple[str, bytes] | None:
+        ses = self.sessions.get(sid)
+        return ses.export(fmt, seconds) if ses is not None else None
+
+    def stats(self) -> dict:
+        return {"live_sessions": self.live_count(), "frame_times": list(self.frame_times)}
+
     # -- sessions -------------------------------------------------------------------------------
     def live_count(self) -> int:
         with self._lock:
@@ -267,8 +279,7 @@ class LabManager:
                 k = self.settings.step_workers
                 futs = [self._pool.submit(self._tick_group, active[i::k], now) for i in range(min(k, len(active)))]
                 wait(futs)
-            elapsed = time.monotonic() - now
-            self.frame_times = (self.frame_times + [elapsed])[-200:]
+                self.frame_times = (self.frame_times + [time.monotonic() - now])[-200:]
             if now - last_gc > 5.0:
                 last_gc = now
                 with self._lock:

@@ -101,19 +101,19 @@ async def design(req: DesignRequest, engine=Depends(get_engine)):
 
 
 @router.get("/sessions/{sid}", summary="State of a live lab session (what its student chose)")
-def session_state(sid: str, labs=Depends(get_lab_manager)):
-    ses = labs.sessions.get(sid) if labs else None
-    if ses is None:
+async def session_state(sid: str, labs=Depends(get_lab_manager)):
+    st = await run_in_threadpool(labs.session_state, sid) if labs else None
+    if st is None:
         return JSONResponse(status_code=404, content={"detail": f"no live session {sid!r}"})
-    return ses.state()
+    return st
 
 
 @router.get("/sessions/{sid}/export", summary="The last seconds of a live session as CSV or JSON")
-def session_export(sid: str, format: Literal["csv", "json"] = "csv",
-                   seconds: Annotated[float | None, Query(gt=0)] = None, labs=Depends(get_lab_manager)):
-    ses = labs.sessions.get(sid) if labs else None
-    if ses is None:
+async def session_export(sid: str, format: Literal["csv", "json"] = "csv",
+                         seconds: Annotated[float | None, Query(gt=0)] = None, labs=Depends(get_lab_manager)):
+    got = await run_in_threadpool(labs.session_export, sid, format, seconds) if labs else None
+    if got is None:
         return JSONResponse(status_code=404, content={"detail": f"no live session {sid!r}"})
-    name, data = ses.export(format, seconds)
+    name, data = got
     return Response(data, media_type="text/csv" if format == "csv" else "application/json",
                     headers={"Content-Disposition": f'attachment; filename="{name}"'})

@@ -18,9 +18,10 @@ def healthz(settings=Depends(get_app_settings), labs=Depends(get_lab_manager)) -
     except ImportError:  # pragma: no cover
         version = "unknown"
     p50 = p95 = None
-    if labs is not None and labs.frame_times:
-        ft = sorted(labs.frame_times)
+    st = labs.stats() if labs is not None else {"live_sessions": 0, "frame_times": []}
+    ft = sorted(t for t in st["frame_times"] if t > 0)  # passes with a session to step
+    if ft:
         p50, p95 = ft[len(ft) // 2] * 1e3, ft[min(len(ft) - 1, int(0.95 * len(ft)))] * 1e3
-    return Health(version=version, viser=viser.__version__, live_sessions=labs.live_count() if labs else 0,
+    return Health(version=version, viser=viser.__version__, live_sessions=st["live_sessions"],
                   max_sessions=settings.max_sessions, frame_rate=settings.frame_rate,
                   frame_loop_ms_p50=p50, frame_loop_ms_p95=p95)

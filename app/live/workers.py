@@ -1,0 +1,160 @@
+"""Sessions spread over worker processes: one GIL per core instead of one for the whole class.
+
+Measured on 2 cores (benchmarks/bench_live.py): one process stepping and drawing 60 sessions spends
+its time waiting for its own GIL (about one core busy, frames late), not computing. With
+``lab_workers = N`` the service starts N worker processes; each runs its own viser server on a
+loopback port and a :class:`~app.live.manager.LabManager` for its share of the sessions. The public
+process keeps the one port: pages, REST API and the relay, which sends each session's websocket to
+the worker that holds it (sticky by session id, so a reload finds its session).
+
+The control channel to a worker is a pipe: state and export of a session, and frame statistics.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import multiprocessing
+import threading
+import time
+from typing import Any
+
+log = logging.getLogger("maglev.workers")
+
+
+def _worker_main(settings_data: dict, conn) -> None:
+    """Entry point of one worker process."""
+    import maglev
+
+    from app.live.manager import LabManager
+    from app.settings import Settings
+
+    settings = Settings(**settings_data)
+    labs = LabManager(settings, maglev)
+    labs.start()
+    conn.send({"ok": True, "viser_port": labs.viser_port})
+    try:
+        while True:
+            try:
+                req = conn.recv()
+            except (EOFError, OSError):
+                break
+            op = req.get("op")
+            try:
+                if op == "stop":
+                    break
+                if op == "state":
+                    out = labs.session_state(req["sid"])
+                elif op == "export":
+                    out = labs.session_export(req["sid"], req["fmt"], req.get("seconds"))
+                elif op == "stats":
+                    out = labs.stats()
+                else:
+                    out = None
+                conn.send({"ok": True, "result": out})
+            except Exception as exc:  # answer, never die on one bad request
+                conn.send({"ok": False, "error": f"{type(exc).__name__}: {exc}"})
+    finally:
+        labs.stop()
+
+
+class _Worker:
+    def __init__(self, index: int, settings_data: dict, ctx):
+        self.index = index
+        self.conn, child = ctx.Pipe()
+        # not a daemon: it has a child of its own (its design process); it ends when this pipe closes
+        self.proc = ctx.Process(target=_worker_main, args=(settings_data, child), name=f"maglev-lab-{index}")
+        self.lock = threading.Lock()
+        self.viser_port: int | None = None
+        self.assigned = 0
+
+    def start(self) -> None:
+        self.proc.start()
+
+    def wait_ready(self, timeout: float) -> None:
+        if not self.conn.poll(timeout):
+            raise RuntimeError(f"lab worker {self.index} did not start within {timeout:g} s")
+        hello = self.conn.recv()
+        self.viser_port = hello["viser_port"]
+
+    def call(self, op: str, timeout: float = 10.0, **kw) -> Any:
+        with self.lock:
+            self.conn.send({"op": op, **kw})
+            if not self.conn.poll(timeout):
+                raise TimeoutError(f"lab worker {self.index}: no answer to {op}")
+            ans = self.conn.recv()
+        if not ans.get("ok"):
+            raise RuntimeError(ans.get("error"))
+        return ans.get("result")
+
+
+class LabRouter:
+    """The public process's view of the worker processes (same interface as LabManager)."""
+
+    def __init__(self, settings, n_workers: int):
+        self.settings = settings
+        self.n = n_workers
+        per = max(1, math.ceil(settings.max_sessions / n_workers))
+        data = settings.model_dump(mode="json")
+        data.update(max_sessions=per, lab_workers=0)
+        self._ctx = multiprocessing.get_context("spawn")
+        self.workers = [_Worker(i, data, self._ctx) for i in range(n_workers)]
+        self.assign: dict[str, int] = {}
+        self._lock = threading.Lock()
+        self.viser_port: int | None = None
+
+    def start(self) -> None:
+        for w in self.workers:
+            w.start()
+        for w in self.workers:
+            w.wait_ready(timeout=180)
+        self.viser_port = self.workers[0].viser_port
+        log.info("live lab: %d worker processes (viser ports %s)", self.n, [w.viser_port for w in self.workers])
+
+    def stop(self) -> None:
+        for w in self.workers:
+            try:
+                w.call("stop", timeout=0.5)
+            except Exception:
+                pass
+        for w in self.workers:
+            w.proc.join(timeout=5)
+            if w.proc.is_alive():
+                w.proc.terminate()
+
+    def _worker_of(self, sid: str, create: bool) -> _Worker | None:
+        with self._lock:
+            k = self.assign.get(sid)
+            if k is None:
+                if not create:
+                    return None
+                k = min(range(self.n), key=lambda i: self.workers[i].assigned)
+                self.assign[sid] = k
+                self.workers[k].assigned += 1
+            return self.workers[k]
+
+    def upstream_url(self, preset: str, sid: str, lang: str) -> str:
+        w = self._worker_of(sid, create=True)
+        return f"ws://127.0.0.1:{w.viser_port}/maglev/{preset}/{sid}?lang={lang}"
+
+    def session_state(self, sid: str) -> dict | None:
+        w = self._worker_of(sid, create=False)
+        return w.call("state", sid=sid) if w else None
+
+    def session_export(self, sid: str, fmt: str, seconds: float | None):
+        w = self._worker_of(sid, create=False)
+        return w.call("export", sid=sid, fmt=fmt, seconds=seconds) if w else None
+
+    def stats(self) -> dict:
+        live, ft = 0, []
+        for w in self.workers:
+            try:
+                st = w.call("stats", timeout=2)
+            except Exception:
+                continue
+            live += st["live_sessions"]
+            ft += st["frame_times"]
+        return {"live_sessions": live, "frame_times": ft}
+
+    def live_count(self) -> int:
+        return self.stats()["live_sessions"]
