@@ -125,9 +125,9 @@ def cmd_design(args) -> int:
         return 0
     print(f"architecture: {report['architecture']}")
     for name, gains in report["gains"].items():
-        print(f"  {name}: {gains}")
+        print(f"  {name}: {_short(gains)}")
     for name, poles in report["poles"].items():
-        print(f"  poles {name}: {poles}")
+        print(f"  poles {name}: {_short(poles)}")
     print("paper check:")
     for e in report["paper_check"]:
         mark = "ok " if e["agrees"] else "DIFF"
@@ -137,6 +137,20 @@ def cmd_design(args) -> int:
     for p in report["problems"]:
         print(f"  problem: {p}")
     return 0
+
+
+def _short(value):
+    """Numbers to 6 significant digits, complex poles as a+bj, for the text report."""
+    if isinstance(value, dict) and set(value) == {"re", "im"}:
+        re_, im = value["re"], value["im"]
+        return f"{re_:.6g}" if im == 0 else f"{re_:.6g}{im:+.6g}j"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_short(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list):
+        return "[" + ", ".join(str(_short(v)) for v in value) + "]"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return value
 
 
 def cmd_presets(args) -> int:

@@ -57,7 +57,12 @@ class PaperEntry:
 
 def _jsonable(value: Any) -> Any:
     if isinstance(value, complex):
-        return {"re": value.real, "im": value.imag}
+        return {"re": float(value.real), "im": float(value.imag)}
+    if isinstance(value, (bool, int, str)) or value is None:
+        return value
+    if isinstance(value, float) or hasattr(value, "dtype") and getattr(value, "ndim", 1) == 0:
+        f = float(value)
+        return f if math.isfinite(f) else None
     if isinstance(value, dict):
         return {k: _jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
