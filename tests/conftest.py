@@ -72,5 +72,5 @@ def warm_core() -> None:
 @pytest.fixture(scope="module")
 def live_server():
     warm_core()
-    with LiveServer(max_sessions=8) as srv:
+    with LiveServer(max_sessions=40) as srv:  # sessions outlive their tests (kept for a reload)
         yield srv

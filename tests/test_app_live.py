@@ -227,3 +227,28 @@ def test_sessions_in_worker_processes():
         assert r.status_code == 200 and r.text.startswith("t,x,x_ref")
         assert httpx.get(srv.base + "/healthz").json()["live_sessions"] == 2
         assert httpx.get(f"{srv.base}/api/sessions/{new_session_id()}").status_code == 404
+
+
+def test_preset_switch_and_time_scale(live_server):
+    sid = new_session_id()
+    p = ProbeClient(live_server.ws(f"/lab/pabst-pid/{sid}"))
+
+    async def main():
+        task = asyncio.create_task(p.run(7.0))
+        await p.connected.wait()
+        assert await _until(lambda: "time_scale" in p.controls and "preset" in p.controls)
+        await p.set_control("time_scale", "1/10")  # slow motion
+        await asyncio.sleep(0.3)
+        t0 = (await asyncio.to_thread(state, live_server, sid))["time"]
+        await asyncio.sleep(1.5)
+        t1 = (await asyncio.to_thread(state, live_server, sid))["time"]
+        await p.set_control("preset", "specht-state-feedback")
+        ok = await _until(lambda: "state_feedback.settling_time" in p.controls, timeout=20)
+        await task
+        return t1 - t0, ok
+
+    dt, ok = asyncio.run(main())
+    assert 0.08 < dt < 0.25, dt  # 1.5 s of wall time at 1/10
+    assert ok, "the controls of the new preset were sent"
+    st = state(live_server, sid)
+    assert st["preset"] == "specht-state-feedback" and st["overrides"] == {}

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import re
 import secrets
 import sys
@@ -25,6 +26,7 @@ from urllib.parse import parse_qs, urlsplit
 import viser
 
 from app.live import viser_compat
+from app.live.lifeline import exit_with_parent
 from app.live.i18n import t
 from app.live.session import LabSession, design_of_dict
 from app.live.view import LabView
@@ -94,7 +96,8 @@ class LabManager:
         # so a student's slider never holds the service's GIL for them while others' frames wait.
         self._design_proc = None
         if self.settings.design_process and getattr(self.engine, "__name__", "") == "maglev":
-            self._design_proc = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+            self._design_proc = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                                    initializer=exit_with_parent, initargs=(os.getpid(),))
             self._design_proc.submit(design_of_dict, self.engine.load_config(self.settings.default_preset)
                                      .model_dump(mode="json"))  # warm: imports and compiles now
         self._stop.clear()
@@ -108,9 +111,11 @@ class LabManager:
             self._thread.join(timeout=5)
         if self.server is not None:
             self.server.stop()
-        for pool in (self._pool, self._design_pool, self._design_proc):
+        for pool in (self._pool, self._design_pool):
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
+        if self._design_proc is not None:
+            self._design_proc.shutdown(wait=True, cancel_futures=True)  # its process ends with it
 
     def upstream_url(self, preset: str, sid: str, lang: str) -> str:
         return f"ws://127.0.0.1:{self.viser_port}/maglev/{preset}/{sid}?lang={lang}"
@@ -147,7 +152,7 @@ class LabManager:
                 return None
             ses = LabSession(sid, preset, self.engine, self.settings, lang=lang)
             self.sessions[sid] = ses
-        ses.redesign(self.designer)
+        self.design_soon(ses, delay=0.0)  # the view opens now; its design panel fills in when ready
         return ses
 
     def _expire(self, now: float) -> None:
@@ -160,8 +165,9 @@ class LabManager:
         if preset == ses.preset:
             return
         ses.switch_preset(preset)
-        ses.redesign(self.designer)
+        ses.design = None
         self.rebuild_views(ses)
+        self.design_soon(ses, delay=0.0)
 
     def rebuild_views(self, ses: LabSession) -> None:
         for v in list(ses.viewers):

@@ -129,11 +129,13 @@ class LabView:
         vr, fr = torus(lay.radius * 2.2, lay.radius * 0.12, nu=40, nv=8)
         self._ref = s.add_mesh_simple("/markers/reference", vr, fr, color=RED,
                                       position=(0, 0, -lay.depth(_finite(cfg.reference.mean, x0))))
-        if lay.x_e is not None:
-            ve, fe = torus(lay.radius * 2.6, lay.radius * 0.08, nu=40, nv=8)
-            s.add_mesh_simple("/markers/equilibrium", ve, fe, color=GREEN, position=(0, 0, -lay.depth(lay.x_e)))
-            s.add_label("/markers/equilibrium/label", self._L("eq_marker"), position=(lay.radius * 2.8, 0, 0),
-                        font_screen_scale=0.8)
+        # shown once the design (computed off the frame loop) gives the equilibrium x_e
+        ve, fe = torus(lay.radius * 2.6, lay.radius * 0.08, nu=40, nv=8)
+        self._eq = s.add_mesh_simple("/markers/equilibrium", ve, fe, color=GREEN, visible=lay.x_e is not None,
+                                     position=(0, 0, -lay.depth(lay.x_e if lay.x_e is not None else lay.face)))
+        self._eq_label = s.add_label("/markers/equilibrium/label", self._L("eq_marker"),
+                                     position=(lay.radius * 2.8, 0, 0), font_screen_scale=0.8,
+                                     visible=lay.x_e is not None)
         s.add_label("/markers/reference/label", self._L("ref_marker"), position=(-lay.radius * 2.4, 0, 0),
                     anchor="top-right", font_screen_scale=0.8)
         # floor (end of travel)
@@ -144,15 +146,15 @@ class LabView:
         yoff = -Rc * 1.25
         top, bottom = 0.0, -depth_max
         pts = [[[0, yoff, top], [0, yoff, bottom]]]
-        step = 0.005
+        step = 0.005 if depth_max <= 0.1 else 0.01  # minor ticks; a label every other tick
         n = int(math.floor((depth_max + 1e-9) / step))
         for k in range(n + 1):
             z = -k * step
             w = 0.004 if k % 2 == 0 else 0.002
             pts.append([[0, yoff, z], [0, yoff + w, z]])
             if k % 2 == 0:
-                s.add_label(f"/scale/l{k}", f"{k * 5} mm", position=(0, yoff - 0.001, z), anchor="center-right",
-                            font_screen_scale=0.7)
+                s.add_label(f"/scale/l{k}", f"{round(k * step * 1e3)} mm", position=(0, yoff - 0.001, z),
+                            anchor="center-right", font_screen_scale=0.7)
         s.add_line_segments("/scale/ruler", np.asarray(pts, dtype=np.float32), colors=(60, 60, 60),
                             thickness=1.5, thickness_units="screen")
         # camera: from the side, the whole travel in view
@@ -234,16 +236,17 @@ class LabView:
     # -- tabs ---------------------------------------------------------------------------------
     def _build_lab_tab(self, g) -> None:
         ses = self.session
-        lang = g.add_dropdown(self._L("language"), tuple(LANGS.values()), initial_value=LANGS[self.lang])
+        lang = g.add_dropdown(self._L("language"), tuple(LANGS.values()), initial_value=LANGS[self.lang], hint="lang")
         self._handles["lang"] = lang
         self._on(lang, lambda v: self._set_lang(next(k for k, name in LANGS.items() if name == v)))
         presets = tuple(self.manager.presets())
         if ses.preset not in presets:
             presets = (ses.preset,) + presets
-        pre = g.add_dropdown(self._L("preset"), presets, initial_value=ses.preset)
+        pre = g.add_dropdown(self._L("preset"), presets, initial_value=ses.preset, hint="preset")
         self._handles["preset"] = pre
         self._on(pre, lambda v: self.manager.switch_preset(ses, v))
-        tb = g.add_button_group(self._L("time"), (self._L("run"), self._L("pause"), self._L("step"), self._L("reset")))
+        tb = g.add_button_group(self._L("time"), (self._L("run"), self._L("pause"), self._L("step"), self._L("reset")),
+                                hint=self._L("step_hint"))
         self._handles["time_buttons"] = tb
 
         @tb.on_click
@@ -260,7 +263,7 @@ class LabView:
             self.manager.push_now(ses)
 
         ts = g.add_dropdown(self._L("time_scale"), tuple(_SCALE_LABELS.values()),
-                            initial_value=_SCALE_LABELS.get(ses.time_scale, "1"))
+                            initial_value=_SCALE_LABELS.get(ses.time_scale, "1"), hint="time_scale")
         self._handles["time_scale"] = ts
 
         def set_scale(v):
@@ -345,14 +348,25 @@ class LabView:
         self._handles["reference.kind"] = k
         self._on(k, lambda v: self._apply({"reference.kind": v}))
         current = cfg.architecture == "cascade" and cfg.outer.kind == "none"
-        if current:  # the current loop alone: the reference is a current [A]
+        if cfg.architecture == "ts_fuzzy":  # Elias et al.: regulation at the operating point y0
+            g.add_markdown(self._L("ref_regulation", y0=f"{cfg.plant.y0 * 1e3:g}"))
+            return
+        if cfg.architecture == "state_feedback":  # Specht: the reference is a deviation from p0
+            span = (position_range(cfg)[1] - position_range(cfg)[0]) / 4 * 1e3
+            self._slider(g, "reference.mean", self._L("ref_mean_dev"), -round(span), round(span), 0.5, scale=1e3)
+            self._slider(g, "reference.amplitude", self._L("ref_amplitude"), -round(span), round(span), 0.5, scale=1e3)
+        elif current:  # the current loop alone: the reference is a current [A]
             self._slider(g, "reference.mean", self._L("ref_mean_a"), -2.0, 2.0, 0.01)
             self._slider(g, "reference.amplitude", self._L("ref_amplitude_a"), 0.0, 2.0, 0.01)
         else:
             lo, hi = position_range(cfg)
-            self._slider(g, "reference.mean", self._L("ref_mean"), lo * 1e3, hi * 1e3, 0.1, scale=1e3)
-            self._slider(g, "reference.amplitude", self._L("ref_amplitude"), 0.0, (hi - lo) / 4 * 1e3, 0.1, scale=1e3)
+            lo_mm, hi_mm = math.ceil(lo * 1e4) / 10, math.floor(hi * 1e4) / 10  # within the travel, 0.1 mm
+            self._slider(g, "reference.mean", self._L("ref_mean"), lo_mm, hi_mm, 0.1, scale=1e3)
+            self._slider(g, "reference.amplitude", self._L("ref_amplitude"), 0.0,
+                         max(1.0, math.floor((hi_mm - lo_mm) / 4)), 0.1, scale=1e3)
         self._slider(g, "reference.frequency", self._L("ref_frequency"), 0.1, 50.0, 0.1)
+        if "step_time" in type(cfg.reference).model_fields:
+            self._slider(g, "reference.step_time", self._L("ref_step_time"), 0.0, 5.0, 0.05)
 
     def _build_disturbance_tab(self, g, cfg) -> None:
         ses = self.session
@@ -536,15 +550,22 @@ class LabView:
         if md is None:
             return
         if rep is None:
-            md.content = f"*{self._L('design_failed')}*" + (f": `{err}`" if err else "")
+            md.content = (f"*{self._L('design_failed')}*: `{err}`") if err else f"*{self._L('design_wait')}*"
             return
+        x_e = ((rep.get("gains") or {}).get("inner_spec") or {}).get("x_e")
+        if isinstance(x_e, (int, float)) and math.isfinite(x_e):
+            self.layout.x_e = float(x_e)
+            self._eq.position = (0.0, 0.0, -self.layout.depth(float(x_e)))
+            self._eq.visible = self._eq_label.visible = True
         lines = []
         poles = rep.get("poles") or {}
         if poles:
             lines.append(f"**{self._L('poles')}**")
             for name, ps in poles.items():
-                txt = ", ".join(_pole(p) for p in (ps or [])[:6])
-                lines.append(f"- {name}: {txt}")
+                vals = [_pole(p) for p in (ps if isinstance(ps, (list, tuple)) else [ps])[:6]]
+                vals = [v for v in vals if v is not None]
+                if vals:
+                    lines.append(f"- {name}: {', '.join(vals)}")
         figs = rep.get("figures") or {}
         steps = {k: v for k, v in figs.items() if isinstance(v, dict) and "overshoot" in v}
         for name, f in steps.items():
@@ -580,13 +601,16 @@ class LabView:
                 self._plots["bode"].data = (w[ok], m[ok])
 
 
-def _pole(p) -> str:
-    if isinstance(p, dict):
-        re_, im = p.get("re", 0.0), p.get("im", 0.0)
-    elif isinstance(p, (list, tuple)) and len(p) == 2:
-        re_, im = p
-    else:
+def _pole(p) -> str | None:
+    """``-1.2+3.4j`` for a pole given as a number or ``{"re", "im"}``; None for anything else (a matrix)."""
+    if isinstance(p, dict) and "re" in p:
+        re_, im = p.get("re") or 0.0, p.get("im") or 0.0
+    elif isinstance(p, (int, float)) and not isinstance(p, bool):
         re_, im = float(p), 0.0
+    else:
+        return None
+    if not (math.isfinite(re_) and math.isfinite(im)):
+        return None
     if abs(im) < 1e-12:
         return f"{re_:.4g}"
     return f"{re_:.4g}{'+' if im >= 0 else '−'}{abs(im):.4g}j"

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import multiprocessing
 import threading
 import time
@@ -22,8 +23,11 @@ from typing import Any
 log = logging.getLogger("maglev.workers")
 
 
-def _worker_main(settings_data: dict, conn) -> None:
+def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
     """Entry point of one worker process."""
+    from app.live.lifeline import exit_with_parent
+
+    exit_with_parent(parent_pid)
     import maglev
 
     from app.live.manager import LabManager
@@ -63,7 +67,8 @@ class _Worker:
         self.index = index
         self.conn, child = ctx.Pipe()
         # not a daemon: it has a child of its own (its design process); it ends when this pipe closes
-        self.proc = ctx.Process(target=_worker_main, args=(settings_data, child), name=f"maglev-lab-{index}")
+        self.proc = ctx.Process(target=_worker_main, args=(settings_data, child, os.getpid()),
+                                name=f"maglev-lab-{index}")
         self.lock = threading.Lock()
         self.viser_port: int | None = None
         self.assigned = 0
@@ -118,9 +123,10 @@ class LabRouter:
             except Exception:
                 pass
         for w in self.workers:
-            w.proc.join(timeout=5)
+            w.proc.join(timeout=10)
             if w.proc.is_alive():
                 w.proc.terminate()
+                w.proc.join(timeout=5)
 
     def _worker_of(self, sid: str, create: bool) -> _Worker | None:
         with self._lock:
