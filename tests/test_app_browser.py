@@ -115,6 +115,16 @@ def test_two_tabs_slider_changes_only_its_own_session(browser, server):
     time.sleep(1.5)
     a.screenshot(path=str(ARTIFACTS / "lab-design-panel.png"))
 
+    # export: the last seconds of this session as CSV, downloaded by the browser
+    _tab(a, "Laboratório")
+    a.get_by_text("Exportar").first.click()
+    with a.expect_download(timeout=20_000) as dl:
+        a.get_by_role("button", name="Baixar CSV").first.click()
+    path = dl.value.path()
+    head = Path(path).read_text().splitlines()
+    assert head[0].startswith("t,x,x_ref") and len(head) > 100
+    assert dl.value.suggested_filename.startswith("maglev-pabst-pid")
+
     # a reload comes back to the same session with the student's setting
     a.reload()
     a.get_by_text("Connected").first.wait_for(timeout=30_000)
