@@ -212,6 +212,10 @@ async def run(args) -> dict:
 
     fps = [rate(c.times) for c in counters] + [rate(p.sphere_updates) for p in probes]
     errors = [c.error for c in counters if c.error]
+    silent = sum(1 for c in counters if len([t for t in c.times if w0 <= t <= w1]) < 2)
+    if silent:
+        errors.append(f"{silent} session(s) received no frames in the measured window "
+                      f"(frames before it: {[len(c.times) for c in counters if len([t for t in c.times if w0 <= t <= w1]) < 2][:5]})")
     kb = sum(c.bytes for c in counters) / max(1, len(counters)) / (total) / 1024
     me_cpu = (me1.ru_utime + me1.ru_stime) - (me0.ru_utime + me0.ru_stime)
     return {"fps": fps, "lat": lat, "cpu_cores": (cpu1 - cpu0) / (w1 - w0), "client_cores": me_cpu / (w1 - w0),
