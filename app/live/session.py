@@ -31,11 +31,11 @@ def design_of_dict(cfg_data: dict) -> dict:
 
 
 def run_design(engine, cfg) -> dict:
-    """The design report of ``cfg`` as JSON (``engine.design``; via the model if that name is shadowed)."""
-    fn = getattr(engine, "design", None)
+    """The design report of ``cfg`` as JSON (``engine.design_report``, else the model's own design)."""
+    fn = getattr(engine, "design_report", None) or getattr(engine, "design", None)
     if callable(fn):
         report = fn(cfg)
-    else:  # ``maglev.design`` is also a subpackage name: importing it can shadow the function
+    else:  # ``maglev.design`` is a subpackage: never call a module
         from maglev.engine import make_model
 
         report = make_model(cfg).design()
