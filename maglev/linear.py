@@ -54,40 +54,37 @@ def monic_first_order(sys) -> tuple[float, float]:
     return float(num[0] / den[0]), float(den[1] / den[0])
 
 
-def gain_db(sys, w: float) -> float:
-    """|G(jw)| in dB of a python-control system or of a ``(num, den)`` pair of polynomials in s."""
+def gain_db(sys, w):
+    """|G(jw)| in dB (w scalar or array) of a python-control system or a ``(num, den)`` pair in s."""
+    w = np.asarray(w, float)
     if isinstance(sys, tuple):
         num, den = sys
         val = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
     else:
         import control as ct
 
-        val = ct.evalfr(sys, 1j * w)
-    return 20 * math.log10(abs(complex(val)))
+        val = np.asarray(ct.frequency_response(sys, np.atleast_1d(w)).complex).reshape(w.shape)
+    with np.errstate(divide="ignore"):
+        db = 20 * np.log10(np.abs(val))
+    return float(db) if db.ndim == 0 else db
 
 
 def cutoff_frequency(sys, kind: str = "lowpass", drop_db: float = 3.0) -> float:
-    """Frequency [rad/s] where |G| is ``drop_db`` below its pass-band gain.
+    """Frequency [rad/s] where |G| is ``drop_db`` below its pass-band gain (the first such point).
 
     ``lowpass``: relative to the gain at w -> 0 (the DC gain); ``highpass``: relative to w -> inf.
     The thesis takes the 3.0 dB point as the cut-off (section 3.2.1).
     """
-    if kind == "lowpass":
-        ref = gain_db(sys, 1e-9)
-    else:
-        ref = gain_db(sys, 1e9)
-    target = ref - drop_db
-
-    def f(logw):
-        return gain_db(sys, 10 ** logw) - target
-
-    grid = np.linspace(-6, 8, 281)
-    vals = [f(g) for g in grid]
-    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
+    target = passband_gain_db(sys, kind) - drop_db
+    grid = np.linspace(-6, 8, 281)  # log10 of w
+    vals = gain_db(sys, 10 ** grid) - target
+    order = range(len(grid) - 1) if kind == "lowpass" else range(len(grid) - 2, -1, -1)
+    for j in order:
+        fa, fb = vals[j], vals[j + 1]
         if fa == 0:
-            return 10 ** a
+            return float(10 ** grid[j])
         if (fa > 0) != (fb > 0):
-            return 10 ** brentq(f, a, b, xtol=1e-13)
+            return float(10 ** brentq(lambda lw: gain_db(sys, 10 ** lw) - target, grid[j], grid[j + 1], xtol=1e-13))
     raise ValueError("no cut-off found")
 
 

@@ -234,7 +234,10 @@ def bode_data(loop, omega=None, *, n_points: int = 400) -> dict[str, Any]:
     phase = np.degrees(np.unwrap(np.angle(Lj)))
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        gm, pm, sm, wpc, wgc, _wms = ct.stability_margins(loop)
+        try:
+            gm, pm, sm, wpc, wgc, _wms = ct.stability_margins(loop)
+        except (np.linalg.LinAlgError, ValueError):  # a degenerate loop (e.g. a student's extreme gains)
+            gm = pm = sm = wpc = wgc = math.nan
         Tj = Lj / (1.0 + Lj)
     Tmag = np.abs(Tj)
     bw = math.nan
