@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import re
@@ -54,6 +55,20 @@ def parse_lab_path(path: str | None) -> tuple[str, str, str] | None:
         return None
     lang = (parse_qs(parts.query).get("lang") or ["pt"])[0]
     return seg[1], seg[2], ("en" if lang == "en" else "pt")
+
+
+def lab_path_overrides(path: str | None) -> dict:
+    """The initial dotted overrides of a new session: ``?set=<JSON object>`` on the upstream path."""
+    if not path:
+        return {}
+    raw = (parse_qs(urlsplit(path).query).get("set") or [""])[0]
+    if not raw:
+        return {}
+    try:
+        data = json.loads(raw)
+    except ValueError:
+        return {}
+    return data if isinstance(data, dict) else {}
 
 
 class LabManager:
@@ -142,7 +157,7 @@ class LabManager:
         with self._lock:
             return len(self.sessions)
 
-    def get_or_create(self, sid: str, preset: str, lang: str) -> LabSession | None:
+    def get_or_create(self, sid: str, preset: str, lang: str, overrides: dict | None = None) -> LabSession | None:
         with self._lock:
             ses = self.sessions.get(sid)
             if ses is not None:
@@ -150,7 +165,7 @@ class LabManager:
             self._expire(time.monotonic())
             if len(self.sessions) >= self.settings.max_sessions:
                 return None
-            ses = LabSession(sid, preset, self.engine, self.settings, lang=lang)
+            ses = LabSession(sid, preset, self.engine, self.settings, lang=lang, overrides=overrides)
             self.sessions[sid] = ses
         self.design_soon(ses, delay=0.0)  # the view opens now; its design panel fills in when ready
         return ses
@@ -175,13 +190,14 @@ class LabManager:
 
     # -- viser clients --------------------------------------------------------------------------
     def _on_connect(self, client: viser.ClientHandle) -> None:
-        parsed = parse_lab_path(viser_compat.request_path(self.server, client))
+        path = viser_compat.request_path(self.server, client)
+        parsed = parse_lab_path(path)
         if parsed is None:
             # not through our relay (or an unknown path): a fresh session of the default preset
             parsed = (self.settings.default_preset, new_session_id(), "pt")
         preset, sid, lang = parsed
         try:
-            ses = self.get_or_create(sid, preset, lang)
+            ses = self.get_or_create(sid, preset, lang, overrides=lab_path_overrides(path))
         except Exception as exc:
             log.exception("session %s (%s) could not start", sid, preset)
             client.gui.configure_theme(show_share_button=False, show_logo=False)

@@ -43,7 +43,7 @@ def run_design(engine, cfg) -> dict:
 
 
 class LabSession:
-    def __init__(self, sid: str, preset: str, engine, settings, lang: str = "pt"):
+    def __init__(self, sid: str, preset: str, engine, settings, lang: str = "pt", overrides: dict | None = None):
         self.sid = sid
         self.engine = engine
         self.settings = settings
@@ -63,7 +63,7 @@ class LabSession:
         self.design: dict | None = None
         self.design_error: str | None = None
         self._last_tick: float | None = None
-        self._load(preset, {})
+        self._load(preset, dict(overrides or {}))  # e.g. a worksheet step's settings
 
     # -- configuration ----------------------------------------------------------------------
     def _load(self, preset: str, overrides: dict[str, Any]) -> None:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from urllib.parse import quote
+
 from fastapi import APIRouter, WebSocket
 
 from app.live.i18n import lang_from_header
@@ -19,4 +22,8 @@ async def lab_socket(ws: WebSocket, preset: str, sid: str) -> None:
         return
     # the page URL's ?lang= is not in the websocket URL: the landing page's choice (cookie), else the browser's
     lang = ws.cookies.get("maglev_lang") or lang_from_header(ws.headers.get("accept-language"))
-    await relay(ws, labs.upstream_url(preset, sid, lang))
+    url = labs.upstream_url(preset, sid, lang)
+    overrides = getattr(ws.app.state, "lab_overrides", {}).get(sid)  # a worksheet step's settings (new session)
+    if overrides:
+        url += "&set=" + quote(json.dumps(overrides, separators=(",", ":")))
+    await relay(ws, url)
