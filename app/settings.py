@@ -6,7 +6,7 @@ import os
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -38,6 +38,10 @@ class Settings(BaseSettings):
     default_preset: str = Field("pabst-pid", description="preset of the lab that '/' opens first")
     viser_port: int = Field(0, ge=0, le=65535, description="internal loopback port of viser (0: any free port)")
     log_level: str = Field("info", description="uvicorn log level")
+    database_url: str = Field("sqlite:///./maglev-progress.db",
+                              description="where students' answers are stored: sqlite:///FILE or postgresql://...")
+    instructor_token: SecretStr | None = Field(None, description="token of the instructor page and "
+                                               "/api/instructor/ (unset: those routes are disabled)")
 
 
     def worker_count(self) -> int:
