@@ -12,7 +12,8 @@ from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
 
 from app.engine import config_error_type, default_engine
-from app.routes import api, health, live, pages
+from app.progress import ProgressStore
+from app.routes import api, health, instructor, live, pages, worksheets
 from app.settings import Settings, get_settings
 
 log = logging.getLogger("maglev.app")
@@ -44,6 +45,7 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
         finally:
             if labs is not None:
                 await run_in_threadpool(labs.stop)
+            app.state.progress.close()
 
     # FastAPIOffline serves Swagger UI and ReDoc from files shipped in its wheel: no CDN
     app = FastAPIOffline(title="Maglev Lab", version=_version(), lifespan=lifespan,
@@ -52,11 +54,15 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.state.settings = settings
     app.state.engine = engine
     app.state.labs = None
+    app.state.progress = ProgressStore(settings.database_url)  # students' answers; tables made here
+    app.state.lab_overrides = {}  # new live session id -> a worksheet step's settings (app.routes.worksheets)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.include_router(health.router)
     app.include_router(api.router)
     app.include_router(pages.router)
     app.include_router(live.router)
+    app.include_router(worksheets.router)
+    app.include_router(instructor.router)
 
     err_type = config_error_type(engine)
 

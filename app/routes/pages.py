@@ -58,6 +58,16 @@ _TEXT = {
 }
 
 
+def _sheet_row(name: str, lg: str) -> str:
+    """A worksheet file: its page beside the live lab (Markdown worksheets), and the file itself."""
+    link = f"<a href='/labs/{html.escape(name)}'>{html.escape(name)}</a>"
+    if name.endswith(".md"):
+        wid = html.escape(name[:-3])
+        text = "abrir roteiro com o laboratório" if lg == "pt" else "open the worksheet with the lab"
+        return f"<li><a class='worksheet' href='/worksheet/{wid}?lang={lg}'>{text}: {wid}</a> <small>({link})</small></li>"
+    return f"<li>{link}</li>"
+
+
 @router.get("/", response_class=HTMLResponse, summary="Landing page: presets and worksheets")
 def landing(request: Request, lang: str | None = None, engine=Depends(get_engine), settings=Depends(get_app_settings)):
     lg = lang if lang in ("pt", "en") else lang_from_header(request.headers.get("accept-language"))
@@ -68,7 +78,7 @@ def landing(request: Request, lang: str | None = None, engine=Depends(get_engine
         rows.append(f"<li><a class='lab' href='/lab/{html.escape(name)}?lang={lg}'>{html.escape(name)}</a>"
                     f" — {html.escape(info.title or '')}<br><small>{html.escape(info.source or '')}</small></li>")
     sheets = worksheets(settings)
-    sheet_rows = "".join(f"<li><a href='/labs/{html.escape(s)}'>{html.escape(s)}</a></li>" for s in sheets) \
+    sheet_rows = "".join(_sheet_row(s, lg) for s in sheets) \
         or f"<li><small>{T['none']}</small></li>"
     other = "en" if lg == "pt" else "pt"
     body = f"""<!doctype html><html lang="{'pt-BR' if lg == 'pt' else 'en'}"><head><meta charset="utf-8">

@@ -1,0 +1,363 @@
+"""Worksheets in the browser beside the live lab, and the student's answer API.
+
+* ``GET /worksheet/{id}?lang=pt|en``: the worksheet page (MathML rendered here, the lab in an iframe);
+* ``GET /worksheet/{id}/lab?step=..``: a new live session of the worksheet's preset with the step's
+  settings (registered for the relay, which hands them to the session when it is created), by redirect;
+* ``GET /api/worksheets``, ``GET /api/worksheets/{id}``: the worksheets and one of them as JSON;
+* ``POST /api/worksheets/{id}/answers``: check an answer and store it; ``GET``: the student's own answers;
+* ``GET /api/worksheets/{id}/hint``: a question's n-th hint, on request;
+* ``POST /api/student``: the student's display name.
+
+A student is a random id in the HttpOnly cookie ``maglev_student`` (given on the first visit) with the
+name they chose (kept in the browser's localStorage and in the database). Nobody reads another id's answers.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import re
+import secrets
+import threading
+from collections import OrderedDict
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Query, Request
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
+from pydantic import BaseModel, Field, StringConstraints
+
+from app.dependencies import get_app_settings
+from app.live.manager import SID_RE, new_session_id
+from app.routes.pages import labs_folder
+from app.worksheet_render import render_plain, render_reproduction, render_text
+
+router = APIRouter(tags=["worksheets"])
+
+STUDENT_COOKIE = "maglev_student"
+STUDENT_RE = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
+MAX_PENDING = 5000  # registered lab sessions whose settings the relay has not used yet (oldest dropped)
+
+_LIBS: dict[str, Any] = {}
+_LIBS_LOCK = threading.Lock()
+
+
+def library(settings):
+    """The worksheets of the labs folder (one LabLibrary per folder and process; it reloads changed files)."""
+    folder = labs_folder(settings)
+    if folder is None:
+        return None
+    key = str(Path(folder).resolve())
+    with _LIBS_LOCK:
+        lib = _LIBS.get(key)
+        if lib is None:
+            from maglev.labs import LabLibrary
+
+            lib = _LIBS[key] = LabLibrary(folder)
+    return lib
+
+
+def get_worksheet(settings, ws_id: str):
+    lib = library(settings)
+    if lib is None:
+        return None
+    try:
+        return lib.get(ws_id)
+    except KeyError:
+        pass
+    for ws in lib.list():  # also by file name (the landing page links files)
+        if ws.path.stem == ws_id:
+            return ws
+    return None
+
+
+def get_progress(request: Request):
+    return request.app.state.progress
+
+
+def lang_of(request: Request, lang: str | None) -> str:
+    if lang in ("pt", "en"):
+        return lang
+    c = request.cookies.get("maglev_lang")
+    return c if c in ("pt", "en") else "pt"
+
+
+def student_of(request: Request) -> str | None:
+    sid = request.cookies.get(STUDENT_COOKIE)
+    return sid if sid and STUDENT_RE.match(sid) else None
+
+
+def _set_student_cookie(resp: Response, student: str) -> None:
+    resp.set_cookie(STUDENT_COOKIE, student, max_age=2 * 365 * 86400, httponly=True, samesite="lax", path="/")
+
+
+def field_error(field: str, msg: str, status: int = 422, where: str = "body") -> JSONResponse:
+    return JSONResponse(status_code=status, content={"detail": [{"loc": [where, field], "msg": msg,
+                                                                 "type": "value_error"}]})
+
+
+def not_found(ws_id: str) -> JSONResponse:
+    return JSONResponse(status_code=404, content={"detail": f"no worksheet '{ws_id}'"})
+
+
+# ---------------------------------------------------------------------------------------------
+# texts of the page
+# ---------------------------------------------------------------------------------------------
+T = {
+    "pt": {"other": "English", "home": "Maglev Lab", "name_q": "Seu nome (como o professor verá):",
+           "name_save": "Salvar", "hello": "Aluno(a):", "change": "trocar", "do": "No laboratório",
+           "to_lab": "Abrir esta etapa no laboratório", "check": "Verificar", "hint": "Dica",
+           "answer": "Sua resposta", "settings": "Ajustes desta etapa", "lab": "Laboratório ao vivo",
+           "lab_of": "etapa", "attempts": "tentativas", "reproduce": "Da fonte, calculado pelo simulador",
+           "readout": "leia no laboratório:", "no_hint": "Não há mais dicas.", "need_name":
+           "Informe seu nome acima antes de responder.", "intro": "Introdução", "step": "Etapa",
+           "correct": "Correto", "wrong": "Ainda não", "sent": "enviando…", "none": "nenhum"},
+    "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
+           "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
+           "to_lab": "Open this step in the lab", "check": "Check", "hint": "Hint",
+           "answer": "Your answer", "settings": "Settings of this step", "lab": "Live lab",
+           "lab_of": "step", "attempts": "attempts", "reproduce": "From the source, computed by the simulator",
+           "readout": "read in the lab:", "no_hint": "No more hints.", "need_name":
+           "Give your name above before answering.", "intro": "Introduction", "step": "Step",
+           "correct": "Correct", "wrong": "Not yet", "sent": "sending…", "none": "none"},
+}
+
+
+def _question_html(ws_id: str, step: str, q: dict, lang: str) -> str:
+    t = T[lang]
+    qid = html.escape(q["id"])
+    name = f"a-{html.escape(step)}-{qid}"
+    if q["kind"] == "choice":
+        opts = "".join(f"<label class='choice'><input type='radio' name='{name}' value='{html.escape(c['id'])}'> "
+                       f"{render_text(c['label'], inline=True)}</label>" for c in q["choices"])
+        box = f"<div class='choices' role='radiogroup'>{opts}</div>"
+    else:
+        unit = f"<span class='unit'>{html.escape(q['unit'])}</span>" if q.get("unit") else ""
+        box = (f"<label class='num'><span class='sr'>{t['answer']}</span><input type='text' name='{name}' "
+               f"inputmode='decimal' autocomplete='off' placeholder='{t['answer']}' size='14'> {unit}</label>")
+    readout = (f"<p class='readout'>{t['readout']} <code>{html.escape(q['readout'])}</code></p>"
+               if q.get("readout") else "")
+    hint = (f"<button type='button' class='hint-btn' data-n='0' data-max='{q['n_hints']}'>{t['hint']}</button>"
+            if q.get("n_hints") else "")
+    return (f"<form class='question' data-step='{html.escape(step)}' data-question='{qid}' data-kind='{q['kind']}'>"
+            f"<div class='prompt'>{render_text(q['prompt'])}</div>{readout}<div class='answer-row'>{box}"
+            f"<button type='submit' class='check-btn'>{t['check']}</button>{hint}</div>"
+            f"<div class='hints'></div><div class='feedback' aria-live='polite'></div></form>")
+
+
+def _step_html(ws, ws_id: str, n: int, s: dict, lang: str) -> str:
+    t = T[lang]
+    sid = html.escape(s["id"])
+    do = "".join(f"<li><label><input type='checkbox'> {render_plain(d)}</label></li>" for d in s.get("do") or [])
+    do_html = f"<div class='do'><h3>{t['do']}</h3><ul>{do}</ul></div>" if do else ""
+    sets = ", ".join(f"<code>{html.escape(k)} = {html.escape(json.dumps(v))}</code>" for k, v in s["set"].items())
+    sets_html = f"<p class='sets'>{t['settings']}: {sets}</p>" if sets else ""
+    repro = ""
+    if s.get("reproduce"):
+        try:
+            repro = render_reproduction(ws.reproduce(s["id"]), lang)
+        except Exception as exc:  # noqa: BLE001 - shown, not fatal
+            repro = f"<p class='error'>{html.escape(str(exc))}</p>"
+        repro = f"<details class='repro-box' open><summary>{t['reproduce']}</summary>{repro}</details>"
+    qs = "".join(_question_html(ws_id, s["id"], q, lang) for q in s["questions"])
+    return (f"<section class='step' id='step-{sid}' data-step='{sid}'><h2><span class='n'>{n}</span> "
+            f"{html.escape(s['title'] or s['id'])}</h2><div class='md'>{render_text(s['text'])}</div>{do_html}"
+            f"<p><button type='button' class='to-lab' data-step='{sid}'>{t['to_lab']}</button></p>{sets_html}"
+            f"{repro}{qs}</section>")
+
+
+def worksheet_page(ws, lang: str) -> str:
+    t = T[lang]
+    j = ws.to_json(lang)
+    other = "en" if lang == "pt" else "pt"
+    wid = html.escape(j["id"])
+    steps = "".join(_step_html(ws, j["id"], i + 1, s, lang) for i, s in enumerate(j["steps"]))
+    first = html.escape(j["steps"][0]["id"]) if j["steps"] else ""
+    meta = " · ".join(html.escape(str(x)) for x in (j.get("source"), j.get("section")) if x)
+    summary = f"<p class='summary'>{html.escape(j['summary'])}</p>" if j.get("summary") else ""
+    strings = html.escape(json.dumps({k: t[k] for k in ("no_hint", "need_name", "correct", "wrong", "sent",
+                                                        "attempts", "hello", "change")}, ensure_ascii=False))
+    return f"""<!doctype html><html lang="{'pt-BR' if lang == 'pt' else 'en'}"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1"><title>{html.escape(j['title'])} — Maglev Lab</title>
+<link rel="stylesheet" href="/static/worksheet.css"></head>
+<body class="worksheet" data-worksheet="{wid}" data-lang="{lang}" data-first-step="{first}" data-strings="{strings}">
+<div class="ws-grid"><article class="ws-text">
+<nav class="top"><a href="/?lang={lang}">{t['home']}</a> · <a href="/worksheet/{wid}?lang={other}">{t['other']}</a></nav>
+<header><h1>{html.escape(j['title'])}</h1><p class="meta">{meta} · <code>{html.escape(j['preset'])}</code></p>{summary}
+<div id="student" class="student">
+<form id="name-form" hidden><label>{t['name_q']} <input id="student-name" name="name" maxlength="80" required
+ autocomplete="name"></label> <button type="submit">{t['name_save']}</button></form>
+<p id="name-show" hidden>{t['hello']} <strong id="name-value"></strong> <button type="button" id="name-change"
+ class="link">{t['change']}</button></p></div></header>
+<section class="intro"><div class="md">{render_text(j['intro'])}</div></section>
+{steps}
+</article>
+<aside class="ws-lab"><div class="lab-bar">{t['lab']} · {t['lab_of']} <strong id="lab-step">{first}</strong></div>
+<iframe id="lab" title="{t['lab']}" src="/worksheet/{wid}/lab?step={first}&amp;lang={lang}"></iframe></aside>
+</div><script src="/static/worksheet.js"></script></body></html>"""
+
+
+# ---------------------------------------------------------------------------------------------
+# pages
+# ---------------------------------------------------------------------------------------------
+@router.get("/worksheet/{ws_id}", response_class=HTMLResponse, summary="A worksheet beside the live lab")
+def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settings=Depends(get_app_settings)):
+    lg = lang_of(request, lang)
+    ws = get_worksheet(settings, ws_id)
+    if ws is None:
+        return HTMLResponse(f"<p>{html.escape(ws_id)}: no such worksheet</p><p><a href='/'>Maglev Lab</a></p>",
+                            status_code=404)
+    resp = HTMLResponse(worksheet_page(ws, lg), headers={"Cache-Control": "no-cache"})
+    if lang in ("pt", "en"):
+        resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
+    if student_of(request) is None:
+        _set_student_cookie(resp, secrets.token_urlsafe(18))
+    return resp
+
+
+@router.get("/worksheet/{ws_id}/lab", summary="Open a live session with a worksheet step's settings (redirect)")
+def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: str | None = None,
+                  settings=Depends(get_app_settings)):
+    ws = get_worksheet(settings, ws_id)
+    if ws is None:
+        return not_found(ws_id)
+    try:
+        overrides = ws.overrides(step) if step else ws.overrides()
+        ws.config(step) if step else ws.config()  # validated by maglev.load_config
+    except KeyError:
+        return field_error("step", f"worksheet {ws_id} has no step '{step}'", where="query")
+    sid = new_session_id()
+    pending = getattr(request.app.state, "lab_overrides", None)
+    if pending is None:
+        pending = request.app.state.lab_overrides = OrderedDict()
+    pending[sid] = overrides
+    while len(pending) > MAX_PENDING:
+        pending.popitem(last=False)
+    lg = lang_of(request, lang)
+    resp = RedirectResponse(f"/lab/{ws.preset}/{sid}?lang={lg}", status_code=303)
+    resp.set_cookie("maglev_lang", lg, max_age=365 * 86400, samesite="lax")
+    return resp
+
+
+# ---------------------------------------------------------------------------------------------
+# API
+# ---------------------------------------------------------------------------------------------
+Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=80)]
+
+
+class AnswerIn(BaseModel):
+    step: Annotated[str, StringConstraints(min_length=1, max_length=120)]
+    question: Annotated[str, StringConstraints(min_length=1, max_length=120)]
+    answer: Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)] | float
+    name: Name | None = Field(None, description="the student's display name (needed once)")
+    session: str | None = Field(None, description="the live lab session the student measured in",
+                                pattern=SID_RE.pattern)
+    lang: str = Field("pt", pattern="^(pt|en)$")
+
+
+class StudentIn(BaseModel):
+    name: Name
+
+
+@router.get("/api/worksheets", summary="The worksheets of the labs folder")
+def list_worksheets(lang: str = Query("pt", pattern="^(pt|en)$"), settings=Depends(get_app_settings)):
+    lib = library(settings)
+    out = []
+    for ws in (lib.list() if lib is not None else []):
+        j = ws.to_json(lang)
+        out.append({"id": j["id"], "title": j["title"], "source": j["source"], "section": j["section"],
+                    "preset": j["preset"], "url": f"/worksheet/{j['id']}?lang={lang}"})
+    return {"worksheets": out, "errors": dict(lib.errors) if lib is not None else {}}
+
+
+@router.get("/api/worksheets/{ws_id}", summary="One worksheet as JSON (no expected answers)")
+def worksheet_json(ws_id: str, lang: str = Query("pt", pattern="^(pt|en)$"), settings=Depends(get_app_settings)):
+    ws = get_worksheet(settings, ws_id)
+    return not_found(ws_id) if ws is None else ws.to_json(lang)
+
+
+@router.post("/api/student", summary="Set the student's display name (gives a student id cookie if none)")
+def set_student(body: StudentIn, request: Request, progress=Depends(get_progress)):
+    student = student_of(request) or secrets.token_urlsafe(18)
+    progress.set_student(student, body.name)
+    resp = JSONResponse({"name": body.name})
+    _set_student_cookie(resp, student)
+    return resp
+
+
+@router.post("/api/worksheets/{ws_id}/answers", summary="Check an answer and store it (feedback, no solution)")
+def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(get_app_settings),
+                progress=Depends(get_progress)):
+    ws = get_worksheet(settings, ws_id)
+    if ws is None:
+        return not_found(ws_id)
+    cq = ws.questions.get((body.step, body.question))
+    if cq is None:
+        if body.step not in {s.id for s in ws.header.steps}:
+            return field_error("step", f"worksheet {ws_id} has no step '{body.step}'")
+        return field_error("question", f"step '{body.step}' has no question '{body.question}'")
+    student = student_of(request)
+    new_student = student is None
+    if new_student:
+        student = secrets.token_urlsafe(18)
+    name = body.name
+    if name:
+        progress.set_student(student, name)
+    else:
+        name = progress.student_name(student)
+        if not name:
+            return field_error("name", "give your name once (the instructor sees it with your answers)")
+    attempt = progress.attempts(student, ws.id, body.step, body.question) + 1
+    from maglev.labs import AnswerError
+
+    try:
+        fb = ws.check(body.step, body.question, body.answer, lang=body.lang, attempt=attempt)
+        expected = ws.expected(body.step, body.question)
+    except AnswerError as exc:
+        return JSONResponse(status_code=409, content={"detail": f"this question cannot be checked now: {exc}"})
+    out = fb.to_json(reveal=False)
+    row = progress.record(student_id=student, student_name=name, session=body.session, worksheet=ws.id,
+                          digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
+                          answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
+                          attempt=attempt, lang=body.lang)
+    resp = JSONResponse({"id": row, "attempt": attempt, "feedback": _jsonable(out)})
+    if new_student:
+        _set_student_cookie(resp, student)
+    return resp
+
+
+@router.get("/api/worksheets/{ws_id}/answers", summary="The student's own answers to a worksheet")
+def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings), progress=Depends(get_progress)):
+    ws = get_worksheet(settings, ws_id)
+    if ws is None:
+        return not_found(ws_id)
+    student = student_of(request)
+    if student is None:
+        return {"student": None, "answers": []}
+    return {"student": {"name": progress.student_name(student)}, "answers": progress.answers_of(student, ws.id)}
+
+
+@router.get("/api/worksheets/{ws_id}/hint", summary="A question's n-th hint (1, 2, ...), on request")
+def get_hint(ws_id: str, step: str, question: str, n: int = Query(1, ge=1, le=20),
+             lang: str = Query("pt", pattern="^(pt|en)$"), settings=Depends(get_app_settings)):
+    ws = get_worksheet(settings, ws_id)
+    if ws is None:
+        return not_found(ws_id)
+    cq = ws.questions.get((step, question))
+    if cq is None:
+        return field_error("question", f"no question '{step}/{question}'", where="query")
+    hints = cq.q.hints.get(lang) if cq.q.hints else []
+    hints = hints or []
+    return {"n": n, "n_hints": len(hints), "hint": hints[n - 1] if n <= len(hints) else None,
+            "html": render_plain(hints[n - 1]) if n <= len(hints) else None}
+
+
+def _jsonable(d: dict) -> dict:
+    import math
+
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            v = None
+        out[k] = v
+    return out

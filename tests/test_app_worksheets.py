@@ -1,0 +1,227 @@
+"""Worksheets in the service: the page, checked answers stored per student, the instructor API (TestClient)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.main import create_app
+from app.settings import Settings
+
+LABS = Path(__file__).resolve().parent.parent / "labs"
+WS = "pabst-5-malha-interna"
+TOKEN = "s3cret-instructor-token"
+
+
+def _app(db: Path, token: str | None = TOKEN):
+    return create_app(Settings(database_url=f"sqlite:///{db}", instructor_token=token, labs=LABS), live_lab=False)
+
+
+@pytest.fixture()
+def db(tmp_path):
+    return tmp_path / "progress.db"
+
+
+@pytest.fixture()
+def app(db):
+    a = _app(db)
+    yield a
+    a.state.progress.close()
+
+
+def _expected(step, q):
+    from app.routes.worksheets import library
+
+    return library(Settings(labs=LABS)).get(WS).expected(step, q)
+
+
+def _answer(client, step, q, answer, **kw):
+    return client.post(f"/api/worksheets/{WS}/answers", json={"step": step, "question": q, "answer": answer, **kw})
+
+
+def test_page_in_portuguese_with_mathml_and_the_lab(app):
+    c = TestClient(app)
+    r = c.get(f"/worksheet/{WS}")
+    assert r.status_code == 200
+    page = r.text
+    assert 'lang="pt-BR"' in page
+    assert "Abrir esta etapa no laboratório" in page and "Verificar" in page
+    assert page.count("<math") > 10  # equations rendered to MathML on the server
+    assert "math-src" not in page  # every formula converted
+    assert f'src="/worksheet/{WS}/lab?step=' in page  # the live lab beside the text
+    assert not re.search(r"(src|href)=['\"]https?://", page)  # nothing from the internet
+    assert "<table>" in page  # the step reproducing Table 2
+    assert "maglev_student" in r.headers["set-cookie"] and "httponly" in r.headers["set-cookie"].lower()
+    en = c.get(f"/worksheet/{WS}?lang=en").text
+    assert 'lang="en"' in en and "Open this step in the lab" in en
+    assert "Open this step" in c.get(f"/worksheet/{WS}").text  # the choice is kept (cookie)
+    assert c.get("/worksheet/no-such-sheet").status_code == 404
+
+
+def test_every_worksheet_renders_all_its_math():
+    from app.routes.worksheets import library, worksheet_page
+
+    lib = library(Settings(labs=LABS))
+    for ws in lib.list():
+        for lang in ("pt", "en"):
+            page = worksheet_page(ws, lang)
+            assert "math-src" not in page, ws.id
+            assert "$" not in re.sub(r"<[^>]+>", "", page.split("<script")[0]).replace("US$", ""), ws.id
+
+
+def test_lab_opens_with_the_step_settings(app):
+    c = TestClient(app)
+    r = c.get(f"/worksheet/{WS}/lab?step=discretizacoes&lang=pt", follow_redirects=False)
+    assert r.status_code == 303
+    m = re.match(r"^/lab/pabst-inner/([A-Za-z0-9_-]+)\?lang=pt$", r.headers["location"])
+    assert m
+    from app.routes.worksheets import library
+
+    ws = library(Settings(labs=LABS)).get(WS)
+    assert app.state.lab_overrides[m.group(1)] == ws.overrides("discretizacoes")
+    bad = c.get(f"/worksheet/{WS}/lab?step=nope", follow_redirects=False)
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "step"]
+
+
+def test_answer_right_and_wrong_feedback_stored(app):
+    c = TestClient(app)
+    c.get(f"/worksheet/{WS}")
+    exp = _expected("planta", "gvi")
+    ok = _answer(c, "planta", "gvi", f"{exp:.6g}".replace(".", ","), name="Ana Souza")
+    assert ok.status_code == 200, ok.text
+    fb = ok.json()["feedback"]
+    assert fb["correct"] is True and ok.json()["attempt"] == 1
+    wrong = _answer(c, "planta", "polo", str(_expected("planta", "polo") * 1.3))
+    fbw = wrong.json()["feedback"]
+    assert fbw["correct"] is False and fbw["direction"] == "high" and abs(fbw["relative_error"] - 0.3) < 1e-6
+    assert "expected" not in fbw and "acima" in fbw["message"]  # how far off, which way; no solution
+    choice = _answer(c, "discretizacoes", "instavel-2k", "d1", lang="en")
+    assert choice.json()["feedback"]["correct"] is False and "expected" not in choice.json()["feedback"]
+    mine = c.get(f"/api/worksheets/{WS}/answers").json()
+    assert mine["student"]["name"] == "Ana Souza"
+    assert [(a["question"], a["correct"]) for a in mine["answers"]] == [("gvi", True), ("polo", False),
+                                                                       ("instavel-2k", False)]
+    assert all("expected" not in a for a in mine["answers"])
+    again = _answer(c, "planta", "polo", "1")
+    assert again.json()["attempt"] == 2
+
+
+def test_students_see_only_their_own_answers(app):
+    a, b = TestClient(app), TestClient(app)
+    _answer(a, "planta", "gvi", "1", name="Ana")
+    _answer(b, "planta", "gvi", "2", name="Bruno")
+    ra = a.get(f"/api/worksheets/{WS}/answers").json()
+    rb = b.get(f"/api/worksheets/{WS}/answers").json()
+    assert [x["answer"] for x in ra["answers"]] == ["1"] and ra["student"]["name"] == "Ana"
+    assert [x["answer"] for x in rb["answers"]] == ["2"] and rb["student"]["name"] == "Bruno"
+    assert TestClient(app).get(f"/api/worksheets/{WS}/answers").json() == {"student": None, "answers": []}
+
+
+def test_validation_errors_name_the_field(app):
+    c = TestClient(app)
+    r = _answer(c, "planta", "gvi", "1")  # a new student without a name
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "name"]
+    r = _answer(c, "planta", "nope", "1", name="Ana")
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "question"]
+    r = _answer(c, "nope", "gvi", "1", name="Ana")
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "step"]
+    r = _answer(c, "planta", "gvi", "1", name="Ana", lang="de")
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "lang"]
+    r = c.post(f"/api/worksheets/{WS}/answers", json={"step": "planta", "question": "gvi", "name": "Ana"})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "answer"]
+    assert c.post("/api/worksheets/nope/answers", json={"step": "a", "question": "b", "answer": "1"}).status_code == 404
+    # an unreadable number is checked (and stored) as invalid, with a message
+    r = _answer(c, "planta", "gvi", "abc", name="Ana")
+    assert r.status_code == 200 and r.json()["feedback"]["valid"] is False
+
+
+def test_hints_on_request(app):
+    c = TestClient(app)
+    ws = c.get(f"/api/worksheets/{WS}").json()
+    step, q = next((s["id"], q) for s in ws["steps"] for q in s["questions"] if q["n_hints"])
+    r = c.get(f"/api/worksheets/{WS}/hint", params={"step": step, "question": q["id"], "n": 1}).json()
+    assert r["hint"] and r["n_hints"] == q["n_hints"]
+    assert "expected" not in str(ws)  # the worksheet JSON has no answers
+
+
+def test_instructor_token_required_and_wrong_token_refused(app):
+    c = TestClient(app)
+    _answer(c, "planta", "gvi", str(_expected("planta", "gvi")), name="Ana")
+    _answer(c, "planta", "polo", "123", name="Ana")
+    assert c.get("/api/instructor/progress").status_code == 401
+    assert c.get("/api/instructor/progress", headers={"Authorization": "Bearer wrong"}).status_code == 403
+    assert c.get("/api/instructor/grades.csv", headers={"Authorization": "Basic xyz"}).status_code == 403
+    r = c.get("/api/instructor/progress", headers={"Authorization": f"Bearer {TOKEN}"})
+    assert r.status_code == 200
+    (sheet,) = r.json()["worksheets"]
+    assert sheet["worksheet"] == WS
+    (st,) = sheet["students"]
+    assert st["name"] == "Ana" and st["answered"] == 2 and st["correct"] == 1
+    assert {(q["question"], q["correct"], q["attempts"]) for q in st["questions"]} == {("gvi", True, 1),
+                                                                                       ("polo", False, 1)}
+    # the page: a login form, a wrong token refused, the right one sets an HttpOnly cookie (not the token)
+    assert "type=\"password\"" in c.get("/instructor").text
+    assert c.post("/instructor/login", data={"token": "nope"}).status_code == 403
+    r = c.post("/instructor/login", data={"token": TOKEN}, follow_redirects=False)
+    assert r.status_code == 303
+    cookie = r.headers["set-cookie"]
+    assert "httponly" in cookie.lower() and TOKEN not in cookie
+    page = c.get("/instructor").text
+    assert "Ana" in page and "planta/gvi" in page and "planta/polo" in page
+    assert c.get("/api/instructor/progress").status_code == 200  # the cookie works for the API too
+
+
+def test_instructor_disabled_without_token(db):
+    a = _app(db, token=None)
+    c = TestClient(a)
+    r = c.get("/api/instructor/progress", headers={"Authorization": "Bearer anything"})
+    assert r.status_code == 403 and "MAGLEV_INSTRUCTOR_TOKEN" in r.json()["detail"]
+    assert c.get("/instructor").status_code == 403
+    a.state.progress.close()
+
+
+def test_csv_export(app):
+    c = TestClient(app)
+    _answer(c, "planta", "gvi", str(_expected("planta", "gvi")), name="Ana")
+    _answer(TestClient(app), "planta", "gvi", "=1+1", name="=HYPERLINK()")
+    r = c.get("/api/instructor/grades.csv", headers={"Authorization": f"Bearer {TOKEN}"})
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    assert "attachment" in r.headers["content-disposition"]
+    rows = list(csv.DictReader(io.StringIO(r.text.lstrip("\ufeff"))))
+    assert len(rows) == 2
+    by = {row["student_name"]: row for row in rows}
+    assert by["Ana"]["correct"] == "yes" and by["Ana"]["attempts"] == "1" and by["Ana"]["points"] == "1"
+    assert by["'=HYPERLINK()"]["correct"] == "no" and by["'=HYPERLINK()"]["last_answer"] == "'=1+1"
+
+
+def test_restart_keeps_every_answer(db):
+    a1 = _app(db)
+    c = TestClient(a1)
+    _answer(c, "planta", "gvi", str(_expected("planta", "gvi")), name="Ana")
+    _answer(c, "planta", "polo", "1", name="Ana")
+    cookies = dict(c.cookies)
+    a1.state.progress.close()
+    assert (db.parent / "progress.db-wal").exists() or db.exists()
+    from app.progress import make_engine
+
+    with make_engine(f"sqlite:///{db}").connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+
+    a2 = _app(db)  # a new service on the same file
+    c2 = TestClient(a2, cookies=cookies)
+    mine = c2.get(f"/api/worksheets/{WS}/answers").json()
+    assert [(x["question"], x["correct"]) for x in mine["answers"]] == [("gvi", True), ("polo", False)]
+    prog = c2.get("/api/instructor/progress", headers={"Authorization": f"Bearer {TOKEN}"}).json()
+    assert prog["worksheets"][0]["students"][0]["name"] == "Ana"
+    assert _answer(c2, "planta", "polo", "2").json()["attempt"] == 2  # attempts continue
+    a2.state.progress.close()
+
+
+def test_landing_page_links_the_worksheets(app):
+    page = TestClient(app).get("/?lang=pt").text
+    assert f"/worksheet/{WS}?lang=pt" in page
