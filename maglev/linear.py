@@ -77,7 +77,8 @@ def cutoff_frequency(sys, kind: str = "lowpass", drop_db: float = 3.0) -> float:
     """
     target = passband_gain_db(sys, kind) - drop_db
     grid = np.linspace(-6, 8, 281)  # log10 of w
-    vals = gain_db(sys, 10 ** grid) - target
+    with np.errstate(invalid="ignore"):  # inf - inf for a loop without a finite pass band: no cut-off
+        vals = gain_db(sys, 10 ** grid) - target
     order = range(len(grid) - 1) if kind == "lowpass" else range(len(grid) - 2, -1, -1)
     for j in order:
         fa, fb = vals[j], vals[j + 1]
