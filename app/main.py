@@ -7,6 +7,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.concurrency import run_in_threadpool
 from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
@@ -69,6 +70,15 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     @app.exception_handler(err_type)
     async def _config_error(_request: Request, exc: Exception):
         return api.problems_response(list(getattr(exc, "problems", [str(exc)])))
+
+    @app.exception_handler(RequestValidationError)
+    async def _request_error(_request: Request, exc: RequestValidationError):
+        # the same 422 body as a configuration error: one line per problem, naming the field
+        problems = []
+        for e in exc.errors():
+            loc = [str(p) for p in e.get("loc", ()) if p not in ("body", "query", "path")]
+            problems.append(f"{'.'.join(loc) or 'request'}: {e.get('msg', 'invalid')}")
+        return api.problems_response(problems or ["request: invalid"])
 
     return app
 
