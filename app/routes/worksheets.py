@@ -108,19 +108,28 @@ T = {
            "name_save": "Salvar", "hello": "Aluno(a):", "change": "trocar", "do": "No laboratório",
            "to_lab": "Abrir esta etapa no laboratório", "check": "Verificar", "hint": "Dica",
            "answer": "Sua resposta", "settings": "Ajustes desta etapa", "lab": "Laboratório ao vivo",
-           "lab_of": "etapa", "attempts": "tentativas", "reproduce": "Da fonte, calculado pelo simulador",
+           "lab_of": "etapa", "attempts": "{n}ª tentativa", "attempt1": "1ª tentativa", "reproduce": "Da fonte, calculado pelo simulador",
            "readout": "leia no laboratório:", "no_hint": "Não há mais dicas.", "need_name":
            "Informe seu nome acima antes de responder.", "intro": "Introdução", "step": "Etapa",
-           "correct": "Correto", "wrong": "Ainda não", "sent": "enviando…", "none": "nenhum"},
+           "correct": "Correto", "wrong": "Ainda não", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum"},
     "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
            "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
            "to_lab": "Open this step in the lab", "check": "Check", "hint": "Hint",
            "answer": "Your answer", "settings": "Settings of this step", "lab": "Live lab",
-           "lab_of": "step", "attempts": "attempts", "reproduce": "From the source, computed by the simulator",
+           "lab_of": "step", "attempts": "attempt {n}", "attempt1": "first attempt", "reproduce": "From the source, computed by the simulator",
            "readout": "read in the lab:", "no_hint": "No more hints.", "need_name":
            "Give your name above before answering.", "intro": "Introduction", "step": "Step",
-           "correct": "Correct", "wrong": "Not yet", "sent": "sending…", "none": "none"},
+           "correct": "Correct", "wrong": "Not yet", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none"},
 }
+
+
+_SUPERSCRIPT = {"^2": "²", "^3": "³", "^-1": "⁻¹", "^-2": "⁻²", "^(1/2)": "^½"}
+
+
+def _unit(u: str) -> str:
+    for a, b in _SUPERSCRIPT.items():
+        u = u.replace(a, b)
+    return u
 
 
 def _question_html(ws_id: str, step: str, q: dict, lang: str) -> str:
@@ -132,7 +141,7 @@ def _question_html(ws_id: str, step: str, q: dict, lang: str) -> str:
                        f"{render_text(c['label'], inline=True)}</label>" for c in q["choices"])
         box = f"<div class='choices' role='radiogroup'>{opts}</div>"
     else:
-        unit = f"<span class='unit'>{html.escape(q['unit'])}</span>" if q.get("unit") else ""
+        unit = f"<span class='unit'>{html.escape(_unit(q['unit']))}</span>" if q.get("unit") else ""
         box = (f"<label class='num'><span class='sr'>{t['answer']}</span><input type='text' name='{name}' "
                f"inputmode='decimal' autocomplete='off' placeholder='{t['answer']}' size='14'> {unit}</label>")
     readout = (f"<p class='readout'>{t['readout']} <code>{html.escape(q['readout'])}</code></p>"
@@ -173,10 +182,11 @@ def worksheet_page(ws, lang: str) -> str:
     wid = html.escape(j["id"])
     steps = "".join(_step_html(ws, j["id"], i + 1, s, lang) for i, s in enumerate(j["steps"]))
     first = html.escape(j["steps"][0]["id"]) if j["steps"] else ""
+    first_title = html.escape(f"1 {j['steps'][0]['title'] or ''}") if j["steps"] else ""
     meta = " · ".join(html.escape(str(x)) for x in (j.get("source"), j.get("section")) if x)
     summary = f"<p class='summary'>{html.escape(j['summary'])}</p>" if j.get("summary") else ""
     strings = html.escape(json.dumps({k: t[k] for k in ("no_hint", "need_name", "correct", "wrong", "sent",
-                                                        "attempts", "hello", "change")}, ensure_ascii=False))
+                                                        "attempts", "attempt1", "hello", "change")}, ensure_ascii=False))
     return f"""<!doctype html><html lang="{'pt-BR' if lang == 'pt' else 'en'}"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>{html.escape(j['title'])} — Maglev Lab</title>
 <link rel="stylesheet" href="/static/worksheet.css"></head>
@@ -192,7 +202,8 @@ def worksheet_page(ws, lang: str) -> str:
 <section class="intro"><div class="md">{render_text(j['intro'])}</div></section>
 {steps}
 </article>
-<aside class="ws-lab"><div class="lab-bar">{t['lab']} · {t['lab_of']} <strong id="lab-step">{first}</strong></div>
+<aside class="ws-lab"><div class="lab-bar">{t['lab']} · {t['lab_of']} <strong id="lab-step">{first_title}</strong>
+<button type="button" id="lab-wide" class="wide" aria-pressed="false">{t['wide']}</button></div>
 <iframe id="lab" title="{t['lab']}" src="/worksheet/{wid}/lab?step={first}&amp;lang={lang}"></iframe></aside>
 </div><script src="/static/worksheet.js"></script></body></html>"""
 

@@ -45,10 +45,19 @@
   }
   function openStep(step) {
     lab.src = "/worksheet/" + encodeURIComponent(wsId) + "/lab?step=" + encodeURIComponent(step) + "&lang=" + lang;
-    labStep.textContent = step;
+    const h = document.querySelector(`section.step[data-step="${CSS.escape(step)}"] h2`);
+    labStep.textContent = h ? h.textContent.trim() : step;
     document.querySelectorAll("section.step").forEach((s) => s.classList.toggle("current", s.dataset.step === step));
   }
   document.querySelectorAll("button.to-lab").forEach((b) => b.addEventListener("click", () => openStep(b.dataset.step)));
+  const wide = document.getElementById("lab-wide");
+  function setWide(on) {
+    body.classList.toggle("lab-wide", on);
+    wide.setAttribute("aria-pressed", on ? "true" : "false");
+    localStorage.setItem("maglev.lab.wide", on ? "1" : "");
+  }
+  wide.addEventListener("click", () => setWide(!body.classList.contains("lab-wide")));
+  setWide(localStorage.getItem("maglev.lab.wide") === "1");
   const first = body.dataset.firstStep;
   document.querySelectorAll("section.step").forEach((s) => s.classList.toggle("current", s.dataset.step === first));
 
@@ -61,7 +70,7 @@
     box.className = "feedback " + (fb.correct ? "ok" : (fb.valid === false ? "invalid" : "no"));
     box.textContent = "";
     const head = document.createElement("strong");
-    head.textContent = (fb.correct ? "✔ " + S.correct : "✘ " + S.wrong) + " ";
+    head.textContent = fb.correct ? "✔ " : "✘ ";
     box.appendChild(head);
     box.appendChild(document.createTextNode(fb.message || ""));
     if (fb.hint && !fb.correct) {
@@ -74,7 +83,8 @@
     }
     if (attempt) {
       const a = document.createElement("small"); a.className = "attempts";
-      a.textContent = ` (${attempt} ${S.attempts})`; box.appendChild(a);
+      a.textContent = " (" + (attempt === 1 ? S.attempt1 : S.attempts.replace("{n}", attempt)) + ")";
+      box.appendChild(a);
     }
     f.classList.toggle("done", !!fb.correct);
   }
