@@ -35,6 +35,12 @@ class Settings(BaseSettings):
                              "0 = in the public process; -1 = one per CPU core when there are 2 or more")
     step_workers: int = Field(2, ge=1, le=32, description="threads that step the simulations")
     api_max_duration: float = Field(60.0, gt=0, le=3600, description="longest POST /api/simulate run [s]")
+    api_max_steps: float = Field(2e8, gt=0, le=5e9, description="most integration steps of one POST /api/simulate"
+                                 " (its CPU budget: ~7 s at 35 ns a step)")
+    api_max_rows: int = Field(200_000, gt=0, le=10_000_000, description="most recorded rows one POST /api/simulate"
+                              " returns (duration x output.sample_rate)")
+    ws_max_messages: float = Field(200.0, gt=0, le=1e5, description="messages per second a browser may send on its"
+                                   " websocket; beyond it the relay slows the sender down (nothing is dropped)")
     default_preset: str = Field("pabst-pid", description="preset of the lab that '/' opens first")
     viser_port: int = Field(0, ge=0, le=65535, description="internal loopback port of viser (0: any free port)")
     log_level: str = Field("info", description="uvicorn log level")

@@ -58,3 +58,28 @@ def test_a_thousand_connect_disconnect_cycles_leave_the_service_healthy(live_ser
     assert len(probe.sphere_updates) > 10
     state = httpx.get(f"{live_server.base}/api/sessions/{sid}", timeout=5).json()
     assert state["session"] == sid
+
+
+def test_rate_limit_slows_a_flood_and_drops_nothing():
+    from app.live.relay import RateLimit
+
+    lim = RateLimit(100.0)
+    delays = [lim.delay() for _ in range(300)]  # 300 messages at once
+    assert delays[:100] == [0.0] * 100  # the burst passes
+    assert 1.9 < delays[-1] < 2.1  # the rest are spread at 100 per second
+    assert all(b >= a for a, b in zip(delays[100:], delays[101:]))
+
+
+def test_api_run_beyond_its_cpu_or_memory_budget_is_a_clear_422():
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+    from app.settings import Settings
+
+    client = TestClient(create_app(Settings(), live_lab=False))
+    r = client.post("/api/simulate", json={"preset": "pabst-pid", "duration": 30,
+                                           "overrides": {"integration.dt": 1e-7}})
+    assert r.status_code == 422 and r.json()["problems"][0].startswith("integration.dt:")
+    r = client.post("/api/simulate", json={"preset": "pabst-pid", "duration": 30,
+                                           "overrides": {"output.sample_rate": 100000}})
+    assert r.status_code == 422 and r.json()["problems"][0].startswith("output.sample_rate:")

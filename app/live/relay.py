@@ -7,6 +7,7 @@ reason, so the browser sees a clean close (not 1006, which makes viser's client 
 from __future__ import annotations
 
 import asyncio
+import time
 import contextlib
 import logging
 
@@ -31,7 +32,34 @@ def pick_subprotocol(offered: list[str]) -> str | None:
     return next((p for p in offered if p.startswith("viser-v")), None)
 
 
-async def relay(ws: WebSocket, upstream_url: str, *, max_size: int = 50 * 1024 * 1024) -> None:
+class RateLimit:
+    """Token bucket: ``rate`` messages per second with a burst of one second's worth.
+
+    :meth:`wait` sleeps until a token is free, so a flooding client is slowed down, never dropped:
+    the last slider value always arrives.
+    """
+
+    def __init__(self, rate: float):
+        self.rate = float(rate)
+        self.tokens = self.rate
+        self.last = time.monotonic()
+
+    def delay(self) -> float:
+        """Seconds to wait before the next message may pass (and take its token)."""
+        now = time.monotonic()
+        self.tokens = min(self.rate, self.tokens + (now - self.last) * self.rate)
+        self.last = now
+        self.tokens -= 1.0
+        return 0.0 if self.tokens >= 0 else -self.tokens / self.rate
+
+    async def wait(self) -> None:
+        d = self.delay()
+        if d > 0:
+            await asyncio.sleep(d)
+
+
+async def relay(ws: WebSocket, upstream_url: str, *, max_size: int = 50 * 1024 * 1024,
+                max_rate: float = 200.0) -> None:
     proto = pick_subprotocol(list(ws.scope.get("subprotocols") or []))
     if proto is None:
         await ws.close(code=1002, reason="expected subprotocol viser-v<version>")
@@ -44,6 +72,8 @@ async def relay(ws: WebSocket, upstream_url: str, *, max_size: int = 50 * 1024 *
         await ws.close(code=1011, reason="live view unavailable")
         return
     await ws.accept(subprotocol=upstream.subprotocol or proto)
+
+    limit = RateLimit(max_rate)
 
     async def browser_to_viser() -> None:
         while True:
@@ -58,6 +88,7 @@ async def relay(ws: WebSocket, upstream_url: str, *, max_size: int = 50 * 1024 *
             if data is None:
                 data = msg.get("text")
             if data is not None:
+                await limit.wait()
                 await upstream.send(data)
 
     async def viser_to_browser() -> None:

@@ -67,6 +67,16 @@ async def simulate(req: SimulateRequest, request: Request,
         if duration > settings.api_max_duration:
             return problems_response([f"duration: the preset's {duration:g} s is too long; allowed: <= "
                                       f"{settings.api_max_duration:g} s (give a shorter duration)"])
+        steps = duration / cfg.integration.dt
+        if steps > settings.api_max_steps:
+            return problems_response([f"integration.dt: {duration:g} s at dt = {cfg.integration.dt:g} s is {steps:.3g} steps;"
+                                      f" allowed: <= {settings.api_max_steps:.3g} steps per request (a larger dt or a"
+                                      " shorter duration)"])
+        rows = duration * min(cfg.output.sample_rate, 1.0 / cfg.integration.dt)
+        if rows > settings.api_max_rows:
+            return problems_response([f"output.sample_rate: {duration:g} s at {cfg.output.sample_rate:g} Hz is {rows:.3g}"
+                                      f" rows; allowed: <= {settings.api_max_rows} rows per request (a lower"
+                                      " output.sample_rate or a shorter duration)"])
         result = await run_in_threadpool(engine.simulate, cfg, duration=duration)
     except err as exc:
         return problems_response(list(getattr(exc, "problems", [str(exc)])))

@@ -26,4 +26,4 @@ async def lab_socket(ws: WebSocket, preset: str, sid: str) -> None:
     overrides = getattr(ws.app.state, "lab_overrides", {}).get(sid)  # a worksheet step's settings (new session)
     if overrides:
         url += "&set=" + quote(json.dumps(overrides, separators=(",", ":")))
-    await relay(ws, url)
+    await relay(ws, url, max_rate=ws.app.state.settings.ws_max_messages)
