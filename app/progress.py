@@ -78,7 +78,15 @@ def make_engine(url: str) -> sa.Engine:
             cur.execute("PRAGMA busy_timeout=15000")
             cur.close()
         return eng
-    return sa.create_engine(url, pool_pre_ping=True)
+    return sa.create_engine(postgres_url(url), pool_pre_ping=True)
+
+
+def postgres_url(url: str) -> str:
+    """``postgres://`` and ``postgresql://`` mean the psycopg 3 driver (the ``postgres`` extra)."""
+    for prefix in ("postgres://", "postgresql://"):
+        if url.startswith(prefix):
+            return "postgresql+psycopg://" + url[len(prefix):]
+    return url
 
 
 class ProgressStore:
