@@ -29,6 +29,7 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     @asynccontextmanager
     async def lifespan(app):
         labs = None
+        worksheets.warm(settings)
         if live_lab:
             n = settings.worker_count()
             if n >= 1 and getattr(engine, "__name__", "") == "maglev":

@@ -57,6 +57,13 @@ def library(settings):
     return lib
 
 
+def warm(settings) -> None:
+    """Load the worksheets (their answers are computed by the engine: seconds) before the first student."""
+    lib = library(settings)
+    if lib is not None:
+        threading.Thread(target=lib.refresh, name="worksheets-warm", daemon=True).start()
+
+
 def get_worksheet(settings, ws_id: str):
     lib = library(settings)
     if lib is None:
