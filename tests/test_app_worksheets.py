@@ -83,7 +83,9 @@ def test_lab_opens_with_the_step_settings(app):
     from app.routes.worksheets import library
 
     ws = library(Settings(labs=LABS)).get(WS)
-    assert app.state.lab_overrides[m.group(1)] == ws.overrides("discretizacoes")
+    pending = dict(app.state.lab_overrides[m.group(1)])
+    assert pending.pop("__open__") == ws.open_controls("discretizacoes")  # the rest is locked in the session
+    assert pending == ws.overrides("discretizacoes")
     bad = c.get(f"/worksheet/{WS}/lab?step=nope", follow_redirects=False)
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "step"]
 

@@ -20,6 +20,7 @@ from app.live.history import History
 
 TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 STATUSES = ("tracking", "saturated", "on_coil", "fell", "diverged")
+OPEN_KEY = "__open__"  #: in a new session's overrides: the dotted keys a worksheet step leaves open
 
 
 def design_of_dict(cfg_data: dict) -> dict:
@@ -63,7 +64,12 @@ class LabSession:
         self.design: dict | None = None
         self.design_error: str | None = None
         self._last_tick: float | None = None
-        self._load(preset, dict(overrides or {}))  # e.g. a worksheet step's settings
+        overrides = dict(overrides or {})
+        # a worksheet step opens only some controls: the others are locked at the step's values
+        open_keys = overrides.pop(OPEN_KEY, None)
+        self.open_keys: frozenset[str] | None = (frozenset(str(k) for k in open_keys)
+                                                  if isinstance(open_keys, list) else None)
+        self._load(preset, overrides)  # e.g. a worksheet step's settings
 
     # -- configuration ----------------------------------------------------------------------
     def _load(self, preset: str, overrides: dict[str, Any]) -> None:
@@ -85,12 +91,22 @@ class LabSession:
         return self.sim.cfg
 
     def switch_preset(self, preset: str) -> None:
+        if self.open_keys is not None and preset != self.preset:
+            return  # a worksheet step fixes the preset
         with self.lock:
             self._load(preset, {})
+
+    def is_open(self, key: str) -> bool:
+        """May the student move this control? (All are open unless a worksheet step locked some.)"""
+        return self.open_keys is None or key in self.open_keys
 
     def apply(self, overrides: dict[str, Any]) -> list[str]:
         """Change the running simulation; returns the problems (and changes nothing) on bad input."""
         err_type = getattr(self.engine, "ConfigError", ValueError)
+        locked = sorted(k for k in overrides if not self.is_open(k))
+        if locked:
+            self.problems = [f"{k}: locked by this worksheet step" for k in locked]
+            return self.problems
         with self.lock:
             try:
                 self.sim.update(overrides)

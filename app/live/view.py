@@ -193,6 +193,10 @@ class LabView:
             self._build_design_panel(g, cfg)
         panel.dock_right()
         panel.set_width(470)
+        if ses.open_keys is not None:  # a worksheet step: the controls it locks are shown disabled
+            for key, h in self._handles.items():
+                if (key == "preset" or "." in key) and not ses.is_open(key) and hasattr(h, "disabled"):
+                    h.disabled = True
 
     # -- one control, bound to a dotted configuration key -------------------------------------
     def _on(self, handle, fn: Callable[[Any], None]):

@@ -29,6 +29,7 @@ from pydantic import BaseModel, Field, StringConstraints
 
 from app.dependencies import get_app_settings
 from app.live.manager import SID_RE, new_session_id
+from app.live.session import OPEN_KEY
 from app.routes.pages import labs_folder
 from app.worksheet_render import render_plain, render_reproduction, render_text
 
@@ -248,7 +249,7 @@ def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: s
     pending = getattr(request.app.state, "lab_overrides", None)
     if pending is None:
         pending = request.app.state.lab_overrides = OrderedDict()
-    pending[sid] = overrides
+    pending[sid] = {**overrides, OPEN_KEY: list(ws.open_controls(step) if step else ws.open_controls())}
     while len(pending) > MAX_PENDING:
         pending.popitem(last=False)
     lg = lang_of(request, lang)
