@@ -451,9 +451,8 @@ class LabView:
                  "diverged": "red"}.get(st, "gray")
         x = r.get("x")
         xr = r.get("x_ref")
-        current = ses.cfg.architecture == "cascade" and ses.cfg.outer.kind == "none"
         xs = _fmt(x * 1e3 if x is not None else None) + " mm"
-        xrs = (_fmt(xr) + " A") if current else (_fmt(xr * 1e3 if xr is not None else None) + " mm")
+        xrs = _fmt(xr * 1e3 if xr is not None else None) + " mm"
         return (f"{self._L('status')}: <b style='color:{color}' data-status='{st}'>{word}</b> (`{st}`)  \n"
                 f"t = {_fmt(ses.sim.time, 5)} s · x = {xs} · x_ref = {xrs}  \n"
                 f"i = {_fmt(r.get('i'))} A · v = {_fmt(r.get('v'))} V · u = {_fmt(r.get('u'))}")
@@ -497,10 +496,7 @@ class LabView:
             a = np.asarray(a, dtype=np.float64)
             return np.where(np.isfinite(a), a, 0.0)
         t_ = clean(d["t"])
-        current = self.session.cfg.architecture == "cascade" and self.session.cfg.outer.kind == "none"
-        k = 1.0 if current else 1e3
-        xk = 1e3
-        set_uplot_data(self._plots["x"], (t_, clean(d["x"]) * xk, clean(d["x_ref"]) * k))
+        set_uplot_data(self._plots["x"], (t_, clean(d["x"]) * 1e3, clean(d["x_ref"]) * 1e3))
         set_uplot_data(self._plots["i"], (t_, clean(d["i"]), clean(d["i_ref"])))
         vmax = float(self.session.cfg.limits.v_max)
         ones = np.ones_like(t_)

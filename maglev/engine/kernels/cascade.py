@@ -196,11 +196,13 @@ def kernel(P, S, out, events, n_steps, decim):
                 c_new = c + h * dc1
                 i_new = i + h * di1
 
-        # 5. output row (state at the start of the step, with the controls applied over it)
+        # 5. output row (state at the start of the step, with the controls applied over it);
+        # x_ref is always a position: with the current loop alone and x driven, the centre of the drive
+        x_pos_ref = P[P_DRV_MEAN] if driven else xref
         if S[L.DECIM] == 0.0 and rows < out.shape[0]:
             out[rows, 0] = t
             out[rows, 1] = x
-            out[rows, 2] = xref
+            out[rows, 2] = x_pos_ref
             out[rows, 3] = c
             out[rows, 4] = i
             out[rows, 5] = S[S_IREF]
@@ -210,7 +212,7 @@ def kernel(P, S, out, events, n_steps, decim):
             out[rows, 9] = S[S_IF]
             out[rows, 10] = f_d
             out[rows, 11] = e_a
-            out[rows, 12] = xref - x
+            out[rows, 12] = x_pos_ref - x
             out[rows, 13] = S[S_IREF] - i
             out[rows, 14] = S[L.CONTACT]
             rows += 1
@@ -220,7 +222,7 @@ def kernel(P, S, out, events, n_steps, decim):
 
         # 6. metric integrals (eq. 80)
         if t >= P[P_METRIC_T0]:
-            ex = xref - x
+            ex = x_pos_ref - x
             ei = S[S_IREF] - i
             S[L.ACC_T] += h
             S[L.ACC_EX] += ex * ex * h
