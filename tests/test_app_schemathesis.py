@@ -1,20 +1,23 @@
-"""schemathesis against the service's own OpenAPI: no request the schema admits makes the service fail (5xx)."""
+"""schemathesis against our OpenAPI, in a pytest process of its own.
+
+Inside the full suite, importing schemathesis's 200 kB schema-walking module after the other test
+modules once hit CPython 3.11's "AST constructor recursion depth mismatch" (a SystemError at
+compile time); a fresh process with only this suite does not carry that state.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
-schemathesis = pytest.importorskip("schemathesis")
-from hypothesis import HealthCheck, settings  # noqa: E402
-from schemathesis.specs.openapi.checks import response_schema_conformance  # noqa: E402
-from schemathesis.checks import not_a_server_error  # noqa: E402
-
-from app.main import create_app  # noqa: E402
-from app.settings import Settings  # noqa: E402
-
-app = create_app(Settings(api_max_duration=0.2), live_lab=False)
-schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+pytest.importorskip("schemathesis")
+SUITE = Path(__file__).with_name("schemathesis_suite.py")
 
 
-@schema.parametrize()
-@settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
-def test_no_request_breaks_the_service(case):
-    case.call_and_validate(checks=[not_a_server_error, response_schema_conformance])
+def test_no_request_the_schema_admits_breaks_the_service():
+    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:warnings",
+                          str(SUITE)], capture_output=True, text=True, timeout=600, cwd=SUITE.parent.parent)
+    tail = res.stdout.strip().splitlines()[-1] if res.stdout.strip() else res.stderr[-2000:]
+    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-2000:]
+    assert " passed" in tail and "failed" not in tail, tail

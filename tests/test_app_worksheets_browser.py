@@ -13,8 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import LiveServer
-from tests.test_app_browser import ARGS, ARTIFACTS, CHROMIUM
+from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer
 
 LABS = Path(__file__).resolve().parent.parent / "labs"
 WS = "pabst-5-malha-interna"
@@ -24,15 +23,6 @@ TOKEN = "browser-test-token"
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(not os.path.exists(CHROMIUM), reason=f"no Debian chromium at {CHROMIUM}"),
               pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    sync_api = pytest.importorskip("playwright.sync_api", reason="pip playwright is not installed")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-        yield b
-        b.close()
 
 
 def _server(db: Path) -> LiveServer:
