@@ -1,7 +1,7 @@
 """The one place the service touches the simulation core.
 
 The service is written against the core's interface (``maglev.load_config``, ``Simulation``,
-``simulate``, ``design``, ``list_presets``, ``ConfigError``); :func:`default_engine` returns the real
+``simulate``, ``design_report``, ``list_presets``, ``ConfigError``); :func:`default_engine` returns the real
 core. Tests may hand ``create_app`` another object with the same attributes.
 """
 

@@ -84,6 +84,21 @@ ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"
         "--disable-background-networking", "--disable-gpu-sandbox"]
 
 
+def loopback_context(browser, outside: list[str], width: int = 1600, height: int = 900, locale: str = "pt-BR"):
+    """A browser context from which nothing may leave the machine: any non-loopback request is refused
+    and its URL appended to ``outside``."""
+    ctx = browser.new_context(viewport={"width": width, "height": height}, locale=locale)
+
+    def watch(route):
+        url = route.request.url
+        if not url.startswith(("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:")):
+            outside.append(url)
+            return route.abort()
+        return route.continue_()
+    ctx.route("**/*", watch)
+    return ctx
+
+
 @pytest.fixture(scope="module")
 def browser():
     sync_api = pytest.importorskip("playwright.sync_api", reason="pip playwright is not installed")

@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, warm_core
+from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, loopback_context, warm_core
 
 
 pytestmark = [pytest.mark.browser,
@@ -41,15 +41,7 @@ def _session_of(page) -> str:
 
 
 def _open(browser, server, outside: list[str], locale="pt-BR"):
-    ctx = browser.new_context(viewport={"width": 1600, "height": 900}, locale=locale)
-
-    def watch(route):  # nothing may leave the machine: log and refuse anything not on loopback
-        url = route.request.url
-        if not url.startswith(("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:")):
-            outside.append(url)
-            return route.abort()
-        return route.continue_()
-    ctx.route("**/*", watch)
+    ctx = loopback_context(browser, outside, locale=locale)
     page = ctx.new_page()
     page.goto(f"{server.base}/lab/pabst-pid")
     page.get_by_text("Connected").first.wait_for(timeout=30_000)

@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer
+from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, loopback_context
 
 LABS = Path(__file__).resolve().parent.parent / "labs"
 WS = "pabst-5-malha-interna"
@@ -33,16 +33,7 @@ def _server(db: Path) -> LiveServer:
 
 
 def _context(browser, outside: list[str]):
-    ctx = browser.new_context(viewport={"width": 1600, "height": 950}, locale="pt-BR")
-
-    def watch(route):  # nothing may leave the machine
-        url = route.request.url
-        if not url.startswith(("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:")):
-            outside.append(url)
-            return route.abort()
-        return route.continue_()
-    ctx.route("**/*", watch)
-    return ctx
+    return loopback_context(browser, outside, height=950)
 
 
 def _lab_sid(page) -> str:

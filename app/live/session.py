@@ -32,15 +32,8 @@ def design_of_dict(cfg_data: dict) -> dict:
 
 
 def run_design(engine, cfg) -> dict:
-    """The design report of ``cfg`` as JSON (``engine.design_report``, else the model's own design)."""
-    fn = getattr(engine, "design_report", None) or getattr(engine, "design", None)
-    if callable(fn):
-        report = fn(cfg)
-    else:  # ``maglev.design`` is a subpackage: never call a module
-        from maglev.engine import make_model
-
-        report = make_model(cfg).design()
-    return jsonable(report.to_json() if hasattr(report, "to_json") else report)
+    """The design report of ``cfg`` as JSON (``engine.design_report``)."""
+    return jsonable(engine.design_report(cfg).to_json())
 
 
 class LabSession:
