@@ -13,7 +13,7 @@ from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
 
 from app.engine import config_error_type, default_engine
-from app.progress import ProgressStore
+from app.progress import ProgressStore, StoreUnavailable, progress_unavailable
 from app.routes import api, health, instructor, live, pages, worksheets
 from app.settings import Settings, get_settings
 
@@ -29,6 +29,8 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     @asynccontextmanager
     async def lifespan(app):
         labs = None
+        # answers a database outage or a killed service left in the spool go in now; then a retry thread
+        await run_in_threadpool(app.state.progress.start)
         worksheets.warm(settings)
         if live_lab:
             n = settings.worker_count()
@@ -56,8 +58,8 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.state.settings = settings
     app.state.engine = engine
     app.state.labs = None
-    app.state.progress = ProgressStore(settings.database_url)  # students' answers; tables made here
     app.state.lab_overrides = {}  # new live session id -> a worksheet step's settings (app.routes.worksheets)
+    app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.include_router(health.router)
     app.include_router(api.router)
@@ -66,6 +68,7 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.include_router(worksheets.router)
     app.include_router(instructor.router)
 
+    app.add_exception_handler(StoreUnavailable, progress_unavailable)  # a 503 with one line, not a traceback
     err_type = config_error_type(engine)
 
     @app.exception_handler(err_type)

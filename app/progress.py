@@ -5,6 +5,15 @@ live session, the worksheet/step/question, the answer, the check result) and one
 the latest name of each student id. SQLite runs in WAL mode with synchronous=FULL: an answer is on
 disk when its POST returns, so a restart of the service loses none. The same code runs on
 PostgreSQL through ``MAGLEV_DATABASE_URL=postgresql://...`` (SQLAlchemy Core, no ORM).
+
+When the database cannot be reached (down, restarting, locked, a dropped connection: see
+:func:`is_unavailable`), a write is not lost: the checked answer (or the student's name) goes to the
+*spool*, a JSON-lines file fsynced on every append (``MAGLEV_ANSWER_SPOOL``, default beside the SQLite
+file), and the student is told it is queued. A background thread (:meth:`ProgressStore.start`, run
+by the app's lifespan) moves the spool into the database in order, every second or so with backoff,
+and at start-up. Every answer carries a unique key, stored in ``answer_keys`` in the same transaction
+as the answer, so a crash between an insert and the spool's truncation stores nothing twice. Reads
+while the database is away raise :class:`StoreUnavailable` (the service answers 503).
 """
 
 from __future__ import annotations
@@ -12,11 +21,18 @@ from __future__ import annotations
 import csv
 import io
 import json
+import logging
+import os
+import secrets
+import threading
 import time
+from collections import OrderedDict
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import sqlalchemy as sa
+
+log = logging.getLogger("maglev.progress")
 
 metadata = sa.MetaData()
 
@@ -54,6 +70,15 @@ answers = sa.Table(
 )
 sa.Index("ix_answers_question", answers.c.student_id, answers.c.worksheet, answers.c.step, answers.c.question)
 
+# the unique key of every answer stored since the spool exists, written in the answer's transaction:
+# a spooled answer whose key is here is already stored (exactly once across crashes and retries)
+answer_keys = sa.Table(
+    "answer_keys", metadata,
+    sa.Column("key", sa.String(64), primary_key=True),
+    sa.Column("answer_id", sa.Integer, nullable=False),
+    sa.Column("stored_at", sa.Float, nullable=False),
+)
+
 CSV_COLUMNS = ["worksheet", "student_id", "student_name", "step", "question", "attempts", "correct", "points",
                "max_points", "last_answer", "first_answered", "last_answered"]
 
@@ -78,7 +103,8 @@ def make_engine(url: str) -> sa.Engine:
             cur.execute("PRAGMA busy_timeout=15000")
             cur.close()
         return eng
-    return sa.create_engine(postgres_url(url), pool_pre_ping=True)
+    connect_args = {} if "connect_timeout" in url else {"connect_timeout": 5}  # a dead host: fail in 5 s
+    return sa.create_engine(postgres_url(url), pool_pre_ping=True, connect_args=connect_args)
 
 
 def postgres_url(url: str) -> str:
@@ -89,46 +115,465 @@ def postgres_url(url: str) -> str:
     return url
 
 
-class ProgressStore:
-    """Answers and students; ``create_all`` on construction (idempotent)."""
+UNAVAILABLE = ("banco de dados das respostas indisponível no momento; tente de novo em instantes / "
+               "the answers database is unavailable right now; try again shortly")
+RETRY_MIN, RETRY_MAX = 1.0, 5.0  # seconds between the background thread's attempts (doubling on failure)
 
-    def __init__(self, url: str):
-        self.url = url
-        self.engine = make_engine(url)
-        metadata.create_all(self.engine)
+
+class StoreUnavailable(RuntimeError):
+    """The database cannot answer now (a read), or an answer could not be kept at all (the spool's disk
+    refused it). The service turns it into a 503 with this one-line message."""
+
+    def __init__(self, message: str = UNAVAILABLE):
+        super().__init__(message)
+
+
+async def progress_unavailable(_request, exc: StoreUnavailable):
+    """The app's handler of :class:`StoreUnavailable`: 503, one line, ``Retry-After``."""
+    from fastapi.responses import JSONResponse
+
+    return JSONResponse(status_code=503, content={"detail": str(exc)}, headers={"Retry-After": "2"})
+
+
+UNAVAILABLE_RESPONSE = {503: {"description": "the answers database is unavailable right now (a one-line "
+                                      "`detail`, `Retry-After`); answers posted meanwhile are queued, not lost"}}
+
+
+class Stored(NamedTuple):
+    status: str  # "saved": in the database; "queued": in the spool, on its way to the database
+    id: int | None  # the answer's row id when saved
+    key: str  # the answer's unique key
+
+
+def is_unavailable(exc: BaseException) -> bool:
+    """True for a database that cannot be reached or used right now (server down or restarting, refused
+    or dropped connection, pool timeout, SQLite locked or disk I/O): worth keeping the write and retrying.
+    False for errors of the statement itself (integrity, programming, data): those are bugs, not outages."""
+    if isinstance(exc, (sa.exc.OperationalError, sa.exc.InterfaceError, sa.exc.TimeoutError,
+                        sa.exc.DisconnectionError)):
+        return True
+    return isinstance(exc, sa.exc.DBAPIError) and bool(exc.connection_invalidated)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(getattr(exc, "orig", None) or exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}"[:300]
+
+
+def new_key() -> str:
+    return secrets.token_urlsafe(18)
+
+
+def default_spool(url: str) -> Path:
+    """Beside the SQLite file (``x.db`` -> ``x.spool.jsonl``); for PostgreSQL ``./maglev-answer-spool.jsonl``."""
+    if url.startswith("sqlite"):
+        db = sa.make_url(url).database
+        if db and db != ":memory:" and not db.startswith("file:"):
+            p = Path(db).expanduser()
+            return p.with_name(p.stem + ".spool.jsonl")
+    return Path("maglev-answer-spool.jsonl")
+
+
+def _fsync_dir(d: Path) -> None:
+    try:
+        fd = os.open(d, os.O_RDONLY)
+    except OSError:  # pragma: no cover - a platform without directory fds
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class AnswerSpool:
+    """Writes the database could not take yet, oldest first: one JSON object a line, fsynced on append.
+
+    Entries are ``{"op": "answer", "key", "row"}`` (a checked answer, as it goes into ``answers``) and
+    ``{"op": "student", "id", "name", "t"}`` (a display name). The file is created on the first append
+    and removed when the last entry has reached the database; a rewrite goes through a temporary file
+    and ``os.replace``, so a crash at any moment leaves either the old or the new list, whole. A line
+    the service cannot read (or the database refuses for a reason other than being away) goes to
+    ``<spool>.rejected`` with the reason, for the administrator: nothing is dropped silently.
+    One service process per spool file; the caller serialises access (one lock).
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path).expanduser().resolve()
+        self.rejected = self.path.with_name(self.path.name + ".rejected")
+        self._tmp = self.path.with_name(self.path.name + ".tmp")
+        self._fh = None
+        self.entries: list[dict] = []
+        self._load()
+
+    def _load(self) -> None:
+        self._tmp.unlink(missing_ok=True)  # a rewrite that a crash interrupted: the spool itself is whole
+        try:
+            data = self.path.read_bytes()
+        except FileNotFoundError:
+            return
+        dirty = bool(data) and not data.endswith(b"\n")  # the last append was torn by a crash
+        for raw in data.split(b"\n"):
+            if not raw.strip():
+                continue
+            try:
+                e = json.loads(raw)
+                ok = isinstance(e, dict) and (
+                    (e.get("op") == "answer" and isinstance(e.get("key"), str) and isinstance(e.get("row"), dict))
+                    or (e.get("op") == "student" and isinstance(e.get("id"), str) and isinstance(e.get("name"), str)))
+            except ValueError:
+                ok = False
+            if not ok:
+                self.reject(raw.decode("utf-8", "replace"), "unreadable spool line (a write torn by a crash?)")
+                dirty = True
+                continue
+            self.entries.append(e)
+        if dirty:
+            self._rewrite(self.entries)
+        if self.entries:
+            log.warning("%d writes (answers, names) queued in %s from before the start: they go to the database",
+                        len(self.entries), self.path)
+
+    def append(self, entry: dict) -> None:
+        """Add one entry; on disk (fsynced) when this returns, else OSError and nothing was added."""
+        line = (json.dumps(entry, separators=(",", ":"), ensure_ascii=False) + "\n").encode("utf-8")
+        if self._fh is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            new = not self.path.exists()
+            self._fh = open(self.path, "ab")
+            if new:
+                _fsync_dir(self.path.parent)
+        fh = self._fh
+        pos = fh.seek(0, os.SEEK_END)
+        try:
+            fh.write(line)
+            fh.flush()
+            os.fsync(fh.fileno())
+        except OSError:
+            self._fh = None
+            try:  # leave no half line for the next append to be glued to
+                fh.truncate(pos)
+                fh.close()
+            except OSError:
+                pass
+            raise
+        self.entries.append(entry)
+
+    def drop(self, n: int) -> None:
+        """The first ``n`` entries are in the database: rewrite the file without them."""
+        rest = self.entries[n:]
+        self._rewrite(rest)  # on OSError the file and the list keep them all (replaying is harmless)
+        self.entries = rest
+
+    def _rewrite(self, entries: list[dict]) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        if not entries:
+            if self.path.exists():
+                self.path.unlink()
+                _fsync_dir(self.path.parent)
+            return
+        with open(self._tmp, "wb") as f:
+            for e in entries:
+                f.write((json.dumps(e, separators=(",", ":"), ensure_ascii=False) + "\n").encode("utf-8"))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(self._tmp, self.path)
+        _fsync_dir(self.path.parent)
+
+    def reject(self, entry: dict | str, reason: str) -> None:
+        log.error("spool entry set aside in %s: %s", self.rejected, reason)
+        line = json.dumps({"reason": reason, "at": time.time(), "entry": entry}, ensure_ascii=False) + "\n"
+        self.rejected.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.rejected, "ab") as f:
+            f.write(line.encode("utf-8"))
+            f.flush()
+            os.fsync(f.fileno())
 
     def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+
+class _LRU(OrderedDict):
+    def __init__(self, size: int):
+        super().__init__()
+        self.size = size
+
+    def put(self, k, v) -> None:
+        self[k] = v
+        self.move_to_end(k)
+        while len(self) > self.size:
+            self.popitem(last=False)
+
+
+class ProgressStore:
+    """Answers and students; ``create_all`` on construction (idempotent; retried later if the database is
+    away). Writes never fail for an unavailable database: they are queued in the spool (``spool``, default
+    :func:`default_spool`). :meth:`start` replays the spool and keeps a thread retrying; :meth:`close` stops it."""
+
+    def __init__(self, url: str, spool: str | Path | None = None):
+        self.url = url
+        self.engine = make_engine(url)
+        self._lock = threading.RLock()  # the spool and the caches
+        self._drain_lock = threading.Lock()  # one drain at a time
+        self.spool = AnswerSpool(spool or default_spool(url))
+        self._names = _LRU(20_000)  # student id -> latest name known (for a write while the database is away)
+        self._counts = _LRU(100_000)  # (student, worksheet, step, question) -> attempts in the database
+        self._ready = False
+        self._down = False
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        try:
+            self._ensure_tables()
+        except sa.exc.SQLAlchemyError as exc:
+            if not is_unavailable(exc):
+                raise
+            self._note_down(exc)
+
+    def close(self) -> None:
+        self.stop()
+        with self._lock:
+            self.spool.close()
         self.engine.dispose()
 
     @property
     def backend(self) -> str:
         return self.engine.dialect.name
 
-    # -- students ---------------------------------------------------------------------------
-    def set_student(self, student_id: str, name: str) -> None:
-        now = time.time()
+    @property
+    def queued(self) -> int:
+        """Answers in the spool, not yet in the database."""
+        with self._lock:
+            return sum(1 for e in self.spool.entries if e["op"] == "answer")
+
+    # -- availability -------------------------------------------------------------------------
+    def _ensure_tables(self) -> None:
+        if not self._ready:
+            metadata.create_all(self.engine)
+            self._ready = True
+
+    def _note_down(self, exc: BaseException) -> None:
+        if not self._down:
+            self._down = True
+            log.warning("progress database unavailable (%s): answers are kept in %s and stored when it is back",
+                        _one_line(exc), self.spool.path)
+
+    def _note_up(self) -> None:
+        self._down = False
+
+    def _read(self, fn):
+        """Run a read; an unavailable database becomes StoreUnavailable (a 503), other errors stay bugs."""
+        try:
+            self._ensure_tables()
+            with self.engine.connect() as c:
+                out = fn(c)
+        except sa.exc.SQLAlchemyError as exc:
+            if not is_unavailable(exc):
+                raise
+            self._note_down(exc)
+            raise StoreUnavailable() from exc
+        return out
+
+    def _queue(self, entry: dict) -> None:
+        with self._lock:
+            try:
+                self.spool.append(entry)
+            except OSError as exc:
+                log.error("could not queue a write in %s: %s", self.spool.path, exc)
+                raise StoreUnavailable("a resposta não pôde ser guardada; tente de novo / "
+                                       "the answer could not be stored; try again") from exc
+
+    def _queue_busy(self) -> bool:
+        with self._lock:
+            return bool(self.spool.entries)
+
+    # -- the background retry -------------------------------------------------------------------
+    def start(self) -> None:
+        """Replay the spool now (what a database outage or a killed service left), then retry in a thread."""
+        self.drain()
+        if self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._retry_loop, name="progress-spool", daemon=True)
+            self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        t, self._thread = self._thread, None
+        if t is not None:
+            t.join(timeout=15)
+
+    def _retry_loop(self) -> None:
+        delay = RETRY_MIN
+        while not self._stop.wait(delay):
+            try:
+                ok = self.drain()
+            except Exception:  # noqa: BLE001 - the thread must outlive any surprise; the spool keeps the data
+                log.exception("moving the spool into the database failed")
+                ok = False
+            delay = RETRY_MIN if ok else min(delay * 2, RETRY_MAX)
+
+    def drain(self) -> bool:
+        """Move the spool into the database, oldest first, each entry in its own transaction; stops at the
+        first sign of an unavailable database. True when the spool is empty afterwards."""
+        with self._drain_lock:
+            with self._lock:
+                batch = list(self.spool.entries)
+            if not batch:
+                return True
+            done = 0
+            try:
+                self._ensure_tables()
+                for e in batch:
+                    if self._stop.is_set() and done:
+                        break
+                    try:
+                        self._apply(e)
+                    except Exception as exc:  # noqa: BLE001
+                        if isinstance(exc, sa.exc.SQLAlchemyError) and is_unavailable(exc):
+                            raise
+                        with self._lock:  # the database refuses it (or the line is not a row): kept aside
+                            self.spool.reject(e, _one_line(exc))
+                    done += 1
+            except sa.exc.SQLAlchemyError as exc:
+                self._note_down(exc)
+            finally:
+                if done:
+                    with self._lock:
+                        try:
+                            self.spool.drop(done)
+                        except OSError as exc:  # the file keeps them; their keys stop a second insert
+                            log.error("could not rewrite the spool %s: %s", self.spool.path, exc)
+            with self._lock:
+                left = len(self.spool.entries)
+            if done == len(batch):
+                was_down = self._down
+                self._note_up()
+                (log.warning if was_down else log.info)("%d queued writes (answers, names) stored in the database",
+                                                        done)
+            return left == 0
+
+    def _apply(self, e: dict) -> None:
+        if e["op"] == "student":
+            self._upsert_student(e["id"], e["name"], float(e.get("t") or time.time()))
+            return
+        row = dict(e["row"])
         with self.engine.begin() as c:
-            n = c.execute(students.update().where(students.c.id == student_id)
-                          .values(name=name, updated_at=now)).rowcount
-            if not n:
-                c.execute(students.insert().values(id=student_id, name=name, created_at=now, updated_at=now))
+            if c.execute(sa.select(answer_keys.c.key).where(answer_keys.c.key == e["key"])).first() is not None:
+                return  # stored before a crash or a lost acknowledgement
+            # the attempt's number as stored: its place among this question's answers in the database
+            row["attempt"] = int(c.execute(sa.select(sa.func.count()).select_from(answers).where(
+                *self._question_where(row))).scalar() or 0) + 1
+            rid = int(c.execute(answers.insert().values(**row)).inserted_primary_key[0])
+            c.execute(answer_keys.insert().values(key=e["key"], answer_id=rid, stored_at=time.time()))
+        self._count_add((row["student_id"], row["worksheet"], row["step"], row["question"]))
+
+    @staticmethod
+    def _question_where(row: dict):
+        return (answers.c.student_id == row["student_id"], answers.c.worksheet == row["worksheet"],
+                answers.c.step == row["step"], answers.c.question == row["question"])
+
+    def _count_add(self, k: tuple) -> None:
+        with self._lock:
+            if k in self._counts:
+                self._counts.put(k, self._counts[k] + 1)
+
+    # -- students ---------------------------------------------------------------------------
+    def _upsert_student(self, student_id: str, name: str, now: float) -> None:
+        self._ensure_tables()
+        for _ in range(2):  # two first requests of a new student at once: the second insert becomes an update
+            try:
+                with self.engine.begin() as c:
+                    n = c.execute(students.update().where(students.c.id == student_id)
+                                  .values(name=name, updated_at=now)).rowcount
+                    if not n:
+                        c.execute(students.insert().values(id=student_id, name=name, created_at=now, updated_at=now))
+                return
+            except sa.exc.IntegrityError:
+                continue
+        raise RuntimeError(f"could not store the name of student {student_id}")  # pragma: no cover
+
+    def _pending_name(self, student_id: str) -> str | None:
+        with self._lock:
+            for e in reversed(self.spool.entries):
+                if e["op"] == "student" and e["id"] == student_id:
+                    return e["name"]
+        return None
+
+    def set_student(self, student_id: str, name: str) -> str:
+        """Store the student's name: ``"saved"``, or ``"queued"`` while the database is away. The page sends
+        the name with every answer: an unchanged one is not written again."""
+        now = time.time()
+        with self._lock:
+            pending, known = self._pending_name(student_id), self._names.get(student_id)
+        if pending is not None and pending == name:
+            return "queued"
+        if pending is None and known == name:  # saved by this service (or read back from the database)
+            return "saved"
+        if not self._queue_busy():
+            try:
+                self._upsert_student(student_id, name, now)
+            except sa.exc.SQLAlchemyError as exc:
+                if not is_unavailable(exc):
+                    raise
+                self._note_down(exc)
+            else:
+                with self._lock:
+                    self._names.put(student_id, name)
+                return "saved"
+        self._queue({"op": "student", "id": student_id, "name": name, "t": now})
+        with self._lock:
+            self._names.put(student_id, name)
+        return "queued"
 
     def student_name(self, student_id: str) -> str | None:
-        with self.engine.connect() as c:
-            return c.execute(sa.select(students.c.name).where(students.c.id == student_id)).scalar()
+        """The latest name (a queued one first); while the database is away the last one this service
+        saw, else StoreUnavailable."""
+        pending = self._pending_name(student_id)
+        if pending is not None:
+            return pending
+        try:
+            name = self._read(lambda c: c.execute(sa.select(students.c.name)
+                                                  .where(students.c.id == student_id)).scalar())
+        except StoreUnavailable:
+            with self._lock:
+                name = self._names.get(student_id)
+            if name:
+                return name
+            raise
+        if name:
+            with self._lock:
+                self._names.put(student_id, name)
+        return name
 
     # -- answers ----------------------------------------------------------------------------
     def attempts(self, student_id: str, worksheet: str, step: str, question: str) -> int:
+        """Answers given so far to one question: those in the database plus those queued. While the database
+        is away, the count this service last saw (0 if none): it only picks the hint shown, and the stored
+        attempt number is recounted when the answer reaches the database."""
+        k = (student_id, worksheet, step, question)
         q = sa.select(sa.func.count()).select_from(answers).where(
             answers.c.student_id == student_id, answers.c.worksheet == worksheet,
             answers.c.step == step, answers.c.question == question)
-        with self.engine.connect() as c:
-            return int(c.execute(q).scalar() or 0)
+        try:
+            n = self._read(lambda c: int(c.execute(q).scalar() or 0))
+            with self._lock:
+                self._counts.put(k, n)
+        except StoreUnavailable:
+            with self._lock:
+                n = self._counts.get(k, 0)
+        with self._lock:
+            queued = sum(1 for e in self.spool.entries if e["op"] == "answer"
+                         and (e["row"]["student_id"], e["row"]["worksheet"], e["row"]["step"],
+                              e["row"]["question"]) == k)
+        return n + queued
 
     def record(self, *, student_id: str, student_name: str, session: str | None, worksheet: str,
                digest: str | None, step: str, question: str, kind: str, answer: str, feedback: dict,
-               expected: Any, max_points: float, attempt: int, lang: str) -> int:
-        """Store one checked answer; returns its row id (committed when this returns)."""
+               expected: Any, max_points: float, attempt: int, lang: str, key: str | None = None) -> Stored:
+        """Store one checked answer: ``Stored("saved", row id, key)`` when committed, or
+        ``Stored("queued", None, key)`` when it went to the spool (on disk when this returns)."""
         row = dict(student_id=student_id, student_name=student_name, session=session, worksheet=worksheet,
                    digest=digest, step=step, question=question, kind=kind, answer=str(answer)[:500],
                    correct=bool(feedback.get("correct")), valid=bool(feedback.get("valid", True)),
@@ -136,22 +581,42 @@ class ProgressStore:
                    points=float(feedback.get("points") or 0.0), max_points=float(max_points), attempt=attempt,
                    lang=lang, message=str(feedback.get("message") or ""),
                    expected=json.dumps(expected) if expected is not None else None, created_at=time.time())
-        with self.engine.begin() as c:
-            return int(c.execute(answers.insert().values(**row)).inserted_primary_key[0])
+        key = key or new_key()
+        if not self._queue_busy():  # while older answers wait in the spool, new ones queue behind them
+            try:
+                self._ensure_tables()
+                with self.engine.begin() as c:
+                    rid = int(c.execute(answers.insert().values(**row)).inserted_primary_key[0])
+                    c.execute(answer_keys.insert().values(key=key, answer_id=rid, stored_at=time.time()))
+            except sa.exc.SQLAlchemyError as exc:
+                if not is_unavailable(exc):
+                    raise
+                self._note_down(exc)
+            else:
+                self._count_add((student_id, worksheet, step, question))
+                return Stored("saved", rid, key)
+        self._queue({"op": "answer", "key": key, "row": row})
+        return Stored("queued", None, key)
+
+    _STUDENT_COLS = ("id", "worksheet", "step", "question", "kind", "answer", "correct", "valid",
+                     "relative_error", "direction", "points", "attempt", "message", "created_at")
 
     def answers_of(self, student_id: str, worksheet: str | None = None) -> list[dict]:
-        """One student's answers (oldest first), without the expected values."""
-        cols = [answers.c[k] for k in ("id", "worksheet", "step", "question", "kind", "answer", "correct", "valid",
-                                       "relative_error", "direction", "points", "attempt", "message", "created_at")]
-        q = sa.select(*cols).where(answers.c.student_id == student_id)
+        """One student's answers (oldest first; the queued ones last, ``"stored": "queued"``), without the
+        expected values."""
+        q = sa.select(*[answers.c[k] for k in self._STUDENT_COLS]).where(answers.c.student_id == student_id)
         if worksheet is not None:
             q = q.where(answers.c.worksheet == worksheet)
-        with self.engine.connect() as c:
-            return [dict(r._mapping) for r in c.execute(q.order_by(answers.c.id))]
+        rows = self._read(lambda c: [dict(r._mapping) | {"stored": "saved"} for r in c.execute(q.order_by(answers.c.id))])
+        with self._lock:
+            pending = [e for e in self.spool.entries if e["op"] == "answer" and e["row"]["student_id"] == student_id
+                       and (worksheet is None or e["row"]["worksheet"] == worksheet)]
+        for e in pending:
+            rows.append({k: e["row"].get(k) for k in self._STUDENT_COLS} | {"id": None, "stored": "queued"})
+        return rows
 
     def all_answers(self) -> list[dict]:
-        with self.engine.connect() as c:
-            return [dict(r._mapping) for r in c.execute(sa.select(answers).order_by(answers.c.id))]
+        return self._read(lambda c: [dict(r._mapping) for r in c.execute(sa.select(answers).order_by(answers.c.id))])
 
     # -- the instructor's views --------------------------------------------------------------
     def grades(self) -> list[dict]:
@@ -178,7 +643,8 @@ class ProgressStore:
                                                    g["first_answered"]))
 
     def progress(self) -> dict:
-        """Per worksheet, per student: each question's attempts and result, and the points."""
+        """Per worksheet, per student: each question's attempts and result, and the points; ``queued``: the
+        answers checked but still in the spool (they appear here when they reach the database)."""
         sheets: dict[str, dict] = {}
         for g in self.grades():
             ws = sheets.setdefault(g["worksheet"], {"worksheet": g["worksheet"], "students": {}})
@@ -192,7 +658,7 @@ class ProgressStore:
             st["answered"] += 1
             st["correct"] += int(g["correct"])
         return {"worksheets": [{"worksheet": w["worksheet"], "students": list(w["students"].values())}
-                               for w in sheets.values()]}
+                               for w in sheets.values()], "queued": self.queued}
 
     def grades_csv(self) -> str:
         buf = io.StringIO()

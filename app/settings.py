@@ -46,6 +46,10 @@ class Settings(BaseSettings):
     log_level: str = Field("info", description="uvicorn log level")
     database_url: str = Field("sqlite:///./maglev-progress.db",
                               description="where students' answers are stored: sqlite:///FILE or postgresql://...")
+    answer_spool: Path | None = Field(None, description="file (JSON lines, fsynced) keeping checked answers while "
+                                      "the database is unavailable, moved into it when it is back and at start "
+                                      "(unset: beside the SQLite file, x.db -> x.spool.jsonl; for PostgreSQL "
+                                      "./maglev-answer-spool.jsonl)")
     instructor_token: SecretStr | None = Field(None, description="token of the instructor page and "
                                                "/api/instructor/ (unset: those routes are disabled)")
 

@@ -17,6 +17,7 @@ from urllib.parse import parse_qs
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
+from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
 from app.routes.worksheets import get_progress
 
 router = APIRouter(tags=["instructor"])
@@ -65,13 +66,13 @@ def require_instructor(request: Request) -> None:
 
 
 @router.get("/api/instructor/progress", summary="Class progress: per worksheet, who answered what",
-            dependencies=[Depends(require_instructor)])
+            dependencies=[Depends(require_instructor)], responses=UNAVAILABLE_RESPONSE)
 def progress_json(progress=Depends(get_progress)):
-    return progress.progress()
+    return progress.progress()  # a 503 while the database is away (app.progress.StoreUnavailable)
 
 
 @router.get("/api/instructor/grades.csv", summary="The grades as CSV (one row per student and question)",
-            dependencies=[Depends(require_instructor)], response_class=Response)
+            dependencies=[Depends(require_instructor)], response_class=Response, responses=UNAVAILABLE_RESPONSE)
 def grades_csv(progress=Depends(get_progress)):
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     return Response("\ufeff" + progress.grades_csv(), media_type="text/csv; charset=utf-8",
@@ -105,12 +106,18 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
         return _page(f"<h1>Professor · Instructor</h1><p class='error'>{DISABLED}</p>", 403)
     if state != "ok":
         return _login("token errado / wrong token" if state == "wrong" else "", 403 if state == "wrong" else 200)
-    data = progress.progress()
+    try:
+        data = progress.progress()
+    except StoreUnavailable as exc:
+        return _page(f"<h1>Progresso da turma · Class progress</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
     parts = ["<h1>Progresso da turma · Class progress</h1>",
              "<p><a href='/api/instructor/grades.csv' download>Notas em CSV / grades as CSV</a> · "
              "<a href='/api/instructor/progress'>JSON</a></p>",
              "<form method='post' action='/instructor/logout'><button type='submit' class='link'>sair / log out"
              "</button></form>"]
+    if data.get("queued"):
+        parts.append(f"<p class='queued'>{data['queued']} resposta(s) na fila, a caminho do banco de dados / "
+                     f"{data['queued']} answer(s) queued on their way to the database.</p>")
     if not data["worksheets"]:
         parts.append("<p>Nenhuma resposta ainda / no answers yet.</p>")
     for w in data["worksheets"]:

@@ -30,6 +30,7 @@ from pydantic import BaseModel, Field, StringConstraints
 from app.dependencies import get_app_settings
 from app.live.manager import SID_RE, new_session_id
 from app.live.session import OPEN_KEY
+from app.progress import UNAVAILABLE_RESPONSE
 from app.routes.pages import labs_folder
 from app.worksheet_render import render_plain, render_reproduction, render_text
 
@@ -295,16 +296,18 @@ def worksheet_json(ws_id: str, lang: str = Query("pt", pattern="^(pt|en)$"), set
     return not_found(ws_id) if ws is None else ws.to_json(lang)
 
 
-@router.post("/api/student", summary="Set the student's display name (gives a student id cookie if none)")
+@router.post("/api/student", summary="Set the student's display name (gives a student id cookie if none)",
+             responses=UNAVAILABLE_RESPONSE)
 def set_student(body: StudentIn, request: Request, progress=Depends(get_progress)):
     student = student_of(request) or secrets.token_urlsafe(18)
-    progress.set_student(student, body.name)
-    resp = JSONResponse({"name": body.name})
+    stored = progress.set_student(student, body.name)  # "queued" while the database is away
+    resp = JSONResponse({"name": body.name, "stored": stored})
     _set_student_cookie(resp, student)
     return resp
 
 
-@router.post("/api/worksheets/{ws_id}/answers", summary="Check an answer and store it (feedback, no solution)")
+@router.post("/api/worksheets/{ws_id}/answers", summary="Check an answer and store it (feedback, no solution)",
+             responses=UNAVAILABLE_RESPONSE)
 def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(get_app_settings),
                 progress=Depends(get_progress)):
     ws = get_worksheet(settings, ws_id)
@@ -322,8 +325,8 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
     name = body.name
     if name:
         progress.set_student(student, name)
-    else:
-        name = progress.student_name(student)
+    else:  # while the database is away: a name this service has seen, else a 503 (the page sends the name)
+        name = None if new_student else progress.student_name(student)
         if not name:
             return field_error("name", "give your name once (the instructor sees it with your answers)")
     attempt = progress.attempts(student, ws.id, body.step, body.question) + 1
@@ -335,17 +338,19 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
     except AnswerError as exc:
         return JSONResponse(status_code=409, content={"detail": f"this question cannot be checked now: {exc}"})
     out = fb.to_json(reveal=False)
-    row = progress.record(student_id=student, student_name=name, session=body.session, worksheet=ws.id,
-                          digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
-                          answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
-                          attempt=attempt, lang=body.lang)
-    resp = JSONResponse({"id": row, "attempt": attempt, "feedback": _jsonable(out)})
+    # saved in the database, or queued (fsynced in the spool) while it is away: the feedback either way
+    stored = progress.record(student_id=student, student_name=name, session=body.session, worksheet=ws.id,
+                             digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
+                             answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
+                             attempt=attempt, lang=body.lang)
+    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": _jsonable(out), "stored": stored.status})
     if new_student:
         _set_student_cookie(resp, student)
     return resp
 
 
-@router.get("/api/worksheets/{ws_id}/answers", summary="The student's own answers to a worksheet")
+@router.get("/api/worksheets/{ws_id}/answers", summary="The student's own answers to a worksheet",
+            responses=UNAVAILABLE_RESPONSE)
 def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings), progress=Depends(get_progress)):
     ws = get_worksheet(settings, ws_id)
     if ws is None:
@@ -353,7 +358,9 @@ def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings)
     student = student_of(request)
     if student is None:
         return {"student": None, "answers": []}
-    return {"student": {"name": progress.student_name(student)}, "answers": progress.answers_of(student, ws.id)}
+    # a 503 while the database is away; queued answers come last with "stored": "queued"
+    return {"student": {"name": progress.student_name(student)},
+            "answers": [_jsonable(a) for a in progress.answers_of(student, ws.id)]}
 
 
 @router.get("/api/worksheets/{ws_id}/hint", summary="A question's n-th hint (1, 2, ...), on request")
