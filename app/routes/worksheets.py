@@ -120,7 +120,8 @@ T = {
            "lab_of": "etapa", "attempts": "{n}ª tentativa", "attempt1": "1ª tentativa", "reproduce": "Da fonte, calculado pelo simulador",
            "readout": "leia no laboratório:", "no_hint": "Não há mais dicas.", "need_name":
            "Informe seu nome acima antes de responder.", "intro": "Introdução", "step": "Etapa",
-           "correct": "Correto", "wrong": "Ainda não", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum"},
+           "correct": "Correto", "wrong": "Ainda não", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum",
+           "queued": "Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível agora)."},
     "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
            "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
            "to_lab": "Open this step in the lab", "check": "Check", "hint": "Hint",
@@ -128,7 +129,8 @@ T = {
            "lab_of": "step", "attempts": "attempt {n}", "attempt1": "first attempt", "reproduce": "From the source, computed by the simulator",
            "readout": "read in the lab:", "no_hint": "No more hints.", "need_name":
            "Give your name above before answering.", "intro": "Introduction", "step": "Step",
-           "correct": "Correct", "wrong": "Not yet", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none"},
+           "correct": "Correct", "wrong": "Not yet", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none",
+           "queued": "Answer saved; it will reach the instructor shortly (the database is unavailable right now)."},
 }
 
 
@@ -195,7 +197,7 @@ def worksheet_page(ws, lang: str) -> str:
     meta = " · ".join(html.escape(str(x)) for x in (j.get("source"), j.get("section")) if x)
     summary = f"<p class='summary'>{html.escape(j['summary'])}</p>" if j.get("summary") else ""
     strings = html.escape(json.dumps({k: t[k] for k in ("no_hint", "need_name", "correct", "wrong", "sent",
-                                                        "attempts", "attempt1", "hello", "change")}, ensure_ascii=False))
+                                                        "attempts", "attempt1", "hello", "change", "queued")}, ensure_ascii=False))
     return f"""<!doctype html><html lang="{'pt-BR' if lang == 'pt' else 'en'}"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>{html.escape(j['title'])} — Maglev Lab</title>
 <link rel="stylesheet" href="/static/worksheet.css"></head>

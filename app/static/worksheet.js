@@ -65,7 +65,7 @@
   function formOf(step, q) {
     return document.querySelector(`form.question[data-step="${CSS.escape(step)}"][data-question="${CSS.escape(q)}"]`);
   }
-  function showFeedback(f, fb, attempt) {
+  function showFeedback(f, fb, attempt, stored) {
     const box = f.querySelector(".feedback");
     box.className = "feedback " + (fb.correct ? "ok" : (fb.valid === false ? "invalid" : "no"));
     box.textContent = "";
@@ -85,6 +85,10 @@
       const a = document.createElement("small"); a.className = "attempts";
       a.textContent = " (" + (attempt === 1 ? S.attempt1 : S.attempts.replace("{n}", attempt)) + ")";
       box.appendChild(a);
+    }
+    if (stored === "queued") {  // checked, fsynced on the server; the database takes it when it is back
+      const q = document.createElement("div"); q.className = "queued"; q.textContent = "⏳ " + S.queued;
+      box.appendChild(q);
     }
     f.classList.toggle("done", !!fb.correct);
   }
@@ -115,7 +119,7 @@
                                            : (d || r.statusText);
         return;
       }
-      showFeedback(f, data.feedback, data.attempt);
+      showFeedback(f, data.feedback, data.attempt, data.stored);
     });
     const hb = f.querySelector(".hint-btn");
     if (hb) hb.addEventListener("click", async () => {
@@ -150,7 +154,7 @@
         } else {
           f.querySelector("input[type=text]").value = a.answer;
         }
-        showFeedback(f, a, a.attempt);
+        showFeedback(f, a, a.attempt, a.stored);
       });
     });
 })();
