@@ -25,6 +25,22 @@ def test_step_figures_of_second_order_match_theory(zeta):
     assert 0.6 * env < f["settling_time"] <= env * 1.001
 
 
+@pytest.mark.parametrize("sys", [
+    ct.tf([1.0], [1.0, 2.0, 1.0]),  # a double pole (defective: no eigenvector basis)
+    ct.tf([3.0, 1.0], [1.0, 0.5, 4.0, 1.0]),  # a zero, lightly damped poles
+    ct.ss(ct.tf([1.0, 2.0], [1.0, 3.0, 3.0, 1.0])),  # a triple pole, as state space
+    ct.c2d(ct.tf([1.0], [1.0, 2.0, 1.0]), 0.01),  # discrete: its own matrices
+    ct.tf([2.0, 0.0, 1.0], [1.0, 1.0, 1.0]),  # a direct feedthrough D
+])
+def test_step_samples_equal_python_control(sys):
+    dt = sys.dt if sys.isdtime(strict=True) else 0.01
+    T = np.arange(0.0, 15.0, dt)
+    ours = loop.step_samples(sys, T)
+    ref = np.asarray(ct.step_response(sys, T=T).outputs, dtype=float).ravel()
+    assert ours.shape == ref.shape
+    assert np.max(np.abs(ours - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+
+
 def test_settling_of_triple_pole_and_rule_of_the_source():
     # -(2n+2)/t_a with n = 3: the 2 % settling of (s+16)^-3 is below t_a = 0.5 s
     f = loop.step_figures(ct.tf([4096], np.poly([-16, -16, -16])))

@@ -9,6 +9,7 @@ for the PD, a PID ten times slower than the inner loop with all modes equally do
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 from maglev.design import cascade as dc
 from maglev.design.report import PaperEntry
@@ -19,8 +20,16 @@ TWO_PI = 2 * math.pi
 
 
 def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
-    """All printed design numbers of sections 3.2.1 and 3.2.2 beside ours."""
-    p = p or PabstParams()
+    """All printed design numbers of sections 3.2.1 and 3.2.2 beside ours.
+
+    It depends only on the plant parameters (frozen, hashable): every design report of the cascade
+    carries it, so it is computed once per parameter set (about 15 ms) and the entries are immutable.
+    """
+    return list(_paper_check(p or PabstParams()))
+
+
+@lru_cache(maxsize=8)
+def _paper_check(p: PabstParams) -> tuple[PaperEntry, ...]:
     x_e = p.x_min
     out: list[PaperEntry] = []
     add = out.append
@@ -114,4 +123,4 @@ def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
     add(PaperEntry.check("x filter tau = 1/w_b of the PID loop", "4,6052e-3", tau_x, "s", "section 3.2.2",
                          f"the closed PID loop K(s+a)^2/(s^3 + K s^2 + 2aK s + a^2 K) is 3.0 dB down at"
                          f" {pid.bandwidth:.2f} rad/s; the printed value is 0.01 % off, as from a frequency grid: ours is right"))
-    return out
+    return tuple(out)

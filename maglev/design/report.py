@@ -36,9 +36,9 @@ def agrees_to_print(paper: str, computed: float) -> bool:
     return abs(round(computed / scale) - round(value / scale)) < 0.5
 
 
-@dataclass
+@dataclass(frozen=True)
 class PaperEntry:
-    """One printed number and ours."""
+    """One printed number and ours (immutable: a check of the default parameters is computed once)."""
 
     quantity: str  #: what it is, with its symbol
     paper: str  #: as printed (text, so its precision is kept)
