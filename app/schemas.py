@@ -54,6 +54,9 @@ class Health(BaseModel):
     frame_rate: float = 0.0
     frame_loop_ms_p50: float | None = None  #: wall time of one pass of the frame loop (all sessions)
     frame_loop_ms_p95: float | None = None
+    #: CPU seconds of the live lab since start, by part: stepping the simulations, building frames,
+    #: and the whole lab process(es) (the rest is viser's serialization and sending)
+    cpu_seconds: dict[str, float] = {}
 
 
 class ProblemItem(BaseModel):

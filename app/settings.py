@@ -31,9 +31,12 @@ class Settings(BaseSettings):
     gil_switch_interval: float = Field(0.0005, ge=0, le=0.1,
                                        description="sys.setswitchinterval for the service (0: leave Python's 5 ms)")
     design_process: bool = Field(True, description="compute design reports in a separate process")
+    design_niceness: int = Field(10, ge=0, le=19, description="nice value added to the design process: designs"
+                                 " take the CPU the live frames leave over")
     lab_workers: int = Field(-1, ge=-1, le=64, description="worker processes holding the live sessions: "
                              "0 = in the public process; -1 = one per CPU core when there are 2 or more")
-    step_workers: int = Field(2, ge=1, le=32, description="threads that step the simulations")
+    step_workers: int = Field(1, ge=1, le=32, description="threads that step the simulations of one process (more"
+                              " than one measured slower: the GIL hand-offs cost more than the kernel overlap gains)")
     api_max_duration: float = Field(60.0, gt=0, le=3600, description="longest POST /api/simulate run [s]")
     api_max_steps: float = Field(2e8, gt=0, le=5e9, description="most integration steps of one POST /api/simulate"
                                  " (its CPU budget: ~7 s at 35 ns a step)")

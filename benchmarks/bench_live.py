@@ -89,6 +89,25 @@ def tree_cpu_seconds(pids: list[int]) -> float:
     return total
 
 
+def cpu_by_role(pids: list[int], root: int) -> dict[str, float]:
+    """CPU seconds of the public process, the lab workers (its children) and the design processes."""
+    parent = {}
+    for p in pids:
+        try:
+            parent[p] = int(Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            pass
+    roles = {"public": 0.0, "workers": 0.0, "design": 0.0}
+    for p in pids:
+        try:
+            cpu = proc_cpu_seconds(p)
+        except OSError:
+            continue
+        role = "public" if p == root else "workers" if parent.get(p) == root else "design"
+        roles[role] += cpu
+    return roles
+
+
 def tree_rss_mb(pids: list[int]) -> float:
     total = 0.0
     for p in pids:
@@ -97,6 +116,17 @@ def tree_rss_mb(pids: list[int]) -> float:
         except OSError:
             pass
     return total
+
+
+async def settle(pid: int, idle: float = 0.15, timeout: float = 180.0) -> None:
+    """Wait until the service's processes use less than ``idle`` cores over a second."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        tree = process_tree(pid)
+        c0 = tree_cpu_seconds(tree)
+        await asyncio.sleep(1.0)
+        if tree_cpu_seconds(tree) - c0 < idle:
+            return
 
 
 class CountingClient:
@@ -170,6 +200,8 @@ async def run(args) -> dict:
                 await asyncio.sleep(0.1)
             else:
                 raise RuntimeError("service did not start")
+        # the service computes its worksheets' answers at start (seconds of CPU): measure after that
+        await settle(server.pid)
         n_probe = min(args.probes, args.sessions)
         url = lambda: f"ws://127.0.0.1:{port}/lab/{args.preset}/{new_session_id()}"  # noqa: E731
         probes = [ProbeClient(url()) for _ in range(n_probe)]
@@ -189,9 +221,15 @@ async def run(args) -> dict:
         await asyncio.sleep(max(0.0, t_measure - time.monotonic()))
         tree = process_tree(server.pid)
         cpu0, w0 = tree_cpu_seconds(tree), time.monotonic()
+        roles0 = cpu_by_role(tree, server.pid)
+        async with httpx.AsyncClient() as http:
+            parts0 = (await http.get(base + "/healthz", timeout=5)).json().get("cpu_seconds", {})
         me0 = resource.getrusage(resource.RUSAGE_SELF)
         await asyncio.sleep(max(0.5, t_start + total - 0.5 - time.monotonic()))
         cpu1, w1 = tree_cpu_seconds(tree), time.monotonic()
+        roles1 = cpu_by_role(tree, server.pid)
+        async with httpx.AsyncClient() as http:
+            parts1 = (await http.get(base + "/healthz", timeout=5)).json().get("cpu_seconds", {})
         me1 = resource.getrusage(resource.RUSAGE_SELF)
         rss = tree_rss_mb(tree)
         n_procs = len(tree)
@@ -219,7 +257,8 @@ async def run(args) -> dict:
     kb = sum(c.bytes for c in counters) / max(1, len(counters)) / (total) / 1024
     me_cpu = (me1.ru_utime + me1.ru_stime) - (me0.ru_utime + me0.ru_stime)
     return {"fps": fps, "lat": lat, "cpu_cores": (cpu1 - cpu0) / (w1 - w0), "client_cores": me_cpu / (w1 - w0),
-            "rss_mb": rss, "procs": n_procs, "errors": errors, "kb_s": kb, "health": health, "window": w1 - w0}
+            "rss_mb": rss, "roles": {k: (roles1[k] - roles0[k]) / (w1 - w0) for k in roles0},
+            "parts": {k: (parts1[k] - parts0.get(k, 0.0)) / (w1 - w0) for k in parts1}, "procs": n_procs, "errors": errors, "kb_s": kb, "health": health, "window": w1 - w0}
 
 
 def main() -> int:
@@ -251,6 +290,13 @@ def main() -> int:
     print(f"service CPU ({r['procs']} processes): {r['cpu_cores']:.2f} cores = "
           f"{r['cpu_cores'] / args.sessions * 100:.1f} % of a core per session;"
           f" memory {r['rss_mb']:.0f} MB; {r['kb_s']:.0f} KB/s per session")
+    print("  by role: " + ", ".join(f"{k} {v:.2f}" for k, v in r["roles"].items())
+          + f" cores; per session-frame {r['cpu_cores'] / max(1e-9, sum(fps)) * 1e3:.2f} ms of CPU")
+    pt = r["parts"]
+    if pt:
+        rest = pt.get("process", 0.0) - pt.get("step", 0.0) - pt.get("push", 0.0)
+        print(f"  lab processes: stepping {pt.get('step', 0):.2f}, building frames {pt.get('push', 0):.2f},"
+              f" viser serializing/sending and the rest {rest:.2f} cores")
     print(f"benchmark clients' own CPU (same machine): {r['client_cores']:.2f} cores")
     h = r["health"]
     if "frame_loop_ms_p95" in h:

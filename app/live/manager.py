@@ -27,9 +27,8 @@ from urllib.parse import parse_qs, urlsplit
 import viser
 
 from app.live import viser_compat
-from app.live.lifeline import exit_with_parent
 from app.live.i18n import t
-from app.live.session import LabSession, design_of_dict
+from app.live.session import LabSession, design_of_dict, design_process_init
 from app.live.view import LabView
 
 log = logging.getLogger("maglev.live")
@@ -87,6 +86,7 @@ class LabManager:
         self.server: viser.ViserServer | None = None
         self.viser_port: int | None = None
         self.frame_times: list[float] = []  # wall seconds per frame-loop pass (last 200)
+        self.cpu = {"step": 0.0, "push": 0.0}  # thread CPU seconds of stepping and of building frames
         self._presets: list[str] | None = None
 
     # -- lifecycle ------------------------------------------------------------------------------
@@ -112,7 +112,8 @@ class LabManager:
         self._design_proc = None
         if self.settings.design_process and getattr(self.engine, "__name__", "") == "maglev":
             self._design_proc = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                                    initializer=exit_with_parent, initargs=(os.getpid(),))
+                                                    initializer=design_process_init,
+                                                    initargs=(os.getpid(), self.settings.design_niceness))
             self._design_proc.submit(design_of_dict, self.engine.load_config(self.settings.default_preset)
                                      .model_dump(mode="json"))  # warm: imports and compiles now
         self._stop.clear()
@@ -150,7 +151,8 @@ class LabManager:
         return ses.export(fmt, seconds) if ses is not None else None
 
     def stats(self) -> dict:
-        return {"live_sessions": self.live_count(), "frame_times": list(self.frame_times)}
+        return {"live_sessions": self.live_count(), "frame_times": list(self.frame_times),
+                "cpu": {**self.cpu, "process": time.process_time()}}
 
     # -- sessions -------------------------------------------------------------------------------
     def live_count(self) -> int:
@@ -272,9 +274,13 @@ class LabManager:
 
     def _tick_session(self, ses: LabSession, now: float) -> None:
         try:
+            c0 = time.thread_time()
             ses.tick(now)
+            c1 = time.thread_time()
             for v in list(ses.viewers):
                 v.push_frame(now)
+            self.cpu["step"] += c1 - c0
+            self.cpu["push"] += time.thread_time() - c1
         except Exception:
             log.exception("frame of session %s", ses.sid)
 

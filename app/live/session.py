@@ -8,8 +8,11 @@ change calls :meth:`LabSession.apply` from viser's callback threads. One lock or
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import threading
+from collections import OrderedDict
 import time
 from typing import Any
 
@@ -23,12 +26,46 @@ STATUSES = ("tracking", "saturated", "on_coil", "fell", "diverged")
 OPEN_KEY = "__open__"  #: in a new session's overrides: the dotted keys a worksheet step leaves open
 
 
+_DESIGNS: "OrderedDict[str, dict]" = OrderedDict()  # the design process's last reports, by configuration
+_DESIGNS_KEPT = 128
+
+
 def design_of_dict(cfg_data: dict) -> dict:
-    """Design report of a configuration given as its JSON dump (runs in the design process)."""
+    """Design report of a configuration given as its JSON dump (runs in the design process).
+
+    A report depends on the configuration alone, so the last ``_DESIGNS_KEPT`` are kept by their
+    configuration's JSON: a slider moved back, a reset, a class on the same preset cost nothing.
+    """
     import maglev
     from maglev.config import build_config
 
-    return run_design(maglev, build_config(cfg_data))
+    key = json.dumps(cfg_data, sort_keys=True, separators=(",", ":"))
+    rep = _DESIGNS.get(key)
+    if rep is None:
+        rep = run_design(maglev, build_config(cfg_data))
+        _DESIGNS[key] = rep
+        while len(_DESIGNS) > _DESIGNS_KEPT:
+            _DESIGNS.popitem(last=False)
+    else:
+        _DESIGNS.move_to_end(key)
+    return rep
+
+
+def design_process_init(parent_pid: int, niceness: int) -> None:
+    """Start of the design process: end with the service, and yield the CPU to the frame loops.
+
+    A design is tens of ms (an LMI design hundreds); many students dragging sliders would otherwise
+    take the cores the live frames need. At a lower priority designs use what is left over and
+    arrive later under load, while frames stay on time.
+    """
+    from app.live.lifeline import exit_with_parent
+
+    exit_with_parent(parent_pid)
+    if niceness:
+        try:
+            os.nice(niceness)
+        except OSError:  # not permitted: run at the normal priority
+            pass
 
 
 def run_design(engine, cfg) -> dict:

@@ -152,7 +152,7 @@ class LabRouter:
         return w.call("export", sid=sid, fmt=fmt, seconds=seconds) if w else None
 
     def stats(self) -> dict:
-        live, ft = 0, []
+        live, ft, cpu = 0, [], {}
         for w in self.workers:
             try:
                 st = w.call("stats", timeout=2)
@@ -160,7 +160,9 @@ class LabRouter:
                 continue
             live += st["live_sessions"]
             ft += st["frame_times"]
-        return {"live_sessions": live, "frame_times": ft}
+            for k, v in st.get("cpu", {}).items():
+                cpu[k] = cpu.get(k, 0.0) + v
+        return {"live_sessions": live, "frame_times": ft, "cpu": cpu}
 
     def live_count(self) -> int:
         return self.stats()["live_sessions"]

@@ -24,4 +24,4 @@ def healthz(settings=Depends(get_app_settings), labs=Depends(get_lab_manager)) -
         p50, p95 = ft[len(ft) // 2] * 1e3, ft[min(len(ft) - 1, int(0.95 * len(ft)))] * 1e3
     return Health(version=version, viser=viser.__version__, live_sessions=st["live_sessions"],
                   max_sessions=settings.max_sessions, frame_rate=settings.frame_rate,
-                  frame_loop_ms_p50=p50, frame_loop_ms_p95=p95)
+                  frame_loop_ms_p50=p50, frame_loop_ms_p95=p95, cpu_seconds=st.get("cpu", {}))
