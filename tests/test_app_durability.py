@@ -174,6 +174,16 @@ class Students:
         assert not any(t.is_alive() for t in self.threads)
 
 
+def _post_for(students: Students, most: int, least: int, seconds: float = 4.0) -> None:
+    """Let the students post for a few seconds (or ``most`` answers), but at least ``least`` answers
+    (a loaded machine is slower: the wait for those is bounded by a generous deadline, not asserted)."""
+    t0 = time.monotonic()
+    while students.count() < most and (time.monotonic() - t0 < seconds or students.count() < least):
+        if time.monotonic() - t0 > 120 or not any(t.is_alive() for t in students.threads):
+            break
+        time.sleep(0.05)
+
+
 def _sqlite_rows(db: Path) -> list[tuple[str, str]]:
     """(student_id, answer) of every stored answer, read with the stdlib driver (not the service's code)."""
     con = sqlite3.connect(db)
@@ -200,9 +210,7 @@ def test_sigkill_mid_stream_loses_no_acknowledged_answer(tmp_path, labs, service
     db = tmp_path / "p.db"
     svc = service_factory(f"sqlite:///{db}", labs, tmp_path / "p.spool.jsonl").start()
     students = Students(svc.base, n=6).start()
-    t0 = time.monotonic()
-    while students.count() < 60 and time.monotonic() - t0 < 4.0:  # a few seconds of posting at most
-        time.sleep(0.05)
+    _post_for(students, most=60, least=6)
     svc.kill()  # in the middle of the stream: the students are still posting
     students.join()
     acked = students.acked
@@ -453,9 +461,7 @@ def test_sigkill_while_answers_are_queued_they_still_arrive(tmp_path, labs, pg, 
     pg.stop()
     try:
         students = Students(svc.base, n=4, prefix=2).start()
-        t0 = time.monotonic()
-        while students.count() < 40 and time.monotonic() - t0 < 4.0:
-            time.sleep(0.05)
+        _post_for(students, most=40, least=4)
         svc.kill()  # the answers are only in the spool now
         students.join()
         acked = students.acked
