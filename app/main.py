@@ -58,7 +58,6 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.state.settings = settings
     app.state.engine = engine
     app.state.labs = None
-    app.state.lab_overrides = {}  # new live session id -> a worksheet step's settings (app.routes.worksheets)
     app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.include_router(health.router)

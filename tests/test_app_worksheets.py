@@ -80,14 +80,32 @@ def test_lab_opens_with_the_step_settings(app):
     assert r.status_code == 303
     m = re.match(r"^/lab/pabst-inner/([A-Za-z0-9_-]+)\?lang=pt$", r.headers["location"])
     assert m
-    from app.routes.worksheets import library
+    from app.routes.worksheets import STEP_COOKIE, library, step_settings
 
+    # the step travels with the browser (a cookie on this session's path only), not in this process
+    cookie = next(h for h in r.headers.get_list("set-cookie") if h.startswith(STEP_COOKIE + "="))
+    assert f"{STEP_COOKIE}={WS}.discretizacoes;" in cookie
+    assert f"Path=/lab/pabst-inner/{m.group(1)}" in cookie and "HttpOnly" in cookie and "SameSite=lax" in cookie
     ws = library(Settings(labs=LABS)).get(WS)
-    pending = dict(app.state.lab_overrides[m.group(1)])
-    assert pending.pop("__open__") == ws.open_controls("discretizacoes")  # the rest is locked in the session
-    assert pending == ws.overrides("discretizacoes")
+    got = step_settings(app.state.settings, f"{WS}.discretizacoes", "pabst-inner")
+    assert got.pop("__open__") == ws.open_controls("discretizacoes")  # the rest is locked in the session
+    assert got == ws.overrides("discretizacoes")
     bad = c.get(f"/worksheet/{WS}/lab?step=nope", follow_redirects=False)
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "step"]
+    assert STEP_COOKIE not in bad.headers.get("set-cookie", "")
+
+
+def test_an_edited_step_cookie_opens_nothing_a_worksheet_does_not(app):
+    from app.routes.worksheets import library, step_settings
+
+    s = app.state.settings
+    whole = step_settings(s, WS, "pabst-inner")  # the worksheet without a step: its own settings and opens
+    ws = library(Settings(labs=LABS)).get(WS)
+    assert whole.pop("__open__") == ws.open_controls() and whole == ws.overrides()
+    for forged in (f"{WS}.nope", "no-such-sheet.planta", f"{WS}.planta.extra", f"{WS}.PLANTA",
+                   '{"__open__":["limits.v_max"]}', "../labs", "", f"{WS}.planta;x", "x" * 200):
+        assert step_settings(s, forged, "pabst-inner") is None, forged  # an ordinary lab, as /lab/<preset> gives
+    assert step_settings(s, f"{WS}.planta", "pabst-pid") is None  # a worksheet of another preset than the URL's
 
 
 def test_answer_right_and_wrong_feedback_stored(app):

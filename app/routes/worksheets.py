@@ -2,7 +2,8 @@
 
 * ``GET /worksheet/{id}?lang=pt|en``: the worksheet page (MathML rendered here, the lab in an iframe);
 * ``GET /worksheet/{id}/lab?step=..``: a new live session of the worksheet's preset with the step's
-  settings (registered for the relay, which hands them to the session when it is created), by redirect;
+  settings, by redirect; the redirect carries a cookie naming the worksheet and step, which the
+  websocket route resolves from the labs folder when it creates the session (see :func:`step_cookie`);
 * ``GET /api/worksheets``, ``GET /api/worksheets/{id}``: the worksheets and one of them as JSON;
 * ``POST /api/worksheets/{id}/answers``: check an answer and store it; ``GET``: the student's own answers;
 * ``GET /api/worksheets/{id}/hint``: a question's n-th hint, on request;
@@ -19,7 +20,6 @@ import json
 import re
 import secrets
 import threading
-from collections import OrderedDict
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -38,7 +38,9 @@ router = APIRouter(tags=["worksheets"])
 
 STUDENT_COOKIE = "maglev_student"
 STUDENT_RE = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
-MAX_PENDING = 5000  # registered lab sessions whose settings the relay has not used yet (oldest dropped)
+STEP_COOKIE = "maglev_step"  # "<worksheet id>[.<step id>]", only on the path of one lab session
+STEP_COOKIE_RE = re.compile(r"^([a-z0-9][a-z0-9_-]{0,63})(?:\.([a-z0-9][a-z0-9_-]{0,63}))?$")  # ids: maglev.labs
+STEP_COOKIE_MAX_AGE = 86400  # at most; normally the session's reload time (settings.session_ttl)
 
 _LIBS: dict[str, Any] = {}
 _LIBS_LOCK = threading.Lock()
@@ -244,21 +246,51 @@ def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: s
     if ws is None:
         return not_found(ws_id)
     try:
-        overrides = ws.overrides(step) if step else ws.overrides()
-        ws.config(step) if step else ws.config()  # validated by maglev.load_config
+        ws.config(step) if step else ws.config()  # the step exists; its settings pass maglev.load_config
     except KeyError:
         return field_error("step", f"worksheet {ws_id} has no step '{step}'", where="query")
     sid = new_session_id()
-    pending = getattr(request.app.state, "lab_overrides", None)
-    if pending is None:
-        pending = request.app.state.lab_overrides = OrderedDict()
-    pending[sid] = {**overrides, OPEN_KEY: list(ws.open_controls(step) if step else ws.open_controls())}
-    while len(pending) > MAX_PENDING:
-        pending.popitem(last=False)
     lg = lang_of(request, lang)
     resp = RedirectResponse(f"/lab/{ws.preset}/{sid}?lang={lg}", status_code=303)
     resp.set_cookie("maglev_lang", lg, max_age=365 * 86400, samesite="lax")
+    # The step travels with the browser, not in this replica's memory: the session's websocket may
+    # reach another replica (or this one after a restart), which resolves the cookie from its labs folder.
+    resp.set_cookie(STEP_COOKIE, step_cookie(ws.id, step), path=f"/lab/{ws.preset}/{sid}",
+                    max_age=int(min(settings.session_ttl, STEP_COOKIE_MAX_AGE)), httponly=True, samesite="lax")
     return resp
+
+
+def step_cookie(ws_id: str, step: str | None) -> str:
+    """The value of :data:`STEP_COOKIE`: names only (a worksheet id, a step id), never settings.
+
+    Why a cookie that names the step and not one that carries its settings: whoever serves the
+    session's websocket looks the settings and the open controls up in its own labs folder. Editing
+    the cookie can therefore only name another step of a worksheet of the same preset (a lab the
+    student may open anyway from that worksheet), or drop the worksheet (an ordinary lab, which
+    ``/lab/<preset>`` gives anyone); it cannot open a control that no step of a worksheet opens, nor
+    set a value no step sets. The cookie is HttpOnly and scoped to the one session's path.
+    """
+    return ws_id if step is None else f"{ws_id}.{step}"
+
+
+def step_settings(settings, cookie: str | None, preset: str) -> dict | None:
+    """A new session's settings from its :data:`STEP_COOKIE` (the step's overrides and its open
+    controls under ``OPEN_KEY``), or None: no cookie, a malformed one, an unknown worksheet or step,
+    or a worksheet of another preset than the lab's address. Blocks while the labs load (seconds)."""
+    m = STEP_COOKIE_RE.match(cookie or "")
+    if m is None:
+        return None
+    lib = library(settings)
+    if lib is None:
+        return None
+    ws_id, step = m.group(1), m.group(2)
+    try:
+        ws = lib.get(ws_id)  # by id only (not by file name)
+        if ws.preset != preset:
+            return None
+        return {**ws.overrides(step), OPEN_KEY: list(ws.open_controls(step))}
+    except KeyError:
+        return None
 
 
 # ---------------------------------------------------------------------------------------------
