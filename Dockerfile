@@ -16,12 +16,15 @@ COPY pyproject.toml README.md ./
 COPY maglev ./maglev
 COPY app ./app
 COPY labs ./labs
-RUN pip install .
+# the postgres extra (psycopg): the same image runs on SQLite alone or as a replica on PostgreSQL (deploy/)
+RUN pip install .[postgres]
 
 # the service runs as a non-root user; its compiled-kernel cache is warmed now, as that user
 USER maglev
 WORKDIR /home/maglev
 RUN python -m app.warm
+# a folder for a volume (owned by maglev): the SQLite database, or a replica's answer spool (deploy/)
+RUN mkdir -p data
 
 EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \

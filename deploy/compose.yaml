@@ -1,0 +1,105 @@
+# Maglev Lab for a class too big for one machine: nginx in front, two replicas of the image our
+# Dockerfile builds, one PostgreSQL for every student's answers (docs/deploy.md).
+#
+#   cd deploy && cp env.example .env   # then set the two secrets in .env
+#   docker compose up -d --build        # http://<this host>:8000/
+#
+# nginx sends a live lab session (its page, its websocket, /api/sessions/<id>) to the replica its id
+# hashes to, and everything else to any replica. tests/test_app_replicas.py runs this same layout on
+# loopback (same nginx template, same replica environment) without Docker.
+name: maglev-lab
+
+x-replica: &replica
+  build:
+    context: ..
+    dockerfile: Dockerfile
+  image: maglev-lab:latest
+  restart: unless-stopped
+  environment:
+    MAGLEV_DATABASE_URL: postgresql://maglev:${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD in deploy/.env}@postgres:5432/maglev
+    MAGLEV_INSTRUCTOR_TOKEN: ${MAGLEV_INSTRUCTOR_TOKEN:?set MAGLEV_INSTRUCTOR_TOKEN in deploy/.env}
+    MAGLEV_LABS: /opt/maglev/labs  # the image's worksheets; every replica must see the same files
+    MAGLEV_PORT: "8000"
+    MAGLEV_LAB_WORKERS: ${MAGLEV_LAB_WORKERS:--1}  # -1: one per CPU the container sees (all the host's)
+    MAGLEV_MAX_SESSIONS: ${MAGLEV_MAX_SESSIONS:-60}  # per replica
+    # answers checked while PostgreSQL is away wait here (fsynced) until it is back: one file per
+    # replica, on that replica's own volume (never shared: each replica drains its own)
+    MAGLEV_ANSWER_SPOOL: /home/maglev/data/answer-spool.jsonl
+  # a teacher's own worksheets instead of the image's: uncomment `../labs:/opt/maglev/labs:ro` in each
+  # replica's volumes below (read-only, the same folder on every replica)
+  expose: ["8000"]  # reached by nginx only, never published
+  healthcheck:
+    test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=4).status == 200 else 1)"]
+    interval: 15s
+    timeout: 5s
+    start_period: 60s
+    retries: 3
+
+services:
+  postgres:
+    image: postgres:16
+    restart: unless-stopped
+    environment:
+      POSTGRES_USER: maglev
+      POSTGRES_DB: maglev
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD in deploy/.env}
+    volumes:
+      - pgdata:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD", "pg_isready", "-U", "maglev", "-d", "maglev"]
+      interval: 5s
+      timeout: 5s
+      retries: 10
+
+  maglev-1:
+    <<: *replica
+    volumes:
+      - maglev-1-data:/home/maglev/data
+      # - ../labs:/opt/maglev/labs:ro
+    depends_on:
+      postgres:
+        condition: service_healthy
+
+  maglev-2:
+    <<: *replica
+    volumes:
+      - maglev-2-data:/home/maglev/data
+      # - ../labs:/opt/maglev/labs:ro
+    depends_on:
+      postgres:
+        condition: service_healthy
+      # on a first start the tables are made by maglev-1 alone (two replicas creating them at the same
+      # moment collide in PostgreSQL's catalog; the one that loses would restart)
+      maglev-1:
+        condition: service_healthy
+
+  nginx:
+    image: nginx:1.28-alpine
+    restart: unless-stopped
+    depends_on:
+      maglev-1:
+        condition: service_healthy
+      maglev-2:
+        condition: service_healthy
+    ports:
+      - "${MAGLEV_PUBLIC_PORT:-8000}:80"
+    volumes:
+      # the image's entrypoint fills in the template (only ${MAGLEV_*}) and writes /etc/nginx/nginx.conf
+      - ./nginx.conf:/etc/nginx/templates/nginx.conf.template:ro
+    environment:
+      NGINX_ENVSUBST_OUTPUT_DIR: /etc/nginx
+      NGINX_ENVSUBST_FILTER: "^MAGLEV_"
+      MAGLEV_NGINX_USER: nginx
+      MAGLEV_NGINX_LISTEN: "80"
+      MAGLEV_NGINX_LOGS: /var/log/nginx  # the image links these files to docker's log
+      MAGLEV_UPSTREAM_SERVERS: "server maglev-1:8000; server maglev-2:8000;"  # one line per replica
+    healthcheck:
+      test: ["CMD", "wget", "-q", "-O", "/dev/null", "http://127.0.0.1/healthz"]
+      interval: 15s
+      timeout: 5s
+      retries: 3
+
+volumes:
+  pgdata:
+  maglev-1-data:
+  maglev-2-data:
