@@ -10,7 +10,11 @@ class History:
         self.names = tuple(names)
         self.col = {n: j for j, n in enumerate(self.names)}
         self.capacity = int(capacity)
-        self.buf = np.zeros((self.capacity, len(self.names)))
+        # written now, not lazily: np.zeros maps untouched pages, and the first write of each later
+        # faults it in inside the frame loop (measured: stepping 30 sessions cost 1.6x more for the
+        # first history_seconds of every session). A session's memory is taken when it opens.
+        self.buf = np.empty((self.capacity, len(self.names)))
+        self.buf.fill(0.0)
         self.n = 0  # rows held (<= capacity)
         self.head = 0  # next row to write
 
@@ -57,6 +61,15 @@ class History:
 
         ``rate`` (rows per simulated second) lets it pick the rows without copying the whole record.
         """
+        data = self.block(seconds, max_points, rate)
+        return {n: data[:, j] for n, j in self.col.items()}
+
+    def block(self, seconds: float | None = None, max_points: int | None = None, rate: float | None = None,
+              names: tuple[str, ...] | None = None) -> np.ndarray:
+        """The rows of :meth:`last` as one array, only the columns ``names`` (default: all), in that order.
+
+        The live plots need 7 of the 15 signals, as one array they convert in one go.
+        """
         m = self.n
         if seconds is not None and rate:
             m = min(self.n, int(np.ceil(seconds * rate)) + 1)
@@ -65,11 +78,13 @@ class History:
             stride = int(np.ceil(m / max_points))
         # newest row first, every stride-th, then back to oldest first
         idx = (self.head - 1 - np.arange(0, m, stride)) % self.capacity
-        data = self.buf[idx[::-1]]
-        if seconds is not None and len(data):
-            t = data[:, self.col["t"]]
-            data = data[t >= t[-1] - seconds * (1 + 1e-9)]
-        return {n: data[:, j] for n, j in self.col.items()}
+        rows = idx[::-1]
+        if seconds is not None and len(rows):
+            t = self.buf[rows, self.col["t"]]
+            rows = rows[t >= t[-1] - seconds * (1 + 1e-9)]
+        if names is None:
+            return self.buf[rows]
+        return self.buf[rows][:, [self.col[n] for n in names]]
 
     def latest(self) -> dict[str, float]:
         if self.n == 0:

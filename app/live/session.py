@@ -197,6 +197,19 @@ class LabSession:
         with self.lock:
             return self.history.last(self.window_seconds(), max_points, rate=self.record_rate)
 
+    def plot_block(self, max_points: int, names: tuple[str, ...]) -> np.ndarray:
+        """The live plots' window as one array: a row per point, the columns ``names`` (NaN if absent)."""
+        with self.lock:
+            have = tuple(n for n in names if n in self.history.col)
+            block = self.history.block(self.window_seconds(), max_points, rate=self.record_rate, names=have)
+        if have == names:
+            return block
+        out = np.full((len(block), len(names)), np.nan)
+        for j, n in enumerate(names):
+            if n in have:
+                out[:, j] = block[:, have.index(n)]
+        return out
+
     def readout(self) -> dict[str, float]:
         with self.lock:
             last = self.history.latest()

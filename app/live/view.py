@@ -19,7 +19,7 @@ import viser
 
 from app.live.geometry import layout_for, position_range, torus
 from app.live.i18n import LANGS, t
-from app.live.viser_compat import set_position, set_uplot_data
+from app.live.viser_compat import set_markdown, set_position, set_uplot_data
 from app.live.session import TIME_SCALES, LabSession
 
 log = logging.getLogger("maglev.view")
@@ -34,6 +34,8 @@ GREY = (120, 120, 120)
 
 _SCALE_LABELS = {s: ("1" if s == 1 else f"1/{round(1 / s)}") for s in TIME_SCALES}
 _PLOT_SIGNALS = ("x", "x_ref", "i", "i_ref", "v", "u")
+_PLOT_COLUMNS = ("t",) + _PLOT_SIGNALS
+_PLOT_SCALE = np.array([1e3, 1e3, 1.0, 1.0, 1.0, 1.0])  # x in mm on its plot
 
 
 def _dotted(cfg, key: str) -> Any:
@@ -73,6 +75,7 @@ class LabView:
         # spectra of many students are spread over the period, not all in one frame
         self._last_spectrum = time.monotonic() - random.random() * manager.settings.spectrum_period
         self._last_x = self._last_xr = math.nan
+        self._vlim: tuple | None = None  # the +-v_max lines of the voltage plot (float32, reused)
 
     # ------------------------------------------------------------------------------------
     # building
@@ -468,9 +471,9 @@ class LabView:
         with self._lock, self.client.atomic():
             lay = self.layout
             if plots_due:
-                data = ses.plot_data(self.settings.plot_points)
+                block = ses.plot_block(self.settings.plot_points, _PLOT_COLUMNS)
                 self._last_plot = now
-                last = {k: (float(v[-1]) if len(v) else math.nan) for k, v in data.items()}
+                last = dict(zip(_PLOT_COLUMNS, map(float, block[-1]))) if len(block) else {}
             else:
                 last = ses.readout()
             x = last.get("x", math.nan)
@@ -481,27 +484,35 @@ class LabView:
             if math.isfinite(xr) and xr != self._last_xr and not self._current_ref:
                 self._last_xr = xr
                 set_position(self._ref, (0.0, 0.0, -lay.depth(xr)))
-            if plots_due and len(data["t"]):
-                self._push_plots(data)
+            if plots_due and len(block):
+                self._push_plots(block)
             if now - self._last_readout >= 1.0 / self.settings.readout_rate:
                 self._last_readout = now
-                self._handles["readout"].content = self._readout_text()
+                set_markdown(self._handles["readout"], self._readout_text())
             if now - self._last_spectrum >= self.settings.spectrum_period:
                 self._last_spectrum = now
                 self._push_spectrum()
         self.frames += 1
 
-    def _push_plots(self, d: dict[str, np.ndarray]) -> None:
-        def clean(a):
-            a = np.asarray(a, dtype=np.float64)
-            return np.where(np.isfinite(a), a, 0.0)
-        t_ = clean(d["t"])
-        set_uplot_data(self._plots["x"], (t_, clean(d["x"]) * 1e3, clean(d["x_ref"]) * 1e3))
-        set_uplot_data(self._plots["i"], (t_, clean(d["i"]), clean(d["i_ref"])))
+    def _push_plots(self, block: np.ndarray) -> None:
+        """The four live plots from one block of rows (columns :data:`_PLOT_COLUMNS`).
+
+        Time stays float64 (a long session's t needs it); the curves go as float32, half the bytes
+        through viser and the relay (a plot's pixel is far coarser than float32's 1e-7).
+        """
+        if not np.isfinite(block).all():  # a signal a model does not have; never a NaN on screen
+            block = np.where(np.isfinite(block), block, 0.0)
+        t_ = np.ascontiguousarray(block[:, 0])
+        y = (block[:, 1:] * _PLOT_SCALE).astype(np.float32).T.copy()  # one row per curve, contiguous
+        x, xr, i, ir, v, u = y
+        set_uplot_data(self._plots["x"], (t_, x, xr))
+        set_uplot_data(self._plots["i"], (t_, i, ir))
         vmax = float(self.session.cfg.limits.v_max)
-        ones = np.ones_like(t_)
-        set_uplot_data(self._plots["v"], (t_, clean(d["v"]), ones * vmax, -ones * vmax))
-        set_uplot_data(self._plots["u"], (t_, clean(d["u"])))
+        lim = self._vlim
+        if lim is None or lim[0] != vmax or len(lim[1]) != len(t_):
+            lim = self._vlim = (vmax, np.full(len(t_), vmax, np.float32), np.full(len(t_), -vmax, np.float32))
+        set_uplot_data(self._plots["v"], (t_, v, lim[1], lim[2]))
+        set_uplot_data(self._plots["u"], (t_, u))
 
     def _push_spectrum(self) -> None:
         s = self.session.spectrum(seconds=self.settings.spectrum_seconds)

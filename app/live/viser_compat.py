@@ -13,6 +13,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
 import viser
 
 SUBPROTOCOL = f"viser-v{viser.__version__}"
@@ -65,15 +66,39 @@ def set_position(handle, xyz: tuple[float, float, float]) -> None:
     queue(_SetPosition(impl.name, pos))
 
 
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+
+
 def set_uplot_data(handle, data: tuple) -> None:
+    """``handle.data = data`` without viser's generic checks; float32 and float64 arrays pass as they are."""
     impl = getattr(handle, "_impl", None)
     gui_api = getattr(impl, "gui_api", None)
     iface = getattr(gui_api, "_websock_interface", None)
     if _GuiUpdate is None or iface is None or getattr(impl, "removed", False):
         handle.data = data
         return
-    import numpy as np
-
-    arrays = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in data)
+    arrays = tuple(a if isinstance(a, np.ndarray) and a.dtype in _FLOATS and a.flags.c_contiguous
+                   else np.ascontiguousarray(a, dtype=np.float64) for a in data)
     impl.props.data = arrays
     iface.queue_message(_GuiUpdate(impl.uuid, {"data": arrays}))
+
+
+def set_markdown(handle, content: str) -> None:
+    """``handle.content = content`` for text without images (the live readout, 5 times a second).
+
+    viser's setter scans the text for images and goes through its generic property checks; this
+    queues the same ``GuiUpdateMessage`` of ``_markdown`` directly (skipped when the text is unchanged).
+    """
+    impl = getattr(handle, "_impl", None)
+    gui_api = getattr(impl, "gui_api", None)
+    iface = getattr(gui_api, "_websock_interface", None)
+    props = getattr(impl, "props", None)
+    if _GuiUpdate is None or iface is None or getattr(impl, "removed", False) or "![" in content \
+            or not hasattr(props, "_markdown"):
+        handle.content = content
+        return
+    if props._markdown == content:
+        return
+    object.__setattr__(handle, "_content", content)
+    props._markdown = content
+    iface.queue_message(_GuiUpdate(impl.uuid, {"_markdown": content}))
