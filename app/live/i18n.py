@@ -88,6 +88,8 @@ _T: dict[str, tuple[str, str]] = {
     "fell": ("caiu", "fell"),
     "diverged": ("divergiu — aperte Reiniciar", "diverged — press Reset"),
     "paused": ("pausado", "paused"),
+    "cpu_limited": ("⏱ {pct} do tempo escolhido: estes ajustes pedem mais CPU do que uma sessão pode usar",
+                    "⏱ {pct} of the chosen speed: these settings need more CPU than one session may use"),
     "problem": ("Valor recusado", "Value refused"),
     "coil": ("bobina", "coil"),
     "ref_marker": ("referência", "reference"),

@@ -94,6 +94,9 @@ class LabSession:
         self.design: dict | None = None
         self.design_error: str | None = None
         self._last_tick: float | None = None
+        self._cpu_per_sim_s = 0.0  # thread CPU seconds per simulated second (smoothed), for the budget
+        self.speed = 1.0  # achieved fraction of the chosen time scale (1: keeping up)
+        self.cpu_limited = False  # slowed down by the per-session CPU budget
         overrides = dict(overrides or {})
         # a worksheet step opens only some controls: the others are locked at the step's values
         open_keys = overrides.pop(OPEN_KEY, None)
@@ -115,6 +118,7 @@ class LabSession:
         self.status = "tracking"
         self.problems = []
         self.version += 1
+        self._cpu_per_sim_s = 0.0
 
     @property
     def cfg(self):
@@ -146,6 +150,7 @@ class LabSession:
             self.overrides.update(overrides)
             self.problems = []
             self.version += 1
+            self._cpu_per_sim_s = 0.0  # measured again for the new settings
             return []
 
     def poke(self, force: float, duration: float) -> list[str]:
@@ -164,13 +169,33 @@ class LabSession:
 
     # -- time -------------------------------------------------------------------------------
     def tick(self, now: float) -> bool:
-        """Advance by the wall time since the last tick times the time scale; True if it moved."""
+        """Advance by the wall time since the last tick times the time scale; True if it moved.
+
+        CPU budget: a session may use ``session_cpu_budget`` of one core. From the measured CPU per
+        simulated second of its last chunks, a tick that would cost more simulates less: the session
+        runs slower than the wall clock (``cpu_limited``, shown to the student with the achieved
+        fraction of real time) and the other students' frames keep their CPU.
+        """
         with self.lock:
             last, self._last_tick = self._last_tick, now
             if not self.running or last is None:
                 return False
             wall = min(max(now - last, 0.0), 0.1)  # a stall never makes a huge jump
-            return self._advance(wall * self.time_scale)
+            want = wall * self.time_scale
+            budget = self.settings.session_cpu_budget * wall
+            seconds = want
+            if self._cpu_per_sim_s > 0.0 and self._cpu_per_sim_s * want > budget:
+                seconds = budget / self._cpu_per_sim_s
+            limited = seconds < want * 0.999
+            # the achieved fraction of the chosen speed, smoothed so the readout does not flicker
+            self.speed = 0.8 * self.speed + 0.2 * (seconds / want if want > 0 else 1.0)
+            self.cpu_limited = limited or self.speed < 0.98
+            c0 = time.thread_time()
+            moved = self._advance(seconds)
+            if seconds > 0:
+                cost = (time.thread_time() - c0) / seconds
+                self._cpu_per_sim_s = cost if self._cpu_per_sim_s == 0.0 else 0.7 * self._cpu_per_sim_s + 0.3 * cost
+            return moved
 
     def step_once(self) -> None:
         """One controller sampling period (1/f0), while paused."""
@@ -275,4 +300,5 @@ class LabSession:
             return {"session": self.sid, "preset": self.preset, "overrides": dict(self.overrides),
                     "running": self.running, "time_scale": self.time_scale, "lang": self.lang,
                     "status": self.status, "time": float(self.sim.time), "viewers": len(self.viewers),
-                    "version": self.version, "problems": list(self.problems)}
+                    "version": self.version, "problems": list(self.problems),
+                    "cpu_limited": bool(self.cpu_limited), "speed": round(float(self.speed), 4)}

@@ -456,9 +456,12 @@ class LabView:
         xr = r.get("x_ref")
         xs = _fmt(x * 1e3 if x is not None else None) + " mm"
         xrs = _fmt(xr * 1e3 if xr is not None else None) + " mm"
-        return (f"{self._L('status')}: <b style='color:{color}' data-status='{st}'>{word}</b> (`{st}`)  \n"
+        text = (f"{self._L('status')}: <b style='color:{color}' data-status='{st}'>{word}</b> (`{st}`)  \n"
                 f"t = {_fmt(ses.sim.time, 5)} s · x = {xs} · x_ref = {xrs}  \n"
                 f"i = {_fmt(r.get('i'))} A · v = {_fmt(r.get('v'))} V · u = {_fmt(r.get('u'))}")
+        if ses.cpu_limited and ses.running:
+            text += f"  \n<span data-cpu-limited='1'>{self._L('cpu_limited', pct=f'{ses.speed:.0%}')}</span>"
+        return text
 
     def push_frame(self, now: float) -> None:
         """Send this frame: sphere and markers, plots, and (at 10 Hz) the readout."""

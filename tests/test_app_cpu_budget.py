@@ -1,0 +1,58 @@
+"""The per-session CPU budget: a costly setting slows its own session, never the others."""
+
+from __future__ import annotations
+
+import maglev
+
+from app.live.session import LabSession
+from app.settings import Settings
+
+
+def _run(ses: LabSession, wall_seconds: float, fps: float = 30.0) -> None:
+    now = 1000.0
+    ses.tick(now)  # the first tick only starts the clock
+    for _ in range(int(wall_seconds * fps)):
+        now += 1.0 / fps
+        ses.tick(now)
+
+
+def test_costly_session_is_slowed_to_its_budget():
+    # 1 us steps cost ~10x the preset's: with a budget of 0.2 % of a core it cannot keep up
+    ses = LabSession("costly01", "pabst-pid", maglev, Settings(session_cpu_budget=0.002),
+                     overrides={"integration.dt": 1e-6})
+    _run(ses, 1.0)
+    st = ses.state()
+    assert st["cpu_limited"] is True
+    assert 0.0 < st["time"] < 0.5  # far behind the one wall second that passed
+    assert 0.0 < st["speed"] < 0.5
+    assert ses.status != "diverged"  # slowed, not broken
+    assert "CPU" in _readout(ses)
+
+
+def test_normal_session_keeps_real_time():
+    ses = LabSession("normal01", "pabst-pid", maglev, Settings())
+    _run(ses, 1.0)
+    st = ses.state()
+    assert st["cpu_limited"] is False
+    assert abs(st["time"] - 1.0) < 0.05
+    assert "CPU" not in _readout(ses)
+
+
+def test_budget_is_measured_again_after_a_change():
+    ses = LabSession("change01", "pabst-pid", maglev, Settings(session_cpu_budget=0.002),
+                     overrides={"integration.dt": 1e-6})
+    _run(ses, 0.5)
+    assert ses.cpu_limited
+    assert ses.apply({"integration.dt": 1e-5}) == []
+    ses.settings = Settings(session_cpu_budget=0.1)
+    t0 = ses.sim.time
+    _run(ses, 1.0)
+    assert ses.sim.time - t0 > 0.9  # back to real time with the cheap step
+
+
+def _readout(ses: LabSession) -> str:
+    from app.live.view import LabView
+
+    view = LabView.__new__(LabView)  # only the text of the readout: no viser client needed
+    view.session, view.lang = ses, "en"
+    return view._readout_text()
