@@ -129,12 +129,14 @@ def test_landing_page_lists_presets_in_both_languages(client):
 def test_lab_redirects_to_a_session_and_serves_viser(client):
     r = client.get("/lab/pabst-pid", follow_redirects=False)
     assert r.status_code == 303
-    loc = r.headers["location"]
+    loc, mark = r.headers["location"].split("#")
     assert re.fullmatch(r"/lab/pabst-pid/[A-Za-z0-9_-]{6,64}", loc)
+    assert mark == "new"  # the page's script: this tab opened the session (app.routes.pages.TAB_SCRIPT)
     assert client.get("/lab/pabst-pid", follow_redirects=False).headers["location"] != loc  # a new tab, a new session
     page = client.get(loc)
     assert page.status_code == 200 and page.headers["cache-control"] == "no-cache"
     assert page.text.startswith("<!doctype html>") and len(page.content) > 100_000
+    assert page.text.index("maglev-lab-sessions") < page.text.index("<script data-p")  # before viser's client
     assert client.get("/lab/no-such-lab", follow_redirects=False).status_code == 404
     assert client.get("/lab/pabst-pid/x").status_code == 404  # malformed session id
 

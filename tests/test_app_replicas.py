@@ -290,10 +290,11 @@ def _new_sessions_per_replica(c: Cluster, client: httpx.Client, per: int, open_u
             break
         r = client.get(open_url, follow_redirects=False)
         assert r.status_code == 303, r.text
-        loc = r.headers["location"]
+        raw = r.headers["location"]  # .../<sid>?lang=..#new (the fragment stays in the browser)
+        loc = raw.split("#")[0]
         path = loc.split("?")[0]
         sid = path.rsplit("/", 1)[1]
-        redirected_by = c.upstream_port(rf"location={re.escape(loc)} ")
+        redirected_by = c.upstream_port(rf"location={re.escape(raw)} ")
         page = client.get(loc)
         assert page.status_code == 200 and b"<html" in page.content[:2000].lower()
         holder = c.upstream_port(rf'"GET {re.escape(loc)} HTTP/1.1" 200 .* sid={sid} ')

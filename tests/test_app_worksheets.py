@@ -78,7 +78,7 @@ def test_lab_opens_with_the_step_settings(app):
     c = TestClient(app)
     r = c.get(f"/worksheet/{WS}/lab?step=discretizacoes&lang=pt", follow_redirects=False)
     assert r.status_code == 303
-    m = re.match(r"^/lab/pabst-inner/([A-Za-z0-9_-]+)\?lang=pt$", r.headers["location"])
+    m = re.match(r"^/lab/pabst-inner/([A-Za-z0-9_-]+)\?lang=pt#new$", r.headers["location"])
     assert m
     from app.routes.worksheets import STEP_COOKIE, library, step_settings
 

@@ -26,9 +26,38 @@ router = APIRouter(tags=["pages"])
 WORKSHEET_SUFFIXES = {".md", ".pdf", ".html", ".htm", ".txt", ".ipynb", ".toml", ".json", ".csv", ".png", ".svg"}
 
 
+# One session per browser tab. The session id is in the URL (a reload keeps it); a URL copied into
+# another tab, a bookmark or a link shared with a neighbour would open the same session, and two
+# students would steer one sphere. A tab remembers the sessions it opened in its sessionStorage
+# (per tab, kept over a reload): /lab/<preset> and a worksheet step hand a new session over with
+# the marker #new; a session id this tab did not open starts a new session of the same preset.
+# Without sessionStorage (blocked) the tab keeps the URL's session, as before.
+TAB_SCRIPT = b"""<script>(function () {
+  var m = location.pathname.match(/^\\/lab\\/([^\\/]+)\\/([^\\/]+)\\/?$/);
+  if (!m) return;
+  var key = "maglev-lab-sessions", own;
+  try { own = JSON.parse(sessionStorage.getItem(key) || "[]"); } catch (e) { return; }
+  if (location.hash === "#new") {
+    own.push(m[2]);
+    try { sessionStorage.setItem(key, JSON.stringify(own.slice(-50))); } catch (e) { return; }
+    history.replaceState(null, "", location.pathname + location.search);
+  } else if (own.indexOf(m[2]) < 0) {
+    location.replace("/lab/" + m[1] + location.search);
+  }
+})();</script>"""
+
+
+@lru_cache(maxsize=1)
+def _page() -> bytes:
+    """viser's bundled client page with :data:`TAB_SCRIPT` first in its head (before viser connects)."""
+    page = viser_compat.client_page()
+    i = page.find(b"<head>")
+    return page if i < 0 else page[:i + 6] + TAB_SCRIPT + page[i + 6:]
+
+
 @lru_cache(maxsize=1)
 def _page_gz() -> bytes:
-    return gzip.compress(viser_compat.client_page(), 6)
+    return gzip.compress(_page(), 6)
 
 
 def labs_folder(settings) -> Path | None:
@@ -113,7 +142,7 @@ def open_lab(preset: str, request: Request, lang: str | None = None, engine=Depe
                             "<p><a href='/'>Maglev Lab</a></p>", status_code=404)
     sid = new_session_id()
     q = f"?lang={lang}" if lang in ("pt", "en") else ""
-    resp = RedirectResponse(f"/lab/{preset}/{sid}{q}", status_code=303)
+    resp = RedirectResponse(f"/lab/{preset}/{sid}{q}#new", status_code=303)  # #new: this tab's session
     if q:
         resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
     return resp
@@ -127,4 +156,4 @@ def lab_page(preset: str, sid: str, request: Request, engine=Depends(get_engine)
     if "gzip" in request.headers.get("accept-encoding", ""):
         headers["Content-Encoding"] = "gzip"
         return Response(_page_gz(), media_type="text/html; charset=utf-8", headers=headers)
-    return Response(viser_compat.client_page(), media_type="text/html; charset=utf-8", headers=headers)
+    return Response(_page(), media_type="text/html; charset=utf-8", headers=headers)

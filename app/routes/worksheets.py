@@ -251,7 +251,7 @@ def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: s
         return field_error("step", f"worksheet {ws_id} has no step '{step}'", where="query")
     sid = new_session_id()
     lg = lang_of(request, lang)
-    resp = RedirectResponse(f"/lab/{ws.preset}/{sid}?lang={lg}", status_code=303)
+    resp = RedirectResponse(f"/lab/{ws.preset}/{sid}?lang={lg}#new", status_code=303)  # #new: see pages.TAB_SCRIPT
     resp.set_cookie("maglev_lang", lg, max_age=365 * 86400, samesite="lax")
     # The step travels with the browser, not in this replica's memory: the session's websocket may
     # reach another replica (or this one after a restart), which resolves the cookie from its labs folder.
