@@ -217,7 +217,8 @@ def test_sessions_in_worker_processes():
             tasks = [asyncio.create_task(p.run(5.0)) for p in probes]
             for p in probes:
                 await p.connected.wait()
-            assert await _until(lambda: all("sampling.f0" in p.controls for p in probes), timeout=30)
+            assert await _until(lambda: all("sampling.f0" in p.controls for p in probes), timeout=30), \
+                [(len(p.controls), p.frames, p.close_code) for p in probes]
             await probes[0].set_control("sampling.f0", 3000.0)
             await asyncio.gather(*tasks)
         asyncio.run(main())
