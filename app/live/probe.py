@@ -56,6 +56,7 @@ class ProbeClient:
     close_code: int | None = None
     connected: asyncio.Event = field(default_factory=asyncio.Event)
     _ws: Any = None
+    _end: float = 0.0
 
     async def run(self, seconds: float) -> None:
         async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None, compression=None,
@@ -63,10 +64,10 @@ class ProbeClient:
             self._ws = ws
             await ws.send(camera_message())
             self.connected.set()
-            end = time.monotonic() + seconds
+            self._end = time.monotonic() + seconds
             try:
                 while True:
-                    left = end - time.monotonic()
+                    left = self._end - time.monotonic()
                     if left <= 0:
                         break
                     try:
@@ -77,6 +78,12 @@ class ProbeClient:
             except websockets.ConnectionClosed as exc:
                 self.close_code = exc.rcvd.code if exc.rcvd else None
             self._ws = None
+
+    def stop(self) -> None:
+        """End :meth:`run` now (at its next frame or within its wait)."""
+        self._end = time.monotonic()
+        if self._ws is not None:
+            asyncio.ensure_future(self._ws.close())
 
     def _handle(self, raw: bytes | str) -> None:
         now = time.monotonic()
