@@ -111,11 +111,14 @@ class LabManager:
         # so a student's slider never holds the service's GIL for them while others' frames wait.
         self._design_proc = None
         if self.settings.design_process and getattr(self.engine, "__name__", "") == "maglev":
+            from app.live.workers import sigint_blocked
+
             self._design_proc = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
                                                     initializer=design_process_init,
                                                     initargs=(os.getpid(), self.settings.design_niceness))
-            self._design_proc.submit(design_of_dict, self.engine.load_config(self.settings.default_preset)
-                                     .model_dump(mode="json"))  # warm: imports and compiles now
+            with sigint_blocked():  # the first submit starts the process: deaf to a Ctrl-C from its birth
+                self._design_proc.submit(design_of_dict, self.engine.load_config(self.settings.default_preset)
+                                         .model_dump(mode="json"))  # warm: imports and compiles now
         self._stop.clear()
         self._thread = threading.Thread(target=self._frame_loop, name="maglev-frames", daemon=True)
         self._thread.start()
@@ -127,11 +130,19 @@ class LabManager:
             self._thread.join(timeout=5)
         if self.server is not None:
             self.server.stop()
+        if self._design_proc is not None:
+            # A design still running is of no use now, and the first one (the warm-up: imports and kernel
+            # compiles) runs for seconds after a start: end the process rather than wait for it. Then the
+            # executor's thread sees it gone, fails what was waiting (the design threads return) and closes
+            # its queues, whose semaphores this process unlinks (a worker that waited here instead was
+            # terminated by the router after 10 s: "resource_tracker: ... leaked semaphore objects").
+            for proc in list((getattr(self._design_proc, "_processes", None) or {}).values()):
+                if proc.is_alive():
+                    proc.terminate()
+            self._design_proc.shutdown(wait=True, cancel_futures=True)
         for pool in (self._pool, self._design_pool):
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
-        if self._design_proc is not None:
-            self._design_proc.shutdown(wait=True, cancel_futures=True)  # its process ends with it
 
     def upstream_url(self, preset: str, sid: str, lang: str) -> str:
         return f"ws://127.0.0.1:{self.viser_port}/maglev/{preset}/{sid}?lang={lang}"

@@ -16,11 +16,35 @@ import logging
 import math
 import os
 import multiprocessing
+import signal
 import threading
 import time
+from contextlib import contextmanager
 from typing import Any
 
 log = logging.getLogger("maglev.workers")
+
+
+@contextmanager
+def sigint_blocked():
+    """Processes started inside are born with SIGINT blocked (the signal mask survives fork and exec).
+
+    A Ctrl-C reaches the whole process group; a ``spawn`` child spends its first seconds importing
+    before it can ignore SIGINT itself (:func:`~app.live.lifeline.exit_with_parent`), and a Ctrl-C then
+    printed a KeyboardInterrupt traceback from its imports. The standard library starts its resource
+    tracker the same way; started first here, since starting it unblocks SIGINT in this thread.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        yield
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
@@ -74,13 +98,30 @@ class _Worker:
         self.assigned = 0
 
     def start(self) -> None:
-        self.proc.start()
+        with sigint_blocked():
+            self.proc.start()
 
     def wait_ready(self, timeout: float) -> None:
         if not self.conn.poll(timeout):
             raise RuntimeError(f"lab worker {self.index} did not start within {timeout:g} s")
         hello = self.conn.recv()
         self.viser_port = hello["viser_port"]
+
+    def request_stop(self) -> None:
+        """Tell the worker to stop (it answers nothing: it stops its sessions and exits)."""
+        if self.proc.pid is None:  # never started
+            return
+        with self.lock:
+            try:
+                self.conn.send({"op": "stop"})
+            except (OSError, ValueError):  # already gone, or this end closed
+                pass
+
+    def close(self) -> None:
+        with self.lock:
+            self.conn.close()
+        if self.proc.pid is not None and not self.proc.is_alive():
+            self.proc.close()
 
     def call(self, op: str, timeout: float = 10.0, **kw) -> Any:
         with self.lock:
@@ -116,17 +157,20 @@ class LabRouter:
         self.viser_port = self.workers[0].viser_port
         log.info("live lab: %d worker processes (viser ports %s)", self.n, [w.viser_port for w in self.workers])
 
-    def stop(self) -> None:
+    def stop(self, timeout: float = 8.0) -> None:
+        """Ask every worker to stop at once, give them ``timeout`` s together to end in order (a worker ended
+        by force leaves its design executor's semaphores to the resource tracker's warning), then close."""
         for w in self.workers:
-            try:
-                w.call("stop", timeout=0.5)
-            except Exception:
-                pass
+            w.request_stop()
+        deadline = time.monotonic() + timeout
         for w in self.workers:
-            w.proc.join(timeout=10)
+            w.proc.join(timeout=max(0.1, deadline - time.monotonic()))
+        for w in self.workers:
             if w.proc.is_alive():
+                log.warning("lab worker %d did not stop within %g s: terminated", w.index, timeout)
                 w.proc.terminate()
                 w.proc.join(timeout=5)
+            w.close()
 
     def _worker_of(self, sid: str, create: bool) -> _Worker | None:
         with self._lock:

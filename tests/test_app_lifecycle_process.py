@@ -1,0 +1,126 @@
+"""The service's life as a process: a clean stop on SIGTERM or Ctrl-C.
+
+The real service (``python -m app.server``) in a session of its own, stopped right after it answers
+/healthz: that is when its design processes are still warming up (imports and kernel compiles for
+seconds), the moment a stop used to wait for them, get a lab worker terminated after 10 s and print
+``resource_tracker: There appear to be 5 leaked semaphore objects`` (the design executor's queues).
+stderr is read to its end, which comes when the last process holding it (the resource tracker, which
+prints that warning, and every worker) has exited.
+
+Every wait polls against a generous deadline (no timed asserts).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.conftest import free_port
+
+ROOT = Path(__file__).resolve().parent.parent
+WS = "pabst-1-malha-aberta"  # the lightest worksheet to load
+
+
+def _service_env(tmp: Path, **more: str) -> dict[str, str]:
+    labs = tmp / "labs"
+    labs.mkdir(exist_ok=True)
+    shutil.copy(ROOT / "labs" / f"{WS}.md", labs)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAGLEV_")}
+    env.update(MAGLEV_DATABASE_URL=f"sqlite:///{tmp / 'progress.db'}", MAGLEV_LABS=str(labs),
+               MAGLEV_ANSWER_SPOOL=str(tmp / "spool.jsonl"), MAGLEV_LOG_LEVEL="info", PYTHONUNBUFFERED="1")
+    env.update(more)
+    return env
+
+
+def _healthy(base: str) -> bool:
+    try:
+        return httpx.get(base + "/healthz", timeout=2, trust_env=False).status_code == 200
+    except httpx.HTTPError:
+        return False
+
+
+@pytest.mark.parametrize("workers, sig, to_group, after", [
+    # the live lab in two worker processes, each with its design process, stopped while their first
+    # design (the warm-up: imports, kernel compiles) is likely running
+    ("2", signal.SIGTERM, False, 2.0),
+    # Ctrl-C in a terminal (SIGINT to the whole process group) at once: the design process is still
+    # importing
+    ("0", signal.SIGINT, True, 0.0),
+], ids=["sigterm-2-workers", "ctrl-c-in-process"])
+def test_a_stop_ends_every_process_cleanly(tmp_path, workers, sig, to_group, after):
+    port = free_port()
+    env = _service_env(tmp_path, MAGLEV_LAB_WORKERS=workers, MAGLEV_DESIGN_PROCESS="true")
+    out = open(tmp_path / "stdout.log", "wb")
+    proc = subprocess.Popen([sys.executable, "-m", "app.server", "--host", "127.0.0.1", "--port", str(port)],
+                            cwd=tmp_path, env=env, stdout=out, stderr=subprocess.PIPE, start_new_session=True)
+    out.close()
+    try:
+        deadline = time.monotonic() + 180
+        while not _healthy(f"http://127.0.0.1:{port}"):
+            assert proc.poll() is None, f"the service exited ({proc.returncode}): {proc.stderr.read().decode()[-3000:]}"
+            assert time.monotonic() < deadline, "the service did not answer /healthz within 180 s"
+            time.sleep(0.2)
+        time.sleep(after)
+        if to_group:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+        try:
+            _, err = proc.communicate(timeout=60)  # exited, and stderr closed by every process that held it
+        except subprocess.TimeoutExpired:
+            pytest.fail("the service (or a process holding its stderr) was still running 60 s after the signal")
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+    err = err.decode(errors="replace")
+    assert "Application shutdown complete" in err, err[-3000:]  # the lifespan's stop ran to its end
+    assert "leaked" not in err, err[-3000:]
+    assert "Traceback" not in err, err[-6000:]
+    assert "did not stop" not in err, err[-3000:]  # no worker ended by force
+    # uvicorn re-raises the signal it handled once the shutdown is complete (SIGINT ends as its
+    # KeyboardInterrupt, caught: status 0; SIGTERM ends the process by that signal: -15)
+    allowed = (0, -signal.SIGTERM) if sig == signal.SIGTERM else (0,)
+    assert proc.returncode in allowed, proc.returncode
+
+
+def test_a_stop_does_not_wait_for_a_running_design():
+    """A design in progress when the lab stops is ended with its process, not waited for: a worker that
+    waited (its warm-up design compiles for seconds on a busy machine) outlived the router's grace and
+    was terminated, leaving its design executor's semaphores behind."""
+    import maglev
+
+    from app.live.manager import LabManager
+    from app.settings import Settings
+
+    labs = LabManager(Settings(design_process=True, viser_port=0), maglev)
+    labs.start()
+    stopper = None
+    try:
+        labs.designer(maglev.load_config("pabst-pid"))  # the warm-up is done: the process is up
+        procs = list(labs._design_proc._processes.values())
+        assert len(procs) == 1 and procs[0].is_alive()
+        busy = labs._design_proc.submit(time.sleep, 600)  # a design that would take ten minutes
+        deadline = time.monotonic() + 60
+        while not busy.running():
+            assert time.monotonic() < deadline, "the long job did not start"
+            time.sleep(0.05)
+        stopper = threading.Thread(target=labs.stop, daemon=True)
+        stopper.start()
+        stopper.join(timeout=60)
+        assert not stopper.is_alive(), "stop() waited for the running design"
+        procs[0].join(timeout=10)
+        assert not procs[0].is_alive()
+        assert busy.done()  # failed (its process is gone), not left pending
+    finally:
+        if stopper is None:
+            labs.stop()
