@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import sqlalchemy as sa
+from sqlalchemy.dialects import postgresql as pg_dialect, sqlite as sqlite_dialect
 
 log = logging.getLogger("maglev.progress")
 
@@ -118,6 +119,7 @@ def postgres_url(url: str) -> str:
 UNAVAILABLE = ("banco de dados das respostas indisponível no momento; tente de novo em instantes / "
                "the answers database is unavailable right now; try again shortly")
 RETRY_MIN, RETRY_MAX = 1.0, 5.0  # seconds between the background thread's attempts (doubling on failure)
+TABLES_LOCK_KEY = 0x6D61676C65763031  # PostgreSQL advisory lock held while the tables are made ("maglev01")
 
 
 class StoreUnavailable(RuntimeError):
@@ -350,9 +352,27 @@ class ProgressStore:
 
     # -- availability -------------------------------------------------------------------------
     def _ensure_tables(self) -> None:
-        if not self._ready:
+        if self._ready:
+            return
+        if self.engine.dialect.name != "postgresql":
             metadata.create_all(self.engine)
             self._ready = True
+            return
+        # Replicas starting together on an empty PostgreSQL: each one's create_all checks the catalog,
+        # finds no table and creates them, and all but the first fail (UniqueViolation on
+        # pg_type_typname_nsp_index). In one transaction under an advisory lock the others wait for the
+        # first's commit, then find the tables. A process that does not take the lock (an older
+        # replica) can still collide: the tables are then made, and a second look finds them.
+        for attempt in range(2):
+            try:
+                with self.engine.begin() as c:
+                    c.execute(sa.text("SELECT pg_advisory_xact_lock(:key)"), {"key": TABLES_LOCK_KEY})
+                    metadata.create_all(c)
+                break
+            except (sa.exc.IntegrityError, sa.exc.ProgrammingError):
+                if attempt:
+                    raise
+        self._ready = True
 
     def _note_down(self, exc: BaseException) -> None:
         if not self._down:
@@ -482,7 +502,18 @@ class ProgressStore:
     # -- students ---------------------------------------------------------------------------
     def _upsert_student(self, student_id: str, name: str, now: float) -> None:
         self._ensure_tables()
-        for _ in range(2):  # two first requests of a new student at once: the second insert becomes an update
+        dialect = self.engine.dialect.name
+        if dialect in ("postgresql", "sqlite"):
+            # one statement: two first requests of a new student at once (on two replicas, too) are an
+            # insert and an update, never a conflict
+            mod = pg_dialect if dialect == "postgresql" else sqlite_dialect
+            ins = mod.insert(students).values(id=student_id, name=name, created_at=now, updated_at=now)
+            ins = ins.on_conflict_do_update(index_elements=[students.c.id],
+                                            set_={"name": ins.excluded.name, "updated_at": ins.excluded.updated_at})
+            with self.engine.begin() as c:
+                c.execute(ins)
+            return
+        for _ in range(2):  # another database: the second insert of two at once becomes an update
             try:
                 with self.engine.begin() as c:
                     n = c.execute(students.update().where(students.c.id == student_id)

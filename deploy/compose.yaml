@@ -65,12 +65,8 @@ services:
     volumes:
       - maglev-2-data:/home/maglev/data
       # - ../labs:/opt/maglev/labs:ro
-    depends_on:
+    depends_on:  # both replicas start together: on a first start they make the tables under a lock
       postgres:
-        condition: service_healthy
-      # on a first start the tables are made by maglev-1 alone (two replicas creating them at the same
-      # moment collide in PostgreSQL's catalog; the one that loses would restart)
-      maglev-1:
         condition: service_healthy
 
   nginx:

@@ -1,4 +1,4 @@
-"""The service's life as a process: a clean stop on SIGTERM or Ctrl-C.
+"""The service's life as a process: a clean stop on SIGTERM or Ctrl-C; replicas starting together.
 
 The real service (``python -m app.server``) in a session of its own, stopped right after it answers
 /healthz: that is when its design processes are still warming up (imports and kernel compiles for
@@ -6,6 +6,9 @@ seconds), the moment a stop used to wait for them, get a lab worker terminated a
 ``resource_tracker: There appear to be 5 leaked semaphore objects`` (the design executor's queues).
 stderr is read to its end, which comes when the last process holding it (the resource tracker, which
 prints that warning, and every worker) has exited.
+
+Replicas starting at once on one empty PostgreSQL (a throw-away cluster, :mod:`tests.pgcluster`) all
+make their tables and write the same new student.
 
 Every wait polls against a generous deadline (no timed asserts).
 """
@@ -124,3 +127,58 @@ def test_a_stop_does_not_wait_for_a_running_design():
     finally:
         if stopper is None:
             labs.stop()
+
+
+# ---------------------------------------------------------------------------------------------------
+# replicas starting together on one empty PostgreSQL
+# ---------------------------------------------------------------------------------------------------
+def _at_once(n: int, fn) -> list:
+    """``fn(i)`` in ``n`` threads released together; the results (or exceptions) in order."""
+    barrier = threading.Barrier(n)
+    out: list = [None] * n
+
+    def run(i: int) -> None:
+        barrier.wait(timeout=60)
+        try:
+            out[i] = fn(i)
+        except BaseException as exc:  # noqa: BLE001 - reported by the test
+            out[i] = exc
+    threads = [threading.Thread(target=run, args=(i,), daemon=True) for i in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not any(t.is_alive() for t in threads)
+    return out
+
+
+def test_stores_created_at_once_on_an_empty_postgres_all_start(tmp_path):
+    """Each ProgressStore has its own engine and connections, as each replica does: all of them make the
+    tables of one empty database at the same moment (PostgreSQL's catalog refused all but one with
+    UniqueViolation pg_type_typname_nsp_index), then write the same new student at the same moment."""
+    import psycopg
+    import sqlalchemy as sa
+
+    from app.progress import ProgressStore, students
+    from tests.pgcluster import pg_cluster
+
+    n, rounds = 6, 4
+    with pg_cluster() as pg:
+        for k in range(rounds):
+            with psycopg.connect(pg.url, autocommit=True, connect_timeout=10) as conn:
+                conn.execute(f"CREATE DATABASE round{k}")
+            url = pg.url.rsplit("/", 1)[0] + f"/round{k}"
+            got = _at_once(n, lambda i: ProgressStore(url, spool=tmp_path / f"r{k}-{i}.jsonl"))
+            errors = [g for g in got if isinstance(g, BaseException)]
+            assert not errors, f"round {k}: {len(errors)} of {n} stores failed: {errors[0]!r}"
+            try:
+                assert all(s._ready and not s._down for s in got)
+                status = _at_once(n, lambda i: got[i].set_student("aluno-novo", f"Nome {i}"))
+                assert status == ["saved"] * n, status
+                with got[0].engine.connect() as c:
+                    rows = c.execute(sa.select(students.c.id, students.c.name)).all()
+                assert len(rows) == 1 and rows[0].id == "aluno-novo" and rows[0].name.startswith("Nome ")
+                assert got[0].student_name("aluno-novo") == rows[0].name
+            finally:
+                for s in got:
+                    s.close()

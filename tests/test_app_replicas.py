@@ -167,8 +167,6 @@ def pg_url():
 
 @pytest.fixture(scope="module")
 def cluster(nginx, pg_url):  # nginx first: no database started for a test that would skip
-    import psycopg
-
     d = Path(tempfile.mkdtemp(prefix="maglev-replicas-"))
     d.chmod(0o755)  # nginx's workers (an unprivileged user when we are root) enter it for their temp files
     (d / "logs").mkdir()
@@ -185,19 +183,10 @@ def cluster(nginx, pg_url):  # nginx first: no database started for a test that 
         c.procs.append(p)
         return p
 
-    def tables_made() -> bool:
-        with psycopg.connect(pg_url, connect_timeout=5) as conn:
-            row = conn.execute("select to_regclass('public.answers') is not null and "
-                               "to_regclass('public.students') is not null").fetchone()
-            return bool(row[0])
-
     try:
-        first = start_replica(1, ports[0])
-        # the second one starts once the first has made the tables: two replicas creating them at the
-        # same moment on an empty database collide in PostgreSQL's catalog (the compose file orders them too)
-        _wait(lambda: first.poll() is not None or tables_made(), "the first replica makes the tables", logs=c.logs)
-        assert first.poll() is None, _tail(d / "replica-1.log")
-        start_replica(2, ports[1])
+        # both at once on the empty database, as compose starts them: they make the tables together
+        # (under an advisory lock, app/progress.py)
+        replicas = [start_replica(i, port) for i, port in enumerate(ports, start=1)]
         if os.geteuid() == 0:
             nobody = pwd.getpwnam("nobody")
             user = f"nobody {grp.getgrgid(nobody.pw_gid).gr_name}"
@@ -215,8 +204,10 @@ def cluster(nginx, pg_url):  # nginx first: no database started for a test that 
         ngx = subprocess.Popen(cmd, cwd=d, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
         out.close()
         c.procs.append(ngx)
-        for port in ports:
-            _wait(lambda: _healthy(c.replica(port)), f"replica on {port}", timeout=120, logs=c.logs)
+        for i, (port, proc) in enumerate(zip(ports, replicas), start=1):
+            _wait(lambda: proc.poll() is not None or _healthy(c.replica(port)), f"replica on {port}", timeout=120,
+                  logs=c.logs)
+            assert proc.poll() is None, f"replica {i} exited ({proc.returncode}):\n{_tail(d / f'replica-{i}.log')}"
         _wait(lambda: _healthy(c.base), "nginx", logs=c.logs + [d / "logs" / "nginx.out"])
         yield c
     finally:
