@@ -28,6 +28,8 @@ class Settings(BaseSettings):
     history_seconds: float = Field(10.0, gt=0, le=120, description="simulated seconds kept for export and spectra")
     record_rate: float = Field(5000.0, gt=0, le=100000, description="sample rate of a live session's record [Hz]")
     session_ttl: float = Field(3600.0, gt=0, description="seconds a session without browser is kept for a reload")
+    idle_pause: float = Field(1800.0, ge=0, description="seconds a session with its tab open runs without any "
+                              "input from its student before it is paused (any input or Run resumes; 0: never)")
     gil_switch_interval: float = Field(0.0005, ge=0, le=0.1,
                                        description="sys.setswitchinterval for the service (0: leave Python's 5 ms)")
     design_process: bool = Field(True, description="compute design reports in a separate process")

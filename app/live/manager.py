@@ -174,6 +174,7 @@ class LabManager:
         with self._lock:
             ses = self.sessions.get(sid)
             if ses is not None:
+                ses.touch()  # a reload or a second tab: someone is there (undoes an idle pause)
                 return ses
             self._expire(time.monotonic())
             if len(self.sessions) >= self.settings.max_sessions:
@@ -184,10 +185,31 @@ class LabManager:
         return ses
 
     def _expire(self, now: float) -> None:
+        """Drop the sessions without a browser for ``session_ttl`` s (called with the lock held).
+
+        This dict holds the only lasting reference to a session (views leave ``self.views`` and the
+        session's viewers on disconnect; a queued design names its session by id), so a dropped
+        session's record and simulation are freed (tests/test_app_session_lifecycle.py).
+        """
         ttl = self.settings.session_ttl
         for sid, ses in list(self.sessions.items()):
             if not ses.viewers and now - ses.last_seen > ttl:
                 del self.sessions[sid]
+                self._design_pending.pop(sid, None)  # a design still waiting for it is of no use
+
+    def _pause_idle(self) -> None:
+        """Pause the sessions whose tab is open but whose student gave no input for ``idle_pause`` s.
+
+        A forgotten tab would otherwise be stepped for hours; any input (or Run) resumes it.
+        """
+        after = self.settings.idle_pause
+        if after <= 0:
+            return
+        with self._lock:
+            watched = [s for s in self.sessions.values() if s.viewers and s.running]
+        for ses in watched:
+            if ses.pause_if_idle(after):
+                log.info("session %s paused: no input for %g s", ses.sid, after)
 
     def switch_preset(self, ses: LabSession, preset: str) -> None:
         if preset == ses.preset:
@@ -253,12 +275,13 @@ class LabManager:
             first = ses.sid not in self._design_pending
             self._design_pending[ses.sid] = due
         if first and self._design_pool is not None:
-            self._design_pool.submit(self._design_job, ses)
+            # by id: a job queued behind slow designs must not keep an expired session's memory alive
+            self._design_pool.submit(self._design_job, ses.sid)
 
-    def _design_job(self, ses: LabSession) -> None:
+    def _design_job(self, sid: str) -> None:
         while True:
             with self._lock:
-                due = self._design_pending.get(ses.sid)
+                due = self._design_pending.get(sid)
             if due is None:
                 return
             delay = due - time.monotonic()
@@ -266,9 +289,12 @@ class LabManager:
                 time.sleep(delay)
                 continue
             with self._lock:
-                if self._design_pending.get(ses.sid) != due:
+                if self._design_pending.get(sid) != due:
                     continue
-                del self._design_pending[ses.sid]
+                del self._design_pending[sid]
+                ses = self.sessions.get(sid)
+            if ses is None:  # expired while it waited
+                return
             ses.redesign(self.designer)
             for v in list(ses.viewers):
                 try:
@@ -323,6 +349,7 @@ class LabManager:
                 last_gc = now
                 with self._lock:
                     self._expire(now)
+                self._pause_idle()
             next_t += period
             delay = next_t - time.monotonic()
             if delay < -period:  # fell behind: do not try to catch up with a burst

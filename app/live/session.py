@@ -83,6 +83,8 @@ class LabSession:
         self.viewers: set = set()
         self.created = time.monotonic()
         self.last_seen = self.created
+        self.last_input = self.created  # the student's last input in a view (for the idle pause)
+        self.idle_paused = False  # paused by the manager: no input for settings.idle_pause s
         self.running = True
         self.time_scale = 1.0
         self.spectrum_signal = "x"
@@ -152,6 +154,23 @@ class LabSession:
             self.version += 1
             self._cpu_per_sim_s = 0.0  # measured again for the new settings
             return []
+
+    def touch(self) -> None:
+        """The student did something (a control, a button, a reload): note it and undo an idle pause."""
+        with self.lock:
+            self.last_input = time.monotonic()
+            if self.idle_paused:
+                self.idle_paused = False
+                self.running = True
+
+    def pause_if_idle(self, after: float) -> bool:
+        """Pause if running with no input for ``after`` seconds (the manager's idle check); True if paused."""
+        with self.lock:
+            if not self.running or time.monotonic() - self.last_input <= after:
+                return False
+            self.running = False
+            self.idle_paused = True
+            return True
 
     def poke(self, force: float, duration: float) -> list[str]:
         """A force pulse on the sphere from now on (positive: downwards)."""
@@ -300,5 +319,5 @@ class LabSession:
             return {"session": self.sid, "preset": self.preset, "overrides": dict(self.overrides),
                     "running": self.running, "time_scale": self.time_scale, "lang": self.lang,
                     "status": self.status, "time": float(self.sim.time), "viewers": len(self.viewers),
-                    "version": self.version, "problems": list(self.problems),
+                    "version": self.version, "problems": list(self.problems), "idle_paused": self.idle_paused,
                     "cpu_limited": bool(self.cpu_limited), "speed": round(float(self.speed), 4)}

@@ -207,6 +207,7 @@ class LabView:
         def _(event) -> None:
             if event.client is None:  # a value the server set (never a student's move)
                 return
+            self.session.touch()
             try:
                 fn(handle.value)
             except Exception:  # never let a callback take the lab down
@@ -214,6 +215,7 @@ class LabView:
         return handle
 
     def _apply(self, overrides: dict[str, Any]) -> None:
+        self.session.touch()  # the buttons that apply (designed gains) come here without _on
         problems = self.session.apply(overrides)
         self._show_problems(problems)
         if not problems:
@@ -274,6 +276,7 @@ class LabView:
 
         @tb.on_click
         def _(event) -> None:
+            ses.touch()  # before the button: Pause after an idle pause stays a plain pause
             v = event.target.value
             if v == self._L("run"):
                 ses.running = True
@@ -406,6 +409,7 @@ class LabView:
 
             @b.on_click
             def _(_e) -> None:
+                ses.touch()
                 self._show_problems(ses.poke(f.value * 1e-3, d.value * 1e-3))
         self._slider(g, "disturbance.vibration_amplitude", self._L("vib_amp"), 0.0, 20.0, 0.1, scale=1e3)
         self._slider(g, "disturbance.vibration_frequency", self._L("vib_freq"), 0.5, 500.0, 0.5)
@@ -467,7 +471,8 @@ class LabView:
         ses = self.session
         r = ses.readout()
         st = ses.status
-        word = self._L(st) if ses.running or st == "diverged" else f"{self._L(st)} · {self._L('paused')}"
+        paused = self._L("idle_paused" if ses.idle_paused else "paused")
+        word = self._L(st) if ses.running or st == "diverged" else f"{self._L(st)} · {paused}"
         color = {"tracking": "green", "saturated": "orange", "on_coil": "orange", "fell": "red",
                  "diverged": "red"}.get(st, "gray")
         x = r.get("x")
