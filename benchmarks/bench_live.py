@@ -22,184 +22,26 @@ import argparse
 import asyncio
 import os
 import resource
-import signal
-import socket
 import statistics
-import subprocess
 import sys
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+import httpx
 
-import httpx  # noqa: E402
-import websockets  # noqa: E402
+from _live_load import (MAX_SESSIONS, CountingClient, cpu_by_role, free_port, latency_probe, process_tree,
+                        settle, start_service, stop_service, tree_cpu_seconds, tree_rss_mb, wait_healthy)
+from app.live.manager import new_session_id
+from app.live.probe import ProbeClient, percentile
 
-from app.live.manager import new_session_id  # noqa: E402
-from app.live.probe import ProbeClient, camera_message, percentile  # noqa: E402
-from app.live.viser_compat import SUBPROTOCOL  # noqa: E402
-
-MAX_SESSIONS, MAX_SECONDS = 200, 300
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def proc_cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    tick = os.sysconf("SC_CLK_TCK")
-    return (int(fields[11]) + int(fields[12])) / tick  # utime + stime
-
-
-def proc_rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
-
-
-def process_tree(pid: int) -> list[int]:
-    """``pid`` and all its descendants (the service's lab worker and design processes)."""
-    parent: dict[int, int] = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                pass
-    tree, frontier = [pid], [pid]
-    while frontier:
-        kids = [c for c, p in parent.items() if p in frontier]
-        tree += kids
-        frontier = kids
-    return tree
-
-
-def tree_cpu_seconds(pids: list[int]) -> float:
-    total = 0.0
-    for p in pids:
-        try:
-            total += proc_cpu_seconds(p)
-        except OSError:
-            pass
-    return total
-
-
-def cpu_by_role(pids: list[int], root: int) -> dict[str, float]:
-    """CPU seconds of the public process, the lab workers (its children) and the design processes."""
-    parent = {}
-    for p in pids:
-        try:
-            parent[p] = int(Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            pass
-    roles = {"public": 0.0, "workers": 0.0, "design": 0.0}
-    for p in pids:
-        try:
-            cpu = proc_cpu_seconds(p)
-        except OSError:
-            continue
-        role = "public" if p == root else "workers" if parent.get(p) == root else "design"
-        roles[role] += cpu
-    return roles
-
-
-def tree_rss_mb(pids: list[int]) -> float:
-    total = 0.0
-    for p in pids:
-        try:
-            total += proc_rss_mb(p)
-        except OSError:
-            pass
-    return total
-
-
-async def settle(pid: int, idle: float = 0.15, timeout: float = 180.0) -> None:
-    """Wait until the service's processes use less than ``idle`` cores over a second."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        tree = process_tree(pid)
-        c0 = tree_cpu_seconds(tree)
-        await asyncio.sleep(1.0)
-        if tree_cpu_seconds(tree) - c0 < idle:
-            return
-
-
-class CountingClient:
-    """A light session: keeps the websocket drained and counts frames (no decoding)."""
-
-    def __init__(self, url: str):
-        self.url = url
-        self.times: list[float] = []
-        self.bytes = 0
-        self.error: str | None = None
-
-    async def run(self, seconds: float) -> None:
-        try:
-            async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None, compression=None,
-                                          open_timeout=60, ping_interval=None) as ws:
-                await ws.send(camera_message())
-                end = time.monotonic() + seconds
-                while (left := end - time.monotonic()) > 0:
-                    try:
-                        raw = await asyncio.wait_for(ws.recv(), timeout=left)
-                    except asyncio.TimeoutError:
-                        break
-                    self.times.append(time.monotonic())
-                    self.bytes += len(raw)
-        except Exception as exc:  # reported, not raised: one failed session must not hide the rest
-            self.error = f"{type(exc).__name__}: {exc}"
-
-
-async def latency_probe(p: ProbeClient, start_at: float, stop_at: float, out: list[float]) -> None:
-    while time.monotonic() < start_at or "reference.mean" not in p.controls or p.marker_z is None:
-        if time.monotonic() > stop_at - 2.0:
-            return
-        await asyncio.sleep(0.05)
-    await p.set_control("reference.amplitude", 0.0)
-    await p.set_control("reference.kind", "constant")
-    await asyncio.sleep(0.6)
-    target = 25.0
-    while time.monotonic() < stop_at - 1.0:
-        z0 = p.marker_z
-        t0 = await p.set_control("reference.mean", target)
-        end = t0 + 2.0
-        seen = None
-        while time.monotonic() < end:
-            hit = next((t for t, z in reversed(p.marker_times) if t >= t0 and abs(z - z0) > 3e-4), None)
-            if hit is not None:
-                seen = hit
-                break
-            await asyncio.sleep(0.002)
-        out.append((seen - t0) if seen is not None else float("inf"))
-        target = 15.0 if target == 25.0 else 25.0
-        await asyncio.sleep(0.5)
+MAX_SECONDS = 300
 
 
 async def run(args) -> dict:
     port = free_port()
-    env = dict(os.environ, MAGLEV_MAX_SESSIONS=str(args.sessions + 5), MAGLEV_LOG_LEVEL="warning")
-    if args.frame_rate:
-        env["MAGLEV_FRAME_RATE"] = str(args.frame_rate)
-    server = subprocess.Popen([sys.executable, "-m", "app.server", "--host", "127.0.0.1", "--port", str(port)],
-                              cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True)
+    server = start_service(port, args.sessions, args.frame_rate)
     base = f"http://127.0.0.1:{port}"
     try:
-        async with httpx.AsyncClient() as http:
-            for _ in range(600):
-                try:
-                    if (await http.get(base + "/healthz", timeout=1)).status_code == 200:
-                        break
-                except httpx.HTTPError:
-                    pass
-                await asyncio.sleep(0.1)
-            else:
-                raise RuntimeError("service did not start")
+        await wait_healthy(base)
         # the service computes its worksheets' answers at start (seconds of CPU): measure after that
         await settle(server.pid)
         n_probe = min(args.probes, args.sessions)
@@ -237,12 +79,7 @@ async def run(args) -> dict:
             health = (await http.get(base + "/healthz", timeout=5)).json()
         await asyncio.gather(*tasks, return_exceptions=True)
     finally:
-        os.killpg(server.pid, signal.SIGINT)
-        try:
-            server.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-            server.wait()
+        stop_service(server)
 
     def rate(ts: list[float]) -> float:
         ts = [t for t in ts if w0 <= t <= w1]
