@@ -242,8 +242,6 @@ class LabView:
         self._handles[key] = h
         return self._on(h, lambda v: self._apply({key: float(v) / scale}))
 
-    # -- tabs ---------------------------------------------------------------------------------
-    def _build_lab_tab(self, g) -> None:
     def _poles_input(self, g, key: str, label: str):
         """A text field of explicit real poles [1/s], comma-separated; empty: the design's own poles."""
         cur = _dotted(self.session.cfg, key)
@@ -260,6 +258,8 @@ class LabView:
             self._apply({key: poles or None})
         return self._on(h, set_poles)
 
+    # -- tabs ---------------------------------------------------------------------------------
+    def _build_lab_tab(self, g) -> None:
         ses = self.session
         lang = g.add_dropdown(self._L("language"), tuple(LANGS.values()), initial_value=LANGS[self.lang], hint="lang")
         self._handles["lang"] = lang
@@ -337,17 +337,17 @@ class LabView:
         elif arch == "state_feedback":
             with g.add_folder(self._L("sf")):
                 self._slider(g, "state_feedback.settling_time", self._L("sf_ts"), 0.05, 3.0, 0.01)
+                self._poles_input(g, "state_feedback.poles", self._L("sf_poles"))
                 d = g.add_dropdown(self._L("sf_design"), ("place", "lqr"), initial_value=cfg.state_feedback.design,
                                    hint="state_feedback.design")
                 self._on(d, lambda v: self._apply({"state_feedback.design": v}))
-                self._poles_input(g, "state_feedback.poles", self._L("sf_poles"))
                 ob = g.add_checkbox(self._L("obs_on"), initial_value=bool(cfg.observer.enabled), hint="observer.enabled")
                 self._on(ob, lambda v: self._apply({"observer.enabled": bool(v)}))
                 self._slider(g, "observer.time_factor", self._L("obs_factor"), 0.1, 2.0, 0.05)
+                self._poles_input(g, "observer.poles", self._L("obs_poles"))
         elif arch == "ts_fuzzy":
             with g.add_folder(self._L("fuzzy")):
                 self._slider(g, "fuzzy.gamma", self._L("gamma"), 0.1, 5.0, 0.01)
-                self._poles_input(g, "observer.poles", self._L("obs_poles"))
                 self._slider(g, "fuzzy.beta", self._L("beta"), 10.0, 1000.0, 5.0)
                 self._slider(g, "fuzzy.sigma", self._L("sigma"), 0.01, 2.0, 0.01)
                 th = g.add_dropdown(self._L("theorem"), ("2.1", "2.2"), initial_value=cfg.fuzzy.theorem, hint="fuzzy.theorem")
