@@ -271,3 +271,34 @@ def test_idle_tab_is_paused_and_input_or_run_resumes(srv):
         await close(p, task)
 
     asyncio.run(main())
+
+
+def test_worker_router_forgets_expired_sessions():
+    """With worker processes, the router's session -> worker map drops what the workers expired."""
+    warm_core()
+    with LiveServer(max_sessions=4, lab_workers=2, session_ttl=1.0, design_process=False) as live:
+        router = live.labs
+        sids = [new_session_id() for _ in range(4)]
+
+        async def open_and_close():
+            for sid in sids:
+                p = ProbeClient(live.ws(f"/lab/pabst-pid/{sid}"))
+                task = asyncio.create_task(p.run(60.0))
+                await p.connected.wait()
+                deadline = time.monotonic() + 60
+                while time.monotonic() < deadline and "sampling.f0" not in p.controls:
+                    await asyncio.sleep(0.05)
+                p.stop()
+                await task
+        asyncio.run(open_and_close())
+        assert set(router.assign) == set(sids)
+        assert sorted(w.assigned for w in router.workers) == [2, 2]
+        # the workers drop them at a housekeeping pass (every 5 s) once the TTL has passed
+        deadline = time.monotonic() + 60
+        gone = 0
+        while time.monotonic() < deadline and router.assign:
+            gone += router.prune(min_age=0.0)
+            time.sleep(0.5)
+        assert router.assign == {} and gone == 4
+        assert [w.assigned for w in router.workers] == [0, 0]
+        assert httpx.get(f"{live.base}/api/sessions/{sids[0]}").status_code == 404

@@ -73,6 +73,8 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
                     break
                 if op == "state":
                     out = labs.session_state(req["sid"])
+                elif op == "sids":
+                    out = list(labs.sessions)
                 elif op == "export":
                     out = labs.session_export(req["sid"], req["fmt"], req.get("seconds"))
                 elif op == "stats":
@@ -146,6 +148,7 @@ class LabRouter:
         self._ctx = multiprocessing.get_context("spawn")
         self.workers = [_Worker(i, data, self._ctx) for i in range(n_workers)]
         self.assign: dict[str, int] = {}
+        self._assigned_at: dict[str, float] = {}
         self._lock = threading.Lock()
         self.viser_port: int | None = None
 
@@ -180,10 +183,36 @@ class LabRouter:
                     return None
                 k = min(range(self.n), key=lambda i: self.workers[i].assigned)
                 self.assign[sid] = k
+                self._assigned_at[sid] = time.monotonic()
                 self.workers[k].assigned += 1
             return self.workers[k]
 
+    def prune(self, min_age: float = 120.0) -> int:
+        """Forget the sessions the workers no longer hold (expired); returns how many.
+
+        An assignment younger than ``min_age`` seconds is kept: its websocket may still be on its way
+        to the worker. Without this the map grew by one entry per session ever opened, and a worker's
+        count (which new sessions are balanced on) never went down.
+        """
+        held: dict[int, set[str]] = {}
+        for w in self.workers:
+            try:
+                held[w.index] = set(w.call("sids", timeout=5))
+            except Exception:  # a busy or ended worker: ask again next time
+                return 0
+        now, gone = time.monotonic(), 0
+        with self._lock:
+            for sid, k in list(self.assign.items()):
+                if sid not in held[k] and now - self._assigned_at.get(sid, 0.0) >= min_age:
+                    del self.assign[sid]
+                    self._assigned_at.pop(sid, None)
+                    self.workers[k].assigned -= 1
+                    gone += 1
+        return gone
+
     def upstream_url(self, preset: str, sid: str, lang: str) -> str:
+        if len(self.assign) > 2 * self.settings.max_sessions:  # bounded: forget expired sessions
+            self.prune()
         w = self._worker_of(sid, create=True)
         return f"ws://127.0.0.1:{w.viser_port}/maglev/{preset}/{sid}?lang={lang}"
 
