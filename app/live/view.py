@@ -563,8 +563,8 @@ class LabView:
         self._built_version = self.session.version
         cfg = self.session.cfg
         for key, h in list(self._handles.items()):
-            if "." not in key or not hasattr(h, "value"):
-                continue
+            if "." not in key or not hasattr(h, "value") or getattr(getattr(h, "_impl", None), "removed", False):
+                continue  # not a configuration control, or removed by a rebuild (a preset switch)
             try:
                 v = _dotted(cfg, key)
             except AttributeError:
