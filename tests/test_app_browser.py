@@ -2,6 +2,14 @@
 
 It checks the 3D canvas and the connection, that the slider changes this tab's session and not the
 other open tab's, and saves screenshots to artifacts/ (look at them: that is what a student sees).
+
+A page is slow to come up on a loaded machine, and not because of the service: booting viser's
+client (its bundle, React, WebGL in SwiftShader) is seconds of CPU, and a reload first waits for the
+old page, busy drawing frames, to let go of its websocket (measured under a 60-session soak on the
+same 2 cores: relay to viser 0.02 s, the view's build 0.2 s, but the page's main thread blocked for
+10-15 s at a time, 16 s to unload and 43 s from the reload to "Connected"). So every wait here is on
+a state the service can be asked about: the session's own viewer attached (its REST state, and for
+a reload a viser client other than the old page's), then the page's indicator, with generous deadlines.
 """
 
 from __future__ import annotations
@@ -28,6 +36,19 @@ def server():
         yield srv
 
 
+WAIT_MS = 120_000  # any wait on the page: a deadline for a loaded machine, not a measure of speed
+
+
+def _until(pred, what: str, timeout: float = WAIT_MS / 1000, every: float = 0.2):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        got = pred()
+        if got:
+            return got
+        time.sleep(every)
+    raise AssertionError(f"{what}: not within {timeout:g} s")
+
+
 def _tab(page, name: str):
     """A visible tab of the control panel (viser also renders hidden copies for other layouts)."""
     page.bring_to_front()
@@ -37,20 +58,48 @@ def _tab(page, name: str):
 
 
 def _session_of(page) -> str:
-    return page.url.split("?")[0].rstrip("/").rsplit("/", 1)[-1]
+    return page.url.split("?")[0].split("#")[0].rstrip("/").rsplit("/", 1)[-1]
+
+
+def _viewer_ids(server, sid) -> set:
+    """The viser clients of a session's open views (the sessions live in the test's process)."""
+    ses = server.labs.sessions.get(sid)
+    return {v.client.client_id for v in list(ses.viewers)} if ses is not None else set()
+
+
+def _attached(server, page, old: set = frozenset()) -> dict:
+    """Wait until the page's own view is attached to its session, then for the page to show it.
+
+    The session's REST state counts a viewer once viser has the page's first message (the page is up
+    and connected); ``old``: the viser clients of the page before a reload, which must be gone (the
+    new page's view, not the old one's). Then the page's connection indicator and the lab's panel.
+    """
+    sid = _session_of(page)
+
+    def ready():
+        r = httpx.get(f"{server.base}/api/sessions/{sid}", timeout=10)
+        if r.status_code != 200 or r.json()["viewers"] < 1:
+            return None
+        ids = _viewer_ids(server, sid)
+        return r.json() if ids and not ids & old else None
+    st = _until(ready, f"a viewer of the page {page.url} attached to its session")
+    page.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
+    page.get_by_text("Maglev Lab").first.wait_for(timeout=WAIT_MS)
+    return st
 
 
 def _open(browser, server, outside: list[str], locale="pt-BR"):
     ctx = loopback_context(browser, outside, locale=locale)
+    ctx.set_default_timeout(WAIT_MS)  # every auto-wait (click, attribute, navigation) of its pages
+    ctx.set_default_navigation_timeout(WAIT_MS)
     page = ctx.new_page()
     page.goto(f"{server.base}/lab/pabst-pid")
-    page.get_by_text("Connected").first.wait_for(timeout=30_000)
-    page.get_by_text("Maglev Lab").first.wait_for(timeout=30_000)
+    _attached(server, page)
     return page
 
 
 def _state(server, sid):
-    return httpx.get(f"{server.base}/api/sessions/{sid}", timeout=5).json()
+    return httpx.get(f"{server.base}/api/sessions/{sid}", timeout=10).json()
 
 
 def test_two_tabs_slider_changes_only_its_own_session(browser, server):
@@ -64,10 +113,10 @@ def test_two_tabs_slider_changes_only_its_own_session(browser, server):
     box = a.locator("canvas").first.bounding_box()
     assert box and box["width"] > 300 and box["height"] > 300
     # the live readout runs (simulated time advances) and speaks pt-BR
+    a.get_by_text("seguindo a referência").first.wait_for(timeout=WAIT_MS)
     assert a.get_by_text("seguindo a referência").first.is_visible()
     t0 = _state(server, sa)["time"]
-    time.sleep(1.0)
-    assert _state(server, sa)["time"] > t0 + 0.5
+    _until(lambda: _state(server, sa)["time"] > t0 + 0.5, "half a simulated second")
 
     # move the sampling-rate slider of tab A with the keyboard: each arrow is one step (50 Hz)
     _tab(a, "Controlador")
@@ -76,7 +125,7 @@ def test_two_tabs_slider_changes_only_its_own_session(browser, server):
     f0.focus()
     for _ in range(4):
         f0.press("ArrowRight")
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 60
     while time.monotonic() < deadline and _state(server, sa)["overrides"].get("sampling.f0") != 2200.0:
         time.sleep(0.05)
     assert _state(server, sa)["overrides"].get("sampling.f0") == 2200.0
@@ -97,7 +146,7 @@ def test_two_tabs_slider_changes_only_its_own_session(browser, server):
     # export: the last seconds of this session as CSV, downloaded by the browser
     _tab(a, "Laboratório")
     a.get_by_text("Exportar").first.click()
-    with a.expect_download(timeout=20_000) as dl:
+    with a.expect_download(timeout=WAIT_MS) as dl:
         a.get_by_role("button", name="Baixar CSV").first.click()
     path = dl.value.path()
     head = Path(path).read_text().splitlines()
@@ -105,10 +154,14 @@ def test_two_tabs_slider_changes_only_its_own_session(browser, server):
     assert dl.value.suggested_filename.startswith("maglev-pabst-pid")
 
     # a reload comes back to the same session with the student's setting
+    before = _viewer_ids(server, sa)
+    assert before
     a.reload()
-    a.get_by_text("Connected").first.wait_for(timeout=30_000)
+    assert _session_of(a) == sa
+    st = _attached(server, a, old=before)  # the reloaded page's own view (the old one gone)
+    assert st["viewers"] == 1 and st["overrides"].get("sampling.f0") == 2200.0
     _tab(a, "Controlador")
-    a.get_by_role("slider").first.wait_for(timeout=10_000)
+    a.get_by_role("slider").first.wait_for(timeout=WAIT_MS)
     assert _session_of(a) == sa
     assert a.get_by_role("slider").first.get_attribute("aria-valuenow") == "2200"
     assert not outside, f"requests off the machine: {outside}"
@@ -119,6 +172,7 @@ def test_two_tabs_slider_changes_only_its_own_session(browser, server):
 def test_english_and_reference_change_in_3d(browser, server):
     outside: list[str] = []
     page = _open(browser, server, outside, locale="en-US")
+    page.get_by_text("tracking").first.wait_for(timeout=WAIT_MS)
     assert page.get_by_text("tracking").first.is_visible()
     _tab(page, "Reference")
     _tab(page, "Plots")
