@@ -182,3 +182,31 @@ def test_stores_created_at_once_on_an_empty_postgres_all_start(tmp_path):
             finally:
                 for s in got:
                     s.close()
+
+
+# ---------------------------------------------------------------------------------------------------
+# the control pipe to a lab worker process
+# ---------------------------------------------------------------------------------------------------
+def test_a_late_answer_of_a_worker_is_not_taken_for_the_next_one():
+    """A request to a lab worker that times out (a busy worker; /healthz asks for frame statistics
+    with 2 s) is answered later all the same: that answer must not become the next request's."""
+    from app.live.workers import LabRouter
+    from app.settings import Settings
+
+    router = LabRouter(Settings(lab_workers=1, design_process=False, max_sessions=2), 1)
+    router.start()
+    try:
+        w = router.workers[0]
+        for _ in range(50):  # a timeout of 0: the worker cannot have answered yet
+            try:
+                w.call("stats", timeout=0)
+            except TimeoutError:
+                break
+        else:
+            pytest.fail("no request timed out")
+        assert w.call("state", sid="no-such-session") is None  # not the statistics answered late
+        st = w.call("stats")
+        assert st["live_sessions"] == 0 and "frame_times" in st
+        assert router.session_state("no-such-session") is None
+    finally:
+        router.stop()

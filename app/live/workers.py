@@ -81,9 +81,9 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
                     out = labs.stats()
                 else:
                     out = None
-                conn.send({"ok": True, "result": out})
+                conn.send({"ok": True, "result": out, "seq": req.get("seq")})
             except Exception as exc:  # answer, never die on one bad request
-                conn.send({"ok": False, "error": f"{type(exc).__name__}: {exc}"})
+                conn.send({"ok": False, "error": f"{type(exc).__name__}: {exc}", "seq": req.get("seq")})
     finally:
         labs.stop()
 
@@ -98,6 +98,7 @@ class _Worker:
         self.lock = threading.Lock()
         self.viser_port: int | None = None
         self.assigned = 0
+        self._seq = 0  # number of the last request sent (under ``lock``)
 
     def start(self) -> None:
         with sigint_blocked():
@@ -126,11 +127,20 @@ class _Worker:
             self.proc.close()
 
     def call(self, op: str, timeout: float = 10.0, **kw) -> Any:
+        """One request and its answer. Each request carries a number its answer repeats: the late answer
+        to a request that timed out (a busy worker still sends it) is dropped, never taken for the next
+        request's (which shifted every later answer by one: a session's state read as frame statistics)."""
         with self.lock:
-            self.conn.send({"op": op, **kw})
-            if not self.conn.poll(timeout):
-                raise TimeoutError(f"lab worker {self.index}: no answer to {op}")
-            ans = self.conn.recv()
+            self._seq += 1
+            seq = self._seq
+            self.conn.send({"op": op, "seq": seq, **kw})
+            end = time.monotonic() + timeout
+            while True:
+                if not self.conn.poll(max(0.0, end - time.monotonic())):
+                    raise TimeoutError(f"lab worker {self.index}: no answer to {op}")
+                ans = self.conn.recv()
+                if ans.get("seq") == seq:
+                    break
         if not ans.get("ok"):
             raise RuntimeError(ans.get("error"))
         return ans.get("result")
