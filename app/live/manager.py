@@ -225,6 +225,7 @@ class LabManager:
 
     # -- viser clients --------------------------------------------------------------------------
     def _on_connect(self, client: viser.ClientHandle) -> None:
+        viser_compat.make_message_event_thread_safe(client)  # before this client's first frame
         path = viser_compat.request_path(self.server, client)
         parsed = parse_lab_path(path)
         if parsed is None:

@@ -102,3 +102,63 @@ def set_markdown(handle, content: str) -> None:
     object.__setattr__(handle, "_content", content)
     props._markdown = content
     iface.queue_message(_GuiUpdate(impl.uuid, {"_markdown": content}))
+
+
+# ---------------------------------------------------------------------------------------------
+# A client's message event, safe to set from another thread. viser's ``AsyncMessageBuffer.push``
+# calls ``message_event.set()`` directly from the thread that queues (our frame loop), besides
+# scheduling it on the loop. ``asyncio.Event.set`` iterates the event's waiter deque while the loop
+# thread may add or remove a waiter: seen in a 30-minute, 60-session soak as "RuntimeError: deque
+# mutated during iteration", after which the event stayed set with its waiter never woken, and that
+# student's frames stopped for good (0 frames/s). This event marks itself set at once (viser reads
+# ``is_set`` synchronously) and wakes its waiters on the loop's own thread.
+# ---------------------------------------------------------------------------------------------
+import asyncio  # noqa: E402
+import threading  # noqa: E402
+
+
+class LoopSafeEvent(asyncio.Event):
+    def __init__(self, loop: asyncio.AbstractEventLoop):
+        super().__init__()
+        self._home = loop
+        self._home_thread: int | None = None  # the loop's thread, learned on its first wake-up
+
+    def _on_home(self) -> bool:
+        return threading.get_ident() == self._home_thread
+
+    def set(self) -> None:
+        if self._on_home():
+            super().set()
+            return
+        self._value = True  # visible at once; the waiters are woken on the loop's thread
+        try:
+            self._home.call_soon_threadsafe(self._wake)
+        except RuntimeError:  # the loop is closed (shutdown): nobody waits any more
+            pass
+
+    def _wake(self) -> None:
+        self._home_thread = threading.get_ident()
+        if self._value:
+            for fut in list(self._waiters):
+                if not fut.done():
+                    fut.set_result(True)
+
+
+def make_message_event_thread_safe(client) -> bool:
+    """Give ``client``'s message buffer a :class:`LoopSafeEvent` (True if done; viser internals may differ)."""
+    conn = getattr(client, "_websock_connection", None)
+    get = getattr(conn, "get_message_buffer", None)
+    buf = get() if get is not None else None
+    loop = getattr(buf, "event_loop", None)
+    old = getattr(buf, "message_event", None)
+    if loop is None or not isinstance(old, asyncio.Event) or isinstance(old, LoopSafeEvent):
+        return False
+    new = LoopSafeEvent(loop)
+    if old.is_set():
+        new._value = True
+    buf.message_event = new
+    try:  # a producer already waiting on the old event: wake it (it then waits on the new one)
+        loop.call_soon_threadsafe(old.set)
+    except RuntimeError:
+        return False
+    return True
