@@ -118,26 +118,38 @@ import threading  # noqa: E402
 
 
 class LoopSafeEvent(asyncio.Event):
-    def __init__(self, loop: asyncio.AbstractEventLoop):
+    """``set()`` from any thread; the waiters are only ever touched on the loop's own thread.
+
+    From another thread it marks itself set at once and, unless the buffer is inside an atomic
+    block (whose end sets the event on the loop anyway), schedules one wake-up on the loop; wake-ups
+    already pending are not scheduled again (a frame queues several messages: one self-pipe write
+    each made frames ~2x dearer in a first version).
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, buffer=None):
         super().__init__()
         self._home = loop
+        self._buffer = buffer
         self._home_thread: int | None = None  # the loop's thread, learned on its first wake-up
-
-    def _on_home(self) -> bool:
-        return threading.get_ident() == self._home_thread
+        self._pending = False
 
     def set(self) -> None:
-        if self._on_home():
-            super().set()
+        self._value = True
+        if threading.get_ident() == self._home_thread:
+            self._wake()
             return
-        self._value = True  # visible at once; the waiters are woken on the loop's thread
-        try:
-            self._home.call_soon_threadsafe(self._wake)
-        except RuntimeError:  # the loop is closed (shutdown): nobody waits any more
-            pass
+        if self._buffer is not None and getattr(self._buffer, "atomic_counter", 0) > 0:
+            return  # atomic_end sets it on the loop
+        if not self._pending:
+            self._pending = True
+            try:
+                self._home.call_soon_threadsafe(self._wake)
+            except RuntimeError:  # the loop is closed (shutdown): nobody waits any more
+                pass
 
     def _wake(self) -> None:
         self._home_thread = threading.get_ident()
+        self._pending = False
         if self._value:
             for fut in list(self._waiters):
                 if not fut.done():
@@ -153,7 +165,7 @@ def make_message_event_thread_safe(client) -> bool:
     old = getattr(buf, "message_event", None)
     if loop is None or not isinstance(old, asyncio.Event) or isinstance(old, LoopSafeEvent):
         return False
-    new = LoopSafeEvent(loop)
+    new = LoopSafeEvent(loop, buf)
     if old.is_set():
         new._value = True
     buf.message_event = new
