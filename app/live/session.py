@@ -237,10 +237,6 @@ class LabSession:
         """Simulated seconds on the live plots: about two seconds of wall time at any time scale."""
         return float(min(self.settings.history_seconds, max(0.02, 2.0 * self.time_scale)))
 
-    def plot_data(self, max_points: int) -> dict[str, np.ndarray]:
-        with self.lock:
-            return self.history.last(self.window_seconds(), max_points, rate=self.record_rate)
-
     def plot_block(self, max_points: int, names: tuple[str, ...]) -> np.ndarray:
         """The live plots' window as one array: a row per point, the columns ``names`` (NaN if absent)."""
         with self.lock:
@@ -270,17 +266,10 @@ class LabSession:
         t, y = t[ok], y[ok]
         if len(t) < 8:
             return {"f": np.zeros(0), "amplitude": np.zeros(0)}
-        try:
-            from maglev.analysis import spectrum as core_spectrum
-        except ImportError:  # pragma: no cover - the core ships it
-            core_spectrum = None
-        if core_spectrum is not None:
-            s = core_spectrum(t, y)
-            return {"f": np.asarray(s["f"]), "amplitude": np.asarray(s["amplitude"])}
-        y = y - y.mean()
-        w = np.hanning(len(y))
-        amp = 2.0 * np.abs(np.fft.rfft(y * w)) / w.sum()
-        return {"f": np.fft.rfftfreq(len(y), float(np.median(np.diff(t)))), "amplitude": amp}
+        from maglev.analysis import spectrum as core_spectrum  # the core's, the same as the CLI's
+
+        s = core_spectrum(t, y)
+        return {"f": np.asarray(s["f"]), "amplitude": np.asarray(s["amplitude"])}
 
     # -- design -----------------------------------------------------------------------------
     def redesign(self, designer=None) -> dict | None:
