@@ -96,3 +96,30 @@ def test_mass_change_keeps_the_design_mass_in_the_compensator():
     # the integral action absorbs the 30 % heavier sphere: no steady-state error
     assert abs(np.mean(r.signals["e_x"][t > 0.8])) < 1e-5
     assert r.signals["i"][-1] == pytest.approx(np.sqrt(1.3) * 0.02 * np.sqrt(1.0448e-3 * 9.81 / 1.5236e-6), rel=2e-2)
+
+
+@pytest.mark.parametrize("preset", ["pabst-pid", "specht-state-feedback"])
+@pytest.mark.parametrize("kind", ["sine", "square", "triangle"])
+def test_periodic_reference_is_the_exact_profile(preset, kind):
+    """The kernels rotate the reference's sine from step to step (maglev.engine.common.reference_step):
+    the profile they drive must be r(t) of the formula at every step, also after a live frequency change."""
+    import math
+
+    ov = {"reference.kind": kind, "reference.frequency": 37.3}
+    dt = load_config(preset).integration.dt
+    ov["output.sample_rate"] = 1.0 / dt  # a row every step
+    if preset == "pabst-pid":
+        ov["reference.prefilter"] = "none"  # x_ref is r(t) itself
+    sim = Simulation(load_config(preset, overrides=ov))
+    rc = sim.cfg.reference
+    first = sim.advance(0.0917).signals
+    sim.update({"reference.frequency": 11.0})  # mid-period, between two resyncs
+    second = sim.advance(0.05).signals
+
+    for sig, f in ((first, 37.3), (second, 11.0)):
+        t, xr = sig["t"], sig["x_ref"]
+        s = np.sin(2 * math.pi * f * t)
+        shape = {"sine": s, "square": np.where(s >= 0, 1.0, -1.0),
+                 "triangle": (2 / math.pi) * np.arcsin(s)}[kind]
+        centre = xr - rc.amplitude * shape
+        assert np.ptp(centre) < 1e-12, (kind, f, np.ptp(centre))  # one mean: the profile is exact

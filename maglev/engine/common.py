@@ -16,6 +16,7 @@ from maglev.engine import layout as L
 
 REF_CODES = {"constant": 0, "step": 1, "square": 2, "triangle": 3, "sine": 4}
 FORCE_BLOCK = 6
+REF_RESYNC = 64  #: steps between exact evaluations of the rotated reference sine (a power of two)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -32,6 +33,42 @@ def reference(t, kind, mean, amp, freq, t_step):
     if kind == 3:
         return mean + amp * (2.0 / math.pi) * math.asin(math.sin(ph))
     return mean + amp * math.sin(ph)
+
+
+def pack_rotation(P, base: int, frequency: float, h: float) -> None:
+    """Write ``[cos(w h), sin(w h)]``, ``w = 2 pi frequency``, at ``P[base:base + 2]`` (one step of the
+    reference's phase; see :func:`reference_step`)."""
+    wh = 2.0 * math.pi * frequency * h
+    P[base], P[base + 1] = math.cos(wh), math.sin(wh)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def reference_step(t, step, kind, mean, amp, freq, t_step, cw, sw, S):
+    """:func:`reference` at the step ``step`` (time ``t``), for a kernel that calls it once per step.
+
+    The periodic kinds need ``sin(w t)`` every step, the dearest part of a step (measured ~12 of
+    ~80 ns). It is rotated instead: ``S[REF_SIN], S[REF_COS]`` hold sin and cos of ``w t`` for the
+    next step, advanced by the rotation ``(cw, sw) = (cos w h, sin w h)`` (:func:`pack_rotation`).
+    Every ``REF_RESYNC`` steps, and whenever ``w`` changed (a live frequency change), the pair is
+    computed exactly, so the rounding of the rotation never exceeds ~``REF_RESYNC`` ulps (about
+    1e-14 of the amplitude), and a run gives the same samples however it is cut into chunks.
+    """
+    if kind < 2:
+        return reference(t, kind, mean, amp, freq, t_step)
+    w = 2.0 * math.pi * freq
+    if (int(step) & (REF_RESYNC - 1)) == 0 or S[L.REF_W] != w:
+        ph = w * t
+        s, c = math.sin(ph), math.cos(ph)
+        S[L.REF_W] = w
+    else:
+        s, c = S[L.REF_SIN], S[L.REF_COS]
+    S[L.REF_SIN] = s * cw + c * sw
+    S[L.REF_COS] = c * cw - s * sw
+    if kind == 2:
+        return mean + amp if s >= 0.0 else mean - amp
+    if kind == 3:
+        return mean + amp * (2.0 / math.pi) * math.asin(min(1.0, max(-1.0, s)))
+    return mean + amp * s
 
 
 def pack_forces(P, base: int, disturbance) -> None:

@@ -24,6 +24,9 @@ ACC_FD = 13  #: integral of f_d^2 dt
 ACC_EA = 14  #: integral of e_a^2 dt
 N_EVENTS = 15  #: events written into the chunk's event buffer
 RNG = 16  #: state of the noise generator (a float holding a 52-bit integer)
+REF_SIN = 17  #: sin(w t) of the periodic reference at the next step (see common.reference_step)
+REF_COS = 18  #: cos(w t) at the next step
+REF_W = 19  #: the angular frequency w those two belong to (0: none yet)
 HEADER = 20
 
 # event kinds written by kernels into the event buffer (rows of [kind, time, value])

@@ -30,7 +30,8 @@ from maglev.design.pabst_paper import paper_check
 from maglev.design.report import DesignReport
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
-from maglev.engine.common import REF_CODES, external_force, pack_forces, reference, stop_diverged, travel_limits
+from maglev.engine.common import (REF_CODES, external_force, pack_forces, pack_rotation, reference, reference_step,
+                                  stop_diverged, travel_limits)
 from maglev.engine.rng import normal, seed_state
 from maglev.plant import DRAG_CODES, DRAG_TABLE_SIZE, PabstParams, derivatives, drag_table
 
@@ -51,14 +52,14 @@ P_PF_ON P_PF_A00 P_PF_A01 P_PF_A10 P_PF_A11 P_PF_B0 P_PF_B1 P_PF_C0 P_PF_C1
 P_IN_FORM P_IN_Q0 P_IN_Q1 P_IN_Q2 P_IN_P1 P_IN_P2 P_IN_KP P_IN_T0TI P_IN_TDT0 P_IN_AA P_IN_AA_ALPHA
 P_IN_OPEN P_IN_VOPEN P_OUT_KIND P_OUT_Q0 P_OUT_Q1 P_OUT_Q2 P_OUT_AW P_XF_ON P_XF_ALPHA P_U_FF
 P_COMP_M P_COMP_K P_DRV_MODE P_DRV_MEAN P_DRV_STD P_DRV_STEPS
-P_FORCES _f1 _f2 _f3 _f4 _f5 P_NOISE_X P_NOISE_I P_METRIC_T0""".split()
+P_FORCES _f1 _f2 _f3 _f4 _f5 P_NOISE_X P_NOISE_I P_METRIC_T0 P_REF_CW P_REF_SW""".split()
 (P_R, P_L1, P_K, P_INV_M, P_G, P_FE, P_KSTOKES, P_KRE, P_DRAG, P_XMIN, P_XMAX,
  P_DT, P_METHOD, P_T0S, P_VMAX, P_IDIV, P_REF_KIND, P_REF_MEAN, P_REF_AMP, P_REF_FREQ, P_REF_TSTEP,
  P_PF_ON, P_PF_A00, P_PF_A01, P_PF_A10, P_PF_A11, P_PF_B0, P_PF_B1, P_PF_C0, P_PF_C1,
  P_IN_FORM, P_IN_Q0, P_IN_Q1, P_IN_Q2, P_IN_P1, P_IN_P2, P_IN_KP, P_IN_T0TI, P_IN_TDT0, P_IN_AA, P_IN_AA_ALPHA,
  P_IN_OPEN, P_IN_VOPEN, P_OUT_KIND, P_OUT_Q0, P_OUT_Q1, P_OUT_Q2, P_OUT_AW, P_XF_ON, P_XF_ALPHA, P_U_FF,
  P_COMP_M, P_COMP_K, P_DRV_MODE, P_DRV_MEAN, P_DRV_STD, P_DRV_STEPS,
- P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0) = range(len(_P_NAMES))
+ P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0, P_REF_CW, P_REF_SW) = range(len(_P_NAMES))
 NP = len(_P_NAMES)
 
 # ---- S: state beyond the common header ----------------------------------------------------
@@ -91,7 +92,8 @@ def kernel(P, S, out, events, n_steps, decim):
         x, c, i = S[S_X], S[S_C], S[S_I]
 
         # 1. reference and its prefilter
-        r = reference(t, ref_kind, P[P_REF_MEAN], P[P_REF_AMP], P[P_REF_FREQ], P[P_REF_TSTEP])
+        r = reference_step(t, step, ref_kind, P[P_REF_MEAN], P[P_REF_AMP], P[P_REF_FREQ], P[P_REF_TSTEP],
+                           P[P_REF_CW], P[P_REF_SW], S)
         if P[P_PF_ON] == 1.0:
             z0, z1 = S[S_PF0], S[S_PF1]
             S[S_XREF] = P[P_PF_C0] * z0 + P[P_PF_C1] * z1
@@ -345,6 +347,7 @@ class CascadeModel(Model):
         rc = cfg.reference
         P[P_REF_KIND], P[P_REF_MEAN], P[P_REF_AMP] = REF_CODES[rc.kind], rc.mean, rc.amplitude
         P[P_REF_FREQ], P[P_REF_TSTEP] = rc.frequency, rc.step_time
+        pack_rotation(P, P_REF_CW, rc.frequency, h)
         o = self.outer
         Ad, Bd, Cd, on = dc.prefilter_discrete(self.prefilter_kind, h, self.prefilter_tau,
                                                o.ti if o else None, o.td if o else None)

@@ -32,7 +32,8 @@ from maglev.design.report import DesignReport
 from maglev.design.specht import design_specht, zoh
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
-from maglev.engine.common import REF_CODES, external_force, pack_forces, reference, stop_diverged, travel_limits
+from maglev.engine.common import (REF_CODES, external_force, pack_forces, pack_rotation, reference_step,
+                                  stop_diverged, travel_limits)
 from maglev.engine.rng import normal, seed_state
 from maglev.specht import SpechtParams, derivatives, linear_model
 
@@ -42,8 +43,8 @@ SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "x_hat", "i_hat", "c_
 (P_R, P_L, P_K, P_M, P_G, P_XMIN, P_XMAX, P_VMAX, P_V0, P_P0, P_I0, P_K1, P_K2, P_K3, P_ALPHA, P_OBS,
  P_PHI, _p1, _p2, _p3, _p4, _p5, _p6, _p7, _p8, P_GAM, _g1, _g2, P_LD, _l1, _l2, P_T0S, P_DT, P_METHOD,
  P_REF_KIND, P_REF_MEAN, P_REF_AMP, P_REF_FREQ, P_REF_TSTEP, P_VIB_A, P_VIB_W, P_VIB_T0,
- P_PULSE_F, P_PULSE_T0, P_PULSE_T1, P_NOISE_X, P_NOISE_I, P_IDIV, P_METRIC_T0) = range(49)
-NP = 49
+ P_PULSE_F, P_PULSE_T0, P_PULSE_T1, P_NOISE_X, P_NOISE_I, P_IDIV, P_METRIC_T0, P_REF_CW, P_REF_SW) = range(51)
+NP = 51
 
 # ---- S slots after the common header
 S_X, S_C, S_I, S_XH0, S_XH1, S_XH2, S_DU, S_V, S_NEXT, S_XREF, S_R, S_W, S_XP0, S_XP1, S_XP2 = \
@@ -64,7 +65,8 @@ def kernel(P, S, out, events, n_steps, decim):
     for _ in range(n_steps):
         t = S[L.T]
         x, c, i = S[S_X], S[S_C], S[S_I]
-        r = reference(t, ref_kind, P[P_REF_MEAN], P[P_REF_AMP], P[P_REF_FREQ], P[P_REF_TSTEP])
+        r = reference_step(t, S[L.STEP], ref_kind, P[P_REF_MEAN], P[P_REF_AMP], P[P_REF_FREQ], P[P_REF_TSTEP],
+                           P[P_REF_CW], P[P_REF_SW], S)
         S[S_R] = r
         S[S_XREF] = p0 + r
         # ---- sampling instant
@@ -194,6 +196,7 @@ class StateFeedbackModel(Model):
         off = 0.0 if cfg.state_feedback.relative else -mo.p0
         P[P_REF_KIND], P[P_REF_MEAN], P[P_REF_AMP] = REF_CODES[rc.kind], rc.mean + off, rc.amplitude
         P[P_REF_FREQ], P[P_REF_TSTEP] = rc.frequency, rc.step_time
+        pack_rotation(P, P_REF_CW, rc.frequency, h)
         d = cfg.disturbance
         pack_forces(P, P_VIB_A, d)
         P[P_NOISE_X], P[P_NOISE_I] = d.noise_x, d.noise_i
