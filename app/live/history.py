@@ -22,19 +22,18 @@ class History:
         self.n = 0
         self.head = 0
 
-    def append(self, signals: dict[str, np.ndarray]) -> None:
-        rows = len(signals.get("t", ()))
+    def append(self, signals: "dict[str, np.ndarray] | np.ndarray") -> None:
+        """Add samples: a dict of signals (a missing one is NaN) or an array, a column per name in order."""
+        if isinstance(signals, np.ndarray):
+            block = signals  # the engine's chunk rows: written into the ring as they are
+            rows = len(block)
+        else:
+            rows = len(signals.get("t", ()))
+            if rows:
+                nan = np.full(rows, np.nan)
+                block = np.stack([signals.get(n, nan) for n in self.names], axis=1)  # one copy, not one per column
         if rows == 0:
             return
-        nan = None
-        cols = []
-        for n in self.names:
-            v = signals.get(n)
-            if v is None:
-                nan = np.full(rows, np.nan) if nan is None else nan
-                v = nan
-            cols.append(v)
-        block = np.stack(cols, axis=1)  # one copy, not one per column
         if rows >= self.capacity:
             self.buf[:] = block[-self.capacity:]
             self.head, self.n = 0, self.capacity

@@ -64,7 +64,7 @@ class Model:
         """True when the input sat at its limit over most of the chunk (default: the coil voltage)."""
         v = chunk.get("v")
         vmax = self.cfg.limits.v_max
-        return v is not None and len(v) > 0 and np.mean(np.abs(v) >= vmax * (1 - 1e-9)) > 0.5
+        return v is not None and len(v) > 0 and 2 * np.count_nonzero(np.abs(v) >= vmax * (1 - 1e-9)) > len(v)
 
 
 _REGISTRY: dict[str, Callable[[Config], Model]] = {}
@@ -90,12 +90,17 @@ def make_model(cfg: Config) -> Model:
 
 @dataclass
 class Chunk:
-    """Samples produced by one call of :meth:`Simulation.advance`."""
+    """Samples produced by one call of :meth:`Simulation.advance`.
+
+    ``rows`` holds the same samples as one array, a row per sample and a column per signal in the
+    model's order (``signals`` are its columns); a live record appends it in one copy.
+    """
 
     signals: dict[str, np.ndarray]
     events: list[dict]
     status: str
     time: float
+    rows: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.signals.get("t", ()))
@@ -169,9 +174,10 @@ class Simulation:
         n_ev = int(min(self.S[L.N_EVENTS], L.MAX_EVENTS))
         events = [{"kind": L.EVENT_NAMES.get(int(k), str(int(k))), "t": float(t), "value": float(v)}
                   for k, t, v in self._events[:n_ev]]
-        sig = {name: out[:rows, j].copy() for j, name in enumerate(self.model.signals)}
+        block = out[:rows]  # ``out`` is this call's own: its columns are handed out without a copy
+        sig = {name: block[:, j] for j, name in enumerate(self.model.signals)}
         status = self.model.describe_status(self.S, sig)
-        return Chunk(signals=sig, events=events, status=status, time=self.time)
+        return Chunk(signals=sig, events=events, status=status, time=self.time, rows=block)
 
     # -- results ----------------------------------------------------------------------------
     def metrics(self) -> dict[str, float]:
