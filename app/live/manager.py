@@ -310,13 +310,13 @@ class LabManager:
         for v in list(ses.viewers):
             v.push_frame(now)
 
-    def _tick_session(self, ses: LabSession, now: float) -> None:
+    def _tick_session(self, ses: LabSession, now: float, batch: viser_compat.FrameBatch) -> None:
         try:
             c0 = time.thread_time()
             ses.tick(now)
             c1 = time.thread_time()
             for v in list(ses.viewers):
-                v.push_frame(now)
+                v.push_frame(now, batch)
             self.cpu["step"] += c1 - c0
             self.cpu["push"] += time.thread_time() - c1
         except Exception:
@@ -325,13 +325,20 @@ class LabManager:
     def kick(self, ses: LabSession) -> None:
         """An extra frame for one session right after a student's change (from a callback thread)."""
         if ses.running:
-            self._tick_session(ses, time.monotonic())
+            batch = viser_compat.FrameBatch()
+            self._tick_session(ses, time.monotonic(), batch)
+            batch.release()
         else:
             self.push_now(ses)
 
     def _tick_group(self, group: list[LabSession], now: float) -> None:
-        for ses in group:
-            self._tick_session(ses, now)
+        """Step and draw a share of the sessions; their frames go to viser together at the end."""
+        batch = viser_compat.FrameBatch()
+        try:
+            for ses in group:
+                self._tick_session(ses, now, batch)
+        finally:
+            batch.release()
 
     def _frame_loop(self) -> None:
         period = 1.0 / self.settings.frame_rate

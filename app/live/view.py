@@ -19,7 +19,7 @@ import viser
 
 from app.live.geometry import layout_for, position_range, torus
 from app.live.i18n import LANGS, t
-from app.live.viser_compat import set_markdown, set_position, set_uplot_data
+from app.live.viser_compat import FrameBatch, set_markdown, set_position, set_uplot_data
 from app.live.session import TIME_SCALES, LabSession
 
 log = logging.getLogger("maglev.view")
@@ -486,15 +486,19 @@ class LabView:
             text += f"  \n<span data-cpu-limited='1'>{self._L('cpu_limited', pct=f'{ses.speed:.0%}')}</span>"
         return text
 
-    def push_frame(self, now: float) -> None:
-        """Send this frame: sphere and markers, plots, and (at 10 Hz) the readout."""
+    def push_frame(self, now: float, batch: FrameBatch | None = None) -> None:
+        """Send this frame: sphere and markers, plots, and (at ``readout_rate``) the readout.
+
+        With a ``batch`` the frame is released to viser with the others of the batch (one wake-up of
+        its loop for a pass of the frame loop), else at once.
+        """
         if self.closed:
             return
         ses = self.session
         if self._built_version != ses.version:
             self._sync_controls()
         plots_due = now - self._last_plot >= 1.0 / self.settings.plot_rate - 1e-3
-        with self._lock, self.client.atomic():
+        with self._lock, (batch.frame(self.client) if batch is not None else self.client.atomic()):
             lay = self.layout
             if plots_due:
                 block = ses.plot_block(self.settings.plot_points, _PLOT_COLUMNS)

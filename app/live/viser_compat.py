@@ -174,3 +174,74 @@ def make_message_event_thread_safe(client) -> bool:
     except RuntimeError:
         return False
     return True
+
+
+# ---------------------------------------------------------------------------------------------
+# Frames released together. viser's ``client.atomic()`` ends each frame with a
+# ``call_soon_threadsafe``: a write to the event loop's self-pipe that, when the loop sleeps, wakes
+# its thread (measured in this VM: 15 us of the caller's CPU, 45 us wall, then the loop's own
+# wake-up and a GIL hand-off). A pass of the frame loop makes one frame per session; a FrameBatch
+# holds each frame's buffer in the same atomic state viser uses and wakes the loop once for all.
+# ---------------------------------------------------------------------------------------------
+import contextlib  # noqa: E402
+
+
+def message_buffer(client):
+    """The client's viser message buffer if it has the parts a FrameBatch uses, else None."""
+    conn = getattr(client, "_websock_connection", None)
+    get = getattr(conn, "get_message_buffer", None)
+    buf = get() if get is not None else None
+    if buf is None or not all(hasattr(buf, a) for a in ("atomic_counter", "buffer_lock", "event_loop",
+                                                        "message_event")):
+        return None
+    return buf
+
+
+def _set_events(buffers) -> None:
+    """On the loop's thread: wake the producers waiting on these buffers."""
+    for buf in buffers:
+        ev = buf.message_event
+        if isinstance(ev, LoopSafeEvent):
+            ev._value = True
+            ev._wake()  # here, on the loop (it learns its thread), not another hop through call_soon
+        else:
+            ev.set()
+
+
+class FrameBatch:
+    """Frames made by one thread in one go, handed to viser's loop with a single wake-up.
+
+    ``with batch.frame(client):`` is ``client.atomic()`` without the wake-up at its end (the frame is
+    complete, so viser may send it whenever its loop runs); :meth:`release` wakes each loop once.
+    Not shared between threads.
+    """
+
+    def __init__(self):
+        self._held: list = []
+
+    @contextlib.contextmanager
+    def frame(self, client):
+        buf = message_buffer(client)
+        if buf is None:  # another viser: its own atomic block, one wake-up per frame
+            with client.atomic():
+                yield
+            return
+        with buf.buffer_lock:
+            buf.atomic_counter += 1
+        try:
+            yield
+        finally:
+            with buf.buffer_lock:
+                buf.atomic_counter -= 1
+            self._held.append(buf)
+
+    def release(self) -> None:
+        held, self._held = self._held, []
+        by_loop: dict = {}
+        for buf in held:
+            by_loop.setdefault(buf.event_loop, []).append(buf)
+        for loop, bufs in by_loop.items():
+            try:
+                loop.call_soon_threadsafe(_set_events, bufs)
+            except RuntimeError:  # the loop is closed (shutdown): nobody waits any more
+                pass
