@@ -75,6 +75,19 @@ class History:
         stride = 1
         if max_points and m > max_points:
             stride = int(np.ceil(m / max_points))
+        cols = None if names is None else [self.col[n] for n in names]
+        if stride == 1 and m:  # every row (a spectrum, an export): slices of the ring, no index arrays
+            start = (self.head - m) % self.capacity
+            parts = [(start, min(start + m, self.capacity))]
+            if start + m > self.capacity:
+                parts.append((0, start + m - self.capacity))
+            out = np.concatenate([self.buf[a:b] if cols is None else self.buf[a:b, cols] for a, b in parts])
+            if seconds is not None:
+                t = out[:, 0] if cols is not None and cols[0] == self.col["t"] else \
+                    np.concatenate([self.buf[a:b, self.col["t"]] for a, b in parts])
+                keep = int(np.searchsorted(t, t[-1] - seconds * (1 + 1e-9)))
+                out = out[keep:]
+            return out
         # newest row first, every stride-th, then back to oldest first
         idx = (self.head - 1 - np.arange(0, m, stride)) % self.capacity
         rows = idx[::-1]
@@ -83,7 +96,7 @@ class History:
             rows = rows[t >= t[-1] - seconds * (1 + 1e-9)]
         if names is None:
             return self.buf[rows]
-        return self.buf[rows][:, [self.col[n] for n in names]]
+        return self.buf[rows][:, cols]
 
     def latest(self) -> dict[str, float]:
         if self.n == 0:

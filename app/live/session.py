@@ -17,6 +17,7 @@ import time
 from typing import Any
 
 import numpy as np
+from scipy.fft import prev_fast_len
 
 from app.exporting import jsonable, signals_csv, signals_json
 from app.live.history import History
@@ -257,19 +258,27 @@ class LabSession:
         return {k: v for k, v in last.items() if math.isfinite(v)}
 
     def spectrum(self, signal: str | None = None, seconds: float | None = None) -> dict[str, np.ndarray]:
+        """Amplitude spectrum of the last ``seconds`` of ``signal`` (the core's, as the CLI's).
+
+        Only the two columns it needs are copied out of the record, and the newest samples are cut to
+        a length the FFT factors well (10001 samples, 73 x 137, cost 1.5x those of 10000).
+        """
         signal = signal or self.spectrum_signal
         with self.lock:
-            data = self.history.last(seconds or self.settings.history_seconds, rate=self.record_rate)
-        t, y = data["t"], data.get(signal)
-        if y is None or len(t) < 8:
-            return {"f": np.zeros(0), "amplitude": np.zeros(0)}
+            if signal not in self.history.col:
+                return {"f": np.zeros(0), "amplitude": np.zeros(0)}
+            data = self.history.block(seconds or self.settings.history_seconds, rate=self.record_rate,
+                                      names=("t", signal))
+        t, y = data[:, 0], data[:, 1]
         ok = np.isfinite(y)
-        t, y = t[ok], y[ok]
+        if not ok.all():
+            t, y = t[ok], y[ok]
         if len(t) < 8:
             return {"f": np.zeros(0), "amplitude": np.zeros(0)}
+        n = prev_fast_len(len(t), real=True)
         from maglev.analysis import spectrum as core_spectrum  # the core's, the same as the CLI's
 
-        s = core_spectrum(t, y)
+        s = core_spectrum(t[-n:], y[-n:])
         return {"f": np.asarray(s["f"]), "amplitude": np.asarray(s["amplitude"])}
 
     # -- design -----------------------------------------------------------------------------
