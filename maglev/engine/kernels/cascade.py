@@ -238,7 +238,8 @@ def kernel(P, S, out, events, n_steps, decim):
 
         # 8. limits of travel (inelastic), 9. divergence: stop before a non-finite number is stored
         t_new = t + h
-        x_new, c_new = travel_limits(x_new, c_new, xmin, xmax, S, events, t_new)
+        if not (xmin < x_new < xmax) or S[L.CONTACT] != 0.0:  # free flight: no stops, nothing to report
+            x_new, c_new = travel_limits(x_new, c_new, xmin, xmax, S, events, t_new)
         if not (math.isfinite(x_new) and math.isfinite(c_new) and math.isfinite(i_new)) or abs(i_new) > idiv \
                 or abs(c_new) > 1.0e3:
             stop_diverged(S, events, t_new, i_new)

@@ -142,7 +142,8 @@ def kernel(P, S, out, events, n_steps, decim):
             dx, dc, di = derivatives(x, c, i, v, f, R, Lc, k, m, g)
             xn, cn, i_n = x + h * dx, c + h * dc, i + h * di
         # ---- limits of travel (inelastic)
-        xn, cn = travel_limits(xn, cn, xmin, xmax, S, events, t + h)
+        if not (xmin < xn < xmax) or S[L.CONTACT] != 0.0:  # free flight: no stops, nothing to report
+            xn, cn = travel_limits(xn, cn, xmin, xmax, S, events, t + h)
         # ---- divergence: never write a non-finite state
         if not (math.isfinite(xn) and math.isfinite(cn) and math.isfinite(i_n)) or abs(i_n) > P[P_IDIV]:
             stop_diverged(S, events, t + h, i_n)

@@ -110,7 +110,8 @@ def kernel(P, S, out, events, n_steps, decim):
             dy, dc = derivatives(y, c, isq, w, m, g, fr, lam, mu)
             yn, cn = y + h * dy, c + h * dc
         # ---- limits of travel (inelastic)
-        yn, cn = travel_limits(yn, cn, ymin, ymax, S, events, t + h)
+        if not (ymin < yn < ymax) or S[L.CONTACT] != 0.0:  # free flight: no stops, nothing to report
+            yn, cn = travel_limits(yn, cn, ymin, ymax, S, events, t + h)
         if not (math.isfinite(yn) and math.isfinite(cn)):
             stop_diverged(S, events, t + h, 0.0)
             break
