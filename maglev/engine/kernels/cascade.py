@@ -85,6 +85,7 @@ def kernel(P, S, out, events, n_steps, decim):
     in_form = int(P[P_IN_FORM])
     out_kind = int(P[P_OUT_KIND])
     driven = P[P_DRV_MODE] == 1.0
+    forces = P[P_FORCES] != 0.0 or P[P_FORCES + 3] != 0.0  # vibration or pulse set (else f_ext = 0)
     rows = 0
     for _ in range(n_steps):
         t = S[L.T]
@@ -154,7 +155,7 @@ def kernel(P, S, out, events, n_steps, decim):
         v = S[S_V]
 
         # 3. external force: base vibration and force pulse
-        f_ext = external_force(t, P, P_FORCES)
+        f_ext = external_force(t, P, P_FORCES) if forces else 0.0
 
         # 4. plant
         if driven:

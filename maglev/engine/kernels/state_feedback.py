@@ -61,6 +61,7 @@ def kernel(P, S, out, events, n_steps, decim):
     rk4 = P[P_METHOD] == 1.0
     obs = P[P_OBS] == 1.0
     ref_kind = int(P[P_REF_KIND])
+    forces = P[P_VIB_A] != 0.0 or P[P_VIB_A + 3] != 0.0  # vibration or pulse set (else no force)
     rows = 0
     for _ in range(n_steps):
         t = S[L.T]
@@ -126,11 +127,11 @@ def kernel(P, S, out, events, n_steps, decim):
             S[L.ACC_EX] += ex * ex * h
             S[L.ACC_EI] += ei * ei * h
         # ---- plant step
-        f = external_force(t, P, P_VIB_A)
+        f = external_force(t, P, P_VIB_A) if forces else 0.0
         S[S_W] = f
         if rk4:
-            f2 = external_force(t + 0.5 * h, P, P_VIB_A)
-            f3 = external_force(t + h, P, P_VIB_A)
+            f2 = external_force(t + 0.5 * h, P, P_VIB_A) if forces else 0.0
+            f3 = external_force(t + h, P, P_VIB_A) if forces else 0.0
             a1, b1, c1 = derivatives(x, c, i, v, f, R, Lc, k, m, g)
             a2, b2, c2 = derivatives(x + 0.5 * h * a1, c + 0.5 * h * b1, i + 0.5 * h * c1, v, f2, R, Lc, k, m, g)
             a3, b3, c3 = derivatives(x + 0.5 * h * a2, c + 0.5 * h * b2, i + 0.5 * h * c2, v, f2, R, Lc, k, m, g)

@@ -58,11 +58,12 @@ def kernel(P, S, out, events, n_steps, decim):
     hw = np.empty(N_RULES)
     d0sq = (1.0 + mu * y0) ** 2
     i0_nom = math.sqrt(2.0 * P[P_OFF_M] * g * d0sq / (lam * mu))
+    forces = P[P_VIB_A] != 0.0 or P[P_VIB_A + 3] != 0.0  # vibration or pulse set (else no force)
     rows = 0
     for _ in range(n_steps):
         t = S[L.T]
         y, c = S[S_Y], S[S_C]
-        w = external_force(t, P, P_VIB_A)
+        w = external_force(t, P, P_VIB_A) if forces else 0.0
         S[S_W] = w
         if S[L.STEP] >= S[S_NEXT] - 0.5:
             S[S_NEXT] += P[P_T0S]
@@ -98,8 +99,8 @@ def kernel(P, S, out, events, n_steps, decim):
             S[L.ACC_EX] += ex * ex * h
             S[L.ACC_EI] += ei * ei * h
         if rk4:
-            w2 = external_force(t + 0.5 * h, P, P_VIB_A)
-            w3 = external_force(t + h, P, P_VIB_A)
+            w2 = external_force(t + 0.5 * h, P, P_VIB_A) if forces else 0.0
+            w3 = external_force(t + h, P, P_VIB_A) if forces else 0.0
             a1, b1 = derivatives(y, c, isq, w, m, g, fr, lam, mu)
             a2, b2 = derivatives(y + 0.5 * h * a1, c + 0.5 * h * b1, isq, w2, m, g, fr, lam, mu)
             a3, b3 = derivatives(y + 0.5 * h * a2, c + 0.5 * h * b2, isq, w2, m, g, fr, lam, mu)
