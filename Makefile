@@ -40,4 +40,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_engine.py
 
 clean:
-	rm -rf $(VENV) .numba_cache
+	rm -rf $(VENV) .numba_cache "$${XDG_CACHE_HOME:-$$HOME/.cache}/maglev-lab"

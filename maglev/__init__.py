@@ -11,8 +11,12 @@ Quick use::
 No web imports here: the service in ``app/`` builds on this package, never the other way.
 """
 
-from maglev.config import Config, ConfigError, list_presets, load_config
-from maglev.engine import Result, Simulation, simulate
+from maglev._kernel_cache import use_versioned_cache
+
+use_versioned_cache()  # before any kernel is compiled or loaded (see maglev/_kernel_cache.py)
+
+from maglev.config import Config, ConfigError, list_presets, load_config  # noqa: E402
+from maglev.engine import Result, Simulation, simulate  # noqa: E402
 
 
 def design_report(cfg: Config):
