@@ -15,6 +15,7 @@ from fastapi_offline import FastAPIOffline
 from app.engine import config_error_type, default_engine
 from app.progress import ProgressStore, StoreUnavailable, progress_unavailable
 from app.routes import api, health, instructor, live, pages, worksheets
+from app.heap import freeze_startup_heap
 from app.settings import Settings, get_settings
 
 log = logging.getLogger("maglev.app")
@@ -44,6 +45,7 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
                 labs = LabManager(settings, engine)
             await run_in_threadpool(labs.start)
         app.state.labs = labs
+        freeze_startup_heap()  # short collector pauses from now on (app/heap.py)
         try:
             yield
         finally:

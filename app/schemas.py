@@ -57,6 +57,9 @@ class Health(BaseModel):
     #: CPU seconds of the live lab since start, by part: stepping the simulations, building frames,
     #: and the whole lab process(es) (the rest is viser's serialization and sending)
     cpu_seconds: dict[str, float] = {}
+    #: the last garbage-collector pauses of 5 ms or more of each service process: end time (the
+    #: machine's monotonic clock) [s], length [ms], generation (app/heap.py)
+    gc_pauses: list[dict[str, float]] = []
 
 
 class ProblemItem(BaseModel):

@@ -93,7 +93,8 @@ async def run(args) -> dict:
                       f"(frames before it: {[len(c.times) for c in counters if len([t for t in c.times if w0 <= t <= w1]) < 2][:5]})")
     kb = sum(c.bytes for c in counters) / max(1, len(counters)) / (total) / 1024
     me_cpu = (me1.ru_utime + me1.ru_stime) - (me0.ru_utime + me0.ru_stime)
-    return {"fps": fps, "lat": lat, "cpu_cores": (cpu1 - cpu0) / (w1 - w0), "client_cores": me_cpu / (w1 - w0),
+    gc_pauses = [p for p in health.get("gc_pauses", []) if w0 <= p["t"] <= w1]
+    return {"gc_pauses": gc_pauses, "fps": fps, "lat": lat, "cpu_cores": (cpu1 - cpu0) / (w1 - w0), "client_cores": me_cpu / (w1 - w0),
             "rss_mb": rss, "roles": {k: (roles1[k] - roles0[k]) / (w1 - w0) for k in roles0},
             "parts": {k: (parts1[k] - parts0.get(k, 0.0)) / (w1 - w0) for k in parts1}, "procs": n_procs, "errors": errors, "kb_s": kb, "health": health, "window": w1 - w0}
 
@@ -139,6 +140,10 @@ def main() -> int:
     if "frame_loop_ms_p95" in h:
         print(f"service frame loop: p50 {h.get('frame_loop_ms_p50', float('nan')):.1f} ms, p95 {h['frame_loop_ms_p95']:.1f} ms"
               f" per pass (budget {1000 / h.get('frame_rate', 1):.0f} ms)")
+    gp = r["gc_pauses"]
+    print(f"collector pauses >= 5 ms in the window (all service processes): {len(gp)}"
+          + (f", longest {max(p['ms'] for p in gp):.0f} ms (generation {max(gp, key=lambda p: p['ms'])['generation']:.0f})"
+             if gp else ""))
     if r["errors"]:
         print(f"session errors: {len(r['errors'])}: {r['errors'][:3]}")
     ok = fps[0] >= 30 and not r["errors"]

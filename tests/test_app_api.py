@@ -25,6 +25,7 @@ def test_healthz(client):
     assert r.status_code == 200
     body = r.json()
     assert body["status"] == "ok" and body["viser"] == "1.1.1" and body["max_sessions"] == 60
+    assert all({"t", "ms", "generation"} <= set(p) and p["ms"] >= 5 for p in body["gc_pauses"])
 
 
 def test_presets_lists_the_core_presets(client):

@@ -162,8 +162,10 @@ class LabManager:
         return ses.export(fmt, seconds) if ses is not None else None
 
     def stats(self) -> dict:
+        from app.heap import pause_log
+
         return {"live_sessions": self.live_count(), "frame_times": list(self.frame_times),
-                "cpu": {**self.cpu, "process": time.process_time()}}
+                "cpu": {**self.cpu, "process": time.process_time()}, "gc_pauses": pause_log()}
 
     # -- sessions -------------------------------------------------------------------------------
     def live_count(self) -> int:

@@ -60,6 +60,9 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
     settings = Settings(**settings_data)
     labs = LabManager(settings, maglev)
     labs.start()
+    from app.heap import freeze_startup_heap
+
+    freeze_startup_heap()  # short collector pauses for this worker's sessions (app/heap.py)
     conn.send({"ok": True, "viser_port": labs.viser_port})
     try:
         while True:
@@ -235,7 +238,7 @@ class LabRouter:
         return w.call("export", sid=sid, fmt=fmt, seconds=seconds) if w else None
 
     def stats(self) -> dict:
-        live, ft, cpu = 0, [], {}
+        live, ft, cpu, pauses = 0, [], {}, []
         for w in self.workers:
             try:
                 st = w.call("stats", timeout=2)
@@ -245,7 +248,8 @@ class LabRouter:
             ft += st["frame_times"]
             for k, v in st.get("cpu", {}).items():
                 cpu[k] = cpu.get(k, 0.0) + v
-        return {"live_sessions": live, "frame_times": ft, "cpu": cpu}
+            pauses += st.get("gc_pauses", [])
+        return {"live_sessions": live, "frame_times": ft, "cpu": cpu, "gc_pauses": pauses}
 
     def live_count(self) -> int:
         return self.stats()["live_sessions"]

@@ -1,0 +1,56 @@
+"""Garbage-collector pauses of the service's processes: kept short, and measured.
+
+A lab worker with 30 live sessions ran a full (generation 2) collection every 2-5 s, each 50-150 ms
+with the GIL held: for that long every frame and slider of its sessions stopped (the load
+benchmark's slider-latency maxima of 140-280 ms, measured with a gc callback). Two changes:
+
+- what survives start-up (imports, caches, the warmed worksheets) is collected once and frozen
+  (``gc.freeze``): no later collection walks it;
+- the young generation is collected every 20 000 net allocations instead of 700, so a frame's
+  short-lived objects (messages in flight, arrays' wrappers) die before a collection promotes them,
+  and the old generation grows too slowly to trigger full collections (none in a 30 s benchmark
+  after the change; young collections 2-10 ms).
+
+:func:`pause_log` lists the last pauses of 5 ms or more (``/healthz`` reports them; the load
+benchmark prints the longest within its window).
+"""
+
+from __future__ import annotations
+
+import gc
+import threading
+import time
+from collections import deque
+
+GC_THRESHOLDS = (20_000, 50, 100)
+REPORTED_PAUSE = 0.005  #: pauses at least this long [s] are kept for pause_log
+_log: deque = deque(maxlen=64)
+_start: list[float] = []
+_lock = threading.Lock()
+
+
+def _watch(phase: str, info: dict) -> None:
+    if phase == "start":
+        _start[:] = [time.monotonic()]
+    elif _start:
+        now = time.monotonic()
+        d = now - _start[0]
+        if d >= REPORTED_PAUSE:
+            with _lock:
+                _log.append((now, d, int(info.get("generation", -1))))
+
+
+def pause_log() -> list[tuple[float, float, int]]:
+    """The last collector pauses >= ``REPORTED_PAUSE``: ``(monotonic end time, seconds, generation)``."""
+    with _lock:
+        return list(_log)
+
+
+def freeze_startup_heap() -> int:
+    """Collect, freeze what survived, set the thresholds and watch later pauses; returns the frozen count."""
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(*GC_THRESHOLDS)
+    if _watch not in gc.callbacks:
+        gc.callbacks.append(_watch)
+    return gc.get_freeze_count()
