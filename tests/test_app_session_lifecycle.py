@@ -302,3 +302,26 @@ def test_worker_router_forgets_expired_sessions():
         assert router.assign == {} and gone == 4
         assert [w.assigned for w in router.workers] == [0, 0]
         assert httpx.get(f"{live.base}/api/sessions/{sids[0]}").status_code == 404
+
+
+def test_paused_session_sends_no_unchanged_plots(srv):
+    """A paused session's plots hold still: they are not sent again (15 a second, 4 plots) until it runs."""
+    sid = new_session_id()
+    p = ProbeClient(srv.ws(f"/lab/pabst-pid/{sid}"))
+    buttons = t("step_hint", "pt")
+
+    async def main():
+        task = asyncio.create_task(p.run(300.0))
+        assert await apoll(lambda: ready(p) and buttons in p.controls and len(p.plot_updates) > 8)
+        await p.set_control(buttons, t("pause", "pt"))
+        assert await apoll(lambda: not state(srv, sid).json()["running"], every=0.1)
+        # frames already made go out, and the spectrum (every 2 s) shows the last samples once
+        await asyncio.sleep(2.5)
+        n0, s0 = len(p.plot_updates), len(p.sphere_updates)
+        await asyncio.sleep(2.5)
+        assert len(p.plot_updates) == n0 and len(p.sphere_updates) == s0  # nothing new, nothing sent
+        await p.set_control(buttons, t("run", "pt"))
+        assert await apoll(lambda: len(p.plot_updates) > n0 + 8)  # running again: the plots move
+        await close(p, task)
+
+    asyncio.run(main())

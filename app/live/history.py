@@ -17,10 +17,12 @@ class History:
         self.buf.fill(0.0)
         self.n = 0  # rows held (<= capacity)
         self.head = 0  # next row to write
+        self.appended = 0  # rows ever appended (also counts on across a clear: tells a view the record changed)
 
     def clear(self) -> None:
         self.n = 0
         self.head = 0
+        self.appended += 1
 
     def append(self, signals: "dict[str, np.ndarray] | np.ndarray") -> None:
         """Add samples: a dict of signals (a missing one is NaN) or an array, a column per name in order."""
@@ -34,6 +36,7 @@ class History:
                 block = np.stack([signals.get(n, nan) for n in self.names], axis=1)  # one copy, not one per column
         if rows == 0:
             return
+        self.appended += rows
         if rows >= self.capacity:
             self.buf[:] = block[-self.capacity:]
             self.head, self.n = 0, self.capacity

@@ -52,6 +52,7 @@ class ProbeClient:
     marker_times: list[tuple[float, float]] = field(default_factory=list)
     controls: dict[str, dict] = field(default_factory=dict)  #: hint (dotted key) -> creation message
     markdown: dict[str, str] = field(default_factory=dict)  #: uuid -> content
+    plot_updates: list[float] = field(default_factory=list)  #: arrival times of new plot data (any plot)
     bytes_received: int = 0
     close_code: int | None = None
     connected: asyncio.Event = field(default_factory=asyncio.Event)
@@ -109,6 +110,8 @@ class ProbeClient:
                     self.markdown[m["uuid"]] = m["props"].get("_markdown", "")
             elif kind == "GuiUpdateMessage":
                 upd = m.get("updates") or {}
+                if "data" in upd:
+                    self.plot_updates.append(now)
                 if "_markdown" in upd:
                     self.markdown[m["uuid"]] = upd["_markdown"]
                 if "value" in upd:

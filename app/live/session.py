@@ -252,6 +252,11 @@ class LabSession:
                 out[:, j] = block[:, have.index(n)]
         return out
 
+    def record_stamp(self) -> tuple:
+        """Changes whenever what the live plots show may change: new samples, a setting, the window."""
+        with self.lock:
+            return (self.history.appended, self.version, self.time_scale)
+
     def readout(self) -> dict[str, float]:
         with self.lock:
             last = self.history.latest()

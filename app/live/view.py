@@ -76,6 +76,10 @@ class LabView:
         self._last_spectrum = time.monotonic() - random.random() * manager.settings.spectrum_period
         self._last_x = self._last_xr = math.nan
         self._vlim: tuple | None = None  # the +-v_max lines of the voltage plot (float32, reused)
+        # what the plots and the spectrum last showed (LabSession.record_stamp): a paused session's
+        # unchanged plots are not sent again 15 times a second
+        self._plot_stamp: tuple | None = None
+        self._spectrum_stamp: tuple | None = None
 
     # ------------------------------------------------------------------------------------
     # building
@@ -419,6 +423,7 @@ class LabView:
 
     # -- plots ------------------------------------------------------------------------------------
     def _build_plots(self, g, cfg) -> None:
+        self._plot_stamp = self._spectrum_stamp = None  # new plot handles: fill them at the next frame
         empty = np.zeros(2)
         common = dict(scales={"x": {"time": False, "auto": True}}, height=150, padding=(6, 16, 0, 0),
                       cursor={"show": False}, legend={"show": True, "live": False})
@@ -498,6 +503,13 @@ class LabView:
         if self._built_version != ses.version:
             self._sync_controls()
         plots_due = now - self._last_plot >= 1.0 / self.settings.plot_rate - 1e-3
+        if plots_due:
+            stamp = ses.record_stamp()
+            if stamp == self._plot_stamp:  # nothing new to draw (paused, or a frame without a step)
+                plots_due = False
+                self._last_plot = now
+            else:
+                self._plot_stamp = stamp
         with self._lock, (batch.frame(self.client) if batch is not None else self.client.atomic()):
             lay = self.layout
             if plots_due:
@@ -521,7 +533,10 @@ class LabView:
                 set_markdown(self._handles["readout"], self._readout_text())
             if now - self._last_spectrum >= self.settings.spectrum_period:
                 self._last_spectrum = now
-                self._push_spectrum()
+                stamp = (ses.record_stamp(), ses.spectrum_signal)
+                if stamp != self._spectrum_stamp:
+                    self._spectrum_stamp = stamp
+                    self._push_spectrum()
         self.frames += 1
 
     def _push_plots(self, block: np.ndarray) -> None:
