@@ -36,6 +36,12 @@ def use_versioned_cache() -> str | None:
     if os.environ.get("NUMBA_CACHE_DIR"):
         return None
     folder = str(cache_root() / f"numba-{sources_digest(Path(__file__).resolve().parent)}")
+    try:  # a home that cannot be written (a locked-down account): numba's own places, as before
+        os.makedirs(folder, exist_ok=True)
+        if not os.access(folder, os.W_OK):
+            return None
+    except OSError:
+        return None
     os.environ["NUMBA_CACHE_DIR"] = folder
     config = sys.modules.get("numba.core.config")
     if config is not None:  # numba was imported first: it read the environment already

@@ -42,3 +42,14 @@ def test_the_package_points_numba_at_its_sources_folder(tmp_path):
 def test_an_explicit_numba_cache_dir_is_kept(tmp_path):
     # the Docker image warms its kernels into one at build
     assert _cache_dir_of_a_fresh_process({"NUMBA_CACHE_DIR": str(tmp_path / "warm")}) == str(tmp_path / "warm")
+
+
+def test_an_unwritable_cache_home_leaves_numba_its_own_places(tmp_path):
+    locked = tmp_path / "locked"
+    locked.write_text("a file, not a folder: nothing can be made under it")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(locked)
+    code = "import os, maglev; maglev.simulate('pabst-pid', duration=0.01); print(os.environ.get('NUMBA_CACHE_DIR', '-'))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split()
+    assert out == ["-"]  # not set, and the kernels still run
