@@ -2,7 +2,7 @@
 
 A lab worker with 30 live sessions ran a full (generation 2) collection every 2-5 s, each 50-150 ms
 with the GIL held: for that long every frame and slider of its sessions stopped (the load
-benchmark's slider-latency maxima of 140-280 ms, measured with a gc callback). Two changes:
+benchmark's slider-latency maxima of 120-280 ms, measured with a gc callback). Two changes:
 
 - what survives start-up (imports, caches, the warmed worksheets) is collected once and frozen
   (``gc.freeze``): no later collection walks it;
@@ -18,32 +18,30 @@ benchmark prints the longest within its window).
 from __future__ import annotations
 
 import gc
-import threading
 import time
 from collections import deque
 
 GC_THRESHOLDS = (20_000, 50, 100)
 REPORTED_PAUSE = 0.005  #: pauses at least this long [s] are kept for pause_log
+# No lock: a collection can start inside any allocation, also one made while a lock is held, and its
+# callback would then wait for that lock forever. The callback runs with the GIL held, and a deque's
+# append and list(deque) are single C calls, so none is needed.
 _log: deque = deque(maxlen=64)
-_start: list[float] = []
-_lock = threading.Lock()
+_started = 0.0
 
 
 def _watch(phase: str, info: dict) -> None:
+    global _started
+    now = time.monotonic()
     if phase == "start":
-        _start[:] = [time.monotonic()]
-    elif _start:
-        now = time.monotonic()
-        d = now - _start[0]
-        if d >= REPORTED_PAUSE:
-            with _lock:
-                _log.append((now, d, int(info.get("generation", -1))))
+        _started = now
+    elif _started and now - _started >= REPORTED_PAUSE:
+        _log.append((now, now - _started, int(info.get("generation", -1))))
 
 
 def pause_log() -> list[tuple[float, float, int]]:
     """The last collector pauses >= ``REPORTED_PAUSE``: ``(monotonic end time, seconds, generation)``."""
-    with _lock:
-        return list(_log)
+    return list(_log)
 
 
 def freeze_startup_heap() -> int:

@@ -141,9 +141,9 @@ def main() -> int:
         print(f"service frame loop: p50 {h.get('frame_loop_ms_p50', float('nan')):.1f} ms, p95 {h['frame_loop_ms_p95']:.1f} ms"
               f" per pass (budget {1000 / h.get('frame_rate', 1):.0f} ms)")
     gp = r["gc_pauses"]
+    worst = max(gp, key=lambda p: p["ms"]) if gp else None
     print(f"collector pauses >= 5 ms in the window (all service processes): {len(gp)}"
-          + (f", longest {max(p['ms'] for p in gp):.0f} ms (generation {max(gp, key=lambda p: p['ms'])['generation']:.0f})"
-             if gp else ""))
+          + (f", longest {worst['ms']:.0f} ms (generation {worst['generation']:.0f})" if worst else ""))
     if r["errors"]:
         print(f"session errors: {len(r['errors'])}: {r['errors'][:3]}")
     ok = fps[0] >= 30 and not r["errors"]

@@ -86,8 +86,11 @@ class History:
                 parts.append((0, start + m - self.capacity))
             out = np.concatenate([self.buf[a:b] if cols is None else self.buf[a:b, cols] for a, b in parts])
             if seconds is not None:
-                t = out[:, 0] if cols is not None and cols[0] == self.col["t"] else \
-                    np.concatenate([self.buf[a:b, self.col["t"]] for a, b in parts])
+                tcol = self.col["t"]
+                if cols is None or tcol in cols:
+                    t = out[:, tcol if cols is None else cols.index(tcol)]
+                else:
+                    t = np.concatenate([self.buf[a:b, tcol] for a, b in parts])
                 keep = int(np.searchsorted(t, t[-1] - seconds * (1 + 1e-9)))
                 out = out[keep:]
             return out

@@ -26,6 +26,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import viser
 
+from app.heap import pause_log
 from app.live import viser_compat
 from app.live.i18n import t
 from app.live.session import LabSession, design_of_dict, design_process_init
@@ -162,8 +163,6 @@ class LabManager:
         return ses.export(fmt, seconds) if ses is not None else None
 
     def stats(self) -> dict:
-        from app.heap import pause_log
-
         return {"live_sessions": self.live_count(), "frame_times": list(self.frame_times),
                 "cpu": {**self.cpu, "process": time.process_time()}, "gc_pauses": pause_log()}
 

@@ -227,8 +227,7 @@ class LabSession:
         if seconds <= 0:
             return False
         chunk = self.sim.advance(seconds)
-        rows = chunk.rows
-        self.history.append(rows if rows is not None and rows.shape[1] == len(self.history.names) else chunk.signals)
+        self.history.append(chunk.rows)  # the record's columns are the simulation's signals, in order
         self.status = chunk.status if chunk.status in STATUSES else "tracking"
         if chunk.events:
             self.events = (self.events + list(chunk.events))[-20:]

@@ -67,7 +67,6 @@ class LabView:
         self._plots: dict[str, Any] = {}
         self._built_version = -1
         self._last_readout = 0.0
-        self._last_spectrum = 0.0
         self._design_shown: dict | None = None
         self.frames = 0
         self.closed = False

@@ -156,11 +156,15 @@ class LoopSafeEvent(asyncio.Event):
                     fut.set_result(True)
 
 
+def _buffer_of(client):
+    """The client's viser message buffer (``AsyncMessageBuffer``), or None if viser's internals differ."""
+    get = getattr(getattr(client, "_websock_connection", None), "get_message_buffer", None)
+    return get() if get is not None else None
+
+
 def make_message_event_thread_safe(client) -> bool:
     """Give ``client``'s message buffer a :class:`LoopSafeEvent` (True if done; viser internals may differ)."""
-    conn = getattr(client, "_websock_connection", None)
-    get = getattr(conn, "get_message_buffer", None)
-    buf = get() if get is not None else None
+    buf = _buffer_of(client)
     loop = getattr(buf, "event_loop", None)
     old = getattr(buf, "message_event", None)
     if loop is None or not isinstance(old, asyncio.Event) or isinstance(old, LoopSafeEvent):
@@ -186,15 +190,7 @@ def make_message_event_thread_safe(client) -> bool:
 import contextlib  # noqa: E402
 
 
-def message_buffer(client):
-    """The client's viser message buffer if it has the parts a FrameBatch uses, else None."""
-    conn = getattr(client, "_websock_connection", None)
-    get = getattr(conn, "get_message_buffer", None)
-    buf = get() if get is not None else None
-    if buf is None or not all(hasattr(buf, a) for a in ("atomic_counter", "buffer_lock", "event_loop",
-                                                        "message_event")):
-        return None
-    return buf
+_BATCH_PARTS = ("atomic_start", "atomic_counter", "buffer_lock", "event_loop", "message_event")
 
 
 def _set_events(buffers) -> None:
@@ -221,13 +217,12 @@ class FrameBatch:
 
     @contextlib.contextmanager
     def frame(self, client):
-        buf = message_buffer(client)
-        if buf is None:  # another viser: its own atomic block, one wake-up per frame
-            with client.atomic():
+        buf = _buffer_of(client)
+        if buf is None or not all(hasattr(buf, a) for a in _BATCH_PARTS):
+            with client.atomic():  # another viser: its own atomic block, one wake-up per frame
                 yield
             return
-        with buf.buffer_lock:
-            buf.atomic_counter += 1
+        buf.atomic_start()  # viser's own start; only its end (which wakes the loop) is replaced
         try:
             yield
         finally:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import viser
 from fastapi import APIRouter, Depends
 
-from app.heap import pause_log
 from app.dependencies import get_app_settings, get_lab_manager
+from app.heap import pause_log
 from app.schemas import Health
 
 router = APIRouter(tags=["health"])

@@ -100,7 +100,7 @@ class Chunk:
     events: list[dict]
     status: str
     time: float
-    rows: np.ndarray | None = None
+    rows: np.ndarray
 
     def __len__(self) -> int:
         return len(self.signals.get("t", ()))

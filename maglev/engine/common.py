@@ -79,6 +79,16 @@ def pack_forces(P, base: int, disturbance) -> None:
 
 
 @njit(cache=True, nogil=True, inline="always")
+def forces_set(P, base):
+    """True if the force block at ``P[base:]`` holds a vibration or a pulse (else the external force is 0).
+
+    Kernels decide it once per chunk (``P`` is constant within one) and skip :func:`external_force`
+    otherwise: evaluated every step it cost ~10 of 41 ns a step of the cascade.
+    """
+    return P[base] != 0.0 or P[base + 3] != 0.0
+
+
+@njit(cache=True, nogil=True, inline="always")
 def external_force(t, P, base):
     """Base vibration ``A sin(w (t - t_v))`` for ``t >= t_v`` plus the force pulse [N], positive downwards."""
     f = 0.0
@@ -98,6 +108,16 @@ def event(events, S, kind, t, value):
         events[n, 1] = t
         events[n, 2] = value
     S[L.N_EVENTS] = n + 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def free_flight(x, xmin, xmax, S):
+    """Between the stops and resting on neither: :func:`travel_limits` would change nothing.
+
+    Kernels test it before calling :func:`travel_limits`: with its body (and its event calls) in
+    every step's path a step cost 1.5x more (65 against 41 ns; the same test inside it did not help).
+    """
+    return xmin < x < xmax and S[L.CONTACT] == 0.0
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -30,8 +30,8 @@ from maglev.design.pabst_paper import paper_check
 from maglev.design.report import DesignReport
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
-from maglev.engine.common import (REF_CODES, external_force, pack_forces, pack_rotation, reference, reference_step,
-                                  stop_diverged, travel_limits)
+from maglev.engine.common import (REF_CODES, external_force, forces_set, free_flight, pack_forces, pack_rotation,
+                                  reference, reference_step, stop_diverged, travel_limits)
 from maglev.engine.rng import normal, seed_state
 from maglev.plant import DRAG_CODES, DRAG_TABLE_SIZE, PabstParams, derivatives, drag_table
 
@@ -85,7 +85,7 @@ def kernel(P, S, out, events, n_steps, decim):
     in_form = int(P[P_IN_FORM])
     out_kind = int(P[P_OUT_KIND])
     driven = P[P_DRV_MODE] == 1.0
-    forces = P[P_FORCES] != 0.0 or P[P_FORCES + 3] != 0.0  # vibration or pulse set (else f_ext = 0)
+    forces = forces_set(P, P_FORCES)  # else the external force is 0 all chunk
     rows = 0
     for _ in range(n_steps):
         t = S[L.T]
@@ -239,7 +239,7 @@ def kernel(P, S, out, events, n_steps, decim):
 
         # 8. limits of travel (inelastic), 9. divergence: stop before a non-finite number is stored
         t_new = t + h
-        if not (xmin < x_new < xmax) or S[L.CONTACT] != 0.0:  # free flight: no stops, nothing to report
+        if not free_flight(x_new, xmin, xmax, S):
             x_new, c_new = travel_limits(x_new, c_new, xmin, xmax, S, events, t_new)
         if not (math.isfinite(x_new) and math.isfinite(c_new) and math.isfinite(i_new)) or abs(i_new) > idiv \
                 or abs(c_new) > 1.0e3:

@@ -32,8 +32,8 @@ from maglev.design.report import DesignReport
 from maglev.design.specht import design_specht, zoh
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
-from maglev.engine.common import (REF_CODES, external_force, pack_forces, pack_rotation, reference_step,
-                                  stop_diverged, travel_limits)
+from maglev.engine.common import (REF_CODES, external_force, forces_set, free_flight, pack_forces, pack_rotation,
+                                  reference_step, stop_diverged, travel_limits)
 from maglev.engine.rng import normal, seed_state
 from maglev.specht import SpechtParams, derivatives, linear_model
 
@@ -61,7 +61,7 @@ def kernel(P, S, out, events, n_steps, decim):
     rk4 = P[P_METHOD] == 1.0
     obs = P[P_OBS] == 1.0
     ref_kind = int(P[P_REF_KIND])
-    forces = P[P_VIB_A] != 0.0 or P[P_VIB_A + 3] != 0.0  # vibration or pulse set (else no force)
+    forces = forces_set(P, P_VIB_A)  # else the external force is 0 all chunk
     rows = 0
     for _ in range(n_steps):
         t = S[L.T]
@@ -143,7 +143,7 @@ def kernel(P, S, out, events, n_steps, decim):
             dx, dc, di = derivatives(x, c, i, v, f, R, Lc, k, m, g)
             xn, cn, i_n = x + h * dx, c + h * dc, i + h * di
         # ---- limits of travel (inelastic)
-        if not (xmin < xn < xmax) or S[L.CONTACT] != 0.0:  # free flight: no stops, nothing to report
+        if not free_flight(xn, xmin, xmax, S):
             xn, cn = travel_limits(xn, cn, xmin, xmax, S, events, t + h)
         # ---- divergence: never write a non-finite state
         if not (math.isfinite(xn) and math.isfinite(cn) and math.isfinite(i_n)) or abs(i_n) > P[P_IDIV]:

@@ -31,7 +31,7 @@ from maglev.design.report import DesignReport
 from maglev.elias import N_RULES, PRINTED_GAINS, EliasParams, derivatives, pdc
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
-from maglev.engine.common import external_force, pack_forces, stop_diverged, travel_limits
+from maglev.engine.common import external_force, forces_set, free_flight, pack_forces, stop_diverged, travel_limits
 from maglev.engine.rng import normal, seed_state
 
 SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "u_cmd", "i_sq", "x1", "w", "contact")
@@ -58,7 +58,7 @@ def kernel(P, S, out, events, n_steps, decim):
     hw = np.empty(N_RULES)
     d0sq = (1.0 + mu * y0) ** 2
     i0_nom = math.sqrt(2.0 * P[P_OFF_M] * g * d0sq / (lam * mu))
-    forces = P[P_VIB_A] != 0.0 or P[P_VIB_A + 3] != 0.0  # vibration or pulse set (else no force)
+    forces = forces_set(P, P_VIB_A)  # else the external force is 0 all chunk
     rows = 0
     for _ in range(n_steps):
         t = S[L.T]
@@ -111,7 +111,7 @@ def kernel(P, S, out, events, n_steps, decim):
             dy, dc = derivatives(y, c, isq, w, m, g, fr, lam, mu)
             yn, cn = y + h * dy, c + h * dc
         # ---- limits of travel (inelastic)
-        if not (ymin < yn < ymax) or S[L.CONTACT] != 0.0:  # free flight: no stops, nothing to report
+        if not free_flight(yn, ymin, ymax, S):
             yn, cn = travel_limits(yn, cn, ymin, ymax, S, events, t + h)
         if not (math.isfinite(yn) and math.isfinite(cn)):
             stop_diverged(S, events, t + h, 0.0)
