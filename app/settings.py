@@ -26,6 +26,8 @@ class Settings(BaseSettings):
     spectrum_seconds: float = Field(2.0, gt=0, le=120, description="simulated seconds in the live spectrum")
     spectrum_period: float = Field(2.0, gt=0, le=60, description="seconds between updates of the live spectrum")
     history_seconds: float = Field(10.0, gt=0, le=120, description="simulated seconds kept for export and spectra")
+    measure_head_seconds: float = Field(5.0, ge=0, le=60, description="simulated seconds after a reset kept for the"
+                                        " measurements (a worksheet's window near the start) [s]")
     record_rate: float = Field(5000.0, gt=0, le=100000, description="sample rate of a live session's record [Hz]")
     session_ttl: float = Field(3600.0, gt=0, description="seconds a session without browser is kept for a reload")
     idle_pause: float = Field(1800.0, ge=0, description="seconds a session with its tab open runs without any "

@@ -6,6 +6,7 @@ import asyncio
 
 from app.live.manager import new_session_id
 from app.live.probe import ProbeClient
+from maglev.controls import label_of
 from tests.test_app_live import _until, state
 
 
@@ -24,7 +25,8 @@ def test_typed_poles_change_the_design_and_bad_text_changes_nothing(live_server)
         assert ok, state(live_server, sid)
         await p.set_control("observer.poles", "abc")  # not numbers: a clear problem, nothing applied
         await p.set_control("observer.poles", "-30, nan, -32")  # not finite: refused by the schema
-        shown = await _until(lambda: any("observer.poles" in m for m in p.markdown.values()), timeout=30)
+        label = label_of("observer.poles", "pt")  # named by its label, never by the raw key
+        shown = await _until(lambda: any(label in m for m in p.markdown.values()), timeout=30)
         assert shown, list(p.markdown.values())
         assert "observer.poles" not in state(live_server, sid)["overrides"]
         await p.set_control("state_feedback.poles", "")  # empty: back to the poles from t_a

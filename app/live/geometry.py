@@ -65,13 +65,3 @@ def layout_for(cfg, design: dict | None = None) -> Layout:
     y_e = getattr(plant, "y0", None)
     return Layout(radius=r, face=plant.y_min, center_offset=r, x_max=plant.y_max, x_e=x_e or y_e,
                   coil_radius=0.035, coil_height=0.08, core_radius=0.012)
-
-
-def position_range(cfg) -> tuple[float, float]:
-    """Range of the sphere position a reference may ask for (simulation coordinates, metres)."""
-    plant = cfg.plant
-    if plant.model == "pabst":
-        return plant.D / 2, plant.x_max - plant.D / 2
-    if plant.model == "specht":
-        return plant.x_min, plant.x_max
-    return plant.y_min, plant.y_max

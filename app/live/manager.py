@@ -19,6 +19,8 @@ import secrets
 import sys
 import threading
 import time
+
+from app.exporting import jsonable
 import warnings
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, wait
@@ -161,6 +163,26 @@ class LabManager:
     def session_export(self, sid: str, fmt: str, seconds: float | None) -> tuple[str, bytes] | None:
         ses = self.sessions.get(sid)
         return ses.export(fmt, seconds) if ses is not None else None
+
+    def session_measure(self, sid: str, what: str, window: list[float] | None, f_min: float = 0.0,
+                        wanted: dict | None = None) -> dict | None:
+        """A measurement on a session's own record, for checking a student's answer (None: no session).
+
+        ``{"value": float | None, "error": str | None, "differs": [[key, current, wanted], ...],
+        "time": now}``: ``differs`` lists the settings of ``wanted`` the session does not run with.
+        """
+        from maglev.measurements import MeasureError
+
+        ses = self.sessions.get(sid)
+        if ses is None:
+            return None
+        out: dict = {"value": None, "error": None, "time": float(ses.sim.time),
+                     "differs": [[k, jsonable(a), jsonable(b)] for k, a, b in ses.setting_differences(wanted or {})]}
+        try:
+            out["value"] = ses.measure(what, tuple(window) if window else None, f_min)
+        except (MeasureError, ValueError) as exc:
+            out["error"] = str(exc)
+        return out
 
     def stats(self) -> dict:
         return {"live_sessions": self.live_count(), "frame_times": list(self.frame_times),

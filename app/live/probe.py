@@ -43,6 +43,20 @@ def gui_update_message(uuid: str, value: Any) -> bytes:
     return msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
 
 
+def _labels() -> dict[str, str]:
+    from maglev.controls import CONTROLS
+
+    out = {}
+    for c in CONTROLS:
+        for lang in ("pt", "en"):
+            lab = c.label(lang)
+            out[f"{lab} [{c.unit}]" if c.unit else lab] = c.key
+    return out
+
+
+_KEY_OF_LABEL = _labels()
+
+
 @dataclass
 class ProbeClient:
     url: str
@@ -103,9 +117,10 @@ class ProbeClient:
                     self.marker_z = float(m["position"][2])
                     self.marker_times.append((now, self.marker_z))
             elif kind.startswith("Gui") and isinstance(m.get("props"), dict):
-                hint = m["props"].get("hint")
-                if hint:
-                    self.controls[hint] = m
+                # a configuration control by its label (the lab shows no raw keys), else by its hint
+                key = _KEY_OF_LABEL.get(m["props"].get("label")) or m["props"].get("hint")
+                if key:
+                    self.controls[key] = m
                 if kind == "GuiMarkdownMessage":
                     self.markdown[m["uuid"]] = m["props"].get("_markdown", "")
             elif kind == "GuiUpdateMessage":
@@ -122,8 +137,23 @@ class ProbeClient:
             self.sphere_updates.append(now)
 
     async def set_control(self, hint: str, value: Any) -> float:
-        """Move the control whose hint is ``hint`` (its dotted key); returns the send time."""
-        uuid = self.controls[hint]["uuid"]
+        """Move the control of configuration key (or hint) ``hint``; returns the send time.
+
+        A choice may be given by its configuration value (``"constant"``): it is sent as the label
+        the dropdown shows, as a student's click would.
+        """
+        m = self.controls[hint]
+        uuid = m["uuid"]
+        options = m["props"].get("options")
+        if options is not None and value not in options:
+            from maglev.controls import CONTROLS
+
+            for c in CONTROLS:
+                if c.key == hint:
+                    for ch in c.choices:
+                        if ch.value == value:
+                            value = ch.pt if ch.pt in options else ch.en
+                    break
         t0 = time.monotonic()
         await self._ws.send(gui_update_message(uuid, value))
         return t0

@@ -118,6 +118,11 @@ class LabSession:
         self.sim = self.engine.Simulation(cfg)
         self.record_rate = rate
         self.history = History(tuple(self.sim.signals), int(self.settings.history_seconds * rate) + 1)
+        # the first seconds after a reset stay measurable after the ring has moved on: a worksheet's
+        # window [0.6, 1.0] s is still there when the student reads it a minute later
+        self.head = History(tuple(self.sim.signals), int(self.settings.measure_head_seconds * rate) + 1)
+        self.measure_from = 0.0  # start of the measurements' default window: the last reset or change
+        self.measure_window: tuple[float, float] | None = None  # the student's window [t0, t1] s, or None
         self.status = "tracking"
         self.problems = []
         self.version += 1
@@ -141,8 +146,11 @@ class LabSession:
         """Change the running simulation; returns the problems (and changes nothing) on bad input."""
         err_type = getattr(self.engine, "ConfigError", ValueError)
         locked = sorted(k for k in overrides if not self.is_open(k))
-        if locked:
-            self.problems = [f"{k}: locked by this worksheet step" for k in locked]
+        if locked:  # named by the control's label, in the student's language (never the raw key)
+            from app.live.i18n import t
+            from maglev.controls import label_of
+
+            self.problems = [f"{label_of(k, self.lang, self.cfg)}: {t('locked', self.lang)}" for k in locked]
             return self.problems
         with self.lock:
             try:
@@ -153,6 +161,8 @@ class LabSession:
             self.overrides.update(overrides)
             self.problems = []
             self.version += 1
+            if not all(k.startswith("disturbance.pulse_") for k in overrides):  # a poke is not a new setting
+                self.measure_from = float(self.sim.time)
             self._cpu_per_sim_s = 0.0  # measured again for the new settings
             return []
 
@@ -183,6 +193,8 @@ class LabSession:
         with self.lock:
             self.sim.reset()
             self.history.clear()
+            self.head.clear()
+            self.measure_from = 0.0
             self.status = "tracking"
             self.events = []
             self._last_tick = None
@@ -228,6 +240,9 @@ class LabSession:
             return False
         chunk = self.sim.advance(seconds)
         self.history.append(chunk.rows)  # the record's columns are the simulation's signals, in order
+        room = self.head.capacity - self.head.n
+        if room > 0:
+            self.head.append(chunk.rows[:room])
         self.status = chunk.status if chunk.status in STATUSES else "tracking"
         if chunk.events:
             self.events = (self.events + list(chunk.events))[-20:]
@@ -284,6 +299,91 @@ class LabSession:
 
         s = core_spectrum(t[-n:], y[-n:])
         return {"f": np.asarray(s["f"]), "amplitude": np.asarray(s["amplitude"])}
+
+    # -- measurements -----------------------------------------------------------------------
+    def window(self) -> tuple[float, float]:
+        """The measurements' window [t0, t1] in simulated seconds: the student's, else since the last change."""
+        with self.lock:
+            now = float(self.sim.time)
+            if self.measure_window is not None:
+                t0, t1 = self.measure_window
+                return float(t0), float(min(t1, now))
+            return float(self.measure_from), now
+
+    def set_measure_window(self, t0: float | None, t1: float | None = None) -> None:
+        """The student's window (None: back to "since the last change"); t1 None: up to now."""
+        with self.lock:
+            if t0 is None:
+                self.measure_window = None
+            else:
+                self.measure_window = (float(t0), float(t1) if t1 is not None else math.inf)
+
+    def record(self, t0: float, t1: float, names: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+        """The recorded signals over [t0, t1] (the first seconds after a reset, or the last ones).
+
+        Raises :class:`maglev.measurements.MeasureError` when the record no longer (or not yet) holds
+        the window, with the reason in words a student can act on.
+        """
+        from maglev.measurements import MeasureError
+
+        with self.lock:
+            now = float(self.sim.time)
+            for h in (self.head, self.history):
+                if h.n < 2:
+                    continue
+                t = h.block(names=("t",))[:, 0]
+                if t[0] <= t0 + 1.5 / self.record_rate and t1 <= t[-1] + 1e-9:
+                    data = h.block()
+                    sel = (data[:, h.col["t"]] >= t0 - 1e-12) & (data[:, h.col["t"]] <= t1 + 1e-12)
+                    rows = data[sel]
+                    return {n: rows[:, j] for n, j in h.col.items() if names is None or n in names or n == "t"}
+            if t1 > now + 1e-9:
+                raise MeasureError(f"not_yet:{t1:g}")
+            raise MeasureError(f"gone:{t0:g}")
+
+    def measure(self, what: str, window: tuple[float, float] | None = None, f_min: float = 0.0) -> float:
+        """``what`` (see :mod:`maglev.measurements`) on this session's own record over ``window``."""
+        from maglev.measurements import measure
+
+        t0, t1 = window if window is not None else self.window()
+        return measure(self.record(t0, t1), what, (t0, t1), f_min)
+
+    def measurements(self) -> dict[str, Any]:
+        """Every line of the Measurements panel over the current window: key -> value or an error word."""
+        from maglev.measurements import MeasureError, measure, readouts_for
+
+        t0, t1 = self.window()
+        out: dict[str, Any] = {"window": [t0, t1]}
+        try:
+            rec = self.record(t0, t1)
+        except MeasureError as exc:
+            out["error"] = str(exc)
+            return out
+        for r in readouts_for(self.history.names):
+            try:
+                out[r.key] = measure(rec, r.what, (t0, t1), r.f_min)
+            except (MeasureError, ValueError, FloatingPointError):
+                out[r.key] = None
+        return out
+
+    def setting_differences(self, wanted: dict[str, Any]) -> list[tuple[str, Any, Any]]:
+        """The settings of ``wanted`` this session does not run with: (key, current, wanted)."""
+        out = []
+        with self.lock:
+            cur = self.cfg
+            for k, v in wanted.items():
+                obj: Any = cur
+                try:
+                    for part in k.split("."):
+                        obj = getattr(obj, part)
+                except AttributeError:
+                    continue
+                same = obj == v
+                if isinstance(obj, (int, float)) and isinstance(v, (int, float)) and not isinstance(v, bool):
+                    same = math.isclose(float(obj), float(v), rel_tol=1e-9, abs_tol=1e-15)
+                if not same:
+                    out.append((k, obj, v))
+        return out
 
     # -- design -----------------------------------------------------------------------------
     def redesign(self, designer=None) -> dict | None:

@@ -17,10 +17,11 @@ from typing import Any, Callable
 import numpy as np
 import viser
 
-from app.live.geometry import layout_for, position_range, torus
+from app.live.geometry import layout_for, torus
 from app.live.i18n import LANGS, t
 from app.live.viser_compat import FrameBatch, set_markdown, set_position, set_uplot_data
 from app.live.session import TIME_SCALES, LabSession
+from maglev.controls import DESIGNED_GAINS, GROUPS, Control, controls_for, format_number, parse_numbers
 
 log = logging.getLogger("maglev.view")
 
@@ -64,6 +65,8 @@ class LabView:
         self.settings = manager.settings
         self._lock = threading.RLock()
         self._handles: dict[str, Any] = {}
+        self._locked: dict[str, Any] = {}  # locked controls (text showing the value): key -> handle
+        self._pending: dict[str, Any] = {}  # "computing the design..." notes of gains shown once designed
         self._plots: dict[str, Any] = {}
         self._built_version = -1
         self._last_readout = 0.0
@@ -74,6 +77,8 @@ class LabView:
         # spectra of many students are spread over the period, not all in one frame
         self._last_spectrum = time.monotonic() - random.random() * manager.settings.spectrum_period
         self._last_x = self._last_xr = math.nan
+        self._last_measure = time.monotonic() - random.random()  # spread over the second, as the spectra
+        self._measure_stamp: tuple | None = None
         self._vlim: tuple | None = None  # the +-v_max lines of the voltage plot (float32, reused)
         # what the plots and the spectrum last showed (LabSession.record_stamp): a paused session's
         # unchanged plots are not sent again 15 times a second
@@ -105,8 +110,11 @@ class LabView:
             self.client.gui.reset()
             self.client.scene.reset()
             self._handles.clear()
+            self._locked.clear()
+            self._pending.clear()
             self._plots.clear()
             self._design_shown = None
+            self._last_x = self._last_xr = math.nan  # new scene: send the positions again
             self.build()
 
     def _L(self, key: str, **fmt) -> str:
@@ -187,7 +195,7 @@ class LabView:
         with tabs.add_tab(self._L("tab_lab"), viser.Icon.FLASK):
             self._build_lab_tab(g)
         with tabs.add_tab(self._L("tab_controller"), viser.Icon.ADJUSTMENTS):
-            self._build_controller_tab(g, cfg)
+            self._build_controls(g, cfg, "controller")
         with tabs.add_tab(self._L("tab_reference"), viser.Icon.TARGET):
             self._build_reference_tab(g, cfg)
         with tabs.add_tab(self._L("tab_disturbance"), viser.Icon.BOLT):
@@ -195,35 +203,66 @@ class LabView:
         panel = g.add_panel()
         with panel.add_tab(self._L("tab_plots"), viser.Icon.CHART_LINE):
             self._build_plots(g, cfg)
+        with panel.add_tab(self._L("tab_measure"), viser.Icon.RULER_MEASURE):
+            self._build_measure_panel(g)
         with panel.add_tab(self._L("tab_design"), viser.Icon.MATH_FUNCTION):
             self._build_design_panel(g, cfg)
         panel.dock_right()
         panel.set_width(470)
-        if ses.open_keys is not None:  # a worksheet step: the controls it locks are shown disabled
-            for key, h in self._handles.items():
-                if (key == "preset" or "." in key) and not ses.is_open(key) and hasattr(h, "disabled"):
-                    h.disabled = True
+        if ses.open_keys is not None and "preset" in self._handles:  # a worksheet step fixes the preset
+            self._handles["preset"].disabled = True
 
     # -- one control, bound to a dotted configuration key -------------------------------------
-    def _on(self, handle, fn: Callable[[Any], None]):
+    def _on(self, handle, c: Control | None, convert: Callable[[Any], Any]):
+        """On a student's move: the converted value goes to the session; a refusal puts the widget back."""
         @handle.on_update
         def _(event) -> None:
             if event.client is None:  # a value the server set (never a student's move)
                 return
             self.session.touch()
             try:
-                fn(handle.value)
+                if c is None:
+                    convert(handle.value)
+                    return
+                try:
+                    value = convert(handle.value)
+                except ValueError as exc:
+                    self._show_problems([f"{self._label(c)}: {exc}"])
+                    return
+                problems = self._apply({c.key: value})
+                if problems:
+                    self._restore(c, handle)
+                elif c.rebuild:
+                    self.manager.rebuild_views(self.session)
             except Exception:  # never let a callback take the lab down
                 log.exception("control %s", getattr(handle, "label", "?"))
         return handle
 
-    def _apply(self, overrides: dict[str, Any]) -> None:
+    def _restore(self, c: Control, handle) -> None:
+        """Show the value the simulation runs with again (after a refused input)."""
+        value = _dotted(self.session.cfg, c.key)
+        try:
+            if c.kind in ("slider", "number"):
+                v = value if value is not None else self._designed(c)
+                if v is not None:
+                    handle.value = float(v) * c.scale
+            elif c.kind == "choice":
+                handle.value = c.choice_label(value, self.lang)
+            elif c.kind == "toggle":
+                handle.value = bool(value)
+            elif c.kind == "numbers":
+                handle.value = self._numbers_text(value)
+        except Exception:  # a removed handle (a rebuild in between)
+            pass
+
+    def _apply(self, overrides: dict[str, Any]) -> list[str]:
         self.session.touch()  # the buttons that apply (designed gains) come here without _on
         problems = self.session.apply(overrides)
         self._show_problems(problems)
         if not problems:
             self.manager.design_soon(self.session)
             self.manager.kick(self.session)  # show the effect now, not at the next frame
+        return problems
 
     def _show_problems(self, problems: list[str]) -> None:
         h = self._handles.get("problems")
@@ -235,44 +274,18 @@ class LabView:
         else:
             h.visible = False
 
-    def _slider(self, g, key: str, label: str, lo: float, hi: float, step: float, scale: float = 1.0,
-                value: float | None = None, hint: str | None = None):
-        cur = value if value is not None else _dotted(self.session.cfg, key)
-        cur = _finite(cur, lo / scale if scale else lo) * scale
-        lo2, hi2 = min(lo, cur), max(hi, cur)
-        cur = round(cur / step) * step if step else cur
-        h = g.add_slider(label, min=lo2, max=hi2, step=step, initial_value=min(max(cur, lo2), hi2), hint=hint or key)
-        self._handles[key] = h
-        return self._on(h, lambda v: self._apply({key: float(v) / scale}))
-
-    def _poles_input(self, g, key: str, label: str):
-        """A text field of explicit real poles [1/s], comma-separated; empty: the design's own poles."""
-        cur = _dotted(self.session.cfg, key)
-        h = g.add_text(label, initial_value=", ".join(f"{p:g}" for p in cur) if cur else "", hint=key)
-        self._handles[key] = h
-
-        def set_poles(text: str) -> None:
-            parts = [t for t in text.replace(";", ",").replace(" ", ",").split(",") if t]
-            try:
-                poles = [float(t) for t in parts]
-            except ValueError:
-                self._show_problems([f"{key}: {self._L('poles_bad')}"])
-                return
-            self._apply({key: poles or None})
-        return self._on(h, set_poles)
-
     # -- tabs ---------------------------------------------------------------------------------
     def _build_lab_tab(self, g) -> None:
         ses = self.session
         lang = g.add_dropdown(self._L("language"), tuple(LANGS.values()), initial_value=LANGS[self.lang], hint="lang")
         self._handles["lang"] = lang
-        self._on(lang, lambda v: self._set_lang(next(k for k, name in LANGS.items() if name == v)))
+        self._on(lang, None, lambda v: self._set_lang(next(k for k, name in LANGS.items() if name == v)))
         presets = tuple(self.manager.presets())
         if ses.preset not in presets:
             presets = (ses.preset,) + presets
         pre = g.add_dropdown(self._L("preset"), presets, initial_value=ses.preset, hint="preset")
         self._handles["preset"] = pre
-        self._on(pre, lambda v: self.manager.switch_preset(ses, v))
+        self._on(pre, None, lambda v: self.manager.switch_preset(ses, v))
         tb = g.add_button_group(self._L("time"), (self._L("run"), self._L("pause"), self._L("step"), self._L("reset")),
                                 hint=self._L("step_hint"))
         self._handles["time_buttons"] = tb
@@ -297,12 +310,12 @@ class LabView:
 
         def set_scale(v):
             ses.time_scale = next(s for s, lab in _SCALE_LABELS.items() if lab == v)
-        self._on(ts, set_scale)
+        self._on(ts, None, set_scale)
         with g.add_folder(self._L("export"), expand_by_default=False):
             secs = g.add_slider(self._L("export_seconds"), min=0.1, max=float(self.settings.history_seconds),
                                 step=0.1, initial_value=float(ses.export_seconds))
             self._handles["export_seconds"] = secs
-            self._on(secs, lambda v: setattr(ses, "export_seconds", float(v)))
+            self._on(secs, None, lambda v: setattr(ses, "export_seconds", float(v)))
             for fmt in ("csv", "json"):
                 b = g.add_button(self._L(f"export_{fmt}"), icon=viser.Icon.DOWNLOAD)
                 b.on_click(lambda event, fmt=fmt: self._export(event, fmt))
@@ -316,109 +329,168 @@ class LabView:
         self.lang = lang
         self.rebuild()
 
-    def _build_controller_tab(self, g, cfg) -> None:
-        with g.add_folder(self._L("sampling")):
-            self._slider(g, "sampling.f0", self._L("f0"), 200.0, 20000.0, 50.0)
-            self._slider(g, "limits.v_max", self._L("v_max"), 1.0, 200.0, 1.0)
-        arch = cfg.architecture
-        if arch == "cascade":
-            gains = ((self.session.design or {}).get("gains") or {})
-            with g.add_folder(self._L("inner")):
-                self._slider(g, "inner.settling_time", self._L("inner_ts"), 1.0, 50.0, 0.5, scale=1e3)
-                self._slider(g, "inner.bandwidth_hz", self._L("inner_bw"), 10.0, 1000.0, 5.0)
-                self._gain_inputs(g, "inner", gains.get("inner") or {})
-            with g.add_folder(self._L("outer")):
-                kinds = ("pid", "pd", "none")
-                ok = g.add_dropdown(self._L("outer_kind"), kinds, initial_value=cfg.outer.kind, hint="outer.kind")
-                self._handles["outer.kind"] = ok
-                self._on(ok, lambda v: (self._apply({"outer.kind": v}), self.manager.rebuild_views(self.session)))
-                if cfg.outer.kind != "none":
-                    self._slider(g, "outer.settling_time", self._L("outer_ts"), 20.0, 1000.0, 5.0, scale=1e3)
-                    if cfg.outer.kind == "pd":
-                        self._slider(g, "outer.overshoot", self._L("outer_os"), 0.5, 40.0, 0.5, scale=100.0)
-                    self._gain_inputs(g, "outer", gains.get("outer") or {})
-        elif arch == "state_feedback":
-            with g.add_folder(self._L("sf")):
-                self._slider(g, "state_feedback.settling_time", self._L("sf_ts"), 0.05, 3.0, 0.01)
-                self._poles_input(g, "state_feedback.poles", self._L("sf_poles"))
-                d = g.add_dropdown(self._L("sf_design"), ("place", "lqr"), initial_value=cfg.state_feedback.design,
-                                   hint="state_feedback.design")
-                self._on(d, lambda v: self._apply({"state_feedback.design": v}))
-                ob = g.add_checkbox(self._L("obs_on"), initial_value=bool(cfg.observer.enabled), hint="observer.enabled")
-                self._on(ob, lambda v: self._apply({"observer.enabled": bool(v)}))
-                self._slider(g, "observer.time_factor", self._L("obs_factor"), 0.1, 2.0, 0.05)
-                self._poles_input(g, "observer.poles", self._L("obs_poles"))
-        elif arch == "ts_fuzzy":
-            with g.add_folder(self._L("fuzzy")):
-                self._slider(g, "fuzzy.gamma", self._L("gamma"), 0.1, 5.0, 0.01)
-                self._slider(g, "fuzzy.beta", self._L("beta"), 10.0, 1000.0, 5.0)
-                self._slider(g, "fuzzy.sigma", self._L("sigma"), 0.01, 2.0, 0.01)
-                th = g.add_dropdown(self._L("theorem"), ("2.1", "2.2"), initial_value=cfg.fuzzy.theorem, hint="fuzzy.theorem")
-                self._on(th, lambda v: self._apply({"fuzzy.theorem": v}))
-                gs = g.add_dropdown(self._L("fuzzy_gains"), ("designed", "printed"), initial_value=cfg.fuzzy.gains,
-                                    hint="fuzzy.gains")
-                self._on(gs, lambda v: self._apply({"fuzzy.gains": v}))
+    # -- the controls, from maglev.controls (one table for the view, the locks and labs check) -------
+    def _build_controls(self, g, cfg, tab: str) -> None:
+        """Every control of ``tab`` that acts in this configuration, grouped in folders."""
+        groups: dict[str, list[Control]] = {}
+        for c in controls_for(cfg):
+            if c.tab == tab:
+                groups.setdefault(c.group, []).append(c)
+        for group, items in groups.items():
+            pt, en = GROUPS.get(group, (group, group))
+            with g.add_folder(en if self.lang == "en" else pt):
+                for c in items:
+                    self._control(g, c)
+                if group in DESIGNED_GAINS and any(k in {c.key for c in items} for k in DESIGNED_GAINS[group]):
+                    self._designed_button(g, group)
+        if tab == "reference" and not any(c.tab == "reference" for c in controls_for(cfg)):
+            if cfg.architecture == "ts_fuzzy":  # Elias et al.: regulation at the operating point y0
+                g.add_markdown(self._L("ref_regulation", y0=format_number(cfg.plant.y0 * 1e3, self.lang)))
+            else:
+                g.add_markdown(self._L("ref_none"))
 
-    def _gain_inputs(self, g, loop: str, designed: dict) -> None:
-        """Kp, Ti, Td: designed values shown; typing one makes it a manual override."""
+    def _control(self, g, c: Control):
+        """One widget for one control: enabled if the worksheet step leaves it open, else shown locked."""
         cfg = self.session.cfg
-        sec = getattr(cfg, loop)
-        for name in ("kp", "ti", "td"):
-            key = f"{loop}.{name}"
-            manual = getattr(sec, name)
-            val = manual if manual is not None else designed.get(name)
-            h = g.add_number(f"{name.upper()[0]}{name[1:]} ({loop})", _finite(val), hint=key)
-            self._handles[key] = h
-            self._on(h, lambda v, key=key: self._apply({key: float(v)}))
-        b = g.add_button(self._L("designed_gains"), icon=viser.Icon.REFRESH)
-        b.on_click(lambda _e, loop=loop: self._apply({f"{loop}.kp": None, f"{loop}.ti": None, f"{loop}.td": None}))
+        label = self._label(c)
+        value = _dotted(cfg, c.key)
+        hint = c.hint(self.lang) or None
+        if not self.session.is_open(c.key):
+            # a locked control is text that cannot be edited: a disabled slider still takes typing in
+            # its number box in viser's client (the value shown then differs from the one simulated)
+            h = g.add_text(label, initial_value=self._shown(c, value), disabled=True,
+                           hint=self._L("locked_hint"))
+            self._handles[c.key] = h
+            self._locked[c.key] = h
+            return h
+        if c.kind == "slider":
+            lo, hi = c.range(cfg)
+            cur = _finite(value, lo / c.scale if lo is not None else 0.0) * c.scale
+            lo2, hi2 = min(lo, cur), max(hi, cur)
+            step = c.step or (hi2 - lo2) / 100
+            cur = min(max(round(cur / step) * step, lo2), hi2)
+            h = g.add_slider(label, min=lo2, max=hi2, step=step, initial_value=cur, hint=hint)
+            self._on(h, c, lambda v: float(v) / c.scale)
+        elif c.kind == "choice":
+            labels = tuple(ch.label(self.lang) for ch in c.choices)
+            h = g.add_dropdown(label, labels, initial_value=c.choice_label(value, self.lang), hint=hint)
+            self._on(h, c, lambda v: next(ch.value for ch in c.choices if ch.label(self.lang) == v))
+        elif c.kind == "toggle":
+            h = g.add_checkbox(label, initial_value=bool(value), hint=hint)
+            self._on(h, c, bool)
+        elif c.kind == "number":
+            shown = value if value is not None else self._designed(c)
+            h = g.add_number(label, _finite(shown) * c.scale, hint=hint,
+                             visible=shown is not None)  # hidden while the design is computed
+            if shown is None:
+                self._pending[c.key] = g.add_markdown(f"{label}: *{self._L('design_wait')}*")
+            self._on(h, c, lambda v: float(v) / c.scale)
+        elif c.kind == "numbers":
+            shown = value if value is not None else None
+            h = g.add_text(label, initial_value=self._numbers_text(shown), hint=hint or self._L("numbers_hint"))
+
+            def parse(text: str, c=c):
+                vals = parse_numbers(text, c.count)
+                if not vals:
+                    return None
+                if c.count == 1:
+                    if len(vals) != 1:
+                        raise ValueError(self._L("one_number"))
+                    return vals[0]
+                return vals
+            self._on(h, c, parse)
+        else:  # pragma: no cover - the table's kinds are checked by tests
+            raise ValueError(f"unknown control kind {c.kind!r}")
+        self._handles[c.key] = h
+        return h
+
+    def _label(self, c: Control) -> str:
+        return f"{c.label(self.lang)} [{c.unit}]" if c.unit else c.label(self.lang)
+
+    def _shown(self, c: Control, value) -> str:
+        if value is None and c.designed:
+            value = self._designed(c)
+            if value is None:
+                return self._L("design_wait")
+        return c.shown(value, self.lang)
+
+    def _numbers_text(self, vals) -> str:
+        if vals is None:
+            return ""
+        vals = vals if isinstance(vals, (list, tuple)) else [vals]
+        return "; ".join(format_number(float(v), self.lang, 6) for v in vals)
+
+    def _designed(self, c: Control):
+        """The value a control shows while its field is None: the design's (or the plant's) value."""
+        if not c.designed:
+            return None
+        if c.designed.startswith("plant."):
+            return _dotted(self.session.cfg, c.designed)
+        cur: Any = self.session.design
+        for part in ("gains." + c.designed if c.designed == "prefilter_tau" else c.designed).split("."):
+            if part == "prefilter_tau":
+                cur = ((cur or {}).get("prefilter") or {}).get("tau")
+                break
+            if not isinstance(cur, dict):
+                return None
+            cur = cur.get(part)
+        if isinstance(cur, (int, float)) and not isinstance(cur, bool) and math.isfinite(cur):
+            return float(cur)
+        if isinstance(cur, list) and all(isinstance(v, (int, float)) for v in cur):
+            return cur
+        return None
+
+    def _show_designed_values(self) -> None:
+        """Controls whose field is None show the design's value once it is known."""
+        cfg = self.session.cfg
+        for c in controls_for(cfg):
+            if not c.designed or _dotted(cfg, c.key) is not None:
+                continue
+            h = self._handles.get(c.key)
+            v = self._designed(c)
+            if h is None or v is None or getattr(getattr(h, "_impl", None), "removed", False):
+                continue
+            if c.key in self._locked:
+                h.value = c.shown(v, self.lang)
+            elif c.kind == "number":
+                h.value = float(v) * c.scale
+                h.visible = True
+                note = self._pending.pop(c.key, None)
+                if note is not None:
+                    note.visible = False
+
+    def _designed_button(self, g, group: str) -> None:
+        keys = DESIGNED_GAINS[group]
+        b = g.add_button(self._L("designed_gains"), icon=viser.Icon.REFRESH,
+                         disabled=not all(self.session.is_open(k) for k in keys))
+        self._handles[f"designed:{group}"] = b
+
+        @b.on_click
+        def _(_e) -> None:
+            if all(self.session.is_open(k) for k in keys):
+                self._apply({k: None for k in keys})
 
     def _build_reference_tab(self, g, cfg) -> None:
-        kinds = ("constant", "step", "square", "triangle", "sine")
-        k = g.add_dropdown(self._L("ref_kind"), kinds, initial_value=cfg.reference.kind, hint="reference.kind")
-        self._handles["reference.kind"] = k
-        self._on(k, lambda v: self._apply({"reference.kind": v}))
-        current = cfg.architecture == "cascade" and cfg.outer.kind == "none"
-        if cfg.architecture == "ts_fuzzy":  # Elias et al.: regulation at the operating point y0
-            g.add_markdown(self._L("ref_regulation", y0=f"{cfg.plant.y0 * 1e3:g}"))
-            return
-        if cfg.architecture == "state_feedback":  # Specht: the reference is a deviation from p0
-            span = (position_range(cfg)[1] - position_range(cfg)[0]) / 4 * 1e3
-            self._slider(g, "reference.mean", self._L("ref_mean_dev"), -round(span), round(span), 0.5, scale=1e3)
-            self._slider(g, "reference.amplitude", self._L("ref_amplitude"), -round(span), round(span), 0.5, scale=1e3)
-        elif current:  # the current loop alone: the reference is a current [A]
-            self._slider(g, "reference.mean", self._L("ref_mean_a"), -2.0, 2.0, 0.01)
-            self._slider(g, "reference.amplitude", self._L("ref_amplitude_a"), 0.0, 2.0, 0.01)
-        else:
-            lo, hi = position_range(cfg)
-            lo_mm, hi_mm = math.ceil(lo * 1e4) / 10, math.floor(hi * 1e4) / 10  # within the travel, 0.1 mm
-            self._slider(g, "reference.mean", self._L("ref_mean"), lo_mm, hi_mm, 0.1, scale=1e3)
-            self._slider(g, "reference.amplitude", self._L("ref_amplitude"), 0.0,
-                         max(1.0, math.floor((hi_mm - lo_mm) / 4)), 0.1, scale=1e3)
-        self._slider(g, "reference.frequency", self._L("ref_frequency"), 0.1, 50.0, 0.1)
-        if "step_time" in type(cfg.reference).model_fields:
-            self._slider(g, "reference.step_time", self._L("ref_step_time"), 0.0, 5.0, 0.05)
+        self._build_controls(g, cfg, "reference")
 
     def _build_disturbance_tab(self, g, cfg) -> None:
         ses = self.session
-        with g.add_folder(self._L("poke")):
-            f = g.add_slider(self._L("pulse_force"), min=-50.0, max=50.0, step=0.5, initial_value=10.0,
-                             hint="disturbance.pulse_force")
-            d = g.add_slider(self._L("pulse_duration"), min=1.0, max=100.0, step=1.0, initial_value=10.0,
-                             hint="disturbance.pulse_duration")
-            self._handles["pulse_force"], self._handles["pulse_duration"] = f, d
-            b = g.add_button(self._L("poke"), icon=viser.Icon.HAND_FINGER)
-            self._handles["poke"] = b
+        poke_keys = ("disturbance.pulse_force", "disturbance.pulse_start", "disturbance.pulse_duration")
+        if controls_for(cfg) and any(c.key == "disturbance.vibration_amplitude" for c in controls_for(cfg)):
+            with g.add_folder(self._L("poke")):
+                f = g.add_slider(self._L("pulse_force"), min=-50.0, max=50.0, step=0.5, initial_value=10.0)
+                d = g.add_slider(self._L("pulse_duration"), min=1.0, max=100.0, step=1.0, initial_value=10.0)
+                self._handles["pulse_force"], self._handles["pulse_duration"] = f, d
+                locked = not all(ses.is_open(k) for k in poke_keys)
+                b = g.add_button(self._L("poke"), icon=viser.Icon.HAND_FINGER, disabled=locked,
+                                 hint=self._L("locked_hint") if locked else None)
+                self._handles["poke"] = b
 
-            @b.on_click
-            def _(_e) -> None:
-                ses.touch()
-                self._show_problems(ses.poke(f.value * 1e-3, d.value * 1e-3))
-        self._slider(g, "disturbance.vibration_amplitude", self._L("vib_amp"), 0.0, 20.0, 0.1, scale=1e3)
-        self._slider(g, "disturbance.vibration_frequency", self._L("vib_freq"), 0.5, 500.0, 0.5)
-        self._slider(g, "disturbance.mass_factor", self._L("mass_factor"), 0.5, 2.0, 0.01)
-        self._slider(g, "disturbance.noise_x", self._L("noise_x"), 0.0, 0.5, 0.001, scale=1e3)
-        self._slider(g, "disturbance.noise_i", self._L("noise_i"), 0.0, 50.0, 0.1, scale=1e3)
+                @b.on_click
+                def _(_e) -> None:
+                    ses.touch()
+                    self._show_problems(ses.poke(f.value * 1e-3, d.value * 1e-3))
+        self._build_controls(g, cfg, "disturbance")
 
     # -- plots ------------------------------------------------------------------------------------
     def _build_plots(self, g, cfg) -> None:
@@ -446,6 +518,59 @@ class LabView:
                                        title=self._L("plot_v"), **vcommon)
         self._plots["u"] = g.add_uplot((empty, empty), series(("u", "#444444", 1.5)), title=self._L("plot_u"), **common)
 
+    def _build_measure_panel(self, g) -> None:
+        """The Measurements tab: the eq. 80 powers, peaks, means, frequencies, step figures and
+        contacts over a window the student sees and sets (default: since the last change or reset)."""
+        ses = self.session
+        self._measure_stamp = None
+        self._handles["measure_md"] = g.add_markdown(self._L("measure_wait"))
+        t0 = g.add_number(self._L("window_from"), 0.0, min=0.0, step=0.01)
+        t1 = g.add_number(self._L("window_to"), 0.0, min=0.0, step=0.01, hint=self._L("window_to_hint"))
+        self._handles["window_from"], self._handles["window_to"] = t0, t1
+        b = g.add_button_group(self._L("window"), (self._L("window_set"), self._L("window_now"), self._L("window_all")))
+        self._handles["window_buttons"] = b
+
+        @b.on_click
+        def _(event) -> None:
+            ses.touch()
+            v = event.target.value
+            if v == self._L("window_set"):
+                a, z = float(t0.value), float(t1.value)
+                if z and z <= a:
+                    self._show_problems([self._L("window_bad")])
+                    return
+                ses.set_measure_window(a, z or None)
+            elif v == self._L("window_now"):
+                ses.set_measure_window(None)
+                ses.measure_from = float(ses.sim.time)
+            else:
+                ses.set_measure_window(0.0, None)
+            self._show_problems([])
+            self._measure_stamp = None
+            self._push_measurements()
+
+    def _push_measurements(self) -> None:
+        from maglev.measurements import READOUT_BY_KEY
+
+        md = self._handles.get("measure_md")
+        if md is None:
+            return
+        m = self.session.measurements()
+        t0, t1 = m.pop("window")
+        L = self.lang
+        head = self._L("window_shown", t0=format_number(t0, L, 4), t1=format_number(t1, L, 4))
+        if "error" in m:
+            kind, _, at = m["error"].partition(":")
+            lines = [head, "", self._L("window_" + kind if kind in ("gone", "not_yet") else "measure_wait",
+                                       t=format_number(float(at or 0), L, 4))]
+        else:
+            lines = [head, "", f"| {self._L('measure_what')} | {self._L('measure_value')} |", "|---|---|"]
+            for key, v in m.items():
+                r = READOUT_BY_KEY[key]
+                val = "—" if v is None else f"{format_number(v * r.scale, L, 4)} {r.unit}".strip()
+                lines.append(f"| {r.label(L)} | <span data-measure='{key}'>{val}</span> |")
+        set_markdown(md, "\n".join(lines))
+
     def _build_design_panel(self, g, cfg) -> None:
         self._handles["design_md"] = g.add_markdown(self._L("design_wait"))
         empty = np.ones(2)
@@ -461,7 +586,7 @@ class LabView:
         def set_sig(v):
             self.session.spectrum_signal = v
             self._last_spectrum = 0.0
-        self._on(sp, set_sig)
+        self._on(sp, None, set_sig)
         self._plots["spectrum"] = g.add_uplot(
             (np.array([1.0, 10.0]), empty, empty), ({"label": "f [Hz]"}, {"label": "|Y| [dB]", "stroke": "#c46a1f", "width": 1.5},
                                              {"label": self._L("nyquist"), "stroke": "#d62828", "width": 1}),
@@ -483,7 +608,7 @@ class LabView:
         xr = r.get("x_ref")
         xs = _fmt(x * 1e3 if x is not None else None) + " mm"
         xrs = _fmt(xr * 1e3 if xr is not None else None) + " mm"
-        text = (f"{self._L('status')}: <b style='color:{color}' data-status='{st}'>{word}</b> (`{st}`)  \n"
+        text = (f"{self._L('status')}: <b style='color:{color}' data-status='{st}'>{word}</b>  \n"
                 f"t = {_fmt(ses.sim.time, 5)} s · x = {xs} · x_ref = {xrs}  \n"
                 f"i = {_fmt(r.get('i'))} A · v = {_fmt(r.get('v'))} V · u = {_fmt(r.get('u'))}")
         if ses.cpu_limited and ses.running:
@@ -530,6 +655,12 @@ class LabView:
             if now - self._last_readout >= 1.0 / self.settings.readout_rate:
                 self._last_readout = now
                 set_markdown(self._handles["readout"], self._readout_text())
+            if now - self._last_measure >= 1.0:
+                self._last_measure = now
+                stamp = (ses.record_stamp(), ses.window())
+                if stamp != self._measure_stamp:
+                    self._measure_stamp = stamp
+                    self._push_measurements()
             if now - self._last_spectrum >= self.settings.spectrum_period:
                 self._last_spectrum = now
                 stamp = (ses.record_stamp(), ses.spectrum_signal)
@@ -580,17 +711,29 @@ class LabView:
         """After a change from elsewhere (another tab of this session, a reset), show the current values."""
         self._built_version = self.session.version
         cfg = self.session.cfg
-        for key, h in list(self._handles.items()):
-            if "." not in key or not hasattr(h, "value") or getattr(getattr(h, "_impl", None), "removed", False):
-                continue  # not a configuration control, or removed by a rebuild (a preset switch)
+        for c in controls_for(cfg):
+            h = self._handles.get(c.key)
+            if h is None or getattr(getattr(h, "_impl", None), "removed", False):
+                continue  # no widget, or removed by a rebuild (a preset switch)
+            v = _dotted(cfg, c.key)
             try:
-                v = _dotted(cfg, key)
-            except AttributeError:
-                continue
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and hasattr(h, "min"):
-                continue  # sliders keep what the student set (scaled units)
-            if v is not None and isinstance(h.value, type(v)) and h.value != v:
-                h.value = v
+                if c.key in self._locked:
+                    want: Any = self._shown(c, v)
+                elif c.kind in ("slider", "number"):
+                    v = v if v is not None else self._designed(c)
+                    if v is None or abs(float(h.value) - float(v) * c.scale) <= 0.5 * (c.step or 0.0) + 1e-12 * abs(float(h.value)):
+                        continue
+                    want = float(v) * c.scale
+                elif c.kind == "choice":
+                    want = c.choice_label(v, self.lang)
+                elif c.kind == "toggle":
+                    want = bool(v)
+                else:
+                    want = self._numbers_text(v)
+                if h.value != want:
+                    h.value = want
+            except Exception:  # a value the widget cannot show: leave it
+                log.debug("sync %s", c.key, exc_info=True)
 
     # ------------------------------------------------------------------------------------
     # design panel
@@ -633,12 +776,9 @@ class LabView:
         for loop in ("inner", "outer"):
             gl = gains.get(loop)
             if isinstance(gl, dict) and "kp" in gl:
-                lines.append(f"- {loop}: Kp = {_fmt(gl.get('kp'))}, Ti = {_fmt(gl.get('ti'))} s, Td = {_fmt(gl.get('td'))} s")
-                for name in ("kp", "ti", "td"):
-                    h = self._handles.get(f"{loop}.{name}")
-                    v = gl.get(name)
-                    if h is not None and v is not None and math.isfinite(v) and getattr(ses.cfg, loop).__dict__.get(name) is None:
-                        h.value = float(v)
+                lines.append(f"- {self._L('loop_' + loop)}: K_p = {_fmt(gl.get('kp'))}, T_i = {_fmt(_ms(gl.get('ti')))} ms,"
+                             f" T_d = {_fmt(_ms(gl.get('td')))} ms")
+        self._show_designed_values()
         if rep.get("problems"):
             lines.append("⚠ " + "; ".join(map(str, rep["problems"])))
         bode_name, bode = next(((k, v) for k, v in figs.items() if isinstance(v, dict) and "omega" in v

@@ -80,6 +80,9 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
                     out = list(labs.sessions)
                 elif op == "export":
                     out = labs.session_export(req["sid"], req["fmt"], req.get("seconds"))
+                elif op == "measure":
+                    out = labs.session_measure(req["sid"], req["what"], req.get("window"), req.get("f_min", 0.0),
+                                               req.get("wanted"))
                 elif op == "stats":
                     out = labs.stats()
                 else:
@@ -236,6 +239,10 @@ class LabRouter:
     def session_export(self, sid: str, fmt: str, seconds: float | None):
         w = self._worker_of(sid, create=False)
         return w.call("export", sid=sid, fmt=fmt, seconds=seconds) if w else None
+
+    def session_measure(self, sid: str, what: str, window, f_min: float = 0.0, wanted: dict | None = None):
+        w = self._worker_of(sid, create=False)
+        return w.call("measure", sid=sid, what=what, window=window, f_min=f_min, wanted=wanted) if w else None
 
     def stats(self) -> dict:
         live, ft, cpu, pauses = 0, [], {}, []

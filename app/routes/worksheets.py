@@ -120,7 +120,7 @@ T = {
            "to_lab": "Abrir esta etapa no laboratório", "check": "Verificar", "hint": "Dica",
            "answer": "Sua resposta", "settings": "Ajustes desta etapa", "lab": "Laboratório ao vivo",
            "lab_of": "etapa", "attempts": "{n}ª tentativa", "attempt1": "1ª tentativa", "reproduce": "Da fonte, calculado pelo simulador",
-           "readout": "leia no laboratório:", "no_hint": "Não há mais dicas.", "need_name":
+           "readout": "leia no laboratório, na aba Medições:", "window": "(janela de medição: de t = {t0} s a t = {t1} s)", "no_hint": "Não há mais dicas.", "need_name":
            "Informe seu nome acima antes de responder.", "intro": "Introdução", "step": "Etapa",
            "correct": "Correto", "wrong": "Ainda não", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum",
            "queued": "Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível agora)."},
@@ -129,7 +129,7 @@ T = {
            "to_lab": "Open this step in the lab", "check": "Check", "hint": "Hint",
            "answer": "Your answer", "settings": "Settings of this step", "lab": "Live lab",
            "lab_of": "step", "attempts": "attempt {n}", "attempt1": "first attempt", "reproduce": "From the source, computed by the simulator",
-           "readout": "read in the lab:", "no_hint": "No more hints.", "need_name":
+           "readout": "read in the lab, Measurements tab:", "window": "(measurement window: from t = {t0} s to t = {t1} s)", "no_hint": "No more hints.", "need_name":
            "Give your name above before answering.", "intro": "Introduction", "step": "Step",
            "correct": "Correct", "wrong": "Not yet", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none",
            "queued": "Answer saved; it will reach the instructor shortly (the database is unavailable right now)."},
@@ -145,7 +145,25 @@ def _unit(u: str) -> str:
     return u
 
 
-def _question_html(ws_id: str, step: str, q: dict, lang: str) -> str:
+def _readout_html(q: dict, meas: dict | None, lang: str) -> str:
+    """Where to read a measured answer: the Measurements panel's line by its label, and the window."""
+    from maglev.controls import format_number
+    from maglev.measurements import READOUT_BY_KEY
+
+    if q["kind"] != "measure":
+        return ""
+    t = T[lang]
+    r = READOUT_BY_KEY.get((meas or {}).get("readout") or q.get("readout") or "")
+    name = html.escape(r.label(lang)) if r is not None else html.escape(q.get("readout") or "")
+    win = ""
+    if meas:
+        t0, t1 = (format_number(v, lang, 4) for v in meas["window"])
+        win = " " + t["window"].format(t0=t0, t1=t1)
+    return (f"<p class='readout'>{t['readout']} <strong data-readout='{html.escape(r.key if r else '')}'>{name}</strong>"
+            f"{html.escape(win)}</p>")
+
+
+def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None = None) -> str:
     t = T[lang]
     qid = html.escape(q["id"])
     name = f"a-{html.escape(step)}-{qid}"
@@ -157,8 +175,7 @@ def _question_html(ws_id: str, step: str, q: dict, lang: str) -> str:
         unit = f"<span class='unit'>{html.escape(_unit(q['unit']))}</span>" if q.get("unit") else ""
         box = (f"<label class='num'><span class='sr'>{t['answer']}</span><input type='text' name='{name}' "
                f"inputmode='decimal' autocomplete='off' placeholder='{t['answer']}' size='14'> {unit}</label>")
-    readout = (f"<p class='readout'>{t['readout']} <code>{html.escape(q['readout'])}</code></p>"
-               if q.get("readout") else "")
+    readout = _readout_html(q, meas, lang)
     hint = (f"<button type='button' class='hint-btn' data-n='0' data-max='{q['n_hints']}'>{t['hint']}</button>"
             if q.get("n_hints") else "")
     return (f"<form class='question' data-step='{html.escape(step)}' data-question='{qid}' data-kind='{q['kind']}'>"
@@ -181,7 +198,7 @@ def _step_html(ws, ws_id: str, n: int, s: dict, lang: str) -> str:
         except Exception as exc:  # noqa: BLE001 - shown, not fatal
             repro = f"<p class='error'>{html.escape(str(exc))}</p>"
         repro = f"<details class='repro-box' open><summary>{t['reproduce']}</summary>{repro}</details>"
-    qs = "".join(_question_html(ws_id, s["id"], q, lang) for q in s["questions"])
+    qs = "".join(_question_html(ws_id, s["id"], q, lang, ws.measurement(s["id"], q["id"])) for q in s["questions"])
     return (f"<section class='step' id='step-{sid}' data-step='{sid}'><h2><span class='n'>{n}</span> "
             f"{html.escape(s['title'] or s['id'])}</h2><div class='md'>{render_text(s['text'])}</div>{do_html}"
             f"<p><button type='button' class='to-lab' data-step='{sid}'>{t['to_lab']}</button></p>{sets_html}"
@@ -366,9 +383,16 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
     attempt = progress.attempts(student, ws.id, body.step, body.question) + 1
     from maglev.labs import AnswerError
 
+    measured = None
+    if cq.q.kind == "measure" and body.session:
+        # a measurement is checked on the student's own session, as the lab showed it
+        got = _measure_in_session(request, ws, body)
+        if isinstance(got, JSONResponse):
+            return got
+        measured = got
     try:
-        fb = ws.check(body.step, body.question, body.answer, lang=body.lang, attempt=attempt)
-        expected = ws.expected(body.step, body.question)
+        fb = ws.check(body.step, body.question, body.answer, lang=body.lang, attempt=attempt, expected=measured)
+        expected = measured if measured is not None else ws.expected(body.step, body.question)
     except AnswerError as exc:
         return JSONResponse(status_code=409, content={"detail": f"this question cannot be checked now: {exc}"})
     out = fb.to_json(reveal=False)
@@ -381,6 +405,57 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
     if new_student:
         _set_student_cookie(resp, student)
     return resp
+
+
+def _not_checked(message: str) -> JSONResponse:
+    """Feedback for a measurement that cannot be checked yet (the session is not at the step's settings,
+    or its record does not hold the window): not an attempt, nothing stored, and it says what to do."""
+    return JSONResponse({"id": None, "attempt": None, "stored": "not_checked",
+                         "feedback": {"correct": False, "valid": False, "message": message, "points": 0.0}})
+
+
+_MEASURE_T = {
+    "pt": {"differs": "{label} está em {cur}; esta etapa pede {want}.", "gone":
+           "A janela desta pergunta (de {t0} s a {t1} s) já saiu do registro da sua sessão: aperte Reiniciar no laboratório e meça de novo.",
+           "not_yet": "Sua simulação ainda não chegou a t = {t1} s: deixe rodar e leia de novo.",
+           "no_session": "Sua sessão do laboratório terminou: abra a etapa no laboratório de novo e meça.",
+           "other": "Não foi possível medir na sua sessão: {e}"},
+    "en": {"differs": "{label} is at {cur}; this step asks for {want}.", "gone":
+           "This question's window ({t0} s to {t1} s) has left your session's record: press Reset in the lab and measure again.",
+           "not_yet": "Your simulation has not reached t = {t1} s yet: let it run and read again.",
+           "no_session": "Your lab session has ended: open the step in the lab again and measure.",
+           "other": "Could not measure in your session: {e}"},
+}
+
+
+def _measure_in_session(request: Request, ws, body) -> float | JSONResponse | None:
+    """The question's measurement on the student's session, or feedback saying why it cannot be made."""
+    from maglev.controls import any_control, format_number, label_of
+
+    spec = ws.measurement(body.step, body.question)
+    labs = getattr(request.app.state, "labs", None)
+    if spec is None or labs is None or not hasattr(labs, "session_measure"):
+        return None
+    L = _MEASURE_T[body.lang]
+    try:
+        got = labs.session_measure(body.session, spec["what"], spec["window"], spec["f_min"], spec["wanted"])
+    except Exception as exc:  # a busy or ended worker: say so, do not mark the answer
+        return _not_checked(L["other"].format(e=exc))
+    if got is None:
+        return _not_checked(L["no_session"])
+    if got["differs"]:
+        parts = []
+        for key, cur, want in got["differs"]:
+            c = any_control(key)
+            shown = (lambda v: c.shown(v, body.lang)) if c is not None else (lambda v: json.dumps(v))
+            parts.append(L["differs"].format(label=label_of(key, body.lang), cur=shown(cur), want=shown(want)))
+        return _not_checked(" ".join(parts))
+    if got["error"]:
+        kind = got["error"].split(":")[0]
+        t0, t1 = (format_number(v, body.lang, 4) for v in spec["window"])
+        return _not_checked(L[kind].format(t0=t0, t1=t1) if kind in ("gone", "not_yet") else
+                            L["other"].format(e=got["error"]))
+    return got["value"]
 
 
 @router.get("/api/worksheets/{ws_id}/answers", summary="The student's own answers to a worksheet",

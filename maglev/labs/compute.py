@@ -142,7 +142,7 @@ def paper_value(cfg: Config, quantity: str, field: str) -> Any:
     raise AnswerError(f"paper_check: no entry '{quantity}' (entries: {names})")
 
 
-_STAT_RE = re.compile(r"^\s*([a-z_][a-z0-9_]*)\s*\(\s*([A-Za-z_][A-Za-z0-9_]*)\s*\)\s*$")
+from maglev.measurements import STAT_RE as _STAT_RE, STATS as _STATS  # noqa: E402 - one home for a statistic
 
 
 def simulate_value(cfg: Config, what: str, duration: float | None, window, f_min: float) -> Any:
@@ -169,48 +169,6 @@ def simulate_value(cfg: Config, what: str, duration: float | None, window, f_min
     if len(t) < 2:
         raise AnswerError(f"simulate: the window {window} holds no samples of a {res.signals['t'][-1]:.3g} s run")
     return _STATS[stat](t, y, f_min)
-
-
-def _settling(t, y, f_min):
-    from maglev.design.loop import response_figures
-
-    n = max(1, len(y) // 10)
-    return response_figures(t - t[0], y, y_start=float(y[0]), y_final=float(np.mean(y[-n:])))["settling_time"]
-
-
-def _overshoot(t, y, f_min):
-    from maglev.design.loop import response_figures
-
-    n = max(1, len(y) // 10)
-    return response_figures(t - t[0], y, y_start=float(y[0]), y_final=float(np.mean(y[-n:])))["overshoot"]
-
-
-def _dominant(t, y, f_min):
-    from maglev.analysis import dominant_frequency
-
-    return dominant_frequency(t, y, None, f_min=f_min)
-
-
-def _power(t, y, f_min):
-    from maglev.analysis import signal_power
-
-    return signal_power(t, y)
-
-
-_STATS: dict[str, Callable] = {
-    "mean": lambda t, y, f: float(np.mean(y)),
-    "std": lambda t, y, f: float(np.std(y)),
-    "min": lambda t, y, f: float(np.min(y)),
-    "max": lambda t, y, f: float(np.max(y)),
-    "peak": lambda t, y, f: float(np.max(np.abs(y))),
-    "final": lambda t, y, f: float(y[-1]),
-    "rms": lambda t, y, f: float(math.sqrt(np.mean(np.asarray(y) ** 2))),
-    "p2p": lambda t, y, f: float(np.max(y) - np.min(y)),
-    "power": _power,
-    "dominant_frequency": _dominant,
-    "settling_time": _settling,
-    "overshoot": _overshoot,
-}
 
 
 # ------------------------------------------------------------------------------------------

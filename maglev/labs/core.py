@@ -266,7 +266,7 @@ class Worksheet:
         return _choice_id(q, val) if q.kind == "choice" else float(val)
 
     def check(self, step: str, question: str, answer: Any, lang: str = "pt", attempt: int = 1,
-              extra: dict | None = None) -> Feedback:
+              extra: dict | None = None, expected: Any = None) -> Feedback:
         """Check a student's answer (a number or text for number/measure; a choice id for choice).
 
         ``attempt`` (1, 2, ...) selects the hint shown after a wrong answer; ``extra`` overrides make
@@ -277,7 +277,8 @@ class Worksheet:
         if cq is None:
             raise KeyError(f"worksheet {self.id}: no question '{step}/{question}'")
         q = cq.q
-        expected = self.expected(step, question, extra)
+        if expected is None:  # else given: a measurement on the student's own session
+            expected = self.expected(step, question, extra)
         hint = None
         if q.hints is not None:
             hs = q.hints.get(lang)
@@ -331,6 +332,34 @@ class Worksheet:
                         break
             msg += _MSG["tol"][lang].format(tol=tol_txt)
         return Feedback(question, q.kind, False, v, e, rel, direction, factor, msg, hint, None, 0.0)
+
+    # -- measurements in the student's own session -------------------------------------------
+    def measurement(self, step: str, question: str) -> dict | None:
+        """What a measure question reads in the lab: ``{"what", "window", "f_min", "readout", "wanted"}``.
+
+        ``what`` is the measurement (:mod:`maglev.measurements`) the answer names, ``window`` the
+        time window [t0, t1] s it is taken over (the answer's, else the run figure's own), ``wanted``
+        the settings the student's session must run with (the step's and the answer's). None for a
+        question whose answer is not a measurement of a run.
+        """
+        from maglev.measurements import default_window, known, readout_of
+
+        cq = self.questions.get((step, question))
+        if cq is None or cq.q.kind != "measure" or cq.q.answer is None:
+            return None
+        spec = cq.q.answer
+        what = spec.simulate if spec.simulate is not None else spec.compute
+        if what is None or not known(what):
+            return None
+        cfg = self.config(step, spec.set)
+        duration = spec.duration or self.header.duration or cfg.duration
+        if spec.window:
+            window = (spec.window[0], spec.window[1] if len(spec.window) > 1 else duration)
+        else:
+            window = default_window(what, duration, cfg.metrics.t_start)
+        r = readout_of(what, spec.f_min)
+        return {"what": what, "window": [float(window[0]), float(window[1])], "f_min": spec.f_min,
+                "readout": r.key if r is not None else None, "wanted": self.overrides(step, spec.set)}
 
     # -- reproductions ---------------------------------------------------------------------------
     def reproduce(self, step: str) -> dict | None:
