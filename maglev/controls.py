@@ -217,7 +217,7 @@ _PREFILTERS = (Choice("auto", "o da tese para este controlador", "the thesis's f
 CONTROLS: tuple[Control, ...] = (
     # -- controller: sampling and limits (every lab) ----------------------------------------------------
     Control("sampling.f0", "Taxa de amostragem f0", "Sampling rate f0", "slider", "controller", "sampling",
-            unit="Hz", min=200.0, max=20000.0, step=50.0),
+            unit="Hz", step=50.0, bounds=lambda cfg: (200.0, min(20000.0, math.floor(1.0 / cfg.integration.dt / 50) * 50))),
     Control("limits.v_max", "Limite de tensão v_max", "Voltage limit v_max", "slider", "controller", "sampling",
             unit="V", min=1.0, max=200.0, step=1.0),
     Control("inner.open_loop_x_e", "Tensão de equilíbrio de x_e", "Equilibrium voltage of x_e", "slider",

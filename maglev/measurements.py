@@ -210,9 +210,9 @@ def readouts_for(names) -> list[Readout]:
 
 def readout_of(what: str, f_min: float = 0.0) -> Readout | None:
     """The panel line that shows ``what`` (a measure question's answer), or None."""
-    what = what.strip()
+    what = FIGURES.get(what.strip(), what.strip())
     for r in READOUTS:
-        if r.what == what or FIGURES.get(r.what) == FIGURES.get(what, what):
+        if FIGURES.get(r.what, r.what) == what:
             if r.f_min == f_min or not r.what.startswith("dominant_frequency"):
                 return r
     return None

@@ -45,7 +45,7 @@ def test_simulate_json(client):
         assert name in doc["signals"]
     n = len(doc["signals"]["t"])
     assert n > 100 and all(len(v) == n for v in doc["signals"].values())
-    assert doc["status"] in ("tracking", "saturated", "on_coil", "fell", "diverged")
+    assert doc["status"] in ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged")
     assert doc["config"]["sampling"]["f0"] == 4000
     assert abs(doc["signals"]["t"][-1] - 0.2) < 1e-3
     assert "P_ex" in doc["metrics"]

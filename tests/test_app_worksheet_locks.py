@@ -9,7 +9,7 @@ def test_locked_controls_are_refused_and_open_ones_act():
     ses = LabSession("abcdefgh", "pabst-pid", maglev, Settings(),
                      overrides={"sampling.f0": 3000.0, OPEN_KEY: ["sampling.f0", "reference.mean"]})
     assert ses.cfg.sampling.f0 == 3000.0 and ses.overrides == {"sampling.f0": 3000.0}
-    assert ses.apply({"limits.v_max": 5.0}) == ["limits.v_max: locked by this worksheet step"]
+    assert ses.apply({"limits.v_max": 5.0}) == ["Limite de tensão v_max: travado nesta etapa do roteiro"]
     assert ses.cfg.limits.v_max == 50.0
     assert ses.apply({"sampling.f0": 4000.0}) == [] and ses.cfg.sampling.f0 == 4000.0
     ses.switch_preset("pabst-pd")

@@ -55,7 +55,8 @@ def test_page_in_portuguese_with_mathml_and_the_lab(app):
     assert "math-src" not in page  # every formula converted
     assert f'src="/worksheet/{WS}/lab?step=' in page  # the live lab beside the text
     assert not re.search(r"(src|href)=['\"]https?://", page)  # nothing from the internet
-    assert "<table>" in page  # the step reproducing Table 2
+    # the step reproducing Table 2 holds its answers: the table comes once they are answered
+    assert "<table>" not in page and "data-later='1'" in page
     assert "maglev_student" in r.headers["set-cookie"] and "httponly" in r.headers["set-cookie"].lower()
     en = c.get(f"/worksheet/{WS}?lang=en").text
     assert 'lang="en"' in en and "Open this step in the lab" in en
@@ -89,6 +90,7 @@ def test_lab_opens_with_the_step_settings(app):
     ws = library(Settings(labs=LABS)).get(WS)
     got = step_settings(app.state.settings, f"{WS}.discretizacoes", "pabst-inner")
     assert got.pop("__open__") == ws.open_controls("discretizacoes")  # the rest is locked in the session
+    assert got.pop("__conceal__") is False  # no question of this step asks for a design panel value
     assert got == ws.overrides("discretizacoes")
     bad = c.get(f"/worksheet/{WS}/lab?step=nope", follow_redirects=False)
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "step"]
@@ -101,7 +103,7 @@ def test_an_edited_step_cookie_opens_nothing_a_worksheet_does_not(app):
     s = app.state.settings
     whole = step_settings(s, WS, "pabst-inner")  # the worksheet without a step: its own settings and opens
     ws = library(Settings(labs=LABS)).get(WS)
-    assert whole.pop("__open__") == ws.open_controls() and whole == ws.overrides()
+    assert whole.pop("__open__") == ws.open_controls() and whole.pop("__conceal__") is False and whole == ws.overrides()
     for forged in (f"{WS}.nope", "no-such-sheet.planta", f"{WS}.planta.extra", f"{WS}.PLANTA",
                    '{"__open__":["limits.v_max"]}', "../labs", "", f"{WS}.planta;x", "x" * 200):
         assert step_settings(s, forged, "pabst-inner") is None, forged  # an ordinary lab, as /lab/<preset> gives
@@ -245,3 +247,22 @@ def test_restart_keeps_every_answer(db):
 def test_landing_page_links_the_worksheets(app):
     page = TestClient(app).get("/?lang=pt").text
     assert f"/worksheet/{WS}?lang=pt" in page
+
+
+def test_a_reproduction_holding_answers_is_shown_only_after_they_are_answered(app):
+    from app.routes.worksheets import library
+
+    c = TestClient(app)
+    c.get(f"/worksheet/{WS}")  # the student cookie
+    url = f"/api/worksheets/{WS}/reproduction?step=discretizacoes&lang=pt"
+    r = c.get(url)
+    assert r.status_code == 403 and set(r.json()["missing"]) == {"pei", "instavel-2k", "z-1k"}
+    ws = library(app.state.settings).get(WS)
+    for q in ("pei", "instavel-2k", "z-1k"):
+        exp = ws.expected("discretizacoes", q)
+        ans = exp if isinstance(exp, str) else f"{exp:.6g}"
+        fb = c.post(f"/api/worksheets/{WS}/answers", json={"step": "discretizacoes", "question": q, "answer": ans,
+                                                           "name": "Ana"}).json()["feedback"]
+        assert fb["correct"], (q, fb)
+    r = c.get(url)
+    assert r.status_code == 200 and "<table>" in r.json()["html"]

@@ -61,7 +61,7 @@ def test_any_setting_gives_finite_samples_or_a_clear_error(ov, preset):
     chunk = sim.advance(0.05)
     for name, arr in chunk.signals.items():
         assert np.all(np.isfinite(arr)), name
-    assert chunk.status in ("tracking", "saturated", "on_coil", "fell", "diverged")
+    assert chunk.status in ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged")
     m = sim.metrics()
     assert all(math.isfinite(v) for k, v in m.items() if isinstance(v, float))
     if sim.diverged:

@@ -23,8 +23,10 @@ from app.exporting import jsonable, signals_csv, signals_json
 from app.live.history import History
 
 TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
-STATUSES = ("tracking", "saturated", "on_coil", "fell", "diverged")
+STATUSES = ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged")
+STATUS_SECONDS = 0.005  #: a shorter chunk (one Passo) is judged on the record's last 5 ms, not on its few rows
 OPEN_KEY = "__open__"  #: in a new session's overrides: the dotted keys a worksheet step leaves open
+CONCEAL_KEY = "__conceal__"  #: in a new session's overrides: True hides the design panel's values (a step asks for them)
 
 
 _DESIGNS: "OrderedDict[str, dict]" = OrderedDict()  # the design process's last reports, by configuration
@@ -105,6 +107,7 @@ class LabSession:
         open_keys = overrides.pop(OPEN_KEY, None)
         self.open_keys: frozenset[str] | None = (frozenset(str(k) for k in open_keys)
                                                   if isinstance(open_keys, list) else None)
+        self.conceal_design = overrides.pop(CONCEAL_KEY, False) is True
         self._load(preset, overrides)  # e.g. a worksheet step's settings
 
     # -- configuration ----------------------------------------------------------------------
@@ -243,7 +246,11 @@ class LabSession:
         room = self.head.capacity - self.head.n
         if room > 0:
             self.head.append(chunk.rows[:room])
-        self.status = chunk.status if chunk.status in STATUSES else "tracking"
+        status = chunk.status
+        if seconds < STATUS_SECONDS and status not in ("diverged", "on_coil", "fell"):
+            rows = self.history.last(STATUS_SECONDS, rate=self.record_rate)
+            status = self.sim.model.describe_status(self.sim.S, rows)
+        self.status = status if status in STATUSES else "tracking"
         if chunk.events:
             self.events = (self.events + list(chunk.events))[-20:]
         return len(chunk) > 0

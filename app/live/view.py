@@ -383,7 +383,8 @@ class LabView:
             h = g.add_number(label, _finite(shown) * c.scale, hint=hint,
                              visible=shown is not None)  # hidden while the design is computed
             if shown is None:
-                self._pending[c.key] = g.add_markdown(f"{label}: *{self._L('design_wait')}*")
+                wait = "design_hidden" if self.session.conceal_design else "design_wait"
+                self._pending[c.key] = g.add_markdown(f"{label}: *{self._L(wait)}*")
             self._on(h, c, lambda v: float(v) / c.scale)
         elif c.kind == "numbers":
             shown = value if value is not None else None
@@ -422,7 +423,7 @@ class LabView:
 
     def _designed(self, c: Control):
         """The value a control shows while its field is None: the design's (or the plant's) value."""
-        if not c.designed:
+        if not c.designed or (self.session.conceal_design and not c.designed.startswith("plant.")):
             return None
         if c.designed.startswith("plant."):
             return _dotted(self.session.cfg, c.designed)
@@ -439,6 +440,27 @@ class LabView:
         if isinstance(cur, list) and all(isinstance(v, (int, float)) for v in cur):
             return cur
         return None
+
+    def _paper_check_lines(self, entries: list) -> list[str]:
+        """The check against the source: ✔/✘, quantity, printed, ours, and why where they differ."""
+        if not entries:
+            return []
+        L = self.lang
+        out = ["", f"**{self._L('paper_check')}**", "",
+               f"| | {self._L('pc_quantity')} | {self._L('pc_printed')} | {self._L('pc_ours')} | {self._L('pc_why')} |",
+               "|---|---|---|---|---|"]
+        for e in entries:
+            if not isinstance(e, dict):
+                continue
+            ok = e.get("agrees")
+            mark = "✔" if ok else ("✘" if ok is False else "·")
+            printed = str(e.get("paper", "")).replace(",", ".") if L == "en" else str(e.get("paper", ""))
+            comp = e.get("computed")
+            ours = format_number(comp, L, 5) if isinstance(comp, (int, float)) and not isinstance(comp, bool) else str(comp)
+            unit = e.get("unit") or ""
+            note = (e.get("note") or "").replace("|", "/")
+            out.append(f"| {mark} | {e.get('quantity', '')} | {printed} {unit} | {ours} {unit} | {note} |")
+        return out
 
     def _show_designed_values(self) -> None:
         """Controls whose field is None show the design's value once it is known."""
@@ -602,7 +624,7 @@ class LabView:
         st = ses.status
         paused = self._L("idle_paused" if ses.idle_paused else "paused")
         word = self._L(st) if ses.running or st == "diverged" else f"{self._L(st)} · {paused}"
-        color = {"tracking": "green", "saturated": "orange", "on_coil": "orange", "fell": "red",
+        color = {"tracking": "green", "off_reference": "orange", "saturated": "orange", "on_coil": "orange", "fell": "red",
                  "diverged": "red"}.get(st, "gray")
         x = r.get("x")
         xr = r.get("x_ref")
@@ -750,6 +772,9 @@ class LabView:
         if rep is None:
             md.content = (f"*{self._L('design_failed')}*: `{err}`") if err else f"*{self._L('design_wait')}*"
             return
+        if ses.conceal_design:  # a question of this step asks for these values: the student computes them
+            md.content = f"*{self._L('design_concealed')}*"
+            return
         x_e = ((rep.get("gains") or {}).get("inner_spec") or {}).get("x_e")
         if isinstance(x_e, (int, float)) and math.isfinite(x_e):
             self.layout.x_e = float(x_e)
@@ -787,6 +812,7 @@ class LabView:
             pm, gm = bode.get("phase_margin_deg"), bode.get("gain_margin_db")
             lines.append("")
             lines.append(f"Bode: `{bode_name}` · PM = {_fmt(pm, 3)}° · GM = {_fmt(gm, 3)} dB")
+        lines += self._paper_check_lines(rep.get("paper_check") or [])
         md.content = "\n".join(lines) or "—"
         if bode is not None:
             w = np.asarray(bode["omega"], dtype=float) / (2 * np.pi)

@@ -47,6 +47,17 @@ def presets(engine=Depends(get_engine)) -> list[PresetInfo]:
     return [preset_info(engine, n) for n in engine.list_presets()]
 
 
+@router.get("/presets/{name}/controls", summary="The controls of a preset's lab (the table the lab is built from)")
+def preset_controls(name: str, engine=Depends(get_engine)):
+    """``{"controls": [{"key", "label": {"pt", "en"}, "unit", "kind", "min", "max", "choices", ...}]}``:
+    every control the lab shows for this preset, from :mod:`maglev.controls`."""
+    if name not in engine.list_presets():
+        return problems_response([f"preset: unknown preset '{name}'; allowed: {', '.join(engine.list_presets())}"], 404)
+    from maglev.controls import controls_json
+
+    return controls_json(engine.load_config(name))
+
+
 @router.post("/simulate", summary="Run a preset with overrides (as `maglev-lab simulate`)",
              response_model=SimulateResponse,
              responses={200: {"content": {"text/csv": {}}, "description": "JSON, or CSV of the signals"},

@@ -29,7 +29,7 @@ from pydantic import BaseModel, Field, StringConstraints
 
 from app.dependencies import get_app_settings
 from app.live.manager import SID_RE, new_session_id
-from app.live.session import OPEN_KEY
+from app.live.session import CONCEAL_KEY, OPEN_KEY
 from app.progress import UNAVAILABLE_RESPONSE
 from app.routes.pages import labs_folder
 from app.worksheet_render import render_plain, render_reproduction, render_text
@@ -122,7 +122,8 @@ T = {
            "lab_of": "etapa", "attempts": "{n}ª tentativa", "attempt1": "1ª tentativa", "reproduce": "Da fonte, calculado pelo simulador",
            "readout": "leia no laboratório, na aba Medições:", "window": "(janela de medição: de t = {t0} s a t = {t1} s)", "no_hint": "Não há mais dicas.", "need_name":
            "Informe seu nome acima antes de responder.", "intro": "Introdução", "step": "Etapa",
-           "correct": "Correto", "wrong": "Ainda não", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum",
+           "correct": "Correto", "wrong": "Ainda não",
+           "repro_later": "A tabela da fonte aparece aqui quando você acertar as perguntas desta etapa.", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum",
            "queued": "Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível agora)."},
     "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
            "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
@@ -131,7 +132,8 @@ T = {
            "lab_of": "step", "attempts": "attempt {n}", "attempt1": "first attempt", "reproduce": "From the source, computed by the simulator",
            "readout": "read in the lab, Measurements tab:", "window": "(measurement window: from t = {t0} s to t = {t1} s)", "no_hint": "No more hints.", "need_name":
            "Give your name above before answering.", "intro": "Introduction", "step": "Step",
-           "correct": "Correct", "wrong": "Not yet", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none",
+           "correct": "Correct", "wrong": "Not yet",
+           "repro_later": "The source's table appears here once you have answered this step's questions right.", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none",
            "queued": "Answer saved; it will reach the instructor shortly (the database is unavailable right now)."},
 }
 
@@ -193,16 +195,24 @@ def _step_html(ws, ws_id: str, n: int, s: dict, lang: str) -> str:
     sets_html = f"<p class='sets'>{t['settings']}: {sets}</p>" if sets else ""
     repro = ""
     if s.get("reproduce"):
-        try:
-            repro = render_reproduction(ws.reproduce(s["id"]), lang)
-        except Exception as exc:  # noqa: BLE001 - shown, not fatal
-            repro = f"<p class='error'>{html.escape(str(exc))}</p>"
-        repro = f"<details class='repro-box' open><summary>{t['reproduce']}</summary>{repro}</details>"
+        if s["questions"]:  # the source's table holds this step's answers: shown once they are answered
+            repro = (f"<details class='repro-box' data-step='{sid}' data-later='1'><summary>{t['reproduce']}</summary>"
+                     f"<div class='repro-body'><p class='repro-later'>{t['repro_later']}</p></div></details>")
+        else:
+            repro = (f"<details class='repro-box' open><summary>{t['reproduce']}</summary>"
+                     f"{_reproduction_html(ws, s['id'], lang)}</details>")
     qs = "".join(_question_html(ws_id, s["id"], q, lang, ws.measurement(s["id"], q["id"])) for q in s["questions"])
     return (f"<section class='step' id='step-{sid}' data-step='{sid}'><h2><span class='n'>{n}</span> "
             f"{html.escape(s['title'] or s['id'])}</h2><div class='md'>{render_text(s['text'])}</div>{do_html}"
             f"<p><button type='button' class='to-lab' data-step='{sid}'>{t['to_lab']}</button></p>{sets_html}"
             f"{repro}{qs}</section>")
+
+
+def _reproduction_html(ws, step: str, lang: str) -> str:
+    try:
+        return render_reproduction(ws.reproduce(step), lang)
+    except Exception as exc:  # noqa: BLE001 - shown, not fatal
+        return f"<p class='error'>{html.escape(str(exc))}</p>"
 
 
 def worksheet_page(ws, lang: str) -> str:
@@ -305,7 +315,7 @@ def step_settings(settings, cookie: str | None, preset: str) -> dict | None:
         ws = lib.get(ws_id)  # by id only (not by file name)
         if ws.preset != preset:
             return None
-        return {**ws.overrides(step), OPEN_KEY: list(ws.open_controls(step))}
+        return {**ws.overrides(step), OPEN_KEY: list(ws.open_controls(step)), CONCEAL_KEY: ws.conceals(step)}
     except KeyError:
         return None
 
@@ -470,6 +480,32 @@ def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings)
     # a 503 while the database is away; queued answers come last with "stored": "queued"
     return {"student": {"name": progress.student_name(student)},
             "answers": [_jsonable(a) for a in progress.answers_of(student, ws.id)]}
+
+
+@router.get("/api/worksheets/{ws_id}/reproduction", summary="A step's reproduction of the source, once its questions are answered",
+            responses=UNAVAILABLE_RESPONSE)
+def get_reproduction(ws_id: str, step: str, request: Request, lang: str = Query("pt", pattern="^(pt|en)$"),
+                     settings=Depends(get_app_settings), progress=Depends(get_progress)):
+    """The figure or table a step reproduces, as HTML: only for a student who has answered every
+    question of the step correctly (the table holds the answers; before that it would give them away)."""
+    ws = get_worksheet(settings, ws_id)
+    if ws is None:
+        return not_found(ws_id)
+    try:
+        st = ws.step(step)
+    except KeyError:
+        return field_error("step", f"worksheet {ws_id} has no step '{step}'", where="query")
+    if st.reproduce is None:
+        return field_error("step", f"step '{step}' reproduces nothing", where="query")
+    student = student_of(request)
+    done = set()
+    if student is not None:
+        done = {a["question"] for a in progress.answers_of(student, ws.id)
+                if a["step"] == step and a.get("correct")}
+    missing = [q.id for q in st.questions if q.id not in done]
+    if missing:
+        return JSONResponse(status_code=403, content={"detail": T[lang]["repro_later"], "missing": missing})
+    return {"step": step, "html": _reproduction_html(ws, step, lang)}
 
 
 @router.get("/api/worksheets/{ws_id}/hint", summary="A question's n-th hint (1, 2, ...), on request")

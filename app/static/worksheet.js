@@ -91,6 +91,21 @@
       box.appendChild(q);
     }
     f.classList.toggle("done", !!fb.correct);
+    if (fb.correct) revealReproduction(f.dataset.step);
+  }
+  // a step's table from the source holds its answers: fetched once every question of the step is right
+  async function revealReproduction(step) {
+    const box = document.querySelector(`details.repro-box[data-later="1"][data-step="${CSS.escape(step)}"]`);
+    if (!box || box.dataset.shown) return;
+    const forms = document.querySelectorAll(`form.question[data-step="${CSS.escape(step)}"]`);
+    if (![...forms].every((x) => x.classList.contains("done"))) return;
+    box.dataset.shown = "1";
+    const r = await fetch(`/api/worksheets/${encodeURIComponent(wsId)}/reproduction?step=${encodeURIComponent(step)}`
+                          + `&lang=${lang}`, {credentials: "same-origin"});
+    if (!r.ok) { delete box.dataset.shown; return; }
+    const d = await r.json();
+    box.querySelector(".repro-body").innerHTML = d.html;  // rendered (escaped) by the server
+    box.open = true;
   }
   function answerOf(f) {
     if (f.dataset.kind === "choice") {

@@ -51,14 +51,27 @@ class Model:
         raise NotImplementedError
 
     def describe_status(self, S: np.ndarray, chunk: dict) -> str:
-        """A one-word status for the live view: tracking, saturated, on_coil, fell, diverged."""
+        """A one-word status for the live view: tracking, off_reference, saturated, on_coil, fell, diverged."""
         if S[L.STATUS] == L.STATUS_DIVERGED:
             return "diverged"
         if S[L.CONTACT] == 1:
             return "on_coil"
         if S[L.CONTACT] == 2:
             return "fell"
-        return "saturated" if self.input_saturated(chunk) else "tracking"
+        if self.input_saturated(chunk):
+            return "saturated"
+        return "tracking" if self.near_reference(chunk) else "off_reference"
+
+    def near_reference(self, chunk: dict) -> bool:
+        """True when the position is near its reference at the chunk's end: within 1 mm, or within 20 %
+        of the reference's amplitude (the current loop alone has no position reference: always True)."""
+        x, xr = chunk.get("x"), chunk.get("x_ref")
+        if x is None or xr is None or len(x) == 0 or not np.isfinite(xr[-1]):
+            return True
+        if self.cfg.architecture == "cascade" and self.cfg.outer.kind == "none":
+            return True
+        band = max(1e-3, 0.2 * abs(self.cfg.reference.amplitude))
+        return bool(abs(x[-1] - xr[-1]) <= band)
 
     def input_saturated(self, chunk: dict) -> bool:
         """True when the input sat at its limit over most of the chunk (default: the coil voltage)."""

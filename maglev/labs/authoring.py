@@ -25,9 +25,11 @@ def check_paths(path: str | Path) -> list[Path]:
     return []
 
 
-def check_worksheets(path: str | Path, reproduce: bool = True, counts: dict | None = None) -> dict[str, list[str]]:
+def check_worksheets(path: str | Path, reproduce: bool = True, counts: dict | None = None,
+                     notes: dict | None = None) -> dict[str, list[str]]:
     """Problems per file (empty list: the file passes). ``reproduce`` also runs the steps' figures/tables;
-    ``counts`` (if given) receives the number of questions per file."""
+    ``counts`` (if given) receives the number of questions per file, ``notes`` the questions whose value
+    the lab's design panel shows, unmarked (``lab = 'read' | 'conceal'``): listed, not failing."""
     out: dict[str, list[str]] = {}
     ids: dict[str, str] = {}
     for f in check_paths(path):
@@ -39,6 +41,8 @@ def check_worksheets(path: str | Path, reproduce: bool = True, counts: dict | No
         probs = list(ws.problems)
         if counts is not None:
             counts[str(f)] = len(ws.questions)
+        if notes is not None:
+            notes[str(f)] = ws.unmarked()
         if ws.id in ids:
             probs.append(f"{ws.parsed.where(('id',))}: id '{ws.id}' is also the id of {ids[ws.id]}")
         ids.setdefault(ws.id, str(f))
@@ -63,9 +67,12 @@ def labs_check(path, out: TextIO | None = None) -> int:
         return 2
     t0 = time.monotonic()
     counts: dict = {}
-    results = check_worksheets(path, counts=counts)
+    notes: dict = {}
+    results = check_worksheets(path, counts=counts, notes=notes)
     bad = 0
     for f, probs in results.items():
+        for n in notes.get(f, []):
+            print(f"note: {n}", file=out)
         if probs:
             bad += 1
             for p in probs:

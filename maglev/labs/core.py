@@ -208,6 +208,21 @@ class Worksheet:
                 return s
         raise KeyError(f"worksheet {self.id}: no step '{step_id}'")
 
+    def conceals(self, step: str | None) -> bool:
+        """True when a question of the step asks for a value its lab's design panel would show."""
+        return step is not None and any(q.lab == "conceal" for q in self.step(step).questions)
+
+    def unmarked(self) -> list[str]:
+        """Questions whose answer the lab's design panel shows, marked neither 'read' nor 'conceal'."""
+        out = []
+        for si, s in enumerate(self.header.steps):
+            for qi, q in enumerate(s.questions):
+                a = q.answer
+                if q.kind == "number" and a is not None and (a.design or a.paper_check) and q.lab is None:
+                    out.append(f"{self.parsed.where(('steps', si, 'questions', qi))}: question '{s.id}/{q.id}':"
+                               " the lab's design panel shows this value; mark it lab = 'read' or lab = 'conceal'")
+        return out
+
     def open_controls(self, step: str | None = None) -> list[str]:
         """Controls the student may move (the worksheet's, plus the step's); everything else is locked."""
         out = list(self.header.open)
@@ -502,6 +517,127 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
     return out
 
 
+_KEY_IN_TEXT_RE = re.compile(r"(?<![\w.\\])([a-z_]+\.[a-z_][a-z0-9_]*)(?![\w(])")
+_NUMBER_RE = re.compile(r"(?<![\w^_{])([-−]?\d+(?:(?:[.,]|\{,\})\d+)?)\s*(?:(?:\\times|×|x|\\cdot|·)\s*10\s*\^?\s*\{?\s*([-−⁻]?[\d⁰¹²³⁴⁵⁶⁷⁸⁹]+)\s*\}?)?")
+_SUP = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹⁻−", "0123456789--")
+
+
+def numbers_in(text: str) -> list[float]:
+    """The numbers a text shows, read as a student reads them: ``16,211``, ``2{,}5237\\times10^{-2}``, ``1.3×10⁻⁶``."""
+    out = []
+    for m in _NUMBER_RE.finditer(text):
+        mant = m.group(1).replace("{,}", ".").replace(",", ".").replace("−", "-")
+        try:
+            v = float(mant)
+            if m.group(2):
+                v *= 10.0 ** int(m.group(2).translate(_SUP))
+        except (ValueError, OverflowError):
+            continue
+        out.append(v)
+    return out
+
+
+def _lab_problems(ws: Worksheet) -> list[str]:
+    """What a student could not do through the lab's screen, or would find already answered.
+
+    * every key the worksheet opens has a control in its preset's lab (:mod:`maglev.controls`);
+    * texts name controls by their labels, never by raw configuration keys;
+    * a measure question names a line of the lab's Measurements panel (:mod:`maglev.measurements`)
+      that shows its answer's measurement;
+    * a step shows no value, before its questions, that one of its questions asks for (within the
+      question's tolerance): its text, its "do" list and the prompts of its questions.
+    """
+    from maglev.config import Config
+    from maglev.controls import any_control, control_for
+    from maglev.measurements import READOUT_BY_KEY, readout_of
+
+    P, h = ws.parsed, ws.header
+    out: list[str] = []
+    cfgs = {s.id: ws.config(s.id) for s in h.steps}
+
+    def has_control(key: str) -> bool:
+        return any(control_for(cfg, key) is not None for cfg in cfgs.values())
+
+    for j, k in enumerate(h.open):
+        if not has_control(k):
+            out.append(f"{P.where(('open', j))}: open: '{k}' has no control in the lab of preset '{h.preset}';"
+                       " a student could not change it (see the control table, maglev/controls.py)")
+    for si, s in enumerate(h.steps):
+        for j, k in enumerate(s.open):
+            if not has_control(k):
+                out.append(f"{P.where(('steps', si, 'open', j))}: step '{s.id}': open: '{k}' has no control in the"
+                           f" lab of preset '{h.preset}'")
+    fields = set()
+
+    def walk_fields(model, prefix=""):
+        for name, f in model.model_fields.items():
+            fields.add(prefix + name)
+    walk_fields(Config)
+    for si, s in enumerate(h.steps):
+        texts = [(("steps", si, "do"), d) for d in (s.do.pt + s.do.en if s.do else [])]
+        texts += [(("steps", si, "questions", qi, "prompt"), t) for qi, q in enumerate(s.questions)
+                  for t in (q.prompt.pt, q.prompt.en)]
+        for loc, text in texts:
+            for m in _KEY_IN_TEXT_RE.finditer(text):
+                key = m.group(1)
+                if key.split(".")[0] in fields and any_control(key) is not None:
+                    out.append(f"{P.where(loc)}: step '{s.id}': the text names the raw key '{key}'; name the control"
+                               f" as the lab shows it: '{any_control(key).pt}' / '{any_control(key).en}'")
+        for qi, q in enumerate(s.questions):
+            loc = ("steps", si, "questions", qi)
+            if q.kind == "measure":
+                if q.readout is None or q.readout not in READOUT_BY_KEY:
+                    out.append(f"{P.where(loc + ('readout',))}: question '{s.id}/{q.id}': readout '{q.readout}' is not"
+                               f" a line of the lab's Measurements panel; known: {', '.join(READOUT_BY_KEY)}")
+                    continue
+                spec = q.answer
+                what = spec.simulate if spec.simulate is not None else spec.compute
+                r = readout_of(what or "", spec.f_min)
+                if r is None or r.key != q.readout:
+                    out.append(f"{P.where(loc + ('answer',))}: question '{s.id}/{q.id}': the answer measures '{what}',"
+                               f" which the panel line '{q.readout}' ({READOUT_BY_KEY[q.readout].what}) does not show"
+                               + (f"; use readout = '{r.key}'" if r is not None else "; the panel shows no such measurement"))
+                elif not set(r.signals) <= set(_signals_of(cfgs[s.id])):
+                    out.append(f"{P.where(loc + ('readout',))}: question '{s.id}/{q.id}': the lab of preset"
+                               f" '{h.preset}' records no {', '.join(r.signals)}")
+    return out
+
+
+def _signals_of(cfg) -> tuple[str, ...]:
+    from maglev.engine.base import make_model
+
+    return tuple(make_model(cfg).signals)
+
+
+def giveaway_problems(ws: Worksheet) -> list[str]:
+    """Values a step shows before its questions that one of its questions asks for (after computing)."""
+    P, h = ws.parsed, ws.header
+    out = []
+    for si, s in enumerate(h.steps):
+        shown = []
+        for lang in LANGS:
+            shown.append((P.section_lines.get((s.id, lang), P.line_of(("steps", si))), ws.text(s.id, lang)))
+        if s.do:
+            shown += [(P.line_of(("steps", si, "do")), d) for d in s.do.pt + s.do.en]
+        for qi, q in enumerate(s.questions):
+            shown += [(P.line_of(("steps", si, "questions", qi, "prompt")), t) for t in (q.prompt.pt, q.prompt.en)]
+        for qi, q in enumerate(s.questions):
+            cq = ws.questions.get((s.id, q.id))
+            if cq is None or q.kind == "choice" or not isinstance(cq.expected, float) or cq.error:
+                continue
+            e = cq.expected
+            if e == 0 or (float(e).is_integer() and abs(e) < 100):
+                continue  # a small count ("3 contacts") is no give-away among a text's numbers
+            tol = q.rel_tol * abs(e) + q.abs_tolerance
+            for line, text in shown:
+                hit = next((v for v in numbers_in(text) if abs(v - e) <= tol and v != 0), None)
+                if hit is not None:
+                    out.append(f"{P.path}:{line}: step '{s.id}' shows {hit:g} before question '{s.id}/{q.id}' asks for"
+                               f" it (expected {e:.5g}); move it to the question's explanation or a later step")
+                    break
+    return out
+
+
 def _text_problems(ws: Worksheet) -> list[str]:
     P, h = ws.parsed, ws.header
     out = []
@@ -561,10 +697,13 @@ def load_worksheet(path: str | Path, compute: bool = True) -> Worksheet:
     header = validate_header(parsed)
     ws = Worksheet(path, parsed, header, hashlib.sha256(raw).hexdigest()[:16])
     problems = _config_keys_problems(ws) + _text_problems(ws)
+    if not problems:
+        problems = list(dict.fromkeys(_lab_problems(ws)))  # a slip in both languages is one line
     if problems:
         raise LabError(problems)
     if compute:
         ws.compute_answers()
+        ws.problems += giveaway_problems(ws)
     return ws
 
 

@@ -172,6 +172,9 @@ class Question(_M):
     hints: TextList | None = None
     explain: Text | None = None
     points: float = Field(1.0, ge=0, le=100)
+    lab: Literal["read", "conceal"] | None = Field(
+        None, description="a quantity the lab itself shows (the design panel's gains, the paper check): 'read' it"
+                          " there, or 'conceal' it in this step's lab until the student moves on")
 
     @model_validator(mode="after")
     def _consistent(self):

@@ -1,0 +1,68 @@
+"""A measured answer is checked on the student's own live session, as its Measurements panel shows it:
+the value follows the student's settings, and a session not at the step's settings is told which one
+differs instead of being marked wrong."""
+
+from __future__ import annotations
+
+import re
+
+import httpx
+
+from app.routes.worksheets import step_settings
+from tests.conftest import LiveServer
+from tests.test_labs import LABS
+
+WS, STEP, Q = "pabst-5-malha-interna", "discretizacoes", "pei"
+
+
+def _answer(srv, sid, value, client):
+    r = client.post(f"{srv.base}/api/worksheets/{WS}/answers",
+                    json={"step": STEP, "question": Q, "answer": value, "name": "Ana Souza", "session": sid, "lang": "pt"})
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def test_measure_answer_follows_the_students_session(tmp_path):
+    with LiveServer(labs=LABS, database_url=f"sqlite:///{tmp_path / 'p.db'}") as srv, httpx.Client(timeout=60) as c:
+        labs = srv.labs
+        sid = "abcdefghijkl"
+        ses = labs.get_or_create(sid, "pabst-inner", "pt",
+                                 overrides=step_settings(srv.settings, f"{WS}.{STEP}", "pabst-inner"))
+        ws = srv.app.state  # noqa: F841 - the app is up; its worksheets load on first use
+
+        def run():
+            with ses.lock:
+                ses.running = False  # the frame loop leaves it alone; the test steps it
+                ses.reset()
+                ses._advance(0.12)
+            return ses.measure("P_ei", (0.0, 0.1))
+
+        v1 = run()
+        shown = f"{v1:.4g}".replace(".", ",")  # as the panel writes it
+        fb = _answer(srv, sid, shown, c)["feedback"]
+        assert fb["correct"], fb
+        wrong = _answer(srv, sid, f"{v1 * 1.6:.4g}", c)["feedback"]
+        assert not wrong["correct"]
+
+        # another setting the step leaves open: the student's own value changes, and is checked as such
+        assert ses.apply({"inner.anti_aliasing": False}) == []
+        v2 = run()
+        assert abs(v2 - v1) > 0.1 * abs(v1), (v1, v2)
+        assert not _answer(srv, sid, shown, c)["feedback"]["correct"]  # the old reading no longer holds
+        assert _answer(srv, sid, f"{v2:.4g}".replace(".", ","), c)["feedback"]["correct"]
+
+        # a setting the step asks for, changed: not marked wrong, told what differs
+        assert ses.apply({"sampling.f0": 1000.0}) == []
+        out = _answer(srv, sid, shown, c)
+        fb = out["feedback"]
+        assert out["stored"] == "not_checked" and fb["valid"] is False and not fb["correct"]
+        assert "Taxa de amostragem f0 está em 1000 Hz; esta etapa pede 2000 Hz" in fb["message"], fb
+
+        # a window the record no longer holds: said so, with what to do
+        assert ses.apply({"sampling.f0": 2000.0}) == []
+        with ses.lock:
+            ses.head.clear()
+            ses._advance(11.0)  # past the 10 s ring, with the first seconds dropped
+        fb = _answer(srv, sid, shown, c)["feedback"]
+        assert fb["valid"] is False and "Reiniciar" in fb["message"], fb
+        assert not re.search(r"\d", fb["message"].split("(")[0])  # no number but the window's own
