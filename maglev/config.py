@@ -111,6 +111,10 @@ class InitialConfig(Section):
     x: float = _f(0.02, unit="m", desc="initial sphere position (distance below the coil face plane)", ge=0, le=10)
     c: float = _f(0.0, unit="m/s", desc="initial sphere velocity (positive downwards)", ge=-100, le=100)
     i: float = _f(0.0, unit="A", desc="initial coil current", ge=-1e3, le=1e3)
+    filters: Literal["steady", "zero"] = Field(
+        "steady", description="start of the controller's filters (cascade): steady = the reference prefilter at rest"
+        " at r(0), the x filter at x(0), the anti-aliasing filter at i(0); zero = every filter and controller"
+        " state at 0, as Pabst (2018, section 3) starts its simulations (only the plant keeps x, c, i)")
 
 
 class SamplingConfig(Section):
@@ -308,6 +312,9 @@ class Config(Section):
             raise ValueError(f"architecture '{self.architecture}' needs plant.model = '{expected}' (got '{self.plant.model}')")
         if self.architecture == "cascade" and self.initial.x < self.plant.D / 2:
             raise ValueError(f"initial.x = {self.initial.x:g} m is inside the coil; allowed: >= D/2 = {self.plant.D / 2:g} m")
+        if self.initial.filters == "zero" and self.architecture != "cascade":
+            raise ValueError(f"initial.filters = 'zero' sets the cascade's prefilter and x filter; the {self.architecture}"
+                             " architecture has neither; allowed: 'steady'")
         if self.fuzzy.mass_min > self.fuzzy.mass_max:
             raise ValueError("fuzzy.mass_min must be <= fuzzy.mass_max")
         return self

@@ -123,3 +123,61 @@ def test_periodic_reference_is_the_exact_profile(preset, kind):
                  "triangle": (2 / math.pi) * np.arcsin(s)}[kind]
         centre = xr - rc.amplitude * shape
         assert np.ptp(centre) < 1e-12, (kind, f, np.ptp(centre))  # one mean: the profile is exact
+
+
+# ---------------------------------------------------------------- initial.filters
+def _first_row(cfg):
+    sim = Simulation(cfg)
+    return {k: v[0] for k, v in sim.advance(1e-4).signals.items()}, sim
+
+
+def test_filters_zero_start_every_filter_and_controller_state_at_zero():
+    """initial.filters = "zero" (Pabst 2018, section 3): the prefilter output, the x filter, the
+    anti-aliasing filter and the controllers start at 0; only the plant keeps initial.x, c, i."""
+    from maglev.engine.kernels import cascade as K
+
+    cfg = load_config("pabst-pid", overrides={"initial.filters": "zero", "initial.x": 0.004, "initial.i": 0.3})
+    sim = Simulation(cfg)
+    S = sim.S
+    assert (S[K.S_X], S[K.S_I]) == (0.004, 0.3)
+    controller = [K.S_XF, K.S_IF, K.S_PF0, K.S_PF1, K.S_XREF, K.S_V, K.S_U, K.S_IREF, K.S_IE1, K.S_IE2, K.S_IU1,
+                  K.S_IU2, K.S_ISUM, K.S_OE1, K.S_OE2, K.S_OU1]
+    assert all(S[j] == 0.0 for j in controller)
+    row, _ = _first_row(cfg)
+    assert row["x_ref"] == 0.0 and row["x_f"] == 0.0 and row["i_f"] == 0.0 and row["x"] == 0.004
+    # the steady start: x_ref(0) = r(0) = 20 mm, the x filter at x(0), the anti-aliasing filter at i(0)
+    row, _ = _first_row(with_filters(cfg, "steady"))
+    assert row["x_ref"] == pytest.approx(0.02, abs=1e-15) and row["x_f"] == 0.004 and row["i_f"] == 0.3
+
+
+def with_filters(cfg, value):
+    from maglev.config import with_overrides
+
+    return with_overrides(cfg, {"initial.filters": value})
+
+
+def test_filters_zero_prefiltered_reference_rises_from_zero_with_its_time_constant():
+    """With the first-order prefilter at rest at 0, x_ref(t) = r (1 - exp(-t/tau)) for a constant r."""
+    cfg = load_config("pabst-pid", overrides={"initial.filters": "zero", "reference.kind": "constant",
+                                              "output.sample_rate": 1e5})
+    r = maglev.simulate(cfg, 0.05)
+    tau = maglev.design_report(cfg).gains["prefilter"]["tau"]
+    t = r.signals["t"]
+    assert np.allclose(r.signals["x_ref"], 0.02 * (1 - np.exp(-t / tau)), rtol=0, atol=2e-7)
+
+
+@pytest.mark.parametrize("filters", ["steady", "zero"])
+def test_filters_start_keeps_chunked_run_equal_to_whole_run(filters):
+    cfg = load_config("pabst-pid", overrides={"initial.filters": filters, "initial.x": 0.00317})
+    whole = maglev.simulate(cfg, duration=0.1)
+    pieces = maglev.simulate(cfg, duration=0.1, chunk=0.0133)
+    for name in whole.signals:
+        assert np.array_equal(whole.signals[name], pieces.signals[name]), name
+
+
+def test_filters_zero_is_refused_where_there_are_no_filters():
+    assert load_config("pabst-pid").initial.filters == "steady"
+    with pytest.raises(ConfigError, match=r"^initial.filters = 'zero' .*state_feedback.*allowed: 'steady'"):
+        load_config("specht-state-feedback", overrides={"initial.filters": "zero"})
+    with pytest.raises(ConfigError, match=r"^initial.filters: .*'steady' or 'zero'"):
+        load_config("pabst-pid", overrides={"initial.filters": "rest"})

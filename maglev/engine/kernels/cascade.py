@@ -399,19 +399,29 @@ class CascadeModel(Model):
         return float(z[0]), float(z[1])
 
     def initial_state(self) -> np.ndarray:
+        """``S`` at t = 0: the plant at ``initial.x, c, i``; the filters as ``initial.filters`` says.
+
+        ``"steady"``: the reference prefilter at rest at r(0) (state ``(I - A_d)^-1 B_d r(0)``, so
+        x_ref(0) = r(0)), the x filter at x(0) and the anti-aliasing filter at i(0): no start-up
+        transient of their own. ``"zero"``: every filter and controller state at 0 (x_ref(0) = 0,
+        x_f(0) = 0, i_f(0) = 0, integrators and held outputs 0), as Pabst (2018, section 3) runs its
+        simulations. The controller states (integrators, past errors, held v) are 0 in both. It is a
+        start, decided here once: the kernel has no branch for it.
+        """
         cfg, p = self.cfg, self.plant
         if not hasattr(self, "P"):
             self.params()
         S = np.zeros(NS)
         S[L.RNG] = seed_state(cfg.disturbance.seed)
-        rc = cfg.reference
-        r0 = float(reference(0.0, REF_CODES[rc.kind], rc.mean, rc.amplitude, rc.frequency, rc.step_time))
-        S[S_PF0], S[S_PF1] = self._prefilter_steady(r0)
-        S[S_XREF] = r0
         x0 = min(max(cfg.initial.x, p.x_min), p.x_max)
         i0 = cfg.initial.i if cfg.inner.open_loop_x_e is None else p.i_e(cfg.inner.open_loop_x_e)
         S[S_X], S[S_C], S[S_I] = x0, cfg.initial.c, i0
-        S[S_XF], S[S_IF] = x0, i0
+        if cfg.initial.filters == "steady":
+            rc = cfg.reference
+            r0 = float(reference(0.0, REF_CODES[rc.kind], rc.mean, rc.amplitude, rc.frequency, rc.step_time))
+            S[S_PF0], S[S_PF1] = self._prefilter_steady(r0)
+            S[S_XREF] = r0
+            S[S_XF], S[S_IF] = x0, i0
         S[S_DPREV] = S[S_DNEXT] = x0
         S[S_DK] = self.P[P_DRV_STEPS]  # draw a new random target on the first step
         if x0 <= p.x_min:
