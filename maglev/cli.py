@@ -131,7 +131,8 @@ def cmd_design(args) -> int:
     print("paper check:")
     for e in report["paper_check"]:
         mark = "ok " if e["agrees"] else "DIFF"
-        print(f"  [{mark}] {e['quantity']}: paper {e['paper']} / ours {e['computed']:.6g} {e['unit']}  ({e['where']})")
+        ratio = f", ours/paper {e['ratio']:.3g}" if e.get("ratio") is not None else ""
+        print(f"  [{mark}] {e['quantity']}: paper {e['paper']} / ours {e['computed']:.6g} {e['unit']}{ratio}  ({e['where']})")
         if e["note"]:
             print(f"         {e['note']}")
     for p in report["problems"]:

@@ -100,7 +100,7 @@ EXPECTED_DISAGREEMENTS = {
 
 
 def test_paper_check_names_exactly_the_thesis_mistakes():
-    entries = paper_check()
+    entries = [e for e in paper_check() if e.ratio is None]  # the design numbers (Table 3's cells carry a ratio)
     wrong = {e.quantity for e in entries if not e.agrees}
     assert wrong == EXPECTED_DISAGREEMENTS
     for e in entries:

@@ -185,3 +185,47 @@ def test_table_3_only_the_current_error_power_depends_on_f0():
 def test_drag_is_negligible_in_closed_loop():
     r = _profile("sine")
     assert math.sqrt(r.metrics["P_fd"]) < 1e-4 * P.m * P.g
+
+
+# ---------------------------------------------------------------- Table 3 with the thesis's start
+def test_table_3_cell_by_cell_with_the_thesis_start():
+    """Thesis, section 3: "Todas as simulações serão realizadas com condições iniciais nulas, com
+    exceção da posição da esfera". Started so (filters at 0, x(0) = D/2), our triangle and sine
+    cells of P_ex are 0.27-0.82x the printed ones and P_ea 1.29-1.42x (with the steady start P_ex
+    was ~1 % of the printed sine cells): the power of these cells is the start (85-98 % of ours
+    accrues in the first 0.25 s). The square loses its equilibrium in the thesis and not in ours:
+    its P_ei and P_ea are 100-3000x smaller. Measured, not tuned: the bands pin today's numbers."""
+    from maglev.design.pabst_paper import TABLE_3, paper_check
+    from maglev.design.report import printed_value
+
+    cells = {e.quantity: e for e in paper_check() if e.quantity.startswith("Table 3 ")}
+    assert len(cells) == 4 * len(TABLE_3) == 36
+    for e in cells.values():
+        assert e.ratio == pytest.approx(e.computed / printed_value(e.paper)[0], rel=1e-12)
+        assert (e.note != "") == (not e.agrees)
+    for kind in ("triangle", "sine"):
+        for f0 in (1, 2, 4):
+            assert 0.25 < cells[f"Table 3 P_ex, {kind}, f0 = {f0} kHz"].ratio < 0.9
+            assert 1.2 < cells[f"Table 3 P_ea, {kind}, f0 = {f0} kHz"].ratio < 1.5
+            assert "first 0.25 s" in cells[f"Table 3 P_ex, {kind}, f0 = {f0} kHz"].note
+    for f0 in (1, 2, 4):
+        assert cells[f"Table 3 P_ei, square, f0 = {f0} kHz"].ratio < 0.05
+        assert "loses equilibrium" in cells[f"Table 3 P_ea, square, f0 = {f0} kHz"].note
+
+
+def test_table_3_reproduction_runs_the_thesis_start_and_table_2_is_unchanged_by_it():
+    from maglev.config import load_config
+    from maglev.design.pabst_paper import paper_check
+    from maglev.labs.compute import reproduce
+
+    tab = reproduce("pabst-table-3", load_config("pabst-pid"))
+    cells = {e.quantity: e.computed for e in paper_check()}
+    for row in tab["rows"]:
+        kind, f0 = row[0], row[1]
+        assert row[6] == cells[f"Table 3 P_ex, {kind}, f0 = {f0:g} kHz"]
+    # the current loop alone has no prefilter and no x filter, and i(0) = 0: the zero start changes no P_ei
+    for f0 in (1000, 2000):
+        steady = run("pabst-inner", sampling__f0=f0)
+        zero = run("pabst-inner", sampling__f0=f0, initial__filters="zero")
+        assert zero.metrics["P_ei"] == steady.metrics["P_ei"]
+        assert np.array_equal(zero.signals["e_i"], steady.signals["e_i"])

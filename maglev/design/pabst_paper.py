@@ -20,12 +20,14 @@ TWO_PI = 2 * math.pi
 
 
 def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
-    """All printed design numbers of sections 3.2.1 and 3.2.2 beside ours.
+    """All printed design numbers of sections 3.2.1 and 3.2.2 beside ours, then Table 3 cell by cell.
 
     It depends only on the plant parameters (frozen, hashable): every design report of the cascade
-    carries it, so it is computed once per parameter set (about 15 ms) and the entries are immutable.
+    carries it, so it is computed once per parameter set (the design numbers about 15 ms once python-control
+    is imported, the nine 1-s runs of Table 3 0.2-0.3 s on one core) and the entries are immutable.
     """
-    return list(_paper_check(p or PabstParams()))
+    p = p or PabstParams()
+    return list(_paper_check(p)) + list(_table_3_check(p))
 
 
 @lru_cache(maxsize=8)
@@ -123,4 +125,98 @@ def _paper_check(p: PabstParams) -> tuple[PaperEntry, ...]:
     add(PaperEntry.check("x filter tau = 1/w_b of the PID loop", "4,6052e-3", tau_x, "s", "section 3.2.2",
                          f"the closed PID loop K(s+a)^2/(s^3 + K s^2 + 2aK s + a^2 K) is 3.0 dB down at"
                          f" {pid.bandwidth:.2f} rad/s; the printed value is 0.01 % off, as from a frequency grid: ours is right"))
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------------------------
+# The printed tables and the thesis's start
+# --------------------------------------------------------------------------------------------
+#: Table 2, P_ei [A^2] of the current loop alone by (discretization, f0 [Hz]), as printed
+TABLE_2 = {(1, 1000): "1,1936e-1", (1, 2000): "1,4926e-2", (1, 4000): "1,2249e-2",
+           (2, 1000): "8,8591e-2", (2, 2000): "2,5237e-2", (2, 4000): "2,1117e-2",
+           (3, 1000): "1,2580e-2", (3, 2000): "1,0466", (3, 4000): "9,8147e-1"}
+
+#: Table 3, (P_ex [m^2], P_ei [A^2], P_fd [N^2], P_ea [V^2]) of the final design by (reference, f0 [Hz])
+TABLE_3 = {("square", 1000): ("1,9618e-4", "7,3323", "3,8731e-11", "2,0900e-2"),
+           ("square", 2000): ("3,4438e-5", "1,5332e1", "6,1581e-11", "2,4702e-2"),
+           ("square", 4000): ("3,3308e-5", "1,4174e1", "3,6308e-11", "2,4702e-2"),
+           ("triangle", 1000): ("1,9605e-6", "3,7717e-1", "5,1825e-14", "1,1954e-6"),
+           ("triangle", 2000): ("1,8605e-6", "1,8750e-2", "5,1332e-14", "1,1890e-6"),
+           ("triangle", 4000): ("1,8593e-6", "7,1387e-3", "5,1411e-14", "1,1873e-6"),
+           ("sine", 1000): ("6,2353e-6", "3,7083e-1", "1,1416e-13", "1,1337e-6"),
+           ("sine", 2000): ("5,9110e-6", "9,3722e-4", "1,1751e-13", "1,1497e-6"),
+           ("sine", 4000): ("5,0905e-6", "5,6125e-4", "1,1769e-13", "1,1493e-6")}
+TABLE_3_COLUMNS = (("P_ex", "e_x", "m^2"), ("P_ei", "e_i", "A^2"), ("P_fd", "f_d", "N^2"), ("P_ea", "e_a", "V^2"))
+TABLE_3_DURATION = 1.0  #: [s] the runs of Figures 35-38 that Table 3 measures
+START_WINDOW = 0.25  #: [s] "the start" in the notes: ours reaches the reference from D/2 in ~0.15 s
+
+
+def thesis_start(cfg, position: bool = True) -> dict:
+    """Overrides that start a run as Pabst (2018) starts his: "Todas as simulações serão realizadas
+    com condições iniciais nulas, com exceção da posição da esfera" (section 3).
+
+    Every filter and controller state is zero (``initial.filters = "zero"``: the prefiltered
+    reference rises from 0, the x filter from 0). The position the sentence excepts is not given;
+    we take the sphere at rest on the coil face, ``x(0) = D/2``: it is the only position the
+    thesis's Figure 23 fits ("durante os primeiros instantes ... u é saturado, já que não é possível
+    acelerar a esfera para longe do eletroímã": the sphere starts above the reference and falls onto
+    it), and a start at the reference's 20 mm with the filters at zero pulls the sphere onto the coil
+    (measured: 1 contact at 2-4 kHz, P_ex 2-6x and P_ea 10-11x the printed triangle and sine cells).
+    ``position = False`` leaves ``initial.x`` alone (the current loop alone, whose x is driven).
+    """
+    ov = {"initial.filters": "zero"}
+    if position:
+        ov["initial.x"] = cfg.plant.D / 2
+    return ov
+
+
+def table_3_config(cfg, kind: str, f0: float):
+    """``cfg`` with Table 3's reference ``kind`` and sampling rate ``f0`` [Hz], started as the thesis starts."""
+    from maglev.config import with_overrides
+
+    return with_overrides(cfg, {"reference.kind": kind, "sampling.f0": float(f0), **thesis_start(cfg)})
+
+
+def _plant_config(p: PabstParams):
+    from maglev.config import load_config
+
+    return load_config("pabst-pid", overrides={
+        "plant.R": p.R, "plant.L1": p.L1, "plant.k": p.k, "plant.mass": p.m, "plant.D": p.D, "plant.g": p.g,
+        "plant.rho": p.rho, "plant.eta": p.eta, "plant.buoyancy": p.buoyancy, "plant.x_max": p.x_max})
+
+
+def table_3_note(kind: str, f0: float, column: str, res) -> str:
+    """One line on why our cell of Table 3 differs from the printed one, from what our run ``res`` shows."""
+    import numpy as np
+
+    sig = {c: s for c, s, _ in TABLE_3_COLUMNS}[column]
+    t, y2 = res.signals["t"], res.signals[sig] ** 2
+    share = float(np.sum(y2[t < START_WINDOW]) / np.sum(y2)) if np.sum(y2) > 0 else 0.0
+    start = f"{share:.0%} of ours accrues in the first {START_WINDOW:g} s"
+    n = res.metrics["contacts"]
+    if kind == "square":
+        tail = (": its 1-kHz current loop limit-cycles against v_max" if f0 < 1500 else " and regains the reference each time")
+        return (f"the thesis's sphere loses equilibrium at the square's switches (section 3.2.2); ours touches the coil"
+                f" {n} time(s) in 1 s{tail} ({start})")
+    if column == "P_ei" and f0 < 1500:
+        return f"at 1 kHz our sampled current loop is unstable and limit-cycles against v_max all run long ({start})"
+    if share > 0.5:
+        return (f"{start}, as the sphere falls from D/2 onto the reference rising from 0: the cell weighs the start,"
+                " which the thesis gives only as 'zero but the position'")
+    return f"{start}; the rest is the tracking after the start, which the thesis does not break down"
+
+
+@lru_cache(maxsize=8)
+def _table_3_check(p: PabstParams) -> tuple[PaperEntry, ...]:
+    from maglev.engine.base import simulate
+
+    base = _plant_config(p)
+    out = []
+    for (kind, f0), printed in TABLE_3.items():
+        res = simulate(table_3_config(base, kind, f0), TABLE_3_DURATION)
+        for (column, _, unit), paper in zip(TABLE_3_COLUMNS, printed):
+            ours = res.metrics[column]
+            out.append(PaperEntry.check(f"Table 3 {column}, {kind}, f0 = {f0 / 1000:g} kHz", paper, ours, unit,
+                                        "Table 3 (start: filters 0, x(0) = D/2)",
+                                        table_3_note(kind, f0, column, res), ratio=True))
     return tuple(out)

@@ -47,12 +47,16 @@ class PaperEntry:
     unit: str = ""
     where: str = ""  #: equation, section or table of the source
     note: str = ""  #: when it disagrees: which is right and why
+    ratio: float | None = None  #: ours / printed, given for simulated results (a table's cells), else None
 
     @classmethod
-    def check(cls, quantity: str, paper: str, computed: float, unit: str = "", where: str = "", note: str = "") -> "PaperEntry":
+    def check(cls, quantity: str, paper: str, computed: float, unit: str = "", where: str = "", note: str = "",
+              ratio: bool = False) -> "PaperEntry":
+        """An entry; ``ratio = True`` also keeps ours / printed (for cells of a simulated table)."""
         ok = agrees_to_print(paper, computed)
+        value = printed_value(paper)[0]
         return cls(quantity=quantity, paper=paper, computed=float(computed), agrees=ok, unit=unit, where=where,
-                   note="" if ok else note)
+                   note="" if ok else note, ratio=float(computed) / value if ratio and value != 0 else None)
 
 
 def _jsonable(value: Any) -> Any:

@@ -653,15 +653,16 @@ def _fig11(cfg):
     return out
 
 
-TABLE_2 = {(1, 1000): "1,1936e-1", (1, 2000): "1,4926e-2", (1, 4000): "1,2249e-2",
-           (2, 1000): "8,8591e-2", (2, 2000): "2,5237e-2", (2, 4000): "2,1117e-2",
-           (3, 1000): "1,2580e-2", (3, 2000): "1,0466", (3, 4000): "9,8147e-1"}
+from maglev.design.pabst_paper import TABLE_2, TABLE_3, table_3_config, thesis_start  # noqa: E402  (the printed tables' one home)
 
 
 @reproduction("pabst-table-2", "Tabela 2: potência de e_i(t)", "Table 2: power of e_i(t)")
 def _tab2(cfg):
     rows = []
     base = _with(cfg, outer__kind="none") if cfg.outer.kind != "none" else cfg
+    # the thesis's start, its x excepted: the current loop alone drives x (Figure 16), so x(0) stays the
+    # config's; with no prefilter and no x filter here, "zero" changes only i_f(0), which is i(0) = 0 anyway
+    base = _with(base, **{k.replace(".", "__"): v for k, v in thesis_start(base, position=False).items()})
     for (disc, f0), printed in TABLE_2.items():
         c = _with(base, inner__discretization=disc, sampling__f0=f0)
         lit = {1: {"inner.literal_eq41": True}, 2: None, 3: {"inner.literal_eq53": True}}[disc]
@@ -676,28 +677,23 @@ def _tab2(cfg):
             "rows": rows}
 
 
-TABLE_3 = {("square", 1000): ("1,9618e-4", "7,3323", "3,8731e-11", "2,0900e-2"),
-           ("square", 2000): ("3,4438e-5", "1,5332e1", "6,1581e-11", "2,4702e-2"),
-           ("square", 4000): ("3,3308e-5", "1,4174e1", "3,6308e-11", "2,4702e-2"),
-           ("triangle", 1000): ("1,9605e-6", "3,7717e-1", "5,1825e-14", "1,1954e-6"),
-           ("triangle", 2000): ("1,8605e-6", "1,8750e-2", "5,1332e-14", "1,1890e-6"),
-           ("triangle", 4000): ("1,8593e-6", "7,1387e-3", "5,1411e-14", "1,1873e-6"),
-           ("sine", 1000): ("6,2353e-6", "3,7083e-1", "1,1416e-13", "1,1337e-6"),
-           ("sine", 2000): ("5,9110e-6", "9,3722e-4", "1,1751e-13", "1,1497e-6"),
-           ("sine", 4000): ("5,0905e-6", "5,6125e-4", "1,1769e-13", "1,1493e-6")}
-
-
 @reproduction("pabst-table-3", "Tabela 3: potências dos sinais de erro e de perturbação",
               "Table 3: powers of the error and disturbance signals")
 def _tab3(cfg):
     rows = []
     for (kind, f0), printed in TABLE_3.items():
-        m = cached_simulate(_with(cfg, reference__kind=kind, sampling__f0=f0), 1.0).metrics
+        # started as the thesis starts (filters at 0, x(0) = D/2): see pabst_paper.thesis_start
+        m = cached_simulate(table_3_config(cfg, kind, f0), 1.0).metrics
         rows.append([kind, f0 / 1000, *printed, m["P_ex"], m["P_ei"], m["P_fd"], m["P_ea"]])
     cols = ["P_ex (m²)", "P_ei (A²)", "P_fd (N²)", "P_ea (V²)"]
     return {"kind": "table",
             "columns": [{"pt": "Referência", "en": "Reference"}, {"pt": "f0 (kHz)", "en": "f0 (kHz)"}]
-            + [{"pt": f"Tese: {c}", "en": f"Thesis: {c}"} for c in cols] + [{"pt": f"Nosso: {c}", "en": f"Ours: {c}"} for c in cols],
+            + [{"pt": f"Tese: {c}", "en": f"Thesis: {c}"} for c in cols]
+            + [{"pt": f"Nosso, início da tese: {c}", "en": f"Ours, thesis's start: {c}"} for c in cols],
+            "note": {"pt": "Como na tese (seção 3), os filtros e controladores partem de zero e a esfera de x(0) = D/2,"
+                           " encostada na bobina.",
+                     "en": "As in the thesis (section 3), the filters and controllers start at zero and the sphere at"
+                           " x(0) = D/2, resting on the coil."},
             "rows": rows}
 
 
