@@ -629,8 +629,10 @@ class ProgressStore:
         self._queue({"op": "answer", "key": key, "row": row})
         return Stored("queued", None, key)
 
+    # what a student reads back of their own answers: never relative_error (the expected value follows
+    # from it and the answer; issue 11, 3c), which the table keeps for the instructor
     _STUDENT_COLS = ("id", "worksheet", "step", "question", "kind", "answer", "correct", "valid",
-                     "relative_error", "direction", "points", "attempt", "message", "created_at")
+                     "direction", "points", "attempt", "message", "created_at")
 
     def answers_of(self, student_id: str, worksheet: str | None = None) -> list[dict]:
         """One student's answers (oldest first; the queued ones last, ``"stored": "queued"``), without the

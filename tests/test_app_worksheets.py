@@ -118,8 +118,8 @@ def test_answer_right_and_wrong_feedback_stored(app):
     assert fb["correct"] is True and ok.json()["attempt"] == 1
     wrong = _answer(c, "planta", "polo", str(_expected("planta", "polo") * 1.3))
     fbw = wrong.json()["feedback"]
-    assert fbw["correct"] is False and fbw["direction"] == "high" and abs(fbw["relative_error"] - 0.3) < 1e-6
-    assert "expected" not in fbw and "acima" in fbw["message"]  # how far off, which way; no solution
+    assert fbw["correct"] is False and fbw["direction"] == "high" and "relative_error" not in fbw
+    assert "expected" not in fbw and "alto" in fbw["message"]  # which way, a coarse band; no number
     choice = _answer(c, "discretizacoes", "instavel-2k", "d1", lang="en")
     assert choice.json()["feedback"]["correct"] is False and "expected" not in choice.json()["feedback"]
     mine = c.get(f"/api/worksheets/{WS}/answers").json()

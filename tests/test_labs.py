@@ -78,13 +78,14 @@ def test_feedback_says_how_far_off_and_shows_hints(sheets):
     ws = sheets["pabst-1-malha-aberta.md"]
     e = ws.questions[("equilibrio", "ie")].expected
     low = ws.check("equilibrio", "ie", f"{e * 0.9:.6f}".replace(".", ","), lang="pt", attempt=1)
-    assert not low.correct and low.direction == "low" and "abaixo" in low.message
+    assert not low.correct and low.direction == "low" and "um pouco baixo" in low.message  # a band, no %
     assert low.relative_error == pytest.approx(-0.1, abs=1e-5)
     assert low.hint and "sqrt" in low.hint  # first hint, LaTeX intact
     second = ws.check("equilibrio", "ie", e * 0.9, lang="en", attempt=2)
     assert second.hint != low.hint and "Buoyancy" in second.hint
     milli = ws.check("equilibrio", "ie", e * 1000, lang="en")
-    assert milli.factor == pytest.approx(1000) and "factor" in milli.message
+    # the factor is the instructor's (on the object); the student's message names none (issue 11, 3c)
+    assert milli.factor == pytest.approx(1000) and "1000" not in milli.message and "much too high" in milli.message
     ok = ws.check("equilibrio", "ie", f"{e:.4g}", lang="en")
     assert ok.correct and ok.to_json()["expected"] == pytest.approx(e)
     bad = ws.check("equilibrio", "ie", "abc", lang="en")

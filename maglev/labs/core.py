@@ -123,6 +123,15 @@ class Feedback:
             d.pop("expected")
         return d
 
+    def to_student(self) -> dict:
+        """What the student sees: no expected value (unless correct), and neither ``relative_error`` nor
+        ``factor``: with them the expected value was given / (1 + relative_error), a correct second
+        attempt with full points (issue 11, 3c). The message says a direction and a coarse band."""
+        d = self.to_json(reveal=False)
+        d.pop("relative_error", None)
+        d.pop("factor", None)
+        return d
+
 
 _FACTORS = [(1000.0, "1000"), (1e6, "10⁶"), (100.0, "100"), (10.0, "10"), (2 * math.pi, "2π"), (2.0, "2"),
             (math.sqrt(2), "√2")]
@@ -130,23 +139,36 @@ _FACTORS = [(1000.0, "1000"), (1e6, "10⁶"), (100.0, "100"), (10.0, "10"), (2 *
 _MSG = {
     "ok": {"pt": "Correto.", "en": "Correct."},
     "ok_near": {"pt": "Correto (dentro da tolerância de {tol}).", "en": "Correct (within the tolerance of {tol})."},
-    "high": {"pt": "Seu valor está {pct} acima do esperado.", "en": "Your value is {pct} above the expected one."},
-    "low": {"pt": "Seu valor está {pct} abaixo do esperado.", "en": "Your value is {pct} below the expected one."},
-    "times": {"pt": "Seu valor é cerca de {r} vezes o esperado.", "en": "Your value is about {r} times the expected one."},
-    "factor": {"pt": " Ele difere por um fator de cerca de {f}: confira as unidades ou a fórmula.",
-               "en": " It differs by a factor of about {f}: check the units or the formula."},
+    # coarse bands only (issue 11, 3c): "a bit" within 10 %, plain up to a factor 2, "much" beyond it.
+    # No percentage, ratio or factor: any of them gives the expected value back within the tolerance.
+    "high_1": {"pt": "Seu valor está um pouco alto.", "en": "Your value is a little high."},
+    "high_2": {"pt": "Seu valor está alto.", "en": "Your value is high."},
+    "high_3": {"pt": "Seu valor está muito alto.", "en": "Your value is much too high."},
+    "low_1": {"pt": "Seu valor está um pouco baixo.", "en": "Your value is a little low."},
+    "low_2": {"pt": "Seu valor está baixo.", "en": "Your value is low."},
+    "low_3": {"pt": "Seu valor está muito baixo.", "en": "Your value is much too low."},
+    "sign_size": {"pt": " O sinal está trocado, e em módulo o valor está {band}.",
+                  "en": " The sign is wrong, and its magnitude is {band}."},
+    "band": {"pt": ["um pouco alto", "alto", "muito alto", "um pouco baixo", "baixo", "muito baixo"],
+             "en": ["a little high", "high", "much too high", "a little low", "low", "much too low"]},
     "sign": {"pt": " O sinal está trocado.", "en": " The sign is wrong."},
     "tol": {"pt": " (tolerância: {tol})", "en": " (tolerance: {tol})"},
     "choice_no": {"pt": "Não é esta a alternativa.", "en": "That is not the right option."},
     "choice_bad": {"pt": "Alternativa desconhecida: {g}. Alternativas: {ids}.", "en": "Unknown option: {g}. Options: {ids}."},
     "nan": {"pt": "Não foi possível ler um número: {e}", "en": "Could not read a number: {e}"},
-    "zero": {"pt": "O esperado é zero; seu valor está {d} {unit} afastado.", "en": "Zero is expected; your value is {d} {unit} away."},
 }
 
 
-def _fmt_pct(x: float) -> str:
-    x = abs(x) * 100
-    return f"{x:.0f} %" if x >= 10 else f"{x:.2g} %"
+def _band(v: float, e: float) -> int:
+    """0, 1, 2: within 10 %, up to a factor 2, beyond (magnitudes)."""
+    a, b = abs(v), abs(e)
+    if b == 0:
+        return 2
+    if abs(a - b) <= 0.1 * b:
+        return 0
+    return 1 if 0.5 * b <= a <= 2 * b else 2
+
+
 
 
 # ------------------------------------------------------------------------------------------
@@ -306,29 +328,33 @@ class Worksheet:
         if ok:
             msg = _MSG["ok_near" if v != e else "ok"][lang].format(tol=tol_txt)
             return Feedback(question, q.kind, True, v, e, rel, None, None, msg, None, explain, q.points)
+        # The student reads a direction and a band (issue 11, 3c). The "sign is wrong" hint stays: it carries
+        # no number, and is given only when the magnitude is right (the student did the work) or with the
+        # magnitude's band. The "differs by a factor of about 1000: check the units" hint went: with the
+        # factor named, given / 1000 is the expected value within any tolerance under 2 %, and even an
+        # unnamed "round factor" narrows it to a handful of candidates. ``factor`` is kept on the object
+        # (the instructor's side), never in the message.
         factor = None
         if e == 0:
-            msg = _MSG["zero"][lang].format(d=f"{abs(v):.3g}", unit=q.unit)
-        else:
-            ratio_v = v / e
-            if ratio_v > 2 or (0 < ratio_v < 0.5):
-                msg = _MSG["times"][lang].format(r=f"{ratio_v:.3g}")
-            else:
-                msg = _MSG[direction][lang].format(pct=_fmt_pct(rel))
-            if v != 0 and (v > 0) != (e > 0) and abs(abs(v) - abs(e)) <= tol:
+            msg = _MSG["high_3" if v > e else "low_3"][lang]
+        elif v != 0 and (v > 0) != (e > 0):
+            if abs(abs(v) - abs(e)) <= tol:
                 msg = _MSG["sign"][lang].strip()
             else:
-                if v != 0 and (v > 0) != (e > 0):
-                    msg += _MSG["sign"][lang]
-                ratio = abs(v / e) if v != 0 else 0.0
-                for f, name in _FACTORS:
-                    for r in (f, 1 / f):
-                        if ratio and abs(ratio / r - 1) < max(2 * q.rel_tol, 0.02):
-                            factor = r
-                            msg += _MSG["factor"][lang].format(f=name if r > 1 else f"1/{name}")
-                            break
-                    if factor:
+                k = _band(v, e) + (0 if abs(v) > abs(e) else 3)
+                msg = _MSG["sign_size"][lang].strip().format(band=_MSG["band"][lang][k])
+        else:
+            msg = _MSG[f"{direction}_{_band(v, e) + 1}"][lang]
+        if e != 0 and msg != _MSG["sign"][lang].strip():
+            ratio = abs(v / e) if v != 0 else 0.0
+            for f, _name in _FACTORS:
+                for r in (f, 1 / f):
+                    if ratio and abs(ratio / r - 1) < max(2 * q.rel_tol, 0.02):
+                        factor = r
                         break
+                if factor:
+                    break
+        if e != 0:
             msg += _MSG["tol"][lang].format(tol=tol_txt)
         return Feedback(question, q.kind, False, v, e, rel, direction, factor, msg, hint, None, 0.0)
 
