@@ -26,6 +26,9 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     """Build the app. ``engine`` defaults to the simulation core ``maglev``; ``live_lab=False`` skips viser."""
     settings = settings or get_settings()
     engine = engine or default_engine()
+    from app import security
+
+    security.configure(settings)  # the key of the signed ids: the same on every replica (docs/security.md)
 
     @asynccontextmanager
     async def lifespan(app):
@@ -62,6 +65,8 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.state.labs = None
     app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    app.add_middleware(security.BodyLimit, max_bytes=settings.max_body)  # 413 over 64 KB (issue 12, row 5)
+    app.add_middleware(security.SecurityHeaders)  # CSP, nosniff, frame-ancestors, Referrer-Policy, Secure
     app.include_router(health.router)
     app.include_router(api.router)
     app.include_router(pages.router)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from app.settings import Settings
 
+MIN_TOKEN = 16  # characters of the instructor token, at least (1000 guesses took 5.2 s before the back-off)
+
 
 def build_settings(host: str | None = None, port: int | None = None, labs: str | None = None, **more) -> Settings:
     """Environment (``MAGLEV_*``) first, then the command line's options (those given)."""
@@ -18,11 +20,26 @@ def serve(host: str | None = None, port: int | None = None, labs: str | None = N
     from app.main import create_app
 
     settings = build_settings(host, port, labs, **more)
+    tok = settings.instructor_token.get_secret_value() if settings.instructor_token is not None else ""
+    if tok and len(tok) < MIN_TOKEN:
+        raise SystemExit(f"maglev-lab serve: MAGLEV_INSTRUCTOR_TOKEN tem {len(tok)} caracteres; use ao menos "
+                         f"{MIN_TOKEN} / the instructor token has {len(tok)} characters; use at least {MIN_TOKEN}"
+                         " (e.g. python -c 'import secrets; print(secrets.token_urlsafe(24))')")
     app = create_app(settings)
     print(f"Maglev Lab: http://{'localhost' if settings.host in ('127.0.0.1', '0.0.0.0') else settings.host}"
           f":{settings.port}/  (listening on {settings.host}:{settings.port})", flush=True)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level,
-                ws_per_message_deflate=False, ws_max_size=50 * 1024 * 1024, lifespan="on")
+    uvicorn.run(app, **uvicorn_options(settings))
+
+
+def uvicorn_options(settings: Settings) -> dict:
+    """uvicorn's options for the service (the tests' servers use the same).
+
+    ``ws_max_size``: a browser's websocket message over ``ws_max_message`` (1 MiB) is refused by uvicorn
+    before it is whole in memory (it was 50 MiB: six 45 MB messages cost +740 MB). ``forwarded_allow_ips``:
+    the proxies whose X-Forwarded-For / -Proto are believed (https through them gives Secure cookies)."""
+    return dict(host=settings.host, port=settings.port, log_level=settings.log_level, ws_per_message_deflate=False,
+                ws_max_size=settings.ws_max_message, lifespan="on", proxy_headers=True,
+                forwarded_allow_ips=settings.forwarded_allow_ips)
 
 
 def main(argv: list[str] | None = None) -> None:

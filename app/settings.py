@@ -58,7 +58,33 @@ class Settings(BaseSettings):
                                       "(unset: beside the SQLite file, x.db -> x.spool.jsonl; for PostgreSQL "
                                       "./maglev-answer-spool.jsonl)")
     instructor_token: SecretStr | None = Field(None, description="token of the instructor page and "
-                                               "/api/instructor/ (unset: those routes are disabled)")
+                                               "/api/instructor/ (unset: those routes are disabled; "
+                                               "`maglev-lab serve` refuses one shorter than 16 characters)")
+    secret: SecretStr | None = Field(None, description="master key of the signed ids and logins (app/security.py);"
+                                     " every replica must have the same (unset: derived from the instructor token,"
+                                     " else random per process)")
+    sessions_per_browser: int = Field(6, ge=1, le=1000, description="most live sessions of one browser (its"
+                                      " cookie) at once; its own sessions without a tab go first")
+    sessions_per_address: int = Field(0, ge=0, le=1000, description="most live sessions of one client address"
+                                      " at once (0: no cap; a class behind one NAT address shares it)")
+    unused_session_ttl: float = Field(20.0, gt=0, le=3600, description="seconds a session that never had any"
+                                      " input is kept without a browser [s] (a reload comes back sooner)")
+    max_body: int = Field(64 * 1024, ge=1024, le=64 * 1024 * 1024, description="largest HTTP request body"
+                          " [bytes]; larger: 413")
+    ws_max_message: int = Field(1024 * 1024, ge=4096, le=64 * 1024 * 1024, description="largest websocket"
+                                " message a browser may send [bytes]; larger: the connection is closed (1009)")
+    compute_slots: int = Field(0, ge=0, le=64, description="REST simulations and designs computed at once"
+                               " (0: one per CPU core), in processes at lower priority")
+    compute_queue: int = Field(4, ge=0, le=1000, description="REST computations waiting for a slot; beyond"
+                               " it: 429 with Retry-After")
+    compute_niceness: int = Field(10, ge=0, le=19, description="nice value added to the REST compute processes")
+    design_max_wait: float = Field(1.0, gt=0, le=60, description="longest a live design waits for its"
+                                   " student's changes to settle [s] (the debounce's cap)")
+    forwarded_allow_ips: str = Field("127.0.0.1", description="proxies whose X-Forwarded-For/-Proto are"
+                                     " believed (comma-separated addresses, or *): https through them gives"
+                                     " Secure cookies")
+    login_free_failures: int = Field(5, ge=1, le=1000, description="wrong instructor logins per address"
+                                     " before the back-off (1 s, doubling up to 300 s; 429)")
 
 
     def worker_count(self) -> int:

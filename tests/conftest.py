@@ -28,8 +28,10 @@ class LiveServer:
         settings.setdefault("lab_workers", 0)  # sessions in this process: tests read them directly
         self.settings = Settings(host="127.0.0.1", port=self.port, **settings)
         self.app = create_app(self.settings)
-        config = uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning",
-                                ws_per_message_deflate=False, lifespan="on")
+        from app.server import uvicorn_options
+
+        # the service's own uvicorn options (message size, proxies), quieter
+        config = uvicorn.Config(self.app, **{**uvicorn_options(self.settings), "log_level": "warning"})
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 

@@ -11,18 +11,16 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import re
-import secrets
 import sys
 import threading
 import time
 import warnings
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, wait
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import parse_qs, quote, urlsplit
 
 import viser
 
@@ -41,8 +39,11 @@ SID_RE = re.compile(r"^[A-Za-z0-9_-]{6,64}$")
 PRESET_RE = re.compile(r"^[A-Za-z0-9_.-]{1,80}$")
 
 
-def new_session_id() -> str:
-    return secrets.token_urlsafe(9)
+def new_session_id(client: str = "") -> str:
+    """A session id this service signed for the browser ``client`` (app/security.py: any replica verifies it)."""
+    from app.security import new_session_id as signed
+
+    return signed(client)
 
 
 def parse_lab_path(path: str | None) -> tuple[str, str, str] | None:
@@ -57,18 +58,7 @@ def parse_lab_path(path: str | None) -> tuple[str, str, str] | None:
     return seg[1], seg[2], ("en" if lang == "en" else "pt")
 
 
-def lab_path_overrides(path: str | None) -> dict:
-    """The initial dotted overrides of a new session: ``?set=<JSON object>`` on the upstream path."""
-    if not path:
-        return {}
-    raw = (parse_qs(urlsplit(path).query).get("set") or [""])[0]
-    if not raw:
-        return {}
-    try:
-        data = json.loads(raw)
-    except ValueError:
-        return {}
-    return data if isinstance(data, dict) else {}
+PREPARED_TTL = 60.0  # seconds a prepared session waits for its websocket (the relay connects at once)
 
 
 class LabManager:
@@ -83,7 +73,15 @@ class LabManager:
         self._pool: ThreadPoolExecutor | None = None
         self._design_pool: ThreadPoolExecutor | None = None
         self._design_proc: ProcessPoolExecutor | None = None
-        self._design_pending: dict[str, float] = {}
+        # sid -> [due, first asked]: a design is due at the debounced time, and at the latest design_max_wait
+        # after its first request (issue 12, row 2); the scheduler thread hands due ones to the design thread
+        self._design_pending: dict[str, list[float]] = {}
+        self._design_queued: set[str] = set()
+        self._design_cv = threading.Condition(self._lock)
+        self._design_sched: threading.Thread | None = None
+        # sid -> what the relay told this manager before the websocket came: the only way a session is
+        # created (its settings, the browser and the address that asked); see prepare()
+        self._prepared: dict[str, dict] = {}
         self.server: viser.ViserServer | None = None
         self.viser_port: int | None = None
         self.frame_times: list[float] = []  # wall seconds per frame-loop pass (last 200)
@@ -123,10 +121,14 @@ class LabManager:
         self._stop.clear()
         self._thread = threading.Thread(target=self._frame_loop, name="maglev-frames", daemon=True)
         self._thread.start()
+        self._design_sched = threading.Thread(target=self._design_scheduler, name="maglev-design-sched", daemon=True)
+        self._design_sched.start()
         log.info("live lab: viser on 127.0.0.1:%s (internal)", self.viser_port)
 
     def stop(self) -> None:
         self._stop.set()
+        with self._design_cv:
+            self._design_cv.notify_all()
         if self._thread is not None:
             self._thread.join(timeout=5)
         if self.server is not None:
@@ -146,7 +148,7 @@ class LabManager:
                 pool.shutdown(wait=False, cancel_futures=True)
 
     def upstream_url(self, preset: str, sid: str, lang: str) -> str:
-        return f"ws://127.0.0.1:{self.viser_port}/maglev/{preset}/{sid}?lang={lang}"
+        return f"ws://127.0.0.1:{self.viser_port}/maglev/{quote(preset)}/{quote(sid)}?lang={quote(lang)}"
 
     def presets(self) -> list[str]:
         if self._presets is None:
@@ -171,19 +173,61 @@ class LabManager:
         with self._lock:
             return len(self.sessions)
 
-    def get_or_create(self, sid: str, preset: str, lang: str, overrides: dict | None = None) -> LabSession | None:
+    def prepare(self, sid: str, preset: str, lang: str, overrides: dict | None = None, client: str = "",
+                addr: str = "") -> None:
+        """The relay checked ``sid`` (signed for ``client``) and is about to connect: a session of this id may be
+        created, with these settings. Settings reach a session only this way (over the worker's pipe), never
+        in a URL a client can write (issue 12, row 3)."""
+        now = time.monotonic()
+        with self._lock:
+            for k, v in list(self._prepared.items()):
+                if now - v["t"] > PREPARED_TTL:
+                    del self._prepared[k]
+            self._prepared[sid] = {"preset": preset, "lang": lang, "overrides": dict(overrides or {}),
+                                   "client": client or "", "addr": addr or "", "t": now}
+
+    def get_or_create(self, sid: str, preset: str, lang: str, overrides: dict | None = None, client: str = "",
+                      addr: str = "") -> LabSession | str:
+        """The session ``sid`` (a reload finds it), or a new one; a string says why not ("full", "browser",
+        "address": the i18n key of the refusal shown to the student)."""
         with self._lock:
             ses = self.sessions.get(sid)
             if ses is not None:
-                ses.touch()  # a reload or a second tab: someone is there (undoes an idle pause)
+                ses.touch(used=False)  # a reload or a second tab: someone is there (undoes an idle pause)
                 return ses
             self._expire(time.monotonic())
-            if len(self.sessions) >= self.settings.max_sessions:
-                return None
+            s = self.settings
+            if client and not self._make_room(lambda x: x.client == client, s.sessions_per_browser):
+                return "browser"
+            if addr and s.sessions_per_address and not self._make_room(lambda x: x.addr == addr,
+                                                                       s.sessions_per_address):
+                return "address"
+            if not self._make_room(lambda x: True, s.max_sessions):
+                return "full"
             ses = LabSession(sid, preset, self.engine, self.settings, lang=lang, overrides=overrides)
+            ses.client, ses.addr = client or "", addr or ""
             self.sessions[sid] = ses
         self.design_soon(ses, delay=0.0)  # the view opens now; its design panel fills in when ready
         return ses
+
+    def _make_room(self, mine, cap: int) -> bool:
+        """Room for one more session among those ``mine`` selects (lock held): when they are ``cap`` already,
+        drop theirs without a browser, never used first, then the longest unseen. False: all are watched.
+
+        A slot without a viewer is reclaimed before a student is refused (issue 12, row 1): 70 sessions
+        opened and closed in 3 s used to keep a class of 60 out for an hour."""
+        group = [x for x in self.sessions.values() if mine(x)]
+        spare = sorted((x for x in group if not x.viewers), key=lambda x: (x.used, x.last_seen))
+        while len(group) >= cap and spare:
+            x = spare.pop(0)
+            group.remove(x)
+            self._drop(x.sid)
+            log.info("session %s reclaimed for a new one (no browser for %.0f s)", x.sid, time.monotonic() - x.last_seen)
+        return len(group) < cap
+
+    def _drop(self, sid: str) -> None:
+        self.sessions.pop(sid, None)
+        self._design_pending.pop(sid, None)  # a design still waiting for it is of no use
 
     def _expire(self, now: float) -> None:
         """Drop the sessions without a browser for ``session_ttl`` s (called with the lock held).
@@ -192,11 +236,10 @@ class LabManager:
         session's viewers on disconnect; a queued design names its session by id), so a dropped
         session's record and simulation are freed (tests/test_app_session_lifecycle.py).
         """
-        ttl = self.settings.session_ttl
+        ttl, unused = self.settings.session_ttl, self.settings.unused_session_ttl
         for sid, ses in list(self.sessions.items()):
-            if not ses.viewers and now - ses.last_seen > ttl:
-                del self.sessions[sid]
-                self._design_pending.pop(sid, None)  # a design still waiting for it is of no use
+            if not ses.viewers and now - ses.last_seen > (ttl if ses.used else min(ttl, unused)):
+                self._drop(sid)
 
     def _pause_idle(self) -> None:
         """Pause the sessions whose tab is open but whose student gave no input for ``idle_pause`` s.
@@ -233,16 +276,28 @@ class LabManager:
             # not through our relay (or an unknown path): a fresh session of the default preset
             parsed = (self.settings.default_preset, new_session_id(), "pt")
         preset, sid, lang = parsed
+        with self._lock:
+            meta = self._prepared.pop(sid, None)
+            known = sid in self.sessions
+        if meta is None and not known:
+            # not through our relay (which prepares every session it lets through): no session
+            client.gui.configure_theme(show_share_button=False, show_logo=False)
+            client.gui.add_markdown(t("not_issued", lang))
+            return
+        meta = meta or {}
         try:
-            ses = self.get_or_create(sid, preset, lang, overrides=lab_path_overrides(path))
+            ses = self.get_or_create(sid, preset, meta.get("lang", lang), overrides=meta.get("overrides"),
+                                     client=meta.get("client", ""), addr=meta.get("addr", ""))
         except Exception as exc:
             log.exception("session %s (%s) could not start", sid, preset)
             client.gui.configure_theme(show_share_button=False, show_logo=False)
             client.gui.add_markdown(f"**Maglev Lab**: `{preset}`: {exc}")
             return
-        if ses is None:
+        if isinstance(ses, str):
             client.gui.configure_theme(show_share_button=False, show_logo=False)
-            client.gui.add_markdown(t("full", lang, n=self.settings.max_sessions))
+            n = {"full": self.settings.max_sessions, "browser": self.settings.sessions_per_browser,
+                 "address": self.settings.sessions_per_address}[ses]
+            client.gui.add_markdown(t(ses if ses == "full" else f"full_{ses}", lang, n=n))
             return
         view = LabView(client, ses, self)
         with self._lock:
@@ -272,38 +327,55 @@ class LabManager:
         return self._design_proc.submit(design_of_dict, cfg.model_dump(mode="json")).result(timeout=60)
 
     def design_soon(self, ses: LabSession, delay: float = 0.2) -> None:
-        due = time.monotonic() + delay
-        with self._lock:
-            first = ses.sid not in self._design_pending
-            self._design_pending[ses.sid] = due
-        if first and self._design_pool is not None:
-            # by id: a job queued behind slow designs must not keep an expired session's memory alive
-            self._design_pool.submit(self._design_job, ses.sid)
+        """A design of ``ses`` after ``delay`` s without another request, and at most ``design_max_wait`` s
+        after the first one: a slider moved 10 times a second is designed about once a second.
+
+        Measured before (issue 12, row 2): the one design thread slept in one session's job while that
+        session's slider kept pushing its due time forward; the other sessions of its worker got no design
+        for 20 s (0.25 s without the slider). Now the waiting is the scheduler's (its own thread, which
+        only waits), and the design thread computes the due designs in the order they fell due."""
+        now = time.monotonic()
+        with self._design_cv:
+            p = self._design_pending.get(ses.sid)
+            if p is None:
+                self._design_pending[ses.sid] = [now + delay, now]
+            else:
+                p[0] = now + delay
+            self._design_cv.notify()
+
+    def _design_scheduler(self) -> None:
+        max_wait = self.settings.design_max_wait
+        while not self._stop.is_set():
+            with self._design_cv:
+                now = time.monotonic()
+                due, nxt = [], None
+                for sid, (at, first) in self._design_pending.items():
+                    when = min(at, first + max_wait)
+                    if when <= now:
+                        due.append((first, sid))
+                    elif nxt is None or when < nxt:
+                        nxt = when
+                for _first, sid in sorted(due):
+                    del self._design_pending[sid]
+                    if sid not in self._design_queued and self._design_pool is not None:
+                        self._design_queued.add(sid)
+                        # by id: a job queued behind slow designs must not keep an expired session alive
+                        self._design_pool.submit(self._design_job, sid)
+                if not due:
+                    self._design_cv.wait(timeout=1.0 if nxt is None else min(1.0, max(0.0, nxt - now)))
 
     def _design_job(self, sid: str) -> None:
-        while True:
-            with self._lock:
-                due = self._design_pending.get(sid)
-            if due is None:
-                return
-            delay = due - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-                continue
-            with self._lock:
-                if self._design_pending.get(sid) != due:
-                    continue
-                del self._design_pending[sid]
-                ses = self.sessions.get(sid)
-            if ses is None:  # expired while it waited
-                return
-            ses.redesign(self.designer)
-            for v in list(ses.viewers):
-                try:
-                    v.refresh_design()
-                except Exception:
-                    log.exception("design panel")
+        with self._lock:
+            self._design_queued.discard(sid)
+            ses = self.sessions.get(sid)
+        if ses is None:  # expired while it waited
             return
+        ses.redesign(self.designer)
+        for v in list(ses.viewers):
+            try:
+                v.refresh_design()
+            except Exception:
+                log.exception("design panel")
 
     # -- frames ---------------------------------------------------------------------------------
     def push_now(self, ses: LabSession) -> None:

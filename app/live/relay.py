@@ -59,7 +59,11 @@ class RateLimit:
 
 
 async def relay(ws: WebSocket, upstream_url: str, *, max_size: int = 50 * 1024 * 1024,
-                max_rate: float = 200.0) -> None:
+                max_rate: float = 200.0, max_message: int = 1024 * 1024) -> None:
+    """Relay until either side closes. A browser's message over ``max_message`` bytes closes the connection
+    with 1009 (message too big) before it reaches viser: viser's client sends GUI updates of a few hundred
+    bytes, and six 45 MB messages cost viser +740 MB and a traceback each (issue 12, row 5). uvicorn
+    refuses larger frames itself (``ws_max_size``, app/server.py); this is the check behind another server."""
     proto = pick_subprotocol(list(ws.scope.get("subprotocols") or []))
     if proto is None:
         await ws.close(code=1002, reason="expected subprotocol viser-v<version>")
@@ -87,6 +91,11 @@ async def relay(ws: WebSocket, upstream_url: str, *, max_size: int = 50 * 1024 *
             data = msg.get("bytes")
             if data is None:
                 data = msg.get("text")
+            if data is not None and len(data) > max_message:
+                log.warning("relay: a %d-byte message from the browser (allowed: %d): closed", len(data), max_message)
+                with contextlib.suppress(Exception):
+                    await ws.close(code=1009, reason="message too big")
+                return
             if data is not None:
                 await limit.wait()
                 await upstream.send(data)

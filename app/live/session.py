@@ -85,6 +85,9 @@ class LabSession:
         self.created = time.monotonic()
         self.last_seen = self.created
         self.last_input = self.created  # the student's last input in a view (for the idle pause)
+        self.used = False  # any input ever (a session never used expires in seconds without a browser)
+        self.client = ""  # the browser (its signed cookie) and the address that created it
+        self.addr = ""
         self.idle_paused = False  # paused by the manager: no input for settings.idle_pause s
         self.running = True
         self.time_scale = 1.0
@@ -156,10 +159,12 @@ class LabSession:
             self._cpu_per_sim_s = 0.0  # measured again for the new settings
             return []
 
-    def touch(self) -> None:
-        """The student did something (a control, a button, a reload): note it and undo an idle pause."""
+    def touch(self, used: bool = True) -> None:
+        """The student did something (a control, a button, a reload): note it and undo an idle pause.
+        ``used=False``: a reload, which keeps a session that never had any input an unused one."""
         with self.lock:
             self.last_input = time.monotonic()
+            self.used = self.used or used
             if self.idle_paused:
                 self.idle_paused = False
                 self.running = True

@@ -21,6 +21,7 @@ import threading
 import time
 from contextlib import contextmanager
 from typing import Any
+from urllib.parse import quote
 
 log = logging.getLogger("maglev.workers")
 
@@ -76,6 +77,9 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
                     break
                 if op == "state":
                     out = labs.session_state(req["sid"])
+                elif op == "prepare":
+                    out = labs.prepare(req["sid"], req["preset"], req["lang"], req.get("overrides"),
+                                       req.get("client", ""), req.get("addr", ""))
                 elif op == "sids":
                     out = list(labs.sessions)
                 elif op == "export":
@@ -161,6 +165,7 @@ class LabRouter:
         self._ctx = multiprocessing.get_context("spawn")
         self.workers = [_Worker(i, data, self._ctx) for i in range(n_workers)]
         self.assign: dict[str, int] = {}
+        self._client_worker: dict[str, int] = {}  # a browser's sessions go to one worker (its cap is there)
         self._assigned_at: dict[str, float] = {}
         self._lock = threading.Lock()
         self.viser_port: int | None = None
@@ -188,13 +193,19 @@ class LabRouter:
                 w.proc.join(timeout=5)
             w.close()
 
-    def _worker_of(self, sid: str, create: bool) -> _Worker | None:
+    def _worker_of(self, sid: str, create: bool, client: str = "") -> _Worker | None:
         with self._lock:
             k = self.assign.get(sid)
             if k is None:
                 if not create:
                     return None
-                k = min(range(self.n), key=lambda i: self.workers[i].assigned)
+                k = self._client_worker.get(client) if client else None
+                if k is None:
+                    k = min(range(self.n), key=lambda i: self.workers[i].assigned)
+                if client:
+                    self._client_worker[client] = k
+                    if len(self._client_worker) > 20 * self.settings.max_sessions:  # bounded: the oldest go
+                        self._client_worker.pop(next(iter(self._client_worker)))
                 self.assign[sid] = k
                 self._assigned_at[sid] = time.monotonic()
                 self.workers[k].assigned += 1
@@ -223,11 +234,17 @@ class LabRouter:
                     gone += 1
         return gone
 
-    def upstream_url(self, preset: str, sid: str, lang: str) -> str:
+    def prepare(self, sid: str, preset: str, lang: str, overrides: dict | None = None, client: str = "",
+                addr: str = "") -> None:
+        """Tell the session's worker, over its pipe, what the relay checked (see LabManager.prepare)."""
         if len(self.assign) > 2 * self.settings.max_sessions:  # bounded: forget expired sessions
             self.prune()
+        w = self._worker_of(sid, create=True, client=client)
+        w.call("prepare", sid=sid, preset=preset, lang=lang, overrides=overrides or {}, client=client, addr=addr)
+
+    def upstream_url(self, preset: str, sid: str, lang: str) -> str:
         w = self._worker_of(sid, create=True)
-        return f"ws://127.0.0.1:{w.viser_port}/maglev/{preset}/{sid}?lang={lang}"
+        return f"ws://127.0.0.1:{w.viser_port}/maglev/{quote(preset)}/{quote(sid)}?lang={quote(lang)}"
 
     def session_state(self, sid: str) -> dict | None:
         w = self._worker_of(sid, create=False)

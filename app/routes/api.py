@@ -17,6 +17,7 @@ from app.dependencies import get_app_settings, get_engine, get_lab_manager
 from app.engine import config_error_type
 from app.exporting import jsonable, signals_csv
 from app.live.session import run_design
+from app.security import browser_of, session_bound
 from app.schemas import DesignRequest, PresetInfo, ProblemResponse, SimulateRequest, SimulateResponse
 
 router = APIRouter(prefix="/api", tags=["api"])
@@ -110,18 +111,26 @@ async def design(req: DesignRequest, engine=Depends(get_engine)):
     return JSONResponse(rep)
 
 
+def _mine(request: Request, sid: str) -> bool:
+    """A live session is its browser's only (issue 12, row 11): the id must be signed for this cookie."""
+    return session_bound(sid, browser_of(request.cookies))
+
+
 @router.get("/sessions/{sid}", summary="State of a live lab session (what its student chose)")
-async def session_state(sid: str, labs=Depends(get_lab_manager)):
-    st = await run_in_threadpool(labs.session_state, sid) if labs else None
+async def session_state(sid: str, request: Request, labs=Depends(get_lab_manager)):
+    st = await run_in_threadpool(labs.session_state, sid) if labs and _mine(request, sid) else None
     if st is None:
         return JSONResponse(status_code=404, content={"detail": f"no live session {sid!r}"})
     return st
 
 
 @router.get("/sessions/{sid}/export", summary="The last seconds of a live session as CSV or JSON")
-async def session_export(sid: str, format: Literal["csv", "json"] = "csv",
-                         seconds: Annotated[float | None, Query(gt=0)] = None, labs=Depends(get_lab_manager)):
-    got = await run_in_threadpool(labs.session_export, sid, format, seconds) if labs else None
+async def session_export(sid: str, request: Request, format: Literal["csv", "json"] = "csv",
+                         seconds: Annotated[float | None, Query(gt=0, le=3600, description="the last seconds"
+                                                                " (> 0 and <= 3600 s; the record keeps "
+                                                                "history_seconds)")] = None,
+                         labs=Depends(get_lab_manager)):
+    got = await run_in_threadpool(labs.session_export, sid, format, seconds) if labs and _mine(request, sid) else None
     if got is None:
         return JSONResponse(status_code=404, content={"detail": f"no live session {sid!r}"})
     name, data = got

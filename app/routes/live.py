@@ -1,16 +1,20 @@
 """The live view's websocket: the same path as the lab page, relayed to viser's internal port.
 
+Before relaying, the route checks what a browser could forge (docs/security.md):
+
+* the session id must be one this service signed for this browser's cookie
+  (:func:`app.security.session_bound`): a client cannot choose ids, and another browser's id is refused;
+* a browser's ``Origin`` must name the host it connected to (no lab driven from another site);
+* the language is ``pt`` or ``en``, nothing else reaches the upstream URL, and that URL is quoted.
+
 A worksheet step's lab (``/worksheet/<id>/lab?step=..``) redirects here with the cookie
 ``maglev_step`` scoped to this session's path; the step's settings and open controls are looked up
-in the labs folder when the websocket comes (any replica has that folder), so the session is made
-with them wherever it lands (:func:`app.routes.worksheets.step_settings`). A session that already
-exists ignores them (its own settings are kept for a reload).
+in the labs folder when the websocket comes (any replica has that folder) and handed to the lab
+process over its control pipe (``prepare``) before the websocket is relayed: settings never travel in
+a URL a client can write. A session that already exists ignores them (its own settings are kept).
 """
 
 from __future__ import annotations
-
-import json
-from urllib.parse import quote
 
 from fastapi import APIRouter, WebSocket
 from fastapi.concurrency import run_in_threadpool
@@ -19,6 +23,7 @@ from app.live.i18n import lang_from_header
 from app.live.manager import PRESET_RE, SID_RE
 from app.live.relay import relay
 from app.routes.worksheets import STEP_COOKIE, step_settings
+from app.security import browser_of, client_address, origin_allowed, session_bound
 
 router = APIRouter(tags=["live"])
 
@@ -29,12 +34,19 @@ async def lab_socket(ws: WebSocket, preset: str, sid: str) -> None:
     if labs is None or labs.viser_port is None or not PRESET_RE.match(preset) or not SID_RE.match(sid):
         await ws.close(code=1008)
         return
+    if not origin_allowed(ws.headers) or not session_bound(sid, browser_of(ws.cookies)):
+        await ws.close(code=1008)  # before accept: the browser sees 403
+        return
     # the page URL's ?lang= is not in the websocket URL: the landing page's choice (cookie), else the browser's
-    lang = ws.cookies.get("maglev_lang") or lang_from_header(ws.headers.get("accept-language"))
-    url = labs.upstream_url(preset, sid, lang)
+    lang = ws.cookies.get("maglev_lang")
+    if lang not in ("pt", "en"):
+        lang = lang_from_header(ws.headers.get("accept-language"))
+    settings = ws.app.state.settings
     cookie = ws.cookies.get(STEP_COOKIE)
+    overrides = None
     if cookie:  # a worksheet step's lab: its settings, from the labs folder (may wait for them to load)
-        overrides = await run_in_threadpool(step_settings, ws.app.state.settings, cookie, preset)
-        if overrides:
-            url += "&set=" + quote(json.dumps(overrides, separators=(",", ":")))
-    await relay(ws, url, max_rate=ws.app.state.settings.ws_max_messages)
+        overrides = await run_in_threadpool(step_settings, settings, cookie, preset)
+    await run_in_threadpool(labs.prepare, sid, preset, lang, overrides, browser_of(ws.cookies),
+                            client_address(ws))
+    url = labs.upstream_url(preset, sid, lang)
+    await relay(ws, url, max_rate=settings.ws_max_messages, max_message=settings.ws_max_message)

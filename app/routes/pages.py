@@ -20,6 +20,7 @@ from app.live import viser_compat
 from app.live.i18n import lang_from_header
 from app.live.manager import PRESET_RE, SID_RE, new_session_id
 from app.routes.api import preset_info
+from app.security import BROWSER_COOKIE, browser_of, new_student_id, session_bound, set_browser_cookie
 
 router = APIRouter(tags=["pages"])
 
@@ -88,13 +89,13 @@ _TEXT = {
 
 
 def _sheet_row(name: str, lg: str) -> str:
-    """A worksheet file: its page beside the live lab (Markdown worksheets), and the file itself."""
-    link = f"<a href='/labs/{html.escape(name)}'>{html.escape(name)}</a>"
-    if name.endswith(".md"):
+    """A worksheet: its page beside the live lab (a Markdown source is never linked: it holds the answers'
+    recipes, tolerances and hints; issue 11, 3a); other files of the folder (a PDF, an image) themselves."""
+    if name.lower().endswith(".md"):
         wid = html.escape(name[:-3])
         text = "abrir roteiro com o laboratório" if lg == "pt" else "open the worksheet with the lab"
-        return f"<li><a class='worksheet' href='/worksheet/{wid}?lang={lg}'>{text}: {wid}</a> <small>({link})</small></li>"
-    return f"<li>{link}</li>"
+        return f"<li><a class='worksheet' href='/worksheet/{wid}?lang={lg}'>{text}: {wid}</a></li>"
+    return f"<li><a href='/labs/{html.escape(name)}'>{html.escape(name)}</a></li>"
 
 
 @router.get("/", response_class=HTMLResponse, summary="Landing page: presets and worksheets")
@@ -125,10 +126,15 @@ def landing(request: Request, lang: str | None = None, engine=Depends(get_engine
 
 
 @router.get("/labs/{name}", summary="A worksheet from the labs folder", include_in_schema=False)
-def worksheet(name: str, settings=Depends(get_app_settings)):
+def worksheet(name: str, request: Request, settings=Depends(get_app_settings)):
     folder = labs_folder(settings)
     if folder is None or name not in worksheets(settings):
         return Response("not found", status_code=404)
+    if name.lower().endswith(".md"):  # a worksheet's source: its answers' recipes; the instructor's only
+        from app.routes.instructor import instructor_state
+
+        if instructor_state(request) != "ok":
+            return Response("not found", status_code=404)
     from fastapi.responses import FileResponse
 
     return FileResponse(folder / name)
@@ -140,9 +146,12 @@ def open_lab(preset: str, request: Request, lang: str | None = None, engine=Depe
         names = ", ".join(engine.list_presets())
         return HTMLResponse(f"<p>unknown preset {html.escape(preset)!r}; allowed: {html.escape(names)}</p>"
                             "<p><a href='/'>Maglev Lab</a></p>", status_code=404)
-    sid = new_session_id()
+    browser = browser_of(request.cookies) or new_student_id()
+    sid = new_session_id(browser)  # signed for this browser: only ids the service issued make sessions
     q = f"?lang={lang}" if lang in ("pt", "en") else ""
     resp = RedirectResponse(f"/lab/{preset}/{sid}{q}#new", status_code=303)  # #new: this tab's session
+    if browser != request.cookies.get(BROWSER_COOKIE):
+        set_browser_cookie(resp, browser)
     if q:
         resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
     return resp
@@ -152,6 +161,10 @@ def open_lab(preset: str, request: Request, lang: str | None = None, engine=Depe
 def lab_page(preset: str, sid: str, request: Request, engine=Depends(get_engine)):
     if not PRESET_RE.match(preset) or not SID_RE.match(sid):
         return HTMLResponse("<p>bad lab address</p><p><a href='/'>Maglev Lab</a></p>", status_code=404)
+    if not session_bound(sid, browser_of(request.cookies)):
+        # another browser's session (a shared link) or an id this service did not issue: a new session
+        q = f"?lang={request.query_params['lang']}" if request.query_params.get("lang") in ("pt", "en") else ""
+        return RedirectResponse(f"/lab/{preset}{q}", status_code=303)
     headers = {"Cache-Control": "no-cache"}
     if "gzip" in request.headers.get("accept-encoding", ""):
         headers["Content-Encoding"] = "gzip"

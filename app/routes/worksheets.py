@@ -18,7 +18,6 @@ from __future__ import annotations
 import html
 import json
 import re
-import secrets
 import threading
 from pathlib import Path
 from typing import Annotated, Any
@@ -31,13 +30,13 @@ from app.dependencies import get_app_settings
 from app.live.manager import SID_RE, new_session_id
 from app.live.session import OPEN_KEY
 from app.progress import UNAVAILABLE_RESPONSE
+from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie
 from app.routes.pages import labs_folder
 from app.worksheet_render import render_plain, render_reproduction, render_text
 
 router = APIRouter(tags=["worksheets"])
 
-STUDENT_COOKIE = "maglev_student"
-STUDENT_RE = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
+STUDENT_COOKIE = BROWSER_COOKIE  # "maglev_student": the browser's signed id, also its live sessions' owner
 STEP_COOKIE = "maglev_step"  # "<worksheet id>[.<step id>]", only on the path of one lab session
 STEP_COOKIE_RE = re.compile(r"^([a-z0-9][a-z0-9_-]{0,63})(?:\.([a-z0-9][a-z0-9_-]{0,63}))?$")  # ids: maglev.labs
 STEP_COOKIE_MAX_AGE = 86400  # at most; normally the session's reload time (settings.session_ttl)
@@ -94,12 +93,12 @@ def lang_of(request: Request, lang: str | None) -> str:
 
 
 def student_of(request: Request) -> str | None:
-    sid = request.cookies.get(STUDENT_COOKIE)
-    return sid if sid and STUDENT_RE.match(sid) else None
+    """The student's id: only one this service issued and signed (app/security.py; issue 12, row 10)."""
+    return browser_of(request.cookies) or None
 
 
 def _set_student_cookie(resp: Response, student: str) -> None:
-    resp.set_cookie(STUDENT_COOKIE, student, max_age=2 * 365 * 86400, httponly=True, samesite="lax", path="/")
+    set_browser_cookie(resp, student)
 
 
 def field_error(field: str, msg: str, status: int = 422, where: str = "body") -> JSONResponse:
@@ -235,7 +234,7 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     if lang in ("pt", "en"):
         resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
     if student_of(request) is None:
-        _set_student_cookie(resp, secrets.token_urlsafe(18))
+        _set_student_cookie(resp, new_student_id())
     return resp
 
 
@@ -249,9 +248,12 @@ def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: s
         ws.config(step) if step else ws.config()  # the step exists; its settings pass maglev.load_config
     except KeyError:
         return field_error("step", f"worksheet {ws_id} has no step '{step}'", where="query")
-    sid = new_session_id()
+    browser = student_of(request) or new_student_id()
+    sid = new_session_id(browser)  # signed for this browser (app/security.py)
     lg = lang_of(request, lang)
     resp = RedirectResponse(f"/lab/{ws.preset}/{sid}?lang={lg}#new", status_code=303)  # #new: see pages.TAB_SCRIPT
+    if browser != request.cookies.get(STUDENT_COOKIE):
+        _set_student_cookie(resp, browser)
     resp.set_cookie("maglev_lang", lg, max_age=365 * 86400, samesite="lax")
     # The step travels with the browser, not in this replica's memory: the session's websocket may
     # reach another replica (or this one after a restart), which resolves the cookie from its labs folder.
@@ -333,7 +335,7 @@ def worksheet_json(ws_id: str, lang: str = Query("pt", pattern="^(pt|en)$"), set
 @router.post("/api/student", summary="Set the student's display name (gives a student id cookie if none)",
              responses=UNAVAILABLE_RESPONSE)
 def set_student(body: StudentIn, request: Request, progress=Depends(get_progress)):
-    student = student_of(request) or secrets.token_urlsafe(18)
+    student = student_of(request) or new_student_id()
     stored = progress.set_student(student, body.name)  # "queued" while the database is away
     resp = JSONResponse({"name": body.name, "stored": stored})
     _set_student_cookie(resp, student)
@@ -355,7 +357,7 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
     student = student_of(request)
     new_student = student is None
     if new_student:
-        student = secrets.token_urlsafe(18)
+        student = new_student_id()
     name = body.name
     if name:
         progress.set_student(student, name)
@@ -377,7 +379,8 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
                              digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
                              answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
                              attempt=attempt, lang=body.lang)
-    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": _jsonable(out), "stored": stored.status})
+    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": _jsonable(fb.to_student()),
+                         "stored": stored.status})
     if new_student:
         _set_student_cookie(resp, student)
     return resp

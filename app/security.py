@@ -1,0 +1,308 @@
+"""Signed ids, the login back-off, request-size limits and the security headers (docs/security.md).
+
+Keys. Every signed value (a live session id, a student id, the instructor's login) is an HMAC with a
+key derived from one master secret: ``MAGLEV_SECRET`` when set; else, derived from
+``MAGLEV_INSTRUCTOR_TOKEN`` (the replicas of deploy/ share it already, so a value signed by one
+replica verifies on every other without shared state); else random per process (one process: the
+signed values of a previous run stop verifying after a restart, which costs a student a new session
+id, never an answer: answers are keyed by the student id, see below).
+
+Why signed ids and not a server-side table: the replicas share only PostgreSQL, and a lab websocket
+must be checked on whichever replica nginx hashes it to. An HMAC needs no look-up: 16 base64
+characters (96 bits) of mac cannot be guessed in any number of requests a class service answers.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import hmac
+import logging
+import math
+import secrets
+import threading
+import time
+
+log = logging.getLogger("maglev.security")
+
+_lock = threading.Lock()
+_master: bytes | None = None
+_master_origin = ""
+
+SID_RANDOM = 12  # characters of randomness in a session id (72 bits)
+SID_MAC = 16  # characters of mac (96 bits); a session id is SID_RANDOM + SID_MAC = 28 characters
+
+
+def configure(settings) -> str:
+    """Take the master secret from the settings (called by :func:`app.main.create_app`); returns its origin."""
+    global _master, _master_origin
+    secret = getattr(settings, "secret", None)
+    token = getattr(settings, "instructor_token", None)
+    value = secret.get_secret_value() if secret is not None else ""
+    with _lock:
+        if value:
+            _master, _master_origin = hashlib.sha256(b"maglev-secret-v1\0" + value.encode()).digest(), "MAGLEV_SECRET"
+        elif token is not None and token.get_secret_value():
+            _master = hashlib.sha256(b"maglev-token-derived-v1\0" + token.get_secret_value().encode()).digest()
+            _master_origin = "MAGLEV_INSTRUCTOR_TOKEN"
+        elif _master is None or _master_origin != "random":
+            _master, _master_origin = secrets.token_bytes(32), "random"
+        return _master_origin
+
+
+def _key(purpose: str) -> bytes:
+    if _master is None:  # used before create_app (a test, a benchmark): from the environment
+        from app.settings import Settings
+
+        configure(Settings())
+    return hmac.new(_master, purpose.encode(), hashlib.sha256).digest()
+
+
+def mac(purpose: str, value: str, n: int = SID_MAC) -> str:
+    d = hmac.new(_key(purpose), value.encode("utf-8", "surrogatepass"), hashlib.sha256).digest()
+    return base64.urlsafe_b64encode(d).decode().rstrip("=")[:n]
+
+
+# -- live session ids: random + mac(random, browser id) --------------------------------------------
+def new_session_id(client: str = "") -> str:
+    """A session id issued by this service for the browser whose id (cookie) is ``client``.
+
+    ``client=""`` binds the id to a request without that cookie (the service's own tests and
+    benchmarks connect without cookies; a browser always gets one with its first lab page).
+    """
+    r = secrets.token_urlsafe(9)[:SID_RANDOM]
+    return r + mac("sid", f"{r}\0{client}")
+
+
+def session_bound(sid: str, client: str | None) -> bool:
+    """Was ``sid`` issued by this service (any replica) for the browser ``client``?"""
+    if not isinstance(sid, str) or len(sid) != SID_RANDOM + SID_MAC:
+        return False
+    r, m = sid[:SID_RANDOM], sid[SID_RANDOM:]
+    return hmac.compare_digest(m, mac("sid", f"{r}\0{client or ''}"))
+
+
+# -- the browser / student id (cookie maglev_student) ---------------------------------------------
+def new_student_id() -> str:
+    """``<random 22>.<mac 10>`` (33 characters): what :func:`student_valid` accepts, nothing else."""
+    r = secrets.token_urlsafe(16)[:22]
+    return f"{r}.{mac('student', r, 10)}"
+
+
+def student_valid(value: str | None) -> bool:
+    if not value or len(value) != 33 or value[22] != ".":
+        return False
+    r, m = value[:22], value[23:]
+    return all(c.isalnum() or c in "-_" for c in r) and hmac.compare_digest(m, mac("student", r, 10))
+
+
+# -- the instructor's login: nonce.expiry.mac --------------------------------------------------------
+def new_login(token: str, lifetime: float) -> str:
+    nonce = secrets.token_urlsafe(12)
+    exp = str(int(time.time() + lifetime))
+    return f"{nonce}.{exp}.{mac('login', nonce + '.' + exp + '.' + token, 22)}"
+
+
+def login_valid(value: str | None, token: str) -> str | None:
+    """The login's nonce if ``value`` is a login this service signed for ``token`` and not expired."""
+    parts = (value or "").split(".")
+    if len(parts) != 3:
+        return None
+    nonce, exp, m = parts
+    if not exp.isdigit() or len(exp) > 12 or int(exp) < time.time():
+        return None
+    if not hmac.compare_digest(m, mac("login", nonce + "." + exp + "." + token, 22)):
+        return None
+    return nonce
+
+
+class Backoff:
+    """Failed logins per address: ``free`` failures, then each one doubles the wait (1 s, 2 s, ... ``cap``).
+
+    A wrong guess inside the wait is refused with 429 unchecked (the token is never compared), so a
+    guesser gets at most about one try per ``cap`` seconds after the first few; a success forgets the
+    address. Memory: at most ``max_addresses`` entries (the oldest forgotten first).
+    """
+
+    def __init__(self, free: int = 5, cap: float = 300.0, forget: float = 3600.0, max_addresses: int = 10000):
+        self.free, self.cap, self.forget, self.max = free, cap, forget, max_addresses
+        self._d: dict[str, list[float]] = {}  # address -> [failures, blocked until, last failure]
+        self._lock = threading.Lock()
+
+    def retry_after(self, addr: str) -> float:
+        """Seconds this address must still wait before its next try (0: may try now)."""
+        with self._lock:
+            e = self._d.get(addr)
+            if e is None:
+                return 0.0
+            return max(0.0, e[1] - time.monotonic())
+
+    def failed(self, addr: str) -> float:
+        now = time.monotonic()
+        with self._lock:
+            e = self._d.get(addr)
+            if e is None or now - e[2] > self.forget:
+                e = [0, 0.0, now]
+            e[0] += 1
+            e[2] = now
+            over = e[0] - self.free
+            if over > 0:
+                e[1] = now + min(self.cap, 2.0 ** (over - 1))
+            self._d.pop(addr, None)
+            self._d[addr] = e
+            while len(self._d) > self.max:
+                self._d.pop(next(iter(self._d)))
+            return max(0.0, e[1] - now)
+
+    def succeeded(self, addr: str) -> None:
+        with self._lock:
+            self._d.pop(addr, None)
+
+
+def client_address(scope_or_request) -> str:
+    """The peer's address (uvicorn already took X-Forwarded-For from a trusted proxy: forwarded_allow_ips)."""
+    client = getattr(scope_or_request, "client", None)
+    if client is None and isinstance(scope_or_request, dict):
+        client = scope_or_request.get("client")
+    return (client[0] if client else "") or ""
+
+
+def retry_after_header(seconds: float) -> dict:
+    return {"Retry-After": str(max(1, math.ceil(seconds)))}
+
+
+# -- request size -----------------------------------------------------------------------------------
+class BodyLimit:
+    """ASGI middleware: an HTTP request body over ``max_bytes`` gets 413, by Content-Length before it
+    is read and, without one (chunked), as soon as the bytes received pass the limit.
+
+    Measured before it (issue 12, row 5): 8 parallel 200 MB bodies to /api/simulate took the public
+    process from 639 MB to 4.9 GB. The API's bodies are small (an answer, a simulation's overrides:
+    under 2 KB); 64 KB leaves room for any honest request."""
+
+    def __init__(self, app, max_bytes: int = 64 * 1024):
+        self.app, self.max = app, max_bytes
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        for k, v in scope.get("headers") or ():
+            if k == b"content-length":
+                try:
+                    n = int(v)
+                except ValueError:
+                    n = -1
+                if n < 0 or n > self.max:
+                    return await self._too_large(send)
+        seen = 0
+        started = False
+
+        async def limited_receive():
+            nonlocal seen
+            msg = await receive()
+            if msg["type"] == "http.request":
+                seen += len(msg.get("body", b""))
+                if seen > self.max:
+                    raise _TooLarge()
+            return msg
+
+        async def tracking_send(msg):
+            nonlocal started
+            if msg["type"] == "http.response.start":
+                started = True
+            await send(msg)
+
+        try:
+            await self.app(scope, limited_receive, tracking_send)
+        except _TooLarge:
+            if not started:
+                await self._too_large(send)
+
+    async def _too_large(self, send):
+        body = (b'{"detail":[{"loc":["body"],"msg":"request body too large; allowed: <= %d bytes '
+                b'(corpo da requisi\xc3\xa7\xc3\xa3o grande demais)","type":"too_large"}]}' % self.max)
+        await send({"type": "http.response.start", "status": 413,
+                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
+                                (b"connection", b"close")]})
+        await send({"type": "http.response.body", "body": body})
+
+
+class _TooLarge(Exception):
+    pass
+
+
+# -- headers ----------------------------------------------------------------------------------------
+# viser's bundled client (one index.html) runs inline module scripts and styles, makes workers and
+# images from blob: and data: URLs and compiles WebGL shaders (no eval): this policy is what it needs,
+# checked in headless Chromium with no CSP violation reported (tests/test_security_headers.py).
+CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval' blob:; "
+       "style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; font-src 'self' data:; "
+       "connect-src 'self' ws: wss: data: blob:; worker-src 'self' blob: data:; child-src 'self' blob:; "
+       "frame-src 'self'; object-src 'none'; base-uri 'self'; form-action 'self'; frame-ancestors 'self'")
+
+HEADERS = [
+    (b"content-security-policy", CSP.encode()),
+    (b"x-content-type-options", b"nosniff"),
+    (b"x-frame-options", b"SAMEORIGIN"),
+    (b"referrer-policy", b"same-origin"),
+]
+
+
+class SecurityHeaders:
+    """ASGI middleware: :data:`HEADERS` on every HTTP response (a route's own value of one is kept)."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+
+        https = scope.get("scheme") == "https"  # uvicorn set it from a trusted proxy's X-Forwarded-Proto
+
+        async def with_headers(msg):
+            if msg["type"] == "http.response.start":
+                headers = list(msg.get("headers") or ())
+                have = {k.lower() for k, _ in headers}
+                if https:  # every cookie Secure when the browser came over https
+                    headers = [(k, v + b"; Secure") if k.lower() == b"set-cookie" and b"secure" not in v.lower()
+                               else (k, v) for k, v in headers]
+                msg = dict(msg, headers=headers + [h for h in HEADERS if h[0] not in have])
+            await send(msg)
+
+        await self.app(scope, receive, with_headers)
+
+
+def is_https(request) -> bool:
+    """Did the request come over https (directly, or through a trusted proxy's X-Forwarded-Proto)?"""
+    return request.url.scheme in ("https", "wss")
+
+
+def origin_allowed(headers) -> bool:
+    """A websocket's Origin (when a browser sends one) must name the host it asked for (no cross-site lab)."""
+    origin = headers.get("origin")
+    if not origin:
+        return True  # not a browser (probes, tests); a browser always sends Origin on a websocket
+    host = headers.get("host") or ""  # nginx passes the browser's Host (deploy/nginx.conf)
+    from urllib.parse import urlsplit
+
+    try:
+        o = urlsplit(origin)
+    except ValueError:
+        return False
+    return bool(o.netloc) and o.netloc.lower() == host.split(",")[0].strip().lower()
+
+
+# -- the browser's id cookie (also the student's id on worksheets) -----------------------------------
+BROWSER_COOKIE = "maglev_student"
+
+
+def browser_of(cookies) -> str:
+    """The browser's signed id from its cookie, or "" (none, or one this service did not sign)."""
+    v = cookies.get(BROWSER_COOKIE)
+    return v if student_valid(v) else ""
+
+
+def set_browser_cookie(resp, value: str) -> None:
+    """HttpOnly, two years, the whole site (``Secure`` is added over https: :class:`SecurityHeaders`)."""
+    resp.set_cookie(BROWSER_COOKIE, value, max_age=2 * 365 * 86400, httponly=True, samesite="lax", path="/")
