@@ -54,6 +54,7 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
         finally:
             if labs is not None:
                 await run_in_threadpool(labs.stop)
+            await run_in_threadpool(app.state.compute.shutdown)
             app.state.progress.close()
 
     # FastAPIOffline serves Swagger UI and ReDoc from files shipped in its wheel: no CDN
@@ -63,6 +64,11 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.state.settings = settings
     app.state.engine = engine
     app.state.labs = None
+    from app.compute import ComputeQueue
+
+    # REST computations: a bounded queue in niced processes (the real core) or threads (a test's engine)
+    app.state.compute = ComputeQueue(settings.compute_slots, settings.compute_queue, settings.compute_niceness,
+                                     processes=getattr(engine, "__name__", "") == "maglev")
     app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_middleware(security.BodyLimit, max_bytes=settings.max_body)  # 413 over 64 KB (issue 12, row 5)

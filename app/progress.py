@@ -698,15 +698,18 @@ class ProgressStore:
         w = csv.writer(buf, lineterminator="\r\n")
         w.writerow(CSV_COLUMNS)
         for g in self.grades():
-            w.writerow([g["worksheet"], g["student_id"], _csv_safe(g["student_name"]), g["step"], g["question"],
+            # every text column neutralized (issue 12, row 10: a forged id "-A1-A1-A1" reached a cell)
+            w.writerow([_csv_safe(g["worksheet"]), _csv_safe(g["student_id"]), _csv_safe(g["student_name"]),
+                        _csv_safe(g["step"]), _csv_safe(g["question"]),
                         g["attempts"], "yes" if g["correct"] else "no", f"{g['points']:g}", f"{g['max_points']:g}",
                         _csv_safe(g["last_answer"]), _iso(g["first_answered"]), _iso(g["last_answered"])])
         return buf.getvalue()
 
 
 def _csv_safe(text: str) -> str:
-    """Keep a spreadsheet from running a student's text as a formula."""
-    return "'" + text if text[:1] in ("=", "+", "-", "@") and not _is_number(text) else text
+    """Keep a spreadsheet from running a student's text as a formula (also after a tab or a CR)."""
+    text = str(text)
+    return "'" + text if text[:1] in ("=", "+", "-", "@", "\t", "\r") and not _is_number(text) else text
 
 
 def _is_number(text: str) -> bool:

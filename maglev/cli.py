@@ -35,7 +35,10 @@ def _overrides(pairs: list[str] | None) -> dict:
         if "=" not in pair:
             raise UsageError(f"--set {pair!r}: expected dotted.key=value (e.g. sampling.f0=4000)")
         key, value = pair.split("=", 1)
-        out[key.strip()] = parse_value(value.strip())
+        try:
+            out[key.strip()] = parse_value(value.strip())
+        except ValueError as exc:  # too deep, too many digits: one line naming the field (exit 2)
+            raise UsageError(f"--set {key.strip()}: {exc}") from None
     return out
 
 

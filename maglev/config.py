@@ -321,17 +321,46 @@ def list_presets() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 
 
+MAX_DEPTH = 32  # nesting levels a configuration may have (the deepest real one has 3)
+
+
+def _too_deep(value: Any, limit: int = MAX_DEPTH) -> bool:
+    """Nested deeper than ``limit`` (lists and tables), checked without recursion."""
+    stack = [(value, 0)]
+    while stack:
+        v, d = stack.pop()
+        if d > limit:
+            return True
+        if isinstance(v, dict):
+            stack.extend((x, d + 1) for x in v.values())
+        elif isinstance(v, list):
+            stack.extend((x, d + 1) for x in v)
+    return False
+
+
 def _read_file(path: Path) -> dict:
+    """A TOML or JSON file; one ConfigError line for anything wrong with it (issue 12, row 13: a
+    non-UTF-8 file, 1000 nested levels or a 5000-digit integer gave a traceback)."""
+    kind = path.suffix.lstrip(".") or "TOML"
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError([f"config file {path}: cannot be read ({exc.strerror})"]) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError([f"config file {path}: not UTF-8 text (byte {exc.start})"]) from None
     try:
-        if path.suffix.lower() == ".json":
-            return json.loads(text)
-        return tomllib.loads(text)
+        data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError([f"config file {path}: not valid {path.suffix.lstrip('.') or 'TOML'} ({exc})"]) from None
+        raise ConfigError([f"config file {path}: not valid {kind} ({exc})"]) from None
+    except RecursionError:
+        raise ConfigError([f"config file {path}: nested too deeply; allowed: <= {MAX_DEPTH} levels"]) from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError([f"config file {path}: not valid {kind} ({str(exc).split(';')[0]})"]) from None
+    if _too_deep(data):
+        raise ConfigError([f"config file {path}: nested too deeply; allowed: <= {MAX_DEPTH} levels"])
+    if not isinstance(data, dict):
+        raise ConfigError([f"config file {path}: expected a table of sections, got {type(data).__name__}"])
+    return data
 
 
 def preset_data(name: str) -> dict:
@@ -350,9 +379,16 @@ def parse_value(text: str) -> Any:
     if low in ("none", "null"):
         return None
     try:
-        return json.loads(text)
+        value = json.loads(text)
     except json.JSONDecodeError:
         return text
+    except RecursionError:
+        raise ValueError(f"nested too deeply; allowed: <= {MAX_DEPTH} levels") from None
+    except ValueError as exc:  # an integer of more than 4300 digits
+        raise ValueError(str(exc).split(";")[0]) from None
+    if _too_deep(value):
+        raise ValueError(f"nested too deeply; allowed: <= {MAX_DEPTH} levels")
+    return value
 
 
 def _set_dotted(data: dict, key: str, value: Any, model: type[BaseModel] = None) -> None:

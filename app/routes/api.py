@@ -17,7 +17,7 @@ from app.dependencies import get_app_settings, get_engine, get_lab_manager
 from app.engine import config_error_type
 from app.exporting import jsonable, signals_csv
 from app.live.session import run_design
-from app.security import browser_of, session_bound
+from app.security import browser_of, retry_after_header, session_bound
 from app.schemas import DesignRequest, PresetInfo, ProblemResponse, SimulateRequest, SimulateResponse
 
 router = APIRouter(prefix="/api", tags=["api"])
@@ -48,67 +48,115 @@ def presets(engine=Depends(get_engine)) -> list[PresetInfo]:
     return [preset_info(engine, n) for n in engine.list_presets()]
 
 
+def simulate_result(engine, req: dict, limits: dict) -> tuple:
+    """One ``POST /api/simulate`` computed and encoded (in a compute process: app/compute.py):
+    ``("problems", [..])``, ``("csv", bytes)`` or ``("json", bytes)``."""
+    from app.compute import encode_json
+
+    err = config_error_type(engine)
+    max_duration, max_steps, max_rows = limits["duration"], limits["steps"], limits["rows"]
+    try:
+        cfg = engine.load_config(req["preset"], overrides=req["overrides"])
+        duration = req["duration"] if req["duration"] is not None else cfg.duration
+        if duration > max_duration:
+            return ("problems", [f"duration: the preset's {duration:g} s is too long; allowed: <= "
+                                 f"{max_duration:g} s (give a shorter duration)"])
+        steps = duration / cfg.integration.dt
+        if steps > max_steps:
+            return ("problems", [f"integration.dt: {duration:g} s at dt = {cfg.integration.dt:g} s is {steps:.3g}"
+                                 f" steps; allowed: <= {max_steps:.3g} steps per request (a larger dt or a"
+                                 " shorter duration)"])
+        rows = duration * min(cfg.output.sample_rate, 1.0 / cfg.integration.dt)
+        if rows > max_rows:
+            return ("problems", [f"output.sample_rate: {duration:g} s at {cfg.output.sample_rate:g} Hz is {rows:.3g}"
+                                 f" rows; allowed: <= {max_rows} rows per request (a lower"
+                                 " output.sample_rate or a shorter duration)"])
+        result = engine.simulate(cfg, duration=duration)
+    except err as exc:
+        return ("problems", list(getattr(exc, "problems", [str(exc)])))
+    names = list(result.signals)
+    if req["signals"]:
+        unknown = [n for n in req["signals"] if n not in result.signals]
+        if unknown:
+            return ("problems", [f"signals: unknown signal {', '.join(map(repr, unknown))}; allowed: {', '.join(names)}"])
+        names = list(req["signals"])
+    if req["format"] == "csv":
+        body = signals_csv(result.signals, names)
+        return ("csv", body if isinstance(body, bytes) else body.encode("utf-8"))
+    doc: dict[str, Any] = {
+        "preset": req["preset"], "duration": duration, "status": getattr(result, "status", "tracking"),
+        "signals": {n: result.signals[n] for n in names}, "metrics": result.metrics,
+        "events": list(result.events), "config": result.config.model_dump(mode="json"),
+    }
+    return ("json", encode_json(doc))
+
+
+def design_result(engine, preset: str, overrides: dict) -> tuple:
+    from app.compute import encode_json
+
+    err = config_error_type(engine)
+    try:
+        cfg = engine.load_config(preset, overrides=overrides)
+        rep = run_design(engine, cfg)
+    except err as exc:
+        return ("problems", list(getattr(exc, "problems", [str(exc)])))
+    return ("json", encode_json(rep))
+
+
+async def _compute(request: Request, engine, name: str, *args):
+    """Run ``name(engine, *args)`` through the app's compute queue (a 429 when it is full)."""
+    from app.compute import Busy, maglev_job
+
+    queue = request.app.state.compute
+    try:
+        if queue.processes:
+            return await queue.run(maglev_job, name, *args)
+        return await queue.run(globals()[name], engine, *args)
+    except Busy as exc:
+        return JSONResponse(status_code=429, headers=retry_after_header(exc.retry_after),
+                            content={"detail": [{"loc": ["request"], "type": "busy", "msg":
+                                     f"o servidor está calculando outras simulações; tente de novo em "
+                                     f"{exc.retry_after:.0f} s / busy with other computations; retry in "
+                                     f"{exc.retry_after:.0f} s"}]})
+
+
 @router.post("/simulate", summary="Run a preset with overrides (as `maglev-lab simulate`)",
              response_model=SimulateResponse,
              responses={200: {"content": {"text/csv": {}}, "description": "JSON, or CSV of the signals"},
-                        422: {"model": ProblemResponse, "description": "a field out of its allowed range"}})
+                        422: {"model": ProblemResponse, "description": "a field out of its allowed range"},
+                        429: {"description": "every compute slot is busy (Retry-After)"}})
 async def simulate(req: SimulateRequest, request: Request,
                    format: Annotated[Literal["json", "csv"] | None, Query(description="overrides the body's format")] = None,
                    engine=Depends(get_engine), settings=Depends(get_app_settings)):
-    err = config_error_type(engine)
     fmt = format or req.format
     if format is None and "text/csv" in request.headers.get("accept", ""):
         fmt = "csv"
     if req.duration is not None and req.duration > settings.api_max_duration:
         return problems_response([f"duration: {req.duration:g} s is too long; allowed: > 0 and <= "
                                   f"{settings.api_max_duration:g} s"])
-    try:
-        cfg = await run_in_threadpool(engine.load_config, req.preset, overrides=req.overrides)
-        duration = req.duration if req.duration is not None else cfg.duration
-        if duration > settings.api_max_duration:
-            return problems_response([f"duration: the preset's {duration:g} s is too long; allowed: <= "
-                                      f"{settings.api_max_duration:g} s (give a shorter duration)"])
-        steps = duration / cfg.integration.dt
-        if steps > settings.api_max_steps:
-            return problems_response([f"integration.dt: {duration:g} s at dt = {cfg.integration.dt:g} s is {steps:.3g} steps;"
-                                      f" allowed: <= {settings.api_max_steps:.3g} steps per request (a larger dt or a"
-                                      " shorter duration)"])
-        rows = duration * min(cfg.output.sample_rate, 1.0 / cfg.integration.dt)
-        if rows > settings.api_max_rows:
-            return problems_response([f"output.sample_rate: {duration:g} s at {cfg.output.sample_rate:g} Hz is {rows:.3g}"
-                                      f" rows; allowed: <= {settings.api_max_rows} rows per request (a lower"
-                                      " output.sample_rate or a shorter duration)"])
-        result = await run_in_threadpool(engine.simulate, cfg, duration=duration)
-    except err as exc:
-        return problems_response(list(getattr(exc, "problems", [str(exc)])))
-    names = list(result.signals)
-    if req.signals:
-        unknown = [s for s in req.signals if s not in result.signals]
-        if unknown:
-            return problems_response([f"signals: unknown signal {', '.join(map(repr, unknown))}; allowed: {', '.join(names)}"])
-        names = list(req.signals)
-    if fmt == "csv":
-        body = await run_in_threadpool(signals_csv, result.signals, names)
+    job = {"preset": req.preset, "overrides": req.overrides, "duration": req.duration, "format": fmt,
+           "signals": req.signals}
+    limits = {"duration": settings.api_max_duration, "steps": settings.api_max_steps, "rows": settings.api_max_rows}
+    got = await _compute(request, engine, "simulate_result", job, limits)
+    if isinstance(got, Response):
+        return got
+    kind, body = got
+    if kind == "problems":
+        return problems_response(body)
+    if kind == "csv":
         return Response(body, media_type="text/csv",
                         headers={"Content-Disposition": f'attachment; filename="{req.preset}.csv"'})
-    doc: dict[str, Any] = {
-        "preset": req.preset, "duration": duration, "status": getattr(result, "status", "tracking"),
-        "signals": {n: result.signals[n] for n in names}, "metrics": result.metrics,
-        "events": list(result.events), "config": result.config.model_dump(mode="json"),
-    }
-    return JSONResponse(await run_in_threadpool(jsonable, doc))
+    return Response(body, media_type="application/json")
 
 
 @router.post("/design", summary="Design report of a preset's controller (gains, poles, paper check)",
-             responses={422: {"model": ProblemResponse}})
-async def design(req: DesignRequest, engine=Depends(get_engine)):
-    err = config_error_type(engine)
-    try:
-        cfg = await run_in_threadpool(engine.load_config, req.preset, overrides=req.overrides)
-        rep = await run_in_threadpool(run_design, engine, cfg)
-    except err as exc:
-        return problems_response(list(getattr(exc, "problems", [str(exc)])))
-    return JSONResponse(rep)
+             responses={422: {"model": ProblemResponse}, 429: {"description": "every compute slot is busy"}})
+async def design(req: DesignRequest, request: Request, engine=Depends(get_engine)):
+    got = await _compute(request, engine, "design_result", req.preset, req.overrides)
+    if isinstance(got, Response):
+        return got
+    kind, body = got
+    return problems_response(body) if kind == "problems" else Response(body, media_type="application/json")
 
 
 def _mine(request: Request, sid: str) -> bool:

@@ -2,15 +2,21 @@
 
 All behind the token set at deployment (``MAGLEV_INSTRUCTOR_TOKEN``): sent as ``Authorization:
 Bearer <token>``, or once through the login form of ``/instructor``, which sets an HttpOnly cookie
-holding an HMAC of the token (not the token). Without a configured token these routes answer 403.
-The token is compared with :func:`hmac.compare_digest` and never logged.
+holding a login: a random nonce, its expiry (12 h) and an HMAC of both with the token
+(:func:`app.security.new_login`), so each login is its own value and any replica verifies it.
+Log-out revokes the nonce (kept until the login would have expired; per process: behind several
+replicas a revoked login is refused by the replica that logged it out, and expires in 12 h anyway).
+Wrong tokens from one address are slowed down: after ``login_free_failures`` the address waits
+1 s, 2 s, 4 s ... up to 300 s, and a try inside the wait gets 429 with Retry-After, unchecked.
+Without a configured token these routes answer 403. The token is compared with
+:func:`hmac.compare_digest` and never logged.
 """
 
 from __future__ import annotations
 
-import hashlib
 import hmac
 import html
+import threading
 import time
 from urllib.parse import parse_qs
 
@@ -19,6 +25,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
 from app.routes.worksheets import get_progress
+from app.security import Backoff, client_address, login_valid, new_login, retry_after_header
 
 router = APIRouter(tags=["instructor"])
 
@@ -33,8 +40,26 @@ def _token(request: Request) -> str | None:
     return value or None
 
 
-def _cookie_value(token: str) -> str:
-    return hmac.new(token.encode(), b"maglev-instructor-cookie-v1", hashlib.sha256).hexdigest()
+LOGIN_SECONDS = 12 * 3600
+_revoked: dict[str, float] = {}  # nonce -> when its login would expire (wall clock)
+_revoked_lock = threading.Lock()
+
+
+def _login_backoff(request: Request) -> Backoff:
+    """One per app (its addresses' failures)."""
+    st = request.app.state
+    b = getattr(st, "login_backoff", None)
+    if b is None:
+        b = st.login_backoff = Backoff(free=st.settings.login_free_failures)
+    return b
+
+
+def _login_ok(cookie: str, token: str) -> bool:
+    nonce = login_valid(cookie, token)
+    if nonce is None:
+        return False
+    with _revoked_lock:
+        return nonce not in _revoked
 
 
 def instructor_state(request: Request) -> str:
@@ -50,7 +75,7 @@ def instructor_state(request: Request) -> str:
         return "ok" if hmac.compare_digest(given.strip().encode(), token.encode()) else "wrong"
     cookie = request.cookies.get(COOKIE)
     if cookie:
-        return "ok" if hmac.compare_digest(cookie.encode(), _cookie_value(token).encode()) else "wrong"
+        return "ok" if _login_ok(cookie, token) else "wrong"
     return "missing"
 
 
@@ -123,15 +148,25 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
     for w in data["worksheets"]:
         wid = html.escape(w["worksheet"])
         rows = []
+        # two students may pick the same name: each shows a short id, and a shared name is flagged
+        seen: dict[str, int] = {}
+        for st in w["students"]:
+            seen[st["name"].casefold()] = seen.get(st["name"].casefold(), 0) + 1
+
+        def who(st) -> str:
+            dup = seen[st["name"].casefold()] > 1
+            flag = " <span class='dup' title='mesmo nome de outro aluno / same name as another student'>⚠ nome repetido / same name</span>" if dup else ""
+            return (f"{html.escape(st['name'])} <small class='sid'>#{html.escape(str(st['student_id'])[:6])}</small>"
+                    f"{flag}")
         for st in w["students"]:
             for q in st["questions"]:
                 ok = "✔" if q["correct"] else "✘"
                 cls = "ok" if q["correct"] else "no"
-                rows.append(f"<tr class='{cls}'><td>{html.escape(st['name'])}</td><td><code>{html.escape(q['step'])}"
+                rows.append(f"<tr class='{cls}'><td>{who(st)}</td><td><code>{html.escape(q['step'])}"
                             f"/{html.escape(q['question'])}</code></td><td class='res'>{ok}</td>"
                             f"<td>{q['attempts']}</td><td>{html.escape(str(q['last_answer']))}</td>"
                             f"<td>{q['points']:g} / {q['max_points']:g}</td><td>{q['last_answered']}</td></tr>")
-        totals = "".join(f"<li>{html.escape(st['name'])}: {st['correct']}/{st['answered']} "
+        totals = "".join(f"<li>{who(st)}: {st['correct']}/{st['answered']} "
                          f"({st['points']:g} pts)</li>" for st in w["students"])
         parts.append(f"<section class='sheet' data-worksheet='{wid}'><h2><a href='/worksheet/{wid}'>{wid}</a></h2>"
                      f"<ul class='totals'>{totals}</ul><table class='grades'><thead><tr><th>aluno/student</th>"
@@ -146,18 +181,42 @@ async def instructor_login(request: Request):
     token = _token(request)
     if token is None:
         return _page(f"<h1>Professor · Instructor</h1><p class='error'>{DISABLED}</p>", 403)
+    backoff, addr = _login_backoff(request), client_address(request)
+    wait = backoff.retry_after(addr)
+    if wait > 0:  # inside the back-off: not even compared
+        return _too_many(wait)
     raw = (await request.body())[:4096].decode("utf-8", "replace")
     given = (parse_qs(raw).get("token") or [""])[0]
     if not hmac.compare_digest(given.encode(), token.encode()):
+        wait = backoff.failed(addr)
+        if wait > 0:
+            return _too_many(wait)
         return _login("token errado / wrong token", 403)
+    backoff.succeeded(addr)
     resp = RedirectResponse("/instructor", status_code=303)
-    resp.set_cookie(COOKIE, _cookie_value(token), max_age=12 * 3600, httponly=True, samesite="strict", path="/",
-                    secure=request.url.scheme == "https")
+    resp.set_cookie(COOKIE, new_login(token, LOGIN_SECONDS), max_age=LOGIN_SECONDS, httponly=True,
+                    samesite="strict", path="/", secure=request.url.scheme == "https")
     return resp
 
 
-@router.post("/instructor/logout", summary="Forget the instructor cookie")
-def instructor_logout():
+def _too_many(wait: float) -> HTMLResponse:
+    resp = _page(f"<h1>Professor · Instructor</h1><p class='error'>Muitas tentativas com token errado: espere "
+                 f"{wait:.0f} s / too many wrong tokens: wait {wait:.0f} s</p>", 429)
+    resp.headers.update(retry_after_header(wait))
+    return resp
+
+
+@router.post("/instructor/logout", summary="Log out: this login's cookie stops working")
+def instructor_logout(request: Request):
+    token = _token(request)
+    nonce = login_valid(request.cookies.get(COOKIE), token) if token else None
+    if nonce is not None:
+        now = time.time()
+        with _revoked_lock:
+            for k, exp in list(_revoked.items()):
+                if exp < now:
+                    del _revoked[k]
+            _revoked[nonce] = now + LOGIN_SECONDS
     resp = RedirectResponse("/instructor", status_code=303)
     resp.delete_cookie(COOKIE, path="/")
     return resp

@@ -24,7 +24,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
-from pydantic import BaseModel, Field, StringConstraints
+from pydantic import AfterValidator, BaseModel, Field, StringConstraints
 
 from app.dependencies import get_app_settings
 from app.live.manager import SID_RE, new_session_id
@@ -298,7 +298,16 @@ def step_settings(settings, cookie: str | None, preset: str) -> dict | None:
 # ---------------------------------------------------------------------------------------------
 # API
 # ---------------------------------------------------------------------------------------------
-Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=80)]
+def _printable_name(v: str) -> str:
+    """A name is shown on the instructor's page and in the grades' CSV: no NUL nor other control character."""
+    if any(ord(c) < 32 or 0x7f <= ord(c) < 0xa0 or c in "\u2028\u2029" for c in v):
+        raise ValueError("o nome não pode ter caracteres de controle (como NUL ou quebra de linha) / "
+                         "a name cannot contain control characters (such as NUL or a line break)")
+    return v
+
+
+Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=80),
+                 AfterValidator(_printable_name)]
 
 
 class AnswerIn(BaseModel):
