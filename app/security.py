@@ -195,28 +195,33 @@ class BodyLimit:
                 if n < 0 or n > self.max:
                     return await self._too_large(send)
         seen = 0
-        started = False
+        started = refused = False
 
         async def limited_receive():
-            nonlocal seen
+            # over the limit while streaming: answer 413 now and tell the app the client left (an
+            # exception here would reach FastAPI's body parser, which turns any error into a 400)
+            nonlocal seen, refused
+            if refused:
+                return {"type": "http.disconnect"}
             msg = await receive()
             if msg["type"] == "http.request":
                 seen += len(msg.get("body", b""))
                 if seen > self.max:
-                    raise _TooLarge()
+                    refused = True
+                    if not started:
+                        await self._too_large(send)
+                    return {"type": "http.disconnect"}
             return msg
 
         async def tracking_send(msg):
             nonlocal started
+            if refused:
+                return  # the 413 went out; what the app says after it is dropped
             if msg["type"] == "http.response.start":
                 started = True
             await send(msg)
 
-        try:
-            await self.app(scope, limited_receive, tracking_send)
-        except _TooLarge:
-            if not started:
-                await self._too_large(send)
+        await self.app(scope, limited_receive, tracking_send)
 
     async def _too_large(self, send):
         body = (b'{"detail":[{"loc":["body"],"msg":"request body too large; allowed: <= %d bytes '
@@ -225,10 +230,6 @@ class BodyLimit:
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
                                 (b"connection", b"close")]})
         await send({"type": "http.response.body", "body": body})
-
-
-class _TooLarge(Exception):
-    pass
 
 
 # -- headers ----------------------------------------------------------------------------------------

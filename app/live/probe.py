@@ -56,12 +56,13 @@ class ProbeClient:
     bytes_received: int = 0
     close_code: int | None = None
     connected: asyncio.Event = field(default_factory=asyncio.Event)
+    headers: dict | None = None  #: extra request headers (a browser's Cookie, Origin)
     _ws: Any = None
     _end: float = 0.0
 
     async def run(self, seconds: float) -> None:
         async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None, compression=None,
-                                      open_timeout=20, ping_interval=None) as ws:
+                                      open_timeout=20, ping_interval=None, additional_headers=self.headers) as ws:
             self._ws = ws
             await ws.send(camera_message())
             self.connected.set()
