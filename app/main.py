@@ -26,6 +26,9 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     """Build the app. ``engine`` defaults to the simulation core ``maglev``; ``live_lab=False`` skips viser."""
     settings = settings or get_settings()
     engine = engine or default_engine()
+    from app import security
+
+    security.configure(settings)  # the key of the signed ids: the same on every replica (docs/security.md)
 
     @asynccontextmanager
     async def lifespan(app):
@@ -51,6 +54,7 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
         finally:
             if labs is not None:
                 await run_in_threadpool(labs.stop)
+            await run_in_threadpool(app.state.compute.shutdown)
             app.state.progress.close()
 
     # FastAPIOffline serves Swagger UI and ReDoc from files shipped in its wheel: no CDN
@@ -60,8 +64,15 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.state.settings = settings
     app.state.engine = engine
     app.state.labs = None
+    from app.compute import ComputeQueue
+
+    # REST computations: a bounded queue in niced processes (the real core) or threads (a test's engine)
+    app.state.compute = ComputeQueue(settings.compute_slots, settings.compute_queue, settings.compute_niceness,
+                                     processes=getattr(engine, "__name__", "") == "maglev")
     app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    app.add_middleware(security.BodyLimit, max_bytes=settings.max_body)  # 413 over 64 KB (issue 12, row 5)
+    app.add_middleware(security.SecurityHeaders)  # CSP, nosniff, frame-ancestors, Referrer-Policy, Secure
     app.include_router(health.router)
     app.include_router(api.router)
     app.include_router(pages.router)
