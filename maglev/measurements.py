@@ -112,11 +112,11 @@ def measure(signals: dict[str, np.ndarray], what: str, window: tuple[float, floa
     """
     what = what.strip()
     t = np.asarray(signals["t"])
-    sel = np.ones(t.shape, bool)
-    if window is not None:
+    sel = slice(None)  # a record cut to the window already (the live session's) is not cut again
+    if window is not None and len(t) and not (t[0] >= window[0] - 1e-12 and t[-1] <= window[1] + 1e-12):
         t0, t1 = window
         sel = (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
-    if np.count_nonzero(sel) < 2:
+    if len(t[sel]) < 2:
         raise MeasureError(f"the window {_window_text(window)} holds no samples of this record")
     if what in EVENTS:
         c = np.asarray(signals.get("contact", np.zeros_like(t)))[sel]

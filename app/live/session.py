@@ -340,15 +340,20 @@ class LabSession:
 
         with self.lock:
             now = float(self.sim.time)
+            slack = 1.5 / self.record_rate  # the last sample is up to one record period before now
             for h in (self.head, self.history):
                 if h.n < 2:
                     continue
-                t = h.block(names=("t",))[:, 0]
-                if t[0] <= t0 + 1.5 / self.record_rate and t1 <= t[-1] + 1e-9:
-                    data = h.block()
-                    sel = (data[:, h.col["t"]] >= t0 - 1e-12) & (data[:, h.col["t"]] <= t1 + 1e-12)
-                    rows = data[sel]
-                    return {n: rows[:, j] for n, j in h.col.items() if names is None or n in names or n == "t"}
+                start = (h.head - h.n) % h.capacity  # the oldest row's place in the ring
+                t = np.concatenate([h.buf[start:min(start + h.n, h.capacity), h.col["t"]],
+                                    h.buf[:max(0, start + h.n - h.capacity), h.col["t"]]])
+                if t[0] <= t0 + slack and t1 <= t[-1] + slack:
+                    i0 = int(np.searchsorted(t, t0 - 1e-12))
+                    i1 = int(np.searchsorted(t, t1 + 1e-12, side="right"))
+                    idx = (start + np.arange(i0, i1)) % h.capacity  # only the window's rows are copied
+                    cols = [j for n, j in h.col.items() if names is None or n in names or n == "t"]
+                    rows = h.buf[idx][:, cols]
+                    return {n: rows[:, k] for k, n in enumerate(h.names[j] for j in cols)}
             if t1 > now + 1e-9:
                 raise MeasureError(f"not_yet:{t1:g}")
             raise MeasureError(f"gone:{t0:g}")

@@ -36,6 +36,9 @@ GREY = (120, 120, 120)
 _SCALE_LABELS = {s: ("1" if s == 1 else f"1/{round(1 / s)}") for s in TIME_SCALES}
 _PLOT_SIGNALS = ("x", "x_ref", "i", "i_ref", "v", "u")
 _PLOT_COLUMNS = ("t",) + _PLOT_SIGNALS
+# the Measurements tab is recomputed every 2 s: 1.5-3.5 ms of CPU over a 10 s window (measured with
+# LabSession.measurements on pabst-pid), so 60 students cost ~0.1 core instead of ~0.2 at 1 Hz
+MEASURE_PERIOD = 2.0
 _PLOT_SCALE = np.array([1e3, 1e3, 1.0, 1.0, 1.0, 1.0])  # x in mm on its plot
 
 
@@ -77,7 +80,7 @@ class LabView:
         # spectra of many students are spread over the period, not all in one frame
         self._last_spectrum = time.monotonic() - random.random() * manager.settings.spectrum_period
         self._last_x = self._last_xr = math.nan
-        self._last_measure = time.monotonic() - random.random()  # spread over the second, as the spectra
+        self._last_measure = time.monotonic() - random.random() * MEASURE_PERIOD  # spread, as the spectra
         self._measure_stamp: tuple | None = None
         self._vlim: tuple | None = None  # the +-v_max lines of the voltage plot (float32, reused)
         # what the plots and the spectrum last showed (LabSession.record_stamp): a paused session's
@@ -677,7 +680,7 @@ class LabView:
             if now - self._last_readout >= 1.0 / self.settings.readout_rate:
                 self._last_readout = now
                 set_markdown(self._handles["readout"], self._readout_text())
-            if now - self._last_measure >= 1.0:
+            if now - self._last_measure >= MEASURE_PERIOD:
                 self._last_measure = now
                 stamp = (ses.record_stamp(), ses.window())
                 if stamp != self._measure_stamp:
