@@ -66,3 +66,22 @@ def test_measure_answer_follows_the_students_session(tmp_path):
         fb = _answer(srv, sid, shown, c)["feedback"]
         assert fb["valid"] is False and "Reiniciar" in fb["message"], fb
         assert not re.search(r"\d", fb["message"].split("(")[0])  # no number but the window's own
+
+
+def test_a_concealed_step_hides_the_design_until_its_questions_are_answered(tmp_path):
+    """pabst-5's first step asks for G_vi's gain and pole, which the design panel would show."""
+    with LiveServer(labs=LABS, database_url=f"sqlite:///{tmp_path / 'p.db'}") as srv, httpx.Client(timeout=60) as c:
+        sid = "mnopqrstuvwx"
+        got = step_settings(srv.settings, f"{WS}.planta", "pabst-inner")
+        assert got["__conceal__"] is True
+        ses = srv.labs.get_or_create(sid, "pabst-inner", "pt", overrides=got)
+        assert ses.conceal_design
+        from app.routes.worksheets import library
+
+        ws = library(srv.settings).get(WS)
+        for i, q in enumerate(("gvi", "polo")):
+            r = c.post(f"{srv.base}/api/worksheets/{WS}/answers",
+                       json={"step": "planta", "question": q, "answer": f"{ws.expected('planta', q):.6g}",
+                             "name": "Ana Souza", "session": sid, "lang": "pt"})
+            assert r.json()["feedback"]["correct"], r.text
+            assert ses.conceal_design is (i == 0)  # shown once both are answered

@@ -186,6 +186,21 @@ class LabManager:
             out["error"] = str(exc)
         return out
 
+    def session_reveal(self, sid: str) -> bool:
+        """Show the design panel's values again in a session whose step concealed them (its student has
+        answered the questions that asked for them). False if there is no such session."""
+        ses = self.sessions.get(sid)
+        if ses is None:
+            return False
+        with ses.lock:
+            ses.conceal_design = False
+        for v in list(ses.viewers):
+            try:
+                v.reveal_design()
+            except Exception:
+                log.exception("design panel")
+        return True
+
     def stats(self) -> dict:
         return {"live_sessions": self.live_count(), "frame_times": list(self.frame_times),
                 "cpu": {**self.cpu, "process": time.process_time()}, "gc_pauses": pause_log()}

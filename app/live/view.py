@@ -465,6 +465,12 @@ class LabView:
             out.append(f"| {mark} | {e.get('quantity', '')} | {printed} {unit} | {ours} {unit} | {note} |")
         return out
 
+    def reveal_design(self) -> None:
+        """The step's concealed values may be shown now: the design panel and the gains again."""
+        with self._lock:
+            self._design_shown = None
+            self.refresh_design()  # also fills the gains that showed "hidden in this step"
+
     def _show_designed_values(self) -> None:
         """Controls whose field is None show the design's value once it is known."""
         cfg = self.session.cfg

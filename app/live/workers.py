@@ -87,6 +87,8 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
                 elif op == "measure":
                     out = labs.session_measure(req["sid"], req["what"], req.get("window"), req.get("f_min", 0.0),
                                                req.get("wanted"))
+                elif op == "reveal":
+                    out = labs.session_reveal(req["sid"])
                 elif op == "stats":
                     out = labs.stats()
                 else:
@@ -260,6 +262,10 @@ class LabRouter:
     def session_measure(self, sid: str, what: str, window, f_min: float = 0.0, wanted: dict | None = None):
         w = self._worker_of(sid, create=False)
         return w.call("measure", sid=sid, what=what, window=window, f_min=f_min, wanted=wanted) if w else None
+
+    def session_reveal(self, sid: str) -> bool:
+        w = self._worker_of(sid, create=False)
+        return bool(w.call("reveal", sid=sid)) if w else False
 
     def stats(self) -> dict:
         live, ft, cpu, pauses = 0, [], {}, []

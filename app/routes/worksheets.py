@@ -422,11 +422,28 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
                              digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
                              answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
                              attempt=attempt, lang=body.lang)
-    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": _jsonable(fb.to_student()),
-                         "stored": stored.status})
+    if fb.correct and body.session and cq.q.lab == "conceal":
+        _reveal_if_done(request, ws, body, student, progress)
+    shown = _jsonable(fb.to_student())
+    for k in ("hint", "explain"):  # math rendered as in the prompts (MathML), not raw LaTeX
+        if shown.get(k):
+            shown[f"{k}_html"] = render_plain(shown[k])
+    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": shown, "stored": stored.status})
     if new_student:
         _set_student_cookie(resp, student)
     return resp
+
+
+def _reveal_if_done(request: Request, ws, body, student: str, progress) -> None:
+    """Once every concealed question of the step is answered right, its lab shows the design's values."""
+    hidden = [q.id for q in ws.step(body.step).questions if q.lab == "conceal"]
+    done = {a["question"] for a in progress.answers_of(student, ws.id) if a["step"] == body.step and a.get("correct")}
+    labs = getattr(request.app.state, "labs", None)
+    if labs is not None and hasattr(labs, "session_reveal") and set(hidden) <= done | {body.question}:
+        try:
+            labs.session_reveal(body.session)
+        except Exception:  # a busy or ended worker: the next step shows them anyway
+            pass
 
 
 def _not_checked(message: str) -> JSONResponse:

@@ -74,11 +74,13 @@
     box.appendChild(head);
     box.appendChild(document.createTextNode(fb.message || ""));
     if (fb.hint && !fb.correct) {
-      const h = document.createElement("div"); h.className = "auto-hint"; h.textContent = "💡 " + fb.hint;
+      const h = document.createElement("div"); h.className = "auto-hint";
+      if (fb.hint_html) h.innerHTML = "💡 " + fb.hint_html; else h.textContent = "💡 " + fb.hint;  // server-rendered
       box.appendChild(h);
     }
     if (fb.explain && fb.correct) {
-      const e = document.createElement("div"); e.className = "explain"; e.textContent = fb.explain;
+      const e = document.createElement("div"); e.className = "explain";
+      if (fb.explain_html) e.innerHTML = fb.explain_html; else e.textContent = fb.explain;  // server-rendered
       box.appendChild(e);
     }
     if (attempt) {
