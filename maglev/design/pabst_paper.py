@@ -148,7 +148,7 @@ TABLE_3 = {("square", 1000): ("1,9618e-4", "7,3323", "3,8731e-11", "2,0900e-2"),
            ("sine", 4000): ("5,0905e-6", "5,6125e-4", "1,1769e-13", "1,1493e-6")}
 TABLE_3_COLUMNS = (("P_ex", "e_x", "m^2"), ("P_ei", "e_i", "A^2"), ("P_fd", "f_d", "N^2"), ("P_ea", "e_a", "V^2"))
 TABLE_3_DURATION = 1.0  #: [s] the runs of Figures 35-38 that Table 3 measures
-START_WINDOW = 0.25  #: [s] "the start" in the notes: ours reaches the reference from D/2 in ~0.15 s
+START_WINDOW = 0.25  #: [s] "the start" in the notes: from D/2, ours tracks within 0.3 mm (sine, triangle) from ~0.15 s on
 
 
 def thesis_start(cfg, position: bool = True) -> dict:
