@@ -101,6 +101,9 @@ class Control:
         return f"{text} {self.unit}".strip()
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
 def format_number(v: float, lang: str = "pt", digits: int = 5) -> str:
     """A number as the language writes it: ``0,0123`` in pt-BR, ``0.0123`` in English; no thousands separator."""
     if v is None or not math.isfinite(v):
@@ -108,7 +111,7 @@ def format_number(v: float, lang: str = "pt", digits: int = 5) -> str:
     s = f"{v:.{digits}g}"
     if "e" in s:
         m, e = s.split("e")
-        s = f"{m}×10^{int(e)}"
+        s = f"{m}×10{str(int(e)).translate(_SUPERSCRIPT)}"
     return s.replace(".", ",") if lang == "pt" else s
 
 

@@ -494,7 +494,7 @@ def _measure_in_session(request: Request, ws, body) -> float | JSONResponse | No
         t0, t1 = (format_number(v, body.lang, 4) for v in spec["window"])
         return _not_checked(L[kind].format(t0=t0, t1=t1) if kind in ("gone", "not_yet") else
                             L["other"].format(e=got["error"]))
-    return got["value"]
+    return got["value"] * spec["scale"]  # in the question's unit, as the panel shows it
 
 
 @router.get("/api/worksheets/{ws_id}/answers", summary="The student's own answers to a worksheet",

@@ -400,7 +400,8 @@ class Worksheet:
             window = default_window(what, duration, cfg.metrics.t_start)
         r = readout_of(what, spec.f_min)
         return {"what": what, "window": [float(window[0]), float(window[1])], "f_min": spec.f_min,
-                "readout": r.key if r is not None else None, "wanted": self.overrides(step, spec.set)}
+                "scale": spec.scale, "readout": r.key if r is not None else None,
+                "wanted": self.overrides(step, spec.set)}
 
     # -- reproductions ---------------------------------------------------------------------------
     def reproduce(self, step: str) -> dict | None:
@@ -623,10 +624,19 @@ def _lab_problems(ws: Worksheet) -> list[str]:
                     out.append(f"{P.where(loc + ('answer',))}: question '{s.id}/{q.id}': the answer measures '{what}',"
                                f" which the panel line '{q.readout}' ({READOUT_BY_KEY[q.readout].what}) does not show"
                                + (f"; use readout = '{r.key}'" if r is not None else "; the panel shows no such measurement"))
+                elif _unit(q.unit) != _unit(r.unit) or not math.isclose(spec.scale, r.scale):
+                    out.append(f"{P.where(loc + ('unit',))}: question '{s.id}/{q.id}': the Measurements panel shows"
+                               f" '{q.readout}' in {r.unit or 'no unit'} (the SI value x {r.scale:g}); ask for it in"
+                               f" that unit: unit = '{r.unit}' and scale = {r.scale:g} in the answer")
                 elif not set(r.signals) <= set(_signals_of(cfgs[s.id])):
                     out.append(f"{P.where(loc + ('readout',))}: question '{s.id}/{q.id}': the lab of preset"
                                f" '{h.preset}' records no {', '.join(r.signals)}")
     return out
+
+
+def _unit(u: str) -> str:
+    """A unit as written in a worksheet (``m^2``) or on the panel (``m²``): one spelling."""
+    return (u or "").replace("^2", "²").replace("^3", "³").replace(" ", "")
 
 
 def _signals_of(cfg) -> tuple[str, ...]:
