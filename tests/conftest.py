@@ -108,3 +108,11 @@ def browser():
         b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
         yield b
         b.close()
+
+
+def browser_headers(page_or_ctx) -> dict:
+    """The Cookie header of a Playwright page's browser: a live session is its browser's only
+    (docs/security.md), so the tests read a browser's session state with that browser's cookie."""
+    ctx = getattr(page_or_ctx, "context", page_or_ctx)
+    jar = "; ".join(f"{c['name']}={c['value']}" for c in ctx.cookies() if c["name"] == "maglev_student")
+    return {"Cookie": jar} if jar else {}

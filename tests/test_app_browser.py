@@ -21,7 +21,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, loopback_context, warm_core
+from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, browser_headers, loopback_context, warm_core
 
 
 pytestmark = [pytest.mark.browser,
@@ -57,8 +57,13 @@ def _tab(page, name: str):
     return loc
 
 
+_HEADERS: dict[str, dict] = {}  # sid -> the Cookie header of the browser that owns it
+
+
 def _session_of(page) -> str:
-    return page.url.split("?")[0].split("#")[0].rstrip("/").rsplit("/", 1)[-1]
+    sid = page.url.split("?")[0].split("#")[0].rstrip("/").rsplit("/", 1)[-1]
+    _HEADERS[sid] = browser_headers(page)
+    return sid
 
 
 def _viewer_ids(server, sid) -> set:
@@ -77,7 +82,7 @@ def _attached(server, page, old: set = frozenset()) -> dict:
     sid = _session_of(page)
 
     def ready():
-        r = httpx.get(f"{server.base}/api/sessions/{sid}", timeout=10)
+        r = httpx.get(f"{server.base}/api/sessions/{sid}", headers=_HEADERS.get(sid, {}), timeout=10)
         if r.status_code != 200 or r.json()["viewers"] < 1:
             return None
         ids = _viewer_ids(server, sid)
@@ -99,7 +104,7 @@ def _open(browser, server, outside: list[str], locale="pt-BR"):
 
 
 def _state(server, sid):
-    return httpx.get(f"{server.base}/api/sessions/{sid}", timeout=10).json()
+    return httpx.get(f"{server.base}/api/sessions/{sid}", headers=_HEADERS.get(sid, {}), timeout=10).json()
 
 
 def test_two_tabs_slider_changes_only_its_own_session(browser, server):

@@ -133,7 +133,8 @@ class Cluster:
     def holders(self, sid: str) -> list[int]:
         """The replicas that hold a live session ``sid``, each asked directly."""
         return [p for p in self.ports
-                if httpx.get(f"{self.replica(p)}/api/sessions/{sid}", timeout=10).status_code == 200]
+                if httpx.get(f"{self.replica(p)}/api/sessions/{sid}", headers=_cookie_of(sid),
+                             timeout=10).status_code == 200]
 
 
 def _stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 20.0) -> None:
@@ -218,12 +219,24 @@ def cluster(nginx, pg_url):  # nginx first: no database started for a test that 
 
 # ---- a viser client through nginx (the probe of app.live.probe, with the browser's cookies) ----------
 @dataclass
+# sid -> the browser id (cookie maglev_student) that opened it: a live session is that browser's only
+# (docs/security.md), so the probes and the state requests of a session carry it
+_BROWSER: dict[str, str] = {}
+
+
+def _cookie_of(sid: str) -> dict:
+    v = _BROWSER.get(sid)
+    return {"Cookie": f"maglev_student={v}"} if v else {}
+
+
 class Browser(ProbeClient):
     cookie: str | None = None
     stop: asyncio.Event = field(default_factory=asyncio.Event)
 
     async def run(self, seconds: float) -> None:
-        headers = {"Cookie": self.cookie} if self.cookie else {}
+        sid = self.url.split("?")[0].rstrip("/").rsplit("/", 1)[-1]
+        jar = "; ".join(x for x in (self.cookie, _cookie_of(sid).get("Cookie")) if x)
+        headers = {"Cookie": jar} if jar else {}
         async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None, compression=None,
                                       open_timeout=30, ping_interval=None, additional_headers=headers) as ws:
             self._ws = ws
@@ -263,7 +276,7 @@ async def _until(pred, what: str, timeout: float = 60.0):
 
 
 def _state(c: Cluster, sid: str, base: str | None = None) -> dict:
-    r = httpx.get(f"{base or c.base}/api/sessions/{sid}", timeout=10)
+    r = httpx.get(f"{base or c.base}/api/sessions/{sid}", headers=_cookie_of(sid), timeout=10)
     assert r.status_code == 200, (sid, r.status_code, r.text)
     return r.json()
 
@@ -285,6 +298,7 @@ def _new_sessions_per_replica(c: Cluster, client: httpx.Client, per: int, open_u
         loc = raw.split("#")[0]
         path = loc.split("?")[0]
         sid = path.rsplit("/", 1)[1]
+        _BROWSER[sid] = client.cookies.get("maglev_student")
         redirected_by = c.upstream_port(rf"location={re.escape(raw)} ")
         page = client.get(loc)
         assert page.status_code == 200 and b"<html" in page.content[:2000].lower()
@@ -407,7 +421,7 @@ def test_live_sessions_stick_to_the_replica_that_holds_them(cluster):
         for _ in range(4):
             assert _state(c, sid)["session"] == sid
         assert httpx.get(f"{c.base}/api/sessions/{sid}/export", params={"format": "csv", "seconds": 0.2},
-                         timeout=10).text.startswith("t,x,x_ref")
+                         headers=_cookie_of(sid), timeout=10).text.startswith("t,x,x_ref")
 
     # a reconnect (a reload) of the same address: the same session on the same replica, settings kept
     again, held2, states2 = asyncio.run(session_round(first=False))

@@ -7,7 +7,7 @@ import time
 import httpx
 import pytest
 
-from tests.conftest import LiveServer, loopback_context, warm_core
+from tests.conftest import LiveServer, browser_headers, loopback_context, warm_core
 
 
 @pytest.fixture(scope="module")
@@ -21,8 +21,11 @@ def _sid(page) -> str:
     return page.url.split("#")[0].split("?")[0].rstrip("/").rsplit("/", 1)[-1]
 
 
+_HEADERS: dict = {}  # the Cookie header of the test's browser (its sessions are its own)
+
+
 def _state(server, sid):
-    return httpx.get(f"{server.base}/api/sessions/{sid}", timeout=5).json()
+    return httpx.get(f"{server.base}/api/sessions/{sid}", headers=_HEADERS, timeout=5).json()
 
 
 def _connected(page):
@@ -35,6 +38,7 @@ def test_copied_url_opens_its_own_session(browser, server):
     a = ctx.new_page()
     a.goto(f"{server.base}/lab/pabst-pid?lang=en")
     _connected(a)
+    _HEADERS.update(browser_headers(a))
     sa = _sid(a)
     assert "#" not in a.url  # the #new marker is taken off the address once the tab owns the session
 

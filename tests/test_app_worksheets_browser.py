@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, loopback_context
+from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, browser_headers, loopback_context
 
 LABS = Path(__file__).resolve().parent.parent / "labs"
 WS = "pabst-5-malha-interna"
@@ -80,7 +80,7 @@ def test_student_answers_and_instructor_sees_both_after_restart(browser, tmp_pat
         assert sid != first_sid
         state = None
         while time.monotonic() < deadline:
-            r = httpx.get(f"{srv.base}/api/sessions/{sid}", timeout=5)
+            r = httpx.get(f"{srv.base}/api/sessions/{sid}", headers=browser_headers(page), timeout=5)
             if r.status_code == 200:
                 state = r.json()
                 break

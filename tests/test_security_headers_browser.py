@@ -1,0 +1,86 @@
+"""Promise (issue 12, row 14): the lab works under its Content-Security-Policy (headless Chromium).
+
+viser's bundled client is one index.html with inline module scripts and styles, workers and images
+from blob:/data: URLs and WebGL: the policy of app/security.py must let all of it run. The test opens
+the lab and a worksheet beside its lab, waits until each connects and draws, and fails on any CSP
+violation (the page's own ``securitypolicyviolation`` events and the console's reports).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ARTIFACTS, LiveServer, loopback_context, warm_core
+
+LABS = Path(__file__).resolve().parent.parent / "labs"
+WS = "pabst-5-malha-interna"
+WAIT_MS = 90_000
+
+WATCH = """
+window.__csp = [];
+document.addEventListener('securitypolicyviolation', function (e) {
+  window.__csp.push(e.violatedDirective + ' ' + e.blockedURI + ' ' + (e.sourceFile || '') + ':' + e.lineNumber);
+});
+"""
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    warm_core()
+    db = tmp_path_factory.mktemp("csp") / "p.db"
+    with LiveServer(max_sessions=4, labs=LABS, database_url=f"sqlite:///{db}", design_process=False) as srv:
+        yield srv
+
+
+def _watch(ctx, console: list[str]):
+    ctx.add_init_script(WATCH)
+
+    def on_console(msg):
+        if "Content Security Policy" in msg.text or "Content-Security-Policy" in msg.text:
+            console.append(msg.text)
+    return on_console
+
+
+def test_row14_the_lab_connects_and_draws_under_the_csp(browser, server):
+    outside: list[str] = []
+    console: list[str] = []
+    ctx = loopback_context(browser, outside)
+    handler = _watch(ctx, console)
+    page = ctx.new_page()
+    page.on("console", handler)
+    resp = page.goto(f"{server.base}/lab/pabst-pid")
+    assert "frame-ancestors" in (resp.headers.get("content-security-policy") or "")
+    page.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
+    page.get_by_text("seguindo a referência").first.wait_for(timeout=WAIT_MS)
+    box = page.locator("canvas").first.bounding_box()
+    assert box and box["width"] > 300 and box["height"] > 300
+    time.sleep(2.0)  # a few frames drawn, workers started
+    ARTIFACTS.mkdir(exist_ok=True)
+    shot = page.screenshot(path=str(ARTIFACTS / "security-csp-lab.png"))
+    assert len(set(shot[::997])) > 20  # not a blank image: the scene and panel are drawn
+    violations = page.evaluate("window.__csp")
+    assert not violations and not console, (violations, console)
+    assert not outside, outside
+    ctx.close()
+
+
+def test_row14_a_worksheet_and_its_lab_work_under_the_csp(browser, server):
+    outside: list[str] = []
+    console: list[str] = []
+    ctx = loopback_context(browser, outside, height=950)
+    handler = _watch(ctx, console)
+    page = ctx.new_page()
+    page.on("console", handler)
+    page.goto(f"{server.base}/worksheet/{WS}?lang=pt")
+    lab = page.frame_locator("iframe#lab")
+    lab.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
+    page.locator("math").first.wait_for(timeout=WAIT_MS)
+    time.sleep(2.0)
+    frames = [page.main_frame, *page.main_frame.child_frames]
+    violations = [v for f in frames for v in (f.evaluate("window.__csp || []"))]
+    assert not violations and not console, (violations, console)
+    assert not outside, outside
+    ctx.close()
