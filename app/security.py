@@ -241,6 +241,10 @@ CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval'
        "connect-src 'self' ws: wss: data: blob:; worker-src 'self' blob: data:; child-src 'self' blob:; "
        "frame-src 'self'; object-src 'none'; base-uri 'self'; form-action 'self'; frame-ancestors 'self'")
 
+# The lab page (viser's client) also evaluates code (a bundled library calls eval: a violation of
+# "script-src eval" at line 5058 of its index.html without it, seen in Chromium); only that page gets it.
+CSP_LAB = CSP.replace("script-src 'self' 'unsafe-inline'", "script-src 'self' 'unsafe-inline' 'unsafe-eval'")
+
 HEADERS = [
     (b"content-security-policy", CSP.encode()),
     (b"x-content-type-options", b"nosniff"),

@@ -20,7 +20,7 @@ from app.live import viser_compat
 from app.live.i18n import lang_from_header
 from app.live.manager import PRESET_RE, SID_RE, new_session_id
 from app.routes.api import preset_info
-from app.security import BROWSER_COOKIE, browser_of, new_student_id, session_bound, set_browser_cookie
+from app.security import CSP_LAB, BROWSER_COOKIE, browser_of, new_student_id, session_bound, set_browser_cookie
 
 router = APIRouter(tags=["pages"])
 
@@ -165,7 +165,7 @@ def lab_page(preset: str, sid: str, request: Request, engine=Depends(get_engine)
         # another browser's session (a shared link) or an id this service did not issue: a new session
         q = f"?lang={request.query_params['lang']}" if request.query_params.get("lang") in ("pt", "en") else ""
         return RedirectResponse(f"/lab/{preset}{q}", status_code=303)
-    headers = {"Cache-Control": "no-cache"}
+    headers = {"Cache-Control": "no-cache", "Content-Security-Policy": CSP_LAB}
     if "gzip" in request.headers.get("accept-encoding", ""):
         headers["Content-Encoding"] = "gzip"
         return Response(_page_gz(), media_type="text/html; charset=utf-8", headers=headers)
