@@ -80,7 +80,19 @@ def instructor_state(request: Request) -> str:
 
 
 def require_instructor(request: Request) -> None:
+    """The token check of the API routes; wrong Bearer tokens count in the same per-address back-off as
+    the login form (a guesser cannot go around it through the API)."""
+    backoff, addr = _login_backoff(request), client_address(request)
+    wait = backoff.retry_after(addr)
+    if wait > 0 and request.headers.get("authorization"):
+        raise HTTPException(status_code=429, detail=f"too many wrong tokens: wait {wait:.0f} s",
+                            headers=retry_after_header(wait))
     state = instructor_state(request)
+    if state == "wrong" and request.headers.get("authorization"):
+        wait = backoff.failed(addr)
+        if wait > 0:
+            raise HTTPException(status_code=429, detail=f"too many wrong tokens: wait {wait:.0f} s",
+                                headers=retry_after_header(wait))
     if state == "disabled":
         raise HTTPException(status_code=403, detail=DISABLED)
     if state == "missing":
