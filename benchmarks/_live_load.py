@@ -26,6 +26,10 @@ from app.live.viser_compat import SUBPROTOCOL  # noqa: E402
 
 MAX_SESSIONS = 200  #: hard cap of synthetic sessions of any load script
 
+# Session ids are signed (app/security.py): the load scripts make theirs with the same key as the service
+# they start (the environment's MAGLEV_SECRET, which start_service hands down), cookie-less like a probe.
+os.environ.setdefault("MAGLEV_SECRET", __import__("secrets").token_urlsafe(24))
+
 
 def free_port() -> int:
     with socket.socket() as s:
