@@ -156,8 +156,13 @@ def test_settings_env_then_cli(monkeypatch, tmp_path):
 
 def test_worksheets_folder_is_listed(tmp_path):
     (tmp_path / "lab1-pid.md").write_text("# Lab 1\n")
-    app = create_app(Settings(labs=tmp_path), live_lab=False)
+    (tmp_path / "figure.svg").write_text("<svg/>")
+    app = create_app(Settings(labs=tmp_path, instructor_token="an-instructor-token-16+"), live_lab=False)
     with TestClient(app) as c:
-        assert "/labs/lab1-pid.md" in c.get("/").text
-        assert c.get("/labs/lab1-pid.md").text == "# Lab 1\n"
+        page = c.get("/").text
+        # the worksheet's page is linked, its source (answers' recipes) is the instructor's (docs/security.md)
+        assert "/worksheet/lab1-pid" in page and "/labs/lab1-pid.md" not in page
+        assert c.get("/labs/lab1-pid.md").status_code == 404
+        assert c.get("/labs/lab1-pid.md", headers={"Authorization": "Bearer an-instructor-token-16+"}).text == "# Lab 1\n"
+        assert c.get("/labs/figure.svg").text == "<svg/>"  # other files of the folder are still served
         assert c.get("/labs/../pyproject.toml").status_code == 404
