@@ -218,7 +218,6 @@ def cluster(nginx, pg_url):  # nginx first: no database started for a test that 
 
 
 # ---- a viser client through nginx (the probe of app.live.probe, with the browser's cookies) ----------
-@dataclass
 # sid -> the browser id (cookie maglev_student) that opened it: a live session is that browser's only
 # (docs/security.md), so the probes and the state requests of a session carry it
 _BROWSER: dict[str, str] = {}
@@ -229,6 +228,7 @@ def _cookie_of(sid: str) -> dict:
     return {"Cookie": f"maglev_student={v}"} if v else {}
 
 
+@dataclass
 class Browser(ProbeClient):
     cookie: str | None = None
     stop: asyncio.Event = field(default_factory=asyncio.Event)

@@ -15,6 +15,14 @@ from tests.test_labs import LABS
 WS, STEP, Q = "pabst-5-malha-interna", "discretizacoes", "pei"
 
 
+def _own_session(srv, client) -> str:
+    """A session id issued for this client's browser (its cookie), as the lab page issues one."""
+    from app.security import BROWSER_COOKIE, new_session_id
+
+    client.get(f"{srv.base}/worksheet/{WS}")  # the browser's (student's) cookie
+    return new_session_id(client.cookies.get(BROWSER_COOKIE))
+
+
 def _answer(srv, sid, value, client):
     r = client.post(f"{srv.base}/api/worksheets/{WS}/answers",
                     json={"step": STEP, "question": Q, "answer": value, "name": "Ana Souza", "session": sid, "lang": "pt"})
@@ -25,7 +33,7 @@ def _answer(srv, sid, value, client):
 def test_measure_answer_follows_the_students_session(tmp_path):
     with LiveServer(labs=LABS, database_url=f"sqlite:///{tmp_path / 'p.db'}") as srv, httpx.Client(timeout=60) as c:
         labs = srv.labs
-        sid = "abcdefghijkl"
+        sid = _own_session(srv, c)
         ses = labs.get_or_create(sid, "pabst-inner", "pt",
                                  overrides=step_settings(srv.settings, f"{WS}.{STEP}", "pabst-inner"))
         ws = srv.app.state  # noqa: F841 - the app is up; its worksheets load on first use
@@ -58,6 +66,14 @@ def test_measure_answer_follows_the_students_session(tmp_path):
         assert out["stored"] == "not_checked" and fb["valid"] is False and not fb["correct"]
         assert "Taxa de amostragem f0 está em 1000 Hz; esta etapa pede 2000 Hz" in fb["message"], fb
 
+        # another browser's session is not measured for this student
+        from app.security import new_session_id
+
+        other = new_session_id("someone-else")
+        labs.get_or_create(other, "pabst-inner", "pt", overrides=step_settings(srv.settings, f"{WS}.{STEP}", "pabst-inner"))
+        fb = _answer(srv, other, shown, c)["feedback"]
+        assert fb["valid"] is False and not fb["correct"], fb
+
         # a window the record no longer holds: said so, with what to do
         assert ses.apply({"sampling.f0": 2000.0}) == []
         with ses.lock:
@@ -71,7 +87,7 @@ def test_measure_answer_follows_the_students_session(tmp_path):
 def test_a_concealed_step_hides_the_design_until_its_questions_are_answered(tmp_path):
     """pabst-5's first step asks for G_vi's gain and pole, which the design panel would show."""
     with LiveServer(labs=LABS, database_url=f"sqlite:///{tmp_path / 'p.db'}") as srv, httpx.Client(timeout=60) as c:
-        sid = "mnopqrstuvwx"
+        sid = _own_session(srv, c)
         got = step_settings(srv.settings, f"{WS}.planta", "pabst-inner")
         assert got["__conceal__"] is True
         ses = srv.labs.get_or_create(sid, "pabst-inner", "pt", overrides=got)

@@ -438,7 +438,11 @@ def _reveal_if_done(request: Request, ws, body, student: str, progress) -> None:
     """Once every concealed question of the step is answered right, its lab shows the design's values."""
     hidden = [q.id for q in ws.step(body.step).questions if q.lab == "conceal"]
     done = {a["question"] for a in progress.answers_of(student, ws.id) if a["step"] == body.step and a.get("correct")}
+    from app.security import browser_of, session_bound
+
     labs = getattr(request.app.state, "labs", None)
+    if not session_bound(body.session, browser_of(request.cookies)):
+        return  # another browser's session: not this student's lab
     if labs is not None and hasattr(labs, "session_reveal") and set(hidden) <= done | {body.question}:
         try:
             labs.session_reveal(body.session)
@@ -471,11 +475,15 @@ def _measure_in_session(request: Request, ws, body) -> float | JSONResponse | No
     """The question's measurement on the student's session, or feedback saying why it cannot be made."""
     from maglev.controls import any_control, format_number, label_of
 
+    from app.security import browser_of, session_bound
+
     spec = ws.measurement(body.step, body.question)
     labs = getattr(request.app.state, "labs", None)
     if spec is None or labs is None or not hasattr(labs, "session_measure"):
         return None
     L = _MEASURE_T[body.lang]
+    if not session_bound(body.session, browser_of(request.cookies)):  # only the student's own session
+        return _not_checked(L["no_session"])
     try:
         got = labs.session_measure(body.session, spec["what"], spec["window"], spec["f_min"], spec["wanted"])
     except Exception as exc:  # a busy or ended worker: say so, do not mark the answer
