@@ -36,7 +36,8 @@ class Settings(BaseSettings):
     design_niceness: int = Field(10, ge=0, le=19, description="nice value added to the design process: designs"
                                  " take the CPU the live frames leave over")
     lab_workers: int = Field(-1, ge=-1, le=64, description="worker processes holding the live sessions: "
-                             "0 = in the public process; -1 = one per CPU core when there are 2 or more")
+                             "0 = in the public process; -1 = one per CPU this process may use (affinity mask, cgroup "
+                             "CPU quota) when there are 2 or more")
     session_cpu_budget: float = Field(0.1, gt=0, le=8, description="CPU one live session may use (cores): a"
                                       " setting that needs more runs slower than real time, never the others")
     step_workers: int = Field(1, ge=1, le=32, description="threads that step the simulations of one process (more"
@@ -64,7 +65,9 @@ class Settings(BaseSettings):
     def worker_count(self) -> int:
         if self.lab_workers >= 0:
             return self.lab_workers
-        cores = os.cpu_count() or 1
+        from app.cpus import available_cpus  # affinity and cgroup quota, not the host's count (app/cpus.py)
+
+        cores = available_cpus()
         return cores if cores >= 2 else 0
 
 
