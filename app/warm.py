@@ -2,6 +2,10 @@
 
 Runs a short simulation and a design of every preset, so the numba kernels are compiled and cached
 (``NUMBA_CACHE_DIR``) before the first student arrives. Prints one line per preset; exit 1 if none ran.
+
+It imports the simulation core only (``maglev``, not the rest of ``app``): the image runs it in the layer
+after ``maglev/`` and before ``app/``, so an edit of the service does not compile the kernels again
+(~60-120 s of the build on a 2-core machine).
 """
 
 from __future__ import annotations
@@ -13,8 +17,6 @@ import time
 def main() -> int:
     import maglev
 
-    from app.live.session import run_design
-
     ok = 0
     for name in maglev.list_presets():
         t0 = time.perf_counter()
@@ -23,7 +25,7 @@ def main() -> int:
             sim = maglev.Simulation(cfg)
             sim.advance(0.01)
             maglev.simulate(cfg, duration=0.01)
-            run_design(maglev, cfg)
+            maglev.design_report(cfg).to_json()  # what the live lab's design process runs
             ok += 1
             print(f"warm {name}: {time.perf_counter() - t0:.1f} s", flush=True)
         except Exception as exc:  # one preset that cannot run must not stop the image build

@@ -20,14 +20,17 @@ x-replica: &replica
     MAGLEV_INSTRUCTOR_TOKEN: ${MAGLEV_INSTRUCTOR_TOKEN:?set MAGLEV_INSTRUCTOR_TOKEN in deploy/.env}
     MAGLEV_LABS: /opt/maglev/labs  # the image's worksheets; every replica must see the same files
     MAGLEV_PORT: "8000"
-    MAGLEV_LAB_WORKERS: ${MAGLEV_LAB_WORKERS:--1}  # -1: one per CPU the container sees (all the host's)
+    MAGLEV_LAB_WORKERS: ${MAGLEV_LAB_WORKERS:--1}  # -1: one per CPU the container may use (cpuset, cpus quota)
     MAGLEV_MAX_SESSIONS: ${MAGLEV_MAX_SESSIONS:-60}  # per replica
     # answers checked while PostgreSQL is away wait here (fsynced) until it is back: one file per
     # replica, on that replica's own volume (never shared: each replica drains its own)
-    MAGLEV_ANSWER_SPOOL: /home/maglev/data/answer-spool.jsonl
+    MAGLEV_ANSWER_SPOOL: /data/maglev-answer-spool.jsonl
   # a teacher's own worksheets instead of the image's: uncomment `../labs:/opt/maglev/labs:ro` in each
   # replica's volumes below (read-only, the same folder on every replica)
   expose: ["8000"]  # reached by nginx only, never published
+  # as tests/test_image.py runs the image: nothing writable but /tmp and the replica's volume on /data
+  read_only: true
+  tmpfs: [/tmp]
   healthcheck:
     test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=4).status == 200 else 1)"]
     interval: 15s
@@ -54,7 +57,7 @@ services:
   maglev-1:
     <<: *replica
     volumes:
-      - maglev-1-data:/home/maglev/data
+      - maglev-1-data:/data
       # - ../labs:/opt/maglev/labs:ro
     depends_on:
       postgres:
@@ -63,7 +66,7 @@ services:
   maglev-2:
     <<: *replica
     volumes:
-      - maglev-2-data:/home/maglev/data
+      - maglev-2-data:/data
       # - ../labs:/opt/maglev/labs:ro
     depends_on:  # both replicas start together: on a first start they make the tables under a lock
       postgres:

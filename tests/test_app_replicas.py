@@ -332,7 +332,9 @@ def test_the_template_and_the_compose_file_agree():
     assert len(set(vols)) == len(replicas) and set(vols) <= set(compose["volumes"])
     assert "pg_isready" in " ".join(services["postgres"]["healthcheck"]["test"])
     assert "pgdata:/var/lib/postgresql/data" in services["postgres"]["volumes"] and "pgdata" in compose["volumes"]
-    assert ".[postgres]" in (ROOT / "Dockerfile").read_text()  # the image has the PostgreSQL driver
+    # the image has the PostgreSQL driver: it installs requirements.lock, made with the postgres extra
+    assert "requirements.lock" in (ROOT / "Dockerfile").read_text()
+    assert re.search(r"^psycopg-binary==", (ROOT / "requirements.lock").read_text(), re.M)
 
 
 def test_answers_are_seen_from_either_replica(cluster):

@@ -1,0 +1,204 @@
+"""The container image, built and run the way operators run containers (issue 15).
+
+``make image`` (deploy/image.sh: docker if a daemon answers, else podman; the stand-in base made once
+where no registry is reachable), then the image run ``--read-only --user 12345:0 --tmpfs /tmp`` with a
+named volume on /data: /healthz, a live websocket frame, a simulation, an answer that outlives the
+container, the HEALTHCHECK command, and a clean stop within 5 s. ``pytest -m image`` runs it alone.
+
+The build is cached between runs (the engine's layer cache, the stand-in base): with the lock and
+maglev/ unchanged it takes seconds. Where the machine cannot run containers at all (no engine, or the
+engine cannot start) it skips with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import re
+import subprocess
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.conftest import free_port
+
+pytestmark = pytest.mark.image
+
+ROOT = Path(__file__).resolve().parent.parent
+IMAGE = "maglev-lab:latest"
+MAX_BYTES = 600e6
+
+
+def _engine() -> tuple[str, dict]:
+    r = subprocess.run([str(ROOT / "deploy" / "image.sh"), "env"], capture_output=True, text=True, timeout=60)
+    vals = dict(line.split("=", 1) for line in r.stdout.splitlines() if "=" in line)
+    env = dict(os.environ)
+    if "CONTAINERS_CONF" in vals:
+        env["CONTAINERS_CONF"] = vals["CONTAINERS_CONF"]
+    return vals.get("ENGINE", "none"), env
+
+
+@pytest.fixture(scope="module")
+def engine():
+    name, env = _engine()
+    if name == "none":
+        pytest.skip("no container engine (docker daemon or podman) on this machine")
+    info = subprocess.run([name, "info"], capture_output=True, text=True, env=env, timeout=120)
+    if info.returncode != 0:
+        pytest.skip(f"{name} cannot run containers here: {(info.stderr.strip().splitlines() or ['?'])[-1]}")
+
+    def run(*args, check=True, timeout=120):
+        r = subprocess.run([name, *args], capture_output=True, text=True, env=env, timeout=timeout)
+        if check and r.returncode != 0:
+            raise AssertionError(f"{name} {' '.join(args)}: {r.returncode}\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}")
+        return r
+
+    run.name = name
+    run.env = env
+    return run
+
+
+@pytest.fixture(scope="module")
+def image(engine):
+    t0 = time.monotonic()
+    r = subprocess.run(["make", "-s", "image"], cwd=ROOT, capture_output=True, text=True, env=engine.env,
+                       timeout=3600)
+    assert r.returncode == 0, f"make image\n{r.stdout[-4000:]}\n{r.stderr[-4000:]}"
+    print(f"make image: {time.monotonic() - t0:.0f} s; {r.stderr.strip().splitlines()[-1]}")
+    return IMAGE
+
+
+def _inspect(engine, what: str, fmt: str):
+    return json.loads(engine("inspect", "--format", "{{json " + fmt + "}}", what).stdout)
+
+
+def test_image_size_and_shape(engine, image):
+    size = int(engine("image", "inspect", "--format", "{{.Size}}", image).stdout)
+    assert size <= MAX_BYTES, f"{size / 1e6:.0f} MB"
+    cfg = _inspect(engine, image, ".Config")
+    assert cfg.get("Healthcheck") and "/healthz" in " ".join(cfg["Healthcheck"]["Test"])  # kept: --format docker
+    assert "/data" in (cfg.get("Volumes") or {})
+    assert cfg["User"] not in ("", "0", "root", "0:0")
+    env = dict(e.split("=", 1) for e in cfg["Env"])
+    assert env["MAGLEV_DATABASE_URL"].startswith("sqlite:////data/") and env["MAGLEV_ANSWER_SPOOL"].startswith("/data/")
+    assert env["NUMBA_CACHE_DIR"]
+    # no build leftovers: sources once, no egg-info or build folder, no pip cache
+    r = engine("run", "--rm", "--network", "none", image, "sh", "-c",
+               "ls /opt/maglev; find / -xdev \\( -name '*.egg-info' -o -path '*/maglev/build' -o -path /root/.cache \\)"
+               " 2>/dev/null; ls /opt/maglev/numba-cache | wc -l")
+    lines = r.stdout.split()
+    assert set(lines[: lines.index("requirements.lock") + 1]) >= {"app", "labs", "maglev", "numba-cache"}
+    assert not any("egg-info" in x or x.endswith("/build") for x in lines), r.stdout
+    assert int(lines[-1]) >= 1  # kernels baked in
+
+
+def _run(engine, name, volume, port):
+    engine("rm", "-f", name, check=False)
+    engine("run", "-d", "--name", name, "--read-only", "--user", "12345:0", "--tmpfs", "/tmp",
+           "-v", f"{volume}:/data", "-p", f"127.0.0.1:{port}:8000",
+           "-e", "MAGLEV_LAB_WORKERS=2", IMAGE)  # two worker processes: each loads the baked kernels
+    t0 = time.monotonic()
+    deadline = t0 + 180
+    while time.monotonic() < deadline:
+        try:
+            r = httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=3)
+            if r.status_code == 200:
+                return r.json(), time.monotonic() - t0
+        except httpx.HTTPError:
+            pass
+        state = _inspect(engine, name, ".State")
+        assert state["Status"] in ("running", "created", "configured", "initialized"), engine("logs", name).stderr[-3000:]
+        time.sleep(0.3)
+    raise AssertionError("no /healthz in 180 s\n" + engine("logs", name, check=False).stderr[-3000:])
+
+
+async def _one_frame(url: str) -> int:
+    from app.live.probe import ProbeClient
+
+    probe = ProbeClient(url)
+    task = asyncio.ensure_future(probe.run(30))
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not probe.sphere_updates and not task.done():
+        await asyncio.sleep(0.05)
+    probe.stop()
+    await task
+    return len(probe.sphere_updates)
+
+
+def test_runs_read_only_as_any_uid_and_keeps_answers(engine, image):
+    from app.live.manager import new_session_id
+
+    suffix = f"{os.getpid()}"
+    name, volume, port = f"maglev-test-{suffix}", f"maglev-test-data-{suffix}", free_port()
+    engine("volume", "create", volume)
+    try:
+        health, started = _run(engine, name, volume, port)
+        print(f"/healthz after {started:.1f} s")
+        assert health["status"] == "ok"
+        base = f"http://127.0.0.1:{port}"
+        # a live websocket frame that moves the sphere: the worker processes run the baked kernels
+        assert asyncio.run(_one_frame(f"ws://127.0.0.1:{port}/lab/pabst-pid/{new_session_id()}")) >= 1
+        t0 = time.monotonic()
+        r = httpx.post(f"{base}/api/simulate", json={"preset": "pabst-pid", "duration": 0.05}, timeout=120)
+        first_simulate = time.monotonic() - t0
+        assert r.status_code == 200 and r.json()["status"] == "tracking", r.text[:500]
+        print(f"first /api/simulate {first_simulate * 1000:.0f} ms")
+        assert first_simulate < 10  # baked kernels, not a cold compile (~20-60 s here)
+        # an answer, stored on the volume
+        c = httpx.Client(base_url=base, timeout=30)
+        assert c.post("/api/student", json={"name": "Ana Souza"}).status_code == 200
+        r = c.post("/api/worksheets/pabst-5-malha-interna/answers",
+                   json={"step": "planta", "question": "gvi", "answer": "1"})
+        assert r.status_code == 200 and r.json()["stored"] == "saved", r.text[:500]
+        # the HEALTHCHECK command, as the engine runs it
+        if engine.name == "podman":
+            engine("healthcheck", "run", name)
+        else:
+            assert _inspect(engine, name, ".State.Health.Status") in ("healthy", "starting")
+        # a clean stop within 5 s
+        t0 = time.monotonic()
+        engine("stop", "-t", "10", name)
+        stopped = time.monotonic() - t0
+        assert stopped < 5, f"stop took {stopped:.1f} s"
+        assert _inspect(engine, name, ".State.ExitCode") == 0
+        logs = engine("logs", name).stdout + engine("logs", name).stderr
+        assert "Traceback" not in logs, logs[-3000:]
+        print(f"stop in {stopped:.1f} s")
+        # a new container on the same volume: the answer is there
+        engine("rm", name)
+        _run(engine, name, volume, port)
+        mine = c.get("/api/worksheets/pabst-5-malha-interna/answers").json()
+        assert [(a["step"], a["question"], a["answer"]) for a in mine["answers"]] == [("planta", "gvi", "1")]
+        assert mine["student"]["name"] == "Ana Souza"
+        files = engine("run", "--rm", "--network", "none", "-v", f"{volume}:/data", image, "ls", "/data").stdout.split()
+        assert "maglev-progress.db" in files
+    finally:
+        engine("rm", "-f", "-t", "0", name, check=False)
+        engine("volume", "rm", "-f", volume, check=False)
+
+
+def test_compose_file_names_what_exists():
+    """deploy/compose.yaml cannot be run here (no compose tool): it parses, names the image `make image`
+    builds, mounts declared volumes on the image's data folder and keeps the spool there."""
+    import yaml
+
+    compose = yaml.safe_load((ROOT / "deploy" / "compose.yaml").read_text())
+    dockerfile = (ROOT / "Dockerfile").read_text()
+    volume_dir = re.search(r"^VOLUME (\S+)", dockerfile, re.M).group(1)
+    replicas = {n: s for n, s in compose["services"].items() if n.startswith("maglev-")}
+    assert replicas
+    for s in replicas.values():
+        assert s["image"] == IMAGE
+        mounts = [v for v in s["volumes"] if not v.startswith(("./", "../"))]
+        assert any(v.split(":")[1] == volume_dir for v in mounts)
+        assert all(v.split(":")[0] in compose["volumes"] for v in mounts)
+        assert s["environment"]["MAGLEV_ANSWER_SPOOL"].startswith(volume_dir + "/")
+    for s in compose["services"].values():
+        for v in s.get("volumes", []):
+            src = v.split(":")[0]
+            assert src.startswith(("./", "../")) or src in compose["volumes"], v
+            if src.startswith(("./", "../")):
+                assert (ROOT / "deploy" / src).exists() or v.lstrip().startswith("#"), v
