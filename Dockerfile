@@ -6,7 +6,8 @@ FROM python:3.11-slim
 
 # PYTHONDONTWRITEBYTECODE: nothing is written beside the sources at run time (a read-only root); the
 # .pyc files the service imports are made at build instead (below).
-# HOME=/tmp: an arbitrary uid has no home; whatever a library keeps under ~ goes to the tmpfs.
+# HOME=/tmp: an arbitrary uid has no home; whatever a library keeps under ~ goes to the tmpfs (matplotlib,
+# imported by python-control, builds its font list there once per container: MPLCONFIGDIR).
 # PYTHONSAFEPATH: the working folder (/data, writable) is not put on sys.path.
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONSAFEPATH=1 \
@@ -15,6 +16,7 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PYTHONPATH=/opt/maglev \
     HOME=/tmp \
+    MPLCONFIGDIR=/tmp/matplotlib \
     NUMBA_CACHE_DIR=/opt/maglev/numba-cache \
     MAGLEV_PORT=8000 \
     MAGLEV_LABS=/opt/maglev/labs \
@@ -25,28 +27,45 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 RUN useradd --uid 10001 --gid 0 --no-create-home --home-dir /tmp --shell /usr/sbin/nologin maglev \
  && mkdir -m 2775 /data && chown 10001:0 /data
 
-# 1. dependencies, from the lock (hashes checked): rebuilt only when requirements.lock changes.
-# No .pyc here (--no-compile) and no test suites of the libraries (numba's, scipy's, ...: never imported).
+# 1. dependencies, from the lock (hashes checked): rebuilt only when requirements.lock changes. In the
+# same layer, so none of it stays: binutils to strip the libraries' shared objects (448 -> 323 MB:
+# llvmlite alone 179 -> 160 MB), and what the service never loads: .pyc files (made below, for what it
+# imports), test suites, C sources and headers, type stubs, cvxpy's NLP differentiation engine
+# sparsediffpy (40 MB with its own OpenBLAS; the designs solve SDPs with clarabel) and zstandard's cffi
+# backend (12 MB; the C one is used).
 COPY requirements.lock /opt/maglev/requirements.lock
-RUN pip install --no-compile --require-hashes -r /opt/maglev/requirements.lock \
- && find /usr/local/lib/python3.11/site-packages -depth -type d -name tests -prune -exec rm -rf {} + \
- && find /usr/local/lib/python3.11/site-packages -depth -type d -name __pycache__ -exec rm -rf {} +
+RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends binutils >/dev/null \
+ && pip install --no-compile --require-hashes -r /opt/maglev/requirements.lock \
+ && cd /usr/local/lib/python3.11/site-packages \
+ && find . -name '*.so*' -type f -exec strip --strip-unneeded {} + \
+ && find . -depth -type d \( -name tests -o -name __pycache__ \) -prune -exec rm -rf {} + \
+ && find . -type f \( -name '*.pyi' -o -name '*.pyx' -o -name '*.pxd' -o -name '*.c' -o -name '*.cpp' \
+         -o -name '*.h' -o -name '*.hpp' \) -delete \
+ && rm -rf sparsediffpy sparsediffpy.libs sparsediffpy-*.dist-info zstandard/_cffi*.so \
+ && apt-get purge -y -qq --auto-remove binutils >/dev/null \
+ && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin /var/log/apt /var/log/dpkg.log
 
 # 2. the simulation core and its compiled kernels: numba compiles them now (NUMBA_CACHE_DIR, readable by
-# all; a uid that cannot write it runs from links in /tmp: maglev/_kernel_cache.py). The run imports what
-# the service imports, so that is what gets .pyc files (written now, PYTHONDONTWRITEBYTECODE off).
+# all; a uid that cannot write it runs from links in /tmp: maglev/_kernel_cache.py). The warm-up and the
+# imports of the service's libraries write the .pyc files of what the service imports, and only those
+# (PYTHONDONTWRITEBYTECODE off for these two commands): ~50 MB instead of 138 MB for every module, and
+# the start twice as fast as without (docs/deploy.md, section 7).
 WORKDIR /opt/maglev
 COPY maglev ./maglev
 COPY app/__init__.py app/warm.py ./app/
+# (/tmp emptied: an engine copies the image's /tmp into the tmpfs it mounts there, owned by root.)
 RUN PYTHONDONTWRITEBYTECODE= python -m app.warm \
- && chmod -R a+rX,go-w /opt/maglev/numba-cache
+ && PYTHONDONTWRITEBYTECODE= python -c "import fastapi, fastapi_offline, starlette.staticfiles, uvicorn.main, \
+    uvicorn.protocols.http.httptools_impl, uvicorn.protocols.websockets.websockets_impl, uvicorn.loops.uvloop, \
+    uvicorn.lifespan.on, viser, websockets.asyncio.server, sqlalchemy, psycopg, pydantic_settings, msgspec, \
+    zstandard, markdown_it, latex2mathml, multiprocessing.popen_spawn_posix" \
+ && chmod -R a+rX,go-w /opt/maglev/numba-cache && rm -rf /tmp/* /tmp/.[!.]*
 
 # 3. the service and the worksheets: an edit here rebuilds only these layers (seconds)
 COPY app ./app
 RUN python -m compileall -q app \
- && PYTHONDONTWRITEBYTECODE= python -c "import app.server, app.main, app.live.workers, app.routes.worksheets" \
  && printf '#!/bin/sh\nexec python -m maglev.cli "$@"\n' > /usr/local/bin/maglev-lab \
- && chmod 755 /usr/local/bin/maglev-lab
+ && chmod 755 /usr/local/bin/maglev-lab && rm -rf /tmp/* /tmp/.[!.]*
 COPY labs ./labs
 
 USER 10001:0

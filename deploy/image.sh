@@ -37,7 +37,11 @@ podman_conf() {
   # only when the caller has not chosen a containers.conf of their own
   if [ -n "${CONTAINERS_CONF:-}" ]; then echo "$CONTAINERS_CONF"; return; fi
   local conf="$STATE/containers.conf" nofile nproc ulimits=()
+  # at most the hard limits; nproc at most 32768: on the development machine (hard limit 96352, no
+  # CAP_SYS_RESOURCE) runc refused 96352 and 65536 ("error setting rlimit type 6") and took 32768
   nofile=$(ulimit -Hn); nproc=$(ulimit -Hu)
+  [ "$nproc" = unlimited ] || [ "$nproc" -le 32768 ] || nproc=32768
+  [ "$nofile" = unlimited ] || [ "$nofile" -le 1048576 ] || nofile=1048576
   [ "$nofile" = unlimited ] || ulimits+=("\"nofile=$nofile:$nofile\"")
   [ "$nproc" = unlimited ] || ulimits+=("\"nproc=$nproc:$nproc\"")
   {
@@ -78,9 +82,12 @@ make_stand_in() {
     > "$STATE/debootstrap.log" 2>&1 || { tail -20 "$STATE/debootstrap.log" >&2; exit 1; }
   chroot "$rootfs" python3 -m venv /usr/local
   chroot "$rootfs" ln -sf python3 /usr/local/bin/python
-  # what the official slim image leaves out too: downloaded packages, apt lists, documentation
-  rm -rf "$rootfs"/var/cache/apt/archives/*.deb "$rootfs"/var/lib/apt/lists/* "$rootfs"/usr/share/doc/* \
-         "$rootfs"/usr/share/man/* "$rootfs"/usr/share/info/* "$rootfs"/var/log/*.log "$rootfs"/var/cache/debconf/*-old
+  # what the official slim image leaves out too: downloaded packages, apt lists and caches,
+  # documentation, translations (33 MB), the .pyc of the venv's pip
+  rm -rf "$rootfs"/var/cache/apt/archives/*.deb "$rootfs"/var/cache/apt/*.bin "$rootfs"/var/lib/apt/lists/* \
+         "$rootfs"/usr/share/doc/* "$rootfs"/usr/share/man/* "$rootfs"/usr/share/info/* "$rootfs"/usr/share/locale/* \
+         "$rootfs"/var/log/*.log "$rootfs"/var/cache/debconf/*-old
+  find "$rootfs"/usr/local -name __pycache__ -prune -exec rm -rf {} +
   tar -C "$rootfs" --numeric-owner -c . | "$ENGINE" import \
     --change 'ENV PATH=/usr/local/bin:/usr/local/sbin:/usr/sbin:/usr/bin:/sbin:/bin' \
     --change 'ENV LANG=C.UTF-8' \
