@@ -28,21 +28,32 @@ RUN useradd --uid 10001 --gid 0 --no-create-home --home-dir /tmp --shell /usr/sb
  && mkdir -m 2775 /data && chown 10001:0 /data
 
 # 1. dependencies, from the lock (hashes checked): rebuilt only when requirements.lock changes. In the
-# same layer, so none of it stays: binutils to strip the libraries' shared objects (448 -> 323 MB:
-# llvmlite alone 179 -> 160 MB), and what the service never loads: .pyc files (made below, for what it
+# same layer, so none of it stays: binutils to strip the libraries' shared objects (-105 MB: llvmlite
+# 179 -> 160, uvloop, zstandard, cvxpy's core ~10 each), except those auditwheel patched (an RPATH, or in
+# a *.libs folder: numpy's OpenBLAS stripped would not load, "ELF load command address/offset not
+# page-aligned"), and what the service never loads: .pyc files (made below, for what it
 # imports), test suites, C sources and headers, type stubs, cvxpy's NLP differentiation engine
 # sparsediffpy (40 MB with its own OpenBLAS; the designs solve SDPs with clarabel) and zstandard's cffi
-# backend (12 MB; the C one is used).
+# backend (12 MB; the C one is used), viser's TypeScript sources (3 MB; the page is client/build), and,
+# to stay under 600 MB: Pillow's AVIF codec (5 MB), matplotlib's fonts but DejaVu Sans, its web backend
+# and sample data (6 MB; python-control imports matplotlib, the service draws nothing with it), trimesh
+# (viser's mesh loader; the lab builds its meshes from arrays), tzdata (the base has /usr/share/zoneinfo),
+# numba's deprecated CUDA target. tests/test_image.py runs the service, its kernels and a design on it.
 COPY requirements.lock /opt/maglev/requirements.lock
 RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends binutils >/dev/null \
  && pip install --no-compile --require-hashes -r /opt/maglev/requirements.lock \
  && cd /usr/local/lib/python3.11/site-packages \
- && find . -name '*.so*' -type f -exec strip --strip-unneeded {} + \
+ && find . -type f \( -name '*.so' -o -name '*.so.*' \) -not -path './*.libs/*' | while read -r f; do \
+      readelf -d "$f" | grep -q -E 'R(UN)?PATH' || strip --strip-unneeded "$f"; done \
  && find . -depth -type d \( -name tests -o -name __pycache__ \) -prune -exec rm -rf {} + \
  && find . -type f \( -name '*.pyi' -o -name '*.pyx' -o -name '*.pxd' -o -name '*.c' -o -name '*.cpp' \
          -o -name '*.h' -o -name '*.hpp' \) -delete \
- && rm -rf sparsediffpy sparsediffpy.libs sparsediffpy-*.dist-info zstandard/_cffi*.so \
- && apt-get purge -y -qq --auto-remove binutils >/dev/null \
+ && rm -rf sparsediffpy sparsediffpy.libs sparsediffpy-*.dist-info zstandard/_cffi*.so viser/client/src \
+         PIL/_avif.*.so pillow.libs/libavif-* trimesh tzdata numba/cuda \
+         matplotlib/backends/web_backend matplotlib/mpl-data/sample_data matplotlib/mpl-data/images \
+         matplotlib/mpl-data/fonts/afm matplotlib/mpl-data/fonts/pdfcorefonts \
+ && find matplotlib/mpl-data/fonts/ttf -type f ! -name 'DejaVuSans.ttf' ! -name 'DejaVuSans-*.ttf' ! -name 'LICENSE*' -delete \
+ && apt-get purge -y -qq --auto-remove binutils >/dev/null && apt-get clean \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin /var/log/apt /var/log/dpkg.log
 
 # 2. the simulation core and its compiled kernels: numba compiles them now (NUMBA_CACHE_DIR, readable by
@@ -54,8 +65,9 @@ WORKDIR /opt/maglev
 COPY maglev ./maglev
 COPY app/__init__.py app/warm.py ./app/
 # (/tmp emptied: an engine copies the image's /tmp into the tmpfs it mounts there, owned by root.)
-RUN PYTHONDONTWRITEBYTECODE= python -m app.warm \
- && PYTHONDONTWRITEBYTECODE= python -c "import fastapi, fastapi_offline, starlette.staticfiles, uvicorn.main, \
+# (-X no_debug_ranges: .pyc without the column tables of tracebacks' ^^^ markers, 6 % smaller)
+RUN PYTHONDONTWRITEBYTECODE= python -X no_debug_ranges -m app.warm \
+ && PYTHONDONTWRITEBYTECODE= python -X no_debug_ranges -c "import fastapi, fastapi_offline, starlette.staticfiles, uvicorn.main, \
     uvicorn.protocols.http.httptools_impl, uvicorn.protocols.websockets.websockets_impl, uvicorn.loops.uvloop, \
     uvicorn.lifespan.on, viser, websockets.asyncio.server, sqlalchemy, psycopg, pydantic_settings, msgspec, \
     zstandard, markdown_it, latex2mathml, multiprocessing.popen_spawn_posix" \

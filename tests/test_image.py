@@ -147,8 +147,9 @@ def test_runs_read_only_as_any_uid_and_keeps_answers(engine, image):
         assert r.status_code == 200 and r.json()["status"] == "tracking", r.text[:500]
         print(f"first /api/simulate {first_simulate * 1000:.0f} ms")
         assert first_simulate < 10  # baked kernels, not a cold compile (~20-60 s here)
-        # an answer, stored on the volume
-        c = httpx.Client(base_url=base, timeout=30)
+        # an answer, stored on the volume. The first one waits for the worksheets' expected values, which
+        # the service computes at start (seconds; 80 s on the shared 2-core machine under load 15)
+        c = httpx.Client(base_url=base, timeout=600)
         assert c.post("/api/student", json={"name": "Ana Souza"}).status_code == 200
         r = c.post("/api/worksheets/pabst-5-malha-interna/answers",
                    json={"step": "planta", "question": "gvi", "answer": "1"})
