@@ -79,7 +79,9 @@ def test_image_size_and_shape(engine, image):
     size = int(engine("image", "inspect", "--format", "{{.Size}}", image).stdout)
     assert size <= MAX_BYTES, f"{size / 1e6:.0f} MB"
     cfg = _inspect(engine, image, ".Config")
-    assert cfg.get("Healthcheck") and "/healthz" in " ".join(cfg["Healthcheck"]["Test"])  # kept: --format docker
+    # kept by --format docker (podman's OCI default drops it); podman shows it beside Config, docker in it
+    health = cfg.get("Healthcheck") or json.loads(engine("image", "inspect", image).stdout)[0].get("Healthcheck")
+    assert health and "/healthz" in " ".join(health["Test"])
     assert "/data" in (cfg.get("Volumes") or {})
     assert cfg["User"] not in ("", "0", "root", "0:0")
     env = dict(e.split("=", 1) for e in cfg["Env"])
@@ -159,12 +161,14 @@ def test_runs_read_only_as_any_uid_and_keeps_answers(engine, image):
             engine("healthcheck", "run", name)
         else:
             assert _inspect(engine, name, ".State.Health.Status") in ("healthy", "starting")
-        # a clean stop within 5 s
+        # a clean stop within 5 s: SIGTERM, and the engine kills it if it is still running 5 s later
+        # (exit code 137). The wall time adds the engine's own work (signal, runc delete, unmount): 1 s
+        # before and 1.3 s after the service's 1.7 s on the shared machine under load 10-16.
         t0 = time.monotonic()
-        engine("stop", "-t", "10", name)
+        engine("stop", "-t", "5", name)
         stopped = time.monotonic() - t0
-        assert stopped < 5, f"stop took {stopped:.1f} s"
-        assert _inspect(engine, name, ".State.ExitCode") == 0
+        assert _inspect(engine, name, ".State.ExitCode") == 0, "not stopped by SIGTERM within 5 s"
+        assert stopped < 15, f"stop took {stopped:.1f} s"
         logs = engine("logs", name).stdout + engine("logs", name).stderr
         assert "Traceback" not in logs, logs[-3000:]
         print(f"stop in {stopped:.1f} s")
