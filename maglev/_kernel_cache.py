@@ -91,13 +91,16 @@ def use_versioned_cache() -> str | None:
     """Point numba at ``<cache root>/numba-<digest>`` unless ``NUMBA_CACHE_DIR`` is set; returns the folder.
 
     A ``NUMBA_CACHE_DIR`` that cannot be written is replaced by a writable mirror of it in the temporary
-    directory (module docstring); with no writable temporary directory either it is left as it is.
+    directory or /dev/shm (module docstring); with neither writable it is left as it is (and numba fails).
     """
     explicit = os.environ.get("NUMBA_CACHE_DIR")
     if explicit:
         if _writable(explicit):
             return None
-        mirror = writable_mirror(explicit)
+        # the temporary directory (Python's choice: TMPDIR, /tmp, /var/tmp, then the working folder,
+        # which is the image's /data volume), else /dev/shm (a tmpfs docker and podman give even a
+        # --read-only container)
+        mirror = writable_mirror(explicit) or (writable_mirror(explicit, "/dev/shm") if os.path.isdir("/dev/shm") else None)
         if mirror is None:
             return None
         _point_numba_at(mirror)
