@@ -436,7 +436,7 @@ def test_live_sessions_stick_to_the_replica_that_holds_them(cluster):
 
 def test_a_worksheet_step_keeps_its_settings_and_locks_on_any_replica(cluster):
     c = cluster
-    client = httpx.Client(base_url=c.base, timeout=30)
+    client = httpx.Client(base_url=c.base, timeout=180)  # the first read of a worksheet waits for its answers (computed at start: 45 s to minutes under load)
     sheet = client.get(f"/api/worksheets/{WS}").json()
     step = next(s for s in sheet["steps"] if s["id"] == STEP)
     expected = {**sheet["set"], **step["set"]}
