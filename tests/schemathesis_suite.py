@@ -20,4 +20,6 @@ schema = schemathesis.openapi.from_asgi("/openapi.json", app)
 @schema.parametrize()
 @settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
 def test_no_request_breaks_the_service(case):
-    case.call_and_validate(checks=[not_a_server_error, response_schema_conformance])
+    # the REST runs go through a pool of niced processes (app/compute.py): the first one starts them, which
+    # on a loaded 2-core machine took over the 10 s default of schemathesis's response timeout
+    case.call_and_validate(checks=[not_a_server_error, response_schema_conformance], timeout=180)

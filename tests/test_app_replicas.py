@@ -467,7 +467,7 @@ def test_a_worksheet_step_keeps_its_settings_and_locks_on_any_replica(cluster):
                              f"the step's lab {sid}")
                 first = await asyncio.to_thread(_state, c, sid)
                 await p.set_control("limits.v_max", 20.0)  # locked by the step
-                await _until(lambda: _state(c, sid)["problems"] == ["limits.v_max: locked by this worksheet step"],
+                await _until(lambda: _state(c, sid)["problems"] == ["Limite de tensão v_max: travado nesta etapa do roteiro"],
                              "the locked control is refused")
                 await p.set_control("sampling.f0", 3000.0)  # open in the step
                 await _until(lambda: _state(c, sid)["overrides"].get("sampling.f0") == 3000.0, "an open control acts")

@@ -320,6 +320,11 @@ class LabSession:
             if self.measure_window is not None:
                 t0, t1 = self.measure_window
                 return float(t0), float(min(t1, now))
+            if self.history.n:  # since the last change, but no earlier than the record's last seconds hold
+                start = (self.history.head - self.history.n) % self.history.capacity
+                oldest = float(self.history.buf[start, self.history.col["t"]])
+                if self.measure_from < oldest and now > self.settings.measure_head_seconds:
+                    return oldest, now
             return float(self.measure_from), now
 
     def set_measure_window(self, t0: float | None, t1: float | None = None) -> None:

@@ -365,6 +365,13 @@ class LabView:
                            hint=self._L("locked_hint"))
             self._handles[c.key] = h
             self._locked[c.key] = h
+
+            @h.on_update
+            def _(event) -> None:  # a client that edits it anyway: the session refuses, the text comes back
+                if event.client is None:
+                    return
+                self._show_problems(self.session.apply({c.key: _dotted(self.session.cfg, c.key)}))
+                h.value = self._shown(c, _dotted(self.session.cfg, c.key))
             return h
         if c.kind == "slider":
             lo, hi = c.range(cfg)
@@ -462,7 +469,8 @@ class LabView:
             ours = format_number(comp, L, 5) if isinstance(comp, (int, float)) and not isinstance(comp, bool) else str(comp)
             unit = e.get("unit") or ""
             note = (e.get("note") or "").replace("|", "/")
-            out.append(f"| {mark} | {e.get('quantity', '')} | {printed} {unit} | {ours} {unit} | {note} |")
+            q = str(e.get("quantity", "")).replace("|", chr(92) + "|")  # a |z| would split the table's cell
+            out.append(f"| {mark} | {q} | {printed} {unit} | {ours} {unit} | {note} |")
         return out
 
     def reveal_design(self) -> None:
@@ -599,7 +607,7 @@ class LabView:
             for key, v in m.items():
                 r = READOUT_BY_KEY[key]
                 val = "—" if v is None else f"{format_number(v * r.scale, L, 4)} {r.unit}".strip()
-                lines.append(f"| {r.label(L)} | <span data-measure='{key}'>{val}</span> |")
+                lines.append(f"| {r.label(L).replace('|', chr(92) + '|')} | <span data-measure='{key}'>{val}</span> |")
         set_markdown(md, "\n".join(lines))
 
     def _build_design_panel(self, g, cfg) -> None:
