@@ -141,6 +141,9 @@ class Walk:
         self.problems.append(f"{self.ws.id} {where}: {what}")
         print(f"  PROBLEM {where}: {what}", flush=True)
 
+    def log(self, what: str) -> None:
+        print(f"    {time.strftime('%H:%M:%S')} {what}", flush=True)
+
     def shot(self, name: str) -> None:
         try:
             self.page.screenshot(path=str(SHOTS / name), timeout=WAIT_MS)
@@ -245,6 +248,7 @@ class Walk:
             self.problem(where, f"needs {key} = {value!r} but the lab shows no control for it")
             return False
         c, label, r = got
+        self.log(f"set '{label}' = {value!r}")
         if not self.ws.open_controls(self._step) or key not in self.ws.open_controls(self._step):
             self.problem(where, f"needs '{label}' = {value!r} but the step locks that control")
             return False
@@ -300,6 +304,7 @@ class Walk:
 
     def reset_and_run_to(self, t1: float) -> None:
         """"Reiniciar" (the question's run starts at t = 0 with its settings), then let it reach t1."""
+        self.log(f"run to t = {t1:g} s (reset: {self.dirty})")
         if self.dirty:
             before = self.state()["time"]
             self.tab("Laboratório")
@@ -318,8 +323,24 @@ class Walk:
             return st["time"] >= t1 + 0.02
         _until(reached, f"the run reaches t = {t1:g} s", timeout=max(WAIT_S, 60 * t1))
 
+    def lab_text(self) -> str:
+        """What the lab shows on its visible tabs: its text and the values in its fields."""
+        frame = self.page.locator("#lab").element_handle().content_frame()
+        return frame.evaluate("() => document.body.innerText + ' ' + "
+                              "Array.from(document.querySelectorAll('input')).map(i => i.value).join(' ')")
+
+    def design_text(self) -> str:
+        """The Projeto tab once its design is computed (or after a minute of "calculando o projeto…")."""
+        self.tab("Projeto")
+        try:
+            self.lab.get_by_text("Polos de malha fechada").first.wait_for(timeout=60_000)
+        except Exception:  # noqa: BLE001 - a design without poles: read what is there
+            pass
+        return self.lab_text()
+
     # -- the Medições tab -------------------------------------------------------------------
     def read_measure(self, where: str, key: str, label: str, t0: float, t1: float, shot: str) -> str | None:
+        self.log(f"read '{label}' over {t0:g}-{t1:g} s")
         self.tab("Medições")
         for lab_, v in (("Janela: de t [s]", t0), ("até t [s] (0: agora)", t1)):
             box = self.row(lab_).locator("input").first
@@ -362,6 +383,10 @@ class Walk:
         box.wait_for(timeout=WAIT_MS)
         cls = box.get_attribute("class").split()[-1]
         msg = box.evaluate("b => Array.from(b.childNodes).filter(n => n.nodeType === 3).map(n => n.textContent).join(' ')")
+        full = box.inner_text()
+        if "$" in full or "\\" in full:  # an explanation or hint with its LaTeX not rendered
+            self.problem(f"question {f.get_attribute('data-step')}/{f.get_attribute('data-question')}",
+                         f"the feedback shows raw LaTeX: '{full.strip()}'")
         return cls, msg.strip()
 
     def answer_number(self, f, text: str) -> tuple[str, str]:
@@ -458,6 +483,45 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
     return wrong_done
 
 
+def _shows(text: str, v: float) -> bool:
+    """Does ``text`` show the value ``v`` (to 4 or 3 significant digits, as the page or lab writes it)?"""
+    nums = {float(n.replace(",", ".")) for n in re.findall(r"-?\d+(?:[.,]\d+)?(?:e-?\d+)?", text)
+            if re.search(r"\d", n)}
+    return any(math.isclose(abs(n), abs(v), rel_tol=6e-4) for n in nums)
+
+
+def _shown_before(w: Walk, step) -> None:
+    """Issue 11, 3(b) and 3(d): before a step's questions are answered, neither the step's text on the
+    page nor its lab (controls, design panel) shows a value one of its questions asks for. The page is
+    a failure; the lab is one unless the author marked the question "read it in the lab"."""
+    ws = w.ws
+    page_text = w.page.locator(f"section.step[data-step='{step.id}']").inner_text()
+    w.tab("Controlador")
+    lab_text = w.lab_text()
+    needs_design = any("painel de projeto" in (q.prompt.get("pt") or "") for q in step.questions)
+    design = w.design_text() if (needs_design or any("confer" in d for d in (step.do.get("pt") if step.do else []))) else ""
+    if step.do and any("confer" in d for d in step.do.get("pt")) and "onferência" not in design:
+        w.problem(f"step {step.id}", "the step says to open the paper check ('conferência com a tese') but the"
+                  " lab's Projeto tab has none", shot=f"{ws.id}-{step.id}-projeto.png")
+    for q in step.questions:
+        cq = ws.questions[(step.id, q.id)]
+        v = cq.expected
+        if q.kind == "choice" or not isinstance(v, float) or v == 0 or len(f"{abs(v):.4g}".strip("0.-")) < 3:
+            continue  # a choice, zero, or a round number (200 Hz) that any text may hold
+        prompt = q.prompt.get("pt") or ""
+        if _shows(prompt, v):
+            continue  # the prompt itself gives it (a printed value the question asks to confirm)
+        others = page_text.replace(w.form(step.id, q.id).inner_text(), "")
+        if _shows(others, v):
+            w.problem(f"step {step.id}, question {q.id}", f"the step's text on the page shows the expected "
+                      f"value {pt_number(v, 4)} before it is answered", shot=f"{ws.id}-{step.id}-shown.png")
+        elif q.kind == "number" and _shows(lab_text + " " + design, v) and "painel de projeto" not in prompt \
+                and "laboratório" not in prompt:
+            w.problem(f"step {step.id}, question {q.id}", f"the lab shows the expected value {pt_number(v, 4)} "
+                      "(Controlador or Projeto tab) while the question asks to compute it",
+                      shot=f"{ws.id}-{step.id}-lab-shows.png")
+
+
 @pytest.mark.parametrize("ws_id", WORKSHEETS)
 def test_student_walks_every_step(ws_id, browser, server, lib):
     ws = lib.get(ws_id)
@@ -486,6 +550,7 @@ def test_student_walks_every_step(ws_id, browser, server, lib):
                           f"not the step's {ws.preset} {ws.overrides(step.id)}")
             cfg = ws.config(step.id)
             n_open = sum(w.check_open(step.id, k, cfg) for k in ws.open_controls(step.id))
+            _shown_before(w, step)
             for q in step.questions:
                 wrong_done = _walk_question(w, step.id, q, wrong_done)
             # the step as the student leaves it: the question, the lab beside it
