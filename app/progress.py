@@ -629,8 +629,10 @@ class ProgressStore:
         self._queue({"op": "answer", "key": key, "row": row})
         return Stored("queued", None, key)
 
+    # what a student reads back of their own answers: never relative_error (the expected value follows
+    # from it and the answer; issue 11, 3c), which the table keeps for the instructor
     _STUDENT_COLS = ("id", "worksheet", "step", "question", "kind", "answer", "correct", "valid",
-                     "relative_error", "direction", "points", "attempt", "message", "created_at")
+                     "direction", "points", "attempt", "message", "created_at")
 
     def answers_of(self, student_id: str, worksheet: str | None = None) -> list[dict]:
         """One student's answers (oldest first; the queued ones last, ``"stored": "queued"``), without the
@@ -696,15 +698,18 @@ class ProgressStore:
         w = csv.writer(buf, lineterminator="\r\n")
         w.writerow(CSV_COLUMNS)
         for g in self.grades():
-            w.writerow([g["worksheet"], g["student_id"], _csv_safe(g["student_name"]), g["step"], g["question"],
+            # every text column neutralized (issue 12, row 10: a forged id "-A1-A1-A1" reached a cell)
+            w.writerow([_csv_safe(g["worksheet"]), _csv_safe(g["student_id"]), _csv_safe(g["student_name"]),
+                        _csv_safe(g["step"]), _csv_safe(g["question"]),
                         g["attempts"], "yes" if g["correct"] else "no", f"{g['points']:g}", f"{g['max_points']:g}",
                         _csv_safe(g["last_answer"]), _iso(g["first_answered"]), _iso(g["last_answered"])])
         return buf.getvalue()
 
 
 def _csv_safe(text: str) -> str:
-    """Keep a spreadsheet from running a student's text as a formula."""
-    return "'" + text if text[:1] in ("=", "+", "-", "@") and not _is_number(text) else text
+    """Keep a spreadsheet from running a student's text as a formula (also after a tab or a CR)."""
+    text = str(text)
+    return "'" + text if text[:1] in ("=", "+", "-", "@", "\t", "\r") and not _is_number(text) else text
 
 
 def _is_number(text: str) -> bool:

@@ -35,7 +35,10 @@ def _overrides(pairs: list[str] | None) -> dict:
         if "=" not in pair:
             raise UsageError(f"--set {pair!r}: expected dotted.key=value (e.g. sampling.f0=4000)")
         key, value = pair.split("=", 1)
-        out[key.strip()] = parse_value(value.strip())
+        try:
+            out[key.strip()] = parse_value(value.strip())
+        except ValueError as exc:  # too deep, too many digits: one line naming the field (exit 2)
+            raise UsageError(f"--set {key.strip()}: {exc}") from None
     return out
 
 
@@ -131,7 +134,8 @@ def cmd_design(args) -> int:
     print("paper check:")
     for e in report["paper_check"]:
         mark = "ok " if e["agrees"] else "DIFF"
-        print(f"  [{mark}] {e['quantity']}: paper {e['paper']} / ours {e['computed']:.6g} {e['unit']}  ({e['where']})")
+        ratio = f", ours/paper {e['ratio']:.3g}" if e.get("ratio") is not None else ""
+        print(f"  [{mark}] {e['quantity']}: paper {e['paper']} / ours {e['computed']:.6g} {e['unit']}{ratio}  ({e['where']})")
         if e["note"]:
             print(f"         {e['note']}")
     for p in report["problems"]:

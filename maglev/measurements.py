@@ -112,11 +112,11 @@ def measure(signals: dict[str, np.ndarray], what: str, window: tuple[float, floa
     """
     what = what.strip()
     t = np.asarray(signals["t"])
-    sel = np.ones(t.shape, bool)
-    if window is not None:
+    sel = slice(None)  # a record cut to the window already (the live session's) is not cut again
+    if window is not None and len(t) and not (t[0] >= window[0] - 1e-12 and t[-1] <= window[1] + 1e-12):
         t0, t1 = window
         sel = (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
-    if np.count_nonzero(sel) < 2:
+    if len(t[sel]) < 2:
         raise MeasureError(f"the window {_window_text(window)} holds no samples of this record")
     if what in EVENTS:
         c = np.asarray(signals.get("contact", np.zeros_like(t)))[sel]
@@ -210,9 +210,9 @@ def readouts_for(names) -> list[Readout]:
 
 def readout_of(what: str, f_min: float = 0.0) -> Readout | None:
     """The panel line that shows ``what`` (a measure question's answer), or None."""
-    what = what.strip()
+    what = FIGURES.get(what.strip(), what.strip())
     for r in READOUTS:
-        if r.what == what or FIGURES.get(r.what) == FIGURES.get(what, what):
+        if FIGURES.get(r.what, r.what) == what:
             if r.f_min == f_min or not r.what.startswith("dominant_frequency"):
                 return r
     return None

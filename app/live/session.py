@@ -23,8 +23,10 @@ from app.exporting import jsonable, signals_csv, signals_json
 from app.live.history import History
 
 TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
-STATUSES = ("tracking", "saturated", "on_coil", "fell", "diverged")
+STATUSES = ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged")
+STATUS_SECONDS = 0.005  #: a shorter chunk (one Passo) is judged on the record's last 5 ms, not on its few rows
 OPEN_KEY = "__open__"  #: in a new session's overrides: the dotted keys a worksheet step leaves open
+CONCEAL_KEY = "__conceal__"  #: in a new session's overrides: True hides the design panel's values (a step asks for them)
 
 
 _DESIGNS: "OrderedDict[str, dict]" = OrderedDict()  # the design process's last reports, by configuration
@@ -85,6 +87,9 @@ class LabSession:
         self.created = time.monotonic()
         self.last_seen = self.created
         self.last_input = self.created  # the student's last input in a view (for the idle pause)
+        self.used = False  # any input ever (a session never used expires in seconds without a browser)
+        self.client = ""  # the browser (its signed cookie) and the address that created it
+        self.addr = ""
         self.idle_paused = False  # paused by the manager: no input for settings.idle_pause s
         self.running = True
         self.time_scale = 1.0
@@ -105,6 +110,7 @@ class LabSession:
         open_keys = overrides.pop(OPEN_KEY, None)
         self.open_keys: frozenset[str] | None = (frozenset(str(k) for k in open_keys)
                                                   if isinstance(open_keys, list) else None)
+        self.conceal_design = overrides.pop(CONCEAL_KEY, False) is True
         self._load(preset, overrides)  # e.g. a worksheet step's settings
 
     # -- configuration ----------------------------------------------------------------------
@@ -166,10 +172,12 @@ class LabSession:
             self._cpu_per_sim_s = 0.0  # measured again for the new settings
             return []
 
-    def touch(self) -> None:
-        """The student did something (a control, a button, a reload): note it and undo an idle pause."""
+    def touch(self, used: bool = True) -> None:
+        """The student did something (a control, a button, a reload): note it and undo an idle pause.
+        ``used=False``: a reload, which keeps a session that never had any input an unused one."""
         with self.lock:
             self.last_input = time.monotonic()
+            self.used = self.used or used
             if self.idle_paused:
                 self.idle_paused = False
                 self.running = True
@@ -243,7 +251,11 @@ class LabSession:
         room = self.head.capacity - self.head.n
         if room > 0:
             self.head.append(chunk.rows[:room])
-        self.status = chunk.status if chunk.status in STATUSES else "tracking"
+        status = chunk.status
+        if seconds < STATUS_SECONDS and status not in ("diverged", "on_coil", "fell"):
+            rows = self.history.last(STATUS_SECONDS, rate=self.record_rate)
+            status = self.sim.model.describe_status(self.sim.S, rows)
+        self.status = status if status in STATUSES else "tracking"
         if chunk.events:
             self.events = (self.events + list(chunk.events))[-20:]
         return len(chunk) > 0
@@ -328,15 +340,20 @@ class LabSession:
 
         with self.lock:
             now = float(self.sim.time)
+            slack = 1.5 / self.record_rate  # the last sample is up to one record period before now
             for h in (self.head, self.history):
                 if h.n < 2:
                     continue
-                t = h.block(names=("t",))[:, 0]
-                if t[0] <= t0 + 1.5 / self.record_rate and t1 <= t[-1] + 1e-9:
-                    data = h.block()
-                    sel = (data[:, h.col["t"]] >= t0 - 1e-12) & (data[:, h.col["t"]] <= t1 + 1e-12)
-                    rows = data[sel]
-                    return {n: rows[:, j] for n, j in h.col.items() if names is None or n in names or n == "t"}
+                start = (h.head - h.n) % h.capacity  # the oldest row's place in the ring
+                t = np.concatenate([h.buf[start:min(start + h.n, h.capacity), h.col["t"]],
+                                    h.buf[:max(0, start + h.n - h.capacity), h.col["t"]]])
+                if t[0] <= t0 + slack and t1 <= t[-1] + slack:
+                    i0 = int(np.searchsorted(t, t0 - 1e-12))
+                    i1 = int(np.searchsorted(t, t1 + 1e-12, side="right"))
+                    idx = (start + np.arange(i0, i1)) % h.capacity  # only the window's rows are copied
+                    cols = [j for n, j in h.col.items() if names is None or n in names or n == "t"]
+                    rows = h.buf[idx][:, cols]
+                    return {n: rows[:, k] for k, n in enumerate(h.names[j] for j in cols)}
             if t1 > now + 1e-9:
                 raise MeasureError(f"not_yet:{t1:g}")
             raise MeasureError(f"gone:{t0:g}")

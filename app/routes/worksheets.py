@@ -18,26 +18,25 @@ from __future__ import annotations
 import html
 import json
 import re
-import secrets
 import threading
 from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
-from pydantic import BaseModel, Field, StringConstraints
+from pydantic import AfterValidator, BaseModel, Field, StringConstraints
 
 from app.dependencies import get_app_settings
 from app.live.manager import SID_RE, new_session_id
-from app.live.session import OPEN_KEY
+from app.live.session import CONCEAL_KEY, OPEN_KEY
 from app.progress import UNAVAILABLE_RESPONSE
+from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie
 from app.routes.pages import labs_folder
 from app.worksheet_render import render_plain, render_reproduction, render_text
 
 router = APIRouter(tags=["worksheets"])
 
-STUDENT_COOKIE = "maglev_student"
-STUDENT_RE = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
+STUDENT_COOKIE = BROWSER_COOKIE  # "maglev_student": the browser's signed id, also its live sessions' owner
 STEP_COOKIE = "maglev_step"  # "<worksheet id>[.<step id>]", only on the path of one lab session
 STEP_COOKIE_RE = re.compile(r"^([a-z0-9][a-z0-9_-]{0,63})(?:\.([a-z0-9][a-z0-9_-]{0,63}))?$")  # ids: maglev.labs
 STEP_COOKIE_MAX_AGE = 86400  # at most; normally the session's reload time (settings.session_ttl)
@@ -94,12 +93,12 @@ def lang_of(request: Request, lang: str | None) -> str:
 
 
 def student_of(request: Request) -> str | None:
-    sid = request.cookies.get(STUDENT_COOKIE)
-    return sid if sid and STUDENT_RE.match(sid) else None
+    """The student's id: only one this service issued and signed (app/security.py; issue 12, row 10)."""
+    return browser_of(request.cookies) or None
 
 
 def _set_student_cookie(resp: Response, student: str) -> None:
-    resp.set_cookie(STUDENT_COOKIE, student, max_age=2 * 365 * 86400, httponly=True, samesite="lax", path="/")
+    set_browser_cookie(resp, student)
 
 
 def field_error(field: str, msg: str, status: int = 422, where: str = "body") -> JSONResponse:
@@ -122,7 +121,8 @@ T = {
            "lab_of": "etapa", "attempts": "{n}ª tentativa", "attempt1": "1ª tentativa", "reproduce": "Da fonte, calculado pelo simulador",
            "readout": "leia no laboratório, na aba Medições:", "window": "(janela de medição: de t = {t0} s a t = {t1} s)", "no_hint": "Não há mais dicas.", "need_name":
            "Informe seu nome acima antes de responder.", "intro": "Introdução", "step": "Etapa",
-           "correct": "Correto", "wrong": "Ainda não", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum",
+           "correct": "Correto", "wrong": "Ainda não",
+           "repro_later": "A tabela da fonte aparece aqui quando você acertar as perguntas desta etapa.", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum",
            "queued": "Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível agora)."},
     "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
            "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
@@ -131,7 +131,8 @@ T = {
            "lab_of": "step", "attempts": "attempt {n}", "attempt1": "first attempt", "reproduce": "From the source, computed by the simulator",
            "readout": "read in the lab, Measurements tab:", "window": "(measurement window: from t = {t0} s to t = {t1} s)", "no_hint": "No more hints.", "need_name":
            "Give your name above before answering.", "intro": "Introduction", "step": "Step",
-           "correct": "Correct", "wrong": "Not yet", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none",
+           "correct": "Correct", "wrong": "Not yet",
+           "repro_later": "The source's table appears here once you have answered this step's questions right.", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none",
            "queued": "Answer saved; it will reach the instructor shortly (the database is unavailable right now)."},
 }
 
@@ -193,16 +194,24 @@ def _step_html(ws, ws_id: str, n: int, s: dict, lang: str) -> str:
     sets_html = f"<p class='sets'>{t['settings']}: {sets}</p>" if sets else ""
     repro = ""
     if s.get("reproduce"):
-        try:
-            repro = render_reproduction(ws.reproduce(s["id"]), lang)
-        except Exception as exc:  # noqa: BLE001 - shown, not fatal
-            repro = f"<p class='error'>{html.escape(str(exc))}</p>"
-        repro = f"<details class='repro-box' open><summary>{t['reproduce']}</summary>{repro}</details>"
+        if s["questions"]:  # the source's table holds this step's answers: shown once they are answered
+            repro = (f"<details class='repro-box' data-step='{sid}' data-later='1'><summary>{t['reproduce']}</summary>"
+                     f"<div class='repro-body'><p class='repro-later'>{t['repro_later']}</p></div></details>")
+        else:
+            repro = (f"<details class='repro-box' open><summary>{t['reproduce']}</summary>"
+                     f"{_reproduction_html(ws, s['id'], lang)}</details>")
     qs = "".join(_question_html(ws_id, s["id"], q, lang, ws.measurement(s["id"], q["id"])) for q in s["questions"])
     return (f"<section class='step' id='step-{sid}' data-step='{sid}'><h2><span class='n'>{n}</span> "
             f"{html.escape(s['title'] or s['id'])}</h2><div class='md'>{render_text(s['text'])}</div>{do_html}"
             f"<p><button type='button' class='to-lab' data-step='{sid}'>{t['to_lab']}</button></p>{sets_html}"
             f"{repro}{qs}</section>")
+
+
+def _reproduction_html(ws, step: str, lang: str) -> str:
+    try:
+        return render_reproduction(ws.reproduce(step), lang)
+    except Exception as exc:  # noqa: BLE001 - shown, not fatal
+        return f"<p class='error'>{html.escape(str(exc))}</p>"
 
 
 def worksheet_page(ws, lang: str) -> str:
@@ -252,7 +261,7 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     if lang in ("pt", "en"):
         resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
     if student_of(request) is None:
-        _set_student_cookie(resp, secrets.token_urlsafe(18))
+        _set_student_cookie(resp, new_student_id())
     return resp
 
 
@@ -266,9 +275,12 @@ def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: s
         ws.config(step) if step else ws.config()  # the step exists; its settings pass maglev.load_config
     except KeyError:
         return field_error("step", f"worksheet {ws_id} has no step '{step}'", where="query")
-    sid = new_session_id()
+    browser = student_of(request) or new_student_id()
+    sid = new_session_id(browser)  # signed for this browser (app/security.py)
     lg = lang_of(request, lang)
     resp = RedirectResponse(f"/lab/{ws.preset}/{sid}?lang={lg}#new", status_code=303)  # #new: see pages.TAB_SCRIPT
+    if browser != request.cookies.get(STUDENT_COOKIE):
+        _set_student_cookie(resp, browser)
     resp.set_cookie("maglev_lang", lg, max_age=365 * 86400, samesite="lax")
     # The step travels with the browser, not in this replica's memory: the session's websocket may
     # reach another replica (or this one after a restart), which resolves the cookie from its labs folder.
@@ -305,7 +317,7 @@ def step_settings(settings, cookie: str | None, preset: str) -> dict | None:
         ws = lib.get(ws_id)  # by id only (not by file name)
         if ws.preset != preset:
             return None
-        return {**ws.overrides(step), OPEN_KEY: list(ws.open_controls(step))}
+        return {**ws.overrides(step), OPEN_KEY: list(ws.open_controls(step)), CONCEAL_KEY: ws.conceals(step)}
     except KeyError:
         return None
 
@@ -313,7 +325,16 @@ def step_settings(settings, cookie: str | None, preset: str) -> dict | None:
 # ---------------------------------------------------------------------------------------------
 # API
 # ---------------------------------------------------------------------------------------------
-Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=80)]
+def _printable_name(v: str) -> str:
+    """A name is shown on the instructor's page and in the grades' CSV: no NUL nor other control character."""
+    if any(ord(c) < 32 or 0x7f <= ord(c) < 0xa0 or c in "\u2028\u2029" for c in v):
+        raise ValueError("o nome não pode ter caracteres de controle (como NUL ou quebra de linha) / "
+                         "a name cannot contain control characters (such as NUL or a line break)")
+    return v
+
+
+Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=80),
+                 AfterValidator(_printable_name)]
 
 
 class AnswerIn(BaseModel):
@@ -350,7 +371,7 @@ def worksheet_json(ws_id: str, lang: str = Query("pt", pattern="^(pt|en)$"), set
 @router.post("/api/student", summary="Set the student's display name (gives a student id cookie if none)",
              responses=UNAVAILABLE_RESPONSE)
 def set_student(body: StudentIn, request: Request, progress=Depends(get_progress)):
-    student = student_of(request) or secrets.token_urlsafe(18)
+    student = student_of(request) or new_student_id()
     stored = progress.set_student(student, body.name)  # "queued" while the database is away
     resp = JSONResponse({"name": body.name, "stored": stored})
     _set_student_cookie(resp, student)
@@ -372,7 +393,7 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
     student = student_of(request)
     new_student = student is None
     if new_student:
-        student = secrets.token_urlsafe(18)
+        student = new_student_id()
     name = body.name
     if name:
         progress.set_student(student, name)
@@ -401,7 +422,8 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
                              digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
                              answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
                              attempt=attempt, lang=body.lang)
-    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": _jsonable(out), "stored": stored.status})
+    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": _jsonable(fb.to_student()),
+                         "stored": stored.status})
     if new_student:
         _set_student_cookie(resp, student)
     return resp
@@ -470,6 +492,32 @@ def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings)
     # a 503 while the database is away; queued answers come last with "stored": "queued"
     return {"student": {"name": progress.student_name(student)},
             "answers": [_jsonable(a) for a in progress.answers_of(student, ws.id)]}
+
+
+@router.get("/api/worksheets/{ws_id}/reproduction", summary="A step's reproduction of the source, once its questions are answered",
+            responses=UNAVAILABLE_RESPONSE)
+def get_reproduction(ws_id: str, step: str, request: Request, lang: str = Query("pt", pattern="^(pt|en)$"),
+                     settings=Depends(get_app_settings), progress=Depends(get_progress)):
+    """The figure or table a step reproduces, as HTML: only for a student who has answered every
+    question of the step correctly (the table holds the answers; before that it would give them away)."""
+    ws = get_worksheet(settings, ws_id)
+    if ws is None:
+        return not_found(ws_id)
+    try:
+        st = ws.step(step)
+    except KeyError:
+        return field_error("step", f"worksheet {ws_id} has no step '{step}'", where="query")
+    if st.reproduce is None:
+        return field_error("step", f"step '{step}' reproduces nothing", where="query")
+    student = student_of(request)
+    done = set()
+    if student is not None:
+        done = {a["question"] for a in progress.answers_of(student, ws.id)
+                if a["step"] == step and a.get("correct")}
+    missing = [q.id for q in st.questions if q.id not in done]
+    if missing:
+        return JSONResponse(status_code=403, content={"detail": T[lang]["repro_later"], "missing": missing})
+    return {"step": step, "html": _reproduction_html(ws, step, lang)}
 
 
 @router.get("/api/worksheets/{ws_id}/hint", summary="A question's n-th hint (1, 2, ...), on request")

@@ -123,6 +123,15 @@ class Feedback:
             d.pop("expected")
         return d
 
+    def to_student(self) -> dict:
+        """What the student sees: no expected value (unless correct), and neither ``relative_error`` nor
+        ``factor``: with them the expected value was given / (1 + relative_error), a correct second
+        attempt with full points (issue 11, 3c). The message says a direction and a coarse band."""
+        d = self.to_json(reveal=False)
+        d.pop("relative_error", None)
+        d.pop("factor", None)
+        return d
+
 
 _FACTORS = [(1000.0, "1000"), (1e6, "10⁶"), (100.0, "100"), (10.0, "10"), (2 * math.pi, "2π"), (2.0, "2"),
             (math.sqrt(2), "√2")]
@@ -130,23 +139,36 @@ _FACTORS = [(1000.0, "1000"), (1e6, "10⁶"), (100.0, "100"), (10.0, "10"), (2 *
 _MSG = {
     "ok": {"pt": "Correto.", "en": "Correct."},
     "ok_near": {"pt": "Correto (dentro da tolerância de {tol}).", "en": "Correct (within the tolerance of {tol})."},
-    "high": {"pt": "Seu valor está {pct} acima do esperado.", "en": "Your value is {pct} above the expected one."},
-    "low": {"pt": "Seu valor está {pct} abaixo do esperado.", "en": "Your value is {pct} below the expected one."},
-    "times": {"pt": "Seu valor é cerca de {r} vezes o esperado.", "en": "Your value is about {r} times the expected one."},
-    "factor": {"pt": " Ele difere por um fator de cerca de {f}: confira as unidades ou a fórmula.",
-               "en": " It differs by a factor of about {f}: check the units or the formula."},
+    # coarse bands only (issue 11, 3c): "a bit" within 10 %, plain up to a factor 2, "much" beyond it.
+    # No percentage, ratio or factor: any of them gives the expected value back within the tolerance.
+    "high_1": {"pt": "Seu valor está um pouco alto.", "en": "Your value is a little high."},
+    "high_2": {"pt": "Seu valor está alto.", "en": "Your value is high."},
+    "high_3": {"pt": "Seu valor está muito alto.", "en": "Your value is much too high."},
+    "low_1": {"pt": "Seu valor está um pouco baixo.", "en": "Your value is a little low."},
+    "low_2": {"pt": "Seu valor está baixo.", "en": "Your value is low."},
+    "low_3": {"pt": "Seu valor está muito baixo.", "en": "Your value is much too low."},
+    "sign_size": {"pt": " O sinal está trocado, e em módulo o valor está {band}.",
+                  "en": " The sign is wrong, and its magnitude is {band}."},
+    "band": {"pt": ["um pouco alto", "alto", "muito alto", "um pouco baixo", "baixo", "muito baixo"],
+             "en": ["a little high", "high", "much too high", "a little low", "low", "much too low"]},
     "sign": {"pt": " O sinal está trocado.", "en": " The sign is wrong."},
     "tol": {"pt": " (tolerância: {tol})", "en": " (tolerance: {tol})"},
     "choice_no": {"pt": "Não é esta a alternativa.", "en": "That is not the right option."},
     "choice_bad": {"pt": "Alternativa desconhecida: {g}. Alternativas: {ids}.", "en": "Unknown option: {g}. Options: {ids}."},
     "nan": {"pt": "Não foi possível ler um número: {e}", "en": "Could not read a number: {e}"},
-    "zero": {"pt": "O esperado é zero; seu valor está {d} {unit} afastado.", "en": "Zero is expected; your value is {d} {unit} away."},
 }
 
 
-def _fmt_pct(x: float) -> str:
-    x = abs(x) * 100
-    return f"{x:.0f} %" if x >= 10 else f"{x:.2g} %"
+def _band(v: float, e: float) -> int:
+    """0, 1, 2: within 10 %, up to a factor 2, beyond (magnitudes)."""
+    a, b = abs(v), abs(e)
+    if b == 0:
+        return 2
+    if abs(a - b) <= 0.1 * b:
+        return 0
+    return 1 if 0.5 * b <= a <= 2 * b else 2
+
+
 
 
 # ------------------------------------------------------------------------------------------
@@ -207,6 +229,21 @@ class Worksheet:
             if s.id == step_id:
                 return s
         raise KeyError(f"worksheet {self.id}: no step '{step_id}'")
+
+    def conceals(self, step: str | None) -> bool:
+        """True when a question of the step asks for a value its lab's design panel would show."""
+        return step is not None and any(q.lab == "conceal" for q in self.step(step).questions)
+
+    def unmarked(self) -> list[str]:
+        """Questions whose answer the lab's design panel shows, marked neither 'read' nor 'conceal'."""
+        out = []
+        for si, s in enumerate(self.header.steps):
+            for qi, q in enumerate(s.questions):
+                a = q.answer
+                if q.kind == "number" and a is not None and (a.design or a.paper_check) and q.lab is None:
+                    out.append(f"{self.parsed.where(('steps', si, 'questions', qi))}: question '{s.id}/{q.id}':"
+                               " the lab's design panel shows this value; mark it lab = 'read' or lab = 'conceal'")
+        return out
 
     def open_controls(self, step: str | None = None) -> list[str]:
         """Controls the student may move (the worksheet's, plus the step's); everything else is locked."""
@@ -307,29 +344,33 @@ class Worksheet:
         if ok:
             msg = _MSG["ok_near" if v != e else "ok"][lang].format(tol=tol_txt)
             return Feedback(question, q.kind, True, v, e, rel, None, None, msg, None, explain, q.points)
+        # The student reads a direction and a band (issue 11, 3c). The "sign is wrong" hint stays: it carries
+        # no number, and is given only when the magnitude is right (the student did the work) or with the
+        # magnitude's band. The "differs by a factor of about 1000: check the units" hint went: with the
+        # factor named, given / 1000 is the expected value within any tolerance under 2 %, and even an
+        # unnamed "round factor" narrows it to a handful of candidates. ``factor`` is kept on the object
+        # (the instructor's side), never in the message.
         factor = None
         if e == 0:
-            msg = _MSG["zero"][lang].format(d=f"{abs(v):.3g}", unit=q.unit)
-        else:
-            ratio_v = v / e
-            if ratio_v > 2 or (0 < ratio_v < 0.5):
-                msg = _MSG["times"][lang].format(r=f"{ratio_v:.3g}")
-            else:
-                msg = _MSG[direction][lang].format(pct=_fmt_pct(rel))
-            if v != 0 and (v > 0) != (e > 0) and abs(abs(v) - abs(e)) <= tol:
+            msg = _MSG["high_3" if v > e else "low_3"][lang]
+        elif v != 0 and (v > 0) != (e > 0):
+            if abs(abs(v) - abs(e)) <= tol:
                 msg = _MSG["sign"][lang].strip()
             else:
-                if v != 0 and (v > 0) != (e > 0):
-                    msg += _MSG["sign"][lang]
-                ratio = abs(v / e) if v != 0 else 0.0
-                for f, name in _FACTORS:
-                    for r in (f, 1 / f):
-                        if ratio and abs(ratio / r - 1) < max(2 * q.rel_tol, 0.02):
-                            factor = r
-                            msg += _MSG["factor"][lang].format(f=name if r > 1 else f"1/{name}")
-                            break
-                    if factor:
+                k = _band(v, e) + (0 if abs(v) > abs(e) else 3)
+                msg = _MSG["sign_size"][lang].strip().format(band=_MSG["band"][lang][k])
+        else:
+            msg = _MSG[f"{direction}_{_band(v, e) + 1}"][lang]
+        if e != 0 and msg != _MSG["sign"][lang].strip():
+            ratio = abs(v / e) if v != 0 else 0.0
+            for f, _name in _FACTORS:
+                for r in (f, 1 / f):
+                    if ratio and abs(ratio / r - 1) < max(2 * q.rel_tol, 0.02):
+                        factor = r
                         break
+                if factor:
+                    break
+        if e != 0:
             msg += _MSG["tol"][lang].format(tol=tol_txt)
         return Feedback(question, q.kind, False, v, e, rel, direction, factor, msg, hint, None, 0.0)
 
@@ -502,6 +543,127 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
     return out
 
 
+_KEY_IN_TEXT_RE = re.compile(r"(?<![\w.\\])([a-z_]+\.[a-z_][a-z0-9_]*)(?![\w(])")
+_NUMBER_RE = re.compile(r"(?<![\w^_{])([-−]?\d+(?:(?:[.,]|\{,\})\d+)?)\s*(?:(?:\\times|×|x|\\cdot|·)\s*10\s*\^?\s*\{?\s*([-−⁻]?[\d⁰¹²³⁴⁵⁶⁷⁸⁹]+)\s*\}?)?")
+_SUP = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹⁻−", "0123456789--")
+
+
+def numbers_in(text: str) -> list[float]:
+    """The numbers a text shows, read as a student reads them: ``16,211``, ``2{,}5237\\times10^{-2}``, ``1.3×10⁻⁶``."""
+    out = []
+    for m in _NUMBER_RE.finditer(text):
+        mant = m.group(1).replace("{,}", ".").replace(",", ".").replace("−", "-")
+        try:
+            v = float(mant)
+            if m.group(2):
+                v *= 10.0 ** int(m.group(2).translate(_SUP))
+        except (ValueError, OverflowError):
+            continue
+        out.append(v)
+    return out
+
+
+def _lab_problems(ws: Worksheet) -> list[str]:
+    """What a student could not do through the lab's screen, or would find already answered.
+
+    * every key the worksheet opens has a control in its preset's lab (:mod:`maglev.controls`);
+    * texts name controls by their labels, never by raw configuration keys;
+    * a measure question names a line of the lab's Measurements panel (:mod:`maglev.measurements`)
+      that shows its answer's measurement;
+    * a step shows no value, before its questions, that one of its questions asks for (within the
+      question's tolerance): its text, its "do" list and the prompts of its questions.
+    """
+    from maglev.config import Config
+    from maglev.controls import any_control, control_for
+    from maglev.measurements import READOUT_BY_KEY, readout_of
+
+    P, h = ws.parsed, ws.header
+    out: list[str] = []
+    cfgs = {s.id: ws.config(s.id) for s in h.steps}
+
+    def has_control(key: str) -> bool:
+        return any(control_for(cfg, key) is not None for cfg in cfgs.values())
+
+    for j, k in enumerate(h.open):
+        if not has_control(k):
+            out.append(f"{P.where(('open', j))}: open: '{k}' has no control in the lab of preset '{h.preset}';"
+                       " a student could not change it (see the control table, maglev/controls.py)")
+    for si, s in enumerate(h.steps):
+        for j, k in enumerate(s.open):
+            if not has_control(k):
+                out.append(f"{P.where(('steps', si, 'open', j))}: step '{s.id}': open: '{k}' has no control in the"
+                           f" lab of preset '{h.preset}'")
+    fields = set()
+
+    def walk_fields(model, prefix=""):
+        for name, f in model.model_fields.items():
+            fields.add(prefix + name)
+    walk_fields(Config)
+    for si, s in enumerate(h.steps):
+        texts = [(("steps", si, "do"), d) for d in (s.do.pt + s.do.en if s.do else [])]
+        texts += [(("steps", si, "questions", qi, "prompt"), t) for qi, q in enumerate(s.questions)
+                  for t in (q.prompt.pt, q.prompt.en)]
+        for loc, text in texts:
+            for m in _KEY_IN_TEXT_RE.finditer(text):
+                key = m.group(1)
+                if key.split(".")[0] in fields and any_control(key) is not None:
+                    out.append(f"{P.where(loc)}: step '{s.id}': the text names the raw key '{key}'; name the control"
+                               f" as the lab shows it: '{any_control(key).pt}' / '{any_control(key).en}'")
+        for qi, q in enumerate(s.questions):
+            loc = ("steps", si, "questions", qi)
+            if q.kind == "measure":
+                if q.readout is None or q.readout not in READOUT_BY_KEY:
+                    out.append(f"{P.where(loc + ('readout',))}: question '{s.id}/{q.id}': readout '{q.readout}' is not"
+                               f" a line of the lab's Measurements panel; known: {', '.join(READOUT_BY_KEY)}")
+                    continue
+                spec = q.answer
+                what = spec.simulate if spec.simulate is not None else spec.compute
+                r = readout_of(what or "", spec.f_min)
+                if r is None or r.key != q.readout:
+                    out.append(f"{P.where(loc + ('answer',))}: question '{s.id}/{q.id}': the answer measures '{what}',"
+                               f" which the panel line '{q.readout}' ({READOUT_BY_KEY[q.readout].what}) does not show"
+                               + (f"; use readout = '{r.key}'" if r is not None else "; the panel shows no such measurement"))
+                elif not set(r.signals) <= set(_signals_of(cfgs[s.id])):
+                    out.append(f"{P.where(loc + ('readout',))}: question '{s.id}/{q.id}': the lab of preset"
+                               f" '{h.preset}' records no {', '.join(r.signals)}")
+    return out
+
+
+def _signals_of(cfg) -> tuple[str, ...]:
+    from maglev.engine.base import make_model
+
+    return tuple(make_model(cfg).signals)
+
+
+def giveaway_problems(ws: Worksheet) -> list[str]:
+    """Values a step shows before its questions that one of its questions asks for (after computing)."""
+    P, h = ws.parsed, ws.header
+    out = []
+    for si, s in enumerate(h.steps):
+        shown = []
+        for lang in LANGS:
+            shown.append((P.section_lines.get((s.id, lang), P.line_of(("steps", si))), ws.text(s.id, lang)))
+        if s.do:
+            shown += [(P.line_of(("steps", si, "do")), d) for d in s.do.pt + s.do.en]
+        for qi, q in enumerate(s.questions):
+            shown += [(P.line_of(("steps", si, "questions", qi, "prompt")), t) for t in (q.prompt.pt, q.prompt.en)]
+        for qi, q in enumerate(s.questions):
+            cq = ws.questions.get((s.id, q.id))
+            if cq is None or q.kind == "choice" or not isinstance(cq.expected, float) or cq.error:
+                continue
+            e = cq.expected
+            if e == 0 or (float(e).is_integer() and abs(e) < 100):
+                continue  # a small count ("3 contacts") is no give-away among a text's numbers
+            tol = q.rel_tol * abs(e) + q.abs_tolerance
+            for line, text in shown:
+                hit = next((v for v in numbers_in(text) if abs(v - e) <= tol and v != 0), None)
+                if hit is not None:
+                    out.append(f"{P.path}:{line}: step '{s.id}' shows {hit:g} before question '{s.id}/{q.id}' asks for"
+                               f" it (expected {e:.5g}); move it to the question's explanation or a later step")
+                    break
+    return out
+
+
 def _text_problems(ws: Worksheet) -> list[str]:
     P, h = ws.parsed, ws.header
     out = []
@@ -561,10 +723,13 @@ def load_worksheet(path: str | Path, compute: bool = True) -> Worksheet:
     header = validate_header(parsed)
     ws = Worksheet(path, parsed, header, hashlib.sha256(raw).hexdigest()[:16])
     problems = _config_keys_problems(ws) + _text_problems(ws)
+    if not problems:
+        problems = list(dict.fromkeys(_lab_problems(ws)))  # a slip in both languages is one line
     if problems:
         raise LabError(problems)
     if compute:
         ws.compute_answers()
+        ws.problems += giveaway_problems(ws)
     return ws
 
 
