@@ -70,10 +70,10 @@ def lib():
 
 @pytest.fixture(scope="module")
 def server(lib, tmp_path_factory):
-    # sessions in one worker process, fewer frames (as tests/test_app_worksheets_browser.py): on 2 cores
+    # sessions in one worker process, few frames (fewer than tests/test_app_worksheets_browser.py): on 2 cores
     # chromium's software WebGL and the stepping would otherwise starve the test
     db = tmp_path_factory.mktemp("walk") / "progress.db"
-    with LiveServer(max_sessions=40, lab_workers=1, frame_rate=12, plot_rate=6, readout_rate=2,
+    with LiveServer(max_sessions=40, lab_workers=1, frame_rate=6, plot_rate=3, readout_rate=2,
                     design_process=False, labs=LABS, database_url=f"sqlite:///{db}",
                     instructor_token=TOKEN) as srv:
         yield srv
@@ -462,7 +462,8 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
         wrong = expected * 1.37 if expected else 1.0
         cls, msg = w.answer_number(f, pt_number(wrong, 4))
         prompt = f.locator(".prompt").inner_text()
-        leaked = _numbers_in(msg) - _numbers_in(prompt)
+        # the question's tolerance may be said (it is the question's, not the answer's); nothing else
+        leaked = _numbers_in(re.sub(r"\((tolerância|tolerance): [^)]*\)", "", msg)) - _numbers_in(prompt)
         w.shot(f"{ws.id}-{step}-{q.id}-wrong.png")
         print(f"  wrong answer {pt_number(wrong, 4)} to {step}/{q.id}: {cls}: {msg!r}", flush=True)
         if cls != "no":
@@ -515,8 +516,8 @@ def _shown_before(w: Walk, step) -> None:
         if _shows(others, v):
             w.problem(f"step {step.id}, question {q.id}", f"the step's text on the page shows the expected "
                       f"value {pt_number(v, 4)} before it is answered", shot=f"{ws.id}-{step.id}-shown.png")
-        elif q.kind == "number" and _shows(lab_text + " " + design, v) and "painel de projeto" not in prompt \
-                and "laboratório" not in prompt:
+        elif q.kind == "number" and getattr(q, "lab", None) != "read" and _shows(lab_text + " " + design, v) \
+                and (getattr(q, "lab", None) == "conceal" or ("painel de projeto" not in prompt and "laboratório" not in prompt)):
             w.problem(f"step {step.id}, question {q.id}", f"the lab shows the expected value {pt_number(v, 4)} "
                       "(Controlador or Projeto tab) while the question asks to compute it",
                       shot=f"{ws.id}-{step.id}-lab-shows.png")
