@@ -47,6 +47,8 @@ WAIT_MS = 180_000  # a loaded 2-core machine: the lab takes 10-40 s to connect, 
 WAIT_S = WAIT_MS / 1000
 TABS = {"controller": "Controlador", "reference": "Referência", "disturbance": "Perturbações"}
 STUDENT = "Aluna Teste da Silva"
+#: (unit the Medições panel shows, unit the question asks): factor a student converts with
+UNIT_FACTORS = {("mm", "m"): 1e-3, ("mN", "N"): 1e-3, ("mA", "A"): 1e-3, ("m", "mm"): 1e3, ("N", "mN"): 1e3}
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow,
               pytest.mark.skipif(not os.path.exists(CHROMIUM), reason=f"no Debian chromium at {CHROMIUM}"),
@@ -156,7 +158,10 @@ class Walk:
         return frame.url.split("?")[0].split("#")[0].rstrip("/").rsplit("/", 1)[-1]
 
     def state(self) -> dict:
-        r = httpx.get(f"{self.srv.base}/api/sessions/{self.sid}", timeout=30)
+        """The session's state from the API, as this browser (a session answers only its own browser's cookie)."""
+        if not getattr(self, "_cookies", None):
+            self._cookies = {c["name"]: c["value"] for c in self.page.context.cookies(self.srv.base)}
+        r = httpx.get(f"{self.srv.base}/api/sessions/{self.sid}", cookies=self._cookies, timeout=30)
         r.raise_for_status()
         return r.json()
 
@@ -369,6 +374,7 @@ class Walk:
         if value in ("—", "", "-"):
             self.problem(where, f"'{label}' shows '{shown}' over {t0:g}-{t1:g} s", shot=shot)
             return None
+        self.shown_unit = shown[len(value):].strip()
         return value
 
     # -- the worksheet's questions ----------------------------------------------------------
@@ -436,9 +442,15 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
         if value is None:
             return wrong_done
         cls, msg = w.answer_number(f, value)
+        unit = getattr(w, "shown_unit", "")
         if cls != "ok":
-            w.problem(where, f"typed '{value}' as read in Medições ({label}, {t0:g}-{t1:g} s): {cls}: {msg}",
-                      shot=shot)
+            w.problem(where, f"typed '{value}' as read in Medições ({label} = {value} {unit}, {t0:g}-{t1:g} s; "
+                      f"the question's unit: {q.unit or 'none'}): {cls}: {msg}", shot=shot)
+            factor = UNIT_FACTORS.get((unit, q.unit))
+            if factor:  # a student who sees the units differ converts: the measurement itself is right?
+                conv = pt_number(float(value.replace(",", ".")) * factor, 4)
+                cls, msg = w.answer_number(f, conv)
+                w.problem(where, f"converted {value} {unit} to {conv} {q.unit} (the question's unit): {cls}: {msg}")
         else:
             w.passed.append(f"{step}/{q.id}={value}")
         return wrong_done
