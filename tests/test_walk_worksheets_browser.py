@@ -182,10 +182,14 @@ class Walk:
             except httpx.HTTPError:
                 return None
             return st if st["viewers"] >= 1 else None
-        st = _until(attached, f"step {step}: a viewer attached to session {self.sid}")
-        self.lab.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
-        self.lab.get_by_text("Maglev Lab").first.wait_for(timeout=WAIT_MS)
-        self.lab.locator("[role=tab][title='Controlador']").first.wait_for(timeout=WAIT_MS)
+        try:
+            st = _until(attached, f"step {step}: a viewer attached to session {self.sid}")
+            self.lab.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
+            self.lab.get_by_text("Maglev Lab").first.wait_for(timeout=WAIT_MS)
+            self.lab.locator("[role=tab][title='Controlador']").first.wait_for(timeout=WAIT_MS)
+        except Exception:
+            self.shot(f"{self.ws.id}-{step}-no-lab.png")
+            raise
         self.close_notifications()
         self.dirty = False
         return st
