@@ -445,6 +445,9 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
         value = w.read_measure(where, key, label, t0, t1, shot)
         if value is None:
             return wrong_done
+        if not wrong_done and w.wrong_on == (step, q.id):
+            _wrong_answer(w, f, where, step, q, float(value.replace(",", ".").replace("×10^", "e")))
+            wrong_done = True
         cls, msg = w.answer_number(f, value)
         unit = getattr(w, "shown_unit", "")
         if cls != "ok":
@@ -474,22 +477,8 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
         else:
             w.passed.append(f"{step}/{q.id}={expected}")
         return wrong_done
-    if not wrong_done:  # this worksheet's one wrong answer: 37 % too high (or, at zero, a plain 1)
-        wrong = expected * 1.37 if expected else 1.0
-        cls, msg = w.answer_number(f, pt_number(wrong, 4))
-        prompt = f.locator(".prompt").inner_text()
-        # the question's tolerance may be said (it is the question's, not the answer's); nothing else
-        leaked = _numbers_in(re.sub(r"\((tolerância|tolerance): [^)]*\)", "", msg)) - _numbers_in(prompt)
-        w.shot(f"{ws.id}-{step}-{q.id}-wrong.png")
-        print(f"  wrong answer {pt_number(wrong, 4)} to {step}/{q.id}: {cls}: {msg!r}", flush=True)
-        if cls != "no":
-            w.problem(where, f"the wrong answer {pt_number(wrong, 4)} got '{cls}': {msg}")
-        elif leaked:
-            w.problem(where, f"the wrong answer's feedback '{msg}' carries numbers not in the prompt: "
-                      f"{sorted(leaked)} (expected {expected:.6g} can be recomputed from it)",
-                      shot=f"{ws.id}-{step}-{q.id}-wrong.png")
-        else:
-            w.passed.append(f"{step}/{q.id}: wrong answer feedback '{msg}'")
+    if not wrong_done and w.wrong_on == (step, q.id):
+        _wrong_answer(w, f, where, step, q, expected)
         wrong_done = True
     text = pt_number(expected)
     cls, msg = w.answer_number(f, text)
@@ -498,6 +487,27 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
     else:
         w.passed.append(f"{step}/{q.id}={text}")
     return wrong_done
+
+
+def _wrong_answer(w: Walk, f, where: str, step: str, q, expected: float) -> None:
+    """This worksheet's one wrong answer: 37 % too high (or, at zero, a plain 1); its feedback must not
+    carry a number that gives the expected value back."""
+    ws = w.ws
+    wrong = expected * 1.37 if expected else 1.0
+    cls, msg = w.answer_number(f, pt_number(wrong, 4))
+    prompt = f.locator(".prompt").inner_text()
+    # the question's tolerance may be said (it is the question's, not the answer's); nothing else
+    leaked = _numbers_in(re.sub(r"\((tolerância|tolerance): [^)]*\)", "", msg)) - _numbers_in(prompt)
+    w.shot(f"{ws.id}-{step}-{q.id}-wrong.png")
+    print(f"  wrong answer {pt_number(wrong, 4)} to {step}/{q.id}: {cls}: {msg!r}", flush=True)
+    if cls != "no":
+        w.problem(where, f"the wrong answer {pt_number(wrong, 4)} got '{cls}': {msg}")
+    elif leaked:
+        w.problem(where, f"the wrong answer's feedback '{msg}' carries numbers not in the prompt: "
+                  f"{sorted(leaked)} (expected {expected:.6g} can be recomputed from it)",
+                  shot=f"{ws.id}-{step}-{q.id}-wrong.png")
+    else:
+        w.passed.append(f"{step}/{q.id}: wrong answer feedback '{msg}'")
 
 
 def _shows(text: str, v: float) -> bool:
@@ -558,6 +568,10 @@ def test_student_walks_every_step(ws_id, browser, server, lib):
         page.locator("#lab").element_handle().content_frame().wait_for_load_state()
         w = Walk(server, page, ws)
         wrong_done = False
+        # the wrong answer goes to the first number question, else the first measure question
+        qs = [(s_.id, q_) for s_ in ws.header.steps for q_ in s_.questions]
+        pick = next((x for x in qs if x[1].kind == "number"), None) or next((x for x in qs if x[1].kind == "measure"), None)
+        w.wrong_on = (pick[0], pick[1].id) if pick else None
         for step in ws.header.steps:
             t_step = time.monotonic()
             w._step = step.id
@@ -577,7 +591,7 @@ def test_student_walks_every_step(ws_id, browser, server, lib):
             print(f"  step {step.id}: {n_open}/{len(ws.open_controls(step.id))} open controls found, "
                   f"{len(step.questions)} questions, {time.monotonic() - t_step:.0f} s", flush=True)
         if not wrong_done:
-            w.problem("worksheet", "no number question to try a wrong answer on")
+            w.problem("worksheet", "no number or measure question to try a wrong answer on")
     finally:
         elapsed = time.monotonic() - started
         ctx.close()
