@@ -133,7 +133,8 @@ class Cluster:
     def holders(self, sid: str) -> list[int]:
         """The replicas that hold a live session ``sid``, each asked directly."""
         return [p for p in self.ports
-                if httpx.get(f"{self.replica(p)}/api/sessions/{sid}", timeout=10).status_code == 200]
+                if httpx.get(f"{self.replica(p)}/api/sessions/{sid}", headers=_cookie_of(sid),
+                             timeout=10).status_code == 200]
 
 
 def _stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 20.0) -> None:
@@ -217,13 +218,25 @@ def cluster(nginx, pg_url):  # nginx first: no database started for a test that 
 
 
 # ---- a viser client through nginx (the probe of app.live.probe, with the browser's cookies) ----------
+# sid -> the browser id (cookie maglev_student) that opened it: a live session is that browser's only
+# (docs/security.md), so the probes and the state requests of a session carry it
+_BROWSER: dict[str, str] = {}
+
+
+def _cookie_of(sid: str) -> dict:
+    v = _BROWSER.get(sid)
+    return {"Cookie": f"maglev_student={v}"} if v else {}
+
+
 @dataclass
 class Browser(ProbeClient):
     cookie: str | None = None
     stop: asyncio.Event = field(default_factory=asyncio.Event)
 
     async def run(self, seconds: float) -> None:
-        headers = {"Cookie": self.cookie} if self.cookie else {}
+        sid = self.url.split("?")[0].rstrip("/").rsplit("/", 1)[-1]
+        jar = "; ".join(x for x in (self.cookie, _cookie_of(sid).get("Cookie")) if x)
+        headers = {"Cookie": jar} if jar else {}
         async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None, compression=None,
                                       open_timeout=30, ping_interval=None, additional_headers=headers) as ws:
             self._ws = ws
@@ -263,7 +276,7 @@ async def _until(pred, what: str, timeout: float = 60.0):
 
 
 def _state(c: Cluster, sid: str, base: str | None = None) -> dict:
-    r = httpx.get(f"{base or c.base}/api/sessions/{sid}", timeout=10)
+    r = httpx.get(f"{base or c.base}/api/sessions/{sid}", headers=_cookie_of(sid), timeout=10)
     assert r.status_code == 200, (sid, r.status_code, r.text)
     return r.json()
 
@@ -285,6 +298,7 @@ def _new_sessions_per_replica(c: Cluster, client: httpx.Client, per: int, open_u
         loc = raw.split("#")[0]
         path = loc.split("?")[0]
         sid = path.rsplit("/", 1)[1]
+        _BROWSER[sid] = client.cookies.get("maglev_student")
         redirected_by = c.upstream_port(rf"location={re.escape(raw)} ")
         page = client.get(loc)
         assert page.status_code == 200 and b"<html" in page.content[:2000].lower()
@@ -332,7 +346,9 @@ def test_the_template_and_the_compose_file_agree():
     assert len(set(vols)) == len(replicas) and set(vols) <= set(compose["volumes"])
     assert "pg_isready" in " ".join(services["postgres"]["healthcheck"]["test"])
     assert "pgdata:/var/lib/postgresql/data" in services["postgres"]["volumes"] and "pgdata" in compose["volumes"]
-    assert ".[postgres]" in (ROOT / "Dockerfile").read_text()  # the image has the PostgreSQL driver
+    # the image has the PostgreSQL driver: it installs requirements.lock, made with the postgres extra
+    assert "requirements.lock" in (ROOT / "Dockerfile").read_text()
+    assert re.search(r"^psycopg-binary==", (ROOT / "requirements.lock").read_text(), re.M)
 
 
 def test_answers_are_seen_from_either_replica(cluster):
@@ -407,7 +423,7 @@ def test_live_sessions_stick_to_the_replica_that_holds_them(cluster):
         for _ in range(4):
             assert _state(c, sid)["session"] == sid
         assert httpx.get(f"{c.base}/api/sessions/{sid}/export", params={"format": "csv", "seconds": 0.2},
-                         timeout=10).text.startswith("t,x,x_ref")
+                         headers=_cookie_of(sid), timeout=10).text.startswith("t,x,x_ref")
 
     # a reconnect (a reload) of the same address: the same session on the same replica, settings kept
     again, held2, states2 = asyncio.run(session_round(first=False))
@@ -420,7 +436,7 @@ def test_live_sessions_stick_to_the_replica_that_holds_them(cluster):
 
 def test_a_worksheet_step_keeps_its_settings_and_locks_on_any_replica(cluster):
     c = cluster
-    client = httpx.Client(base_url=c.base, timeout=30)
+    client = httpx.Client(base_url=c.base, timeout=180)  # the first read of a worksheet waits for its answers (computed at start: 45 s to minutes under load)
     sheet = client.get(f"/api/worksheets/{WS}").json()
     step = next(s for s in sheet["steps"] if s["id"] == STEP)
     expected = {**sheet["set"], **step["set"]}

@@ -422,11 +422,32 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
                              digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
                              answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
                              attempt=attempt, lang=body.lang)
-    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": _jsonable(fb.to_student()),
-                         "stored": stored.status})
+    if fb.correct and body.session and cq.q.lab == "conceal":
+        _reveal_if_done(request, ws, body, student, progress)
+    shown = _jsonable(fb.to_student())
+    for k in ("hint", "explain"):  # math rendered as in the prompts (MathML), not raw LaTeX
+        if shown.get(k):
+            shown[f"{k}_html"] = render_plain(shown[k])
+    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": shown, "stored": stored.status})
     if new_student:
         _set_student_cookie(resp, student)
     return resp
+
+
+def _reveal_if_done(request: Request, ws, body, student: str, progress) -> None:
+    """Once every concealed question of the step is answered right, its lab shows the design's values."""
+    hidden = [q.id for q in ws.step(body.step).questions if q.lab == "conceal"]
+    done = {a["question"] for a in progress.answers_of(student, ws.id) if a["step"] == body.step and a.get("correct")}
+    from app.security import browser_of, session_bound
+
+    labs = getattr(request.app.state, "labs", None)
+    if not session_bound(body.session, browser_of(request.cookies)):
+        return  # another browser's session: not this student's lab
+    if labs is not None and hasattr(labs, "session_reveal") and set(hidden) <= done | {body.question}:
+        try:
+            labs.session_reveal(body.session)
+        except Exception:  # a busy or ended worker: the next step shows them anyway
+            pass
 
 
 def _not_checked(message: str) -> JSONResponse:
@@ -454,11 +475,15 @@ def _measure_in_session(request: Request, ws, body) -> float | JSONResponse | No
     """The question's measurement on the student's session, or feedback saying why it cannot be made."""
     from maglev.controls import any_control, format_number, label_of
 
+    from app.security import browser_of, session_bound
+
     spec = ws.measurement(body.step, body.question)
     labs = getattr(request.app.state, "labs", None)
     if spec is None or labs is None or not hasattr(labs, "session_measure"):
         return None
     L = _MEASURE_T[body.lang]
+    if not session_bound(body.session, browser_of(request.cookies)):  # only the student's own session
+        return _not_checked(L["no_session"])
     try:
         got = labs.session_measure(body.session, spec["what"], spec["window"], spec["f_min"], spec["wanted"])
     except Exception as exc:  # a busy or ended worker: say so, do not mark the answer
@@ -477,7 +502,7 @@ def _measure_in_session(request: Request, ws, body) -> float | JSONResponse | No
         t0, t1 = (format_number(v, body.lang, 4) for v in spec["window"])
         return _not_checked(L[kind].format(t0=t0, t1=t1) if kind in ("gone", "not_yet") else
                             L["other"].format(e=got["error"]))
-    return got["value"]
+    return got["value"] * spec["scale"]  # in the question's unit, as the panel shows it
 
 
 @router.get("/api/worksheets/{ws_id}/answers", summary="The student's own answers to a worksheet",
