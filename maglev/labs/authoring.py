@@ -125,10 +125,10 @@ hints.en = ['$i_e = x_e \\sqrt{{(m g - f_e)/k}}$, with the values of Table 1.']
 [[steps.questions]]
 id = "i-medida"
 kind = "measure"
-prompt.pt = 'Leia no laboratório a corrente média $i$ com a esfera parada em 20 mm.'
+prompt.pt = 'Leia na aba Medições do laboratório a corrente média $i$ com a esfera parada em 20 mm.'
 prompt.en = 'Read off the lab the mean current $i$ with the sphere at rest at 20 mm.'
 unit = "A"
-readout = "i"
+readout = "mean_i"
 answer = {{ simulate = "mean(i)", window = [0.5, 1.0], duration = 1.0 }}
 +++
 
