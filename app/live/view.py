@@ -36,6 +36,7 @@ GREY = (120, 120, 120)
 _SCALE_LABELS = {s: ("1" if s == 1 else f"1/{round(1 / s)}") for s in TIME_SCALES}
 _PLOT_SIGNALS = ("x", "x_ref", "i", "i_ref", "v", "u")
 _PLOT_COLUMNS = ("t",) + _PLOT_SIGNALS
+_UNSEEN = object()  # no value shown yet (View._seen)
 # the Measurements tab is recomputed every 2 s: 1.5-3.5 ms of CPU over a 10 s window (measured with
 # LabSession.measurements on pabst-pid), so 60 students cost ~0.1 core instead of ~0.2 at 1 Hz
 MEASURE_PERIOD = 2.0
@@ -72,6 +73,10 @@ class LabView:
         self._pending: dict[str, Any] = {}  # "computing the design..." notes of gains shown once designed
         self._plots: dict[str, Any] = {}
         self._built_version = -1
+        # the value each control last showed from the configuration: a sync writes a widget only when
+        # the configuration moved since (a change from elsewhere), never over a student's move whose
+        # callback has not run yet (it runs in viser's thread pool, after the widget took the value)
+        self._seen: dict[str, Any] = {}
         self._last_readout = 0.0
         self._design_shown: dict | None = None
         self.frames = 0
@@ -100,6 +105,7 @@ class LabView:
                 self._build_scene()
                 self._build_gui()
             self._built_version = self.session.version
+            self._sync_controls(write=False)
             self.refresh_design()
 
     @property
@@ -115,6 +121,7 @@ class LabView:
             self._handles.clear()
             self._locked.clear()
             self._pending.clear()
+            self._seen.clear()
             self._plots.clear()
             self._design_shown = None
             self._last_x = self._last_xr = math.nan  # new scene: send the positions again
@@ -746,8 +753,14 @@ class LabView:
         nyq[int(np.argmin(np.abs(f - self.session.cfg.sampling.f0 / 2)))] = float(db.max())
         set_uplot_data(self._plots["spectrum"], (f, db, nyq))
 
-    def _sync_controls(self) -> None:
-        """After a change from elsewhere (another tab of this session, a reset), show the current values."""
+    def _sync_controls(self, write: bool = True) -> None:
+        """After a change from elsewhere (another tab of this session, a reset), show the current values.
+
+        Only a control whose configured value moved since it was last shown is written: under load a
+        student's move sat in the widget while the frame thread synced the other control's change, and
+        writing the old value over it made its callback apply the old value (a 2 mm amplitude ran as 5).
+        ``write=False`` (a fresh build) only notes what the widgets show.
+        """
         self._built_version = self.session.version
         cfg = self.session.cfg
         for c in controls_for(cfg):
@@ -760,7 +773,7 @@ class LabView:
                     want: Any = self._shown(c, v)
                 elif c.kind in ("slider", "number"):
                     v = v if v is not None else self._designed(c)
-                    if v is None or abs(float(h.value) - float(v) * c.scale) <= 0.5 * (c.step or 0.0) + 1e-12 * abs(float(h.value)):
+                    if v is None:
                         continue
                     want = float(v) * c.scale
                 elif c.kind == "choice":
@@ -769,6 +782,14 @@ class LabView:
                     want = bool(v)
                 else:
                     want = self._numbers_text(v)
+                if self._seen.get(c.key, _UNSEEN) == want:
+                    continue  # the configuration did not move: the widget may hold a move in flight
+                self._seen[c.key] = want
+                if not write:
+                    continue
+                if c.kind in ("slider", "number") and c.key not in self._locked:
+                    if abs(float(h.value) - want) <= 0.5 * (c.step or 0.0) + 1e-12 * abs(float(h.value)):
+                        continue
                 if h.value != want:
                     h.value = want
             except Exception:  # a value the widget cannot show: leave it
