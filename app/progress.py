@@ -166,14 +166,19 @@ def new_key() -> str:
     return secrets.token_urlsafe(18)
 
 
-def default_spool(url: str) -> Path:
-    """Beside the SQLite file (``x.db`` -> ``x.spool.jsonl``); for PostgreSQL ``./maglev-answer-spool.jsonl``."""
+def sqlite_file(url: str) -> Path | None:
+    """The database file of a ``sqlite:///FILE`` url (None for PostgreSQL or an in-memory database)."""
     if url.startswith("sqlite"):
         db = sa.make_url(url).database
         if db and db != ":memory:" and not db.startswith("file:"):
-            p = Path(db).expanduser()
-            return p.with_name(p.stem + ".spool.jsonl")
-    return Path("maglev-answer-spool.jsonl")
+            return Path(db).expanduser()
+    return None
+
+
+def default_spool(url: str) -> Path:
+    """Beside the SQLite file (``x.db`` -> ``x.spool.jsonl``); for PostgreSQL ``./maglev-answer-spool.jsonl``."""
+    p = sqlite_file(url)
+    return p.with_name(p.stem + ".spool.jsonl") if p is not None else Path("maglev-answer-spool.jsonl")
 
 
 def _fsync_dir(d: Path) -> None:

@@ -3,9 +3,10 @@
 Keys. Every signed value (a live session id, a student id, the instructor's login) is an HMAC with a
 key derived from one master secret: ``MAGLEV_SECRET`` when set; else, derived from
 ``MAGLEV_INSTRUCTOR_TOKEN`` (the replicas of deploy/ share it already, so a value signed by one
-replica verifies on every other without shared state); else random per process (one process: the
-signed values of a previous run stop verifying after a restart, which costs a student a new session
-id, never an answer: answers are keyed by the student id, see below).
+replica verifies on every other without shared state); else, with SQLite, a random key kept in a file
+beside the database (``x.db`` -> ``x.key``, mode 0600), so a restart or a new container on the same
+volume keeps every student's id (a key per process made the students of a restarted container new
+students, their stored answers out of their reach); else random per process.
 
 Why signed ids and not a server-side table: the replicas share only PostgreSQL, and a lab websocket
 must be checked on whichever replica nginx hashes it to. An HMAC needs no look-up: 16 base64
@@ -19,6 +20,7 @@ import hashlib
 import hmac
 import logging
 import math
+import os
 import secrets
 import threading
 import time
@@ -45,9 +47,44 @@ def configure(settings) -> str:
         elif token is not None and token.get_secret_value():
             _master = hashlib.sha256(b"maglev-token-derived-v1\0" + token.get_secret_value().encode()).digest()
             _master_origin = "MAGLEV_INSTRUCTOR_TOKEN"
+        elif (kept := _kept_key(getattr(settings, "database_url", ""))) is not None:
+            _master, _master_origin = kept
         elif _master is None or _master_origin != "random":
             _master, _master_origin = secrets.token_bytes(32), "random"
         return _master_origin
+
+
+def _kept_key(database_url: str) -> tuple[bytes, str] | None:
+    """The random key kept beside the SQLite file, made on first use; None without a file database."""
+    from app.progress import sqlite_file
+
+    db = sqlite_file(database_url or "")
+    if db is None:
+        return None
+    path = db.with_name(db.stem + ".key")
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)  # the first process makes it
+    except FileExistsError:
+        pass
+    except OSError as exc:  # a folder it cannot write: the ids of this run only
+        log.warning("cannot keep the signing key in %s (%s): ids will not survive a restart", path, exc)
+        return None
+    else:
+        with os.fdopen(fd, "w") as f:
+            f.write(secrets.token_hex(32))
+            f.flush()
+            os.fsync(f.fileno())
+    for _ in range(50):  # another process may be writing it this moment
+        try:
+            text = path.read_text().strip()
+        except OSError as exc:
+            log.warning("cannot read the signing key %s (%s): ids will not survive a restart", path, exc)
+            return None
+        if len(text) == 64:
+            return hashlib.sha256(b"maglev-kept-v1\0" + bytes.fromhex(text)).digest(), str(path)
+        time.sleep(0.02)
+    log.warning("the signing key file %s is damaged: ids will not survive a restart", path)
+    return None
 
 
 def _key(purpose: str) -> bytes:
