@@ -116,3 +116,15 @@ def browser_headers(page_or_ctx) -> dict:
     ctx = getattr(page_or_ctx, "context", page_or_ctx)
     jar = "; ".join(f"{c['name']}={c['value']}" for c in ctx.cookies() if c["name"] == "maglev_student")
     return {"Cookie": jar} if jar else {}
+
+
+def issued_lab(base: str, preset: str = "pabst-pid") -> tuple[str, dict]:
+    """What a browser gets from ``/lab/<preset>``: the session id the service signed and its cookie
+    (as a Cookie header); only such ids open a live session (app/security.py)."""
+    import httpx
+
+    r = httpx.get(f"{base}/lab/{preset}", follow_redirects=False, timeout=10)
+    assert r.status_code == 303, r.text[:300]
+    sid = r.headers["location"].split("#")[0].split("?")[0].rsplit("/", 1)[-1]
+    cookie = "; ".join(f"{k}={v}" for k, v in r.cookies.items())
+    return sid, ({"Cookie": cookie} if cookie else {})

@@ -89,7 +89,9 @@ def test_student_answers_and_instructor_sees_both_after_restart(browser, tmp_pat
         assert state["overrides"] == ws.overrides(STEP)  # the lab runs the step's settings
         for box in step.locator(".do input[type=checkbox]").all():
             box.check()
-        assert step.locator("table").count() == 1  # Table 2 reproduced beside the run
+        # Table 2 holds this step's answers: beside the run only once they are answered right
+        assert step.locator("table").count() == 0
+        assert "quando você acertar" in step.locator("details.repro-box").text_content()
 
         # one right (a number), one wrong (a choice)
         f = _form(page, "z-1k")
@@ -133,5 +135,6 @@ def test_student_answers_and_instructor_sees_both_after_restart(browser, tmp_pat
         assert _form(page, "z-1k").locator("input[type=text]").input_value() == right
         _form(page, "z-1k").scroll_into_view_if_needed()
         page.screenshot(path=str(ARTIFACTS / "worksheet-after-restart.png"))
+        assert step.locator("table").count() == 0  # questions still unanswered: the table stays hidden
     ctx.close()
     assert outside == []

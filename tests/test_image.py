@@ -23,7 +23,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import free_port
+from tests.conftest import free_port, issued_lab
 
 pytestmark = pytest.mark.image
 
@@ -117,10 +117,10 @@ def _run(engine, name, volume, port):
     raise AssertionError("no /healthz in 180 s\n" + engine("logs", name, check=False).stderr[-3000:])
 
 
-async def _one_frame(url: str) -> int:
+async def _one_frame(url: str, headers: dict) -> int:
     from app.live.probe import ProbeClient
 
-    probe = ProbeClient(url)
+    probe = ProbeClient(url, headers=headers)
     task = asyncio.ensure_future(probe.run(30))
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not probe.sphere_updates and not task.done():
@@ -131,7 +131,6 @@ async def _one_frame(url: str) -> int:
 
 
 def test_runs_read_only_as_any_uid_and_keeps_answers(engine, image):
-    from app.live.manager import new_session_id
 
     suffix = f"{os.getpid()}"
     name, volume, port = f"maglev-test-{suffix}", f"maglev-test-data-{suffix}", free_port()
@@ -142,7 +141,8 @@ def test_runs_read_only_as_any_uid_and_keeps_answers(engine, image):
         assert health["status"] == "ok"
         base = f"http://127.0.0.1:{port}"
         # a live websocket frame that moves the sphere: the worker processes run the baked kernels
-        assert asyncio.run(_one_frame(f"ws://127.0.0.1:{port}/lab/pabst-pid/{new_session_id()}")) >= 1
+        sid, cookie = issued_lab(base)  # the id a browser is given (the service signs its ids)
+        assert asyncio.run(_one_frame(f"ws://127.0.0.1:{port}/lab/pabst-pid/{sid}", cookie)) >= 1
         t0 = time.monotonic()
         r = httpx.post(f"{base}/api/simulate", json={"preset": "pabst-pid", "duration": 0.05}, timeout=120)
         first_simulate = time.monotonic() - t0

@@ -16,7 +16,7 @@ import websockets
 
 from app.live.manager import new_session_id
 from app.live.probe import ProbeClient
-from tests.conftest import LiveServer, warm_core
+from tests.conftest import LiveServer, issued_lab, warm_core
 
 MAX = 6
 
@@ -30,12 +30,7 @@ def srv():
 
 
 def issued(srv) -> tuple[str, dict]:
-    """What a browser gets from ``/lab/pabst-pid``: a session id and its cookie (as a Cookie header)."""
-    r = httpx.get(f"{srv.base}/lab/pabst-pid", follow_redirects=False, timeout=10)
-    assert r.status_code == 303
-    sid = r.headers["location"].split("#")[0].split("?")[0].rsplit("/", 1)[-1]
-    cookie = "; ".join(f"{k}={v}" for k, v in r.cookies.items())
-    return sid, ({"Cookie": cookie} if cookie else {})
+    return issued_lab(srv.base)
 
 
 def state(srv, sid, headers=None) -> httpx.Response:
