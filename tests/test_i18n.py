@@ -23,3 +23,19 @@ def test_every_label_the_view_asks_for_exists():
     src = (Path(__file__).resolve().parent.parent / "app" / "live" / "view.py").read_text(encoding="utf-8")
     asked = set(re.findall(r"""_L\(\s*["']([a-z0-9_]+)["']\s*[,)]""", src))  # whole keys, not prefixes
     assert asked and not (asked - set(_T)), sorted(asked - set(_T))
+
+
+def test_every_name_a_design_report_gives_is_translated():
+    """The Projeto tab names pole sets and figures in the student's language, never by a raw key."""
+    from app.live.i18n import name_of
+    from app.live.view import _pole
+    from maglev.config import load_config
+    from maglev.engine import make_model
+
+    for preset in ("pabst-pid", "pabst-pd", "pabst-inner", "specht-state-feedback", "specht-observer"):
+        rep = make_model(load_config(preset)).design()
+        for name in list(rep.poles) + [k for k, v in rep.figures.items() if isinstance(v, dict) and ("omega" in v or "overshoot" in v)]:
+            assert ("name_" + name) in _T, (preset, name)
+    assert _pole({"re": -16.0, "im": -1.339e-4}, "pt") == "-16"  # eigen-solver round-off: a real pole
+    assert _pole({"re": -1.25, "im": 3.5}, "pt") == "-1,25+3,5j"
+    assert _pole({"re": -1.25, "im": -3.5}, "en") == "-1.25−3.5j"

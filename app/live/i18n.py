@@ -105,7 +105,25 @@ _T: dict[str, tuple[str, str]] = {
     "loop_inner": ("malha interna", "inner loop"),
     "loop_outer": ("malha externa", "outer loop"),
     "nyquist": ("Nyquist do controlador f0/2", "controller Nyquist f0/2"),
+    # the design report's names of its pole sets and Bode figures (shown in the Projeto tab)
+    "name_inner_analog": ("malha interna, contínua (s)", "inner loop, continuous (s)"),
+    "name_inner_discrete_z": ("malha interna, digital (z)", "inner loop, digital (z)"),
+    "name_outer_analog": ("malha externa, contínua (s)", "outer loop, continuous (s)"),
+    "name_closed_loop": ("malha fechada (s)", "closed loop (s)"),
+    "name_closed_loop_digital_z": ("malha fechada, digital (z)", "closed loop, digital (z)"),
+    "name_observer": ("observador (s)", "observer (s)"),
+    "name_observer_digital_z": ("observador, digital (z)", "observer, digital (z)"),
+    "name_at_operating_point": ("no ponto de operação (s)", "at the operating point (s)"),
+    "name_outer_bode": ("malha externa aberta", "outer open loop"),
+    "name_input_loop_bode": ("malha aberta na entrada da planta", "open loop at the plant input"),
+    "name_outer_step": ("degrau da malha externa", "outer-loop step"),
+    "name_step": ("degrau", "step"),
 }
+
+
+def name_of(key: str, lang: str) -> str:
+    """A design report's name (a pole set, a figure) in the student's language; unknown names as they are."""
+    return t("name_" + key, lang) if ("name_" + key) in _T else key
 
 
 def t(key: str, lang: str, **fmt) -> str:

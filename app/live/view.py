@@ -18,7 +18,7 @@ import numpy as np
 import viser
 
 from app.live.geometry import layout_for, torus
-from app.live.i18n import LANGS, t
+from app.live.i18n import LANGS, name_of, t
 from app.live.viser_compat import FrameBatch, set_markdown, set_position, set_uplot_data
 from app.live.session import TIME_SCALES, LabSession
 from maglev.controls import DESIGNED_GAINS, GROUPS, Control, controls_for, format_number, parse_numbers
@@ -54,10 +54,9 @@ def _finite(v: float | None, default: float = 0.0) -> float:
     return float(v) if v is not None and math.isfinite(v) else default
 
 
-def _fmt(v: float | None, digits: int = 4) -> str:
-    if v is None or not math.isfinite(v):
-        return "—"
-    return f"{v:.{digits}g}"
+def _fmt(v: float | None, digits: int = 4, lang: str = "pt") -> str:
+    """A number as the student's language writes it (decimal comma in pt-BR; maglev/controls.py)."""
+    return format_number(v, lang, digits)
 
 
 class LabView:
@@ -652,11 +651,13 @@ class LabView:
                  "diverged": "red"}.get(st, "gray")
         x = r.get("x")
         xr = r.get("x_ref")
-        xs = _fmt(x * 1e3 if x is not None else None) + " mm"
-        xrs = _fmt(xr * 1e3 if xr is not None else None) + " mm"
+        xs = _fmt(x * 1e3 if x is not None else None, lang=self.lang) + " mm"
+        xrs = _fmt(xr * 1e3 if xr is not None else None, lang=self.lang) + " mm"
         text = (f"{self._L('status')}: <b style='color:{color}' data-status='{st}'>{word}</b>  \n"
-                f"t = {_fmt(ses.sim.time, 5)} s · x = {xs} · x_ref = {xrs}  \n"
-                f"i = {_fmt(r.get('i'))} A · v = {_fmt(r.get('v'))} V · u = {_fmt(r.get('u'))}")
+                f"t = {_fmt(ses.sim.time, 5, lang=self.lang)} s · x = {xs} · x_ref = {xrs}  \n"
+                f"i = {_fmt(r.get('i'), lang=self.lang)} A · v = {_fmt(r.get('v'), lang=self.lang)} V")
+        if not ses.conceal_design:  # u at rest is the hover acceleration a question may ask to compute
+            text += f" · u = {_fmt(r.get('u'), lang=self.lang)}"
         if ses.cpu_limited and ses.running:
             text += f"  \n<span data-cpu-limited='1'>{self._L('cpu_limited', pct=f'{ses.speed:.0%}')}</span>"
         return text
@@ -823,24 +824,25 @@ class LabView:
         if poles:
             lines.append(f"**{self._L('poles')}**")
             for name, ps in poles.items():
-                vals = [_pole(p) for p in (ps if isinstance(ps, (list, tuple)) else [ps])[:6]]
+                vals = [_pole(p, self.lang) for p in (ps if isinstance(ps, (list, tuple)) else [ps])[:6]]
                 vals = [v for v in vals if v is not None]
                 if vals:
-                    lines.append(f"- {name}: {', '.join(vals)}")
+                    sep = "; " if self.lang == "pt" else ", "  # a decimal comma inside each pole
+                    lines.append(f"- {name_of(name, self.lang)}: {sep.join(vals)}")
         figs = rep.get("figures") or {}
         steps = {k: v for k, v in figs.items() if isinstance(v, dict) and "overshoot" in v}
         for name, f in steps.items():
             lines.append("")
-            lines.append(f"**{self._L('step_figures')}** ({name}): "
-                         f"Mp = {_fmt(_pct(f.get('overshoot')), 3)} %, t_r = {_fmt(_ms(f.get('rise_time')), 3)} ms, "
-                         f"t_s = {_fmt(_ms(f.get('settling_time')), 3)} ms")
+            lines.append(f"**{self._L('step_figures')}** ({name_of(name, self.lang)}): "
+                         f"Mp = {_fmt(_pct(f.get('overshoot')), 3, lang=self.lang)} %, t_r = {_fmt(_ms(f.get('rise_time')), 3, lang=self.lang)} ms, "
+                         f"t_s = {_fmt(_ms(f.get('settling_time')), 3, lang=self.lang)} ms")
         gains = rep.get("gains") or {}
         lines.append("")
         for loop in ("inner", "outer"):
             gl = gains.get(loop)
             if isinstance(gl, dict) and "kp" in gl:
-                lines.append(f"- {self._L('loop_' + loop)}: K_p = {_fmt(gl.get('kp'))}, T_i = {_fmt(_ms(gl.get('ti')))} ms,"
-                             f" T_d = {_fmt(_ms(gl.get('td')))} ms")
+                lines.append(f"- {self._L('loop_' + loop)}: K_p = {_fmt(gl.get('kp'), lang=self.lang)}, T_i = {_fmt(_ms(gl.get('ti')), lang=self.lang)} ms,"
+                             f" T_d = {_fmt(_ms(gl.get('td')), lang=self.lang)} ms")
         self._show_designed_values()
         if rep.get("problems"):
             lines.append("⚠ " + "; ".join(map(str, rep["problems"])))
@@ -849,7 +851,7 @@ class LabView:
         if bode is not None:
             pm, gm = bode.get("phase_margin_deg"), bode.get("gain_margin_db")
             lines.append("")
-            lines.append(f"Bode: `{bode_name}` · PM = {_fmt(pm, 3)}° · GM = {_fmt(gm, 3)} dB")
+            lines.append(f"Bode ({name_of(bode_name, self.lang)}) · PM = {_fmt(pm, 3, lang=self.lang)}° · GM = {_fmt(gm, 3, lang=self.lang)} dB")
         lines += self._paper_check_lines(rep.get("paper_check") or [])
         md.content = "\n".join(lines) or "—"
         if bode is not None:
@@ -860,8 +862,12 @@ class LabView:
                 self._plots["bode"].data = (w[ok], m[ok])
 
 
-def _pole(p) -> str | None:
-    """``-1.2+3.4j`` for a pole given as a number or ``{"re", "im"}``; None for anything else (a matrix)."""
+def _pole(p, lang: str = "pt") -> str | None:
+    """``-1,2+3,4j`` (pt-BR) for a pole given as a number or ``{"re", "im"}``; None for anything else.
+
+    An imaginary part below 5e-4 of the pole's size does not show in 4 significant digits; it is the
+    eigen-solver's round-off of a repeated pole (Specht's triple -16 was shown as "-16-0.0001339j",
+    8e-6 of its size, the cube root of the float's precision): shown as a real pole."""
     if isinstance(p, dict) and "re" in p:
         re_, im = p.get("re") or 0.0, p.get("im") or 0.0
     elif isinstance(p, (int, float)) and not isinstance(p, bool):
@@ -870,9 +876,9 @@ def _pole(p) -> str | None:
         return None
     if not (math.isfinite(re_) and math.isfinite(im)):
         return None
-    if abs(im) < 1e-12:
-        return f"{re_:.4g}"
-    return f"{re_:.4g}{'+' if im >= 0 else '−'}{abs(im):.4g}j"
+    if abs(im) <= 5e-4 * math.hypot(re_, im) or abs(im) < 1e-12:
+        return format_number(re_, lang, 4)
+    return f"{format_number(re_, lang, 4)}{'+' if im >= 0 else '−'}{format_number(abs(im), lang, 4)}j"
 
 
 def _pct(v):
