@@ -55,3 +55,22 @@ def test_pabst1_contact_time_predicted_from_the_unstable_pole():
     t_sim = COMPUTATIONS["contact_time"](c)
     assert round(t_pred, 2) == 0.19 and round(t_sim, 2) == 0.17
     assert abs(t_pred - t_sim) / t_sim < 0.15  # the prediction question's tolerance
+
+
+# ---------------------------------------------------------------- Elias et al. (2016)
+def test_elias_the_feedforward_of_w_not_gamma_attenuates_the_vibration():
+    """Eqs. 9-10 put w(t) inside i0^2: with it x1 moves ~14.5 um peak to peak, without it the same
+    feedback leaves ~1.56 mm, about a hundred times more (the worksheet says 'cerca de cem vezes')."""
+    s = text("elias-2016-fuzzy")
+    assert '"fuzzy.offset_w"' in s.split("+++")[1] and "cerca de cem vezes" in s and "a hundred times" in s
+
+    def p2p(offset_w):
+        r = maglev.simulate("elias-ts-fuzzy", duration=3.0, overrides={"fuzzy.offset_w": offset_w})
+        x1 = r.signals["x1"][window(r, 2.0, 3.0)]
+        return float(x1.max() - x1.min())
+
+    on, off = p2p(True), p2p(False)
+    assert on == pytest.approx(14.5e-6, rel=0.1)
+    assert off == pytest.approx(1.56e-3, rel=0.1)
+    assert 50 < off / on < 200
+    assert off > 1e-4  # the worksheet's yes/no threshold: the feedback alone does not hold 0.1 mm
