@@ -74,3 +74,45 @@ def test_elias_the_feedforward_of_w_not_gamma_attenuates_the_vibration():
     assert off == pytest.approx(1.56e-3, rel=0.1)
     assert 50 < off / on < 200
     assert off > 1e-4  # the worksheet's yes/no threshold: the feedback alone does not hold 0.1 mm
+
+
+# ---------------------------------------------------------------- pabst-3
+def _p3(f0, x_filter):
+    return maglev.simulate("pabst-pid", duration=1.0, overrides={
+        "reference.kind": "constant", "reference.mean": 0.02, "initial.x": 0.02,
+        "sampling.f0": f0, "outer.x_filter": x_filter})
+
+
+def test_pabst3_the_250_hz_line_is_the_current_loops_limit_cycle_in_v():
+    """At 1 kHz the line of c(t) is at f0/4 = 250 Hz and v(t) switches between the +-50 V limits at
+    that frequency; with the x filter on the line stays (~267 Hz, still saturating); at 2 kHz,
+    where the sampled current loop is stable, v does not saturate and c is quiet."""
+    s = text("pabst-3-linearizacao")
+    assert "ciclo-limite" in s and "267 Hz" in s and "segurando um $x$ antigo" not in s
+    for x_filter, f_expect in ((False, 250.0), (True, 267.0)):
+        r = _p3(1000.0, x_filter)
+        m = window(r, 0.3)
+        t, v, c = r.signals["t"][m], r.signals["v"][m], r.signals["c"][m]
+        f_c = dominant_frequency(t, c, f_min=20.0)
+        assert f_c == pytest.approx(f_expect, rel=0.03)
+        assert dominant_frequency(t, v, f_min=20.0) == pytest.approx(f_c, rel=0.01)
+        assert np.mean(np.abs(v) >= 0.999 * 50.0) > 0.3
+    design = maglev.design_report(cfg("pabst-pid", sampling__f0=1000.0))
+    assert design.figures["inner_max_abs_z"] > 1.0
+    r = _p3(2000.0, False)
+    m = window(r, 0.3)
+    assert np.max(np.abs(r.signals["v"][m])) < 49.0
+    assert np.std(r.signals["c"][m]) < 1e-3 * np.std(_p3(1000.0, False).signals["c"][m])
+
+
+def test_pabst3_static_law_does_not_decouple_gravity_the_pd_keeps_an_error():
+    """rho = r = 2: eq. 36 linearizes u -> x but gravity still acts on x''; the PD leaves
+    -(g - f_e/m)/K_p (about -0.85 mm with t_a = 50 ms, 3 %), which the run shows."""
+    assert r"\rho > r" in text("pabst-3-linearizacao")
+    over = {"outer.kind": "pd", "outer.settling_time": 0.05, "outer.overshoot": 0.03, "outer.x_filter": False,
+            "reference.kind": "step", "reference.step_time": 0.1}
+    c = maglev.load_config("pabst-pid", overrides=over)
+    e_pred = COMPUTATIONS["pd_steady_error"](c)
+    assert e_pred == pytest.approx(-0.85e-3, rel=0.03)
+    r = maglev.simulate(c, duration=0.5)
+    assert np.mean(r.signals["e_x"][window(r, 0.4, 0.5)]) == pytest.approx(e_pred, rel=0.05)
