@@ -116,3 +116,66 @@ def test_pabst3_static_law_does_not_decouple_gravity_the_pd_keeps_an_error():
     assert e_pred == pytest.approx(-0.85e-3, rel=0.03)
     r = maglev.simulate(c, duration=0.5)
     assert np.mean(r.signals["e_x"][window(r, 0.4, 0.5)]) == pytest.approx(e_pred, rel=0.05)
+
+
+# ---------------------------------------------------------------- pabst-4
+def test_pabst4_lagged_derivative_pole_and_p2_with_the_panels_and_the_printed_gains():
+    """Eqs. 51-52 factor as (1 - z^-1)(1 + gamma z^-1): the pole is at -gamma = e^{-T0/T1}. With the
+    panel's T_d, p2 = 0.0110 (0.0098 with the printed T_d); eq. 53 as printed gives 0.833 with the
+    panel's T_i (0.816 with the printed one)."""
+    from maglev.design.cascade import pid_discrete
+
+    s = text("pabst-4-controle-discreto")
+    for needle in ("(1 - z^{-1})(1 + \\gamma z^{-1})", "o $T_d$ do painel", "o $T_i$ do painel", "0,0098", "0,816"):
+        assert needle in s, needle
+    c = cfg("pabst-inner", sampling__f0=2000.0, inner__discretization=2)
+    g = maglev.design_report(c).gains["inner"]
+    T0 = 1 / 2000.0
+    pid = pid_discrete(g["kp"], g["ti"], g["td"], T0, 3)
+    roots = np.roots(pid.den)
+    assert sorted(roots.real) == pytest.approx(sorted([1.0, math.exp(-T0 / (0.1 * g["td"]))]), abs=1e-9)
+    assert COMPUTATIONS["pid_coefficient"](c, form=3, coefficient="p2") == pytest.approx(0.0110, abs=5e-5)
+    assert COMPUTATIONS["pid_coefficient"](c, form=3, coefficient="p2", literal=True) == pytest.approx(0.833, abs=5e-4)
+    printed = {e.quantity if hasattr(e, "quantity") else e["quantity"]: e for e in maglev.design_report(c).paper_check}
+
+    def printed_value(q):
+        e = printed[q]
+        v = e.paper if hasattr(e, "paper") else e["paper"]
+        return float(str(v).replace(",", "."))
+
+    td_p, ti_p = printed_value("inner T_d"), printed_value("inner T_i")
+    assert math.exp(-T0 / (0.1 * td_p)) == pytest.approx(0.0098, abs=5e-5)
+    assert math.exp(-T0 / ti_p) == pytest.approx(0.816, abs=5e-4)
+
+
+def test_pabst4_the_hold_costs_45_degrees_and_under_1_db_at_a_quarter_of_f0():
+    s = text("pabst-4-controle-discreto")
+    assert "−45°" in s and "10 a 30 vezes" in s
+    for f0 in (1000.0, 2000.0, 4000.0):
+        c = cfg("pabst-inner", sampling__f0=f0)
+        f = f0 / 4
+        phase_deg = -math.degrees(2 * math.pi * f * COMPUTATIONS["zoh_delay"](c))
+        assert phase_deg == pytest.approx(-45.0, abs=1e-9)
+        assert COMPUTATIONS["zoh_gain_db"](c, f=f) == pytest.approx(-0.912, abs=0.005)
+    c = cfg("pabst-inner", sampling__f0=2000.0)
+    assert COMPUTATIONS["zoh_delay"](c) * -180000.0 == pytest.approx(-45.0)  # the worksheet's answer recipe
+    # Shannon's 200 Hz is far from a working rate: 1 kHz (5x) is unstable, 2 kHz (10x ... 20x f_b) stable
+    assert COMPUTATIONS["shannon_rate"](c) == pytest.approx(200.0)
+    assert not maglev.design_report(cfg("pabst-inner", sampling__f0=1000.0)).figures["inner_discrete_stable"]
+    assert maglev.design_report(c).figures["inner_discrete_stable"]
+
+
+def test_pabst4_the_spectrum_peak_is_the_sampled_loops_425_hz_pair():
+    s = text("pabst-4-controle-discreto")
+    assert "0{,}187 \\pm 0{,}778j" in s and "approx 425$ Hz" in s and "415 Hz" in s
+    c = cfg("pabst-inner", sampling__f0=2000.0, inner__discretization=2)
+    z = np.asarray(maglev.design_report(c).poles["inner_discrete_z"])
+    fast = z[np.argmax(np.abs(np.angle(z)))]
+    assert fast.real == pytest.approx(0.187, abs=0.001) and abs(fast.imag) == pytest.approx(0.778, abs=0.001)
+    f_pole = abs(np.angle(fast)) * 2000.0 / (2 * math.pi)
+    assert f_pole == pytest.approx(425.0, abs=1.0)
+    r = maglev.simulate(c, duration=0.1)
+    m = window(r, 0.03, 0.1)
+    f_meas = dominant_frequency(r.signals["t"][m], r.signals["i"][m], f_min=20.0)
+    assert f_meas == pytest.approx(415.0, abs=2.0)
+    assert abs(f_pole - f_meas) / f_meas < 0.05  # the prediction question's tolerance
