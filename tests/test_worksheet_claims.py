@@ -179,3 +179,31 @@ def test_pabst4_the_spectrum_peak_is_the_sampled_loops_425_hz_pair():
     f_meas = dominant_frequency(r.signals["t"][m], r.signals["i"][m], f_min=20.0)
     assert f_meas == pytest.approx(415.0, abs=2.0)
     assert abs(f_pole - f_meas) / f_meas < 0.05  # the prediction question's tolerance
+
+
+# ---------------------------------------------------------------- pabst-5
+def test_pabst5_discretization_3_at_2_khz_is_unstable_with_the_correct_gamma():
+    """The printed gamma explains only 4 kHz: with gamma from T_1, Discretization 3 is stable at
+    4 kHz (|z| ~ 0.96) but unstable at 2 kHz (|z| ~ 1.47). The cause: T_1 = 0.1 T_d ~ 0.11 ms is shorter
+    than T_0, so q0 = K_p (1 + T_d/T_1) = 11 K_p ~ 2100 V/A against 634 V/A for Discretization 2."""
+    s = text("pabst-5-malha-interna")
+    assert "a 2 e 4 kHz" not in s
+    for needle in ("|z| \\\\approx 1{,}47", "2100 V/A", "634 V/A", "0{,}11$ ms", "|z| \\\\approx 0{,}96"):
+        assert needle in s, needle
+
+    def d(f0, disc, **kw):
+        c = cfg("pabst-inner", sampling__f0=f0, inner__discretization=disc, **kw)
+        return c, maglev.design_report(c)
+
+    c3, r3 = d(2000.0, 3)
+    assert r3.figures["inner_max_abs_z"] == pytest.approx(1.47, abs=0.01)
+    assert d(4000.0, 3)[1].figures["inner_max_abs_z"] == pytest.approx(0.96, abs=0.01)
+    assert not d(4000.0, 3, inner__literal_eq53=True)[1].figures["inner_discrete_stable"]
+    _, r2 = d(2000.0, 2)
+    g = r2.gains["inner"]
+    assert 0.1 * g["td"] == pytest.approx(0.11e-3, abs=0.005e-3) and 0.1 * g["td"] < 1 / 2000.0
+    q0_3 = COMPUTATIONS["pid_coefficient"](c3, form=3, coefficient="q0")
+    assert q0_3 == pytest.approx(11 * g["kp"]) and q0_3 == pytest.approx(2100, rel=0.01)
+    assert r3.gains["inner"]["q"][0] == pytest.approx(q0_3)
+    assert r2.gains["inner"]["q"][0] == pytest.approx(634, abs=1)
+    assert math.exp(-0.5e-3 / (0.1 * g["td"])) == pytest.approx(0.011, abs=0.0005)
