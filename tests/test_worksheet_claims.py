@@ -207,3 +207,21 @@ def test_pabst5_discretization_3_at_2_khz_is_unstable_with_the_correct_gamma():
     assert r3.gains["inner"]["q"][0] == pytest.approx(q0_3)
     assert r2.gains["inner"]["q"][0] == pytest.approx(634, abs=1)
     assert math.exp(-0.5e-3 / (0.1 * g["td"])) == pytest.approx(0.011, abs=0.0005)
+
+
+# ---------------------------------------------------------------- pabst-2
+def test_pabst2_a_40_mm_reference_from_20_mm_touches_the_coil_twice():
+    s = text("pabst-2-modelagem")
+    assert "duas vezes, perto de 0,02 s e de 0,27 s" in s and "1,64" not in s.split("id = \"fmag\"")[1].split("answer")[0]
+    over = {"reference.kind": "constant", "reference.mean": 0.04}
+    r = maglev.simulate("pabst-pid", duration=1.0, overrides={**over, "initial.x": 0.02})
+    t, x = r.signals["t"], r.signals["x"]
+    on = np.flatnonzero(np.diff((x <= PabstParams().x_min + 1e-6).astype(int)) == 1)
+    assert r.metrics["contacts"] == 2 and len(on) == 2
+    assert t[on[0] + 1] == pytest.approx(0.02, abs=0.005) and t[on[1] + 1] == pytest.approx(0.27, abs=0.01)
+    assert abs(x[-1] - 0.04) < 1e-4
+    r = maglev.simulate("pabst-pid", duration=1.0, overrides={**over, "initial.x": 0.04})
+    assert r.metrics["contacts"] == 0
+    m = window(r, 0.6)
+    c = cfg("pabst-pid")
+    assert np.mean(r.signals["i"][m]) == pytest.approx(COMPUTATIONS["equilibrium_current"](c, x_e=0.04), rel=0.01)
