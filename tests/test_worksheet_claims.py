@@ -225,3 +225,20 @@ def test_pabst2_a_40_mm_reference_from_20_mm_touches_the_coil_twice():
     m = window(r, 0.6)
     c = cfg("pabst-pid")
     assert np.mean(r.signals["i"][m]) == pytest.approx(COMPUTATIONS["equilibrium_current"](c, x_e=0.04), rel=0.01)
+
+
+# ---------------------------------------------------------------- Specht (2025)
+def test_specht_no_pole_before_its_question_and_the_estimation_error_dies_out():
+    s = text("specht-2025-estados")
+    polos_pt = s.split("::: polos pt")[1].split(":::")[0]
+    assert "16" not in polos_pt
+    c = cfg("specht-state-feedback")
+    assert maglev.design_report(c).gains["lambda_d"] == pytest.approx(-16.0)
+    assert "(\\\\lambda + 16)^3" in s.split("id = \"lambda\"")[1].split("[[steps")[0]  # in the explanation
+    r = maglev.simulate("specht-state-feedback", duration=2.0, overrides={
+        "observer.enabled": True, "observer.time_factor": 0.5, "observer.initial": "zero"})
+    e = np.abs(r.signals["e_x"])
+    assert np.max(e[window(r, 0.0, 0.5)]) == pytest.approx(5e-3, rel=1e-6)  # the initial offset, as the text says
+    late = np.max(e[window(r, 0.25, 0.5)])
+    assert late == pytest.approx(0.02e-3, rel=0.2) and late / 5e-3 < 0.005
+    assert "0,02 mm, menos de 0,5 %" in s
