@@ -242,3 +242,20 @@ def test_specht_no_pole_before_its_question_and_the_estimation_error_dies_out():
     late = np.max(e[window(r, 0.25, 0.5)])
     assert late == pytest.approx(0.02e-3, rel=0.2) and late / 5e-3 < 0.005
     assert "0,02 mm, menos de 0,5 %" in s
+
+
+def test_pabst4_without_the_anti_aliasing_filter_the_designed_loop_flips_every_sample():
+    """The gains count on H_f (eqs. 77-78): without it a pole sits at z ~ -4.8 (q0 T0 / L ~ 5) and
+    the current oscillates at f0/2."""
+    s = text("pabst-4-controle-discreto")
+    assert "z \\\\approx -4{,}8" in s and "q_0 T_0/L \\\\approx 5" in s
+    c = cfg("pabst-inner", sampling__f0=2000.0, inner__anti_aliasing=False)
+    rep = maglev.design_report(c)
+    z = np.asarray(rep.poles["inner_discrete_z"])
+    worst = z[np.argmax(np.abs(z))]
+    assert worst.real == pytest.approx(-4.8, abs=0.05) and abs(worst.imag) < 1e-9
+    assert rep.gains["inner"]["kp"] == pytest.approx(maglev.design_report(cfg("pabst-inner", sampling__f0=2000.0)).gains["inner"]["kp"])
+    assert rep.gains["inner"]["q"][0] / 2000.0 * COMPUTATIONS["gvi_gain"](c) == pytest.approx(5.0, abs=0.2)
+    r = maglev.simulate(c, duration=0.1)
+    m = window(r, 0.03)
+    assert dominant_frequency(r.signals["t"][m], r.signals["i"][m], f_min=20.0) == pytest.approx(1000.0, rel=0.01)
