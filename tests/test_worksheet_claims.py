@@ -259,3 +259,32 @@ def test_pabst4_without_the_anti_aliasing_filter_the_designed_loop_flips_every_s
     r = maglev.simulate(c, duration=0.1)
     m = window(r, 0.03)
     assert dominant_frequency(r.signals["t"][m], r.signals["i"][m], f_min=20.0) == pytest.approx(1000.0, rel=0.01)
+
+
+def test_pabst3_the_local_gain_halves_and_the_cascade_needs_separate_time_scales():
+    """df/di = 2k i_e/x_e^2 = 2 sqrt(k(mg - f_e))/x_e halves from 20 to 40 mm; with the outer
+    settling time at 20 ms (twice the inner 10 ms) the current loop limit-cycles (P_ei ~ 0.08 A^2,
+    v saturating) while at 25 ms and 100 ms P_ei stays near 1e-3 A^2 or below."""
+    s = text("pabst-3-linearizacao")
+    assert "cai à metade entre 20 e 40 mm" in s and "cerca de 0,08 A²" in s
+    p = PabstParams()
+
+    def gain(x_e):
+        return 2 * p.k * p.i_e(x_e) / x_e ** 2
+
+    assert gain(0.02) == pytest.approx(2 * math.sqrt(p.k * (p.m * p.g - p.f_e)) / 0.02)
+    assert gain(0.04) / gain(0.02) == pytest.approx(0.5)
+    c = cfg("pabst-pid")
+    assert c.inner.settling_time == pytest.approx(0.01) and c.outer.settling_time == pytest.approx(0.1)
+
+    def run(ts):
+        return maglev.simulate("pabst-pid", duration=1.0, overrides={
+            "outer.settling_time": ts, "reference.kind": "constant", "reference.mean": 0.02, "initial.x": 0.02})
+
+    bad = run(0.02)
+    assert bad.metrics["P_ei"] == pytest.approx(0.08, rel=0.25) and bad.metrics["P_ei"] > 0.01
+    m = window(bad, 0.5)
+    assert np.mean(np.abs(bad.signals["v"][m]) >= 0.999 * 50.0) > 0.2
+    assert np.ptp(bad.signals["x"][m]) < 10e-6
+    for ts in (0.025, 0.1):
+        assert run(ts).metrics["P_ei"] < 0.002
