@@ -288,3 +288,18 @@ def test_pabst3_the_local_gain_halves_and_the_cascade_needs_separate_time_scales
     assert np.ptp(bad.signals["x"][m]) < 10e-6
     for ts in (0.025, 0.1):
         assert run(ts).metrics["P_ei"] < 0.002
+
+
+def test_elias_theorem_2_2_settles_slower_and_holds_over_the_mass_range():
+    """The paper's trade-off: Theorem 2.2's smaller gains settle later (ours ~0.80 s against ~0.58 s
+    for 2.1 at m = 0.035 kg); at m = 0.05 kg Theorem 2.2 still settles within 1 s."""
+    from maglev.labs.compute import simulate_value
+
+    def ts(theorem, mass=None):
+        ov = {"fuzzy.theorem": theorem, **({"plant.mass": mass} if mass else {})}
+        return simulate_value(cfg("elias-ts-fuzzy", **{k.replace(".", "__"): v for k, v in ov.items()}),
+                              "settling_time(x)", None, [0.0, 1.0], 0.0)
+
+    t21, t22 = ts("2.1"), ts("2.2")
+    assert t21 < t22 and t21 == pytest.approx(0.58, abs=0.03) and t22 == pytest.approx(0.80, abs=0.03)
+    assert ts("2.2", 0.05) < 1.0
