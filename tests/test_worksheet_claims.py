@@ -303,3 +303,19 @@ def test_elias_theorem_2_2_settles_slower_and_holds_over_the_mass_range():
     t21, t22 = ts("2.1"), ts("2.2")
     assert t21 < t22 and t21 == pytest.approx(0.58, abs=0.03) and t22 == pytest.approx(0.80, abs=0.03)
     assert ts("2.2", 0.05) < 1.0
+
+
+def test_specht_200_hz_is_plenty_for_poles_at_minus_16():
+    from maglev.labs.compute import simulate_value
+
+    s = text("specht-2025-estados")
+    assert "80 vezes" in s and "(2,5 Hz)" in s
+    base = cfg("specht-state-feedback")
+    assert base.sampling.f0 == pytest.approx(2000.0)  # the "from 2 kHz" of the prompt
+    slow = cfg("specht-state-feedback", sampling__f0=200.0)
+    t_fast = simulate_value(base, "settling_time(x)", 2.0, [1.0, 2.0], 0.0)
+    t_slow = simulate_value(slow, "settling_time(x)", 2.0, [1.0, 2.0], 0.0)
+    assert abs(t_slow - t_fast) / t_fast < 0.02
+    lam = maglev.design_report(base).gains["lambda_d"]
+    assert abs(lam) / (2 * math.pi) == pytest.approx(2.5, abs=0.1)
+    assert 200.0 / (abs(lam) / (2 * math.pi)) == pytest.approx(80, rel=0.05)
