@@ -51,7 +51,8 @@ def test_pabst1_contact_time_predicted_from_the_unstable_pole():
     assert lam2 == pytest.approx(-100.0 * COMPUTATIONS["hover_acceleration"](c), rel=1e-6)  # the answer's recipe
     lam = math.sqrt(lam2)
     assert lam == pytest.approx(31.3, abs=0.1)
-    t_pred = math.acosh((0.0199 - p.x_min) / 1e-4) / lam
+    t_pred = math.acosh((x_e - p.x_min) / 1e-4) / lam  # delta x from -0.1 mm to D/2 - x_e
+    assert "16{,}83" in s and "16.83" in s and (x_e - p.x_min) * 1e3 == pytest.approx(16.83)
     t_sim = COMPUTATIONS["contact_time"](c)
     assert round(t_pred, 2) == 0.19 and round(t_sim, 2) == 0.17
     assert abs(t_pred - t_sim) / t_sim < 0.15  # the prediction question's tolerance
