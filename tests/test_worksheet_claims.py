@@ -320,3 +320,16 @@ def test_specht_200_hz_is_plenty_for_poles_at_minus_16():
     lam = maglev.design_report(base).gains["lambda_d"]
     assert abs(lam) / (2 * math.pi) == pytest.approx(2.5, abs=0.1)
     assert 200.0 / (abs(lam) / (2 * math.pi)) == pytest.approx(80, rel=0.05)
+
+
+def test_pabst2_the_stokes_pole_is_some_30000_times_slower_than_the_unstable_one():
+    s = text("pabst-2-modelagem")
+    assert "9{,}84\\\\times10^{-4}" in s and "30 000 vezes" in s and "1{,}72\\times10^{-5}" in s
+    c = cfg("pabst-pid")
+    p = PabstParams.from_config(c.plant)
+    assert p.eta == pytest.approx(1.72e-5)
+    pole = COMPUTATIONS["stokes_pole"](c)
+    assert pole == pytest.approx(3 * math.pi * p.eta * p.D / p.m) and pole == pytest.approx(9.84e-4, rel=0.002)
+    assert pole / (2 * math.pi) == pytest.approx(1.57e-4, rel=0.005)
+    unstable = math.sqrt(2 * (p.g - p.f_e / p.m) / 0.02)
+    assert unstable / pole == pytest.approx(30000, rel=0.1)
