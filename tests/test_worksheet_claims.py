@@ -333,3 +333,18 @@ def test_pabst2_the_stokes_pole_is_some_30000_times_slower_than_the_unstable_one
     assert pole / (2 * math.pi) == pytest.approx(1.57e-4, rel=0.005)
     unstable = math.sqrt(2 * (p.g - p.f_e / p.m) / 0.02)
     assert unstable / pole == pytest.approx(30000, rel=0.1)
+
+
+def test_pabst4_the_incremental_form_keeps_the_saturated_output():
+    """The text says the lab's incremental form stores the saturated v as u[n-1] (no windup) and
+    Discretization 1 integrates conditionally: on a 20 -> 40 mm reference with the voltage limit
+    hit, both forms leave no lasting saturation and settle at 40 mm."""
+    s = text("pabst-4-controle-discreto")
+    assert "integração condicional" in s and "saída já saturada" in s
+    for disc in (1, 2):
+        r = maglev.simulate("pabst-pid", duration=1.0, overrides={
+            "inner.discretization": disc, "reference.kind": "constant", "reference.mean": 0.04, "initial.x": 0.02})
+        v = r.signals["v"]
+        assert np.max(np.abs(v)) == pytest.approx(50.0)  # the limit is hit
+        m = window(r, 0.6)
+        assert np.max(np.abs(v[m])) < 49.0 and abs(np.mean(r.signals["x"][m]) - 0.04) < 1e-4
