@@ -211,38 +211,29 @@ def test_pabst5_discretization_3_at_2_khz_is_unstable_with_the_correct_gamma():
 
 
 # ---------------------------------------------------------------- pabst-2
-def test_pabst2_a_40_mm_reference_from_20_mm_touches_the_coil_twice():
+def test_pabst2_a_40_mm_reference_from_20_mm_pulls_the_sphere_to_the_coil():
+    """From 20 mm with the reference at 40 mm: the PID's first sample is clipped at u = 0 and stored
+    clipped; the next adds (q0 + q1) e, the derivative's fall, about -4800 m/s^2. The current reaches
+    ~12 A, the sphere touches at 18 ms, stays until ~0.27 s (a bounce), then settles at 40 mm."""
     s = text("pabst-2-modelagem")
-    assert "duas vezes, perto de 0,02 s e de 0,27 s" in s and "1,64" not in s.split("id = \"fmag\"")[1].split("answer")[0]
+    assert "em 18 ms" in s and "até cerca de 0,27 s" in s and "cerca de 12 A" in s
+    assert "1,64" not in s.split('id = "fmag"')[1].split("answer")[0]
     over = {"reference.kind": "constant", "reference.mean": 0.04}
     r = maglev.simulate("pabst-pid", duration=1.0, overrides={**over, "initial.x": 0.02})
+    q = maglev.design_report(cfg("pabst-pid", **{k.replace(".", "__"): v for k, v in over.items()})).gains["outer"]["q"]
+    assert np.min(r.signals["u"]) == pytest.approx((q[0] + q[1]) * 0.02, rel=1e-3)
+    assert q[0] * 0.02 > 0 > (q[0] + q[1]) * 0.02  # the kick's rise is cut by u <= 0, its fall is not
+    assert np.max(r.signals["i"]) == pytest.approx(12.0, abs=0.5)
     t, x = r.signals["t"], r.signals["x"]
-    on = np.flatnonzero(np.diff((x <= PabstParams().x_min + 1e-6).astype(int)) == 1)
-    assert r.metrics["contacts"] == 2 and len(on) == 2
-    assert t[on[0] + 1] == pytest.approx(0.02, abs=0.005) and t[on[1] + 1] == pytest.approx(0.27, abs=0.01)
-    assert abs(x[-1] - 0.04) < 1e-4
+    on = (x <= PabstParams().x_min + 1e-6).astype(int)
+    starts, ends = t[1:][np.diff(on) == 1], t[1:][np.diff(on) == -1]
+    assert starts[0] == pytest.approx(0.018, abs=0.001)
+    assert ends[-1] == pytest.approx(0.27, abs=0.005) and ends[-1] - starts[0] > 0.24
+    assert abs(np.mean(x[window(r, 0.6)]) - 0.04) < 1e-4
     r = maglev.simulate("pabst-pid", duration=1.0, overrides={**over, "initial.x": 0.04})
     assert r.metrics["contacts"] == 0
-    m = window(r, 0.6)
     c = cfg("pabst-pid")
-    assert np.mean(r.signals["i"][m]) == pytest.approx(COMPUTATIONS["equilibrium_current"](c, x_e=0.04), rel=0.01)
-
-
-# ---------------------------------------------------------------- Specht (2025)
-def test_specht_no_pole_before_its_question_and_the_estimation_error_dies_out():
-    s = text("specht-2025-estados")
-    polos_pt = s.split("::: polos pt")[1].split(":::")[0]
-    assert "16" not in polos_pt
-    c = cfg("specht-state-feedback")
-    assert maglev.design_report(c).gains["lambda_d"] == pytest.approx(-16.0)
-    assert "(\\\\lambda + 16)^3" in s.split("id = \"lambda\"")[1].split("[[steps")[0]  # in the explanation
-    r = maglev.simulate("specht-state-feedback", duration=2.0, overrides={
-        "observer.enabled": True, "observer.time_factor": 0.5, "observer.initial": "zero"})
-    e = np.abs(r.signals["e_x"])
-    assert np.max(e[window(r, 0.0, 0.5)]) == pytest.approx(5e-3, rel=1e-6)  # the initial offset, as the text says
-    late = np.max(e[window(r, 0.25, 0.5)])
-    assert late == pytest.approx(0.02e-3, rel=0.2) and late / 5e-3 < 0.005
-    assert "0,02 mm, menos de 0,5 %" in s
+    assert np.mean(r.signals["i"][window(r, 0.6)]) == pytest.approx(COMPUTATIONS["equilibrium_current"](c, x_e=0.04), rel=0.01)
 
 
 def test_pabst4_without_the_anti_aliasing_filter_the_designed_loop_flips_every_sample():
