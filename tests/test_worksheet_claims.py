@@ -278,6 +278,8 @@ def test_pabst3_the_local_gain_halves_and_the_cascade_needs_separate_time_scales
     m = window(bad, 0.5)
     assert np.mean(np.abs(bad.signals["v"][m]) >= 0.999 * 50.0) > 0.2
     assert np.ptp(bad.signals["x"][m]) < 10e-6
+    assert "perto de 300 Hz" in s
+    assert dominant_frequency(bad.signals["t"][m], bad.signals["i"][m], f_min=20.0) == pytest.approx(300.0, rel=0.05)
     for ts in (0.025, 0.1):
         assert run(ts).metrics["P_ei"] < 0.002
 
