@@ -83,7 +83,7 @@ def live_server():
 CHROMIUM = "/usr/bin/chromium"
 ARTIFACTS = Path(__file__).resolve().parent.parent / "artifacts"
 ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-        "--disable-background-networking", "--disable-gpu-sandbox"]
+        "--disable-background-networking", "--disable-gpu-sandbox", "--disable-gpu-rasterization"]
 
 
 def loopback_context(browser, outside: list[str], width: int = 1600, height: int = 900, locale: str = "pt-BR"):

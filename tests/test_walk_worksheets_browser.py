@@ -173,6 +173,7 @@ class Walk:
 
     def open_step(self, step: str) -> dict:
         """Press the step's "Abrir esta etapa no laboratório" and wait for its own session's lab."""
+        self.log(f"step {step}: open its lab")
         old = self.frame_sid()
         sec = self.page.locator(f"section.step[data-step='{step}']")
         btn = sec.locator("button.to-lab")
@@ -190,6 +191,7 @@ class Walk:
             return st if st["viewers"] >= 1 else None
         try:
             st = _until(attached, f"step {step}: a viewer attached to session {self.sid}")
+            self.log(f"step {step}: session {self.sid[:6]}… has its viewer")
             self.lab.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
             self.lab.get_by_text("Maglev Lab").first.wait_for(timeout=WAIT_MS)
             self.lab.locator("[role=tab][title='Controlador']").first.wait_for(timeout=WAIT_MS)
@@ -567,6 +569,7 @@ def test_student_walks_every_step(ws_id, browser, server, lib):
     ctx.set_default_navigation_timeout(WAIT_MS)
     page = ctx.new_page()
     try:
+        print(f"\n{time.strftime('%H:%M:%S')} {ws_id}: the worksheet page", flush=True)
         page.goto(f"{server.base}/worksheet/{ws_id}?lang=pt")
         page.locator("#student-name").fill(STUDENT)
         page.get_by_role("button", name="Salvar").click()
