@@ -569,8 +569,8 @@ class LabView:
         ses = self.session
         self._measure_stamp = None
         self._handles["measure_md"] = g.add_markdown(self._L("measure_wait"))
-        t0 = g.add_number(self._L("window_from"), 0.0, min=0.0, step=0.01)
-        t1 = g.add_number(self._L("window_to"), 0.0, min=0.0, step=0.01, hint=self._L("window_to_hint"))
+        t0 = g.add_number(self._L("window_from"), 0.0, min=0.0, step=0.001)  # 1 ms: a window like 0.12-0.165 s (pabst-1) was rounded to 0.16
+        t1 = g.add_number(self._L("window_to"), 0.0, min=0.0, step=0.001, hint=self._L("window_to_hint"))
         self._handles["window_from"], self._handles["window_to"] = t0, t1
         b = g.add_button_group(self._L("window"), (self._L("window_set"), self._L("window_now"), self._L("window_all")))
         self._handles["window_buttons"] = b
@@ -654,10 +654,10 @@ class LabView:
         xs = _fmt(x * 1e3 if x is not None else None, lang=self.lang) + " mm"
         xrs = _fmt(xr * 1e3 if xr is not None else None, lang=self.lang) + " mm"
         text = (f"{self._L('status')}: <b style='color:{color}' data-status='{st}'>{word}</b>  \n"
-                f"t = {_fmt(ses.sim.time, 5, lang=self.lang)} s · x = {xs} · x_ref = {xrs}  \n"
-                f"i = {_fmt(r.get('i'), lang=self.lang)} A · v = {_fmt(r.get('v'), lang=self.lang)} V")
-        if not ses.conceal_design:  # u at rest is the hover acceleration a question may ask to compute
-            text += f" · u = {_fmt(r.get('u'), lang=self.lang)}"
+                f"t = {_fmt(ses.sim.time, 5, lang=self.lang)} s · x = {xs} · x_ref = {xrs}")
+        if not ses.conceal_design:  # at rest i, v and u are the equilibrium values questions ask to compute
+            text += (f"  \ni = {_fmt(r.get('i'), lang=self.lang)} A · v = {_fmt(r.get('v'), lang=self.lang)} V"
+                     f" · u = {_fmt(r.get('u'), lang=self.lang)}")
         if ses.cpu_limited and ses.running:
             text += f"  \n<span data-cpu-limited='1'>{self._L('cpu_limited', pct=f'{ses.speed:.0%}')}</span>"
         return text
