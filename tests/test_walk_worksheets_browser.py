@@ -350,7 +350,9 @@ class Walk:
         """The Projeto tab once its design is computed (or after a minute of "calculando o projeto…")."""
         self.tab("Projeto")
         try:
-            self.lab.get_by_text("Polos de malha fechada").first.wait_for(timeout=60_000)
+            # the test's server designs in its own threads (design_process=False), slower than the
+            # service's design process under the walk's load: up to the walk's wait
+            self.lab.get_by_text("Polos de malha fechada").first.wait_for(timeout=WAIT_MS)
         except Exception:  # noqa: BLE001 - a design without poles: read what is there
             pass
         return self.lab_text()
@@ -535,7 +537,8 @@ def _shown_before(w: Walk, step) -> None:
     lab_text = w.lab_text()
     needs_design = any("painel de projeto" in (q.prompt.get("pt") or "") for q in step.questions)
     design = w.design_text() if (needs_design or any("confer" in d for d in (step.do.get("pt") if step.do else []))) else ""
-    if step.do and any("confer" in d for d in step.do.get("pt")) and "onferência" not in design:
+    concealed = any(getattr(q, "lab", None) == "conceal" for q in step.questions)
+    if step.do and any("confer" in d for d in step.do.get("pt")) and "onferência" not in design and not concealed:
         w.problem(f"step {step.id}", "the step says to open the paper check ('conferência com a tese') but the"
                   " lab's Projeto tab has none", shot=f"{ws.id}-{step.id}-projeto.png")
     for q in step.questions:
@@ -593,6 +596,11 @@ def test_student_walks_every_step(ws_id, browser, server, lib):
             _shown_before(w, step)
             for q in step.questions:
                 wrong_done = _walk_question(w, step.id, q, wrong_done)
+            if step.do and any("confer" in d for d in step.do.get("pt")) and step.questions:
+                # a concealed step shows its paper check once its questions are answered
+                if "onferência" not in w.design_text():
+                    w.problem(f"step {step.id}", "the step's questions are answered but the Projeto tab shows"
+                              " no paper check ('conferência com a tese')", shot=f"{ws_id}-{step.id}-projeto-after.png")
             # the step as the student leaves it: the question, the lab beside it
             if step.questions:
                 w.form(step.id, step.questions[-1].id).scroll_into_view_if_needed()
