@@ -233,6 +233,11 @@ class LabView:
                 if c is None:
                     convert(handle.value)
                     return
+                if c.kind == "slider" and not (handle.min <= float(handle.value) <= handle.max):
+                    # a value typed into the slider's box passes through its first digits (200 Hz is
+                    # typed 2, 20, 200): one outside the slider's range is not applied (the walk saw
+                    # f0 = 2 Hz applied and the rest of the typing lost); the box clamps it on leaving
+                    return
                 try:
                     value = convert(handle.value)
                 except ValueError as exc:
