@@ -416,6 +416,21 @@ def label_of(key: str, lang: str = "pt", cfg=None) -> str:
     return c.label(lang) if c is not None else key
 
 
+_RUN_KEYS = {"duration": ("Duração da corrida", "Run length", "s")}  # set by a step, not by a control
+
+
+def setting_text(key: str, value: Any, lang: str = "pt", cfg=None) -> str:
+    """One setting as a student reads it: ``Limite de tensão v_max: 10 V`` (never the raw key when a
+    control or a run setting names it; an unknown key is shown as ``key = value``)."""
+    c = (control_for(cfg, key) if cfg is not None else None) or any_control(key)
+    if c is not None:
+        return f"{c.label(lang)}: {c.shown(value, lang)}"
+    if key in _RUN_KEYS and isinstance(value, (int, float)):
+        pt, en, unit = _RUN_KEYS[key]
+        return f"{en if lang == 'en' else pt}: {format_number(float(value), lang)} {unit}"
+    return f"{key} = {value}"
+
+
 def controls_json(cfg) -> dict:
     """``{"controls": [{"key", "label": {"pt", "en"}, "unit", "kind", "min", "max", "step", "choices", ...}]}``."""
     items = []

@@ -266,3 +266,13 @@ def test_a_reproduction_holding_answers_is_shown_only_after_they_are_answered(ap
         assert fb["correct"], (q, fb)
     r = c.get(url)
     assert r.status_code == 200 and "<table>" in r.json()["html"]
+
+
+def test_a_steps_settings_are_shown_by_their_labels_not_raw_keys(app):
+    """Issue 13: no raw configuration key on a student's screen (pabst-6 showed `outer.kind = "pd"`)."""
+    c = TestClient(app)
+    page = c.get("/worksheet/pabst-6-malha-externa?lang=pt").text
+    sets = " ".join(re.findall(r"<p class='sets'>(.*?)</p>", page, re.S))
+    assert "Controlador de posição: PD" in sets and "Tempo de acomodação externo: 50 ms" in sets
+    assert "Duração da corrida: 0,5 s" in sets
+    assert not re.search(r"\b(outer|inner|reference|limits|sampling)\.[a-z_]+", sets), sets

@@ -190,7 +190,13 @@ def _step_html(ws, ws_id: str, n: int, s: dict, lang: str) -> str:
     sid = html.escape(s["id"])
     do = "".join(f"<li><label><input type='checkbox'> {render_plain(d)}</label></li>" for d in s.get("do") or [])
     do_html = f"<div class='do'><h3>{t['do']}</h3><ul>{do}</ul></div>" if do else ""
-    sets = ", ".join(f"<code>{html.escape(k)} = {html.escape(json.dumps(v))}</code>" for k, v in s["set"].items())
+    from maglev.controls import setting_text
+
+    try:
+        cfg = ws.config(s["id"])
+    except Exception:  # noqa: BLE001 - a step whose settings do not build: its labels without the plant
+        cfg = None
+    sets = "; ".join(f"<span class='set'>{html.escape(setting_text(k, v, lang, cfg))}</span>" for k, v in s["set"].items())
     sets_html = f"<p class='sets'>{t['settings']}: {sets}</p>" if sets else ""
     repro = ""
     if s.get("reproduce"):

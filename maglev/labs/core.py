@@ -340,7 +340,10 @@ class Worksheet:
         ok = abs(v - e) <= tol
         rel = (v - e) / abs(e) if e != 0 else None
         direction = None if abs(v - e) <= tol else ("high" if v > e else "low")
-        tol_txt = f"{q.rel_tol * 100:g} %" + (f" + {q.abs_tolerance:g} {q.unit}" if q.abs_tolerance else "")
+        from maglev.controls import format_number  # the language's decimal mark ("0,1 %" in pt-BR)
+
+        tol_txt = f"{format_number(q.rel_tol * 100, lang, 6)} %" + (
+            f" + {format_number(q.abs_tolerance, lang, 6)} {q.unit}" if q.abs_tolerance else "")
         if ok:
             msg = _MSG["ok_near" if v != e else "ok"][lang].format(tol=tol_txt)
             return Feedback(question, q.kind, True, v, e, rel, None, None, msg, None, explain, q.points)
