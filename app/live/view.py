@@ -39,7 +39,9 @@ _PLOT_COLUMNS = ("t",) + _PLOT_SIGNALS
 _UNSEEN = object()  # no value shown yet (View._seen)
 # the Measurements tab is recomputed every 2 s: 1.5-3.5 ms of CPU over a 10 s window (measured with
 # LabSession.measurements on pabst-pid), so 60 students cost ~0.1 core instead of ~0.2 at 1 Hz
-MEASURE_PERIOD = 2.0
+MEASURE_PERIOD = 2.0  # [s] the Medições panel's refresh while the student uses the lab
+MEASURE_IDLE_PERIOD = 15.0  # [s] ... and while nobody touched it for MEASURE_ACTIVE seconds
+MEASURE_ACTIVE = 120.0
 _PLOT_SCALE = np.array([1e3, 1e3, 1.0, 1.0, 1.0, 1.0])  # x in mm on its plot
 
 
@@ -707,7 +709,11 @@ class LabView:
             if now - self._last_readout >= 1.0 / self.settings.readout_rate:
                 self._last_readout = now
                 set_markdown(self._handles["readout"], self._readout_text())
-            if now - self._last_measure >= MEASURE_PERIOD:
+            # a lab a student is using refreshes its Medições every MEASURE_PERIOD, one only watched every
+            # MEASURE_IDLE_PERIOD: the panel costs ~45 ms of CPU over a 10 s window (measured: two spectra
+            # of 50k rows 26 ms, the record's copy 12 ms), so 60 sessions every 2 s would take 1.35 cores
+            period = MEASURE_PERIOD if time.monotonic() - ses.last_input < MEASURE_ACTIVE else MEASURE_IDLE_PERIOD
+            if now - self._last_measure >= period:
                 self._last_measure = now
                 stamp = (ses.record_stamp(), ses.window())
                 if stamp != self._measure_stamp:
