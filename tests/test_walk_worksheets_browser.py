@@ -50,10 +50,10 @@ STUDENT = "Aluna Teste da Silva"
 #: (unit the Medições panel shows, unit the question asks): factor a student converts with
 UNIT_FACTORS = {("mm", "m"): 1e-3, ("mN", "N"): 1e-3, ("mA", "A"): 1e-3, ("m", "mm"): 1e3, ("N", "mN"): 1e3}
 
-# The whole walk takes 75-90 min on the shared 2-core machine (4-11 min a worksheet): more than CI's
+# The whole walk takes 33 min on this 2-core machine (75-90 min at load 9-17): more than CI's
 # budget beside the rest, so it runs when asked: MAGLEV_WALK=1 .venv/bin/python -m pytest -q
-# tests/test_walk_worksheets_browser.py (-k <worksheet id> for one). It does not pass yet: issue 11's
-# closing note lists what it found.
+# tests/test_walk_worksheets_browser.py (-k <worksheet id> for one). All 9 passed on 2026-12-16
+# (2.2-10 min a worksheet, 33 min in all, with chromium's GPU rasterization off: tests/conftest.py).
 pytestmark = [pytest.mark.browser, pytest.mark.slow,
               pytest.mark.skipif(os.environ.get("MAGLEV_WALK") != "1",
                                  reason="the worksheet walk (75-90 min) runs with MAGLEV_WALK=1"),
