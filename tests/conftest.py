@@ -128,3 +128,14 @@ def issued_lab(base: str, preset: str = "pabst-pid") -> tuple[str, dict]:
     sid = r.headers["location"].split("#")[0].split("?")[0].rsplit("/", 1)[-1]
     cookie = "; ".join(f"{k}={v}" for k, v in r.cookies.items())
     return sid, ({"Cookie": cookie} if cookie else {})
+
+
+def until(pred, what: str, timeout: float, every: float = 0.2):
+    """Poll ``pred`` until it returns something true (returned) or fail naming ``what`` after ``timeout`` s."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        got = pred()
+        if got:
+            return got
+        time.sleep(every)
+    raise AssertionError(f"{what}: not within {timeout:g} s")

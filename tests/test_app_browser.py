@@ -21,7 +21,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, browser_headers, loopback_context, warm_core
+from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, browser_headers, loopback_context, warm_core, until
 
 
 pytestmark = [pytest.mark.browser,
@@ -40,13 +40,7 @@ WAIT_MS = 120_000  # any wait on the page: a deadline for a loaded machine, not 
 
 
 def _until(pred, what: str, timeout: float = WAIT_MS / 1000, every: float = 0.2):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        got = pred()
-        if got:
-            return got
-        time.sleep(every)
-    raise AssertionError(f"{what}: not within {timeout:g} s")
+    return until(pred, what, timeout, every)  # this file's default wait
 
 
 def _tab(page, name: str):

@@ -37,7 +37,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, loopback_context
+from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, loopback_context, until
 
 LABS = Path(__file__).resolve().parent.parent / "labs"
 WORKSHEETS = sorted(p.stem for p in LABS.glob("*.md"))  # file stem = worksheet id (checked below)
@@ -91,13 +91,7 @@ def server(lib, tmp_path_factory):
 # helpers
 # ---------------------------------------------------------------------------------------------
 def _until(pred, what: str, timeout: float = WAIT_S, every: float = 0.3):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        got = pred()
-        if got:
-            return got
-        time.sleep(every)
-    raise AssertionError(f"{what}: not within {timeout:g} s")
+    return until(pred, what, timeout, every)  # this file's default wait
 
 
 def pt_number(v: float, digits: int = 6) -> str:
