@@ -148,7 +148,14 @@ def test_runs_read_only_as_any_uid_and_keeps_answers(engine, image):
         first_simulate = time.monotonic() - t0
         assert r.status_code == 200 and r.json()["status"] == "tracking", r.text[:500]
         print(f"first /api/simulate {first_simulate * 1000:.0f} ms")
-        assert first_simulate < 10  # baked kernels, not a cold compile (~20-60 s here)
+        # baked kernels, not a cold compile (~20-60 s here). Not a time limit (the first run also starts a
+        # niced compute process while the service computes the worksheets' values: 8.7 s here, 12 s in a CI
+        # run): numba writes a kernel it compiled as a file in the /tmp mirror of the read-only cache
+        # (maglev/_kernel_cache.py), where the baked ones are only links.
+        find = "find /tmp -path '*maglev-lab-numba*' -type"
+        linked = engine("exec", name, "sh", "-c", f"{find} l").stdout.split()
+        compiled = engine("exec", name, "sh", "-c", f"{find} f").stdout.split()
+        assert linked and not compiled, f"compiled in the container, not baked: {compiled}"
         # an answer, stored on the volume. The first one waits for the worksheets' expected values, which
         # the service computes at start (seconds; 80 s on the shared 2-core machine under load 15)
         c = httpx.Client(base_url=base, timeout=600)
