@@ -39,3 +39,38 @@ def test_every_name_a_design_report_gives_is_translated():
     assert _pole({"re": -16.0, "im": -1.339e-4}, "pt") == "-16"  # eigen-solver round-off: a real pole
     assert _pole({"re": -1.25, "im": 3.5}, "pt") == "-1,25+3,5j"
     assert _pole({"re": -1.25, "im": -3.5}, "en") == "-1.25−3.5j"
+
+
+ENGLISH = re.compile(r"\b(the|of|from|with|is|and|not|gain|pole|printed|ours|right|free|term|coefficient|observer|"
+                     r"bandwidth|inner|loop|filter|table|section|figure|theorem|start|rounding|misprint)\b", re.I)
+
+
+def test_the_paper_check_speaks_portuguese():
+    """Every entry of every source's paper check has its quantity, place and note in pt-BR too (the lab's
+    Projeto tab and the worksheet pages show them), and the design panel picks the student's language."""
+    from types import SimpleNamespace
+
+    from app.live.i18n import _T
+    from app.live.view import LabView
+    from maglev.config import load_config
+    from maglev.engine import make_model
+
+    seen = 0
+    for preset in ("pabst-pid", "specht-observer", "elias-ts-fuzzy"):
+        entries = make_model(load_config(preset)).design().paper_check
+        assert entries, preset
+        for e in entries:
+            for name in ("quantity", "where", "note"):
+                en, pt = e.text(name, "en"), e.text(name, "pt")
+                assert bool(en) == bool(pt), (preset, e.quantity, name)
+                assert not ENGLISH.search(pt), (preset, e.quantity, name, pt)
+            seen += 1
+        doc = [dict(vars(e)) for e in entries]
+        for lang, k in (("pt", 0), ("en", 1)):
+            stub = SimpleNamespace(lang=lang, _L=lambda key, _k=k: _T[key][_k])
+            table = "\n".join(LabView._paper_check_lines(stub, doc))
+            first = entries[0]
+            assert first.text("quantity", lang).replace("|", "\\|") in table
+            wrong = [e for e in entries if not e.agrees][:1]
+            assert not wrong or wrong[0].text("note", lang)[:40] in table
+    assert seen > 60

@@ -221,7 +221,7 @@ def test_table_3_reproduction_runs_the_thesis_start_and_table_2_is_unchanged_by_
     tab = reproduce("pabst-table-3", load_config("pabst-pid"))
     cells = {e.quantity: e.computed for e in paper_check()}
     for row in tab["rows"]:
-        kind, f0 = row[0], row[1]
+        kind, f0 = row[0]["en"], row[1]
         assert row[6] == cells[f"Table 3 P_ex, {kind}, f0 = {f0:g} kHz"]
     # the current loop alone has no prefilter and no x filter, and i(0) = 0: the zero start changes no P_ei
     for f0 in (1000, 2000):

@@ -481,8 +481,8 @@ class LabView:
             comp = e.get("computed")
             ours = format_number(comp, L, 5) if isinstance(comp, (int, float)) and not isinstance(comp, bool) else str(comp)
             unit = e.get("unit") or ""
-            note = (e.get("note") or "").replace("|", "/")
-            q = str(e.get("quantity", "")).replace("|", chr(92) + "|")  # a |z| would split the table's cell
+            note = (_entry_text(e, "note", L) or "").replace("|", "/")
+            q = str(_entry_text(e, "quantity", L) or "").replace("|", chr(92) + "|")  # a |z| would split the cell
             out.append(f"| {mark} | {q} | {printed} {unit} | {ours} {unit} | {note} |")
         return out
 
@@ -871,6 +871,11 @@ class LabView:
             ok = np.isfinite(w) & np.isfinite(m) & (w > 0)
             if ok.sum() >= 2:
                 self._plots["bode"].data = (w[ok], m[ok])
+
+
+def _entry_text(entry: dict, name: str, lang: str) -> str:
+    """A paper check entry's ``quantity`` or ``note`` in ``lang`` (its ``*_pt`` field in pt-BR)."""
+    return (entry.get(f"{name}_pt") if lang == "pt" else None) or entry.get(name) or ""
 
 
 def _pole(p, lang: str = "pt") -> str | None:

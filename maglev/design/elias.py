@@ -312,32 +312,54 @@ def paper_check(model: TSModel) -> list[PaperEntry]:
     E: list[PaperEntry] = []
     p = model.params
     lam_mu_2 = p.lam * p.mu / 2.0
-    E.append(PaperEntry.check("A_{1..4}[2,1] = max z1", "40.7680", model.zmax[0], "1/s^2", "section 4"))
-    E.append(PaperEntry.check("A_{5..8}[2,1] = min z1", "27.6024", model.zmin[0], "1/s^2", "section 4"))
-    E.append(PaperEntry.check("B_{1,2,5,6}[2] * m = -λμ/2 min z2", "-0.2722", -lam_mu_2 * model.zmin[1], "A^-2 m/s^2 kg", "section 4"))
-    E.append(PaperEntry.check("B_{3,4,7,8}[2] * m = -λμ/2 max z2", "-0.46", -lam_mu_2 * model.zmax[1], "A^-2 m/s^2 kg", "section 4"))
-    E.append(PaperEntry.check("E_{1,3,5,7}[2] * m = max z3", "0.3098", model.zmax[2], "1", "section 4"))
-    E.append(PaperEntry.check("E_{2,4,6,8}[2] * m = min z3", "-0.1664", model.zmin[2], "1", "section 4"))
+    E.append(PaperEntry.check(("A_{1..4}[2,1] = max z1", "A_{1..4}[2,1] = máx z1"),
+                              "40.7680", model.zmax[0], "1/s^2", "section 4"))
+    E.append(PaperEntry.check(("A_{5..8}[2,1] = min z1", "A_{5..8}[2,1] = mín z1"),
+                              "27.6024", model.zmin[0], "1/s^2", "section 4"))
+    E.append(PaperEntry.check(("B_{1,2,5,6}[2] * m = -λμ/2 min z2", "B_{1,2,5,6}[2] * m = -λμ/2 mín z2"),
+                              "-0.2722", -lam_mu_2 * model.zmin[1], "A^-2 m/s^2 kg", "section 4"))
+    E.append(PaperEntry.check(("B_{3,4,7,8}[2] * m = -λμ/2 max z2", "B_{3,4,7,8}[2] * m = -λμ/2 máx z2"),
+                              "-0.46", -lam_mu_2 * model.zmax[1], "A^-2 m/s^2 kg", "section 4"))
+    E.append(PaperEntry.check(("E_{1,3,5,7}[2] * m = max z3", "E_{1,3,5,7}[2] * m = máx z3"),
+                              "0.3098", model.zmax[2], "1", "section 4"))
+    E.append(PaperEntry.check(("E_{2,4,6,8}[2] * m = min z3", "E_{2,4,6,8}[2] * m = mín z3"),
+                              "-0.1664", model.zmin[2], "1", "section 4"))
     E.append(PaperEntry.check("A[2,2] * m = -k", "-0.001", -p.friction, "N s/m", "section 4"))
     for th in ("2.1", "2.2"):
         Kp = PRINTED_GAINS[th]
         st = local_stability(model, Kp, model.masses[0], model.masses[-1])
         g = certified_gamma(model, Kp)
         ok = math.isfinite(g) and g <= 0.7071 * (1 + 1e-3)
-        E.append(PaperEntry(quantity=f"Table 1 (Theorem {th}): γ certified by eq. 3 with the printed gains",
-                            paper="0.7071", computed=g, agrees=bool(ok), where="Table 1, eq. 3",
-                            note=("a condition, not a printed number: 0.7071 is the specified γ, the value is the smallest γ "
-                                  "eq. 3 admits with the printed gains fixed; agrees = the printed gains meet the specification")
-                            if ok else (
-                                f"with the printed gains fixed, the smallest γ satisfying eq. 3 over both mass vertices "
-                                f"is {g:.4g}" + (" (no common Lyapunov matrix exists)" if not math.isfinite(g) else "")
-                                + f"; every local closed loop is {'stable' if st['stable'] else 'NOT stable'} over the mass "
-                                  f"range (least stable eigenvalue {st['max_real']:.4g} 1/s). The printed gains do not "
-                                  "certify γ = 0.7071; they may be rounded or come from a different C or γ placement")))
+        gs, ms = f"{g:.4g}", f"{st['max_real']:.4g}"
+        if ok:
+            note = ("a condition, not a printed number: 0.7071 is the specified γ, the value is the smallest γ eq. 3 admits"
+                    " with the printed gains fixed; agrees = the printed gains meet the specification",
+                    "uma condição, não um número impresso: 0,7071 é o γ especificado, o valor é o menor γ que a eq. 3"
+                    " admite com os ganhos impressos fixos; confere = os ganhos impressos cumprem a especificação")
+        else:
+            finite = math.isfinite(g)
+            note = (f"with the printed gains fixed, the smallest γ satisfying eq. 3 over both mass vertices is {gs}"
+                    + ("" if finite else " (no common Lyapunov matrix exists)")
+                    + f"; every local closed loop is {'stable' if st['stable'] else 'NOT stable'} over the mass range"
+                      f" (least stable eigenvalue {ms} 1/s). The printed gains do not certify γ = 0.7071; they may be"
+                      " rounded or come from a different C or γ placement",
+                    f"com os ganhos impressos fixos, o menor γ que satisfaz a eq. 3 nos dois vértices de massa é"
+                    f" {gs.replace('.', ',')}" + ("" if finite else " (não existe matriz de Lyapunov comum)")
+                    + f"; cada malha fechada local é {'estável' if st['stable'] else 'NÃO estável'} na faixa de massa"
+                      f" (autovalor menos estável {ms.replace('.', ',')} 1/s). Os ganhos impressos não certificam"
+                      " γ = 0,7071; podem estar arredondados ou vir de outro C ou outra posição de γ")
+        E.append(PaperEntry.make((f"Table 1 (Theorem {th}): γ certified by eq. 3 with the printed gains",
+                                  f"Tabela 1 (Teorema {th}): γ certificado pela eq. 3 com os ganhos impressos"),
+                                 "0.7071", g, bool(ok), where="Table 1, eq. 3", note=note))
         if th == "2.2":
             kk = float(np.max(np.sum(Kp ** 2, axis=1)))
-            E.append(PaperEntry(quantity="Table 1 (Theorem 2.2): max K K' < β/σ^2", paper="5000", computed=kk,
-                                agrees=kk < 5000.0, where="Theorem 2.2",
-                                note="a condition: 5000 = β/σ^2 from the specified β = 200, σ = 0.2; the value is the largest "
-                                     "K_r K_r' of Table 1" + ("" if kk < 5000 else "; the printed gains exceed the bound")))
+            over = kk >= 5000.0
+            E.append(PaperEntry.make(("Table 1 (Theorem 2.2): max K K' < β/σ^2", "Tabela 1 (Teorema 2.2): max K K' < β/σ^2"),
+                                     "5000", kk, not over, where="Theorem 2.2",
+                                     note=("a condition: 5000 = β/σ^2 from the specified β = 200, σ = 0.2; the value is"
+                                           " the largest K_r K_r' of Table 1" + ("; the printed gains exceed the bound"
+                                                                                 if over else ""),
+                                           "uma condição: 5000 = β/σ^2 dos β = 200, σ = 0,2 especificados; o valor é o"
+                                           " maior K_r K_r' da Tabela 1" + ("; os ganhos impressos passam do limite"
+                                                                            if over else ""))))
     return E

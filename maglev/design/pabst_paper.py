@@ -12,7 +12,7 @@ import math
 from functools import lru_cache
 
 from maglev.design import cascade as dc
-from maglev.design.report import PaperEntry
+from maglev.design.report import PaperEntry, pt_number
 from maglev.linear import G_vi, G_xi, cutoff_frequency, gxi_gain, monic_first_order, passband_gain_db
 from maglev.plant import PabstParams
 
@@ -35,96 +35,148 @@ def _paper_check(p: PabstParams) -> tuple[PaperEntry, ...]:
     x_e = p.x_min
     out: list[PaperEntry] = []
     add = out.append
+    n = pt_number
 
     # --- eq. 74 and Figures 14-15 -----------------------------------------------------------
     gvi, gxi = G_vi(p, x_e), G_xi(p, x_e)
     k_vi, p_vi = monic_first_order(gvi)
     k_xi, _ = monic_first_order(gxi)
-    add(PaperEntry.check("G_vi gain 1/L(D/2)", "16,211", k_vi, "1/H", "eq. 74"))
-    add(PaperEntry.check("G_vi, G_xi pole R/L(D/2)", "8,1055", p_vi, "rad/s", "eq. 74"))
-    add(PaperEntry.check("G_xi gain 2 sqrt(mgk)/(x_e L)", "1,2781", k_xi, "A/m", "eq. 74"))
-    note_fc = ("the thesis's cut-off is the 3.0 dB point (not the corner R/(2 pi L) = {:.4f} Hz, which is 3.01 dB"
-               " down)").format(p_vi / TWO_PI)
-    add(PaperEntry.check("G_vi cut-off (-3 dB)", "1,287", cutoff_frequency(gvi, "lowpass") / TWO_PI, "Hz",
-                         "Figure 14", note_fc))
-    add(PaperEntry.check("G_xi cut-off (-3 dB)", "1,293", cutoff_frequency(gxi, "highpass") / TWO_PI, "Hz",
-                         "Figure 15", note_fc))
-    add(PaperEntry.check("G_vi pass-band gain", "6,021", passband_gain_db(gvi, "lowpass"), "dB", "Figure 14"))
-    add(PaperEntry.check("G_xi pass-band gain", "2,131", passband_gain_db(gxi, "highpass"), "dB", "Figure 15"))
-    add(PaperEntry.check("high-frequency gain of G_xi with buoyancy in eq. 60", "1,2781", gxi_gain(p, x_e, True),
-                         "A/m", "eq. 70 vs eq. 60",
-                         "eq. 70 writes sqrt(m g k), leaving out the buoyancy that eq. 60 keeps; with it the gain is"
-                         f" {gxi_gain(p, x_e, True):.5f}. Both follow their own assumption; the model keeps buoyancy"))
+    add(PaperEntry.check(("G_vi gain 1/L(D/2)", "ganho de G_vi 1/L(D/2)"), "16,211", k_vi, "1/H", "eq. 74"))
+    add(PaperEntry.check(("G_vi, G_xi pole R/L(D/2)", "polo de G_vi e G_xi R/L(D/2)"), "8,1055", p_vi, "rad/s", "eq. 74"))
+    add(PaperEntry.check(("G_xi gain 2 sqrt(mgk)/(x_e L)", "ganho de G_xi 2 sqrt(mgk)/(x_e L)"), "1,2781", k_xi, "A/m",
+                         "eq. 74"))
+    note_fc = (f"the thesis's cut-off is the 3.0 dB point (not the corner R/(2 pi L) = {p_vi / TWO_PI:.4f} Hz, which is"
+               " 3.01 dB down)",
+               f"a frequência de corte da tese é o ponto de 3,0 dB (não o canto R/(2 pi L) = {n(p_vi / TWO_PI, '.4f')} Hz,"
+               " que fica 3,01 dB abaixo)")
+    add(PaperEntry.check(("G_vi cut-off (-3 dB)", "frequência de corte de G_vi (-3 dB)"), "1,287",
+                         cutoff_frequency(gvi, "lowpass") / TWO_PI, "Hz", "Figure 14", note_fc))
+    add(PaperEntry.check(("G_xi cut-off (-3 dB)", "frequência de corte de G_xi (-3 dB)"), "1,293",
+                         cutoff_frequency(gxi, "highpass") / TWO_PI, "Hz", "Figure 15", note_fc))
+    add(PaperEntry.check(("G_vi pass-band gain", "ganho de G_vi na banda passante"), "6,021",
+                         passband_gain_db(gvi, "lowpass"), "dB", "Figure 14"))
+    add(PaperEntry.check(("G_xi pass-band gain", "ganho de G_xi na banda passante"), "2,131",
+                         passband_gain_db(gxi, "highpass"), "dB", "Figure 15"))
+    g_b = gxi_gain(p, x_e, True)
+    add(PaperEntry.check(("high-frequency gain of G_xi with buoyancy in eq. 60",
+                          "ganho de G_xi em alta frequência com o empuxo da eq. 60"), "1,2781", g_b, "A/m",
+                         "eq. 70 vs eq. 60",
+                         ("eq. 70 writes sqrt(m g k), leaving out the buoyancy that eq. 60 keeps; with it the gain is"
+                          f" {g_b:.5f}. Both follow their own assumption; the model keeps buoyancy",
+                          "a eq. 70 escreve sqrt(m g k), sem o empuxo que a eq. 60 mantém; com ele o ganho é"
+                          f" {n(g_b, '.5f')}. Cada uma segue a sua hipótese; o modelo mantém o empuxo")))
 
     # --- section 3.2.1: inner loop -------------------------------------------------------------
     inner = dc.design_inner(p, 10e-3, 100.0, x_e)
     zp, wp = 0.62781, 637.14
     bw_printed = dc.bandwidth_second_order(zp, wp) / TWO_PI
+    t_printed = 4 / (zp * wp) * 1e3
     note_pair = (f"t_a = 4/(zeta w_n) = 10 ms and f_b = 100 Hz give zeta = {inner.zeta:.5f}, w_n = {inner.wn:.2f} rad/s;"
-                 f" the printed pair keeps the settling time (4/(zeta w_n) = {4 / (zp * wp) * 1e3:.3f} ms) but its"
-                 f" bandwidth is {bw_printed:.1f} Hz, not 100 Hz: ours is right")
-    add(PaperEntry.check("inner zeta", "0,62781", inner.zeta, "", "section 3.2.1", note_pair))
-    add(PaperEntry.check("inner w_n", "637,14", inner.wn, "rad/s", "section 3.2.1", note_pair))
-    add(PaperEntry.check("anti-aliasing tau_f = 1/w_b", "1,5915e-3", inner.tau_f, "s", "section 3.2.1"))
+                 f" the printed pair keeps the settling time (4/(zeta w_n) = {t_printed:.3f} ms) but its"
+                 f" bandwidth is {bw_printed:.1f} Hz, not 100 Hz: ours is right",
+                 f"t_a = 4/(zeta w_n) = 10 ms e f_b = 100 Hz dão zeta = {n(inner.zeta, '.5f')},"
+                 f" w_n = {n(inner.wn, '.2f')} rad/s; o par impresso mantém o tempo de acomodação"
+                 f" (4/(zeta w_n) = {n(t_printed, '.3f')} ms), mas a sua largura de banda é {n(bw_printed, '.1f')} Hz,"
+                 " não 100 Hz: o nosso está certo")
+    add(PaperEntry.check(("inner zeta", "zeta da malha interna"), "0,62781", inner.zeta, "", "section 3.2.1", note_pair))
+    add(PaperEntry.check(("inner w_n", "w_n da malha interna"), "637,14", inner.wn, "rad/s", "section 3.2.1", note_pair))
+    add(PaperEntry.check(("anti-aliasing tau_f = 1/w_b", "anti-aliasing tau_f = 1/w_b"), "1,5915e-3", inner.tau_f, "s",
+                         "section 3.2.1"))
     note_g = ("follows from the wrong (zeta, w_n) pair above; eqs. 77-78 with the printed pair give the printed"
-              " value (see the entry 'from the printed zeta, w_n'), so the gain algebra is right")
-    add(PaperEntry.check("inner K_p", "196,43", inner.kp, "V/A", "section 3.2.1", note_g))
-    add(PaperEntry.check("inner T_i", "2,4644e-3", inner.ti, "s", "section 3.2.1", note_g))
-    add(PaperEntry.check("inner T_d", "1,0813e-3", inner.td, "s", "section 3.2.1", note_g))
+              " value (see the entry 'from the printed zeta, w_n'), so the gain algebra is right",
+              "decorre do par (zeta, w_n) errado acima; as eqs. 77-78 com o par impresso dão o valor impresso"
+              " (veja a linha 'com zeta, w_n impressos'): a álgebra dos ganhos está certa")
+    add(PaperEntry.check(("inner K_p", "K_p da malha interna"), "196,43", inner.kp, "V/A", "section 3.2.1", note_g))
+    add(PaperEntry.check(("inner T_i", "T_i da malha interna"), "2,4644e-3", inner.ti, "s", "section 3.2.1", note_g))
+    add(PaperEntry.check(("inner T_d", "T_d da malha interna"), "1,0813e-3", inner.td, "s", "section 3.2.1", note_g))
     # the thesis's algebra, fed with its own printed inputs (zeta, w_n and the rounded tau_f)
     kp2, ti2, td2 = dc.inner_gains(p, zp, wp, 1.5915e-3, x_e)
-    add(PaperEntry.check("inner K_p from the printed zeta, w_n", "196,43", kp2, "V/A", "eqs. 77-78"))
-    add(PaperEntry.check("inner T_i from the printed zeta, w_n", "2,4644e-3", ti2, "s", "eqs. 77-78"))
-    add(PaperEntry.check("inner T_d from the printed zeta, w_n", "1,0813e-3", td2, "s", "eqs. 77-78"))
-    add(PaperEntry.check("Nyquist limit of the inner loop 2 f_b", "200,0", 2 * 100.0, "Hz", "section 3.2.1"))
+    for sym, printed, v, unit in (("K_p", "196,43", kp2, "V/A"), ("T_i", "2,4644e-3", ti2, "s"),
+                                  ("T_d", "1,0813e-3", td2, "s")):
+        add(PaperEntry.check((f"inner {sym} from the printed zeta, w_n", f"{sym} da malha interna com zeta, w_n impressos"),
+                             printed, v, unit, "eqs. 77-78"))
+    add(PaperEntry.check(("Nyquist limit of the inner loop 2 f_b", "limite de Nyquist da malha interna 2 f_b"), "200,0",
+                         2 * 100.0, "Hz", "section 3.2.1"))
 
     # --- eq. 94 ------------------------------------------------------------------------------
-    add(PaperEntry.check("Stokes pole 3 pi eta D / m", "9,8368e-4", p.stokes_pole, "rad/s", "eq. 94"))
-    add(PaperEntry.check("Stokes corner frequency", "1,5660e-4", p.stokes_pole / TWO_PI, "Hz", "eq. 94",
-                         f"9.8368e-4 rad/s / (2 pi) = {p.stokes_pole / TWO_PI:.4e} Hz: ours is right"))
+    add(PaperEntry.check(("Stokes pole 3 pi eta D / m", "polo de Stokes 3 pi eta D / m"), "9,8368e-4", p.stokes_pole,
+                         "rad/s", "eq. 94"))
+    f_s = p.stokes_pole / TWO_PI
+    add(PaperEntry.check(("Stokes corner frequency", "frequência de canto de Stokes"), "1,5660e-4", f_s, "Hz", "eq. 94",
+                         (f"9.8368e-4 rad/s / (2 pi) = {f_s:.4e} Hz: ours is right",
+                          f"9,8368e-4 rad/s / (2 pi) = {n(f_s, '.4e')} Hz: o nosso está certo")))
 
     # --- section 3.2.2: PD -------------------------------------------------------------------
     pd = dc.design_outer_pd(0.05, 0.03)
-    add(PaperEntry.check("PD zeta (3 % overshoot)", "0,74880", pd.zeta, "", "section 3.2.2",
-                         f"3 % overshoot gives zeta = {pd.zeta:.5f}; the printed w_n = 107.41 and T_d = 1.3868e-2 s"
-                         " follow from 0.74480, so 0.74880 is a misprint"))
-    add(PaperEntry.check("PD w_n", "107,41", pd.wn, "rad/s", "section 3.2.2"))
-    add(PaperEntry.check("PD K_p = w_n^2", "11536,9", pd.kp, "1/s^2", "eq. 98",
-                         f"107.41^2 = 11536.9 squares the rounded w_n; w_n = {pd.wn:.5f} gives {pd.kp:.1f}: ours is right"))
-    add(PaperEntry.check("PD T_d = 2 zeta / w_n", "1,3868e-2", pd.td, "s", "eq. 97"))
+    add(PaperEntry.check(("PD zeta (3 % overshoot)", "zeta do PD (sobressinal de 3 %)"), "0,74880", pd.zeta, "",
+                         "section 3.2.2",
+                         (f"3 % overshoot gives zeta = {pd.zeta:.5f}; the printed w_n = 107.41 and T_d = 1.3868e-2 s"
+                          " follow from 0.74480, so 0.74880 is a misprint",
+                          f"3 % de sobressinal dão zeta = {n(pd.zeta, '.5f')}; os w_n = 107,41 e T_d = 1,3868e-2 s"
+                          " impressos decorrem de 0,74480, então 0,74880 é um erro de impressão")))
+    add(PaperEntry.check(("PD w_n", "w_n do PD"), "107,41", pd.wn, "rad/s", "section 3.2.2"))
+    add(PaperEntry.check(("PD K_p = w_n^2", "K_p do PD = w_n^2"), "11536,9", pd.kp, "1/s^2", "eq. 98",
+                         (f"107.41^2 = 11536.9 squares the rounded w_n; w_n = {pd.wn:.5f} gives {pd.kp:.1f}: ours is right",
+                          f"107,41^2 = 11536,9 eleva ao quadrado o w_n arredondado; w_n = {n(pd.wn, '.5f')} dá"
+                          f" {n(pd.kp, '.1f')}: o nosso está certo")))
+    add(PaperEntry.check(("PD T_d = 2 zeta / w_n", "T_d do PD = 2 zeta / w_n"), "1,3868e-2", pd.td, "s", "eq. 97"))
     bw_pd = pd.bandwidth / TWO_PI
     bw_pd_poles = dc.bandwidth_second_order(pd.zeta, pd.wn) / TWO_PI
-    add(PaperEntry.check("PD loop bandwidth f_b", "16,160", bw_pd, "Hz", "section 3.2.2",
-                         f"the closed loop (K_d s + K_p)/(s^2 + K_d s + K_p) is 3.0 dB down at {bw_pd:.2f} Hz because"
-                         " of the controller zero; the printed value is the bandwidth of the poles alone"
-                         f" (w_n^2/(s^2 + 2 zeta w_n s + w_n^2): {bw_pd_poles:.3f} Hz, next entry). The loop's is right"))
-    add(PaperEntry.check("PD bandwidth of the poles alone", "16,160", bw_pd_poles, "Hz", "section 3.2.2",
-                         "near the printed value, 0.03 % off: rounding in the thesis's (zeta, w_n)"))
+    add(PaperEntry.check(("PD loop bandwidth f_b", "largura de banda f_b da malha com PD"), "16,160", bw_pd, "Hz",
+                         "section 3.2.2",
+                         (f"the closed loop (K_d s + K_p)/(s^2 + K_d s + K_p) is 3.0 dB down at {bw_pd:.2f} Hz because"
+                          " of the controller zero; the printed value is the bandwidth of the poles alone"
+                          f" (w_n^2/(s^2 + 2 zeta w_n s + w_n^2): {bw_pd_poles:.3f} Hz, next entry). The loop's is right",
+                          f"a malha fechada (K_d s + K_p)/(s^2 + K_d s + K_p) cai 3,0 dB em {n(bw_pd, '.2f')} Hz por"
+                          " causa do zero do controlador; o valor impresso é a largura de banda só dos polos"
+                          f" (w_n^2/(s^2 + 2 zeta w_n s + w_n^2): {n(bw_pd_poles, '.3f')} Hz, próxima linha)."
+                          " A da malha é a certa")))
+    add(PaperEntry.check(("PD bandwidth of the poles alone", "largura de banda só dos polos do PD"), "16,160",
+                         bw_pd_poles, "Hz", "section 3.2.2",
+                         ("near the printed value, 0.03 % off: rounding in the thesis's (zeta, w_n)",
+                          "perto do valor impresso, 0,03 % de diferença: arredondamento do (zeta, w_n) da tese")))
 
     # --- section 3.2.2: PID ------------------------------------------------------------------
     pid = dc.design_outer_pid(0.1)
-    add(PaperEntry.check("PID K (t_a 10x the inner 10 ms, sigma = 4/t_a)", "120", pid.K, "1/s", "eqs. 99-101"))
-    add(PaperEntry.check("PID a", "63.095", pid.a, "rad/s", "eqs. 99-101",
-                         f"3 a^2 - 6 sigma a + 2 sigma^2 = 0 gives a = sigma (1 + 1/sqrt 3) = {pid.a:.4f}; with a = 63.095"
-                         " eq. 99 is off by 1e-5: ours is right, the difference is rounding"))
-    add(PaperEntry.check("PID K_p = 2 a K", "4,7772e8", pid.kp, "1/s^2", "section 3.2.2",
-                         f"K (s+a)^2/s = 2aK + K s + a^2 K / s, so K_p = 2aK = {pid.kp:.5g}; the printed number is"
-                         f" 1000 x a^2 K = {pid.a ** 2 * pid.K:.5g} (the integral gain K_p/T_i): a misprint"))
-    note_a = "the printed value is computed from the rounded a = 63.095: last-digit rounding"
-    add(PaperEntry.check("PID T_i = 2/a", "3,1698e-2", pid.ti, "s", "section 3.2.2", note_a))
-    add(PaperEntry.check("PID T_d = 1/(2a)", "7,9246e-3", pid.td, "s", "section 3.2.2", note_a))
+    add(PaperEntry.check(("PID K (t_a 10x the inner 10 ms, sigma = 4/t_a)",
+                          "K do PID (t_a 10x os 10 ms da malha interna, sigma = 4/t_a)"), "120", pid.K, "1/s",
+                         "eqs. 99-101"))
+    add(PaperEntry.check(("PID a", "a do PID"), "63.095", pid.a, "rad/s", "eqs. 99-101",
+                         (f"3 a^2 - 6 sigma a + 2 sigma^2 = 0 gives a = sigma (1 + 1/sqrt 3) = {pid.a:.4f}; with a = 63.095"
+                          " eq. 99 is off by 1e-5: ours is right, the difference is rounding",
+                          f"3 a^2 - 6 sigma a + 2 sigma^2 = 0 dá a = sigma (1 + 1/sqrt 3) = {n(pid.a, '.4f')}; com"
+                          " a = 63,095 a eq. 99 erra por 1e-5: o nosso está certo, a diferença é arredondamento")))
+    a2k = pid.a ** 2 * pid.K
+    add(PaperEntry.check(("PID K_p = 2 a K", "K_p do PID = 2 a K"), "4,7772e8", pid.kp, "1/s^2", "section 3.2.2",
+                         (f"K (s+a)^2/s = 2aK + K s + a^2 K / s, so K_p = 2aK = {pid.kp:.5g}; the printed number is"
+                          f" 1000 x a^2 K = {a2k:.5g} (the integral gain K_p/T_i): a misprint",
+                          f"K (s+a)^2/s = 2aK + K s + a^2 K / s, então K_p = 2aK = {n(pid.kp, '.5g')}; o número impresso"
+                          f" é 1000 x a^2 K = {n(a2k, '.5g')} (o ganho integral K_p/T_i): um erro de impressão")))
+    note_a = ("the printed value is computed from the rounded a = 63.095: last-digit rounding",
+              "o valor impresso é calculado com o a = 63,095 arredondado: arredondamento do último dígito")
+    add(PaperEntry.check(("PID T_i = 2/a", "T_i do PID = 2/a"), "3,1698e-2", pid.ti, "s", "section 3.2.2", note_a))
+    add(PaperEntry.check(("PID T_d = 1/(2a)", "T_d do PID = 1/(2a)"), "7,9246e-3", pid.td, "s", "section 3.2.2", note_a))
     hz = dc.hz_prefilter(pid.ti, pid.td)  # (num, den)
     bw_hz = cutoff_frequency(hz, "lowpass") / TWO_PI
     tau_hz = 1 / (TWO_PI * bw_hz)
     note_hz = (f"H_z = 1/(T_i T_d s^2 + T_i s + 1) = a^2/(s+a)^2 is 3.0 dB down at {bw_hz:.4f} Hz"
-               " (3.01 dB at a sqrt(sqrt 2 - 1)); the printed value is 0.04 % off, as from a frequency grid: ours is right")
-    add(PaperEntry.check("H_z bandwidth", "6,4520", bw_hz, "Hz", "eq. 102", note_hz))
-    add(PaperEntry.check("first-order reference prefilter tau", "2,4668e-2", tau_hz, "s", "section 3.2.2",
-                         note_hz + "; the printed tau is 1/(2 pi 6.4520 Hz)"))
+               " (3.01 dB at a sqrt(sqrt 2 - 1)); the printed value is 0.04 % off, as from a frequency grid: ours is right",
+               f"H_z = 1/(T_i T_d s^2 + T_i s + 1) = a^2/(s+a)^2 cai 3,0 dB em {n(bw_hz, '.4f')} Hz"
+               " (3,01 dB em a sqrt(sqrt 2 - 1)); o valor impresso difere 0,04 %, como lido numa grade de frequências:"
+               " o nosso está certo")
+    add(PaperEntry.check(("H_z bandwidth", "largura de banda de H_z"), "6,4520", bw_hz, "Hz", "eq. 102", note_hz))
+    add(PaperEntry.check(("first-order reference prefilter tau", "tau do pré-filtro de referência de 1ª ordem"),
+                         "2,4668e-2", tau_hz, "s", "section 3.2.2",
+                         (note_hz[0] + "; the printed tau is 1/(2 pi 6.4520 Hz)",
+                          note_hz[1] + "; o tau impresso é 1/(2 pi 6,4520 Hz)")))
     tau_x = 1.0 / pid.bandwidth
-    add(PaperEntry.check("x filter tau = 1/w_b of the PID loop", "4,6052e-3", tau_x, "s", "section 3.2.2",
-                         f"the closed PID loop K(s+a)^2/(s^3 + K s^2 + 2aK s + a^2 K) is 3.0 dB down at"
-                         f" {pid.bandwidth:.2f} rad/s; the printed value is 0.01 % off, as from a frequency grid: ours is right"))
+    add(PaperEntry.check(("x filter tau = 1/w_b of the PID loop", "tau do filtro de x = 1/w_b da malha com PID"),
+                         "4,6052e-3", tau_x, "s", "section 3.2.2",
+                         ("the closed PID loop K(s+a)^2/(s^3 + K s^2 + 2aK s + a^2 K) is 3.0 dB down at"
+                          f" {pid.bandwidth:.2f} rad/s; the printed value is 0.01 % off, as from a frequency grid: ours is right",
+                          "a malha fechada com PID K(s+a)^2/(s^3 + K s^2 + 2aK s + a^2 K) cai 3,0 dB em"
+                          f" {n(pid.bandwidth, '.2f')} rad/s; o valor impresso difere 0,01 %, como lido numa grade de"
+                          " frequências: o nosso está certo")))
     return tuple(out)
 
 
@@ -185,25 +237,40 @@ def _plant_config(p: PabstParams):
         "plant.rho": p.rho, "plant.eta": p.eta, "plant.buoyancy": p.buoyancy, "plant.x_max": p.x_max})
 
 
-def table_3_note(kind: str, f0: float, column: str, res) -> str:
-    """One line on why our cell of Table 3 differs from the printed one, from what our run ``res`` shows."""
+#: the reference profiles of Table 3 in pt-BR
+KIND_PT = {"square": "quadrada", "triangle": "triangular", "sine": "senoidal"}
+
+
+def table_3_note(kind: str, f0: float, column: str, res) -> tuple[str, str]:
+    """One line (English, pt-BR) on why our cell of Table 3 differs from the printed one, from what our run ``res`` shows."""
     import numpy as np
 
     sig = {c: s for c, s, _ in TABLE_3_COLUMNS}[column]
     t, y2 = res.signals["t"], res.signals[sig] ** 2
     share = float(np.sum(y2[t < START_WINDOW]) / np.sum(y2)) if np.sum(y2) > 0 else 0.0
-    start = f"{share:.0%} of ours accrues in the first {START_WINDOW:g} s"
+    w = pt_number(START_WINDOW, "g")
+    start = (f"{share:.0%} of ours accrues in the first {START_WINDOW:g} s",
+             f"{share:.0%} do nosso valor se acumula nos primeiros {w} s".replace("%", " %"))
     n = res.metrics["contacts"]
     if kind == "square":
-        tail = (": its 1-kHz current loop limit-cycles against v_max" if f0 < 1500 else " and regains the reference each time")
+        tail = ((": its 1-kHz current loop limit-cycles against v_max", ": a sua malha de corrente de 1 kHz entra em ciclo"
+                 " limite contra v_max") if f0 < 1500 else (" and regains the reference each time",
+                                                             " e volta à referência a cada vez"))
         return (f"the thesis's sphere loses equilibrium at the square's switches (section 3.2.2); ours touches the coil"
-                f" {n} time(s) in 1 s{tail} ({start})")
+                f" {n} time(s) in 1 s{tail[0]} ({start[0]})",
+                f"a esfera da tese perde o equilíbrio nas trocas da onda quadrada (seção 3.2.2); a nossa toca a bobina"
+                f" {n} vez(es) em 1 s{tail[1]} ({start[1]})")
     if column == "P_ei" and f0 < 1500:
-        return f"at 1 kHz our sampled current loop is unstable and limit-cycles against v_max all run long ({start})"
+        return (f"at 1 kHz our sampled current loop is unstable and limit-cycles against v_max all run long ({start[0]})",
+                f"a 1 kHz a nossa malha de corrente amostrada é instável e fica em ciclo limite contra v_max durante"
+                f" toda a simulação ({start[1]})")
     if share > 0.5:
-        return (f"{start}, as the sphere falls from D/2 onto the reference rising from 0: the cell weighs the start,"
-                " which the thesis gives only as 'zero but the position'")
-    return f"{start}; the rest is the tracking after the start, which the thesis does not break down"
+        return (f"{start[0]}, as the sphere falls from D/2 onto the reference rising from 0: the cell weighs the start,"
+                " which the thesis gives only as 'zero but the position'",
+                f"{start[1]}, enquanto a esfera cai de D/2 sobre a referência que sobe de 0: a célula pesa o início,"
+                " que a tese só descreve como 'nulas, com exceção da posição'")
+    return (f"{start[0]}; the rest is the tracking after the start, which the thesis does not break down",
+            f"{start[1]}; o resto é o seguimento depois do início, que a tese não detalha")
 
 
 @lru_cache(maxsize=8)
@@ -216,7 +283,9 @@ def _table_3_check(p: PabstParams) -> tuple[PaperEntry, ...]:
         res = simulate(table_3_config(base, kind, f0), TABLE_3_DURATION)
         for (column, _, unit), paper in zip(TABLE_3_COLUMNS, printed):
             ours = res.metrics[column]
-            out.append(PaperEntry.check(f"Table 3 {column}, {kind}, f0 = {f0 / 1000:g} kHz", paper, ours, unit,
-                                        "Table 3 (start: filters 0, x(0) = D/2)",
+            out.append(PaperEntry.check((f"Table 3 {column}, {kind}, f0 = {f0 / 1000:g} kHz",
+                                         f"Tabela 3 {column}, {KIND_PT[kind]}, f0 = {f0 / 1000:g} kHz"), paper, ours, unit,
+                                        ("Table 3 (start: filters 0, x(0) = D/2)",
+                                         "Tabela 3 (início: filtros em 0, x(0) = D/2)"),
                                         table_3_note(kind, f0, column, res), ratio=True))
     return tuple(out)

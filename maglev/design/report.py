@@ -36,9 +36,37 @@ def agrees_to_print(paper: str, computed: float) -> bool:
     return abs(round(computed / scale) - round(value / scale)) < 0.5
 
 
+#: a text of the paper check: one string that reads the same in both languages (symbols, equations), or
+#: ``(English, pt-BR)``
+Text = str | tuple[str, str]
+
+_WHERE_PT = (("section ", "seção "), ("Figure ", "Figura "), ("Figures ", "Figuras "), ("Table ", "Tabela "),
+             ("Theorem ", "Teorema "), (" vs ", " × "))
+
+
+def _both(text: Text) -> tuple[str, str]:
+    return (text, text) if isinstance(text, str) else text
+
+
+def where_pt(where: str) -> str:
+    """A source location in pt-BR ("section 3.2.1" -> "seção 3.2.1", "Figure 14" -> "Figura 14")."""
+    for en, pt in _WHERE_PT:
+        where = where.replace(en, pt)
+    return where
+
+
+def pt_number(x: float, spec: str) -> str:
+    """``format(x, spec)`` with the decimal comma of pt-BR (for a number inside a Portuguese note)."""
+    return format(x, spec).replace(".", ",")
+
+
 @dataclass(frozen=True)
 class PaperEntry:
-    """One printed number and ours (immutable: a check of the default parameters is computed once)."""
+    """One printed number and ours (immutable: a check of the default parameters is computed once).
+
+    Its texts are kept in English (``quantity`` is also the name a worksheet's answer gives it) and in
+    pt-BR (``*_pt``); :meth:`text` picks one.
+    """
 
     quantity: str  #: what it is, with its symbol
     paper: str  #: as printed (text, so its precision is kept)
@@ -48,15 +76,30 @@ class PaperEntry:
     where: str = ""  #: equation, section or table of the source
     note: str = ""  #: when it disagrees: which is right and why
     ratio: float | None = None  #: ours / printed, given for simulated results (a table's cells), else None
+    quantity_pt: str = ""
+    where_pt: str = ""
+    note_pt: str = ""
 
     @classmethod
-    def check(cls, quantity: str, paper: str, computed: float, unit: str = "", where: str = "", note: str = "",
+    def check(cls, quantity: Text, paper: str, computed: float, unit: str = "", where: Text = "", note: Text = "",
               ratio: bool = False) -> "PaperEntry":
         """An entry; ``ratio = True`` also keeps ours / printed (for cells of a simulated table)."""
         ok = agrees_to_print(paper, computed)
         value = printed_value(paper)[0]
-        return cls(quantity=quantity, paper=paper, computed=float(computed), agrees=ok, unit=unit, where=where,
-                   note="" if ok else note, ratio=float(computed) / value if ratio and value != 0 else None)
+        return cls.make(quantity, paper, float(computed), ok, unit, where, "" if ok else note,
+                        float(computed) / value if ratio and value != 0 else None)
+
+    @classmethod
+    def make(cls, quantity: Text, paper: str, computed: float, agrees: bool, unit: str = "", where: Text = "",
+             note: Text = "", ratio: float | None = None) -> "PaperEntry":
+        """An entry whose agreement is decided by the caller (a condition, not a printed number)."""
+        (q, q_pt), (w, w_pt), (n, n_pt) = _both(quantity), _both(where), _both(note)
+        return cls(quantity=q, paper=paper, computed=computed, agrees=agrees, unit=unit, where=w, note=n,
+                   ratio=ratio, quantity_pt=q_pt, where_pt=where_pt(w) if w_pt == w else w_pt, note_pt=n_pt)
+
+    def text(self, name: str, lang: str = "pt") -> str:
+        """``quantity``, ``where`` or ``note`` in ``lang``."""
+        return getattr(self, f"{name}_pt") if lang == "pt" else getattr(self, name)
 
 
 def _jsonable(value: Any) -> Any:

@@ -34,7 +34,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from maglev.design import loop
-from maglev.design.report import DesignReport, PaperEntry
+from maglev.design.report import DesignReport, PaperEntry, pt_number
 from maglev.specht import STATE_ORDER, SpechtParams, linear_model
 
 SOURCE = "Specht (2025)"
@@ -233,6 +233,13 @@ def _initial_deviation(cfg, par: SpechtParams):
     return x0, r0, r_step
 
 
+def _det(det: str, gain: str | None, power: str) -> tuple[str, str]:
+    """The name of one term of a characteristic determinant, in English and pt-BR."""
+    if gain is None:
+        return f"{det}: free term of {power}", f"{det}: termo livre de {power}"
+    return f"{det}: coefficient of {gain} in {power}", f"{det}: coeficiente de {gain} em {power}"
+
+
 def paper_check(A, B, C) -> list[PaperEntry]:
     """Every number Specht prints beside ours from the specification (t_a = 0.5 s, n = 3)."""
     P = PRINTED
@@ -242,36 +249,52 @@ def paper_check(A, B, C) -> list[PaperEntry]:
     E.append(PaperEntry.check("λ_d = -(2n+2)/t_a", P["lambda_d"], lam, "1/s", "2.1"))
     q = np.poly([lam] * n)[1:]
     for name, txt, v in zip(("q2", "q1", "q0"), P["q"], q):
-        E.append(PaperEntry.check(f"{name} of (λ+16)^3", txt, v, "", "2.1"))
+        E.append(PaperEntry.check((f"{name} of (λ+16)^3", f"{name} de (λ+16)^3"), txt, v, "", "2.1"))
     a_free, G = char_poly_affine(A, B)
     d = P["det"]
     right_k2 = G[2, 1]
-    E.append(PaperEntry.check("det(λI-A+BK): coefficient of k2 in λ^2", d["k2_l2"], G[0, 1], "", "2.2"))
-    E.append(PaperEntry.check("det(λI-A+BK): free term of λ^2", d["c_l2"], a_free[0], "", "2.2"))
-    E.append(PaperEntry.check("det(λI-A+BK): coefficient of k3 in λ", d["k3_l1"], G[1, 2], "", "2.2",
-                              note="2.5 * 13.9929 = 34.98225; the printed 34.9821 is a rounding slip (6th digit) "
-                                   "and changes k1, k3 only in the 5th digit"))
-    E.append(PaperEntry.check("det(λI-A+BK): free term of λ", d["c_l1"], a_free[1], "", "2.2"))
-    E.append(PaperEntry.check("det(λI-A+BK): coefficient of k1 in λ^0", d["k1_l0"], G[2, 0], "", "2.2",
-                              note="2.5 * 13.9929 = 34.98225 (rounding slip in the 6th digit)"))
+    E.append(PaperEntry.check(_det("det(λI-A+BK)", "k2", "λ^2"), d["k2_l2"], G[0, 1], "", "2.2"))
+    E.append(PaperEntry.check(_det("det(λI-A+BK)", None, "λ^2"), d["c_l2"], a_free[0], "", "2.2"))
+    E.append(PaperEntry.check(_det("det(λI-A+BK)", "k3", "λ"), d["k3_l1"], G[1, 2], "", "2.2",
+                              note=("2.5 * 13.9929 = 34.98225; the printed 34.9821 is a rounding slip (6th digit) "
+                                    "and changes k1, k3 only in the 5th digit",
+                                    "2,5 * 13,9929 = 34,98225; o 34,9821 impresso é um deslize de arredondamento (6º "
+                                    "dígito) e muda k1, k3 só no 5º dígito")))
+    E.append(PaperEntry.check(_det("det(λI-A+BK)", None, "λ"), d["c_l1"], a_free[1], "", "2.2"))
+    E.append(PaperEntry.check(_det("det(λI-A+BK)", "k1", "λ^0"), d["k1_l0"], G[2, 0], "", "2.2",
+                              note=("2.5 * 13.9929 = 34.98225 (rounding slip in the 6th digit)",
+                                    "2,5 * 13,9929 = 34,98225 (deslize de arredondamento no 6º dígito)")))
     E.append(PaperEntry.check(
-        "det(λI-A+BK): coefficient of k2 in λ^0", d["k2_l0"], right_k2, "", "2.2",
-        note=f"expanding the determinant gives -(B[1] A[2,0]) k2 = -2.5 * 244.75 k2 = {right_k2:.3f} k2; the printed "
-             "-524.633 is an algebra slip, and it is what makes the printed k1 wrong. The source's own matrix "
-             "also shows -13.9929 at (3,2) of λI-A+BK where -A[2,1] = +13.9929 (the expansion is right with +)"))
-    E.append(PaperEntry.check("det(λI-A+BK): free term of λ^0", d["c_l0"], a_free[2], "", "2.2"))
+        _det("det(λI-A+BK)", "k2", "λ^0"), d["k2_l0"], right_k2, "", "2.2",
+        note=(f"expanding the determinant gives -(B[1] A[2,0]) k2 = -2.5 * 244.75 k2 = {right_k2:.3f} k2; the printed "
+              "-524.633 is an algebra slip, and it is what makes the printed k1 wrong. The source's own matrix "
+              "also shows -13.9929 at (3,2) of λI-A+BK where -A[2,1] = +13.9929 (the expansion is right with +)",
+              f"expandindo o determinante, -(B[1] A[2,0]) k2 = -2,5 * 244,75 k2 = {pt_number(right_k2, '.3f')} k2; o "
+              "-524,633 impresso é um erro de álgebra, e é ele que torna errado o k1 impresso. A própria matriz da "
+              "fonte mostra -13,9929 em (3,2) de λI-A+BK, onde -A[2,1] = +13,9929 (a expansão está certa com +)")))
+    E.append(PaperEntry.check(_det("det(λI-A+BK)", None, "λ^0"), d["c_l0"], a_free[2], "", "2.2"))
     K = place(A, B, [lam] * n)
     # what the printed K really gives
     Kp = PRINTED_K
     pp = np.linalg.eigvals(A - B @ Kp)
     ap = reference_gain(A, B, C, Kp)
     fp = loop.step_figures(ct.ss(A - B @ Kp, B * ap, C, 0))
-    pp_txt = ", ".join(f"{z.real:.3f}{z.imag:+.3f}j" if abs(z.imag) > 1e-9 else f"{z.real:.3f}" for z in sorted(pp, key=lambda z: -z.real))
+    poles = sorted(pp, key=lambda z: -z.real)
+    pp_txt = ", ".join(f"{z.real:.3f}{z.imag:+.3f}j" if abs(z.imag) > 1e-9 else f"{z.real:.3f}" for z in poles)
+    pp_pt = "; ".join(pt_number(z.real, ".3f") + (pt_number(z.imag, "+.3f") + "j" if abs(z.imag) > 1e-9 else "")
+                      for z in poles)
+    t_s = fp["settling_time"]
     k_note = (f"K from det(λI-A+BK) = (λ+16)^3 (exact expansion, Ackermann agrees). The printed K puts the closed-loop "
-              f"poles at {pp_txt} 1/s, not -16 (x3), and its step response settles (2 %) in {fp['settling_time']:.3f} s "
-              f"instead of 0.470 s, beyond the specified 0.5 s")
-    k3_note = (f"k3 = -(768 + 244.75)/34.98225 = {K[0, 2]:.4f}; the printed -28.951 comes from the rounded 34.9821 "
-               f"(1012.75/34.9821 = {1012.75 / 34.9821:.4f}): a 5th-digit slip with no visible effect")
+              f"poles at {pp_txt} 1/s, not -16 (x3), and its step response settles (2 %) in {t_s:.3f} s "
+              f"instead of 0.470 s, beyond the specified 0.5 s",
+              f"K de det(λI-A+BK) = (λ+16)^3 (expansão exata; Ackermann confirma). O K impresso põe os polos de malha "
+              f"fechada em {pp_pt} 1/s, não em -16 (x3), e a sua resposta ao degrau se acomoda (2 %) em "
+              f"{pt_number(t_s, '.3f')} s em vez de 0,470 s, além dos 0,5 s especificados")
+    k3 = K[0, 2]
+    k3_note = (f"k3 = -(768 + 244.75)/34.98225 = {k3:.4f}; the printed -28.951 comes from the rounded 34.9821 "
+               f"(1012.75/34.9821 = {1012.75 / 34.9821:.4f}): a 5th-digit slip with no visible effect",
+               f"k3 = -(768 + 244,75)/34,98225 = {pt_number(k3, '.4f')}; o -28,951 impresso vem do 34,9821 arredondado "
+               f"(1012,75/34,9821 = {pt_number(1012.75 / 34.9821, '.4f')}): um deslize no 5º dígito sem efeito visível")
     for j, (txt, v) in enumerate(zip(P["K"], K.ravel())):
         E.append(PaperEntry.check(f"K[{j}] = k{j + 1} ({STATE_ORDER[j]})", txt, v, ["V/m", "V/A", "V s/m"][j], "2.2",
                                   note=k3_note if j == 2 else k_note))
@@ -281,34 +304,41 @@ def paper_check(A, B, C) -> list[PaperEntry]:
         for c in range(n):
             E.append(PaperEntry.check(
                 f"(BK-A)^-1[{r},{c}]", P["inv"][r][c], Minv[r, c], "", "2.3",
-                note=f"follows from the wrong K; with the printed K the inverse is {Minv_p[r, c]:.4f} (the source's "
-                     "arithmetic is right, its K is not)"))
+                note=(f"follows from the wrong K; with the printed K the inverse is {Minv_p[r, c]:.4f} (the source's "
+                      "arithmetic is right, its K is not)",
+                      f"decorre do K errado; com o K impresso a inversa dá {pt_number(Minv_p[r, c], '.4f')} (a "
+                      "aritmética da fonte está certa, o seu K não)")))
     invB = Minv @ B
     invB_p = Minv_p @ B
     for r in range(n):
         E.append(PaperEntry.check(f"((BK-A)^-1 B)[{r}]", P["invB"][r], invB[r, 0], "", "2.3",
-                                  note=f"from the printed K: {invB_p[r, 0]:.4f}; from the specification: {invB[r, 0]:.5f}"))
+                                  note=(f"from the printed K: {invB_p[r, 0]:.4f}; from the specification: {invB[r, 0]:.5f}",
+                                        f"com o K impresso: {pt_number(invB_p[r, 0], '.4f')}; com a especificação: "
+                                        f"{pt_number(invB[r, 0], '.5f')}")))
     cib = float((C @ invB)[0, 0])
     E.append(PaperEntry.check("C (BK-A)^-1 B", P["CinvB"], cib, "m/V", "2.3",
-                              note=f"from the printed K: {float((C @ invB_p)[0, 0]):.5f}"))
+                              note=(f"from the printed K: {float((C @ invB_p)[0, 0]):.5f}",
+                                    f"com o K impresso: {pt_number(float((C @ invB_p)[0, 0]), '.5f')}")))
     E.append(PaperEntry.check("α = [C (BK-A)^-1 B]^-1", P["alpha"], 1.0 / cib, "V/m", "2.3",
-                              note=f"the printed α = -76.74 is right for the printed K ({ap:.2f}) but K is wrong; with "
-                                   f"K from the specification α = {1.0 / cib:.2f} V/m"))
+                              note=(f"the printed α = -76.74 is right for the printed K ({ap:.2f}) but K is wrong; with "
+                                    f"K from the specification α = {1.0 / cib:.2f} V/m",
+                                    f"o α = -76,74 impresso está certo para o K impresso ({pt_number(ap, '.2f')}), mas "
+                                    f"o K está errado; com o K da especificação α = {pt_number(1.0 / cib, '.2f')} V/m")))
     t_obs = 0.5 / 2
     lam_o = desired_pole(n, t_obs)
     E.append(PaperEntry.check("t_obs = t_a/2", P["t_obs"], t_obs, "s", "3.1"))
     E.append(PaperEntry.check("λ_obs", P["lambda_obs"], lam_o, "1/s", "3.1"))
     qo = np.poly([lam_o] * n)[1:]
     for name, txt, v in zip(("q2", "q1", "q0"), P["q_obs"], qo):
-        E.append(PaperEntry.check(f"observer {name} of (λ+32)^3", txt, v, "", "3.1"))
+        E.append(PaperEntry.check((f"observer {name} of (λ+32)^3", f"{name} do observador, de (λ+32)^3"), txt, v, "", "3.1"))
     ao_free, Go = char_poly_affine(A.T, C.T)  # det(λI - A + LC) = det(λI - A^T + C^T L^T)
     do = P["det_obs"]
-    E.append(PaperEntry.check("det(λI-A+LC): free term of λ^2", do["c_l2"], ao_free[0], "", "3.2"))
-    E.append(PaperEntry.check("det(λI-A+LC): coefficient of l1 in λ", do["l1_l1"], Go[1, 0], "", "3.2"))
-    E.append(PaperEntry.check("det(λI-A+LC): free term of λ", do["c_l1"], ao_free[1], "", "3.2"))
-    E.append(PaperEntry.check("det(λI-A+LC): coefficient of l3 in λ^0", do["l3_l0"], Go[2, 2], "", "3.2"))
-    E.append(PaperEntry.check("det(λI-A+LC): coefficient of l2 in λ^0", do["l2_l0"], Go[2, 1], "", "3.2"))
-    E.append(PaperEntry.check("det(λI-A+LC): free term of λ^0", do["c_l0"], ao_free[2], "", "3.2"))
+    E.append(PaperEntry.check(_det("det(λI-A+LC)", None, "λ^2"), do["c_l2"], ao_free[0], "", "3.2"))
+    E.append(PaperEntry.check(_det("det(λI-A+LC)", "l1", "λ"), do["l1_l1"], Go[1, 0], "", "3.2"))
+    E.append(PaperEntry.check(_det("det(λI-A+LC)", None, "λ"), do["c_l1"], ao_free[1], "", "3.2"))
+    E.append(PaperEntry.check(_det("det(λI-A+LC)", "l3", "λ^0"), do["l3_l0"], Go[2, 2], "", "3.2"))
+    E.append(PaperEntry.check(_det("det(λI-A+LC)", "l2", "λ^0"), do["l2_l0"], Go[2, 1], "", "3.2"))
+    E.append(PaperEntry.check(_det("det(λI-A+LC)", None, "λ^0"), do["c_l0"], ao_free[2], "", "3.2"))
     Lc = place(A.T, C.T, [lam_o] * n).T
     for j, (txt, v) in enumerate(zip(P["L"], Lc.ravel())):
         E.append(PaperEntry.check(f"L[{j}] = l{j + 1}", txt, v, ["1/s", "A/(m s)", "1/s^2"][j], "3.2"))

@@ -611,7 +611,7 @@ def _fig11(cfg):
     return out
 
 
-from maglev.design.pabst_paper import TABLE_2, TABLE_3, table_3_config, thesis_start  # noqa: E402  (the printed tables' one home)
+from maglev.design.pabst_paper import KIND_PT, TABLE_2, TABLE_3, table_3_config, thesis_start  # noqa: E402  (the printed tables' one home)
 
 
 @reproduction("pabst-table-2", "Tabela 2: potência de e_i(t)", "Table 2: power of e_i(t)")
@@ -642,7 +642,7 @@ def _tab3(cfg):
     for (kind, f0), printed in TABLE_3.items():
         # started as the thesis starts (filters at 0, x(0) = D/2): see pabst_paper.thesis_start
         m = cached_simulate(table_3_config(cfg, kind, f0), 1.0).metrics
-        rows.append([kind, f0 / 1000, *printed, m["P_ex"], m["P_ei"], m["P_fd"], m["P_ea"]])
+        rows.append([{"pt": KIND_PT[kind], "en": kind}, f0 / 1000, *printed, m["P_ex"], m["P_ei"], m["P_fd"], m["P_ea"]])
     cols = ["P_ex (m²)", "P_ei (A²)", "P_fd (N²)", "P_ea (V²)"]
     return {"kind": "table",
             "columns": [{"pt": "Referência", "en": "Reference"}, {"pt": "f0 (kHz)", "en": "f0 (kHz)"}]
@@ -697,7 +697,12 @@ def _paper_rows(entries) -> dict:
             "columns": [{"pt": "Grandeza", "en": "Quantity"}, {"pt": "Onde", "en": "Where"},
                         {"pt": "Impresso", "en": "Printed"}, {"pt": "Calculado", "en": "Computed"},
                         {"pt": "Unidade", "en": "Unit"}, {"pt": "Confere", "en": "Agrees"}, {"pt": "Nota", "en": "Note"}],
-            "rows": [[e.quantity, e.where, e.paper, e.computed, e.unit, e.agrees, e.note] for e in entries]}
+            "rows": [[_en_pt(e, "quantity"), _en_pt(e, "where"), e.paper, e.computed, e.unit, e.agrees, _en_pt(e, "note")]
+                     for e in entries]}
+
+
+def _en_pt(entry, name: str) -> dict:
+    return {"pt": entry.text(name, "pt"), "en": entry.text(name, "en")}
 
 
 @reproduction("paper-check", "Conferência dos números impressos", "Paper check of the printed numbers")
