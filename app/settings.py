@@ -42,6 +42,8 @@ class Settings(BaseSettings):
                              "CPU quota) when there are 2 or more")
     session_cpu_budget: float = Field(0.1, gt=0, le=8, description="CPU one live session may use (cores): a"
                                       " setting that needs more runs slower than real time, never the others")
+    measure_cpu_budget: float = Field(0.15, gt=0, le=8, description="CPU the Medições panels of one process may"
+                                      " use together (cores): with many sessions each refreshes less often")
     step_workers: int = Field(1, ge=1, le=32, description="threads that step the simulations of one process (more"
                               " than one measured slower: the GIL hand-offs cost more than the kernel overlap gains)")
     api_max_duration: float = Field(60.0, gt=0, le=3600, description="longest POST /api/simulate run [s]")

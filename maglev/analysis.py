@@ -11,8 +11,10 @@ unit of ``e`` (the integral over time divided by the time).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
+from scipy import fft as sp_fft
 
 
 def signal_power(t: np.ndarray, e: np.ndarray, t0: float | None = None, t1: float | None = None) -> float:
@@ -30,6 +32,14 @@ def signal_power(t: np.ndarray, e: np.ndarray, t0: float | None = None, t1: floa
     return float(np.trapezoid(e * e, t) / (t[-1] - t[0]))
 
 
+@lru_cache(maxsize=8)
+def _hann(n: int) -> np.ndarray:
+    """The Hann window of ``n`` samples, read-only (a live panel asks for the same length every refresh)."""
+    w = np.hanning(n)
+    w.flags.writeable = False
+    return w
+
+
 def spectrum(t: np.ndarray, y: np.ndarray, t0: float | None = None, detrend: bool = True,
              window: str = "hann") -> dict:
     """One-sided amplitude spectrum of ``y`` sampled at ``t`` (uniform), from ``t0`` on.
@@ -37,6 +47,11 @@ def spectrum(t: np.ndarray, y: np.ndarray, t0: float | None = None, detrend: boo
     The mean is removed first (``detrend``), as for Figures 17, 21, 26 and 30. Returns ``f`` [Hz],
     ``amplitude`` (same unit as ``y``: the amplitude of a sinusoid at that frequency) and
     ``amplitude_db`` (20 log10 of it, floored at -300 dB).
+
+    The windowed samples are zero-padded to the next length the FFT factors into small primes
+    (``scipy.fft.next_fast_len``): a record's length is whatever the window holds, and 50001 samples
+    (3 x 7 x 2381) took 27 ms against 1.6 ms for 50000. The padding only samples the same spectrum
+    on a slightly finer grid (the window's sum, hence each line's amplitude, is unchanged).
     """
     t = np.asarray(t, float)
     y = np.asarray(y, float)
@@ -49,11 +64,12 @@ def spectrum(t: np.ndarray, y: np.ndarray, t0: float | None = None, detrend: boo
     dt = float(np.median(np.diff(t)))
     if detrend:
         y = y - y.mean()
-    w = np.hanning(n) if window == "hann" else np.ones(n)
-    Y = np.fft.rfft(y * w)
+    w = _hann(n) if window == "hann" else np.ones(n)
+    n_fft = sp_fft.next_fast_len(n, real=True)
+    Y = sp_fft.rfft(y * w, n=n_fft)
     amp = 2.0 * np.abs(Y) / w.sum()
     amp[0] /= 2.0
-    f = np.fft.rfftfreq(n, dt)
+    f = sp_fft.rfftfreq(n_fft, dt)
     return {"f": f, "amplitude": amp, "amplitude_db": 20 * np.log10(np.maximum(amp, 1e-15))}
 
 

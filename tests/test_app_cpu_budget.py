@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import maglev
+import pytest
 
 from app.live.session import LabSession
 from app.settings import Settings
@@ -56,3 +57,18 @@ def _readout(ses: LabSession) -> str:
     view = LabView.__new__(LabView)  # only the text of the readout: no viser client needed
     view.session, view.lang = ses, "en"
     return view._readout_text()
+
+
+def test_the_measurements_panels_share_a_cpu_budget():
+    """With many viewed sessions a Medições panel refreshes less often, so together they keep to
+    ``measure_cpu_budget`` of a core; with few, at its own period."""
+    from types import SimpleNamespace
+
+    from app.live.manager import LabManager
+
+    m = LabManager(Settings(measure_cpu_budget=0.1, design_process=False), maglev)
+    m.note_measure_cost(0.02)
+    m.sessions = {f"s{k}": SimpleNamespace(viewers=[object()]) for k in range(30)}
+    assert m.measure_period(2.0) == pytest.approx(30 * 0.02 / 0.1)  # 6 s: 30 x 20 ms every 6 s = 0.1 core
+    m.sessions = {"s0": SimpleNamespace(viewers=[object()])}
+    assert m.measure_period(2.0) == 2.0

@@ -42,3 +42,25 @@ def test_rows_of_an_array_and_of_a_dict_are_the_same_record():
     np.testing.assert_array_equal(a.rows(), b.rows())
     b.append({"t": np.array([7.0])})  # a signal the chunk lacks is NaN, never left over
     assert np.isnan(b.latest()["x"]) and b.latest()["t"] == 7.0
+
+
+def test_between_and_times_are_the_rows_of_the_unrolled_record():
+    """The Medições' window (History.between): rows i0..i1 of the record oldest-first, any columns,
+    at every place the ring wraps."""
+    rng = np.random.default_rng(3)
+    h = History(("t", "a", "b"), 500)
+    t_next = 0.0
+    for _ in range(40):
+        k = int(rng.integers(1, 300))
+        t = t_next + np.arange(k) / 100.0
+        t_next = t[-1] + 0.01
+        h.append({"t": t, "a": np.sin(t), "b": rng.normal(size=k)})
+        allrows = h.rows()
+        assert np.array_equal(h.times(), allrows[:, 0])
+        i0 = int(rng.integers(0, h.n))
+        i1 = int(rng.integers(i0, h.n + 1))
+        for names in (None, ("t", "b")):
+            got = h.between(i0, i1, names)
+            assert list(got) == [n for n in h.names if names is None or n in names]
+            for n, col in got.items():
+                assert np.array_equal(col, allrows[i0:i1, h.col[n]]), (n, i0, i1, h.head, h.n)

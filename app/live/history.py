@@ -104,6 +104,23 @@ class History:
             return self.buf[rows]
         return self.buf[rows][:, cols]
 
+    def times(self) -> np.ndarray:
+        """The time column of every row held, oldest first."""
+        start = (self.head - self.n) % self.capacity
+        tcol = self.col["t"]
+        return np.concatenate([self.buf[start:min(start + self.n, self.capacity), tcol],
+                               self.buf[:max(0, start + self.n - self.capacity), tcol]])
+
+    def between(self, i0: int, i1: int, names: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+        """Rows ``i0 <= k < i1`` (counted from the oldest held), the columns ``names`` (default all), each
+        its own contiguous array: slices of the ring, never a copy of the whole rows (the Medições
+        panel over 10 s, 50k rows: 10 ms with a row index array, see benchmarks/bench_live.py)."""
+        start = (self.head - self.n) % self.capacity
+        a, b = (start + i0) % self.capacity, (start + i1) % self.capacity
+        parts = [(a, b)] if a < b or i1 == i0 else [(a, self.capacity), (0, b)]
+        keep = [n for n in self.names if names is None or n in names]
+        return {n: np.concatenate([self.buf[lo:hi, self.col[n]] for lo, hi in parts]) for n in keep}
+
     def latest(self) -> dict[str, float]:
         if self.n == 0:
             return {}

@@ -88,6 +88,7 @@ class LabManager:
         self.viser_port: int | None = None
         self.frame_times: list[float] = []  # wall seconds per frame-loop pass (last 200)
         self.cpu = {"step": 0.0, "push": 0.0}  # thread CPU seconds of stepping and of building frames
+        self.measure_cost = 0.0  # thread CPU seconds of one Medições refresh (smoothed)
         self._presets: list[str] | None = None
 
     # -- lifecycle ------------------------------------------------------------------------------
@@ -120,12 +121,26 @@ class LabManager:
             with sigint_blocked():  # the first submit starts the process: deaf to a Ctrl-C from its birth
                 self._design_proc.submit(design_of_dict, self.engine.load_config(self.settings.default_preset)
                                          .model_dump(mode="json"))  # warm: imports and compiles now
+        self._warm_frame_path()
         self._stop.clear()
         self._thread = threading.Thread(target=self._frame_loop, name="maglev-frames", daemon=True)
         self._thread.start()
         self._design_sched = threading.Thread(target=self._design_scheduler, name="maglev-design-sched", daemon=True)
         self._design_sched.start()
         log.info("live lab: viser on 127.0.0.1:%s (internal)", self.viser_port)
+
+    def _warm_frame_path(self) -> None:
+        """Run what a session's frames run, once, before any student: the lazy imports it makes (the
+        Medições' step figures import python-control, scipy.signal and matplotlib: 2-3 s holding this
+        process's GIL, measured with py-spy under benchmarks/bench_live.py) then stall nobody's frames."""
+        try:
+            ses = LabSession("warm-up", self.settings.default_preset, self.engine, self.settings)
+            ses.step_once()
+            ses.step_once()
+            ses.measurements()
+            ses.spectrum()
+        except Exception:  # a warm-up that fails costs only the time it saves
+            log.exception("warm-up of the frame path")
 
     def stop(self) -> None:
         self._stop.set()
@@ -415,6 +430,17 @@ class LabManager:
                 log.exception("design panel")
 
     # -- frames ---------------------------------------------------------------------------------
+    def measure_period(self, base: float) -> float:
+        """Seconds between two refreshes of one Medições panel: ``base``, or longer when the panels of
+        every viewed session together would use more than ``measure_cpu_budget`` (a refresh over a
+        10 s window costs 15-25 ms: 30 sessions every 2 s took 0.3 of a core; benchmarks/bench_live.py)."""
+        with self._lock:
+            viewed = sum(1 for s in self.sessions.values() if s.viewers)
+        return max(base, viewed * self.measure_cost / self.settings.measure_cpu_budget)
+
+    def note_measure_cost(self, seconds: float) -> None:
+        self.measure_cost = seconds if self.measure_cost == 0.0 else 0.8 * self.measure_cost + 0.2 * seconds
+
     def push_now(self, ses: LabSession) -> None:
         now = time.monotonic()
         for v in list(ses.viewers):

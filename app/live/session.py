@@ -17,7 +17,6 @@ import time
 from typing import Any
 
 import numpy as np
-from scipy.fft import prev_fast_len
 
 from app.exporting import jsonable, signals_csv, signals_json
 from app.live.history import History
@@ -291,8 +290,7 @@ class LabSession:
     def spectrum(self, signal: str | None = None, seconds: float | None = None) -> dict[str, np.ndarray]:
         """Amplitude spectrum of the last ``seconds`` of ``signal`` (the core's, as the CLI's).
 
-        Only the two columns it needs are copied out of the record, and the newest samples are cut to
-        a length the FFT factors well (10001 samples, 73 x 137, cost 1.5x those of 10000).
+        Only the two columns it needs are copied out of the record.
         """
         signal = signal or self.spectrum_signal
         with self.lock:
@@ -306,10 +304,9 @@ class LabSession:
             t, y = t[ok], y[ok]
         if len(t) < 8:
             return {"f": np.zeros(0), "amplitude": np.zeros(0)}
-        n = prev_fast_len(len(t), real=True)
         from maglev.analysis import spectrum as core_spectrum  # the core's, the same as the CLI's
 
-        s = core_spectrum(t[-n:], y[-n:])
+        s = core_spectrum(t, y)
         return {"f": np.asarray(s["f"]), "amplitude": np.asarray(s["amplitude"])}
 
     # -- measurements -----------------------------------------------------------------------
@@ -349,16 +346,11 @@ class LabSession:
             for h in (self.head, self.history):
                 if h.n < 2:
                     continue
-                start = (h.head - h.n) % h.capacity  # the oldest row's place in the ring
-                t = np.concatenate([h.buf[start:min(start + h.n, h.capacity), h.col["t"]],
-                                    h.buf[:max(0, start + h.n - h.capacity), h.col["t"]]])
+                t = h.times()
                 if t[0] <= t0 + slack and t1 <= t[-1] + slack:
                     i0 = int(np.searchsorted(t, t0 - 1e-12))
                     i1 = int(np.searchsorted(t, t1 + 1e-12, side="right"))
-                    idx = (start + np.arange(i0, i1)) % h.capacity  # only the window's rows are copied
-                    cols = [j for n, j in h.col.items() if names is None or n in names or n == "t"]
-                    rows = h.buf[idx][:, cols]
-                    return {n: rows[:, k] for k, n in enumerate(h.names[j] for j in cols)}
+                    return h.between(i0, i1, None if names is None else ("t", *names))  # the window's rows only
             if t1 > now + 1e-9:
                 raise MeasureError(f"not_yet:{t1:g}")
             raise MeasureError(f"gone:{t0:g}")

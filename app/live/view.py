@@ -710,15 +710,18 @@ class LabView:
                 self._last_readout = now
                 set_markdown(self._handles["readout"], self._readout_text())
             # a lab a student is using refreshes its Medições every MEASURE_PERIOD, one only watched every
-            # MEASURE_IDLE_PERIOD: the panel costs ~45 ms of CPU over a 10 s window (measured: two spectra
-            # of 50k rows 26 ms, the record's copy 12 ms), so 60 sessions every 2 s would take 1.35 cores
-            period = MEASURE_PERIOD if time.monotonic() - ses.last_input < MEASURE_ACTIVE else MEASURE_IDLE_PERIOD
+            # MEASURE_IDLE_PERIOD, and all the panels of this process share a CPU budget (manager): a
+            # refresh over a 10 s window costs 15-25 ms, 60 sessions every 2 s would take 0.6 of a core
+            active = time.monotonic() - ses.last_input < MEASURE_ACTIVE
+            period = self.manager.measure_period(MEASURE_PERIOD if active else MEASURE_IDLE_PERIOD)
             if now - self._last_measure >= period:
                 self._last_measure = now
                 stamp = (ses.record_stamp(), ses.window())
                 if stamp != self._measure_stamp:
                     self._measure_stamp = stamp
+                    c0 = time.thread_time()
                     self._push_measurements()
+                    self.manager.note_measure_cost(time.thread_time() - c0)
             if now - self._last_spectrum >= self.settings.spectrum_period:
                 self._last_spectrum = now
                 stamp = (ses.record_stamp(), ses.spectrum_signal)
