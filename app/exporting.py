@@ -38,14 +38,28 @@ def jsonable(value: Any) -> Any:
     return value
 
 
-def signals_csv(signals: dict[str, np.ndarray], names: Iterable[str] | None = None) -> str:
-    """Header line of signal names, then one row per sample (``%.9g``)."""
+def signals_csv(signals: dict[str, np.ndarray], names: Iterable[str] | None = None,
+                units: dict[str, str] | None = None, lang: str = "en", comments: Iterable[str] = ()) -> str:
+    """Leading ``# `` comment lines, a header of ``name [unit]``, then one row per sample (``%.9g``).
+
+    ``lang = "pt"`` writes as a pt-BR spreadsheet reads: ``;`` between fields and a decimal comma;
+    English uses ``,`` and a decimal point.
+    """
     names = list(names or signals.keys())
+    units = units or {}
+    sep = ";" if lang == "pt" else ","
     buf = io.StringIO()
-    buf.write(",".join(names) + "\n")
+    for line in comments:
+        buf.write("# " + line.replace("\n", " ") + "\n")
+    buf.write(sep.join(f"{n} [{units[n]}]" if units.get(n) else n for n in names) + "\n")
     if names:
         cols = np.column_stack([np.asarray(signals[n], dtype=float) for n in names])
-        np.savetxt(buf, cols, fmt="%.9g", delimiter=",")
+        if lang == "pt":
+            body = io.StringIO()
+            np.savetxt(body, cols, fmt="%.9g", delimiter=sep)
+            buf.write(body.getvalue().replace(".", ","))
+        else:
+            np.savetxt(buf, cols, fmt="%.9g", delimiter=sep)
     return buf.getvalue()
 
 

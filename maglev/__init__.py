@@ -16,7 +16,7 @@ from maglev._kernel_cache import use_versioned_cache
 use_versioned_cache()  # before any kernel is compiled or loaded (see maglev/_kernel_cache.py)
 
 from maglev.config import Config, ConfigError, list_presets, load_config  # noqa: E402
-from maglev.engine import Result, Simulation, simulate  # noqa: E402
+from maglev.engine import Result, Simulation, signal_units, simulate  # noqa: E402
 
 
 def design_report(cfg: Config):
@@ -26,5 +26,5 @@ def design_report(cfg: Config):
     return make_model(cfg).design()
 
 
-__all__ = ["Config", "ConfigError", "Result", "Simulation", "design_report", "list_presets", "load_config", "simulate"]
+__all__ = ["Config", "ConfigError", "Result", "Simulation", "design_report", "list_presets", "load_config", "signal_units", "simulate"]
 __version__ = "0.1.0"

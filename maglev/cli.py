@@ -19,10 +19,6 @@ import math
 import sys
 from pathlib import Path
 
-SIGNAL_UNITS = {"t": "s", "x": "m", "x_ref": "m", "c": "m/s", "i": "A", "i_ref": "A", "v": "V", "u": "m/s^2",
-                "x_f": "m", "i_f": "A", "f_d": "N", "e_a": "V", "e_x": "m", "e_i": "A", "contact": "0 free/1 coil/2 floor"}
-
-
 class UsageError(Exception):
     pass
 
@@ -72,7 +68,7 @@ def result_json(result) -> dict:
     return _jsonable({
         "preset": result.config.name,
         "status": result.status,
-        "units": {k: SIGNAL_UNITS.get(k, "") for k in result.signals},
+        "units": _units(result),
         "signals": result.signals,
         "metrics": result.metrics,
         "events": result.events,
@@ -80,10 +76,18 @@ def result_json(result) -> dict:
     })
 
 
+def _units(result) -> dict[str, str]:
+    from maglev.engine import signal_units
+
+    units = signal_units(result.config)
+    return {k: units.get(k, "") for k in result.signals}
+
+
 def write_csv(result, fh) -> None:
     names = list(result.signals)
     w = csv.writer(fh)
-    w.writerow([f"{n} [{SIGNAL_UNITS.get(n, '')}]" if SIGNAL_UNITS.get(n) else n for n in names])
+    units = _units(result)
+    w.writerow([f"{n} [{units[n]}]" if units.get(n) else n for n in names])
     cols = [result.signals[n] for n in names]
     for row in zip(*cols):
         w.writerow([f"{v:.10g}" for v in row])

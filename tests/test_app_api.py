@@ -56,12 +56,12 @@ def test_simulate_signal_subset_and_csv(client):
     assert r.status_code == 200, r.text
     assert r.headers["content-type"].startswith("text/csv")
     lines = r.text.strip().splitlines()
-    assert lines[0] == "t,x" and len(lines) > 10
+    assert lines[0] == "t [s],x [m]" and len(lines) > 10  # units in the header
     t, x = map(float, lines[-1].split(","))
     assert abs(t - 0.05) < 1e-3 and 0 < x < 0.1
     # ?format= and the Accept header choose CSV too
     r2 = client.post("/api/simulate?format=csv", json={"preset": "pabst-pd", "duration": 0.01})
-    assert r2.text.splitlines()[0].startswith("t,x,x_ref")
+    assert r2.text.splitlines()[0].startswith("t [s],x [m],x_ref [m]")
     r3 = client.post("/api/simulate", json={"preset": "pabst-pd", "duration": 0.01}, headers={"accept": "text/csv"})
     assert r3.headers["content-type"].startswith("text/csv")
 

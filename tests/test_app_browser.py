@@ -148,8 +148,9 @@ def test_two_tabs_slider_changes_only_its_own_session(browser, server):
     with a.expect_download(timeout=WAIT_MS) as dl:
         a.get_by_role("button", name="Baixar CSV").first.click()
     path = dl.value.path()
-    head = Path(path).read_text().splitlines()
-    assert head[0].startswith("t,x,x_ref") and len(head) > 100
+    head = [ln for ln in Path(path).read_text(encoding="utf-8-sig").splitlines() if not ln.startswith("# ")]
+    assert head[0].startswith("t [s];x [m];x_ref [m]") and len(head) > 100  # a pt-BR spreadsheet's CSV
+    assert "." not in head[-1]
     assert dl.value.suggested_filename.startswith("maglev-pabst-pid")
 
     # a reload comes back to the same session with the student's setting

@@ -196,13 +196,28 @@ def test_request_path_of_viser_client_is_readable(live_server):
 def test_export_of_live_session(live_server):
     sid = new_session_id()
     p = ProbeClient(live_server.ws(f"/lab/pabst-pid/{sid}"))
-    asyncio.run(p.run(1.5))
+
+    async def watch():  # until the session has run 0.6 s (a loaded machine connects late)
+        task = asyncio.ensure_future(p.run(120))
+        state = lambda: httpx.get(f"{live_server.base}/api/sessions/{sid}").json()  # noqa: E731
+        assert await _until(lambda: p.frames and state().get("time", 0) > 0.6, timeout=110, every=0.2)
+        p.stop()
+        await task
+    asyncio.run(watch())
     r = httpx.get(f"{live_server.base}/api/sessions/{sid}/export", params={"format": "csv", "seconds": 0.5})
     assert r.status_code == 200
-    lines = r.text.strip().splitlines()
-    assert lines[0].startswith("t,x,x_ref")
-    t_first, t_last = float(lines[1].split(",")[0]), float(lines[-1].split(",")[0])
+    # a pt-BR spreadsheet's CSV (the session's language): the run's settings as leading comments, a
+    # header with units, ";" between fields, a decimal comma
+    assert r.text.startswith("\ufeff# ")
+    lines = r.text.lstrip("\ufeff").strip().splitlines()
+    comments = [ln for ln in lines if ln.startswith("# ")]
+    assert "pabst-pid" in comments[0] and "f0 = 2000 Hz" in comments[1] and "alterado: nada" in comments[2]
+    assert "x = posição da esfera" in comments[3]
+    rows = lines[len(comments):]
+    assert rows[0].startswith("t [s];x [m];x_ref [m]")
+    t_first, t_last = (float(rows[k].split(";")[0].replace(",", ".")) for k in (1, -1))
     assert 0.45 < t_last - t_first <= 0.5 + 1e-6
+    assert "," in rows[-1] and "." not in rows[-1]
     j = httpx.get(f"{live_server.base}/api/sessions/{sid}/export", params={"format": "json", "seconds": 0.2}).json()
     assert j["preset"] == "pabst-pid" and len(j["signals"]["t"]) > 100 and j["config"]["sampling"]["f0"] == 2000
 
@@ -234,7 +249,7 @@ def test_sessions_in_worker_processes():
         a, b = state(srv, sids[0]), state(srv, sids[1])
         assert a["overrides"] == {"sampling.f0": 3000.0} and b["overrides"] == {}
         r = httpx.get(f"{srv.base}/api/sessions/{sids[1]}/export", params={"format": "csv", "seconds": 0.2})
-        assert r.status_code == 200 and r.text.startswith("t,x,x_ref")
+        assert r.status_code == 200 and "\nt [s];x [m];x_ref [m]" in r.text
         assert httpx.get(srv.base + "/healthz").json()["live_sessions"] == 2
         assert httpx.get(f"{srv.base}/api/sessions/{new_session_id()}").status_code == 404
 

@@ -423,7 +423,7 @@ def test_live_sessions_stick_to_the_replica_that_holds_them(cluster):
         for _ in range(4):
             assert _state(c, sid)["session"] == sid
         assert httpx.get(f"{c.base}/api/sessions/{sid}/export", params={"format": "csv", "seconds": 0.2},
-                         headers=_cookie_of(sid), timeout=10).text.startswith("t,x,x_ref")
+                         headers=_cookie_of(sid), timeout=10).text.count("t [s];x [m];x_ref [m]") == 1
 
     # a reconnect (a reload) of the same address: the same session on the same replica, settings kept
     again, held2, states2 = asyncio.run(session_round(first=False))

@@ -20,6 +20,7 @@ import numpy as np
 
 from app.exporting import jsonable, signals_csv, signals_json
 from app.live.history import History
+from app.live import i18n
 
 TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 STATUSES = ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged")
@@ -426,9 +427,30 @@ class LabSession:
                     "time": float(self.sim.time), "status": self.status, "seconds": seconds,
                     "config": self.cfg.model_dump(mode="json")}
         stamp = f"{self.preset}-t{meta['time']:.3f}s"
+        units = self.engine.signal_units(self.cfg) if hasattr(self.engine, "signal_units") else {}
+        meta["units"] = {n: units.get(n, "") for n in names}
         if fmt == "json":
             return f"maglev-{stamp}.json", signals_json(data, names, **meta).encode()
-        return f"maglev-{stamp}.csv", signals_csv(data, names).encode()
+        # with a byte-order mark, as the grades CSV: a spreadsheet then reads the accents as UTF-8
+        csv = signals_csv(data, names, units, self.lang, self._export_comments(meta))
+        return f"maglev-{stamp}.csv", ("\ufeff" + csv).encode("utf-8")
+
+    def _export_comments(self, meta: dict) -> list[str]:
+        """The settings of the run, as an export's leading lines: experiment, every changed setting, f0,
+        seed, version, time, and what each column is."""
+        from datetime import datetime, timezone
+
+        from maglev.controls import format_number, setting_text
+
+        L, cfg = self.lang, self.cfg
+        when = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+        changes = "; ".join(setting_text(k, v, L, cfg) for k, v in sorted(meta["overrides"].items()))
+        return [i18n.t("export_head", L, version=getattr(self.engine, "__version__", "?"), preset=self.preset),
+                i18n.t("export_when", L, when=when, time=format_number(meta["time"], L, 6),
+                  f0=format_number(cfg.sampling.f0, L, 6), seed=cfg.disturbance.seed),
+                i18n.t("export_changed", L, changes=changes) if changes else i18n.t("export_unchanged", L),
+                i18n.t("export_columns", L, columns="; ".join(
+                    f"{n} = {i18n.t('sig_' + n, L)}" for n in meta["units"] if ("sig_" + n) in i18n._T))]
 
     def state(self) -> dict[str, Any]:
         """What the student chose (for tests and the session API)."""

@@ -92,7 +92,8 @@ def simulate_result(engine, req: dict, limits: dict) -> tuple:
             return ("problems", [f"signals: unknown signal {', '.join(map(repr, unknown))}; allowed: {', '.join(names)}"])
         names = list(req["signals"])
     if req["format"] == "csv":
-        body = signals_csv(result.signals, names)
+        units = engine.signal_units(result.config) if hasattr(engine, "signal_units") else {}
+        body = signals_csv(result.signals, names, units)
         return ("csv", body if isinstance(body, bytes) else body.encode("utf-8"))
     doc: dict[str, Any] = {
         "preset": req["preset"], "duration": duration, "status": getattr(result, "status", "tracking"),

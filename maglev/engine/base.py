@@ -32,6 +32,7 @@ class Model:
     """Base of an architecture: subclasses set ``signals`` and ``kernel`` and fill P and S."""
 
     signals: tuple[str, ...] = ()
+    units: dict[str, str] = {}  #: signal -> its SI unit ("" for a code such as ``contact``)
     kernel: Callable = None
 
     def __init__(self, cfg: Config):
@@ -90,15 +91,23 @@ def register(architecture: str):
     return deco
 
 
-def make_model(cfg: Config) -> Model:
+def _model_class(cfg: Config) -> type[Model]:
     if cfg.architecture not in _REGISTRY:
         # one module per architecture, imported on first use: the cascade never pays for cvxpy
         importlib.import_module(f"maglev.engine.kernels.{cfg.architecture}")
     try:
-        cls = _REGISTRY[cfg.architecture]
+        return _REGISTRY[cfg.architecture]
     except KeyError:
         raise ConfigError([f"architecture: '{cfg.architecture}' has no engine (known: {', '.join(sorted(_REGISTRY))})"]) from None
-    return cls(cfg)
+
+
+def make_model(cfg: Config) -> Model:
+    return _model_class(cfg)(cfg)
+
+
+def signal_units(cfg: Config) -> dict[str, str]:
+    """The SI unit of each signal of ``cfg``'s architecture (no design is run)."""
+    return dict(_model_class(cfg).units)
 
 
 @dataclass

@@ -584,16 +584,15 @@ def _thin(t: np.ndarray, n: int = 1500) -> slice:
 
 
 def _series(res, names: list[str], scale: dict | None = None) -> dict:
+    from maglev.engine import signal_units
+
     t = res.signals["t"]
     sl = _thin(t)
     scale = scale or {}
+    units = signal_units(res.config)
     return {"x": {"name": "t", "unit": "s", "values": t[sl].tolist()},
-            "series": [{"name": n, "unit": scale.get(n, (1.0, _UNITS.get(n, "")))[1],
+            "series": [{"name": n, "unit": scale.get(n, (1.0, units.get(n, "")))[1],
                         "values": (res.signals[n][sl] * scale.get(n, (1.0, ""))[0]).tolist()} for n in names]}
-
-
-_UNITS = {"x": "m", "x_ref": "m", "c": "m/s", "i": "A", "i_ref": "A", "v": "V", "u": "m/s^2", "i_f": "A", "x_f": "m",
-          "f_d": "N", "e_a": "V", "e_x": "m", "e_i": "A", "e_c": "m/s", "x1": "m", "w": "N", "u_cmd": "A^2", "i_sq": "A^2"}
 
 
 def _with(cfg: Config, **ov) -> Config:

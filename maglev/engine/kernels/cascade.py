@@ -71,6 +71,9 @@ S_DPREV, S_DNEXT, S_DK = range(L.HEADER + 20, L.HEADER + 23)
 NS = L.HEADER + 23
 
 SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "x_f", "i_f", "f_d", "e_a", "e_x", "e_i", "contact")
+#: unit of each signal (SI; ``u`` is the outer loop's acceleration command, ``contact`` a code)
+UNITS = {"t": "s", "x": "m", "x_ref": "m", "c": "m/s", "i": "A", "i_ref": "A", "v": "V", "u": "m/s^2", "x_f": "m",
+         "i_f": "A", "f_d": "N", "e_a": "V", "e_x": "m", "e_i": "A", "contact": ""}
 
 @njit(cache=True, nogil=True)
 def kernel(P, S, out, events, n_steps, decim):
@@ -256,6 +259,7 @@ class CascadeModel(Model):
     """Pabst (2018) cascade: outer PD/PID on the feedback-linearized plant, inner PID on the current."""
 
     signals = SIGNALS
+    units = UNITS
     kernel = kernel
 
     def __init__(self, cfg: Config):

@@ -39,6 +39,9 @@ from maglev.specht import SpechtParams, derivatives, linear_model
 
 SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "x_hat", "i_hat", "c_hat", "e_x", "e_i", "e_c", "w",
            "contact")
+#: unit of each signal (SI; ``u`` is the applied voltage deviation Δu, ``contact`` a code)
+UNITS = {"t": "s", "x": "m", "x_ref": "m", "c": "m/s", "i": "A", "i_ref": "A", "v": "V", "u": "V", "x_hat": "m",
+         "i_hat": "A", "c_hat": "m/s", "e_x": "m", "e_i": "A", "e_c": "m/s", "w": "N", "contact": ""}
 # ---- P layout
 (P_R, P_L, P_K, P_M, P_G, P_XMIN, P_XMAX, P_VMAX, P_V0, P_P0, P_I0, P_K1, P_K2, P_K3, P_ALPHA, P_OBS,
  P_PHI, _p1, _p2, _p3, _p4, _p5, _p6, _p7, _p8, P_GAM, _g1, _g2, P_LD, _l1, _l2, P_T0S, P_DT, P_METHOD,
@@ -160,6 +163,7 @@ class StateFeedbackModel(Model):
     """Specht (2025) state feedback (and observer) on the nonlinear plant of :mod:`maglev.specht`."""
 
     signals = SIGNALS
+    units = UNITS
     kernel = kernel
 
     def __init__(self, cfg: Config):

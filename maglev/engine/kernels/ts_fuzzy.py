@@ -35,6 +35,9 @@ from maglev.engine.common import external_force, forces_set, free_flight, pack_f
 from maglev.engine.rng import normal, seed_state
 
 SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "u_cmd", "i_sq", "x1", "w", "contact")
+#: unit of each signal (SI; ``u``, ``u_cmd`` and ``i_sq`` are squared currents, ``contact`` a code)
+UNITS = {"t": "s", "x": "m", "x_ref": "m", "c": "m/s", "i": "A", "i_ref": "A", "v": "V", "u": "A^2", "u_cmd": "A^2",
+         "i_sq": "A^2", "x1": "m", "w": "N", "contact": ""}
 
 (P_M, P_G, P_FR, P_LAM, P_MU, P_Y0, P_YMIN, P_YMAX, P_OFF_M, P_OFF_W, P_ISQ_MAX, P_T0S, P_DT, P_METHOD,
  P_VIB_A, P_VIB_W, P_VIB_T0, P_PULSE_F, P_PULSE_T0, P_PULSE_T1, P_NOISE_X, P_METRIC_T0, P_ZMIN, _z1, _z2,
@@ -147,6 +150,7 @@ class TSFuzzyModel(Model):
     """Elias et al. (2016) PDC control with LMI gains on the plant of eq. 7."""
 
     signals = SIGNALS
+    units = UNITS
     kernel = kernel
 
     def __init__(self, cfg: Config):
