@@ -180,3 +180,38 @@ def test_english_and_reference_change_in_3d(browser, server):
     page.screenshot(path=str(ARTIFACTS / "lab-english-reference.png"))
     assert not outside, f"requests off the machine: {outside}"
     page.context.close()
+
+
+def test_the_scope_freezes_widens_and_follows_the_voltage_limit(browser, server):
+    """The Gráficos tab as a scope: a student freezes the plots (the simulation goes on), shows 5 s
+    instead of 2, and the voltage axis follows v_max when a worksheet or the student changes it."""
+    outside: list[str] = []
+    page = _open(browser, server, outside)
+    sid = _session_of(page)
+    ses = server.labs.sessions[sid]
+    view = next(iter(ses.viewers))
+    _tab(page, "Gráficos")
+    # the window: 5 s of wall time -> the plots' block spans 5 simulated seconds at scale 1
+    page.get_by_label("Janela dos gráficos").first.click()
+    page.get_by_role("option", name="5 s").first.click()
+    _until(lambda: ses.plot_window == 5.0, "the 5 s window applied")
+    t0 = ses.sim.time
+    _until(lambda: ses.sim.time > t0 + 5.2, "5 more simulated seconds")
+    block = ses.plot_block(250, ("t",))
+    assert 4.9 < block[-1, 0] - block[0, 0] <= 5.0 + 1e-6
+    # freeze: the plots' last stamp stays while the simulation runs on
+    page.get_by_label("Congelar os gráficos").first.check()
+    _until(lambda: view._frozen, "the plots frozen")
+    time.sleep(1.0)
+    stamp, sim_t = view._plot_stamp, ses.sim.time
+    _until(lambda: ses.sim.time > sim_t + 1.0, "the simulation going on while frozen")
+    assert view._plot_stamp == stamp
+    page.screenshot(path=str(ARTIFACTS / "lab-scope-frozen.png"))
+    page.get_by_label("Congelar os gráficos").first.uncheck()
+    _until(lambda: not view._frozen and view._plot_stamp != stamp, "the plots drawing again")
+    # v_max 50 -> 5 V: the voltage axis is +-5.75 V, not +-57.5
+    assert view._yrange.get("v") == pytest.approx((-57.5, 57.5))
+    ses.apply({"limits.v_max": 5.0})
+    _until(lambda: view._yrange.get("v") == pytest.approx((-5.75, 5.75)), "the voltage axis following v_max")
+    assert not outside, f"requests off the machine: {outside}"
+    page.context.close()

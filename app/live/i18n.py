@@ -40,6 +40,14 @@ _T: dict[str, tuple[str, str]] = {
     "plot_i": ("Corrente i e i_ref [A]", "Current i and i_ref [A]"),
     "plot_v": ("Tensão v e limites [V]", "Voltage v and limits [V]"),
     "plot_u": ("Sinal de controle u", "Control signal u"),
+    "plots_freeze": ("Congelar os gráficos", "Freeze the plots"),
+    "plots_freeze_hint": ("a simulação continua; nos gráficos parados, arraste para ampliar (duplo clique volta) e"
+                          " passe o mouse para ler os valores",
+                          "the simulation goes on; on the frozen plots drag to zoom (double click goes back) and"
+                          " hover to read the values"),
+    "plots_window": ("Janela dos gráficos", "Plot window"),
+    "plots_window_hint": ("segundos de tempo real mostrados (em câmera lenta, menos tempo simulado)",
+                          "seconds of wall time shown (in slow motion, less simulated time)"),
     "spectrum_signal": ("Espectro do sinal", "Spectrum of signal"),
     "spectrum": ("Espectro de amplitude [dB] (últimos 2 s)", "Amplitude spectrum [dB] (last 2 s)"),
     "bode": ("Bode da malha (ganhos atuais) [dB]", "Loop Bode (current gains) [dB]"),

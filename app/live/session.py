@@ -93,6 +93,7 @@ class LabSession:
         self.idle_paused = False  # paused by the manager: no input for settings.idle_pause s
         self.running = True
         self.time_scale = 1.0
+        self.plot_window = 2.0  # [s] of wall time on the live plots (set_plot_window)
         self.spectrum_signal = "x"
         self.export_seconds = min(5.0, settings.history_seconds)
         self.problems: list[str] = []
@@ -262,8 +263,13 @@ class LabSession:
 
     # -- views of the record ----------------------------------------------------------------
     def window_seconds(self) -> float:
-        """Simulated seconds on the live plots: about two seconds of wall time at any time scale."""
-        return float(min(self.settings.history_seconds, max(0.02, 2.0 * self.time_scale)))
+        """Simulated seconds on the live plots: ``plot_window`` seconds of wall time at any time scale."""
+        return float(min(self.settings.history_seconds, max(0.02, self.plot_window * self.time_scale)))
+
+    def set_plot_window(self, seconds: float) -> None:
+        """The live plots' window, in seconds of wall time (2, 5 or 10 in the lab)."""
+        with self.lock:
+            self.plot_window = float(min(max(seconds, 0.5), self.settings.history_seconds))
 
     def plot_block(self, max_points: int, names: tuple[str, ...]) -> np.ndarray:
         """The live plots' window as one array: a row per point, the columns ``names`` (NaN if absent)."""
@@ -281,7 +287,7 @@ class LabSession:
     def record_stamp(self) -> tuple:
         """Changes whenever what the live plots show may change: new samples, a setting, the window."""
         with self.lock:
-            return (self.history.appended, self.version, self.time_scale)
+            return (self.history.appended, self.version, self.time_scale, self.plot_window)
 
     def readout(self) -> dict[str, float]:
         with self.lock:

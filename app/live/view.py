@@ -43,6 +43,9 @@ MEASURE_PERIOD = 2.0  # [s] the Medições panel's refresh while the student use
 MEASURE_IDLE_PERIOD = 15.0  # [s] ... and while nobody touched it for MEASURE_ACTIVE seconds
 MEASURE_ACTIVE = 120.0
 _PLOT_SCALE = np.array([1e3, 1e3, 1.0, 1.0, 1.0, 1.0])  # x in mm on its plot
+PLOT_WINDOWS = (2.0, 5.0, 10.0)  #: [s] of wall time the student can show on the live plots
+#: the narrowest y axis of a plot, in its unit (x in mm, i in A, u in m/s^2 or V or A^2)
+MIN_SPAN = {"x": 0.5, "i": 0.05, "u": 0.5}
 
 
 def _dotted(cfg, key: str) -> Any:
@@ -89,6 +92,8 @@ class LabView:
         self._last_measure = time.monotonic() - random.random() * MEASURE_PERIOD  # spread, as the spectra
         self._measure_stamp: tuple | None = None
         self._vlim: tuple | None = None  # the +-v_max lines of the voltage plot (float32, reused)
+        self._frozen = False  # the student froze the plots (the simulation goes on)
+        self._yrange: dict[str, tuple[float, float]] = {}  # each plot's y axis as last sent
         # what the plots and the spectrum last showed (LabSession.record_stamp): a paused session's
         # unchanged plots are not sent again 15 times a second
         self._plot_stamp: tuple | None = None
@@ -547,9 +552,25 @@ class LabView:
     # -- plots ------------------------------------------------------------------------------------
     def _build_plots(self, g, cfg) -> None:
         self._plot_stamp = self._spectrum_stamp = None  # new plot handles: fill them at the next frame
+        self._yrange.clear()
+        ses = self.session
+        freeze = g.add_checkbox(self._L("plots_freeze"), initial_value=self._frozen, hint=self._L("plots_freeze_hint"))
+        self._handles["plots_freeze"] = freeze
+
+        def set_frozen(v):
+            self._frozen = bool(v)
+            self._plot_stamp = None  # thawed: draw at once
+        self._on(freeze, None, set_frozen)
+        windows = {f"{w:g} s": w for w in PLOT_WINDOWS if w <= self.settings.history_seconds}
+        win = g.add_dropdown(self._L("plots_window"), tuple(windows),
+                             initial_value=next((k for k, w in windows.items() if w == ses.plot_window), tuple(windows)[0]),
+                             hint=self._L("plots_window_hint"))
+        self._handles["plots_window"] = win
+        self._on(win, None, lambda v: ses.set_plot_window(windows[v]))
         empty = np.zeros(2)
+        # the cursor shows every curve's value where the mouse is, and a drag zooms (a frozen plot holds it)
         common = dict(scales={"x": {"time": False, "auto": True}}, height=150, padding=(6, 16, 0, 0),
-                      cursor={"show": False}, legend={"show": True, "live": False})
+                      cursor={"show": True, "drag": {"x": True, "y": False}}, legend={"show": True, "live": True})
         xs = {"label": "t [s]"}
 
         def series(*specs):
@@ -680,7 +701,7 @@ class LabView:
         ses = self.session
         if self._built_version != ses.version:
             self._sync_controls()
-        plots_due = now - self._last_plot >= 1.0 / self.settings.plot_rate - 1e-3
+        plots_due = not self._frozen and now - self._last_plot >= 1.0 / self.settings.plot_rate - 1e-3
         if plots_due:
             stamp = ses.record_stamp()
             if stamp == self._plot_stamp:  # nothing new to draw (paused, or a frame without a step)
@@ -741,14 +762,37 @@ class LabView:
         t_ = np.ascontiguousarray(block[:, 0])
         y = (block[:, 1:] * _PLOT_SCALE).astype(np.float32).T.copy()  # one row per curve, contiguous
         x, xr, i, ir, v, u = y
+        self._follow_axis("x", x, xr, min_span=MIN_SPAN["x"])
+        self._follow_axis("i", i, ir, min_span=MIN_SPAN["i"])
+        self._follow_axis("u", u, min_span=MIN_SPAN["u"])
         set_uplot_data(self._plots["x"], (t_, x, xr))
         set_uplot_data(self._plots["i"], (t_, i, ir))
         vmax = float(self.session.cfg.limits.v_max)
         lim = self._vlim
         if lim is None or lim[0] != vmax or len(lim[1]) != len(t_):
+            if lim is None or lim[0] != vmax:  # the axis follows the limit (at 5 V: +-5.75 V, not +-57.5)
+                self._set_yrange("v", -1.15 * vmax, 1.15 * vmax)
             lim = self._vlim = (vmax, np.full(len(t_), vmax, np.float32), np.full(len(t_), -vmax, np.float32))
         set_uplot_data(self._plots["v"], (t_, v, lim[1], lim[2]))
         set_uplot_data(self._plots["u"], (t_, u))
+
+    def _follow_axis(self, name: str, *curves: np.ndarray, min_span: float) -> None:
+        """The y axis of a plot around its curves, never narrower than ``min_span`` (a micrometre
+        ripple is not drawn full height), sent only when the curves leave it or fill less than a quarter."""
+        lo = float(min(np.min(c) for c in curves))
+        hi = float(max(np.max(c) for c in curves))
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            return
+        span = max(hi - lo, min_span)
+        cur = self._yrange.get(name)
+        if cur is not None and cur[0] <= lo and hi <= cur[1] and (cur[1] - cur[0]) <= 4 * span:
+            return
+        mid = 0.5 * (lo + hi)
+        self._set_yrange(name, mid - 0.6 * span, mid + 0.6 * span)
+
+    def _set_yrange(self, name: str, lo: float, hi: float) -> None:
+        self._yrange[name] = (lo, hi)
+        self._plots[name].scales = {"x": {"time": False, "auto": True}, "y": {"auto": False, "range": [lo, hi]}}
 
     def _push_spectrum(self) -> None:
         s = self.session.spectrum(seconds=self.settings.spectrum_seconds)
