@@ -74,3 +74,23 @@ def test_the_paper_check_speaks_portuguese():
             wrong = [e for e in entries if not e.agrees][:1]
             assert not wrong or wrong[0].text("note", lang)[:40] in table
     assert seen > 60
+
+
+def test_the_design_panel_explains_the_margins_and_the_z_poles():
+    """GM and PM named, with where they are read and what they mean (pabst-pid's outer loop is
+    conditionally stable: GM < 0 dB), and the largest |z| of a digital pole set judged."""
+    from types import SimpleNamespace
+
+    from app.live.i18n import t
+    from app.live.session import design_of_dict
+    from app.live.view import LabView, _largest_z
+    from maglev.config import load_config
+
+    rep = design_of_dict(load_config("pabst-pid").model_dump(mode="json"))
+    bode = rep["figures"]["outer_bode"]
+    stub = SimpleNamespace(lang="pt", _L=lambda k, **f: t(k, "pt", **f))
+    pm, gm = LabView._margin_lines(stub, bode)
+    assert pm.startswith("Margem de fase PM = 42,5° em f_c = 22,8 Hz")
+    assert "GM = -11,6 dB" in gm and "reduzido em 11,6 dB" in gm and "condicionalmente estável" in gm
+    assert _largest_z(rep["poles"]["inner_discrete_z"]) < 1.0
+    assert _largest_z([{"re": 0.0, "im": 1.2}, 0.5]) == 1.2

@@ -51,6 +51,28 @@ _T: dict[str, tuple[str, str]] = {
     "spectrum_signal": ("Espectro do sinal", "Spectrum of signal"),
     "spectrum": ("Espectro de amplitude [dB] (últimos 2 s)", "Amplitude spectrum [dB] (last 2 s)"),
     "bode": ("Bode da malha (ganhos atuais) [dB]", "Loop Bode (current gains) [dB]"),
+    "bode_phase": ("Fase da malha [°] (a linha: −180°)", "Loop phase [deg] (the line: -180 deg)"),
+    "pm_line": ("Margem de fase PM = {pm}° em f_c = {fc} Hz, onde |L| = 0 dB: o atraso de fase que a malha"
+                " ainda tolera antes de oscilar.",
+                "Phase margin PM = {pm} deg at f_c = {fc} Hz, where |L| = 0 dB: the phase lag the loop still"
+                " tolerates before it oscillates."),
+    "pm_none": ("Margem de fase: |L| não cruza 0 dB nas frequências calculadas.",
+                "Phase margin: |L| does not cross 0 dB over the frequencies computed."),
+    "gm_pos": ("Margem de ganho GM = {gm} dB em f = {fp} Hz, onde a fase passa por −180°: o ganho pode crescer"
+               " {gm} dB antes da instabilidade.",
+               "Gain margin GM = {gm} dB at f = {fp} Hz, where the phase crosses -180 deg: the gain may grow"
+               " by {gm} dB before the loop goes unstable."),
+    "gm_neg": ("Margem de ganho GM = {gm} dB em f = {fp} Hz, onde a fase passa por −180° com |L| > 1: a malha é"
+               " condicionalmente estável e fica instável se o ganho for reduzido em {agm} dB (uma planta instável"
+               " em malha aberta, ou com dois integradores, pede um ganho mínimo).",
+               "Gain margin GM = {gm} dB at f = {fp} Hz, where the phase crosses -180 deg with |L| > 1: the loop is"
+               " conditionally stable and goes unstable if the gain is reduced by {agm} dB (a plant unstable in"
+               " open loop, or with two integrators, needs a least gain)."),
+    "gm_inf": ("Margem de ganho: a fase não passa por −180°, o ganho não tem limite por este critério.",
+               "Gain margin: the phase never crosses -180 deg, no gain limit by this criterion."),
+    "z_max": ("maior |z| = {z}: {verdict}", "largest |z| = {z}: {verdict}"),
+    "z_stable": ("estável (todos dentro do círculo unitário)", "stable (all inside the unit circle)"),
+    "z_unstable": ("INSTÁVEL (fora do círculo unitário)", "UNSTABLE (outside the unit circle)"),
     "poles": ("Polos de malha fechada", "Closed-loop poles"),
     "step_figures": ("Resposta ao degrau", "Step response"),
     "full": ("O laboratório está cheio ({n} sessões). Tente mais tarde.",

@@ -650,7 +650,13 @@ class LabView:
         self._plots["bode"] = g.add_uplot(
             (np.array([1.0, 10.0]), empty * 0), ({"label": "f [Hz]"}, {"label": "|L| [dB]", "stroke": "#1f5fbf", "width": 2}),
             title=self._L("bode"), height=170, scales={"x": {"time": False, "distr": 3}},
-            cursor={"show": False}, legend={"show": False})
+            cursor={"show": True}, legend={"show": True, "live": True})
+        self._plots["bode_phase"] = g.add_uplot(
+            (np.array([1.0, 10.0]), empty * 0, empty * -180.0),
+            ({"label": "f [Hz]"}, {"label": "∠L [°]", "stroke": "#1f5fbf", "width": 2},
+             {"label": "−180°", "stroke": "#d62828", "width": 1}),
+            title=self._L("bode_phase"), height=150, scales={"x": {"time": False, "distr": 3}},
+            cursor={"show": True}, legend={"show": True, "live": True})
         names = tuple(n for n in ("x", "i", "v", "u", "x_ref", "i_ref", "e_x", "e_i") if n in self.session.history.names)
         sp = g.add_dropdown(self._L("spectrum_signal"), names or ("x",),
                             initial_value=self.session.spectrum_signal if self.session.spectrum_signal in names else names[0])
@@ -887,6 +893,10 @@ class LabView:
                 if vals:
                     sep = "; " if self.lang == "pt" else ", "  # a decimal comma inside each pole
                     lines.append(f"- {name_of(name, self.lang)}: {sep.join(vals)}")
+                    z = _largest_z(ps) if name.endswith("_z") else None
+                    if z is not None:
+                        verdict = self._L("z_stable") if z < 1.0 else self._L("z_unstable")
+                        lines.append(f"  - {self._L('z_max', z=_fmt(z, 4, lang=self.lang), verdict=verdict)}")
         figs = rep.get("figures") or {}
         steps = {k: v for k, v in figs.items() if isinstance(v, dict) and "overshoot" in v}
         for name, f in steps.items():
@@ -907,22 +917,58 @@ class LabView:
         bode_name, bode = next(((k, v) for k, v in figs.items() if isinstance(v, dict) and "omega" in v
                                 and "magnitude_db" in v), (None, None))
         if bode is not None:
-            pm, gm = bode.get("phase_margin_deg"), bode.get("gain_margin_db")
             lines.append("")
-            lines.append(f"Bode ({name_of(bode_name, self.lang)}) · PM = {_fmt(pm, 3, lang=self.lang)}° · GM = {_fmt(gm, 3, lang=self.lang)} dB")
+            lines.append(f"**Bode** ({name_of(bode_name, self.lang)})")
+            lines += [f"- {line}" for line in self._margin_lines(bode)]
         lines += self._paper_check_lines(rep.get("paper_check") or [])
         md.content = "\n".join(lines) or "—"
         if bode is not None:
             w = np.asarray(bode["omega"], dtype=float) / (2 * np.pi)
             m = np.asarray([v if v is not None else np.nan for v in bode["magnitude_db"]], dtype=float)
+            ph = np.asarray([v if v is not None else np.nan for v in bode.get("phase_deg") or [np.nan] * len(w)],
+                            dtype=float)
             ok = np.isfinite(w) & np.isfinite(m) & (w > 0)
             if ok.sum() >= 2:
                 self._plots["bode"].data = (w[ok], m[ok])
+                okp = ok & np.isfinite(ph)
+                if okp.sum() >= 2:
+                    self._plots["bode_phase"].data = (w[okp], ph[okp], np.full(int(okp.sum()), -180.0))
+
+    def _margin_lines(self, bode: dict) -> list[str]:
+        """The margins in words: where each is read and what it means for this loop."""
+        L = self.lang
+
+        def hz(w):
+            return _fmt(w / (2 * math.pi), 4, lang=L) if isinstance(w, (int, float)) and math.isfinite(w) else "—"
+        pm, gm = bode.get("phase_margin_deg"), bode.get("gain_margin_db")
+        out = []
+        if isinstance(pm, (int, float)) and math.isfinite(pm):
+            out.append(self._L("pm_line", pm=_fmt(pm, 3, lang=L), fc=hz(bode.get("w_gain_crossover"))))
+        else:
+            out.append(self._L("pm_none"))
+        if not isinstance(gm, (int, float)) or not math.isfinite(gm):
+            out.append(self._L("gm_inf"))
+        else:
+            key = "gm_neg" if gm < 0 else "gm_pos"
+            wpc = bode.get("w_phase_crossover")  # none with a finite margin: the crossing is at f = 0
+            out.append(self._L(key, gm=_fmt(gm, 3, lang=L), agm=_fmt(abs(gm), 3, lang=L),
+                               fp=hz(wpc) if isinstance(wpc, (int, float)) and math.isfinite(wpc) else "0"))
+        return out
 
 
 def _entry_text(entry: dict, name: str, lang: str) -> str:
     """A paper check entry's ``quantity`` or ``note`` in ``lang`` (its ``*_pt`` field in pt-BR)."""
     return (entry.get(f"{name}_pt") if lang == "pt" else None) or entry.get(name) or ""
+
+
+def _largest_z(poles) -> float | None:
+    """The largest |z| of a digital pole set (numbers or ``{"re", "im"}``), None when there is none."""
+    mags = []
+    for p in poles if isinstance(poles, (list, tuple)) else [poles]:
+        z = complex(p["re"], p["im"]) if isinstance(p, dict) else p
+        if isinstance(z, (int, float, complex)) and math.isfinite(abs(z)):
+            mags.append(abs(z))
+    return max(mags) if mags else None
 
 
 def _pole(p, lang: str = "pt") -> str | None:
