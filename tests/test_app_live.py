@@ -277,3 +277,21 @@ def test_preset_switch_and_time_scale(live_server):
     assert ok, "the controls of the new preset were sent"
     st = state(live_server, sid)
     assert st["preset"] == "specht-state-feedback" and st["overrides"] == {}
+
+
+@pytest.mark.parametrize("preset,words", [("elias-ts-fuzzy", "regula a esfera no ponto de operação"),
+                                          ("pabst-open-loop", "Malha aberta")])
+def test_a_lab_without_a_reference_says_so_and_offers_no_reference_control(live_server, preset, words):
+    """A regulator (Elias) or the open loop follows no reference: its Referência tab says why, with
+    no reference control that would do nothing."""
+    probe = ProbeClient(live_server.ws(f"/lab/{preset}/{new_session_id()}"))
+
+    async def main():
+        task = asyncio.create_task(probe.run(60.0))
+        await probe.connected.wait()
+        await _until(lambda: any(words in m for m in probe.markdown.values()), timeout=50)
+        probe.stop()
+        await task
+    asyncio.run(main())
+    assert any(words in m for m in probe.markdown.values())
+    assert not [k for k in probe.controls if k.startswith("reference.")]

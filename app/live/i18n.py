@@ -40,6 +40,12 @@ _T: dict[str, tuple[str, str]] = {
     "plot_i": ("Corrente i e i_ref [A]", "Current i and i_ref [A]"),
     "plot_v": ("Tensão v e limites [V]", "Voltage v and limits [V]"),
     "plot_u": ("Sinal de controle u", "Control signal u"),
+    "no_reference_regulator": ("Este controlador não segue uma referência: ele regula a esfera no ponto de operação"
+                               " do projeto (y0). Tire-a de lá pelas perturbações.",
+                               "This controller follows no reference: it regulates the sphere at the design's"
+                               " operating point (y0). Move it off there with the disturbances."),
+    "no_reference_open": ("Malha aberta: a bobina fica na tensão de equilíbrio v_e, não há referência a seguir.",
+                          "Open loop: the coil stays at the equilibrium voltage v_e; there is no reference to follow."),
     "plots_freeze": ("Congelar os gráficos", "Freeze the plots"),
     "plots_freeze_hint": ("a simulação continua; nos gráficos parados, arraste para ampliar (duplo clique volta) e"
                           " passe o mouse para ler os valores",

@@ -528,6 +528,9 @@ class LabView:
                 self._apply({k: None for k in keys})
 
     def _build_reference_tab(self, g, cfg) -> None:
+        if not any(c.tab == "reference" for c in controls_for(cfg)):  # a regulator, or the open loop
+            g.add_markdown(self._L("no_reference_regulator" if cfg.architecture == "ts_fuzzy" else "no_reference_open"))
+            return
         self._build_controls(g, cfg, "reference")
 
     def _build_disturbance_tab(self, g, cfg) -> None:
