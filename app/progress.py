@@ -698,15 +698,22 @@ class ProgressStore:
         return {"worksheets": [{"worksheet": w["worksheet"], "students": list(w["students"].values())}
                                for w in sheets.values()], "queued": self.queued}
 
-    def grades_csv(self) -> str:
+    def grades_csv(self, lang: str = "en") -> str:
+        """One row per student and question. ``lang = "pt"``: as a pt-BR spreadsheet reads it (``;``
+        between fields, a decimal comma, sim/não); the header keeps the column names either way."""
+        pt = lang == "pt"
         buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\r\n")
+        w = csv.writer(buf, lineterminator="\r\n", delimiter=";" if pt else ",")
+
+        def num(v: float) -> str:
+            return f"{v:g}".replace(".", ",") if pt else f"{v:g}"
+        yes, no = ("sim", "não") if pt else ("yes", "no")
         w.writerow(CSV_COLUMNS)
         for g in self.grades():
             # every text column neutralized (issue 12, row 10: a forged id "-A1-A1-A1" reached a cell)
             w.writerow([_csv_safe(g["worksheet"]), _csv_safe(g["student_id"]), _csv_safe(g["student_name"]),
                         _csv_safe(g["step"]), _csv_safe(g["question"]),
-                        g["attempts"], "yes" if g["correct"] else "no", f"{g['points']:g}", f"{g['max_points']:g}",
+                        g["attempts"], yes if g["correct"] else no, num(g["points"]), num(g["max_points"]),
                         _csv_safe(g["last_answer"]), _iso(g["first_answered"]), _iso(g["last_answered"])])
         return buf.getvalue()
 

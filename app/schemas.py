@@ -29,6 +29,7 @@ class DesignRequest(_Strict):
 class PresetInfo(BaseModel):
     name: str
     title: str = ""
+    title_pt: str = ""
     description: str = ""
     architecture: str = ""
     source: str = ""

@@ -269,6 +269,7 @@ class Config(Section):
 
     name: str = Field("custom", max_length=80)
     title: str = Field("", max_length=200)
+    title_pt: str = Field("", max_length=200, description="the title in pt-BR (the landing page's Portuguese)")
     description: str = Field("", max_length=4000)
     source: str = Field("", max_length=200, description="source document and section")
     architecture: Literal["cascade", "state_feedback", "ts_fuzzy"] = "cascade"

@@ -124,6 +124,10 @@ def test_landing_page_lists_presets_in_both_languages(client):
     for name in maglev.list_presets():
         assert f"/lab/{name}" in pt
     assert "Laboratórios" in pt and "Labs (presets)" in en
+    # each lab's title in the page's language (every preset has a title_pt)
+    for name in maglev.list_presets():
+        cfg = maglev.load_config(name)
+        assert cfg.title_pt and cfg.title_pt in pt and cfg.title in en and cfg.title not in pt
     assert "https://" not in pt and "http://" not in pt.replace("http://www.w3.org", "")
 
 
@@ -162,6 +166,7 @@ def test_worksheets_folder_is_listed(tmp_path):
         page = c.get("/").text
         # the worksheet's page is linked, its source (answers' recipes) is the instructor's (docs/security.md)
         assert "/worksheet/lab1-pid" in page and "/labs/lab1-pid.md" not in page
+        assert ">lab1-pid</a>" in page  # a file that is not a worksheet yet: listed by its name
         assert c.get("/labs/lab1-pid.md").status_code == 404
         assert c.get("/labs/lab1-pid.md", headers={"Authorization": "Bearer an-instructor-token-16+"}).text == "# Lab 1\n"
         assert c.get("/labs/figure.svg").text == "<svg/>"  # other files of the folder are still served

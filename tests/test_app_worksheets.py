@@ -196,6 +196,16 @@ def test_instructor_token_required_and_wrong_token_refused(app):
     page = c.get("/instructor").text
     assert "Ana" in page and "planta/gvi" in page and "planta/polo" in page
     assert c.get("/api/instructor/progress").status_code == 200  # the cookie works for the API too
+    # the class view: a students x questions grid, each score out of the worksheet's total (every
+    # question, answered or not), the unanswered ones marked, times for the page's script to localize
+    from app.routes.worksheets import get_worksheet
+
+    ws = get_worksheet(app.state.settings, WS)
+    total = sum(q.points for st in ws.header.steps for q in st.questions)
+    n = sum(len(st.questions) for st in ws.header.steps)
+    assert "class='class-grid'" in page and f"<td class='score'>1 / {total:g}</td>" in page
+    assert f"<td>2 / {n}</td>" in page and page.count("<td class='none'") == n - 2
+    assert "<time datetime='" in page and "/static/instructor.js" in page
 
 
 def test_instructor_disabled_without_token(db):
@@ -219,6 +229,19 @@ def test_csv_export(app):
     by = {row["student_name"]: row for row in rows}
     assert by["Ana"]["correct"] == "yes" and by["Ana"]["attempts"] == "1" and by["Ana"]["points"] == "1"
     assert by["'=HYPERLINK()"]["correct"] == "no" and by["'=HYPERLINK()"]["last_answer"] == "'=1+1"
+    # the same as a pt-BR spreadsheet reads it: ';' between fields, sim/não
+    r = c.get("/api/instructor/grades.csv?lang=pt", headers={"Authorization": f"Bearer {TOKEN}"})
+    rows = list(csv.DictReader(io.StringIO(r.text.lstrip("\ufeff")), delimiter=";"))
+    by = {row["student_name"]: row for row in rows}
+    assert by["Ana"]["correct"] == "sim" and by["'=HYPERLINK()"]["correct"] == "não"
+
+
+def test_the_class_view_flags_a_student_who_keeps_missing(app):
+    c = TestClient(app)
+    for wrong in ("1", "2", "3"):
+        _answer(c, "planta", "gvi", wrong, name="Caio")
+    page = c.get("/instructor", headers={"Authorization": f"Bearer {TOKEN}"}).text
+    assert "Caio" in page and "precisa de ajuda?" in page and "class='no help'" in page
 
 
 def test_restart_keeps_every_answer(db):

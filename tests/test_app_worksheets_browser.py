@@ -117,6 +117,12 @@ def test_student_answers_and_instructor_sees_both_after_restart(browser, tmp_pat
         ip.goto(f"{srv.base}/instructor")
         ip.locator("input[name=token]").fill(TOKEN)
         ip.get_by_role("button", name="Entrar / Log in").click()
+        # the class grid: the student's row, a score out of the worksheet's total; times in local time
+        grid = ip.locator("table.class-grid tr", has_text="Ana Teste")
+        grid.wait_for()
+        assert " / " in grid.locator("td.score").inner_text()
+        assert "UTC" not in ip.locator("time").first.inner_text()  # the page's script localized it
+        ip.get_by_text("todas as respostas / every answer").first.click()
         row_ok = ip.locator("tr.ok", has_text=f"{STEP}/z-1k")
         row_no = ip.locator("tr.no", has_text=f"{STEP}/instavel-2k")
         row_ok.wait_for()
@@ -126,6 +132,7 @@ def test_student_answers_and_instructor_sees_both_after_restart(browser, tmp_pat
     # a restart of the service (a new process state on the same database file)
     with _server(db) as srv2:
         ip.goto(f"{srv2.base}/instructor")  # the cookie holds for the host; same token
+        ip.get_by_text("todas as respostas / every answer").first.click()
         ip.locator("tr.ok", has_text=f"{STEP}/z-1k").wait_for()
         assert ip.locator("tr.no", has_text=f"{STEP}/instavel-2k").count() == 1
         page.goto(f"{srv2.base}/worksheet/{WS}")

@@ -93,6 +93,7 @@ def test_3a_worksheet_sources_are_not_served_to_students(client):
     page = client.get("/").text
     assert not re.search(r"href=['\"]/labs/[^'\"]+\.md", page), "the landing page links a worksheet's source"
     assert f"/worksheet/{WS}" in page
+    assert "Malha interna" in page or "malha interna" in page  # listed by its Portuguese title, not its file
     assert client.get(f"/labs/{WS}.md").status_code == 404
     ok = client.get(f"/labs/{WS}.md", headers={"Authorization": f"Bearer {TOKEN}"})
     assert ok.status_code == 200 and "answer" in ok.text.lower()

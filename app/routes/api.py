@@ -37,7 +37,7 @@ def problems_response(problems: list[str], status: int = 422) -> JSONResponse:
 def preset_info(engine, name: str) -> PresetInfo:
     try:
         cfg = engine.load_config(name)
-        return PresetInfo(name=name, title=cfg.title, description=cfg.description, architecture=cfg.architecture,
+        return PresetInfo(name=name, title=cfg.title, title_pt=cfg.title_pt, description=cfg.description, architecture=cfg.architecture,
                           source=cfg.source, lab_url=f"/lab/{name}")
     except Exception:  # a preset being written: still listed
         return PresetInfo(name=name, lab_url=f"/lab/{name}")

@@ -20,7 +20,7 @@ import threading
 import time
 from urllib.parse import parse_qs
 
-from fastapi import APIRouter, Depends, HTTPException, Request
+from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
@@ -110,9 +110,10 @@ def progress_json(progress=Depends(get_progress)):
 
 @router.get("/api/instructor/grades.csv", summary="The grades as CSV (one row per student and question)",
             dependencies=[Depends(require_instructor)], response_class=Response, responses=UNAVAILABLE_RESPONSE)
-def grades_csv(progress=Depends(get_progress)):
+def grades_csv(progress=Depends(get_progress), lang: str = Query("en", pattern="^(pt|en)$",
+                                                                 description="pt: ';' and a decimal comma")):
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    return Response("\ufeff" + progress.grades_csv(), media_type="text/csv; charset=utf-8",
+    return Response("\ufeff" + progress.grades_csv(lang), media_type="text/csv; charset=utf-8",
                     headers={"Content-Disposition": f'attachment; filename="maglev-grades-{stamp}.csv"',
                              "Cache-Control": "no-store"})
 
@@ -124,7 +125,8 @@ def _page(body: str, status: int = 200) -> HTMLResponse:
     return HTMLResponse(f"""<!doctype html><html lang="pt-BR"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>Professor — Maglev Lab</title>
 <link rel="stylesheet" href="/static/worksheet.css"></head><body class="instructor"><main>
-<nav class="top"><a href="/">Maglev Lab</a></nav>{body}</main></body></html>""", status_code=status,
+<nav class="top"><a href="/">Maglev Lab</a></nav>{body}</main>
+<script src="/static/instructor.js" defer></script></body></html>""", status_code=status,
                         headers={"Cache-Control": "no-store"})
 
 
@@ -148,8 +150,10 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
     except StoreUnavailable as exc:
         return _page(f"<h1>Progresso da turma · Class progress</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
     parts = ["<h1>Progresso da turma · Class progress</h1>",
-             "<p><a href='/api/instructor/grades.csv' download>Notas em CSV / grades as CSV</a> · "
-             "<a href='/api/instructor/progress'>JSON</a></p>",
+             "<p><a href='/api/instructor/grades.csv?lang=pt' download>Notas em CSV (planilha em português)</a> · "
+             "<a href='/api/instructor/grades.csv' download>grades as CSV (English)</a> · "
+             "<a href='/api/instructor/progress'>JSON</a> · <span class='refresh' id='refreshed'>atualiza sozinha a"
+             " cada 20 s / refreshes every 20 s</span></p>",
              "<form method='post' action='/instructor/logout'><button type='submit' class='link'>sair / log out"
              "</button></form>"]
     if data.get("queued"):
@@ -157,35 +161,88 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
                      f"{data['queued']} answer(s) queued on their way to the database.</p>")
     if not data["worksheets"]:
         parts.append("<p>Nenhuma resposta ainda / no answers yet.</p>")
+    settings = request.app.state.settings
     for w in data["worksheets"]:
-        wid = html.escape(w["worksheet"])
-        rows = []
-        # two students may pick the same name: each shows a short id, and a shared name is flagged
-        seen: dict[str, int] = {}
-        for st in w["students"]:
-            seen[st["name"].casefold()] = seen.get(st["name"].casefold(), 0) + 1
-
-        def who(st) -> str:
-            dup = seen[st["name"].casefold()] > 1
-            flag = " <span class='dup' title='mesmo nome de outro aluno / same name as another student'>⚠ nome repetido / same name</span>" if dup else ""
-            return (f"{html.escape(st['name'])} <small class='sid'>#{html.escape(str(st['student_id'])[:6])}</small>"
-                    f"{flag}")
-        for st in w["students"]:
-            for q in st["questions"]:
-                ok = "✔" if q["correct"] else "✘"
-                cls = "ok" if q["correct"] else "no"
-                rows.append(f"<tr class='{cls}'><td>{who(st)}</td><td><code>{html.escape(q['step'])}"
-                            f"/{html.escape(q['question'])}</code></td><td class='res'>{ok}</td>"
-                            f"<td>{q['attempts']}</td><td>{html.escape(str(q['last_answer']))}</td>"
-                            f"<td>{q['points']:g} / {q['max_points']:g}</td><td>{q['last_answered']}</td></tr>")
-        totals = "".join(f"<li>{who(st)}: {st['correct']}/{st['answered']} "
-                         f"({st['points']:g} pts)</li>" for st in w["students"])
-        parts.append(f"<section class='sheet' data-worksheet='{wid}'><h2><a href='/worksheet/{wid}'>{wid}</a></h2>"
-                     f"<ul class='totals'>{totals}</ul><table class='grades'><thead><tr><th>aluno/student</th>"
-                     "<th>questão/question</th><th>certo/correct</th><th>tentativas/attempts</th>"
-                     "<th>última resposta/last answer</th><th>pontos/points</th><th>quando/when (UTC)</th></tr>"
-                     f"</thead><tbody>{''.join(rows)}</tbody></table></section>")
+        parts.append(_sheet_section(w, _worksheet_questions(settings, w)))
     return _page("".join(parts))
+
+
+STRUGGLING = 3  #: wrong tries on one question (none right) that flag a student who may need help
+
+
+def _worksheet_questions(settings, sheet: dict) -> list[tuple[str, str, float]]:
+    """(step, question, points) of a worksheet in its order; where the worksheet is gone (removed, renamed),
+    the questions its answers name."""
+    from app.routes.worksheets import get_worksheet
+
+    ws = get_worksheet(settings, sheet["worksheet"])
+    if ws is not None:
+        return [(st.id, q.id, float(q.points)) for st in ws.header.steps for q in st.questions]
+    seen: dict[tuple[str, str], float] = {}
+    for student in sheet["students"]:
+        for q in student["questions"]:
+            seen.setdefault((q["step"], q["question"]), float(q["max_points"]))
+    return [(s, q, pts) for (s, q), pts in seen.items()]
+
+
+def _when(iso: str) -> str:
+    """A time the page's script shows in the instructor's own time zone (UTC without it)."""
+    return f"<time datetime='{html.escape(iso)}'>{html.escape(iso.replace('T', ' ')[:19])} UTC</time>"
+
+
+def _sheet_section(w: dict, questions: list[tuple[str, str, float]]) -> str:
+    """One worksheet: a students x questions grid with each score out of the worksheet's total, then
+    every answer in detail (folded)."""
+    wid = html.escape(w["worksheet"])
+    total = sum(pts for _, _, pts in questions)
+    # two students may pick the same name: each shows a short id, and a shared name is flagged
+    seen: dict[str, int] = {}
+    for st in w["students"]:
+        seen[st["name"].casefold()] = seen.get(st["name"].casefold(), 0) + 1
+
+    def who(st) -> str:
+        dup = seen[st["name"].casefold()] > 1
+        flag = (" <span class='dup' title='mesmo nome de outro aluno / same name as another student'>⚠ nome"
+                " repetido / same name</span>") if dup else ""
+        return (f"{html.escape(st['name'])} <small class='sid'>#{html.escape(str(st['student_id'])[:6])}</small>"
+                f"{flag}")
+
+    head = "".join(f"<th title='{html.escape(s)}/{html.escape(q)} ({pts:g} pt)'><code>{html.escape(s)}/"
+                   f"{html.escape(q)}</code></th>" for s, q, pts in questions)
+    grid, detail = [], []
+    for st in w["students"]:
+        by = {(q["step"], q["question"]): q for q in st["questions"]}
+        cells, struggling = [], False
+        for s, qid, _pts in questions:
+            q = by.get((s, qid))
+            if q is None:
+                cells.append("<td class='none' title='sem resposta / not answered'>·</td>")
+                continue
+            bad = not q["correct"] and q["attempts"] >= STRUGGLING
+            struggling |= bad
+            mark, cls = ("✔", "ok") if q["correct"] else ("✘", "no")
+            cells.append(f"<td class='{cls}{' help' if bad else ''}' title='tentativas / attempts: {q['attempts']}'>"
+                         f"{mark}<small>{q['attempts']}</small></td>")
+        help_ = (" <span class='help' title='várias tentativas erradas numa questão / many wrong tries on a"
+                 " question'>⚑ precisa de ajuda? / needs help?</span>") if struggling else ""
+        grid.append(f"<tr><td class='who'>{who(st)}{help_}</td><td class='score'>{st['points']:g} / {total:g}</td>"
+                    f"<td>{st['answered']} / {len(questions)}</td>{''.join(cells)}</tr>")
+        for q in st["questions"]:
+            ok = "✔" if q["correct"] else "✘"
+            cls = "ok" if q["correct"] else "no"
+            detail.append(f"<tr class='{cls}'><td>{who(st)}</td><td><code>{html.escape(q['step'])}"
+                          f"/{html.escape(q['question'])}</code></td><td class='res'>{ok}</td>"
+                          f"<td>{q['attempts']}</td><td>{html.escape(str(q['last_answer']))}</td>"
+                          f"<td>{q['points']:g} / {q['max_points']:g}</td><td>{_when(q['last_answered'])}</td></tr>")
+    return (f"<section class='sheet' data-worksheet='{wid}'><h2><a href='/worksheet/{wid}'>{wid}</a> "
+            f"<small>{len(w['students'])} aluno(s) / student(s) · {total:g} pontos / points</small></h2>"
+            "<div class='table-wrap'><table class='class-grid'><thead><tr><th>aluno/student</th>"
+            f"<th>pontos/points</th><th>respondidas/answered</th>{head}</tr></thead>"
+            f"<tbody>{''.join(grid)}</tbody></table></div>"
+            "<details><summary>todas as respostas / every answer</summary><div class='table-wrap'>"
+            "<table class='grades'><thead><tr><th>aluno/student</th><th>questão/question</th><th>certo/correct</th>"
+            "<th>tentativas/attempts</th><th>última resposta/last answer</th><th>pontos/points</th>"
+            f"<th>quando/when</th></tr></thead><tbody>{''.join(detail)}</tbody></table></div></details></section>")
 
 
 @router.post("/instructor/login", summary="Log in with the instructor token (sets an HttpOnly cookie)")

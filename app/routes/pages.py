@@ -88,13 +88,30 @@ _TEXT = {
 }
 
 
-def _sheet_row(name: str, lg: str) -> str:
-    """A worksheet: its page beside the live lab (a Markdown source is never linked: it holds the answers'
-    recipes, tolerances and hints; issue 11, 3a); other files of the folder (a PDF, an image) themselves."""
+@lru_cache(maxsize=64)
+def _sheet_header(path: str, mtime_ns: int):
+    """A worksheet file's header (title, source, summary), without computing its answers; None if unreadable."""
+    from maglev.labs.core import load_worksheet
+
+    try:
+        return load_worksheet(path, compute=False).header
+    except Exception:  # a worksheet being written: listed by its file name
+        return None
+
+
+def _sheet_row(folder: Path, name: str, lg: str) -> str:
+    """A worksheet by its title: its page beside the live lab (a Markdown source is never linked: it holds
+    the answers' recipes, tolerances and hints; issue 11, 3a); other files of the folder themselves."""
     if name.lower().endswith(".md"):
         wid = html.escape(name[:-3])
-        text = "abrir roteiro com o laboratório" if lg == "pt" else "open the worksheet with the lab"
-        return f"<li><a class='worksheet' href='/worksheet/{wid}?lang={lg}'>{text}: {wid}</a></li>"
+        path = folder / name
+        try:
+            head = _sheet_header(str(path), path.stat().st_mtime_ns)
+        except OSError:
+            head = None
+        title = html.escape(head.title.get(lg)) if head is not None else wid
+        source = f"<br><small>{html.escape(head.source)}</small>" if head is not None and head.source else ""
+        return f"<li><a class='worksheet' href='/worksheet/{wid}?lang={lg}'>{title}</a>{source}</li>"
     return f"<li><a href='/labs/{html.escape(name)}'>{html.escape(name)}</a></li>"
 
 
@@ -105,10 +122,11 @@ def landing(request: Request, lang: str | None = None, engine=Depends(get_engine
     rows = []
     for name in engine.list_presets():
         info = preset_info(engine, name)
+        title = (info.title_pt if lg == "pt" else "") or info.title or ""
         rows.append(f"<li><a class='lab' href='/lab/{html.escape(name)}?lang={lg}'>{html.escape(name)}</a>"
-                    f" — {html.escape(info.title or '')}<br><small>{html.escape(info.source or '')}</small></li>")
+                    f" — {html.escape(title)}<br><small>{html.escape(info.source or '')}</small></li>")
     sheets = worksheets(settings)
-    sheet_rows = "".join(_sheet_row(s, lg) for s in sheets) \
+    sheet_rows = "".join(_sheet_row(labs_folder(settings), s, lg) for s in sheets) \
         or f"<li><small>{T['none']}</small></li>"
     other = "en" if lg == "pt" else "pt"
     body = f"""<!doctype html><html lang="{'pt-BR' if lg == 'pt' else 'en'}"><head><meta charset="utf-8">

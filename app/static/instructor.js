@@ -1,0 +1,34 @@
+// Instructor page: times in the instructor's own time zone, and the class view refreshed every 20 s
+// without a reload (the page fetches itself and swaps its content; an open "every answer" stays open).
+(function () {
+  "use strict";
+  const PERIOD_MS = 20000;
+  function localTimes(root) {
+    for (const el of root.querySelectorAll("time[datetime]")) {
+      const d = new Date(el.getAttribute("datetime"));
+      if (!isNaN(d)) el.textContent = d.toLocaleString(document.documentElement.lang || "pt-BR");
+    }
+  }
+  async function refresh() {
+    if (document.hidden) return;
+    try {
+      const r = await fetch(location.href, {credentials: "same-origin", cache: "no-store"});
+      if (!r.ok) return;
+      const doc = new DOMParser().parseFromString(await r.text(), "text/html");
+      const fresh = doc.querySelector("main");
+      const main = document.querySelector("main");
+      if (!fresh || !main) return;
+      const open = new Set([...main.querySelectorAll("section.sheet details[open]")]
+        .map((d) => d.closest("section").dataset.worksheet));
+      main.replaceWith(fresh);
+      for (const sec of fresh.querySelectorAll("section.sheet")) {
+        if (open.has(sec.dataset.worksheet)) sec.querySelector("details").open = true;
+      }
+      localTimes(fresh);
+      const stamp = fresh.querySelector("#refreshed");
+      if (stamp) stamp.dataset.at = new Date().toLocaleTimeString(document.documentElement.lang || "pt-BR");
+    } catch (e) { /* the next period tries again */ }
+  }
+  localTimes(document);
+  if (!document.querySelector("form.login")) setInterval(refresh, PERIOD_MS);  // the class page, not the login
+})();
