@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import socket
 from pathlib import Path
 import threading
@@ -81,6 +83,8 @@ def live_server():
 
 # ---- headless Chromium for the browser tests (Debian's; `playwright install` cannot download here)
 CHROMIUM = "/usr/bin/chromium"
+#: viser's connection status once connected, in either language (app.live.viser_compat.CLIENT_TEXTS_PT)
+CONNECTED = re.compile(r"^(Connected|Conectado)$")
 ARTIFACTS = Path(__file__).resolve().parent.parent / "artifacts"
 ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
         "--disable-background-networking", "--disable-gpu-sandbox", "--disable-gpu-rasterization"]

@@ -21,7 +21,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, browser_headers, loopback_context, warm_core, until
+from tests.conftest import CONNECTED, ARTIFACTS, CHROMIUM, LiveServer, browser_headers, loopback_context, warm_core, until
 
 
 pytestmark = [pytest.mark.browser,
@@ -82,7 +82,7 @@ def _attached(server, page, old: set = frozenset()) -> dict:
         ids = _viewer_ids(server, sid)
         return r.json() if ids and not ids & old else None
     st = _until(ready, f"a viewer of the page {page.url} attached to its session")
-    page.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
+    page.get_by_text(CONNECTED).first.wait_for(timeout=WAIT_MS)
     page.get_by_text("Maglev Lab").first.wait_for(timeout=WAIT_MS)
     return st
 
@@ -173,6 +173,7 @@ def test_english_and_reference_change_in_3d(browser, server):
     outside: list[str] = []
     page = _open(browser, server, outside, locale="en-US")
     page.get_by_text("tracking").first.wait_for(timeout=WAIT_MS)
+    assert page.get_by_text("Connected").first.is_visible()  # viser's own text, kept in English
     assert page.get_by_text("tracking").first.is_visible()
     _tab(page, "Reference")
     _tab(page, "Plots")
@@ -190,6 +191,14 @@ def test_the_scope_freezes_widens_and_follows_the_voltage_limit(browser, server)
     sid = _session_of(page)
     ses = server.labs.sessions[sid]
     view = next(iter(ses.viewers))
+    # viser's own texts in Portuguese, and its software-rendering notice (SwiftShader here, as on a school
+    # PC without GPU acceleration) at the bottom, off the tabs, closing by itself
+    assert page.get_by_text("Conectado").first.is_visible() and not page.get_by_text("Connected").count()
+    notice = page.locator("[class*='mantine-Notification-root']", has_text="sem placa de vídeo")
+    notice.first.wait_for(timeout=WAIT_MS)
+    box = notice.first.bounding_box()
+    assert box and box["y"] > page.viewport_size["height"] / 2, box
+    notice.first.wait_for(state="detached", timeout=60_000)
     _tab(page, "Gráficos")
     # the window: 5 s of wall time -> the plots' block spans 5 simulated seconds at scale 1
     page.get_by_label("Janela dos gráficos").first.click()

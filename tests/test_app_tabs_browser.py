@@ -7,7 +7,7 @@ import time
 import httpx
 import pytest
 
-from tests.conftest import LiveServer, browser_headers, loopback_context, warm_core
+from tests.conftest import CONNECTED, LiveServer, browser_headers, loopback_context, warm_core
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +29,7 @@ def _state(server, sid):
 
 
 def _connected(page):
-    page.get_by_text("Connected").first.wait_for(timeout=60_000)
+    page.get_by_text(CONNECTED).first.wait_for(timeout=60_000)
 
 
 def test_copied_url_opens_its_own_session(browser, server):

@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, browser_headers, loopback_context
+from tests.conftest import CONNECTED, ARTIFACTS, CHROMIUM, LiveServer, browser_headers, loopback_context
 
 LABS = Path(__file__).resolve().parent.parent / "labs"
 WS = "pabst-5-malha-interna"
@@ -63,7 +63,7 @@ def test_student_answers_and_instructor_sees_both_after_restart(browser, tmp_pat
         page.get_by_role("button", name="Salvar").click()
         page.locator("#name-value", has_text="Ana Teste").wait_for()
         lab = page.frame_locator("#lab")
-        lab.get_by_text("Connected").first.wait_for(timeout=30_000)
+        lab.get_by_text(CONNECTED).first.wait_for(timeout=30_000)
         lab.get_by_text("Maglev Lab").first.wait_for(timeout=30_000)  # the lab's own panel is built
         page.screenshot(path=str(ARTIFACTS / "worksheet-top.png"))
 
@@ -75,7 +75,7 @@ def test_student_answers_and_instructor_sees_both_after_restart(browser, tmp_pat
         deadline = time.monotonic() + 20
         while _lab_sid(page) in (first_sid, "lab") and time.monotonic() < deadline:
             time.sleep(0.1)
-        lab.get_by_text("Connected").first.wait_for(timeout=30_000)
+        lab.get_by_text(CONNECTED).first.wait_for(timeout=30_000)
         sid = _lab_sid(page)
         assert sid != first_sid
         state = None

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ARTIFACTS, LiveServer, loopback_context, warm_core
+from tests.conftest import CONNECTED, ARTIFACTS, LiveServer, loopback_context, warm_core
 
 LABS = Path(__file__).resolve().parent.parent / "labs"
 WS = "pabst-5-malha-interna"
@@ -53,7 +53,7 @@ def test_row14_the_lab_connects_and_draws_under_the_csp(browser, server):
     page.on("console", handler)
     resp = page.goto(f"{server.base}/lab/pabst-pid")
     assert "frame-ancestors" in (resp.headers.get("content-security-policy") or "")
-    page.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
+    page.get_by_text(CONNECTED).first.wait_for(timeout=WAIT_MS)
     page.get_by_text("seguindo a referência").first.wait_for(timeout=WAIT_MS)
     box = page.locator("canvas").first.bounding_box()
     assert box and box["width"] > 300 and box["height"] > 300
@@ -87,7 +87,7 @@ def test_row14_a_worksheet_and_its_lab_work_under_the_csp(browser, server):
     page.on("console", handler)
     page.goto(f"{server.base}/worksheet/{WS}?lang=pt")
     lab = page.frame_locator("iframe#lab")
-    lab.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
+    lab.get_by_text(CONNECTED).first.wait_for(timeout=WAIT_MS)
     page.locator("math").first.wait_for(timeout=WAIT_MS)
     time.sleep(2.0)
     frames = [page.main_frame, *page.main_frame.child_frames]

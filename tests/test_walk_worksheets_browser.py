@@ -37,7 +37,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, loopback_context, until
+from tests.conftest import CONNECTED, ARTIFACTS, CHROMIUM, LiveServer, loopback_context, until
 
 LABS = Path(__file__).resolve().parent.parent / "labs"
 WORKSHEETS = sorted(p.stem for p in LABS.glob("*.md"))  # file stem = worksheet id (checked below)
@@ -186,7 +186,7 @@ class Walk:
         try:
             st = _until(attached, f"step {step}: a viewer attached to session {self.sid}")
             self.log(f"step {step}: session {self.sid[:6]}… has its viewer")
-            self.lab.get_by_text("Connected").first.wait_for(timeout=WAIT_MS)
+            self.lab.get_by_text(CONNECTED).first.wait_for(timeout=WAIT_MS)
             self.lab.get_by_text("Maglev Lab").first.wait_for(timeout=WAIT_MS)
             self.lab.locator("[role=tab][title='Controlador']").first.wait_for(timeout=WAIT_MS)
         except Exception:

@@ -1,4 +1,4 @@
-"""The two facts about viser 1.1.1 the live lab relies on beyond its public API, kept in one place.
+"""What the live lab relies on in viser 1.1.1 beyond its public API, kept in one place.
 
 1. The bundled client page (one self-contained ``index.html``): we serve it under our own path.
 2. The websocket request path of a client: our relay connects to viser's internal loopback port with
@@ -26,6 +26,65 @@ def client_page_path() -> Path:
 @lru_cache(maxsize=1)
 def client_page() -> bytes:
     return client_page_path().read_bytes()
+
+
+#: Texts viser's client shows of its own (viser 1.1.1, client/src: the connection status, the
+#: BrowserWarning notice a school PC without GPU acceleration gets), in pt-BR. viser has no option to
+#: translate or hide them; :data:`CLIENT_PATCH` replaces them in the page as they appear.
+CLIENT_TEXTS_PT = {
+    "Connected": "Conectado",
+    "Disconnected": "Desconectado",
+    "Connecting...": "Conectando…",
+    "Software WebGL rendering detected": "O 3D está sendo desenhado sem placa de vídeo",
+    ("WebGL is running in software mode, not on your GPU. Performance may be degraded. If this is unexpected,"
+     " check that hardware acceleration is enabled in your browser settings."):
+        "O navegador desenha o 3D pelo processador (sem aceleração de hardware): a esfera pode andar aos"
+        " saltos. Os controles, os gráficos e as medições funcionam normalmente.",
+}
+
+#: A script for the head of the client page: in Portuguese (the page's ``?lang=``, else the
+#: ``maglev_lang`` cookie, else the browser's language, as the service picks) viser's own texts are
+#: shown in pt-BR; in both languages the software-rendering notice sits at the bottom of the screen
+#: (at the top it covered the right panel's tabs and took the clicks meant for them) and closes by
+#: itself after 12 s. Relies on viser's Mantine notifications (class names ``mantine-Notification*``);
+#: tests/test_app_browser.py checks it in the browser.
+CLIENT_PATCH = (
+    b"<style>[class*='mantine-Notifications-root']{top:auto!important;bottom:12px!important}</style><script>"
+    + ("""(function () {
+  var q = new URLSearchParams(location.search).get("lang");
+  var c = (document.cookie.match(/(?:^|; )maglev_lang=(pt|en)/) || [])[1];
+  var lang = q === "pt" || q === "en" ? q : c || ((navigator.language || "pt").toLowerCase().indexOf("en") === 0 ? "en" : "pt");
+  var PT = %s;
+  var SOFT = "Software WebGL rendering detected";
+  function fix(node) {
+    if (node.nodeType === 3) {
+      var t = node.nodeValue.trim();
+      if (t === SOFT || t === PT[SOFT]) later(node.parentElement);
+      if (lang === "pt" && PT.hasOwnProperty(t)) node.nodeValue = PT[t];
+      return;
+    }
+    if (node.nodeType !== 1) return;
+    var w = document.createTreeWalker(node, NodeFilter.SHOW_TEXT), n;
+    while ((n = w.nextNode())) if (n.nodeValue.length < 300) fix(n);
+  }
+  function later(el) {
+    var box = el && el.closest("[class*='mantine-Notification-root']");
+    if (!box || box.dataset.maglevClose) return;
+    box.dataset.maglevClose = "1";
+    setTimeout(function () {
+      var b = box.querySelector("[class*='mantine-Notification-closeButton']");
+      if (b) b.click();
+    }, 12000);
+  }
+  new MutationObserver(function (ms) {
+    for (var i = 0; i < ms.length; i++) {
+      var m = ms[i];
+      if (m.type === "characterData") fix(m.target);
+      else for (var j = 0; j < m.addedNodes.length; j++) fix(m.addedNodes[j]);
+    }
+  }).observe(document.documentElement, {childList: true, subtree: true, characterData: true});
+})();""" % __import__("json").dumps(CLIENT_TEXTS_PT, ensure_ascii=False)).encode("utf-8")
+    + b"</script>")
 
 
 def request_path(server: "viser.ViserServer", client: "viser.ClientHandle") -> str | None:

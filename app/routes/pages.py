@@ -50,10 +50,11 @@ TAB_SCRIPT = b"""<script>(function () {
 
 @lru_cache(maxsize=1)
 def _page() -> bytes:
-    """viser's bundled client page with :data:`TAB_SCRIPT` first in its head (before viser connects)."""
+    """viser's bundled client page with :data:`TAB_SCRIPT` first in its head (before viser connects),
+    then viser_compat's patch of viser's own texts (pt-BR) and notices."""
     page = viser_compat.client_page()
     i = page.find(b"<head>")
-    return page if i < 0 else page[:i + 6] + TAB_SCRIPT + page[i + 6:]
+    return page if i < 0 else page[:i + 6] + TAB_SCRIPT + viser_compat.CLIENT_PATCH + page[i + 6:]
 
 
 @lru_cache(maxsize=1)
