@@ -194,10 +194,11 @@ def test_the_scope_freezes_widens_and_follows_the_voltage_limit(browser, server)
     # viser's own texts in Portuguese, and its software-rendering notice (SwiftShader here, as on a school
     # PC without GPU acceleration) at the bottom, off the tabs, closing by itself
     assert page.get_by_text("Conectado").first.is_visible() and not page.get_by_text("Connected").count()
+    # (it shows as the page starts and closes 12 s later: on a loaded machine it may be gone already)
     notice = page.locator("[class*='mantine-Notification-root']", has_text="sem placa de vídeo")
-    notice.first.wait_for(timeout=WAIT_MS)
-    box = notice.first.bounding_box()
-    assert box and box["y"] > page.viewport_size["height"] / 2, box
+    box = notice.first.bounding_box() if notice.count() else None
+    assert box is None or box["y"] > page.viewport_size["height"] / 2, box
+    assert not page.get_by_text("Software WebGL rendering detected").count()
     notice.first.wait_for(state="detached", timeout=60_000)
     _tab(page, "Gráficos")
     # the window: 5 s of wall time -> the plots' block spans 5 simulated seconds at scale 1
@@ -218,6 +219,12 @@ def test_the_scope_freezes_widens_and_follows_the_voltage_limit(browser, server)
     page.screenshot(path=str(ARTIFACTS / "lab-scope-frozen.png"))
     page.get_by_label("Congelar os gráficos").first.uncheck()
     _until(lambda: not view._frozen and view._plot_stamp != stamp, "the plots drawing again")
+    # compare with the previous run: f0 2000 -> 1000 Hz leaves the x of before dashed on the x plot
+    ses.apply({"sampling.f0": 1000.0})
+    _until(lambda: view._prev is not None and "2000 Hz" in view._prev["label"], "the previous run kept")
+    page.get_by_text(view._prev["label"]).first.wait_for(timeout=WAIT_MS)  # named in the plot's legend
+    time.sleep(2.5)
+    page.screenshot(path=str(ARTIFACTS / "lab-scope-compare.png"))
     # v_max 50 -> 5 V: the voltage axis is +-5.75 V, not +-57.5
     assert view._yrange.get("v") == pytest.approx((-57.5, 57.5))
     ses.apply({"limits.v_max": 5.0})

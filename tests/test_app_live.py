@@ -295,3 +295,41 @@ def test_a_lab_without_a_reference_says_so_and_offers_no_reference_control(live_
     asyncio.run(main())
     assert any(words in m for m in probe.markdown.values())
     assert not [k for k in probe.controls if k.startswith("reference.")]
+
+
+def test_overlay_puts_the_previous_run_on_this_runs_time_at_the_same_phase():
+    import numpy as np
+
+    from app.live.view import overlay
+
+    f = 2.0
+    t_prev = np.linspace(10.0, 12.0, 201)
+    t_now = np.linspace(13.13, 15.13, 201)  # 3.13 s later: 6.26 periods, moved by 6 (3.0 s)
+    got = overlay(t_now, t_prev, np.sin(2 * np.pi * f * t_prev), 1 / f)
+    inside = t_now <= t_prev[-1] + 3.0
+    assert np.allclose(got[inside], np.sin(2 * np.pi * f * t_now[inside]), atol=1e-3)  # the same phase
+    step = overlay(t_now, t_prev, t_prev, None)  # no period: moved by the time between the ends
+    assert np.allclose(step, t_now - 3.13, atol=1e-4)
+
+
+def test_a_change_of_setting_keeps_the_previous_x_named_by_what_it_had(live_server):
+    """"Comparar com a execução anterior": after f0 2000 -> 1000 Hz the x plot carries the position of
+    before, dashed, named "antes (... 2000 Hz)"."""
+    sid = new_session_id()
+    probe = ProbeClient(live_server.ws(f"/lab/pabst-pid/{sid}"))
+
+    async def main():
+        task = asyncio.create_task(probe.run(60.0))
+        await probe.connected.wait()
+        assert await _until(lambda: "sampling.f0" in probe.controls, timeout=50)
+        view = next(iter(live_server.labs.sessions[sid].viewers))
+        assert await _until(lambda: view._shown is not None, timeout=50)
+        await probe.set_control("sampling.f0", 1000.0)
+        assert await _until(lambda: view._prev is not None, timeout=30)
+        probe.stop()
+        await task
+        return view
+    view = asyncio.run(main())
+    assert "antes (" in view._prev["label"] and "2000 Hz" in view._prev["label"]
+    assert view._plots["x"].series[3]["label"] == view._prev["label"]
+    assert len(view._prev["t"]) == len(view._prev["x"]) > 10

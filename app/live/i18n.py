@@ -52,6 +52,13 @@ _T: dict[str, tuple[str, str]] = {
                           "the simulation goes on; on the frozen plots drag to zoom (double click goes back) and"
                           " hover to read the values"),
     "plots_window": ("Janela dos gráficos", "Plot window"),
+    "plots_compare": ("Comparar com a execução anterior", "Compare with the previous run"),
+    "plots_compare_hint": ("ao mudar um ajuste, a posição de antes fica tracejada no gráfico de x (numa referência"
+                           " periódica, na mesma fase)",
+                           "when a setting changes, the position before it stays dashed on the x plot (with a"
+                           " periodic reference, at the same phase)"),
+    "plot_previous": ("anterior", "previous"),
+    "plot_previous_was": ("antes ({what})", "before ({what})"),
     "plots_window_hint": ("segundos de tempo real mostrados (em câmera lenta, menos tempo simulado)",
                           "seconds of wall time shown (in slow motion, less simulated time)"),
     "spectrum_signal": ("Espectro do sinal", "Spectrum of signal"),

@@ -93,6 +93,9 @@ class LabView:
         self._measure_stamp: tuple | None = None
         self._vlim: tuple | None = None  # the +-v_max lines of the voltage plot (float32, reused)
         self._frozen = False  # the student froze the plots (the simulation goes on)
+        self._compare = True  # draw the previous settings' x beside this run's ("comparar ...")
+        self._prev: dict | None = None  # that x: {"t", "x", "label"} as the plot last showed it
+        self._shown: tuple | None = None  # (overrides, cfg, t, x) of the last x plot drawn
         self._yrange: dict[str, tuple[float, float]] = {}  # each plot's y axis as last sent
         # what the plots and the spectrum last showed (LabSession.record_stamp): a paused session's
         # unchanged plots are not sent again 15 times a second
@@ -570,6 +573,13 @@ class LabView:
                              hint=self._L("plots_window_hint"))
         self._handles["plots_window"] = win
         self._on(win, None, lambda v: ses.set_plot_window(windows[v]))
+        comp = g.add_checkbox(self._L("plots_compare"), initial_value=self._compare, hint=self._L("plots_compare_hint"))
+        self._handles["plots_compare"] = comp
+
+        def set_compare(v):
+            self._compare = bool(v)
+            self._plot_stamp = None
+        self._on(comp, None, set_compare)
         empty = np.zeros(2)
         # the cursor shows every curve's value where the mouse is, and a drag zooms (a frozen plot holds it)
         common = dict(scales={"x": {"time": False, "auto": True}}, height=150, padding=(6, 16, 0, 0),
@@ -583,7 +593,9 @@ class LabView:
         current = cfg.architecture == "cascade" and cfg.outer.kind == "none"
         xunit = "x [m]" if not current else "x [mm]"
         del xs, xunit
-        self._plots["x"] = g.add_uplot((empty, empty, empty), series(("x", "#1f5fbf", 2), ("x_ref", "#d62828", 1.5)),
+        self._plots["x"] = g.add_uplot((empty, empty, empty, empty),
+                                       series(("x", "#1f5fbf", 2), ("x_ref", "#d62828", 1.5))
+                                       + (self._prev_series(self._prev["label"] if self._prev else None),),
                                        title=self._L("plot_x"), **common)
         self._plots["i"] = g.add_uplot((empty, empty, empty), series(("i", "#c46a1f", 2), ("i_ref", "#7a3db8", 1.5)),
                                        title=self._L("plot_i"), **common)
@@ -709,6 +721,7 @@ class LabView:
             return
         ses = self.session
         if self._built_version != ses.version:
+            self._keep_previous()
             self._sync_controls()
         plots_due = not self._frozen and now - self._last_plot >= 1.0 / self.settings.plot_rate - 1e-3
         if plots_due:
@@ -771,10 +784,17 @@ class LabView:
         t_ = np.ascontiguousarray(block[:, 0])
         y = (block[:, 1:] * _PLOT_SCALE).astype(np.float32).T.copy()  # one row per curve, contiguous
         x, xr, i, ir, v, u = y
-        self._follow_axis("x", x, xr, min_span=MIN_SPAN["x"])
+        ses = self.session
+        self._shown = (dict(ses.overrides), ses.cfg, t_, x)
+        prev = x  # no previous run: drawn under this run's x, hidden by it
+        if self._compare and self._prev is not None and len(t_) > 1:
+            ref = ses.cfg.reference
+            period = 1.0 / ref.frequency if ref.kind in ("sine", "square", "triangle") and ref.frequency > 0 else None
+            prev = overlay(t_, self._prev["t"], self._prev["x"], period)
+        self._follow_axis("x", x, xr, *((prev,) if prev is not x else ()), min_span=MIN_SPAN["x"])
         self._follow_axis("i", i, ir, min_span=MIN_SPAN["i"])
         self._follow_axis("u", u, min_span=MIN_SPAN["u"])
-        set_uplot_data(self._plots["x"], (t_, x, xr))
+        set_uplot_data(self._plots["x"], (t_, x, xr, prev))
         set_uplot_data(self._plots["i"], (t_, i, ir))
         vmax = float(self.session.cfg.limits.v_max)
         lim = self._vlim
@@ -784,6 +804,28 @@ class LabView:
             lim = self._vlim = (vmax, np.full(len(t_), vmax, np.float32), np.full(len(t_), -vmax, np.float32))
         set_uplot_data(self._plots["v"], (t_, v, lim[1], lim[2]))
         set_uplot_data(self._plots["u"], (t_, u))
+
+    def _prev_series(self, label: str | None = None) -> dict:
+        return {"label": label or self._L("plot_previous"), "stroke": "#8c959f", "width": 1.5, "dash": (6.0, 4.0)}
+
+    def _keep_previous(self) -> None:
+        """A setting changed: the x the plot showed becomes "the previous run", named by what it had."""
+        if self._shown is None:
+            return
+        old, old_cfg, t_, x = self._shown
+        new = self.session.overrides
+        changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+        if not changed:
+            return  # a reset, a preset's own change: nothing to compare
+        from maglev.controls import setting_text
+
+        said = "; ".join(setting_text(k, _dotted(old_cfg, k), self.lang, old_cfg) for k in changed[:3])
+        label = self._L("plot_previous_was", what=said)
+        self._prev = {"t": np.array(t_), "x": np.array(x), "label": label}
+        self._shown = None
+        plot = self._plots.get("x")
+        if plot is not None:
+            plot.series = tuple(plot.series[:3]) + (self._prev_series(label),)
 
     def _follow_axis(self, name: str, *curves: np.ndarray, min_span: float) -> None:
         """The y axis of a plot around its curves, never narrower than ``min_span`` (a micrometre
@@ -962,6 +1004,16 @@ class LabView:
 def _entry_text(entry: dict, name: str, lang: str) -> str:
     """A paper check entry's ``quantity`` or ``note`` in ``lang`` (its ``*_pt`` field in pt-BR)."""
     return (entry.get(f"{name}_pt") if lang == "pt" else None) or entry.get(name) or ""
+
+
+def overlay(t_now: np.ndarray, t_prev: np.ndarray, y_prev: np.ndarray, period: float | None) -> np.ndarray:
+    """The previous run's curve on this run's time axis: moved by the time between their ends, in
+    whole periods of a periodic reference (so both follow the same reference phase), and sampled at
+    ``t_now`` (its ends held where it is shorter)."""
+    shift = float(t_now[-1] - t_prev[-1])
+    if period:
+        shift = round(shift / period) * period
+    return np.interp(t_now, t_prev + shift, y_prev).astype(np.float32)
 
 
 def _largest_z(poles) -> float | None:
