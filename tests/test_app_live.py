@@ -323,7 +323,7 @@ def test_a_change_of_setting_keeps_the_previous_x_named_by_what_it_had(live_serv
         await probe.connected.wait()
         assert await _until(lambda: "sampling.f0" in probe.controls, timeout=50)
         view = next(iter(live_server.labs.sessions[sid].viewers))
-        assert await _until(lambda: view._shown is not None, timeout=50)
+        assert await _until(lambda: view._x_drawn is not None, timeout=50)
         await probe.set_control("sampling.f0", 1000.0)
         assert await _until(lambda: view._prev is not None, timeout=30)
         probe.stop()

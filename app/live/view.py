@@ -95,7 +95,7 @@ class LabView:
         self._frozen = False  # the student froze the plots (the simulation goes on)
         self._compare = True  # draw the previous settings' x beside this run's ("comparar ...")
         self._prev: dict | None = None  # that x: {"t", "x", "label"} as the plot last showed it
-        self._shown: tuple | None = None  # (overrides, cfg, t, x) of the last x plot drawn
+        self._x_drawn: tuple | None = None  # (overrides, cfg, t, x) of the last x plot drawn
         self._yrange: dict[str, tuple[float, float]] = {}  # each plot's y axis as last sent
         # what the plots and the spectrum last showed (LabSession.record_stamp): a paused session's
         # unchanged plots are not sent again 15 times a second
@@ -785,7 +785,7 @@ class LabView:
         y = (block[:, 1:] * _PLOT_SCALE).astype(np.float32).T.copy()  # one row per curve, contiguous
         x, xr, i, ir, v, u = y
         ses = self.session
-        self._shown = (dict(ses.overrides), ses.cfg, t_, x)
+        self._x_drawn = (dict(ses.overrides), ses.cfg, t_, x)
         prev = x  # no previous run: drawn under this run's x, hidden by it
         if self._compare and self._prev is not None and len(t_) > 1:
             ref = ses.cfg.reference
@@ -810,19 +810,22 @@ class LabView:
 
     def _keep_previous(self) -> None:
         """A setting changed: the x the plot showed becomes "the previous run", named by what it had."""
-        if self._shown is None:
+        if self._x_drawn is None:
             return
-        old, old_cfg, t_, x = self._shown
+        old, old_cfg, t_, x = self._x_drawn
         new = self.session.overrides
         changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         if not changed:
             return  # a reset, a preset's own change: nothing to compare
         from maglev.controls import setting_text
 
-        said = "; ".join(setting_text(k, _dotted(old_cfg, k), self.lang, old_cfg) for k in changed[:3])
-        label = self._L("plot_previous_was", what=said)
+        try:
+            said = "; ".join(setting_text(k, _dotted(old_cfg, k), self.lang, old_cfg) for k in changed[:3])
+            label = self._L("plot_previous_was", what=said)
+        except (AttributeError, TypeError, ValueError):  # a key the configuration has no field for
+            label = self._L("plot_previous")
         self._prev = {"t": np.array(t_), "x": np.array(x), "label": label}
-        self._shown = None
+        self._x_drawn = None
         plot = self._plots.get("x")
         if plot is not None:
             plot.series = tuple(plot.series[:3]) + (self._prev_series(label),)
@@ -842,8 +845,11 @@ class LabView:
         self._set_yrange(name, mid - 0.6 * span, mid + 0.6 * span)
 
     def _set_yrange(self, name: str, lo: float, hi: float) -> None:
+        plot = self._plots.get(name)
+        if plot is None:
+            return
         self._yrange[name] = (lo, hi)
-        self._plots[name].scales = {"x": {"time": False, "auto": True}, "y": {"auto": False, "range": [lo, hi]}}
+        plot.scales = {"x": {"time": False, "auto": True}, "y": {"auto": False, "range": [lo, hi]}}
 
     def _push_spectrum(self) -> None:
         s = self.session.spectrum(seconds=self.settings.spectrum_seconds)
