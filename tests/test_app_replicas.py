@@ -32,7 +32,7 @@ import websockets
 
 from app.live.probe import ProbeClient, camera_message, decode_frame
 from app.live.viser_compat import SUBPROTOCOL
-from tests.conftest import free_port
+from tests.conftest import free_port, until
 
 pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
 
@@ -77,13 +77,11 @@ def _tail(path: Path, n: int = 3000) -> str:
 
 
 def _wait(pred, what: str, timeout: float = 90.0, every: float = 0.2, logs: list[Path] = ()):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        got = pred()
-        if got:
-            return got
-        time.sleep(every)
-    raise AssertionError(f"{what}: not within {timeout:g} s\n" + "\n".join(f"--- {p}\n{_tail(p)}" for p in logs))
+    """conftest.until, with the tails of ``logs`` in the failure."""
+    try:
+        return until(pred, what, timeout, every)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}\n" + "\n".join(f"--- {p}\n{_tail(p)}" for p in logs)) from None
 
 
 def _healthy(url: str) -> bool:

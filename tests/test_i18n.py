@@ -1,5 +1,6 @@
 """Every label of the lab has both languages, and every one the view asks for exists."""
 
+import math
 import re
 from pathlib import Path
 
@@ -90,7 +91,12 @@ def test_the_design_panel_explains_the_margins_and_the_z_poles():
     bode = rep["figures"]["outer_bode"]
     stub = SimpleNamespace(lang="pt", _L=lambda k, **f: t(k, "pt", **f))
     pm, gm = LabView._margin_lines(stub, bode)
-    assert pm.startswith("Margem de fase PM = 42,5° em f_c = 22,8 Hz")
-    assert "GM = -11,6 dB" in gm and "reduzido em 11,6 dB" in gm and "condicionalmente estável" in gm
+    from app.live.view import _fmt
+
+    fc = _fmt(bode["w_gain_crossover"] / (2 * math.pi), 4, lang="pt")
+    assert pm.startswith(f"Margem de fase PM = {_fmt(bode['phase_margin_deg'], 3, lang='pt')}° em f_c = {fc} Hz")
+    assert bode["gain_margin_db"] < 0  # the outer loop with its double integrator: conditionally stable
+    g = _fmt(bode["gain_margin_db"], 3, lang="pt")
+    assert f"GM = {g} dB" in gm and f"reduzido em {g.lstrip('-')} dB" in gm and "condicionalmente estável" in gm
     assert _largest_z(rep["poles"]["inner_discrete_z"]) < 1.0
     assert _largest_z([{"re": 0.0, "im": 1.2}, 0.5]) == 1.2

@@ -756,8 +756,9 @@ class LabView:
             # MEASURE_IDLE_PERIOD, and all the panels of this process share a CPU budget (manager): a
             # refresh over a 10 s window costs 15-25 ms, 60 sessions every 2 s would take 0.6 of a core
             active = time.monotonic() - ses.last_input < MEASURE_ACTIVE
-            period = self.manager.measure_period(MEASURE_PERIOD if active else MEASURE_IDLE_PERIOD)
-            if now - self._last_measure >= period:
+            base = MEASURE_PERIOD if active else MEASURE_IDLE_PERIOD
+            # the budget's period (it counts the sessions under the manager's lock) only once the base one passed
+            if now - self._last_measure >= base and now - self._last_measure >= self.manager.measure_period(base):
                 self._last_measure = now
                 stamp = (ses.record_stamp(), ses.window())
                 if stamp != self._measure_stamp:

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import json
 from functools import lru_cache
 from pathlib import Path
 
@@ -83,7 +84,7 @@ CLIENT_PATCH = (
       else for (var j = 0; j < m.addedNodes.length; j++) fix(m.addedNodes[j]);
     }
   }).observe(document.documentElement, {childList: true, subtree: true, characterData: true});
-})();""" % __import__("json").dumps(CLIENT_TEXTS_PT, ensure_ascii=False)).encode("utf-8")
+})();""" % json.dumps(CLIENT_TEXTS_PT, ensure_ascii=False)).encode("utf-8")
     + b"</script>")
 
 
