@@ -70,7 +70,17 @@ def test_any_setting_gives_finite_samples_or_a_clear_error(ov, preset):
     assert "paper_check" in rep
 
 
-bad_values = st.one_of(st.just(float("nan")), st.just(float("inf")), st.just(-float("inf")), st.text(max_size=5),
+def _numeric(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+# a number written as text ("1") is a number to pydantic's lax mode: only non-numeric text is bad
+bad_values = st.one_of(st.just(float("nan")), st.just(float("inf")), st.just(-float("inf")),
+                       st.text(max_size=5).filter(lambda s: not _numeric(s)),
                        st.lists(st.integers(), max_size=2), st.just({"a": 1}), st.floats(-1e30, -1e-9))
 
 
