@@ -43,7 +43,28 @@ def _load(args):
 
     if args.preset is None and args.config is None:
         raise UsageError("give --preset NAME or --config FILE (see 'maglev-lab presets')")
-    return load_config(args.preset, config_file=args.config, overrides=_overrides(args.set))
+    overrides = _overrides(args.set)
+    if getattr(args, "law", None):
+        overrides.update(_law_overrides(args.law, args.law_output))
+    return load_config(args.preset, config_file=args.config, overrides=overrides)
+
+
+def _law_overrides(path: str, output: str | None) -> dict:
+    """``--law FILE``: the file's law replaces the preset's digital controller (its output found from the text)."""
+    from maglev.config import ConfigError
+    from maglev.law import LawError, output_of
+
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"--law {path}: cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"--law {path}: not UTF-8 text (byte {exc.start})") from None
+    try:
+        output = output or output_of(text)
+    except LawError as exc:
+        raise ConfigError(exc.problems, exc.problems_pt) from None
+    return {"law.source": text, "law.output": output}
 
 
 def _jsonable(obj):
@@ -118,6 +139,9 @@ def cmd_simulate(args) -> int:
         print(f"  {key} = {m[key]:.5g}")
     print(f"  contacts {m['contacts']}, fell {m['fell']}, diverged {m['diverged']}"
           + (f" at t = {m['t_diverged']:.4g} s" if m["diverged"] else ""))
+    if any(e["kind"] == "law_not_finite" for e in result.events):
+        print("  the control law's output was not a finite number (a division by zero? the square root or log"
+              " of a negative number?): the run stopped there")
     if out_path is not None:
         print(f"  wrote {out_path}")
     return 0
@@ -197,6 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
     config_args(p)
     p.add_argument("--duration", type=float, help="simulated seconds (default: the preset's)")
     p.add_argument("--output", help="write signals and metrics to FILE.json or FILE.csv")
+    p.add_argument("--law", metavar="FILE", help="a control law (see docs/control-law.md) replacing the preset's"
+                                                 " digital controller")
+    p.add_argument("--law-output", choices=("v", "u"), help="what the law sets (default: v if it sets v, else u)")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("design", help="gains, closed-loop poles and the paper check")

@@ -23,10 +23,15 @@ PRESET_DIR = Path(__file__).parent / "presets"
 
 
 class ConfigError(ValueError):
-    """A configuration could not be built; ``str(err)`` is one line per problem, naming the field."""
+    """A configuration could not be built; ``str(err)`` is one line per problem, naming the field.
 
-    def __init__(self, problems: list[str]):
+    ``problems_pt`` holds the same lines in Portuguese where they were written so (a control law's
+    refusals), else None.
+    """
+
+    def __init__(self, problems: list[str], problems_pt: list[str] | None = None):
         self.problems = problems
+        self.problems_pt = problems_pt
         super().__init__("; ".join(problems))
 
 
@@ -261,6 +266,15 @@ class FuzzyConfig(Section):
         return self
 
 
+class LawConfig(Section):
+    """The student's own digital controller, in the control-law language of :mod:`maglev.law`."""
+
+    source: str = Field("", max_length=10_000, description="the law, run every sample (empty: the built-in controller)")
+    output: Literal["v", "u"] = Field("v", description="v: the law is the whole controller and sets the coil voltage;"
+                                                       " u: the outer law only, sets the acceleration u (eq. 36 and the"
+                                                       " inner PID kept)")
+
+
 ARCHITECTURES = ("cascade", "state_feedback", "ts_fuzzy")
 
 
@@ -293,6 +307,7 @@ class Config(Section):
     state_feedback: StateFeedbackConfig = Field(default_factory=StateFeedbackConfig)
     observer: ObserverConfig = Field(default_factory=ObserverConfig)
     fuzzy: FuzzyConfig = Field(default_factory=FuzzyConfig)
+    law: LawConfig = Field(default_factory=LawConfig)
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -474,9 +489,20 @@ def format_validation_error(err: ValidationError) -> list[str]:
 
 def build_config(data: dict) -> Config:
     try:
-        return Config.model_validate(data)
+        cfg = Config.model_validate(data)
     except ValidationError as err:
         raise ConfigError(format_validation_error(err)) from None
+    if cfg.law.source.strip():
+        if cfg.architecture != "cascade":
+            raise ConfigError([f"law.source: a control law runs in the cascade architecture (got '{cfg.architecture}')"],
+                              [f"law.source: uma lei de controle roda na arquitetura cascade (recebido '{cfg.architecture}')"])
+        from maglev.law import LawError, check
+
+        try:
+            check(cfg.law.source, cfg.law.output)
+        except LawError as exc:
+            raise ConfigError(exc.problems, exc.problems_pt) from None
+    return cfg
 
 
 def _check_finite(key: str, value: Any) -> None:

@@ -51,6 +51,10 @@ class Model:
     def design(self):  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def run_kernel(self, P, S, out, events, n_steps, decim) -> int:
+        """Call the kernel (a model whose kernel takes more than the contract's arguments overrides it)."""
+        return type(self).kernel(P, S, out, events, n_steps, decim)
+
     def describe_status(self, S: np.ndarray, chunk: dict) -> str:
         """A one-word status for the live view: tracking, off_reference, saturated, on_coil, fell, diverged."""
         if S[L.STATUS] == L.STATUS_DIVERGED:
@@ -192,7 +196,7 @@ class Simulation:
         self.S[L.N_EVENTS] = 0.0
         rows = 0
         if n_steps > 0 and not self.diverged:
-            rows = int(type(self.model).kernel(self.P, self.S, out, self._events, n_steps, decim))
+            rows = int(self.model.run_kernel(self.P, self.S, out, self._events, n_steps, decim))
         n_ev = int(min(self.S[L.N_EVENTS], L.MAX_EVENTS))
         events = [{"kind": L.EVENT_NAMES.get(int(k), str(int(k))), "t": float(t), "value": float(v)}
                   for k, t, v in self._events[:n_ev]]
@@ -233,11 +237,23 @@ class Result:
 
 
 def simulate(preset_or_config: str | Config, duration: float | None = None,
-             overrides: dict[str, Any] | None = None, chunk: float | None = None) -> Result:
+             overrides: dict[str, Any] | None = None, chunk: float | None = None,
+             law: str | None = None, law_output: str | None = None) -> Result:
     """Run a preset (by name) or a Config for ``duration`` seconds (default: the config's own).
 
-    ``chunk`` splits the run into pieces of that many seconds (the result is the same).
+    ``chunk`` splits the run into pieces of that many seconds (the result is the same). ``law`` is
+    the text of a control law (:mod:`maglev.law`; :func:`maglev.law.from_control` writes one from
+    python-control systems) that replaces the digital controller; ``law_output`` is what it sets,
+    ``"v"`` or ``"u"`` (default: v if the text sets v, else u).
     """
+    if law is not None:
+        from maglev.law import LawError, output_of
+
+        try:
+            law_output = law_output or output_of(law)
+        except LawError as exc:
+            raise ConfigError(exc.problems, exc.problems_pt) from None
+        overrides = {**(overrides or {}), "law.source": law, "law.output": law_output}
     if isinstance(preset_or_config, Config):
         cfg = with_overrides(preset_or_config, overrides) if overrides else preset_or_config
     else:

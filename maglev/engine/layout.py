@@ -34,7 +34,8 @@ EV_CONTACT = 1.0  #: the sphere touched the coil face
 EV_RELEASE = 2.0  #: the sphere left the coil face
 EV_FELL = 3.0  #: the sphere left the working range (rests on the floor)
 EV_DIVERGED = 4.0  #: a state became non-finite or beyond its limit: the run stops
-EVENT_NAMES = {1: "contact", 2: "release", 3: "fell", 4: "diverged"}
+EV_LAW_NOT_FINITE = 5.0  #: a student's control law gave a non-finite output (then EV_DIVERGED: the run stops)
+EVENT_NAMES = {1: "contact", 2: "release", 3: "fell", 4: "diverged", 5: "law_not_finite"}
 MAX_EVENTS = 256
 
 STATUS_RUNNING = 0.0

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from maglev.config import Config
 from maglev.design import cascade as dc
@@ -30,9 +30,10 @@ from maglev.design.pabst_paper import paper_check
 from maglev.design.report import DesignReport
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
-from maglev.engine.common import (REF_CODES, external_force, forces_set, free_flight, pack_forces, pack_rotation,
+from maglev.engine.common import (REF_CODES, event, external_force, forces_set, free_flight, pack_forces, pack_rotation,
                                   reference, reference_step, stop_diverged, travel_limits)
 from maglev.engine.rng import normal, seed_state
+from maglev import law as law_lang
 from maglev.plant import DRAG_CODES, DRAG_TABLE_SIZE, PabstParams, derivatives, drag_table
 
 _TABLE = None
@@ -52,14 +53,16 @@ P_PF_ON P_PF_A00 P_PF_A01 P_PF_A10 P_PF_A11 P_PF_B0 P_PF_B1 P_PF_C0 P_PF_C1
 P_IN_FORM P_IN_Q0 P_IN_Q1 P_IN_Q2 P_IN_P1 P_IN_P2 P_IN_KP P_IN_T0TI P_IN_TDT0 P_IN_AA P_IN_AA_ALPHA
 P_IN_OPEN P_IN_VOPEN P_OUT_KIND P_OUT_Q0 P_OUT_Q1 P_OUT_Q2 P_OUT_AW P_XF_ON P_XF_ALPHA P_U_FF
 P_COMP_M P_COMP_K P_DRV_MODE P_DRV_MEAN P_DRV_STD P_DRV_STEPS
-P_FORCES _f1 _f2 _f3 _f4 _f5 P_NOISE_X P_NOISE_I P_METRIC_T0 P_REF_CW P_REF_SW""".split()
+P_FORCES _f1 _f2 _f3 _f4 _f5 P_NOISE_X P_NOISE_I P_METRIC_T0 P_REF_CW P_REF_SW
+P_LAW P_LAW_T0 _l1 _l2 _l3 _l4 _l5 _l6 _l7 _l8 _l9""".split()
 (P_R, P_L1, P_K, P_INV_M, P_G, P_FE, P_KSTOKES, P_KRE, P_DRAG, P_XMIN, P_XMAX,
  P_DT, P_METHOD, P_T0S, P_VMAX, P_IDIV, P_REF_KIND, P_REF_MEAN, P_REF_AMP, P_REF_FREQ, P_REF_TSTEP,
  P_PF_ON, P_PF_A00, P_PF_A01, P_PF_A10, P_PF_A11, P_PF_B0, P_PF_B1, P_PF_C0, P_PF_C1,
  P_IN_FORM, P_IN_Q0, P_IN_Q1, P_IN_Q2, P_IN_P1, P_IN_P2, P_IN_KP, P_IN_T0TI, P_IN_TDT0, P_IN_AA, P_IN_AA_ALPHA,
  P_IN_OPEN, P_IN_VOPEN, P_OUT_KIND, P_OUT_Q0, P_OUT_Q1, P_OUT_Q2, P_OUT_AW, P_XF_ON, P_XF_ALPHA, P_U_FF,
  P_COMP_M, P_COMP_K, P_DRV_MODE, P_DRV_MEAN, P_DRV_STD, P_DRV_STEPS,
- P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0, P_REF_CW, P_REF_SW) = range(len(_P_NAMES))
+ P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0, P_REF_CW, P_REF_SW,
+ P_LAW, P_LAW_T0, _l1, _l2, _l3, _l4, _l5, _l6, _l7, _l8, _l9) = range(len(_P_NAMES))
 NP = len(_P_NAMES)
 
 # ---- S: state beyond the common header ----------------------------------------------------
@@ -68,16 +71,32 @@ S_V, S_U, S_IREF = range(L.HEADER + 9, L.HEADER + 12)
 S_IE1, S_IE2, S_IU1, S_IU2, S_ISUM = range(L.HEADER + 12, L.HEADER + 17)
 S_OE1, S_OE2, S_OU1 = range(L.HEADER + 17, L.HEADER + 20)
 S_DPREV, S_DNEXT, S_DK = range(L.HEADER + 20, L.HEADER + 23)
-NS = L.HEADER + 23
+S_LAW_STOP = L.HEADER + 23  #: 1 once a control law's output was not finite (the run stopped)
+NS = L.HEADER + 24  #: a control law's states follow, from S[NS] on
+
+#: a law's inputs, in the order of the vector the kernel hands it: sampled x, i, r, t, then T0 and
+#: the parameters, which sit in P from P_LAW_T0 on in the same order
+LAW_INPUTS = law_lang.INPUTS
+N_LAW_IN = len(LAW_INPUTS)
+LAW_OFF, LAW_ON_V, LAW_ON_U = 0.0, 1.0, 2.0  #: P[P_LAW]: no law; the law sets v; the law sets u
 
 SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "x_f", "i_f", "f_d", "e_a", "e_x", "e_i", "contact")
 #: unit of each signal (SI; ``u`` is the outer loop's acceleration command, ``contact`` a code)
 UNITS = {"t": "s", "x": "m", "x_ref": "m", "c": "m/s", "i": "A", "i_ref": "A", "v": "V", "u": "m/s^2", "x_f": "m",
          "i_f": "A", "f_d": "N", "e_a": "V", "e_x": "m", "e_i": "A", "contact": ""}
 
-@njit(cache=True, nogil=True)
-def kernel(P, S, out, events, n_steps, decim):
-    """Advance the cascade ``n_steps`` steps; write a row of ``out`` every ``decim`` steps."""
+@njit(law_lang.numba_signature(), cache=True, nogil=True)
+def no_law(inp, S):
+    """The law argument of a run without a law (never called: ``P[P_LAW] = 0``)."""
+    return 0.0
+
+
+# Compiled once, for every law: a law is a function-typed argument, called through its address at
+# each sample, so a student's edit compiles only the law (~0.1 s), never this kernel (~3 s).
+@njit(types.int64(types.float64[::1], types.float64[::1], types.float64[:, ::1], types.float64[:, ::1], types.int64,
+                  types.int64, types.FunctionType(law_lang.numba_signature())), cache=True, nogil=True)
+def run(P, S, out, events, n_steps, decim, law):
+    """Advance the cascade ``n_steps`` steps, the digital controller ``law`` when ``P[P_LAW] > 0``."""
     R, L1, k, inv_m, g, f_e = P[P_R], P[P_L1], P[P_K], P[P_INV_M], P[P_G], P[P_FE]
     ks, kre, drag = P[P_KSTOKES], P[P_KRE], int(P[P_DRAG])
     xmin, xmax = P[P_XMIN], P[P_XMAX]
@@ -89,6 +108,10 @@ def kernel(P, S, out, events, n_steps, decim):
     out_kind = int(P[P_OUT_KIND])
     driven = P[P_DRV_MODE] == 1.0
     forces = forces_set(P, P_FORCES)  # else the external force is 0 all chunk
+    law_mode = P[P_LAW]
+    inp = np.empty(N_LAW_IN)
+    for j in range(N_LAW_IN - 4):
+        inp[4 + j] = P[P_LAW_T0 + j]
     rows = 0
     for _ in range(n_steps):
         t = S[L.T]
@@ -117,7 +140,23 @@ def kernel(P, S, out, events, n_steps, decim):
                 xs += P[P_NOISE_X] * normal(S, L.RNG)
             if P[P_NOISE_I] > 0.0:
                 i_s += P[P_NOISE_I] * normal(S, L.RNG)
-            if out_kind > 0:
+            if law_mode != LAW_OFF:
+                inp[0], inp[1], inp[2], inp[3] = xs, i_s, xref, t
+                y = law(inp, S)
+                if not (math.isfinite(y) and math.isfinite(S[S_U]) and math.isfinite(S[S_IREF])):
+                    S[S_LAW_STOP] = 1.0
+                    event(events, S, L.EV_LAW_NOT_FINITE, t, 0.0)
+                    stop_diverged(S, events, t, 0.0)
+                    break
+            if law_mode == LAW_ON_V:
+                v_raw = y
+                sat = v_raw > vmax or v_raw < -vmax
+                v = min(max(v_raw, -vmax), vmax)
+            elif law_mode == LAW_ON_U:
+                u = min(y, 0.0)
+                S[S_U] = u
+                S[S_IREF] = max(xs, 0.0) * math.sqrt(-P[P_COMP_M] * u / P[P_COMP_K])
+            elif out_kind > 0:
                 ex = xref - xs
                 u_raw = S[S_OU1] + P[P_OUT_Q0] * ex + P[P_OUT_Q1] * S[S_OE1] + P[P_OUT_Q2] * S[S_OE2]
                 u = u_raw + P[P_U_FF]
@@ -132,7 +171,9 @@ def kernel(P, S, out, events, n_steps, decim):
                 S[S_U] = 0.0
                 S[S_IREF] = xref
             ei = S[S_IREF] - i_s
-            if P[P_IN_OPEN] == 1.0:
+            if law_mode == LAW_ON_V:
+                pass
+            elif P[P_IN_OPEN] == 1.0:
                 v_raw = P[P_IN_VOPEN]
                 sat = v_raw > vmax or v_raw < -vmax
                 v = min(max(v_raw, -vmax), vmax)
@@ -152,8 +193,9 @@ def kernel(P, S, out, events, n_steps, decim):
                 S[S_IU1] = v
             if sat:
                 S[L.N_SATURATED] += 1.0
-            S[S_IE2] = S[S_IE1]
-            S[S_IE1] = ei
+            if law_mode != LAW_ON_V:
+                S[S_IE2] = S[S_IE1]
+                S[S_IE1] = ei
             S[S_V] = v
         v = S[S_V]
 
@@ -254,6 +296,11 @@ def kernel(P, S, out, events, n_steps, decim):
     return rows
 
 
+def kernel(P, S, out, events, n_steps, decim):
+    """Advance the cascade ``n_steps`` steps; write a row of ``out`` every ``decim`` steps (no law)."""
+    return run(P, S, out, events, n_steps, decim, no_law)
+
+
 @register("cascade")
 class CascadeModel(Model):
     """Pabst (2018) cascade: outer PD/PID on the feedback-linearized plant, inner PID on the current."""
@@ -266,6 +313,20 @@ class CascadeModel(Model):
         super().__init__(cfg)
         self.plant = PabstParams.from_config(cfg.plant)
         self._design()
+        self.law = None  #: the compiled control law that replaces the digital controller, if any
+        if cfg.law.source.strip():
+            self.law = law_lang.compile_law(cfg.law.source, cfg.law.output, NS, (("u", S_U), ("i_ref", S_IREF)))
+
+    def run_kernel(self, P, S, out, events, n_steps, decim) -> int:
+        return run(P, S, out, events, n_steps, decim, self.law.fn if self.law is not None else no_law)
+
+    def law_parameters(self) -> dict[str, float]:
+        """T0 and the parameters a control law reads (:data:`maglev.law.PARAMETERS`), as the controller knows them."""
+        cfg, p = self.cfg, self.plant
+        return {"T0": 1.0 / cfg.sampling.f0,
+                "m": cfg.compensator.mass if cfg.compensator.mass is not None else p.m,
+                "k": cfg.compensator.k if cfg.compensator.k is not None else p.k,
+                "g": p.g, "R": p.R, "L1": p.L1, "D": p.D, "f_e": p.f_e, "x_min": p.x_min, "v_max": cfg.limits.v_max}
 
     # -- design: gains from the specification, or the user's overrides -----------------------
     def _design(self) -> None:
@@ -390,8 +451,12 @@ class CascadeModel(Model):
         pack_forces(P, P_FORCES, ds)
         P[P_NOISE_X], P[P_NOISE_I] = ds.noise_x, ds.noise_i
         P[P_METRIC_T0] = cfg.metrics.t_start
-        if cfg.inner.open_loop_x_e is not None:
+        if cfg.inner.open_loop_x_e is not None and self.law is None:
             P[P_IN_OPEN], P[P_IN_VOPEN] = 1.0, p.v_e(cfg.inner.open_loop_x_e)
+        if self.law is not None:
+            P[P_LAW] = LAW_ON_V if self.law.law.output == "v" else LAW_ON_U
+            values = self.law_parameters()
+            P[P_LAW_T0:P_LAW_T0 + N_LAW_IN - 4] = [values[name] for name in LAW_INPUTS[4:]]
         self.P = P
         return P
 
@@ -415,7 +480,9 @@ class CascadeModel(Model):
         cfg, p = self.cfg, self.plant
         if not hasattr(self, "P"):
             self.params()
-        S = np.zeros(NS)
+        S = np.zeros(NS + (len(self.law.law.states) if self.law is not None else 0))
+        if self.law is not None:
+            S[NS:] = self.law.law.initial_state(self.law_parameters())
         S[L.RNG] = seed_state(cfg.disturbance.seed)
         x0 = min(max(cfg.initial.x, p.x_min), p.x_max)
         i0 = cfg.initial.i if cfg.inner.open_loop_x_e is None else p.i_e(cfg.inner.open_loop_x_e)
@@ -435,9 +502,16 @@ class CascadeModel(Model):
         return S
 
     def carry_state(self, old_S: np.ndarray, old_model: "Model") -> np.ndarray:
-        S = old_S
         if not hasattr(self, "P"):
             self.params()
+        S = old_S[:NS]
+        if self.law is not None:  # the same law keeps its states; a new one starts from its declared values
+            same = old_model.law is not None and old_model.law.law.source == self.law.law.source \
+                and old_model.law.law.output == self.law.law.output
+            S = np.concatenate([S, old_S[NS:] if same else self.law.law.initial_state(self.law_parameters())])
+        if (self.law is None) != (old_model.law is None):  # the built-in controller starts again from rest
+            S[S_OE1] = S[S_OE2] = S[S_OU1] = S[S_IE1] = S[S_IE2] = S[S_ISUM] = 0.0
+            S[S_IU1] = S[S_IU2] = S[S_V]
         old_pf = getattr(old_model, "prefilter", None)
         if old_pf is None or any(not np.array_equal(a, b) for a, b in zip(old_pf[:3], self.prefilter[:3])) \
                 or old_pf[3] != self.prefilter[3]:
