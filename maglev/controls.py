@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-KINDS = ("slider", "number", "choice", "toggle", "numbers")
+KINDS = ("slider", "number", "choice", "toggle", "numbers", "law")  #: law: the text of a control law
 
 #: tabs of the lab's left panel, in order
 TABS = ("controller", "reference", "disturbance")
@@ -93,6 +93,11 @@ class Control:
             return self.choice_label(value, lang)
         if self.kind == "toggle":
             return ("yes" if value else "no") if lang == "en" else ("sim" if value else "não")
+        if self.kind == "law":  # named, not printed: a law is lines of text
+            if not (value and value.strip()):
+                return "none: the preset's controller" if lang == "en" else "nenhuma: o controlador do preset"
+            n = len(value.strip().splitlines())
+            return f"your law, {n} lines" if lang == "en" else f"a sua lei, {n} linhas"
         if value is None:
             return "—"
         if isinstance(value, (list, tuple)):
@@ -321,6 +326,14 @@ CONTROLS: tuple[Control, ...] = (
             hint_pt="i0² da eq. 10 contém a força da base w(t): uma compensação direta da vibração",
             hint_en="i0² of eq. 10 contains the base force w(t): a feedforward of the vibration"),
     # -- reference --------------------------------------------------------------------------------------------
+    Control("law.output", "A lei define", "The law sets", "choice", "controller", "law",
+            choices=(Choice("v", "v: o controlador inteiro (tensão na bobina)", "v: the whole controller (coil voltage)"),
+                     Choice("u", "u: só a malha externa (eq. 36 e o PID interno ficam)",
+                            "u: the outer loop only (eq. 36 and the inner PID stay)")),
+            applies=_outer),
+    Control("law.source", "Lei de controle (roda a cada amostra T0)", "Control law (runs every sample T0)", "law",
+            "controller", "law", applies=_cascade,
+            hint_pt="Veja docs/control-law.md; Aplicar compila e roda a lei", hint_en="See docs/control-law.md; Apply compiles and runs it"),
     Control("reference.kind", "Forma da referência", "Reference profile", "choice", "reference", "reference",
             choices=_REF_KINDS, applies=_follows_reference),
     Control("reference.mean", "Valor médio", "Mean", "slider", "reference", "reference", unit="mm", scale=1e3,
@@ -383,6 +396,7 @@ GROUPS = {
     "prefilter": ("Filtro da referência", "Reference prefilter"),
     "disturbance": ("Perturbações", "Disturbances"),
     "plant": ("Planta e condição inicial", "Plant and initial condition"),
+    "law": ("Meu controlador (lei de controle)", "My controller (control law)"),
 }
 
 #: the designed-gains buttons: what each resets to the design (disabled if any of its keys is locked)

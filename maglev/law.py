@@ -56,6 +56,7 @@ import math
 import re
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 MAX_SOURCE = 10_000  #: characters of a law's source
 MAX_DEPTH = 50  #: nesting of a law's syntax tree
@@ -493,6 +494,16 @@ def compile_law(source: str, output: str, state_base: int, slots: tuple[tuple[st
     # error_model="numpy": 1/0 is inf and 0/0 NaN, as on a controller's FPU (the kernel stops on it)
     fn = njit(numba_signature(), nogil=True, error_model="numpy")(namespace["law"])
     return CompiledLaw(law, fn, code)
+
+
+# ---- shipped examples ------------------------------------------------------------------------------
+EXAMPLES = Path(__file__).parent / "laws"  #: ``NAME.law``: a preset's controller written in the language
+
+
+def example(preset: str) -> str:
+    """The shipped law of ``preset`` (its built-in controller, same samples), else the pabst-pd one."""
+    path = EXAMPLES / f"{preset}.law"
+    return (path if path.is_file() and "/" not in preset else EXAMPLES / "pabst-pd.law").read_text(encoding="utf-8")
 
 
 # ---- from python-control -------------------------------------------------------------------------

@@ -17,10 +17,11 @@ import maglev
 from maglev import cli
 from maglev.config import ConfigError
 from maglev.engine import Simulation, make_model
+import maglev.law
 from maglev.law import MAX_DEPTH, MAX_SOURCE, LawError, check, from_control, output_of
 
 ROOT = Path(__file__).resolve().parents[1]
-PD_LAW = ROOT / "examples" / "laws" / "pabst-pd.law"
+PD_LAW = ROOT / "examples" / "laws" / "pabst-pd.law"  # the issue's path: a link to maglev/laws/
 
 
 def worst_relative(a: dict, b: dict) -> float:
@@ -35,6 +36,13 @@ def test_the_pabst_pd_law_is_the_built_in_controller():
     assert list(own.signals) == list(built_in.signals)
     assert worst_relative(built_in.signals, own.signals) <= 1e-9
     assert own.metrics["P_ex"] == pytest.approx(built_in.metrics["P_ex"], rel=1e-9)
+
+
+@pytest.mark.parametrize("preset", sorted(p.stem for p in maglev.law.EXAMPLES.glob("*.law")))
+def test_every_shipped_law_is_its_presets_built_in_controller(preset):
+    """maglev/laws/NAME.law (the lab's Example button) gives preset NAME's samples bitwise."""
+    assert worst_relative(maglev.simulate(preset).signals,
+                          maglev.simulate(preset, law=maglev.law.example(preset)).signals) == 0.0
 
 
 def test_the_cli_runs_a_law_file_with_the_presets_plant_and_scenario(tmp_path):
@@ -168,7 +176,7 @@ def test_size_and_output_limits():
                                  "state a = 0\na = a + 1\nv = 1 if a < 50 else 0 / 0"])
 def test_a_non_finite_output_stops_the_run_and_says_why(law):
     run = maglev.simulate("pabst-pd", law=law, duration=0.1)
-    assert run.status == "diverged" and run.metrics["diverged"]
+    assert run.status == "law_stopped" and run.metrics["diverged"]
     kinds = [e["kind"] for e in run.events]
     assert "law_not_finite" in kinds and kinds[-1] == "diverged"
     assert all(np.all(np.isfinite(s)) for s in run.signals.values())  # no non-finite sample reached the record

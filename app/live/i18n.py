@@ -103,6 +103,27 @@ _T: dict[str, tuple[str, str]] = {
     "on_coil": ("encostada na bobina", "resting on the coil"),
     "fell": ("no fim de curso (caiu)", "at the end of travel (fell)"),
     "diverged": ("divergiu — aperte Reiniciar", "diverged — press Reset"),
+    "law_stopped": ("a sua lei deu um valor não finito (divisão por zero? raiz ou log de negativo?) — corrija e"
+                    " aperte Reiniciar", "your law gave a non-finite value (a division by zero? the square root or"
+                    " log of a negative number?) — mend it and press Reset"),
+    "law_help": ("Escreva a equação de diferenças que o processador roda a cada amostra. Entradas: `x` [m] e `i` [A]"
+                 " amostrados, a referência `r`, `t`, `T0` e os parâmetros `m k g R L1 D f_e x_min v_max`. Estados:"
+                 " `state e1 = 0` no topo. Funções: `min max abs sqrt exp log sin cos tanh clip sign`;"
+                 " `a if c else b`. A saída é saturada em ±v_max.",
+                 "Write the difference equation the processor runs every sample. Inputs: the sampled `x` [m] and"
+                 " `i` [A], the reference `r`, `t`, `T0` and the parameters `m k g R L1 D f_e x_min v_max`."
+                 " States: `state e1 = 0` at the top. Functions: `min max abs sqrt exp log sin cos tanh clip sign`;"
+                 " `a if c else b`. The output is saturated at ±v_max."),
+    "law_apply": ("Aplicar", "Apply"),
+    "law_example": ("Exemplo", "Example"),
+    "law_remove": ("Voltar ao controlador do preset", "Back to the preset's controller"),
+    "law_actions": ("Lei", "Law"),
+    "law_in_use": ("**Em uso:** a sua lei ({n} linhas, define {out})", "**In use:** your law ({n} lines, sets {out})"),
+    "law_builtin": ("**Em uso:** o controlador do preset. Escreva uma lei e aperte Aplicar, ou carregue o Exemplo.",
+                    "**In use:** the preset's controller. Write a law and press Apply, or load the Example."),
+    "law_refused": ("**Lei recusada** (a anterior continua rodando):", "**Law refused** (the previous one keeps running):"),
+    "law_example_loaded": ("Exemplo carregado no editor: aperte Aplicar para rodá-lo.",
+                           "Example loaded into the editor: press Apply to run it."),
     "paused": ("pausado", "paused"),
     "idle_paused": ("pausado por inatividade — aperte Rodar", "paused for inactivity — press Run"),
     "cpu_limited": ("⏱ {pct} do tempo escolhido: estes ajustes pedem mais CPU do que uma sessão pode usar",

@@ -23,7 +23,7 @@ from app.live.history import History
 from app.live import i18n
 
 TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
-STATUSES = ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged")
+STATUSES = ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged", "law_stopped")
 STATUS_SECONDS = 0.005  #: a shorter chunk (one Passo) is judged on the record's last 5 ms, not on its few rows
 OPEN_KEY = "__open__"  #: in a new session's overrides: the dotted keys a worksheet step leaves open
 CONCEAL_KEY = "__conceal__"  #: in a new session's overrides: True hides the design panel's values (a step asks for them)
@@ -162,8 +162,9 @@ class LabSession:
         with self.lock:
             try:
                 self.sim.update(overrides)
-            except err_type as exc:
-                self.problems = list(getattr(exc, "problems", [str(exc)]))
+            except err_type as exc:  # in the student's language where the lines were written so (a law's)
+                pt = getattr(exc, "problems_pt", None)
+                self.problems = list(pt if (pt and self.lang == "pt") else getattr(exc, "problems", [str(exc)]))
                 return self.problems
             self.overrides.update(overrides)
             self.problems = []
@@ -253,7 +254,7 @@ class LabSession:
         if room > 0:
             self.head.append(chunk.rows[:room])
         status = chunk.status
-        if seconds < STATUS_SECONDS and status not in ("diverged", "on_coil", "fell"):
+        if seconds < STATUS_SECONDS and status not in ("diverged", "law_stopped", "on_coil", "fell"):
             rows = self.history.last(STATUS_SECONDS, rate=self.record_rate)
             status = self.sim.model.describe_status(self.sim.S, rows)
         self.status = status if status in STATUSES else "tracking"

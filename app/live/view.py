@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import math
 import random
+import re
 import threading
 import time
 from typing import Any, Callable
@@ -22,6 +23,7 @@ from app.live.i18n import LANGS, name_of, t
 from app.live.viser_compat import FrameBatch, set_markdown, set_position, set_uplot_data
 from app.live.session import TIME_SCALES, LabSession
 from maglev.controls import DESIGNED_GAINS, GROUPS, Control, controls_for, format_number, parse_numbers
+from maglev.law import example as example_law
 
 log = logging.getLogger("maglev.view")
 
@@ -362,6 +364,10 @@ class LabView:
                 groups.setdefault(c.group, []).append(c)
         for group, items in groups.items():
             pt, en = GROUPS.get(group, (group, group))
+            if group == "law":
+                with g.add_folder(en if self.lang == "en" else pt, expand_by_default=bool(cfg.law.source.strip())):
+                    self._build_law_editor(g, items)
+                continue
             with g.add_folder(en if self.lang == "en" else pt):
                 for c in items:
                     self._control(g, c)
@@ -382,8 +388,8 @@ class LabView:
         if not self.session.is_open(c.key):
             # a locked control is text that cannot be edited: a disabled slider still takes typing in
             # its number box in viser's client (the value shown then differs from the one simulated)
-            h = g.add_text(label, initial_value=self._shown(c, value), disabled=True,
-                           hint=self._L("locked_hint"))
+            h = g.add_text(label, initial_value=self._locked_text(c, value), disabled=True,
+                           hint=self._L("locked_hint"), multiline=c.kind == "law")
             self._handles[c.key] = h
             self._locked[c.key] = h
 
@@ -392,7 +398,7 @@ class LabView:
                 if event.client is None:
                     return
                 self._show_problems(self.session.apply({c.key: _dotted(self.session.cfg, c.key)}))
-                h.value = self._shown(c, _dotted(self.session.cfg, c.key))
+                h.value = self._locked_text(c, _dotted(self.session.cfg, c.key))
             return h
         if c.kind == "slider":
             lo, hi = c.range(cfg)
@@ -435,6 +441,79 @@ class LabView:
             raise ValueError(f"unknown control kind {c.kind!r}")
         self._handles[c.key] = h
         return h
+
+    # -- the student's own controller ----------------------------------------------------------
+    def _build_law_editor(self, g, items: list[Control]) -> None:
+        """The law's editor: the text, what it sets, Apply / Example / Back, and its refusal inline.
+
+        Nothing is applied while the student types: Apply compiles the text (a refused law changes
+        nothing and the previous controller keeps running) and shows the line it refuses.
+        """
+        ses = self.session
+        by_key = {c.key: c for c in items}
+        src_c, out_c = by_key["law.source"], by_key.get("law.output")
+        g.add_markdown(self._L("law_help"))
+        if not ses.is_open("law.source"):  # a worksheet step shows its law, locked
+            for c in (out_c, src_c):
+                if c is not None:
+                    self._control(g, c)
+            return
+        out = None
+        if out_c is not None:
+            out = g.add_dropdown(self._label(out_c), tuple(ch.label(self.lang) for ch in out_c.choices),
+                                 initial_value=out_c.choice_label(ses.cfg.law.output, self.lang), hint="law_output")
+            self._handles["law.output"] = out
+        text = g.add_text(self._label(src_c), initial_value=ses.cfg.law.source, multiline=True,
+                          hint=src_c.hint(self.lang))
+        self._handles["law.source"] = text
+        actions = (self._L("law_apply"), self._L("law_example"), self._L("law_remove"))
+        buttons = g.add_button_group(self._L("law_actions"), actions)
+        self._handles["law_buttons"] = buttons
+        status = g.add_markdown(self._law_status())
+        self._handles["law_status"] = status
+
+        @buttons.on_click
+        def _(event) -> None:
+            ses.touch()
+            try:
+                which = event.target.value
+                if which == actions[0]:
+                    output = "v"
+                    if out is not None and out_c is not None:
+                        output = next(ch.value for ch in out_c.choices if ch.label(self.lang) == out.value)
+                    problems = self._apply({"law.source": text.value, "law.output": output})
+                    status.content = self._law_status(problems, text.value)
+                elif which == actions[1]:
+                    text.value = example_law(ses.preset)
+                    status.content = self._law_status() + "  \n" + self._L("law_example_loaded")
+                elif which == actions[2]:
+                    self._apply({"law.source": ""})
+                    status.content = self._law_status()
+            except Exception:  # never let a callback take the lab down
+                log.exception("law editor")
+
+    def _law_status(self, problems: list[str] | None = None, source: str = "") -> str:
+        """What runs now, or why the text was refused: the line quoted, a caret under the column."""
+        if problems:
+            lines = [self._L("law_refused")]
+            code = source.split("\n")
+            for p in problems:
+                p = p.removeprefix("law.source: ")
+                lines.append(f"- {p}")
+                m = re.match(r"(?:line|linha) (\d+), (?:column|coluna) (\d+)", p)
+                if m and 1 <= int(m.group(1)) <= len(code):
+                    n, col = int(m.group(1)), int(m.group(2))
+                    quoted = code[n - 1][:120]
+                    lines.append(f"\n```\n{n:>3} | {quoted}\n      {' ' * (col - 1)}^\n```")
+            return "\n".join(lines)
+        law = self.session.cfg.law
+        if law.source.strip():
+            return self._L("law_in_use", n=len(law.source.strip().splitlines()), out=law.output)
+        return self._L("law_builtin")
+
+    def _locked_text(self, c: Control, value) -> str:
+        """What a locked control shows: its value as read (a law: its whole text, to read, not to edit)."""
+        return (value or "") if c.kind == "law" else self._shown(c, value)
 
     def _label(self, c: Control) -> str:
         return f"{c.label(self.lang)} [{c.unit}]" if c.unit else c.label(self.lang)
@@ -695,9 +774,9 @@ class LabView:
         r = ses.readout()
         st = ses.status
         paused = self._L("idle_paused" if ses.idle_paused else "paused")
-        word = self._L(st) if ses.running or st == "diverged" else f"{self._L(st)} · {paused}"
+        word = self._L(st) if ses.running or st in ("diverged", "law_stopped") else f"{self._L(st)} · {paused}"
         color = {"tracking": "green", "off_reference": "orange", "saturated": "orange", "on_coil": "orange", "fell": "red",
-                 "diverged": "red"}.get(st, "gray")
+                 "diverged": "red", "law_stopped": "red"}.get(st, "gray")
         x = r.get("x")
         xr = r.get("x_ref")
         xs = _fmt(x * 1e3 if x is not None else None, lang=self.lang) + " mm"
@@ -818,6 +897,8 @@ class LabView:
         changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         if not changed:
             return  # a reset, a preset's own change: nothing to compare
+        if "law.source" in changed:  # "antes (a sua lei, 12 linhas)": what it set goes with the law
+            changed = [k for k in changed if k != "law.output"]
         from maglev.controls import setting_text
 
         try:
@@ -887,7 +968,7 @@ class LabView:
             v = _dotted(cfg, c.key)
             try:
                 if c.key in self._locked:
-                    want: Any = self._shown(c, v)
+                    want: Any = self._locked_text(c, v)
                 elif c.kind in ("slider", "number"):
                     v = v if v is not None else self._designed(c)
                     if v is None:
@@ -897,6 +978,8 @@ class LabView:
                     want = c.choice_label(v, self.lang)
                 elif c.kind == "toggle":
                     want = bool(v)
+                elif c.kind == "law":
+                    want = v or ""
                 else:
                     want = self._numbers_text(v)
                 if self._seen.get(c.key, _UNSEEN) == want:

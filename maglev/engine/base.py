@@ -56,7 +56,8 @@ class Model:
         return type(self).kernel(P, S, out, events, n_steps, decim)
 
     def describe_status(self, S: np.ndarray, chunk: dict) -> str:
-        """A one-word status for the live view: tracking, off_reference, saturated, on_coil, fell, diverged."""
+        """A one-word status for the live view: tracking, off_reference, saturated, on_coil, fell, diverged
+        (the cascade adds law_stopped: a control law's output was not finite)."""
         if S[L.STATUS] == L.STATUS_DIVERGED:
             return "diverged"
         if S[L.CONTACT] == 1:

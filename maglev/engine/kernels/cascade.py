@@ -523,6 +523,12 @@ class CascadeModel(Model):
             S[S_IU1] = S[S_IU2] = S[S_V]
         return S
 
+    def describe_status(self, S: np.ndarray, chunk: dict) -> str:
+        """As every model's, and ``law_stopped`` when a control law's output was not finite."""
+        if S[S_LAW_STOP] == 1.0:
+            return "law_stopped"
+        return super().describe_status(S, chunk)
+
     # -- report -------------------------------------------------------------------------------
     def design(self) -> DesignReport:
         import control as ct
