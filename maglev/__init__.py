@@ -7,6 +7,7 @@ Quick use::
     result.signals["x"], result.metrics["P_ex"]
     report = maglev.design_report(maglev.load_config("pabst-pid"))
     report.paper_check   # printed numbers beside the numbers our code computes
+    own = maglev.simulate("pabst-pd", law=maglev.law.example("pabst-pd"))  # a student's controller
 
 No web imports here: the service in ``app/`` builds on this package, never the other way.
 """
@@ -17,6 +18,7 @@ use_versioned_cache()  # before any kernel is compiled or loaded (see maglev/_ke
 
 from maglev.config import Config, ConfigError, list_presets, load_config  # noqa: E402
 from maglev.engine import Result, Simulation, signal_units, simulate  # noqa: E402
+from maglev import law  # noqa: E402  (the control-law language: maglev.law.from_control, maglev.law.example)
 
 
 def design_report(cfg: Config):
@@ -26,5 +28,6 @@ def design_report(cfg: Config):
     return make_model(cfg).design()
 
 
-__all__ = ["Config", "ConfigError", "Result", "Simulation", "design_report", "list_presets", "load_config", "signal_units", "simulate"]
+__all__ = ["Config", "ConfigError", "Result", "Simulation", "design_report", "law", "list_presets", "load_config",
+           "signal_units", "simulate"]
 __version__ = "0.1.0"

@@ -266,6 +266,21 @@ class FuzzyConfig(Section):
         return self
 
 
+class DigitalConfig(Section):
+    """Effects of the digital implementation on the cascade's controller (built-in or a law): all off by default."""
+
+    adc_bits: int = Field(0, ge=0, le=24, description="ADC resolution of the sampled x and i [bits] (0: ideal)")
+    x_range: float = _f(0.08, unit="m", desc="ADC input range of x: [0, x_range]", gt=0, le=1)
+    i_range: float = _f(5.0, unit="A", desc="ADC input range of i: [-i_range, i_range]", gt=0, le=1e3)
+    dac_bits: int = Field(0, ge=0, le=24, description="resolution of the voltage output over [-v_max, v_max] [bits] (0: ideal)")
+    delay: bool = Field(False, description="one sample of computation delay: the v computed at n T0 acts from (n+1) T0")
+    jitter: float = _f(0.0, unit="1", desc="sampling jitter: standard deviation of each sampling instant, a fraction"
+                       " of T0 (seeded by disturbance.seed; kept within +-T0/2)", ge=0, le=0.25)
+
+    def is_ideal(self) -> bool:
+        return self.adc_bits == 0 and self.dac_bits == 0 and not self.delay and self.jitter == 0.0
+
+
 class LawConfig(Section):
     """The student's own digital controller, in the control-law language of :mod:`maglev.law`."""
 
@@ -308,6 +323,7 @@ class Config(Section):
     observer: ObserverConfig = Field(default_factory=ObserverConfig)
     fuzzy: FuzzyConfig = Field(default_factory=FuzzyConfig)
     law: LawConfig = Field(default_factory=LawConfig)
+    digital: DigitalConfig = Field(default_factory=DigitalConfig)
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -331,6 +347,9 @@ class Config(Section):
         if self.initial.filters == "zero" and self.architecture != "cascade":
             raise ValueError(f"initial.filters = 'zero' sets the cascade's prefilter and x filter; the {self.architecture}"
                              " architecture has neither; allowed: 'steady'")
+        if self.architecture != "cascade" and not self.digital.is_ideal():
+            raise ValueError(f"digital: the ADC, DAC, delay and jitter effects act on the cascade's controller; the"
+                             f" {self.architecture} architecture runs an ideal one; allowed: the defaults")
         if self.fuzzy.mass_min > self.fuzzy.mass_max:
             raise ValueError("fuzzy.mass_min must be <= fuzzy.mass_max")
         return self

@@ -326,6 +326,18 @@ CONTROLS: tuple[Control, ...] = (
             hint_pt="i0² da eq. 10 contém a força da base w(t): uma compensação direta da vibração",
             hint_en="i0² of eq. 10 contains the base force w(t): a feedforward of the vibration"),
     # -- reference --------------------------------------------------------------------------------------------
+    Control("digital.adc_bits", "Resolução do ADC de x e i (0: ideal)", "ADC resolution of x and i (0: ideal)", "slider",
+            "controller", "digital", unit="bits", min=0, max=16, step=1, applies=_closed_inner,
+            hint_pt="x em [0, 80 mm], i em [-5, 5] A", hint_en="x in [0, 80 mm], i in [-5, 5] A"),
+    Control("digital.dac_bits", "Resolução da tensão de saída (0: ideal)", "Output voltage resolution (0: ideal)",
+            "slider", "controller", "digital", unit="bits", min=0, max=16, step=1, applies=_closed_inner,
+            hint_pt="sobre [-v_max, v_max]", hint_en="over [-v_max, v_max]"),
+    Control("digital.delay", "Atraso de cálculo de uma amostra", "One sample of computation delay", "toggle",
+            "controller", "digital", applies=_closed_inner,
+            hint_pt="a tensão calculada em n T0 só vale a partir de (n+1) T0",
+            hint_en="the voltage computed at n T0 acts from (n+1) T0 on"),
+    Control("digital.jitter", "Jitter da amostragem (desvio padrão)", "Sampling jitter (standard deviation)", "slider",
+            "controller", "digital", unit="% T0", scale=100.0, min=0.0, max=25.0, step=0.5, applies=_closed_inner),
     Control("law.output", "A lei define", "The law sets", "choice", "controller", "law",
             choices=(Choice("v", "v: o controlador inteiro (tensão na bobina)", "v: the whole controller (coil voltage)"),
                      Choice("u", "u: só a malha externa (eq. 36 e o PID interno ficam)",
@@ -396,6 +408,7 @@ GROUPS = {
     "prefilter": ("Filtro da referência", "Reference prefilter"),
     "disturbance": ("Perturbações", "Disturbances"),
     "plant": ("Planta e condição inicial", "Plant and initial condition"),
+    "digital": ("Implementação digital (ADC, DAC, atraso, jitter)", "Digital implementation (ADC, DAC, delay, jitter)"),
     "law": ("Meu controlador (lei de controle)", "My controller (control law)"),
 }
 

@@ -180,8 +180,13 @@ def pid_discrete(kp: float, ti: float | None, td: float, T0: float, form: int, t
     raise DesignError(f"unknown discretization {form}; allowed: 1, 2, 3")
 
 
-def discrete_inner_poles(p: PabstParams, pid: DiscretePID, tau_f: float, x_e: float, anti_aliasing: bool = True) -> np.ndarray:
-    """z-plane closed-loop poles of the sampled inner loop: C(z) with ZOH(G_vi H_f) at T_0."""
+def discrete_inner_poles(p: PabstParams, pid: DiscretePID, tau_f: float, x_e: float, anti_aliasing: bool = True,
+                         delay: bool = False) -> np.ndarray:
+    """z-plane closed-loop poles of the sampled inner loop: C(z) with ZOH(G_vi H_f) at T_0.
+
+    ``delay``: one sample of computation delay, a factor z^-1 in the loop (the v computed at n T0
+    acts from (n+1) T0).
+    """
     import control as ct
 
     G = ct.tf([1.0], [p.L(x_e), p.R])
@@ -189,6 +194,8 @@ def discrete_inner_poles(p: PabstParams, pid: DiscretePID, tau_f: float, x_e: fl
         G = G * ct.tf([1.0], [tau_f, 1.0])
     Gz = ct.c2d(ct.ss(G), pid.T0, method="zoh")
     loop = ct.ss(pid.tf()) * Gz
+    if delay:
+        loop = loop * ct.ss(ct.tf([1.0], [1.0, 0.0], pid.T0))
     cl = ct.feedback(loop, 1)
     return np.asarray(ct.poles(cl))
 

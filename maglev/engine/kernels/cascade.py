@@ -54,7 +54,8 @@ P_IN_FORM P_IN_Q0 P_IN_Q1 P_IN_Q2 P_IN_P1 P_IN_P2 P_IN_KP P_IN_T0TI P_IN_TDT0 P_
 P_IN_OPEN P_IN_VOPEN P_OUT_KIND P_OUT_Q0 P_OUT_Q1 P_OUT_Q2 P_OUT_AW P_XF_ON P_XF_ALPHA P_U_FF
 P_COMP_M P_COMP_K P_DRV_MODE P_DRV_MEAN P_DRV_STD P_DRV_STEPS
 P_FORCES _f1 _f2 _f3 _f4 _f5 P_NOISE_X P_NOISE_I P_METRIC_T0 P_REF_CW P_REF_SW
-P_LAW P_LAW_T0 _l1 _l2 _l3 _l4 _l5 _l6 _l7 _l8 _l9""".split()
+P_LAW P_LAW_T0 _l1 _l2 _l3 _l4 _l5 _l6 _l7 _l8 _l9
+P_ADC_QX P_ADC_XR P_ADC_QI P_ADC_IR P_DAC_QV P_DELAY P_JITTER""".split()
 (P_R, P_L1, P_K, P_INV_M, P_G, P_FE, P_KSTOKES, P_KRE, P_DRAG, P_XMIN, P_XMAX,
  P_DT, P_METHOD, P_T0S, P_VMAX, P_IDIV, P_REF_KIND, P_REF_MEAN, P_REF_AMP, P_REF_FREQ, P_REF_TSTEP,
  P_PF_ON, P_PF_A00, P_PF_A01, P_PF_A10, P_PF_A11, P_PF_B0, P_PF_B1, P_PF_C0, P_PF_C1,
@@ -62,7 +63,8 @@ P_LAW P_LAW_T0 _l1 _l2 _l3 _l4 _l5 _l6 _l7 _l8 _l9""".split()
  P_IN_OPEN, P_IN_VOPEN, P_OUT_KIND, P_OUT_Q0, P_OUT_Q1, P_OUT_Q2, P_OUT_AW, P_XF_ON, P_XF_ALPHA, P_U_FF,
  P_COMP_M, P_COMP_K, P_DRV_MODE, P_DRV_MEAN, P_DRV_STD, P_DRV_STEPS,
  P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0, P_REF_CW, P_REF_SW,
- P_LAW, P_LAW_T0, _l1, _l2, _l3, _l4, _l5, _l6, _l7, _l8, _l9) = range(len(_P_NAMES))
+ P_LAW, P_LAW_T0, _l1, _l2, _l3, _l4, _l5, _l6, _l7, _l8, _l9,
+ P_ADC_QX, P_ADC_XR, P_ADC_QI, P_ADC_IR, P_DAC_QV, P_DELAY, P_JITTER) = range(len(_P_NAMES))
 NP = len(_P_NAMES)
 
 # ---- S: state beyond the common header ----------------------------------------------------
@@ -72,7 +74,9 @@ S_IE1, S_IE2, S_IU1, S_IU2, S_ISUM = range(L.HEADER + 12, L.HEADER + 17)
 S_OE1, S_OE2, S_OU1 = range(L.HEADER + 17, L.HEADER + 20)
 S_DPREV, S_DNEXT, S_DK = range(L.HEADER + 20, L.HEADER + 23)
 S_LAW_STOP = L.HEADER + 23  #: 1 once a control law's output was not finite (the run stopped)
-NS = L.HEADER + 24  #: a control law's states follow, from S[NS] on
+S_NOMINAL = L.HEADER + 24  #: the nominal step of the next sample (with jitter, S_NEXT is this one moved)
+S_VPEND = L.HEADER + 25  #: with a computation delay: the v computed at the last sample, applied at this one
+NS = L.HEADER + 26  #: a control law's states follow, from S[NS] on
 
 #: a law's inputs, in the order of the vector the kernel hands it: sampled x, i, r, t, then T0 and
 #: the parameters, which sit in P from P_LAW_T0 on in the same order
@@ -132,7 +136,12 @@ def run(P, S, out, events, n_steps, decim, law):
 
         # 2. sampling instant: outer loop, feedback linearization, inner loop
         if step >= S[S_NEXT] - 0.5:
-            S[S_NEXT] += P[P_T0S]
+            S[S_NOMINAL] += P[P_T0S]
+            if P[P_JITTER] > 0.0:  # the next instant off its grid point, within half a period
+                half = 0.5 * P[P_T0S]
+                S[S_NEXT] = max(step + 1.0, S[S_NOMINAL] + round(min(max(P[P_JITTER] * normal(S, L.RNG), -half), half)))
+            else:
+                S[S_NEXT] = S[S_NOMINAL]
             S[L.N_SAMPLES] += 1.0
             xs = S[S_XF] if P[P_XF_ON] == 1.0 else x
             i_s = S[S_IF] if P[P_IN_AA] == 1.0 else i
@@ -140,6 +149,9 @@ def run(P, S, out, events, n_steps, decim, law):
                 xs += P[P_NOISE_X] * normal(S, L.RNG)
             if P[P_NOISE_I] > 0.0:
                 i_s += P[P_NOISE_I] * normal(S, L.RNG)
+            if P[P_ADC_QX] > 0.0:  # the converters: round to the nearest code, clip to the range
+                xs = min(max(round(xs / P[P_ADC_QX]) * P[P_ADC_QX], 0.0), P[P_ADC_XR])
+                i_s = min(max(round(i_s / P[P_ADC_QI]) * P[P_ADC_QI], -P[P_ADC_IR]), P[P_ADC_IR])
             if law_mode != LAW_OFF:
                 inp[0], inp[1], inp[2], inp[3] = xs, i_s, xref, t
                 y = law(inp, S)
@@ -196,6 +208,10 @@ def run(P, S, out, events, n_steps, decim, law):
             if law_mode != LAW_ON_V:
                 S[S_IE2] = S[S_IE1]
                 S[S_IE1] = ei
+            if P[P_DAC_QV] > 0.0:
+                v = min(max(round(v / P[P_DAC_QV]) * P[P_DAC_QV], -vmax), vmax)
+            if P[P_DELAY] == 1.0:  # computed now, applied from the next sample on
+                v, S[S_VPEND] = S[S_VPEND], v
             S[S_V] = v
         v = S[S_V]
 
@@ -453,6 +469,14 @@ class CascadeModel(Model):
         P[P_METRIC_T0] = cfg.metrics.t_start
         if cfg.inner.open_loop_x_e is not None and self.law is None:
             P[P_IN_OPEN], P[P_IN_VOPEN] = 1.0, p.v_e(cfg.inner.open_loop_x_e)
+        dg = cfg.digital
+        if dg.adc_bits > 0:
+            P[P_ADC_QX], P[P_ADC_XR] = dg.x_range / 2 ** dg.adc_bits, dg.x_range
+            P[P_ADC_QI], P[P_ADC_IR] = 2 * dg.i_range / 2 ** dg.adc_bits, dg.i_range
+        if dg.dac_bits > 0:
+            P[P_DAC_QV] = 2 * cfg.limits.v_max / 2 ** dg.dac_bits
+        P[P_DELAY] = 1.0 if dg.delay else 0.0
+        P[P_JITTER] = dg.jitter * P[P_T0S]  # in integration steps
         if self.law is not None:
             P[P_LAW] = LAW_ON_V if self.law.law.output == "v" else LAW_ON_U
             values = self.law_parameters()
@@ -546,7 +570,7 @@ class CascadeModel(Model):
         rep.gains["inner"] = {**g, "discretization": ip.form, "T0": ip.T0, "q": list(ip.num), "p": list(ip.den[1:])}
         x_e = cfg.inner.design_x or p.x_min
         rep.poles["inner_analog"] = list(dc.inner_closed_loop_poles(p, g["kp"], g["ti"], max(g["td"], 0.0), g["tau_f"], x_e))
-        zp = dc.discrete_inner_poles(p, ip, g["tau_f"], x_e, cfg.inner.anti_aliasing)
+        zp = dc.discrete_inner_poles(p, ip, g["tau_f"], x_e, cfg.inner.anti_aliasing, cfg.digital.delay)
         rep.poles["inner_discrete_z"] = list(zp)
         rep.figures["inner_max_abs_z"] = float(np.max(np.abs(zp))) if len(zp) else 0.0
         rep.figures["inner_discrete_stable"] = bool(rep.figures["inner_max_abs_z"] < 1.0)
