@@ -610,8 +610,9 @@ class ProgressStore:
                expected: Any, max_points: float, attempt: int, lang: str, key: str | None = None) -> Stored:
         """Store one checked answer: ``Stored("saved", row id, key)`` when committed, or
         ``Stored("queued", None, key)`` when it went to the spool (on disk when this returns)."""
+        # answer: up to 10 kB, a control law's limit (maglev/law.py); a number or a choice is 200 at most
         row = dict(student_id=student_id, student_name=student_name, session=session, worksheet=worksheet,
-                   digest=digest, step=step, question=question, kind=kind, answer=str(answer)[:500],
+                   digest=digest, step=step, question=question, kind=kind, answer=str(answer)[:10_000],
                    correct=bool(feedback.get("correct")), valid=bool(feedback.get("valid", True)),
                    relative_error=feedback.get("relative_error"), direction=feedback.get("direction"),
                    points=float(feedback.get("points") or 0.0), max_points=float(max_points), attempt=attempt,

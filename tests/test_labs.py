@@ -43,6 +43,8 @@ def test_questions_answered_right_by_their_own_reference_configuration(sheets, n
     assert len(ws.questions) >= 4
     for (step, qid), cq in ws.questions.items():
         q = cq.q
+        if q.kind == "controller":
+            continue  # a law graded by criteria: tests/test_law_worksheets.py submits right and wrong ones
         if q.kind == "choice":
             ans = cq.expected
         else:
@@ -59,6 +61,8 @@ def test_wrong_answers_fail_with_feedback(sheets, name):
     ws = sheets[name]
     for (step, qid), cq in ws.questions.items():
         q = cq.q
+        if q.kind == "controller":
+            continue  # tests/test_law_worksheets.py
         if q.kind == "choice":
             wrong = next(c.id for c in q.choices if c.id != cq.expected)
             fb = ws.check(step, qid, wrong, lang="en", attempt=1)

@@ -9,6 +9,7 @@ quoted with a caret under the column, the previous law keeps running); type one 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -81,3 +82,42 @@ def test_a_student_writes_applies_and_mends_a_control_law(browser, server):
            "the built-in controller running again")
     assert not outside, f"requests off the machine: {outside}"
     page.context.close()
+
+
+def test_a_student_submits_a_law_to_a_worksheet_and_reads_which_criterion_failed(browser, tmp_path):
+    """pabst-5, step "projete-1k": the designed gains fail at 1 kHz (the feedback names the criterion
+    and how far off), half the gain passes. The lab beside the page opens the step (its f0 of 1 kHz)."""
+    import maglev
+    from tests.conftest import CONNECTED, loopback_context
+
+    labs = Path(__file__).resolve().parent.parent / "labs"
+    law = maglev.law.example("pabst-inner")
+    outside: list[str] = []
+    with LiveServer(max_sessions=4, lab_workers=1, frame_rate=12, plot_rate=6, readout_rate=2, design_process=False,
+                    labs=labs, database_url=f"sqlite:///{tmp_path / 'p.db'}") as srv:
+        ctx = loopback_context(browser, outside, height=950)
+        ctx.set_default_timeout(WAIT_MS)
+        page = ctx.new_page()
+        page.goto(f"{srv.base}/worksheet/pabst-5-malha-interna")
+        page.locator("#student-name").fill("Bia Teste")
+        page.get_by_role("button", name="Salvar").click()
+        page.locator("#name-value", has_text="Bia Teste").wait_for()
+        page.frame_locator("#lab").get_by_text(CONNECTED).first.wait_for(timeout=WAIT_MS)
+        form = page.locator("form.question[data-step='projete-1k'][data-question='lei-1k']")
+        form.locator("li", has_text="erro médio de corrente de 60 a 100 ms [A]").wait_for()  # the criteria, before any try
+        form.locator("textarea").fill(law)
+        form.get_by_role("button", name="Verificar").click()
+        form.locator(".feedback.no", has_text="Ainda não:").wait_for()
+        assert "✗ fração das amostras com a tensão saturada ≤ 0,05 — deu" in form.locator(".feedback").inner_text()
+        form.scroll_into_view_if_needed()
+        page.screenshot(path=str(ARTIFACTS / "worksheet-controller-wrong.png"))
+        form.locator("textarea").fill(law.replace("Kp = 191.6184747667643", "Kp = 60.0"))
+        form.get_by_role("button", name="Verificar").click()
+        form.locator(".feedback.ok", has_text="Correto: a sua lei passa em todos os critérios").wait_for()
+        page.screenshot(path=str(ARTIFACTS / "worksheet-controller-right.png"))
+        page.reload()  # the law comes back with its feedback
+        form = page.locator("form.question[data-step='projete-1k'][data-question='lei-1k']")
+        form.locator(".feedback.ok").wait_for()
+        assert "Kp = 60.0" in form.locator("textarea").input_value()
+        assert not outside, f"requests off the machine: {outside}"
+        ctx.close()

@@ -117,7 +117,8 @@ T = {
     "pt": {"other": "English", "home": "Maglev Lab", "name_q": "Seu nome (como o professor verá):",
            "name_save": "Salvar", "hello": "Aluno(a):", "change": "trocar", "do": "No laboratório",
            "to_lab": "Abrir esta etapa no laboratório", "check": "Verificar", "hint": "Dica",
-           "answer": "Sua resposta", "settings": "Ajustes desta etapa", "lab": "Laboratório ao vivo",
+           "answer": "Sua resposta", "settings": "Ajustes desta etapa",
+           "criteria": "A sua lei roda no cenário desta etapa e deve passar em:", "law": "Sua lei de controle", "lab": "Laboratório ao vivo",
            "lab_of": "etapa", "attempts": "{n}ª tentativa", "attempt1": "1ª tentativa", "reproduce": "Da fonte, calculado pelo simulador",
            "readout": "leia no laboratório, na aba Medições:", "window": "(janela de medição: de t = {t0} s a t = {t1} s)", "no_hint": "Não há mais dicas.", "need_name":
            "Informe seu nome acima antes de responder.", "intro": "Introdução", "step": "Etapa",
@@ -127,7 +128,8 @@ T = {
     "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
            "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
            "to_lab": "Open this step in the lab", "check": "Check", "hint": "Hint",
-           "answer": "Your answer", "settings": "Settings of this step", "lab": "Live lab",
+           "answer": "Your answer", "settings": "Settings of this step",
+           "criteria": "Your law runs in this step's scenario and must pass:", "law": "Your control law", "lab": "Live lab",
            "lab_of": "step", "attempts": "attempt {n}", "attempt1": "first attempt", "reproduce": "From the source, computed by the simulator",
            "readout": "read in the lab, Measurements tab:", "window": "(measurement window: from t = {t0} s to t = {t1} s)", "no_hint": "No more hints.", "need_name":
            "Give your name above before answering.", "intro": "Introduction", "step": "Step",
@@ -168,7 +170,13 @@ def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None 
     t = T[lang]
     qid = html.escape(q["id"])
     name = f"a-{html.escape(step)}-{qid}"
-    if q["kind"] == "choice":
+    if q["kind"] == "controller":
+        crit = "".join(f"<li>{html.escape(c)}</li>" for c in q.get("criteria") or [])
+        box = (f"<div class='law'><p class='criteria-h'>{t['criteria']}</p><ul class='criteria'>{crit}</ul>"
+               f"<label><span class='sr'>{t['law']}</span><textarea name='{name}' rows='14' cols='60' spellcheck='false'"
+               f" autocomplete='off' maxlength='10000' class='law-text'>{html.escape(q.get('starter') or '')}</textarea>"
+               f"</label></div>")
+    elif q["kind"] == "choice":
         opts = "".join(f"<label class='choice'><input type='radio' name='{name}' value='{html.escape(c['id'])}'> "
                        f"{render_text(c['label'], inline=True)}</label>" for c in q["choices"])
         box = f"<div class='choices' role='radiogroup'>{opts}</div>"
@@ -346,7 +354,8 @@ Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max
 class AnswerIn(BaseModel):
     step: Annotated[str, StringConstraints(min_length=1, max_length=120)]
     question: Annotated[str, StringConstraints(min_length=1, max_length=120)]
-    answer: Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)] | float
+    # a number or a choice (a few characters), or a control law (a controller question, up to 10 kB)
+    answer: Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=10_000)] | float
     name: Name | None = Field(None, description="the student's display name (needed once)")
     session: str | None = Field(None, description="the live lab session the student measured in",
                                 pattern=SID_RE.pattern)
@@ -396,6 +405,8 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
         if body.step not in {s.id for s in ws.header.steps}:
             return field_error("step", f"worksheet {ws_id} has no step '{body.step}'")
         return field_error("question", f"step '{body.step}' has no question '{body.question}'")
+    if cq.q.kind != "controller" and isinstance(body.answer, str) and len(body.answer) > 200:
+        return field_error("answer", "an answer to this question is a number or a choice: at most 200 characters")
     student = student_of(request)
     new_student = student is None
     if new_student:

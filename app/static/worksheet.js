@@ -114,6 +114,7 @@
       const c = f.querySelector("input[type=radio]:checked");
       return c ? c.value : "";
     }
+    if (f.dataset.kind === "controller") return f.querySelector("textarea").value;
     return f.querySelector("input[type=text]").value.trim();
   }
   document.querySelectorAll("form.question").forEach((f) => {
@@ -168,6 +169,8 @@
         if (f.dataset.kind === "choice") {
           const c = f.querySelector(`input[type=radio][value="${CSS.escape(a.answer)}"]`);
           if (c) c.checked = true;
+        } else if (f.dataset.kind === "controller") {
+          f.querySelector("textarea").value = a.answer;
         } else {
           f.querySelector("input[type=text]").value = a.answer;
         }

@@ -146,7 +146,11 @@ from maglev.measurements import STAT_RE as _STAT_RE, STATS as _STATS  # noqa: E4
 
 
 def simulate_value(cfg: Config, what: str, duration: float | None, window, f_min: float) -> Any:
-    res = cached_simulate(cfg, duration)
+    return run_value(cached_simulate(cfg, duration), what, window, f_min)
+
+
+def run_value(res, what: str, window, f_min: float) -> Any:
+    """A run metric (``P_ex``) or a statistic of a signal (``std(x)``) over ``window`` of a result."""
     m = _STAT_RE.match(what)
     if not m:
         try:

@@ -258,6 +258,18 @@ class Worksheet:
             for i, q in enumerate(s.questions):
                 cq = ComputedQuestion(step=s.id, q=q)
                 si = self.header.steps.index(s)
+                if q.kind == "controller":  # graded by running the student's law: nothing to compute now
+                    from maglev.labs.controller import check_criteria
+
+                    try:
+                        found = check_criteria(self, s.id, q)
+                    except (ConfigError, KeyError, ValueError) as exc:
+                        found = ["; ".join(exc.problems) if isinstance(exc, ConfigError) else str(exc)]
+                    for msg in found:
+                        self.problems.append(f"{self.parsed.where(('steps', si, 'questions', i))}:"
+                                             f" question '{s.id}/{q.id}': {msg}")
+                    self.questions[(s.id, q.id)] = cq
+                    continue
                 try:
                     if q.kind == "choice" and q.pick is not None:
                         vals = {}
@@ -288,6 +300,8 @@ class Worksheet:
     def expected(self, step: str, question: str, extra: dict | None = None) -> Any:
         """The expected answer; with ``extra`` overrides (e.g. the student's live settings) it is recomputed."""
         cq = self.questions[(step, question)]
+        if cq.q.kind == "controller":
+            return None  # a law is graded by its run, against criteria: there is no one expected answer
         if not extra:
             if cq.error:
                 raise C.AnswerError(cq.error)
@@ -321,6 +335,15 @@ class Worksheet:
             hs = q.hints.get(lang)
             hint = hs[min(max(attempt, 1), len(hs)) - 1] if hs else None
         explain = q.explain.get(lang) if q.explain else None
+        if q.kind == "controller":
+            from maglev.labs.controller import grade
+
+            passed, lines, summary = grade(self, step, q, str(answer), lang)
+            if passed is None:  # refused by the language: not an attempt at the criteria
+                return Feedback(question, q.kind, False, answer, None, valid=False, message="\n".join(lines))
+            return Feedback(question, q.kind, passed, answer, None, message="\n".join([summary, *lines]),
+                            hint=None if passed else hint, explain=explain if passed else None,
+                            points=q.points if passed else 0.0)
         if q.kind == "choice":
             ids = [c.id for c in q.choices]
             g = str(answer).strip()
@@ -438,6 +461,11 @@ class Worksheet:
                         "tolerance": q.rel_tol, "abs_tolerance": q.abs_tolerance, "readout": q.readout,
                         "points": q.points, "n_hints": len(q.hints.get(lang)) if q.hints else 0,
                         "choices": [{"id": c.id, "label": txt(c.label.get(lang))} for c in q.choices]}
+                if q.kind == "controller":
+                    from maglev.labs.controller import criterion_label
+
+                    item.update(output=q.output, starter=q.starter,
+                                criteria=[criterion_label(c, lang) for c in q.criteria])
                 if answers and cq is not None:
                     item["expected"] = cq.expected
                     item["error"] = cq.error

@@ -24,7 +24,7 @@ A worksheet file ``labs/NAME.md``::
 
     [[steps.questions]]
     id = "direction"
-    kind = "number"            # number | choice | measure
+    kind = "number"            # number | choice | measure | controller (the student writes a law)
     prompt.pt = '...$i_e$...'  # LaTeX is kept verbatim: use single quotes for text with backslashes
     prompt.en = '...'
     unit = "A"
@@ -158,9 +158,43 @@ class Choice(_M):
     value: AnswerSpec | None = None  #: with the question's ``pick``: the option whose value is max/min/true
 
 
+class Criterion(_M):
+    """One test a submitted control law's run must pass (a ``controller`` question): exactly one of
+
+    * ``levitates = true``: the sphere never touches the coil, never falls, the run never stops;
+    * ``simulate = "P_ex"`` (a run metric) or ``"settling_time(x)"`` (a statistic of a signal, as an
+      answer's ``simulate``, over ``window``) with ``max`` and/or ``min``;
+    * ``matches = "built-in"``: the ``signals`` of the step's own built-in controller, same scenario,
+      within ``tolerance`` (relative to each signal's largest magnitude).
+    """
+
+    levitates: bool | None = None
+    simulate: str | None = None
+    window: list[float] | None = None
+    f_min: float = Field(0.0, ge=0)
+    max: float | None = None
+    min: float | None = None
+    matches: Literal["built-in"] | None = None
+    signals: list[str] = Field(default_factory=lambda: ["x", "i", "v"])
+    tolerance: float = Field(1e-6, gt=0, le=10)
+    name: Text | None = None  #: the quantity in words, e.g. "erro médio de corrente" (else a default name)
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("levitates", "simulate", "matches") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("a criterion names exactly one of levitates, simulate, matches"
+                             f" (got {', '.join(given) or 'none'})")
+        if self.simulate is not None and self.max is None and self.min is None:
+            raise ValueError(f"criterion simulate = '{self.simulate}' needs max and/or min")
+        if self.levitates is False:
+            raise ValueError("levitates = true (a criterion that the sphere falls is not one)")
+        return self
+
+
 class Question(_M):
     id: str = Field(pattern=ID_RE)
-    kind: Literal["number", "choice", "measure"]
+    kind: Literal["number", "choice", "measure", "controller"]
     prompt: Text
     unit: str = ""
     tolerance: float | None = Field(None, gt=0, le=10, description="relative tolerance (default 0.02; measure 0.10)")
@@ -175,9 +209,21 @@ class Question(_M):
     lab: Literal["read", "conceal"] | None = Field(
         None, description="a quantity the lab itself shows (the design panel's gains, the paper check): 'read' it"
                           " there, or 'conceal' it in this step's lab until the student moves on")
+    criteria: list[Criterion] = Field(default_factory=list, description="controller: what the law's run must pass")
+    output: Literal["v", "u"] = Field("v", description="controller: what the law sets (maglev/law.py)")
+    duration: float | None = Field(None, gt=0, le=5, description="controller: simulated seconds of the graded run")
+    starter: str = Field("", max_length=10_000, description="controller: the text the editor starts with")
 
     @model_validator(mode="after")
     def _consistent(self):
+        if self.kind == "controller":
+            if not self.criteria:
+                raise ValueError("a controller question needs criteria = [ { ... } ]")
+            if self.answer is not None or self.choices or self.pick:
+                raise ValueError("a controller question has criteria, no answer, choices or pick")
+            return self
+        if self.criteria:
+            raise ValueError(f"a {self.kind} question has no criteria (they grade a controller question)")
         if self.kind in ("number", "measure"):
             if self.answer is None:
                 raise ValueError(f"a {self.kind} question needs an answer = {{ ... }}")
