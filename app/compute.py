@@ -1,4 +1,5 @@
-"""The REST API's computations (``POST /api/simulate``, ``POST /api/design``): a bounded queue, at lower priority.
+"""The REST API's computations (``POST /api/simulate``, ``POST /api/design``, and the grading of a student's
+control law): a bounded queue, at lower priority.
 
 Measured before (issue 12, row 6; 2 cores): 4 parallel 60 s simulations at dt = 3e-7 took 6 live
 sessions from 34 to 21 frames/s, and 4 parallel 200k-row JSON runs made ``/healthz`` take 8.2 s
@@ -89,6 +90,21 @@ class ComputeQueue:
                 self.admitted -= 1
                 self._durations = (self._durations + [time.monotonic() - t0])[-50:]
 
+    def run_blocking(self, fn: Callable, *args: Any) -> Any:
+        """As :meth:`run`, for a caller that is itself in a worker thread (a plain ``def`` route)."""
+        with self._lock:
+            if self.admitted >= self.limit:
+                raise Busy(self.retry_after())
+            self.admitted += 1
+        t0 = time.monotonic()
+        try:
+            pool = self._executor()
+            return fn(*args) if pool is None else pool.submit(fn, *args).result()
+        finally:
+            with self._lock:
+                self.admitted -= 1
+                self._durations = (self._durations + [time.monotonic() - t0])[-50:]
+
     def shutdown(self) -> None:
         with self._lock:
             pool, self._pool = self._pool, None
@@ -105,6 +121,19 @@ def encode_json(doc: Any) -> bytes:
 
     return json.dumps(jsonable(doc), ensure_ascii=False, allow_nan=False, indent=None,
                       separators=(",", ":")).encode("utf-8")
+
+
+def grade_job(folder: str, ws_id: str, step: str, question: str, law: str, lang: str, attempt: int):
+    """Entry point in a compute process: a controller question's law run and graded (a Feedback).
+
+    A law is compiled (~0.1-0.3 s) and run (the question's duration, <= 5 s simulated): a student's
+    submission costs what a ``POST /api/simulate`` does, so it waits in the same bounded, niced queue
+    and never in the public process's threads beside the live lab.
+    """
+    from app.routes.worksheets import library
+    from app.settings import Settings
+
+    return library(Settings(labs=folder)).get(ws_id).check(step, question, law, lang=lang, attempt=attempt)
 
 
 def maglev_job(name: str, *args: Any) -> Any:

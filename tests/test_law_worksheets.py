@@ -98,6 +98,13 @@ def test_through_the_api_a_law_is_an_answer_and_a_long_number_answer_is_not(tmp_
     assert r.json()["feedback"]["correct"] is True
     mine = c.get(url).json()["answers"]
     assert mine[-1]["answer"].startswith("# Pabst (2018), preset pabst-inner")  # the law comes back to the page
+    # a flood of laws fills the compute queue (niced processes, as /api/simulate): the next is a 429, not a
+    # run in the public process beside the live lab
+    queue = app.state.compute
+    held, queue.admitted = queue.admitted, queue.limit
+    r = c.post(url, json={"step": "projete-1k", "question": "lei-1k", "answer": INNER})
+    queue.admitted = held
+    assert r.status_code == 429 and int(r.headers["Retry-After"]) >= 1 and "envie de novo" in r.text
     r = c.post(url, json={"step": "planta", "question": "gvi", "answer": "1" * 300})
     assert r.status_code == 422 and "at most 200 characters" in r.text
     page = c.get("/worksheet/pabst-5-malha-interna").text

@@ -429,7 +429,20 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
             return got
         measured = got
     try:
-        fb = ws.check(body.step, body.question, body.answer, lang=body.lang, attempt=attempt, expected=measured)
+        if cq.q.kind == "controller":  # a law is run: in the compute queue, a 429 when it is full
+            from app.compute import Busy, grade_job
+
+            try:
+                fb = request.app.state.compute.run_blocking(grade_job, str(labs_folder(settings)), ws.id, body.step,
+                                                            body.question, str(body.answer), body.lang, attempt)
+            except Busy as exc:
+                from app.security import retry_after_header
+
+                return JSONResponse(status_code=429, headers=retry_after_header(exc.retry_after), content={
+                    "detail": f"o servidor está ocupado; envie de novo em {exc.retry_after:.0f} s /"
+                              f" the server is busy; submit again in {exc.retry_after:.0f} s"})
+        else:
+            fb = ws.check(body.step, body.question, body.answer, lang=body.lang, attempt=attempt, expected=measured)
         expected = measured if measured is not None else ws.expected(body.step, body.question)
     except AnswerError as exc:
         return JSONResponse(status_code=409, content={"detail": f"this question cannot be checked now: {exc}"})
