@@ -276,7 +276,10 @@ def simulate(preset_or_config: str | Config, duration: float | None = None,
             k = min(steps_chunk, steps_total - done)
             pieces.append(sim.advance(k * cfg.integration.dt))
             done += k
-    signals = {name: np.concatenate([p.signals[name] for p in pieces]) for name in sim.signals}
+    if len(pieces) == 1:  # the chunk's own columns (its array is this run's): a copy cost ~14 ms per 10 s run
+        signals = dict(pieces[0].signals)
+    else:
+        signals = {name: np.concatenate([p.signals[name] for p in pieces]) for name in sim.signals}
     events = [e for p in pieces for e in p.events]
     from maglev.analysis import run_metrics
     metrics = sim.metrics()
