@@ -220,3 +220,24 @@ def test_the_rest_api_runs_a_law_and_refuses_a_bad_one_naming_line_and_column():
         r = client.post("/api/simulate", json={"preset": "pabst-pd", "duration": 0.2,
                                                "overrides": {"law.source": "v = __import__('os')"}})
         assert r.status_code == 422 and "line 1, column 5: '__import__' cannot be called" in r.text
+
+
+def test_a_live_session_compiles_at_most_one_new_law_every_two_seconds(monkeypatch):
+    """Compiling takes the lab worker's CPU from every student's frames: a student who presses Apply
+    in a loop with new texts gets a 'wait' instead of a compile; the same text again is free."""
+    from app.live import session as live
+    from app.settings import Settings
+
+    clock = [1000.0]
+    monkeypatch.setattr(live.time, "monotonic", lambda: clock[0])
+    ses = live.LabSession("lawgap01", "pabst-pd", maglev, Settings())
+    assert ses.apply({"law.source": "v = x.y"})  # refused by the language: no compile, no wait after it
+    assert ses.apply({"law.source": "v = 10 * (r - x)"}) == []
+    clock[0] += 0.5
+    assert ses.apply({"law.source": "v = 20 * (r - x)"}) == ["aguarde 2 s entre duas leis novas (compilar uma ocupa o"
+                                                             " servidor da turma)"]
+    assert ses.cfg.law.source == "v = 10 * (r - x)"
+    assert ses.apply({"law.source": "v = 10 * (r - x)", "law.output": "v"}) == []  # the running one: no compile
+    assert ses.apply({"law.source": ""}) == []  # back to the preset's controller: always
+    clock[0] += 2.0
+    assert ses.apply({"law.source": "v = 20 * (r - x)"}) == []

@@ -9,10 +9,12 @@ quoted with a caret under the column, the previous law keeps running); type one 
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import pytest
 
+from app.live.session import LAW_GAP
 from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, warm_core
 from tests.test_app_browser import WAIT_MS, _open, _session_of, _tab, _until
 
@@ -67,7 +69,9 @@ def test_a_student_writes_applies_and_mends_a_control_law(browser, server):
     assert ses.cfg.law.source == running
     page.screenshot(path=str(ARTIFACTS / "lab-own-controller-refused.png"))
 
-    # a division by zero: the run stops and the status says why, in words
+    # a division by zero: the run stops and the status says why, in words (2 s after the last new law:
+    # a session compiles at most one every LAW_GAP)
+    time.sleep(max(0.0, ses._last_law + LAW_GAP + 0.1 - time.monotonic()))
     _editor(page).fill("v = 1 / (x - x)\n")
     _button(page, "Aplicar").click()
     _until(lambda: ses.status == "law_stopped", "the run stopped on the law's output")

@@ -115,6 +115,8 @@ _T: dict[str, tuple[str, str]] = {
                  " States: `state e1 = 0` at the top. Functions: `min max abs sqrt exp log sin cos tanh clip sign`;"
                  " `a if c else b`. The output is saturated at ±v_max."),
     "law_apply": ("Aplicar", "Apply"),
+    "law_wait": ("aguarde {s} s entre duas leis novas (compilar uma ocupa o servidor da turma)",
+                 "wait {s} s between two new laws (compiling one takes the class's server)"),
     "law_example": ("Exemplo", "Example"),
     "law_remove": ("Voltar ao controlador do preset", "Back to the preset's controller"),
     "law_actions": ("Lei", "Law"),

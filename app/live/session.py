@@ -24,6 +24,9 @@ from app.live import i18n
 
 TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 STATUSES = ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged", "law_stopped")
+#: least wall time between two new control laws of one session: compiling one takes ~0.1-0.3 s of the
+#: lab worker's CPU (numba, under the GIL) that the other students' frames wait for
+LAW_GAP = 2.0
 STATUS_SECONDS = 0.005  #: a shorter chunk (one Passo) is judged on the record's last 5 ms, not on its few rows
 OPEN_KEY = "__open__"  #: in a new session's overrides: the dotted keys a worksheet step leaves open
 CONCEAL_KEY = "__conceal__"  #: in a new session's overrides: True hides the design panel's values (a step asks for them)
@@ -87,6 +90,7 @@ class LabSession:
         self.created = time.monotonic()
         self.last_seen = self.created
         self.last_input = self.created  # the student's last input in a view (for the idle pause)
+        self._last_law = -math.inf  # when this session last compiled a new law (LAW_GAP)
         self.used = False  # any input ever (a session never used expires in seconds without a browser)
         self.client = ""  # the browser (its signed cookie) and the address that created it
         self.addr = ""
@@ -159,6 +163,13 @@ class LabSession:
 
             self.problems = [f"{label_of(k, self.lang, self.cfg)}: {t('locked', self.lang)}" for k in locked]
             return self.problems
+        new_law = "law.source" in overrides and overrides["law.source"] != self.cfg.law.source \
+            and str(overrides["law.source"]).strip()
+        if new_law and time.monotonic() - self._last_law < LAW_GAP:
+            from app.live.i18n import t
+
+            self.problems = [t("law_wait", self.lang, s=f"{LAW_GAP:g}")]
+            return self.problems
         with self.lock:
             try:
                 self.sim.update(overrides)
@@ -167,6 +178,8 @@ class LabSession:
                 self.problems = list(pt if (pt and self.lang == "pt") else getattr(exc, "problems", [str(exc)]))
                 return self.problems
             self.overrides.update(overrides)
+            if new_law:  # compiled (a refused text cost only its check)
+                self._last_law = time.monotonic()
             self.problems = []
             self.version += 1
             if not all(k.startswith("disturbance.pulse_") for k in overrides):  # a poke is not a new setting
