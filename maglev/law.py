@@ -36,7 +36,8 @@ configuration has on, with the sensor noise), the reference ``r`` (after its pre
 the current loop alone), the time ``t`` [s] and ``T0`` [s], and parameters of the plant as the
 controller knows them (:data:`PARAMETERS`). With ``output = "v"`` it sets the coil voltage ``v`` [V]
 (saturated to ``+-v_max`` after the law, held until the next sample) and may set ``u`` and
-``i_ref`` to have them recorded; with ``output = "u"`` it sets only the magnetic acceleration ``u``
+``i_ref`` to have them recorded (with the current loop alone ``i_ref`` is the reference ``r`` unless
+the law sets it); with ``output = "u"`` it sets only the magnetic acceleration ``u``
 [m/s^2] of the outer loop, and the thesis's feedback linearization (eq. 36) and the configured inner
 PID do the rest. Division by zero gives an infinity, a square root of a negative number NaN: a
 non-finite output stops the run, as a diverging plant does, and says so.

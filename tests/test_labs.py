@@ -43,8 +43,12 @@ def test_questions_answered_right_by_their_own_reference_configuration(sheets, n
     assert len(ws.questions) >= 4
     for (step, qid), cq in ws.questions.items():
         q = cq.q
-        if q.kind == "controller":
-            continue  # a law graded by criteria: tests/test_law_worksheets.py submits right and wrong ones
+        if q.kind == "controller":  # its solution passes (wrong laws: tests/test_law_worksheets.py)
+            assert q.solution, (name, step, qid, "a controller question without a solution")
+            for lang in ("pt", "en"):
+                fb = ws.check(step, qid, q.solution_text(), lang=lang)
+                assert fb.correct and fb.points == q.points, (name, step, qid, fb.message)
+            continue
         if q.kind == "choice":
             ans = cq.expected
         else:

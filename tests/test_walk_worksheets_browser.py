@@ -424,6 +424,16 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
     if cq.error:
         w.problem(where, f"the expected answer cannot be computed: {cq.error}")
         return wrong_done
+    if q.kind == "controller":  # the author's solution typed into the editor, as a student would submit it
+        box = f.locator("textarea")
+        box.scroll_into_view_if_needed()
+        box.fill(q.solution_text())
+        cls, msg = w.submit(f)
+        if cls != "ok":
+            w.problem(where, f"submitted the question's solution: {cls}: {msg}", shot=f"{ws.id}-{step}-{q.id}.png")
+        else:
+            w.passed.append(f"{step}/{q.id}=<law>")
+        return wrong_done
     if q.kind == "measure":
         meas = ws.measurement(step, q.id)
         if meas is None:

@@ -16,6 +16,7 @@ import numpy as np
 from maglev.config import ConfigError
 from maglev.controls import format_number
 from maglev.labs.compute import AnswerError, cached_simulate, run_value
+from maglev.law import EXAMPLES
 
 _T = {
     "levitates": ("a esfera levita (sem tocar a bobina, sem cair, sem parar)",
@@ -164,6 +165,14 @@ def check_criteria(ws, step: str, q) -> list[str]:
             missing = [s for s in c.signals if s not in run.signals]
             if missing:
                 problems.append(f"criterion matches: unknown signals {', '.join(missing)}; signals: {', '.join(run.signals)}")
+    if q.solution:
+        if q.solution.startswith("shipped:") and not (EXAMPLES / f"{q.solution.removeprefix('shipped:')}.law").is_file():
+            problems.append(f"solution: no shipped law '{q.solution}' (maglev/laws/: "
+                            f"{', '.join(sorted(p.stem for p in EXAMPLES.glob('*.law')))})")
+        else:
+            passed, lines, _ = grade(ws, step, q, q.solution_text(), "en")
+            if not passed:
+                problems.append("the solution does not pass: " + "; ".join(ln for ln in lines if not ln.startswith("✓")))
     if q.starter:
         from maglev.law import LawError, check
 

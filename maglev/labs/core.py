@@ -466,6 +466,8 @@ class Worksheet:
 
                     item.update(output=q.output, starter=q.starter,
                                 criteria=[criterion_label(c, lang) for c in q.criteria])
+                if answers and q.kind == "controller":
+                    item["solution"] = q.solution_text()
                 if answers and cq is not None:
                     item["expected"] = cq.expected
                     item["error"] = cq.error

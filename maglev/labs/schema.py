@@ -213,6 +213,16 @@ class Question(_M):
     output: Literal["v", "u"] = Field("v", description="controller: what the law sets (maglev/law.py)")
     duration: float | None = Field(None, gt=0, le=5, description="controller: simulated seconds of the graded run")
     starter: str = Field("", max_length=10_000, description="controller: the text the editor starts with")
+    solution: str = Field("", max_length=10_000, description="controller: a law that passes (never shown to a"
+                          " student; labs check runs it): its text, or 'shipped:NAME' for maglev/laws/NAME.law")
+
+    def solution_text(self) -> str:
+        """The solution's law text (a shipped law by name, or the text itself)."""
+        if self.solution.startswith("shipped:"):
+            from maglev.law import example
+
+            return example(self.solution.removeprefix("shipped:"))
+        return self.solution
 
     @model_validator(mode="after")
     def _consistent(self):

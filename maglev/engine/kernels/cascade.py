@@ -152,6 +152,8 @@ def run(P, S, out, events, n_steps, decim, law):
             if P[P_ADC_QX] > 0.0:  # the converters: round to the nearest code, clip to the range
                 xs = min(max(round(xs / P[P_ADC_QX]) * P[P_ADC_QX], 0.0), P[P_ADC_XR])
                 i_s = min(max(round(i_s / P[P_ADC_QI]) * P[P_ADC_QI], -P[P_ADC_IR]), P[P_ADC_IR])
+            if law_mode == LAW_ON_V and out_kind == 0:
+                S[S_IREF] = xref  # the current loop alone: the reference is the current's (a law may say otherwise)
             if law_mode != LAW_OFF:
                 inp[0], inp[1], inp[2], inp[3] = xs, i_s, xref, t
                 y = law(inp, S)
