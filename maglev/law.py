@@ -60,8 +60,18 @@ from functools import lru_cache
 from pathlib import Path
 
 MAX_SOURCE = 10_000  #: characters of a law's source
-MAX_DEPTH = 50  #: nesting of a law's syntax tree
+MAX_DEPTH = 50  #: nesting of a law's syntax tree, as the student sees it (a + b + c is one level)
 MAX_EXPONENT = 100.0  #: the largest |p| of ``a ** p``
+# Bounds on what numba must compile. Its time grows faster than linearly in branches and states: an
+# attack run found, within 10 kB, a 4900-link comparison chain compiling for over 10 min, 912 states
+# 60 s, 560 ternaries 48 s, 1230 sign() calls over 2 min. Within these bounds the worst found
+# (32 states updated 160 times; 200 statements of functions) compiles in 2.8 s on 2 cores running at
+# half their usual speed (tests/test_security_law.py measures each in a child process, budget 5 s).
+MAX_STATES = 32  #: states of one law
+MAX_STATEMENTS = 200  #: statements of one law
+MAX_CHAIN = 150  #: operations chained in one expression (a + b + ... : each ``+`` one)
+MAX_BRANCHES = 80  #: branching operations of one law: ``a if c else b``, and/or, chained comparisons,
+#: and the branching functions min, max, clip, sign
 
 #: read every sample, in the order of the kernel's input vector
 SIGNALS = ("x", "i", "r", "t", "T0")
@@ -158,16 +168,44 @@ class Law:
         env = {f"v_{k}": float(v) for k, v in params.items()}
         env.update(_HELPERS_PY)
         for expr in self.state_init:
-            code = compile(ast.Expression(_Rename().visit(_copy(expr))), "<law state>", "eval")
+            tree = ast.fix_missing_locations(ast.Expression(_Rename().visit(_copy(expr))))
+            code = compile(tree, "<law state>", "eval")
             try:
-                values.append(float(eval(code, {"__builtins__": {}}, env)))  # checked tree, renamed names
-            except (ArithmeticError, ValueError):
+                value = eval(code, {"__builtins__": {}}, env)  # the checked tree, every name renamed
+                values.append(float(value) if isinstance(value, (int, float)) else math.nan)
+            except (ArithmeticError, ValueError, TypeError):
                 values.append(math.nan)
         return values
 
 
 def _copy(node):
-    return ast.parse(ast.unparse(node), mode="eval").body
+    import copy
+
+    return copy.deepcopy(node)
+
+
+def _chain(tree: ast.AST) -> int:
+    """The syntax tree's true depth: what Python's own recursion (ast.unparse, compile) must go through."""
+    deepest, stack = 0, [(tree, 0)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        stack.extend((c, d + 1) for c in ast.iter_child_nodes(node))
+    return deepest
+
+
+def _branches(tree: ast.AST) -> int:
+    n = 0
+    for node in ast.walk(tree):
+        if isinstance(node, ast.IfExp):
+            n += 1
+        elif isinstance(node, ast.BoolOp):
+            n += len(node.values) - 1
+        elif isinstance(node, ast.Compare):
+            n += len(node.ops) - 1
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("min", "max", "clip", "sign"):
+            n += max(1, len(node.args) - 1)
+    return n
 
 
 def _depth(tree: ast.AST) -> int:
@@ -213,6 +251,8 @@ def output_of(source: str) -> str:
 
 
 def _check(source: str, output: str) -> Law:
+    # Python breaks lines at CR LF, CR and LF: the same here, so a line number means one line to both
+    source = source.replace("\r\n", "\n").replace("\r", "\n")
     # ``state NAME = EXPR`` is not Python: the keyword is blanked (same columns) and the line remembered
     lines, state_lines = source.split("\n"), set()
     for n, line in enumerate(lines):
@@ -235,8 +275,32 @@ def _check(source: str, output: str) -> Law:
     for node in ast.walk(tree):  # columns as the student wrote them
         if getattr(node, "lineno", None) in shift:
             node.col_offset += shift[node.lineno]
+        if getattr(node, "end_lineno", None) in shift and node.end_col_offset is not None:
+            node.end_col_offset += shift[node.end_lineno]
     if _depth(tree) > MAX_DEPTH:
         raise _Refused((1, 0), f"nested more than {MAX_DEPTH} levels", f"aninhada em mais de {MAX_DEPTH} níveis")
+    for stmt in tree.body:
+        if _chain(stmt) > MAX_CHAIN:
+            raise _Refused(stmt, f"an expression of more than {MAX_CHAIN} chained operations: split it over several"
+                           " lines (s1 = ...; s2 = s1 + ...)", f"uma expressão com mais de {MAX_CHAIN} operações"
+                           " encadeadas: divida-a em várias linhas (s1 = ...; s2 = s1 + ...)")
+    if len(tree.body) > MAX_STATEMENTS:
+        raise _Refused(tree.body[MAX_STATEMENTS], f"more than {MAX_STATEMENTS} statements",
+                       f"mais de {MAX_STATEMENTS} comandos")
+    if _branches(tree) > MAX_BRANCHES:
+        raise _Refused((1, 0), f"more than {MAX_BRANCHES} branching operations (a if c else b, and, or, chained"
+                       " comparisons, min, max, clip, sign): the compiler's time grows too fast with them",
+                       f"mais de {MAX_BRANCHES} operações que ramificam (a if c else b, and, or, comparações"
+                       " encadeadas, min, max, clip, sign): o tempo do compilador cresce rápido demais com elas")
+    starts = {}
+    for stmt in tree.body:
+        starts.setdefault(stmt.lineno, []).append(stmt)
+    for line in sorted(state_lines):  # a state line is one declaration, begun on that line
+        found = starts.get(line, [])
+        if len(found) != 1:
+            where = (line, found[1].col_offset) if len(found) > 1 else (line, max(0, shift.get(line, 0) - 6))
+            raise _Refused(where, "a state line declares one state: state NAME = VALUE, alone on its line",
+                           "uma linha state declara um estado: state NOME = VALOR, sozinho na linha")
 
     outputs = OUTPUTS[output]
     states, inits, body = [], [], []
@@ -260,6 +324,8 @@ def _check(source: str, output: str) -> Law:
             if name in states:
                 raise _Refused(stmt.targets[0], f"state '{name}' is declared twice", f"o estado '{name}' foi declarado duas vezes")
             _expr(stmt.value, set(PARAMETERS) | {"T0"}, set(), initial=True)
+            if len(states) == MAX_STATES:
+                raise _Refused(stmt, f"more than {MAX_STATES} states", f"mais de {MAX_STATES} estados")
             states.append(name)
             inits.append(stmt.value)
             known.add(name)
@@ -412,6 +478,15 @@ class _Rename(ast.NodeTransformer):
     def visit_Constant(self, node):
         return ast.copy_location(ast.Constant(value=float(node.value)), node)
 
+    def visit_BinOp(self, node):
+        """``a ** p`` as ``_f_pow(a, p)``: CPython folds a constant ``(-1.0) ** 0.5`` into a complex
+        number (numba cannot type it); the function gives NaN, as the controller's FPU would."""
+        node = self.generic_visit(node)
+        if isinstance(node.op, ast.Pow):
+            return ast.copy_location(ast.Call(func=ast.Name(id="_f_pow", ctx=ast.Load()), args=[node.left, node.right],
+                                              keywords=[]), node)
+        return node
+
 
 def _helpers():
     """The language's functions, compiled (the generated code calls them by these names)."""
@@ -423,9 +498,14 @@ def _helpers():
     def sign(a):
         return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else a)  # sign(0) = 0, sign(NaN) = NaN
 
+    def pow_(a, p):
+        return a ** p
+
+    # called, not inlined by numba's own pass: inlining each call multiplied the compile time (LLVM
+    # still inlines the small bodies)
     fns = {"_f_min": min, "_f_max": max, "_f_abs": abs, "_f_sqrt": math.sqrt, "_f_exp": math.exp,
            "_f_log": math.log, "_f_sin": math.sin, "_f_cos": math.cos, "_f_tanh": math.tanh,
-           "_f_clip": njit(inline="always")(clip), "_f_sign": njit(inline="always")(sign)}
+           "_f_clip": njit(clip), "_f_sign": njit(sign), "_f_pow": njit(error_model="numpy")(pow_)}
     return fns
 
 
@@ -437,7 +517,16 @@ def _py_log(a):
     return math.log(a) if a > 0 else (-math.inf if a == 0 else math.nan)
 
 
-_HELPERS_PY = {"_f_min": min, "_f_max": max, "_f_abs": abs, "_f_sqrt": _py_sqrt, "_f_exp": math.exp,
+def _py_pow(a, p):
+    try:
+        return math.pow(a, p)
+    except ValueError:  # a negative number to a fractional power
+        return math.nan
+    except OverflowError:
+        return math.inf
+
+
+_HELPERS_PY = {"_f_pow": _py_pow, "_f_min": min, "_f_max": max, "_f_abs": abs, "_f_sqrt": _py_sqrt, "_f_exp": math.exp,
                "_f_log": _py_log, "_f_sin": math.sin, "_f_cos": math.cos, "_f_tanh": math.tanh,
                "_f_clip": lambda a, lo, hi: min(max(a, lo), hi),
                "_f_sign": lambda a: 1.0 if a > 0 else (-1.0 if a < 0 else a)}
@@ -492,8 +581,13 @@ def compile_law(source: str, output: str, state_base: int, slots: tuple[tuple[st
 
     namespace = dict(_helpers())
     exec(compile(code, "<law>", "exec"), namespace)  # generated from the checked tree, every name renamed
-    # error_model="numpy": 1/0 is inf and 0/0 NaN, as on a controller's FPU (the kernel stops on it)
-    fn = njit(numba_signature(), nogil=True, error_model="numpy")(namespace["law"])
+    try:
+        # error_model="numpy": 1/0 is inf and 0/0 NaN, as on a controller's FPU (the kernel stops on it)
+        fn = njit(numba_signature(), nogil=True, error_model="numpy")(namespace["law"])
+    except Exception as exc:  # noqa: BLE001 - what the checker let through and numba could not compile
+        msg = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
+        raise LawError([f"law.source: line 1, column 1: the law could not be compiled ({msg})"],
+                       [f"law.source: linha 1, coluna 1: a lei não pôde ser compilada ({msg})"]) from None
     return CompiledLaw(law, fn, code)
 
 

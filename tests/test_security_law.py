@@ -3,7 +3,7 @@
 The law is text a student types into the lab or posts to ``POST /api/simulate``; the server checks it
 on Python's ``ast``, renames every name to ``v_NAME``, compiles it with numba and runs it inside the
 cascade kernel at every sample, and evaluates its states' initial values with ``eval``. The promises
-this file checks, one test each:
+this file checks, one test each (4 and 7 have two):
 
 1. Every escape is refused with one line naming line and column, in English and Portuguese, and
    load_config refuses it as a ConfigError: dunder names, attributes, calls of anything but the
@@ -20,9 +20,11 @@ this file checks, one test each:
 5. Whatever ``check`` accepts, ``compile_law`` compiles or refuses with a LawError (never a
    RecursionError from a long chain, never a numba TypingError from CPython's constant folding).
 6. ``Law.initial_state`` returns one float per state, NaN for what has no value, and never raises
-   or hangs (overflow, ``1 % 0``, ``(-1) ** 0.5`` which Python makes complex, long chains).
+   or hangs (overflow, ``1 % 0``, the language's functions, ``(-1) ** 0.5`` which Python makes
+   complex, long chains).
 7. A non-finite value the law makes stops the run (status law_stopped, event law_not_finite) and
-   never reaches the record: every recorded signal is finite.
+   never reaches the record: every recorded signal is finite, in output "v" (v, u, i_ref) and in
+   output "u" (u, and the i_ref eq. 36 makes of it).
 8. Compiling any law within the 10 kB limit takes at most ~5 s (measured in a child process,
    killed past the budget): a student cannot hold a compute slot or a live session for minutes.
 9. The REST API answers a law that breaks the compiler or the initial values with a 422 naming line
@@ -92,6 +94,12 @@ def _many_states_one_line() -> str:
     return "state " + ";".join(f"{a}=0" for a in names[:n]) + "\nv=x\n"
 
 
+def _short(value) -> str:
+    """A readable test id: the law's text, abbreviated."""
+    text = ascii(value)[1:-1] if isinstance(value, str) else str(value)
+    return text if len(text) <= 40 else f"{text[:30]}...({len(value)} chars)"
+
+
 def _assert_refused(law: str, where: str, what: str, output: str = "v") -> None:
     with pytest.raises(LawError) as err:
         check(law, output)
@@ -141,10 +149,16 @@ def _assert_finite(run) -> None:
     ("if x: v = 1", "line 1, column 1", "an if block"),
     ("v = 2\nv **= 99999", "line 2, column 1", "only += -= *= /="),
     # the state keyword: what follows ; on its line is a state too, a comment is a comment
-    ("state a = 0; import os\nv = 1", "line 1, column 14", "a state is declared as"),
-    ("state a = 0; v = x", "line 1, column 14", "'v' is an output"),
-    ("state a = 0; b = r\nv = a", "line 1, column 18", "a state's initial value"),
-    ("state a = 0; x = 1\nv = a", "line 1, column 14", "'x' is an input, not a state"),
+    ("state a = 0; import os\nv = 1", "line 1, column 14", "a state line declares one state"),
+    ("state a = 0; v = x", "line 1, column 14", "a state line declares one state"),
+    ("state a = 0; b = r\nv = a", "line 1, column 14", "a state line declares one state"),
+    ("state a = 0; x = 1\nv = a", "line 1, column 14", "a state line declares one state"),
+    ("v = (x +\n  state + 1)", "line 2, column", "a state line declares one state"),  # 'state' began a continuation line
+    (_many_states_one_line(), "line 1, column", "more than 200 statements"),
+    ("".join(f"state s{k} = 0\n" for k in range(33)) + "v = x", "line 33, column 7", "more than 32 states"),
+    ("v = x" + " + x" * 151, "line 1, column 1", "more than 150 chained operations"),
+    ("state a = g" + " + g" * 2_000 + "\nv = a + x", "line 1, column 7", "more than 150 chained operations"),
+    ("v = x" + "<x" * 82, "line 1, column 1", "more than 80 branching operations"),
     ("# state a = 0\nv = a", "line 2, column 5", "'a' is not defined"),
     ("state state = 1\nv = 1", "line 1, column 7", "'state' is a function of the language"),
     ("v = 1; import os", "line 1, column 8", "import is not part"),
@@ -166,7 +180,7 @@ def _assert_finite(run) -> None:
     ("state a = g ** (1 / 3)\nv = a", "line 1, column 17", "the exponent of ** must be a number"),
     ("v = 0x" + "f" * 9000, "line 1, column 5", "beyond the float range"),
     ("v = 1" + "0" * 400 + ".0", "line 1, column 5", "beyond the float range"),
-])
+], ids=_short)
 def test_every_escape_is_refused_naming_line_and_column(law, where, what):
     _assert_refused(law, where, what)
 
@@ -182,7 +196,7 @@ def test_every_escape_is_refused_naming_line_and_column(law, where, what):
     ("v = " + "(" * 201 + "x" + ")" * 201, "line 1, column 205", "too many nested parentheses"),
     ("v = " + "[" * 3_000 + "]" * 3_000, "line 1, column 205", "too many nested parentheses"),
     ("v = " + "9" * 5_000, "line 1, column 1", "Exceeds the limit (4300 digits)"),
-])
+], ids=_short)
 def test_text_that_stresses_the_parser_is_refused_quickly(law, where, what):
     t0 = time.perf_counter()
     with pytest.raises(LawError) as err:
@@ -279,10 +293,10 @@ def test_a_students_names_cannot_reach_the_generated_codes_own_or_write_outside_
     _assert_finite(run)
 
 
-def test_two_thousand_states_write_only_their_own_slots():
+def test_the_most_states_a_law_may_have_write_only_their_own_slots():
     NS, slots = _layout()
-    law = check(_many_states_one_line(), "v")
-    assert len(law.states) > 1_900
+    law = check("".join(f"state s{k} = {k}\n" for k in range(maglev.law.MAX_STATES)) + "v = x\n", "v")
+    assert len(law.states) == maglev.law.MAX_STATES
     _, reads, writes = _subscripts(python_source(law, NS, dict(slots)))
     assert reads == writes == set(range(NS, NS + len(law.states)))
     assert len(law.initial_state(_params())) == len(law.states)
@@ -304,7 +318,10 @@ def test_two_thousand_states_write_only_their_own_slots():
 ])
 def test_whatever_check_accepts_compiles_or_is_a_law_error(law):
     NS, slots = _layout()
-    check(law, "v")
+    try:
+        check(law, "v")
+    except LawError:  # refused before the compiler (a chain past MAX_CHAIN)
+        return
     try:
         compiled = compile_law(law, "v", NS, slots)
     except LawError as err:
@@ -335,7 +352,7 @@ def test_whatever_check_accepts_compiles_or_is_a_law_error(law):
     ("log(0)", False),
     ("sqrt(-1)", False),
     ("sin(1e308 * 10)", False),
-    ("abs((-1) ** 0.5)", True),
+    ("abs((-1) ** 0.5)", False),  # NaN, as the kernel computes it (CPython used to fold it into a complex 1.0)
     # FAILS TODAY: a negative number to a fractional power is complex in Python; float() and < then
     # raise TypeError, which initial_state does not catch (the kernel would compute NaN)
     ("(-1) ** 0.5", False),
@@ -343,9 +360,8 @@ def test_whatever_check_accepts_compiles_or_is_a_law_error(law):
     ("(0 - 1) ** 0.5 < 1", None),
     ("sqrt((-8) ** 0.5)", None),
     ("min((-1) ** 0.5, 1)", None),
-    # FAILS TODAY: a long chain passes the depth rule; _copy's ast.unparse raises RecursionError
-    ("g" + " + g" * 2_000, True),
-])
+    ("g" + " + g" * 140, True),  # the longest chains the checker lets through (2000 terms: refused, above)
+], ids=_short)
 def test_initial_values_are_floats_and_never_raise(init, finite):
     law = check(f"state a = {init}\nv = a + x", "v")
     t0 = time.perf_counter()
@@ -371,7 +387,7 @@ def test_initial_values_are_floats_and_never_raise(init, finite):
     "u = 1 / (x - x)",
     "u = -1 / (x - x)",
     "u = sqrt(-1 - x)",
-])
+], ids=_short)
 def test_a_non_finite_value_stops_the_run_before_the_record(law):
     run = maglev.simulate("pabst-pd", law=law, duration=0.05)
     _assert_stopped_clean(run)
@@ -434,6 +450,14 @@ def _compile_seconds(source: str, output: str = "v") -> dict:
     pytest.param(_fill("", "a=x;") + "\nv=a\n", id="2500-statements"),
     pytest.param(";".join(f"{a}=x" for a in _names(1_900)) + "\nv=x\n", id="1900-names"),
     pytest.param("v = x" + " + x" * 250, id="250-term-chain"),
+    # the worst laws within the bounds of maglev/law.py (measured 1.0-2.8 s on this machine, numba warm)
+    pytest.param("a = x\n" + "a = a + x\n" * 198 + "v = a\n", id="200-statements"),
+    pytest.param("a = x\n" + "a = a * 0.99 + sqrt(abs(a))\n" * 198 + "v = a\n", id="200-statements-functions"),
+    pytest.param("v = 0\n" + "".join(f"v = v + (x if x < {k} else r)\n" for k in range(80)), id="80-ternaries"),
+    pytest.param("v = 0\n" + "v = v + sign(x)\n" * 40 + "v = v + clip(x, -1, 1)\n" * 20, id="40-sign-20-clip"),
+    pytest.param("".join(f"state s{k} = 0\n" for k in range(32))
+                 + "".join(f"s{k} = s{k} * 0.5 + x * {k} + s{(k + 1) % 32}\n" for k in range(32)) * 5 + "v = s0\n",
+                 id="32-states-160-updates"),
     # FAILS TODAY (all below): numba's compile time grows faster than linearly in the branches and
     # the states, and nothing bounds either within the 10 kB limit. Measured on this 2-core machine,
     # numba warm: the 4900-link comparison chain > 600 s (killed), 2000 states on one line 253 s,

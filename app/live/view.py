@@ -365,7 +365,9 @@ class LabView:
         for group, items in groups.items():
             pt, en = GROUPS.get(group, (group, group))
             if group == "law":
-                with g.add_folder(en if self.lang == "en" else pt, expand_by_default=bool(cfg.law.source.strip())):
+                # open when a law runs, or when a worksheet step opens the editor (the step is about it)
+                asked = self.session.open_keys is not None and self.session.is_open("law.source")
+                with g.add_folder(en if self.lang == "en" else pt, expand_by_default=bool(cfg.law.source.strip()) or asked):
                     self._build_law_editor(g, items)
                 continue
             with g.add_folder(en if self.lang == "en" else pt):

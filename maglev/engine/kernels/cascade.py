@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit, types
 
-from maglev.config import Config
+from maglev.config import Config, ConfigError
 from maglev.design import cascade as dc
 from maglev.design.pabst_paper import paper_check
 from maglev.design.report import DesignReport
@@ -170,6 +170,12 @@ def run(P, S, out, events, n_steps, decim, law):
                 u = min(y, 0.0)
                 S[S_U] = u
                 S[S_IREF] = max(xs, 0.0) * math.sqrt(-P[P_COMP_M] * u / P[P_COMP_K])
+                if not math.isfinite(S[S_IREF]):  # a finite u so large that eq. 36 overflows
+                    S[S_IREF] = 0.0
+                    S[S_LAW_STOP] = 1.0
+                    event(events, S, L.EV_LAW_NOT_FINITE, t, 0.0)
+                    stop_diverged(S, events, t, 0.0)
+                    break
             elif out_kind > 0:
                 ex = xref - xs
                 u_raw = S[S_OU1] + P[P_OUT_Q0] * ex + P[P_OUT_Q1] * S[S_OE1] + P[P_OUT_Q2] * S[S_OE2]
@@ -333,7 +339,10 @@ class CascadeModel(Model):
         self._design()
         self.law = None  #: the compiled control law that replaces the digital controller, if any
         if cfg.law.source.strip():
-            self.law = law_lang.compile_law(cfg.law.source, cfg.law.output, NS, (("u", S_U), ("i_ref", S_IREF)))
+            try:
+                self.law = law_lang.compile_law(cfg.law.source, cfg.law.output, NS, (("u", S_U), ("i_ref", S_IREF)))
+            except law_lang.LawError as exc:
+                raise ConfigError(exc.problems, exc.problems_pt) from None
 
     def run_kernel(self, P, S, out, events, n_steps, decim) -> int:
         return run(P, S, out, events, n_steps, decim, self.law.fn if self.law is not None else no_law)
