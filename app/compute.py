@@ -70,13 +70,22 @@ class ComputeQueue:
         typical = d[len(d) // 2] if d else 2.0
         return max(1.0, math.ceil(typical * max(1, self.admitted - self.slots + 1) / self.slots))
 
-    async def run(self, fn: Callable, *args: Any) -> Any:
-        """``fn(*args)`` in a compute process (or a thread), or :class:`Busy` at once when full."""
+    def _admit(self) -> float:
+        """Take a place, or :class:`Busy` at once when every slot and queue place is taken."""
         with self._lock:
             if self.admitted >= self.limit:
                 raise Busy(self.retry_after())
             self.admitted += 1
-        t0 = time.monotonic()
+        return time.monotonic()
+
+    def _release(self, t0: float) -> None:
+        with self._lock:
+            self.admitted -= 1
+            self._durations = (self._durations + [time.monotonic() - t0])[-50:]
+
+    async def run(self, fn: Callable, *args: Any) -> Any:
+        """``fn(*args)`` in a compute process (or a thread), or :class:`Busy` at once when full."""
+        t0 = self._admit()
         try:
             pool = self._executor()
             loop = asyncio.get_running_loop()
@@ -86,24 +95,16 @@ class ComputeQueue:
                 return await run_in_threadpool(fn, *args)
             return await loop.run_in_executor(pool, fn, *args)
         finally:
-            with self._lock:
-                self.admitted -= 1
-                self._durations = (self._durations + [time.monotonic() - t0])[-50:]
+            self._release(t0)
 
     def run_blocking(self, fn: Callable, *args: Any) -> Any:
         """As :meth:`run`, for a caller that is itself in a worker thread (a plain ``def`` route)."""
-        with self._lock:
-            if self.admitted >= self.limit:
-                raise Busy(self.retry_after())
-            self.admitted += 1
-        t0 = time.monotonic()
+        t0 = self._admit()
         try:
             pool = self._executor()
             return fn(*args) if pool is None else pool.submit(fn, *args).result()
         finally:
-            with self._lock:
-                self.admitted -= 1
-                self._durations = (self._durations + [time.monotonic() - t0])[-50:]
+            self._release(t0)
 
     def shutdown(self) -> None:
         with self._lock:
