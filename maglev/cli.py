@@ -51,8 +51,7 @@ def _load(args):
 
 def _law_overrides(path: str, output: str | None) -> dict:
     """``--law FILE``: the file's law replaces the preset's digital controller (its output found from the text)."""
-    from maglev.config import ConfigError
-    from maglev.law import LawError, output_of
+    from maglev.law import overrides
 
     try:
         text = Path(path).read_text(encoding="utf-8")
@@ -60,11 +59,7 @@ def _law_overrides(path: str, output: str | None) -> dict:
         raise UsageError(f"--law {path}: cannot be read ({exc.strerror})") from None
     except UnicodeDecodeError as exc:
         raise UsageError(f"--law {path}: not UTF-8 text (byte {exc.start})") from None
-    try:
-        output = output or output_of(text)
-    except LawError as exc:
-        raise ConfigError(exc.problems, exc.problems_pt) from None
-    return {"law.source": text, "law.output": output}
+    return overrides(text, output)  # a refused law: a ConfigError (exit 2, one line naming line and column)
 
 
 def _jsonable(obj):

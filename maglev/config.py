@@ -515,12 +515,9 @@ def build_config(data: dict) -> Config:
         if cfg.architecture != "cascade":
             raise ConfigError([f"law.source: a control law runs in the cascade architecture (got '{cfg.architecture}')"],
                               [f"law.source: uma lei de controle roda na arquitetura cascade (recebido '{cfg.architecture}')"])
-        from maglev.law import LawError, check
+        from maglev.law import check
 
-        try:
-            check(cfg.law.source, cfg.law.output)
-        except LawError as exc:
-            raise ConfigError(exc.problems, exc.problems_pt) from None
+        check(cfg.law.source, cfg.law.output)  # a LawError is a ConfigError, with its lines in Portuguese
     return cfg
 
 

@@ -59,6 +59,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from maglev.config import ConfigError
+
 MAX_SOURCE = 10_000  #: characters of a law's source
 MAX_DEPTH = 50  #: nesting of a law's syntax tree, as the student sees it (a + b + c is one level)
 MAX_EXPONENT = 100.0  #: the largest |p| of ``a ** p``
@@ -98,12 +100,15 @@ FUNCTIONS = {  # name -> (lowest, highest) number of arguments
 _STATE = re.compile(r"^(\s*)state(\s+)")
 
 
-class LawError(ValueError):
-    """A law was refused: ``problems`` in English, ``problems_pt`` the same lines in Portuguese."""
+class LawError(ConfigError):
+    """A law was refused: ``problems`` in English, ``problems_pt`` the same lines in Portuguese.
+
+    It is a :class:`~maglev.config.ConfigError` of the field ``law.source``: whoever reports a bad
+    configuration reports it, in the student's language where ``problems_pt`` is read.
+    """
 
     def __init__(self, problems: list[str], problems_pt: list[str]):
-        self.problems, self.problems_pt = problems, problems_pt
-        super().__init__("; ".join(problems))
+        super().__init__(problems, problems_pt)
 
 
 def _where(line: int, col: int) -> tuple[str, str]:
@@ -160,7 +165,6 @@ class Law:
     state_init: tuple[ast.expr, ...]
     body: tuple[ast.stmt, ...]
     sets: frozenset  #: the output names it assigns
-    reads: frozenset  #: the inputs it reads
 
     def initial_state(self, params: dict[str, float]) -> list[float]:
         """The states' values at the start of a run, from the declared expressions and ``params``."""
@@ -237,6 +241,12 @@ def check(source: str, output: str = "v") -> Law:
         raise LawError([f"law.source: {en}: {r.en}"], [f"law.source: {pt}: {r.pt}"]) from None
 
 
+def overrides(source: str, output: str | None = None) -> dict:
+    """The configuration overrides that put ``source`` in place of the digital controller (``output``:
+    what it sets, by default found from the text by :func:`output_of`)."""
+    return {"law.source": source, "law.output": output or output_of(source)}
+
+
 def output_of(source: str) -> str:
     """The output a law sets: ``"v"``, or ``"u"`` for a law that sets u and not v (else the error of ``"v"``)."""
     try:
@@ -305,7 +315,7 @@ def _check(source: str, output: str) -> Law:
     outputs = OUTPUTS[output]
     states, inits, body = [], [], []
     known = set(INPUTS)
-    reads, sets = set(), set()
+    sets = set()
     for stmt in tree.body:
         if stmt.lineno in state_lines:
             if body:
@@ -323,7 +333,7 @@ def _check(source: str, output: str) -> Law:
                                f" próprio (p. ex. state {name}1 = 0)")
             if name in states:
                 raise _Refused(stmt.targets[0], f"state '{name}' is declared twice", f"o estado '{name}' foi declarado duas vezes")
-            _expr(stmt.value, set(PARAMETERS) | {"T0"}, set(), initial=True)
+            _expr(stmt.value, set(PARAMETERS) | {"T0"}, initial=True)
             if len(states) == MAX_STATES:
                 raise _Refused(stmt, f"more than {MAX_STATES} states", f"mais de {MAX_STATES} estados")
             states.append(name)
@@ -342,13 +352,12 @@ def _check(source: str, output: str) -> Law:
             target, value = stmt.target, stmt.value
             if target.id not in known:
                 raise _Refused(target, f"'{target.id}' is not defined yet", f"'{target.id}' ainda não foi definido")
-            reads.add(target.id)
         elif isinstance(stmt, ast.AnnAssign):
             raise _Refused(stmt, "no type annotations", "sem anotações de tipo")
         else:
             en, pt = _NAMES.get(type(stmt), (type(stmt).__name__, type(stmt).__name__))
             raise _Refused(stmt, f"{en} is not part of the law language", f"{pt} não faz parte da linguagem da lei")
-        _expr(value, known, reads)
+        _expr(value, known)
         _name_ok(target)
         name = target.id
         if name in INPUTS:
@@ -367,8 +376,7 @@ def _check(source: str, output: str) -> Law:
         pt = f"a lei nunca define {main}" + (" (para uma lei externa que define u, escolha law.output = 'u')" if output == "v" else "")
         last = len(lines)
         raise _Refused((last, 0), en, pt)
-    return Law(source, output, tuple(states), tuple(inits), tuple(body), frozenset(sets),
-               frozenset(n for n in reads if n in INPUTS))
+    return Law(source, output, tuple(states), tuple(inits), tuple(body), frozenset(sets))
 
 
 def _name_ok(node: ast.Name) -> None:
@@ -396,8 +404,8 @@ def _number(node: ast.Constant) -> float:
     return f
 
 
-def _expr(node: ast.expr, known: set, reads: set, initial: bool = False) -> None:
-    """Refuse anything but the language's expressions; record the names read."""
+def _expr(node: ast.expr, known: set, initial: bool = False) -> None:
+    """Refuse anything but the language's expressions (and names not ``known``)."""
     stack = [node]
     while stack:
         n = stack.pop()
@@ -412,7 +420,6 @@ def _expr(node: ast.expr, known: set, reads: set, initial: bool = False) -> None
                                    f"o valor inicial de um estado usa números e parâmetros, não '{n.id}'")
                 raise _Refused(n, f"'{n.id}' is not defined (inputs: {', '.join(INPUTS)})",
                                f"'{n.id}' não está definido (entradas: {', '.join(INPUTS)})")
-            reads.add(n.id)
         elif isinstance(n, ast.BinOp):
             if type(n.op) not in _BINOPS:
                 raise _Refused(n, "this operator is not part of the law language (use + - * / % **)",
@@ -544,7 +551,7 @@ def python_source(law: Law, state_base: int, slots: dict[str, int]) -> str:
     for j, name in enumerate(law.states):
         lines.append(f"    v_{name} = S[{state_base + j}]")
     for stmt in law.body:
-        lines.append("    " + ast.unparse(_Rename().visit(ast.parse(ast.unparse(stmt)).body[0])))
+        lines.append("    " + ast.unparse(_Rename().visit(_copy(stmt))))
     for j, name in enumerate(law.states):
         lines.append(f"    S[{state_base + j}] = v_{name}")
     main = OUTPUTS[law.output][0]

@@ -181,3 +181,10 @@ def test_filters_zero_is_refused_where_there_are_no_filters():
         load_config("specht-state-feedback", overrides={"initial.filters": "zero"})
     with pytest.raises(ConfigError, match=r"^initial.filters: .*'steady' or 'zero'"):
         load_config("pabst-pid", overrides={"initial.filters": "rest"})
+
+
+def test_a_results_signals_are_contiguous_arrays_of_their_own():
+    """A chunk's columns are strided views of its rows; a Result's signals are each contiguous (the
+    bitwise snapshot's .view() failed on views, benchmarks/signals_snapshot.py)."""
+    res = maglev.simulate("pabst-pd", duration=0.01)
+    assert all(a.flags.c_contiguous and a.base is None for a in res.signals.values())

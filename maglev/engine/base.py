@@ -248,13 +248,9 @@ def simulate(preset_or_config: str | Config, duration: float | None = None,
     ``"v"`` or ``"u"`` (default: v if the text sets v, else u).
     """
     if law is not None:
-        from maglev.law import LawError, output_of
+        from maglev.law import overrides as law_overrides
 
-        try:
-            law_output = law_output or output_of(law)
-        except LawError as exc:
-            raise ConfigError(exc.problems, exc.problems_pt) from None
-        overrides = {**(overrides or {}), "law.source": law, "law.output": law_output}
+        overrides = {**(overrides or {}), **law_overrides(law, law_output)}
     if isinstance(preset_or_config, Config):
         cfg = with_overrides(preset_or_config, overrides) if overrides else preset_or_config
     else:
@@ -276,10 +272,9 @@ def simulate(preset_or_config: str | Config, duration: float | None = None,
             k = min(steps_chunk, steps_total - done)
             pieces.append(sim.advance(k * cfg.integration.dt))
             done += k
-    if len(pieces) == 1:  # the chunk's own columns (its array is this run's): a copy cost ~14 ms per 10 s run
-        signals = dict(pieces[0].signals)
-    else:
-        signals = {name: np.concatenate([p.signals[name] for p in pieces]) for name in sim.signals}
+    # each signal a contiguous array of its own (the chunk's columns are strided views of its rows: a
+    # caller's .view() or a buffer handed to C needs them contiguous), ~14 ms of a 10 s pabst-pid run
+    signals = {name: np.concatenate([p.signals[name] for p in pieces]) for name in sim.signals}
     events = [e for p in pieces for e in p.events]
     from maglev.analysis import run_metrics
     metrics = sim.metrics()

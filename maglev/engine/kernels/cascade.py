@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit, types
 
-from maglev.config import Config, ConfigError
+from maglev.config import Config
 from maglev.design import cascade as dc
 from maglev.design.pabst_paper import paper_check
 from maglev.design.report import DesignReport
@@ -339,20 +339,22 @@ class CascadeModel(Model):
         self._design()
         self.law = None  #: the compiled control law that replaces the digital controller, if any
         if cfg.law.source.strip():
-            try:
-                self.law = law_lang.compile_law(cfg.law.source, cfg.law.output, NS, (("u", S_U), ("i_ref", S_IREF)))
-            except law_lang.LawError as exc:
-                raise ConfigError(exc.problems, exc.problems_pt) from None
+            self.law = law_lang.compile_law(cfg.law.source, cfg.law.output, NS, (("u", S_U), ("i_ref", S_IREF)))
 
     def run_kernel(self, P, S, out, events, n_steps, decim) -> int:
         return run(P, S, out, events, n_steps, decim, self.law.fn if self.law is not None else no_law)
+
+    @property
+    def compensator(self) -> tuple[float, float]:
+        """(m, k) the feedback linearization (eq. 36) assumes: the compensator's, else the plant's."""
+        cc, p = self.cfg.compensator, self.plant
+        return (cc.mass if cc.mass is not None else p.m, cc.k if cc.k is not None else p.k)
 
     def law_parameters(self) -> dict[str, float]:
         """T0 and the parameters a control law reads (:data:`maglev.law.PARAMETERS`), as the controller knows them."""
         cfg, p = self.cfg, self.plant
         return {"T0": 1.0 / cfg.sampling.f0,
-                "m": cfg.compensator.mass if cfg.compensator.mass is not None else p.m,
-                "k": cfg.compensator.k if cfg.compensator.k is not None else p.k,
+                "m": self.compensator[0], "k": self.compensator[1],
                 "g": p.g, "R": p.R, "L1": p.L1, "D": p.D, "f_e": p.f_e, "x_min": p.x_min, "v_max": cfg.limits.v_max}
 
     # -- design: gains from the specification, or the user's overrides -----------------------
@@ -465,8 +467,7 @@ class CascadeModel(Model):
             P[P_OUT_AW] = 1.0 if op.integral else 0.0
         P[P_XF_ON] = 1.0 if (cfg.outer.x_filter and self.outer is not None) else 0.0
         P[P_XF_ALPHA] = 1.0 - math.exp(-h / self.tau_x) if P[P_XF_ON] == 1.0 else 1.0
-        comp_m = cfg.compensator.mass if cfg.compensator.mass is not None else p.m
-        comp_k = cfg.compensator.k if cfg.compensator.k is not None else p.k
+        comp_m, comp_k = self.compensator
         P[P_COMP_M], P[P_COMP_K] = comp_m, comp_k
         P[P_U_FF] = -(p.g - p.f_e / comp_m) if cfg.outer.gravity_feedforward else 0.0
         dv = cfg.drive
