@@ -138,9 +138,17 @@ def test_two_tabs_slider_changes_only_its_own_session(browser, server):
     time.sleep(1.5)  # a few frames after the change
     a.screenshot(path=str(ARTIFACTS / "lab-controller-tab.png"))
     _tab(a, "Projeto")
+    # the z-plane: the unit circle and the current loop's four digital poles, designed at the new f0
+    zp = a.locator("svg[data-zplane]:visible").first
+    zp.wait_for(timeout=WAIT_MS)
+    _until(lambda: "T0 = 0,4545 ms" in zp.text_content(), "the z-plane of the design at 2200 Hz")
+    assert zp.locator("g[data-pole='inner_discrete_z']").count() == 4
+    assert "malha interna, digital (z)" in zp.text_content() and "estável" in zp.text_content()
     _tab(a, "Laboratório")
     time.sleep(1.5)
     a.screenshot(path=str(ARTIFACTS / "lab-design-panel.png"))
+    zp.scroll_into_view_if_needed()
+    zp.screenshot(path=str(ARTIFACTS / "lab-zplane.png"))
 
     # export: the last seconds of this session as CSV, downloaded by the browser
     _tab(a, "Laboratório")

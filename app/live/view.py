@@ -20,6 +20,7 @@ import viser
 
 from app.live.geometry import layout_for, torus
 from app.live.i18n import LANGS, name_of, t
+from app.live.zplane import format_pole as _pole, largest_z as _largest_z, zplane_svg
 from app.live.viser_compat import FrameBatch, set_markdown, set_position, set_uplot_data
 from app.live.session import TIME_SCALES, LabSession
 from maglev.controls import DESIGNED_GAINS, GROUPS, Control, controls_for, format_number, parse_numbers
@@ -753,6 +754,7 @@ class LabView:
              {"label": "−180°", "stroke": "#d62828", "width": 1}),
             title=self._L("bode_phase"), height=150, scales={"x": {"time": False, "distr": 3}},
             cursor={"show": True}, legend={"show": True, "live": True})
+        self._handles["zplane"] = g.add_html("", visible=False)
         names = tuple(n for n in ("x", "i", "v", "u", "x_ref", "i_ref", "e_x", "e_i") if n in self.session.history.names)
         sp = g.add_dropdown(self._L("spectrum_signal"), names or ("x",),
                             initial_value=self.session.spectrum_signal if self.session.spectrum_signal in names else names[0])
@@ -1012,9 +1014,18 @@ class LabView:
         if rep is None:
             md.content = (f"*{self._L('design_failed')}*: `{err}`") if err else f"*{self._L('design_wait')}*"
             return
+        zp = self._handles.get("zplane")
         if ses.conceal_design:  # a question of this step asks for these values: the student computes them
             md.content = f"*{self._L('design_concealed')}*"
+            if zp is not None:
+                zp.visible = False
             return
+        if zp is not None:
+            g_ = rep.get("gains") or {}  # the T0 the report was designed at (the config may be newer)
+            T0 = (g_.get("inner") or {}).get("T0") or g_.get("T") or 1.0 / ses.cfg.sampling.f0
+            svg = zplane_svg(rep.get("poles") or {}, T0, self.lang)
+            zp.content = f"<b>{self._L('zplane_title')}</b>{svg}" if svg else ""
+            zp.visible = svg is not None
         x_e = ((rep.get("gains") or {}).get("inner_spec") or {}).get("x_e")
         if isinstance(x_e, (int, float)) and math.isfinite(x_e):
             self.layout.x_e = float(x_e)
@@ -1106,35 +1117,6 @@ def overlay(t_now: np.ndarray, t_prev: np.ndarray, y_prev: np.ndarray, period: f
     if period:
         shift = round(shift / period) * period
     return np.interp(t_now, t_prev + shift, y_prev).astype(np.float32)
-
-
-def _largest_z(poles) -> float | None:
-    """The largest |z| of a digital pole set (numbers or ``{"re", "im"}``), None when there is none."""
-    mags = []
-    for p in poles if isinstance(poles, (list, tuple)) else [poles]:
-        z = complex(p["re"], p["im"]) if isinstance(p, dict) else p
-        if isinstance(z, (int, float, complex)) and math.isfinite(abs(z)):
-            mags.append(abs(z))
-    return max(mags) if mags else None
-
-
-def _pole(p, lang: str = "pt") -> str | None:
-    """``-1,2+3,4j`` (pt-BR) for a pole given as a number or ``{"re", "im"}``; None for anything else.
-
-    An imaginary part below 5e-4 of the pole's size does not show in 4 significant digits; it is the
-    eigen-solver's round-off of a repeated pole (Specht's triple -16 was shown as "-16-0.0001339j",
-    8e-6 of its size, the cube root of the float's precision): shown as a real pole."""
-    if isinstance(p, dict) and "re" in p:
-        re_, im = p.get("re") or 0.0, p.get("im") or 0.0
-    elif isinstance(p, (int, float)) and not isinstance(p, bool):
-        re_, im = float(p), 0.0
-    else:
-        return None
-    if not (math.isfinite(re_) and math.isfinite(im)):
-        return None
-    if abs(im) <= 5e-4 * math.hypot(re_, im) or abs(im) < 1e-12:
-        return format_number(re_, lang, 4)
-    return f"{format_number(re_, lang, 4)}{'+' if im >= 0 else '−'}{format_number(abs(im), lang, 4)}j"
 
 
 def _pct(v):
