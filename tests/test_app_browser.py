@@ -183,6 +183,7 @@ def test_english_and_reference_change_in_3d(browser, server):
     page.get_by_text("tracking").first.wait_for(timeout=WAIT_MS)
     assert page.get_by_text("Connected").first.is_visible()  # viser's own text, kept in English
     assert page.get_by_text("tracking").first.is_visible()
+    assert page.evaluate("new Intl.NumberFormat('pt-BR').format(2500.5)") == "2500.5"  # the lab's language
     _tab(page, "Reference")
     _tab(page, "Plots")
     time.sleep(2.0)
@@ -207,6 +208,10 @@ def test_the_scope_freezes_widens_and_follows_the_voltage_limit(browser, server)
     box = notice.first.bounding_box() if notice.count() else None
     assert box is None or box["y"] > page.viewport_size["height"] / 2, box
     assert not page.get_by_text("Software WebGL rendering detected").count()
+    # numbers as pt-BR writes them, no thousands separator, in every Intl format of the page (uPlot's
+    # ticks and legends are made by `new Intl.NumberFormat(navigator.language)`), whatever locale a caller names
+    assert page.evaluate("new Intl.NumberFormat('en-US').format(2500.5)") == "2500,5"
+    assert page.evaluate("new Intl.NumberFormat(navigator.language, {maximumFractionDigits: 1}).format(-12345.67)") == "-12345,7"
     notice.first.wait_for(state="detached", timeout=60_000)
     _tab(page, "Gráficos")
     # the window: 5 s of wall time -> the plots' block spans 5 simulated seconds at scale 1
@@ -237,5 +242,10 @@ def test_the_scope_freezes_widens_and_follows_the_voltage_limit(browser, server)
     assert view._yrange.get("v") == pytest.approx((-57.5, 57.5))
     ses.apply({"limits.v_max": 5.0})
     _until(lambda: view._yrange.get("v") == pytest.approx((-5.75, 5.75)), "the voltage axis following v_max")
+    # at 0.3 V the ticks are fractions: drawn with a decimal comma (artifacts/lab-scope-ticks.png)
+    ses.apply({"limits.v_max": 0.3})
+    _until(lambda: view._yrange.get("v") == pytest.approx((-0.345, 0.345)), "the voltage axis at 0.3 V")
+    time.sleep(2.5)
+    page.locator(".uplot:visible", has_text="Tensão v e limites").first.screenshot(path=str(ARTIFACTS / "lab-scope-ticks.png"))
     assert not outside, f"requests off the machine: {outside}"
     page.context.close()

@@ -47,7 +47,8 @@ CLIENT_TEXTS_PT = {
 #: ``maglev_lang`` cookie, else the browser's language, as the service picks) viser's own texts are
 #: shown in pt-BR; in both languages the software-rendering notice sits at the bottom of the screen
 #: (at the top it covered the right panel's tabs and took the clicks meant for them) and closes by
-#: itself after 12 s. Relies on viser's Mantine notifications (class names ``mantine-Notification*``);
+#: itself after 12 s; every ``Intl.NumberFormat`` (uPlot's axes and legends) writes numbers in the
+#: lab's language without grouping. Relies on viser's Mantine notifications (class names ``mantine-Notification*``);
 #: tests/test_app_browser.py checks it in the browser.
 CLIENT_PATCH = (
     b"<style>[class*='mantine-Notifications-root']{top:auto!important;bottom:12px!important}</style><script>"
@@ -56,6 +57,19 @@ CLIENT_PATCH = (
   var c = (document.cookie.match(/(?:^|; )maglev_lang=(pt|en)/) || [])[1];
   var lang = q === "pt" || q === "en" ? q : c || ((navigator.language || "pt").toLowerCase().indexOf("en") === 0 ? "en" : "pt");
   var PT = %s;
+  // uPlot formats axis ticks and legend values with `new Intl.NumberFormat(navigator.language)`,
+  // made once when it loads: in a pt-BR browser 2500 read "2.500" (2.5 to a student), in an English
+  // one on a Portuguese lab a decimal point. Every number format of this page follows the lab's
+  // language, without grouping (viser's uPlot options are JSON: no formatter can be passed).
+  var NF = Intl.NumberFormat, LOC = lang === "pt" ? "pt-BR" : "en-US";
+  var LabNF = function (locales, options) {
+    var o = Object.assign({}, options || {});
+    if (o.useGrouping === undefined) o.useGrouping = false;
+    return new NF(LOC, o);
+  };
+  LabNF.prototype = NF.prototype;
+  LabNF.supportedLocalesOf = NF.supportedLocalesOf;
+  Intl.NumberFormat = LabNF;
   var SOFT = "Software WebGL rendering detected";
   function fix(node) {
     if (node.nodeType === 3) {
