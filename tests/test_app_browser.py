@@ -247,5 +247,13 @@ def test_the_scope_freezes_widens_and_follows_the_voltage_limit(browser, server)
     _until(lambda: view._yrange.get("v") == pytest.approx((-0.345, 0.345)), "the voltage axis at 0.3 V")
     time.sleep(2.5)
     page.locator(".uplot:visible", has_text="Tensão v e limites").first.screenshot(path=str(ARTIFACTS / "lab-scope-ticks.png"))
+    # the gear opens viser's diagnostics panel: in Portuguese too (artifacts/lab-gear-panel.png)
+    page.locator("button:visible:has(svg.tabler-icon-adjustments)").first.click()
+    page.get_by_text("Salvar imagem do 3D").first.wait_for(timeout=WAIT_MS)
+    page.get_by_text("Opções de desenvolvedor").first.click()
+    page.get_by_text("Modo escuro").first.wait_for(timeout=WAIT_MS)
+    for english in ("Save Canvas", "Reset View", "Dev Settings", "Dark Mode", "Scene tree", "Reset Panel Layout"):
+        assert not page.get_by_text(english, exact=True).count(), english
+    page.screenshot(path=str(ARTIFACTS / "lab-gear-panel.png"))
     assert not outside, f"requests off the machine: {outside}"
     page.context.close()

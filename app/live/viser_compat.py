@@ -41,6 +41,34 @@ CLIENT_TEXTS_PT = {
      " check that hardware acceleration is enabled in your browser settings."):
         "O navegador desenha o 3D pelo processador (sem aceleração de hardware): a esfera pode andar aos"
         " saltos. Os controles, os gráficos e as medições funcionam normalmente.",
+    # the panel behind the gear (ServerControls.tsx, DevSettingsPanel.tsx): viser's diagnostics
+    "Configuration & diagnostics": "Configuração e diagnóstico",
+    "Return to GUI": "Voltar aos controles",
+    "Server URL": "Endereço do servidor (não altere)",
+    "Save Canvas": "Salvar imagem do 3D",
+    "Reset View": "Restaurar a vista",
+    "Orbit Origin Tool": "Centro da órbita da câmera",
+    "Show tool for setting the look-at point and": "Mostra a ferramenta que escolhe o ponto para onde",
+    "up direction of the camera.": "a câmera olha e a sua direção para cima.",
+    "This can be used to set the origin of the": "Serve para escolher o centro em torno do qual",
+    "camera's orbit controls.": "a câmera gira.",
+    "Dev Settings": "Opções de desenvolvedor",
+    "Dark Mode": "Modo escuro",
+    "WebGL Stats": "Estatísticas do WebGL",
+    "Show Viser Logo": "Mostrar o logotipo do viser",
+    "Log Camera to Console": "Registrar a câmera no console",
+    "Show Orbit Crosshair": "Mostrar a mira da órbita",
+    "Device Pixel Ratio": "Densidade de pixels",
+    "Adaptive": "Adaptativa",
+    "Reset Panel Layout": "Restaurar a disposição dos painéis",
+    "Discard any panel rearrangement and restore the layout the server set.":
+        "Desfaz os painéis movidos e volta à disposição do laboratório.",
+    "Scene tree": "Árvore da cena",
+    "Hierarchical view of all objects in the 3D scene.": "Todos os objetos da cena 3D, em árvore.",
+    "Use to override visibility and properties.": "Serve para mostrar, esconder ou alterar cada um.",
+    "Toggle visibility override": "Mostrar ou esconder",
+    "Clear visibility override": "Voltar à visibilidade original",
+    "Close props": "Fechar propriedades",
 }
 
 #: A script for the head of the client page: in Portuguese (the page's ``?lang=``, else the
