@@ -257,3 +257,31 @@ def test_the_scope_freezes_widens_and_follows_the_voltage_limit(browser, server)
     page.screenshot(path=str(ARTIFACTS / "lab-gear-panel.png"))
     assert not outside, f"requests off the machine: {outside}"
     page.context.close()
+
+
+def test_on_a_phone_the_sphere_and_a_plot_stay_visible(browser, server):
+    """390 x 844 (a phone held upright): viser puts the controls in a bottom sheet; the sphere and the
+    position plot must stay on the screen with it."""
+    outside: list[str] = []
+    ctx = loopback_context(browser, outside, width=390, height=844)
+    ctx.set_default_timeout(WAIT_MS)
+    page = ctx.new_page()
+    page.goto(f"{server.base}/lab/pabst-pid")
+    st = _attached(server, page)
+    view = next(iter(server.labs.sessions[_session_of(page)].viewers))
+    _until(lambda: view.narrow is not None, "the phone's first camera message")
+    assert view.narrow  # framed for the sheet: the camera looks lower, the sphere sits in the upper half
+    page.get_by_text("seguindo a referência").first.wait_for(timeout=WAIT_MS)
+    time.sleep(4.0)  # the sheet settles
+    page.screenshot(path=str(ARTIFACTS / "lab-phone.png"))
+    # the plots are the sheet's second section, one tap away
+    page.get_by_text("Gráficos · Medições · Projeto").first.click()
+    xplot = page.locator(".uplot:visible", has_text="Posição x e referência").first
+    xplot.wait_for(timeout=WAIT_MS)
+    xplot.scroll_into_view_if_needed()  # the student scrolls the sheet to it: the sphere stays above
+    time.sleep(1.5)
+    box, vh = xplot.bounding_box(), page.viewport_size["height"]
+    assert box and box["y"] > vh * 0.3 and box["y"] + box["height"] <= vh + 1, box
+    page.screenshot(path=str(ARTIFACTS / "lab-phone-plots.png"))
+    assert not outside, f"requests off the machine: {outside}"
+    ctx.close()

@@ -87,6 +87,7 @@ class LabView:
         self._last_readout = 0.0
         self._design_shown: dict | None = None
         self.frames = 0
+        self.narrow: bool | None = None  # the screen is taller than wide (a phone); None until its camera reports
         self.closed = False
         self._last_plot = 0.0
         # spectra of many students are spread over the period, not all in one frame
@@ -200,9 +201,23 @@ class LabView:
         cam.near = 0.001
         cam.far = 10.0
         cam.up_direction = (0.0, 0.0, 1.0)
-        # position first: viser moves look_at along with it; then the point to look at
-        cam.position = (span * 1.05, span * 0.3, mid + span * 0.1)
-        cam.look_at = (0.0, 0.0, mid)
+
+        def frame(narrow: bool) -> None:
+            # position first: viser moves look_at along with it; then the point to look at. On a
+            # screen taller than wide (a phone: viser's bottom sheet covers its lower half) the
+            # camera looks lower, so the coil and the first ~50 mm, where the sphere
+            # floats, sit in the upper half
+            down, dist = (0.2 * span, 1.25) if narrow else (0.0, 1.05)
+            cam.position = (span * dist, span * 0.3 * dist / 1.05, mid - down + span * 0.1)
+            cam.look_at = (0.0, 0.0, mid - down)
+        frame(False)
+
+        @cam.on_update
+        def _(c) -> None:  # the client's aspect arrives with its first camera message
+            if self.narrow is None and c.aspect:
+                self.narrow = c.aspect < 0.8
+                if self.narrow:
+                    frame(True)
 
     def _build_gui(self) -> None:
         g = self.client.gui
