@@ -9,6 +9,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from maglev.jsonable import jsonable  # noqa: F401 (the exports' cleaner, imported from here by the app)
+
 
 def finite_list(a: np.ndarray) -> list[float | None]:
     """Floats for JSON; a non-finite sample becomes null (never NaN in JSON)."""
@@ -17,25 +19,6 @@ def finite_list(a: np.ndarray) -> list[float | None]:
     if not np.all(np.isfinite(arr)):
         out = [v if math.isfinite(v) else None for v in out]
     return out
-
-
-def jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return finite_list(value) if value.dtype.kind == "f" else value.tolist()
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, complex):
-        return {"re": value.real, "im": value.imag}
-    return value
 
 
 def signals_csv(signals: dict[str, np.ndarray], names: Iterable[str] | None = None,

@@ -19,6 +19,8 @@ import math
 import sys
 from pathlib import Path
 
+from maglev.jsonable import jsonable
+
 class UsageError(Exception):
     pass
 
@@ -62,26 +64,9 @@ def _law_overrides(path: str, output: str | None) -> dict:
     return overrides(text, output)  # a refused law: a ConfigError (exit 2, one line naming line and column)
 
 
-def _jsonable(obj):
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
-
-
 def result_json(result) -> dict:
     """The JSON document of a run: config, signals (SI units), metrics, events."""
-    return _jsonable({
+    return jsonable({
         "preset": result.config.name,
         "status": result.status,
         "units": _units(result),
@@ -147,7 +132,7 @@ def cmd_design(args) -> int:
 
     report = maglev.design_report(_load(args)).to_json()
     if args.json:
-        print(json.dumps(_jsonable(report), indent=2))
+        print(json.dumps(jsonable(report), indent=2))
         return 0
     print(f"architecture: {report['architecture']}")
     for name, gains in report["gains"].items():

@@ -33,6 +33,7 @@ from app.progress import UNAVAILABLE_RESPONSE
 from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie
 from app.routes.pages import labs_folder
 from app.worksheet_render import render_plain, render_reproduction, render_text
+from maglev.jsonable import jsonable
 
 router = APIRouter(tags=["worksheets"])
 
@@ -454,7 +455,7 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
                              attempt=attempt, lang=body.lang)
     if fb.correct and body.session and cq.q.lab == "conceal":
         _reveal_if_done(request, ws, body, student, progress)
-    shown = _jsonable(fb.to_student())
+    shown = jsonable(fb.to_student())
     for k in ("hint", "explain"):  # math rendered as in the prompts (MathML), not raw LaTeX
         if shown.get(k):
             shown[f"{k}_html"] = render_plain(shown[k])
@@ -546,7 +547,7 @@ def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings)
         return {"student": None, "answers": []}
     # a 503 while the database is away; queued answers come last with "stored": "queued"
     return {"student": {"name": progress.student_name(student)},
-            "answers": [_jsonable(a) for a in progress.answers_of(student, ws.id)]}
+            "answers": [jsonable(a) for a in progress.answers_of(student, ws.id)]}
 
 
 @router.get("/api/worksheets/{ws_id}/reproduction", summary="A step's reproduction of the source, once its questions are answered",
@@ -588,14 +589,3 @@ def get_hint(ws_id: str, step: str, question: str, n: int = Query(1, ge=1, le=20
     hints = hints or []
     return {"n": n, "n_hints": len(hints), "hint": hints[n - 1] if n <= len(hints) else None,
             "html": render_plain(hints[n - 1]) if n <= len(hints) else None}
-
-
-def _jsonable(d: dict) -> dict:
-    import math
-
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, float) and not math.isfinite(v):
-            v = None
-        out[k] = v
-    return out

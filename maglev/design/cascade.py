@@ -30,9 +30,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 from scipy.optimize import brentq
 
+from maglev.design.loop import zoh
 from maglev.linear import cutoff_frequency
 from maglev.plant import PabstParams
 
@@ -288,15 +288,6 @@ def hz_prefilter(ti: float, td: float) -> tuple[np.ndarray, np.ndarray]:
 def hz_first_order_tau(ti: float, td: float) -> float:
     """Time constant of the first-order low-pass with the bandwidth of H_z [s]."""
     return 1.0 / cutoff_frequency(hz_prefilter(ti, td), "lowpass")
-
-
-def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact discretization with the input held over ``h``: ``(e^{A h}, int_0^h e^{A s} ds B)``."""
-    n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n] = A, B
-    E = expm(M * h)
-    return E[:n, :n], E[:n, n]
 
 
 def prefilter_discrete(kind: str, h: float, tau: float | None = None, ti: float | None = None,

@@ -14,6 +14,7 @@ overshoot, rise and settling time?       :func:`step_figures` (of a system)
 ... of a recorded/simulated response?    :func:`response_figures` (of samples ``t, y``)
 Bode plot, margins, crossover?           :func:`bode_data` (of an open loop ``L``)
 loop broken at the plant input?          :func:`input_loop` (state feedback ``u = -K x``)
+the plant sampled with a held input?     :func:`zoh` (``(e^{A T}, int_0^T e^{A s} ds B)``)
 =======================================  ===================================================
 
 Conventions
@@ -39,6 +40,22 @@ import scipy.linalg
 from numba import njit
 
 __all__ = ["closed_loop_poles", "is_stable", "step_figures", "step_samples", "response_figures", "bode_data", "input_loop"]
+
+
+def zoh(A, B, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretization of ``dx/dt = A x + B u`` with ``u`` held over ``T`` [s] (zero-order hold).
+
+    Returns ``(Phi, Gamma) = (e^{A T}, int_0^T e^{A s} ds B)``, from one matrix exponential of
+    ``[[A, B], [0, 0]] T``. ``B`` a vector (one input) gives ``Gamma`` a vector; a matrix, a matrix.
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    Bm = B.reshape(-1, 1) if B.ndim == 1 else B
+    n, m = Bm.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, Bm
+    E = scipy.linalg.expm(M * T)
+    return E[:n, :n], (E[:n, n] if B.ndim == 1 else E[:n, n:])
 
 
 def closed_loop_poles(sys) -> np.ndarray:

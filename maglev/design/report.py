@@ -12,6 +12,8 @@ import re
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from maglev.jsonable import jsonable
+
 
 def printed_value(text: str) -> tuple[float, int]:
     """Parse a number as printed in the sources ("1,5915e-3", "637.14", "4,7772 x 10^8").
@@ -102,25 +104,6 @@ class PaperEntry:
         return getattr(self, f"{name}_pt") if lang == "pt" else getattr(self, name)
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, complex):
-        return {"re": float(value.real), "im": float(value.imag)}
-    if isinstance(value, (bool, int, str)) or value is None:
-        return value
-    if isinstance(value, float) or hasattr(value, "dtype") and getattr(value, "ndim", 1) == 0:
-        f = float(value)
-        return f if math.isfinite(f) else None
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if hasattr(value, "tolist"):
-        return _jsonable(value.tolist())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 @dataclass
 class DesignReport:
     """Gains, closed-loop poles and the paper check of one configuration's controller."""
@@ -137,4 +120,4 @@ class DesignReport:
     def to_json(self) -> dict:
         d = asdict(self)
         d["paper_check"] = [asdict(e) for e in self.paper_check]
-        return _jsonable(d)
+        return jsonable(d)

@@ -31,7 +31,6 @@ import math
 
 import control as ct
 import numpy as np
-import scipy.linalg as sla
 
 from maglev.design import loop
 from maglev.design.report import DesignReport, PaperEntry, pt_number
@@ -86,16 +85,6 @@ def reference_gain(A, B, C, K) -> float:
     except np.linalg.LinAlgError:
         return math.nan
     return 1.0 / dc if dc != 0.0 else math.nan
-
-
-def zoh(A, B, T):
-    """Zero-order-hold discretization ``(Φ, Γ)`` of ``dx/dt = A x + B u`` with period ``T`` [s]."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = B
-    E = sla.expm(M * T)
-    return E[:n, :n], E[:n, n:]
 
 
 def place(A, B, poles) -> np.ndarray:
@@ -162,7 +151,7 @@ def design_specht(cfg) -> DesignReport:
     Acl = A - B @ K
     cl = ct.ss(Acl, B * alpha, C, 0)
     rep.poles["closed_loop"] = list(loop.closed_loop_poles(cl))
-    Phi, Gam = zoh(A, B, T)
+    Phi, Gam = loop.zoh(A, B, T)
     rep.poles["closed_loop_digital_z"] = list(np.linalg.eigvals(Phi - Gam @ K))
     if not np.all(np.abs(rep.poles["closed_loop_digital_z"]) < 1):
         rep.realizable = False

@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from maglev.config import Config, ConfigError, load_config
+from maglev.jsonable import jsonable
 
 # ------------------------------------------------------------------------------------------
 # caches
@@ -758,25 +759,10 @@ def reproduce(name: str, cfg: Config) -> dict:
     if fn is None:
         raise AnswerError(f"reproduce: unknown figure or table '{name}'; registered: {', '.join(sorted(REPRODUCTIONS))}")
     data = fn(cfg)
-    data = _clean(data)
+    data = jsonable(data)
     data["id"] = name
     data["title"] = REPRODUCTION_TITLES[name]
     return data
-
-
-def _clean(obj):
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
 
 
 __all__ = ["COMPUTATIONS", "REPRODUCTIONS", "AnswerError", "cached_design", "cached_simulate", "clear_caches",

@@ -29,7 +29,8 @@ from numba import njit
 
 from maglev.config import Config
 from maglev.design.report import DesignReport
-from maglev.design.specht import design_specht, zoh
+from maglev.design.loop import zoh
+from maglev.design.specht import design_specht
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
 from maglev.engine.common import (REF_CODES, external_force, forces_set, free_flight, pack_forces, pack_rotation,
