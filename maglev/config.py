@@ -184,6 +184,9 @@ class InnerConfig(Section):
     t1_ratio: float = _f(0.1, unit="1", desc="T_1 / T_d of the lagged derivative (eq. 46)", gt=0, le=10)
     anti_aliasing: bool = Field(True, description="first-order anti-aliasing filter on the current (eq. 75)")
     tau_f: float | None = _f(None, unit="s", desc="anti-aliasing time constant (None: 1/w_b)", gt=0, le=10)
+    anti_windup: bool = Field(True, description="anti-windup of the PID under the +-v_max limit: Discretizations 2-3 keep"
+                              " the saturated v in their recursion, 1 stops its sum while v is clipped; false: the"
+                              " textbook without protection, the sum winds up")
     literal_eq41: bool = Field(False, description="Discretization 1 as eq. 41 is printed: the integral without its running sum")
     literal_eq53: bool = Field(False, description="Discretization 3 with gamma from T_i, as eq. 53 is printed (instead of T_1)")
     open_loop_x_e: float | None = _f(None, unit="m", desc="open loop (Figure 11): hold the equilibrium voltage R i_e(x_e) of"

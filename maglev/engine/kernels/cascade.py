@@ -14,7 +14,9 @@ Per integration step ``h`` (10 us by default):
 
 With ``outer.kind = "none"`` the reference drives ``i_ref`` directly (the current loop alone,
 section 3.2.1) and ``x`` is a Gaussian random position (Figure 16) or follows the mechanics.
-Anti-windup: the velocity forms store the saturated output; form 1 integrates conditionally.
+Anti-windup (``inner.anti_windup``, on by default): the velocity forms store the saturated output;
+form 1 integrates conditionally. Off, the textbook without protection: form 1 integrates always and
+forms 2-3 keep the unsaturated output in their recursion, so both wind up while v is clipped.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ _P_NAMES = """P_R P_L1 P_K P_INV_M P_G P_FE P_KSTOKES P_KRE P_DRAG P_XMIN P_XMAX
 P_DT P_METHOD P_T0S P_VMAX P_IDIV P_REF_KIND P_REF_MEAN P_REF_AMP P_REF_FREQ P_REF_TSTEP
 P_PF_ON P_PF_A00 P_PF_A01 P_PF_A10 P_PF_A11 P_PF_B0 P_PF_B1 P_PF_C0 P_PF_C1
 P_IN_FORM P_IN_Q0 P_IN_Q1 P_IN_Q2 P_IN_P1 P_IN_P2 P_IN_KP P_IN_T0TI P_IN_TDT0 P_IN_AA P_IN_AA_ALPHA
-P_IN_OPEN P_IN_VOPEN P_OUT_KIND P_OUT_Q0 P_OUT_Q1 P_OUT_Q2 P_OUT_AW P_XF_ON P_XF_ALPHA P_U_FF
+P_IN_OPEN P_IN_VOPEN P_IN_AW P_OUT_KIND P_OUT_Q0 P_OUT_Q1 P_OUT_Q2 P_OUT_AW P_XF_ON P_XF_ALPHA P_U_FF
 P_COMP_M P_COMP_K P_DRV_MODE P_DRV_MEAN P_DRV_STD P_DRV_STEPS
 P_FORCES _f1 _f2 _f3 _f4 _f5 P_NOISE_X P_NOISE_I P_METRIC_T0 P_REF_CW P_REF_SW
 P_LAW P_LAW_T0 _l1 _l2 _l3 _l4 _l5 _l6 _l7 _l8 _l9
@@ -60,7 +62,7 @@ P_ADC_QX P_ADC_XR P_ADC_QI P_ADC_IR P_DAC_QV P_DELAY P_JITTER""".split()
  P_DT, P_METHOD, P_T0S, P_VMAX, P_IDIV, P_REF_KIND, P_REF_MEAN, P_REF_AMP, P_REF_FREQ, P_REF_TSTEP,
  P_PF_ON, P_PF_A00, P_PF_A01, P_PF_A10, P_PF_A11, P_PF_B0, P_PF_B1, P_PF_C0, P_PF_C1,
  P_IN_FORM, P_IN_Q0, P_IN_Q1, P_IN_Q2, P_IN_P1, P_IN_P2, P_IN_KP, P_IN_T0TI, P_IN_TDT0, P_IN_AA, P_IN_AA_ALPHA,
- P_IN_OPEN, P_IN_VOPEN, P_OUT_KIND, P_OUT_Q0, P_OUT_Q1, P_OUT_Q2, P_OUT_AW, P_XF_ON, P_XF_ALPHA, P_U_FF,
+ P_IN_OPEN, P_IN_VOPEN, P_IN_AW, P_OUT_KIND, P_OUT_Q0, P_OUT_Q1, P_OUT_Q2, P_OUT_AW, P_XF_ON, P_XF_ALPHA, P_U_FF,
  P_COMP_M, P_COMP_K, P_DRV_MODE, P_DRV_MEAN, P_DRV_STD, P_DRV_STEPS,
  P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0, P_REF_CW, P_REF_SW,
  P_LAW, P_LAW_T0, _l1, _l2, _l3, _l4, _l5, _l6, _l7, _l8, _l9,
@@ -109,6 +111,7 @@ def run(P, S, out, events, n_steps, decim, law):
     vmax, idiv = P[P_VMAX], P[P_IDIV]
     ref_kind = int(P[P_REF_KIND])
     in_form = int(P[P_IN_FORM])
+    in_aw = P[P_IN_AW] == 1.0
     out_kind = int(P[P_OUT_KIND])
     driven = P[P_DRV_MODE] == 1.0
     forces = forces_set(P, P_FORCES)  # else the external force is 0 all chunk
@@ -201,7 +204,7 @@ def run(P, S, out, events, n_steps, decim, law):
                 isum = S[S_ISUM] + P[P_IN_T0TI] * (ei + S[S_IE1]) * 0.5
                 v_raw = P[P_IN_KP] * (ei + isum + P[P_IN_TDT0] * (ei - S[S_IE1]))
                 sat = v_raw > vmax or v_raw < -vmax
-                if not (sat and ei * v_raw > 0.0):
+                if not (in_aw and sat and ei * v_raw > 0.0):  # anti-windup: no sum while the error drives v further out
                     S[S_ISUM] = isum
                 v = min(max(v_raw, -vmax), vmax)
             else:
@@ -210,7 +213,7 @@ def run(P, S, out, events, n_steps, decim, law):
                 sat = v_raw > vmax or v_raw < -vmax
                 v = min(max(v_raw, -vmax), vmax)
                 S[S_IU2] = S[S_IU1]
-                S[S_IU1] = v
+                S[S_IU1] = v if in_aw else v_raw  # anti-windup: the recursion remembers what the coil got
             if sat:
                 S[L.N_SATURATED] += 1.0
             if law_mode != LAW_ON_V:
@@ -460,6 +463,7 @@ class CascadeModel(Model):
         P[P_IN_KP], P[P_IN_T0TI], P[P_IN_TDT0] = ip.position
         P[P_IN_AA] = 1.0 if cfg.inner.anti_aliasing else 0.0
         P[P_IN_AA_ALPHA] = 1.0 - math.exp(-h / self.inner_gains["tau_f"]) if cfg.inner.anti_aliasing else 1.0
+        P[P_IN_AW] = 1.0 if cfg.inner.anti_windup else 0.0
         if self.outer is not None:
             op = self.outer_pid
             P[P_OUT_KIND] = 2.0 if self.outer.kind == "pid" else 1.0
@@ -557,6 +561,9 @@ class CascadeModel(Model):
         if self.inner_pid.form != old_model.inner_pid.form:
             S[S_ISUM] = 0.0
             S[S_IU1] = S[S_IU2] = S[S_V]
+        elif self.cfg.inner.anti_windup and not old_model.cfg.inner.anti_windup:  # a wound recursion, clipped as it would have been
+            vmax = self.cfg.limits.v_max
+            S[S_IU1], S[S_IU2] = min(max(S[S_IU1], -vmax), vmax), min(max(S[S_IU2], -vmax), vmax)
         return S
 
     def describe_status(self, S: np.ndarray, chunk: dict) -> str:
