@@ -90,6 +90,17 @@ class PabstParams:
         return self.D / 2
 
     @property
+    def weight(self) -> float:
+        """Weight of the sphere m g [N]."""
+        return self.m * self.g
+
+    @property
+    def hover_acceleration(self) -> float:
+        """u at equilibrium, -(g - f_e/m) [m/s^2]: the magnetic acceleration that balances gravity and
+        buoyancy (eq. 58 at rest; the u of eq. 36 that holds the sphere)."""
+        return -(self.g - self.f_e / self.m)
+
+    @property
     def stokes_pole(self) -> float:
         """3 pi eta D / m [1/s]: the drag pole of the linearized mechanics (eq. 94)."""
         return 3 * math.pi * self.eta * self.D / self.m
@@ -97,6 +108,35 @@ class PabstParams:
     def L(self, x: float) -> float:
         """Inductance L(x) = L1 + 2k/x [H] (eq. 56)."""
         return self.L1 + 2 * self.k / x
+
+    def dL_dx(self, x: float) -> float:
+        """Slope of the inductance dL/dx = -2k/x^2 [H/m] (eq. 56 differentiated)."""
+        return -2 * self.k / x ** 2
+
+    def magnetic_force(self, i: float, x: float) -> float:
+        """Magnitude of the magnetic force k (i/x)^2 [N] (eqs. 16, 24); it pulls the sphere up."""
+        return self.k * (i / x) ** 2
+
+    def coenergy(self, i: float, x: float) -> float:
+        """Magnetic co-energy W' = L(x) i^2 / 2 [J] (eq. 15)."""
+        return 0.5 * self.L(x) * i ** 2
+
+    def reynolds(self, c: float) -> float:
+        """Reynolds number Re = rho |c| D / eta of the sphere at speed c [m/s] (eq. 21)."""
+        return self.rho * abs(c) * self.D / self.eta
+
+    def speed_at_reynolds(self, re: float) -> float:
+        """The speed [m/s] at which Re reaches ``re`` (2: the end of the Stokes regime, Morrison 2013)."""
+        return re * self.eta / (self.rho * self.D)
+
+    def stokes_drag(self, c: float) -> float:
+        """Stokes' drag 3 pi eta c D [N] (eq. 25), the same sign as c."""
+        return 3 * math.pi * self.eta * c * self.D
+
+    def x_e_for_voltage(self, v: float) -> float:
+        """The largest equilibrium position whose voltage R i_e(x_e) fits in v [V] [m] (eq. 60: i_e grows
+        in proportion to x_e)."""
+        return v / (self.R * self.i_e(1.0))
 
     def i_e(self, x_e: float) -> float:
         """Equilibrium current i_e = x_e sqrt((m g - f_e) / k) [A] (eq. 60)."""
@@ -175,12 +215,16 @@ def drag_force(c, k_stokes, k_re, model, tab, off):
     return f if c > 0.0 else -f
 
 
+def drag_coefficient(re: float) -> float:
+    """Morrison's C_d(Re) of a smooth sphere, eqs. 26-29 exactly as printed (Re > 0)."""
+    return (24.0 / re + 2.6 * (re / 5.0) / (1 + (re / 5.0) ** 1.52)
+            + 0.411 * (re / 263000.0) ** -7.94 / (1 + (re / 263000.0) ** -8.00)
+            + 0.25 * (re / 1e6) / (1 + re / 1e6))
+
+
 def drag_force_direct(c: float, p: PabstParams) -> float:
     """Eqs. 26-29 exactly as printed, f_d = 1/2 rho C_d A c^2 sign(c); an independent check (c != 0)."""
-    re = p.rho * abs(c) * p.D / p.eta
-    cd = (24.0 / re + 2.6 * (re / 5.0) / (1 + (re / 5.0) ** 1.52)
-          + 0.411 * (re / 263000.0) ** -7.94 / (1 + (re / 263000.0) ** -8.00)
-          + 0.25 * (re / 1e6) / (1 + re / 1e6))
+    cd = drag_coefficient(p.reynolds(c))
     return math.copysign(0.5 * p.rho * cd * p.area * c * c, c)
 
 

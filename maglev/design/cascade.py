@@ -280,6 +280,20 @@ def outer_from_gains(kind: str, kp: float, ti: float | None, td: float) -> Outer
 # ------------------------------------------------------------------------------------------
 # prefilters
 # ------------------------------------------------------------------------------------------
+def compensator_model(compensator, p: PabstParams) -> tuple[float, float]:
+    """(m, k) the feedback linearization (eq. 36) assumes: the compensator's own values
+    (``[compensator]`` mass, k: a wrong model on purpose), else the plant's."""
+    return (compensator.mass if compensator.mass is not None else p.m,
+            compensator.k if compensator.k is not None else p.k)
+
+
+def compensator_current(x: float, u: float, m: float, k: float) -> float:
+    """Feedback linearization, eq. 36: the current i_ref = x sqrt(-m u / k) [A] that gives the
+    acceleration u [m/s^2] (u <= 0: the magnet only pulls) at x [m] for the model (m, k).
+    The engine's kernel computes the same expression inline, with x clipped at 0."""
+    return x * math.sqrt(-m * u / k)
+
+
 def hz_prefilter(ti: float, td: float) -> tuple[np.ndarray, np.ndarray]:
     """(num, den) of H_z(s) = 1/(T_i T_d s^2 + T_i s + 1), the reciprocal of the PID's zeros (eq. 102)."""
     return np.array([1.0]), np.array([ti * td, ti, 1.0])

@@ -204,8 +204,7 @@ def _pabst(cfg: Config):
 @computation("weight")
 def _weight(cfg):
     """Weight of the sphere m g [N]."""
-    p = _pabst(cfg)
-    return p.m * p.g
+    return _pabst(cfg).weight
 
 
 @computation("buoyancy_force")
@@ -223,21 +222,19 @@ def _ind(cfg, x: float):
 @computation("inductance_slope")
 def _dldx(cfg, x: float):
     """dL/dx = -2k/x^2 [H/m] at x [m]."""
-    p = _pabst(cfg)
-    return -2 * p.k / float(x) ** 2
+    return _pabst(cfg).dL_dx(float(x))
 
 
 @computation("magnetic_force")
 def _fmag(cfg, i: float, x: float):
     """Magnitude of the magnetic force k (i/x)^2 [N] (eqs. 16, 24) for current i [A] at x [m]."""
-    p = _pabst(cfg)
-    return p.k * (float(i) / float(x)) ** 2
+    return _pabst(cfg).magnetic_force(float(i), float(x))
 
 
 @computation("coenergy")
 def _coen(cfg, i: float, x: float):
     """Co-energy W' = L(x) i^2 / 2 [J] (eq. 15)."""
-    return 0.5 * _pabst(cfg).L(float(x)) * float(i) ** 2
+    return _pabst(cfg).coenergy(float(i), float(x))
 
 
 @computation("equilibrium_current")
@@ -255,25 +252,21 @@ def _ve(cfg, x_e: float):
 @computation("equilibrium_range")
 def _xrange(cfg, v: float | None = None):
     """Largest x_e whose equilibrium voltage R i_e(x_e) fits in v [V] (default limits.v_max) [m], eq. 60."""
-    p = _pabst(cfg)
-    v = cfg.limits.v_max if v is None else float(v)
-    return v / (p.R * p.i_e(1.0))
+    return _pabst(cfg).x_e_for_voltage(cfg.limits.v_max if v is None else float(v))
 
 
 @computation("reynolds")
 def _re(cfg, c: float):
     """Reynolds number rho |c| D / eta of the sphere at speed c [m/s] (eq. 21)."""
-    p = _pabst(cfg)
-    return p.rho * abs(float(c)) * p.D / p.eta
+    return _pabst(cfg).reynolds(float(c))
 
 
 @computation("drag_coefficient")
 def _cd(cfg, c: float):
     """Morrison's C_d(Re) (eqs. 26-29) at speed c [m/s]."""
-    re_ = _re(cfg, c)
-    return (24.0 / re_ + 2.6 * (re_ / 5.0) / (1 + (re_ / 5.0) ** 1.52)
-            + 0.411 * (re_ / 263000.0) ** -7.94 / (1 + (re_ / 263000.0) ** -8.00)
-            + 0.25 * (re_ / 1e6) / (1 + re_ / 1e6))
+    from maglev.plant import drag_coefficient
+
+    return drag_coefficient(_re(cfg, c))
 
 
 @computation("drag_force")
@@ -283,7 +276,7 @@ def _fd(cfg, c: float, model: str = "morrison"):
 
     p = _pabst(cfg)
     if model == "stokes":
-        return 3 * math.pi * p.eta * float(c) * p.D
+        return p.stokes_drag(float(c))
     if model != "morrison":
         raise AnswerError("drag_force: model is 'morrison' or 'stokes'")
     return abs(drag_force_direct(float(c), p))
@@ -299,8 +292,7 @@ def _regime(cfg, c: float):
 @computation("stokes_speed_limit")
 def _cstokes(cfg, re: float = 2.0):
     """Speed [m/s] at which Re reaches the given value (default 2, the end of the Stokes regime)."""
-    p = _pabst(cfg)
-    return float(re) * p.eta / (p.rho * p.D)
+    return _pabst(cfg).speed_at_reynolds(float(re))
 
 
 @computation("stokes_pole")
@@ -312,20 +304,19 @@ def _sp(cfg):
 @computation("hover_acceleration")
 def _u_e(cfg):
     """u at equilibrium: the magnetic acceleration that balances gravity and buoyancy, -(g - f_e/m) [m/s^2]."""
-    p = _pabst(cfg)
-    return -(p.g - p.f_e / p.m)
+    return _pabst(cfg).hover_acceleration
 
 
 @computation("compensator_current")
 def _iref(cfg, x: float, u: float | None = None):
     """Feedback linearization i_ref = x sqrt(-m u / k) [A] (eq. 36); u [m/s^2] defaults to the hover value."""
+    from maglev.design.cascade import compensator_current, compensator_model
+
     p = _pabst(cfg)
-    m = cfg.compensator.mass or p.m
-    k = cfg.compensator.k or p.k
-    u = _u_e(cfg) if u is None else float(u)
+    u = p.hover_acceleration if u is None else float(u)
     if u > 0:
         raise AnswerError("compensator_current: u must be <= 0 (the magnet only pulls)")
-    return float(x) * math.sqrt(-m * u / k)
+    return compensator_current(float(x), u, *compensator_model(cfg.compensator, p))
 
 
 @computation("gvi_gain")

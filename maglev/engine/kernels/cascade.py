@@ -350,8 +350,7 @@ class CascadeModel(Model):
     @property
     def compensator(self) -> tuple[float, float]:
         """(m, k) the feedback linearization (eq. 36) assumes: the compensator's, else the plant's."""
-        cc, p = self.cfg.compensator, self.plant
-        return (cc.mass if cc.mass is not None else p.m, cc.k if cc.k is not None else p.k)
+        return dc.compensator_model(self.cfg.compensator, self.plant)
 
     def law_parameters(self) -> dict[str, float]:
         """T0 and the parameters a control law reads (:data:`maglev.law.PARAMETERS`), as the controller knows them."""
