@@ -61,6 +61,11 @@ class Health(BaseModel):
     #: the last garbage-collector pauses of 5 ms or more of each service process: end time (the
     #: machine's monotonic clock) [s], length [ms], generation (app/heap.py)
     gc_pauses: list[dict[str, float]] = []
+    #: "ok": the live lab uses its fast paths into viser (app/live/viser_compat.py); "fallback": some
+    #: internal they rely on is missing in the installed viser (``viser_missing`` names each) and viser's
+    #: public API is used instead; "off": no live lab in this process
+    viser_fast_paths: Literal["ok", "fallback", "off"] = "ok"
+    viser_missing: list[str] = []
 
 
 class ProblemItem(BaseModel):

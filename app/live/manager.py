@@ -90,6 +90,9 @@ class LabManager:
         self.cpu = {"step": 0.0, "push": 0.0}  # thread CPU seconds of stepping and of building frames
         self.measure_cost = 0.0  # thread CPU seconds of one Medições refresh (smoothed)
         self._presets: list[str] | None = None
+        #: viser internals the start-up check found missing (viser_compat.check_internals; /healthz)
+        self.viser_missing: list[str] = []
+        self.unsafe_events = 0  # clients left with viser's own message event (make_message_event_thread_safe)
 
     # -- lifecycle ------------------------------------------------------------------------------
     def start(self) -> None:
@@ -100,6 +103,11 @@ class LabManager:
             sys.setswitchinterval(self.settings.gil_switch_interval)
         self.server = viser.ViserServer(host="127.0.0.1", port=self.settings.viser_port, verbose=False)
         self.viser_port = self.server.get_port()
+        self.viser_missing = viser_compat.check_internals(self.server)
+        if self.viser_missing:
+            log.warning("viser %s lacks what the live lab's fast paths rely on; they use viser's public API "
+                        "(slower) or viser's own message event instead: %s", viser.__version__,
+                        "; ".join(self.viser_missing))
         self.server.gui.configure_theme(show_share_button=False, show_logo=False)
         cam = self.server.initial_camera  # the Pabst lab's framing; each view sets its own on connect
         cam.position = (0.17, 0.045, -0.005)
@@ -218,7 +226,15 @@ class LabManager:
 
     def stats(self) -> dict:
         return {"live_sessions": self.live_count(), "frame_times": list(self.frame_times),
-                "cpu": {**self.cpu, "process": time.process_time()}, "gc_pauses": pause_log()}
+                "cpu": {**self.cpu, "process": time.process_time()}, "gc_pauses": pause_log(),
+                "viser_missing": self.viser_problems()}
+
+    def viser_problems(self) -> list[str]:
+        """What of viser's internals this process's live lab runs without ([]: every fast path in use)."""
+        out = viser_compat.problems()
+        if self.unsafe_events:
+            out.append(f"make_message_event_thread_safe failed for {self.unsafe_events} client(s)")
+        return out
 
     # -- sessions -------------------------------------------------------------------------------
     def live_count(self) -> int:
@@ -321,7 +337,10 @@ class LabManager:
 
     # -- viser clients --------------------------------------------------------------------------
     def _on_connect(self, client: viser.ClientHandle) -> None:
-        viser_compat.make_message_event_thread_safe(client)  # before this client's first frame
+        if not viser_compat.make_message_event_thread_safe(client):  # before this client's first frame
+            self.unsafe_events += 1
+            log.warning("viser client %s keeps viser's own message event (its internals differ): its frames may "
+                        "stop for good under load (see /healthz)", client.client_id)
         path = viser_compat.request_path(self.server, client)
         parsed = parse_lab_path(path)
         if parsed is None:

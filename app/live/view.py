@@ -21,7 +21,7 @@ import viser
 from app.live.geometry import layout_for, torus
 from app.live.i18n import LANGS, name_of, t
 from app.live.zplane import format_pole as _pole, largest_z as _largest_z, zplane_svg
-from app.live.viser_compat import FrameBatch, set_markdown, set_position, set_uplot_data
+from app.live.viser_compat import FrameBatch, is_removed, set_markdown, set_position, set_uplot_data
 from app.live.session import TIME_SCALES, LabSession
 from maglev.controls import DESIGNED_GAINS, GROUPS, Control, controls_for, format_number, parse_numbers
 from maglev.law import example as example_law
@@ -605,7 +605,7 @@ class LabView:
                 continue
             h = self._handles.get(c.key)
             v = self._designed(c)
-            if h is None or v is None or getattr(getattr(h, "_impl", None), "removed", False):
+            if h is None or v is None or is_removed(h):
                 continue
             if c.key in self._locked:
                 h.value = c.shown(v, self.lang)
@@ -982,7 +982,7 @@ class LabView:
         cfg = self.session.cfg
         for c in controls_for(cfg):
             h = self._handles.get(c.key)
-            if h is None or getattr(getattr(h, "_impl", None), "removed", False):
+            if h is None or is_removed(h):
                 continue  # no widget, or removed by a rebuild (a preset switch)
             v = _dotted(cfg, c.key)
             try:

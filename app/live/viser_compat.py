@@ -1,21 +1,35 @@
-"""What the live lab relies on in viser 1.1.1 beyond its public API, kept in one place.
+"""Everything of viser (1.1.1), asyncio and websockets beyond their public API, in one place.
+
+No other module of ``app/`` touches a private attribute of theirs; this one relies on:
 
 1. The bundled client page (one self-contained ``index.html``): we serve it under our own path.
 2. The websocket request path of a client: our relay connects to viser's internal loopback port with
    ``/maglev/<preset>/<session id>?lang=..`` so that ``on_client_connect`` can tell which lab session
-   the new client belongs to. viser keeps each live connection (``websockets`` ``ServerConnection``)
-   in ``WebsockServer._live_connections``; its ``request.path`` is the path we asked for.
-   ``tests/test_app_live.py`` checks this still holds when viser is upgraded.
+   the new client belongs to (viser's ``WebsockServer._live_connections``, websockets'
+   ``ServerConnection.request.path``).
+3. The per-frame fast paths (:func:`set_position`, :func:`set_uplot_data`, :func:`set_markdown`):
+   a handle's ``_impl`` state, its API's message queue, viser's message classes.
+4. The thread-safe message event (:class:`LoopSafeEvent`: asyncio.Event's ``_value``/``_waiters``,
+   the client's ``AsyncMessageBuffer``) and the frame batch (:class:`FrameBatch`: the buffer's atomic state).
+
+The exact list, each internal by name, is :data:`INTERNALS`; :func:`check_internals` checks it against
+the installed viser at the lab's start-up (``LabManager.start``). What is missing is logged as a warning
+and reported by ``/healthz`` (``viser_fast_paths``, ``viser_missing``); the code that needs it then uses
+viser's public API (slower: the fast paths) or viser's own event (the race :class:`LoopSafeEvent` fixes
+comes back), never silently. tests/test_viser_compat.py fails when a viser upgrade removes one.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import viser
+
+log = logging.getLogger("maglev.live")
 
 SUBPROTOCOL = f"viser-v{viser.__version__}"
 
@@ -135,18 +149,26 @@ def request_path(server: "viser.ViserServer", client: "viser.ClientHandle") -> s
     ws_server = getattr(server, "_websock_server", None)
     live = getattr(ws_server, "_live_connections", None)
     if not isinstance(live, dict):
+        _fell_back("request_path")
         return None
     conn = live.get(client.client_id)
     request = getattr(conn, "request", None)
     return getattr(request, "path", None)
 
 
+def is_removed(handle) -> bool:
+    """True if viser has removed this GUI or scene handle (a rebuild removed its folder); viser 1.1.1 has
+    no public flag, only ``handle._impl.removed``."""
+    return bool(getattr(getattr(handle, "_impl", None), "removed", False))
+
+
 # ---------------------------------------------------------------------------------------------
 # Per-frame fast paths. Assigning ``handle.position`` or ``uplot.data`` goes through viser's generic
 # validation (type-hint casting, ``np.allclose``): ~90-110 us each, most of a frame's cost with many
 # students. The live lab sends the same messages directly through the handle's own queue (the
-# scene path keeps viser's per-client owner stamp). Falls back to the public setters if viser's
-# internals differ; tests/test_app_live.py checks the frames still carry these updates.
+# scene path keeps viser's per-client owner stamp). If viser's internals differ they use the public
+# setters, counted in :data:`COUNTS` and logged once per path; tests/test_viser_compat.py checks the
+# fast paths are the ones in use with a real viser server and a real websocket client.
 # ---------------------------------------------------------------------------------------------
 try:
     from viser import _messages as _vm
@@ -156,16 +178,40 @@ try:
 except (ImportError, AttributeError):  # pragma: no cover - another viser
     _SetPosition = _GuiUpdate = None
 
+#: Calls of each path since the process started: ``"<name>"`` took the fast path, ``"<name>:fallback"``
+#: went through viser's public API although the handle was live (internals missing). A diagnostic
+#: (increments from several step threads may be lost), read by the tests and by :func:`problems`.
+COUNTS: dict[str, int] = {}
+_warned: set[str] = set()
+
+
+def _took(path: str) -> None:
+    COUNTS[path] = COUNTS.get(path, 0) + 1
+
+
+def _fell_back(path: str) -> None:
+    key = path + ":fallback"
+    COUNTS[key] = COUNTS.get(key, 0) + 1
+    if path not in _warned:
+        _warned.add(path)
+        log.warning("viser %s: %s falls back to viser's public API (viser's internals differ; see /healthz)",
+                    viser.__version__, path)
+
 
 def set_position(handle, xyz: tuple[float, float, float]) -> None:
     impl = getattr(handle, "_impl", None)
+    if getattr(impl, "removed", False):
+        handle.position = xyz  # viser's own answer for a removed node
+        return
     queue = getattr(getattr(impl, "api", None), "_queue_scene_message", None)
-    if _SetPosition is None or queue is None or getattr(impl, "removed", False):
+    if _SetPosition is None or queue is None:
+        _fell_back("set_position")
         handle.position = xyz
         return
     pos = (float(xyz[0]), float(xyz[1]), float(xyz[2]))
     impl.position[:] = pos
     queue(_SetPosition(impl.name, pos))
+    _took("set_position")
 
 
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
@@ -174,15 +220,20 @@ _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 def set_uplot_data(handle, data: tuple) -> None:
     """``handle.data = data`` without viser's generic checks; float32 and float64 arrays pass as they are."""
     impl = getattr(handle, "_impl", None)
+    if getattr(impl, "removed", False):
+        handle.data = data
+        return
     gui_api = getattr(impl, "gui_api", None)
     iface = getattr(gui_api, "_websock_interface", None)
-    if _GuiUpdate is None or iface is None or getattr(impl, "removed", False):
+    if _GuiUpdate is None or iface is None:
+        _fell_back("set_uplot_data")
         handle.data = data
         return
     arrays = tuple(a if isinstance(a, np.ndarray) and a.dtype in _FLOATS and a.flags.c_contiguous
                    else np.ascontiguousarray(a, dtype=np.float64) for a in data)
     impl.props.data = arrays
     iface.queue_message(_GuiUpdate(impl.uuid, {"data": arrays}))
+    _took("set_uplot_data")
 
 
 def set_markdown(handle, content: str) -> None:
@@ -192,16 +243,20 @@ def set_markdown(handle, content: str) -> None:
     queues the same ``GuiUpdateMessage`` of ``_markdown`` directly (skipped when the text is unchanged).
     """
     impl = getattr(handle, "_impl", None)
+    if getattr(impl, "removed", False) or "![" in content:
+        handle.content = content  # a removed handle: viser's own answer; images: viser's parser
+        return
     gui_api = getattr(impl, "gui_api", None)
     iface = getattr(gui_api, "_websock_interface", None)
     props = getattr(impl, "props", None)
-    if _GuiUpdate is None or iface is None or getattr(impl, "removed", False) or "![" in content \
-            or not hasattr(props, "_markdown"):
+    if _GuiUpdate is None or iface is None or not hasattr(props, "_markdown"):
+        _fell_back("set_markdown")
         handle.content = content
         return
+    _took("set_markdown")
     if props._markdown == content:
         return
-    object.__setattr__(handle, "_content", content)
+    object.__setattr__(handle, "_content", content)  # what ``handle.content`` reads back
     props._markdown = content
     iface.queue_message(_GuiUpdate(impl.uuid, {"_markdown": content}))
 
@@ -265,11 +320,15 @@ def _buffer_of(client):
 
 
 def make_message_event_thread_safe(client) -> bool:
-    """Give ``client``'s message buffer a :class:`LoopSafeEvent` (True if done; viser internals may differ)."""
+    """Give ``client``'s message buffer a :class:`LoopSafeEvent`. False if not done (viser's internals
+    differ, or the loop is closed): the caller logs and reports it (the client keeps viser's own event,
+    whose race can stop its frames for good)."""
     buf = _buffer_of(client)
     loop = getattr(buf, "event_loop", None)
     old = getattr(buf, "message_event", None)
-    if loop is None or not isinstance(old, asyncio.Event) or isinstance(old, LoopSafeEvent):
+    if isinstance(old, LoopSafeEvent):
+        return True  # already done
+    if loop is None or not isinstance(old, asyncio.Event):
         return False
     new = LoopSafeEvent(loop, buf)
     if old.is_set():
@@ -321,6 +380,7 @@ class FrameBatch:
     def frame(self, client):
         buf = _buffer_of(client)
         if buf is None or not all(hasattr(buf, a) for a in _BATCH_PARTS):
+            _fell_back("frame_batch")
             with client.atomic():  # another viser: its own atomic block, one wake-up per frame
                 yield
             return
@@ -342,3 +402,121 @@ class FrameBatch:
                 loop.call_soon_threadsafe(_set_events, bufs)
             except RuntimeError:  # the loop is closed (shutdown): nobody waits any more
                 pass
+
+
+# ---------------------------------------------------------------------------------------------
+# The start-up check: every internal above, by name, against the installed viser.
+# ---------------------------------------------------------------------------------------------
+import dataclasses  # noqa: E402
+import inspect  # noqa: E402
+
+
+def _fields(cls) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls) else set()
+
+
+def _has_field(module: str, cls: str, name: str):
+    def check(server) -> bool:
+        import importlib
+
+        return name in _fields(getattr(importlib.import_module(module), cls))
+    return check
+
+
+def _has_callable(module: str, cls: str, name: str):
+    def check(server) -> bool:
+        import importlib
+
+        return callable(getattr(getattr(importlib.import_module(module), cls), name, None))
+    return check
+
+
+def _event_internals(server) -> bool:
+    ev = asyncio.Event()
+    if not (isinstance(getattr(ev, "_value", None), bool) and hasattr(ev, "_waiters")):
+        return False
+    ev._value = True  # is_set() reads it (LoopSafeEvent marks itself set this way)
+    return ev.is_set()
+
+
+def _markdown_content(server) -> bool:
+    cls = viser.GuiMarkdownHandle
+    return isinstance(getattr(cls, "content", None), property) and \
+        "_content" in inspect.signature(cls.__init__).parameters
+
+
+def _live_connections(server) -> bool:
+    return isinstance(getattr(getattr(server, "_websock_server", None), "_live_connections", None), dict)
+
+
+def _gui_websock_interface(server) -> bool:
+    return callable(getattr(getattr(server.gui, "_websock_interface", None), "queue_message", None))
+
+
+def _client_websock_connection(server) -> bool:
+    # set in ClientHandle.__init__ (no client exists at start-up): read from its source
+    return "self._websock_connection" in inspect.getsource(viser.ClientHandle.__init__)
+
+
+_H, _G, _M, _B = "viser._scene_handles", "viser._gui_handles", "viser._messages", "viser.infra._async_message_buffer"
+
+#: Every internal of viser, asyncio and websockets this module relies on: (name, what uses it, check).
+#: The one list: :func:`check_internals` runs it, the module's docstring points here.
+INTERNALS: tuple[tuple[str, str, object], ...] = (
+    ("viser.ViserServer._websock_server._live_connections", "request_path", _live_connections),
+    ("websockets.http11.Request.path", "request_path", _has_field("websockets.http11", "Request", "path")),
+    ("viser._messages.SetPositionMessage(name, position, owner)", "set_position",
+     lambda s: {"name", "position", "owner"} <= _fields(_vm.SetPositionMessage)),
+    ("viser._messages.GuiUpdateMessage(uuid, updates)", "set_uplot_data, set_markdown",
+     lambda s: {"uuid", "updates"} <= _fields(_vm.GuiUpdateMessage)),
+    (f"{_H}._SceneNodeHandleState.name", "set_position", _has_field(_H, "_SceneNodeHandleState", "name")),
+    (f"{_H}._SceneNodeHandleState.position", "set_position", _has_field(_H, "_SceneNodeHandleState", "position")),
+    (f"{_H}._SceneNodeHandleState.api", "set_position", _has_field(_H, "_SceneNodeHandleState", "api")),
+    (f"{_H}._SceneNodeHandleState.removed", "set_position, is_removed",
+     _has_field(_H, "_SceneNodeHandleState", "removed")),
+    ("viser._scene_api.SceneApi._queue_scene_message", "set_position",
+     _has_callable("viser._scene_api", "SceneApi", "_queue_scene_message")),
+    (f"{_G}._GuiHandleState.uuid", "set_uplot_data, set_markdown", _has_field(_G, "_GuiHandleState", "uuid")),
+    (f"{_G}._GuiHandleState.gui_api", "set_uplot_data, set_markdown", _has_field(_G, "_GuiHandleState", "gui_api")),
+    (f"{_G}._GuiHandleState.props", "set_uplot_data, set_markdown", _has_field(_G, "_GuiHandleState", "props")),
+    (f"{_G}._GuiHandleState.removed", "set_uplot_data, set_markdown, is_removed",
+     _has_field(_G, "_GuiHandleState", "removed")),
+    ("viser.GuiApi._websock_interface.queue_message", "set_uplot_data, set_markdown", _gui_websock_interface),
+    ("viser._messages.GuiUplotProps.data", "set_uplot_data", _has_field(_M, "GuiUplotProps", "data")),
+    ("viser._messages.GuiMarkdownProps._markdown", "set_markdown", _has_field(_M, "GuiMarkdownProps", "_markdown")),
+    ("viser.GuiMarkdownHandle._content", "set_markdown", _markdown_content),
+    ("viser.ClientHandle._websock_connection", "LoopSafeEvent, FrameBatch", _client_websock_connection),
+    ("viser.infra.WebsockClientConnection.get_message_buffer", "LoopSafeEvent, FrameBatch",
+     _has_callable("viser.infra", "WebsockClientConnection", "get_message_buffer")),
+    *((f"{_B}.AsyncMessageBuffer.{f}", "LoopSafeEvent, FrameBatch" if f != "atomic_counter" else "FrameBatch",
+       _has_field(_B, "AsyncMessageBuffer", f)) for f in ("event_loop", "message_event", "atomic_counter", "buffer_lock")),
+    (f"{_B}.AsyncMessageBuffer.atomic_start", "FrameBatch", _has_callable(_B, "AsyncMessageBuffer", "atomic_start")),
+    ("asyncio.Event._value, asyncio.Event._waiters", "LoopSafeEvent", _event_internals),
+)
+
+#: what the last :func:`check_internals` found missing (reported by :func:`problems`)
+MISSING: list[str] = []
+
+
+def check_internals(server: "viser.ViserServer") -> list[str]:
+    """The internals of :data:`INTERNALS` the installed viser (``server``: a running one) lacks, each named
+    with what falls back without it; [] when every fast path can be used. Kept for :func:`problems`."""
+    missing = []
+    for name, used_by, check in INTERNALS:
+        try:
+            ok = bool(check(server))
+        except Exception:  # an import, a class or an attribute gone: missing
+            ok = False
+        if not ok:
+            missing.append(f"{name} (used by {used_by})")
+    MISSING[:] = missing
+    return missing
+
+
+def problems() -> list[str]:
+    """What this process's adapter could not do as designed: the internals found missing at start-up and
+    the paths that fell back at run time (with their counts); [] when every fast path is in use."""
+    out = list(MISSING)
+    out += [f"{k.split(':')[0]} fell back to viser's public API {n} times" for k, n in sorted(COUNTS.items())
+            if k.endswith(":fallback")]
+    return out

@@ -268,7 +268,7 @@ class LabRouter:
         return bool(w.call("reveal", sid=sid)) if w else False
 
     def stats(self) -> dict:
-        live, ft, cpu, pauses = 0, [], {}, []
+        live, ft, cpu, pauses, missing = 0, [], {}, [], []
         for w in self.workers:
             try:
                 st = w.call("stats", timeout=2)
@@ -279,7 +279,8 @@ class LabRouter:
             for k, v in st.get("cpu", {}).items():
                 cpu[k] = cpu.get(k, 0.0) + v
             pauses += st.get("gc_pauses", [])
-        return {"live_sessions": live, "frame_times": ft, "cpu": cpu, "gc_pauses": pauses}
+            missing += [f"worker {w.index}: {m}" for m in st.get("viser_missing", [])]
+        return {"live_sessions": live, "frame_times": ft, "cpu": cpu, "gc_pauses": pauses, "viser_missing": missing}
 
     def live_count(self) -> int:
         return self.stats()["live_sessions"]

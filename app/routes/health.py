@@ -25,7 +25,9 @@ def healthz(settings=Depends(get_app_settings), labs=Depends(get_lab_manager)) -
         p50, p95 = ft[len(ft) // 2] * 1e3, ft[min(len(ft) - 1, int(0.95 * len(ft)))] * 1e3
     # the lab processes' collector pauses and this process's own (it relays every frame)
     pauses = sorted([*st.get("gc_pauses", []), *pause_log()])
+    missing = list(st.get("viser_missing", []))
     return Health(version=version, viser=viser.__version__, live_sessions=st["live_sessions"],
                   max_sessions=settings.max_sessions, frame_rate=settings.frame_rate,
                   frame_loop_ms_p50=p50, frame_loop_ms_p95=p95, cpu_seconds=st.get("cpu", {}),
-                  gc_pauses=[{"t": t, "ms": round(d * 1e3, 2), "generation": g} for t, d, g in pauses])
+                  gc_pauses=[{"t": t, "ms": round(d * 1e3, 2), "generation": g} for t, d, g in pauses],
+                  viser_fast_paths="off" if labs is None else "fallback" if missing else "ok", viser_missing=missing)
