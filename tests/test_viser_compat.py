@@ -84,14 +84,15 @@ def _messages_until(ws, want, timeout=20.0):
 
 
 def test_fast_paths_are_used_with_a_real_server_and_client(server, fresh, monkeypatch):
-    """The frame loop's three updates go out through the fast paths (viser's public setters are made to
-    raise), inside a FrameBatch, on a client whose message event is a LoopSafeEvent; a websockets client
-    receives each of them."""
+    """The request path reaches on_client_connect (how a client finds its session); the frame loop's three
+    updates go out through the fast paths (viser's public setters are made to raise), inside a FrameBatch,
+    on a client whose message event is a LoopSafeEvent; a websockets client receives each of them."""
     made: dict = {}
     ready = threading.Event()
 
     def on_connect(client: viser.ClientHandle) -> None:
         made["safe"] = viser_compat.make_message_event_thread_safe(client)
+        made["path"] = viser_compat.request_path(server, client)
         made["client"] = client
         made["sphere"] = client.scene.add_icosphere("/sphere", radius=0.01)
         made["plot"] = client.gui.add_uplot(data=(np.arange(3.0), np.zeros(3)), series=({"label": "t"}, {"label": "x"}))
@@ -125,8 +126,9 @@ def test_fast_paths_are_used_with_a_real_server_and_client(server, fresh, monkey
         return pos and data and md
 
     async def main():
-        async with websockets.connect(f"ws://127.0.0.1:{server.get_port()}", subprotocols=[viser_compat.SUBPROTOCOL],
-                                      max_size=None, compression=None, open_timeout=20, ping_interval=None) as ws:
+        async with websockets.connect(f"ws://127.0.0.1:{server.get_port()}/maglev/pabst-pid/abcdefgh?lang=en",
+                                      subprotocols=[viser_compat.SUBPROTOCOL], max_size=None, compression=None,
+                                      open_timeout=20, ping_interval=None) as ws:
             await ws.send(camera_message())
             assert await asyncio.to_thread(ready.wait, 20), "viser did not register the client"
             await asyncio.to_thread(frame)
@@ -134,6 +136,7 @@ def test_fast_paths_are_used_with_a_real_server_and_client(server, fresh, monkey
 
     asyncio.run(main())
     assert made["safe"] is True
+    assert made["path"] == "/maglev/pabst-pid/abcdefgh?lang=en"  # websockets' request.path, as the relay asked
     assert isinstance(made["client"]._websock_connection.get_message_buffer().message_event, viser_compat.LoopSafeEvent)
     assert viser_compat.COUNTS == {"set_position": 1, "set_uplot_data": 1, "set_markdown": 1}
     assert made["md"].content == "x = 12.3 mm" and made["sphere"].position[2] == pytest.approx(-0.0123)

@@ -489,7 +489,8 @@ INTERNALS: tuple[tuple[str, str, object], ...] = (
     ("viser.infra.WebsockClientConnection.get_message_buffer", "LoopSafeEvent, FrameBatch",
      _has_callable("viser.infra", "WebsockClientConnection", "get_message_buffer")),
     *((f"{_B}.AsyncMessageBuffer.{f}", "LoopSafeEvent, FrameBatch" if f != "atomic_counter" else "FrameBatch",
-       _has_field(_B, "AsyncMessageBuffer", f)) for f in ("event_loop", "message_event", "atomic_counter", "buffer_lock")),
+       _has_field(_B, "AsyncMessageBuffer", f))
+      for f in ("event_loop", "message_event", "atomic_counter", "buffer_lock")),
     (f"{_B}.AsyncMessageBuffer.atomic_start", "FrameBatch", _has_callable(_B, "AsyncMessageBuffer", "atomic_start")),
     ("asyncio.Event._value, asyncio.Event._waiters", "LoopSafeEvent", _event_internals),
 )
