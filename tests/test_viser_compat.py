@@ -17,8 +17,9 @@ import websockets
 from viser._assignable_props_api import AssignablePropsBase
 
 from app.live import viser_compat
-from app.live.probe import camera_message, decode_frame
-from tests.conftest import LiveServer, free_port
+from app.live.manager import new_session_id
+from app.live.probe import ProbeClient, camera_message, decode_frame
+from tests.conftest import LiveServer, free_port, warm_core
 
 pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
 
@@ -64,10 +65,19 @@ def test_a_missing_internal_is_logged_and_reported_by_healthz(monkeypatch, caplo
     assert any(want in r.getMessage() for r in caplog.records if r.levelno == logging.WARNING)
 
 
-def test_healthz_says_ok_with_the_installed_viser(fresh):
+def test_the_lab_streams_through_the_fast_paths_and_healthz_says_ok(fresh):
+    """The whole lab (relay, session, view, frame loop) with a synthetic client: its frames are made by the
+    fast paths only, and /healthz says so."""
+    warm_core()
     with LiveServer(max_sessions=2) as srv:
+        probe = ProbeClient(srv.ws(f"/lab/pabst-pid/{new_session_id()}"))
+        asyncio.run(probe.run(6.0))
         body = httpx.get(f"{srv.base}/healthz", timeout=10).json()
+    assert probe.sphere_updates and probe.plot_updates and probe.markdown
     assert body["viser_fast_paths"] == "ok" and body["viser_missing"] == []
+    counts = dict(viser_compat.COUNTS)
+    assert all(counts.get(k, 0) > 0 for k in ("set_position", "set_uplot_data", "set_markdown")), counts
+    assert not [k for k in counts if k.endswith(":fallback")], counts
 
 
 def _messages_until(ws, want, timeout=20.0):
