@@ -26,6 +26,7 @@ def test_healthz(client):
     body = r.json()
     assert body["status"] == "ok" and body["viser"] == "1.1.1" and body["max_sessions"] == 60
     assert all({"t", "ms", "generation"} <= set(p) and p["ms"] >= 5 for p in body["gc_pauses"])
+    assert body["viser_fast_paths"] == "off" and body["viser_missing"] == []  # no live lab here (test_viser_compat)
 
 
 def test_presets_lists_the_core_presets(client):
