@@ -488,7 +488,7 @@ INTERNALS: tuple[tuple[str, str, object], ...] = (
     ("viser.ClientHandle._websock_connection", "LoopSafeEvent, FrameBatch", _client_websock_connection),
     ("viser.infra.WebsockClientConnection.get_message_buffer", "LoopSafeEvent, FrameBatch",
      _has_callable("viser.infra", "WebsockClientConnection", "get_message_buffer")),
-    *((f"{_B}.AsyncMessageBuffer.{f}", "LoopSafeEvent, FrameBatch" if f != "atomic_counter" else "FrameBatch",
+    *((f"{_B}.AsyncMessageBuffer.{f}", "FrameBatch" if f == "buffer_lock" else "LoopSafeEvent, FrameBatch",
        _has_field(_B, "AsyncMessageBuffer", f))
       for f in ("event_loop", "message_event", "atomic_counter", "buffer_lock")),
     (f"{_B}.AsyncMessageBuffer.atomic_start", "FrameBatch", _has_callable(_B, "AsyncMessageBuffer", "atomic_start")),
