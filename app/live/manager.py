@@ -215,8 +215,7 @@ class LabManager:
         ses = self.sessions.get(sid)
         if ses is None:
             return False
-        with ses.lock:
-            ses.conceal_design = False
+        ses.show_design()
         for v in list(ses.viewers):
             try:
                 v.reveal_design()
@@ -272,8 +271,8 @@ class LabManager:
                 return "address"
             if not self._make_room(lambda x: True, s.max_sessions):
                 return "full"
-            ses = LabSession(sid, preset, self.engine, self.settings, lang=lang, overrides=overrides)
-            ses.client, ses.addr = client or "", addr or ""
+            ses = LabSession(sid, preset, self.engine, self.settings, lang=lang, overrides=overrides,
+                             client=client or "", addr=addr or "")
             self.sessions[sid] = ses
         self.design_soon(ses, delay=0.0)  # the view opens now; its design panel fills in when ready
         return ses
@@ -327,7 +326,6 @@ class LabManager:
         if preset == ses.preset:
             return
         ses.switch_preset(preset)
-        ses.design = None
         self.rebuild_views(ses)
         self.design_soon(ses, delay=0.0)
 
@@ -373,8 +371,7 @@ class LabManager:
         view = LabView(client, ses, self)
         with self._lock:
             self.views[client.client_id] = view
-            ses.viewers.add(view)
-            ses.last_seen = time.monotonic()
+            ses.attach(view)
         try:
             view.build()
         except Exception:
@@ -386,8 +383,7 @@ class LabManager:
             if view is None:
                 return
             view.closed = True
-            view.session.viewers.discard(view)
-            view.session.last_seen = time.monotonic()
+            view.session.detach(view)
 
     # -- design (off the frame loop, debounced) --------------------------------------------------
     def designer(self, cfg) -> dict:

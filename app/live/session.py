@@ -80,7 +80,8 @@ def run_design(engine, cfg) -> dict:
 
 
 class LabSession:
-    def __init__(self, sid: str, preset: str, engine, settings, lang: str = "pt", overrides: dict | None = None):
+    def __init__(self, sid: str, preset: str, engine, settings, lang: str = "pt", overrides: dict | None = None,
+                 client: str = "", addr: str = ""):
         self.sid = sid
         self.engine = engine
         self.settings = settings
@@ -92,8 +93,8 @@ class LabSession:
         self.last_input = self.created  # the student's last input in a view (for the idle pause)
         self._last_law = -math.inf  # when this session last compiled a new law (LAW_GAP)
         self.used = False  # any input ever (a session never used expires in seconds without a browser)
-        self.client = ""  # the browser (its signed cookie) and the address that created it
-        self.addr = ""
+        self.client = client  # the browser (its signed cookie) and the address that created it
+        self.addr = addr
         self.idle_paused = False  # paused by the manager: no input for settings.idle_pause s
         self.running = True
         self.time_scale = 1.0
@@ -148,6 +149,7 @@ class LabSession:
             return  # a worksheet step fixes the preset
         with self.lock:
             self._load(preset, {})
+            self.design = None  # the other preset's: the panel waits for this one's
 
     def is_open(self, key: str) -> bool:
         """May the student move this control? (All are open unless a worksheet step locked some.)"""
@@ -186,6 +188,24 @@ class LabSession:
                 self.measure_from = float(self.sim.time)
             self._cpu_per_sim_s = 0.0  # measured again for the new settings
             return []
+
+    # attach and detach take no lock: the manager calls them holding its own, which must not wait for
+    # a session's tick (the frame loop holds the session's lock for a chunk of simulation); a set's
+    # add/discard and a float's assignment are each atomic, and the frame loop reads a copy of viewers
+    def attach(self, view) -> None:
+        """A browser's view of this session opened: its time to live counts from now."""
+        self.viewers.add(view)
+        self.last_seen = time.monotonic()
+
+    def detach(self, view) -> None:
+        """A view closed: the session expires a time to live from now (settings.session_ttl; less if never used)."""
+        self.viewers.discard(view)
+        self.last_seen = time.monotonic()
+
+    def show_design(self) -> None:
+        """The design panel's values shown again (the step's questions that asked for them are answered)."""
+        with self.lock:
+            self.conceal_design = False
 
     def touch(self, used: bool = True) -> None:
         """The student did something (a control, a button, a reload): note it and undo an idle pause.
@@ -280,6 +300,31 @@ class LabSession:
         """Simulated seconds on the live plots: ``plot_window`` seconds of wall time at any time scale."""
         return float(min(self.settings.history_seconds, max(0.02, self.plot_window * self.time_scale)))
 
+    def set_running(self, running: bool) -> None:
+        """Run or pause the simulation (the lab's Rodar / Pausar)."""
+        with self.lock:
+            self.running = bool(running)
+
+    def set_time_scale(self, scale: float) -> None:
+        """Simulated seconds per wall second (one of ``TIME_SCALES``: slow motion below 1)."""
+        with self.lock:
+            self.time_scale = float(scale)
+
+    def set_export_seconds(self, seconds: float) -> None:
+        """How many of the last seconds an export carries."""
+        with self.lock:
+            self.export_seconds = float(seconds)
+
+    def set_lang(self, lang: str) -> None:
+        """The session's language, 'pt' or 'en' (its views, exports and messages)."""
+        with self.lock:
+            self.lang = lang
+
+    def set_spectrum_signal(self, name: str) -> None:
+        """The signal the design panel's spectrum shows."""
+        with self.lock:
+            self.spectrum_signal = name
+
     def set_plot_window(self, seconds: float) -> None:
         """The live plots' window, in seconds of wall time (2, 5 or 10 in the lab)."""
         with self.lock:
@@ -345,11 +390,14 @@ class LabSession:
                     return oldest, now
             return float(self.measure_from), now
 
-    def set_measure_window(self, t0: float | None, t1: float | None = None) -> None:
-        """The student's window (None: back to "since the last change"); t1 None: up to now."""
+    def set_measure_window(self, t0: float | None, t1: float | None = None, *, from_now: bool = False) -> None:
+        """The student's window (None: back to "since the last change", or with ``from_now`` since
+        this instant); t1 None: up to now."""
         with self.lock:
             if t0 is None:
                 self.measure_window = None
+                if from_now:
+                    self.measure_from = float(self.sim.time)
             else:
                 self.measure_window = (float(t0), float(t1) if t1 is not None else math.inf)
 

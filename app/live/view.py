@@ -337,9 +337,9 @@ class LabView:
             ses.touch()  # before the button: Pause after an idle pause stays a plain pause
             v = event.target.value
             if v == self._L("run"):
-                ses.running = True
+                ses.set_running(True)
             elif v == self._L("pause"):
-                ses.running = False
+                ses.set_running(False)
             elif v == self._L("step"):
                 ses.step_once()
             elif v == self._L("reset"):
@@ -351,13 +351,13 @@ class LabView:
         self._handles["time_scale"] = ts
 
         def set_scale(v):
-            ses.time_scale = next(s for s, lab in _SCALE_LABELS.items() if lab == v)
+            ses.set_time_scale(next(s for s, lab in _SCALE_LABELS.items() if lab == v))
         self._on(ts, None, set_scale)
         with g.add_folder(self._L("export"), expand_by_default=False):
             secs = g.add_slider(self._L("export_seconds"), min=0.1, max=float(self.settings.history_seconds),
                                 step=0.1, initial_value=float(ses.export_seconds))
             self._handles["export_seconds"] = secs
-            self._on(secs, None, lambda v: setattr(ses, "export_seconds", float(v)))
+            self._on(secs, None, lambda v: ses.set_export_seconds(float(v)))
             for fmt in ("csv", "json"):
                 b = g.add_button(self._L(f"export_{fmt}"), icon=viser.Icon.DOWNLOAD)
                 b.on_click(lambda event, fmt=fmt: self._export(event, fmt))
@@ -367,7 +367,7 @@ class LabView:
         (event.client or self.client).send_file_download(name, data, save_immediately=True)
 
     def _set_lang(self, lang: str) -> None:
-        self.session.lang = lang
+        self.session.set_lang(lang)
         self.lang = lang
         self.rebuild()
 
@@ -726,8 +726,7 @@ class LabView:
                     return
                 ses.set_measure_window(a, z or None)
             elif v == self._L("window_now"):
-                ses.set_measure_window(None)
-                ses.measure_from = float(ses.sim.time)
+                ses.set_measure_window(None, from_now=True)
             else:
                 ses.set_measure_window(0.0, None)
             self._show_problems([])
@@ -776,7 +775,7 @@ class LabView:
         self._handles["spectrum_signal"] = sp
 
         def set_sig(v):
-            self.session.spectrum_signal = v
+            self.session.set_spectrum_signal(v)
             self._last_spectrum = 0.0
         self._on(sp, None, set_sig)
         self._plots["spectrum"] = g.add_uplot(
