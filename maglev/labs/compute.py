@@ -520,6 +520,52 @@ def _tcontact(cfg, duration: float | None = None):
     return float(res.signals["t"][hit[0]])
 
 
+def _band_power(res, signal: str, f_lo: float, f_hi: float, t0: float) -> float:
+    """Power of ``signal`` (its mean removed) in [f_lo, f_hi) Hz from ``t0`` on: Parseval on the
+    Hann-windowed amplitude spectrum of :func:`maglev.analysis.spectrum` (the lab's spectrum)."""
+    from maglev.analysis import spectrum
+
+    if signal not in res.signals:
+        raise AnswerError(f"unknown signal '{signal}'; signals of this run: {', '.join(res.signals)}")
+    sp = spectrum(res.signals["t"], res.signals[signal], t0)
+    sel = (sp["f"] >= f_lo) & (sp["f"] < f_hi)
+    return float(np.sum(sp["amplitude"][sel] ** 2) / 2.0)
+
+
+@computation("band_power_fraction")
+def _band_fraction(cfg, signal: str, f: float, t0: float = 0.0, duration: float | None = None):
+    """Fraction of a signal's spectral power (mean removed, from t0 [s]) above f [Hz] in the run."""
+    res = cached_simulate(cfg, duration)
+    total = _band_power(res, signal, 0.0, math.inf, t0)
+    if total <= 0.0:
+        raise AnswerError(f"band_power_fraction: '{signal}' is constant in this run")
+    return _band_power(res, signal, float(f), math.inf, t0) / total
+
+
+def _open_loop_twin(cfg: Config, res, t0: float) -> Config:
+    """The same run with the coil held at the equilibrium voltage of the closed loop's mean current
+    (eq. 60 inverted: x_e = i / sqrt((m g - f_e)/k)), so both carry the same current (e_a ~ i)."""
+    p = _pabst(cfg)
+    if cfg.architecture != "cascade" or cfg.inner.open_loop_x_e is not None:
+        raise AnswerError("disturbance_gain_db needs the closed current loop of the cascade")
+    i_mean = float(np.mean(res.signals["i"][res.signals["t"] >= t0]))
+    x_e = i_mean / math.sqrt((p.m * p.g - p.f_e) / p.k)
+    from maglev.config import with_overrides
+
+    return with_overrides(cfg, {"inner.open_loop_x_e": x_e})
+
+
+@computation("disturbance_gain_db")
+def _dist_gain(cfg, f_lo: float, f_hi: float, signal: str = "i", t0: float = 0.03, duration: float | None = None):
+    """Closed loop against open loop [dB]: power of i in [f_lo, f_hi) Hz, the coil held open-loop at the same mean current."""
+    res = cached_simulate(cfg, duration)
+    ol = cached_simulate(_open_loop_twin(cfg, res, t0), duration)
+    closed, open_ = _band_power(res, signal, f_lo, f_hi, t0), _band_power(ol, signal, f_lo, f_hi, t0)
+    if closed <= 0.0 or open_ <= 0.0:
+        raise AnswerError(f"disturbance_gain_db: no power of '{signal}' between {f_lo:g} and {f_hi:g} Hz")
+    return 10.0 * math.log10(closed / open_)
+
+
 def evaluate(spec, cfg: Config, duration: float | None = None) -> Any:
     """The value of one :class:`~maglev.labs.schema.AnswerSpec` on ``cfg`` (its ``set`` already applied)."""
     if spec.design is not None:
@@ -636,6 +682,27 @@ def _tab2(cfg):
                         {"pt": "Nosso, eq. 41/53 como impressas", "en": "Ours, eq. 41/53 as printed"},
                         {"pt": "malha amostrada estável", "en": "sampled loop stable"}],
             "rows": rows}
+
+
+@reproduction("pabst-figure-21", "Figuras 17 e 21: espectro da corrente em malha aberta e fechada",
+              "Figures 17 and 21: spectrum of the current in open and closed loop")
+def _fig21(cfg):
+    from maglev.analysis import spectrum
+
+    t0 = 0.03
+    closed = cached_simulate(cfg, 0.5)
+    opened = cached_simulate(_open_loop_twin(cfg, closed, t0), 0.5)
+    sp_c = spectrum(closed.signals["t"], closed.signals["i"], t0)
+    sp_o = spectrum(opened.signals["t"], opened.signals["i"], t0)
+    sel = (sp_c["f"] > 0) & (sp_c["f"] <= 5000.0)
+    sl = _thin(sp_c["f"][sel])
+    return {"kind": "series", "x": {"name": "f", "unit": "Hz", "values": sp_c["f"][sel][sl].tolist()},
+            "series": [{"name": "i, malha aberta / open loop (dB)", "unit": "dB A", "values": sp_o["amplitude_db"][sel][sl].tolist()},
+                       {"name": "i, malha fechada / closed loop (dB)", "unit": "dB A", "values": sp_c["amplitude_db"][sel][sl].tolist()}],
+            "note": {"pt": "A mesma posição aleatória (Figura 16); em malha aberta a bobina fica na tensão de equilíbrio"
+                           " da corrente média da malha fechada. Espectro de 30 a 500 ms, média removida.",
+                     "en": "The same random position (Figure 16); in open loop the coil is held at the equilibrium"
+                           " voltage of the closed loop's mean current. Spectrum from 30 to 500 ms, mean removed."}}
 
 
 @reproduction("pabst-table-3", "Tabela 3: potências dos sinais de erro e de perturbação",
