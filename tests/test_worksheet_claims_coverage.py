@@ -215,3 +215,26 @@ def test_pabst6b_the_square_at_1_khz_leaves_the_sphere_on_the_coil_and_i_about_z
     i = r.signals["i"][m]
     assert abs(np.mean(i)) < 0.05 and np.std(i) == pytest.approx(0.4, abs=0.05)
     assert np.max(np.abs(r.signals["v"][m])) == pytest.approx(50.0)  # the current loop's limit cycle
+
+
+def test_pabst4_the_z_plane_sweep_crosses_the_circle_near_1_36_khz():
+    """pabst-4's plano-z step: max |z| ~ 1.2 at 1 kHz; all poles inside from ~1.36 kHz (13.6 times
+    the 100 Hz bandwidth); at 4 kHz |z| ~ 0.91 > 0.83 at 2 kHz, yet the slowest pole's time constant
+    is nearly the same (~2.6 ms): the mapping z = e^{sT0}, not a loop closer to instability."""
+    from maglev.config import load_config
+    from maglev.labs.compute import cached_design
+
+    p4 = "pabst-4-controle-discreto"
+    zmax = {f: cached_design(load_config("pabst-inner", overrides={"sampling.f0": f})).figures["inner_max_abs_z"]
+            for f in (1000.0, 2000.0, 4000.0)}
+    assert "Cerca de 1,2" in explain(p4, "plano-z", "z-1k") and round(zmax[1000.0], 1) == 1.2
+    f_lim = COMPUTATIONS["stability_limit_f0"](load_config("pabst-inner"), f_lo=1000.0, f_hi=4000.0)
+    assert "1,36 kHz: 13,6 vezes" in explain(p4, "plano-z", "f0-limite") and f_lim == pytest.approx(1360, abs=10)
+    assert zmax[1000.0] > 1 > cached_design(load_config("pabst-inner", overrides={"sampling.f0": f_lim})).figures["inner_max_abs_z"]
+    prompt = question(p4, "plano-z", "tau-4k")["prompt"]["pt"]
+    assert "(≈ 0,91)" in prompt and "(≈ 0,83)" in prompt
+    assert round(zmax[4000.0], 2) == 0.91 and round(zmax[2000.0], 2) == 0.83
+    tau = {f: COMPUTATIONS["discrete_time_constant"](load_config("pabst-inner", overrides={"sampling.f0": f}))
+           for f in (2000.0, 4000.0)}
+    assert "Cerca de 2,6 ms, quase o mesmo" in explain(p4, "plano-z", "tau-4k")
+    assert round(tau[4000.0] * 1e3, 1) == 2.6 and abs(tau[4000.0] / tau[2000.0] - 1) < 0.05

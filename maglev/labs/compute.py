@@ -487,6 +487,32 @@ def _shannon(cfg, f_b: float | None = None):
     return 2.0 * (cfg.inner.bandwidth_hz if f_b is None else float(f_b))
 
 
+@computation("stability_limit_f0")
+def _f0_limit(cfg, f_lo: float = 200.0, f_hi: float = 10000.0):
+    """Smallest sampling rate [Hz] in [f_lo, f_hi] from which the designed current loop's largest |z| is
+    below 1 (bisection to 1 Hz; the design at each f0, gains and filters as the lab designs them)."""
+    def stable(f0: float) -> bool:
+        c = load_config(base=cfg.model_dump(mode="json"), overrides={"sampling.f0": f0})
+        return bool(cached_design(c).figures.get("inner_discrete_stable"))
+    lo, hi = float(f_lo), float(f_hi)
+    if stable(lo) or not stable(hi):
+        raise AnswerError(f"stability_limit_f0: the loop must be unstable at f_lo = {lo:g} Hz and stable at f_hi = {hi:g} Hz")
+    while hi - lo > 1.0:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if stable(mid) else (mid, hi)
+    return hi
+
+
+@computation("discrete_time_constant")
+def _tau_z(cfg):
+    """Time constant -T0 / ln(max |z|) [s] of the slowest pole of the designed sampled current loop
+    (a pole z = e^{s T0} decays as |z|^n = e^{-n T0 / tau}); the loop must be stable."""
+    zmax = cached_design(cfg).figures.get("inner_max_abs_z")
+    if not isinstance(zmax, float) or not 0.0 < zmax < 1.0:
+        raise AnswerError("discrete_time_constant: the sampled current loop is not stable here (max |z| >= 1)")
+    return -1.0 / (cfg.sampling.f0 * math.log(zmax))
+
+
 @computation("anti_aliasing_gain_db")
 def _aa_db(cfg, f: float):
     """Gain in dB at f [Hz] of the designed anti-aliasing filter 1/(tau_f s + 1) of the current (eq. 75)."""
