@@ -12,7 +12,6 @@ import json
 import math
 import os
 import threading
-from collections import OrderedDict
 import time
 from typing import Any
 
@@ -21,6 +20,7 @@ import numpy as np
 from app.exporting import jsonable, signals_csv, signals_json
 from app.live.history import History
 from app.live import i18n
+from maglev.memo import Memo
 
 TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 STATUSES = ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged", "law_stopped")
@@ -32,29 +32,20 @@ OPEN_KEY = "__open__"  #: in a new session's overrides: the dotted keys a worksh
 CONCEAL_KEY = "__conceal__"  #: in a new session's overrides: True hides the design panel's values (a step asks for them)
 
 
-_DESIGNS: "OrderedDict[str, dict]" = OrderedDict()  # the design process's last reports, by configuration
-_DESIGNS_KEPT = 128
+_DESIGNS: Memo = Memo(128)  # the design process's last reports, by configuration
 
 
 def design_of_dict(cfg_data: dict) -> dict:
     """Design report of a configuration given as its JSON dump (runs in the design process).
 
-    A report depends on the configuration alone, so the last ``_DESIGNS_KEPT`` are kept by their
-    configuration's JSON: a slider moved back, a reset, a class on the same preset cost nothing.
+    A report depends on the configuration alone, so the last 128 are kept by their configuration's
+    JSON: a slider moved back, a reset, a class on the same preset cost nothing.
     """
     import maglev
     from maglev.config import build_config
 
     key = json.dumps(cfg_data, sort_keys=True, separators=(",", ":"))
-    rep = _DESIGNS.get(key)
-    if rep is None:
-        rep = run_design(maglev, build_config(cfg_data))
-        _DESIGNS[key] = rep
-        while len(_DESIGNS) > _DESIGNS_KEPT:
-            _DESIGNS.popitem(last=False)
-    else:
-        _DESIGNS.move_to_end(key)
-    return rep
+    return _DESIGNS.get(key, lambda: run_design(maglev, build_config(cfg_data)))
 
 
 def design_process_init(parent_pid: int, niceness: int) -> None:

@@ -36,11 +36,13 @@ from maglev.design import loop
 
 from maglev.design.report import DesignReport, PaperEntry
 from maglev.elias import N_RULES, PRINTED_GAINS, EliasParams, TSModel, eq11, ts_model
+from maglev.memo import Memo
 
 SOURCE = "Elias et al. (2016)"
 EPS = 1e-6  #: margin that turns the strict inequalities into >= (X > 0, the Theorem 2.2 block)
 
-_CACHE: dict = {}
+# the LMI problems, built once per shape (cvxpy parametrizes gamma, beta, sigma and the model)
+_PROBLEMS: Memo = Memo(16)
 
 
 def output_matrix(kind: str) -> np.ndarray:
@@ -115,9 +117,7 @@ def solve_lmi(model: TSModel, theorem: str = "2.2", gamma: float = 0.7071, beta:
     """
     C = output_matrix(output)
     key = (theorem, len(model.masses), C.shape[0], minimize_gamma)
-    if key not in _CACHE:
-        _CACHE[key] = _LMI(theorem, len(model.masses), C.shape[0], minimize_gamma)
-    lmi = _CACHE[key]
+    lmi = _PROBLEMS.get(key, lambda: _LMI(theorem, len(model.masses), C.shape[0], minimize_gamma))
     t0 = time.perf_counter()
     status = lmi.solve(model, C, gamma, beta, sigma)
     dt = time.perf_counter() - t0
@@ -177,9 +177,7 @@ def certified_gamma(model: TSModel, K: np.ndarray, output: str = "position") -> 
     """
     C = output_matrix(output)
     key = ("certify", len(model.masses), C.shape[0])
-    if key not in _CACHE:
-        _CACHE[key] = _Certify(len(model.masses), C.shape[0])
-    cert = _CACHE[key]
+    cert = _PROBLEMS.get(key, lambda: _Certify(len(model.masses), C.shape[0]))
     for k in range(len(model.masses)):
         for i in range(N_RULES):
             cert.E[k][i].value = model.E[k, i]

@@ -18,48 +18,38 @@ from __future__ import annotations
 
 import math
 import re
-from collections import OrderedDict
 from typing import Any, Callable
 
 import numpy as np
 
 from maglev.config import Config, ConfigError, load_config
 from maglev.jsonable import jsonable
+from maglev.memo import Memo
 
 # ------------------------------------------------------------------------------------------
 # caches
 # ------------------------------------------------------------------------------------------
-_CACHE_MAX = 96
-_runs: "OrderedDict[tuple, Any]" = OrderedDict()
-_designs: "OrderedDict[str, Any]" = OrderedDict()
+# a worksheet's reference runs and designs, by configuration: 96 of each (a class's worksheets hold
+# about 110 questions, most sharing a few configurations)
+_runs: Memo = Memo(96)
+_designs: Memo = Memo(96)
 
 
 def _key(cfg: Config) -> str:
     return cfg.model_dump_json()
 
 
-def _remember(cache: OrderedDict, key, make):
-    if key in cache:
-        cache.move_to_end(key)
-        return cache[key]
-    value = make()
-    cache[key] = value
-    while len(cache) > _CACHE_MAX:
-        cache.popitem(last=False)
-    return value
-
-
 def cached_simulate(cfg: Config, duration: float | None = None):
     import maglev
 
     d = float(duration if duration is not None else cfg.duration)
-    return _remember(_runs, (_key(cfg), d), lambda: maglev.simulate(cfg, duration=d))
+    return _runs.get((_key(cfg), d), lambda: maglev.simulate(cfg, duration=d))
 
 
 def cached_design(cfg: Config):
     import maglev
 
-    return _remember(_designs, _key(cfg), lambda: maglev.design_report(cfg))
+    return _designs.get(_key(cfg), lambda: maglev.design_report(cfg))
 
 
 def clear_caches() -> None:

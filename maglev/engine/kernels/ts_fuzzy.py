@@ -33,6 +33,7 @@ from maglev.engine import layout as L
 from maglev.engine.base import Model, register
 from maglev.engine.common import external_force, forces_set, free_flight, pack_forces, stop_diverged, travel_limits
 from maglev.engine.rng import normal, seed_state
+from maglev.memo import Memo
 
 SIGNALS = ("t", "x", "x_ref", "c", "i", "i_ref", "v", "u", "u_cmd", "i_sq", "x1", "w", "contact")
 #: unit of each signal (SI; ``u``, ``u_cmd`` and ``i_sq`` are squared currents, ``contact`` a code)
@@ -125,7 +126,7 @@ def kernel(P, S, out, events, n_steps, decim):
     return rows
 
 
-_GAIN_CACHE: dict = {}
+_GAINS: Memo = Memo(32)  # by the design data: a live change of the plant mass does not re-solve the LMIs
 
 
 def controller_gains(cfg: Config) -> np.ndarray:
@@ -139,10 +140,10 @@ def controller_gains(cfg: Config) -> np.ndarray:
         return PRINTED_GAINS[fz.theorem].copy()
     key = (fz.theorem, fz.gamma, fz.beta, fz.sigma, fz.mass_min, fz.mass_max, fz.y_lo, fz.y_hi, fz.output,
            p.g, p.friction, p.lam, p.mu, p.y0)
-    if key not in _GAIN_CACHE:
+    def solve():
         res = solve_lmi(model_from_config(cfg), fz.theorem, fz.gamma, fz.beta, fz.sigma, fz.output)
-        _GAIN_CACHE[key] = np.nan_to_num(res["K"], nan=0.0)
-    return _GAIN_CACHE[key].copy()
+        return np.nan_to_num(res["K"], nan=0.0)
+    return _GAINS.get(key, solve).copy()
 
 
 @register("ts_fuzzy")
