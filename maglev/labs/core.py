@@ -535,42 +535,71 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
             cur = cur[part]
         return not isinstance(cur, dict)
 
+    from maglev.labs.messages import did_you_mean, is_portuguese, say, where_name
+
+    pt = is_portuguese(P.header)
+    leaves: list[str] = []
+
+    def walk(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                walk(v, f"{prefix}{k}.")
+            else:
+                leaves.append(f"{prefix}{k}")
+    walk(base)
+
+    def unknown_key(loc, where_en, where_pt, k, what_en="a field of the configuration",
+                    what_pt="um campo da configuração"):
+        en, ptt = did_you_mean(k, leaves)
+        out.append(f"{P.where(loc)}: " + say(f"{where_en}'{k}' is not {what_en}{en}",
+                                             f"{where_pt}'{k}' não é {what_pt}{ptt}", pt))
+
     def check_keys(keys, loc, what):
         for j, k in enumerate(keys):
             if not exists(k):
-                out.append(f"{P.where(loc + (j,))}: {what}: '{k}' is not a control of the configuration"
-                           f" (dotted keys of maglev.config, e.g. sampling.f0)")
+                unknown_key(loc + (j,), f"{what}: ", f"{what}: ", k, "a control of the configuration",
+                            "um controle da configuração")
+
+    def drop_reported(problems, bad):  # one line per mistake: the key is already reported above
+        return [p for p in problems if p.split(":")[0].strip() not in bad]
 
     check_keys(h.open, ("open",), "open")
     check_keys(h.locked, ("locked",), "locked")
-    for k in h.set:
-        if not exists(k):
-            out.append(f"{P.where(('set', k))}: set: '{k}' is not a field of the configuration")
+    bad = [k for k in h.set if not exists(k)]
+    for k in bad:
+        unknown_key(("set", k), "set: ", "set: ", k)
     try:
         load_config(h.preset, overrides=h.set)
     except ConfigError as exc:
-        for prob in exc.problems:
+        for prob in drop_reported(exc.problems, bad):
             key = prob.split(":")[0]
             out.append(f"{P.where(('set', key))}: set: {prob}")
         return out
     for si, s in enumerate(h.steps):
-        check_keys(s.open, ("steps", si, "open"), f"steps[{si}].open")
-        for k in s.set:
-            if not exists(k):
-                out.append(f"{P.where(('steps', si, 'set'))}: step '{s.id}': set: '{k}' is not a field of the configuration")
+        sen, spt = where_name(P.header, ("steps", si))
+        check_keys(s.open, ("steps", si, "open"), f"{sen}: open")
+        bad = [k for k in s.set if not exists(k)]
+        for k in bad:
+            unknown_key(("steps", si, "set", k), f"{sen}: set: ", f"{spt}: set: ", k)
         try:
             ws.config(s.id)
         except ConfigError as exc:
-            out += [f"{P.where(('steps', si, 'set'))}: step '{s.id}': {p}" for p in exc.problems]
+            out += [f"{P.where(('steps', si, 'set'))}: step '{s.id}': {p}" for p in drop_reported(exc.problems, bad)]
         for qi, q in enumerate(s.questions):
             specs = [("answer", q.answer)] + [(f"choices.{c.id}.value", c.value) for c in q.choices]
+            qen, qpt = where_name(P.header, ("steps", si, "questions", qi))
             for name, spec in specs:
                 if spec is None:
                     continue
                 for k in spec.set:
                     if not exists(k):
-                        out.append(f"{P.where(('steps', si, 'questions', qi, 'answer'))}: question '{s.id}/{q.id}':"
-                                   f" {name}.set: '{k}' is not a field of the configuration")
+                        unknown_key(("steps", si, "questions", qi, "answer"), f"{qen}: {name}.set: ",
+                                    f"{qpt}: {name}.set: ", k)
+                if spec.compute is not None and spec.compute not in C.COMPUTATIONS:
+                    en, ptt = did_you_mean(spec.compute, C.COMPUTATIONS)
+                    out.append(f"{P.where(('steps', si, 'questions', qi, 'answer'))}: "
+                               + say(f"{qen}: {name}: unknown computation '{spec.compute}'{en}",
+                                     f"{qpt}: {name}: cálculo desconhecido '{spec.compute}'{ptt}", pt))
         if s.reproduce is not None and s.reproduce not in C.REPRODUCTIONS:
             out.append(f"{P.where(('steps', si, 'reproduce'))}: step '{s.id}': reproduce: unknown figure or table"
                        f" '{s.reproduce}'; registered: {', '.join(sorted(C.REPRODUCTIONS))}")
@@ -645,11 +674,17 @@ def _lab_problems(ws: Worksheet) -> list[str]:
                                f" as the lab shows it: '{any_control(key).pt}' / '{any_control(key).en}'")
         for qi, q in enumerate(s.questions):
             loc = ("steps", si, "questions", qi)
+            if q.readout is not None and q.readout not in READOUT_BY_KEY or q.kind == "measure" and q.readout is None:
+                from maglev.labs.messages import did_you_mean, is_portuguese, say
+
+                en, ptt = (did_you_mean(q.readout, READOUT_BY_KEY) if q.readout is not None else
+                           (f"; valid: {', '.join(READOUT_BY_KEY)}", f"; válidos: {', '.join(READOUT_BY_KEY)}"))
+                out.append(f"{P.where(loc + ('readout',))}: " + say(
+                    f"question '{s.id}/{q.id}': readout '{q.readout}' is not a line of the lab's Measurements panel{en}",
+                    f"pergunta '{s.id}/{q.id}': readout '{q.readout}' não é uma linha do painel Medições do"
+                    f" laboratório{ptt}", is_portuguese(P.header)))
+                continue
             if q.kind == "measure":
-                if q.readout is None or q.readout not in READOUT_BY_KEY:
-                    out.append(f"{P.where(loc + ('readout',))}: question '{s.id}/{q.id}': readout '{q.readout}' is not"
-                               f" a line of the lab's Measurements panel; known: {', '.join(READOUT_BY_KEY)}")
-                    continue
                 spec = q.answer
                 what = spec.simulate if spec.simulate is not None else spec.compute
                 r = readout_of(what or "", spec.f_min)

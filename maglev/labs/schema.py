@@ -363,13 +363,9 @@ def split_file(text: str, path: str) -> Parsed:
     try:
         header = tomllib.loads(head)
     except tomllib.TOMLDecodeError as exc:
-        msg = str(exc)
-        m = re.search(r"line (\d+)", msg)
-        line = int(m.group(1)) + 1 if m else 2
-        hint = ""
-        if "escape" in msg.lower():
-            hint = " (LaTeX backslashes: write the text in single quotes '...' or '''...''', not in double quotes)"
-        raise LabError([f"{path}:{line}: the header is not valid TOML: {msg}{hint}"]) from None
+        from maglev.labs.messages import is_portuguese, toml_problem
+
+        raise LabError([toml_problem(path, lines[1:end], exc, is_portuguese(head))]) from None
     key_lines = toml_key_lines(lines[1:end])
     sections: dict = {}
     section_lines: dict = {}
@@ -479,14 +475,9 @@ def validate_header(parsed: Parsed) -> Header:
     try:
         return Header.model_validate(parsed.header)
     except ValidationError as err:
-        problems = []
-        for e in err.errors():
-            loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
-            name = ".".join(str(p) for p in loc) or "header"
-            msg = e["msg"].removeprefix("Value error, ")
-            if e["type"] == "extra_forbidden":
-                msg = "unknown field"
-            elif e["type"] == "missing":
-                msg = "missing" + (" (a translation: every text needs .pt and .en)" if loc and loc[-1] in LANGS else "")
-            problems.append(f"{parsed.where(loc)}: {name}: {msg}")
-        raise LabError(problems) from None
+        from maglev.labs.messages import is_portuguese, schema_problem
+
+        pt = is_portuguese(parsed.header)
+        problems = [f"{parsed.where(tuple(p for p in e['loc'] if not (isinstance(p, str) and p.startswith('function-'))))}:"
+                    f" {schema_problem(parsed, e, pt)}" for e in err.errors()]
+        raise LabError(list(dict.fromkeys(problems))) from None
