@@ -123,3 +123,45 @@ def test_did_you_mean_case_and_underscore_slips():
 def test_shipped_labs_still_pass():
     out = io.StringIO()
     assert labs_check("labs", out=out) == 0, out.getvalue()
+
+
+# -- a broken live edit of a served worksheet: kept, logged once, shown on /instructor --------------
+def test_broken_live_edit_logged_once_and_shown_on_instructor(tmp_path, caplog):
+    import logging
+    import os
+
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+    from app.settings import Settings
+
+    labs = tmp_path / "labs"
+    assert labs_new("roteiro", labs, out=io.StringIO()) == 0
+    token = "t0ken-for-the-teacher"
+    app = create_app(Settings(database_url=f"sqlite:///{tmp_path / 'p.db'}", instructor_token=token, labs=labs),
+                     live_lab=False)
+    try:
+        c = TestClient(app)
+        auth = {"Authorization": f"Bearer {token}"}
+        assert c.get("/worksheet/roteiro").status_code == 200
+        page = c.get("/instructor", headers=auth)
+        assert page.status_code == 200 and "lab-error" not in page.text
+        sheet = labs / "roteiro.md"
+        text = sheet.read_text(encoding="utf-8")
+        n = next(i for i, ln in enumerate(text.splitlines()) if "tolerance = 0.02" in ln) + 1
+        sheet.write_text(text.replace("tolerance = 0.02", "tolerence = 0.02", 1), encoding="utf-8")
+        st = sheet.stat()
+        os.utime(sheet, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+        with caplog.at_level(logging.WARNING, logger="maglev.labs"):
+            assert c.get("/worksheet/roteiro").status_code == 200  # the last good version stays served
+            c.get("/api/worksheets")
+            page = c.get("/instructor", headers=auth).text
+        warns = [r for r in caplog.records if r.levelno == logging.WARNING and "roteiro.md" in r.getMessage()]
+        assert len(warns) == 1, [r.getMessage() for r in warns]  # once per change, not per request
+        assert "tolerence" in warns[0].getMessage()
+        assert "class='lab-error'" in page and "roteiro.md" in page
+        assert f"linha / line <b>{n}</b>" in page and "tolerence" in page and "você quis dizer" in page
+        assert "a última versão boa continua no ar" in page
+        assert "roteiro.md" in c.get("/api/worksheets").json()["errors"]
+    finally:
+        app.state.progress.close()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hmac
 import html
+import re
 import threading
 import time
 from urllib.parse import parse_qs
@@ -156,6 +157,7 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
              " cada 20 s / refreshes every 20 s</span></p>",
              "<form method='post' action='/instructor/logout'><button type='submit' class='link'>sair / log out"
              "</button></form>"]
+    parts.append(_labs_errors(request.app.state.settings))
     if data.get("queued"):
         parts.append(f"<p class='queued'>{data['queued']} resposta(s) na fila, a caminho do banco de dados / "
                      f"{data['queued']} answer(s) queued on their way to the database.</p>")
@@ -165,6 +167,35 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
     for w in data["worksheets"]:
         parts.append(_sheet_section(w, _worksheet_questions(settings, w)))
     return _page("".join(parts))
+
+
+def _labs_errors(settings) -> str:
+    """A box per worksheet file that fails ``labs check`` (a broken live edit): the file, each problem's
+    line and message, and whether its last good version is still what the students get."""
+    from app.routes.worksheets import library
+
+    lib = library(settings)
+    if lib is None:
+        return ""
+    lib.refresh()
+    errors = dict(lib.errors)
+    if not errors:
+        return ""
+    boxes = []
+    for name, problems in sorted(errors.items()):
+        items = []
+        for p in problems:
+            m = re.match(r"^(.*?):(\d+): (.*)$", p, re.S)
+            line, msg = (m.group(2), m.group(3)) if m else ("", p)
+            where = f"<b>{html.escape(name)}</b>" + (f", linha / line <b>{line}</b>" if line else "")
+            items.append(f"<li>{where}: {html.escape(msg)}</li>")
+        kept = ("a última versão boa continua no ar para os alunos / the last good version stays served to the"
+                " students" if lib.served(name) else "este roteiro não está no ar / this worksheet is not served")
+        boxes.append(f"<div class='lab-error' role='alert' data-file='{html.escape(name)}'><h2>⚠ Roteiro com"
+                     f" problemas / worksheet with problems: <code>{html.escape(name)}</code></h2>"
+                     f"<p>{kept}. Corrija e salve; rode <code>maglev-lab labs check</code> / fix and save.</p>"
+                     f"<ul>{''.join(items)}</ul></div>")
+    return "".join(boxes)
 
 
 STRUGGLING = 3  #: wrong tries on one question (none right) that flag a student who may need help

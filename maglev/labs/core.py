@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import re
 import threading
@@ -843,7 +844,22 @@ class LabLibrary:
         self._files: dict[str, tuple[tuple, Worksheet]] = {}  # file name -> (stat key, worksheet)
         self._signature: str | None = None
         self.errors: dict[str, list[str]] = {}
+        self._warned: dict[str, tuple] = {}  # file name -> the stat key whose problems were logged
         self._lock = threading.RLock()
+
+    def _warn(self, path: Path, key: tuple, problems: list[str], kept: bool) -> None:
+        """Log a worksheet's problems once per change of its file (a refresh of an unchanged file is silent)."""
+        if self._warned.get(path.name) == key:
+            return
+        self._warned[path.name] = key
+        logging.getLogger("maglev.labs").warning(
+            "worksheet %s has %d problem(s)%s: %s", path, len(problems),
+            "; its last good version stays served" if kept else "", " | ".join(problems))
+
+    def served(self, name: str) -> bool:
+        """Is a version of the file ``name`` served (its last good one, when it now fails)?"""
+        with self._lock:
+            return name in self._files
 
     def changed(self) -> bool:
         """True when the folder's signature differs from the last refresh."""
@@ -867,10 +883,12 @@ class LabLibrary:
                     ws = load_worksheet(p, compute=self.compute)
                 except LabError as exc:
                     self.errors[p.name] = exc.problems
+                    self._warn(p, key, exc.problems, old is not None)
                     continue
                 self.errors.pop(p.name, None)
                 if ws.problems:
                     self.errors[p.name] = list(ws.problems)
+                    self._warn(p, key, ws.problems, False)
                 self._files[p.name] = (key, ws)
                 reloaded.append(p.name)
             for name in list(self._files):
