@@ -24,7 +24,7 @@ from app.security import CSP_LAB, BROWSER_COOKIE, browser_of, new_student_id, se
 
 router = APIRouter(tags=["pages"])
 
-WORKSHEET_SUFFIXES = {".md", ".pdf", ".html", ".htm", ".txt", ".ipynb", ".toml", ".json", ".csv", ".png", ".svg"}
+WORKSHEET_SUFFIXES = {".md"}  # the landing page lists worksheets only; their images are assets (maglev.labs.assets)
 
 
 # One session per browser tab. The session id is in the URL (a reload keeps it); a URL copied into
@@ -74,7 +74,7 @@ def worksheets(settings) -> list[str]:
     folder = labs_folder(settings)
     if folder is None:
         return []
-    return sorted(p.name for p in folder.iterdir() if p.is_file() and p.suffix.lower() in WORKSHEET_SUFFIXES)
+    return sorted(p.name for p in folder.iterdir() if p.is_file() and p.suffix.lower() == ".md")
 
 
 _TEXT = {
@@ -147,7 +147,13 @@ def landing(request: Request, lang: str | None = None, engine=Depends(get_engine
 @router.get("/labs/{name}", summary="A worksheet from the labs folder", include_in_schema=False)
 def worksheet(name: str, request: Request, settings=Depends(get_app_settings)):
     folder = labs_folder(settings)
-    if folder is None or name not in worksheets(settings):
+    if folder is None:
+        return Response("not found", status_code=404)
+    if not name.lower().endswith(".md"):  # an image of a worksheet (also at /worksheet/<name>): assets only
+        from app.routes.worksheets import asset_response
+
+        return asset_response(settings, name)
+    if name not in worksheets(settings):
         return Response("not found", status_code=404)
     if name.lower().endswith(".md"):  # a worksheet's source: its answers' recipes; the instructor's only
         from app.routes.instructor import instructor_state

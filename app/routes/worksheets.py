@@ -267,6 +267,8 @@ def worksheet_page(ws, lang: str) -> str:
 # ---------------------------------------------------------------------------------------------
 @router.get("/worksheet/{ws_id}", response_class=HTMLResponse, summary="A worksheet beside the live lab")
 def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settings=Depends(get_app_settings)):
+    if "." in ws_id:  # not a worksheet id (maglev.labs.schema.ID_RE): a file beside the worksheets
+        return asset_response(settings, ws_id)
     lg = lang_of(request, lang)
     ws = get_worksheet(settings, ws_id)
     if ws is None:
@@ -589,3 +591,29 @@ def get_hint(ws_id: str, step: str, question: str, n: int = Query(1, ge=1, le=20
     hints = hints or []
     return {"n": n, "n_hints": len(hints), "hint": hints[n - 1] if n <= len(hints) else None,
             "html": render_plain(hints[n - 1]) if n <= len(hints) else None}
+
+
+# ---------------------------------------------------------------------------------------------
+# files beside the worksheets (issue 18): registered last, after every /worksheet/<id>/... route
+# ---------------------------------------------------------------------------------------------
+def asset_response(settings, rel: str) -> Response:
+    """An image, PDF or data file of the labs folder (:mod:`maglev.labs.assets`), or 404: never a
+    worksheet's source, a hidden file, or anything out of the folder."""
+    from fastapi.responses import FileResponse
+
+    from maglev.labs.assets import ASSET_TYPES, SVG_CSP, asset_file
+
+    folder = labs_folder(settings)
+    f = asset_file(folder, rel) if folder is not None else None
+    if f is None:
+        return Response("not found", status_code=404, media_type="text/plain")
+    headers = {"Cache-Control": "no-cache"}
+    if f.suffix.lower() == ".svg":
+        headers["Content-Security-Policy"] = SVG_CSP
+    return FileResponse(f, media_type=ASSET_TYPES[f.suffix.lower()], headers=headers)
+
+
+@router.get("/worksheet/{rel:path}", summary="A file beside the worksheets (an image a worksheet shows)",
+            include_in_schema=False)
+def worksheet_asset(rel: str, settings=Depends(get_app_settings)):
+    return asset_response(settings, rel)

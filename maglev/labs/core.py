@@ -801,7 +801,9 @@ def load_worksheet(path: str | Path, compute: bool = True) -> Worksheet:
     parsed = split_file(text, str(path))
     header = validate_header(parsed)
     ws = Worksheet(path, parsed, header, hashlib.sha256(raw).hexdigest()[:16])
-    problems = _config_keys_problems(ws) + _text_problems(ws)
+    from maglev.labs.assets import asset_problems
+
+    problems = _config_keys_problems(ws) + _text_problems(ws) + asset_problems(parsed, path.parent)
     if not problems:
         problems = list(dict.fromkeys(_lab_problems(ws)))  # a slip in both languages is one line
     if problems:
