@@ -479,7 +479,7 @@ class Worksheet:
                           "open": self.open_controls(s.id), "reproduce": s.reproduce,
                           "reproduce_title": C.REPRODUCTION_TITLES.get(s.reproduce, {}).get(lang) if s.reproduce else None,
                           "questions": qs})
-        return {"id": h.id, "lang": lang, "title": h.title.get(lang), "source": h.source, "section": h.section,
+        return {"id": h.id, "lang": lang, "title": h.title.get(lang), "source": h.source, "section": h.section if isinstance(h.section, str) else h.section.get(lang),
                 "preset": h.preset, "open": list(h.open), "locked": list(h.locked), "set": dict(h.set),
                 "summary": h.summary.get(lang) if h.summary else None,
                 "intro": txt(self.text("intro", lang)), "steps": steps, "digest": self.digest,

@@ -114,11 +114,20 @@ def _types(ann) -> list:
     return out
 
 
+_TAG_RE = re.compile(r"^(function-.*|constrained-.*|str|int|float|bool|[A-Z]\w*|.*\[.*)$")
+
+
+def clean_loc(loc) -> tuple:
+    """A pydantic error location without validator and union-member tags (``function-after[...]``,
+    ``constrained-str``, ``Text``): the keys of the file only."""
+    return tuple(p for p in loc if not (isinstance(p, str) and _TAG_RE.match(p)))
+
+
 def schema_problem(parsed, e: dict, portuguese: bool) -> str:
     """One pydantic error of the worksheet header as one line a teacher reads."""
     from maglev.labs.schema import LANGS
 
-    loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+    loc = clean_loc(e["loc"])
     header = parsed.header
     en_name, pt_name = where_name(header, loc)
     msg = e["msg"].removeprefix("Value error, ")
@@ -159,6 +168,8 @@ def schema_problem(parsed, e: dict, portuguese: bool) -> str:
         opts = ", ".join(expected)
         return say(f"{en_name}: '{got}' is not one of {opts}{en if 'did you' in en else ''}",
                    f"{pt_name}: '{got}' não é um de {opts}{pt if 'quis dizer' in pt else ''}", portuguese)
+    if t == "string_too_short":
+        return say(f"{en_name}: is empty", f"{pt_name}: está vazio", portuguese)
     if t == "string_pattern_mismatch":
         return say(f"{en_name}: '{e.get('input')}': use lower-case letters, digits, '-' and '_' (e.g. meu-passo)",
                    f"{pt_name}: '{e.get('input')}': use letras minúsculas, números, '-' e '_' (ex.: meu-passo)",

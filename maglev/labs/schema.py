@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import re
 import tomllib
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -285,7 +285,7 @@ class Header(_M):
     id: str = Field(pattern=ID_RE)
     title: Text
     source: str = Field(min_length=1, max_length=200)
-    section: str = Field(min_length=1, max_length=200)
+    section: Annotated[str, Field(min_length=1, max_length=200)] | Text  #: or section.pt / section.en
     preset: str = Field(min_length=1)
     open: list[str] = Field(default_factory=list)
     locked: list[str] = Field(default_factory=list)
@@ -475,9 +475,18 @@ def validate_header(parsed: Parsed) -> Header:
     try:
         return Header.model_validate(parsed.header)
     except ValidationError as err:
-        from maglev.labs.messages import is_portuguese, schema_problem
+        from maglev.labs.messages import clean_loc, is_portuguese, schema_problem
 
         pt = is_portuguese(parsed.header)
-        problems = [f"{parsed.where(tuple(p for p in e['loc'] if not (isinstance(p, str) and p.startswith('function-'))))}:"
-                    f" {schema_problem(parsed, e, pt)}" for e in err.errors()]
-        raise LabError(list(dict.fromkeys(problems))) from None
+        problems, seen = [], set()
+        errs = err.errors()
+        for e in errs:  # one line per mistake: a union's members fail at the same key
+            loc = clean_loc(e["loc"])
+            if e["type"] in ("string_type", "model_type", "dict_type") and any(
+                    o is not e and o["type"] not in ("string_type", "model_type", "dict_type")
+                    and clean_loc(o["loc"])[:len(loc)] == loc for o in errs):
+                continue  # the other member's error says more (section = {pt, en} missing .en)
+            if loc not in seen:
+                seen.add(loc)
+                problems.append(f"{parsed.where(loc)}: {schema_problem(parsed, e, pt)}")
+        raise LabError(problems) from None
