@@ -178,7 +178,16 @@ def cmd_labs(args) -> int:
 
     if args.labs_command == "check":
         return labs_check(args.path)
-    return labs_new(args.name, args.directory)
+    if args.labs_command == "reference":
+        from maglev.labs.reference import reference_markdown
+
+        print(reference_markdown(), end="")
+        return 0
+    if args.folder and args.directory and args.folder != args.directory:
+        print(f"labs new: two folders given ('{args.folder}' and --directory '{args.directory}'); give one",
+              file=sys.stderr)
+        return 2
+    return labs_new(args.name, args.folder or args.directory or "labs")
 
 
 def cmd_serve(args) -> int:
@@ -219,8 +228,11 @@ def build_parser() -> argparse.ArgumentParser:
     q = labs.add_parser("check", help="validate every worksheet of a folder (schema, presets, controls, answers)")
     q.add_argument("path", nargs="?", default="labs")
     q = labs.add_parser("new", help="scaffold a worksheet that passes check")
-    q.add_argument("name")
-    q.add_argument("--directory", default="labs")
+    q.add_argument("name", help="the worksheet's id and file name, e.g. meu-roteiro")
+    q.add_argument("folder", nargs="?", default=None, help="the folder to write it in (default: labs)")
+    q.add_argument("--directory", default=None, help="the same folder, as an option")
+    q = labs.add_parser("reference", help="print the reference lists of docs/authoring.md (readouts,"
+                                          " computations, controls per preset) as Markdown")
     p.set_defaults(func=cmd_labs)
 
     p = sub.add_parser("serve", help="serve the live lab")
