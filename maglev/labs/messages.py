@@ -209,8 +209,6 @@ def toml_problem(path: str, head_lines: list[str], exc: Exception, portuguese: b
     # the parser reports an unclosed string at the start of the next line: name the line the string is on
     if hline > 1 and col == 1 and "\\n" in bare and hline - 2 < len(head_lines):
         hline -= 1
-    if "\\n" in bare and hline - 1 < len(head_lines) and col > len(head_lines[hline - 1]):
-        pass
     line = hline + 1  # the header starts on the file's line 2
     en = pt = None
     for needle, e_txt, p_txt in _TOML_PLAIN:
