@@ -67,17 +67,7 @@ def asset_problems(parsed, folder: str | Path) -> list[str]:
 
     pt = is_portuguese(parsed.header)
     texts: list[tuple[int, str]] = [(line, parsed.sections.get(key, "")) for key, line in parsed.section_lines.items()]
-
-    def walk(obj, loc):
-        if isinstance(obj, dict):
-            for k, v in obj.items():
-                walk(v, loc + (k,))
-        elif isinstance(obj, list):
-            for j, v in enumerate(obj):
-                walk(v, loc + (j,))
-        elif isinstance(obj, str) and "](" in obj:
-            texts.append((parsed.line_of(loc), obj))
-    walk(parsed.header, ())
+    texts += [(parsed.line_of(loc), text) for loc, text in parsed.header_texts() if "](" in text]
     out = []
     for line, text in texts:
         for target, img in referenced_files(text):

@@ -764,20 +764,10 @@ def _text_problems(ws: Worksheet) -> list[str]:
         prob = _dollar_problem(body)
         if prob:
             out.append(f"{P.path}:{P.section_lines[(sec, lang)]}: the text of '{sec}' ({lang}) has {prob}")
-
-    def walk(obj, loc):
-        if isinstance(obj, dict):
-            for k, v in obj.items():
-                walk(v, loc + (k,))
-        elif isinstance(obj, list):
-            for j, v in enumerate(obj):
-                walk(v, loc + (j,))
-        elif isinstance(obj, str):
-            prob = _escape_problem(obj) or _dollar_problem(obj)
-            if prob:
-                out.append(f"{P.where(loc)}: {'.'.join(map(str, loc))}: {prob}")
-
-    walk(P.header, ())
+    for loc, text in P.header_texts():
+        prob = _escape_problem(text) or _dollar_problem(text)
+        if prob:
+            out.append(f"{P.where(loc)}: {'.'.join(map(str, loc))}: {prob}")
     return out
 
 

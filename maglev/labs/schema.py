@@ -350,6 +350,19 @@ class Parsed:
     def where(self, loc: tuple) -> str:
         return f"{self.path}:{self.line_of(loc)}"
 
+    def header_texts(self):
+        """Every text of the front matter with its location: ``(("steps", 0, "title", "pt"), "...")``."""
+        def walk(obj, loc):
+            if isinstance(obj, dict):
+                for k, v in obj.items():
+                    yield from walk(v, loc + (k,))
+            elif isinstance(obj, list):
+                for j, v in enumerate(obj):
+                    yield from walk(v, loc + (j,))
+            elif isinstance(obj, str):
+                yield loc, obj
+        yield from walk(self.header, ())
+
 
 def split_file(text: str, path: str) -> Parsed:
     lines = text.splitlines()
