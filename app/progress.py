@@ -68,6 +68,8 @@ answers = sa.Table(
     sa.Column("message", sa.Text, nullable=False),
     sa.Column("expected", sa.Text, nullable=True),  # JSON; for the instructor only
     sa.Column("created_at", sa.Float, nullable=False),
+    # given after the worksheet's due (added in place to an older database: see _migrate)
+    sa.Column("late", sa.Boolean, nullable=False, server_default=sa.false()),
 )
 sa.Index("ix_answers_question", answers.c.student_id, answers.c.worksheet, answers.c.step, answers.c.question)
 
@@ -80,8 +82,28 @@ answer_keys = sa.Table(
     sa.Column("stored_at", sa.Float, nullable=False),
 )
 
+# a free-text answer's grade, given by hand in /instructor: one row per (student, worksheet, step, question),
+# replaced on a new grade; ``answer_id`` is the answer it graded (a newer answer shows "awaiting grading")
+hand_grades = sa.Table(
+    "hand_grades", metadata,
+    sa.Column("student_id", sa.String(64), primary_key=True),
+    sa.Column("worksheet", sa.String(120), primary_key=True),
+    sa.Column("step", sa.String(120), primary_key=True),
+    sa.Column("question", sa.String(120), primary_key=True),
+    sa.Column("answer_id", sa.Integer, nullable=False),
+    sa.Column("points", sa.Float, nullable=False),
+    sa.Column("max_points", sa.Float, nullable=False),
+    sa.Column("comment", sa.Text, nullable=False),
+    sa.Column("graded_at", sa.Float, nullable=False),
+)
+
+#: columns added after a database was first made: (table, column, DDL per dialect), added in place
+MIGRATIONS = [
+    ("answers", "late", {"postgresql": "BOOLEAN NOT NULL DEFAULT false", "sqlite": "BOOLEAN NOT NULL DEFAULT 0"}),
+]
+
 CSV_COLUMNS = ["worksheet", "student_id", "student_name", "step", "question", "attempts", "correct", "points",
-               "max_points", "last_answer", "first_answered", "last_answered"]
+               "max_points", "last_answer", "first_answered", "last_answered", "late", "hand_graded", "comment"]
 
 
 def _iso(t: float | None) -> str:
@@ -360,7 +382,9 @@ class ProgressStore:
         if self._ready:
             return
         if self.engine.dialect.name != "postgresql":
-            metadata.create_all(self.engine)
+            with self.engine.begin() as c:
+                metadata.create_all(c)
+                _migrate(c)
             self._ready = True
             return
         # Replicas starting together on an empty PostgreSQL: each one's create_all checks the catalog,
@@ -373,6 +397,7 @@ class ProgressStore:
                 with self.engine.begin() as c:
                     c.execute(sa.text("SELECT pg_advisory_xact_lock(:key)"), {"key": TABLES_LOCK_KEY})
                     metadata.create_all(c)
+                    _migrate(c)
                 break
             except (sa.exc.IntegrityError, sa.exc.ProgrammingError):
                 if attempt:
@@ -605,9 +630,65 @@ class ProgressStore:
                               e["row"]["question"]) == k)
         return n + queued
 
+    def tries_counted(self, student_id: str, worksheet: str, step: str, question: str, every: bool = False) -> int:
+        """The tries an ``attempts`` limit counts: the wrong ones (read and checked, not right), or with
+        ``every`` all of them (a text question's submissions); the database's and the queued ones."""
+        q = sa.select(sa.func.count()).select_from(answers).where(
+            answers.c.student_id == student_id, answers.c.worksheet == worksheet,
+            answers.c.step == step, answers.c.question == question)
+        if not every:
+            q = q.where(answers.c.valid == sa.true(), answers.c.correct == sa.false())
+        n = self._read(lambda c: int(c.execute(q).scalar() or 0))
+        with self._lock:
+            n += sum(1 for e in self.spool.entries if e["op"] == "answer"
+                     and (e["row"]["student_id"], e["row"]["worksheet"], e["row"]["step"], e["row"]["question"])
+                     == (student_id, worksheet, step, question)
+                     and (every or (e["row"].get("valid") and not e["row"].get("correct"))))
+        return n
+
+    # -- hand grades (free-text questions) -----------------------------------------------------
+    def set_hand_grade(self, *, student_id: str, worksheet: str, step: str, question: str, points: float,
+                       max_points: float, comment: str) -> dict:
+        """Grade a student's latest answer to a question by hand (replaces an earlier grade). KeyError when
+        the student has not answered it; StoreUnavailable while the database is away (not queued: the
+        instructor sees the error and saves again)."""
+        last = self._read(lambda c: c.execute(
+            sa.select(answers.c.id).where(answers.c.student_id == student_id, answers.c.worksheet == worksheet,
+                                          answers.c.step == step, answers.c.question == question)
+            .order_by(answers.c.id.desc()).limit(1)).scalar())
+        if last is None:
+            raise KeyError(f"{student_id} has no answer to {worksheet} {step}/{question}")
+        row = dict(student_id=student_id, worksheet=worksheet, step=step, question=question, answer_id=int(last),
+                   points=float(points), max_points=float(max_points), comment=str(comment)[:4000],
+                   graded_at=time.time())
+        keys = (hand_grades.c.student_id == student_id, hand_grades.c.worksheet == worksheet,
+                hand_grades.c.step == step, hand_grades.c.question == question)
+        try:
+            self._ensure_tables()
+            with self.engine.begin() as c:
+                c.execute(hand_grades.delete().where(*keys))
+                c.execute(hand_grades.insert().values(**row))
+        except sa.exc.SQLAlchemyError as exc:
+            if not is_unavailable(exc):
+                raise
+            self._note_down(exc)
+            raise StoreUnavailable() from exc
+        return row
+
+    def hand_grades_of(self, student_id: str | None = None, worksheet: str | None = None) -> dict[tuple, dict]:
+        """(student, worksheet, step, question) -> the hand grade (points, max_points, comment, answer_id)."""
+        q = sa.select(hand_grades)
+        if student_id is not None:
+            q = q.where(hand_grades.c.student_id == student_id)
+        if worksheet is not None:
+            q = q.where(hand_grades.c.worksheet == worksheet)
+        rows = self._read(lambda c: [dict(r._mapping) for r in c.execute(q)])
+        return {(r["student_id"], r["worksheet"], r["step"], r["question"]): r for r in rows}
+
     def record(self, *, student_id: str, student_name: str, session: str | None, worksheet: str,
                digest: str | None, step: str, question: str, kind: str, answer: str, feedback: dict,
-               expected: Any, max_points: float, attempt: int, lang: str, key: str | None = None) -> Stored:
+               expected: Any, max_points: float, attempt: int, lang: str, key: str | None = None,
+               late: bool = False) -> Stored:
         """Store one checked answer: ``Stored("saved", row id, key)`` when committed, or
         ``Stored("queued", None, key)`` when it went to the spool (on disk when this returns)."""
         # answer: up to 10 kB, a control law's limit (maglev/law.py); a number or a choice is 200 at most
@@ -617,7 +698,8 @@ class ProgressStore:
                    relative_error=feedback.get("relative_error"), direction=feedback.get("direction"),
                    points=float(feedback.get("points") or 0.0), max_points=float(max_points), attempt=attempt,
                    lang=lang, message=str(feedback.get("message") or ""),
-                   expected=json.dumps(expected) if expected is not None else None, created_at=time.time())
+                   expected=json.dumps(expected) if expected is not None else None, created_at=time.time(),
+                   late=bool(late))
         key = key or new_key()
         if not self._queue_busy():  # while older answers wait in the spool, new ones queue behind them
             try:
@@ -638,7 +720,7 @@ class ProgressStore:
     # what a student reads back of their own answers: never relative_error (the expected value follows
     # from it and the answer; issue 11, 3c), which the table keeps for the instructor
     _STUDENT_COLS = ("id", "worksheet", "step", "question", "kind", "answer", "correct", "valid",
-                     "direction", "points", "attempt", "message", "created_at")
+                     "direction", "points", "attempt", "message", "created_at", "late")
 
     def answers_of(self, student_id: str, worksheet: str | None = None) -> list[dict]:
         """One student's answers (oldest first; the queued ones last, ``"stored": "queued"``), without the
@@ -659,7 +741,10 @@ class ProgressStore:
 
     # -- the instructor's views --------------------------------------------------------------
     def grades(self) -> list[dict]:
-        """One row per (worksheet, student, question): attempts, correct (any attempt), points (best)."""
+        """One row per (worksheet, student, question): attempts, correct (any attempt), points (best), late
+        (the answer that gave them came after the due). A free-text question (kind "text") counts once
+        graded by hand: ``correct`` = graded, ``points`` the hand grade's, ``comment`` the instructor's;
+        ``stale`` when the student answered again after the grade."""
         out: dict[tuple, dict] = {}
         names: dict[str, str] = {}
         for a in self.all_answers():
@@ -668,14 +753,24 @@ class ProgressStore:
             g = out.get(key)
             if g is None:
                 g = out[key] = {"worksheet": a["worksheet"], "student_id": a["student_id"], "step": a["step"],
-                                "question": a["question"], "attempts": 0, "correct": False, "points": 0.0,
-                                "max_points": a["max_points"], "first_answered": a["created_at"]}
+                                "question": a["question"], "kind": a["kind"], "attempts": 0, "correct": False,
+                                "points": 0.0, "max_points": a["max_points"], "first_answered": a["created_at"],
+                                "late": bool(a.get("late")), "hand_graded": False, "comment": "", "stale": False}
             g["attempts"] += 1
             g["correct"] = g["correct"] or a["correct"]
+            if a["points"] > g["points"] or a["kind"] == "text":
+                g["late"] = bool(a.get("late"))  # of the answer that counts (a text question: the last)
             g["points"] = max(g["points"], a["points"])
             g["last_answer"] = a["answer"]
             g["last_correct"] = a["correct"]
             g["last_answered"] = a["created_at"]
+            g["last_id"] = a["id"]
+        for k, hg in self.hand_grades_of().items():
+            g = out.get((k[1], k[0], k[2], k[3]))
+            if g is None:
+                continue
+            g.update(hand_graded=True, correct=True, last_correct=True, points=hg["points"],
+                     max_points=hg["max_points"], comment=hg["comment"], stale=hg["answer_id"] != g["last_id"])
         for g in out.values():
             g["student_name"] = names[g["student_id"]]  # the latest name the student gave
         return sorted(out.values(), key=lambda g: (g["worksheet"], g["student_name"].lower(), g["student_id"],
@@ -690,8 +785,9 @@ class ProgressStore:
             st = ws["students"].setdefault(g["student_id"], {"student_id": g["student_id"],
                                                             "name": g["student_name"], "points": 0.0,
                                                             "answered": 0, "correct": 0, "questions": []})
-            st["questions"].append({k: g[k] for k in ("step", "question", "attempts", "correct", "points",
-                                                      "max_points", "last_answer", "last_correct")}
+            st["questions"].append({k: g[k] for k in ("step", "question", "kind", "attempts", "correct", "points",
+                                                      "max_points", "last_answer", "last_correct", "late",
+                                                      "hand_graded", "comment", "stale")}
                                    | {"last_answered": _iso(g["last_answered"])})
             st["points"] += g["points"]
             st["answered"] += 1
@@ -715,8 +811,21 @@ class ProgressStore:
             w.writerow([_csv_safe(g["worksheet"]), _csv_safe(g["student_id"]), _csv_safe(g["student_name"]),
                         _csv_safe(g["step"]), _csv_safe(g["question"]),
                         g["attempts"], yes if g["correct"] else no, num(g["points"]), num(g["max_points"]),
-                        _csv_safe(g["last_answer"]), _iso(g["first_answered"]), _iso(g["last_answered"])])
+                        _csv_safe(g["last_answer"]), _iso(g["first_answered"]), _iso(g["last_answered"]),
+                        yes if g["late"] else no, (yes if g["hand_graded"] else no) if g["kind"] == "text" else "",
+                        _csv_safe(g["comment"])])
         return buf.getvalue()
+
+
+def _migrate(c) -> None:
+    """Add the columns of :data:`MIGRATIONS` an older database lacks (in the tables' transaction)."""
+    insp = sa.inspect(c)
+    for table, column, ddl in MIGRATIONS:
+        have = {col["name"] for col in insp.get_columns(table)}
+        if column not in have:
+            kind = ddl.get(c.dialect.name, ddl["sqlite"])
+            c.execute(sa.text(f"ALTER TABLE {table} ADD COLUMN {column} {kind}"))
+            log.warning("progress database: added column %s.%s", table, column)
 
 
 def _csv_safe(text: str) -> str:

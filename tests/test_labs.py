@@ -49,6 +49,11 @@ def test_questions_answered_right_by_their_own_reference_configuration(sheets, n
                 fb = ws.check(step, qid, q.solution_text(), lang=lang)
                 assert fb.correct and fb.points == q.points, (name, step, qid, fb.message)
             continue
+        if q.kind == "text":  # graded by hand: no expected answer; stored as awaiting the instructor
+            assert cq.expected is None and ws.expected(step, qid) is None
+            fb = ws.check(step, qid, "uma explicação", lang="pt")
+            assert not fb.correct and fb.valid and fb.points == 0 and "aguardando" in fb.message
+            continue
         if q.kind == "choice":
             ans = cq.expected
         else:
@@ -65,8 +70,8 @@ def test_wrong_answers_fail_with_feedback(sheets, name):
     ws = sheets[name]
     for (step, qid), cq in ws.questions.items():
         q = cq.q
-        if q.kind == "controller":
-            continue  # tests/test_law_worksheets.py
+        if q.kind in ("controller", "text"):
+            continue  # tests/test_law_worksheets.py; a text question has no wrong answer (graded by hand)
         if q.kind == "choice":
             wrong = next(c.id for c in q.choices if c.id != cq.expected)
             fb = ws.check(step, qid, wrong, lang="en", attempt=1)

@@ -185,6 +185,13 @@ def _worksheet_questions(settings, sheet: dict) -> list[tuple[str, str, float]]:
     return [(s, q, pts) for (s, q), pts in seen.items()]
 
 
+def grade_url(worksheet: str, student: str, step: str, question: str) -> str:
+    from urllib.parse import urlencode
+
+    return "/instructor/grade?" + urlencode({"worksheet": worksheet, "student": student, "step": step,
+                                             "question": question})
+
+
 def _when(iso: str) -> str:
     """A time the page's script shows in the instructor's own time zone (UTC without it)."""
     return f"<time datetime='{html.escape(iso)}'>{html.escape(iso.replace('T', ' ')[:19])} UTC</time>"
@@ -218,18 +225,30 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]]) -> str:
             if q is None:
                 cells.append("<td class='none' title='sem resposta / not answered'>·</td>")
                 continue
+            late = " <span class='late' title='entregue com atraso / handed in late'>⏰</span>" if q.get("late") else ""
+            if q.get("kind") == "text":  # graded by hand: a link to the grading form
+                link = html.escape(grade_url(w["worksheet"], st["student_id"], s, qid))
+                if q.get("hand_graded"):
+                    cells.append(f"<td class='ok graded'><a href='{link}' title='nota dada; rever / graded; review'>"
+                                 f"✔<small>{q['points']:g}</small></a>{late}</td>")
+                else:
+                    cells.append(f"<td class='pending'><a href='{link}' title='aguardando correção; corrigir /"
+                                 f" awaiting grading; grade it'>✎ corrigir</a>{late}</td>")
+                continue
             bad = not q["correct"] and q["attempts"] >= STRUGGLING
             struggling |= bad
             mark, cls = ("✔", "ok") if q["correct"] else ("✘", "no")
             cells.append(f"<td class='{cls}{' help' if bad else ''}' title='tentativas / attempts: {q['attempts']}'>"
-                         f"{mark}<small>{q['attempts']}</small></td>")
+                         f"{mark}<small>{q['attempts']}</small>{late}</td>")
         help_ = (" <span class='help' title='várias tentativas erradas numa questão / many wrong tries on a"
                  " question'>⚑ precisa de ajuda? / needs help?</span>") if struggling else ""
         grid.append(f"<tr><td class='who'>{who(st)}{help_}</td><td class='score'>{st['points']:g} / {total:g}</td>"
                     f"<td>{st['answered']} / {len(questions)}</td>{''.join(cells)}</tr>")
         for q in st["questions"]:
-            ok = "✔" if q["correct"] else "✘"
-            cls = "ok" if q["correct"] else "no"
+            ok = "✔" if q["correct"] else ("✎" if q.get("kind") == "text" else "✘")
+            cls = "ok" if q["correct"] else ("pending" if q.get("kind") == "text" else "no")
+            if q.get("late"):
+                ok += " <span class='late'>⏰ atrasada / late</span>"
             detail.append(f"<tr class='{cls}'><td>{who(st)}</td><td><code>{html.escape(q['step'])}"
                           f"/{html.escape(q['question'])}</code></td><td class='res'>{ok}</td>"
                           f"<td>{q['attempts']}</td><td>{html.escape(str(q['last_answer']))}</td>"
@@ -289,3 +308,148 @@ def instructor_logout(request: Request):
     resp = RedirectResponse("/instructor", status_code=303)
     resp.delete_cookie(COOKIE, path="/")
     return resp
+
+
+# ---------------------------------------------------------------------------------------------
+# grading a free-text answer by hand
+# ---------------------------------------------------------------------------------------------
+GT = {
+    "pt": {"title": "Corrigir resposta", "back": "voltar ao progresso da turma", "student": "Aluno(a)",
+           "question": "Questão", "answer": "Resposta do aluno", "when": "enviada em", "late": "entregue com atraso",
+           "points": "Nota (de 0 a {max:g})", "comment": "Comentário para o aluno", "save": "Salvar nota",
+           "saved": "Nota salva: o aluno a vê na página do roteiro.", "none": "Este aluno ainda não respondeu esta questão.",
+           "not_text": "Só questões de texto livre (kind = \"text\") são corrigidas à mão.",
+           "range": "A nota vai de 0 a {max:g}.", "origin": "pedido de outro site recusado",
+           "current": "Nota atual: {p:g} / {max:g}", "stale": "o aluno respondeu de novo depois desta nota",
+           "attempts": "tentativas", "history": "respostas anteriores"},
+    "en": {"title": "Grade an answer", "back": "back to the class progress", "student": "Student",
+           "question": "Question", "answer": "The student's answer", "when": "sent", "late": "handed in late",
+           "points": "Points (0 to {max:g})", "comment": "Comment for the student", "save": "Save grade",
+           "saved": "Grade saved: the student sees it on the worksheet page.", "none": "This student has not answered this question yet.",
+           "not_text": "Only free-text questions (kind = \"text\") are graded by hand.",
+           "range": "Points go from 0 to {max:g}.", "origin": "a request from another site was refused",
+           "current": "Current grade: {p:g} / {max:g}", "stale": "the student answered again after this grade",
+           "attempts": "attempts", "history": "earlier answers"},
+}
+
+
+def _ilang(request: Request) -> str:
+    c = request.query_params.get("lang") or request.cookies.get("maglev_lang")
+    return "en" if c == "en" else "pt"
+
+
+def _text_question(request: Request, worksheet: str, step: str, question: str):
+    """The worksheet's question, when it is a free-text one (else None)."""
+    from app.routes.worksheets import get_worksheet
+
+    ws = get_worksheet(request.app.state.settings, worksheet)
+    cq = ws.questions.get((step, question)) if ws is not None else None
+    return cq.q if cq is not None and cq.q.kind == "text" else None
+
+
+def _grade_page(request: Request, progress, worksheet: str, student: str, step: str, question: str,
+                msg: str = "", error: str = "", status: int = 200) -> HTMLResponse:
+    t = GT[_ilang(request)]
+    q = _text_question(request, worksheet, step, question)
+    head = (f"<h1>{t['title']}</h1><p><a href='/instructor'>← {t['back']}</a></p>"
+            + (f"<p class='ok saved'>{html.escape(msg)}</p>" if msg else "")
+            + (f"<p class='error'>{html.escape(error)}</p>" if error else ""))
+    if q is None:
+        return _page(head + f"<p class='error'>{t['not_text']}</p>", 404)
+    try:
+        mine = [a for a in progress.answers_of(student, worksheet) if a["step"] == step and a["question"] == question]
+        grade = progress.hand_grades_of(student, worksheet).get((student, worksheet, step, question))
+        name = progress.student_name(student) or ""
+    except StoreUnavailable as exc:
+        return _page(head + f"<p class='error'>{html.escape(str(exc))}</p>", 503)
+    lang = _ilang(request)
+    prompt = html.escape(q.prompt.get(lang))
+    info = (f"<p><strong>{t['student']}:</strong> {html.escape(name)} <small class='sid'>#{html.escape(student[:6])}"
+            f"</small> · <strong>{t['question']}:</strong> <code>{html.escape(worksheet)} {html.escape(step)}/"
+            f"{html.escape(question)}</code> ({q.points:g} pt)</p><blockquote class='prompt'>{prompt}</blockquote>")
+    if not mine:
+        return _page(head + info + f"<p class='error'>{t['none']}</p>", 404)
+    last = mine[-1]
+    late = f" · <span class='late'>⏰ {t['late']}</span>" if last.get("late") else ""
+    from app.progress import _iso
+
+    body = (f"<h2>{t['answer']}</h2><p><small>{t['when']} {_when(_iso(last['created_at']))} · {len(mine)}"
+            f" {t['attempts']}{late}</small></p><div class='answer-text'>{html.escape(str(last['answer']))}</div>")
+    if len(mine) > 1:
+        older = "".join(f"<li>{_when(_iso(a['created_at']))}: <div class='answer-text'>{html.escape(str(a['answer']))}"
+                        f"</div></li>" for a in mine[:-1])
+        body += f"<details><summary>{t['history']}</summary><ol>{older}</ol></details>"
+    cur = ""
+    if grade is not None:
+        cur = f"<p class='current'>{t['current'].format(p=grade['points'], max=grade['max_points'])}"
+        if grade["answer_id"] != last["id"]:
+            cur += f" · <span class='late'>{t['stale']}</span>"
+        cur += "</p>"
+    pts = "" if grade is None else f"{grade['points']:g}"
+    comment = "" if grade is None else html.escape(grade["comment"])
+    form = (f"{cur}<form method='post' action='/instructor/grade' class='hand-grade-form'>"
+            f"<input type='hidden' name='worksheet' value='{html.escape(worksheet)}'>"
+            f"<input type='hidden' name='student' value='{html.escape(student)}'>"
+            f"<input type='hidden' name='step' value='{html.escape(step)}'>"
+            f"<input type='hidden' name='question' value='{html.escape(question)}'>"
+            f"<label>{t['points'].format(max=q.points)} <input type='number' name='points' min='0' max='{q.points:g}'"
+            f" step='any' required value='{pts}' inputmode='decimal'></label>"
+            f"<label>{t['comment']}<br><textarea name='comment' rows='5' maxlength='4000'>{comment}</textarea></label>"
+            f"<button type='submit'>{t['save']}</button></form>")
+    return _page(head + info + body + form, status)
+
+
+def _instructor_or_login(request: Request) -> HTMLResponse | None:
+    state = instructor_state(request)
+    if state == "disabled":
+        return _page(f"<h1>Professor · Instructor</h1><p class='error'>{DISABLED}</p>", 403)
+    if state != "ok":
+        return _login("token errado / wrong token" if state == "wrong" else "", 403 if state == "wrong" else 401)
+    return None
+
+
+@router.get("/instructor/grade", response_class=HTMLResponse, summary="A free-text answer and the form to grade it")
+def grade_form(request: Request, worksheet: str = Query(..., max_length=120), student: str = Query(..., max_length=64),
+               step: str = Query(..., max_length=120), question: str = Query(..., max_length=120),
+               saved: int = 0, progress=Depends(get_progress)):
+    refused = _instructor_or_login(request)
+    if refused is not None:
+        return refused
+    return _grade_page(request, progress, worksheet, student, step, question,
+                       msg=GT[_ilang(request)]["saved"] if saved else "")
+
+
+@router.post("/instructor/grade", response_class=HTMLResponse, summary="Save a hand grade (points and a comment)",
+             responses=UNAVAILABLE_RESPONSE)
+async def grade_save(request: Request, progress=Depends(get_progress)):
+    """The instructor's login cookie (SameSite=Strict: another site's form does not carry it) or the Bearer
+    token; a browser's ``Origin``, when sent, must be this host. The form's fields: worksheet, student,
+    step, question, points (0 to the question's points), comment."""
+    from app.security import origin_allowed
+
+    refused = _instructor_or_login(request)
+    if refused is not None:
+        return refused
+    t = GT[_ilang(request)]
+    if not origin_allowed(request.headers):
+        return _page(f"<h1>{t['title']}</h1><p class='error'>{t['origin']}</p>", 403)
+    raw = (await request.body())[:64 * 1024].decode("utf-8", "replace")
+    form = {k: v[0] for k, v in parse_qs(raw, keep_blank_values=True).items()}
+    ws_id, student, step, question = (form.get(k, "")[:120] for k in ("worksheet", "student", "step", "question"))
+    q = _text_question(request, ws_id, step, question)
+    if q is None:
+        return _page(f"<h1>{t['title']}</h1><p class='error'>{t['not_text']}</p>", 404)
+    comment = form.get("comment", "").replace("\r\n", "\n")[:4000]
+    try:
+        points = float(form.get("points", "").strip().replace(",", "."))
+    except ValueError:
+        points = float("nan")
+    if not (0 <= points <= q.points):  # also NaN
+        return _grade_page(request, progress, ws_id, student, step, question,
+                           error=t["range"].format(max=q.points), status=422)
+    try:
+        progress.set_hand_grade(student_id=student, worksheet=ws_id, step=step, question=question, points=points,
+                                max_points=q.points, comment=comment)
+    except KeyError:
+        return _grade_page(request, progress, ws_id, student, step, question, status=404)
+    return RedirectResponse(grade_url(ws_id, student, step, question) + "&saved=1", status_code=303)

@@ -19,6 +19,7 @@ import html
 import json
 import re
 import threading
+import time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -125,7 +126,10 @@ T = {
            "Informe seu nome acima antes de responder.", "intro": "Introdução", "step": "Etapa",
            "correct": "Correto", "wrong": "Ainda não",
            "repro_later": "A tabela da fonte aparece aqui quando você acertar as perguntas desta etapa.", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum",
-           "queued": "Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível agora)."},
+           "queued": "Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível agora).",
+           "due": "Prazo de entrega:", "late": "entregue com atraso", "pending": "aguardando correção do professor",
+           "grade": "Nota do professor:", "comment": "Comentário:", "send": "Enviar", "chars": "até {n} caracteres",
+           "no_more": "Você já usou as {n} tentativas permitidas nesta questão; não é possível enviar outra resposta."},
     "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
            "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
            "to_lab": "Open this step in the lab", "check": "Check", "hint": "Hint",
@@ -136,7 +140,10 @@ T = {
            "Give your name above before answering.", "intro": "Introduction", "step": "Step",
            "correct": "Correct", "wrong": "Not yet",
            "repro_later": "The source's table appears here once you have answered this step's questions right.", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none",
-           "queued": "Answer saved; it will reach the instructor shortly (the database is unavailable right now)."},
+           "queued": "Answer saved; it will reach the instructor shortly (the database is unavailable right now).",
+           "due": "Due:", "late": "handed in late", "pending": "awaiting the instructor's grading",
+           "grade": "Instructor's grade:", "comment": "Comment:", "send": "Submit", "chars": "up to {n} characters",
+           "no_more": "You have used the {n} tries allowed on this question; no further answer can be sent."},
 }
 
 
@@ -167,11 +174,48 @@ def _readout_html(q: dict, meas: dict | None, lang: str) -> str:
             f"{html.escape(win)}</p>")
 
 
-def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None = None) -> str:
+def due_text(due, lang: str) -> str:
+    """A deadline in its own time zone, as pt-BR (``20/12/2026 às 23:59 (UTC−03:00)``) or English writes it."""
+    off = due.utcoffset()
+    mins = int(off.total_seconds() // 60) if off is not None else 0
+    zone = "UTC" if mins == 0 else f"UTC{'+' if mins > 0 else '−'}{abs(mins) // 60:02d}:{abs(mins) % 60:02d}"
+    if lang == "pt":
+        return f"{due:%d/%m/%Y} às {due:%H:%M} ({zone})"
+    return f"{due:%Y-%m-%d} at {due:%H:%M} ({zone})"
+
+
+def _mine_html(q: dict, mine: dict | None, lang: str) -> str:
+    """The student's own state of a question, server-rendered (escaped): late, and a hand grade with its comment."""
+    if not mine:
+        return ""
+    t = T[lang]
+    out = ""
+    g = mine.get("grade")
+    if q["kind"] == "text" and g is not None:
+        stale = "" if g["answer_id"] == mine.get("id") else f" <small>({html.escape(t['pending'])})</small>"
+        comment = (f"<p class='hand-comment'><strong>{t['comment']}</strong> <span class='comment-text'>"
+                   f"{html.escape(g['comment'])}</span></p>") if g.get("comment") else ""
+        out += (f"<div class='hand-grade' data-answer-id='{int(g['answer_id'])}'><p><strong>{t['grade']}</strong> "
+                f"<span class='hand-points'>{g['points']:g} / {g['max_points']:g}</span>{stale}</p>{comment}</div>")
+    elif q["kind"] == "text":
+        out += f"<p class='hand-pending'>✎ {t['pending']}</p>"
+    if mine.get("late"):
+        out += f"<p class='late-mark'>⏰ {t['late']}</p>"
+    return out
+
+
+def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None = None,
+                   mine: dict | None = None) -> str:
     t = T[lang]
     qid = html.escape(q["id"])
     name = f"a-{html.escape(step)}-{qid}"
-    if q["kind"] == "controller":
+    if q["kind"] == "text":  # free text graded by hand; the student's own text put back escaped
+        n = int(q.get("max_length") or 4000)
+        text = html.escape((mine or {}).get("answer") or "")
+        box = (f"<label class='free'><span class='sr'>{t['answer']}</span><textarea name='{name}' rows='6' cols='60'"
+               f" maxlength='{n}' class='free-text' placeholder='{html.escape(t['chars'].format(n=n))}'>{text}"
+               f"</textarea></label>")
+    elif q["kind"] == "controller":
         crit = "".join(f"<li>{html.escape(c)}</li>" for c in q.get("criteria") or [])
         box = (f"<div class='law'><p class='criteria-h'>{t['criteria']}</p><ul class='criteria'>{crit}</ul>"
                f"<label><span class='sr'>{t['law']}</span><textarea name='{name}' rows='14' cols='60' spellcheck='false'"
@@ -188,13 +232,15 @@ def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None 
     readout = _readout_html(q, meas, lang)
     hint = (f"<button type='button' class='hint-btn' data-n='0' data-max='{q['n_hints']}'>{t['hint']}</button>"
             if q.get("n_hints") else "")
+    pts = f"<span class='q-points'>({q['points']:g} pt)</span>" if q["kind"] == "text" else ""
     return (f"<form class='question' data-step='{html.escape(step)}' data-question='{qid}' data-kind='{q['kind']}'>"
-            f"<div class='prompt'>{render_text(q['prompt'])}</div>{readout}<div class='answer-row'>{box}"
-            f"<button type='submit' class='check-btn'>{t['check']}</button>{hint}</div>"
-            f"<div class='hints'></div><div class='feedback' aria-live='polite'></div></form>")
+            f"<div class='prompt'>{render_text(q['prompt'])}{pts}</div>{readout}<div class='answer-row'>{box}"
+            f"<button type='submit' class='check-btn'>{t['send'] if q['kind'] == 'text' else t['check']}</button>{hint}"
+            f"</div><div class='hints'></div><div class='feedback' aria-live='polite'></div>"
+            f"<div class='mine'>{_mine_html(q, mine, lang)}</div></form>")
 
 
-def _step_html(ws, ws_id: str, n: int, s: dict, lang: str) -> str:
+def _step_html(ws, ws_id: str, n: int, s: dict, lang: str, mine: dict | None = None) -> str:
     t = T[lang]
     sid = html.escape(s["id"])
     do = "".join(f"<li><label><input type='checkbox'> {render_plain(d)}</label></li>" for d in s.get("do") or [])
@@ -215,7 +261,8 @@ def _step_html(ws, ws_id: str, n: int, s: dict, lang: str) -> str:
         else:
             repro = (f"<details class='repro-box' open><summary>{t['reproduce']}</summary>"
                      f"{_reproduction_html(ws, s['id'], lang)}</details>")
-    qs = "".join(_question_html(ws_id, s["id"], q, lang, ws.measurement(s["id"], q["id"])) for q in s["questions"])
+    qs = "".join(_question_html(ws_id, s["id"], q, lang, ws.measurement(s["id"], q["id"]),
+                                (mine or {}).get((s["id"], q["id"]))) for q in s["questions"])
     return (f"<section class='step' id='step-{sid}' data-step='{sid}'><h2><span class='n'>{n}</span> "
             f"{html.escape(s['title'] or s['id'])}</h2><div class='md'>{render_text(s['text'])}</div>{do_html}"
             f"<p><button type='button' class='to-lab' data-step='{sid}'>{t['to_lab']}</button></p>{sets_html}"
@@ -229,25 +276,29 @@ def _reproduction_html(ws, step: str, lang: str) -> str:
         return f"<p class='error'>{html.escape(str(exc))}</p>"
 
 
-def worksheet_page(ws, lang: str) -> str:
+def worksheet_page(ws, lang: str, mine: dict | None = None) -> str:
+    """The page; ``mine``: the student's own state per (step, question) (last answer, late, hand grade)."""
     t = T[lang]
     j = ws.to_json(lang)
     other = "en" if lang == "pt" else "pt"
     wid = html.escape(j["id"])
-    steps = "".join(_step_html(ws, j["id"], i + 1, s, lang) for i, s in enumerate(j["steps"]))
+    steps = "".join(_step_html(ws, j["id"], i + 1, s, lang, mine) for i, s in enumerate(j["steps"]))
+    due = ws.header.due
+    due_html = (f"<p class='due'>{t['due']} <time datetime='{html.escape(due.isoformat())}'>"
+                f"{html.escape(due_text(due, lang))}</time></p>") if due is not None else ""
     first = html.escape(j["steps"][0]["id"]) if j["steps"] else ""
     first_title = html.escape(f"1 {j['steps'][0]['title'] or ''}") if j["steps"] else ""
     meta = " · ".join(html.escape(str(x)) for x in (j.get("source"), j.get("section")) if x)
     summary = f"<p class='summary'>{html.escape(j['summary'])}</p>" if j.get("summary") else ""
     strings = html.escape(json.dumps({k: t[k] for k in ("no_hint", "need_name", "correct", "wrong", "sent",
-                                                        "attempts", "attempt1", "hello", "change", "queued")}, ensure_ascii=False))
+                                                        "attempts", "attempt1", "hello", "change", "queued", "late", "pending")}, ensure_ascii=False))
     return f"""<!doctype html><html lang="{'pt-BR' if lang == 'pt' else 'en'}"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>{html.escape(j['title'])} — Maglev Lab</title>
 <link rel="stylesheet" href="/static/worksheet.css"></head>
 <body class="worksheet" data-worksheet="{wid}" data-lang="{lang}" data-first-step="{first}" data-strings="{strings}">
 <div class="ws-grid"><article class="ws-text">
 <nav class="top"><a href="/?lang={lang}">{t['home']}</a> · <a href="/worksheet/{wid}?lang={other}">{t['other']}</a></nav>
-<header><h1>{html.escape(j['title'])}</h1><p class="meta">{meta} · <code>{html.escape(j['preset'])}</code></p>{summary}
+<header><h1>{html.escape(j['title'])}</h1><p class="meta">{meta} · <code>{html.escape(j['preset'])}</code></p>{summary}{due_html}
 <div id="student" class="student">
 <form id="name-form" hidden><label>{t['name_q']} <input id="student-name" name="name" maxlength="80" required
  autocomplete="name"></label> <button type="submit">{t['name_save']}</button></form>
@@ -272,12 +323,35 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     if ws is None:
         return HTMLResponse(f"<p>{html.escape(ws_id)}: no such worksheet</p><p><a href='/'>Maglev Lab</a></p>",
                             status_code=404)
-    resp = HTMLResponse(worksheet_page(ws, lg), headers={"Cache-Control": "no-cache"})
+    resp = HTMLResponse(worksheet_page(ws, lg, _mine(request, ws)), headers={"Cache-Control": "no-cache"})
     if lang in ("pt", "en"):
         resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
     if student_of(request) is None:
         _set_student_cookie(resp, new_student_id())
     return resp
+
+
+def _mine(request: Request, ws) -> dict | None:
+    """The student's own last answers and hand grades, for the page (None: no student yet, or a database away:
+    the page still opens, and its script asks again)."""
+    student = student_of(request)
+    if student is None:
+        return None
+    from app.progress import StoreUnavailable
+
+    progress = request.app.state.progress
+    try:
+        rows = progress.answers_of(student, ws.id)
+        grades = progress.hand_grades_of(student, ws.id)
+    except StoreUnavailable:
+        return None
+    mine: dict = {}
+    for a in rows:
+        mine[(a["step"], a["question"])] = {"id": a["id"], "answer": a["answer"], "late": bool(a.get("late"))}
+    for (_s, _w, step, q), g in grades.items():
+        if (step, q) in mine:
+            mine[(step, q)]["grade"] = g
+    return mine
 
 
 @router.get("/worksheet/{ws_id}/lab", summary="Open a live session with a worksheet step's settings (redirect)")
@@ -406,7 +480,11 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
         if body.step not in {s.id for s in ws.header.steps}:
             return field_error("step", f"worksheet {ws_id} has no step '{body.step}'")
         return field_error("question", f"step '{body.step}' has no question '{body.question}'")
-    if cq.q.kind != "controller" and isinstance(body.answer, str) and len(body.answer) > 200:
+    if cq.q.kind == "text":
+        if len(str(body.answer)) > cq.q.max_length:
+            return field_error("answer", f"a resposta tem no máximo {cq.q.max_length} caracteres / an answer to this"
+                                         f" question is at most {cq.q.max_length} characters")
+    elif cq.q.kind != "controller" and isinstance(body.answer, str) and len(body.answer) > 200:
         return field_error("answer", "an answer to this question is a number or a choice: at most 200 characters")
     student = student_of(request)
     new_student = student is None
@@ -419,6 +497,12 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
         name = None if new_student else progress.student_name(student)
         if not name:
             return field_error("name", "give your name once (the instructor sees it with your answers)")
+    limit = ws.attempts_allowed(cq.q)
+    if limit is not None:  # the author's attempts: refused with 409 once used up (a state, not a rate)
+        used = progress.tries_counted(student, ws.id, body.step, body.question, every=cq.q.kind == "text")
+        if used >= limit:
+            return JSONResponse(status_code=409, content={"detail": T[body.lang]["no_more"].format(n=limit),
+                                                          "attempts_allowed": limit, "attempts_used": used})
     attempt = progress.attempts(student, ws.id, body.step, body.question) + 1
     from maglev.labs import AnswerError
 
@@ -448,18 +532,22 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
     except AnswerError as exc:
         return JSONResponse(status_code=409, content={"detail": f"this question cannot be checked now: {exc}"})
     out = fb.to_json(reveal=False)
+    late = ws.is_late(time.time())  # stored and marked, not refused
     # saved in the database, or queued (fsynced in the spool) while it is away: the feedback either way
     stored = progress.record(student_id=student, student_name=name, session=body.session, worksheet=ws.id,
                              digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
                              answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
-                             attempt=attempt, lang=body.lang)
+                             attempt=attempt, lang=body.lang, late=late)
     if fb.correct and body.session and cq.q.lab == "conceal":
         _reveal_if_done(request, ws, body, student, progress)
     shown = jsonable(fb.to_student())
     for k in ("hint", "explain"):  # math rendered as in the prompts (MathML), not raw LaTeX
         if shown.get(k):
             shown[f"{k}_html"] = render_plain(shown[k])
-    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": shown, "stored": stored.status})
+    if cq.q.kind == "text":
+        shown["pending"] = True  # awaiting the instructor's grade
+    resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": shown, "stored": stored.status,
+                         "late": late})
     if new_student:
         _set_student_cookie(resp, student)
     return resp
@@ -546,8 +634,15 @@ def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings)
     if student is None:
         return {"student": None, "answers": []}
     # a 503 while the database is away; queued answers come last with "stored": "queued"
-    return {"student": {"name": progress.student_name(student)},
-            "answers": [jsonable(a) for a in progress.answers_of(student, ws.id)]}
+    grades = progress.hand_grades_of(student, ws.id)
+    hand = {g["answer_id"]: g for g in grades.values()}
+    rows = []
+    for a in progress.answers_of(student, ws.id):
+        g = hand.get(a["id"]) if a["id"] is not None else None
+        if g is not None:  # a free-text answer graded by hand: its points and the instructor's comment
+            a = a | {"hand_grade": {"points": g["points"], "max_points": g["max_points"], "comment": g["comment"]}}
+        rows.append(jsonable(a))
+    return {"student": {"name": progress.student_name(student)}, "answers": rows}
 
 
 @router.get("/api/worksheets/{ws_id}/reproduction", summary="A step's reproduction of the source, once its questions are answered",

@@ -30,5 +30,5 @@
     } catch (e) { /* the next period tries again */ }
   }
   localTimes(document);
-  if (!document.querySelector("form.login")) setInterval(refresh, PERIOD_MS);  // the class page, not the login
+  if (!document.querySelector("form.login, form.hand-grade-form")) setInterval(refresh, PERIOD_MS);  // the class page, not the login
 })();

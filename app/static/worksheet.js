@@ -65,12 +65,14 @@
   function formOf(step, q) {
     return document.querySelector(`form.question[data-step="${CSS.escape(step)}"][data-question="${CSS.escape(q)}"]`);
   }
-  function showFeedback(f, fb, attempt, stored) {
+  function showFeedback(f, fb, attempt, stored, late) {
     const box = f.querySelector(".feedback");
     box.className = "feedback " + (fb.correct ? "ok" : (fb.valid === false ? "invalid" : "no"));
     box.textContent = "";
+    const pending = f.dataset.kind === "text";  // graded by hand: neither right nor wrong here
+    if (pending) box.className = "feedback pending";
     const head = document.createElement("strong");
-    head.textContent = fb.correct ? "✔ " : "✘ ";
+    head.textContent = pending ? "✎ " : (fb.correct ? "✔ " : "✘ ");
     box.appendChild(head);
     box.appendChild(document.createTextNode(fb.message || ""));
     if (fb.hint && !fb.correct) {
@@ -87,6 +89,10 @@
       const a = document.createElement("small"); a.className = "attempts";
       a.textContent = " (" + (attempt === 1 ? S.attempt1 : S.attempts.replace("{n}", attempt)) + ")";
       box.appendChild(a);
+    }
+    if (late) {  // after the worksheet's due: stored, and marked
+      const l = document.createElement("div"); l.className = "late-mark"; l.textContent = "⏰ " + S.late;
+      box.appendChild(l);
     }
     if (stored === "queued") {  // checked, fsynced on the server; the database takes it when it is back
       const q = document.createElement("div"); q.className = "queued"; q.textContent = "⏳ " + S.queued;
@@ -114,7 +120,7 @@
       const c = f.querySelector("input[type=radio]:checked");
       return c ? c.value : "";
     }
-    if (f.dataset.kind === "controller") return f.querySelector("textarea").value;
+    if (f.dataset.kind === "controller" || f.dataset.kind === "text") return f.querySelector("textarea").value;
     return f.querySelector("input[type=text]").value.trim();
   }
   document.querySelectorAll("form.question").forEach((f) => {
@@ -137,7 +143,9 @@
                                            : (d || r.statusText);
         return;
       }
-      showFeedback(f, data.feedback, data.attempt, data.stored);
+      const mine = f.querySelector(".mine");
+      if (mine) mine.textContent = "";  // the server's earlier state (a grade of an older text) is superseded
+      showFeedback(f, data.feedback, data.attempt, data.stored, data.late);
     });
     const hb = f.querySelector(".hint-btn");
     if (hb) hb.addEventListener("click", async () => {
@@ -169,12 +177,14 @@
         if (f.dataset.kind === "choice") {
           const c = f.querySelector(`input[type=radio][value="${CSS.escape(a.answer)}"]`);
           if (c) c.checked = true;
-        } else if (f.dataset.kind === "controller") {
+        } else if (f.dataset.kind === "controller" || f.dataset.kind === "text") {
           f.querySelector("textarea").value = a.answer;
         } else {
           f.querySelector("input[type=text]").value = a.answer;
         }
-        showFeedback(f, a, a.attempt, a.stored);
+        // a text question's grade (or its waiting) and a late mark are on the page already (server-rendered)
+        if (f.dataset.kind === "text" && f.querySelector(".mine").childElementCount) return;
+        showFeedback(f, a, a.attempt, a.stored, a.late && !f.querySelector(".mine .late-mark"));
       });
     });
 })();

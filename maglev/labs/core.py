@@ -155,6 +155,8 @@ _MSG = {
     "tol": {"pt": " (tolerância: {tol})", "en": " (tolerance: {tol})"},
     "choice_no": {"pt": "Não é esta a alternativa.", "en": "That is not the right option."},
     "choice_bad": {"pt": "Alternativa desconhecida: {g}. Alternativas: {ids}.", "en": "Unknown option: {g}. Options: {ids}."},
+    "text_pending": {"pt": "Resposta recebida: aguardando a correção do professor.",
+                     "en": "Answer received: awaiting the instructor's grading."},
     "nan": {"pt": "Não foi possível ler um número: {e}", "en": "Could not read a number: {e}"},
 }
 
@@ -258,6 +260,9 @@ class Worksheet:
             for i, q in enumerate(s.questions):
                 cq = ComputedQuestion(step=s.id, q=q)
                 si = self.header.steps.index(s)
+                if q.kind == "text":  # graded by hand in /instructor: no expected answer
+                    self.questions[(s.id, q.id)] = cq
+                    continue
                 if q.kind == "controller":  # graded by running the student's law: nothing to compute now
                     from maglev.labs.controller import check_criteria
 
@@ -300,7 +305,7 @@ class Worksheet:
     def expected(self, step: str, question: str, extra: dict | None = None) -> Any:
         """The expected answer; with ``extra`` overrides (e.g. the student's live settings) it is recomputed."""
         cq = self.questions[(step, question)]
-        if cq.q.kind == "controller":
+        if cq.q.kind in ("controller", "text"):
             return None  # a law is graded by its run, against criteria: there is no one expected answer
         if not extra:
             if cq.error:
@@ -335,6 +340,8 @@ class Worksheet:
             hs = q.hints.get(lang)
             hint = hs[min(max(attempt, 1), len(hs)) - 1] if hs else None
         explain = q.explain.get(lang) if q.explain else None
+        if q.kind == "text":  # stored for the instructor, who grades it by hand: neither right nor wrong yet
+            return Feedback(question, q.kind, False, str(answer), None, message=_MSG["text_pending"][lang])
         if q.kind == "controller":
             from maglev.labs.controller import grade
 
@@ -399,6 +406,14 @@ class Worksheet:
         if e != 0:
             msg += _MSG["tol"][lang].format(tol=tol_txt)
         return Feedback(question, q.kind, False, v, e, rel, direction, factor, msg, hint, None, 0.0)
+
+    def attempts_allowed(self, q: Question) -> int | None:
+        """Wrong tries allowed on a question (submissions for a text question): its own, else the worksheet's."""
+        return q.attempts if q.attempts is not None else self.header.attempts
+
+    def is_late(self, when: float) -> bool:
+        """True for an answer given (unix time ``when``) after the worksheet's ``due``."""
+        return self.header.due is not None and when > self.header.due.timestamp()
 
     # -- measurements in the student's own session -------------------------------------------
     def measurement(self, step: str, question: str) -> dict | None:
@@ -466,6 +481,9 @@ class Worksheet:
 
                     item.update(output=q.output, starter=q.starter,
                                 criteria=[criterion_label(c, lang) for c in q.criteria])
+                if q.kind == "text":
+                    item["max_length"] = q.max_length
+                item["attempts"] = self.attempts_allowed(q)
                 if answers and q.kind == "controller":
                     item["solution"] = q.solution_text()
                 if answers and cq is not None:
@@ -481,6 +499,7 @@ class Worksheet:
         return {"id": h.id, "lang": lang, "title": h.title.get(lang), "source": h.source, "section": h.section,
                 "preset": h.preset, "open": list(h.open), "locked": list(h.locked), "set": dict(h.set),
                 "summary": h.summary.get(lang) if h.summary else None,
+                "due": h.due.isoformat() if h.due else None,
                 "intro": txt(self.text("intro", lang)), "steps": steps, "digest": self.digest,
                 "file": self.path.name}
 

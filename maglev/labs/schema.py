@@ -24,7 +24,7 @@ A worksheet file ``labs/NAME.md``::
 
     [[steps.questions]]
     id = "direction"
-    kind = "number"            # number | choice | measure | controller (the student writes a law)
+    kind = "number"            # number | choice | measure | controller (the student writes a law) | text (graded by hand)
     prompt.pt = '...$i_e$...'  # LaTeX is kept verbatim: use single quotes for text with backslashes
     prompt.en = '...'
     unit = "A"
@@ -51,11 +51,13 @@ from __future__ import annotations
 
 import re
 import tomllib
+from datetime import datetime
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 LANGS = ("pt", "en")
+TEXT_MAX = 4000  #: the longest answer to a free-text question (kind = "text"), in characters
 ID_RE = r"^[a-z0-9][a-z0-9_-]{0,63}$"
 
 
@@ -194,7 +196,7 @@ class Criterion(_M):
 
 class Question(_M):
     id: str = Field(pattern=ID_RE)
-    kind: Literal["number", "choice", "measure", "controller"]
+    kind: Literal["number", "choice", "measure", "controller", "text"]
     prompt: Text
     unit: str = ""
     tolerance: float | None = Field(None, gt=0, le=10, description="relative tolerance (default 0.02; measure 0.10)")
@@ -215,6 +217,8 @@ class Question(_M):
     starter: str = Field("", max_length=10_000, description="controller: the text the editor starts with")
     solution: str = Field("", max_length=10_000, description="controller: a law that passes (never shown to a"
                           " student; labs check runs it): its text, or 'shipped:NAME' for maglev/laws/NAME.law")
+    max_length: int = Field(TEXT_MAX, ge=1, le=TEXT_MAX, description="text: the longest answer accepted (characters)")
+    attempts: int | None = Field(None, ge=1, le=100, description="wrong tries allowed (text: submissions); then refused")
 
     def solution_text(self) -> str:
         """The solution's law text (a shipped law by name, or the text itself)."""
@@ -226,6 +230,10 @@ class Question(_M):
 
     @model_validator(mode="after")
     def _consistent(self):
+        if self.kind == "text":  # free text, graded by hand in /instructor: nothing to compute or compare
+            if self.answer is not None or self.choices or self.pick or self.criteria:
+                raise ValueError("a text question is graded by hand: no answer, choices, pick or criteria")
+            return self
         if self.kind == "controller":
             if not self.criteria:
                 raise ValueError("a controller question needs criteria = [ { ... } ]")
@@ -292,7 +300,18 @@ class Header(_M):
     set: dict[str, Any] = Field(default_factory=dict)
     duration: float | None = Field(None, gt=0, le=60, description="simulated time of the answer runs (default: preset's)")
     summary: Text | None = None
+    due: datetime | None = Field(None, description="deadline, with its UTC offset (2026-12-20T23:59:00-03:00):"
+                                 " later answers are stored and marked late")
+    attempts: int | None = Field(None, ge=1, le=100, description="wrong tries allowed per question (a question's"
+                                 " own attempts wins)")
     steps: list[Step] = Field(min_length=1)
+
+    @field_validator("due")
+    @classmethod
+    def _due_has_offset(cls, v):
+        if v is not None and v.tzinfo is None:
+            raise ValueError("due needs its UTC offset, e.g. due = 2026-12-20T23:59:00-03:00")
+        return v
 
     @field_validator("set", mode="before")
     @classmethod
