@@ -55,7 +55,8 @@ def test_student_writes_instructor_grades_student_sees_the_grade(browser, tmp_pa
         row = ip.locator("table.class-grid tr", has_text="Ana Teste")
         row.wait_for()
         ip.screenshot(path=str(ARTIFACTS / "hand-grading-instructor-grid.png"), full_page=True)
-        row.get_by_role("link", name="✎ corrigir").click()
+        assert row.get_by_role("link", name="✎ corrigir").count() == 1  # in the grid, and listed above it
+        ip.locator(".waiting", has_text="aguardando correção").get_by_role("link", name="✎ corrigir / grade").click()
         ip.locator(".answer-text").wait_for()
         assert ip.locator(".answer-text").inner_text() == TEXT  # the student's text as written, "<para baixo>" too
         ip.get_by_label("Nota (de 0 a 2)").fill("1.5")
@@ -66,6 +67,7 @@ def test_student_writes_instructor_grades_student_sees_the_grade(browser, tmp_pa
         assert "1.5 / 2" in ip.locator(".current").inner_text()
         ip.goto(f"{srv.base}/instructor")
         ip.locator("table.class-grid td.graded").wait_for()
+        assert ip.locator(".waiting").count() == 0
         assert "1.5 / " in ip.locator("table.class-grid tr", has_text="Ana Teste").locator("td.score").inner_text()
 
         # the student reloads: the grade and the comment beside the question

@@ -216,8 +216,13 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]]) -> str:
 
     head = "".join(f"<th title='{html.escape(s)}/{html.escape(q)} ({pts:g} pt)'><code>{html.escape(s)}/"
                    f"{html.escape(q)}</code></th>" for s, q, pts in questions)
-    grid, detail = [], []
+    grid, detail, waiting = [], [], []
     for st in w["students"]:
+        for q in st["questions"]:  # free-text answers not graded yet: listed above the grid, each a link
+            if q.get("kind") == "text" and (not q.get("hand_graded") or q.get("stale")):
+                link = html.escape(grade_url(w["worksheet"], st["student_id"], q["step"], q["question"]))
+                waiting.append(f"<li>{who(st)} · <code>{html.escape(q['step'])}/{html.escape(q['question'])}</code>"
+                               f" <a href='{link}'>✎ corrigir / grade</a></li>")
         by = {(q["step"], q["question"]): q for q in st["questions"]}
         cells, struggling = [], False
         for s, qid, _pts in questions:
@@ -255,6 +260,8 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]]) -> str:
                           f"<td>{q['points']:g} / {q['max_points']:g}</td><td>{_when(q['last_answered'])}</td></tr>")
     return (f"<section class='sheet' data-worksheet='{wid}'><h2><a href='/worksheet/{wid}'>{wid}</a> "
             f"<small>{len(w['students'])} aluno(s) / student(s) · {total:g} pontos / points</small></h2>"
+            + (f"<div class='waiting'><p>{len(waiting)} resposta(s) de texto aguardando correção / text answer(s)"
+               f" awaiting grading:</p><ul>{''.join(waiting)}</ul></div>" if waiting else "") +
             "<div class='table-wrap'><table class='class-grid'><thead><tr><th>aluno/student</th>"
             f"<th>pontos/points</th><th>respondidas/answered</th>{head}</tr></thead>"
             f"<tbody>{''.join(grid)}</tbody></table></div>"
@@ -321,7 +328,7 @@ GT = {
            "not_text": "Só questões de texto livre (kind = \"text\") são corrigidas à mão.",
            "range": "A nota vai de 0 a {max:g}.", "origin": "pedido de outro site recusado",
            "current": "Nota atual: {p:g} / {max:g}", "stale": "o aluno respondeu de novo depois desta nota",
-           "attempts": "tentativas", "history": "respostas anteriores"},
+           "attempts": "envio(s)", "history": "respostas anteriores"},
     "en": {"title": "Grade an answer", "back": "back to the class progress", "student": "Student",
            "question": "Question", "answer": "The student's answer", "when": "sent", "late": "handed in late",
            "points": "Points (0 to {max:g})", "comment": "Comment for the student", "save": "Save grade",
@@ -329,7 +336,7 @@ GT = {
            "not_text": "Only free-text questions (kind = \"text\") are graded by hand.",
            "range": "Points go from 0 to {max:g}.", "origin": "a request from another site was refused",
            "current": "Current grade: {p:g} / {max:g}", "stale": "the student answered again after this grade",
-           "attempts": "attempts", "history": "earlier answers"},
+           "attempts": "submission(s)", "history": "earlier answers"},
 }
 
 
