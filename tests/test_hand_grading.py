@@ -128,11 +128,11 @@ def test_the_grading_route_is_the_instructors_only(app):
     assert "Points (0 to 3)" in en and "Save grade" in en
 
 
-def test_an_older_database_gains_the_new_column_in_place(tmp_path):
-    from app.progress import ProgressStore, answers
+def _older_database_gains_the_column(url: str) -> None:
+    """An ``answers`` table made before ``late`` existed, one answer in it: the store adds the column in place."""
+    from app.progress import ProgressStore, answers, make_engine
 
-    db = tmp_path / "old.db"
-    eng = sa.create_engine(f"sqlite:///{db}")
+    eng = make_engine(url)
     old = sa.MetaData()
     sa.Table("answers", old, *[sa.Column(c.name, c.type, primary_key=c.primary_key, nullable=c.nullable)
                                for c in answers.columns if c.name != "late"])
@@ -140,9 +140,9 @@ def test_an_older_database_gains_the_new_column_in_place(tmp_path):
     with eng.begin() as c:
         c.execute(sa.text("INSERT INTO answers (student_id, student_name, worksheet, step, question, kind, answer,"
                           " correct, valid, points, max_points, attempt, lang, message, created_at) VALUES"
-                          " ('s1', 'Ana', 'w', 'p', 'q', 'number', '1', 1, 1, 1, 1, 1, 'pt', 'ok', 1.0)"))
+                          " ('s1', 'Ana', 'w', 'p', 'q', 'number', '1', true, true, 1, 1, 1, 'pt', 'ok', 1.0)"))
     eng.dispose()
-    store = ProgressStore(f"sqlite:///{db}")
+    store = ProgressStore(url, spool=None)
     try:
         store.record(student_id="s1", student_name="Ana", session=None, worksheet="w", digest=None, step="p",
                      question="t", kind="text", answer="texto", feedback={"correct": False}, expected=None,
@@ -155,4 +155,18 @@ def test_an_older_database_gains_the_new_column_in_place(tmp_path):
         assert by["t"]["hand_graded"] and by["t"]["points"] == 1 and by["t"]["late"] and not by["q"]["late"]
     finally:
         store.close()
-    assert "late" in {c["name"] for c in sa.inspect(sa.create_engine(f"sqlite:///{db}")).get_columns("answers")}
+    eng = make_engine(url)
+    assert "late" in {c["name"] for c in sa.inspect(eng).get_columns("answers")}
+    eng.dispose()
+
+
+def test_an_older_database_gains_the_new_column_in_place(tmp_path):
+    _older_database_gains_the_column(f"sqlite:///{tmp_path / 'old.db'}")
+
+
+def test_an_older_postgres_database_gains_the_new_column_in_place(tmp_path, monkeypatch):
+    from tests.pgcluster import pg_cluster  # skips when there is no PostgreSQL
+
+    monkeypatch.chdir(tmp_path)  # the spool of a PostgreSQL store: ./maglev-answer-spool.jsonl
+    with pg_cluster() as pg:
+        _older_database_gains_the_column(pg.url)

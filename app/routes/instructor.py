@@ -459,4 +459,6 @@ async def grade_save(request: Request, progress=Depends(get_progress)):
                                 max_points=q.points, comment=comment)
     except KeyError:
         return _grade_page(request, progress, ws_id, student, step, question, status=404)
+    except StoreUnavailable as exc:  # not queued: the instructor saves again when the database is back
+        return _page(f"<h1>{t['title']}</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
     return RedirectResponse(grade_url(ws_id, student, step, question) + "&saved=1", status_code=303)

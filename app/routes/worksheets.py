@@ -499,7 +499,12 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
             return field_error("name", "give your name once (the instructor sees it with your answers)")
     limit = ws.attempts_allowed(cq.q)
     if limit is not None:  # the author's attempts: refused with 409 once used up (a state, not a rate)
-        used = progress.tries_counted(student, ws.id, body.step, body.question, every=cq.q.kind == "text")
+        from app.progress import StoreUnavailable
+
+        try:
+            used = progress.tries_counted(student, ws.id, body.step, body.question, every=cq.q.kind == "text")
+        except StoreUnavailable:  # the database away: the answer is queued, not refused on a count unknown
+            used = 0
         if used >= limit:
             return JSONResponse(status_code=409, content={"detail": T[body.lang]["no_more"].format(n=limit),
                                                           "attempts_allowed": limit, "attempts_used": used})
