@@ -67,7 +67,7 @@ def test_student_text_graded_by_hand_with_a_comment_the_student_sees(app):
 
     # the student reloads: the grade and the comment beside the question, escaped
     page = student.get(f"/worksheet/{WS}").text
-    assert "Nota do professor:" in page and "2.5 / 3" in page
+    assert "Nota do professor:" in page and "2,5 / 3" in page  # a decimal comma in pt-BR
     assert "Boa ideia, mas faltou citar a eq. 60." in page
     assert "<img src=x" not in page and "&lt;img src=x onerror=alert(1)&gt;" in page
     mine = student.get(f"/api/worksheets/{WS}/answers").json()["answers"]

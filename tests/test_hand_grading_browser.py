@@ -75,7 +75,7 @@ def test_student_writes_instructor_grades_student_sees_the_grade(browser, tmp_pa
         f = page.locator(f"form.question[data-step='{STEP}'][data-question='{Q}']")
         grade = f.locator(".hand-grade")
         grade.wait_for()
-        assert "1.5 / 2" in grade.inner_text() and COMMENT in grade.inner_text()
+        assert "1,5 / 2" in grade.inner_text() and COMMENT in grade.inner_text()
         assert f.locator("textarea").input_value() == TEXT
         f.scroll_into_view_if_needed()
         page.screenshot(path=str(ARTIFACTS / "hand-grading-student-graded.png"))

@@ -184,6 +184,10 @@ def due_text(due, lang: str) -> str:
     return f"{due:%Y-%m-%d} at {due:%H:%M} ({zone})"
 
 
+def _num(v: float, lang: str) -> str:
+    return f"{v:g}".replace(".", ",") if lang == "pt" else f"{v:g}"
+
+
 def _mine_html(q: dict, mine: dict | None, lang: str) -> str:
     """The student's own state of a question, server-rendered (escaped): late, and a hand grade with its comment."""
     if not mine:
@@ -196,7 +200,8 @@ def _mine_html(q: dict, mine: dict | None, lang: str) -> str:
         comment = (f"<p class='hand-comment'><strong>{t['comment']}</strong> <span class='comment-text'>"
                    f"{html.escape(g['comment'])}</span></p>") if g.get("comment") else ""
         out += (f"<div class='hand-grade' data-answer-id='{int(g['answer_id'])}'><p><strong>{t['grade']}</strong> "
-                f"<span class='hand-points'>{g['points']:g} / {g['max_points']:g}</span>{stale}</p>{comment}</div>")
+                f"<span class='hand-points'>{_num(g['points'], lang)} / {_num(g['max_points'], lang)}</span>{stale}</p>"
+                f"{comment}</div>")
     elif q["kind"] == "text":
         out += f"<p class='hand-pending'>✎ {t['pending']}</p>"
     if mine.get("late"):
@@ -232,7 +237,7 @@ def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None 
     readout = _readout_html(q, meas, lang)
     hint = (f"<button type='button' class='hint-btn' data-n='0' data-max='{q['n_hints']}'>{t['hint']}</button>"
             if q.get("n_hints") else "")
-    pts = f"<span class='q-points'>({q['points']:g} pt)</span>" if q["kind"] == "text" else ""
+    pts = f"<p class='q-points'>({_num(q['points'], lang)} pt)</p>" if q["kind"] == "text" else ""
     return (f"<form class='question' data-step='{html.escape(step)}' data-question='{qid}' data-kind='{q['kind']}'>"
             f"<div class='prompt'>{render_text(q['prompt'])}{pts}</div>{readout}<div class='answer-row'>{box}"
             f"<button type='submit' class='check-btn'>{t['send'] if q['kind'] == 'text' else t['check']}</button>{hint}"
