@@ -20,11 +20,15 @@ _PH_RE = re.compile(r"MATHPH(\d+)X")
 _DISPLAY_RE = re.compile(r"<p>\s*MATHPH(\d+)X\s*</p>")
 
 
+#: operator names latex2mathml does not know (it writes a literal backslash-argz): given as \operatorname, which it reads
+_OPERATORS_RE = re.compile(r"\\(arg|deg|dim|ker|hom|sgn)(?![A-Za-z])")
+
+
 @lru_cache(maxsize=4096)
 def mathml(latex: str, display: bool = False) -> str:
     """MathML of one LaTeX formula; a formula latex2mathml cannot read is shown as its source."""
     try:
-        out = _latex_to_mathml(latex, display="block" if display else "inline")
+        out = _latex_to_mathml(_OPERATORS_RE.sub(r"\\operatorname{\1}", latex), display="block" if display else "inline")
     except Exception:  # noqa: BLE001 - an author's typo must not break the page
         cls = "math-src display" if display else "math-src"
         return f"<code class='{cls}' title='LaTeX'>{html.escape(latex)}</code>"

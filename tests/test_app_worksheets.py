@@ -299,3 +299,13 @@ def test_a_steps_settings_are_shown_by_their_labels_not_raw_keys(app):
     assert "Controlador de posição: PD" in sets and "Tempo de acomodação externo: 50 ms" in sets
     assert "Duração da corrida: 0,5 s" in sets
     assert not re.search(r"\b(outer|inner|reference|limits|sampling)\.[a-z_]+", sets), sets
+
+
+def test_operator_names_latex2mathml_lacks_are_rendered():
+    """pabst-4 writes $f = f_0\\,\\arg z/2\\pi$: latex2mathml printed a literal "\\argz"."""
+    from app.worksheet_render import render_plain
+
+    for tex in (r"$f = f_0\,\arg z/2\pi$", r"$\sgn(x)$", r"$\deg p$"):
+        out = str(render_plain(tex))
+        assert "\\" not in out and "<math" in out, (tex, out)
+    assert "<mo>arg</mo>" in str(render_plain(r"$\arg z$"))
