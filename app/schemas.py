@@ -33,6 +33,7 @@ class PresetInfo(BaseModel):
     description: str = ""
     architecture: str = ""
     source: str = ""
+    source_pt: str = ""
     lab_url: str = ""
 
 

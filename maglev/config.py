@@ -304,6 +304,7 @@ class Config(Section):
     title_pt: str = Field("", max_length=200, description="the title in pt-BR (the landing page's Portuguese)")
     description: str = Field("", max_length=4000)
     source: str = Field("", max_length=200, description="source document and section")
+    source_pt: str = Field("", max_length=200, description="the source and section in pt-BR (the landing page's Portuguese)")
     architecture: Literal["cascade", "state_feedback", "ts_fuzzy"] = "cascade"
     duration: float = _f(1.0, unit="s", desc="default length of a batch run", gt=0, le=3600)
 

@@ -38,7 +38,7 @@ def preset_info(engine, name: str) -> PresetInfo:
     try:
         cfg = engine.load_config(name)
         return PresetInfo(name=name, title=cfg.title, title_pt=cfg.title_pt, description=cfg.description, architecture=cfg.architecture,
-                          source=cfg.source, lab_url=f"/lab/{name}")
+                          source=cfg.source, source_pt=cfg.source_pt, lab_url=f"/lab/{name}")
     except Exception:  # a preset being written: still listed
         return PresetInfo(name=name, lab_url=f"/lab/{name}")
 

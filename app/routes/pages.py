@@ -125,7 +125,7 @@ def landing(request: Request, lang: str | None = None, engine=Depends(get_engine
         info = preset_info(engine, name)
         title = (info.title_pt if lg == "pt" else "") or info.title or ""
         rows.append(f"<li><a class='lab' href='/lab/{html.escape(name)}?lang={lg}'>{html.escape(name)}</a>"
-                    f" — {html.escape(title)}<br><small>{html.escape(info.source or '')}</small></li>")
+                    f" — {html.escape(title)}<br><small>{html.escape((info.source_pt if lg == 'pt' else '') or info.source or '')}</small></li>")
     sheets = worksheets(settings)
     sheet_rows = "".join(_sheet_row(labs_folder(settings), s, lg) for s in sheets) \
         or f"<li><small>{T['none']}</small></li>"
