@@ -124,7 +124,8 @@ def encode_json(doc: Any) -> bytes:
                       separators=(",", ":")).encode("utf-8")
 
 
-def grade_job(folder: str, ws_id: str, step: str, question: str, law: str, lang: str, attempt: int):
+def grade_job(folder: str, ws_id: str, step: str, question: str, law: str, lang: str, attempt: int,
+              student: str | None = None):
     """Entry point in a compute process: a controller question's law run and graded (a Feedback).
 
     A law is compiled (~0.1-0.3 s) and run (the question's duration, <= 5 s simulated): a student's
@@ -134,7 +135,8 @@ def grade_job(folder: str, ws_id: str, step: str, question: str, law: str, lang:
     from app.routes.worksheets import library
     from app.settings import Settings
 
-    return library(Settings(labs=folder)).get(ws_id).check(step, question, law, lang=lang, attempt=attempt)
+    ws = library(Settings(labs=folder)).get(ws_id)  # the student's own plant where the worksheet varies it
+    return ws.check(step, question, law, lang=lang, attempt=attempt, values=ws.values_for(student))
 
 
 def maglev_job(name: str, *args: Any) -> Any:

@@ -70,6 +70,9 @@ answers = sa.Table(
     sa.Column("created_at", sa.Float, nullable=False),
     # given after the worksheet's due (added in place to an older database: see _migrate)
     sa.Column("late", sa.Boolean, nullable=False, server_default=sa.false()),
+    # JSON: the student's own settings the answer was graded on ({"values": the worksheet's vary draw,
+    # "chosen": a question's own settings}), null for the worksheet's reference configuration
+    sa.Column("graded_on", sa.Text, nullable=True),
 )
 sa.Index("ix_answers_question", answers.c.student_id, answers.c.worksheet, answers.c.step, answers.c.question)
 
@@ -100,10 +103,12 @@ hand_grades = sa.Table(
 #: columns added after a database was first made: (table, column, DDL per dialect), added in place
 MIGRATIONS = [
     ("answers", "late", {"postgresql": "BOOLEAN NOT NULL DEFAULT false", "sqlite": "BOOLEAN NOT NULL DEFAULT 0"}),
+    ("answers", "graded_on", {"postgresql": "TEXT", "sqlite": "TEXT"}),
 ]
 
 CSV_COLUMNS = ["worksheet", "student_id", "student_name", "step", "question", "attempts", "correct", "points",
-               "max_points", "last_answer", "first_answered", "last_answered", "late", "hand_graded", "comment"]
+               "max_points", "last_answer", "first_answered", "last_answered", "late", "hand_graded", "comment",
+               "student_values"]
 
 
 def _iso(t: float | None) -> str:
@@ -688,7 +693,7 @@ class ProgressStore:
     def record(self, *, student_id: str, student_name: str, session: str | None, worksheet: str,
                digest: str | None, step: str, question: str, kind: str, answer: str, feedback: dict,
                expected: Any, max_points: float, attempt: int, lang: str, key: str | None = None,
-               late: bool = False) -> Stored:
+               late: bool = False, graded_on: dict | None = None) -> Stored:
         """Store one checked answer: ``Stored("saved", row id, key)`` when committed, or
         ``Stored("queued", None, key)`` when it went to the spool (on disk when this returns)."""
         # answer: up to 10 kB, a control law's limit (maglev/law.py); a number or a choice is 200 at most
@@ -699,7 +704,7 @@ class ProgressStore:
                    points=float(feedback.get("points") or 0.0), max_points=float(max_points), attempt=attempt,
                    lang=lang, message=str(feedback.get("message") or ""),
                    expected=json.dumps(expected) if expected is not None else None, created_at=time.time(),
-                   late=bool(late))
+                   late=bool(late), graded_on=json.dumps(graded_on) if graded_on else None)
         key = key or new_key()
         if not self._queue_busy():  # while older answers wait in the spool, new ones queue behind them
             try:
@@ -795,9 +800,10 @@ class ProgressStore:
         return {"worksheets": [{"worksheet": w["worksheet"], "students": list(w["students"].values())}
                                for w in sheets.values()], "queued": self.queued}
 
-    def grades_csv(self, lang: str = "en") -> str:
+    def grades_csv(self, lang: str = "en", values_of=None) -> str:
         """One row per student and question. ``lang = "pt"``: as a pt-BR spreadsheet reads it (``;``
-        between fields, a decimal comma, sim/não); the header keeps the column names either way."""
+        between fields, a decimal comma, sim/não); the header keeps the column names either way.
+        ``values_of(worksheet, student_id)``: the student's own values as text (a worksheet's ``vary``), or ""."""
         pt = lang == "pt"
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\r\n", delimiter=";" if pt else ",")
@@ -813,7 +819,8 @@ class ProgressStore:
                         g["attempts"], yes if g["correct"] else no, num(g["points"]), num(g["max_points"]),
                         _csv_safe(g["last_answer"]), _iso(g["first_answered"]), _iso(g["last_answered"]),
                         yes if g["late"] else no, (yes if g["hand_graded"] else no) if g["kind"] == "text" else "",
-                        _csv_safe(g["comment"])])
+                        _csv_safe(g["comment"]),
+                        _csv_safe(values_of(g["worksheet"], g["student_id"]) if values_of else "")])
         return buf.getvalue()
 
 

@@ -111,10 +111,14 @@ def progress_json(progress=Depends(get_progress)):
 
 @router.get("/api/instructor/grades.csv", summary="The grades as CSV (one row per student and question)",
             dependencies=[Depends(require_instructor)], response_class=Response, responses=UNAVAILABLE_RESPONSE)
-def grades_csv(progress=Depends(get_progress), lang: str = Query("en", pattern="^(pt|en)$",
-                                                                 description="pt: ';' and a decimal comma")):
+def grades_csv(request: Request, progress=Depends(get_progress),
+               lang: str = Query("en", pattern="^(pt|en)$", description="pt: ';' and a decimal comma")):
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    return Response("\ufeff" + progress.grades_csv(lang), media_type="text/csv; charset=utf-8",
+    settings = request.app.state.settings
+
+    def values_of(worksheet: str, student: str) -> str:
+        return " · ".join(_values_of(settings, worksheet, student, lang))
+    return Response("\ufeff" + progress.grades_csv(lang, values_of), media_type="text/csv; charset=utf-8",
                     headers={"Content-Disposition": f'attachment; filename="maglev-grades-{stamp}.csv"',
                              "Cache-Control": "no-store"})
 
@@ -165,7 +169,8 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
         parts.append("<p>Nenhuma resposta ainda / no answers yet.</p>")
     settings = request.app.state.settings
     for w in data["worksheets"]:
-        parts.append(_sheet_section(w, _worksheet_questions(settings, w)))
+        parts.append(_sheet_section(w, _worksheet_questions(settings, w),
+                                    lambda student, _w=w["worksheet"]: _values_of(settings, _w, student, "pt")))
     return _page("".join(parts))
 
 
@@ -216,6 +221,16 @@ def _worksheet_questions(settings, sheet: dict) -> list[tuple[str, str, float]]:
     return [(s, q, pts) for (s, q), pts in seen.items()]
 
 
+def _values_of(settings, worksheet: str, student: str, lang: str) -> list[str]:
+    """A student's own values on a worksheet that varies them (its ``vary``), as the student reads them."""
+    from app.routes.worksheets import get_worksheet
+
+    ws = get_worksheet(settings, worksheet)
+    if ws is None or not ws.header.vary:
+        return []
+    return ws.values_text(ws.values_for(student), lang)
+
+
 def grade_url(worksheet: str, student: str, step: str, question: str) -> str:
     from urllib.parse import urlencode
 
@@ -228,9 +243,10 @@ def _when(iso: str) -> str:
     return f"<time datetime='{html.escape(iso)}'>{html.escape(iso.replace('T', ' ')[:19])} UTC</time>"
 
 
-def _sheet_section(w: dict, questions: list[tuple[str, str, float]]) -> str:
+def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=None) -> str:
     """One worksheet: a students x questions grid with each score out of the worksheet's total, then
-    every answer in detail (folded)."""
+    every answer in detail (folded). ``values_of(student_id)``: a student's own values (a worksheet's ``vary``),
+    shown in a column of their own."""
     wid = html.escape(w["worksheet"])
     total = sum(pts for _, _, pts in questions)
     # two students may pick the same name: each shows a short id, and a shared name is flagged
@@ -248,6 +264,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]]) -> str:
     head = "".join(f"<th title='{html.escape(s)}/{html.escape(q)} ({pts:g} pt)'><code>{html.escape(s)}/"
                    f"{html.escape(q)}</code></th>" for s, q, pts in questions)
     grid, detail, waiting = [], [], []
+    has_values = bool(values_of and w["students"] and values_of(w["students"][0]["student_id"]))
     for st in w["students"]:
         for q in st["questions"]:  # free-text answers not graded yet: listed above the grid, each a link
             if q.get("kind") == "text" and (not q.get("hand_graded") or q.get("stale")):
@@ -278,8 +295,10 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]]) -> str:
                          f"{mark}<small>{q['attempts']}</small>{late}</td>")
         help_ = (" <span class='help' title='várias tentativas erradas numa questão / many wrong tries on a"
                  " question'>⚑ precisa de ajuda? / needs help?</span>") if struggling else ""
+        vals = values_of(st["student_id"]) if values_of else []
+        vals_td = f"<td class='values'>{'<br>'.join(html.escape(v) for v in vals)}</td>" if has_values else ""
         grid.append(f"<tr><td class='who'>{who(st)}{help_}</td><td class='score'>{st['points']:g} / {total:g}</td>"
-                    f"<td>{st['answered']} / {len(questions)}</td>{''.join(cells)}</tr>")
+                    f"<td>{st['answered']} / {len(questions)}</td>{vals_td}{''.join(cells)}</tr>")
         for q in st["questions"]:
             ok = "✔" if q["correct"] else ("✎" if q.get("kind") == "text" else "✘")
             cls = "ok" if q["correct"] else ("pending" if q.get("kind") == "text" else "no")
@@ -294,7 +313,8 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]]) -> str:
             + (f"<div class='waiting'><p>{len(waiting)} resposta(s) de texto aguardando correção / text answer(s)"
                f" awaiting grading:</p><ul>{''.join(waiting)}</ul></div>" if waiting else "") +
             "<div class='table-wrap'><table class='class-grid'><thead><tr><th>aluno/student</th>"
-            f"<th>pontos/points</th><th>respondidas/answered</th>{head}</tr></thead>"
+            f"<th>pontos/points</th><th>respondidas/answered</th>"
+            f"{'<th>valores do aluno/student values</th>' if has_values else ''}{head}</tr></thead>"
             f"<tbody>{''.join(grid)}</tbody></table></div>"
             "<details><summary>todas as respostas / every answer</summary><div class='table-wrap'>"
             "<table class='grades'><thead><tr><th>aluno/student</th><th>questão/question</th><th>certo/correct</th>"

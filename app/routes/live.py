@@ -45,7 +45,7 @@ async def lab_socket(ws: WebSocket, preset: str, sid: str) -> None:
     cookie = ws.cookies.get(STEP_COOKIE)
     overrides = None
     if cookie:  # a worksheet step's lab: its settings, from the labs folder (may wait for them to load)
-        overrides = await run_in_threadpool(step_settings, settings, cookie, preset)
+        overrides = await run_in_threadpool(step_settings, settings, cookie, preset, browser_of(ws.cookies))
     await run_in_threadpool(labs.prepare, sid, preset, lang, overrides, browser_of(ws.cookies),
                             client_address(ws))
     url = labs.upstream_url(preset, sid, lang)

@@ -129,7 +129,11 @@ T = {
            "queued": "Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível agora).",
            "due": "Prazo de entrega:", "late": "entregue com atraso", "pending": "aguardando correção do professor",
            "grade": "Nota do professor:", "comment": "Comentário:", "send": "Enviar", "chars": "até {n} caracteres",
-           "no_more": "Você já usou as {n} tentativas permitidas nesta questão; não é possível enviar outra resposta."},
+           "no_more": "Você já usou as {n} tentativas permitidas nesta questão; não é possível enviar outra resposta.",
+           "values_h": "Os seus valores", "values_p": "Sorteados para você neste roteiro (cada aluno tem os seus): o"
+           " seu laboratório roda com eles e as suas respostas são conferidas com eles.",
+           "own": "Escolha no laboratório {items}; a resposta é conferida com o ajuste do seu laboratório no momento em"
+           " que você responder.", "own_item": "{label} entre {lo} e {hi}"},
     "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
            "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
            "to_lab": "Open this step in the lab", "check": "Check", "hint": "Hint",
@@ -143,7 +147,11 @@ T = {
            "queued": "Answer saved; it will reach the instructor shortly (the database is unavailable right now).",
            "due": "Due:", "late": "handed in late", "pending": "awaiting the instructor's grading",
            "grade": "Instructor's grade:", "comment": "Comment:", "send": "Submit", "chars": "up to {n} characters",
-           "no_more": "You have used the {n} tries allowed on this question; no further answer can be sent."},
+           "no_more": "You have used the {n} tries allowed on this question; no further answer can be sent.",
+           "values_h": "Your values", "values_p": "Drawn for you in this worksheet (each student has their own): your"
+           " lab runs with them and your answers are checked against them.",
+           "own": "Choose in the lab {items}; the answer is checked against your lab's setting when you answer.",
+           "own_item": "{label} between {lo} and {hi}"},
 }
 
 
@@ -234,7 +242,7 @@ def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None 
         unit = f"<span class='unit'>{html.escape(_unit(q['unit']))}</span>" if q.get("unit") else ""
         box = (f"<label class='num'><span class='sr'>{t['answer']}</span><input type='text' name='{name}' "
                f"inputmode='decimal' autocomplete='off' placeholder='{t['answer']}' size='14'> {unit}</label>")
-    readout = _readout_html(q, meas, lang)
+    readout = _readout_html(q, meas, lang) + _own_html(q, lang)
     hint = (f"<button type='button' class='hint-btn' data-n='0' data-max='{q['n_hints']}'>{t['hint']}</button>"
             if q.get("n_hints") else "")
     pts = f"<p class='q-points'>({_num(q['points'], lang)} pt)</p>" if q["kind"] == "text" else ""
@@ -243,6 +251,28 @@ def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None 
             f"<button type='submit' class='check-btn'>{t['send'] if q['kind'] == 'text' else t['check']}</button>{hint}"
             f"</div><div class='hints'></div><div class='feedback' aria-live='polite'></div>"
             f"<div class='mine'>{_mine_html(q, mine, lang)}</div></form>")
+
+
+def _own_html(q: dict, lang: str) -> str:
+    """A question answered for a setting the student chooses (its ``own``): which, and within what."""
+    from maglev.controls import any_control, format_number, label_of
+
+    items = []
+    for key, (lo, hi) in (q.get("own") or {}).items():
+        c = any_control(key)
+        shown = (lambda x: c.shown(x, lang)) if c is not None else (lambda x: format_number(x, lang))
+        items.append(T[lang]["own_item"].format(label=html.escape(label_of(key, lang)), lo=html.escape(shown(lo)),
+                                                hi=html.escape(shown(hi))))
+    return f"<p class='own'>{T[lang]['own'].format(items='; '.join(items))}</p>" if items else ""
+
+
+def _values_html(ws, values: dict, lang: str) -> str:
+    """The student's own values (the worksheet's ``vary``), as the top of the page shows them."""
+    if not values:
+        return ""
+    items = "".join(f"<li>{html.escape(v)}</li>" for v in ws.values_text(values, lang))
+    return (f"<div class='my-values' id='my-values'><h2>{T[lang]['values_h']}</h2><p>{T[lang]['values_p']}</p>"
+            f"<ul>{items}</ul></div>")
 
 
 def _step_html(ws, ws_id: str, n: int, s: dict, lang: str, mine: dict | None = None) -> str:
@@ -281,8 +311,9 @@ def _reproduction_html(ws, step: str, lang: str) -> str:
         return f"<p class='error'>{html.escape(str(exc))}</p>"
 
 
-def worksheet_page(ws, lang: str, mine: dict | None = None) -> str:
-    """The page; ``mine``: the student's own state per (step, question) (last answer, late, hand grade)."""
+def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None = None) -> str:
+    """The page; ``mine``: the student's own state per (step, question) (last answer, late, hand grade);
+    ``values``: the student's own values where the worksheet varies them (:meth:`Worksheet.values_for`)."""
     t = T[lang]
     j = ws.to_json(lang)
     other = "en" if lang == "pt" else "pt"
@@ -304,6 +335,7 @@ def worksheet_page(ws, lang: str, mine: dict | None = None) -> str:
 <div class="ws-grid"><article class="ws-text">
 <nav class="top"><a href="/?lang={lang}">{t['home']}</a> · <a href="/worksheet/{wid}?lang={other}">{t['other']}</a></nav>
 <header><h1>{html.escape(j['title'])}</h1><p class="meta">{meta} · <code>{html.escape(j['preset'])}</code></p>{summary}{due_html}
+{_values_html(ws, values or {}, lang)}
 <div id="student" class="student">
 <form id="name-form" hidden><label>{t['name_q']} <input id="student-name" name="name" maxlength="80" required
  autocomplete="name"></label> <button type="submit">{t['name_save']}</button></form>
@@ -330,11 +362,16 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     if ws is None:
         return HTMLResponse(f"<p>{html.escape(ws_id)}: no such worksheet</p><p><a href='/'>Maglev Lab</a></p>",
                             status_code=404)
-    resp = HTMLResponse(worksheet_page(ws, lg, _mine(request, ws)), headers={"Cache-Control": "no-cache"})
+    student = student_of(request)
+    new = student is None
+    if new:
+        student = new_student_id()
+    resp = HTMLResponse(worksheet_page(ws, lg, _mine(request, ws), ws.values_for(student)),
+                        headers={"Cache-Control": "no-cache"})
     if lang in ("pt", "en"):
         resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
-    if student_of(request) is None:
-        _set_student_cookie(resp, new_student_id())
+    if new:
+        _set_student_cookie(resp, student)
     return resp
 
 
@@ -398,7 +435,7 @@ def step_cookie(ws_id: str, step: str | None) -> str:
     return ws_id if step is None else f"{ws_id}.{step}"
 
 
-def step_settings(settings, cookie: str | None, preset: str) -> dict | None:
+def step_settings(settings, cookie: str | None, preset: str, student: str | None = None) -> dict | None:
     """A new session's settings from its :data:`STEP_COOKIE` (the step's overrides and its open
     controls under ``OPEN_KEY``), or None: no cookie, a malformed one, an unknown worksheet or step,
     or a worksheet of another preset than the lab's address. Blocks while the labs load (seconds)."""
@@ -413,7 +450,8 @@ def step_settings(settings, cookie: str | None, preset: str) -> dict | None:
         ws = lib.get(ws_id)  # by id only (not by file name)
         if ws.preset != preset:
             return None
-        return {**ws.overrides(step), OPEN_KEY: list(ws.open_controls(step)), CONCEAL_KEY: ws.conceals(step)}
+        return {**ws.overrides(step, values=ws.values_for(student)), OPEN_KEY: list(ws.open_controls(step)),
+                CONCEAL_KEY: ws.conceals(step)}
     except KeyError:
         return None
 
@@ -518,10 +556,17 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
     attempt = progress.attempts(student, ws.id, body.step, body.question) + 1
     from maglev.labs import AnswerError
 
+    values = ws.values_for(student)  # the student's own plant and scenario (the worksheet's vary), {} if none
+    chosen: dict = {}
+    if cq.q.own:  # the student chose these settings in the lab: the answer is computed for them
+        got = _own_settings(request, ws, body)
+        if isinstance(got, JSONResponse):
+            return got
+        chosen = got
     measured = None
     if cq.q.kind == "measure" and body.session:
         # a measurement is checked on the student's own session, as the lab showed it
-        got = _measure_in_session(request, ws, body)
+        got = _measure_in_session(request, ws, body, values, chosen)
         if isinstance(got, JSONResponse):
             return got
         measured = got
@@ -531,7 +576,8 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
 
             try:
                 fb = request.app.state.compute.run_blocking(grade_job, str(labs_folder(settings)), ws.id, body.step,
-                                                            body.question, str(body.answer), body.lang, attempt)
+                                                            body.question, str(body.answer), body.lang, attempt,
+                                                            student)
             except Busy as exc:
                 from app.security import retry_after_header
 
@@ -539,17 +585,20 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
                     "detail": f"o servidor está ocupado; envie de novo em {exc.retry_after:.0f} s /"
                               f" the server is busy; submit again in {exc.retry_after:.0f} s"})
         else:
-            fb = ws.check(body.step, body.question, body.answer, lang=body.lang, attempt=attempt, expected=measured)
-        expected = measured if measured is not None else ws.expected(body.step, body.question)
+            fb = ws.check(body.step, body.question, body.answer, lang=body.lang, attempt=attempt, expected=measured,
+                          extra=chosen, values=values)
+        expected = measured if measured is not None else ws.expected(body.step, body.question, chosen, values)
     except AnswerError as exc:
         return JSONResponse(status_code=409, content={"detail": f"this question cannot be checked now: {exc}"})
     out = fb.to_json(reveal=False)
+    # the record says what the answer was graded on: the student's own values and chosen settings
+    graded_on = {k: v for k, v in (("values", values), ("chosen", chosen)) if v} or None
     late = ws.is_late(time.time())  # stored and marked, not refused
     # saved in the database, or queued (fsynced in the spool) while it is away: the feedback either way
     stored = progress.record(student_id=student, student_name=name, session=body.session, worksheet=ws.id,
                              digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
                              answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
-                             attempt=attempt, lang=body.lang, late=late)
+                             attempt=attempt, lang=body.lang, late=late, graded_on=graded_on)
     if fb.correct and body.session and cq.q.lab == "conceal":
         _reveal_if_done(request, ws, body, student, progress)
     shown = jsonable(fb.to_student())
@@ -593,22 +642,62 @@ _MEASURE_T = {
            "A janela desta pergunta (de {t0} s a {t1} s) já saiu do registro da sua sessão: aperte Reiniciar no laboratório e meça de novo.",
            "not_yet": "Sua simulação ainda não chegou a t = {t1} s: deixe rodar e leia de novo.",
            "no_session": "Sua sessão do laboratório terminou: abra a etapa no laboratório de novo e meça.",
-           "other": "Não foi possível medir na sua sessão: {e}"},
+           "other": "Não foi possível medir na sua sessão: {e}",
+           "own_lab": "Esta resposta depende do ajuste que você escolher: abra esta etapa no laboratório, escolha e responda.",
+           "own_range": "Escolha {label} entre {lo} e {hi} no laboratório (agora: {cur})."},
     "en": {"differs": "{label} is at {cur}; this step asks for {want}.", "gone":
            "This question's window ({t0} s to {t1} s) has left your session's record: press Reset in the lab and measure again.",
            "not_yet": "Your simulation has not reached t = {t1} s yet: let it run and read again.",
            "no_session": "Your lab session has ended: open the step in the lab again and measure.",
-           "other": "Could not measure in your session: {e}"},
+           "other": "Could not measure in your session: {e}",
+           "own_lab": "This answer depends on the setting you choose: open this step in the lab, choose, then answer.",
+           "own_range": "Choose {label} between {lo} and {hi} in the lab (now: {cur})."},
 }
 
 
-def _measure_in_session(request: Request, ws, body) -> float | JSONResponse | None:
+def _own_settings(request: Request, ws, body) -> dict | JSONResponse:
+    """The settings a question's ``own`` lets the student choose, read from the student's own session, each
+    within the author's range; else feedback saying what to do (nothing stored)."""
+    from maglev.controls import any_control, format_number, label_of
+    from maglev.labs.core import config_value
+
+    from app.security import browser_of, session_bound
+
+    L = _MEASURE_T[body.lang]
+    q = ws.step(body.step)
+    q = next(x for x in q.questions if x.id == body.question)
+    labs = getattr(request.app.state, "labs", None)
+    if not body.session or labs is None or not session_bound(body.session, browser_of(request.cookies)):
+        return _not_checked(L["own_lab"])
+    try:
+        state = labs.session_state(body.session)
+    except Exception as exc:  # a busy or ended worker
+        return _not_checked(L["other"].format(e=exc))
+    if state is None:
+        return _not_checked(L["no_session"])
+    student = student_of(request)
+    base = ws.config(body.step, values=ws.values_for(student))
+    out, wrong = {}, []
+    for key, (lo, hi) in q.own.items():
+        v = state["overrides"].get(key, config_value(base, key))
+        c = any_control(key)
+        shown = (lambda x: c.shown(x, body.lang)) if c is not None else (lambda x: format_number(x, body.lang))
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not lo - 1e-12 * abs(lo) <= v <= hi + 1e-12 * abs(hi):
+            wrong.append(L["own_range"].format(label=label_of(key, body.lang), lo=shown(lo), hi=shown(hi), cur=shown(v)))
+        out[key] = v
+    if wrong:
+        return _not_checked(" ".join(wrong))
+    return out
+
+
+def _measure_in_session(request: Request, ws, body, values: dict | None = None,
+                        chosen: dict | None = None) -> float | JSONResponse | None:
     """The question's measurement on the student's session, or feedback saying why it cannot be made."""
     from maglev.controls import any_control, format_number, label_of
 
     from app.security import browser_of, session_bound
 
-    spec = ws.measurement(body.step, body.question)
+    spec = ws.measurement(body.step, body.question, values, chosen)
     labs = getattr(request.app.state, "labs", None)
     if spec is None or labs is None or not hasattr(labs, "session_measure"):
         return None

@@ -587,7 +587,7 @@ def evaluate(spec, cfg: Config, duration: float | None = None) -> Any:
         if fn is None:
             raise AnswerError(f"compute: unknown computation '{spec.compute}'; registered: {', '.join(sorted(COMPUTATIONS))}")
         try:
-            val = fn(cfg, **spec.args)
+            val = fn(cfg, **{k: _setting_arg(cfg, k, v) for k, v in spec.args.items()})
         except TypeError as exc:
             raise AnswerError(f"compute: {spec.compute}: {exc}") from None
         except KeyError as exc:
@@ -612,6 +612,19 @@ def evaluate(spec, cfg: Config, duration: float | None = None) -> Any:
         raise AnswerError("the computed value is empty (null): the configuration does not give this quantity")
     raise AnswerError(f"the computed value is a {type(val).__name__}, not a number, text or true/false; "
                       "give a longer path (e.g. '.0' for the first item)")
+
+
+def _setting_arg(cfg: Config, name: str, value: Any) -> Any:
+    """An argument of a computation: ``"@reference.mean"`` is that setting's value in the configuration the
+    answer runs on (a student's own, where the worksheet varies it), anything else itself."""
+    if not (isinstance(value, str) and value.startswith("@")):
+        return value
+    obj: Any = cfg
+    for part in value[1:].split("."):
+        if not hasattr(obj, part):
+            raise AnswerError(f"args.{name} = '{value}': '{value[1:]}' is not a setting of the configuration")
+        obj = getattr(obj, part)
+    return obj
 
 
 def config_with(preset: str, *layers: dict) -> Config:

@@ -126,8 +126,9 @@ def judge(c, run, built_in, lang: str) -> Verdict:
     return Verdict(True, label)
 
 
-def grade(ws, step: str, q, source: str, lang: str) -> tuple[bool | None, list[str], str]:
-    """(passed, one line per criterion, the summary); ``passed`` is None when the law was refused."""
+def grade(ws, step: str, q, source: str, lang: str, values: dict | None = None) -> tuple[bool | None, list[str], str]:
+    """(passed, one line per criterion, the summary); ``passed`` is None when the law was refused.
+    ``values``: the student's own plant (the worksheet's ``vary``): the law runs on it."""
     import maglev
     from maglev.law import LawError, check
 
@@ -135,7 +136,7 @@ def grade(ws, step: str, q, source: str, lang: str) -> tuple[bool | None, list[s
         check(source, q.output)
     except LawError as exc:  # the student's own text: no field name in front of its line
         return None, [p.removeprefix("law.source: ") for p in (exc.problems_pt if lang == "pt" else exc.problems)], ""
-    cfg = ws.config(step)
+    cfg = ws.config(step, values=values)
     duration = q.duration or ws.header.duration or cfg.duration
     try:
         run = maglev.simulate(cfg, duration=duration, law=source, law_output=q.output)

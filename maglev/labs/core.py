@@ -201,6 +201,11 @@ class Worksheet:
         self.problems: list[str] = []  #: load problems that do not stop the worksheet (check reports them)
         self._reproduced: dict[str, dict] = {}
         self._lock = threading.Lock()
+        from maglev.memo import Memo
+
+        # expected answers for a student's own values (vary, own): a simulation each, kept per values;
+        # 2048 ~ a class of 40 x 50 questions, each entry a number
+        self._for_values: Memo[Any] = Memo(2048)
 
     # -- identity ----------------------------------------------------------------------------
     @property
@@ -215,17 +220,60 @@ class Worksheet:
         return self.parsed.sections.get((section, lang), "")
 
     # -- configurations ------------------------------------------------------------------------
-    def overrides(self, step: str | None = None, extra: dict | None = None) -> dict:
-        """Dotted overrides over the preset: the worksheet's ``set``, then the step's, then ``extra``."""
+    def overrides(self, step: str | None = None, extra: dict | None = None, values: dict | None = None) -> dict:
+        """Dotted overrides over the preset: the worksheet's ``set``, a student's ``values`` (:meth:`values_for`),
+        the step's ``set``, then ``extra``."""
         ov = dict(self.header.set)
+        ov.update(values or {})
         if step is not None:
             ov.update(self.step(step).set)
         ov.update(extra or {})
         return ov
 
-    def config(self, step: str | None = None, extra: dict | None = None) -> Config:
+    def config(self, step: str | None = None, extra: dict | None = None, values: dict | None = None) -> Config:
         """The reference configuration (of a step, with extra overrides): a validated :class:`Config`."""
-        return load_config(self.preset, overrides=self.overrides(step, extra))
+        return load_config(self.preset, overrides=self.overrides(step, extra, values))
+
+    # -- values per student (vary) ---------------------------------------------------------------
+    def reference_value(self, key: str) -> Any:
+        """A setting's value without variation: the preset's, after the worksheet's ``set``."""
+        return config_value(self.config(), key)
+
+    def values_for(self, student: str | None) -> dict:
+        """The student's own values of the header's ``vary`` (``{}`` without one, or without a student).
+
+        A fixed draw per student and worksheet: SHA-256 of (worksheet id, student id, key) as a uniform
+        number, so every replica and every restart gives the same student the same values. Student ids
+        are the service's random signed ids (app/security.py): a student cannot pick their values.
+        """
+        if not self.header.vary or not student:
+            return {}
+        out = {}
+        for key, var in self.header.vary.items():
+            h = hashlib.sha256(f"{self.id}\0{student}\0{key}".encode()).digest()
+            out[key] = var.pick(int.from_bytes(h[:8], "big") / 2.0**64, self.reference_value(key))
+        return out
+
+    def values_text(self, values: dict, lang: str) -> list[str]:
+        """A student's values as they read them: ``Massa da esfera m: 22,1 g`` (the control's label, else the
+        variation's ``name``), in the header's order."""
+        from maglev.controls import any_control, format_number
+
+        out = []
+        for key, var in self.header.vary.items():
+            if key not in values:
+                continue
+            v = values[key]
+            c = any_control(key)
+            if var.name is not None:
+                shown = (format_number(float(v) * var.factor, lang, 4) + (f" {var.unit}" if var.unit else "")
+                         if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v))
+                out.append(f"{var.name.get(lang)}: {shown}")
+            elif c is not None:
+                out.append(f"{c.label(lang)}: {c.shown(v, lang)}")
+            else:
+                out.append(f"{key}: {v}")
+        return out
 
     def step(self, step_id: str):
         for s in self.header.steps:
@@ -303,31 +351,47 @@ class Worksheet:
         cq.overrides = self.overrides(step_id, spec.set)
         return C.evaluate(spec, cfg, self.header.duration)
 
-    def expected(self, step: str, question: str, extra: dict | None = None) -> Any:
-        """The expected answer; with ``extra`` overrides (e.g. the student's live settings) it is recomputed."""
+    def expected(self, step: str, question: str, extra: dict | None = None, values: dict | None = None) -> Any:
+        """The expected answer: the reference one, or recomputed (and kept) for a student's ``values``
+        (:meth:`values_for`) and ``extra`` overrides (the settings the student chose: a question's ``own``)."""
         cq = self.questions[(step, question)]
         if cq.q.kind in ("controller", "text"):
             return None  # a law is graded by its run, against criteria: there is no one expected answer
-        if not extra:
+        if not extra and not values:
             if cq.error:
                 raise C.AnswerError(cq.error)
             return cq.expected
-        tmp = ComputedQuestion(step=step, q=cq.q)
-        q = cq.q
-        if q.kind == "choice" and q.pick is not None:
-            vals = {c.id: C.evaluate(c.value, self.config(step, {**c.value.set, **extra}), self.header.duration)
-                    for c in q.choices}
-            return _pick(q.pick, vals)
-        val = C.evaluate(q.answer, self.config(step, {**q.answer.set, **extra}), self.header.duration)
-        del tmp
-        return _choice_id(q, val) if q.kind == "choice" else float(val)
+        key = (step, question, tuple(sorted((extra or {}).items())), tuple(sorted((values or {}).items())))
+        got = self._for_values.get(key, lambda: self._compute_for(cq.q, step, extra or {}, values or {}))
+        if isinstance(got, C.AnswerError):
+            raise got
+        return got
+
+    def _compute_for(self, q: Question, step: str, extra: dict, values: dict) -> Any:
+        """A question's expected answer on the step's configuration with ``values`` and ``extra`` (an
+        :class:`AnswerError` returned, not raised, so that it is kept like a value)."""
+        try:
+            if q.kind == "choice" and q.pick is not None:
+                vals = {c.id: C.evaluate(c.value, self.config(step, {**c.value.set, **extra}, values),
+                                         self.header.duration) for c in q.choices}
+                return _pick(q.pick, vals)
+            val = C.evaluate(q.answer, self.config(step, {**q.answer.set, **extra}, values), self.header.duration)
+            if q.kind == "choice":
+                return _choice_id(q, val)
+            if isinstance(val, (bool, str)):
+                raise C.AnswerError(f"a {q.kind} question needs a number; the answer gives {val!r}")
+            return float(val)
+        except (C.AnswerError, ConfigError, KeyError, ValueError, ZeroDivisionError) as exc:
+            return exc if isinstance(exc, C.AnswerError) else C.AnswerError(
+                "; ".join(exc.problems) if isinstance(exc, ConfigError) else str(exc))
 
     def check(self, step: str, question: str, answer: Any, lang: str = "pt", attempt: int = 1,
-              extra: dict | None = None, expected: Any = None) -> Feedback:
+              extra: dict | None = None, expected: Any = None, values: dict | None = None) -> Feedback:
         """Check a student's answer (a number or text for number/measure; a choice id for choice).
 
-        ``attempt`` (1, 2, ...) selects the hint shown after a wrong answer; ``extra`` overrides make
-        the expected value that of the student's own live configuration (for measurements).
+        ``attempt`` (1, 2, ...) selects the hint shown after a wrong answer; ``values`` (the student's
+        draw, :meth:`values_for`) and ``extra`` overrides (the settings the student chose, a question's
+        ``own``) make the expected value that of the student's own configuration.
         """
         lang = "en" if lang == "en" else "pt"
         cq = self.questions.get((step, question))
@@ -335,7 +399,7 @@ class Worksheet:
             raise KeyError(f"worksheet {self.id}: no question '{step}/{question}'")
         q = cq.q
         if expected is None:  # else given: a measurement on the student's own session
-            expected = self.expected(step, question, extra)
+            expected = self.expected(step, question, extra, values)
         hint = None
         if q.hints is not None:
             hs = q.hints.get(lang)
@@ -346,7 +410,7 @@ class Worksheet:
         if q.kind == "controller":
             from maglev.labs.controller import grade
 
-            passed, lines, summary = grade(self, step, q, str(answer), lang)
+            passed, lines, summary = grade(self, step, q, str(answer), lang, values)
             if passed is None:  # refused by the language: not an attempt at the criteria
                 return Feedback(question, q.kind, False, answer, None, valid=False, message="\n".join(lines))
             return Feedback(question, q.kind, passed, answer, None, message="\n".join([summary, *lines]),
@@ -417,7 +481,7 @@ class Worksheet:
         return self.header.due is not None and when > self.header.due.timestamp()
 
     # -- measurements in the student's own session -------------------------------------------
-    def measurement(self, step: str, question: str) -> dict | None:
+    def measurement(self, step: str, question: str, values: dict | None = None, extra: dict | None = None) -> dict | None:
         """What a measure question reads in the lab: ``{"what", "window", "f_min", "readout", "wanted"}``.
 
         ``what`` is the measurement (:mod:`maglev.measurements`) the answer names, ``window`` the
@@ -434,7 +498,7 @@ class Worksheet:
         what = spec.simulate if spec.simulate is not None else spec.compute
         if what is None or not known(what):
             return None
-        cfg = self.config(step, spec.set)
+        cfg = self.config(step, {**spec.set, **(extra or {})}, values)
         duration = spec.duration or self.header.duration or cfg.duration
         if spec.window:
             window = (spec.window[0], spec.window[1] if len(spec.window) > 1 else duration)
@@ -443,7 +507,7 @@ class Worksheet:
         r = readout_of(what, spec.f_min)
         return {"what": what, "window": [float(window[0]), float(window[1])], "f_min": spec.f_min,
                 "scale": spec.scale, "readout": r.key if r is not None else None,
-                "wanted": self.overrides(step, spec.set)}
+                "wanted": self.overrides(step, {**spec.set, **(extra or {})}, values)}
 
     # -- reproductions ---------------------------------------------------------------------------
     def reproduce(self, step: str) -> dict | None:
@@ -485,6 +549,8 @@ class Worksheet:
                 if q.kind == "text":
                     item["max_length"] = q.max_length
                 item["attempts"] = self.attempts_allowed(q)
+                if q.own:
+                    item["own"] = {k: list(v) for k, v in q.own.items()}
                 if answers and q.kind == "controller":
                     item["solution"] = q.solution_text()
                 if answers and cq is not None:
@@ -501,8 +567,19 @@ class Worksheet:
                 "preset": h.preset, "open": list(h.open), "locked": list(h.locked), "set": dict(h.set),
                 "summary": h.summary.get(lang) if h.summary else None,
                 "due": h.due.isoformat() if h.due else None,
+                "vary": sorted(h.vary),
                 "intro": txt(self.text("intro", lang)), "steps": steps, "digest": self.digest,
                 "file": self.path.name}
+
+
+def config_value(cfg: Config, key: str) -> Any:
+    """The value of a dotted key (``plant.m``) in a configuration (KeyError if it names no field)."""
+    obj: Any = cfg
+    for part in key.split("."):
+        if not hasattr(obj, part):
+            raise KeyError(key)
+        obj = getattr(obj, part)
+    return obj
 
 
 def _pick(how: str, vals: dict) -> str:
@@ -623,6 +700,121 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
         if s.reproduce is not None and s.reproduce not in C.REPRODUCTIONS:
             out.append(f"{P.where(('steps', si, 'reproduce'))}: step '{s.id}': reproduce: unknown figure or table"
                        f" '{s.reproduce}'; registered: {', '.join(sorted(C.REPRODUCTIONS))}")
+    return out
+
+
+def _vary_problems(ws: Worksheet) -> list[str]:
+    """The header's ``vary`` and the questions' ``own``: keys that exist, values the configuration accepts at
+    every extreme, a name the student reads, and no other place that would set or free a varied value."""
+    from maglev.controls import any_control
+    from maglev.labs.messages import is_portuguese, say
+
+    P, h = ws.parsed, ws.header
+    pt = is_portuguese(P.header)
+    out: list[str] = []
+    ref = ws.config()
+    elsewhere = {("open",): h.open}
+    for si, s in enumerate(h.steps):
+        elsewhere[("steps", si, "open")] = s.open
+        elsewhere[("steps", si, "set")] = list(s.set)
+        for qi, q in enumerate(s.questions):
+            specs = [q.answer] + [c.value for c in q.choices]
+            elsewhere[("steps", si, "questions", qi)] = [k for sp in specs if sp is not None for k in sp.set] + list(q.own)
+    for key, var in h.vary.items():
+        loc = ("vary", key)
+        try:
+            reference = config_value(ref, key)
+        except KeyError:
+            from maglev.labs.messages import did_you_mean
+
+            en, ptt = did_you_mean(key, _leaves(ref.model_dump(mode="json")))
+            out.append(f"{P.where(loc)}: " + say(f"vary: '{key}' is not a field of the configuration{en}",
+                                                 f"vary: '{key}' não é um campo da configuração{ptt}", pt))
+            continue
+        if var.among is None and (isinstance(reference, bool) or not isinstance(reference, (int, float))):
+            out.append(f"{P.where(loc)}: " + say(f"vary: '{key}' is not a number (it is {reference!r}): use among = [...]",
+                                                 f"vary: '{key}' não é um número (vale {reference!r}): use among = [...]", pt))
+            continue
+        if var.scale is not None and not reference:
+            out.append(f"{P.where(loc)}: " + say(f"vary: '{key}' is 0 here: scale multiplies it; use range = [lo, hi]",
+                                                 f"vary: '{key}' vale 0 aqui: scale o multiplica; use range = [lo, hi]", pt))
+            continue
+        for corner in var.corners(reference):
+            try:
+                load_config(ws.preset, overrides={**h.set, key: corner})
+            except ConfigError as exc:
+                out.append(f"{P.where(loc)}: " + say(f"vary: a student could get {key} = {corner!r}, which the configuration"
+                                                     f" refuses: {'; '.join(exc.problems)}",
+                                                     f"vary: um aluno pode receber {key} = {corner!r}, que a configuração"
+                                                     f" recusa: {'; '.join(exc.problems)}", pt))
+                break
+        if var.name is None and any_control(key) is None:
+            out.append(f"{P.where(loc)}: " + say(
+                f"vary: the lab has no control for '{key}': name it as the student reads it, name.pt = '...',"
+                " name.en = '...' (and unit = '...', factor = ... for the unit shown)",
+                f"vary: o laboratório não tem controle para '{key}': dê o nome que o aluno lê, name.pt = '...',"
+                " name.en = '...' (e unit = '...', factor = ... para a unidade mostrada)", pt))
+        for where, keys in elsewhere.items():
+            if key in keys:
+                out.append(f"{P.where(where)}: " + say(
+                    f"'{key}' varies per student (vary): it is fixed for each student, so it cannot also be opened"
+                    " or set here", f"'{key}' varia por aluno (vary): é fixo para cada aluno, e não pode também ser"
+                    " aberto ou definido aqui", pt))
+    for si, s in enumerate(h.steps):
+        for qi, q in enumerate(s.questions):
+            for key, (lo, hi) in q.own.items():
+                loc = ("steps", si, "questions", qi, "own")
+                name = f"question '{s.id}/{q.id}': own: '{key}'"
+                name_pt = f"pergunta '{s.id}/{q.id}': own: '{key}'"
+                if key not in ws.open_controls(s.id):
+                    out.append(f"{P.where(loc)}: " + say(
+                        f"{name} is not open in this step: the student could not choose it (add it to open)",
+                        f"{name_pt} não está aberto nesta etapa: o aluno não poderia escolhê-lo (inclua em open)", pt))
+                    continue
+                for v in (lo, hi):
+                    try:
+                        ws.config(s.id, {key: v})
+                    except ConfigError as exc:
+                        out.append(f"{P.where(loc)}: " + say(f"{name}: {v:g} is refused: {'; '.join(exc.problems)}",
+                                                             f"{name_pt}: {v:g} é recusado: {'; '.join(exc.problems)}", pt))
+                        break
+    return out
+
+
+def _leaves(d: dict, prefix: str = "") -> list[str]:
+    """The dotted keys of a configuration's JSON (``plant.mass``, ...)."""
+    out = []
+    for k, v in d.items():
+        out += _leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k}"]
+    return out
+
+
+def _corner_problems(ws: Worksheet) -> list[str]:
+    """Every expected answer computed where a student can be: each question at the extremes of the header's
+    ``vary`` (all low, all high) and of its own ``own`` range, so that no student meets "cannot be computed"."""
+    h = ws.header
+    corners: list[dict] = [{}]
+    if h.vary:
+        ends = {k: v.corners(ws.reference_value(k)) for k, v in h.vary.items()}
+        corners = [{k: c[0] for k, c in ends.items()}, {k: c[-1] for k, c in ends.items()}]
+    out = []
+    for si, s in enumerate(h.steps):
+        for qi, q in enumerate(s.questions):
+            if q.kind in ("text", "controller") or not (h.vary or q.own):
+                continue
+            owns = [{}] if not q.own else [{k: r[0] for k, r in q.own.items()}, {k: r[1] for k, r in q.own.items()}]
+            for values in corners:
+                for extra in owns:
+                    try:
+                        ws.expected(s.id, q.id, extra, values)
+                    except C.AnswerError as exc:
+                        at = ", ".join(f"{k} = {v!r}" for k, v in {**values, **extra}.items())
+                        out.append(f"{ws.parsed.where(('steps', si, 'questions', qi, 'answer'))}: question"
+                                   f" '{s.id}/{q.id}': the expected answer cannot be computed at {at}: {exc}")
+                        break
+                else:
+                    continue
+                break
     return out
 
 
@@ -814,12 +1006,12 @@ def load_worksheet(path: str | Path, compute: bool = True) -> Worksheet:
 
     problems = _config_keys_problems(ws) + _text_problems(ws) + asset_problems(parsed, path.parent)
     if not problems:
-        problems = list(dict.fromkeys(_lab_problems(ws)))  # a slip in both languages is one line
+        problems = _vary_problems(ws) + list(dict.fromkeys(_lab_problems(ws)))  # a slip in both languages: one line
     if problems:
         raise LabError(problems)
     if compute:
         ws.compute_answers()
-        ws.problems += giveaway_problems(ws)
+        ws.problems += giveaway_problems(ws) + _corner_problems(ws)
     return ws
 
 

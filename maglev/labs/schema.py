@@ -114,7 +114,8 @@ class AnswerSpec(_M):
       ``simulate = "std(x)"`` (a statistic of a recorded signal: mean, std, min, max, peak, final, rms,
       power, p2p, dominant_frequency, settling_time, overshoot) over ``window = [t0, t1]``;
     * ``compute = "equilibrium_current"`` with ``args = { x_e = 0.02 }`` — a named computation
-      registered in :mod:`maglev.labs.compute`.
+      registered in :mod:`maglev.labs.compute`; ``args = { x_e = "@reference.mean" }`` passes a setting's
+      value (the student's own where the worksheet varies it).
 
     ``set`` adds question-specific overrides to the reference configuration; ``duration`` is the
     simulated time; ``scale`` multiplies a number (e.g. 1000 for m -> mm); ``greater_than`` /
@@ -219,6 +220,8 @@ class Question(_M):
                           " student; labs check runs it): its text, or 'shipped:NAME' for maglev/laws/NAME.law")
     max_length: int = Field(TEXT_MAX, ge=1, le=TEXT_MAX, description="text: the longest answer accepted (characters)")
     attempts: int | None = Field(None, ge=1, le=100, description="wrong tries allowed (text: submissions); then refused")
+    own: dict[str, list[float]] = Field(default_factory=dict, description="number/measure: settings the student"
+                                        " chooses in the lab within [lo, hi]; the answer is computed for the choice")
 
     def solution_text(self) -> str:
         """The solution's law text (a shipped law by name, or the text itself)."""
@@ -230,6 +233,11 @@ class Question(_M):
 
     @model_validator(mode="after")
     def _consistent(self):
+        for k, v in self.own.items():
+            if len(v) != 2 or not v[0] <= v[1]:
+                raise ValueError(f"own: '{k}' = [lo, hi] with lo <= hi (got {v})")
+        if self.own and self.kind not in ("number", "measure", "choice"):
+            raise ValueError(f"own: a {self.kind} question has no expected answer to compute for the student's setting")
         if self.kind == "text":  # free text, graded by hand in /instructor: nothing to compute or compare
             if self.answer is not None or self.choices or self.pick or self.criteria:
                 raise ValueError("a text question is graded by hand: no answer, choices, pick or criteria")
@@ -289,6 +297,60 @@ class Step(_M):
         return self
 
 
+class Variation(_M):
+    """A value that differs per student (the header's ``vary``): exactly one of
+
+    * ``scale = [0.9, 1.1]``: the reference value (preset, then the header's ``set``) times a factor drawn in
+      [0.9, 1.1];
+    * ``range = [0.015, 0.025]``: a value drawn in [lo, hi];
+    * ``among = [0.015, 0.018, 0.02]``: one of these (numbers, text or true/false).
+
+    Drawn numbers are rounded to ``digits`` significant digits (what the student reads is what the
+    engine runs). ``name`` (and ``unit``, ``factor``: shown = value x factor) is how the student reads it;
+    needed where the lab has no control for the key (its control's label and unit otherwise).
+    """
+
+    scale: list[float] | None = None
+    range: list[float] | None = None
+    among: list[float | str | bool] | None = None
+    digits: int = Field(3, ge=1, le=8)
+    name: Text | None = None
+    unit: str = ""
+    factor: float = Field(1.0, gt=0)
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("scale", "range", "among") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("a variation names exactly one of scale = [lo, hi], range = [lo, hi], among = [a, b, ...]"
+                             f" (got {', '.join(given) or 'none'})")
+        for k in ("scale", "range"):
+            v = getattr(self, k)
+            if v is not None and (len(v) != 2 or not v[0] < v[1]):
+                raise ValueError(f"{k} = [lo, hi] with lo < hi (got {v})")
+        if self.scale is not None and self.scale[0] <= 0:
+            raise ValueError(f"scale = [lo, hi] are factors > 0 (got {self.scale})")
+        if self.among is not None and len(self.among) < 2:
+            raise ValueError("among = [a, b, ...] needs at least two values")
+        return self
+
+    def pick(self, u: float, reference: Any) -> Any:
+        """The value for a uniform draw ``u`` in [0, 1) (``reference``: the value without variation)."""
+        if self.among is not None:
+            return self.among[min(int(u * len(self.among)), len(self.among) - 1)]
+        lo, hi = self.scale if self.scale is not None else self.range
+        v = lo + u * (hi - lo)
+        if self.scale is not None:
+            v *= float(reference)
+        return float(f"{v:.{self.digits}g}")
+
+    def corners(self, reference: Any) -> list[Any]:
+        """The extreme values a student can get (labs check computes every answer at them)."""
+        if self.among is not None:
+            return list(self.among)
+        return [self.pick(0.0, reference), self.pick(1.0 - 1e-12, reference)]
+
+
 class Header(_M):
     id: str = Field(pattern=ID_RE)
     title: Text
@@ -304,7 +366,25 @@ class Header(_M):
                                  " later answers are stored and marked late")
     attempts: int | None = Field(None, ge=1, le=100, description="wrong tries allowed per question (a question's"
                                  " own attempts wins)")
+    vary: dict[str, Variation] = Field(default_factory=dict, description="values drawn per student (seeded by the"
+                                       " student and the worksheet); every expected answer is computed for them")
     steps: list[Step] = Field(min_length=1)
+
+    @field_validator("vary", mode="before")
+    @classmethod
+    def _flatten_vary(cls, v):  # "plant.m" = { ... } or [vary.plant] m = { ... }: both dotted keys
+        if not isinstance(v, dict):
+            return v
+        out = {}
+
+        def walk(d, prefix):
+            for k, x in d.items():
+                if isinstance(x, dict) and not ({"scale", "range", "among"} & set(x)):
+                    walk(x, f"{prefix}{k}.")
+                else:
+                    out[f"{prefix}{k}"] = x
+        walk(v, "")
+        return out
 
     @field_validator("due")
     @classmethod
