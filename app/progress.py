@@ -73,6 +73,8 @@ answers = sa.Table(
     # JSON: the student's own settings the answer was graded on ({"values": the worksheet's vary draw,
     # "chosen": a question's own settings}), null for the worksheet's reference configuration
     sa.Column("graded_on", sa.Text, nullable=True),
+    # when /instructor regraded it against a newer version of its worksheet (digest is then that version's)
+    sa.Column("regraded_at", sa.Float, nullable=True),
 )
 sa.Index("ix_answers_question", answers.c.student_id, answers.c.worksheet, answers.c.step, answers.c.question)
 
@@ -104,11 +106,12 @@ hand_grades = sa.Table(
 MIGRATIONS = [
     ("answers", "late", {"postgresql": "BOOLEAN NOT NULL DEFAULT false", "sqlite": "BOOLEAN NOT NULL DEFAULT 0"}),
     ("answers", "graded_on", {"postgresql": "TEXT", "sqlite": "TEXT"}),
+    ("answers", "regraded_at", {"postgresql": "DOUBLE PRECISION", "sqlite": "FLOAT"}),
 ]
 
 CSV_COLUMNS = ["worksheet", "student_id", "student_name", "step", "question", "attempts", "correct", "points",
                "max_points", "last_answer", "first_answered", "last_answered", "late", "hand_graded", "comment",
-               "student_values"]
+               "student_values", "worksheet_versions"]
 
 
 def _iso(t: float | None) -> str:
@@ -652,6 +655,33 @@ class ProgressStore:
         return n
 
     # -- hand grades (free-text questions) -----------------------------------------------------
+    def answers_to_regrade(self, worksheet: str, digest: str) -> list[dict]:
+        """The stored answers of a worksheet checked on another version than ``digest`` (oldest first)."""
+        q = sa.select(answers).where(answers.c.worksheet == worksheet,
+                                     sa.or_(answers.c.digest.is_(None), answers.c.digest != digest))
+        return self._read(lambda c: [dict(r._mapping) for r in c.execute(q.order_by(answers.c.id))])
+
+    def regrade(self, updates: list[dict], digest: str) -> int:
+        """Write new grades of stored answers (``id`` with ``correct``, ``points``, ``relative_error``,
+        ``direction``, ``message``, ``expected``) as checked on the worksheet version ``digest``, in one
+        transaction; the number of answers changed. StoreUnavailable while the database is away."""
+        now = time.time()
+        try:
+            self._ensure_tables()
+            with self.engine.begin() as c:
+                for u in updates:
+                    c.execute(answers.update().where(answers.c.id == u["id"]).values(
+                        correct=bool(u["correct"]), points=float(u["points"]), relative_error=u.get("relative_error"),
+                        direction=u.get("direction"), message=str(u.get("message") or ""),
+                        expected=json.dumps(u["expected"]) if u.get("expected") is not None else None,
+                        digest=digest, regraded_at=now))
+        except sa.exc.SQLAlchemyError as exc:
+            if not is_unavailable(exc):
+                raise
+            self._note_down(exc)
+            raise StoreUnavailable() from exc
+        return len(updates)
+
     def set_hand_grade(self, *, student_id: str, worksheet: str, step: str, question: str, points: float,
                        max_points: float, comment: str) -> dict:
         """Grade a student's latest answer to a question by hand (replaces an earlier grade). KeyError when
@@ -760,8 +790,11 @@ class ProgressStore:
                 g = out[key] = {"worksheet": a["worksheet"], "student_id": a["student_id"], "step": a["step"],
                                 "question": a["question"], "kind": a["kind"], "attempts": 0, "correct": False,
                                 "points": 0.0, "max_points": a["max_points"], "first_answered": a["created_at"],
-                                "late": bool(a.get("late")), "hand_graded": False, "comment": "", "stale": False}
+                                "late": bool(a.get("late")), "hand_graded": False, "comment": "", "stale": False,
+                                "versions": []}
             g["attempts"] += 1
+            if a.get("digest") not in g["versions"]:  # the worksheet versions its answers were checked on
+                g["versions"].append(a.get("digest"))
             g["correct"] = g["correct"] or a["correct"]
             if a["points"] > g["points"] or a["kind"] == "text":
                 g["late"] = bool(a.get("late"))  # of the answer that counts (a text question: the last)
@@ -792,7 +825,7 @@ class ProgressStore:
                                                             "answered": 0, "correct": 0, "questions": []})
             st["questions"].append({k: g[k] for k in ("step", "question", "kind", "attempts", "correct", "points",
                                                       "max_points", "last_answer", "last_correct", "late",
-                                                      "hand_graded", "comment", "stale")}
+                                                      "hand_graded", "comment", "stale", "versions")}
                                    | {"last_answered": _iso(g["last_answered"])})
             st["points"] += g["points"]
             st["answered"] += 1
@@ -820,7 +853,8 @@ class ProgressStore:
                         _csv_safe(g["last_answer"]), _iso(g["first_answered"]), _iso(g["last_answered"]),
                         yes if g["late"] else no, (yes if g["hand_graded"] else no) if g["kind"] == "text" else "",
                         _csv_safe(g["comment"]),
-                        _csv_safe(values_of(g["worksheet"], g["student_id"]) if values_of else "")])
+                        _csv_safe(values_of(g["worksheet"], g["student_id"]) if values_of else ""),
+                        _csv_safe(" ".join(v or "?" for v in g["versions"]))])
         return buf.getvalue()
 
 

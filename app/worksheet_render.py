@@ -24,6 +24,11 @@ _DISPLAY_RE = re.compile(r"<p>\s*MATHPH(\d+)X\s*</p>")
 _OPERATORS_RE = re.compile(r"\\(arg|deg|dim|ker|hom|sgn)(?![A-Za-z])")
 
 
+#: a decimal comma written the LaTeX way, ``9{,}81``: latex2mathml makes it an operator (``<mo>,</mo>``),
+#: which browsers space as a list separator ("9, 81"); one number, as LaTeX prints it
+_DECIMAL_COMMA_RE = re.compile(r"<mn>(\d+)</mn><mrow><mo>&#x0002C;</mo></mrow><mn>(\d+)</mn>")
+
+
 @lru_cache(maxsize=4096)
 def mathml(latex: str, display: bool = False) -> str:
     """MathML of one LaTeX formula; a formula latex2mathml cannot read is shown as its source."""
@@ -32,6 +37,7 @@ def mathml(latex: str, display: bool = False) -> str:
     except Exception:  # noqa: BLE001 - an author's typo must not break the page
         cls = "math-src display" if display else "math-src"
         return f"<code class='{cls}' title='LaTeX'>{html.escape(latex)}</code>"
+    out = _DECIMAL_COMMA_RE.sub(r"<mn>\1,\2</mn>", out)
     return f"<span class='math-block'>{out}</span>" if display else out
 
 

@@ -309,3 +309,13 @@ def test_operator_names_latex2mathml_lacks_are_rendered():
         out = str(render_plain(tex))
         assert "\\" not in out and "<math" in out, (tex, out)
     assert "<mo>arg</mo>" in str(render_plain(r"$\arg z$"))
+
+
+def test_a_decimal_comma_in_math_is_one_number():
+    """``$g = 9{,}81$`` (the LaTeX way to write a decimal comma) showed as "9, 81": latex2mathml writes the
+    comma as an operator, which browsers space as a list separator."""
+    from app.worksheet_render import render_plain
+
+    out = str(render_plain(r"$g = 9{,}81$ e $k = 1{,}5236\times10^{-6}$"))
+    assert "<mn>9,81</mn>" in out and "<mn>1,5236</mn>" in out and "&#x0002C;" not in out
+    assert "<mo>&#x0002C;</mo>" in str(render_plain(r"$f(x, y)$"))  # a comma between arguments stays one

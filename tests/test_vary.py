@@ -207,7 +207,7 @@ def test_own_setting_checks_against_the_students_own_session_within_the_range(tm
         assert r.status_code == 422 or r.json()["stored"] == "not_checked"
         # the page says which setting to choose, and within what
         page = c.get(f"/worksheet/{WS}?lang=pt").text
-        assert "Escolha no laboratório Taxa de amostragem f0 entre 1000 Hz e 8000 Hz" in page
+        assert "Escolha no laboratório: Taxa de amostragem f0 entre 1000 Hz e 8000 Hz." in page
     finally:
         app.state.progress.close()
 

@@ -134,6 +134,7 @@ class Walk:
         self.sid: str | None = None
         self.lab = page.frame_locator("#lab")
         self.dirty = False  # settings changed in this step's session since its start or last reset
+        self.values: dict = {}  # this student's own values where the worksheet varies them (its vary)
 
     # -- bookkeeping ------------------------------------------------------------------------
     def problem(self, where: str, what: str, shot: str | None = None) -> None:
@@ -434,8 +435,15 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
         else:
             w.passed.append(f"{step}/{q.id}=<law>")
         return wrong_done
+    chosen = {}
+    if q.own:  # the student chooses the setting: the middle of the author's range, made in the lab
+        cfg = ws.config(step, values=w.values)
+        for key, (lo, hi) in q.own.items():
+            chosen[key] = float(f"{(lo + hi) / 2:.3g}")
+            if not w.set_control(where, key, chosen[key], cfg):
+                return wrong_done
     if q.kind == "measure":
-        meas = ws.measurement(step, q.id)
+        meas = ws.measurement(step, q.id, w.values, chosen)
         if meas is None:
             w.problem(where, "a measure question whose answer is not a measurement of a run")
             return wrong_done
@@ -481,8 +489,9 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
         specs = [c.value for c in q.choices if c.value is not None]
     for spec in specs:
         if spec.set:
-            w.apply_settings(where, ws.overrides(step, spec.set))
-    expected = cq.expected
+            w.apply_settings(where, ws.overrides(step, spec.set, w.values))
+    # the student's own answer where the worksheet varies the plant or the question takes their setting
+    expected = ws.expected(step, q.id, chosen, w.values) if (chosen or w.values) else cq.expected
     if q.kind == "choice":
         f.locator(f"input[type=radio][value='{expected}']").check()
         cls, msg = w.submit(f)
@@ -583,6 +592,14 @@ def test_student_walks_every_step(ws_id, browser, server, lib):
         page.locator("#name-value", has_text=STUDENT).wait_for()
         page.locator("#lab").element_handle().content_frame().wait_for_load_state()
         w = Walk(server, page, ws)
+        from app.security import browser_of
+
+        w.values = ws.values_for(browser_of({c["name"]: c["value"] for c in ctx.cookies(server.base)}))
+        if ws.header.vary:
+            shown = page.locator("#my-values").inner_text()
+            for line in ws.values_text(w.values, "pt"):
+                if line not in shown:
+                    w.problem("worksheet", f"the page's 'Os seus valores' does not show '{line}': {shown!r}")
         wrong_done = False
         # the wrong answer goes to the first number question, else the first measure question
         qs = [(s_.id, q_) for s_ in ws.header.steps for q_ in s_.questions]
@@ -592,10 +609,11 @@ def test_student_walks_every_step(ws_id, browser, server, lib):
             t_step = time.monotonic()
             w._step = step.id
             st = w.open_step(step.id)
-            if st["preset"] != ws.preset or not all(_same(st["overrides"].get(k), v) for k, v in ws.overrides(step.id).items()):
+            want = ws.overrides(step.id, values=w.values)
+            if st["preset"] != ws.preset or not all(_same(st["overrides"].get(k), v) for k, v in want.items()):
                 w.problem(f"step {step.id}", f"the lab's session runs {st['preset']} {st['overrides']}, "
-                          f"not the step's {ws.preset} {ws.overrides(step.id)}")
-            cfg = ws.config(step.id)
+                          f"not the step's {ws.preset} {want}")
+            cfg = ws.config(step.id, values=w.values)
             n_open = sum(w.check_open(step.id, k, cfg) for k in ws.open_controls(step.id))
             _shown_before(w, step)
             for q in step.questions:

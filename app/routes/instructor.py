@@ -168,9 +168,17 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
     if not data["worksheets"]:
         parts.append("<p>Nenhuma resposta ainda / no answers yet.</p>")
     settings = request.app.state.settings
+    regraded = request.query_params.get("regraded")
+    if regraded is not None and regraded.isdigit():
+        parts.append(f"<p class='saved' role='status'>{int(regraded)} resposta(s) corrigida(s) de novo com a versão"
+                     f" atual do roteiro / answer(s) regraded against the current version.</p>")
     for w in data["worksheets"]:
-        parts.append(_sheet_section(w, _worksheet_questions(settings, w),
-                                    lambda student, _w=w["worksheet"]: _values_of(settings, _w, student, "pt")))
+        from app.routes.worksheets import get_worksheet
+
+        ws = get_worksheet(settings, w["worksheet"])
+        parts.append(_versions_box(settings, w) + _sheet_section(
+            w, _worksheet_questions(settings, w), lambda student, _w=w["worksheet"]: _values_of(settings, _w, student, "pt"),
+            ws.digest if ws is not None else None))
     return _page("".join(parts))
 
 
@@ -231,6 +239,85 @@ def _values_of(settings, worksheet: str, student: str, lang: str) -> list[str]:
     return ws.values_text(ws.values_for(student), lang)
 
 
+def _versions_box(settings, w: dict) -> str:
+    """Where answers were checked on an older version of the worksheet (its file changed since): how many, and
+    the button that checks them again against the current one."""
+    from app.routes.worksheets import get_worksheet
+
+    ws = get_worksheet(settings, w["worksheet"])
+    if ws is None:
+        return ""
+    old = sum(1 for st in w["students"] for q in st["questions"] if any(v != ws.digest for v in q.get("versions") or []))
+    if not old:
+        return ""
+    wid = html.escape(w["worksheet"])
+    return (f"<div class='versions' role='alert' data-worksheet='{wid}'><p>⚠ O roteiro <code>{wid}</code> mudou desde"
+            f" algumas respostas: {old} questão(ões) de aluno têm respostas corrigidas com uma versão anterior (versão"
+            f" atual: <code>{html.escape(ws.digest[:8])}</code>). / The worksheet changed since some answers: {old}"
+            " student question(s) hold answers graded against an earlier version.</p>"
+            f"<form method='post' action='/instructor/regrade'><input type='hidden' name='worksheet' value='{wid}'>"
+            "<button type='submit'>Corrigir de novo com a versão atual / regrade against the current version</button>"
+            "</form><p class='note'>Perguntas de número, escolha e medição são conferidas de novo (a medição, com a"
+            " simulação da configuração do aluno); leis de controle e textos ficam como estão. / Number, choice and"
+            " measure questions are checked again; control laws and texts stay as they are.</p></div>")
+
+
+def regrade_worksheet(ws, progress) -> int:
+    """Check again, against the current version of ``ws``, every stored answer checked on another version:
+    number, choice and measure questions (a measurement against the run of the student's configuration);
+    a law (rerun only when its student submits again), a text (graded by hand) and a question the worksheet
+    no longer has are left as they are. Each answer keeps the student's own values and chosen settings."""
+    import json as _json
+
+    from maglev.labs import AnswerError
+
+    updates = []
+    for a in progress.answers_to_regrade(ws.id, ws.digest):
+        cq = ws.questions.get((a["step"], a["question"]))
+        if cq is None or cq.q.kind in ("text", "controller"):
+            continue
+        on = _json.loads(a["graded_on"]) if a.get("graded_on") else {}
+        values = {**ws.values_for(a["student_id"]),
+                  **{k: v for k, v in (on.get("values") or {}).items() if k in ws.header.vary}}
+        chosen = {k: v for k, v in (on.get("chosen") or {}).items() if k in cq.q.own}
+        try:
+            fb = ws.check(a["step"], a["question"], a["answer"], lang=a["lang"], attempt=a["attempt"],
+                          extra=chosen, values=values)
+        except AnswerError:
+            continue  # the new version cannot compute it: left on its old grade (labs check reports it)
+        updates.append({"id": a["id"], "correct": fb.correct, "points": fb.points, "relative_error": fb.relative_error,
+                        "direction": fb.direction, "message": fb.message, "expected": fb.expected})
+    return progress.regrade(updates, ws.digest)
+
+
+@router.post("/instructor/regrade", summary="Check a worksheet's stored answers again against its current version",
+             responses=UNAVAILABLE_RESPONSE)
+async def regrade(request: Request, progress=Depends(get_progress)):
+    """The login cookie or the Bearer token, and this host's ``Origin`` (as the hand-grading form)."""
+    from app.routes.worksheets import get_worksheet
+    from app.security import origin_allowed
+
+    refused = _instructor_or_login(request)
+    if refused is not None:
+        return refused
+    if not origin_allowed(request.headers):
+        return _page("<h1>Professor</h1><p class='error'>pedido de outro site recusado / a request from another site"
+                     " was refused</p>", 403)
+    raw = (await request.body())[:4096].decode("utf-8", "replace")
+    ws_id = (parse_qs(raw).get("worksheet") or [""])[0][:120]
+    ws = get_worksheet(request.app.state.settings, ws_id)
+    if ws is None:
+        return _page(f"<h1>Professor</h1><p class='error'>não há roteiro '{html.escape(ws_id)}' / no such"
+                     " worksheet</p>", 404)
+    from fastapi.concurrency import run_in_threadpool
+
+    try:
+        n = await run_in_threadpool(regrade_worksheet, ws, progress)
+    except StoreUnavailable as exc:
+        return _page(f"<h1>Professor</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
+    return RedirectResponse(f"/instructor?regraded={n}", status_code=303)
+
+
 def grade_url(worksheet: str, student: str, step: str, question: str) -> str:
     from urllib.parse import urlencode
 
@@ -243,10 +330,10 @@ def _when(iso: str) -> str:
     return f"<time datetime='{html.escape(iso)}'>{html.escape(iso.replace('T', ' ')[:19])} UTC</time>"
 
 
-def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=None) -> str:
+def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=None, current: str | None = None) -> str:
     """One worksheet: a students x questions grid with each score out of the worksheet's total, then
     every answer in detail (folded). ``values_of(student_id)``: a student's own values (a worksheet's ``vary``),
-    shown in a column of their own."""
+    shown in a column of their own; ``current``: the worksheet's version (answers on another are marked ⟲)."""
     wid = html.escape(w["worksheet"])
     total = sum(pts for _, _, pts in questions)
     # two students may pick the same name: each shows a short id, and a shared name is flagged
@@ -288,6 +375,9 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
                     cells.append(f"<td class='pending'><a href='{link}' title='aguardando correção; corrigir /"
                                  f" awaiting grading; grade it'>✎ corrigir</a>{late}</td>")
                 continue
+            if current and any(v != current for v in q.get("versions") or []):
+                late += (" <span class='old-version' title='corrigida com uma versão anterior do roteiro / graded"
+                         " against an earlier version'>⟲</span>")
             bad = not q["correct"] and q["attempts"] >= STRUGGLING
             struggling |= bad
             mark, cls = ("✔", "ok") if q["correct"] else ("✘", "no")

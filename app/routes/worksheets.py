@@ -132,7 +132,7 @@ T = {
            "no_more": "Você já usou as {n} tentativas permitidas nesta questão; não é possível enviar outra resposta.",
            "values_h": "Os seus valores", "values_p": "Sorteados para você neste roteiro (cada aluno tem os seus): o"
            " seu laboratório roda com eles e as suas respostas são conferidas com eles.",
-           "own": "Escolha no laboratório {items}; a resposta é conferida com o ajuste do seu laboratório no momento em"
+           "own": "Escolha no laboratório: {items}. A resposta é conferida com o ajuste do seu laboratório no momento em"
            " que você responder.", "own_item": "{label} entre {lo} e {hi}"},
     "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
            "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
@@ -150,7 +150,7 @@ T = {
            "no_more": "You have used the {n} tries allowed on this question; no further answer can be sent.",
            "values_h": "Your values", "values_p": "Drawn for you in this worksheet (each student has their own): your"
            " lab runs with them and your answers are checked against them.",
-           "own": "Choose in the lab {items}; the answer is checked against your lab's setting when you answer.",
+           "own": "Choose in the lab: {items}. The answer is checked against your lab's setting when you answer.",
            "own_item": "{label} between {lo} and {hi}"},
 }
 
