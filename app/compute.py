@@ -139,6 +139,16 @@ def grade_job(folder: str, ws_id: str, step: str, question: str, law: str, lang:
     return ws.check(step, question, law, lang=lang, attempt=attempt, values=ws.values_for(student))
 
 
+def expected_job(folder: str, ws_id: str, step: str, question: str, extra: dict, values: dict) -> Any:
+    """Entry point in a compute process: a question's expected answer for a student's own values (a
+    worksheet's ``vary``) and chosen settings (its ``own``): a run of the engine for a ``simulate`` answer,
+    which a student could ask for again and again by moving the setting, so in the bounded queue too."""
+    from app.routes.worksheets import library
+    from app.settings import Settings
+
+    return library(Settings(labs=folder)).get(ws_id).expected(step, question, extra, values)
+
+
 def maglev_job(name: str, *args: Any) -> Any:
     """Entry point in a compute process: ``app.routes.api.<name>(maglev, *args)``."""
     import maglev

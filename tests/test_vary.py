@@ -118,15 +118,15 @@ def test_two_students_get_their_own_values_and_each_is_graded_on_their_own(tmp_p
     app = _app(tmp_path)
     try:
         clients, values = [], []
-        for _ in range(8):  # the draw is by a random id: a few students, until two differ in mass
+        for _ in range(12):  # the draw is by a random id: a few students, until one's answer differs from the first's
             c = TestClient(app)
             clients.append(c)
             values.append(_student_values(c))
-            if len({round(v["mass"], 7) for v in values}) > 1:
+            if abs(_ie(values[-1]["mass"], values[-1]["x_e"]) / _ie(values[0]["mass"], values[0]["x_e"]) - 1) > 0.03:
                 break
         a, b = clients[0], clients[-1]
         va, vb = values[0], values[-1]
-        assert va["mass"] != vb["mass"]
+        assert va != vb
         assert 0.0008 <= va["mass"] <= 0.0013 and va["x_e"] in (0.015, 0.02, 0.025)
         assert _student_values(a) == va  # a fixed draw: the same on every visit
         ia, ib = _ie(va["mass"], va["x_e"]), _ie(vb["mass"], vb["x_e"])
@@ -226,3 +226,64 @@ def test_labs_check_explains_a_wrong_variation(tmp_path, change, expect):
         load_worksheet(p)
     assert expect in str(err.value), str(err.value)
     assert all(line.startswith(f"{p}:") for line in err.value.problems)  # file:line, one per mistake
+
+
+def test_a_students_own_answer_is_computed_once_in_the_bounded_queue(tmp_path):
+    """The attack: a student moves the setting and answers again and again, each time a new configuration
+    to compute (a simulation for a ``simulate`` answer). Each new one goes through the compute queue (429
+    with Retry-After when it is full), and one already computed is not computed again."""
+    from app.compute import Busy
+    from app.live.manager import new_session_id
+    from app.security import browser_of
+
+    app = _app(tmp_path)
+    try:
+        c = TestClient(app)
+        c.get(f"/worksheet/{WS}")
+        sid = new_session_id(browser_of(c.cookies))
+
+        class Labs:
+            f0 = 4000.0
+
+            def session_state(self, s):
+                return {"overrides": {"sampling.f0": self.f0}}
+
+        class Queue:  # the compute queue: counts the jobs, full after the first
+            jobs: list = []
+
+            def run_blocking(self, fn, *args):
+                self.jobs.append(args)
+                if len(self.jobs) > 1:
+                    raise Busy(7)
+                return fn(*args)
+        app.state.labs, app.state.compute = Labs(), Queue()
+        assert _post(c, "q0", "1", "Duda", session=sid).status_code == 200  # computed: one job
+        assert _post(c, "q0", "2", "Duda", session=sid).status_code == 200  # the same f0: no new job
+        assert len(Queue.jobs) == 1 and Queue.jobs[0][-2] == {"sampling.f0": 4000.0}
+        Labs.f0 = 5000.0
+        r = _post(c, "q0", "3", "Duda", session=sid)
+        assert r.status_code == 429 and r.headers["retry-after"] == "7" and "ocupado" in r.json()["detail"]
+        assert len(app.state.progress.all_answers()) == 2  # the refused one is not stored
+    finally:
+        app.state.progress.close()
+
+
+def test_a_student_cannot_choose_their_draw_with_a_forged_id(tmp_path):
+    """The draw is by the service's signed id: a cookie the client wrote (to get a classmate's values, or a
+    draw it likes) is replaced by a new id, and the page shows that id's values, never the forged one's."""
+    from app.security import BROWSER_COOKIE
+
+    app = _app(tmp_path)
+    try:
+        ws = load_worksheet(tmp_path / "labs" / f"{WS}.md")
+        for name in ("a-classmate", "x" * 20, "aaaa.bbbb"):
+            r = TestClient(app).get(f"/worksheet/{WS}?lang=pt", headers={"Cookie": f"{BROWSER_COOKIE}={name}"})
+            issued = r.cookies.get(BROWSER_COOKIE)
+            assert issued and issued != name
+            box = r.text.split("id='my-values'")[1].split("</div>")[0]
+            for line in ws.values_text(ws.values_for(issued), "pt"):
+                assert line in box
+            forged = ws.values_text(ws.values_for(name), "pt")
+            assert ws.values_for(name) == ws.values_for(issued) or not all(line in box for line in forged)
+    finally:
+        app.state.progress.close()

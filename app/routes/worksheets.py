@@ -585,6 +585,21 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
                     "detail": f"o servidor está ocupado; envie de novo em {exc.retry_after:.0f} s /"
                               f" the server is busy; submit again in {exc.retry_after:.0f} s"})
         else:
+            if measured is None and not ws.expected_at_hand(body.step, body.question, chosen, values):
+                # the student's own answer, computed once per values: in the compute queue (a 429 when full), as
+                # a student moving a setting could otherwise make this process simulate on every answer
+                from app.compute import Busy, expected_job
+
+                try:
+                    own = request.app.state.compute.run_blocking(expected_job, str(labs_folder(settings)), ws.id,
+                                                                 body.step, body.question, chosen, values)
+                except Busy as exc:
+                    from app.security import retry_after_header
+
+                    return JSONResponse(status_code=429, headers=retry_after_header(exc.retry_after), content={
+                        "detail": f"o servidor está ocupado; envie de novo em {exc.retry_after:.0f} s /"
+                                  f" the server is busy; submit again in {exc.retry_after:.0f} s"})
+                ws.keep_expected(body.step, body.question, chosen, values, own)
             fb = ws.check(body.step, body.question, body.answer, lang=body.lang, attempt=attempt, expected=measured,
                           extra=chosen, values=values)
         expected = measured if measured is not None else ws.expected(body.step, body.question, chosen, values)

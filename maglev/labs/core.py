@@ -361,11 +361,23 @@ class Worksheet:
             if cq.error:
                 raise C.AnswerError(cq.error)
             return cq.expected
-        key = (step, question, tuple(sorted((extra or {}).items())), tuple(sorted((values or {}).items())))
-        got = self._for_values.get(key, lambda: self._compute_for(cq.q, step, extra or {}, values or {}))
+        got = self._for_values.get(self._values_key(step, question, extra, values),
+                                   lambda: self._compute_for(cq.q, step, extra or {}, values or {}))
         if isinstance(got, C.AnswerError):
             raise got
         return got
+
+    @staticmethod
+    def _values_key(step: str, question: str, extra: dict | None, values: dict | None) -> tuple:
+        return step, question, tuple(sorted((extra or {}).items())), tuple(sorted((values or {}).items()))
+
+    def expected_at_hand(self, step: str, question: str, extra: dict | None = None, values: dict | None = None) -> bool:
+        """Is the expected answer for these values known without computing (the reference one, or kept)?"""
+        return not extra and not values or self._values_key(step, question, extra, values) in self._for_values
+
+    def keep_expected(self, step: str, question: str, extra: dict | None, values: dict | None, value: Any) -> None:
+        """Keep an expected answer computed elsewhere (a compute process) for these values."""
+        self._for_values.get(self._values_key(step, question, extra, values), lambda: value)
 
     def _compute_for(self, q: Question, step: str, extra: dict, values: dict) -> Any:
         """A question's expected answer on the step's configuration with ``values`` and ``extra`` (an
