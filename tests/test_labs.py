@@ -101,6 +101,11 @@ def test_feedback_says_how_far_off_and_shows_hints(sheets):
     assert milli.factor == pytest.approx(1000) and "1000" not in milli.message and "much too high" in milli.message
     ok = ws.check("equilibrio", "ie", f"{e:.4g}", lang="en")
     assert ok.correct and ok.to_json()["expected"] == pytest.approx(e)
+    # a measurement read 28 % off (or sqrt(2) off) is no unit slip: no factor on a measure question
+    m = next((s_.id, q.id) for s_ in ws.header.steps for q in s_.questions if q.kind == "measure")
+    me = ws.questions[m].expected
+    for k in (1.28, 2 ** 0.5, 1000):
+        assert ws.check(*m, me * k, lang="en").factor is None
     bad = ws.check("equilibrio", "ie", "abc", lang="en")
     assert not bad.correct and not bad.valid
 

@@ -471,7 +471,9 @@ class Worksheet:
                 msg = _MSG["sign_size"][lang].strip().format(band=_MSG["band"][lang][k])
         else:
             msg = _MSG[f"{direction}_{_band(v, e) + 1}"][lang]
-        if e != 0 and msg != _MSG["sign"][lang].strip():
+        # a round factor (a unit or formula slip) is plausible where the student computes a number, not where
+        # they read one off the lab (a measurement 28 % off is no slip of sqrt(2): issue 18)
+        if e != 0 and msg != _MSG["sign"][lang].strip() and q.kind == "number":
             ratio = abs(v / e) if v != 0 else 0.0
             for f, _name in _FACTORS:
                 for r in (f, 1 / f):
