@@ -63,7 +63,7 @@ def test_student_text_graded_by_hand_with_a_comment_the_student_sees(app):
     r = teacher.post("/instructor/grade", data={**fields, "points": "2,5", "comment": comment}, follow_redirects=False)
     assert r.status_code == 303 and "saved=1" in r.headers["location"]
     saved = teacher.get(r.headers["location"]).text
-    assert "Nota salva" in saved and "Nota atual: 2.5 / 3" in saved and "<img src=x" not in saved
+    assert "Nota salva" in saved and "Nota atual: 2,5 / 3" in saved and "<img src=x" not in saved
 
     # the student reloads: the grade and the comment beside the question, escaped
     page = student.get(f"/worksheet/{WS}").text
@@ -78,7 +78,7 @@ def test_student_text_graded_by_hand_with_a_comment_the_student_sees(app):
     (st,) = prog["worksheets"][0]["students"]
     (q,) = st["questions"]
     assert q["hand_graded"] and q["correct"] and q["points"] == 2.5 and st["points"] == 2.5 and st["correct"] == 1
-    assert "✔<small>2.5</small>" in teacher.get("/instructor").text
+    assert "✔<small>2,5</small>" in teacher.get("/instructor").text
     rows = list(csv.DictReader(io.StringIO(teacher.get("/api/instructor/grades.csv?lang=pt").text.lstrip("\ufeff")),
                                delimiter=";"))
     (row,) = rows

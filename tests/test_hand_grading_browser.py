@@ -64,11 +64,11 @@ def test_student_writes_instructor_grades_student_sees_the_grade(browser, tmp_pa
         ip.screenshot(path=str(ARTIFACTS / "hand-grading-instructor-form.png"), full_page=True)
         ip.get_by_role("button", name="Salvar nota").click()
         ip.get_by_text("Nota salva").wait_for()
-        assert "1.5 / 2" in ip.locator(".current").inner_text()
+        assert "1,5 / 2" in ip.locator(".current").inner_text()
         ip.goto(f"{srv.base}/instructor")
         ip.locator("table.class-grid td.graded").wait_for()
         assert ip.locator(".waiting").count() == 0
-        assert "1.5 / " in ip.locator("table.class-grid tr", has_text="Ana Teste").locator("td.score").inner_text()
+        assert "1,5 / " in ip.locator("table.class-grid tr", has_text="Ana Teste").locator("td.score").inner_text()
 
         # the student reloads: the grade and the comment beside the question
         page.reload()

@@ -318,6 +318,11 @@ async def regrade(request: Request, progress=Depends(get_progress)):
     return RedirectResponse(f"/instructor?regraded={n}", status_code=303)
 
 
+def _n(v: float, lang: str = "pt") -> str:
+    """Points as the page's language writes them (``2,5`` on the Portuguese pages; no thousands separator)."""
+    return f"{v:g}".replace(".", ",") if lang == "pt" else f"{v:g}"
+
+
 def grade_url(worksheet: str, student: str, step: str, question: str) -> str:
     from urllib.parse import urlencode
 
@@ -348,7 +353,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
         return (f"{html.escape(st['name'])} <small class='sid'>#{html.escape(str(st['student_id'])[:6])}</small>"
                 f"{flag}")
 
-    head = "".join(f"<th title='{html.escape(s)}/{html.escape(q)} ({pts:g} pt)'><code>{html.escape(s)}/"
+    head = "".join(f"<th title='{html.escape(s)}/{html.escape(q)} ({_n(pts)} pt)'><code>{html.escape(s)}/"
                    f"{html.escape(q)}</code></th>" for s, q, pts in questions)
     grid, detail, waiting = [], [], []
     has_values = bool(values_of and w["students"] and values_of(w["students"][0]["student_id"]))
@@ -370,7 +375,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
                 link = html.escape(grade_url(w["worksheet"], st["student_id"], s, qid))
                 if q.get("hand_graded"):
                     cells.append(f"<td class='ok graded'><a href='{link}' title='nota dada; rever / graded; review'>"
-                                 f"✔<small>{q['points']:g}</small></a>{late}</td>")
+                                 f"✔<small>{_n(q['points'])}</small></a>{late}</td>")
                 else:
                     cells.append(f"<td class='pending'><a href='{link}' title='aguardando correção; corrigir /"
                                  f" awaiting grading; grade it'>✎ corrigir</a>{late}</td>")
@@ -387,7 +392,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
                  " question'>⚑ precisa de ajuda? / needs help?</span>") if struggling else ""
         vals = values_of(st["student_id"]) if values_of else []
         vals_td = f"<td class='values'>{'<br>'.join(html.escape(v) for v in vals)}</td>" if has_values else ""
-        grid.append(f"<tr><td class='who'>{who(st)}{help_}</td><td class='score'>{st['points']:g} / {total:g}</td>"
+        grid.append(f"<tr><td class='who'>{who(st)}{help_}</td><td class='score'>{_n(st['points'])} / {_n(total)}</td>"
                     f"<td>{st['answered']} / {len(questions)}</td>{vals_td}{''.join(cells)}</tr>")
         for q in st["questions"]:
             ok = "✔" if q["correct"] else ("✎" if q.get("kind") == "text" else "✘")
@@ -397,9 +402,9 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
             detail.append(f"<tr class='{cls}'><td>{who(st)}</td><td><code>{html.escape(q['step'])}"
                           f"/{html.escape(q['question'])}</code></td><td class='res'>{ok}</td>"
                           f"<td>{q['attempts']}</td><td>{html.escape(str(q['last_answer']))}</td>"
-                          f"<td>{q['points']:g} / {q['max_points']:g}</td><td>{_when(q['last_answered'])}</td></tr>")
+                          f"<td>{_n(q['points'])} / {_n(q['max_points'])}</td><td>{_when(q['last_answered'])}</td></tr>")
     return (f"<section class='sheet' data-worksheet='{wid}'><h2><a href='/worksheet/{wid}'>{wid}</a> "
-            f"<small>{len(w['students'])} aluno(s) / student(s) · {total:g} pontos / points</small></h2>"
+            f"<small>{len(w['students'])} aluno(s) / student(s) · {_n(total)} pontos / points</small></h2>"
             + (f"<div class='waiting'><p>{len(waiting)} resposta(s) de texto aguardando correção / text answer(s)"
                f" awaiting grading:</p><ul>{''.join(waiting)}</ul></div>" if waiting else "") +
             "<div class='table-wrap'><table class='class-grid'><thead><tr><th>aluno/student</th>"
@@ -464,19 +469,19 @@ def instructor_logout(request: Request):
 GT = {
     "pt": {"title": "Corrigir resposta", "back": "voltar ao progresso da turma", "student": "Aluno(a)",
            "question": "Questão", "answer": "Resposta do aluno", "when": "enviada em", "late": "entregue com atraso",
-           "points": "Nota (de 0 a {max:g})", "comment": "Comentário para o aluno", "save": "Salvar nota",
+           "points": "Nota (de 0 a {max})", "comment": "Comentário para o aluno", "save": "Salvar nota",
            "saved": "Nota salva: o aluno a vê na página do roteiro.", "none": "Este aluno ainda não respondeu esta questão.",
            "not_text": "Só questões de texto livre (kind = \"text\") são corrigidas à mão.",
-           "range": "A nota vai de 0 a {max:g}.", "origin": "pedido de outro site recusado",
-           "current": "Nota atual: {p:g} / {max:g}", "stale": "o aluno respondeu de novo depois desta nota",
+           "range": "A nota vai de 0 a {max}.", "origin": "pedido de outro site recusado",
+           "current": "Nota atual: {p} / {max}", "stale": "o aluno respondeu de novo depois desta nota",
            "attempts": "envio(s)", "history": "respostas anteriores"},
     "en": {"title": "Grade an answer", "back": "back to the class progress", "student": "Student",
            "question": "Question", "answer": "The student's answer", "when": "sent", "late": "handed in late",
-           "points": "Points (0 to {max:g})", "comment": "Comment for the student", "save": "Save grade",
+           "points": "Points (0 to {max})", "comment": "Comment for the student", "save": "Save grade",
            "saved": "Grade saved: the student sees it on the worksheet page.", "none": "This student has not answered this question yet.",
            "not_text": "Only free-text questions (kind = \"text\") are graded by hand.",
-           "range": "Points go from 0 to {max:g}.", "origin": "a request from another site was refused",
-           "current": "Current grade: {p:g} / {max:g}", "stale": "the student answered again after this grade",
+           "range": "Points go from 0 to {max}.", "origin": "a request from another site was refused",
+           "current": "Current grade: {p} / {max}", "stale": "the student answered again after this grade",
            "attempts": "submission(s)", "history": "earlier answers"},
 }
 
@@ -514,7 +519,7 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
     prompt = html.escape(q.prompt.get(lang))
     info = (f"<p><strong>{t['student']}:</strong> {html.escape(name)} <small class='sid'>#{html.escape(student[:6])}"
             f"</small> · <strong>{t['question']}:</strong> <code>{html.escape(worksheet)} {html.escape(step)}/"
-            f"{html.escape(question)}</code> ({q.points:g} pt)</p><blockquote class='prompt'>{prompt}</blockquote>")
+            f"{html.escape(question)}</code> ({_n(q.points, lang)} pt)</p><blockquote class='prompt'>{prompt}</blockquote>")
     if not mine:
         return _page(head + info + f"<p class='error'>{t['none']}</p>", 404)
     last = mine[-1]
@@ -529,7 +534,7 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
         body += f"<details><summary>{t['history']}</summary><ol>{older}</ol></details>"
     cur = ""
     if grade is not None:
-        cur = f"<p class='current'>{t['current'].format(p=grade['points'], max=grade['max_points'])}"
+        cur = f"<p class='current'>{t['current'].format(p=_n(grade['points'], lang), max=_n(grade['max_points'], lang))}"
         if grade["answer_id"] != last["id"]:
             cur += f" · <span class='late'>{t['stale']}</span>"
         cur += "</p>"
@@ -540,7 +545,7 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
             f"<input type='hidden' name='student' value='{html.escape(student)}'>"
             f"<input type='hidden' name='step' value='{html.escape(step)}'>"
             f"<input type='hidden' name='question' value='{html.escape(question)}'>"
-            f"<label>{t['points'].format(max=q.points)} <input type='number' name='points' min='0' max='{q.points:g}'"
+            f"<label>{t['points'].format(max=_n(q.points, lang))} <input type='number' name='points' min='0' max='{q.points:g}'"
             f" step='any' required value='{pts}' inputmode='decimal'></label>"
             f"<label>{t['comment']}<br><textarea name='comment' rows='5' maxlength='4000'>{comment}</textarea></label>"
             f"<button type='submit'>{t['save']}</button></form>")
@@ -594,7 +599,7 @@ async def grade_save(request: Request, progress=Depends(get_progress)):
         points = float("nan")
     if not (0 <= points <= q.points):  # also NaN
         return _grade_page(request, progress, ws_id, student, step, question,
-                           error=t["range"].format(max=q.points), status=422)
+                           error=t["range"].format(max=_n(q.points, _ilang(request))), status=422)
     try:
         progress.set_hand_grade(student_id=student, worksheet=ws_id, step=step, question=question, points=points,
                                 max_points=q.points, comment=comment)
