@@ -101,3 +101,27 @@ def test_section_in_both_languages_is_accepted(tmp_path):
                  encoding="utf-8")
     ws = load_worksheet(f, compute=False)
     assert ws.to_json("pt")["section"] == "seção 2.2" and ws.to_json("en")["section"] == "section 2.2"
+
+
+def test_every_listed_design_path_and_paper_quantity_answers():
+    """The guide's design paths and paper-check names are ones an answer can use: each resolves to a value."""
+    import re
+
+    from maglev.config import load_config
+    from maglev.labs.compute import design_value, paper_value
+    from maglev.labs.reference import design_paths_markdown, paper_check_markdown
+
+    for line in design_paths_markdown().splitlines()[2:]:
+        preset = re.match(r"\| `([^`]+)` \|", line).group(1)
+        if preset == "elias-ts-fuzzy":
+            continue  # its LMI design takes seconds; the same code lists it
+        cfg = load_config(preset)
+        for path in re.findall(r"`([^`]+)`", line.split("|")[2]):
+            path = re.sub(r"<i> \(i = 0(\.\.\d+)?\)$", "0", path)
+            assert design_value(cfg, path) is not None, (preset, path)
+    cascade = next(x for x in paper_check_markdown().splitlines() if x.startswith("| cascade"))
+    cfg = load_config("pabst-pid")
+    names = re.findall(r"`([^`]+)`", cascade.split("|")[2])
+    assert len(names) > 20
+    for name in names:
+        assert paper_value(cfg, name, "computed") is not None, name

@@ -1,6 +1,8 @@
 """The reference lists of docs/authoring.md, generated from the code (``maglev-lab labs reference``):
 the Measurements panel's readouts (:mod:`maglev.measurements`), the registered computations
-(:data:`maglev.labs.compute.COMPUTATIONS`) and the controls of each preset's lab (:mod:`maglev.controls`).
+(:data:`maglev.labs.compute.COMPUTATIONS`), the controls of each preset's lab (:mod:`maglev.controls`),
+the design report's paths (``design = "..."``) and the paper-check quantities (``paper_check = "..."``).
+Names only, never values: the guide is public, and a value here could be a question's answer.
 
 docs/authoring.md holds this output between the lines :data:`BEGIN` and :data:`END`;
 tests/test_authoring_docs.py checks that it is the same, so the guide follows the code.
@@ -54,6 +56,53 @@ def controls_markdown() -> str:
     return "\n\n".join(out)
 
 
+def _paths(data, prefix: str = "") -> list[str]:
+    """The dotted paths of a design report's numbers; a list's items as ``.0``, ``.1``, ... (``.<i>``)."""
+    out = []
+    if isinstance(data, dict):
+        if set(data) == {"re", "im"}:  # a complex pole: its magnitude is the answer
+            return [prefix.rstrip(".")]
+        for k, v in data.items():
+            out += _paths(v, f"{prefix}{k}.")
+    elif isinstance(data, (list, tuple)):
+        if data:
+            n = len(data)
+            out.append(f"{prefix}<i> (i = 0{f'..{n - 1}' if n > 1 else ''})")
+    elif isinstance(data, (int, float)) and not isinstance(data, bool) or isinstance(data, bool):
+        out.append(prefix.rstrip("."))
+    return out
+
+
+def design_paths_markdown() -> str:
+    from maglev.config import list_presets, load_config
+    from maglev.labs.compute import cached_design
+
+    rows = ["| preset | `design = \"...\"` |", "|---|---|"]
+    for preset in list_presets():
+        data = cached_design(load_config(preset)).to_json()
+        paths = [x for sect in ("gains", "figures", "poles") for x in _paths(data.get(sect), f"{sect}.")]
+        rows.append(f"| `{preset}` | {', '.join(f'`{_cell(x)}`' for x in paths)} |")
+    return "\n".join(rows)
+
+
+def paper_check_markdown() -> str:
+    from maglev.config import list_presets, load_config
+    from maglev.labs.compute import paper_entries
+
+    rows = ["| arquitetura / architecture (presets) | `paper_check = \"...\"` |", "|---|---|"]
+    seen: dict[str, list[str]] = {}
+    entries: dict[str, list[str]] = {}
+    for preset in list_presets():
+        cfg = load_config(preset)
+        seen.setdefault(cfg.architecture, []).append(preset)
+        if cfg.architecture not in entries:
+            entries[cfg.architecture] = [e.quantity for e in paper_entries(cfg)]
+    for arch, presets in seen.items():
+        names = "; ".join(f"`{_cell(q)}`" for q in dict.fromkeys(entries[arch]))
+        rows.append(f"| {arch} ({', '.join(presets)}) | {names} |")
+    return "\n".join(rows)
+
+
 def reference_markdown() -> str:
     """The generated part of docs/authoring.md, BEGIN and END lines included."""
     return "\n".join([
@@ -64,5 +113,12 @@ def reference_markdown() -> str:
         computations_markdown(), "",
         "### Controles de cada preset (`open = [...]`) / controls per preset", "",
         controls_markdown(), "",
+        "### Caminhos do relatório de projeto (`design = \"...\"`) / design report paths", "",
+        "Um número do painel Projeto; `gains.inner.kp` também como `inner.kp`. / A number of the Design panel;"
+        " `gains.inner.kp` also as `inner.kp`.", "",
+        design_paths_markdown(), "",
+        "### Conferência com a fonte (`paper_check = \"...\"`, `field = \"computed\" | \"paper\" | \"agrees\"`)"
+        " / paper-check quantities", "",
+        paper_check_markdown(), "",
         END, "",
     ])
