@@ -138,6 +138,10 @@ class PabstParams:
         in proportion to x_e)."""
         return v / (self.R * self.i_e(1.0))
 
+    def x_e_for_current(self, i: float) -> float:
+        """The equilibrium position whose current i_e(x_e) is i [A] [m] (eq. 60 inverted)."""
+        return i / self.i_e(1.0)
+
     def i_e(self, x_e: float) -> float:
         """Equilibrium current i_e = x_e sqrt((m g - f_e) / k) [A] (eq. 60)."""
         return x_e * math.sqrt((self.m * self.g - self.f_e) / self.k)

@@ -104,7 +104,7 @@ def test_pabst5_the_closed_loop_amplifies_100_to_500_hz_and_attenuates_below_100
     assert g_low == pytest.approx(-20.0, abs=3.0)
     assert g_mid > max(g_low, g_high)
     # the twin: the same random position, the coil at the voltage of the same mean current
-    from maglev.labs.compute import _open_loop_twin
+    from maglev.labs.compute.computations import _open_loop_twin
 
     closed = cached_simulate(c, 0.5)
     opened = cached_simulate(_open_loop_twin(c, closed, 0.03), 0.5)
