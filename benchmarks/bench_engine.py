@@ -104,6 +104,26 @@ def drag_agreement() -> float:
     return worst
 
 
+def call_cost(n: int = 3000) -> tuple[float, float]:
+    """Microseconds of one one-step kernel call from Python: the law given as a function argument (the
+    dispatcher resolves it on every call) against the built-in entry point, which takes none."""
+    import maglev
+    from maglev.engine.kernels import cascade as K
+
+    sim = maglev.Simulation(maglev.load_config("pabst-pid"))
+    sim.advance(0.01)
+    out = np.empty((4, len(sim.model.signals)))
+    times = []
+    for call in (lambda: K.run(sim.P, sim.S, out, sim._events, 1, 1, K.no_law),
+                 lambda: K.run_builtin(sim.P, sim.S, out, sim._events, 1, 1)):
+        call()
+        t = time.perf_counter()
+        for _ in range(n):
+            call()
+        times.append((time.perf_counter() - t) / n * 1e6)
+    return times[0], times[1]
+
+
 def second_start() -> float:
     subprocess.run([sys.executable, "-c", FIRST], check=True, capture_output=True)  # make sure the cache is warm
     t = time.perf_counter()
@@ -122,12 +142,15 @@ def main() -> None:
     start = second_start()
     ns_law, ns_built = law_against_built_in(min(args.seconds, 10.0))
     whole = whole_call()
+    with_arg, bound = call_cost()
     print("engine benchmark: pabst-pid, Euler, dt = 10 us, Morrison drag, one core")
     print(f"  compiled kernel : {ns_c:8.1f} ns/step   {1e9 / ns_c * 1e-5:8.1f} simulated s per wall s")
     print(f"  plain Python    : {ns_p:8.1f} ns/step   {1e9 / ns_p * 1e-5:8.3f} simulated s per wall s")
     print(f"  speed-up        : {ns_p / ns_c:8.0f} x")
     print(f"  drag vs eqs. 26-29 direct: max relative difference {drag:.2e}")
     print(f"  second process to its first result: {start:.2f} s")
+    print(f"  one-step kernel call: {with_arg:6.1f} us with the law as an argument, {bound:6.1f} us built-in"
+          f" ({with_arg / bound:.0f} x)")
     print(f"  control law pabst-pd.law: {ns_law:6.1f} ns/step against the built-in pabst-pd {ns_built:6.1f}:"
           f" {ns_law / ns_built:.2f} x")
     print(f"  whole call simulate('pabst-pid', duration=10): {whole:6.1f} simulated s per wall s")

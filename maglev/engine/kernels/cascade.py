@@ -97,12 +97,10 @@ def no_law(inp, S):
     return 0.0
 
 
-# Compiled once, for every law: a law is a function-typed argument, called through its address at
-# each sample, so a student's edit compiles only the law (~0.1 s), never this kernel (~3 s).
-@njit(types.int64(types.float64[::1], types.float64[::1], types.float64[:, ::1], types.float64[:, ::1], types.int64,
-                  types.int64, types.FunctionType(law_lang.numba_signature())), cache=True, nogil=True)
-def run(P, S, out, events, n_steps, decim, law):
-    """Advance the cascade ``n_steps`` steps, the digital controller ``law`` when ``P[P_LAW] > 0``."""
+@njit(cache=True, nogil=True)
+def _advance(P, S, out, events, n_steps, decim, law):
+    """Advance the cascade ``n_steps`` steps, the digital controller ``law`` when ``P[P_LAW] > 0`` (compiled
+    twice: ``law`` a function-typed argument in :func:`run`, None in :func:`run_builtin`)."""
     R, L1, k, inv_m, g, f_e = P[P_R], P[P_L1], P[P_K], P[P_INV_M], P[P_G], P[P_FE]
     ks, kre, drag = P[P_KSTOKES], P[P_KRE], int(P[P_DRAG])
     xmin, xmax = P[P_XMIN], P[P_XMAX]
@@ -159,7 +157,10 @@ def run(P, S, out, events, n_steps, decim, law):
                 S[S_IREF] = xref  # the current loop alone: the reference is the current's (a law may say otherwise)
             if law_mode != LAW_OFF:
                 inp[0], inp[1], inp[2], inp[3] = xs, i_s, xref, t
-                y = law(inp, S)
+                if law is None:  # run_builtin: pruned when compiled (P[P_LAW] is 0 there anyway)
+                    y = 0.0
+                else:
+                    y = law(inp, S)
                 if not (math.isfinite(y) and math.isfinite(S[S_U]) and math.isfinite(S[S_IREF])):
                     S[S_LAW_STOP] = 1.0
                     event(events, S, L.EV_LAW_NOT_FINITE, t, 0.0)
@@ -323,9 +324,27 @@ def run(P, S, out, events, n_steps, decim, law):
     return rows
 
 
+# Compiled once, for every law: a law is a function-typed argument, called through its address at
+# each sample, so a student's edit compiles only the law (~0.1 s), never this kernel (~3 s).
+@njit(types.int64(types.float64[::1], types.float64[::1], types.float64[:, ::1], types.float64[:, ::1], types.int64,
+                  types.int64, types.FunctionType(law_lang.numba_signature())), cache=True, nogil=True)
+def run(P, S, out, events, n_steps, decim, law):
+    """Advance the cascade ``n_steps`` steps with the control law ``law`` (see :func:`_advance`)."""
+    return _advance(P, S, out, events, n_steps, decim, law)
+
+
+@njit(types.int64(types.float64[::1], types.float64[::1], types.float64[:, ::1], types.float64[:, ::1], types.int64,
+                  types.int64), cache=True, nogil=True)
+def run_builtin(P, S, out, events, n_steps, decim):
+    """Advance the cascade with the built-in controller, no law argument at all: from Python a
+    function-typed argument costs numba's dispatcher ~50 us a call (a one-step call: 51 us against 0.8 us
+    for this one; ``benchmarks/bench_engine.py`` prints both), a quarter of a live session's step per frame."""
+    return _advance(P, S, out, events, n_steps, decim, None)
+
+
 def kernel(P, S, out, events, n_steps, decim):
     """Advance the cascade ``n_steps`` steps; write a row of ``out`` every ``decim`` steps (no law)."""
-    return run(P, S, out, events, n_steps, decim, no_law)
+    return run_builtin(P, S, out, events, n_steps, decim)
 
 
 @register("cascade")
@@ -345,7 +364,9 @@ class CascadeModel(Model):
             self.law = law_lang.compile_law(cfg.law.source, cfg.law.output, NS, (("u", S_U), ("i_ref", S_IREF)))
 
     def run_kernel(self, P, S, out, events, n_steps, decim) -> int:
-        return run(P, S, out, events, n_steps, decim, self.law.fn if self.law is not None else no_law)
+        if self.law is None:
+            return run_builtin(P, S, out, events, n_steps, decim)
+        return run(P, S, out, events, n_steps, decim, self.law.fn)
 
     @property
     def compensator(self) -> tuple[float, float]:
