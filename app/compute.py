@@ -57,7 +57,7 @@ class ComputeQueue:
             return None
         with self._lock:
             if self._pool is None:
-                from app.live.workers import sigint_blocked
+                from app.live.lifeline import sigint_blocked
 
                 with sigint_blocked():
                     self._pool = ProcessPoolExecutor(max_workers=self.slots,
@@ -124,35 +124,3 @@ def encode_json(doc: Any) -> bytes:
                       separators=(",", ":")).encode("utf-8")
 
 
-def grade_job(folder: str, ws_id: str, step: str, question: str, law: str, lang: str, attempt: int,
-              student: str | None = None):
-    """Entry point in a compute process: a controller question's law run and graded (a Feedback).
-
-    A law is compiled (~0.1-0.3 s) and run (the question's duration, <= 5 s simulated): a student's
-    submission costs what a ``POST /api/simulate`` does, so it waits in the same bounded, niced queue
-    and never in the public process's threads beside the live lab.
-    """
-    from app.routes.worksheets import library
-    from app.settings import Settings
-
-    ws = library(Settings(labs=folder)).get(ws_id)  # the student's own plant where the worksheet varies it
-    return ws.check(step, question, law, lang=lang, attempt=attempt, values=ws.values_for(student))
-
-
-def expected_job(folder: str, ws_id: str, step: str, question: str, extra: dict, values: dict) -> Any:
-    """Entry point in a compute process: a question's expected answer for a student's own values (a
-    worksheet's ``vary``) and chosen settings (its ``own``): a run of the engine for a ``simulate`` answer,
-    which a student could ask for again and again by moving the setting, so in the bounded queue too."""
-    from app.routes.worksheets import library
-    from app.settings import Settings
-
-    return library(Settings(labs=folder)).get(ws_id).expected(step, question, extra, values)
-
-
-def maglev_job(name: str, *args: Any) -> Any:
-    """Entry point in a compute process: ``app.routes.api.<name>(maglev, *args)``."""
-    import maglev
-
-    from app.routes import api
-
-    return getattr(api, name)(maglev, *args)

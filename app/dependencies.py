@@ -15,5 +15,10 @@ def get_engine(request: Request):
     return request.app.state.engine
 
 
+def get_progress(request: Request):
+    """The answers' store (:class:`app.progress.Progress`)."""
+    return request.app.state.progress
+
+
 def get_lab_manager(request: Request):
     return request.app.state.labs

@@ -35,7 +35,9 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
         labs = None
         # answers a database outage or a killed service left in the spool go in now; then a retry thread
         await run_in_threadpool(app.state.progress.start)
-        worksheets.warm(settings)
+        from app.labs import warm
+
+        warm(settings)  # the worksheets load (their answers computed) before the first student
         if live_lab:
             n = settings.worker_count()
             if n >= 1 and getattr(engine, "__name__", "") == "maglev":

@@ -18,6 +18,7 @@ serves :func:`controls_json`.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -120,6 +121,37 @@ def format_number(v: float, lang: str = "pt", digits: int = 5) -> str:
     return s.replace(".", ",") if lang == "pt" else s
 
 
+_NUM_RE = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)(e[+-]?\d+)?$", re.I)
+
+
+def parse_number(text: Any) -> float:
+    """A number as a student types it: ``0.0123``, ``0,0123``, ``1,23e-2``, ``1.23 x 10^-2``, ``1.23·10⁻²``.
+
+    Raises ValueError for anything else (the message is in both languages).
+    """
+    if isinstance(text, bool):
+        raise ValueError("não é um número / not a number")
+    if isinstance(text, (int, float)):
+        v = float(text)
+    else:
+        s = str(text).strip().replace(" ", "").replace("\u2212", "-").replace("×", "x").replace("·", "x").replace("*", "x")
+        sup = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹⁻", "0123456789-")
+        m = re.match(r"^(.*?)x10\^?\{?([^}]*)\}?$", s)
+        if m:
+            s = f"{m.group(1)}e{m.group(2).translate(sup)}"
+        if s.count(",") == 1 and "." not in s:
+            s = s.replace(",", ".")
+        elif "," in s:
+            raise ValueError(f"'{text}': use vírgula ou ponto decimal, sem separador de milhar / "
+                             "use one decimal comma or point, no thousands separator")
+        if not _NUM_RE.match(s):
+            raise ValueError(f"'{text}': não é um número / not a number")
+        v = float(s)
+    if not math.isfinite(v):
+        raise ValueError("o número deve ser finito / the number must be finite")
+    return v
+
+
 def parse_numbers(text: str, count: int | None = None) -> list[float]:
     """Numbers as a student types a list: ``-12; -15; -20``, ``-12 -15 -20`` or ``-12, -15, -20``.
 
@@ -129,7 +161,6 @@ def parse_numbers(text: str, count: int | None = None) -> list[float]:
     """
     import re
 
-    from maglev.labs.core import parse_number  # the one reader of a typed number
 
     s = re.sub(r",\s+", ";", str(text).strip())
     if not s:

@@ -121,7 +121,7 @@ class LabManager:
         # so a student's slider never holds the service's GIL for them while others' frames wait.
         self._design_proc = None
         if self.settings.design_process and getattr(self.engine, "__name__", "") == "maglev":
-            from app.live.workers import sigint_blocked
+            from app.live.lifeline import sigint_blocked
 
             self._design_proc = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
                                                     initializer=design_process_init,

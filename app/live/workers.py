@@ -16,36 +16,14 @@ import logging
 import math
 import os
 import multiprocessing
-import signal
 import threading
 import time
-from contextlib import contextmanager
 from typing import Any
 from urllib.parse import quote
 
+from app.live.lifeline import sigint_blocked
+
 log = logging.getLogger("maglev.workers")
-
-
-@contextmanager
-def sigint_blocked():
-    """Processes started inside are born with SIGINT blocked (the signal mask survives fork and exec).
-
-    A Ctrl-C reaches the whole process group; a ``spawn`` child spends its first seconds importing
-    before it can ignore SIGINT itself (:func:`~app.live.lifeline.exit_with_parent`), and a Ctrl-C then
-    printed a KeyboardInterrupt traceback from its imports. The standard library starts its resource
-    tracker the same way; started first here, since starting it unblocks SIGINT in this thread.
-    """
-    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
-        yield
-        return
-    from multiprocessing import resource_tracker
-
-    resource_tracker.ensure_running()
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:

@@ -117,7 +117,7 @@ def design_result(engine, preset: str, overrides: dict) -> tuple:
 
 async def _compute(request: Request, engine, name: str, *args):
     """Run ``name(engine, *args)`` through the app's compute queue (a 429 when it is full)."""
-    from app.compute import Busy, maglev_job
+    from app.compute import Busy
 
     queue = request.app.state.compute
     try:
@@ -196,3 +196,10 @@ async def session_export(sid: str, request: Request, format: Literal["csv", "jso
     name, data = got
     return Response(data, media_type="text/csv" if format == "csv" else "application/json",
                     headers={"Content-Disposition": f'attachment; filename="{name}"'})
+
+
+def maglev_job(name: str, *args: Any) -> Any:
+    """Entry point in a compute process: ``<name>(maglev, *args)`` of this module."""
+    import maglev
+
+    return globals()[name](maglev, *args)

@@ -25,7 +25,7 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
-from app.routes.worksheets import get_progress
+from app.dependencies import get_progress
 from app.security import Backoff, client_address, login_valid, new_login, retry_after_header
 
 router = APIRouter(tags=["instructor"])
@@ -173,7 +173,7 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
         parts.append(f"<p class='saved' role='status'>{int(regraded)} resposta(s) corrigida(s) de novo com a versão"
                      f" atual do roteiro / answer(s) regraded against the current version.</p>")
     for w in data["worksheets"]:
-        from app.routes.worksheets import get_worksheet
+        from app.labs import get_worksheet
 
         ws = get_worksheet(settings, w["worksheet"])
         parts.append(_versions_box(settings, w) + _sheet_section(
@@ -185,7 +185,7 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
 def _labs_errors(settings) -> str:
     """A box per worksheet file that fails ``labs check`` (a broken live edit): the file, each problem's
     line and message, and whether its last good version is still what the students get."""
-    from app.routes.worksheets import library
+    from app.labs import library
 
     lib = library(settings)
     if lib is None:
@@ -217,7 +217,7 @@ STRUGGLING = 3  #: wrong tries on one question (none right) that flag a student 
 def _worksheet_questions(settings, sheet: dict) -> list[tuple[str, str, float]]:
     """(step, question, points) of a worksheet in its order; where the worksheet is gone (removed, renamed),
     the questions its answers name."""
-    from app.routes.worksheets import get_worksheet
+    from app.labs import get_worksheet
 
     ws = get_worksheet(settings, sheet["worksheet"])
     if ws is not None:
@@ -231,7 +231,7 @@ def _worksheet_questions(settings, sheet: dict) -> list[tuple[str, str, float]]:
 
 def _values_of(settings, worksheet: str, student: str, lang: str) -> list[str]:
     """A student's own values on a worksheet that varies them (its ``vary``), as the student reads them."""
-    from app.routes.worksheets import get_worksheet
+    from app.labs import get_worksheet
 
     ws = get_worksheet(settings, worksheet)
     if ws is None or not ws.header.vary:
@@ -242,7 +242,7 @@ def _values_of(settings, worksheet: str, student: str, lang: str) -> list[str]:
 def _versions_box(settings, w: dict) -> str:
     """Where answers were checked on an older version of the worksheet (its file changed since): how many, and
     the button that checks them again against the current one."""
-    from app.routes.worksheets import get_worksheet
+    from app.labs import get_worksheet
 
     ws = get_worksheet(settings, w["worksheet"])
     if ws is None:
@@ -294,7 +294,7 @@ def regrade_worksheet(ws, progress) -> int:
              responses=UNAVAILABLE_RESPONSE)
 async def regrade(request: Request, progress=Depends(get_progress)):
     """The login cookie or the Bearer token, and this host's ``Origin`` (as the hand-grading form)."""
-    from app.routes.worksheets import get_worksheet
+    from app.labs import get_worksheet
     from app.security import origin_allowed
 
     refused = _instructor_or_login(request)
@@ -493,7 +493,7 @@ def _ilang(request: Request) -> str:
 
 def _text_question(request: Request, worksheet: str, step: str, question: str):
     """The worksheet's question, when it is a free-text one (else None)."""
-    from app.routes.worksheets import get_worksheet
+    from app.labs import get_worksheet
 
     ws = get_worksheet(request.app.state.settings, worksheet)
     cq = ws.questions.get((step, question)) if ws is not None else None

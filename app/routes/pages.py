@@ -16,6 +16,7 @@ from fastapi import APIRouter, Depends, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.dependencies import get_app_settings, get_engine
+from app.labs import labs_folder
 from app.live import viser_compat
 from app.live.i18n import lang_from_header
 from app.live.manager import PRESET_RE, SID_RE, new_session_id
@@ -60,14 +61,6 @@ def _page() -> bytes:
 @lru_cache(maxsize=1)
 def _page_gz() -> bytes:
     return gzip.compress(_page(), 6)
-
-
-def labs_folder(settings) -> Path | None:
-    if settings.labs is not None:
-        p = Path(settings.labs)
-        return p if p.is_dir() else None
-    p = Path.cwd() / "labs"
-    return p if p.is_dir() else None
 
 
 def worksheets(settings) -> list[str]:

@@ -18,21 +18,19 @@ from __future__ import annotations
 import html
 import json
 import re
-import threading
 import time
-from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from pydantic import AfterValidator, BaseModel, Field, StringConstraints
 
-from app.dependencies import get_app_settings
+from app.dependencies import get_app_settings, get_progress
+from app.labs import get_worksheet, labs_folder, library  # noqa: F401 - the names this module's users import
 from app.live.manager import SID_RE, new_session_id
 from app.live.session import CONCEAL_KEY, OPEN_KEY
 from app.progress import UNAVAILABLE_RESPONSE
 from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie
-from app.routes.pages import labs_folder
 from app.worksheet_render import render_plain, render_reproduction, render_text
 from maglev.jsonable import jsonable
 
@@ -42,50 +40,6 @@ STUDENT_COOKIE = BROWSER_COOKIE  # "maglev_student": the browser's signed id, al
 STEP_COOKIE = "maglev_step"  # "<worksheet id>[.<step id>]", only on the path of one lab session
 STEP_COOKIE_RE = re.compile(r"^([a-z0-9][a-z0-9_-]{0,63})(?:\.([a-z0-9][a-z0-9_-]{0,63}))?$")  # ids: maglev.labs
 STEP_COOKIE_MAX_AGE = 86400  # at most; normally the session's reload time (settings.session_ttl)
-
-_LIBS: dict[str, Any] = {}
-_LIBS_LOCK = threading.Lock()
-
-
-def library(settings):
-    """The worksheets of the labs folder (one LabLibrary per folder and process; it reloads changed files)."""
-    folder = labs_folder(settings)
-    if folder is None:
-        return None
-    key = str(Path(folder).resolve())
-    with _LIBS_LOCK:
-        lib = _LIBS.get(key)
-        if lib is None:
-            from maglev.labs import LabLibrary
-
-            lib = _LIBS[key] = LabLibrary(folder)
-    return lib
-
-
-def warm(settings) -> None:
-    """Load the worksheets (their answers are computed by the engine: seconds) before the first student."""
-    lib = library(settings)
-    if lib is not None:
-        threading.Thread(target=lib.refresh, name="worksheets-warm", daemon=True).start()
-
-
-def get_worksheet(settings, ws_id: str):
-    lib = library(settings)
-    if lib is None:
-        return None
-    try:
-        return lib.get(ws_id)
-    except KeyError:
-        pass
-    for ws in lib.list():  # also by file name (the landing page links files)
-        if ws.path.stem == ws_id:
-            return ws
-    return None
-
-
-def get_progress(request: Request):
-    return request.app.state.progress
-
 
 def lang_of(request: Request, lang: str | None) -> str:
     if lang in ("pt", "en"):
@@ -572,7 +526,8 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
         measured = got
     try:
         if cq.q.kind == "controller":  # a law is run: in the compute queue, a 429 when it is full
-            from app.compute import Busy, grade_job
+            from app.compute import Busy
+            from app.labs import grade_job
 
             try:
                 fb = request.app.state.compute.run_blocking(grade_job, str(labs_folder(settings)), ws.id, body.step,
@@ -588,7 +543,8 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
             if measured is None and not ws.expected_at_hand(body.step, body.question, chosen, values):
                 # the student's own answer, computed once per values: in the compute queue (a 429 when full), as
                 # a student moving a setting could otherwise make this process simulate on every answer
-                from app.compute import Busy, expected_job
+                from app.compute import Busy
+                from app.labs import expected_job
 
                 try:
                     own = request.app.state.compute.run_blocking(expected_job, str(labs_folder(settings)), ws.id,

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from maglev.config import Config, ConfigError, list_presets, load_config
+from maglev.controls import parse_number  # noqa: F401 - maglev.labs exports it
 from maglev.labs import compute as C
 from maglev.labs.schema import LANGS, Header, LabError, Parsed, Question, split_file, validate_header
 
@@ -61,40 +62,6 @@ def _escape_problem(text: str) -> str | None:
             return (f"contains a control character ({esc}...): a LaTeX command like \\frac or \\beta was written in a"
                     " double-quoted TOML string; write the text in single quotes '...' or '''...'''")
     return None
-
-
-# ------------------------------------------------------------------------------------------
-# numbers typed by students
-# ------------------------------------------------------------------------------------------
-_NUM_RE = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)(e[+-]?\d+)?$", re.I)
-
-
-def parse_number(text: Any) -> float:
-    """A number as a student types it: ``0.0123``, ``0,0123``, ``1,23e-2``, ``1.23 x 10^-2``, ``1.23·10⁻²``.
-
-    Raises ValueError for anything else (the message is in both languages).
-    """
-    if isinstance(text, bool):
-        raise ValueError("não é um número / not a number")
-    if isinstance(text, (int, float)):
-        v = float(text)
-    else:
-        s = str(text).strip().replace(" ", "").replace("\u2212", "-").replace("×", "x").replace("·", "x").replace("*", "x")
-        sup = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹⁻", "0123456789-")
-        m = re.match(r"^(.*?)x10\^?\{?([^}]*)\}?$", s)
-        if m:
-            s = f"{m.group(1)}e{m.group(2).translate(sup)}"
-        if s.count(",") == 1 and "." not in s:
-            s = s.replace(",", ".")
-        elif "," in s:
-            raise ValueError(f"'{text}': use vírgula ou ponto decimal, sem separador de milhar / "
-                             "use one decimal comma or point, no thousands separator")
-        if not _NUM_RE.match(s):
-            raise ValueError(f"'{text}': não é um número / not a number")
-        v = float(s)
-    if not math.isfinite(v):
-        raise ValueError("o número deve ser finito / the number must be finite")
-    return v
 
 
 # ------------------------------------------------------------------------------------------
