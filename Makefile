@@ -30,8 +30,8 @@ LOCKTOOL := .lock-venv/bin/pip-compile
 LOCKFLAGS := -q --generate-hashes --allow-unsafe --strip-extras --no-emit-index-url --no-emit-find-links
 lock:
 	test -x $(LOCKTOOL) || { $(PY) -m venv .lock-venv && .lock-venv/bin/pip install -q pip-tools; }
-	$(LOCKTOOL) $(LOCKFLAGS) $(UPGRADE) --extra postgres -o requirements.lock pyproject.toml
-	$(LOCKTOOL) $(LOCKFLAGS) $(UPGRADE) --extra postgres --extra test -c requirements.lock -o requirements-dev.lock pyproject.toml
+	$(LOCKTOOL) $(LOCKFLAGS) $(UPGRADE) --extra web --extra postgres -o requirements.lock pyproject.toml
+	$(LOCKTOOL) $(LOCKFLAGS) $(UPGRADE) --extra web --extra postgres --extra test -c requirements.lock -o requirements-dev.lock pyproject.toml
 
 # maglev-lab:latest with docker if a daemon answers, else podman (deploy/image.sh says which, and when it
 # makes the stand-in base because no registry is reachable)

@@ -191,8 +191,12 @@ def cmd_labs(args) -> int:
 
 
 def cmd_serve(args) -> int:
-    from app.server import serve
-
+    try:
+        from app.server import serve
+    except ModuleNotFoundError as exc:  # the core installed alone: the service is the "web" extra
+        print(f"serve: the live lab needs the service's packages ({exc.name} is not installed): "
+              "pip install 'maglev-lab[web]'", file=sys.stderr)
+        return 2
     serve(host=args.host, port=args.port, labs=args.labs)
     return 0
 
