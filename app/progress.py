@@ -26,12 +26,13 @@ import os
 import secrets
 import threading
 import time
-from collections import OrderedDict
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import sqlalchemy as sa
 from sqlalchemy.dialects import postgresql as pg_dialect, sqlite as sqlite_dialect
+
+from maglev.memo import Memo
 
 log = logging.getLogger("maglev.progress")
 
@@ -333,18 +334,6 @@ class AnswerSpool:
             self._fh = None
 
 
-class _LRU(OrderedDict):
-    def __init__(self, size: int):
-        super().__init__()
-        self.size = size
-
-    def put(self, k, v) -> None:
-        self[k] = v
-        self.move_to_end(k)
-        while len(self) > self.size:
-            self.popitem(last=False)
-
-
 class ProgressStore:
     """Answers and students; ``create_all`` on construction (idempotent; retried later if the database is
     away). Writes never fail for an unavailable database: they are queued in the spool (``spool``, default
@@ -356,8 +345,8 @@ class ProgressStore:
         self._lock = threading.RLock()  # the spool and the caches
         self._drain_lock = threading.Lock()  # one drain at a time
         self.spool = AnswerSpool(spool or default_spool(url))
-        self._names = _LRU(20_000)  # student id -> latest name known (for a write while the database is away)
-        self._counts = _LRU(100_000)  # (student, worksheet, step, question) -> attempts in the database
+        self._names: Memo[str] = Memo(20_000)  # student id -> latest name known (for a write while the database is away)
+        self._counts: Memo[int] = Memo(100_000)  # (student, worksheet, step, question) -> attempts in the database
         self._ready = False
         self._down = False
         self._stop = threading.Event()
@@ -534,8 +523,9 @@ class ProgressStore:
 
     def _count_add(self, k: tuple) -> None:
         with self._lock:
-            if k in self._counts:
-                self._counts.put(k, self._counts[k] + 1)
+            n = self._counts.peek(k)
+            if n is not None:
+                self._counts.put(k, n + 1)
 
     # -- students ---------------------------------------------------------------------------
     def _upsert_student(self, student_id: str, name: str, now: float) -> None:
@@ -575,7 +565,7 @@ class ProgressStore:
         the name with every answer: an unchanged one is not written again."""
         now = time.time()
         with self._lock:
-            pending, known = self._pending_name(student_id), self._names.get(student_id)
+            pending, known = self._pending_name(student_id), self._names.peek(student_id)
         if pending is not None and pending == name:
             return "queued"
         if pending is None and known == name:  # saved by this service (or read back from the database)
@@ -607,7 +597,7 @@ class ProgressStore:
                                                   .where(students.c.id == student_id)).scalar())
         except StoreUnavailable:
             with self._lock:
-                name = self._names.get(student_id)
+                name = self._names.peek(student_id)
             if name:
                 return name
             raise
@@ -631,7 +621,7 @@ class ProgressStore:
                 self._counts.put(k, n)
         except StoreUnavailable:
             with self._lock:
-                n = self._counts.get(k, 0)
+                n = self._counts.peek(k, 0)
         with self._lock:
             queued = sum(1 for e in self.spool.entries if e["op"] == "answer"
                          and (e["row"]["student_id"], e["row"]["worksheet"], e["row"]["step"],

@@ -2,7 +2,8 @@
 
 Used where a result depends on its key alone and costs far more than a look-up: a design report by
 its configuration (tens of ms, an LMI design hundreds), a worksheet's reference run, an LMI
-problem built once per shape (cvxpy's parametrized problems: built in ~1 s, solved in ~0.1 s).
+problem built once per shape (cvxpy's parametrized problems: built in ~1 s, solved in ~0.1 s); and, with
+``put``/``peek``, as a bounded table of what a service last saw (the answers' store: names, counts).
 ``functools.lru_cache`` does the same for functions of hashable arguments; this one takes the key
 the caller computes (a configuration's JSON) and can be cleared or sized per use.
 """
@@ -39,6 +40,19 @@ class Memo(Generic[V]):
             while len(self._items) > self.size:
                 self._items.popitem(last=False)
         return value
+
+    def put(self, key: Hashable, value: V) -> None:
+        """Keep ``value`` for ``key`` (replacing what was kept), as the most recently used."""
+        with self._lock:
+            self._items[key] = value
+            self._items.move_to_end(key)
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+
+    def peek(self, key: Hashable, default=None):
+        """The value kept for ``key``, else ``default``; the order of use is left as it is."""
+        with self._lock:
+            return self._items.get(key, default)
 
     def __contains__(self, key: Hashable) -> bool:
         with self._lock:

@@ -41,3 +41,15 @@ def test_threads_share_it():
     for t in ts:
         t.join()
     assert not errors and len(m) == 207  # keys 0 .. 7 + 199
+
+
+def test_put_and_peek_keep_a_bounded_table():
+    """The answers' store keeps names and attempt counts with put/peek: bounded, the oldest put dropped."""
+    m = Memo(2)
+    m.put("a", 1)
+    m.put("b", 2)
+    assert m.peek("a") == 1 and m.peek("zz", 0) == 0
+    m.put("a", 5)  # replaced, and now the most recent
+    m.put("c", 3)  # drops "b", the least recently put
+    assert m.peek("b") is None and m.peek("a") == 5 and m.peek("c") == 3 and len(m) == 2
+    assert m.get("a", lambda: 99) == 5  # get sees what put kept
