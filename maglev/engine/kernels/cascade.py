@@ -21,6 +21,7 @@ forms 2-3 keep the unsaturated output in their recursion, so both wind up while 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -49,15 +50,6 @@ def _drag_table() -> np.ndarray:
     return _TABLE
 
 # ---- P: parameters (the Morrison drag table follows them, from index NP) -------------------
-_P_NAMES = """P_R P_L1 P_K P_INV_M P_G P_FE P_KSTOKES P_KRE P_DRAG P_XMIN P_XMAX
-P_DT P_METHOD P_T0S P_VMAX P_IDIV P_REF_KIND P_REF_MEAN P_REF_AMP P_REF_FREQ P_REF_TSTEP
-P_PF_ON P_PF_A00 P_PF_A01 P_PF_A10 P_PF_A11 P_PF_B0 P_PF_B1 P_PF_C0 P_PF_C1
-P_IN_FORM P_IN_Q0 P_IN_Q1 P_IN_Q2 P_IN_P1 P_IN_P2 P_IN_KP P_IN_T0TI P_IN_TDT0 P_IN_AA P_IN_AA_ALPHA
-P_IN_OPEN P_IN_VOPEN P_IN_AW P_OUT_KIND P_OUT_Q0 P_OUT_Q1 P_OUT_Q2 P_OUT_AW P_XF_ON P_XF_ALPHA P_U_FF
-P_COMP_M P_COMP_K P_DRV_MODE P_DRV_MEAN P_DRV_STD P_DRV_STEPS
-P_FORCES _f1 _f2 _f3 _f4 _f5 P_NOISE_X P_NOISE_I P_METRIC_T0 P_REF_CW P_REF_SW
-P_LAW P_LAW_T0 _l1 _l2 _l3 _l4 _l5 _l6 _l7 _l8 _l9
-P_ADC_QX P_ADC_XR P_ADC_QI P_ADC_IR P_DAC_QV P_DELAY P_JITTER""".split()
 (P_R, P_L1, P_K, P_INV_M, P_G, P_FE, P_KSTOKES, P_KRE, P_DRAG, P_XMIN, P_XMAX,
  P_DT, P_METHOD, P_T0S, P_VMAX, P_IDIV, P_REF_KIND, P_REF_MEAN, P_REF_AMP, P_REF_FREQ, P_REF_TSTEP,
  P_PF_ON, P_PF_A00, P_PF_A01, P_PF_A10, P_PF_A11, P_PF_B0, P_PF_B1, P_PF_C0, P_PF_C1,
@@ -66,8 +58,8 @@ P_ADC_QX P_ADC_XR P_ADC_QI P_ADC_IR P_DAC_QV P_DELAY P_JITTER""".split()
  P_COMP_M, P_COMP_K, P_DRV_MODE, P_DRV_MEAN, P_DRV_STD, P_DRV_STEPS,
  P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0, P_REF_CW, P_REF_SW,
  P_LAW, P_LAW_T0, _l1, _l2, _l3, _l4, _l5, _l6, _l7, _l8, _l9,
- P_ADC_QX, P_ADC_XR, P_ADC_QI, P_ADC_IR, P_DAC_QV, P_DELAY, P_JITTER) = range(len(_P_NAMES))
-NP = len(_P_NAMES)
+ P_ADC_QX, P_ADC_XR, P_ADC_QI, P_ADC_IR, P_DAC_QV, P_DELAY, P_JITTER,
+ NP, *_free) = range(256)  # the layout, written once: NP (the first free index) counts the slots
 
 # ---- S: state beyond the common header ----------------------------------------------------
 S_X, S_C, S_I, S_XF, S_IF, S_PF0, S_PF1, S_XREF, S_NEXT = range(L.HEADER, L.HEADER + 9)
@@ -467,10 +459,7 @@ class CascadeModel(Model):
         P[P_REF_KIND], P[P_REF_MEAN], P[P_REF_AMP] = REF_CODES[rc.kind], rc.mean, rc.amplitude
         P[P_REF_FREQ], P[P_REF_TSTEP] = rc.frequency, rc.step_time
         pack_rotation(P, P_REF_CW, rc.frequency, h)
-        o = self.outer
-        Ad, Bd, Cd, on = dc.prefilter_discrete(self.prefilter_kind, h, self.prefilter_tau,
-                                               o.ti if o else None, o.td if o else None)
-        self.prefilter = (Ad, Bd, Cd, on)
+        Ad, Bd, Cd, on = self.prefilter
         P[P_PF_ON] = 1.0 if on else 0.0
         P[P_PF_A00], P[P_PF_A01], P[P_PF_A10], P[P_PF_A11] = Ad.ravel()
         P[P_PF_B0], P[P_PF_B1] = Bd
@@ -498,7 +487,7 @@ class CascadeModel(Model):
         P[P_DRV_MODE] = 1.0 if (self.outer is None and dv.mode == "random") else 0.0
         P[P_DRV_MEAN] = dv.mean if dv.mean is not None else p.D
         P[P_DRV_STD] = dv.std if dv.std is not None else p.D / 2
-        P[P_DRV_STEPS] = max(1.0, round(1.0 / (dv.rate * h)))
+        P[P_DRV_STEPS] = self.drive_steps
         ds = cfg.disturbance
         pack_forces(P, P_FORCES, ds)
         P[P_NOISE_X], P[P_NOISE_I] = ds.noise_x, ds.noise_i
@@ -517,8 +506,19 @@ class CascadeModel(Model):
             P[P_LAW] = LAW_ON_V if self.law.law.output == "v" else LAW_ON_U
             values = self.law_parameters()
             P[P_LAW_T0:P_LAW_T0 + N_LAW_IN - 4] = [values[name] for name in LAW_INPUTS[4:]]
-        self.P = P
         return P
+
+    @functools.cached_property
+    def prefilter(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """(A_d, B_d, C_d, on): the reference prefilter discretized at the integration step."""
+        o = self.outer
+        return dc.prefilter_discrete(self.prefilter_kind, self.cfg.integration.dt, self.prefilter_tau,
+                                     o.ti if o else None, o.td if o else None)
+
+    @property
+    def drive_steps(self) -> float:
+        """Integration steps between two random targets of the current loop's drive (Figure 16)."""
+        return max(1.0, round(1.0 / (self.cfg.drive.rate * self.cfg.integration.dt)))
 
     def _prefilter_steady(self, y: float) -> tuple[float, float]:
         Ad, Bd, Cd, on = self.prefilter
@@ -538,8 +538,6 @@ class CascadeModel(Model):
         start, decided here once: the kernel has no branch for it.
         """
         cfg, p = self.cfg, self.plant
-        if not hasattr(self, "P"):
-            self.params()
         S = np.zeros(NS + (len(self.law.law.states) if self.law is not None else 0))
         if self.law is not None:
             S[NS:] = self.law.law.initial_state(self.law_parameters())
@@ -554,7 +552,7 @@ class CascadeModel(Model):
             S[S_XREF] = r0
             S[S_XF], S[S_IF] = x0, i0
         S[S_DPREV] = S[S_DNEXT] = x0
-        S[S_DK] = self.P[P_DRV_STEPS]  # draw a new random target on the first step
+        S[S_DK] = self.drive_steps  # draw a new random target on the first step
         if x0 <= p.x_min:
             S[L.CONTACT] = 1.0
         elif x0 >= p.x_max:
@@ -562,8 +560,6 @@ class CascadeModel(Model):
         return S
 
     def carry_state(self, old_S: np.ndarray, old_model: "Model") -> np.ndarray:
-        if not hasattr(self, "P"):
-            self.params()
         S = old_S[:NS]
         if self.law is not None:  # the same law keeps its states; a new one starts from its declared values
             same = old_model.law is not None and old_model.law.law.source == self.law.law.source \

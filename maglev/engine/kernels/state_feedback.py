@@ -47,8 +47,8 @@ UNITS = {"t": "s", "x": "m", "x_ref": "m", "c": "m/s", "i": "A", "i_ref": "A", "
 (P_R, P_L, P_K, P_M, P_G, P_XMIN, P_XMAX, P_VMAX, P_V0, P_P0, P_I0, P_K1, P_K2, P_K3, P_ALPHA, P_OBS,
  P_PHI, _p1, _p2, _p3, _p4, _p5, _p6, _p7, _p8, P_GAM, _g1, _g2, P_LD, _l1, _l2, P_T0S, P_DT, P_METHOD,
  P_REF_KIND, P_REF_MEAN, P_REF_AMP, P_REF_FREQ, P_REF_TSTEP, P_VIB_A, P_VIB_W, P_VIB_T0,
- P_PULSE_F, P_PULSE_T0, P_PULSE_T1, P_NOISE_X, P_NOISE_I, P_IDIV, P_METRIC_T0, P_REF_CW, P_REF_SW) = range(51)
-NP = 51
+ P_PULSE_F, P_PULSE_T0, P_PULSE_T1, P_NOISE_X, P_NOISE_I, P_IDIV, P_METRIC_T0, P_REF_CW, P_REF_SW,
+ NP, *_free) = range(256)  # the layout, written once: NP (the first free index) counts the slots
 
 # ---- S slots after the common header
 S_X, S_C, S_I, S_XH0, S_XH1, S_XH2, S_DU, S_V, S_NEXT, S_XREF, S_R, S_W, S_XP0, S_XP1, S_XP2 = \

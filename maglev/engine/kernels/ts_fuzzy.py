@@ -42,7 +42,7 @@ UNITS = {"t": "s", "x": "m", "x_ref": "m", "c": "m/s", "i": "A", "i_ref": "A", "
 
 (P_M, P_G, P_FR, P_LAM, P_MU, P_Y0, P_YMIN, P_YMAX, P_OFF_M, P_OFF_W, P_ISQ_MAX, P_T0S, P_DT, P_METHOD,
  P_VIB_A, P_VIB_W, P_VIB_T0, P_PULSE_F, P_PULSE_T0, P_PULSE_T1, P_NOISE_X, P_METRIC_T0, P_ZMIN, _z1, _z2,
- P_ZMAX, _z4, _z5, P_KGAIN) = range(29)
+ P_ZMAX, _z4, _z5, P_KGAIN, *_free) = range(256)  # written once, not counted
 NP = P_KGAIN + 2 * N_RULES
 
 S_Y, S_C, S_ISQ, S_U, S_UCMD, S_NEXT, S_W = range(L.HEADER, L.HEADER + 7)
