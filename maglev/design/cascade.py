@@ -27,7 +27,7 @@ Discrete PID forms (section 2.4), ``T_0 = 1/f_0``:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import brentq
@@ -323,3 +323,141 @@ def prefilter_discrete(kind: str, h: float, tau: float | None = None, ti: float 
         Ad, Bd = zoh(A, np.array([0.0, 1.0 / a2]), h)
         return Ad, Bd, np.array([1.0, 0.0]), True
     raise DesignError(f"unknown prefilter '{kind}'")
+
+
+# ------------------------------------------------------------------------------------------
+# the whole cascade: what the kernel runs, and its report
+# ------------------------------------------------------------------------------------------
+@dataclass
+class CascadeDesign:
+    """What :func:`cascade_design` decided: the inner and outer designs (None where none), the gains in use,
+    their discrete forms, the x filter's and the reference prefilter's time constants, and the problems."""
+
+    problems: list = field(default_factory=list)
+    inner: "InnerDesign | None" = None
+    inner_gains: dict = field(default_factory=dict)
+    inner_pid: "DiscretePID | None" = None
+    outer: "OuterDesign | None" = None
+    outer_pid: "DiscretePID | None" = None
+    tau_x: float = 1e-3
+    prefilter_kind: str = "none"
+    prefilter_tau: float | None = None
+
+
+def cascade_design(cfg, p: PabstParams) -> "CascadeDesign":
+    """The controllers of the cascade from a configuration: the thesis's design from its specification
+    (section 3.2), or the gains the user typed; each problem found is a line of ``problems``."""
+    ic, oc = cfg.inner, cfg.outer
+    T0 = 1.0 / cfg.sampling.f0
+    d = CascadeDesign()
+    try:
+        d.inner = design_inner(p, ic.settling_time, ic.bandwidth_hz, ic.design_x, ic.tau_f)
+    except DesignError as exc:
+        d.inner = None
+        d.problems.append(f"inner: {exc}")
+    di = d.inner
+    kp = ic.kp if ic.kp is not None else (di.kp if di else 0.0)
+    ti = ic.ti if ic.ti is not None else (di.ti if di else 1.0)
+    td = ic.td if ic.td is not None else (di.td if di else 0.0)
+    tau_f = ic.tau_f if ic.tau_f is not None else (di.tau_f if di else 1.0 / (2 * math.pi * ic.bandwidth_hz))
+    d.inner_gains = {"kp": kp, "ti": ti, "td": td, "tau_f": tau_f}
+    try:
+        d.inner_pid = pid_discrete(kp, ti, td, T0, ic.discretization, ic.t1_ratio, ic.literal_eq41, ic.literal_eq53)
+    except DesignError as exc:
+        d.problems.append(f"inner: {exc}")
+        d.inner_pid = pid_discrete(kp, ti, td, T0, 2)
+
+    d.outer = None
+    if oc.kind != "none":
+        spec = design_outer_pid(oc.settling_time) if oc.kind == "pid" else design_outer_pd(oc.settling_time, oc.overshoot)
+        if oc.kp is None and oc.ti is None and oc.td is None:
+            d.outer = spec
+        else:
+            d.outer = outer_from_gains(oc.kind, oc.kp if oc.kp is not None else spec.kp,
+                                             (oc.ti if oc.ti is not None else spec.ti) if oc.kind == "pid" else None,
+                                             oc.td if oc.td is not None else spec.td)
+        d.outer_pid = pid_discrete(d.outer.kp, d.outer.ti, d.outer.td, T0, 2)
+        try:
+            bw = d.outer.bandwidth
+        except ValueError:
+            bw = float("nan")
+            d.problems.append("outer: the closed outer loop has no 3 dB point (it is unstable): set tau_x by hand")
+        d.tau_x = oc.tau_x if oc.tau_x is not None else (1.0 / bw if math.isfinite(bw) and bw > 0 else 1e-3)
+    else:
+        d.outer_pid = None
+        d.tau_x = oc.tau_x if oc.tau_x is not None else 1e-3
+
+    # reference prefilter
+    rc = cfg.reference
+    kind = rc.prefilter
+    if kind == "auto":
+        kind = "none" if d.outer is None else "first_order"
+    d.prefilter_kind = kind
+    d.prefilter_tau = None
+    if kind == "first_order":
+        if rc.prefilter_tau is not None:
+            d.prefilter_tau = rc.prefilter_tau
+        elif d.outer is not None and d.outer.kind == "pid":
+            d.prefilter_tau = hz_first_order_tau(d.outer.ti, d.outer.td)
+        elif d.outer is not None:
+            d.prefilter_tau = d.outer.td  # PD: tau = T_d (section 3.2.2)
+        else:
+            d.prefilter_tau = 1e-3
+    if kind == "first_order" and not d.prefilter_tau > 0:
+        d.problems.append("reference.prefilter: the first-order prefilter needs tau > 0 (T_d = 0?); using none")
+        d.prefilter_kind = kind = "none"
+    if kind == "hz" and (d.outer is None or d.outer.kind != "pid"):
+        d.problems.append("reference.prefilter: 'hz' needs the outer PID (it is the reciprocal of its zeros); using none")
+        d.prefilter_kind = kind = "none"
+    return d
+
+
+def cascade_report(cfg, p: PabstParams, d: "CascadeDesign"):
+    """The design report of the cascade (:class:`~maglev.design.report.DesignReport`): gains, the sampled
+    loops' poles, the outer step and Bode figures, the paper check and the thesis's misprints."""
+    import control as ct
+
+    from maglev.design import loop  # shared loop-analysis functions
+    from maglev.design.pabst_paper import paper_check
+    from maglev.design.report import DesignReport
+
+    g = d.inner_gains
+    rep = DesignReport(architecture="cascade")
+    rep.problems = list(d.problems)
+    if d.inner is not None:
+        rep.gains["inner_spec"] = {"zeta": d.inner.zeta, "wn": d.inner.wn, "x_e": d.inner.x_e,
+                                   "L_e": d.inner.L_e}
+    ip = d.inner_pid
+    rep.gains["inner"] = {**g, "discretization": ip.form, "T0": ip.T0, "q": list(ip.num), "p": list(ip.den[1:])}
+    x_e = cfg.inner.design_x or p.x_min
+    rep.poles["inner_analog"] = list(inner_closed_loop_poles(p, g["kp"], g["ti"], max(g["td"], 0.0), g["tau_f"], x_e))
+    zp = discrete_inner_poles(p, ip, g["tau_f"], x_e, cfg.inner.anti_aliasing, cfg.digital.delay)
+    rep.poles["inner_discrete_z"] = list(zp)
+    rep.figures["inner_max_abs_z"] = float(np.max(np.abs(zp))) if len(zp) else 0.0
+    rep.figures["inner_discrete_stable"] = bool(rep.figures["inner_max_abs_z"] < 1.0)
+    if not rep.figures["inner_discrete_stable"]:
+        rep.problems.append(
+            f"inner: the sampled current loop is unstable at f0 = {cfg.sampling.f0:g} Hz"
+            f" (a closed-loop pole at |z| = {rep.figures['inner_max_abs_z']:.4f} > 1)")
+    if d.outer is not None:
+        o = d.outer
+        rep.gains["outer"] = {"kind": o.kind, "kp": o.kp, "ti": o.ti, "td": o.td, "K": o.K, "a": o.a,
+                              "zeta": o.zeta, "wn": o.wn, "tau_x": d.tau_x,
+                              "q": list(d.outer_pid.num)}
+        rep.poles["outer_analog"] = list(o.poles)
+        rep.figures["outer_step"] = loop.step_figures(o.closed_loop())
+        bode = loop.bode_data(o.controller() * ct.tf([1.0], [1.0, 0.0, 0.0]), np.logspace(0, 4, 200))
+        rep.figures["outer_bode"] = bode
+        rep.figures["outer_bandwidth_hz"] = bode["bandwidth"] / (2 * math.pi)
+    rep.gains["prefilter"] = {"kind": d.prefilter_kind, "tau": d.prefilter_tau}
+    rep.paper_check = paper_check()
+    rep.notes = [
+        "Eq. 41 as printed has no running sum in its integral term: no integral action. With "
+        "inner.literal_eq41 = true the lab runs it so; this explains the steady-state error the thesis"
+        " reports for Discretization 1.",
+        "Eq. 53 prints gamma = -exp(-T0/Ti); the Z transform of eq. 47 gives the lag of the derivative,"
+        " gamma = -exp(-T0/T1). inner.literal_eq53 = true runs the printed form.",
+        "The thesis's K_p = 4.7772e8 of the outer PID is a misprint of K a^2 (x 1000); we use K_p = 2 a K.",
+    ]
+    rep.realizable = not rep.problems
+    return rep

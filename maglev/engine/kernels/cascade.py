@@ -29,7 +29,6 @@ from numba import njit, types
 
 from maglev.config import Config
 from maglev.design import cascade as dc
-from maglev.design.pabst_paper import paper_check
 from maglev.design.report import DesignReport
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
@@ -372,71 +371,12 @@ class CascadeModel(Model):
                 "m": self.compensator[0], "k": self.compensator[1],
                 "g": p.g, "R": p.R, "L1": p.L1, "D": p.D, "f_e": p.f_e, "x_min": p.x_min, "v_max": cfg.limits.v_max}
 
-    # -- design: gains from the specification, or the user's overrides -----------------------
+    # -- design: gains from the specification, or the user's overrides (maglev/design/cascade.py) -----
     def _design(self) -> None:
-        cfg, p = self.cfg, self.plant
-        ic, oc = cfg.inner, cfg.outer
-        T0 = 1.0 / cfg.sampling.f0
-        self.problems: list[str] = []
-        try:
-            self.inner = dc.design_inner(p, ic.settling_time, ic.bandwidth_hz, ic.design_x, ic.tau_f)
-        except dc.DesignError as exc:
-            self.inner = None
-            self.problems.append(f"inner: {exc}")
-        d = self.inner
-        kp = ic.kp if ic.kp is not None else (d.kp if d else 0.0)
-        ti = ic.ti if ic.ti is not None else (d.ti if d else 1.0)
-        td = ic.td if ic.td is not None else (d.td if d else 0.0)
-        tau_f = ic.tau_f if ic.tau_f is not None else (d.tau_f if d else 1.0 / (2 * math.pi * ic.bandwidth_hz))
-        self.inner_gains = {"kp": kp, "ti": ti, "td": td, "tau_f": tau_f}
-        try:
-            self.inner_pid = dc.pid_discrete(kp, ti, td, T0, ic.discretization, ic.t1_ratio, ic.literal_eq41, ic.literal_eq53)
-        except dc.DesignError as exc:
-            self.problems.append(f"inner: {exc}")
-            self.inner_pid = dc.pid_discrete(kp, ti, td, T0, 2)
-
-        self.outer = None
-        if oc.kind != "none":
-            spec = dc.design_outer_pid(oc.settling_time) if oc.kind == "pid" else dc.design_outer_pd(oc.settling_time, oc.overshoot)
-            if oc.kp is None and oc.ti is None and oc.td is None:
-                self.outer = spec
-            else:
-                self.outer = dc.outer_from_gains(oc.kind, oc.kp if oc.kp is not None else spec.kp,
-                                                 (oc.ti if oc.ti is not None else spec.ti) if oc.kind == "pid" else None,
-                                                 oc.td if oc.td is not None else spec.td)
-            self.outer_pid = dc.pid_discrete(self.outer.kp, self.outer.ti, self.outer.td, T0, 2)
-            try:
-                bw = self.outer.bandwidth
-            except ValueError:
-                bw = float("nan")
-                self.problems.append("outer: the closed outer loop has no 3 dB point (it is unstable): set tau_x by hand")
-            self.tau_x = oc.tau_x if oc.tau_x is not None else (1.0 / bw if math.isfinite(bw) and bw > 0 else 1e-3)
-        else:
-            self.outer_pid = None
-            self.tau_x = oc.tau_x if oc.tau_x is not None else 1e-3
-
-        # reference prefilter
-        rc = cfg.reference
-        kind = rc.prefilter
-        if kind == "auto":
-            kind = "none" if self.outer is None else "first_order"
-        self.prefilter_kind = kind
-        self.prefilter_tau = None
-        if kind == "first_order":
-            if rc.prefilter_tau is not None:
-                self.prefilter_tau = rc.prefilter_tau
-            elif self.outer is not None and self.outer.kind == "pid":
-                self.prefilter_tau = dc.hz_first_order_tau(self.outer.ti, self.outer.td)
-            elif self.outer is not None:
-                self.prefilter_tau = self.outer.td  # PD: tau = T_d (section 3.2.2)
-            else:
-                self.prefilter_tau = 1e-3
-        if kind == "first_order" and not self.prefilter_tau > 0:
-            self.problems.append("reference.prefilter: the first-order prefilter needs tau > 0 (T_d = 0?); using none")
-            self.prefilter_kind = kind = "none"
-        if kind == "hz" and (self.outer is None or self.outer.kind != "pid"):
-            self.problems.append("reference.prefilter: 'hz' needs the outer PID (it is the reciprocal of its zeros); using none")
-            self.prefilter_kind = kind = "none"
+        d = self.decided = dc.cascade_design(self.cfg, self.plant)
+        self.problems, self.inner, self.inner_gains, self.inner_pid = d.problems, d.inner, d.inner_gains, d.inner_pid
+        self.outer, self.outer_pid, self.tau_x = d.outer, d.outer_pid, d.tau_x
+        self.prefilter_kind, self.prefilter_tau = d.prefilter_kind, d.prefilter_tau
 
     # -- vectors ------------------------------------------------------------------------------
     def params(self) -> np.ndarray:
@@ -590,48 +530,4 @@ class CascadeModel(Model):
 
     # -- report -------------------------------------------------------------------------------
     def design(self) -> DesignReport:
-        import control as ct
-
-        from maglev.design import loop  # shared loop-analysis functions
-
-        cfg, p = self.cfg, self.plant
-        g = self.inner_gains
-        rep = DesignReport(architecture="cascade")
-        rep.problems = list(self.problems)
-        if self.inner is not None:
-            rep.gains["inner_spec"] = {"zeta": self.inner.zeta, "wn": self.inner.wn, "x_e": self.inner.x_e,
-                                       "L_e": self.inner.L_e}
-        ip = self.inner_pid
-        rep.gains["inner"] = {**g, "discretization": ip.form, "T0": ip.T0, "q": list(ip.num), "p": list(ip.den[1:])}
-        x_e = cfg.inner.design_x or p.x_min
-        rep.poles["inner_analog"] = list(dc.inner_closed_loop_poles(p, g["kp"], g["ti"], max(g["td"], 0.0), g["tau_f"], x_e))
-        zp = dc.discrete_inner_poles(p, ip, g["tau_f"], x_e, cfg.inner.anti_aliasing, cfg.digital.delay)
-        rep.poles["inner_discrete_z"] = list(zp)
-        rep.figures["inner_max_abs_z"] = float(np.max(np.abs(zp))) if len(zp) else 0.0
-        rep.figures["inner_discrete_stable"] = bool(rep.figures["inner_max_abs_z"] < 1.0)
-        if not rep.figures["inner_discrete_stable"]:
-            rep.problems.append(
-                f"inner: the sampled current loop is unstable at f0 = {cfg.sampling.f0:g} Hz"
-                f" (a closed-loop pole at |z| = {rep.figures['inner_max_abs_z']:.4f} > 1)")
-        if self.outer is not None:
-            o = self.outer
-            rep.gains["outer"] = {"kind": o.kind, "kp": o.kp, "ti": o.ti, "td": o.td, "K": o.K, "a": o.a,
-                                  "zeta": o.zeta, "wn": o.wn, "tau_x": self.tau_x,
-                                  "q": list(self.outer_pid.num)}
-            rep.poles["outer_analog"] = list(o.poles)
-            rep.figures["outer_step"] = loop.step_figures(o.closed_loop())
-            bode = loop.bode_data(o.controller() * ct.tf([1.0], [1.0, 0.0, 0.0]), np.logspace(0, 4, 200))
-            rep.figures["outer_bode"] = bode
-            rep.figures["outer_bandwidth_hz"] = bode["bandwidth"] / (2 * math.pi)
-        rep.gains["prefilter"] = {"kind": self.prefilter_kind, "tau": self.prefilter_tau}
-        rep.paper_check = paper_check()
-        rep.notes = [
-            "Eq. 41 as printed has no running sum in its integral term: no integral action. With "
-            "inner.literal_eq41 = true the lab runs it so; this explains the steady-state error the thesis"
-            " reports for Discretization 1.",
-            "Eq. 53 prints gamma = -exp(-T0/Ti); the Z transform of eq. 47 gives the lag of the derivative,"
-            " gamma = -exp(-T0/T1). inner.literal_eq53 = true runs the printed form.",
-            "The thesis's K_p = 4.7772e8 of the outer PID is a misprint of K a^2 (x 1000); we use K_p = 2 a K.",
-        ]
-        rep.realizable = not rep.problems
-        return rep
+        return dc.cascade_report(self.cfg, self.plant, self.decided)
