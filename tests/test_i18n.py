@@ -4,6 +4,8 @@ import math
 import re
 from pathlib import Path
 
+import pytest
+
 from app.live.i18n import _T
 from maglev.controls import CONTROLS, GROUPS
 from maglev.measurements import READOUTS
@@ -100,3 +102,22 @@ def test_the_design_panel_explains_the_margins_and_the_z_poles():
     assert f"GM = {g} dB" in gm and f"reduzido em {g.lstrip('-')} dB" in gm and "condicionalmente estável" in gm
     assert _largest_z(rep["poles"]["inner_discrete_z"]) < 1.0
     assert _largest_z([{"re": 0.0, "im": 1.2}, 0.5]) == 1.2
+
+
+def test_every_table_of_texts_has_one_shape():
+    """Issue 16: the tables of texts a student or instructor reads are one kind, key -> (pt-BR, English),
+    checked when made (maglev/texts.py), not five tables in four shapes."""
+    import importlib
+
+    from maglev.texts import Texts
+
+    tables = [("app.routes.worksheets", "T"), ("app.routes.worksheets", "_MEASURE_T"), ("app.routes.instructor", "GT"),
+              ("app.routes.pages", "_TEXT"), ("maglev.labs.core", "_MSG"), ("maglev.labs.controller", "_T"),
+              ("app.live.i18n", "_T")]
+    for mod, name in tables:
+        table = getattr(importlib.import_module(mod), name)
+        assert isinstance(table, Texts), (mod, name)
+        assert table.of("pt").keys() == table.of("en").keys() == table.keys()
+    with pytest.raises(ValueError, match="needs a \\(pt, en\\) pair"):
+        Texts({"oops": ("só português",)})
+    assert Texts({"x": ("{n} alunos", "{n} students")})("x", "pt", n=3) == "3 alunos"

@@ -27,6 +27,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
 from app.dependencies import get_progress
 from app.security import Backoff, client_address, login_valid, new_login, retry_after_header
+from maglev.texts import Texts
 
 router = APIRouter(tags=["instructor"])
 
@@ -466,24 +467,46 @@ def instructor_logout(request: Request):
 # ---------------------------------------------------------------------------------------------
 # grading a free-text answer by hand
 # ---------------------------------------------------------------------------------------------
-GT = {
-    "pt": {"title": "Corrigir resposta", "back": "voltar ao progresso da turma", "student": "Aluno(a)",
-           "question": "Questão", "answer": "Resposta do aluno", "when": "enviada em", "late": "entregue com atraso",
-           "points": "Nota (de 0 a {max})", "comment": "Comentário para o aluno", "save": "Salvar nota",
-           "saved": "Nota salva: o aluno a vê na página do roteiro.", "none": "Este aluno ainda não respondeu esta questão.",
-           "not_text": "Só questões de texto livre (kind = \"text\") são corrigidas à mão.",
-           "range": "A nota vai de 0 a {max}.", "origin": "pedido de outro site recusado",
-           "current": "Nota atual: {p} / {max}", "stale": "o aluno respondeu de novo depois desta nota",
-           "attempts": "envio(s)", "history": "respostas anteriores"},
-    "en": {"title": "Grade an answer", "back": "back to the class progress", "student": "Student",
-           "question": "Question", "answer": "The student's answer", "when": "sent", "late": "handed in late",
-           "points": "Points (0 to {max})", "comment": "Comment for the student", "save": "Save grade",
-           "saved": "Grade saved: the student sees it on the worksheet page.", "none": "This student has not answered this question yet.",
-           "not_text": "Only free-text questions (kind = \"text\") are graded by hand.",
-           "range": "Points go from 0 to {max}.", "origin": "a request from another site was refused",
-           "current": "Current grade: {p} / {max}", "stale": "the student answered again after this grade",
-           "attempts": "submission(s)", "history": "earlier answers"},
-}
+GT = Texts({
+    "title": ("Corrigir resposta",
+              "Grade an answer"),
+    "back": ("voltar ao progresso da turma",
+             "back to the class progress"),
+    "student": ("Aluno(a)",
+                "Student"),
+    "question": ("Questão",
+                 "Question"),
+    "answer": ("Resposta do aluno",
+               "The student's answer"),
+    "when": ("enviada em",
+             "sent"),
+    "late": ("entregue com atraso",
+             "handed in late"),
+    "points": ("Nota (de 0 a {max})",
+               "Points (0 to {max})"),
+    "comment": ("Comentário para o aluno",
+                "Comment for the student"),
+    "save": ("Salvar nota",
+             "Save grade"),
+    "saved": ("Nota salva: o aluno a vê na página do roteiro.",
+              "Grade saved: the student sees it on the worksheet page."),
+    "none": ("Este aluno ainda não respondeu esta questão.",
+             "This student has not answered this question yet."),
+    "not_text": ("Só questões de texto livre (kind = \"text\") são corrigidas à mão.",
+                 "Only free-text questions (kind = \"text\") are graded by hand."),
+    "range": ("A nota vai de 0 a {max}.",
+              "Points go from 0 to {max}."),
+    "origin": ("pedido de outro site recusado",
+               "a request from another site was refused"),
+    "current": ("Nota atual: {p} / {max}",
+                "Current grade: {p} / {max}"),
+    "stale": ("o aluno respondeu de novo depois desta nota",
+              "the student answered again after this grade"),
+    "attempts": ("envio(s)",
+                 "submission(s)"),
+    "history": ("respostas anteriores",
+                "earlier answers"),
+})
 
 
 def _ilang(request: Request) -> str:
@@ -502,7 +525,7 @@ def _text_question(request: Request, worksheet: str, step: str, question: str):
 
 def _grade_page(request: Request, progress, worksheet: str, student: str, step: str, question: str,
                 msg: str = "", error: str = "", status: int = 200) -> HTMLResponse:
-    t = GT[_ilang(request)]
+    t = GT.of(_ilang(request))
     q = _text_question(request, worksheet, step, question)
     head = (f"<h1>{t['title']}</h1><p><a href='/instructor'>← {t['back']}</a></p>"
             + (f"<p class='ok saved'>{html.escape(msg)}</p>" if msg else "")
@@ -569,7 +592,7 @@ def grade_form(request: Request, worksheet: str = Query(..., max_length=120), st
     if refused is not None:
         return refused
     return _grade_page(request, progress, worksheet, student, step, question,
-                       msg=GT[_ilang(request)]["saved"] if saved else "")
+                       msg=GT("saved", _ilang(request)) if saved else "")
 
 
 @router.post("/instructor/grade", response_class=HTMLResponse, summary="Save a hand grade (points and a comment)",
@@ -583,7 +606,7 @@ async def grade_save(request: Request, progress=Depends(get_progress)):
     refused = _instructor_or_login(request)
     if refused is not None:
         return refused
-    t = GT[_ilang(request)]
+    t = GT.of(_ilang(request))
     if not origin_allowed(request.headers):
         return _page(f"<h1>{t['title']}</h1><p class='error'>{t['origin']}</p>", 403)
     raw = (await request.body())[:64 * 1024].decode("utf-8", "replace")

@@ -22,6 +22,7 @@ from app.live.i18n import lang_from_header
 from app.live.manager import PRESET_RE, SID_RE, new_session_id
 from app.routes.api import preset_info
 from app.security import CSP_LAB, BROWSER_COOKIE, browser_of, new_student_id, session_bound, set_browser_cookie
+from maglev.texts import Texts
 
 router = APIRouter(tags=["pages"])
 
@@ -70,16 +71,28 @@ def worksheets(settings) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.is_file() and p.suffix.lower() == ".md")
 
 
-_TEXT = {
-    "pt": {"title": "Maglev Lab — laboratório virtual de levitação magnética", "labs": "Laboratórios (presets)",
-           "open": "abrir", "sheets": "Roteiros", "none": "nenhum roteiro na pasta de laboratórios", "api": "API REST",
-           "docs": "documentação da API (offline)", "lead": "Escolha um experimento: cada aba do navegador é a sua própria"
-           " simulação em tempo real. Recarregar a página mantém seus ajustes.", "other": "English"},
-    "en": {"title": "Maglev Lab — a virtual lab of magnetic levitation", "labs": "Labs (presets)", "open": "open",
-           "sheets": "Worksheets", "none": "no worksheet in the labs folder", "api": "REST API",
-           "docs": "API documentation (offline)", "lead": "Pick an experiment: every browser tab is its own real-time"
-           " simulation. Reloading the page keeps your settings.", "other": "Português"},
-}
+_TEXT = Texts({
+    "title": ("Maglev Lab — laboratório virtual de levitação magnética",
+              "Maglev Lab — a virtual lab of magnetic levitation"),
+    "labs": ("Laboratórios (presets)",
+             "Labs (presets)"),
+    "open": ("abrir",
+             "open"),
+    "sheets": ("Roteiros",
+               "Worksheets"),
+    "none": ("nenhum roteiro na pasta de laboratórios",
+             "no worksheet in the labs folder"),
+    "api": ("API REST",
+            "REST API"),
+    "docs": ("documentação da API (offline)",
+             "API documentation (offline)"),
+    "lead": ("Escolha um experimento: cada aba do navegador é a sua própria simulação em tempo real. "
+             "Recarregar a página mantém seus ajustes.",
+             "Pick an experiment: every browser tab is its own real-time simulation. Reloading the page keeps "
+             "your settings."),
+    "other": ("English",
+              "Português"),
+})
 
 
 @lru_cache(maxsize=64)
@@ -112,7 +125,7 @@ def _sheet_row(folder: Path, name: str, lg: str) -> str:
 @router.get("/", response_class=HTMLResponse, summary="Landing page: presets and worksheets")
 def landing(request: Request, lang: str | None = None, engine=Depends(get_engine), settings=Depends(get_app_settings)):
     lg = lang if lang in ("pt", "en") else lang_from_header(request.headers.get("accept-language"))
-    T = _TEXT[lg]
+    T = _TEXT.of(lg)
     rows = []
     for name in engine.list_presets():
         info = preset_info(engine, name)

@@ -33,6 +33,7 @@ from app.progress import UNAVAILABLE_RESPONSE
 from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie
 from app.worksheet_render import render_plain, render_reproduction, render_text
 from maglev.jsonable import jsonable
+from maglev.texts import Texts
 
 router = APIRouter(tags=["worksheets"])
 
@@ -69,44 +70,100 @@ def not_found(ws_id: str) -> JSONResponse:
 # ---------------------------------------------------------------------------------------------
 # texts of the page
 # ---------------------------------------------------------------------------------------------
-T = {
-    "pt": {"other": "English", "home": "Maglev Lab", "name_q": "Seu nome (como o professor verá):",
-           "name_save": "Salvar", "hello": "Aluno(a):", "change": "trocar", "do": "No laboratório",
-           "to_lab": "Abrir esta etapa no laboratório", "check": "Verificar", "hint": "Dica",
-           "answer": "Sua resposta", "settings": "Ajustes desta etapa",
-           "criteria": "A sua lei roda no cenário desta etapa e deve passar em:", "law": "Sua lei de controle", "lab": "Laboratório ao vivo",
-           "lab_of": "etapa", "attempts": "{n}ª tentativa", "attempt1": "1ª tentativa", "reproduce": "Da fonte, calculado pelo simulador",
-           "readout": "leia no laboratório, na aba Medições:", "window": "(janela de medição: de t = {t0} s a t = {t1} s)", "no_hint": "Não há mais dicas.", "need_name":
-           "Informe seu nome acima antes de responder.", "intro": "Introdução", "step": "Etapa",
-           "correct": "Correto", "wrong": "Ainda não",
-           "repro_later": "A tabela da fonte aparece aqui quando você acertar as perguntas desta etapa.", "wide": "⇔ ampliar o laboratório", "sent": "enviando…", "none": "nenhum",
-           "queued": "Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível agora).",
-           "due": "Prazo de entrega:", "late": "entregue com atraso", "pending": "aguardando correção do professor",
-           "grade": "Nota do professor:", "comment": "Comentário:", "send": "Enviar", "chars": "até {n} caracteres",
-           "no_more": "Você já usou as {n} tentativas permitidas nesta questão; não é possível enviar outra resposta.",
-           "values_h": "Os seus valores", "values_p": "Sorteados para você neste roteiro (cada aluno tem os seus): o"
-           " seu laboratório roda com eles e as suas respostas são conferidas com eles.",
-           "own": "Escolha no laboratório: {items}. A resposta é conferida com o ajuste do seu laboratório no momento em"
-           " que você responder.", "own_item": "{label} entre {lo} e {hi}"},
-    "en": {"other": "Português", "home": "Maglev Lab", "name_q": "Your name (as the instructor will see it):",
-           "name_save": "Save", "hello": "Student:", "change": "change", "do": "In the lab",
-           "to_lab": "Open this step in the lab", "check": "Check", "hint": "Hint",
-           "answer": "Your answer", "settings": "Settings of this step",
-           "criteria": "Your law runs in this step's scenario and must pass:", "law": "Your control law", "lab": "Live lab",
-           "lab_of": "step", "attempts": "attempt {n}", "attempt1": "first attempt", "reproduce": "From the source, computed by the simulator",
-           "readout": "read in the lab, Measurements tab:", "window": "(measurement window: from t = {t0} s to t = {t1} s)", "no_hint": "No more hints.", "need_name":
-           "Give your name above before answering.", "intro": "Introduction", "step": "Step",
-           "correct": "Correct", "wrong": "Not yet",
-           "repro_later": "The source's table appears here once you have answered this step's questions right.", "wide": "⇔ widen the lab", "sent": "sending…", "none": "none",
-           "queued": "Answer saved; it will reach the instructor shortly (the database is unavailable right now).",
-           "due": "Due:", "late": "handed in late", "pending": "awaiting the instructor's grading",
-           "grade": "Instructor's grade:", "comment": "Comment:", "send": "Submit", "chars": "up to {n} characters",
-           "no_more": "You have used the {n} tries allowed on this question; no further answer can be sent.",
-           "values_h": "Your values", "values_p": "Drawn for you in this worksheet (each student has their own): your"
-           " lab runs with them and your answers are checked against them.",
-           "own": "Choose in the lab: {items}. The answer is checked against your lab's setting when you answer.",
-           "own_item": "{label} between {lo} and {hi}"},
-}
+T = Texts({
+    "other": ("English",
+              "Português"),
+    "home": ("Maglev Lab",
+             "Maglev Lab"),
+    "name_q": ("Seu nome (como o professor verá):",
+               "Your name (as the instructor will see it):"),
+    "name_save": ("Salvar",
+                  "Save"),
+    "hello": ("Aluno(a):",
+              "Student:"),
+    "change": ("trocar",
+               "change"),
+    "do": ("No laboratório",
+           "In the lab"),
+    "to_lab": ("Abrir esta etapa no laboratório",
+               "Open this step in the lab"),
+    "check": ("Verificar",
+              "Check"),
+    "hint": ("Dica",
+             "Hint"),
+    "answer": ("Sua resposta",
+               "Your answer"),
+    "settings": ("Ajustes desta etapa",
+                 "Settings of this step"),
+    "criteria": ("A sua lei roda no cenário desta etapa e deve passar em:",
+                 "Your law runs in this step's scenario and must pass:"),
+    "law": ("Sua lei de controle",
+            "Your control law"),
+    "lab": ("Laboratório ao vivo",
+            "Live lab"),
+    "lab_of": ("etapa",
+               "step"),
+    "attempts": ("{n}ª tentativa",
+                 "attempt {n}"),
+    "attempt1": ("1ª tentativa",
+                 "first attempt"),
+    "reproduce": ("Da fonte, calculado pelo simulador",
+                  "From the source, computed by the simulator"),
+    "readout": ("leia no laboratório, na aba Medições:",
+                "read in the lab, Measurements tab:"),
+    "window": ("(janela de medição: de t = {t0} s a t = {t1} s)",
+               "(measurement window: from t = {t0} s to t = {t1} s)"),
+    "no_hint": ("Não há mais dicas.",
+                "No more hints."),
+    "need_name": ("Informe seu nome acima antes de responder.",
+                  "Give your name above before answering."),
+    "intro": ("Introdução",
+              "Introduction"),
+    "step": ("Etapa",
+             "Step"),
+    "correct": ("Correto",
+                "Correct"),
+    "wrong": ("Ainda não",
+              "Not yet"),
+    "repro_later": ("A tabela da fonte aparece aqui quando você acertar as perguntas desta etapa.",
+                    "The source's table appears here once you have answered this step's questions right."),
+    "wide": ("⇔ ampliar o laboratório",
+             "⇔ widen the lab"),
+    "sent": ("enviando…",
+             "sending…"),
+    "none": ("nenhum",
+             "none"),
+    "queued": ("Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível "
+               "agora).",
+               "Answer saved; it will reach the instructor shortly (the database is unavailable right now)."),
+    "due": ("Prazo de entrega:",
+            "Due:"),
+    "late": ("entregue com atraso",
+             "handed in late"),
+    "pending": ("aguardando correção do professor",
+                "awaiting the instructor's grading"),
+    "grade": ("Nota do professor:",
+              "Instructor's grade:"),
+    "comment": ("Comentário:",
+                "Comment:"),
+    "send": ("Enviar",
+             "Submit"),
+    "chars": ("até {n} caracteres",
+              "up to {n} characters"),
+    "no_more": ("Você já usou as {n} tentativas permitidas nesta questão; não é possível enviar outra resposta.",
+                "You have used the {n} tries allowed on this question; no further answer can be sent."),
+    "values_h": ("Os seus valores",
+                 "Your values"),
+    "values_p": ("Sorteados para você neste roteiro (cada aluno tem os seus): o seu laboratório roda com eles "
+                 "e as suas respostas são conferidas com eles.",
+                 "Drawn for you in this worksheet (each student has their own): your lab runs with them and "
+                 "your answers are checked against them."),
+    "own": ("Escolha no laboratório: {items}. A resposta é conferida com o ajuste do seu laboratório no "
+            "momento em que você responder.",
+            "Choose in the lab: {items}. The answer is checked against your lab's setting when you answer."),
+    "own_item": ("{label} entre {lo} e {hi}",
+                 "{label} between {lo} and {hi}"),
+})
 
 
 _SUPERSCRIPT = {"^2": "²", "^3": "³", "^-1": "⁻¹", "^-2": "⁻²", "^(1/2)": "^½"}
@@ -125,7 +182,7 @@ def _readout_html(q: dict, meas: dict | None, lang: str) -> str:
 
     if q["kind"] != "measure":
         return ""
-    t = T[lang]
+    t = T.of(lang)
     r = READOUT_BY_KEY.get((meas or {}).get("readout") or q.get("readout") or "")
     name = html.escape(r.label(lang)) if r is not None else html.escape(q.get("readout") or "")
     win = ""
@@ -154,7 +211,7 @@ def _mine_html(q: dict, mine: dict | None, lang: str) -> str:
     """The student's own state of a question, server-rendered (escaped): late, and a hand grade with its comment."""
     if not mine:
         return ""
-    t = T[lang]
+    t = T.of(lang)
     out = ""
     g = mine.get("grade")
     if q["kind"] == "text" and g is not None:
@@ -173,7 +230,7 @@ def _mine_html(q: dict, mine: dict | None, lang: str) -> str:
 
 def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None = None,
                    mine: dict | None = None) -> str:
-    t = T[lang]
+    t = T.of(lang)
     qid = html.escape(q["id"])
     name = f"a-{html.escape(step)}-{qid}"
     if q["kind"] == "text":  # free text graded by hand; the student's own text put back escaped
@@ -215,9 +272,9 @@ def _own_html(q: dict, lang: str) -> str:
     for key, (lo, hi) in (q.get("own") or {}).items():
         c = any_control(key)
         shown = (lambda x: c.shown(x, lang)) if c is not None else (lambda x: format_number(x, lang))
-        items.append(T[lang]["own_item"].format(label=html.escape(label_of(key, lang)), lo=html.escape(shown(lo)),
+        items.append(T("own_item", lang).format(label=html.escape(label_of(key, lang)), lo=html.escape(shown(lo)),
                                                 hi=html.escape(shown(hi))))
-    return f"<p class='own'>{T[lang]['own'].format(items='; '.join(items))}</p>" if items else ""
+    return f"<p class='own'>{T('own', lang).format(items='; '.join(items))}</p>" if items else ""
 
 
 def _values_html(ws, values: dict, lang: str) -> str:
@@ -225,12 +282,12 @@ def _values_html(ws, values: dict, lang: str) -> str:
     if not values:
         return ""
     items = "".join(f"<li>{html.escape(v)}</li>" for v in ws.values_text(values, lang))
-    return (f"<div class='my-values' id='my-values'><h2>{T[lang]['values_h']}</h2><p>{T[lang]['values_p']}</p>"
+    return (f"<div class='my-values' id='my-values'><h2>{T('values_h', lang)}</h2><p>{T('values_p', lang)}</p>"
             f"<ul>{items}</ul></div>")
 
 
 def _step_html(ws, ws_id: str, n: int, s: dict, lang: str, mine: dict | None = None) -> str:
-    t = T[lang]
+    t = T.of(lang)
     sid = html.escape(s["id"])
     do = "".join(f"<li><label><input type='checkbox'> {render_plain(d)}</label></li>" for d in s.get("do") or [])
     do_html = f"<div class='do'><h3>{t['do']}</h3><ul>{do}</ul></div>" if do else ""
@@ -268,7 +325,7 @@ def _reproduction_html(ws, step: str, lang: str) -> str:
 def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None = None) -> str:
     """The page; ``mine``: the student's own state per (step, question) (last answer, late, hand grade);
     ``values``: the student's own values where the worksheet varies them (:meth:`Worksheet.values_for`)."""
-    t = T[lang]
+    t = T.of(lang)
     j = ws.to_json(lang)
     other = "en" if lang == "pt" else "pt"
     wid = html.escape(j["id"])
@@ -505,7 +562,7 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
         except StoreUnavailable:  # the database away: the answer is queued, not refused on a count unknown
             used = 0
         if used >= limit:
-            return JSONResponse(status_code=409, content={"detail": T[body.lang]["no_more"].format(n=limit),
+            return JSONResponse(status_code=409, content={"detail": T("no_more", body.lang).format(n=limit),
                                                           "attempts_allowed": limit, "attempts_used": used})
     attempt = progress.attempts(student, ws.id, body.step, body.question) + 1
     from maglev.labs import AnswerError
@@ -608,22 +665,25 @@ def _not_checked(message: str) -> JSONResponse:
                          "feedback": {"correct": False, "valid": False, "message": message, "points": 0.0}})
 
 
-_MEASURE_T = {
-    "pt": {"differs": "{label} está em {cur}; esta etapa pede {want}.", "gone":
-           "A janela desta pergunta (de {t0} s a {t1} s) já saiu do registro da sua sessão: aperte Reiniciar no laboratório e meça de novo.",
-           "not_yet": "Sua simulação ainda não chegou a t = {t1} s: deixe rodar e leia de novo.",
-           "no_session": "Sua sessão do laboratório terminou: abra a etapa no laboratório de novo e meça.",
-           "other": "Não foi possível medir na sua sessão: {e}",
-           "own_lab": "Esta resposta depende do ajuste que você escolher: abra esta etapa no laboratório, escolha e responda.",
-           "own_range": "Escolha {label} entre {lo} e {hi} no laboratório (agora: {cur})."},
-    "en": {"differs": "{label} is at {cur}; this step asks for {want}.", "gone":
-           "This question's window ({t0} s to {t1} s) has left your session's record: press Reset in the lab and measure again.",
-           "not_yet": "Your simulation has not reached t = {t1} s yet: let it run and read again.",
-           "no_session": "Your lab session has ended: open the step in the lab again and measure.",
-           "other": "Could not measure in your session: {e}",
-           "own_lab": "This answer depends on the setting you choose: open this step in the lab, choose, then answer.",
-           "own_range": "Choose {label} between {lo} and {hi} in the lab (now: {cur})."},
-}
+_MEASURE_T = Texts({
+    "differs": ("{label} está em {cur}; esta etapa pede {want}.",
+                "{label} is at {cur}; this step asks for {want}."),
+    "gone": ("A janela desta pergunta (de {t0} s a {t1} s) já saiu do registro da sua sessão: aperte "
+             "Reiniciar no laboratório e meça de novo.",
+             "This question's window ({t0} s to {t1} s) has left your session's record: press Reset in the "
+             "lab and measure again."),
+    "not_yet": ("Sua simulação ainda não chegou a t = {t1} s: deixe rodar e leia de novo.",
+                "Your simulation has not reached t = {t1} s yet: let it run and read again."),
+    "no_session": ("Sua sessão do laboratório terminou: abra a etapa no laboratório de novo e meça.",
+                   "Your lab session has ended: open the step in the lab again and measure."),
+    "other": ("Não foi possível medir na sua sessão: {e}",
+              "Could not measure in your session: {e}"),
+    "own_lab": ("Esta resposta depende do ajuste que você escolher: abra esta etapa no laboratório, escolha e "
+                "responda.",
+                "This answer depends on the setting you choose: open this step in the lab, choose, then answer."),
+    "own_range": ("Escolha {label} entre {lo} e {hi} no laboratório (agora: {cur}).",
+                  "Choose {label} between {lo} and {hi} in the lab (now: {cur})."),
+})
 
 
 def _own_settings(request: Request, ws, body) -> dict | JSONResponse:
@@ -634,7 +694,7 @@ def _own_settings(request: Request, ws, body) -> dict | JSONResponse:
 
     from app.security import browser_of, session_bound
 
-    L = _MEASURE_T[body.lang]
+    L = _MEASURE_T.of(body.lang)
     q = ws.step(body.step)
     q = next(x for x in q.questions if x.id == body.question)
     labs = getattr(request.app.state, "labs", None)
@@ -672,7 +732,7 @@ def _measure_in_session(request: Request, ws, body, values: dict | None = None,
     labs = getattr(request.app.state, "labs", None)
     if spec is None or labs is None or not hasattr(labs, "session_measure"):
         return None
-    L = _MEASURE_T[body.lang]
+    L = _MEASURE_T.of(body.lang)
     if not session_bound(body.session, browser_of(request.cookies)):  # only the student's own session
         return _not_checked(L["no_session"])
     try:
@@ -739,7 +799,7 @@ def get_reproduction(ws_id: str, step: str, request: Request, lang: str = Query(
                 if a["step"] == step and a.get("correct")}
     missing = [q.id for q in st.questions if q.id not in done]
     if missing:
-        return JSONResponse(status_code=403, content={"detail": T[lang]["repro_later"], "missing": missing})
+        return JSONResponse(status_code=403, content={"detail": T("repro_later", lang), "missing": missing})
     return {"step": step, "html": _reproduction_html(ws, step, lang)}
 
 

@@ -17,32 +17,43 @@ from maglev.config import ConfigError
 from maglev.controls import format_number
 from maglev.labs.compute import AnswerError, cached_simulate, run_value
 from maglev.law import EXAMPLES
+from maglev.texts import Texts
 
-_T = {
+_T = Texts({
     "levitates": ("a esfera levita (sem tocar a bobina, sem cair, sem parar)",
                   "the sphere levitates (no contact with the coil, no fall, no stop)"),
     "matches": ("igual ao controlador do experimento em {sig} (tolerância {tol})",
                 "the same as the experiment's controller in {sig} (tolerance {tol})"),
-    "max": ("{what} ≤ {lim}", "{what} ≤ {lim}"),
-    "min": ("{what} ≥ {lim}", "{what} ≥ {lim}"),
-    "between": ("{lo} ≤ {what} ≤ {hi}", "{lo} ≤ {what} ≤ {hi}"),
-    "got": ("deu {got}", "got {got}"),
-    "off": ("deu {got}: cerca de {k}× o limite", "got {got}: about {k}× the limit"),
-    "fell": ("a esfera caiu (fim de curso) em t = {t} s", "the sphere fell (end of travel) at t = {t} s"),
-    "coil": ("a esfera tocou a bobina em t = {t} s", "the sphere touched the coil at t = {t} s"),
+    "max": ("{what} ≤ {lim}",
+            "{what} ≤ {lim}"),
+    "min": ("{what} ≥ {lim}",
+            "{what} ≥ {lim}"),
+    "between": ("{lo} ≤ {what} ≤ {hi}",
+                "{lo} ≤ {what} ≤ {hi}"),
+    "got": ("deu {got}",
+            "got {got}"),
+    "off": ("deu {got}: cerca de {k}× o limite",
+            "got {got}: about {k}× the limit"),
+    "fell": ("a esfera caiu (fim de curso) em t = {t} s",
+             "the sphere fell (end of travel) at t = {t} s"),
+    "coil": ("a esfera tocou a bobina em t = {t} s",
+             "the sphere touched the coil at t = {t} s"),
     "stopped": ("a lei deu um valor não finito em t = {t} s (divisão por zero? raiz de negativo?)",
-                "the law gave a non-finite value at t = {t} s (a division by zero? a square root of a negative?)"),
-    "diverged": ("a simulação divergiu em t = {t} s", "the simulation diverged at t = {t} s"),
-    "differs": ("difere em {sig} por {d} do maior valor (permitido {tol})", "differs in {sig} by {d} of its largest value"
-                " (allowed {tol})"),
-    "all_ok": ("Correto: a sua lei passa em todos os critérios.", "Correct: your law passes every criterion."),
-    "some_bad": ("Ainda não: {n} de {m} critérios falharam.", "Not yet: {n} of {m} criteria failed."),
-}
+                "the law gave a non-finite value at t = {t} s (a division by zero? a square root of a "
+                "negative?)"),
+    "diverged": ("a simulação divergiu em t = {t} s",
+                 "the simulation diverged at t = {t} s"),
+    "differs": ("difere em {sig} por {d} do maior valor (permitido {tol})",
+                "differs in {sig} by {d} of its largest value (allowed {tol})"),
+    "all_ok": ("Correto: a sua lei passa em todos os critérios.",
+               "Correct: your law passes every criterion."),
+    "some_bad": ("Ainda não: {n} de {m} critérios falharam.",
+                 "Not yet: {n} of {m} criteria failed."),
+})
 
 
 def _t(key: str, lang: str, **fmt) -> str:
-    pt, en = _T[key]
-    return (en if lang == "en" else pt).format(**fmt)
+    return _T(key, lang).format(**fmt)
 
 
 def _pct(v: float, lang: str) -> str:

@@ -14,6 +14,7 @@ from typing import Any
 from maglev.config import Config, ConfigError, list_presets, load_config
 from maglev.controls import parse_number  # noqa: F401 - maglev.labs exports it
 from maglev.labs import compute as C
+from maglev.texts import Texts
 from maglev.labs.schema import LANGS, Header, LabError, Parsed, Question, split_file, validate_header
 
 # ------------------------------------------------------------------------------------------
@@ -104,29 +105,40 @@ class Feedback:
 _FACTORS = [(1000.0, "1000"), (1e6, "10⁶"), (100.0, "100"), (10.0, "10"), (2 * math.pi, "2π"), (2.0, "2"),
             (math.sqrt(2), "√2")]
 
-_MSG = {
-    "ok": {"pt": "Correto.", "en": "Correct."},
-    "ok_near": {"pt": "Correto (dentro da tolerância de {tol}).", "en": "Correct (within the tolerance of {tol})."},
-    # coarse bands only (issue 11, 3c): "a bit" within 10 %, plain up to a factor 2, "much" beyond it.
-    # No percentage, ratio or factor: any of them gives the expected value back within the tolerance.
-    "high_1": {"pt": "Seu valor está um pouco alto.", "en": "Your value is a little high."},
-    "high_2": {"pt": "Seu valor está alto.", "en": "Your value is high."},
-    "high_3": {"pt": "Seu valor está muito alto.", "en": "Your value is much too high."},
-    "low_1": {"pt": "Seu valor está um pouco baixo.", "en": "Your value is a little low."},
-    "low_2": {"pt": "Seu valor está baixo.", "en": "Your value is low."},
-    "low_3": {"pt": "Seu valor está muito baixo.", "en": "Your value is much too low."},
-    "sign_size": {"pt": " O sinal está trocado, e em módulo o valor está {band}.",
-                  "en": " The sign is wrong, and its magnitude is {band}."},
-    "band": {"pt": ["um pouco alto", "alto", "muito alto", "um pouco baixo", "baixo", "muito baixo"],
-             "en": ["a little high", "high", "much too high", "a little low", "low", "much too low"]},
-    "sign": {"pt": " O sinal está trocado.", "en": " The sign is wrong."},
-    "tol": {"pt": " (tolerância: {tol})", "en": " (tolerance: {tol})"},
-    "choice_no": {"pt": "Não é esta a alternativa.", "en": "That is not the right option."},
-    "choice_bad": {"pt": "Alternativa desconhecida: {g}. Alternativas: {ids}.", "en": "Unknown option: {g}. Options: {ids}."},
-    "text_pending": {"pt": "Resposta recebida: aguardando a correção do professor.",
-                     "en": "Answer received: awaiting the instructor's grading."},
-    "nan": {"pt": "Não foi possível ler um número: {e}", "en": "Could not read a number: {e}"},
-}
+_MSG = Texts({
+    "ok": ("Correto.",
+           "Correct."),
+    "ok_near": ("Correto (dentro da tolerância de {tol}).",
+                "Correct (within the tolerance of {tol})."),
+    "high_1": ("Seu valor está um pouco alto.",
+               "Your value is a little high."),
+    "high_2": ("Seu valor está alto.",
+               "Your value is high."),
+    "high_3": ("Seu valor está muito alto.",
+               "Your value is much too high."),
+    "low_1": ("Seu valor está um pouco baixo.",
+              "Your value is a little low."),
+    "low_2": ("Seu valor está baixo.",
+              "Your value is low."),
+    "low_3": ("Seu valor está muito baixo.",
+              "Your value is much too low."),
+    "sign_size": (" O sinal está trocado, e em módulo o valor está {band}.",
+                  " The sign is wrong, and its magnitude is {band}."),
+    "band": (["um pouco alto", "alto", "muito alto", "um pouco baixo", "baixo", "muito baixo"],
+             ["a little high", "high", "much too high", "a little low", "low", "much too low"]),
+    "sign": (" O sinal está trocado.",
+             " The sign is wrong."),
+    "tol": (" (tolerância: {tol})",
+            " (tolerance: {tol})"),
+    "choice_no": ("Não é esta a alternativa.",
+                  "That is not the right option."),
+    "choice_bad": ("Alternativa desconhecida: {g}. Alternativas: {ids}.",
+                   "Unknown option: {g}. Options: {ids}."),
+    "text_pending": ("Resposta recebida: aguardando a correção do professor.",
+                     "Answer received: awaiting the instructor's grading."),
+    "nan": ("Não foi possível ler um número: {e}",
+            "Could not read a number: {e}"),
+})
 
 
 def _band(v: float, e: float) -> int:
@@ -385,7 +397,7 @@ class Worksheet:
             hint = hs[min(max(attempt, 1), len(hs)) - 1] if hs else None
         explain = q.explain.get(lang) if q.explain else None
         if q.kind == "text":  # stored for the instructor, who grades it by hand: neither right nor wrong yet
-            return Feedback(question, q.kind, False, str(answer), None, message=_MSG["text_pending"][lang])
+            return Feedback(question, q.kind, False, str(answer), None, message=_MSG("text_pending", lang))
         if q.kind == "controller":
             from maglev.labs.controller import grade
 
@@ -400,15 +412,15 @@ class Worksheet:
             g = str(answer).strip()
             if g not in ids:
                 return Feedback(question, q.kind, False, g, expected, valid=False,
-                                message=_MSG["choice_bad"][lang].format(g=g, ids=", ".join(ids)))
+                                message=_MSG("choice_bad", lang).format(g=g, ids=", ".join(ids)))
             ok = g == expected
-            return Feedback(question, q.kind, ok, g, expected, message=_MSG["ok" if ok else "choice_no"][lang],
+            return Feedback(question, q.kind, ok, g, expected, message=_MSG("ok" if ok else "choice_no", lang),
                             hint=None if ok else hint, explain=explain if ok else None, points=q.points if ok else 0.0)
         try:
             v = parse_number(answer)
         except ValueError as exc:
             return Feedback(question, q.kind, False, answer, expected, valid=False,
-                            message=_MSG["nan"][lang].format(e=exc))
+                            message=_MSG("nan", lang).format(e=exc))
         e = float(expected)
         tol = q.rel_tol * abs(e) + q.abs_tolerance
         ok = abs(v - e) <= tol
@@ -419,7 +431,7 @@ class Worksheet:
         tol_txt = f"{format_number(q.rel_tol * 100, lang, 6)} %" + (
             f" + {format_number(q.abs_tolerance, lang, 6)} {q.unit}" if q.abs_tolerance else "")
         if ok:
-            msg = _MSG["ok_near" if v != e else "ok"][lang].format(tol=tol_txt)
+            msg = _MSG("ok_near" if v != e else "ok", lang).format(tol=tol_txt)
             return Feedback(question, q.kind, True, v, e, rel, None, None, msg, None, explain, q.points)
         # The student reads a direction and a band (issue 11, 3c). The "sign is wrong" hint stays: it carries
         # no number, and is given only when the magnitude is right (the student did the work) or with the
@@ -429,18 +441,18 @@ class Worksheet:
         # (the instructor's side), never in the message.
         factor = None
         if e == 0:
-            msg = _MSG["high_3" if v > e else "low_3"][lang]
+            msg = _MSG("high_3" if v > e else "low_3", lang)
         elif v != 0 and (v > 0) != (e > 0):
             if abs(abs(v) - abs(e)) <= tol:
-                msg = _MSG["sign"][lang].strip()
+                msg = _MSG("sign", lang).strip()
             else:
                 k = _band(v, e) + (0 if abs(v) > abs(e) else 3)
-                msg = _MSG["sign_size"][lang].strip().format(band=_MSG["band"][lang][k])
+                msg = _MSG("sign_size", lang).strip().format(band=_MSG("band", lang)[k])
         else:
-            msg = _MSG[f"{direction}_{_band(v, e) + 1}"][lang]
+            msg = _MSG(f"{direction}_{_band(v, e) + 1}", lang)
         # a round factor (a unit or formula slip) is plausible where the student computes a number, not where
         # they read one off the lab (a measurement 28 % off is no slip of sqrt(2): issue 18)
-        if e != 0 and msg != _MSG["sign"][lang].strip() and q.kind == "number":
+        if e != 0 and msg != _MSG("sign", lang).strip() and q.kind == "number":
             ratio = abs(v / e) if v != 0 else 0.0
             for f, _name in _FACTORS:
                 for r in (f, 1 / f):
@@ -450,7 +462,7 @@ class Worksheet:
                 if factor:
                     break
         if e != 0:
-            msg += _MSG["tol"][lang].format(tol=tol_txt)
+            msg += _MSG("tol", lang).format(tol=tol_txt)
         return Feedback(question, q.kind, False, v, e, rel, direction, factor, msg, hint, None, 0.0)
 
     def attempts_allowed(self, q: Question) -> int | None:
