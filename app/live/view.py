@@ -13,7 +13,7 @@ import random
 import re
 import threading
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Protocol
 
 import numpy as np
 import viser
@@ -67,8 +67,25 @@ def _fmt(v: float | None, digits: int = 4, lang: str = "pt") -> str:
     return format_number(v, lang, digits)
 
 
+class ViewHost(Protocol):
+    """What a view asks of the lab manager that made it (:class:`app.live.manager.LabManager`), and nothing
+    more: the view writes the student's controls to its session; these are the calls that concern the
+    worker beyond the one session (its design queue, its frame loop, its presets, its shared budgets)."""
+
+    settings: Any
+
+    def design_soon(self, session: LabSession) -> None: ...
+    def kick(self, session: LabSession) -> None: ...
+    def push_now(self, session: LabSession) -> None: ...
+    def rebuild_views(self, session: LabSession) -> None: ...
+    def switch_preset(self, session: LabSession, preset: str) -> None: ...
+    def presets(self) -> list[str]: ...
+    def measure_period(self, base: float) -> float: ...
+    def note_measure_cost(self, seconds: float) -> None: ...
+
+
 class LabView:
-    def __init__(self, client: viser.ClientHandle, session: LabSession, manager):
+    def __init__(self, client: viser.ClientHandle, session: LabSession, manager: ViewHost):
         self.client = client
         self.session = session
         self.manager = manager
