@@ -287,3 +287,14 @@ def test_a_student_cannot_choose_their_draw_with_a_forged_id(tmp_path):
             assert ws.values_for(name) == ws.values_for(issued) or not all(line in box for line in forged)
     finally:
         app.state.progress.close()
+
+
+def test_labs_check_computes_every_answer_at_the_draws_extremes(tmp_path):
+    """A draw that breaks an answer for some students is found before any student meets it: a plant mass so
+    small that the sphere's weight is below its buoyancy has no equilibrium current (eq. 60)."""
+    p = _sheet(tmp_path)
+    text = p.read_text(encoding="utf-8").replace('range = [0.0008, 0.0013]', 'range = [0.0000001, 0.0013]')
+    p.write_text(text, encoding="utf-8")
+    ws = load_worksheet(p)
+    found = [x for x in ws.problems if "não pode ser calculada com" in x and "plant.mass = 1e-07" in x]
+    assert found and found[0].startswith(f"{p}:"), ws.problems

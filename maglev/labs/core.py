@@ -785,7 +785,10 @@ def _leaves(d: dict, prefix: str = "") -> list[str]:
 def _corner_problems(ws: Worksheet) -> list[str]:
     """Every expected answer computed where a student can be: each question at the extremes of the header's
     ``vary`` (all low, all high) and of its own ``own`` range, so that no student meets "cannot be computed"."""
+    from maglev.labs.messages import is_portuguese, say
+
     h = ws.header
+    pt = is_portuguese(ws.parsed.header)
     corners: list[dict] = [{}]
     if h.vary:
         ends = {k: v.corners(ws.reference_value(k)) for k, v in h.vary.items()}
@@ -802,8 +805,10 @@ def _corner_problems(ws: Worksheet) -> list[str]:
                         ws.expected(s.id, q.id, extra, values)
                     except C.AnswerError as exc:
                         at = ", ".join(f"{k} = {v!r}" for k, v in {**values, **extra}.items())
-                        out.append(f"{ws.parsed.where(('steps', si, 'questions', qi, 'answer'))}: question"
-                                   f" '{s.id}/{q.id}': the expected answer cannot be computed at {at}: {exc}")
+                        out.append(f"{ws.parsed.where(('steps', si, 'questions', qi, 'answer'))}: " + say(
+                            f"question '{s.id}/{q.id}': the expected answer cannot be computed at {at}: {exc}",
+                            f"pergunta '{s.id}/{q.id}': a resposta esperada não pode ser calculada com {at}: {exc}",
+                            pt))
                         break
                 else:
                     continue
