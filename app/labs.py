@@ -80,3 +80,35 @@ def expected_job(folder: str, ws_id: str, step: str, question: str, extra: dict,
     from app.settings import Settings
 
     return library(Settings(labs=folder)).get(ws_id).expected(step, question, extra, values)
+
+
+def regrade_job(folder: str, ws_id: str, digest: str, rows: list[dict]) -> list[dict]:
+    """Entry point in a compute process: stored answers checked again against the worksheet's version
+    ``digest`` (ValueError if the folder now holds another), each on the values the student answered with
+    (their ``graded_on``: the draw of the worksheet's ``vary`` kept to its current keys, and the settings
+    chosen for a question's ``own``); an answer the new version cannot compute keeps its grade."""
+    import json
+
+    from maglev.labs import AnswerError
+    from app.settings import Settings
+
+    ws = library(Settings(labs=folder)).get(ws_id)
+    if ws.digest != digest:
+        raise ValueError(f"o roteiro {ws_id} mudou de novo; recarregue a página / the worksheet changed again; reload")
+    updates = []
+    for a in rows:
+        cq = ws.questions.get((a["step"], a["question"]))
+        if cq is None:
+            continue  # a question the worksheet no longer has
+        on = json.loads(a["graded_on"]) if a.get("graded_on") else {}
+        values = {k: v for k, v in (on.get("values") or {}).items() if k in ws.header.vary}
+        chosen = {k: v for k, v in (on.get("chosen") or {}).items() if k in cq.q.own}
+        try:
+            fb = ws.check(a["step"], a["question"], a["answer"], lang=a["lang"], attempt=a["attempt"],
+                          extra=chosen, values=values)
+        except AnswerError:
+            continue
+        updates.append({"id": a["id"], "correct": fb.correct, "valid": fb.valid, "points": fb.points,
+                        "relative_error": fb.relative_error, "direction": fb.direction, "message": fb.message,
+                        "expected": fb.expected})
+    return updates

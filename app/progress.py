@@ -661,7 +661,8 @@ class ProgressStore:
             with self.engine.begin() as c:
                 for u in updates:
                     c.execute(answers.update().where(answers.c.id == u["id"]).values(
-                        correct=bool(u["correct"]), points=float(u["points"]), relative_error=u.get("relative_error"),
+                        correct=bool(u["correct"]), valid=bool(u.get("valid", True)), points=float(u["points"]),
+                        relative_error=u.get("relative_error"),
                         direction=u.get("direction"), message=str(u.get("message") or ""),
                         expected=json.dumps(u["expected"]) if u.get("expected") is not None else None,
                         digest=digest, regraded_at=now))

@@ -190,10 +190,17 @@ def cmd_labs(args) -> int:
     return labs_new(args.name, args.folder or args.directory or "labs")
 
 
+#: the top-level modules of pyproject.toml's "web" extra
+_WEB_PACKAGES = {"fastapi", "starlette", "uvicorn", "viser", "websockets", "sqlalchemy", "latex2mathml", "markdown_it",
+                 "pydantic_settings", "fastapi_offline"}
+
+
 def cmd_serve(args) -> int:
     try:
         from app.server import serve
     except ModuleNotFoundError as exc:  # the core installed alone: the service is the "web" extra
+        if (exc.name or "").split(".")[0] not in _WEB_PACKAGES:
+            raise
         print(f"serve: the live lab needs the service's packages ({exc.name} is not installed): "
               "pip install 'maglev-lab[web]'", file=sys.stderr)
         return 2

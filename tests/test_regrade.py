@@ -45,7 +45,7 @@ def test_a_changed_worksheet_is_flagged_and_regraded_on_demand(tmp_path):
         new = get_worksheet(settings, WS)
         assert new.digest != old.digest
         page = c.get("/instructor", headers=AUTH).text
-        assert "mudou desde algumas respostas: 3 questão(ões)" in page and "⟲" in page
+        assert "mudou desde algumas respostas: 2 questão(ões) de aluno (de número ou de escolha)" in page and "⟲" in page
         assert "Corrigir de novo com a versão atual" in page
         # regraded on demand: Ana's answer (right for 20 mm) is now wrong, Bia's (right for 25 mm) right;
         # the text answer is the instructor's to grade by hand and stays as it was
@@ -57,7 +57,7 @@ def test_a_changed_worksheet_is_flagged_and_regraded_on_demand(tmp_path):
         assert rows[("Bia", "explique")]["worksheet_versions"] == old.digest
         page = c.get("/instructor?regraded=2", headers=AUTH).text
         assert "2 resposta(s) corrigida(s) de novo" in page
-        assert "mudou desde algumas respostas: 1 questão(ões)" in page  # only the text answer is older
+        assert "mudou desde" not in page  # the text answer is older, but the instructor's to grade by hand
         # the student sees the new grade of their answer
         mine = ana.get(f"/api/worksheets/{WS}/answers").json()["answers"]
         assert [a["correct"] for a in mine if a["question"] == "ie"] == [False]
@@ -81,5 +81,37 @@ def test_regrade_needs_the_instructor_and_this_site(tmp_path):
         assert r.status_code == 403 and "outro site" in r.text
         r = c.post("/instructor/regrade", data={"worksheet": "nao-existe"}, headers=AUTH)
         assert r.status_code == 404
+    finally:
+        app.state.progress.close()
+
+
+def test_a_regrade_keeps_the_values_each_answer_was_graded_on(tmp_path):
+    """An author adds per-student values after some answers: those answers were checked on the reference
+    plant and stay so on a regrade (not on the draw the student now gets); a new answer uses the draw."""
+    app = make_app(tmp_path)
+    try:
+        settings = app.state.settings
+        right = get_worksheet(settings, WS).expected("equilibrio", "ie")
+        ana = TestClient(app)
+        assert answer(ana, "equilibrio", "ie", f"{right:.5f}", name="Ana").json()["feedback"]["correct"]
+        p = tmp_path / "labs" / f"{WS}.md"
+        p.write_text(p.read_text(encoding="utf-8").replace(
+            '[set]', 'vary = { "plant.mass" = { scale = [0.7, 0.8], name.pt = "Massa", name.en = "Mass" } }\n\n[set]', 1),
+            encoding="utf-8")
+        st = os.stat(p)
+        os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+        ws = get_worksheet(settings, WS)
+        assert ws.header.vary
+        c = TestClient(app)
+        r = c.post("/instructor/regrade", data={"worksheet": WS}, headers=AUTH, follow_redirects=False)
+        assert r.headers["location"] == "/instructor?regraded=1"
+        row = next(x for x in _rows(c) if x["student_name"] == "Ana" and x["question"] == "ie")
+        assert row["correct"] == "yes" and row["worksheet_versions"] == ws.digest
+        # now Ana's answer is checked on her own, lighter sphere: the reference answer is no longer hers
+        assert not answer(ana, "equilibrio", "ie", f"{right:.5f}", name="Ana").json()["feedback"]["correct"]
+        from app.security import browser_of
+
+        mine = ws.expected("equilibrio", "ie", None, ws.values_for(browser_of(ana.cookies)))
+        assert answer(ana, "equilibrio", "ie", f"{mine:.5f}", name="Ana").json()["feedback"]["correct"]
     finally:
         app.state.progress.close()

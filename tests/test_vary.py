@@ -56,6 +56,12 @@ tolerance = 0.005
 answer = {{ compute = "equilibrium_current", args = {{ x_e = "@reference.mean" }} }}
 
 [[steps.questions]]
+id = "explique"
+kind = "text"
+prompt.pt = "Explique por que a sua corrente difere da do colega."
+prompt.en = "Explain why your current differs from your classmate's."
+
+[[steps.questions]]
 id = "q0"
 kind = "number"
 prompt.pt = 'Com a sua taxa de amostragem, quanto vale o q0 da malha interna (Discretização 2)?'
@@ -298,3 +304,43 @@ def test_labs_check_computes_every_answer_at_the_draws_extremes(tmp_path):
     ws = load_worksheet(p)
     found = [x for x in ws.problems if "não pode ser calculada com" in x and "plant.mass = 1e-07" in x]
     assert found and found[0].startswith(f"{p}:"), ws.problems
+
+
+def test_one_student_sliding_a_setting_is_slowed_down_and_text_answers_need_no_queue(tmp_path):
+    """At most OWN_NEW_PER_MINUTE new settings a minute are computed for one student and question (a 429
+    with Retry-After beyond): one student cannot hold the queue the class shares. A free-text answer of a
+    varied worksheet has nothing to compute: it never waits for the queue."""
+    from app.compute import Busy
+    from app.live.manager import new_session_id
+    from app.routes.worksheets import OWN_NEW_PER_MINUTE
+    from app.security import browser_of
+
+    app = _app(tmp_path)
+    try:
+        c = TestClient(app)
+        c.get(f"/worksheet/{WS}")
+        sid = new_session_id(browser_of(c.cookies))
+
+        class Labs:
+            f0 = 1000.0
+
+            def session_state(self, s):
+                return {"overrides": {"sampling.f0": self.f0}}
+        app.state.labs = Labs()
+        for n in range(OWN_NEW_PER_MINUTE):
+            Labs.f0 = 1000.0 + 500 * n
+            assert _post(c, "q0", "1", "Eva", session=sid).status_code == 200
+        Labs.f0 = 7900.0
+        r = _post(c, "q0", "1", "Eva", session=sid)
+        assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1 and "muitas vezes" in r.json()["detail"]
+        Labs.f0 = 1000.0  # one already computed: no new work, answered at once
+        assert _post(c, "q0", "1", "Eva", session=sid).status_code == 200
+
+        class Full:
+            def run_blocking(self, fn, *args):
+                raise Busy(5)
+        app.state.compute = Full()
+        r = _post(c, "explique", "Porque a minha esfera é mais pesada.", "Eva")
+        assert r.status_code == 200 and r.json()["feedback"]["pending"]
+    finally:
+        app.state.progress.close()

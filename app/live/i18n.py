@@ -366,7 +366,8 @@ def name_of(key: str, lang: str) -> str:
 
 
 def t(key: str, lang: str, **fmt) -> str:
-    return _T(key, lang, **fmt) if key in _T else key
+    """The label of ``key`` (the key itself when it has none, its fields filled as a label's)."""
+    return _T(key, lang, **fmt) if key in _T else (key.format(**fmt) if fmt else key)
 
 
 def lang_from_header(accept_language: str | None) -> str:

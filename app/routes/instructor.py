@@ -127,13 +127,13 @@ def grades_csv(request: Request, progress=Depends(get_progress),
 # ---------------------------------------------------------------------------------------------
 # the page
 # ---------------------------------------------------------------------------------------------
-def _page(body: str, status: int = 200) -> HTMLResponse:
+def _page(body: str, status: int = 200, headers: dict | None = None) -> HTMLResponse:
     return HTMLResponse(f"""<!doctype html><html lang="pt-BR"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>Professor — Maglev Lab</title>
 <link rel="stylesheet" href="/static/worksheet.css"></head><body class="instructor"><main>
 <nav class="top"><a href="/">Maglev Lab</a></nav>{body}</main>
 <script src="/static/instructor.js" defer></script></body></html>""", status_code=status,
-                        headers={"Cache-Control": "no-store"})
+                        headers={"Cache-Control": "no-store", **(headers or {})})
 
 
 def _login(msg: str = "", status: int = 200) -> HTMLResponse:
@@ -248,47 +248,52 @@ def _versions_box(settings, w: dict) -> str:
     ws = get_worksheet(settings, w["worksheet"])
     if ws is None:
         return ""
-    old = sum(1 for st in w["students"] for q in st["questions"] if any(v != ws.digest for v in q.get("versions") or []))
+    old = sum(1 for st in w["students"] for q in st["questions"]
+              if q.get("kind") in REGRADED_KINDS and any(v != ws.digest for v in q.get("versions") or []))
     if not old:
         return ""
     wid = html.escape(w["worksheet"])
     return (f"<div class='versions' role='alert' data-worksheet='{wid}'><p>⚠ O roteiro <code>{wid}</code> mudou desde"
-            f" algumas respostas: {old} questão(ões) de aluno têm respostas corrigidas com uma versão anterior (versão"
-            f" atual: <code>{html.escape(ws.digest[:8])}</code>). / The worksheet changed since some answers: {old}"
-            " student question(s) hold answers graded against an earlier version.</p>"
+            f" algumas respostas: {old} questão(ões) de aluno (de número ou de escolha) têm respostas corrigidas com uma"
+            f" versão anterior (versão atual: <code>{html.escape(ws.digest[:8])}</code>). / The worksheet changed"
+            f" since some answers: {old} student question(s) (number or choice) hold answers graded against an"
+            " earlier version.</p>"
             f"<form method='post' action='/instructor/regrade'><input type='hidden' name='worksheet' value='{wid}'>"
             "<button type='submit'>Corrigir de novo com a versão atual / regrade against the current version</button>"
-            "</form><p class='note'>Perguntas de número, escolha e medição são conferidas de novo (a medição, com a"
-            " simulação da configuração do aluno); leis de controle e textos ficam como estão. / Number, choice and"
-            " measure questions are checked again; control laws and texts stay as they are.</p></div>")
+            "</form><p class='note'>Perguntas de número e de escolha são conferidas de novo, cada uma com os valores com"
+            " que o aluno respondeu; medições (lidas na sessão do aluno), leis de controle e textos ficam com a nota"
+            " que tiveram, marcadas ⟲ na grade. / Number and choice questions are checked again, each on the values"
+            " the student answered with; measurements (read in the student's session), control laws and texts keep"
+            " their grade, marked ⟲ in the grid.</p></div>")
 
 
-def regrade_worksheet(ws, progress) -> int:
-    """Check again, against the current version of ``ws``, every stored answer checked on another version:
-    number, choice and measure questions (a measurement against the run of the student's configuration);
-    a law (rerun only when its student submits again), a text (graded by hand) and a question the worksheet
-    no longer has are left as they are. Each answer keeps the student's own values and chosen settings."""
-    import json as _json
+REGRADED_KINDS = ("number", "choice")  #: what a regrade checks again (app.labs.regrade_job)
+_regrading: set[str] = set()  # worksheets being regraded in this process: one regrade at a time each
+_regrading_lock = threading.Lock()
 
-    from maglev.labs import AnswerError
 
-    updates = []
-    for a in progress.answers_to_regrade(ws.id, ws.digest):
-        cq = ws.questions.get((a["step"], a["question"]))
-        if cq is None or cq.q.kind in ("text", "controller"):
-            continue
-        on = _json.loads(a["graded_on"]) if a.get("graded_on") else {}
-        values = {**ws.values_for(a["student_id"]),
-                  **{k: v for k, v in (on.get("values") or {}).items() if k in ws.header.vary}}
-        chosen = {k: v for k, v in (on.get("chosen") or {}).items() if k in cq.q.own}
-        try:
-            fb = ws.check(a["step"], a["question"], a["answer"], lang=a["lang"], attempt=a["attempt"],
-                          extra=chosen, values=values)
-        except AnswerError:
-            continue  # the new version cannot compute it: left on its old grade (labs check reports it)
-        updates.append({"id": a["id"], "correct": fb.correct, "points": fb.points, "relative_error": fb.relative_error,
-                        "direction": fb.direction, "message": fb.message, "expected": fb.expected})
-    return progress.regrade(updates, ws.digest)
+def regrade_worksheet(request: Request, ws, progress) -> int | None:
+    """Check again, against the current version of ``ws``, its stored number and choice answers checked on
+    another version, in the compute queue (each is a design or a run); None when another regrade of it is
+    under way. Raises :class:`app.compute.Busy` when the queue is full."""
+    from app.labs import labs_folder, regrade_job
+
+    with _regrading_lock:
+        if ws.id in _regrading:
+            return None
+        _regrading.add(ws.id)
+    try:
+        rows = [a for a in progress.answers_to_regrade(ws.id, ws.digest) if a["kind"] in REGRADED_KINDS]
+        if not rows:
+            return 0
+        keep = ("id", "student_id", "step", "question", "answer", "lang", "attempt", "graded_on")
+        updates = request.app.state.compute.run_blocking(
+            regrade_job, str(labs_folder(request.app.state.settings)), ws.id, ws.digest,
+            [{k: a.get(k) for k in keep} for a in rows])
+        return progress.regrade(updates, ws.digest)
+    finally:
+        with _regrading_lock:
+            _regrading.discard(ws.id)
 
 
 @router.post("/instructor/regrade", summary="Check a worksheet's stored answers again against its current version",
@@ -312,10 +317,21 @@ async def regrade(request: Request, progress=Depends(get_progress)):
                      " worksheet</p>", 404)
     from fastapi.concurrency import run_in_threadpool
 
+    from app.compute import Busy
+
     try:
-        n = await run_in_threadpool(regrade_worksheet, ws, progress)
+        n = await run_in_threadpool(regrade_worksheet, request, ws, progress)
     except StoreUnavailable as exc:
         return _page(f"<h1>Professor</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
+    except Busy as exc:
+        return _page(f"<h1>Professor</h1><p class='error'>o servidor está ocupado; tente de novo em {exc.retry_after:.0f} s"
+                     f" / the server is busy; try again in {exc.retry_after:.0f} s</p>", 429,
+                     headers=retry_after_header(exc.retry_after))
+    except ValueError as exc:  # the file changed again while the regrade was queued
+        return _page(f"<h1>Professor</h1><p class='error'>{html.escape(str(exc))}</p>", 409)
+    if n is None:
+        return _page("<h1>Professor</h1><p class='error'>este roteiro já está sendo corrigido de novo; aguarde e"
+                     " recarregue / this worksheet is being regraded already; wait and reload</p>", 409)
     return RedirectResponse(f"/instructor?regraded={n}", status_code=303)
 
 

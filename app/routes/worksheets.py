@@ -33,6 +33,7 @@ from app.progress import UNAVAILABLE_RESPONSE
 from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie
 from app.worksheet_render import render_plain, render_reproduction, render_text
 from maglev.jsonable import jsonable
+from maglev.memo import Memo
 from maglev.texts import Texts
 
 router = APIRouter(tags=["worksheets"])
@@ -378,7 +379,7 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     if new:
         student = new_student_id()
     resp = HTMLResponse(worksheet_page(ws, lg, _mine(request, ws), ws.values_for(student)),
-                        headers={"Cache-Control": "no-cache"})
+                        headers={"Cache-Control": "private, no-cache"})  # the student's own values and answers
     if lang in ("pt", "en"):
         resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
     if new:
@@ -599,16 +600,22 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
         else:
             if measured is None and not ws.expected_at_hand(body.step, body.question, chosen, values):
                 # the student's own answer, computed once per values: in the compute queue (a 429 when full), as
-                # a student moving a setting could otherwise make this process simulate on every answer
+                # a student moving a setting could otherwise make this process simulate on every answer; and at
+                # most OWN_NEW_PER_MINUTE new settings a minute per student and question, so that one student
+                # sliding a setting does not hold the queue the class shares
                 from app.compute import Busy
                 from app.labs import expected_job
+                from app.security import retry_after_header
 
+                wait = _own_wait((student, ws.id, body.step, body.question)) if chosen else 0.0
+                if wait > 0:
+                    return JSONResponse(status_code=429, headers=retry_after_header(wait), content={
+                        "detail": f"você mudou o ajuste muitas vezes; responda de novo em {wait:.0f} s /"
+                                  f" you changed the setting many times; answer again in {wait:.0f} s"})
                 try:
                     own = request.app.state.compute.run_blocking(expected_job, str(labs_folder(settings)), ws.id,
                                                                  body.step, body.question, chosen, values)
                 except Busy as exc:
-                    from app.security import retry_after_header
-
                     return JSONResponse(status_code=429, headers=retry_after_header(exc.retry_after), content={
                         "detail": f"o servidor está ocupado; envie de novo em {exc.retry_after:.0f} s /"
                                   f" the server is busy; submit again in {exc.retry_after:.0f} s"})
@@ -684,6 +691,21 @@ _MEASURE_T = Texts({
     "own_range": ("Escolha {label} entre {lo} e {hi} no laboratório (agora: {cur}).",
                   "Choose {label} between {lo} and {hi} in the lab (now: {cur})."),
 })
+
+
+OWN_NEW_PER_MINUTE = 6  #: new settings of a question's own a student may have computed in a minute
+_own_recent: Memo = Memo(20_000)  # (student, worksheet, step, question) -> times of its last new computations
+
+
+def _own_wait(key: tuple) -> float:
+    """Seconds before this student may have another new own setting of this question computed (0: now, and
+    it is counted)."""
+    now = time.monotonic()
+    recent = [t for t in (_own_recent.peek(key) or []) if now - t < 60.0]
+    if len(recent) >= OWN_NEW_PER_MINUTE:
+        return max(1.0, 60.0 - (now - recent[0]))
+    _own_recent.put(key, recent + [now])
+    return 0.0
 
 
 def _own_settings(request: Request, ws, body) -> dict | JSONResponse:

@@ -185,6 +185,7 @@ class Worksheet:
         # expected answers for a student's own values (vary, own): a simulation each, kept per values;
         # 2048 ~ a class of 40 x 50 questions, each entry a number
         self._for_values: Memo[Any] = Memo(2048)
+        self._reference: Config | None = None
 
     # -- identity ----------------------------------------------------------------------------
     @property
@@ -216,14 +217,17 @@ class Worksheet:
     # -- values per student (vary) ---------------------------------------------------------------
     def reference_value(self, key: str) -> Any:
         """A setting's value without variation: the preset's, after the worksheet's ``set``."""
-        return config_value(self.config(), key)
+        if self._reference is None:  # a worksheet does not change once loaded: its configuration is made once
+            self._reference = self.config()
+        return config_value(self._reference, key)
 
     def values_for(self, student: str | None) -> dict:
         """The student's own values of the header's ``vary`` (``{}`` without one, or without a student).
 
         A fixed draw per student and worksheet: SHA-256 of (worksheet id, student id, key) as a uniform
         number, so every replica and every restart gives the same student the same values. Student ids
-        are the service's random signed ids (app/security.py): a student cannot pick their values.
+        are the service's random signed ids (app/security.py): a client cannot name the id, so cannot choose
+        a draw; clearing the cookies makes a new student (new values, none of the old answers).
         """
         if not self.header.vary or not student:
             return {}
@@ -351,7 +355,10 @@ class Worksheet:
         return step, question, tuple(sorted((extra or {}).items())), tuple(sorted((values or {}).items()))
 
     def expected_at_hand(self, step: str, question: str, extra: dict | None = None, values: dict | None = None) -> bool:
-        """Is the expected answer for these values known without computing (the reference one, or kept)?"""
+        """Is the expected answer for these values known without computing (the reference one, or kept; a text
+        or controller question has none to compute)?"""
+        if self.questions[(step, question)].q.kind in ("text", "controller"):
+            return True
         return not extra and not values or self._values_key(step, question, extra, values) in self._for_values
 
     def keep_expected(self, step: str, question: str, extra: dict | None, values: dict | None, value: Any) -> None:
@@ -783,8 +790,9 @@ def _leaves(d: dict, prefix: str = "") -> list[str]:
 
 
 def _corner_problems(ws: Worksheet) -> list[str]:
-    """Every expected answer computed where a student can be: each question at the extremes of the header's
-    ``vary`` (all low, all high) and of its own ``own`` range, so that no student meets "cannot be computed"."""
+    """Every expected answer computed at two corners of what students can get: the header's ``vary`` all at
+    its lowest and all at its highest (``among``: its first and its last item), each with the question's ``own``
+    range at its ends. A mixed draw is not computed: an answer that breaks only there is met by its student."""
     from maglev.labs.messages import is_portuguese, say
 
     h = ws.header
