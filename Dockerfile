@@ -35,7 +35,9 @@ RUN useradd --uid 10001 --gid 0 --no-create-home --home-dir /tmp --shell /usr/sb
 # imports), test suites, C sources and headers, type stubs, cvxpy's NLP differentiation engine
 # sparsediffpy (40 MB with its own OpenBLAS; the designs solve SDPs with clarabel) and zstandard's cffi
 # backend (12 MB; the C one is used), viser's TypeScript sources (3 MB; the page is client/build), and,
-# to stay under 600 MB: Pillow's AVIF codec (5 MB), matplotlib's fonts but DejaVu Sans, its web backend
+# to stay under 600 MB: scipy.io (3 MB: file formats; nothing here imports it), numpy.distutils (the old
+# build system) and SQLAlchemy's MySQL, Oracle and SQL Server dialects (2 MB; SQLite and PostgreSQL
+# are kept), Pillow's AVIF codec (5 MB), matplotlib's fonts but DejaVu Sans, its web backend
 # and sample data (6 MB; python-control imports matplotlib, the service draws nothing with it), trimesh
 # (viser's mesh loader; the lab builds its meshes from arrays), tzdata (the base has /usr/share/zoneinfo),
 # numba's deprecated CUDA target. tests/test_image.py runs the service, its kernels and a design on it.
@@ -49,7 +51,8 @@ RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends binutil
  && find . -type f \( -name '*.pyi' -o -name '*.pyx' -o -name '*.pxd' -o -name '*.c' -o -name '*.cpp' \
          -o -name '*.h' -o -name '*.hpp' \) -delete \
  && rm -rf sparsediffpy sparsediffpy.libs sparsediffpy-*.dist-info zstandard/_cffi*.so viser/client/src \
-         PIL/_avif.*.so pillow.libs/libavif-* trimesh tzdata numba/cuda \
+         PIL/_avif.*.so pillow.libs/libavif-* trimesh tzdata numba/cuda scipy/io numpy/distutils \
+         sqlalchemy/dialects/mysql sqlalchemy/dialects/oracle sqlalchemy/dialects/mssql \
          matplotlib/backends/web_backend matplotlib/mpl-data/sample_data matplotlib/mpl-data/images \
          matplotlib/mpl-data/fonts/afm matplotlib/mpl-data/fonts/pdfcorefonts \
  && find matplotlib/mpl-data/fonts/ttf -type f ! -name 'DejaVuSans.ttf' ! -name 'DejaVuSans-*.ttf' ! -name 'LICENSE*' -delete \
