@@ -12,8 +12,9 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+# the web extra's packages (app/ itself is installed with the core: it is one distribution; its imports fail)
 WEB = ("fastapi", "starlette", "uvicorn", "viser", "websockets", "sqlalchemy", "latex2mathml", "markdown_it",
-       "pydantic_settings", "fastapi_offline", "app")
+       "pydantic_settings", "fastapi_offline")
 
 CHILD = r"""
 import importlib.abc, sys
