@@ -425,6 +425,18 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
     if cq.error:
         w.problem(where, f"the expected answer cannot be computed: {cq.error}")
         return wrong_done
+    if q.kind == "text":  # written for the instructor, who grades it by hand: sent, and awaiting the grade
+        box = f.locator("textarea")
+        box.scroll_into_view_if_needed()
+        box.fill("A massa real maior pede mais corrente; o controle integral corrige o resto (resposta da aluna).")
+        f.get_by_role("button", name="Enviar").click()
+        try:
+            f.locator(".feedback.pending").wait_for(timeout=WAIT_MS)
+            w.passed.append(f"{step}/{q.id}=<text, awaiting the instructor>")
+        except Exception:  # noqa: BLE001 - reported with a screenshot, the walk goes on
+            w.problem(where, "a written answer was not taken (no 'aguardando a correção do professor')",
+                      shot=f"{ws.id}-{step}-{q.id}.png")
+        return wrong_done
     if q.kind == "controller":  # the author's solution typed into the editor, as a student would submit it
         box = f.locator("textarea")
         box.scroll_into_view_if_needed()
