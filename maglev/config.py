@@ -569,3 +569,13 @@ def _deep_merge(dst: dict, src: dict) -> None:
 def with_overrides(cfg: Config, overrides: dict[str, Any]) -> Config:
     """A new validated config: ``cfg`` with dotted overrides applied (``cfg`` is left as it was)."""
     return load_config(base=cfg.model_dump(mode="json"), overrides=overrides)
+
+
+def config_value(cfg: Config, key: str) -> Any:
+    """The value of a dotted key (``plant.mass``) in a configuration (KeyError if it names no field)."""
+    obj: Any = cfg
+    for part in key.split("."):
+        if not hasattr(obj, part):
+            raise KeyError(key)
+        obj = getattr(obj, part)
+    return obj

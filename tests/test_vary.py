@@ -115,6 +115,16 @@ def _student_values(client) -> dict:
             "x_e": float(xe.split(": ")[1].removesuffix(" mm").replace(",", ".")) / 1000}
 
 
+class _OneSession:
+    """The lab workers as a route sees them, holding one student's session ``sid`` at ``f0`` [Hz]."""
+
+    def __init__(self, f0: float, sid: str):
+        self.f0, self.sid = f0, sid
+
+    def session_state(self, s):
+        return {"overrides": {"sampling.f0": self.f0}} if s == self.sid else None
+
+
 def _post(client, q, value, name, **kw):
     return client.post(f"/api/worksheets/{WS}/answers", json={"step": "equilibrio", "question": q, "answer": value,
                                                               "name": name, **kw})
@@ -187,16 +197,11 @@ def test_own_setting_checks_against_the_students_own_session_within_the_range(tm
         browser = browser_of(c.cookies)
         sid = new_session_id(browser)
 
-        class Labs:  # the student's session, as the lab workers report it
-            f0 = 500.0
-
-            def session_state(self, s):
-                return {"overrides": {"sampling.f0": self.f0}} if s == sid else None
-        app.state.labs = Labs()
+        labs = app.state.labs = _OneSession(500.0, sid)
         r = _post(c, "q0", "600", "Caio", session=sid)
         msg = r.json()["feedback"]["message"]
         assert r.json()["stored"] == "not_checked" and "entre 1000 Hz e 8000 Hz" in msg and "agora: 500 Hz" in msg
-        Labs.f0 = 4000.0
+        labs.f0 = 4000.0
         ws = load_worksheet(tmp_path / "labs" / f"{WS}.md")
         values = ws.values_for(browser)
         at4k = ws.expected("equilibrio", "q0", {"sampling.f0": 4000.0}, values)
@@ -248,12 +253,6 @@ def test_a_students_own_answer_is_computed_once_in_the_bounded_queue(tmp_path):
         c.get(f"/worksheet/{WS}")
         sid = new_session_id(browser_of(c.cookies))
 
-        class Labs:
-            f0 = 4000.0
-
-            def session_state(self, s):
-                return {"overrides": {"sampling.f0": self.f0}}
-
         class Queue:  # the compute queue: counts the jobs, full after the first
             jobs: list = []
 
@@ -262,11 +261,12 @@ def test_a_students_own_answer_is_computed_once_in_the_bounded_queue(tmp_path):
                 if len(self.jobs) > 1:
                     raise Busy(7)
                 return fn(*args)
-        app.state.labs, app.state.compute = Labs(), Queue()
+        labs = app.state.labs = _OneSession(4000.0, sid)
+        app.state.compute = Queue()
         assert _post(c, "q0", "1", "Duda", session=sid).status_code == 200  # computed: one job
         assert _post(c, "q0", "2", "Duda", session=sid).status_code == 200  # the same f0: no new job
         assert len(Queue.jobs) == 1 and Queue.jobs[0][-2] == {"sampling.f0": 4000.0}
-        Labs.f0 = 5000.0
+        labs.f0 = 5000.0
         r = _post(c, "q0", "3", "Duda", session=sid)
         assert r.status_code == 429 and r.headers["retry-after"] == "7" and "ocupado" in r.json()["detail"]
         assert len(app.state.progress.all_answers()) == 2  # the refused one is not stored
@@ -321,19 +321,14 @@ def test_one_student_sliding_a_setting_is_slowed_down_and_text_answers_need_no_q
         c.get(f"/worksheet/{WS}")
         sid = new_session_id(browser_of(c.cookies))
 
-        class Labs:
-            f0 = 1000.0
-
-            def session_state(self, s):
-                return {"overrides": {"sampling.f0": self.f0}}
-        app.state.labs = Labs()
+        labs = app.state.labs = _OneSession(1000.0, sid)
         for n in range(OWN_NEW_PER_MINUTE):
-            Labs.f0 = 1000.0 + 500 * n
+            labs.f0 = 1000.0 + 500 * n
             assert _post(c, "q0", "1", "Eva", session=sid).status_code == 200
-        Labs.f0 = 7900.0
+        labs.f0 = 7900.0
         r = _post(c, "q0", "1", "Eva", session=sid)
         assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1 and "muitas vezes" in r.json()["detail"]
-        Labs.f0 = 1000.0  # one already computed: no new work, answered at once
+        labs.f0 = 1000.0  # one already computed: no new work, answered at once
         assert _post(c, "q0", "1", "Eva", session=sid).status_code == 200
 
         class Full:

@@ -712,7 +712,7 @@ def _own_settings(request: Request, ws, body) -> dict | JSONResponse:
     """The settings a question's ``own`` lets the student choose, read from the student's own session, each
     within the author's range; else feedback saying what to do (nothing stored)."""
     from maglev.controls import any_control, format_number, label_of
-    from maglev.labs.core import config_value
+    from maglev.config import config_value
 
     from app.security import browser_of, session_bound
 

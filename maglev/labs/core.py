@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from maglev.config import Config, ConfigError, list_presets, load_config
+from maglev.config import Config, ConfigError, config_value, list_presets, load_config
 from maglev.controls import parse_number  # noqa: F401 - maglev.labs exports it
 from maglev.labs import compute as C
 from maglev.texts import Texts
@@ -572,16 +572,6 @@ class Worksheet:
                 "file": self.path.name}
 
 
-def config_value(cfg: Config, key: str) -> Any:
-    """The value of a dotted key (``plant.m``) in a configuration (KeyError if it names no field)."""
-    obj: Any = cfg
-    for part in key.split("."):
-        if not hasattr(obj, part):
-            raise KeyError(key)
-        obj = getattr(obj, part)
-    return obj
-
-
 def _pick(how: str, vals: dict) -> str:
     if how == "true":
         good = [k for k, v in vals.items() if bool(v)]
@@ -635,15 +625,7 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
     from maglev.labs.messages import did_you_mean, is_portuguese, say, where_name
 
     pt = is_portuguese(P.header)
-    leaves: list[str] = []
-
-    def walk(d, prefix=""):
-        for k, v in d.items():
-            if isinstance(v, dict):
-                walk(v, f"{prefix}{k}.")
-            else:
-                leaves.append(f"{prefix}{k}")
-    walk(base)
+    leaves = _leaves(base)
 
     def unknown_key(loc, where_en, where_pt, k, what_en="a field of the configuration",
                     what_pt="um campo da configuração"):

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from maglev.config import Config, load_config
+from maglev.config import Config, config_value, load_config
 
 from maglev.labs.compute.computations import COMPUTATIONS
 from maglev.labs.compute.sources import (AnswerError, design_value, paper_value,
@@ -61,12 +61,10 @@ def _setting_arg(cfg: Config, name: str, value: Any) -> Any:
     answer runs on (a student's own, where the worksheet varies it), anything else itself."""
     if not (isinstance(value, str) and value.startswith("@")):
         return value
-    obj: Any = cfg
-    for part in value[1:].split("."):
-        if not hasattr(obj, part):
-            raise AnswerError(f"args.{name} = '{value}': '{value[1:]}' is not a setting of the configuration")
-        obj = getattr(obj, part)
-    return obj
+    try:
+        return config_value(cfg, value[1:])
+    except KeyError:
+        raise AnswerError(f"args.{name} = '{value}': '{value[1:]}' is not a setting of the configuration") from None
 
 
 def config_with(preset: str, *layers: dict) -> Config:
