@@ -201,6 +201,10 @@ _T = Texts({
                     "paused for inactivity — press Run"),
     "cpu_limited": ("⏱ {pct} do tempo escolhido: estes ajustes pedem mais CPU do que uma sessão pode usar",
                     "⏱ {pct} of the chosen speed: these settings need more CPU than one session may use"),
+    "slow_client": ("⚠ Este navegador desenha ~{rate} quadros/s dos {full} que o servidor faz: a tela recebe só o"
+                    " mais recente; a simulação e as medições seguem em tempo real",
+                    "⚠ This browser draws ~{rate} of the server's {full} frames/s: the screen gets only the newest;"
+                    " the simulation and the measurements keep real time"),
     "problem": ("Valor recusado",
                 "Value refused"),
     "coil": ("bobina",

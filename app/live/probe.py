@@ -18,7 +18,7 @@ import numpy as np
 import websockets
 import zstandard
 
-from app.live.viser_compat import SUBPROTOCOL
+from app.live.viser_compat import ACK_INTERVAL_MS, FRAME_ACK_LABEL, SUBPROTOCOL
 
 _ZSTD = zstandard.ZstdDecompressor()
 
@@ -71,6 +71,11 @@ class ProbeClient:
     close_code: int | None = None
     connected: asyncio.Event = field(default_factory=asyncio.Event)
     headers: dict | None = None  #: extra request headers (a browser's Cookie, Origin)
+    ack: bool = False  #: send back the frame stamps it reads, as the lab page does (flow control)
+    read_delay: float = 0.0  #: seconds it waits after each frame it reads (a slow client)
+    stamps: list[tuple[float, int]] = field(default_factory=list)  #: (arrival, frame stamp) read
+    _ack_uuid: str | None = None
+    _acked_at: float = -1e9
     _ws: Any = None
     _end: float = 0.0
 
@@ -91,6 +96,9 @@ class ProbeClient:
                     except asyncio.TimeoutError:
                         break
                     self._handle(raw)
+                    await self._send_ack()
+                    if self.read_delay:
+                        await asyncio.sleep(self.read_delay)
             except websockets.ConnectionClosed as exc:
                 self.close_code = exc.rcvd.code if exc.rcvd else None
             self._ws = None
@@ -100,6 +108,16 @@ class ProbeClient:
         self._end = time.monotonic()
         if self._ws is not None:
             asyncio.ensure_future(self._ws.close())
+
+    async def _send_ack(self) -> None:
+        """The newest stamp read, negated, at most every ACK_INTERVAL_MS (the page's rule)."""
+        if not (self.ack and self.stamps and self._ack_uuid) or self._ws is None:
+            return
+        now = time.monotonic()
+        if (now - self._acked_at) * 1e3 < ACK_INTERVAL_MS:
+            return
+        self._acked_at = now
+        await self._ws.send(gui_update_message(self._ack_uuid, -float(self.stamps[-1][1])))
 
     def _handle(self, raw: bytes | str) -> None:
         now = time.monotonic()
@@ -124,13 +142,17 @@ class ProbeClient:
                     self.controls[key] = m
                 if kind == "GuiMarkdownMessage":
                     self.markdown[m["uuid"]] = m["props"].get("_markdown", "")
+                if kind == "GuiNumberMessage" and m["props"].get("label") == FRAME_ACK_LABEL:
+                    self._ack_uuid = m["uuid"]
             elif kind == "GuiUpdateMessage":
                 upd = m.get("updates") or {}
                 if "data" in upd:
                     self.plot_updates.append(now)
                 if "_markdown" in upd:
                     self.markdown[m["uuid"]] = upd["_markdown"]
-                if "value" in upd:
+                if "value" in upd and m.get("uuid") == self._ack_uuid:
+                    self.stamps.append((now, int(upd["value"])))
+                elif "value" in upd:
                     for c in self.controls.values():
                         if c.get("uuid") == m.get("uuid"):
                             c["value"] = upd["value"]

@@ -21,7 +21,8 @@ import viser
 from app.live.geometry import layout_for, torus
 from app.live.i18n import LANGS, name_of, t
 from app.live.zplane import format_pole as _pole, largest_z as _largest_z, zplane_svg
-from app.live.viser_compat import FrameBatch, is_removed, set_markdown, set_position, set_uplot_data
+from app.live.viser_compat import (FRAME_ACK_LABEL, FrameBatch, is_removed, set_gui_value, set_markdown, set_position,
+                                   set_uplot_data)
 from app.live.session import TIME_SCALES, LabSession
 from maglev.controls import DESIGNED_GAINS, GROUPS, Control, controls_for, format_number, parse_numbers
 from maglev.law import example as example_law
@@ -49,6 +50,27 @@ _PLOT_SCALE = np.array([1e3, 1e3, 1.0, 1.0, 1.0, 1.0])  # x in mm on its plot
 PLOT_WINDOWS = (2.0, 5.0, 10.0)  #: [s] of wall time the student can show on the live plots
 #: the narrowest y axis of a plot, in its unit (x in mm, i in A, u in m/s^2 or V or A^2)
 MIN_SPAN = {"x": 0.5, "i": 0.05, "u": 0.5}
+
+# Flow control (app/live/viser_compat.py, CLIENT_PATCH): a browser sends back the stamp of the newest
+# frame it has drawn; a view sends a new frame only while fewer than FRAME_WINDOW are undrawn, so a
+# slow browser gets fewer frames (the newest state each), never a backlog. 8 frames at 36 frames/s are
+# 0,22 s: a page acknowledging every 100 ms over a LAN keeps the full rate. A browser that stops
+# acknowledging gets one frame every ACK_PROBE seconds (a lost stamp or acknowledgement cannot stop
+# its frames for good). Clients that never acknowledge (the health probe, scripts) are not held.
+FRAME_WINDOW = 8
+ACK_PROBE = 2.0  # [s]
+SLOW_CLIENT_RATIO = 0.75  # frames drawn / frames made below which the readout says the browser lags
+RATE_WINDOW = 3.0  # [s] over which that ratio is counted
+# A lagging browser's plots come with at most one in SLOW_PLOT_FRAMES of the frames it draws, its readout
+# one in SLOW_READOUT_FRAMES: redrawing four uPlot charts and re-rendering the readout's Markdown are its
+# longest tasks (a CPU profile at 4x CPU throttling: React's commit of the plots ~19 % of the main thread,
+# three.js 6 %); the sphere's move, one matrix, goes with every frame.
+SLOW_PLOT_FRAMES = 3
+SLOW_READOUT_FRAMES = 5
+# The plots go under the controls (one column) when, docked to the right, they leave the 3D view
+# narrower than half its height: the worksheet's lab beside the text at 1366x768 (847 px wide) left
+# it 121 px and the plots 389 px; a phone (its first canvas taller than wide) keeps viser's own sheet.
+STACK_BELOW_ASPECT = 0.5
 
 
 def _dotted(cfg, key: str) -> Any:
@@ -122,6 +144,13 @@ class LabView:
         # unchanged plots are not sent again 15 times a second
         self._plot_stamp: tuple | None = None
         self._spectrum_stamp: tuple | None = None
+        self._ack = None  # the hidden number carrying the frame stamps (built with the GUI)
+        self._acked: int | None = None  # the newest frame the browser says it drew (None: it never said)
+        self._last_sent = self._last_ack = 0.0
+        self.held = 0  # frames not sent because the browser had not drawn the earlier ones
+        self._rate_mark = (time.monotonic(), 0, 0)  # (t, frames, held) at the start of the current count
+        self.slow: float | None = None  # frames/s this browser draws when it lags (None: it keeps up)
+        self.stacked = False  # the plots panel sits under the controls (a narrow lab)
 
     # ------------------------------------------------------------------------------------
     # building
@@ -235,6 +264,8 @@ class LabView:
                 self.narrow = c.aspect < 0.8
                 if self.narrow:
                     frame(True)
+            elif self.narrow is False and not self.stacked and c.aspect and c.aspect < STACK_BELOW_ASPECT:
+                self._stack_plots()
 
     def _build_gui(self) -> None:
         g = self.client.gui
@@ -261,10 +292,40 @@ class LabView:
             self._build_measure_panel(g)
         with panel.add_tab(self._L("tab_design"), viser.Icon.MATH_FUNCTION):
             self._build_design_panel(g, cfg)
-        panel.dock_right()
-        panel.set_width(470)
+        self._panel = panel
+        if self.stacked:
+            panel.dock_below(g.main_panel)
+        else:
+            panel.dock_right()
+            panel.set_width(470)
+        # the frame stamp (FRAME_WINDOW): hidden; the page's script finds it by its label
+        self._ack = g.add_number(FRAME_ACK_LABEL, initial_value=0.0, visible=False)
+        self._ack.on_update(self._on_ack)
         if ses.open_keys is not None and "preset" in self._handles:  # a worksheet step fixes the preset
             self._handles["preset"].disabled = True
+
+    def _stack_plots(self) -> None:
+        """The plots, measurements and design under the controls, in one column on the left."""
+        with self._lock:
+            if self.stacked or self.closed:
+                return
+            self.stacked = True
+            self._panel.dock_below(self.client.gui.main_panel)
+
+    def _on_ack(self, event) -> None:
+        if event.client_id is None:
+            return
+        try:
+            n = -int(event.target.value)
+        except (TypeError, ValueError, OverflowError):
+            return
+        if 0 < n <= self.frames:
+            now = time.monotonic()
+            if now - self._last_ack > ACK_PROBE:  # back from hidden (a tab or an iframe off screen draws nothing)
+                self._rate_mark = (now, self.frames, self.held)
+                self.slow = None
+            self._last_ack = now
+            self._acked = n
 
     # -- one control, bound to a dotted configuration key -------------------------------------
     def _on(self, handle, c: Control | None, convert: Callable[[Any], Any]):
@@ -823,7 +884,21 @@ class LabView:
                      f" · u = {_fmt(r.get('u'), lang=self.lang)}")
         if ses.cpu_limited and ses.running:
             text += f"  \n<span data-cpu-limited='1'>{self._L('cpu_limited', pct=f'{ses.speed:.0%}')}</span>"
+        if self.slow is not None and ses.running:
+            rate = format_number(round(self.slow), self.lang)
+            text += (f"  \n<span data-slow-client='{self.slow:.1f}'>"
+                     f"{self._L('slow_client', rate=rate, full=format_number(self.settings.frame_rate, self.lang))}</span>")
         return text
+
+    def _count_rate(self, now: float) -> None:
+        """Every RATE_WINDOW seconds: does this browser draw the frames it is sent (``slow``)?"""
+        t0, f0, h0 = self._rate_mark
+        if now - t0 < RATE_WINDOW:
+            return
+        sent, held = self.frames - f0, self.held - h0
+        self._rate_mark = (now, self.frames, self.held)
+        lag = held > 0 and sent < SLOW_CLIENT_RATIO * (sent + held)
+        self.slow = sent / (now - t0) if lag else None
 
     def push_frame(self, now: float, batch: FrameBatch | None = None) -> None:
         """Send this frame: sphere and markers, plots, and (at ``readout_rate``) the readout.
@@ -833,11 +908,21 @@ class LabView:
         """
         if self.closed:
             return
+        self._count_rate(now)
+        if (self._acked is not None and self.frames - self._acked >= FRAME_WINDOW
+                and now - self._last_sent < ACK_PROBE):
+            self.held += 1  # the browser has not drawn the last frames: this one would queue behind them
+            return
+        self._last_sent = now
         ses = self.session
         if self._built_version != ses.version:
             self._keep_previous()
             self._sync_controls()
-        plots_due = not self._frozen and now - self._last_plot >= 1.0 / self.settings.plot_rate - 1e-3
+        plot_period, readout_period = 1.0 / self.settings.plot_rate, 1.0 / self.settings.readout_rate
+        if self.slow is not None:  # a lagging browser: its frames go to the sphere, the dearer plots and text less often
+            plot_period = max(plot_period, SLOW_PLOT_FRAMES / max(self.slow, 0.5))
+            readout_period = max(readout_period, SLOW_READOUT_FRAMES / max(self.slow, 0.5))
+        plots_due = not self._frozen and now - self._last_plot >= plot_period - 1e-3
         if plots_due:
             stamp = ses.record_stamp()
             if stamp == self._plot_stamp:  # nothing new to draw (paused, or a frame without a step)
@@ -863,7 +948,7 @@ class LabView:
                 set_position(self._ref, (0.0, 0.0, -lay.depth(xr)))
             if plots_due and len(block):
                 self._push_plots(block)
-            if now - self._last_readout >= 1.0 / self.settings.readout_rate:
+            if now - self._last_readout >= readout_period:
                 self._last_readout = now
                 set_markdown(self._handles["readout"], self._readout_text())
             # a lab a student is using refreshes its Medições every MEASURE_PERIOD, one only watched every
@@ -886,7 +971,9 @@ class LabView:
                 if stamp != self._spectrum_stamp:
                     self._spectrum_stamp = stamp
                     self._push_spectrum()
-        self.frames += 1
+            self.frames += 1
+            if self._ack is not None:
+                set_gui_value(self._ack, self.frames)
 
     def _push_plots(self, block: np.ndarray) -> None:
         """The four live plots from one block of rows (columns :data:`_PLOT_COLUMNS`).

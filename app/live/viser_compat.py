@@ -7,7 +7,8 @@ No other module of ``app/`` touches a private attribute of theirs; this one reli
    ``/maglev/<preset>/<session id>?lang=..`` so that ``on_client_connect`` can tell which lab session
    the new client belongs to (viser's ``WebsockServer._live_connections``, websockets'
    ``ServerConnection.request.path``).
-3. The per-frame fast paths (:func:`set_position`, :func:`set_uplot_data`, :func:`set_markdown`):
+3. The per-frame fast paths (:func:`set_position`, :func:`set_uplot_data`, :func:`set_markdown`,
+   :func:`set_gui_value`) and the count of a client's queued messages (:func:`queued_messages`):
    a handle's ``_impl`` state, its API's message queue, viser's message classes.
 4. The thread-safe message event (:class:`LoopSafeEvent`: asyncio.Event's ``_value``/``_waiters``,
    the client's ``AsyncMessageBuffer``) and the frame batch (:class:`FrameBatch`: the buffer's atomic state).
@@ -53,8 +54,9 @@ CLIENT_TEXTS_PT = {
     "Software WebGL rendering detected": "O 3D está sendo desenhado sem placa de vídeo",
     ("WebGL is running in software mode, not on your GPU. Performance may be degraded. If this is unexpected,"
      " check that hardware acceleration is enabled in your browser settings."):
-        "O navegador desenha o 3D pelo processador (sem aceleração de hardware): a esfera pode andar aos"
-        " saltos. Os controles, os gráficos e as medições funcionam normalmente.",
+        "O navegador desenha o 3D pelo processador (sem aceleração de hardware). O laboratório manda a"
+        " este navegador só os quadros que ele consegue desenhar: a esfera e os gráficos podem andar aos"
+        " saltos; a simulação, os controles e as medições seguem em tempo real no servidor.",
     # the panel behind the gear (ServerControls.tsx, DevSettingsPanel.tsx): viser's diagnostics
     "Configuration & diagnostics": "Configuração e diagnóstico",
     "Return to GUI": "Voltar aos controles",
@@ -85,6 +87,15 @@ CLIENT_TEXTS_PT = {
     "Close props": "Fechar propriedades",
 }
 
+#: The label of the hidden number each live view stamps its frames into (:func:`set_gui_value`); the
+#: client page's script (:data:`CLIENT_PATCH`) finds it by this label and sends each stamp back, negated,
+#: once the page has drawn that frame (app/live/view.py holds back frames the browser has not drawn).
+FRAME_ACK_LABEL = "maglev-frame-ack"
+
+#: Least milliseconds between two acknowledgements of one page: a browser drawing 60 frames a second
+#: sends ten a second (one viser callback each on the server).
+ACK_INTERVAL_MS = 100
+
 #: A script for the head of the client page: in Portuguese (the page's ``?lang=``, else the
 #: ``maglev_lang`` cookie, else the browser's language, as the service picks) viser's own texts are
 #: shown in pt-BR; in both languages the software-rendering notice sits at the bottom of the screen
@@ -92,9 +103,55 @@ CLIENT_TEXTS_PT = {
 #: itself after 12 s; every ``Intl.NumberFormat`` (uPlot's axes and legends) writes numbers in the
 #: lab's language without grouping. Relies on viser's Mantine notifications (class names ``mantine-Notification*``);
 #: tests/test_app_browser.py checks it in the browser.
+#:
+#: Two more keep the page answering on a PC without a GPU driver (tests/test_page_responsive_browser.py):
+#:
+#: * 2D canvases (uPlot's plots) are drawn by the CPU (``willReadFrequently``). Through software WebGL
+#:   (SwiftShader) an accelerated 2D canvas waits on the GPU process: the worksheet page with its lab
+#:   beside the text at 1366x768 answered a script call in 7,5 s after 12 s and 23 s after 75 s, its
+#:   100 ms timer fired 11 times in 40 s; with CPU canvases, 9-25 ms and 55 frames/s (same machine,
+#:   /tmp probe of this change, Chromium 156). Four 450x150 plots cost the CPU little on any PC.
+#: * Flow control: viser's websocket lives in a Worker that hands every batch to the page; a page
+#:   slower than the server's frames fell behind for good (its message tasks queued without bound).
+#:   The Worker is wrapped: the page sends back the newest frame stamp it has drawn (a requestAnimationFrame
+#:   after the batch that carried it, at most every ACK_INTERVAL_MS), and the server sends a view a new
+#:   frame only while few are undrawn (app/live/view.py, FRAME_WINDOW).
 CLIENT_PATCH = (
     b"<style>[class*='mantine-Notifications-root']{top:auto!important;bottom:12px!important}</style><script>"
     + ("""(function () {
+  var getContext = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (type, options) {
+    if (type === "2d") options = Object.assign({willReadFrequently: true}, options || {});
+    return getContext.call(this, type, options);
+  };
+  var ACK = %s, EVERY = %d, NativeWorker = window.Worker;
+  function LabWorker(url, options) {
+    var w = new NativeWorker(url, options), uuid = null, seen = 0, sent = 0, last = -1e9, armed = false;
+    function ack() {
+      armed = false;
+      if (uuid === null || seen <= sent) return;
+      var wait = last + EVERY - performance.now();
+      if (wait > 0) { armed = true; setTimeout(function () { requestAnimationFrame(ack); }, wait); return; }
+      last = performance.now(); sent = seen;
+      w.postMessage({type: "send", message: {type: "GuiUpdateMessage", uuid: uuid, updates: {value: -seen}}});
+    }
+    w.addEventListener("message", function (ev) {
+      var d = ev.data;
+      if (!d || d.type !== "message_batch") { if (d && d.type === "connected") { uuid = null; seen = sent = 0; } return; }
+      for (var i = 0; i < d.messages.length; i++) {
+        var m = d.messages[i];
+        if (m.type === "GuiNumberMessage" && m.props && m.props.label === ACK) { uuid = m.uuid; seen = sent = 0; }
+        else if (m.type === "GuiUpdateMessage" && m.uuid === uuid && m.updates && typeof m.updates.value === "number")
+          seen = Math.max(seen, m.updates.value);
+      }
+      if (seen > sent && !armed) { armed = true; requestAnimationFrame(function () { setTimeout(ack, 0); }); }
+    });
+    return w;
+  }
+  LabWorker.prototype = NativeWorker.prototype;
+  window.Worker = LabWorker;
+})();
+(function () {
   var q = new URLSearchParams(location.search).get("lang");
   var c = (document.cookie.match(/(?:^|; )maglev_lang=(pt|en)/) || [])[1];
   var lang = q === "pt" || q === "en" ? q : c || ((navigator.language || "pt").toLowerCase().indexOf("en") === 0 ? "en" : "pt");
@@ -140,7 +197,7 @@ CLIENT_PATCH = (
       else for (var j = 0; j < m.addedNodes.length; j++) fix(m.addedNodes[j]);
     }
   }).observe(document.documentElement, {childList: true, subtree: true, characterData: true});
-})();""" % json.dumps(CLIENT_TEXTS_PT, ensure_ascii=False)).encode("utf-8")
+})();""" % (json.dumps(FRAME_ACK_LABEL), ACK_INTERVAL_MS, json.dumps(CLIENT_TEXTS_PT, ensure_ascii=False))).encode("utf-8")
     + b"</script>")
 
 
@@ -259,6 +316,31 @@ def set_markdown(handle, content: str) -> None:
     object.__setattr__(handle, "_content", content)  # what ``handle.content`` reads back
     props._markdown = content
     iface.queue_message(_GuiUpdate(impl.uuid, {"_markdown": content}))
+
+
+def set_gui_value(handle, value: float) -> None:
+    """``handle.value = value`` for a number input without viser's checks or update callbacks (the frame
+    stamp, every frame): the same ``GuiUpdateMessage`` of ``value``, queued directly."""
+    impl = getattr(handle, "_impl", None)
+    if getattr(impl, "removed", False):
+        return  # a removed stamp has no client to reach
+    gui_api = getattr(impl, "gui_api", None)
+    iface = getattr(gui_api, "_websock_interface", None)
+    if _GuiUpdate is None or iface is None or not hasattr(impl, "value"):
+        _fell_back("set_gui_value")
+        handle.value = value
+        return
+    impl.value = float(value)
+    iface.queue_message(_GuiUpdate(impl.uuid, {"value": float(value)}))
+    _took("set_gui_value")
+
+
+def queued_messages(client) -> int | None:
+    """Messages viser holds for ``client`` that its websocket has not taken yet (its per-client buffer
+    drops each as it is sent, and keeps only the newest of repeated updates), or None if unknown."""
+    buf = _buffer_of(client)
+    held = getattr(buf, "message_from_id", None)
+    return len(held) if isinstance(held, dict) else None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -476,7 +558,10 @@ INTERNALS: tuple[tuple[str, str, object], ...] = (
      _has_field(_H, "_SceneNodeHandleState", "removed")),
     ("viser._scene_api.SceneApi._queue_scene_message", "set_position",
      _has_callable("viser._scene_api", "SceneApi", "_queue_scene_message")),
-    (f"{_G}._GuiHandleState.uuid", "set_uplot_data, set_markdown", _has_field(_G, "_GuiHandleState", "uuid")),
+    (f"{_G}._GuiHandleState.uuid", "set_uplot_data, set_markdown, set_gui_value",
+     _has_field(_G, "_GuiHandleState", "uuid")),
+    (f"{_G}._GuiHandleState.value", "set_gui_value", _has_field(_G, "_GuiHandleState", "value")),
+    (f"{_B}.AsyncMessageBuffer.message_from_id", "queued_messages", _has_field(_B, "AsyncMessageBuffer", "message_from_id")),
     (f"{_G}._GuiHandleState.gui_api", "set_uplot_data, set_markdown", _has_field(_G, "_GuiHandleState", "gui_api")),
     (f"{_G}._GuiHandleState.props", "set_uplot_data, set_markdown", _has_field(_G, "_GuiHandleState", "props")),
     (f"{_G}._GuiHandleState.removed", "set_uplot_data, set_markdown, is_removed",
