@@ -23,93 +23,233 @@ import os
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable
 
 
 class Busy(Exception):
-    """Every slot and queue place is taken: answer 429 with ``retry_after`` seconds."""
+    """Every slot and queue place is taken (or this client's share of them): answer 429 with ``retry_after`` seconds."""
 
     def __init__(self, retry_after: float):
         super().__init__(f"busy; retry after {retry_after:.0f} s")
         self.retry_after = retry_after
 
 
-def compute_init(parent_pid: int, niceness: int) -> None:
-    """Start of a compute process: end with the service, and yield the CPU to the live frames."""
+class Lost(Exception):
+    """A computation that did not finish: its process died (killed, out of memory) or it ran past the
+    time limit and was killed. Answered 503 with :attr:`pt` / :attr:`en` (app/main.py)."""
+
+    def __init__(self, why: str, limit: float | None = None):
+        self.why = why
+        if why == "time":
+            self.pt = (f"o cálculo passou do limite de {limit:.0f} s e foi interrompido (uma lei ou simulação longa"
+                       f" demais); simplifique-o e envie de novo")
+            self.en = f"the computation ran past its {limit:.0f} s limit and was stopped; simplify it and submit again"
+        else:
+            self.pt = "o processo de cálculo parou no meio (memória esgotada ou encerrado); envie de novo"
+            self.en = "the computation's process stopped midway (out of memory or ended); submit again"
+        super().__init__(self.en)
+
+
+def compute_init(parent_pid: int, niceness: int, memory_mb: int = 0) -> None:
+    """Start of a compute process: end with the service, yield the CPU to the live frames, and never
+    grow past ``memory_mb`` of address space (a job over it fails with MemoryError, or the process dies:
+    either way the queue answers :class:`Lost` and replaces it)."""
     from app.live.session import design_process_init
 
     design_process_init(parent_pid, niceness)
+    if memory_mb:
+        import resource
+
+        limit = memory_mb * 1024 * 1024
+        try:
+            resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+        except (ValueError, OSError):  # a lower hard limit is already set: keep it
+            pass
+
+
+def _warm(module: str) -> bool:
+    """A new compute process's first job: the imports of the core and of the job's module, and one short
+    run (the compiled kernels loaded from their cache), before a job's time limit starts counting."""
+    import importlib
+
+    import maglev
+
+    importlib.import_module(module)
+    maglev.simulate(maglev.load_config("pabst-pid"), duration=0.01)
+    return True
+
+
+#: [s] the longest a new compute process may take to start (spawn, imports, kernels from the cache)
+START_TIMEOUT = 180.0
+
+
+class _Slot:
+    """One compute process (a pool of one): a job past its time limit is killed with its process alone."""
+
+    def __init__(self, make: Callable[[], ProcessPoolExecutor]):
+        self._make = make
+        self.pool: ProcessPoolExecutor | None = None
+
+    def executor(self, module: str) -> ProcessPoolExecutor:
+        """The slot's process, started (and ``module`` imported) if it had none."""
+        if self.pool is None:
+            pool = self._make()
+            try:
+                pool.submit(_warm, module).result(timeout=START_TIMEOUT)
+            except Exception:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            self.pool = pool
+        return self.pool
+
+    def dead(self) -> bool:
+        """Its process was started and is gone (killed while idle): the pool is broken."""
+        procs = getattr(self.pool, "_processes", None)
+        if self.pool is None or procs is None:
+            return False
+        return bool(getattr(self.pool, "_broken", False)) or any(not p.is_alive() for p in list(procs.values()))
+
+    def kill(self) -> None:
+        pool, self.pool = self.pool, None
+        if pool is None:
+            return
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            if proc.is_alive():
+                proc.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
 class ComputeQueue:
-    def __init__(self, slots: int, queue: int, niceness: int, processes: bool):
+    """``slots`` compute processes and ``queue`` places to wait for one; one owner (a browser, else an
+    address) holds at most ``per_owner`` of the places; a job runs at most ``timeout`` seconds."""
+
+    #: seconds /healthz reports a lost compute process after its loss
+    LOSS_SHOWN = 60.0
+
+    def __init__(self, slots: int, queue: int, niceness: int, processes: bool, timeout: float = 120.0,
+                 memory_mb: int = 0, per_owner: int = 0):
         self.slots = slots or max(1, os.cpu_count() or 1)
         self.limit = self.slots + queue
+        self.per_owner = per_owner or self.limit
         self.niceness = niceness
         self.processes = processes
+        self.timeout = timeout
+        self.memory_mb = memory_mb
         self.admitted = 0
+        self._by_owner: dict[str, int] = {}
         self._lock = threading.Lock()
-        self._pool: ProcessPoolExecutor | None = None
+        self._free: list[_Slot] = [_Slot(self._new_pool) for _ in range(self.slots)]
+        self._all = list(self._free)
+        self._slot_ready = threading.Semaphore(self.slots)
         self._durations: list[float] = []
+        self.losses: list[tuple[float, str]] = []  #: (monotonic time, "died" | "time") of each lost process
 
-    def _executor(self):
-        if not self.processes:
-            return None
-        with self._lock:
-            if self._pool is None:
-                from app.live.lifeline import sigint_blocked
+    def _new_pool(self) -> ProcessPoolExecutor:
+        from app.live.lifeline import sigint_blocked
 
-                with sigint_blocked():
-                    self._pool = ProcessPoolExecutor(max_workers=self.slots,
-                                                     mp_context=multiprocessing.get_context("spawn"),
-                                                     initializer=compute_init, initargs=(os.getpid(), self.niceness))
-            return self._pool
+        with sigint_blocked():
+            return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                       initializer=compute_init, initargs=(os.getpid(), self.niceness, self.memory_mb))
 
     def retry_after(self) -> float:
         d = sorted(self._durations[-20:])
         typical = d[len(d) // 2] if d else 2.0
         return max(1.0, math.ceil(typical * max(1, self.admitted - self.slots + 1) / self.slots))
 
-    def _admit(self) -> float:
-        """Take a place, or :class:`Busy` at once when every slot and queue place is taken."""
+    def _admit(self, owner: str | None) -> float:
+        """Take a place, or :class:`Busy` at once when every slot and queue place (or the owner's share) is taken."""
         with self._lock:
-            if self.admitted >= self.limit:
+            if self.admitted >= self.limit or (owner and self._by_owner.get(owner, 0) >= self.per_owner):
                 raise Busy(self.retry_after())
             self.admitted += 1
+            if owner:
+                self._by_owner[owner] = self._by_owner.get(owner, 0) + 1
         return time.monotonic()
 
-    def _release(self, t0: float) -> None:
+    def _release(self, t0: float, owner: str | None) -> None:
         with self._lock:
             self.admitted -= 1
+            if owner:
+                n = self._by_owner.get(owner, 1) - 1
+                if n > 0:
+                    self._by_owner[owner] = n
+                else:
+                    self._by_owner.pop(owner, None)
             self._durations = (self._durations + [time.monotonic() - t0])[-50:]
 
-    async def run(self, fn: Callable, *args: Any) -> Any:
-        """``fn(*args)`` in a compute process (or a thread), or :class:`Busy` at once when full."""
-        t0 = self._admit()
-        try:
-            pool = self._executor()
-            loop = asyncio.get_running_loop()
-            if pool is None:
-                from fastapi.concurrency import run_in_threadpool
+    def _lose(self, slot: _Slot, why: str) -> None:
+        slot.kill()
+        with self._lock:
+            self.losses = (self.losses + [(time.monotonic(), why)])[-20:]
 
-                return await run_in_threadpool(fn, *args)
-            return await loop.run_in_executor(pool, fn, *args)
-        finally:
-            self._release(t0)
+    def _take(self) -> _Slot:
+        self._slot_ready.acquire()
+        with self._lock:
+            slot = self._free.pop()
+        if slot.dead():  # its process died while idle: a new one, and the loss noted
+            self._lose(slot, "died")
+        return slot
 
-    def run_blocking(self, fn: Callable, *args: Any) -> Any:
-        """As :meth:`run`, for a caller that is itself in a worker thread (a plain ``def`` route)."""
-        t0 = self._admit()
+    def _give(self, slot: _Slot) -> None:
+        with self._lock:
+            self._free.append(slot)
+        self._slot_ready.release()
+
+    async def run(self, fn: Callable, *args: Any, owner: str | None = None) -> Any:
+        """``fn(*args)`` in a compute process (or a thread), or :class:`Busy` at once when full; :class:`Lost`
+        when its process dies or it runs past the time limit."""
+        from fastapi.concurrency import run_in_threadpool
+
+        return await run_in_threadpool(self.run_blocking, fn, *args, owner=owner)
+
+    def run_blocking(self, fn: Callable, *args: Any, owner: str | None = None, timeout: float | None = None) -> Any:
+        """As :meth:`run`, for a caller that is itself in a worker thread (a plain ``def`` route); ``timeout``
+        replaces the queue's limit for this job."""
+        limit = timeout or self.timeout
+        t0 = self._admit(owner)
         try:
-            pool = self._executor()
-            return fn(*args) if pool is None else pool.submit(fn, *args).result()
+            if not self.processes:
+                return fn(*args)
+            slot = self._take()
+            try:
+                try:
+                    pool = slot.executor(fn.__module__)
+                except (BrokenProcessPool, FutureTimeout, OSError):  # it could not even start
+                    self._lose(slot, "died")
+                    raise Lost("died") from None
+                fut = pool.submit(fn, *args)
+                try:
+                    return fut.result(timeout=limit)
+                except FutureTimeout:
+                    self._lose(slot, "time")
+                    raise Lost("time", limit) from None
+                except BrokenProcessPool:
+                    self._lose(slot, "died")
+                    raise Lost("died") from None
+            finally:
+                self._give(slot)
         finally:
-            self._release(t0)
+            self._release(t0, owner)
+
+    def problems(self) -> list[str]:
+        """What /healthz reports: a compute process lost in the last LOSS_SHOWN seconds, or dead now."""
+        now = time.monotonic()
+        out = [f"compute: a process {'ran past its time limit and was killed' if why == 'time' else 'died'}"
+               f" {now - t:.0f} s ago (replaced)" for t, why in self.losses if now - t < self.LOSS_SHOWN]
+        with self._lock:
+            idle = list(self._free)
+        out += ["compute: an idle process is dead (replaced at its next job)" for s in idle if s.dead()]
+        return out
 
     def shutdown(self) -> None:
         with self._lock:
-            pool, self._pool = self._pool, None
-        if pool is not None:
+            slots = list(self._all)
+        for slot in slots:
+            pool, slot.pool = slot.pool, None
+            if pool is None:
+                continue
             for proc in list((getattr(pool, "_processes", None) or {}).values()):
                 if proc.is_alive():
                     proc.terminate()

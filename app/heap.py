@@ -52,3 +52,32 @@ def freeze_startup_heap() -> int:
     if _watch not in gc.callbacks:
         gc.callbacks.append(_watch)
     return gc.get_freeze_count()
+
+
+# ---------------------------------------------------------------------------------------------
+# The C heap. A session's record buffers are numpy arrays of 1-3 MB, freed when it expires. glibc's
+# malloc raises its mmap threshold each time such a block is freed, so the next ones come from its
+# arenas (one per thread that allocates, up to 8 per core) and stay there, fragmented: a process
+# grew ~30-50 MB per round of 30 sessions with no Python object left behind (tracemalloc: +0.04 MB),
+# and started at 752 MB. With a fixed 1 MB threshold and two arenas: 512 MB, then +42 MB over five
+# more rounds (benchmarks/soak_live.py --rounds). The environment variables reach the processes the
+# service starts (lab workers, compute and design processes: glibc reads them at start); mallopt
+# sets this process's own. An admin's own MALLOC_* settings are kept.
+# ---------------------------------------------------------------------------------------------
+MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": str(1 << 20), "MALLOC_ARENA_MAX": "2"}
+_M_MMAP_THRESHOLD, _M_ARENA_MAX = -3, -8  # glibc's mallopt parameters (malloc.h)
+
+
+def tune_malloc() -> bool:
+    """Return large freed blocks to the system and keep few arenas (glibc); False where there is no glibc."""
+    import ctypes
+    import os
+
+    for k, v in MALLOC_ENV.items():
+        os.environ.setdefault(k, v)
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        ok = libc.mallopt(_M_MMAP_THRESHOLD, int(os.environ["MALLOC_MMAP_THRESHOLD_"])) == 1
+        return ok and libc.mallopt(_M_ARENA_MAX, int(os.environ["MALLOC_ARENA_MAX"])) == 1
+    except (OSError, AttributeError, ValueError):  # musl, macOS, a value that is not a number
+        return False

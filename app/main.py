@@ -15,7 +15,7 @@ from fastapi_offline import FastAPIOffline
 from app.engine import config_error_type, default_engine
 from app.progress import ProgressStore, StoreUnavailable, progress_unavailable
 from app.routes import api, health, instructor, live, pages, worksheets
-from app.heap import freeze_startup_heap
+from app.heap import freeze_startup_heap, tune_malloc
 from app.settings import Settings, get_settings
 
 log = logging.getLogger("maglev.app")
@@ -25,6 +25,7 @@ STATIC = Path(__file__).parent / "static"
 def create_app(settings: Settings | None = None, engine=None, live_lab: bool = True):
     """Build the app. ``engine`` defaults to the simulation core ``maglev``; ``live_lab=False`` skips viser."""
     settings = settings or get_settings()
+    tune_malloc()  # large freed blocks go back to the system, here and in every process started from here
     engine = engine or default_engine()
     from app import security
 
@@ -70,7 +71,9 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
 
     # REST computations: a bounded queue in niced processes (the real core) or threads (a test's engine)
     app.state.compute = ComputeQueue(settings.compute_slots, settings.compute_queue, settings.compute_niceness,
-                                     processes=getattr(engine, "__name__", "") == "maglev")
+                                     processes=getattr(engine, "__name__", "") == "maglev",
+                                     timeout=settings.compute_timeout, memory_mb=settings.compute_memory_mb,
+                                     per_owner=settings.compute_per_owner)
     app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_middleware(security.BodyLimit, max_bytes=settings.max_body)  # 413 over 64 KB (issue 12, row 5)
@@ -83,6 +86,14 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.include_router(instructor.router)
 
     app.add_exception_handler(StoreUnavailable, progress_unavailable)  # a 503 with one line, not a traceback
+    from app.compute import Lost
+
+    @app.exception_handler(Lost)
+    async def _compute_lost(_request: Request, exc: Lost):
+        # a computation whose process died or ran past its limit: one line, in both languages, never a 500
+        from fastapi.responses import JSONResponse
+
+        return JSONResponse(status_code=503, content={"detail": f"{exc.pt} / {exc.en}"})
     err_type = config_error_type(engine)
 
     @app.exception_handler(err_type)

@@ -48,7 +48,9 @@ class SimulateResponse(BaseModel):
 
 
 class Health(BaseModel):
-    status: Literal["ok"] = "ok"
+    #: "degraded": the service answers but something is lost or being replaced (``problems`` says what)
+    status: Literal["ok", "degraded"] = "ok"
+    problems: list[str] = []
     version: str
     viser: str
     live_sessions: int

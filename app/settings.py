@@ -83,6 +83,12 @@ class Settings(BaseSettings):
     compute_queue: int = Field(4, ge=0, le=1000, description="REST computations waiting for a slot; beyond"
                                " it: 429 with Retry-After")
     compute_niceness: int = Field(10, ge=0, le=19, description="nice value added to the REST compute processes")
+    compute_timeout: float = Field(60.0, gt=0, le=3600, description="longest one REST computation or controller"
+                                   " answer may run [s]; past it its process is killed and the request answered 503")
+    compute_memory_mb: int = Field(2048, ge=0, le=1_000_000, description="address space one compute process may"
+                                   " use [MB] (0: no limit); a job past it fails with 503 and the process is replaced")
+    compute_per_owner: int = Field(2, ge=1, le=1000, description="most computation places (running or waiting) one"
+                                   " browser, else one address, holds at once; beyond it: 429")
     design_max_wait: float = Field(1.0, gt=0, le=60, description="longest a live design waits for its"
                                    " student's changes to settle [s] (the debounce's cap)")
     forwarded_allow_ips: str = Field("127.0.0.1", description="proxies whose X-Forwarded-For/-Proto are"

@@ -22,6 +22,15 @@ memory growth from the first interval after it to the last ("flat" within 5 %), 
 intervals whose median session got >= 30 frames/s (the target), errors, disconnected sessions,
 reconnects, and error lines in the service's output.
 
+``--rounds R`` is the day of classes instead: R rounds, each opening ``--sessions`` sessions (each moves a
+slider once: a used session), keeping them ``--round-seconds`` and closing them; the service keeps a
+closed session 5 s (``MAGLEV_SESSION_TTL=5``, so that a round's sessions are gone before the next). After
+each round, once /healthz counts no live session, one line: the RSS of each of the service's processes
+(public, each child: lab workers and compute, each grandchild: design) and the frames/s of the round's
+sessions (lowest, median). The figure is the growth of each process from round 2 to the last::
+
+    .venv/bin/python benchmarks/soak_live.py --rounds 10 --sessions 60 --round-seconds 20
+
 Bounded: at most 200 sessions and 120 minutes, stopped by itself; only counters and one row of
 aggregates per interval are kept (never a record per frame), so a long run does not grow this
 process; the service is always ended, also on Ctrl-C.
@@ -267,8 +276,91 @@ def summary(args, rows: list[Row], totals: dict) -> None:
           f"{f' {stderr.samples}' if stderr and stderr.samples else ''}")
 
 
+def _rss_by_process(root: int) -> dict[str, float]:
+    """RSS [MB] of each process of the service's tree, named by its place in it (and its pid)."""
+    from _live_load import proc_rss_mb
+
+    parent = {}
+    tree = process_tree(root)
+    for p in tree:
+        try:
+            with open(f"/proc/{p}/stat") as f:
+                parent[p] = int(f.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            pass
+    out = {}
+    for p in sorted(tree):
+        try:
+            rss = proc_rss_mb(p)
+        except OSError:
+            continue
+        if rss < 30:  # the resource tracker and other helpers
+            continue
+        role = "public" if p == root else "child" if parent.get(p) == root else "grandchild"
+        out[f"{role}:{p}"] = rss
+    return out
+
+
+async def run_rounds(args) -> list[tuple[int, dict[str, float], float, float]]:
+    """The --rounds mode: rounds of sessions opened, used, closed; the memory after each."""
+    port = free_port()
+    base = f"http://127.0.0.1:{port}"
+    server = start_service(port, args.sessions, env={"MAGLEV_SESSION_TTL": "5", "MAGLEV_UNUSED_SESSION_TTL": "2",
+                                                     "MAGLEV_SESSIONS_PER_BROWSER": str(args.sessions + 5)})
+    out = []
+    try:
+        await wait_healthy(base)
+        await settle(server.pid)
+        async with httpx.AsyncClient(timeout=10) as http:
+            for r in range(1, args.rounds + 1):
+                probes = [ProbeClient(f"ws://127.0.0.1:{port}/lab/{args.preset}/{new_session_id()}")
+                          for _ in range(args.sessions)]
+
+                async def use(p: ProbeClient, k: int) -> None:
+                    await asyncio.sleep(args.ramp * k / max(1, len(probes)))
+                    task = asyncio.ensure_future(p.run(args.round_seconds))
+                    end = time.monotonic() + args.round_seconds / 2
+                    while "reference.mean" not in p.controls and time.monotonic() < end:
+                        await asyncio.sleep(0.2)
+                    if "reference.mean" in p.controls:
+                        await p.set_control("reference.mean", 22.0)
+                    await task
+
+                await asyncio.gather(*(use(p, k) for k, p in enumerate(probes)))
+                fps = sorted(p.fps(since=(p.sphere_updates[0] + 3.0) if p.sphere_updates else None) for p in probes)
+                end = time.monotonic() + 120
+                while time.monotonic() < end:
+                    if (await http.get(base + "/healthz")).json()["live_sessions"] == 0:
+                        break
+                    await asyncio.sleep(1.0)
+                await asyncio.sleep(6.0)  # a worker's housekeeping pass (every 5 s) collects its dropped sessions
+                await settle(server.pid)
+                rss = _rss_by_process(server.pid)
+                out.append((r, rss, fps[0], statistics.median(fps)))
+                print(f"round {r:2d}: " + "  ".join(f"{k} {v:.0f} MB" for k, v in rss.items())
+                      + f"  | frames/s lowest {fps[0]:.1f}, median {statistics.median(fps):.1f}", flush=True)
+    finally:
+        stop_service(server)
+    return out
+
+
+def rounds_summary(rows) -> None:
+    if len(rows) < 3:
+        return
+    second, last = rows[1][1], rows[-1][1]
+    print(f"growth from round 2 to round {rows[-1][0]} (same processes):")
+    for k, v in second.items():
+        if k in last:
+            print(f"  {k}: {v:.0f} -> {last[k]:.0f} MB ({(last[k] - v) / v:+.1%})")
+    lost = set(second) - set(last)
+    if lost:
+        print(f"  processes gone since round 2 (replaced?): {sorted(lost)}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rounds", type=int, default=0, help="rounds of sessions opened, used and closed (0: the soak)")
+    ap.add_argument("--round-seconds", type=float, default=20.0, help="seconds a round's sessions stay open")
     ap.add_argument("--sessions", type=int, default=60, help=f"live sessions (1..{MAX_SESSIONS})")
     ap.add_argument("--minutes", type=float, default=30.0, help=f"length of the run (at most {MAX_MINUTES})")
     ap.add_argument("--interval", type=float, default=60.0, help="seconds between lines (5..600)")
@@ -277,6 +369,14 @@ def main() -> int:
     ap.add_argument("--preset", default="pabst-pid")
     args = ap.parse_args()
     args.sessions = max(1, min(args.sessions, MAX_SESSIONS))
+    if args.rounds:
+        args.rounds = min(args.rounds, 50)
+        args.round_seconds = max(5.0, min(args.round_seconds, 600.0))
+        args.ramp = max(0.0, min(args.ramp, args.round_seconds / 2))
+        print(f"live lab rounds: {args.rounds} rounds of {args.sessions} sessions of {args.preset}, "
+              f"{args.round_seconds:g} s each (loopback; the service starts first)", flush=True)
+        rounds_summary(asyncio.run(run_rounds(args)))
+        return 0
     args.minutes = max(0.1, min(args.minutes, MAX_MINUTES))
     args.interval = max(5.0, min(args.interval, 600.0))
     if args.minutes * 60 < 2 * args.interval:

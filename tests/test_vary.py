@@ -256,7 +256,7 @@ def test_a_students_own_answer_is_computed_once_in_the_bounded_queue(tmp_path):
         class Queue:  # the compute queue: counts the jobs, full after the first
             jobs: list = []
 
-            def run_blocking(self, fn, *args):
+            def run_blocking(self, fn, *args, **_kw):  # owner, timeout: the queue's own
                 self.jobs.append(args)
                 if len(self.jobs) > 1:
                     raise Busy(7)
@@ -332,7 +332,7 @@ def test_one_student_sliding_a_setting_is_slowed_down_and_text_answers_need_no_q
         assert _post(c, "q0", "1", "Eva", session=sid).status_code == 200
 
         class Full:
-            def run_blocking(self, fn, *args):
+            def run_blocking(self, fn, *args, **_kw):  # owner, timeout: the queue's own
                 raise Busy(5)
         app.state.compute = Full()
         r = _post(c, "explique", "Porque a minha esfera é mais pesada.", "Eva")

@@ -205,6 +205,10 @@ _T = Texts({
                     " mais recente; a simulação e as medições seguem em tempo real",
                     "⚠ This browser draws ~{rate} of the server's {full} frames/s: the screen gets only the newest;"
                     " the simulation and the measurements keep real time"),
+    "restarted": ("⚠ O laboratório reiniciou (um processo do servidor parou): esta é uma sessão nova, com os"
+                  " ajustes do início; refaça os seus ajustes",
+                  "⚠ The lab restarted (a server process stopped): this is a new session with the starting"
+                  " settings; set yours again"),
     "problem": ("Valor recusado",
                 "Value refused"),
     "coil": ("bobina",

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
 import re
@@ -22,6 +23,7 @@ from app.exporting import jsonable
 import warnings
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from urllib.parse import parse_qs, quote, urlsplit
 
 import viser
@@ -93,6 +95,11 @@ class LabManager:
         #: viser internals the start-up check found missing (viser_compat.check_internals; /healthz)
         self.viser_missing: list[str] = []
         self.unsafe_events = 0  # clients left with viser's own message event (make_message_event_thread_safe)
+        self.design_losses: list[float] = []  # monotonic times the design process was found dead (and replaced)
+        self._left_early: dict[int, float] = {}  # viser client id -> time it disconnected before its view existed
+        self.dropped = 0  # sessions dropped since the start (expired or reclaimed)
+        self._collected_at_drops = 0
+        self._last_full_collect = 0.0
 
     # -- lifecycle ------------------------------------------------------------------------------
     def start(self) -> None:
@@ -121,14 +128,7 @@ class LabManager:
         # so a student's slider never holds the service's GIL for them while others' frames wait.
         self._design_proc = None
         if self.settings.design_process and getattr(self.engine, "__name__", "") == "maglev":
-            from app.live.lifeline import sigint_blocked
-
-            self._design_proc = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                                    initializer=design_process_init,
-                                                    initargs=(os.getpid(), self.settings.design_niceness))
-            with sigint_blocked():  # the first submit starts the process: deaf to a Ctrl-C from its birth
-                self._design_proc.submit(design_of_dict, self.engine.load_config(self.settings.default_preset)
-                                         .model_dump(mode="json"))  # warm: imports and compiles now
+            self._design_proc = self._new_design_process()
         self._warm_frame_path()
         self._stop.clear()
         self._thread = threading.Thread(target=self._frame_loop, name="maglev-frames", daemon=True)
@@ -226,7 +226,12 @@ class LabManager:
     def stats(self) -> dict:
         return {"live_sessions": self.live_count(), "frame_times": list(self.frame_times),
                 "cpu": {**self.cpu, "process": time.process_time()}, "gc_pauses": pause_log(),
-                "viser_missing": self.viser_problems()}
+                "viser_missing": self.viser_problems(), "problems": self.problems()}
+
+    def problems(self) -> list[str]:
+        """What /healthz reports as degraded for this process: a design process lost in the last minute."""
+        now = time.monotonic()
+        return [f"design process died {now - t:.0f} s ago (replaced)" for t in self.design_losses if now - t < 60]
 
     def viser_problems(self) -> list[str]:
         """What of viser's internals this process's live lab runs without ([]: every fast path in use)."""
@@ -241,7 +246,7 @@ class LabManager:
             return len(self.sessions)
 
     def prepare(self, sid: str, preset: str, lang: str, overrides: dict | None = None, client: str = "",
-                addr: str = "") -> None:
+                addr: str = "", restarted: bool = False) -> None:
         """The relay checked ``sid`` (signed for ``client``) and is about to connect: a session of this id may be
         created, with these settings. Settings reach a session only this way (over the worker's pipe), never
         in a URL a client can write (issue 12, row 3)."""
@@ -251,7 +256,7 @@ class LabManager:
                 if now - v["t"] > PREPARED_TTL:
                     del self._prepared[k]
             self._prepared[sid] = {"preset": preset, "lang": lang, "overrides": dict(overrides or {}),
-                                   "client": client or "", "addr": addr or "", "t": now}
+                                   "client": client or "", "addr": addr or "", "t": now, "restarted": restarted}
 
     def get_or_create(self, sid: str, preset: str, lang: str, overrides: dict | None = None, client: str = "",
                       addr: str = "") -> LabSession | str:
@@ -293,8 +298,32 @@ class LabManager:
         return len(group) < cap
 
     def _drop(self, sid: str) -> None:
-        self.sessions.pop(sid, None)
+        if self.sessions.pop(sid, None) is not None:
+            self.dropped += 1
         self._design_pending.pop(sid, None)  # a design still waiting for it is of no use
+
+    #: [s] least time between two full collections made for dropped sessions
+    FULL_COLLECT_PERIOD = 30.0
+
+    def _collect_dropped(self, now: float) -> None:
+        """A full collection once sessions were dropped (at most every FULL_COLLECT_PERIOD seconds).
+
+        A session, its views, viser's client, GUI handles and their callbacks are one web of reference
+        cycles: only the cyclic collector frees them, and with the young-generation threshold raised and
+        the start-up heap frozen (app/heap.py) a full collection almost never comes by itself. Every
+        closed session stayed, ~8.7 MB each: a lab worker grew 260-290 MB per round of 30 sessions, and
+        its viser connections' tasks with it (issue 23, row 6; benchmarks/soak_live.py --rounds). The
+        start-up heap is frozen, so the pause is the live sessions' share (in /healthz, gc_pauses).
+        """
+        if self.dropped == self._collected_at_drops:
+            return
+        with self._lock:
+            quiet = not self.sessions  # nothing live: the collection walks almost nothing (the end of a class)
+        if not quiet and now - self._last_full_collect < self.FULL_COLLECT_PERIOD:
+            return
+        self._collected_at_drops = self.dropped
+        self._last_full_collect = now
+        gc.collect()
 
     def _expire(self, now: float) -> None:
         """Drop the sessions without a browser for ``session_ttl`` s (called with the lock held).
@@ -368,8 +397,15 @@ class LabManager:
                  "address": self.settings.sessions_per_address}[ses]
             client.gui.add_markdown(t(ses if ses == "full" else f"full_{ses}", lang, n=n))
             return
+        if meta.get("restarted") and not known:  # its worker died: this is a new session, and it says so
+            ses.restarted = time.monotonic()
         view = LabView(client, ses, self)
         with self._lock:
+            if self._left_early.pop(client.client_id, None) is not None:
+                # its browser left while the session was being made: a view registered now would never be
+                # removed, keep its session alive and queue every frame into a closed connection's buffer,
+                # which viser keeps (issue 23, row 6: ~230 MB a worker per round of 50-60 sessions)
+                return
             self.views[client.client_id] = view
             ses.attach(view)
         try:
@@ -381,17 +417,44 @@ class LabManager:
         with self._lock:
             view = self.views.pop(client.client_id, None)
             if view is None:
+                # gone before its connect callback registered a view (both run in viser's thread pool; with 30
+                # students arriving at once a connect takes seconds): that callback must not register one
+                self._left_early[client.client_id] = time.monotonic()
+                while len(self._left_early) > 1000:  # bounded: the oldest go
+                    self._left_early.pop(next(iter(self._left_early)))
                 return
             view.closed = True
             view.session.detach(view)
 
     # -- design (off the frame loop, debounced) --------------------------------------------------
+    def _new_design_process(self) -> ProcessPoolExecutor:
+        from app.live.lifeline import sigint_blocked
+
+        proc = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=design_process_init, initargs=(os.getpid(), self.settings.design_niceness))
+        with sigint_blocked():  # the first submit starts the process: deaf to a Ctrl-C from its birth
+            proc.submit(design_of_dict, self.engine.load_config(self.settings.default_preset)
+                        .model_dump(mode="json"))  # warm: imports and compiles now
+        return proc
+
     def designer(self, cfg) -> dict:
         if self._design_proc is None:
             from app.live.session import run_design
 
             return run_design(self.engine, cfg)
-        return self._design_proc.submit(design_of_dict, cfg.model_dump(mode="json")).result(timeout=60)
+        proc = self._design_proc
+        try:
+            return proc.submit(design_of_dict, cfg.model_dump(mode="json")).result(timeout=60)
+        except BrokenProcessPool:
+            # the design process died (killed, out of memory): a new one, and this design again in it
+            with self._lock:
+                if self._design_proc is proc:
+                    self.design_losses.append(time.monotonic())
+                    log.warning("live lab: the design process died; a new one is started")
+                    proc.shutdown(wait=False, cancel_futures=True)
+                    self._design_proc = self._new_design_process()
+                proc = self._design_proc
+            return proc.submit(design_of_dict, cfg.model_dump(mode="json")).result(timeout=120)
 
     def design_soon(self, ses: LabSession, delay: float = 0.2) -> None:
         """A design of ``ses`` after ``delay`` s without another request, and at most ``design_max_wait`` s
@@ -509,6 +572,7 @@ class LabManager:
                 with self._lock:
                     self._expire(now)
                 self._pause_idle()
+                self._collect_dropped(now)
             next_t += period
             delay = next_t - time.monotonic()
             if delay < -period:  # fell behind: do not try to catch up with a burst

@@ -102,6 +102,7 @@ class LabSession:
         self._cpu_per_sim_s = 0.0  # thread CPU seconds per simulated second (smoothed), for the budget
         self.speed = 1.0  # achieved fraction of the chosen time scale (1: keeping up)
         self.cpu_limited = False  # slowed down by the per-session CPU budget
+        self.restarted: float | None = None  # monotonic time this session replaced one lost with its lab worker
         overrides = dict(overrides or {})
         # a worksheet step opens only some controls: the others are locked at the step's values
         open_keys = overrides.pop(OPEN_KEY, None)

@@ -71,6 +71,7 @@ SLOW_READOUT_FRAMES = 5
 # narrower than half its height: the worksheet's lab beside the text at 1366x768 (847 px wide) left
 # it 121 px and the plots 389 px; a phone (its first canvas taller than wide) keeps viser's own sheet.
 STACK_BELOW_ASPECT = 0.5
+RESTART_NOTICE = 120.0  # [s] a session that replaced one lost with its lab process says so this long
 
 
 def _dotted(cfg, key: str) -> Any:
@@ -884,6 +885,8 @@ class LabView:
                      f" · u = {_fmt(r.get('u'), lang=self.lang)}")
         if ses.cpu_limited and ses.running:
             text += f"  \n<span data-cpu-limited='1'>{self._L('cpu_limited', pct=f'{ses.speed:.0%}')}</span>"
+        if ses.restarted is not None and time.monotonic() - ses.restarted < RESTART_NOTICE:
+            text += f"  \n<span data-restarted='1'>{self._L('restarted')}</span>"
         if self.slow is not None and ses.running:
             rate = format_number(round(self.slow), self.lang)
             text += (f"  \n<span data-slow-client='{self.slow:.1f}'>"

@@ -28,8 +28,10 @@ log = logging.getLogger("maglev.workers")
 
 def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
     """Entry point of one worker process."""
+    from app.heap import tune_malloc
     from app.live.lifeline import exit_with_parent
 
+    tune_malloc()  # before the sessions' buffers: their memory goes back to the system when they expire
     exit_with_parent(parent_pid)
     import maglev
 
@@ -57,7 +59,7 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
                     out = labs.session_state(req["sid"])
                 elif op == "prepare":
                     out = labs.prepare(req["sid"], req["preset"], req["lang"], req.get("overrides"),
-                                       req.get("client", ""), req.get("addr", ""))
+                                       req.get("client", ""), req.get("addr", ""), restarted=req.get("restarted", False))
                 elif op == "sids":
                     out = list(labs.sessions)
                 elif op == "export":
@@ -76,6 +78,10 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
                 conn.send({"ok": False, "error": f"{type(exc).__name__}: {exc}", "seq": req.get("seq")})
     finally:
         labs.stop()
+
+
+class LabRestarting(RuntimeError):
+    """Every lab worker is starting again: the websocket is closed with 1013 (try again later)."""
 
 
 class _Worker:
@@ -145,8 +151,16 @@ class LabRouter:
         per = max(1, math.ceil(settings.max_sessions / n_workers))
         data = settings.model_dump(mode="json")
         data.update(max_sessions=per, lab_workers=0)
+        self._data = data
         self._ctx = multiprocessing.get_context("spawn")
         self.workers = [_Worker(i, data, self._ctx) for i in range(n_workers)]
+        # a worker that dies is replaced (_supervise): while it starts again it is "down" and new sessions go
+        # to the others; its sessions are lost, and their students get a new one with a notice (restarted)
+        self.down: dict[int, float] = {}  # worker index -> monotonic time it was found dead
+        self.respawned: list[tuple[float, int, int]] = []  # (time, worker, sessions lost) of each replacement
+        self._restarted: dict[str, float] = {}  # sid -> time its worker died (its next session says so)
+        self._stopping = threading.Event()
+        self._supervisor: threading.Thread | None = None
         self.assign: dict[str, int] = {}
         self._client_worker: dict[str, int] = {}  # a browser's sessions go to one worker (its cap is there)
         self._assigned_at: dict[str, float] = {}
@@ -160,10 +174,59 @@ class LabRouter:
             w.wait_ready(timeout=180)
         self.viser_port = self.workers[0].viser_port
         log.info("live lab: %d worker processes (viser ports %s)", self.n, [w.viser_port for w in self.workers])
+        self._stopping.clear()
+        self._supervisor = threading.Thread(target=self._supervise, name="maglev-lab-supervisor", daemon=True)
+        self._supervisor.start()
+
+    #: seconds between two looks at the workers' processes
+    SUPERVISE_PERIOD = 0.5
+
+    def _supervise(self) -> None:
+        while not self._stopping.wait(self.SUPERVISE_PERIOD):
+            for k, w in enumerate(list(self.workers)):
+                if w.proc.pid is not None and not w.proc.is_alive() and not self._stopping.is_set():
+                    try:
+                        self._respawn(k)
+                    except Exception:  # try again at the next look
+                        log.exception("lab worker %d could not be started again", k)
+
+    def _respawn(self, k: int) -> None:
+        """Worker ``k`` died (kill -9, out of memory): forget its sessions, start a new one in its place."""
+        old = self.workers[k]
+        now = time.monotonic()
+        with self._lock:
+            lost = [sid for sid, i in self.assign.items() if i == k]
+            for sid in lost:
+                del self.assign[sid]
+                self._assigned_at.pop(sid, None)
+                self._restarted[sid] = now
+            while len(self._restarted) > 4 * self.settings.max_sessions:  # bounded: the oldest go
+                self._restarted.pop(next(iter(self._restarted)))
+            for c, i in list(self._client_worker.items()):
+                if i == k:
+                    del self._client_worker[c]
+            self.down.setdefault(k, now)
+        log.warning("lab worker %d (pid %s) died with exit code %s: %d sessions lost; starting a new one",
+                    k, old.proc.pid, old.proc.exitcode, len(lost))
+        try:
+            old.close()
+        except Exception:  # noqa: BLE001 - its pipe is gone already
+            pass
+        new = _Worker(k, self._data, self._ctx)
+        new.start()
+        new.wait_ready(timeout=180)
+        with self._lock:
+            self.workers[k] = new
+            self.down.pop(k, None)
+            self.respawned = (self.respawned + [(time.monotonic(), k, len(lost))])[-20:]
+        log.info("lab worker %d started again (viser port %s)", k, new.viser_port)
 
     def stop(self, timeout: float = 8.0) -> None:
         """Ask every worker to stop at once, give them ``timeout`` s together to end in order (a worker ended
         by force leaves its design executor's semaphores to the resource tracker's warning), then close."""
+        self._stopping.set()
+        if self._supervisor is not None:
+            self._supervisor.join(timeout=2)
         for w in self.workers:
             w.request_stop()
         deadline = time.monotonic() + timeout
@@ -183,8 +246,11 @@ class LabRouter:
                 if not create:
                     return None
                 k = self._client_worker.get(client) if client else None
-                if k is None:
-                    k = min(range(self.n), key=lambda i: self.workers[i].assigned)
+                if k is None or k in self.down:
+                    up = [i for i in range(self.n) if i not in self.down]
+                    if not up:
+                        raise LabRestarting()
+                    k = min(up, key=lambda i: self.workers[i].assigned)
                 if client:
                     self._client_worker[client] = k
                     if len(self._client_worker) > 20 * self.settings.max_sessions:  # bounded: the oldest go
@@ -223,7 +289,10 @@ class LabRouter:
         if len(self.assign) > 2 * self.settings.max_sessions:  # bounded: forget expired sessions
             self.prune()
         w = self._worker_of(sid, create=True, client=client)
-        w.call("prepare", sid=sid, preset=preset, lang=lang, overrides=overrides or {}, client=client, addr=addr)
+        with self._lock:
+            restarted = self._restarted.pop(sid, None) is not None
+        w.call("prepare", sid=sid, preset=preset, lang=lang, overrides=overrides or {}, client=client, addr=addr,
+               restarted=restarted)
 
     def upstream_url(self, preset: str, sid: str, lang: str) -> str:
         w = self._worker_of(sid, create=True)
@@ -246,8 +315,10 @@ class LabRouter:
         return bool(w.call("reveal", sid=sid)) if w else False
 
     def stats(self) -> dict:
-        live, ft, cpu, pauses, missing = 0, [], {}, [], []
-        for w in self.workers:
+        live, ft, cpu, pauses, missing, problems = 0, [], {}, [], [], []
+        for w in list(self.workers):
+            if w.index in self.down:
+                continue
             try:
                 st = w.call("stats", timeout=2)
             except Exception:
@@ -258,7 +329,15 @@ class LabRouter:
                 cpu[k] = cpu.get(k, 0.0) + v
             pauses += st.get("gc_pauses", [])
             missing += [f"worker {w.index}: {m}" for m in st.get("viser_missing", [])]
-        return {"live_sessions": live, "frame_times": ft, "cpu": cpu, "gc_pauses": pauses, "viser_missing": missing}
+            problems += [f"lab worker {w.index}: {p}" for p in st.get("problems", [])]
+        now = time.monotonic()
+        with self._lock:
+            problems += [f"lab worker {k} died {now - t:.0f} s ago: starting again (new sessions go to the others)"
+                         for k, t in sorted(self.down.items())]
+            problems += [f"lab worker {k} died and was started again {now - t:.0f} s ago ({n} sessions lost)"
+                         for t, k, n in self.respawned if now - t < 60]
+        return {"live_sessions": live, "frame_times": ft, "cpu": cpu, "gc_pauses": pauses, "viser_missing": missing,
+                "problems": problems}
 
     def live_count(self) -> int:
         return self.stats()["live_sessions"]

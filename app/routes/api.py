@@ -119,11 +119,14 @@ async def _compute(request: Request, engine, name: str, *args):
     """Run ``name(engine, *args)`` through the app's compute queue (a 429 when it is full)."""
     from app.compute import Busy
 
+    from app.security import browser_of, client_address
+
     queue = request.app.state.compute
+    owner = browser_of(request.cookies) or client_address(request)  # one client's share of the queue
     try:
         if queue.processes:
-            return await queue.run(maglev_job, name, *args)
-        return await queue.run(globals()[name], engine, *args)
+            return await queue.run(maglev_job, name, *args, owner=owner)
+        return await queue.run(globals()[name], engine, *args, owner=owner)
     except Busy as exc:
         return JSONResponse(status_code=429, headers=retry_after_header(exc.retry_after),
                             content={"detail": [{"loc": ["request"], "type": "busy", "msg":

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import viser
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter, Depends, Request
 
 from app.dependencies import get_app_settings, get_lab_manager
 from app.heap import pause_log
@@ -13,7 +13,7 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/healthz", response_model=Health, summary="Liveness of the service")
-def healthz(settings=Depends(get_app_settings), labs=Depends(get_lab_manager)) -> Health:
+def healthz(request: Request, settings=Depends(get_app_settings), labs=Depends(get_lab_manager)) -> Health:
     try:
         from maglev import __version__ as version
     except ImportError:  # pragma: no cover
@@ -26,7 +26,9 @@ def healthz(settings=Depends(get_app_settings), labs=Depends(get_lab_manager)) -
     # the lab processes' collector pauses and this process's own (it relays every frame)
     pauses = sorted([*st.get("gc_pauses", []), *pause_log()])
     missing = list(st.get("viser_missing", []))
-    return Health(version=version, viser=viser.__version__, live_sessions=st["live_sessions"],
+    problems = list(st.get("problems", [])) + request.app.state.compute.problems()
+    return Health(status="degraded" if problems else "ok", problems=problems,
+                  version=version, viser=viser.__version__, live_sessions=st["live_sessions"],
                   max_sessions=settings.max_sessions, frame_rate=settings.frame_rate,
                   frame_loop_ms_p50=p50, frame_loop_ms_p95=p95, cpu_seconds=st.get("cpu", {}),
                   gc_pauses=[{"t": t, "ms": round(d * 1e3, 2), "generation": g} for t, d, g in pauses],

@@ -22,6 +22,7 @@ from fastapi.concurrency import run_in_threadpool
 from app.live.i18n import lang_from_header
 from app.live.manager import PRESET_RE, SID_RE
 from app.live.relay import relay
+from app.live.workers import LabRestarting
 from app.routes.worksheets import STEP_COOKIE, step_settings
 from app.security import browser_of, client_address, origin_allowed, session_bound
 
@@ -46,7 +47,11 @@ async def lab_socket(ws: WebSocket, preset: str, sid: str) -> None:
     overrides = None
     if cookie:  # a worksheet step's lab: its settings, from the labs folder (may wait for them to load)
         overrides = await run_in_threadpool(step_settings, settings, cookie, preset, browser_of(ws.cookies))
-    await run_in_threadpool(labs.prepare, sid, preset, lang, overrides, browser_of(ws.cookies),
-                            client_address(ws))
+    try:
+        await run_in_threadpool(labs.prepare, sid, preset, lang, overrides, browser_of(ws.cookies),
+                                client_address(ws))
+    except (LabRestarting, OSError, EOFError, TimeoutError):  # its worker died a moment ago: the browser tries again
+        await ws.close(code=1013)
+        return
     url = labs.upstream_url(preset, sid, lang)
     await relay(ws, url, max_rate=settings.ws_max_messages, max_message=settings.ws_max_message)
