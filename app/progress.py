@@ -32,6 +32,7 @@ from typing import Any, NamedTuple
 import sqlalchemy as sa
 from sqlalchemy.dialects import postgresql as pg_dialect, sqlite as sqlite_dialect
 
+from app.security import public_id
 from maglev.memo import Memo
 
 log = logging.getLogger("maglev.progress")
@@ -824,6 +825,13 @@ class ProgressStore:
         return {"worksheets": [{"worksheet": w["worksheet"], "students": list(w["students"].values())}
                                for w in sheets.values()], "queued": self.queued}
 
+    def student_of_public(self, pid: str) -> str | None:
+        """The student whose :func:`app.security.public_id` is ``pid`` (the instructor's links carry it), or None."""
+        for sid in self._read(lambda c: [r[0] for r in c.execute(sa.select(answers.c.student_id).distinct())]):
+            if public_id(sid) == pid:
+                return sid
+        return None
+
     def grades_csv(self, lang: str = "en", values_of=None) -> str:
         """One row per student and question. ``lang = "pt"``: as a pt-BR spreadsheet reads it (``;``
         between fields, a decimal comma, sim/não); the header keeps the column names either way.
@@ -838,7 +846,7 @@ class ProgressStore:
         w.writerow(CSV_COLUMNS)
         for g in self.grades():
             # every text column neutralized (issue 12, row 10: a forged id "-A1-A1-A1" reached a cell)
-            w.writerow([_csv_safe(g["worksheet"]), _csv_safe(g["student_id"]), _csv_safe(g["student_name"]),
+            w.writerow([_csv_safe(g["worksheet"]), public_id(g["student_id"]), _csv_safe(g["student_name"]),
                         _csv_safe(g["step"]), _csv_safe(g["question"]),
                         g["attempts"], yes if g["correct"] else no, num(g["points"]), num(g["max_points"]),
                         _csv_safe(g["last_answer"]), _iso(g["first_answered"]), _iso(g["last_answered"]),

@@ -339,6 +339,13 @@ def origin_allowed(headers) -> bool:
 BROWSER_COOKIE = "maglev_student"
 
 
+def public_id(student: str) -> str:
+    """The id an instructor sees and exports for a student: one-way from the identity (whoever gets the CSV
+    cannot pose as the student: the cookie value is never shown or exported; issue 23, row 16)."""
+    digest = hashlib.sha256(b"maglev-public-id\0" + str(student).encode("utf-8")).digest()
+    return "a" + base64.b32encode(digest).decode("ascii")[:11].lower()
+
+
 def browser_of(cookies) -> str:
     """The browser's signed id from its cookie, or "" (none, or one this service did not sign)."""
     v = cookies.get(BROWSER_COOKIE)

@@ -195,6 +195,7 @@ def _sqlite_rows(db: Path) -> list[tuple[str, str]]:
 
 
 def _instructor_attempts(client: httpx.Client) -> dict[str, int]:
+    """Attempts per student, keyed by the student's identity (the API shows each by its public id)."""
     r = client.get("/api/instructor/progress", headers=AUTH)
     assert r.status_code == 200, r.text
     out = {}
@@ -203,7 +204,21 @@ def _instructor_attempts(client: httpx.Client) -> dict[str, int]:
             for q in st["questions"]:
                 if (q["step"], q["question"]) == (STEP, Q):
                     out[st["student_id"]] = q["attempts"]
-    return out
+    return _Public(out)
+
+
+class _Public(dict):
+    """A dict of public ids read with identities (app.security.public_id)."""
+
+    def __getitem__(self, student):
+        from app.security import public_id
+
+        return super().__getitem__(public_id(student))
+
+    def get(self, student, default=None):
+        from app.security import public_id
+
+        return super().get(public_id(student), default)
 
 
 def test_sigkill_mid_stream_loses_no_acknowledged_answer(tmp_path, labs, service_factory):

@@ -104,7 +104,10 @@ def test_the_grading_route_is_the_instructors_only(app):
     student = TestClient(app)
     answer(student, "equilibrio", "explique", "texto", name="Caio")
     (row,) = app.state.progress.all_answers()
-    fields = {"worksheet": WS, "student": row["student_id"], "step": "equilibrio", "question": "explique",
+    from app.security import public_id
+
+    # the form names the student by the public id the instructor's page links with, never the identity
+    fields = {"worksheet": WS, "student": public_id(row["student_id"]), "step": "equilibrio", "question": "explique",
               "points": "3", "comment": "forjado"}
     # no login (the student's own cookies), a wrong token, another site's form: refused, nothing stored
     assert student.post("/instructor/grade", data=fields).status_code == 401

@@ -26,7 +26,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
 from app.dependencies import get_progress
-from app.security import Backoff, client_address, login_valid, new_login, retry_after_header
+from app.security import Backoff, client_address, login_valid, new_login, public_id, retry_after_header
 from maglev.texts import Texts
 
 router = APIRouter(tags=["instructor"])
@@ -65,36 +65,39 @@ def _login_ok(cookie: str, token: str) -> bool:
 
 
 def instructor_state(request: Request) -> str:
-    """'ok', 'disabled', 'missing' or 'wrong'."""
+    """'ok', 'disabled', 'missing', 'wrong' or 'throttled'. A Bearer token is compared only outside its
+    address's back-off, and a wrong one counts in it: one back-off with the login form for every route
+    that compares the token (issue 23, row 8: 1253 wrong guesses in 3 s on the HTML routes, never a 429)."""
     token = _token(request)
     if token is None:
         return "disabled"
     auth = request.headers.get("authorization", "")
     if auth:
+        backoff, addr = _login_backoff(request), client_address(request)
+        if backoff.retry_after(addr) > 0:
+            return "throttled"  # not even compared
         scheme, _, given = auth.partition(" ")
-        if scheme.lower() != "bearer" or not given:
-            return "wrong"
-        return "ok" if hmac.compare_digest(given.strip().encode(), token.encode()) else "wrong"
+        if scheme.lower() == "bearer" and given and hmac.compare_digest(given.strip().encode(), token.encode()):
+            return "ok"
+        backoff.failed(addr)
+        return "wrong"
     cookie = request.cookies.get(COOKIE)
     if cookie:
         return "ok" if _login_ok(cookie, token) else "wrong"
     return "missing"
 
 
+def _throttle_wait(request: Request) -> float:
+    return max(1.0, _login_backoff(request).retry_after(client_address(request)))
+
+
 def require_instructor(request: Request) -> None:
-    """The token check of the API routes; wrong Bearer tokens count in the same per-address back-off as
-    the login form (a guesser cannot go around it through the API)."""
-    backoff, addr = _login_backoff(request), client_address(request)
-    wait = backoff.retry_after(addr)
-    if wait > 0 and request.headers.get("authorization"):
+    """The token check of the API routes (the same back-off as the login form and the pages)."""
+    state = instructor_state(request)
+    if state == "throttled":
+        wait = _throttle_wait(request)
         raise HTTPException(status_code=429, detail=f"too many wrong tokens: wait {wait:.0f} s",
                             headers=retry_after_header(wait))
-    state = instructor_state(request)
-    if state == "wrong" and request.headers.get("authorization"):
-        wait = backoff.failed(addr)
-        if wait > 0:
-            raise HTTPException(status_code=429, detail=f"too many wrong tokens: wait {wait:.0f} s",
-                                headers=retry_after_header(wait))
     if state == "disabled":
         raise HTTPException(status_code=403, detail=DISABLED)
     if state == "missing":
@@ -107,7 +110,10 @@ def require_instructor(request: Request) -> None:
 @router.get("/api/instructor/progress", summary="Class progress: per worksheet, who answered what",
             dependencies=[Depends(require_instructor)], responses=UNAVAILABLE_RESPONSE)
 def progress_json(progress=Depends(get_progress)):
-    return progress.progress()  # a 503 while the database is away (app.progress.StoreUnavailable)
+    data = progress.progress()  # a 503 while the database is away (app.progress.StoreUnavailable)
+    for w in data["worksheets"]:  # each student by the public id, never the identity (issue 23, row 16)
+        w["students"] = [{**st, "student_id": public_id(st["student_id"])} for st in w["students"]]
+    return data
 
 
 @router.get("/api/instructor/grades.csv", summary="The grades as CSV (one row per student and question)",
@@ -149,6 +155,8 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
     state = instructor_state(request)
     if state == "disabled":
         return _page(f"<h1>Professor · Instructor</h1><p class='error'>{DISABLED}</p>", 403)
+    if state == "throttled":
+        return _too_many(_throttle_wait(request))
     if state != "ok":
         return _login("token errado / wrong token" if state == "wrong" else "", 403 if state == "wrong" else 200)
     try:
@@ -268,6 +276,7 @@ def _versions_box(settings, w: dict) -> str:
 
 
 REGRADED_KINDS = ("number", "choice")  #: what a regrade checks again (app.labs.regrade_job)
+REGRADE_TIMEOUT = 900.0  #: [s] the longest a regrade of one worksheet may run in the compute queue
 _regrading: set[str] = set()  # worksheets being regraded in this process: one regrade at a time each
 _regrading_lock = threading.Lock()
 
@@ -287,9 +296,10 @@ def regrade_worksheet(request: Request, ws, progress) -> int | None:
         if not rows:
             return 0
         keep = ("id", "student_id", "step", "question", "answer", "lang", "attempt", "graded_on")
-        updates = request.app.state.compute.run_blocking(
+        queue = request.app.state.compute
+        updates = queue.run_blocking(  # a whole class's answers: longer than one student's job may take
             regrade_job, str(labs_folder(request.app.state.settings)), ws.id, ws.digest,
-            [{k: a.get(k) for k in keep} for a in rows])
+            [{k: a.get(k) for k in keep} for a in rows], timeout=max(queue.timeout, REGRADE_TIMEOUT))
         return progress.regrade(updates, ws.digest)
     finally:
         with _regrading_lock:
@@ -341,9 +351,10 @@ def _n(v: float, lang: str = "pt") -> str:
 
 
 def grade_url(worksheet: str, student: str, step: str, question: str) -> str:
+    """The grading form of one answer; the student named by their public id (never the identity itself)."""
     from urllib.parse import urlencode
 
-    return "/instructor/grade?" + urlencode({"worksheet": worksheet, "student": student, "step": step,
+    return "/instructor/grade?" + urlencode({"worksheet": worksheet, "student": public_id(student), "step": step,
                                              "question": question})
 
 
@@ -367,7 +378,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
         dup = seen[st["name"].casefold()] > 1
         flag = (" <span class='dup' title='mesmo nome de outro aluno / same name as another student'>⚠ nome"
                 " repetido / same name</span>") if dup else ""
-        return (f"{html.escape(st['name'])} <small class='sid'>#{html.escape(str(st['student_id'])[:6])}</small>"
+        return (f"{html.escape(st['name'])} <small class='sid'>#{html.escape(public_id(st['student_id'])[:6])}</small>"
                 f"{flag}")
 
     head = "".join(f"<th title='{html.escape(s)}/{html.escape(q)} ({_n(pts)} pt)'><code>{html.escape(s)}/"
@@ -556,7 +567,7 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
         return _page(head + f"<p class='error'>{html.escape(str(exc))}</p>", 503)
     lang = _ilang(request)
     prompt = html.escape(q.prompt.get(lang))
-    info = (f"<p><strong>{t['student']}:</strong> {html.escape(name)} <small class='sid'>#{html.escape(student[:6])}"
+    info = (f"<p><strong>{t['student']}:</strong> {html.escape(name)} <small class='sid'>#{html.escape(public_id(student)[:6])}"
             f"</small> · <strong>{t['question']}:</strong> <code>{html.escape(worksheet)} {html.escape(step)}/"
             f"{html.escape(question)}</code> ({_n(q.points, lang)} pt)</p><blockquote class='prompt'>{prompt}</blockquote>")
     if not mine:
@@ -581,7 +592,7 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
     comment = "" if grade is None else html.escape(grade["comment"])
     form = (f"{cur}<form method='post' action='/instructor/grade' class='hand-grade-form'>"
             f"<input type='hidden' name='worksheet' value='{html.escape(worksheet)}'>"
-            f"<input type='hidden' name='student' value='{html.escape(student)}'>"
+            f"<input type='hidden' name='student' value='{html.escape(public_id(student))}'>"
             f"<input type='hidden' name='step' value='{html.escape(step)}'>"
             f"<input type='hidden' name='question' value='{html.escape(question)}'>"
             f"<label>{t['points'].format(max=_n(q.points, lang))} <input type='number' name='points' min='0' max='{q.points:g}'"
@@ -595,6 +606,8 @@ def _instructor_or_login(request: Request) -> HTMLResponse | None:
     state = instructor_state(request)
     if state == "disabled":
         return _page(f"<h1>Professor · Instructor</h1><p class='error'>{DISABLED}</p>", 403)
+    if state == "throttled":
+        return _too_many(_throttle_wait(request))
     if state != "ok":
         return _login("token errado / wrong token" if state == "wrong" else "", 403 if state == "wrong" else 401)
     return None
@@ -607,7 +620,7 @@ def grade_form(request: Request, worksheet: str = Query(..., max_length=120), st
     refused = _instructor_or_login(request)
     if refused is not None:
         return refused
-    return _grade_page(request, progress, worksheet, student, step, question,
+    return _grade_page(request, progress, worksheet, progress.student_of_public(student) or "", step, question,
                        msg=GT("saved", _ilang(request)) if saved else "")
 
 
@@ -628,6 +641,7 @@ async def grade_save(request: Request, progress=Depends(get_progress)):
     raw = (await request.body())[:64 * 1024].decode("utf-8", "replace")
     form = {k: v[0] for k, v in parse_qs(raw, keep_blank_values=True).items()}
     ws_id, student, step, question = (form.get(k, "")[:120] for k in ("worksheet", "student", "step", "question"))
+    student = progress.student_of_public(student) or ""  # the form carries the public id (grade_url)
     q = _text_question(request, ws_id, step, question)
     if q is None:
         return _page(f"<h1>{t['title']}</h1><p class='error'>{t['not_text']}</p>", 404)

@@ -168,7 +168,12 @@ def worksheet(name: str, request: Request, settings=Depends(get_app_settings)):
             return Response("not found", status_code=404)
     from fastapi.responses import FileResponse
 
-    return FileResponse(folder / name)
+    path = folder / name
+    try:  # a symbolic link out of the labs folder (passwd.md -> /etc/passwd) is not a worksheet: 404, as assets
+        path.resolve(strict=True).relative_to(folder.resolve())
+    except (OSError, ValueError):
+        return Response("not found", status_code=404)
+    return FileResponse(path)
 
 
 @router.get("/lab/{preset}", summary="Open a new lab session of a preset (redirect)")

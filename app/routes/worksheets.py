@@ -18,7 +18,9 @@ from __future__ import annotations
 import html
 import json
 import re
+import threading
 import time
+import weakref
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -525,10 +527,35 @@ def set_student(body: StudentIn, request: Request, progress=Depends(get_progress
     return resp
 
 
+# One answer at a time per student and question: the attempts are counted and the answer stored under it, so
+# that 12 parallel wrong answers to a question with attempts = 1 store one, not 5 (issue 23, row 9). The
+# locks live in this process (the service's one public process; replicas behind nginx keep a student on
+# one replica only if the proxy is sticky: docs/deploy.md).
+_answer_locks: "weakref.WeakValueDictionary[tuple, threading.Lock]" = weakref.WeakValueDictionary()
+_answer_locks_guard = threading.Lock()
+
+
+def _answer_lock(key: tuple) -> threading.Lock:
+    with _answer_locks_guard:
+        lock = _answer_locks.get(key)
+        if lock is None:
+            lock = _answer_locks[key] = threading.Lock()
+        return lock
+
+
 @router.post("/api/worksheets/{ws_id}/answers", summary="Check an answer and store it (feedback, no solution)",
              responses=UNAVAILABLE_RESPONSE)
 def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(get_app_settings),
                 progress=Depends(get_progress)):
+    student = student_of(request)
+    if student is None:  # a new student: a new id, nothing to race with
+        return _post_answer(ws_id, body, request, settings, progress)
+    lock = _answer_lock((student, ws_id, body.step, body.question))
+    with lock:
+        return _post_answer(ws_id, body, request, settings, progress)
+
+
+def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progress):
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return not_found(ws_id)
@@ -590,7 +617,7 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
             try:
                 fb = request.app.state.compute.run_blocking(grade_job, str(labs_folder(settings)), ws.id, body.step,
                                                             body.question, str(body.answer), body.lang, attempt,
-                                                            student)
+                                                            student, owner=student)
             except Busy as exc:
                 from app.security import retry_after_header
 
@@ -614,7 +641,7 @@ def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(g
                                   f" you changed the setting many times; answer again in {wait:.0f} s"})
                 try:
                     own = request.app.state.compute.run_blocking(expected_job, str(labs_folder(settings)), ws.id,
-                                                                 body.step, body.question, chosen, values)
+                                                                 body.step, body.question, chosen, values, owner=student)
                 except Busy as exc:
                     return JSONResponse(status_code=429, headers=retry_after_header(exc.retry_after), content={
                         "detail": f"o servidor está ocupado; envie de novo em {exc.retry_after:.0f} s /"

@@ -474,6 +474,12 @@ def split_file(text: str, path: str) -> Parsed:
     head = "\n".join(lines[1:end])
     try:
         header = tomllib.loads(head)
+    except RecursionError:  # 5000 nested '[' : tomllib recurses once per level
+        from maglev.labs.messages import is_portuguese
+
+        raise LabError([f"{path}:2: o cabeçalho aninha listas ou tabelas fundo demais (use poucos níveis)"
+                        if is_portuguese(head) else
+                        f"{path}:2: the header nests lists or tables too deep (keep to a few levels)"]) from None
     except tomllib.TOMLDecodeError as exc:
         from maglev.labs.messages import is_portuguese, toml_problem
 
