@@ -108,6 +108,8 @@ class ViewHost(Protocol):
 
 
 class LabView:
+    slow: float | None = None  #: frames/s this browser draws when it lags (None: it keeps up); see _count_rate
+
     def __init__(self, client: viser.ClientHandle, session: LabSession, manager: ViewHost):
         self.client = client
         self.session = session
@@ -150,7 +152,6 @@ class LabView:
         self._last_sent = self._last_ack = 0.0
         self.held = 0  # frames not sent because the browser had not drawn the earlier ones
         self._rate_mark = (time.monotonic(), 0, 0)  # (t, frames, held) at the start of the current count
-        self.slow: float | None = None  # frames/s this browser draws when it lags (None: it keeps up)
         self.stacked = False  # the plots panel sits under the controls (a narrow lab)
 
     # ------------------------------------------------------------------------------------
