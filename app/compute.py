@@ -111,14 +111,15 @@ class _Slot:
             return False
         return bool(getattr(self.pool, "_broken", False)) or any(not p.is_alive() for p in list(procs.values()))
 
-    def kill(self) -> None:
+    def kill(self, force: bool = True, wait: bool = False) -> None:
+        """End its process (SIGKILL, or SIGTERM with ``force=False``); the next job starts a new one."""
         pool, self.pool = self.pool, None
         if pool is None:
             return
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
             if proc.is_alive():
-                proc.kill()
-        pool.shutdown(wait=False, cancel_futures=True)
+                proc.kill() if force else proc.terminate()
+        pool.shutdown(wait=wait, cancel_futures=True)
 
 
 class ComputeQueue:
@@ -247,13 +248,7 @@ class ComputeQueue:
         with self._lock:
             slots = list(self._all)
         for slot in slots:
-            pool, slot.pool = slot.pool, None
-            if pool is None:
-                continue
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                if proc.is_alive():
-                    proc.terminate()
-            pool.shutdown(wait=True, cancel_futures=True)
+            slot.kill(force=False, wait=True)
 
 
 def encode_json(doc: Any) -> bytes:
