@@ -5,12 +5,16 @@ Measured before (issue 12, row 6; 2 cores): 4 parallel 60 s simulations at dt = 
 sessions from 34 to 21 frames/s, and 4 parallel 200k-row JSON runs made ``/healthz`` take 8.2 s
 (json.dumps of a large result is one C call that holds the public process's GIL for seconds).
 
-Now a run goes to a small process pool (``compute_slots``, default one per core) whose processes are
+A run goes to one of ``compute_slots`` processes (default one per core, each a pool of one) that are
 niced (``compute_niceness`` = 10: they get the CPU the live frames leave over), and the result is
 encoded there too, so the public process only copies bytes. At most ``compute_slots +
-compute_queue`` requests are admitted; the next one gets 429 with a Retry-After estimated from the
-recent run times. An engine other than ``maglev`` (tests hand one to ``create_app``) runs in
-threads, admitted the same way.
+compute_queue`` requests are admitted, at most ``compute_per_owner`` of them from one browser (else
+one address); the next one gets 429 with a Retry-After estimated from the recent run times. A job
+runs at most ``compute_timeout`` seconds in ``compute_memory_mb`` of address space: past the time
+its own process is killed; a process that dies (killed, out of memory) is replaced, the job in
+flight answered with :class:`Lost` (503), and ``/healthz`` reports the loss for a minute
+(tests/test_security_compute_faults.py). An engine other than ``maglev`` (tests hand one to
+``create_app``) runs in threads, admitted the same way.
 """
 
 from __future__ import annotations
