@@ -46,8 +46,9 @@ How it runs
 -----------
 :func:`check` parses the text with :mod:`ast` and refuses anything outside the list above;
 :func:`compile_law` turns the checked tree into Python source (every name renamed, so nothing of
-the host can be reached) and compiles it once with numba to a function the cascade kernel calls at
-every sampling instant. The text itself is never evaluated.
+the host can be reached) and has it compiled once with numba, in a compiler process bounded in time
+and memory (:mod:`maglev.lawbuild`), to a function the cascade kernel calls at every sampling
+instant. The text itself is never evaluated.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ MAX_STATES = 32  #: states of one law
 MAX_STATEMENTS = 200  #: statements of one law
 MAX_CHAIN = 150  #: operations chained in one expression (a + b + ... : each ``+`` one)
 MAX_BRANCHES = 80  #: branching operations of one law: ``a if c else b``, and/or, chained comparisons,
-#: and the branching functions min, max, clip, sign
+#: ``%``, and the branching functions min, max, clip, sign
 
 #: read every sample, in the order of the kernel's input vector
 SIGNALS = ("x", "i", "r", "t", "T0")
@@ -207,6 +208,8 @@ def _branches(tree: ast.AST) -> int:
             n += len(node.values) - 1
         elif isinstance(node, ast.Compare):
             n += len(node.ops) - 1
+        elif isinstance(node, ast.BinOp) and isinstance(node.op, ast.Mod):
+            n += 1  # numba's float modulo branches on the signs (1600 of them compiled for 6.7 s)
         elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("min", "max", "clip", "sign"):
             n += max(1, len(node.args) - 1)
     return n
@@ -299,9 +302,9 @@ def _check(source: str, output: str) -> Law:
                        f"mais de {MAX_STATEMENTS} comandos")
     if _branches(tree) > MAX_BRANCHES:
         raise _Refused((1, 0), f"more than {MAX_BRANCHES} branching operations (a if c else b, and, or, chained"
-                       " comparisons, min, max, clip, sign): the compiler's time grows too fast with them",
+                       " comparisons, %, min, max, clip, sign): the compiler's time grows too fast with them",
                        f"mais de {MAX_BRANCHES} operações que ramificam (a if c else b, and, or, comparações"
-                       " encadeadas, min, max, clip, sign): o tempo do compilador cresce rápido demais com elas")
+                       " encadeadas, %, min, max, clip, sign): o tempo do compilador cresce rápido demais com elas")
     starts = {}
     for stmt in tree.body:
         starts.setdefault(stmt.lineno, []).append(stmt)
@@ -495,27 +498,6 @@ class _Rename(ast.NodeTransformer):
         return node
 
 
-def _helpers():
-    """The language's functions, compiled (the generated code calls them by these names)."""
-    from numba import njit
-
-    def clip(a, lo, hi):
-        return min(max(a, lo), hi)
-
-    def sign(a):
-        return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else a)  # sign(0) = 0, sign(NaN) = NaN
-
-    def pow_(a, p):
-        return a ** p
-
-    # called, not inlined by numba's own pass: inlining each call multiplied the compile time (LLVM
-    # still inlines the small bodies)
-    fns = {"_f_min": min, "_f_max": max, "_f_abs": abs, "_f_sqrt": math.sqrt, "_f_exp": math.exp,
-           "_f_log": math.log, "_f_sin": math.sin, "_f_cos": math.cos, "_f_tanh": math.tanh,
-           "_f_clip": njit(clip), "_f_sign": njit(sign), "_f_pow": njit(error_model="numpy")(pow_)}
-    return fns
-
-
 def _py_sqrt(a):
     return math.sqrt(a) if a >= 0 else math.nan
 
@@ -576,26 +558,23 @@ class CompiledLaw:
     code: str  #: the Python source it was compiled from
 
 
-@lru_cache(maxsize=64)
-def compile_law(source: str, output: str, state_base: int, slots: tuple[tuple[str, int], ...] = ()) -> CompiledLaw:
-    """Check and compile a law; the same text, output and layout compile once per process.
+#: compiled laws one process keeps (each a dispatcher and its object code: ~0.1-1 MB loaded from the
+#: cache); one evicted loads again from numba's cache in milliseconds
+KEPT_LAWS = 16
 
-    ``slots`` pairs an extra output (``u``, ``i_ref``) with the ``S`` index where it is recorded.
+
+@lru_cache(maxsize=KEPT_LAWS)
+def compile_law(source: str, output: str, state_base: int, slots: tuple[tuple[str, int], ...] = ()) -> CompiledLaw:
+    """Check and compile a law; the same text, output and layout compile once per machine.
+
+    ``slots`` pairs an extra output (``u``, ``i_ref``) with the ``S`` index where it is recorded. The
+    compile runs in a compiler process bounded in time and memory (:mod:`maglev.lawbuild`), never here.
     """
     law = check(source, output)
     code = python_source(law, state_base, dict(slots))
-    from numba import njit
+    from maglev import lawbuild
 
-    namespace = dict(_helpers())
-    exec(compile(code, "<law>", "exec"), namespace)  # generated from the checked tree, every name renamed
-    try:
-        # error_model="numpy": 1/0 is inf and 0/0 NaN, as on a controller's FPU (the kernel stops on it)
-        fn = njit(numba_signature(), nogil=True, error_model="numpy")(namespace["law"])
-    except Exception as exc:  # noqa: BLE001 - what the checker let through and numba could not compile
-        msg = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
-        raise LawError([f"law.source: line 1, column 1: the law could not be compiled ({msg})"],
-                       [f"law.source: linha 1, coluna 1: a lei não pôde ser compilada ({msg})"]) from None
-    return CompiledLaw(law, fn, code)
+    return CompiledLaw(law, lawbuild.native(code), code)
 
 
 # ---- shipped examples ------------------------------------------------------------------------------

@@ -41,6 +41,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -423,8 +424,11 @@ print(json.dumps({"outcome": outcome, "seconds": time.perf_counter() - t0}), flu
 
 def _compile_seconds(source: str, output: str = "v") -> dict:
     """Compile ``source`` in a child process, killed once it is past the budget."""
+    # a law folder of its own: numba's cache would otherwise hold the law from an earlier run, and the
+    # time measured would be a load, not a compile
+    env = dict(os.environ, MAGLEV_LAW_DIR=tempfile.mkdtemp(prefix="maglev-law-compile-"))
     proc = subprocess.Popen([sys.executable, "-c", _CHILD], cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, preexec_fn=lambda: os.nice(5))
+                            stderr=subprocess.PIPE, text=True, preexec_fn=lambda: os.nice(5), env=env)
     try:
         proc.stdin.write(json.dumps([source, output]) + "\n")
         proc.stdin.flush()

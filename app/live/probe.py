@@ -65,6 +65,7 @@ class ProbeClient:
     marker_z: float | None = None  #: latest reference-marker height [m]
     marker_times: list[tuple[float, float]] = field(default_factory=list)
     controls: dict[str, dict] = field(default_factory=dict)  #: hint (dotted key) -> creation message
+    by_label: dict[str, dict] = field(default_factory=dict)  #: label -> creation message (buttons, any control)
     markdown: dict[str, str] = field(default_factory=dict)  #: uuid -> content
     plot_updates: list[float] = field(default_factory=list)  #: arrival times of new plot data (any plot)
     bytes_received: int = 0
@@ -136,6 +137,8 @@ class ProbeClient:
                     self.marker_z = float(m["position"][2])
                     self.marker_times.append((now, self.marker_z))
             elif kind.startswith("Gui") and isinstance(m.get("props"), dict):
+                if m["props"].get("label"):
+                    self.by_label[m["props"]["label"]] = m
                 # a configuration control by its label (the lab shows no raw keys), else by its hint
                 key = _KEY_OF_LABEL.get(m["props"].get("label")) or m["props"].get("hint")
                 if key:
@@ -179,6 +182,12 @@ class ProbeClient:
                     break
         t0 = time.monotonic()
         await self._ws.send(gui_update_message(uuid, value))
+        return t0
+
+    async def press(self, label: str, option: str | None = None) -> float:
+        """Click the button (or the ``option`` of the button group) labelled ``label``, as a student would."""
+        t0 = time.monotonic()
+        await self._ws.send(gui_update_message(self.by_label[label]["uuid"], option if option is not None else True))
         return t0
 
     def fps(self, since: float | None = None) -> float:

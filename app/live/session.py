@@ -78,6 +78,10 @@ class LabSession:
         self.settings = settings
         self.lang = lang
         self.lock = threading.RLock()
+        # one change at a time, built outside ``lock``: a control law compiles for up to seconds (in
+        # maglev.lawbuild's compiler process), and the frame loop waits for ``lock`` at every tick, so
+        # building it under ``lock`` stopped every lab of the worker for 18 s (two laws compiling; issue 23, row 2)
+        self._apply_lock = threading.Lock()
         self.viewers: set = set()
         self.created = time.monotonic()
         self.last_seen = self.created
@@ -148,7 +152,14 @@ class LabSession:
         return self.open_keys is None or key in self.open_keys
 
     def apply(self, overrides: dict[str, Any]) -> list[str]:
-        """Change the running simulation; returns the problems (and changes nothing) on bad input."""
+        """Change the running simulation; returns the problems (and changes nothing) on bad input.
+
+        The change is built (:meth:`maglev.engine.base.Simulation.prepare`) while the simulation runs and
+        put in place between two ticks; an engine without ``prepare`` (a test's) is updated under the lock."""
+        with self._apply_lock:
+            return self._apply(overrides)
+
+    def _apply(self, overrides: dict[str, Any]) -> list[str]:
         err_type = getattr(self.engine, "ConfigError", ValueError)
         locked = sorted(k for k in overrides if not self.is_open(k))
         if locked:  # named by the control's label, in the student's language (never the raw key)
@@ -164,22 +175,33 @@ class LabSession:
 
             self.problems = [t("law_wait", self.lang, s=f"{LAW_GAP:g}")]
             return self.problems
-        with self.lock:
-            try:
-                self.sim.update(overrides)
-            except err_type as exc:  # in the student's language where the lines were written so (a law's)
-                pt = getattr(exc, "problems_pt", None)
-                self.problems = list(pt if (pt and self.lang == "pt") else getattr(exc, "problems", [str(exc)]))
-                return self.problems
-            self.overrides.update(overrides)
-            if new_law:  # compiled (a refused text cost only its check)
-                self._last_law = time.monotonic()
-            self.problems = []
-            self.version += 1
-            if not all(k.startswith("disturbance.pulse_") for k in overrides):  # a poke is not a new setting
-                self.measure_from = float(self.sim.time)
-            self._cpu_per_sim_s = 0.0  # measured again for the new settings
-            return []
+        prepare = getattr(self.sim, "prepare", None)
+        try:
+            prepared = prepare(overrides) if prepare is not None else None
+            with self.lock:
+                if prepared is None:
+                    self.sim.update(overrides)
+                else:
+                    try:
+                        self.sim.commit(prepared)
+                    except ValueError:  # the configuration changed meanwhile (a redesign): built again, on it
+                        self.sim.update(overrides)
+                return self._applied(overrides, new_law)
+        except err_type as exc:  # in the student's language where the lines were written so (a law's)
+            pt = getattr(exc, "problems_pt", None)
+            self.problems = list(pt if (pt and self.lang == "pt") else getattr(exc, "problems", [str(exc)]))
+            return self.problems
+
+    def _applied(self, overrides: dict[str, Any], new_law) -> list[str]:
+        self.overrides.update(overrides)
+        if new_law:  # compiled (a refused text cost only its check)
+            self._last_law = time.monotonic()
+        self.problems = []
+        self.version += 1
+        if not all(k.startswith("disturbance.pulse_") for k in overrides):  # a poke is not a new setting
+            self.measure_from = float(self.sim.time)
+        self._cpu_per_sim_s = 0.0  # measured again for the new settings
+        return []
 
     # attach and detach take no lock: the manager calls them holding its own, which must not wait for
     # a session's tick (the frame loop holds the session's lock for a chunk of simulation); a set's

@@ -133,6 +133,16 @@ class Chunk:
         return len(self.signals.get("t", ()))
 
 
+@dataclass(frozen=True)
+class Prepared:
+    """A change of a running simulation, built and not yet in place (:meth:`Simulation.prepare`)."""
+
+    base: Config  #: the configuration it was built from
+    cfg: Config
+    model: Model
+    P: np.ndarray
+
+
 class Simulation:
     """A running simulation that advances chunk by chunk and takes parameter changes between chunks.
 
@@ -172,13 +182,29 @@ class Simulation:
 
     def update(self, overrides: dict[str, Any]) -> Config:
         """Apply dotted overrides to the running simulation; raises ConfigError and changes nothing on bad input."""
+        return self.commit(self.prepare(overrides))
+
+    def prepare(self, overrides: dict[str, Any]) -> Prepared:
+        """What ``overrides`` make of the running simulation (configuration, model, parameters), built
+        without touching it: the slow part of :meth:`update` (a control law's compile, a design), which
+        a live session runs while its frames go on; :meth:`commit` puts it in place."""
         new_cfg = with_overrides(self.cfg, overrides)
-        self.replace_config(new_cfg)
-        return new_cfg
+        model = make_model(new_cfg)
+        return Prepared(self.cfg, new_cfg, model, model.params())
+
+    def commit(self, prepared: Prepared) -> Config:
+        """Put a :meth:`prepare`'d change in place, the state carried over; ValueError when the
+        configuration changed since it was prepared (prepare it again)."""
+        if prepared.base is not self.cfg:
+            raise ValueError("commit: the configuration changed since this change was prepared")
+        self._swap(prepared.cfg, prepared.model, prepared.P)
+        return prepared.cfg
 
     def replace_config(self, new_cfg: Config) -> None:
         new_model = make_model(new_cfg)
-        new_P = new_model.params()
+        self._swap(new_cfg, new_model, new_model.params())
+
+    def _swap(self, new_cfg: Config, new_model: Model, new_P: np.ndarray) -> None:
         if new_cfg.architecture != self.cfg.architecture or new_cfg.plant.model != self.cfg.plant.model:
             new_S = new_model.initial_state()
         else:
