@@ -120,12 +120,56 @@ def _iso(t: float | None) -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t)) if t else ""
 
 
+class StoragePathError(ValueError):
+    """A setting names a file the service cannot make or write: one line naming the setting, pt and en
+    (a database path under a file was a FileExistsError traceback at start: issue 23, row 14)."""
+
+
+def path_problem(path: str | Path) -> tuple[str, str] | None:
+    """Why the service cannot keep a file at ``path`` (Portuguese, English), or None; its folder is made
+    here. SQLite writes its journal beside the file, so the folder must be writable, not only the file."""
+    p = Path(path).expanduser().resolve()
+    if p.is_dir():
+        return f"{p} é uma pasta, não um arquivo", f"{p} is a folder, not a file"
+    for up in p.parents:  # the nearest one that exists must be a folder
+        if up.exists():
+            if not up.is_dir():
+                return f"{up} é um arquivo, não uma pasta", f"{up} is a file, not a folder"
+            break
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        return f"não foi possível criar a pasta {p.parent} ({why})", f"cannot make the folder {p.parent} ({why})"
+    if not os.access(p.parent, os.W_OK | os.X_OK):
+        return (f"a pasta {p.parent} não pode ser gravada por este usuário",
+                f"the folder {p.parent} is not writable by this user")
+    if p.exists() and not os.access(p, os.R_OK | os.W_OK):
+        return f"o arquivo {p} não pode ser lido e gravado", f"the file {p} cannot be read and written"
+    return None
+
+
+def check_storage(database_url: str, answer_spool: str | Path | None = None) -> None:
+    """Raise :class:`StoragePathError` when the SQLite file, or an answer spool set explicitly, cannot be
+    kept where the settings say (``maglev-lab serve`` turns it into one line and exit status 1)."""
+    checks = []
+    db = sqlite_file(database_url)
+    if db is not None:
+        checks.append(("MAGLEV_DATABASE_URL", database_url, db))
+    if answer_spool is not None:  # unset, it is beside the SQLite file (checked) or in the working folder
+        checks.append(("MAGLEV_ANSWER_SPOOL", str(answer_spool), Path(answer_spool)))
+    for name, value, path in checks:
+        problem = path_problem(path)
+        if problem is not None:
+            pt, en = problem
+            raise StoragePathError(f"{name}={value}: {pt}; aponte para um arquivo numa pasta que o serviço possa"
+                                   f" gravar / {en}; point it at a file in a folder the service can write")
+
+
 def make_engine(url: str) -> sa.Engine:
     """An SQLAlchemy engine; SQLite gets WAL, synchronous=FULL and a busy timeout on every connection."""
     if url.startswith("sqlite"):
-        u = sa.make_url(url)
-        if u.database and u.database != ":memory:":
-            Path(u.database).expanduser().resolve().parent.mkdir(parents=True, exist_ok=True)
+        check_storage(url)  # its folder made, or one line naming MAGLEV_DATABASE_URL
         eng = sa.create_engine(url, connect_args={"check_same_thread": False, "timeout": 15})
 
         @sa.event.listens_for(eng, "connect")

@@ -25,6 +25,12 @@ def serve(host: str | None = None, port: int | None = None, labs: str | None = N
         raise SystemExit(f"maglev-lab serve: MAGLEV_INSTRUCTOR_TOKEN tem {len(tok)} caracteres; use ao menos "
                          f"{MIN_TOKEN} / the instructor token has {len(tok)} characters; use at least {MIN_TOKEN}"
                          " (e.g. python -c 'import secrets; print(secrets.token_urlsafe(24))')")
+    from app.progress import StoragePathError, check_storage
+
+    try:  # before the app: its signing key is kept beside the database file too (app/security.py)
+        check_storage(settings.database_url, settings.answer_spool)
+    except StoragePathError as exc:  # a mistake of whoever starts it: one line, no traceback
+        raise SystemExit(f"maglev-lab serve: {exc}") from None
     app = create_app(settings)
     print(f"Maglev Lab: http://{'localhost' if settings.host in ('127.0.0.1', '0.0.0.0') else settings.host}"
           f":{settings.port}/  (listening on {settings.host}:{settings.port})", flush=True)
@@ -36,10 +42,17 @@ def uvicorn_options(settings: Settings) -> dict:
 
     ``ws_max_size``: a browser's websocket message over ``ws_max_message`` (1 MiB) is refused by uvicorn
     before it is whole in memory (it was 50 MiB: six 45 MB messages cost +740 MB). ``forwarded_allow_ips``:
-    the proxies whose X-Forwarded-For / -Proto are believed (https through them gives Secure cookies)."""
+    the proxies whose X-Forwarded-For / -Proto are believed (https through them gives Secure cookies).
+    ``http``: uvicorn's own protocol with a deadline on the headers and on pauses in a body (uvicorn has
+    none: 1100 connections that sent half a request were held, none closed; app/http_deadlines.py), and
+    h11's limit on unfinished headers at the same 64 KB."""
+    from app.http_deadlines import MAX_HEADER_BYTES, protocol_class
+
     return dict(host=settings.host, port=settings.port, log_level=settings.log_level, ws_per_message_deflate=False,
                 ws_max_size=settings.ws_max_message, lifespan="on", proxy_headers=True,
-                forwarded_allow_ips=settings.forwarded_allow_ips)
+                forwarded_allow_ips=settings.forwarded_allow_ips,
+                http=protocol_class(settings.header_timeout, settings.read_timeout),
+                h11_max_incomplete_event_size=MAX_HEADER_BYTES)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -96,6 +96,11 @@ class Settings(BaseSettings):
                                      " Secure cookies")
     login_free_failures: int = Field(5, ge=1, le=1000, description="wrong instructor logins per address"
                                      " before the back-off (1 s, doubling up to 300 s; 429)")
+    header_timeout: float = Field(5.0, ge=0.5, le=300, description="seconds a client has to send a request's"
+                                  " line and headers, from its connection (or its first byte on a kept-alive"
+                                  " one); past it the connection is closed (app/http_deadlines.py)")
+    read_timeout: float = Field(10.0, ge=0.5, le=600, description="longest pause in a request body being"
+                                " read [s]; past it the connection is closed")
 
 
     def worker_count(self) -> int:

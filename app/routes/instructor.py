@@ -26,6 +26,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
 from app.dependencies import get_progress
+from app.names import mixed_scripts, name_key
 from app.security import Backoff, client_address, login_valid, new_login, public_id, retry_after_header
 from maglev.texts import Texts
 
@@ -369,17 +370,23 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
     shown in a column of their own; ``current``: the worksheet's version (answers on another are marked ⟲)."""
     wid = html.escape(w["worksheet"])
     total = sum(pts for _, _, pts in questions)
-    # two students may pick the same name: each shows a short id, and a shared name is flagged
+    # two students may pick the same name: each shows a short id, and a shared name is flagged. "The same"
+    # also when it only looks the same (case, spaces, invisible characters, a Cyrillic "а": app/names.py);
+    # <bdi> keeps a name stored before bidi controls were refused from turning the id after it around
     seen: dict[str, int] = {}
     for st in w["students"]:
-        seen[st["name"].casefold()] = seen.get(st["name"].casefold(), 0) + 1
+        seen[name_key(st["name"])] = seen.get(name_key(st["name"]), 0) + 1
 
     def who(st) -> str:
-        dup = seen[st["name"].casefold()] > 1
+        dup = seen[name_key(st["name"])] > 1
         flag = (" <span class='dup' title='mesmo nome de outro aluno / same name as another student'>⚠ nome"
                 " repetido / same name</span>") if dup else ""
-        return (f"{html.escape(st['name'])} <small class='sid'>#{html.escape(public_id(st['student_id'])[:6])}</small>"
-                f"{flag}")
+        if mixed_scripts(st["name"]):
+            flag += (" <span class='dup mixed' title='letras de alfabetos diferentes numa palavra (ex.: um а"
+                     " cirílico) / letters of different alphabets in one word (e.g. a Cyrillic а)'>⚠ letras"
+                     " misturadas / mixed alphabets</span>")
+        return (f"<bdi>{html.escape(st['name'])}</bdi> <small class='sid'>#{html.escape(public_id(st['student_id'])[:6])}"
+                f"</small>{flag}")
 
     head = "".join(f"<th title='{html.escape(s)}/{html.escape(q)} ({_n(pts)} pt)'><code>{html.escape(s)}/"
                    f"{html.escape(q)}</code></th>" for s, q, pts in questions)
@@ -567,7 +574,7 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
         return _page(head + f"<p class='error'>{html.escape(str(exc))}</p>", 503)
     lang = _ilang(request)
     prompt = html.escape(q.prompt.get(lang))
-    info = (f"<p><strong>{t['student']}:</strong> {html.escape(name)} <small class='sid'>#{html.escape(public_id(student)[:6])}"
+    info = (f"<p><strong>{t['student']}:</strong> <bdi>{html.escape(name)}</bdi> <small class='sid'>#{html.escape(public_id(student)[:6])}"
             f"</small> · <strong>{t['question']}:</strong> <code>{html.escape(worksheet)} {html.escape(step)}/"
             f"{html.escape(question)}</code> ({_n(q.points, lang)} pt)</p><blockquote class='prompt'>{prompt}</blockquote>")
     if not mine:

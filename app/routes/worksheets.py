@@ -31,6 +31,7 @@ from app.dependencies import get_app_settings, get_progress
 from app.labs import get_worksheet, labs_folder, library  # noqa: F401 - the names this module's users import
 from app.live.manager import SID_RE, new_session_id
 from app.live.session import CONCEAL_KEY, OPEN_KEY
+from app.names import clean_name
 from app.progress import UNAVAILABLE_RESPONSE
 from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie
 from app.worksheet_render import render_plain, render_reproduction, render_text
@@ -352,7 +353,8 @@ def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None 
 {_values_html(ws, values or {}, lang)}
 <div id="student" class="student">
 <form id="name-form" hidden><label>{t['name_q']} <input id="student-name" name="name" maxlength="80" required
- autocomplete="name"></label> <button type="submit">{t['name_save']}</button></form>
+ autocomplete="name"></label> <button type="submit">{t['name_save']}</button>
+<p id="name-error" class="feedback invalid" role="alert" hidden></p></form>
 <p id="name-show" hidden>{t['hello']} <strong id="name-value"></strong> <button type="button" id="name-change"
  class="link">{t['change']}</button></p></div></header>
 <section class="intro"><div class="md">{render_text(j['intro'])}</div></section>
@@ -473,16 +475,10 @@ def step_settings(settings, cookie: str | None, preset: str, student: str | None
 # ---------------------------------------------------------------------------------------------
 # API
 # ---------------------------------------------------------------------------------------------
-def _printable_name(v: str) -> str:
-    """A name is shown on the instructor's page and in the grades' CSV: no NUL nor other control character."""
-    if any(ord(c) < 32 or 0x7f <= ord(c) < 0xa0 or c in "\u2028\u2029" for c in v):
-        raise ValueError("o nome não pode ter caracteres de controle (como NUL ou quebra de linha) / "
-                         "a name cannot contain control characters (such as NUL or a line break)")
-    return v
-
-
+# A name is shown on the instructor's page and in the grades' CSV: no control or bidi character, and one
+# spelling of it stored (NFKC, no invisible characters, single spaces), so look-alikes compare equal (app/names.py)
 Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=80),
-                 AfterValidator(_printable_name)]
+                 AfterValidator(clean_name)]
 
 
 class AnswerIn(BaseModel):

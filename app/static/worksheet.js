@@ -15,6 +15,7 @@
   const input = document.getElementById("student-name");
   const show = document.getElementById("name-show");
   const value = document.getElementById("name-value");
+  const nameError = document.getElementById("name-error");
   function name() { return localStorage.getItem(NAME_KEY) || ""; }
   function showName() {
     const n = name();
@@ -29,7 +30,15 @@
     if (!n) return;
     const r = await fetch("/api/student", {method: "POST", headers: {"Content-Type": "application/json"},
                                            body: JSON.stringify({name: n}), credentials: "same-origin"});
-    if (r.ok) { localStorage.setItem(NAME_KEY, n); showName(); }
+    const data = await r.json().catch(() => ({}));
+    nameError.hidden = r.ok;
+    // the spelling the server stored (spaces and invisible characters cleaned): the one sent with answers
+    if (r.ok) { localStorage.setItem(NAME_KEY, data.name || n); showName(); return; }
+    // refused (a control or direction character): the server's reason; what was typed stays to be fixed
+    const d = data.detail;
+    nameError.textContent = Array.isArray(d) ? d.map((x) => String(x.msg || "").replace(/^.*?Value error, /, "")).join("; ")
+                                             : (d || r.statusText);
+    input.focus();
   });
   document.getElementById("name-change").addEventListener("click", () => {
     input.value = name(); form.hidden = false; show.hidden = true; input.focus();

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-from maglev.labs.core import load_worksheet
+from maglev.labs.core import duplicate_id_problem, load_worksheet
 from maglev.labs.schema import ID_RE, LabError
 
 
@@ -43,8 +43,8 @@ def check_worksheets(path: str | Path, reproduce: bool = True, counts: dict | No
             counts[str(f)] = len(ws.questions)
         if notes is not None:
             notes[str(f)] = ws.unmarked()
-        if ws.id in ids:
-            probs.append(f"{ws.parsed.where(('id',))}: id '{ws.id}' is also the id of {ids[ws.id]}")
+        if ws.id in ids:  # the service serves the first by file name (LabLibrary._shadow): both named
+            probs.append(duplicate_id_problem(ws, ids[ws.id]))
         ids.setdefault(ws.id, str(f))
         if reproduce:
             for si, s in enumerate(ws.header.steps):

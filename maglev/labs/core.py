@@ -1019,6 +1019,17 @@ def folder_signature(directory: str | Path) -> str:
     return h.hexdigest()[:16]
 
 
+def duplicate_id_problem(ws: Worksheet, first: str | Path) -> str:
+    """The line of a worksheet whose ``id`` the file ``first`` (earlier by file name) already has."""
+    from maglev.labs.messages import is_portuguese, say
+
+    return f"{ws.parsed.where(('id',))}: " + say(
+        f"id '{ws.id}' is also the id of {first}: the service serves only that one (the first by file name)"
+        f" and not this file; give this one an id of its own",
+        f"o id '{ws.id}' já é o de {first}: o serviço serve só aquele (o primeiro pela ordem dos nomes) e não"
+        f" este arquivo; dê a este um id próprio", is_portuguese(ws.parsed.header))
+
+
 class LabLibrary:
     """The worksheets of one folder for a service: ``refresh()`` reloads only the files that changed.
 
@@ -1026,7 +1037,8 @@ class LabLibrary:
     >>> ws = lib.get("pabst-1-open-loop"); ws.check("unstable", "time", "0.12", lang="en")
 
     A file that fails to load keeps its error in ``errors`` (file name -> problems) and its previous
-    good version, if any, stays served until it is fixed.
+    good version, if any, stays served until it is fixed. Two files with one ``id``: the first by file
+    name is served, each later one is not and its ``errors`` name both files (:meth:`_shadow`).
     """
 
     def __init__(self, directory: str | Path, compute: bool = True):
@@ -1034,7 +1046,10 @@ class LabLibrary:
         self.compute = compute
         self._files: dict[str, tuple[tuple, Worksheet]] = {}  # file name -> (stat key, worksheet)
         self._signature: str | None = None
-        self.errors: dict[str, list[str]] = {}
+        self.errors: dict[str, list[str]] = {}  # rebuilt by refresh: its files' problems and the shadowed ids
+        self._problems: dict[str, list[str]] = {}  # file name -> problems of its last load
+        self._shadowed: dict[str, str] = {}  # file name -> the file of the same id that is served instead
+        self._warned_ids: dict[str, str] = {}
         self._warned: dict[str, tuple] = {}  # file name -> the stat key whose problems were logged
         self._lock = threading.RLock()
 
@@ -1050,7 +1065,7 @@ class LabLibrary:
     def served(self, name: str) -> bool:
         """Is a version of the file ``name`` served (its last good one, when it now fails)?"""
         with self._lock:
-            return name in self._files
+            return name in self._files and name not in self._shadowed
 
     def changed(self) -> bool:
         """True when the folder's signature differs from the last refresh."""
@@ -1073,34 +1088,59 @@ class LabLibrary:
                 try:
                     ws = load_worksheet(p, compute=self.compute)
                 except LabError as exc:
-                    self.errors[p.name] = exc.problems
+                    self._problems[p.name] = exc.problems
                     self._warn(p, key, exc.problems, old is not None)
                     continue
-                self.errors.pop(p.name, None)
+                self._problems.pop(p.name, None)
                 if ws.problems:
-                    self.errors[p.name] = list(ws.problems)
+                    self._problems[p.name] = list(ws.problems)
                     self._warn(p, key, ws.problems, False)
                 self._files[p.name] = (key, ws)
                 reloaded.append(p.name)
             for name in list(self._files):
                 if name not in seen:
                     del self._files[name]
-            for name in list(self.errors):
+            for name in list(self._problems):
                 if name not in seen:
-                    del self.errors[name]
+                    del self._problems[name]
+            self._shadow()
             self._signature = sig
             return reloaded
+
+    def _shadow(self) -> None:
+        """Two files with one id: serve the first by file name, list each later one in ``errors`` naming it.
+
+        Answers are stored by worksheet id, so two worksheets served under one id would mix their
+        students' answers and grades; serving neither would take a worksheet away from a class for the
+        mistake of a copy (``cp a.md a-v2.md``, the id left as it was). The file-name order is the same in
+        every process and replica, and ``labs check`` reports the same pair."""
+        first: dict[str, str] = {}
+        shadowed: dict[str, str] = {}
+        errors = {name: list(probs) for name, probs in self._problems.items()}
+        for name, (_, ws) in sorted(self._files.items()):
+            if ws.id not in first:
+                first[ws.id] = name
+                continue
+            shadowed[name] = first[ws.id]
+            line = duplicate_id_problem(ws, first[ws.id])
+            if self._warned_ids.get(name) != first[ws.id]:  # logged once per pair, like _warn
+                self._warned_ids[name] = first[ws.id]
+                logging.getLogger("maglev.labs").warning("worksheet %s is not served: %s", self.directory / name, line)
+            errors.setdefault(name, []).append(line)
+        self._shadowed = shadowed
+        self._warned_ids = {n: f for n, f in self._warned_ids.items() if n in shadowed}
+        self.errors = errors
 
     def list(self) -> list[Worksheet]:
         """The loaded worksheets, in file-name order (refreshes first if the folder changed)."""
         self.refresh()
         with self._lock:
-            return [ws for _, (_, ws) in sorted(self._files.items())]
+            return [ws for name, (_, ws) in sorted(self._files.items()) if name not in self._shadowed]
 
     def get(self, worksheet_id: str) -> Worksheet:
         self.refresh()
         with self._lock:
-            for _, ws in self._files.values():
-                if ws.id == worksheet_id:
+            for name, (_, ws) in self._files.items():
+                if ws.id == worksheet_id and name not in self._shadowed:
                     return ws
         raise KeyError(f"no worksheet '{worksheet_id}' in {self.directory}")
