@@ -150,6 +150,7 @@ class ComputeQueue:
         self._slot_ready = threading.Semaphore(self.slots)
         self._durations: list[float] = []
         self.losses: list[tuple[float, str]] = []  #: (monotonic time, "died" | "time") of each lost process
+        self._closed = False
 
     def _new_pool(self) -> ProcessPoolExecutor:
         from app.live.lifeline import sigint_blocked
@@ -189,13 +190,30 @@ class ComputeQueue:
         with self._lock:
             self.losses = (self.losses + [(time.monotonic(), why)])[-20:]
 
-    def _take(self) -> _Slot:
-        self._slot_ready.acquire()
-        with self._lock:
-            slot = self._free.pop()
-        if slot.dead():  # its process died while idle: a new one, and the loss noted
-            self._lose(slot, "died")
-        return slot
+    def _take(self, module: str) -> _Slot:
+        """A free slot, one whose process is up first: a job never waits for a process to start while another
+        is ready (a lost slot's new process starts in the background: :meth:`_restart`)."""
+        while True:
+            self._slot_ready.acquire()
+            with self._lock:
+                up = [i for i, s in enumerate(self._free) if s.pool is not None and not s.dead()]
+                slot = self._free.pop(up[-1] if up else -1)
+            if not slot.dead():
+                return slot
+            self._lose(slot, "died")  # its process died while idle: the loss noted, a new one started off this job
+            self._restart(slot, module)
+
+    def _restart(self, slot: _Slot, module: str) -> None:
+        """Start a lost slot's new process in a thread of its own; the slot is free again once it is up."""
+        def run() -> None:
+            try:
+                if not self._closed:
+                    slot.executor(module)
+            except Exception:  # it could not start: the next job that takes the slot tries again
+                pass
+            finally:
+                self._give(slot)
+        threading.Thread(target=run, name="maglev-compute-restart", daemon=True).start()
 
     def _give(self, slot: _Slot) -> None:
         with self._lock:
@@ -217,7 +235,8 @@ class ComputeQueue:
         try:
             if not self.processes:
                 return fn(*args)
-            slot = self._take()
+            slot = self._take(fn.__module__)
+            lost = None
             try:
                 try:
                     pool = slot.executor(fn.__module__)
@@ -228,13 +247,17 @@ class ComputeQueue:
                 try:
                     return fut.result(timeout=limit)
                 except FutureTimeout:
-                    self._lose(slot, "time")
+                    lost = "time"
                     raise Lost("time", limit) from None
                 except BrokenProcessPool:
-                    self._lose(slot, "died")
+                    lost = "died"
                     raise Lost("died") from None
             finally:
-                self._give(slot)
+                if lost:  # its process killed (or dead): a new one starts in the background, not in the next job
+                    self._lose(slot, lost)
+                    self._restart(slot, fn.__module__)
+                else:
+                    self._give(slot)
         finally:
             self._release(t0, owner)
 
@@ -249,6 +272,7 @@ class ComputeQueue:
         return out
 
     def shutdown(self) -> None:
+        self._closed = True
         with self._lock:
             slots = list(self._all)
         for slot in slots:
