@@ -91,7 +91,9 @@ def test_a_slow_client_gets_fewer_frames_never_a_backlog_and_a_prompt_one_keeps_
 
 
 def test_a_client_that_never_acknowledges_is_not_held(server):
-    """Scripts and the health probe speak no flow control: they get every frame, as before."""
+    """Scripts on this machine (the load benchmarks' probes) speak no flow control: they get every frame, as
+    before (one from another machine is held once it has acknowledged nothing for NO_ACK_GRACE seconds:
+    tests/test_security_seats.py)."""
     sid, headers = issued_lab(server.base)
     probe = ProbeClient(server.ws(f"/lab/pabst-pid/{sid}"), headers=headers)
     asyncio.run(probe.run(4.0))

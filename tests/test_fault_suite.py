@@ -13,8 +13,9 @@ control law, graded in the compute processes), each acknowledged (2xx) answer no
   starts in the background while the other process serves: before, the next job to take the lost slot
   started it, 4-22 s here);
 * the **design processes** (every worker's): the labs keep streaming; once the students move their sliders
-  again each gets a design and /healthz says degraded. Strict xfails (findings): /healthz already says so while
-  nobody asks for a design, and a move's design comes at once rather than after the new process's start;
+  again each gets a design at once (made in the worker until the new process is up: before, every design
+  of the worker waited 4-25 s for it), and /healthz says degraded within a second even while nobody asks
+  for a design (before: only once a design failed);
 * the **public process**: it is down (no /healthz), its children end with it, a restarted one on the same
   port and database serves every student with their old cookies (the same lab ids, the same student ids).
 
@@ -742,11 +743,6 @@ def test_a_killed_design_process(cls):
     assert not set(victims) & set(p for g in Tree.of(c.svc.proc.pid).design.values() for p in g)
 
 
-@pytest.mark.xfail(strict=True, reason="finding (issue 23, fault suite): the design process is replaced only inside "
-                   "the next design (LabManager.designer catches BrokenProcessPool, starts a new process and waits for "
-                   "it with that design: 15-25 s niced beside a class), and every design of that worker waits "
-                   "meanwhile; proposed fix in app/live/manager.py: replace it in the background and design inline "
-                   "until it is up")
 def test_after_a_design_kill_a_slider_move_gets_its_design_at_once(cls):
     got = RESULTS.get("design")
     if not got or len(got["design_after_move_s"]) < 6:
@@ -755,11 +751,6 @@ def test_after_a_design_kill_a_slider_move_gets_its_design_at_once(cls):
         f"seconds from each student's slider move to its design (steady: well under 1 s): {got}")
 
 
-@pytest.mark.xfail(strict=True, reason="finding (issue 23, fault suite): a design process killed while nobody asks "
-                   "for a design is not seen: LabManager.problems() reports a loss only once designer() got "
-                   "BrokenProcessPool, so /healthz says ok while it lies dead (a worker whose students never move a "
-                   "slider keeps a dead one for good); proposed fix in app/live/manager.py: the design scheduler "
-                   "(awake every second) notices a broken design executor, notes the loss and replaces it")
 def test_a_dead_design_process_is_reported_before_the_next_design(cls):
     got = RESULTS.get("design (idle)")
     if got is None:

@@ -144,6 +144,10 @@ _T = Texts({
                      "Step response"),
     "full": ("O laboratório está cheio ({n} sessões). Tente mais tarde.",
              "The lab is full ({n} sessions). Try again later."),
+    "reclaimed": ("Este laboratório foi fechado: ninguém o via enquanto o serviço estava cheio, e o lugar foi"
+                  " dado a outro estudante. Recarregue a página para abrir um novo.",
+                  "This lab was closed: nobody was looking at it while the service was full, and its place went"
+                  " to another student. Reload the page to open a new one."),
     "full_browser": ("Este navegador já tem {n} laboratórios abertos. Feche uma aba e recarregue esta página.",
                      "This browser has {n} labs open already. Close a tab and reload this page."),
     "full_address": ("Este endereço já tem {n} laboratórios abertos. Feche uma aba e recarregue esta página.",

@@ -65,10 +65,19 @@ def parse_lab_path(path: str | None) -> tuple[str, str, str] | None:
 PREPARED_TTL = 60.0  # seconds a prepared session waits for its websocket (the relay connects at once)
 
 
+#: [bytes] kernel send buffer of viser's socket to the relay (loopback), locked: autotuned it grew to ~4 MB,
+#: seconds of frames parked for a browser that had stopped reading before viser saw its queue stand still
+#: (issue 23, row 7). 128 kB is ~0,5 s of one session's frames and no limit to a reading one on loopback.
+VISER_SEND_BUFFER = 128 * 1024
+
+
 class LabManager:
-    def __init__(self, settings, engine):
+    def __init__(self, settings, engine, capacity: int | None = None):
         self.settings = settings
         self.engine = engine
+        #: the service's sessions at most (settings.max_sessions of the service, which a worker's settings
+        #: split between the workers): what the refusal "the lab is full (N sessions)" names
+        self.capacity = int(capacity or settings.max_sessions)
         self.sessions: dict[str, LabSession] = {}
         self.views: dict[int, LabView] = {}
         self._lock = threading.RLock()
@@ -97,6 +106,7 @@ class LabManager:
         self.unsafe_events = 0  # clients left with viser's own message event (make_message_event_thread_safe)
         self.design_losses: list[float] = []  # monotonic times the design process was found dead (and replaced)
         self._left_early: dict[int, float] = {}  # viser client id -> time it disconnected before its view existed
+        self._retiring: list[LabView] = []  # views of sessions just dropped, told so by _finish_drops
         self.dropped = 0  # sessions dropped since the start (expired or reclaimed)
         self._collected_at_drops = 0
         self._last_full_collect = 0.0
@@ -183,7 +193,16 @@ class LabManager:
     # -- the interface the routes use (also served by app.live.workers.LabRouter) ---------------
     def session_state(self, sid: str) -> dict | None:
         ses = self.sessions.get(sid)
-        return ses.state() if ses is not None else None
+        if ses is None:
+            return None
+        out = ses.state()
+        now = time.monotonic()
+        views = list(ses.viewers)
+        # how its viewers read it (issue 23, row 7): drawing = acknowledged a frame lately; unread = reads nothing
+        out["viewers_drawing"] = sum(1 for v in views if v.drawing(now))
+        out["viewers_unread"] = sum(1 for v in views if v.unread is not None)
+        out["stepped"] = bool(views) and any(v.unread is None for v in views)
+        return out
 
     def session_export(self, sid: str, fmt: str, seconds: float | None) -> tuple[str, bytes] | None:
         ses = self.sessions.get(sid)
@@ -262,45 +281,119 @@ class LabManager:
                       addr: str = "") -> LabSession | str:
         """The session ``sid`` (a reload finds it), or a new one; a string says why not ("full", "browser",
         "address": the i18n key of the refusal shown to the student)."""
-        with self._lock:
-            ses = self.sessions.get(sid)
-            if ses is not None:
-                ses.touch(used=False)  # a reload or a second tab: someone is there (undoes an idle pause)
-                return ses
-            self._expire(time.monotonic())
-            s = self.settings
-            if client and not self._make_room(lambda x: x.client == client, s.sessions_per_browser):
-                return "browser"
-            if addr and s.sessions_per_address and not self._make_room(lambda x: x.addr == addr,
-                                                                       s.sessions_per_address):
-                return "address"
-            if not self._make_room(lambda x: True, s.max_sessions):
-                return "full"
-            ses = LabSession(sid, preset, self.engine, self.settings, lang=lang, overrides=overrides,
-                             client=client or "", addr=addr or "")
-            self.sessions[sid] = ses
+        try:
+            with self._lock:
+                ses = self.sessions.get(sid)
+                if ses is not None:
+                    ses.touch(used=False)  # a reload or a second tab: someone is there (undoes an idle pause)
+                    return ses
+                self._expire(time.monotonic())
+                s = self.settings
+                if client and not self._make_room(lambda x: x.client == client, s.sessions_per_browser):
+                    return "browser"
+                if addr and s.sessions_per_address and not self._make_room(lambda x: x.addr == addr,
+                                                                           s.sessions_per_address):
+                    return "address"
+                if not self._make_room(lambda x: True, s.max_sessions, fair_to=addr or ""):
+                    return "full"
+                ses = LabSession(sid, preset, self.engine, self.settings, lang=lang, overrides=overrides,
+                                 client=client or "", addr=addr or "")
+                self.sessions[sid] = ses
+        finally:
+            self._finish_drops()  # the tabs of sessions dropped to make room (outside the lock)
         self.design_soon(ses, delay=0.0)  # the view opens now; its design panel fills in when ready
         return ses
 
-    def _make_room(self, mine, cap: int) -> bool:
-        """Room for one more session among those ``mine`` selects (lock held): when they are ``cap`` already,
-        drop theirs without a browser, never used first, then the longest unseen. False: all are watched.
+    @staticmethod
+    def _unwatched_since(x: LabSession) -> float | None:
+        """Since when nobody reads session ``x``: it has no viewer (since it left), or every viewer of it
+        reads nothing (since the last of them stopped); None: someone reads it."""
+        views = list(x.viewers)
+        if not views:
+            return x.last_seen
+        since = [v.unread for v in views]
+        return None if None in since else max(x.last_seen, max(since))
 
-        A slot without a viewer is reclaimed before a student is refused (issue 12, row 1): 70 sessions
-        opened and closed in 3 s used to keep a class of 60 out for an hour."""
+    @staticmethod
+    def _idle_since(x: LabSession, now: float) -> float | None:
+        """Since when session ``x`` is idle for the fair share (:meth:`_make_room`): none of its viewers has
+        drawn a frame for ACK_STALE s (a hidden tab, a client that draws nothing), or it was paused for
+        no input (``idle_pause``); None: a student is looking at it."""
+        views = list(x.viewers)
+        out = []
+        if views and not any(v.drawing(now) for v in views):
+            out.append(max(v.drawn_at() for v in views))
+        if x.idle_paused:
+            out.append(x.last_input)
+        return min(out) if out else None
+
+    def _make_room(self, mine, cap: int, fair_to: str | None = None) -> bool:
+        """Room for one more session among those ``mine`` selects (lock held): when they are ``cap`` already,
+        drop theirs nobody reads, never used first, then the longest unread. False: all are read.
+
+        Nobody reads a session without a browser (a slot is reclaimed before a student is refused: issue
+        12, row 1, 70 sessions opened and closed in 3 s used to keep a class of 60 out for an hour) or one
+        whose every viewer reads nothing (LabView.check_reading; issue 23, row 7: 60 websockets that said
+        hello and never read held every seat).
+
+        ``fair_to`` (the whole service's cap; the new session's address): then, when all are still read,
+        the fair share. The address with the most sessions gives its longest idle one (:meth:`_idle_since`),
+        if it is the new session's own address or has at least two more sessions than it: one address
+        cannot keep a class out, and a class behind one NAT address is served while there is room (this
+        applies only when the service is full; ``sessions_per_address`` is the hard cap)."""
         group = [x for x in self.sessions.values() if mine(x)]
-        spare = sorted((x for x in group if not x.viewers), key=lambda x: (x.used, x.last_seen))
+        spare = sorted((x.used, since, x.sid) for x in group if (since := self._unwatched_since(x)) is not None)
         while len(group) >= cap and spare:
-            x = spare.pop(0)
+            sid = spare.pop(0)[2]
+            x = self.sessions[sid]
             group.remove(x)
-            self._drop(x.sid)
-            log.info("session %s reclaimed for a new one (no browser for %.0f s)", x.sid, time.monotonic() - x.last_seen)
-        return len(group) < cap
+            log.info("session %s reclaimed for a new one (nobody read it for %.0f s)", sid,
+                     time.monotonic() - (self._unwatched_since(x) or time.monotonic()))
+            self._drop(sid)
+        if len(group) < cap:
+            return True
+        if fair_to is None:
+            return False
+        now = time.monotonic()
+        counts: dict[str, int] = {}
+        for x in group:
+            counts[x.addr] = counts.get(x.addr, 0) + 1
+        mine_n = counts.get(fair_to, 0)
+        for addr, n in sorted(counts.items(), key=lambda kv: -kv[1]):
+            if addr != fair_to and n < mine_n + 2:
+                continue
+            idle = sorted((since, x.sid) for x in group
+                          if x.addr == addr and (since := self._idle_since(x, now)) is not None)
+            if idle:
+                sid = idle[0][1]
+                log.info("session %s reclaimed for a new one from %s (fair share: its address has %d of %d; idle "
+                         "for %.0f s)", sid, fair_to or "?", n, cap, now - idle[0][0])
+                self._drop(sid)
+                return True
+        return False
 
     def _drop(self, sid: str) -> None:
-        if self.sessions.pop(sid, None) is not None:
+        ses = self.sessions.pop(sid, None)
+        if ses is not None:
             self.dropped += 1
+            for v in list(ses.viewers):  # taken back while a tab still shows it
+                self.views.pop(v.client.client_id, None)
+                ses.detach(v)
+                v.closed = True  # no frame more; the tab is told once the lock is released (_finish_drops)
+                self._retiring.append(v)
         self._design_pending.pop(sid, None)  # a design still waiting for it is of no use
+
+    def _finish_drops(self) -> None:
+        """Tell the tabs of the sessions just dropped (called without the lock: a view's lock is taken
+        while it holds the manager's, in push_frame): a tab that reads says so and offers a reload; the
+        connection to one that reads nothing is closed (it would read nothing of a notice)."""
+        with self._lock:
+            views, self._retiring = self._retiring, []
+        for v in views:
+            if v.unread is not None:
+                viser_compat.close_client(self.server, v.client)
+            else:
+                v.retire(t("reclaimed", v.lang))
 
     #: [s] least time between two full collections made for dropped sessions
     FULL_COLLECT_PERIOD = 30.0
@@ -334,7 +427,8 @@ class LabManager:
         """
         ttl, unused = self.settings.session_ttl, self.settings.unused_session_ttl
         for sid, ses in list(self.sessions.items()):
-            if not ses.viewers and now - ses.last_seen > (ttl if ses.used else min(ttl, unused)):
+            since = self._unwatched_since(ses)  # no browser, or none of its viewers reads (then it is dropped too)
+            if since is not None and now - since > (ttl if ses.used else min(ttl, unused)):
                 self._drop(sid)
 
     def _pause_idle(self) -> None:
@@ -393,12 +487,13 @@ class LabManager:
             return
         if isinstance(ses, str):
             client.gui.configure_theme(show_share_button=False, show_logo=False)
-            n = {"full": self.settings.max_sessions, "browser": self.settings.sessions_per_browser,
+            n = {"full": self.capacity, "browser": self.settings.sessions_per_browser,
                  "address": self.settings.sessions_per_address}[ses]
             client.gui.add_markdown(t(ses if ses == "full" else f"full_{ses}", lang, n=n))
             return
         if meta.get("restarted") and not known:  # its worker died: this is a new session, and it says so
             ses.restarted = time.monotonic()
+        viser_compat.limit_send_buffer(self.server, client, VISER_SEND_BUFFER)
         view = LabView(client, ses, self)
         with self._lock:
             if self._left_early.pop(client.client_id, None) is not None:
@@ -438,23 +533,50 @@ class LabManager:
         return proc
 
     def designer(self, cfg) -> dict:
-        if self._design_proc is None:
-            from app.live.session import run_design
-
-            return run_design(self.engine, cfg)
         proc = self._design_proc
-        try:
-            return proc.submit(design_of_dict, cfg.model_dump(mode="json")).result(timeout=60)
-        except BrokenProcessPool:
-            # the design process died (killed, out of memory): a new one, and this design again in it
+        if proc is not None:
+            try:
+                return proc.submit(design_of_dict, cfg.model_dump(mode="json")).result(timeout=60)
+            except BrokenProcessPool:  # the design process died (killed, out of memory): replaced off this design
+                self._replace_design_process(proc)
+        from app.live.session import run_design
+
+        # no design process (none configured, or its replacement still starting): this design here, at once
+        return run_design(self.engine, cfg)
+
+    @staticmethod
+    def _design_dead(proc: ProcessPoolExecutor | None) -> bool:
+        """The design executor's process died (its executor marks itself broken when it sees that)."""
+        if proc is None:
+            return False
+        procs = getattr(proc, "_processes", None) or {}
+        return bool(getattr(proc, "_broken", False)) or any(not p.is_alive() for p in list(procs.values()))
+
+    def _replace_design_process(self, proc: ProcessPoolExecutor) -> None:
+        """The design process ``proc`` died: note the loss (/healthz) and start a new one in a thread; designs
+        are made in this process until it is up (a start is seconds of imports and a warm-up design)."""
+        with self._lock:
+            if self._design_proc is not proc:
+                return  # replaced already
+            self._design_proc = None
+            self.design_losses.append(time.monotonic())
+        log.warning("live lab: the design process died; a new one is started")
+        proc.shutdown(wait=False, cancel_futures=True)
+
+        def start() -> None:
+            new = self._new_design_process()
+            try:
+                new.submit(int, 0).result(timeout=180)  # after the warm-up the new process runs first
+            except Exception:
+                log.exception("live lab: the new design process did not start; designs stay in this process")
+                new.shutdown(wait=False, cancel_futures=True)
+                return
             with self._lock:
-                if self._design_proc is proc:
-                    self.design_losses.append(time.monotonic())
-                    log.warning("live lab: the design process died; a new one is started")
-                    proc.shutdown(wait=False, cancel_futures=True)
-                    self._design_proc = self._new_design_process()
-                proc = self._design_proc
-            return proc.submit(design_of_dict, cfg.model_dump(mode="json")).result(timeout=120)
+                if not self._stop.is_set():
+                    self._design_proc, new = new, None
+            if new is not None:  # stopped meanwhile
+                new.shutdown(wait=False, cancel_futures=True)
+        threading.Thread(target=start, name="maglev-design-restart", daemon=True).start()
 
     def design_soon(self, ses: LabSession, delay: float = 0.2) -> None:
         """A design of ``ses`` after ``delay`` s without another request, and at most ``design_max_wait`` s
@@ -476,6 +598,9 @@ class LabManager:
     def _design_scheduler(self) -> None:
         max_wait = self.settings.design_max_wait
         while not self._stop.is_set():
+            proc = self._design_proc  # a design process that died while nobody asked for a design: seen within 1 s
+            if self._design_dead(proc):
+                self._replace_design_process(proc)
             with self._design_cv:
                 now = time.monotonic()
                 due, nxt = [], None
@@ -561,7 +686,10 @@ class LabManager:
         while not self._stop.is_set():
             now = time.monotonic()
             with self._lock:
-                active = [s for s in self.sessions.values() if s.viewers]
+                watched = [s for s in self.sessions.values() if s.viewers]
+            # a session is stepped while one of its viewers reads it (LabView.check_reading: every viewer is
+            # asked, each pass; a viewer that reads nothing is paused, and resumes when its socket drains)
+            active = [s for s in watched if [v for v in list(s.viewers) if v.check_reading(now)]]
             if active:
                 k = self.settings.step_workers
                 futs = [self._pool.submit(self._tick_group, active[i::k], now) for i in range(min(k, len(active)))]
@@ -571,6 +699,7 @@ class LabManager:
                 last_gc = now
                 with self._lock:
                     self._expire(now)
+                self._finish_drops()
                 self._pause_idle()
                 self._collect_dropped(now)
             next_t += period

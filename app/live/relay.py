@@ -7,9 +7,10 @@ reason, so the browser sees a clean close (not 1006, which makes viser's client 
 from __future__ import annotations
 
 import asyncio
-import time
 import contextlib
 import logging
+import socket
+import time
 
 import websockets
 from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
@@ -19,6 +20,23 @@ log = logging.getLogger("maglev.relay")
 
 # codes a close frame may not carry (RFC 6455 7.4.1): send 1000 / 1011 instead
 _RESERVED = {1005: 1000, 1006: 1011, 1015: 1011}
+
+
+#: What the relay holds of viser's frames for one browser that does not take them (issue 23, row 7): the frames
+#: websockets queues as received, and the kernel receive buffer of the loopback socket from viser (locked: it
+#: autotuned to megabytes: a client that stopped reading had its frames sent for 16 s more after the relay's
+#: send to it blocked, measured). Now viser's sender for it stops about when its own socket is full, and the
+#: lab pauses that viewer (app/live/view.py, UNREAD_AFTER). On loopback the small buffer costs a reading
+#: browser nothing (one session's frames are ~230 kB/s).
+UPSTREAM_QUEUE = 4  # frames
+UPSTREAM_RCVBUF = 128 * 1024  # [bytes]
+
+
+def _small_receive_buffer(upstream) -> None:
+    sock = getattr(getattr(upstream, "transport", None), "get_extra_info", lambda _k: None)("socket")
+    if sock is not None:
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UPSTREAM_RCVBUF)
 
 
 def _sendable(code: int | None) -> int:
@@ -70,11 +88,12 @@ async def relay(ws: WebSocket, upstream_url: str, *, max_size: int = 50 * 1024 *
         return
     try:
         upstream = await connect(upstream_url, subprotocols=[proto], max_size=max_size, compression=None,
-                                 open_timeout=10, ping_interval=None, close_timeout=2)
+                                 open_timeout=10, ping_interval=None, close_timeout=2, max_queue=UPSTREAM_QUEUE)
     except (OSError, websockets.InvalidHandshake, asyncio.TimeoutError) as exc:
         log.warning("relay: viser unreachable at %s: %s", upstream_url, exc)
         await ws.close(code=1011, reason="live view unavailable")
         return
+    _small_receive_buffer(upstream)
     await ws.accept(subprotocol=upstream.subprotocol or proto)
 
     limit = RateLimit(max_rate)

@@ -21,8 +21,8 @@ import viser
 from app.live.geometry import layout_for, torus
 from app.live.i18n import LANGS, name_of, t
 from app.live.zplane import format_pole as _pole, largest_z as _largest_z, zplane_svg
-from app.live.viser_compat import (FRAME_ACK_LABEL, FrameBatch, is_removed, set_gui_value, set_markdown, set_position,
-                                   set_uplot_data)
+from app.live.viser_compat import (FRAME_ACK_LABEL, FrameBatch, is_removed, send_progress, set_gui_value, set_markdown,
+                                   set_position, set_uplot_data)
 from app.live.session import TIME_SCALES, LabSession
 from maglev.controls import DESIGNED_GAINS, GROUPS, Control, controls_for, format_number, parse_numbers
 from maglev.law import example as example_law
@@ -56,9 +56,27 @@ MIN_SPAN = {"x": 0.5, "i": 0.05, "u": 0.5}
 # slow browser gets fewer frames (the newest state each), never a backlog. 8 frames at 36 frames/s are
 # 0,22 s: a page acknowledging every 100 ms over a LAN keeps the full rate. A browser that stops
 # acknowledging gets one frame every ACK_PROBE seconds (a lost stamp or acknowledgement cannot stop
-# its frames for good). Clients that never acknowledge (the health probe, scripts) are not held.
+# its frames for good).
 FRAME_WINDOW = 8
 ACK_PROBE = 2.0  # [s]
+# A viewer from another machine that has acknowledged no frame NO_ACK_GRACE seconds after it connected is
+# held the same way: the lab page acknowledges within ~0,1 s of drawing (a page opened in a background tab
+# only once shown, and then it gets every frame again). Without this, a client that said hello and never
+# read got every frame until the sockets' buffers between it and viser were full, 6-10 MB at ~230 kB/s
+# per session: 30-45 s of frames for nothing (measured on loopback, issue 23 row 7), and the frames
+# other students waited for meanwhile (a victim fell to 6-15 frames/s beside 10-30 such clients).
+# Clients on this machine (loopback: the load benchmarks, the tests' probes) are not held: they read
+# every frame and speak no flow control.
+NO_ACK_GRACE = 5.0  # [s]
+# A viewer that has acknowledged nothing for ACK_STALE seconds draws nothing: a hidden tab, an iframe
+# off screen, or a client that does not read. When the service is full, such sessions of the address
+# with the most sessions give their seat first (LabManager._make_room).
+ACK_STALE = 10.0  # [s]
+# ... and one whose websocket has also taken nothing viser queued for it for UNREAD_AFTER seconds reads
+# nothing (``unread``): its session is paused (neither stepped nor drawn for it) and it holds no seat; it
+# resumes as soon as its socket drains again. A hidden tab reads its socket (the page's worker does):
+# it is never ``unread``. 10 s: a school Wi-Fi that stalls for a few seconds does not pause a student.
+UNREAD_AFTER = 10.0  # [s]
 SLOW_CLIENT_RATIO = 0.75  # frames drawn / frames made below which the readout says the browser lags
 RATE_WINDOW = 3.0  # [s] over which that ratio is counted
 # A lagging browser's plots come with at most one in SLOW_PLOT_FRAMES of the frames it draws, its readout
@@ -72,6 +90,19 @@ SLOW_READOUT_FRAMES = 5
 # it 121 px and the plots 389 px; a phone (its first canvas taller than wide) keeps viser's own sheet.
 STACK_BELOW_ASPECT = 0.5
 RESTART_NOTICE = 120.0  # [s] a session that replaced one lost with its lab process says so this long
+
+
+def on_this_machine(addr: str) -> bool:
+    """A loopback address (or none known: a viewer that did not come through the relay's checks)."""
+    import ipaddress
+
+    if not addr:
+        return True
+    try:
+        ip = ipaddress.ip_address(addr)
+    except ValueError:
+        return addr == "localhost"
+    return ip.is_loopback or bool(getattr(ip, "ipv4_mapped", None) and ip.ipv4_mapped.is_loopback)
 
 
 def _dotted(cfg, key: str) -> Any:
@@ -109,6 +140,9 @@ class ViewHost(Protocol):
 
 class LabView:
     slow: float | None = None  #: frames/s this browser draws when it lags (None: it keeps up); see _count_rate
+    unread: float | None = None  #: since when this viewer reads nothing (None: it reads); see check_reading
+    opened = 0.0  #: when it connected (monotonic)
+    local = True  #: a client on this machine (not held for acknowledging nothing)
 
     def __init__(self, client: viser.ClientHandle, session: LabSession, manager: ViewHost):
         self.client = client
@@ -151,6 +185,11 @@ class LabView:
         self._acked: int | None = None  # the newest frame the browser says it drew (None: it never said)
         self._last_sent = self._last_ack = 0.0
         self.held = 0  # frames not sent because the browser had not drawn the earlier ones
+        self.opened = time.monotonic()
+        # a client on this machine (the benchmarks' and tests' probes) is not held for acknowledging nothing
+        self.local = on_this_machine(getattr(session, "addr", "") or "")
+        self._drain_mark = (-2, self.opened)  # (viser's cursor for this client, when it last moved)
+        self.unread = None
         self._rate_mark = (time.monotonic(), 0, 0)  # (t, frames, held) at the start of the current count
         self.stacked = False  # the plots panel sits under the controls (a narrow lab)
 
@@ -904,17 +943,60 @@ class LabView:
         lag = held > 0 and sent < SLOW_CLIENT_RATIO * (sent + held)
         self.slow = sent / (now - t0) if lag else None
 
+    def drawn_at(self) -> float:
+        """When the browser last acknowledged a frame (when it connected, if it never did)."""
+        return self._last_ack if self._acked is not None else self.opened
+
+    def drawing(self, now: float) -> bool:
+        """Has the browser acknowledged a frame in the last ACK_STALE seconds (or connected since)?"""
+        return now - self.drawn_at() < ACK_STALE
+
+    def check_reading(self, now: float) -> bool:
+        """Does this viewer read its websocket? False once it has acknowledged nothing for ACK_STALE s and
+        its socket has taken nothing of what viser queued for it for UNREAD_AFTER s (``unread`` notes
+        since when); True again as soon as either moves. Called by the frame loop at every pass."""
+        prog = send_progress(self.client)
+        if prog is None:  # unknown (viser's sender has not started, or its internals differ): it reads
+            taken, newest = self._drain_mark[0], self._drain_mark[0]
+        else:
+            taken, newest = prog
+        if taken != self._drain_mark[0] or taken >= newest:  # it moved, or nothing waits for it
+            self._drain_mark = (taken, now)
+        stuck = now - self._drain_mark[1] >= UNREAD_AFTER and not self.drawing(now)
+        if stuck and self.unread is None:
+            self.unread = now
+            log.info("viewer of session %s reads nothing (no frame acknowledged for %.0f s, its socket has taken"
+                     " nothing for %.0f s): paused", self.session.sid, now - self.drawn_at(), now - self._drain_mark[1])
+        elif not stuck and self.unread is not None:
+            log.info("viewer of session %s reads again after %.0f s: resumed", self.session.sid, now - self.unread)
+            self.unread = None
+        return self.unread is None
+
+    def retire(self, text: str) -> None:
+        """This viewer's session was taken back for another student: the page says so, and nothing more."""
+        with self._lock:
+            self.closed = True
+            c = self.client
+            try:
+                c.gui.reset()
+                c.scene.reset()
+                c.gui.configure_theme(show_share_button=False, show_logo=False)
+                c.gui.add_markdown(text)
+            except Exception:  # a connection that is gone already
+                log.debug("retire", exc_info=True)
+
     def push_frame(self, now: float, batch: FrameBatch | None = None) -> None:
         """Send this frame: sphere and markers, plots, and (at ``readout_rate``) the readout.
 
         With a ``batch`` the frame is released to viser with the others of the batch (one wake-up of
         its loop for a pass of the frame loop), else at once.
         """
-        if self.closed:
+        if self.closed or self.unread is not None:  # a viewer that reads nothing gets nothing (check_reading)
             return
         self._count_rate(now)
-        if (self._acked is not None and self.frames - self._acked >= FRAME_WINDOW
-                and now - self._last_sent < ACK_PROBE):
+        undrawn = (self.frames - self._acked >= FRAME_WINDOW if self._acked is not None
+                   else not self.local and now - self.opened >= NO_ACK_GRACE)
+        if undrawn and now - self._last_sent < ACK_PROBE:
             self.held += 1  # the browser has not drawn the last frames: this one would queue behind them
             return
         self._last_sent = now

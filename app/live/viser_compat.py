@@ -8,8 +8,10 @@ No other module of ``app/`` touches a private attribute of theirs; this one reli
    the new client belongs to (viser's ``WebsockServer._live_connections``, websockets'
    ``ServerConnection.request.path``).
 3. The per-frame fast paths (:func:`set_position`, :func:`set_uplot_data`, :func:`set_markdown`,
-   :func:`set_gui_value`) and the count of a client's queued messages (:func:`queued_messages`):
-   a handle's ``_impl`` state, its API's message queue, viser's message classes.
+   :func:`set_gui_value`), the count of a client's queued messages (:func:`queued_messages`) and how far
+   its socket has taken them (:func:`send_progress`): a handle's ``_impl`` state, its API's message
+   queue, viser's message classes, the client's buffer. A client's own connection (:func:`limit_send_buffer`,
+   :func:`close_client`): viser's ``_live_connections`` and its loop.
 4. The thread-safe message event (:class:`LoopSafeEvent`: asyncio.Event's ``_value``/``_waiters``,
    the client's ``AsyncMessageBuffer``) and the frame batch (:class:`FrameBatch`: the buffer's atomic state).
 
@@ -343,6 +345,54 @@ def queued_messages(client) -> int | None:
     return len(held) if isinstance(held, dict) else None
 
 
+def send_progress(client) -> tuple[int, int] | None:
+    """``(taken, newest)``: the number of the last message ``client``'s websocket has taken from viser's
+    buffer for it (its window generator's cursor, which stays put while the socket does not drain) and of
+    the newest one queued; None if unknown (viser's internals differ, or its sender has not started)."""
+    buf = _buffer_of(client)
+    cursors = getattr(buf, "generator_cursors", None)
+    counter = getattr(buf, "message_counter", None)
+    if not isinstance(cursors, dict) or not isinstance(counter, int):
+        return None
+    taken = cursors.get(client.client_id)
+    return None if taken is None else (int(taken), counter - 1)
+
+
+def _connection_of(server, client):
+    live = getattr(getattr(server, "_websock_server", None), "_live_connections", None)
+    return live.get(client.client_id) if isinstance(live, dict) else None
+
+
+def limit_send_buffer(server, client, nbytes: int) -> bool:
+    """Lock the kernel send buffer of viser's socket to ``client`` (its connection from our relay, on
+    loopback) at ``nbytes``; False if not done. Autotuned it grew to megabytes: a browser that stops
+    reading then had seconds of frames parked between viser and the relay before viser saw it."""
+    import socket
+
+    conn = _connection_of(server, client)
+    sock = getattr(getattr(conn, "transport", None), "get_extra_info", lambda _k: None)("socket")
+    if sock is None:
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, int(nbytes))
+    except OSError:
+        return False
+    return True
+
+
+def close_client(server, client) -> bool:
+    """Close viser's websocket to ``client`` (from any thread; it returns at once). False if not done."""
+    conn = _connection_of(server, client)
+    loop = getattr(getattr(server, "_websock_server", None), "_background_event_loop", None)
+    if conn is None or loop is None or not callable(getattr(conn, "close", None)):
+        return False
+    try:
+        asyncio.run_coroutine_threadsafe(conn.close(), loop)
+    except RuntimeError:  # the loop is closed (shutdown)
+        return False
+    return True
+
+
 # ---------------------------------------------------------------------------------------------
 # A client's message event, safe to set from another thread. viser's ``AsyncMessageBuffer.push``
 # calls ``message_event.set()`` directly from the thread that queues (our frame loop), besides
@@ -562,6 +612,10 @@ INTERNALS: tuple[tuple[str, str, object], ...] = (
      _has_field(_G, "_GuiHandleState", "uuid")),
     (f"{_G}._GuiHandleState.value", "set_gui_value", _has_field(_G, "_GuiHandleState", "value")),
     (f"{_B}.AsyncMessageBuffer.message_from_id", "queued_messages", _has_field(_B, "AsyncMessageBuffer", "message_from_id")),
+    *((f"{_B}.AsyncMessageBuffer.{f}", "send_progress", _has_field(_B, "AsyncMessageBuffer", f))
+      for f in ("generator_cursors", "message_counter")),
+    ("viser.infra.WebsockServer._background_event_loop", "close_client",
+     lambda s: hasattr(getattr(s, "_websock_server", None), "_background_event_loop")),
     (f"{_G}._GuiHandleState.gui_api", "set_uplot_data, set_markdown", _has_field(_G, "_GuiHandleState", "gui_api")),
     (f"{_G}._GuiHandleState.props", "set_uplot_data, set_markdown", _has_field(_G, "_GuiHandleState", "props")),
     (f"{_G}._GuiHandleState.removed", "set_uplot_data, set_markdown, is_removed",

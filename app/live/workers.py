@@ -39,7 +39,8 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
     from app.settings import Settings
 
     settings = Settings(**settings_data)
-    labs = LabManager(settings, maglev)
+    # its settings' max_sessions is this worker's share; the refusal names the service's (LabRouter)
+    labs = LabManager(settings, maglev, capacity=settings_data.get("service_max_sessions"))
     labs.start()
     from app.heap import freeze_startup_heap
 
@@ -150,7 +151,9 @@ class LabRouter:
         self.n = n_workers
         per = max(1, math.ceil(settings.max_sessions / n_workers))
         data = settings.model_dump(mode="json")
-        data.update(max_sessions=per, lab_workers=0)
+        # a worker refuses past its share, and says the service's capacity ("cheio (60 sessões)", not the 30 of
+        # its share: issue 23, row 7); Settings ignores the extra key, LabManager takes it as ``capacity``
+        data.update(max_sessions=per, lab_workers=0, service_max_sessions=settings.max_sessions)
         self._data = data
         self._ctx = multiprocessing.get_context("spawn")
         self.workers = [_Worker(i, data, self._ctx) for i in range(n_workers)]
