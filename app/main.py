@@ -14,7 +14,7 @@ from fastapi_offline import FastAPIOffline
 
 from app.engine import config_error_type, default_engine
 from app.progress import ProgressStore, StoreUnavailable, progress_unavailable
-from app.routes import api, health, instructor, live, pages, worksheets
+from app.routes import api, classlist, health, instructor, live, lti, pages, students, worksheets
 from app.heap import freeze_startup_heap, tune_malloc
 from app.settings import Settings, get_settings
 
@@ -30,12 +30,17 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     from app import security
 
     security.configure(settings)  # the key of the signed ids: the same on every replica (docs/security.md)
+    from app.identity import check_settings
+
+    check_settings(settings)  # MAGLEV_CLASS_MODE (lti: not yet available), MAGLEV_SHARED_ADDRESSES: one line
 
     @asynccontextmanager
     async def lifespan(app):
         labs = None
         # answers a database outage or a killed service left in the spool go in now; then a retry thread
         await run_in_threadpool(app.state.progress.start)
+        if app.state.lti is not None:
+            app.state.lti.grades.start()  # scores to the LMS, from the outbox
         from app.labs import warm
 
         warm(settings)  # the worksheets load (their answers computed) before the first student
@@ -58,6 +63,8 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
             if labs is not None:
                 await run_in_threadpool(labs.stop)
             await run_in_threadpool(app.state.compute.shutdown)
+            if app.state.lti is not None:
+                await run_in_threadpool(app.state.lti.grades.stop)
             app.state.progress.close()
 
     # FastAPIOffline serves Swagger UI and ReDoc from files shipped in its wheel: no CDN
@@ -75,6 +82,14 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
                                      timeout=settings.compute_timeout, memory_mb=settings.compute_memory_mb,
                                      per_owner=settings.compute_per_owner)
     app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
+    from app.lti import make_service, worksheet_score
+
+    # LTI 1.3 (app/lti/): the LMS platforms of MAGLEV_LTI_PLATFORMS; None without any
+    app.state.lti = make_service(app.state.progress.engine, settings.lti_platforms,
+                                 lambda student, ws: worksheet_score(app.state.progress, settings, student, ws))
+    if app.state.lti is not None:
+        app.state.progress.listeners.append(app.state.lti.grades.changed)
+        app.state.frame_ancestors = tuple(app.state.lti.origins())  # the LMS shows the lab in its iframe
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_middleware(security.BodyLimit, max_bytes=settings.max_body)  # 413 over 64 KB (issue 12, row 5)
     app.add_middleware(security.SecurityHeaders)  # CSP, nosniff, frame-ancestors, Referrer-Policy, Secure
@@ -84,6 +99,9 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.include_router(live.router)
     app.include_router(worksheets.router)
     app.include_router(instructor.router)
+    app.include_router(lti.router)
+    app.include_router(students.router)
+    app.include_router(classlist.router)
 
     app.add_exception_handler(StoreUnavailable, progress_unavailable)  # a 503 with one line, not a traceback
     from app.compute import Lost

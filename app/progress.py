@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 import sqlalchemy as sa
 from sqlalchemy.dialects import postgresql as pg_dialect, sqlite as sqlite_dialect
 
-from app.security import public_id
+from app.security import code_hash, new_student_id, personal_code, public_id
 from maglev.memo import Memo
 
 log = logging.getLogger("maglev.progress")
@@ -104,6 +104,39 @@ hand_grades = sa.Table(
     sa.Column("graded_at", sa.Float, nullable=False),
 )
 
+# -- identity without an LMS (issue 24): personal codes, the class list, merged records -------------------
+# New tables, so ``create_all`` makes them in an older database too (no column of an existing table changes).
+# A student's personal code, as its hash (app/security.py code_hash): the code itself is derived from the
+# id and the generation (app.security.personal_code); a reissue is the next generation, the old hash gone
+student_codes = sa.Table(
+    "student_codes", metadata,
+    sa.Column("student_id", sa.String(64), primary_key=True),
+    sa.Column("code_hash", sa.String(64), nullable=False, unique=True),
+    sa.Column("generation", sa.Integer, nullable=False),
+    sa.Column("issued_at", sa.Float, nullable=False),
+)
+
+# the class list the instructor uploaded (MAGLEV_CLASS_MODE=roster): one row per student record
+roster = sa.Table(
+    "roster", metadata,
+    sa.Column("student_id", sa.String(64), primary_key=True),
+    sa.Column("name", sa.String(120), nullable=False),
+    sa.Column("matricula", sa.String(40), nullable=True, index=True),
+    sa.Column("email", sa.String(254), nullable=True),
+    sa.Column("position", sa.Integer, nullable=False),  # the row's place in the last uploaded list
+    sa.Column("added_at", sa.Float, nullable=False),
+    sa.Column("updated_at", sa.Float, nullable=False),
+)
+
+# two records the instructor merged: ``from_id`` is gone (its answers are ``into_id``'s); a browser still
+# holding the old id is moved to the kept one at its next request
+student_merges = sa.Table(
+    "student_merges", metadata,
+    sa.Column("from_id", sa.String(64), primary_key=True),
+    sa.Column("into_id", sa.String(64), nullable=False, index=True),
+    sa.Column("merged_at", sa.Float, nullable=False),
+)
+
 #: columns added after a database was first made: (table, column, DDL per dialect), added in place
 MIGRATIONS = [
     ("answers", "late", {"postgresql": "BOOLEAN NOT NULL DEFAULT false", "sqlite": "BOOLEAN NOT NULL DEFAULT 0"}),
@@ -111,9 +144,11 @@ MIGRATIONS = [
     ("answers", "regraded_at", {"postgresql": "DOUBLE PRECISION", "sqlite": "FLOAT"}),
 ]
 
+# the columns of issue 24 (the class list's matrícula and e-mail, the student's total on the worksheet and the
+# worksheet's points) come last: a spreadsheet built on the earlier columns reads them where they were
 CSV_COLUMNS = ["worksheet", "student_id", "student_name", "step", "question", "attempts", "correct", "points",
                "max_points", "last_answer", "first_answered", "last_answered", "late", "hand_graded", "comment",
-               "student_values", "worksheet_versions"]
+               "student_values", "worksheet_versions", "matricula", "email", "student_total", "worksheet_max"]
 
 
 def _iso(t: float | None) -> str:
@@ -392,10 +427,14 @@ class ProgressStore:
         self.spool = AnswerSpool(spool or default_spool(url))
         self._names: Memo[str] = Memo(20_000)  # student id -> latest name known (for a write while the database is away)
         self._counts: Memo[int] = Memo(100_000)  # (student, worksheet, step, question) -> attempts in the database
+        self._listed: Memo[dict] = Memo(20_000)  # student id -> class list row last read (for the database away)
         self._ready = False
         self._down = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        #: called with (student id, worksheet) once a score may have changed (an answer stored, graded by
+        #: hand, regraded): the LTI grade outbox (app/lti/grades.py)
+        self.listeners: list = []
         try:
             self._ensure_tables()
         except sa.exc.SQLAlchemyError as exc:
@@ -554,12 +593,17 @@ class ProgressStore:
         with self.engine.begin() as c:
             if c.execute(sa.select(answer_keys.c.key).where(answer_keys.c.key == e["key"])).first() is not None:
                 return  # stored before a crash or a lost acknowledgement
+            into = c.execute(sa.select(student_merges.c.into_id)
+                             .where(student_merges.c.from_id == row["student_id"])).scalar()
+            if into:  # queued before the instructor merged its record into another one
+                row["student_id"] = into
             # the attempt's number as stored: its place among this question's answers in the database
             row["attempt"] = int(c.execute(sa.select(sa.func.count()).select_from(answers).where(
                 *self._question_where(row))).scalar() or 0) + 1
             rid = int(c.execute(answers.insert().values(**row)).inserted_primary_key[0])
             c.execute(answer_keys.insert().values(key=e["key"], answer_id=rid, stored_at=time.time()))
         self._count_add((row["student_id"], row["worksheet"], row["step"], row["question"]))
+        self._changed(row["student_id"], row["worksheet"])  # a queued answer counts once it is stored
 
     @staticmethod
     def _question_where(row: dict):
@@ -711,11 +755,16 @@ class ProgressStore:
                         direction=u.get("direction"), message=str(u.get("message") or ""),
                         expected=json.dumps(u["expected"]) if u.get("expected") is not None else None,
                         digest=digest, regraded_at=now))
+                ids = [int(u["id"]) for u in updates]
+                touched = set(c.execute(sa.select(answers.c.student_id, answers.c.worksheet)
+                                        .where(answers.c.id.in_(ids)).distinct()).all()) if ids else set()
         except sa.exc.SQLAlchemyError as exc:
             if not is_unavailable(exc):
                 raise
             self._note_down(exc)
             raise StoreUnavailable() from exc
+        for student_id, worksheet in sorted(touched):
+            self._changed(student_id, worksheet)
         return len(updates)
 
     def set_hand_grade(self, *, student_id: str, worksheet: str, step: str, question: str, points: float,
@@ -744,6 +793,7 @@ class ProgressStore:
                 raise
             self._note_down(exc)
             raise StoreUnavailable() from exc
+        self._changed(student_id, worksheet)
         return row
 
     def hand_grades_of(self, student_id: str | None = None, worksheet: str | None = None) -> dict[tuple, dict]:
@@ -755,6 +805,13 @@ class ProgressStore:
             q = q.where(hand_grades.c.worksheet == worksheet)
         rows = self._read(lambda c: [dict(r._mapping) for r in c.execute(q)])
         return {(r["student_id"], r["worksheet"], r["step"], r["question"]): r for r in rows}
+
+    def _changed(self, student_id: str, worksheet: str) -> None:
+        for fn in self.listeners:
+            try:
+                fn(student_id, worksheet)
+            except Exception:  # noqa: BLE001 - a listener's failure (the LMS's outbox) never loses the answer
+                log.exception("progress listener")
 
     def record(self, *, student_id: str, student_name: str, session: str | None, worksheet: str,
                digest: str | None, step: str, question: str, kind: str, answer: str, feedback: dict,
@@ -784,6 +841,7 @@ class ProgressStore:
                 self._note_down(exc)
             else:
                 self._count_add((student_id, worksheet, step, question))
+                self._changed(student_id, worksheet)
                 return Stored("saved", rid, key)
         self._queue({"op": "answer", "key": key, "row": row})
         return Stored("queued", None, key)
@@ -809,6 +867,249 @@ class ProgressStore:
 
     def all_answers(self) -> list[dict]:
         return self._read(lambda c: [dict(r._mapping) for r in c.execute(sa.select(answers).order_by(answers.c.id))])
+
+    # -- identity (issue 24): personal codes, the class list, merged records ----------------------
+    # None of these is queued while the database is away: StoreUnavailable (a 503 with one line), and the
+    # student or the instructor does it again; only answers and names are kept in the spool.
+    def _write(self, fn):
+        """``fn(connection)`` in one transaction; an unavailable database becomes StoreUnavailable."""
+        try:
+            self._ensure_tables()
+            with self.engine.begin() as c:
+                return fn(c)
+        except sa.exc.SQLAlchemyError as exc:
+            if not is_unavailable(exc):
+                raise
+            self._note_down(exc)
+            raise StoreUnavailable() from exc
+
+    def personal_code(self, student_id: str, create: bool = True) -> str | None:
+        """The student's personal code (``XXXX-XXXX``), made on first need (``create``); None without one, or
+        when it cannot be shown any more (the service's key changed since it was issued: the printed code still
+        works, its hash is what is compared; a reissue gives one that can be shown)."""
+        row = self._read(lambda c: c.execute(sa.select(student_codes.c.generation, student_codes.c.code_hash)
+                                             .where(student_codes.c.student_id == student_id)).first())
+        if row is None:
+            return self._issue_code(student_id) if create else None
+        code = personal_code(student_id, row.generation)
+        return code if code_hash(code) == row.code_hash else None
+
+    def reissue_code(self, student_id: str) -> str:
+        """A new code for the student (the next generation); the old one stops working at once."""
+        return self._issue_code(student_id, replace=True)
+
+    def _issue_code(self, student_id: str, replace: bool = False) -> str | None:
+        for _ in range(5):
+            try:
+                got = self._write(lambda c: _issue_code_in(c, student_id, replace, time.time()))
+            except sa.exc.IntegrityError:  # two first requests of one student at once: the other one's code
+                got = None
+            if got is not None:
+                return got
+            if not replace:
+                return self.personal_code(student_id, create=False)
+        raise RuntimeError(f"could not issue a personal code for {public_id(student_id)}")  # pragma: no cover
+
+    def student_by_code(self, code: str) -> str | None:
+        """The student whose personal code is ``code`` (as :func:`app.security.normalize_code` writes it), or None."""
+        h = code_hash(code)
+        return self._read(lambda c: c.execute(sa.select(student_codes.c.student_id)
+                                              .where(student_codes.c.code_hash == h)).scalar())
+
+    def merged_into(self, student_id: str) -> str | None:
+        """The record a merged-away record went into (None: not merged)."""
+        return self._read(lambda c: c.execute(sa.select(student_merges.c.into_id)
+                                              .where(student_merges.c.from_id == student_id)).scalar())
+
+    def has_answers(self, student_id: str) -> bool:
+        """Has the student any answer (stored, or queued in the spool)?"""
+        with self._lock:
+            if any(e["op"] == "answer" and e["row"]["student_id"] == student_id for e in self.spool.entries):
+                return True
+        return self._read(lambda c: c.execute(sa.select(answers.c.id).where(answers.c.student_id == student_id)
+                                              .limit(1)).first() is not None)
+
+    def roster_map(self) -> dict[str, dict]:
+        """student id -> the class list's row (name, matricula, email, position)."""
+        return self._read(lambda c: {r.student_id: dict(r._mapping) for r in c.execute(sa.select(roster))})
+
+    def roster_of(self, student_id: str) -> dict | None:
+        """The student's row of the class list, or None. While the database is away, the row this service last
+        read (so a listed student's answers are queued, not refused), else StoreUnavailable."""
+        try:
+            row = self._read(lambda c: c.execute(sa.select(roster).where(roster.c.student_id == student_id)).first())
+        except StoreUnavailable:
+            with self._lock:
+                known = self._listed.peek(student_id)
+            if known is not None:
+                return known
+            raise
+        out = dict(row._mapping) if row is not None else None
+        if out is not None:
+            with self._lock:
+                self._listed.put(student_id, out)
+        return out
+
+    def class_records(self) -> list[dict]:
+        """Every student record (on the class list, or with a name, a code or answers), the class list's first
+        in its order, then by name: id, name, matricula, email, listed, answers, last_answered, code (None:
+        none, or not showable)."""
+        def run(c):
+            recs: dict[str, dict] = {}
+
+            def rec(sid: str) -> dict:
+                return recs.setdefault(sid, {"student_id": sid, "name": "", "matricula": None, "email": None,
+                                             "listed": False, "position": None, "answers": 0,
+                                             "last_answered": None, "code": None})
+            for r in c.execute(sa.select(students.c.id, students.c.name)):
+                rec(r.id)["name"] = r.name
+            for r in c.execute(sa.select(roster)):
+                rec(r.student_id).update(name=r.name, matricula=r.matricula, email=r.email, listed=True,
+                                         position=r.position)
+            for r in c.execute(sa.select(answers.c.student_id, sa.func.count(), sa.func.max(answers.c.created_at))
+                               .group_by(answers.c.student_id)):
+                rec(r[0]).update(answers=int(r[1]), last_answered=r[2])
+            for r in c.execute(sa.select(student_codes)):
+                code = personal_code(r.student_id, r.generation)
+                rec(r.student_id)["code"] = code if code_hash(code) == r.code_hash else None
+            for sid in [k for k, v in recs.items() if not v["name"]]:  # an older record: its last answer's name
+                recs[sid]["name"] = c.execute(sa.select(answers.c.student_name).where(answers.c.student_id == sid)
+                                              .order_by(answers.c.id.desc()).limit(1)).scalar() or ""
+            for (sid,) in c.execute(sa.select(student_merges.c.from_id)):
+                recs.pop(sid, None)
+            return list(recs.values())
+        from app.names import name_key
+
+        out = self._read(run)
+        return sorted(out, key=lambda r: (not r["listed"], r["position"] if r["position"] is not None else 0,
+                                          name_key(r["name"]), r["student_id"]))
+
+    def import_roster(self, rows: list[dict]) -> dict:
+        """Add or update the class list from ``rows`` (``name``, ``matricula``, ``email``, already checked: see
+        :func:`app.identity.parse_class_list`), in one transaction. A row is the record already listed with the
+        same matrícula, else the same e-mail, else the same name (where one side has no matrícula): updated,
+        its code kept; else a new record with a new code. Records not in ``rows`` stay (with their answers).
+        Returns the counts ``new``, ``updated``, ``unchanged``, ``absent``."""
+        from app.names import name_key
+
+        now = time.time()
+
+        def run(c):
+            have = [dict(r._mapping) for r in c.execute(sa.select(roster))]
+            by_mat = {r["matricula"].casefold(): r for r in have if r["matricula"]}
+            by_mail = {r["email"].casefold(): r for r in have if r["email"]}
+            by_name: dict[str, list[dict]] = {}
+            for r in have:
+                by_name.setdefault(name_key(r["name"]), []).append(r)
+            taken = {r[0] for r in c.execute(sa.select(student_codes.c.code_hash))}
+            coded = {r[0] for r in c.execute(sa.select(student_codes.c.student_id))}
+            used: set[str] = set()
+            n = {"new": 0, "updated": 0, "unchanged": 0}
+            for i, row in enumerate(rows):
+                mat, mail = row.get("matricula") or None, row.get("email") or None
+                m = by_mat.get(mat.casefold()) if mat else None
+                if m is None and mail:
+                    m = by_mail.get(mail.casefold())
+                if m is None:
+                    m = next((r for r in by_name.get(name_key(row["name"]), [])
+                              if r["student_id"] not in used and (not r["matricula"] or not mat)), None)
+                if m is not None and m["student_id"] in used:
+                    m = None
+                if m is None:
+                    sid = new_student_id()
+                    c.execute(roster.insert().values(student_id=sid, name=row["name"], matricula=mat, email=mail,
+                                                     position=i, added_at=now, updated_at=now))
+                    n["new"] += 1
+                else:
+                    sid = m["student_id"]
+                    values = {"name": row["name"], "matricula": mat or m["matricula"], "email": mail or m["email"]}
+                    changed = any(values[k] != m[k] for k in values)
+                    c.execute(roster.update().where(roster.c.student_id == sid).values(
+                        position=i, **values, **({"updated_at": now} if changed else {})))
+                    n["updated" if changed else "unchanged"] += 1
+                _set_name_in(c, sid, row["name"], now)
+                if sid not in coded:
+                    taken.add(_issue_code_in(c, sid, False, now, taken, hashed=True))
+                    coded.add(sid)
+                used.add(sid)
+            n["absent"] = sum(1 for r in have if r["student_id"] not in used)
+            return n
+        try:
+            out = self._write(run)
+        except sa.exc.IntegrityError:  # a code made at this moment by a student collided: once more
+            out = self._write(run)
+        with self._lock:
+            self._names.clear()
+            self._listed.clear()
+        return out
+
+    def merge_students(self, gone: str, keep: str) -> dict:
+        """Merge the record ``gone`` into ``keep`` (the same person, as the instructor says), in one transaction.
+
+        Every answer of ``gone`` becomes ``keep``'s, each question's attempts numbered again in the order they
+        were given, so the grades count the better attempt as for any student (the best points; a free-text
+        question: the better hand grade of the two, the other dropped). ``keep`` keeps its values (its ``vary``
+        draw), its code and its name (the class list's, where it is on it); the class list's matrícula and
+        e-mail of ``gone`` fill what ``keep`` lacks. ``gone``'s code stops working; a browser still holding
+        ``gone`` is moved to ``keep`` at its next request. Returns ``answers`` (moved) and ``name``."""
+        if not gone or not keep or gone == keep:
+            raise ValueError("escolha dois registros diferentes / choose two different records")
+        now = time.time()
+
+        def run(c):
+            sheets = {r[0] for r in c.execute(sa.select(answers.c.worksheet).where(answers.c.student_id == gone)
+                                              .distinct())}
+            moved = c.execute(answers.update().where(answers.c.student_id == gone)
+                              .values(student_id=keep)).rowcount or 0
+            seen: dict[tuple, int] = {}
+            for r in c.execute(sa.select(answers.c.id, answers.c.worksheet, answers.c.step, answers.c.question,
+                                         answers.c.attempt).where(answers.c.student_id == keep)
+                               .order_by(answers.c.created_at, answers.c.id)).all():
+                k = (r.worksheet, r.step, r.question)
+                seen[k] = seen.get(k, 0) + 1
+                if r.attempt != seen[k]:
+                    c.execute(answers.update().where(answers.c.id == r.id).values(attempt=seen[k]))
+            hk = lambda sid, r: (hand_grades.c.student_id == sid, hand_grades.c.worksheet == r.worksheet,  # noqa: E731
+                                 hand_grades.c.step == r.step, hand_grades.c.question == r.question)
+            mine = {(r.worksheet, r.step, r.question): r
+                    for r in c.execute(sa.select(hand_grades).where(hand_grades.c.student_id == keep)).all()}
+            for r in c.execute(sa.select(hand_grades).where(hand_grades.c.student_id == gone)).all():
+                other = mine.get((r.worksheet, r.step, r.question))
+                if other is not None and (other.points, other.graded_at) >= (r.points, r.graded_at):
+                    c.execute(hand_grades.delete().where(*hk(gone, r)))  # keep's grade is the better one
+                    continue
+                if other is not None:
+                    c.execute(hand_grades.delete().where(*hk(keep, r)))
+                c.execute(hand_grades.update().where(*hk(gone, r)).values(student_id=keep))
+            rg = c.execute(sa.select(roster).where(roster.c.student_id == gone)).first()
+            rk = c.execute(sa.select(roster).where(roster.c.student_id == keep)).first()
+            if rg is not None and rk is None:
+                c.execute(roster.update().where(roster.c.student_id == gone).values(student_id=keep, updated_at=now))
+                rk, rg = rg, None
+            elif rg is not None:
+                c.execute(roster.update().where(roster.c.student_id == keep).values(
+                    matricula=rk.matricula or rg.matricula, email=rk.email or rg.email, updated_at=now))
+                c.execute(roster.delete().where(roster.c.student_id == gone))
+            names = {r.id: r.name for r in c.execute(sa.select(students.c.id, students.c.name)
+                                                     .where(students.c.id.in_([gone, keep])))}
+            name = (rk.name if rk is not None else None) or names.get(keep) or names.get(gone) or ""
+            c.execute(students.delete().where(students.c.id == gone))
+            if name:
+                _set_name_in(c, keep, name, now)
+            c.execute(student_codes.delete().where(student_codes.c.student_id == gone))
+            c.execute(student_merges.update().where(student_merges.c.into_id == gone).values(into_id=keep))
+            c.execute(student_merges.delete().where(student_merges.c.from_id == gone))
+            c.execute(student_merges.insert().values(from_id=gone, into_id=keep, merged_at=now))
+            return {"answers": int(moved), "name": name, "worksheets": sorted(sheets)}
+        out = self._write(run)
+        with self._lock:
+            self._names.clear()
+            self._counts.clear()
+            self._listed.clear()
+        self.personal_code(keep)  # a record merged into always has a code
+        for ws in out["worksheets"]:  # the kept record's scores changed (an LMS's grade outbox listens)
+            self._changed(keep, ws)
+        return out
 
     # -- the instructor's views --------------------------------------------------------------
     def grades(self) -> list[dict]:
@@ -845,6 +1146,11 @@ class ProgressStore:
                 continue
             g.update(hand_graded=True, correct=True, last_correct=True, points=hg["points"],
                      max_points=hg["max_points"], comment=hg["comment"], stale=hg["answer_id"] != g["last_id"])
+        # the record's own name where it has one (the latest the student gave, or the class list's: so a
+        # merged record or one renamed by a new class list shows one name), else the last answer's
+        if names:
+            names.update(self._read(lambda c: {r[0]: r[1] for r in c.execute(
+                sa.select(students.c.id, students.c.name).where(students.c.id.in_(list(names)))) if r[1]}))
         for g in out.values():
             g["student_name"] = names[g["student_id"]]  # the latest name the student gave
         return sorted(out.values(), key=lambda g: (g["worksheet"], g["student_name"].lower(), g["student_id"],
@@ -870,17 +1176,33 @@ class ProgressStore:
                                for w in sheets.values()], "queued": self.queued}
 
     def student_of_public(self, pid: str) -> str | None:
-        """The student whose :func:`app.security.public_id` is ``pid`` (the instructor's links carry it), or None."""
-        for sid in self._read(lambda c: [r[0] for r in c.execute(sa.select(answers.c.student_id).distinct())]):
+        """The student whose :func:`app.security.public_id` is ``pid`` (the instructor's links carry it), or None:
+        any record with answers, a name, a code or a row in the class list."""
+        def ids(c):
+            out: set[str] = set()
+            for col in (answers.c.student_id, students.c.id, roster.c.student_id, student_codes.c.student_id):
+                out.update(r[0] for r in c.execute(sa.select(col).distinct()))
+            return out
+        for sid in self._read(ids):
             if public_id(sid) == pid:
                 return sid
         return None
 
-    def grades_csv(self, lang: str = "en", values_of=None) -> str:
+    def grades_csv(self, lang: str = "en", values_of=None, max_of=None) -> str:
         """One row per student and question. ``lang = "pt"``: as a pt-BR spreadsheet reads it (``;``
         between fields, a decimal comma, sim/não); the header keeps the column names either way.
-        ``values_of(worksheet, student_id)``: the student's own values as text (a worksheet's ``vary``), or ""."""
+        ``values_of(worksheet, student_id)``: the student's own values as text (a worksheet's ``vary``), or "".
+        ``matricula`` and ``email`` come from the class list (empty for a student not on it); ``student_total``
+        is the student's points on the worksheet (every question, as in /instructor), ``worksheet_max`` the
+        worksheet's points (``max_of(worksheet)``; without it, those of the questions answered)."""
         pt = lang == "pt"
+        grades = self.grades()
+        listed = self.roster_map()
+        totals: dict[tuple, float] = {}
+        answered_max: dict[str, dict] = {}
+        for g in grades:
+            totals[(g["worksheet"], g["student_id"])] = totals.get((g["worksheet"], g["student_id"]), 0.0) + g["points"]
+            answered_max.setdefault(g["worksheet"], {})[(g["step"], g["question"])] = g["max_points"]
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\r\n", delimiter=";" if pt else ",")
 
@@ -888,7 +1210,11 @@ class ProgressStore:
             return f"{v:g}".replace(".", ",") if pt else f"{v:g}"
         yes, no = ("sim", "não") if pt else ("yes", "no")
         w.writerow(CSV_COLUMNS)
-        for g in self.grades():
+        for g in grades:
+            r = listed.get(g["student_id"]) or {}
+            top = max_of(g["worksheet"]) if max_of else None
+            if top is None:
+                top = sum(answered_max[g["worksheet"]].values())
             # every text column neutralized (issue 12, row 10: a forged id "-A1-A1-A1" reached a cell)
             w.writerow([_csv_safe(g["worksheet"]), public_id(g["student_id"]), _csv_safe(g["student_name"]),
                         _csv_safe(g["step"]), _csv_safe(g["question"]),
@@ -897,8 +1223,40 @@ class ProgressStore:
                         yes if g["late"] else no, (yes if g["hand_graded"] else no) if g["kind"] == "text" else "",
                         _csv_safe(g["comment"]),
                         _csv_safe(values_of(g["worksheet"], g["student_id"]) if values_of else ""),
-                        _csv_safe(" ".join(v or "?" for v in g["versions"]))])
+                        _csv_safe(" ".join(v or "?" for v in g["versions"])),
+                        _csv_safe(r.get("matricula") or ""), _csv_safe(r.get("email") or ""),
+                        num(totals[(g["worksheet"], g["student_id"])]), num(top)])
         return buf.getvalue()
+
+
+def _set_name_in(c, student_id: str, name: str, now: float) -> None:
+    """The record's name, inside a transaction (update, else insert)."""
+    if not c.execute(students.update().where(students.c.id == student_id).values(name=name, updated_at=now)).rowcount:
+        c.execute(students.insert().values(id=student_id, name=name, created_at=now, updated_at=now))
+
+
+def _issue_code_in(c, student_id: str, replace: bool, now: float, taken: set | None = None, hashed: bool = False):
+    """Store the next generation of a student's code (inside a transaction): the code, or with ``hashed`` its
+    hash; None when it has one and ``replace`` is false. A generation whose code another student holds (one
+    chance in 10^11 per pair) is skipped."""
+    cur = c.execute(sa.select(student_codes.c.generation).where(student_codes.c.student_id == student_id)).scalar()
+    if cur is not None and not replace:
+        return None
+    gen = (cur or 0) + 1
+
+    def other(h: str) -> bool:
+        if taken is not None:
+            return h in taken
+        return c.execute(sa.select(student_codes.c.student_id).where(student_codes.c.code_hash == h,
+                                                                     student_codes.c.student_id != student_id)
+                         ).first() is not None
+    while other(code_hash(personal_code(student_id, gen))):
+        gen += 1
+    code = personal_code(student_id, gen)
+    c.execute(student_codes.delete().where(student_codes.c.student_id == student_id))
+    c.execute(student_codes.insert().values(student_id=student_id, code_hash=code_hash(code), generation=gen,
+                                            issued_at=now))
+    return code_hash(code) if hashed else code
 
 
 def _migrate(c) -> None:

@@ -301,6 +301,8 @@ class SecurityHeaders:
             return await self.app(scope, receive, send)
 
         https = scope.get("scheme") == "https"  # uvicorn set it from a trusted proxy's X-Forwarded-Proto
+        # the LMS platforms that show the lab in their iframe (LTI: app.state.frame_ancestors)
+        framers = getattr(getattr(scope.get("app"), "state", None), "frame_ancestors", ())
 
         async def with_headers(msg):
             if msg["type"] == "http.response.start":
@@ -309,7 +311,13 @@ class SecurityHeaders:
                 if https:  # every cookie Secure when the browser came over https
                     headers = [(k, v + b"; Secure") if k.lower() == b"set-cookie" and b"secure" not in v.lower()
                                else (k, v) for k, v in headers]
-                msg = dict(msg, headers=headers + [h for h in HEADERS if h[0] not in have])
+                headers = headers + [h for h in HEADERS if h[0] not in have]
+                if framers:  # CSP frame-ancestors names them; X-Frame-Options (one origin only) is dropped
+                    extra = (" ".join(framers)).encode()
+                    headers = [(k, v.replace(b"frame-ancestors 'self'", b"frame-ancestors 'self' " + extra))
+                               if k.lower() == b"content-security-policy" else (k, v)
+                               for k, v in headers if k.lower() != b"x-frame-options"]
+                msg = dict(msg, headers=headers)
             await send(msg)
 
         await self.app(scope, receive, with_headers)
@@ -352,6 +360,75 @@ def browser_of(cookies) -> str:
     return v if student_valid(v) else ""
 
 
+def set_site_cookie(resp, request, key: str, value: str, **kw) -> None:
+    """A cookie of the lab's pages. Inside an LMS's iframe (LTI on, over https) a Lax cookie is refused as a
+    third-party one: there it is ``SameSite=None; Secure; Partitioned`` (CHIPS), as the launch's own
+    (app/routes/lti.py); else ``Lax``."""
+    framed = request.url.scheme == "https" and getattr(request.app.state, "frame_ancestors", ())
+    resp.set_cookie(key, value, samesite="none" if framed else "lax", secure=bool(framed), **kw)
+    if framed:
+        name, raw = resp.raw_headers[-1]
+        resp.raw_headers[-1] = (name, raw + b"; Partitioned")
+
+
 def set_browser_cookie(resp, value: str) -> None:
     """HttpOnly, two years, the whole site (``Secure`` is added over https: :class:`SecurityHeaders`)."""
     resp.set_cookie(BROWSER_COOKIE, value, max_age=2 * 365 * 86400, httponly=True, samesite="lax", path="/")
+
+
+# -- personal codes (issue 24): a student's way back to their identity on any computer ----------------
+# 31 symbols, none of the pairs read or typed alike (no 0/O, no 1/I/L): 8 of them are 39.6 bits, shown
+# and printed as XXXX-XXXX. Entry is rate-limited per address (Backoff, MAGLEV_CODE_FREE_FAILURES): at
+# one guess per 300 s after the free ones, a guesser needs ~10^9 tries per student of a class of 400.
+CODE_ALPHABET = "23456789ABCDEFGHJKMNPQRSTUVWXYZ"
+CODE_LEN = 8
+
+
+def personal_code(student: str, generation: int) -> str:
+    """The personal code of ``student`` in its ``generation`` (a reissue is the next generation).
+
+    Derived, not stored: an HMAC of the id and the generation with the service's key, so the page can
+    show it again and the instructor can download the class's codes, while the database keeps only its
+    hash (app/progress.py ``student_codes``). Whoever holds the key can sign any student id anyway."""
+    d = hmac.new(_key("personal-code"), f"{student}\0{int(generation)}".encode(), hashlib.sha256).digest()
+    n = int.from_bytes(d[:16], "big")  # 128 bits mod 31^8: no measurable bias
+    out = []
+    for _ in range(CODE_LEN):
+        n, r = divmod(n, len(CODE_ALPHABET))
+        out.append(CODE_ALPHABET[r])
+    return "".join(out[:4]) + "-" + "".join(out[4:])
+
+
+def normalize_code(text: str | None) -> str | None:
+    """What a student typed as ``XXXX-XXXX`` (case, spaces, dashes and dots ignored), or None when it cannot
+    be a code (another length, a letter the alphabet does not use)."""
+    if not isinstance(text, str) or len(text) > 40:
+        return None
+    s = "".join(c for c in text.upper() if c not in " -._\t\u00a0\u2010\u2011\u2012\u2013\u2014")
+    if len(s) != CODE_LEN or any(c not in CODE_ALPHABET for c in s):
+        return None
+    return s[:4] + "-" + s[4:]
+
+
+def code_hash(code: str) -> str:
+    """What the database keeps of a code (SHA-256, unkeyed: a printed code keeps working if the key changes;
+    the database already holds the ids the cookies carry, so a keyed hash would protect nothing more)."""
+    return hashlib.sha256(b"maglev-personal-code-v1\0" + code.encode("ascii")).hexdigest()
+
+
+# -- the last activity of a student on a shared computer (MAGLEV_SHARED_IDLE_MINUTES) -----------------
+ACTIVE_COOKIE = "maglev_active"
+
+
+def new_active(student: str, now: float | None = None) -> str:
+    """``<unix time>.<mac>``: this browser's student was active at that time (signed: it cannot be moved on)."""
+    t = str(int(now if now is not None else time.time()))
+    return f"{t}.{mac('active', t + chr(0) + student, 16)}"
+
+
+def active_age(value: str | None, student: str) -> float | None:
+    """Seconds since the stamp ``value`` of ``student`` was made, or None (none, forged, another student's)."""
+    t, _, m = (value or "").partition(".")
+    if not t.isdigit() or len(t) > 12 or not hmac.compare_digest(m, mac("active", t + chr(0) + student, 16)):
+        return None
+    return max(0.0, time.time() - int(t))

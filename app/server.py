@@ -25,11 +25,23 @@ def serve(host: str | None = None, port: int | None = None, labs: str | None = N
         raise SystemExit(f"maglev-lab serve: MAGLEV_INSTRUCTOR_TOKEN tem {len(tok)} caracteres; use ao menos "
                          f"{MIN_TOKEN} / the instructor token has {len(tok)} characters; use at least {MIN_TOKEN}"
                          " (e.g. python -c 'import secrets; print(secrets.token_urlsafe(24))')")
+    from app.identity import ClassModeError, check_settings
+
+    try:  # MAGLEV_CLASS_MODE=lti is refused here as not yet available (issue 24, part 1), in one line
+        check_settings(settings)
+    except ClassModeError as exc:
+        raise SystemExit(f"maglev-lab serve: {exc}") from None
     from app.progress import StoragePathError, check_storage
 
     try:  # before the app: its signing key is kept beside the database file too (app/security.py)
         check_storage(settings.database_url, settings.answer_spool)
     except StoragePathError as exc:  # a mistake of whoever starts it: one line, no traceback
+        raise SystemExit(f"maglev-lab serve: {exc}") from None
+    from app.lti.config import PlatformsError, load_platforms
+
+    try:  # a platforms file with a mistake: one line naming it and the field
+        load_platforms(settings.lti_platforms)
+    except PlatformsError as exc:
         raise SystemExit(f"maglev-lab serve: {exc}") from None
     app = create_app(settings)
     print(f"Maglev Lab: http://{'localhost' if settings.host in ('127.0.0.1', '0.0.0.0') else settings.host}"

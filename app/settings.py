@@ -101,6 +101,28 @@ class Settings(BaseSettings):
                                   " one); past it the connection is closed (app/http_deadlines.py)")
     read_timeout: float = Field(10.0, ge=0.5, le=600, description="longest pause in a request body being"
                                 " read [s]; past it the connection is closed")
+    # -- LTI 1.3 (issue 24; app/lti/, docs/lms.md) -------------------------------------------------------
+    lti_platforms: Path | None = Field(None, description="TOML file of the LMS platforms (Moodle) that may"
+                                       " launch the lab: issuer, client_id, URLs, deployment_ids (app/lti/config.py);"
+                                       " none: LTI off")
+    public_url: str | None = Field(None, description="the lab's address as browsers and the LMS reach it (e.g."
+                                   " https://lab.escola.br): the LTI URLs on /lti/config; none: as each request"
+                                   " came")
+    # -- who a student is (issue 24; app/identity.py, docs/authoring.md "Turma e identidade") --------------
+    class_mode: str = Field("open", description="open: anyone answers under a name they type, and gets a"
+                            " personal code to come back on any computer; roster: only the students of the"
+                            " class list the instructor uploads, each with a personal code; lti: not yet"
+                            " available (refused at start)")
+    shared_idle_minutes: float = Field(0.0, ge=0, le=24 * 60, description="on shared computers (see"
+                                       " shared_addresses), a student page with no activity for this many minutes"
+                                       " logs its student out, and the server forgets an identity idle that long"
+                                       " (0: off)")
+    shared_addresses: str = Field("", description="addresses or networks (comma-separated, e.g."
+                                  " 10.1.2.0/24, 192.168.0.7) of the shared lab computers the idle log-out applies"
+                                  " to; empty: every computer, when shared_idle_minutes is set")
+    code_free_failures: int = Field(20, ge=1, le=10000, description="wrong personal codes per address before the"
+                                    " back-off (1 s, doubling up to 300 s; 429); a class behind one NAT address"
+                                    " shares it")
 
 
     def worker_count(self) -> int:

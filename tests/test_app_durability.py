@@ -312,7 +312,12 @@ def test_database_unavailable_answers_are_queued_then_stored_once(tmp_path, labs
             assert r.status_code == 200 and r.json()["stored"] == "queued" and r.json()["attempt"] == 3
             r = _post(bia, "4", name="Bia")  # a new student during the outage
             assert r.status_code == 200 and r.json()["stored"] == "queued" and r.json()["attempt"] == 1
-            assert bia.post("/api/student", json={"name": "Bia S."}).json()["stored"] == "queued"
+            # a record with an answer (here a queued one) keeps its name (issue 24: a rename is no new identity);
+            # a new student's name is queued like an answer
+            r = bia.post("/api/student", json={"name": "Bia S."})
+            assert r.status_code == 409 and "Bia" in r.json()["detail"]
+            caio = TestClient(app)
+            assert caio.post("/api/student", json={"name": "Caio S."}).json()["stored"] == "queued"
             # bad input keeps its 422s; a new student without a name is told so, not a 503
             assert _post(ana, "1", question="nope").status_code == 422
             assert _post(TestClient(app), "1").json()["detail"][0]["loc"] == ["body", "name"]
@@ -345,7 +350,8 @@ def test_database_unavailable_answers_are_queued_then_stored_once(tmp_path, labs
         names = {st["name"]: st for st in prog["worksheets"][0]["students"]}
         assert names["Ana"]["questions"][0]["attempts"] == 3 and names["Ana"]["correct"] == 1
         assert "Bia" in names  # stored under the name she gave with the answer
-        assert bia.get(f"/api/worksheets/{WS}/answers").json()["student"]["name"] == "Bia S."
+        assert bia.get(f"/api/worksheets/{WS}/answers").json()["student"]["name"] == "Bia"
+        assert caio.get(f"/api/worksheets/{WS}/answers").json()["student"]["name"] == "Caio S."
         r = _post(ana, "5").json()  # the queue is empty again: straight into the database
         assert (r["stored"], r["attempt"], r["id"]) == ("saved", 4, 5)
 

@@ -126,7 +126,10 @@ def grades_csv(request: Request, progress=Depends(get_progress),
 
     def values_of(worksheet: str, student: str) -> str:
         return " · ".join(_values_of(settings, worksheet, student, lang))
-    return Response("\ufeff" + progress.grades_csv(lang, values_of), media_type="text/csv; charset=utf-8",
+    from app.routes.classlist import worksheet_points
+
+    return Response("\ufeff" + progress.grades_csv(lang, values_of, lambda w: worksheet_points(settings, w)),
+                    media_type="text/csv; charset=utf-8",
                     headers={"Content-Disposition": f'attachment; filename="maglev-grades-{stamp}.csv"',
                              "Cache-Control": "no-store"})
 
@@ -169,6 +172,9 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
              "<a href='/api/instructor/grades.csv' download>grades as CSV (English)</a> · "
              "<a href='/api/instructor/progress'>JSON</a> · <span class='refresh' id='refreshed'>atualiza sozinha a"
              " cada 20 s / refreshes every 20 s</span></p>",
+             "<p class='class-link'><a href='/instructor/turma'>Turma e códigos pessoais (lista da turma, códigos,"
+             " unir registros) / class list and personal codes</a> · <a href='/api/instructor/totals.csv?lang=pt'"
+             " download>notas por aluno em CSV (matrícula, e-mail, total) / totals per student</a></p>",
              "<form method='post' action='/instructor/logout'><button type='submit' class='link'>sair / log out"
              "</button></form>"]
     parts.append(_labs_errors(request.app.state.settings))
@@ -182,6 +188,13 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
     if regraded is not None and regraded.isdigit():
         parts.append(f"<p class='saved' role='status'>{int(regraded)} resposta(s) corrigida(s) de novo com a versão"
                      f" atual do roteiro / answer(s) regraded against the current version.</p>")
+    try:  # the class list's matrícula beside each name (issue 24)
+        listed = progress.roster_map()
+    except StoreUnavailable:
+        listed = {}
+    for w in data["worksheets"]:
+        for st in w["students"]:
+            st["matricula"] = (listed.get(st["student_id"]) or {}).get("matricula")
     for w in data["worksheets"]:
         from app.labs import get_worksheet
 
@@ -385,8 +398,11 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
             flag += (" <span class='dup mixed' title='letras de alfabetos diferentes numa palavra (ex.: um а"
                      " cirílico) / letters of different alphabets in one word (e.g. a Cyrillic а)'>⚠ letras"
                      " misturadas / mixed alphabets</span>")
+        if dup:  # the class list's page shows them side by side and merges them (issue 24)
+            flag += " <a class='merge-link' href='/instructor/turma#unir'>unir? / merge?</a>"
+        mat = f" <small class='mat'>mat. {html.escape(st['matricula'])}</small>" if st.get("matricula") else ""
         return (f"<bdi>{html.escape(st['name'])}</bdi> <small class='sid'>#{html.escape(public_id(st['student_id'])[:6])}"
-                f"</small>{flag}")
+                f"</small>{flag}{mat}")
 
     head = "".join(f"<th title='{html.escape(s)}/{html.escape(q)} ({_n(pts)} pt)'><code>{html.escape(s)}/"
                    f"{html.escape(q)}</code></th>" for s, q, pts in questions)

@@ -122,6 +122,37 @@ def _sheet_row(folder: Path, name: str, lg: str) -> str:
     return f"<li><a href='/labs/{html.escape(name)}'>{html.escape(name)}</a></li>"
 
 
+def _student_bar(request: Request, lg: str) -> str:
+    """The worksheet list's line about the student (issue 24): their name, personal code and "Sair"; or, for
+    a browser that is nobody yet, the way in with a personal code."""
+    from app.identity import T as IT, expired, roster_mode
+    from app.progress import StoreUnavailable
+
+    t = IT.of(lg)
+    sid = browser_of(request.cookies)
+    progress = request.app.state.progress
+    name = code = None
+    if sid and not expired(request, sid):
+        try:
+            if roster_mode(request.app.state.settings):
+                row = progress.roster_of(sid)
+                name = row["name"] if row else None
+            else:
+                name = progress.student_name(sid)
+            code = progress.personal_code(sid, create=False) if name else None
+        except StoreUnavailable:
+            name = None
+    if not name:
+        return (f"<p class='student-bar'><a href='/entrar?lang={lg}&amp;next=/%3Flang%3D{lg}'>"
+                f"{t['enter_code_link']}</a></p>")
+    warn = f"{t['logout_warn']} {code}" if code else t["logout_nocode"]
+    code_html = f" · {t['your_code']} <strong class='code'>{html.escape(code)}</strong>" if code else ""
+    return (f"<form class='student-bar' method='post' action='/sair' data-warn='{html.escape(warn)}'"
+            " onsubmit='return confirm(this.dataset.warn)'>"
+            f"{t['student']} <strong>{html.escape(name)}</strong>{code_html} · <input type='hidden' name='next'"
+            f" value='/?lang={lg}'><button type='submit' class='link'>{t['logout']}</button></form>")
+
+
 @router.get("/", response_class=HTMLResponse, summary="Landing page: presets and worksheets")
 def landing(request: Request, lang: str | None = None, engine=Depends(get_engine), settings=Depends(get_app_settings)):
     lg = lang if lang in ("pt", "en") else lang_from_header(request.headers.get("accept-language"))
@@ -136,18 +167,21 @@ def landing(request: Request, lang: str | None = None, engine=Depends(get_engine
     sheet_rows = "".join(_sheet_row(labs_folder(settings), s, lg) for s in sheets) \
         or f"<li><small>{T['none']}</small></li>"
     other = "en" if lg == "pt" else "pt"
+    from app.identity import T as IT
+
+    left = f"<p class='left-note'>{IT('left', lg)}</p>" if request.query_params.get("saiu") else ""
     body = f"""<!doctype html><html lang="{'pt-BR' if lg == 'pt' else 'en'}"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>Maglev Lab</title>
 <link rel="stylesheet" href="/static/style.css"></head><body><main>
 <p class="lang"><a href="/?lang={other}">{T['other']}</a></p>
 <h1>{T['title']}</h1><p>{T['lead']}</p>
 <h2>{T['labs']}</h2><ul class="labs">{''.join(rows)}</ul>
-<h2>{T['sheets']}</h2><ul>{sheet_rows}</ul>
+<h2>{T['sheets']}</h2>{_student_bar(request, lg)}{left}<ul>{sheet_rows}</ul>
 <h2>{T['api']}</h2><ul><li><a href="/docs">{T['docs']}</a> · <a href="/redoc">ReDoc</a> ·
 <a href="/openapi.json">openapi.json</a></li><li><code>POST /api/simulate</code>, <code>POST /api/design</code>,
 <code>GET /api/presets</code>, <code>GET /healthz</code></li></ul>
 </main></body></html>"""
-    return HTMLResponse(body)
+    return HTMLResponse(body, headers={"Cache-Control": "no-store"})  # it names the student (issue 24)
 
 
 @router.get("/labs/{name}", summary="A worksheet from the labs folder", include_in_schema=False)

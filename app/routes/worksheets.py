@@ -10,7 +10,9 @@
 * ``POST /api/student``: the student's display name.
 
 A student is a random id in the HttpOnly cookie ``maglev_student`` (given on the first visit) with the
-name they chose (kept in the browser's localStorage and in the database). Nobody reads another id's answers.
+name they chose (in the database; the page shows it from there), or, in roster mode, the class list's
+name; a personal code brings the id back on another computer and "Sair" drops it (app/identity.py,
+app/routes/students.py). Nobody reads another id's answers.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from app.live.manager import SID_RE, new_session_id
 from app.live.session import CONCEAL_KEY, OPEN_KEY
 from app.names import clean_name
 from app.progress import UNAVAILABLE_RESPONSE
-from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie
+from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie, set_site_cookie
 from app.worksheet_render import render_plain, render_reproduction, render_text
 from maglev.jsonable import jsonable
 from maglev.memo import Memo
@@ -54,8 +56,28 @@ def lang_of(request: Request, lang: str | None) -> str:
 
 
 def student_of(request: Request) -> str | None:
-    """The student's id: only one this service issued and signed (app/security.py; issue 12, row 10)."""
-    return browser_of(request.cookies) or None
+    """The student's id: only one this service issued and signed (app/security.py; issue 12, row 10); None
+    also for an identity a shared computer has forgotten after its idle time (app/identity.py)."""
+    from app.identity import expired
+
+    sid = browser_of(request.cookies)
+    if not sid or expired(request, sid):
+        return None
+    return sid
+
+
+def _merged(progress, student: str | None) -> str | None:
+    """The record a merged-away student went into (the instructor merged two records of one person), or None."""
+    from app.progress import StoreUnavailable
+    from app.security import student_valid
+
+    if not student:
+        return None
+    try:
+        into = progress.merged_into(student)
+    except StoreUnavailable:
+        return None
+    return into if into and student_valid(into) else None
 
 
 def _set_student_cookie(resp: Response, student: str) -> None:
@@ -326,9 +348,63 @@ def _reproduction_html(ws, step: str, lang: str) -> str:
         return f"<p class='error'>{html.escape(str(exc))}</p>"
 
 
-def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None = None) -> str:
+def _student_html(lang: str, who: dict | None, wid: str) -> str:
+    """The student's box: the name (or the form to give it: open mode), the personal code, "Já tenho um código",
+    "Sair" and its warning; ``who`` as :func:`_who` makes it (None: open mode, nothing known)."""
+    from app.identity import T as IT
+
+    t, it = T.of(lang), IT.of(lang)
+    who = who or {}
+    roster = who.get("mode") == "roster"
+    name, code = who.get("name") or "", who.get("code")
+    known = bool(name) and (not roster or who.get("listed"))
+    note = ""
+    if who.get("note") == "idle":
+        note = IT("left_idle", lang, n=_num(who.get("idle_minutes") or 0, lang))
+    elif who.get("note") == "1":
+        note = it["left"]
+    note_html = f"<p class='left-note' role='status'>{html.escape(note)}</p>" if note else ""
+    name_form = "" if roster else (
+        f"<form id='name-form'{' hidden' if known else ''}><label>{t['name_q']} <input id='student-name' name='name'"
+        f" maxlength='80' required autocomplete='name'></label> <button type='submit'>{t['name_save']}</button>"
+        f"<p id='name-error' class='feedback invalid' role='alert' hidden></p></form>")
+    change = "" if roster else (f" <button type='button' id='name-change' class='link'"
+                                f"{' hidden' if who.get('locked') else ''}>{t['change']}</button>")
+    show = (f"<p id='name-show'{'' if known else ' hidden'}>{t['hello']} <strong id='name-value'>{html.escape(name if known else '')}"
+            f"</strong>{change} · <button type='button' id='logout-btn' class='logout'>{it['logout']}</button></p>")
+    code_show = (f"<p id='code-show' class='code-show'{'' if known else ' hidden'}>{it['your_code']} <strong id='code-value'"
+                 f" class='code'>{html.escape(code or '')}</strong><span id='code-missing'{' hidden' if code else ''}>"
+                 f" {it['no_code']}</span> <span class='code-note'>— {it['note_code']}</span></p>")
+    entry_form = (f"<form id='code-form' class='code-form'><label>{it['code_label']} <input id='code-input' name='code'"
+                  f" maxlength='40' autocomplete='off' autocapitalize='characters' spellcheck='false' placeholder='XXXX-XXXX'"
+                  f" class='code-input'></label> <button type='submit'>{it['enter']}</button>"
+                  f"<p id='code-error' class='feedback invalid' role='alert' hidden></p></form>")
+    if roster:
+        entry = f"<div id='code-entry'{' hidden' if known else ''}><p class='roster-lead'>{it['roster_lead']}</p>{entry_form}</div>"
+    else:
+        entry = (f"<details id='code-entry' class='code-entry'{' hidden' if known else ''}><summary>{it['have_code']}"
+                 f"</summary>{entry_form}</details>")
+    nxt = html.escape(f"/worksheet/{wid}?lang={lang}")
+    logout = (f"<form id='logout-form' method='post' action='/sair' hidden><input type='hidden' name='next'"
+              f" value='{nxt}'><input type='hidden' name='why' value=''></form>"
+              f"<dialog id='logout-dialog' class='logout-dialog'><h2>{it['logout_q']}</h2>"
+              f"<p id='logout-warn'>{it['logout_warn']} <strong class='code' id='logout-code'>{html.escape(code or '')}"
+              f"</strong></p><p id='logout-nocode' hidden>{it['logout_nocode']}</p><p class='buttons'>"
+              f"<button type='button' id='logout-no'>{it['logout_no']}</button> <button type='button' id='logout-yes'"
+              f" class='danger'>{it['logout_yes']}</button></p></dialog>")
+    idle = (f"<div id='idle-warn' class='idle-warn' role='alert' hidden><span id='idle-text'></span> <button"
+            f" type='button' id='idle-stay'>{it['idle_stay']}</button></div>")
+    return (f"<div id='student' class='student' data-mode='{'roster' if roster else 'open'}'"
+            f" data-known='{'1' if known else ''}' data-locked='{'1' if who.get('locked') else ''}'>"
+            f"{note_html}{name_form}{show}{code_show}{entry}{logout}{idle}</div>")
+
+
+def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None = None, who: dict | None = None) -> str:
     """The page; ``mine``: the student's own state per (step, question) (last answer, late, hand grade);
-    ``values``: the student's own values where the worksheet varies them (:meth:`Worksheet.values_for`)."""
+    ``values``: the student's own values where the worksheet varies them (:meth:`Worksheet.values_for`);
+    ``who``: the student's identity as :func:`_who` tells it (name, code, class mode, idle time)."""
+    from app.identity import T as IT
+
     t = T.of(lang)
     j = ws.to_json(lang)
     other = "en" if lang == "pt" else "pt"
@@ -341,22 +417,24 @@ def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None 
     first_title = html.escape(f"1 {j['steps'][0]['title'] or ''}") if j["steps"] else ""
     meta = " · ".join(html.escape(str(x)) for x in (j.get("source"), j.get("section")) if x)
     summary = f"<p class='summary'>{html.escape(j['summary'])}</p>" if j.get("summary") else ""
-    strings = html.escape(json.dumps({k: t[k] for k in ("no_hint", "need_name", "correct", "wrong", "sent",
-                                                        "attempts", "attempt1", "hello", "change", "queued", "late", "pending")}, ensure_ascii=False))
+    it = IT.of(lang)
+    strings = html.escape(json.dumps({**{k: t[k] for k in ("no_hint", "need_name", "correct", "wrong", "sent",
+                                                           "attempts", "attempt1", "hello", "change", "queued", "late",
+                                                           "pending")},
+                                      **{k: it[k] for k in ("need_code", "idle_warn", "locked")}}, ensure_ascii=False))
+    idle = int((who or {}).get("idle") or 0)
+    from app.identity import ping_every
+
+    idle_attr = f' data-idle="{idle}" data-ping="{int(ping_every(idle))}"' if idle else ""
     return f"""<!doctype html><html lang="{'pt-BR' if lang == 'pt' else 'en'}"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>{html.escape(j['title'])} — Maglev Lab</title>
 <link rel="stylesheet" href="/static/worksheet.css"></head>
-<body class="worksheet" data-worksheet="{wid}" data-lang="{lang}" data-first-step="{first}" data-strings="{strings}">
+<body class="worksheet" data-worksheet="{wid}" data-lang="{lang}" data-first-step="{first}" data-strings="{strings}"{idle_attr}>
 <div class="ws-grid"><article class="ws-text">
 <nav class="top"><a href="/?lang={lang}">{t['home']}</a> · <a href="/worksheet/{wid}?lang={other}">{t['other']}</a></nav>
 <header><h1>{html.escape(j['title'])}</h1><p class="meta">{meta} · <code>{html.escape(j['preset'])}</code></p>{summary}{due_html}
 {_values_html(ws, values or {}, lang)}
-<div id="student" class="student">
-<form id="name-form" hidden><label>{t['name_q']} <input id="student-name" name="name" maxlength="80" required
- autocomplete="name"></label> <button type="submit">{t['name_save']}</button>
-<p id="name-error" class="feedback invalid" role="alert" hidden></p></form>
-<p id="name-show" hidden>{t['hello']} <strong id="name-value"></strong> <button type="button" id="name-change"
- class="link">{t['change']}</button></p></div></header>
+{_student_html(lang, who, wid)}</header>
 <section class="intro"><div class="md">{render_text(j['intro'])}</div></section>
 {steps}
 </article>
@@ -378,23 +456,67 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     if ws is None:
         return HTMLResponse(f"<p>{html.escape(ws_id)}: no such worksheet</p><p><a href='/'>Maglev Lab</a></p>",
                             status_code=404)
-    student = student_of(request)
-    new = student is None
-    if new:
-        student = new_student_id()
-    resp = HTMLResponse(worksheet_page(ws, lg, _mine(request, ws), ws.values_for(student)),
-                        headers={"Cache-Control": "private, no-cache"})  # the student's own values and answers
+    who = _who(request, lg)
+    student = who["student"]
+    # the student's own values only for a student who is someone: in roster mode, after the code
+    values = ws.values_for(student) if who["mode"] != "roster" or who.get("listed") else {}
+    # no-store: after "Sair", the browser's Back button must not bring the previous student's page back
+    mine = _mine(request, ws, student) if not who["new"] or who["merged"] else None
+    resp = HTMLResponse(worksheet_page(ws, lg, mine, values, who),
+                        headers={"Cache-Control": "no-store"})
     if lang in ("pt", "en"):
         resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
-    if new:
+    if who["new"]:
         _set_student_cookie(resp, student)
+    from app.identity import touch
+
+    touch(resp, request, student)
     return resp
 
 
-def _mine(request: Request, ws) -> dict | None:
+def _who(request: Request, lang: str) -> dict:
+    """Who this page is for: the browser's student (a new id when it has none, when a shared computer forgot
+    it, or the kept record when the instructor merged it into another), with their name, personal code, class
+    list row and whether they have answers (the name is then fixed); the class mode and the idle time."""
+    from app.identity import class_mode, expired, idle_seconds
+    from app.progress import StoreUnavailable
+
+    progress = request.app.state.progress
+    note = request.query_params.get("saiu")
+    note = note if note in ("1", "idle") else ""
+    raw = browser_of(request.cookies)
+    student, new = raw, False
+    if raw and expired(request, raw):
+        student, note = "", "idle"
+    into = _merged(progress, student)
+    if into:
+        student, new = into, True
+    if not student:
+        student, new = new_student_id(), True
+    idle = idle_seconds(request)
+    who = {"student": student, "new": new, "mode": class_mode(request.app.state.settings), "note": note,
+           "idle": idle, "idle_minutes": round(idle / 60.0, 2) if idle else
+           float(getattr(request.app.state.settings, "shared_idle_minutes", 0) or 0),
+           "name": None, "code": None, "listed": False, "locked": False, "merged": bool(into)}
+    if new and not into:
+        return who
+    try:
+        who["name"] = progress.student_name(student)
+        row = progress.roster_of(student)
+        if row is not None:
+            who.update(listed=True, name=row["name"])
+        if who["name"] and (who["mode"] != "roster" or row is not None):
+            who["code"] = progress.personal_code(student)
+            who["locked"] = progress.has_answers(student)
+    except StoreUnavailable:  # the page opens without them; its script asks for the name again
+        pass
+    return who
+
+
+def _mine(request: Request, ws, student: str | None = None) -> dict | None:
     """The student's own last answers and hand grades, for the page (None: no student yet, or a database away:
     the page still opens, and its script asks again)."""
-    student = student_of(request)
+    student = student or student_of(request)
     if student is None:
         return None
     from app.progress import StoreUnavailable
@@ -430,11 +552,12 @@ def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: s
     resp = RedirectResponse(f"/lab/{ws.preset}/{sid}?lang={lg}#new", status_code=303)  # #new: see pages.TAB_SCRIPT
     if browser != request.cookies.get(STUDENT_COOKIE):
         _set_student_cookie(resp, browser)
-    resp.set_cookie("maglev_lang", lg, max_age=365 * 86400, samesite="lax")
+    set_site_cookie(resp, request, "maglev_lang", lg, max_age=365 * 86400)
     # The step travels with the browser, not in this replica's memory: the session's websocket may
     # reach another replica (or this one after a restart), which resolves the cookie from its labs folder.
-    resp.set_cookie(STEP_COOKIE, step_cookie(ws.id, step), path=f"/lab/{ws.preset}/{sid}",
-                    max_age=int(min(settings.session_ttl, STEP_COOKIE_MAX_AGE)), httponly=True, samesite="lax")
+    # (Inside the LMS's iframe both must be third-party cookies, or the lab runs the preset, not the step.)
+    set_site_cookie(resp, request, STEP_COOKIE, step_cookie(ws.id, step), path=f"/lab/{ws.preset}/{sid}",
+                    max_age=int(min(settings.session_ttl, STEP_COOKIE_MAX_AGE)), httponly=True)
     return resp
 
 
@@ -516,10 +639,34 @@ def worksheet_json(ws_id: str, lang: str = Query("pt", pattern="^(pt|en)$"), set
 @router.post("/api/student", summary="Set the student's display name (gives a student id cookie if none)",
              responses=UNAVAILABLE_RESPONSE)
 def set_student(body: StudentIn, request: Request, progress=Depends(get_progress)):
-    student = student_of(request) or new_student_id()
+    """Open mode only (roster: the class list names the students: 403). A record's name is fixed once it has
+    answers (409, the page says "Sair" if it is somebody else's): a second person on a shared computer cannot
+    rename the first one's record into their own. The answer carries the student's personal code."""
+    from app.identity import T as IT, roster_mode, touch
+    from app.progress import StoreUnavailable
+
+    lang = "en" if request.cookies.get("maglev_lang") == "en" else "pt"
+    if roster_mode(request.app.state.settings):
+        return JSONResponse(status_code=403, content={"detail": IT("roster_name", lang)})
+    student = _merged(progress, student_of(request)) or student_of(request)
+    new = student is None
+    if new:
+        student = new_student_id()
+    else:
+        try:
+            known = progress.student_name(student)
+        except StoreUnavailable:
+            known = None
+        if known and known != body.name and progress.has_answers(student):  # a 503 while the database is away
+            return JSONResponse(status_code=409, content={"detail": IT("locked", lang, name=known), "name": known})
     stored = progress.set_student(student, body.name)  # "queued" while the database is away
-    resp = JSONResponse({"name": body.name, "stored": stored})
+    try:
+        code = progress.personal_code(student)
+    except StoreUnavailable:
+        code = None  # shown at the next page, once the database is back
+    resp = JSONResponse({"name": body.name, "stored": stored, "code": code})
     _set_student_cookie(resp, student)
+    touch(resp, request, student)
     return resp
 
 
@@ -566,17 +713,38 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
                                          f" question is at most {cq.q.max_length} characters")
     elif cq.q.kind != "controller" and isinstance(body.answer, str) and len(body.answer) > 200:
         return field_error("answer", "an answer to this question is a number or a choice: at most 200 characters")
+    from app.identity import T as IT, roster_mode
+    from app.progress import StoreUnavailable
+
     student = student_of(request)
+    if student is None and browser_of(request.cookies):  # a shared computer forgot it: nothing stored
+        return JSONResponse(status_code=401, content={"detail": IT("expired", body.lang)})
+    moved = _merged(progress, student)
+    student = moved or student
     new_student = student is None
-    if new_student:
-        student = new_student_id()
-    name = body.name
-    if name:
-        progress.set_student(student, name)
-    else:  # while the database is away: a name this service has seen, else a 503 (the page sends the name)
-        name = None if new_student else progress.student_name(student)
-        if not name:
-            return field_error("name", "give your name once (the instructor sees it with your answers)")
+    if roster_mode(settings):  # only the class list's students, each after their code; the list's name
+        row = progress.roster_of(student) if student else None
+        if row is None:
+            return JSONResponse(status_code=403, content={"detail": IT("need_code", body.lang)})
+        name = row["name"]
+    else:
+        if new_student:
+            student = new_student_id()
+        name = body.name
+        if name and not new_student:
+            # a record's name is fixed once it has answers: a page sending another name does not rename it
+            try:
+                known = progress.student_name(student)
+                if known and known != name and progress.has_answers(student):
+                    name = known
+            except StoreUnavailable:
+                pass
+        if name:
+            progress.set_student(student, name)
+        else:  # while the database is away: a name this service has seen, else a 503 (the page sends the name)
+            name = None if new_student else progress.student_name(student)
+            if not name:
+                return field_error("name", "give your name once (the instructor sees it with your answers)")
     limit = ws.attempts_allowed(cq.q)
     if limit is not None:  # the author's attempts: refused with 409 once used up (a state, not a rate)
         from app.progress import StoreUnavailable
@@ -667,8 +835,11 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
         shown["pending"] = True  # awaiting the instructor's grade
     resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": shown, "stored": stored.status,
                          "late": late})
-    if new_student:
+    if new_student or moved:
         _set_student_cookie(resp, student)
+    from app.identity import touch
+
+    touch(resp, request, student)
     return resp
 
 
@@ -810,6 +981,10 @@ def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings)
     student = student_of(request)
     if student is None:
         return {"student": None, "answers": []}
+    from app.identity import roster_mode
+
+    if roster_mode(settings) and progress.roster_of(student) is None:
+        return {"student": None, "answers": []}  # a browser that has not typed its code yet: nobody's answers
     # a 503 while the database is away; queued answers come last with "stored": "queued"
     grades = progress.hand_grades_of(student, ws.id)
     hand = {g["answer_id"]: g for g in grades.values()}

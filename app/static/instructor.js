@@ -30,5 +30,11 @@
     } catch (e) { /* the next period tries again */ }
   }
   localTimes(document);
-  if (!document.querySelector("form.login, form.hand-grade-form")) setInterval(refresh, PERIOD_MS);  // the class page, not the login
+  // the class page refreshes; not the login, a grading form, nor the class list's pages (a file being chosen)
+  if (!document.querySelector("form.login, form.hand-grade-form, .no-refresh")) setInterval(refresh, PERIOD_MS);
+  // a form that undoes something (a code reissued: the old one stops working) asks first
+  document.addEventListener("submit", (ev) => {
+    const f = ev.target;
+    if (f instanceof HTMLFormElement && f.dataset.confirm && !window.confirm(f.dataset.confirm)) ev.preventDefault();
+  });
 })();

@@ -1,49 +1,155 @@
-// Worksheet page: the student's name (once, in localStorage), answers checked by the server,
-// hints on request, and the live lab iframe switched to a step's settings. No external code.
+// Worksheet page: the student (name, personal code, "Sair", the idle log-out of a shared computer), answers
+// checked by the server, hints on request, and the live lab iframe switched to a step's settings. No external code.
 (function () {
   "use strict";
   const body = document.body;
   const wsId = body.dataset.worksheet;
   const lang = body.dataset.lang || "pt";
   const S = JSON.parse(body.dataset.strings || "{}");
-  const NAME_KEY = "maglev.student.name";
   const lab = document.getElementById("lab");
   const labStep = document.getElementById("lab-step");
 
-  // -- the student's name ---------------------------------------------------------------
-  const form = document.getElementById("name-form");
+  // -- the student: the name (the server's record), the personal code, "Já tenho um código", "Sair" ---------
+  // Nothing of the student is kept in the browser's storage: on a shared computer the next person must find
+  // none of it (an older version kept the name in localStorage: removed here).
+  try { localStorage.removeItem("maglev.student.name"); } catch (e) { /* storage blocked */ }
+  const studentBox = document.getElementById("student");
+  const mode = studentBox.dataset.mode || "open";
+  const form = document.getElementById("name-form");  // none in roster mode: the class list names the students
   const input = document.getElementById("student-name");
   const show = document.getElementById("name-show");
   const value = document.getElementById("name-value");
   const nameError = document.getElementById("name-error");
-  function name() { return localStorage.getItem(NAME_KEY) || ""; }
-  function showName() {
-    const n = name();
-    form.hidden = !!n;
-    show.hidden = !n;
-    value.textContent = n;
-    if (!n) input.focus();
+  const change = document.getElementById("name-change");
+  const codeShow = document.getElementById("code-show");
+  const codeValue = document.getElementById("code-value");
+  const codeMissing = document.getElementById("code-missing");
+  const codeEntry = document.getElementById("code-entry");
+  const codeForm = document.getElementById("code-form");
+  const codeInput = document.getElementById("code-input");
+  const codeError = document.getElementById("code-error");
+  const logoutForm = document.getElementById("logout-form");
+  const dialog = document.getElementById("logout-dialog");
+  let known = studentBox.dataset.known === "1";
+  function name() { return known ? value.textContent : ""; }
+  function setKnown(n, code) {
+    known = !!n;
+    value.textContent = n || "";
+    show.hidden = !known;
+    codeShow.hidden = !known;
+    codeEntry.hidden = known;
+    if (form) form.hidden = known;
+    if (code !== undefined) {
+      codeValue.textContent = code || "";
+      codeMissing.hidden = !!code;
+      document.getElementById("logout-code").textContent = code || "";
+    }
   }
-  form.addEventListener("submit", async (ev) => {
-    ev.preventDefault();
-    const n = input.value.trim();
-    if (!n) return;
-    const r = await fetch("/api/student", {method: "POST", headers: {"Content-Type": "application/json"},
-                                           body: JSON.stringify({name: n}), credentials: "same-origin"});
-    const data = await r.json().catch(() => ({}));
-    nameError.hidden = r.ok;
-    // the spelling the server stored (spaces and invisible characters cleaned): the one sent with answers
-    if (r.ok) { localStorage.setItem(NAME_KEY, data.name || n); showName(); return; }
-    // refused (a control or direction character): the server's reason; what was typed stays to be fixed
+  function detailText(data, r) {
     const d = data.detail;
-    nameError.textContent = Array.isArray(d) ? d.map((x) => String(x.msg || "").replace(/^.*?Value error, /, "")).join("; ")
-                                             : (d || r.statusText);
-    input.focus();
+    return Array.isArray(d) ? d.map((x) => String(x.msg || "").replace(/^.*?Value error, /, "")).join("; ")
+                            : (d || r.statusText);
+  }
+  if (form) {
+    form.addEventListener("submit", async (ev) => {
+      ev.preventDefault();
+      const n = input.value.trim();
+      if (!n) return;
+      const r = await fetch("/api/student", {method: "POST", headers: {"Content-Type": "application/json"},
+                                             body: JSON.stringify({name: n}), credentials: "same-origin"});
+      const data = await r.json().catch(() => ({}));
+      nameError.hidden = r.ok;
+      // the spelling the server stored (spaces and invisible characters cleaned): the one sent with answers
+      if (r.ok) { setKnown(data.name || n, data.code || ""); return; }
+      // refused (a control character; a record with answers keeps its name): the reason, and what was typed
+      // stays to be fixed; "Sair" stays in reach
+      nameError.textContent = detailText(data, r);
+      if (r.status === 409 && known) show.hidden = false;
+      input.focus();
+    });
+    if (change) change.addEventListener("click", () => {
+      input.value = name(); form.hidden = false; show.hidden = true; input.focus();
+    });
+  }
+  // "Já tenho um código": that record's id comes into this browser; the page opens again as theirs (what was
+  // typed into the questions meanwhile is put back)
+  const TYPED = "maglev.typed." + wsId;
+  codeForm.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const code = codeInput.value.trim();
+    if (!code) { codeInput.focus(); return; }
+    const r = await fetch("/api/student/code", {method: "POST", headers: {"Content-Type": "application/json"},
+                                                body: JSON.stringify({code: code, lang: lang}), credentials: "same-origin"});
+    const data = await r.json().catch(() => ({}));
+    if (!r.ok) {
+      codeError.hidden = false; codeError.textContent = detailText(data, r); codeInput.focus(); return;
+    }
+    const typed = {};
+    document.querySelectorAll("form.question").forEach((f) => {
+      const a = answerOf(f);
+      if (a) typed[f.dataset.step + "/" + f.dataset.question] = a;
+    });
+    try { sessionStorage.setItem(TYPED, JSON.stringify(typed)); } catch (e) { /* storage blocked */ }
+    location.reload();
   });
-  document.getElementById("name-change").addEventListener("click", () => {
-    input.value = name(); form.hidden = false; show.hidden = true; input.focus();
+  if (mode === "roster" && !known) codeInput.focus();
+  // "Sair": a warning that the code is needed to come back, then the server forgets this browser's student
+  function logout(why) {
+    try { sessionStorage.clear(); } catch (e) { /* storage blocked */ }
+    logoutForm.elements.why.value = why || "";
+    logoutForm.submit();
+  }
+  document.getElementById("logout-btn").addEventListener("click", () => {
+    const code = codeValue.textContent.trim();
+    document.getElementById("logout-warn").hidden = !code;
+    document.getElementById("logout-nocode").hidden = !!code;
+    if (dialog.showModal) dialog.showModal(); else logout("");
   });
-  showName();
+  document.getElementById("logout-no").addEventListener("click", () => dialog.close());
+  document.getElementById("logout-yes").addEventListener("click", () => logout(""));
+  // after "Sair" the address says so once (?saiu=): the note is on the page; a reload does not repeat it
+  if (/[?&]saiu=/.test(location.search)) {
+    const q = new URLSearchParams(location.search); q.delete("saiu");
+    history.replaceState(null, "", location.pathname + (q.toString() ? "?" + q : "") + location.hash);
+  }
+  // a page brought back by the browser's Back button after "Sair" is asked for again (it may be the previous
+  // student's)
+  window.addEventListener("pageshow", (ev) => { if (ev.persisted) location.reload(); });
+
+  // -- a shared computer (MAGLEV_SHARED_IDLE_MINUTES): log out after the idle time, and say so first ----------
+  const idle = Number(body.dataset.idle || 0) * 1000;
+  if (idle > 0) {
+    const ping = Math.max(1000, Number(body.dataset.ping || 60) * 1000);
+    const warnBefore = Math.min(60000, idle / 4);
+    const warn = document.getElementById("idle-warn");
+    const warnText = document.getElementById("idle-text");
+    let last = Date.now(), pinged = Date.now();
+    const active = () => {
+      last = Date.now();
+      warn.hidden = true;
+      if (known && Date.now() - pinged >= ping) {  // the server's stamp of activity (it forgets a stale one)
+        pinged = Date.now();
+        fetch("/api/student/alive?lang=" + lang, {method: "POST", credentials: "same-origin"})
+          .then((r) => { if (r.status === 401) logout("idle"); }).catch(() => {});
+      }
+    };
+    const EVENTS = ["pointerdown", "pointermove", "keydown", "wheel", "touchstart", "scroll", "input"];
+    const listen = (doc) => EVENTS.forEach((e) => doc.addEventListener(e, active, {capture: true, passive: true}));
+    listen(document);
+    const listenLab = () => { try { listen(lab.contentWindow.document); } catch (e) { /* not the lab's page yet */ } };
+    lab.addEventListener("load", listenLab);  // input in the lab counts too (same origin)
+    listenLab();
+    document.getElementById("idle-stay").addEventListener("click", active);
+    setInterval(() => {
+      if (!known) { last = Date.now(); return; }  // nobody's record on this page yet: nothing to protect
+      const quiet = Date.now() - last;
+      if (quiet >= idle) { logout("idle"); return; }
+      if (quiet >= idle - warnBefore) {
+        warn.hidden = false;
+        warnText.textContent = S.idle_warn.replace("{s}", String(Math.ceil((idle - quiet) / 1000)));
+      }
+    }, 1000);
+  }
 
   // -- the lab beside the text --------------------------------------------------------------
   function labSession() {
@@ -63,10 +169,14 @@
   function setWide(on) {
     body.classList.toggle("lab-wide", on);
     wide.setAttribute("aria-pressed", on ? "true" : "false");
-    localStorage.setItem("maglev.lab.wide", on ? "1" : "");
+    // storage is denied inside an LMS's iframe when the browser blocks third-party data (Chrome's incognito,
+    // Safari): an uncaught error here stopped the rest of the page (no answer could be checked)
+    try { localStorage.setItem("maglev.lab.wide", on ? "1" : ""); } catch (e) { /* storage blocked */ }
   }
   wide.addEventListener("click", () => setWide(!body.classList.contains("lab-wide")));
-  setWide(localStorage.getItem("maglev.lab.wide") === "1");
+  let wideKept = false;
+  try { wideKept = localStorage.getItem("maglev.lab.wide") === "1"; } catch (e) { /* storage blocked */ }
+  setWide(wideKept);
   const first = body.dataset.firstStep;
   document.querySelectorAll("section.step").forEach((s) => s.classList.toggle("current", s.dataset.step === first));
 
@@ -136,6 +246,9 @@
     f.addEventListener("submit", async (ev) => {
       ev.preventDefault();
       const box = f.querySelector(".feedback");
+      if (mode === "roster" && !known) {
+        box.className = "feedback invalid"; box.textContent = S.need_code; codeInput.focus(); return;
+      }
       if (!name()) { box.className = "feedback invalid"; box.textContent = S.need_name; input.focus(); return; }
       const answer = answerOf(f);
       if (!answer) return;
@@ -152,6 +265,8 @@
                                            : (d || r.statusText);
         return;
       }
+      studentBox.dataset.locked = "1";  // the record has an answer now: its name is fixed
+      if (change) change.hidden = true;
       const mine = f.querySelector(".mine");
       if (mine) mine.textContent = "";  // the server's earlier state (a grade of an older text) is superseded
       showFeedback(f, data.feedback, data.attempt, data.stored, data.late);
@@ -177,7 +292,8 @@
   fetch("/api/worksheets/" + encodeURIComponent(wsId) + "/answers", {credentials: "same-origin"})
     .then((r) => r.ok ? r.json() : {answers: []})
     .then((d) => {
-      if (d.student && d.student.name && !name()) { localStorage.setItem(NAME_KEY, d.student.name); showName(); }
+      // the name when the page could not read it (the database was away as it was made)
+      if (d.student && d.student.name && !known && mode === "open") setKnown(d.student.name);
       const last = {};
       (d.answers || []).forEach((a) => { last[a.step + "/" + a.question] = a; });
       Object.values(last).forEach((a) => {
@@ -195,5 +311,25 @@
         if (f.dataset.kind === "text" && f.querySelector(".mine").childElementCount) return;
         showFeedback(f, a, a.attempt, a.stored, a.late && !f.querySelector(".mine .late-mark"));
       });
+      restoreTyped();
+    }, restoreTyped);
+  // what was typed into the questions before the code was entered, put back where nothing was answered
+  function restoreTyped() {
+    let typed = null;
+    try { typed = JSON.parse(sessionStorage.getItem(TYPED) || "null"); sessionStorage.removeItem(TYPED); } catch (e) { return; }
+    if (!typed) return;
+    Object.entries(typed).forEach(([k, v]) => {
+      const i = k.indexOf("/");
+      const f = formOf(k.slice(0, i), k.slice(i + 1));
+      if (!f) return;
+      if (f.dataset.kind === "choice") {
+        if (f.querySelector("input[type=radio]:checked")) return;
+        const c = f.querySelector(`input[type=radio][value="${CSS.escape(v)}"]`);
+        if (c) c.checked = true;
+        return;
+      }
+      const el = f.querySelector("textarea, input[type=text]");
+      if (el && !el.value.trim()) el.value = v;
     });
+  }
 })();
