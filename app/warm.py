@@ -30,6 +30,12 @@ def main() -> int:
             print(f"warm {name}: {time.perf_counter() - t0:.1f} s", flush=True)
         except Exception as exc:  # one preset that cannot run must not stop the image build
             print(f"warm {name}: FAILED {type(exc).__name__}: {exc}", flush=True)
+    try:  # the control-law language's own functions (maglev/lawbuild.py: clip, sign, **), baked with the kernels
+        maglev.simulate("pabst-pd", law="e = r - x\nv = clip(-900 * e, -v_max, v_max) + 0 * sign(e) * e ** 2",
+                        duration=0.01)
+        print("warm law functions: ok", flush=True)
+    except Exception as exc:  # noqa: BLE001 - the image works without: a first law compiles them in /tmp
+        print(f"warm law functions: FAILED {type(exc).__name__}: {exc}", flush=True)
     return 0 if ok else 1
 
 

@@ -101,6 +101,9 @@ def folder() -> Path:
     path = Path(base) / "laws" if base else Path(tempfile.gettempdir()) / f"maglev-lab-laws-{os.getuid()}"
     path.mkdir(mode=0o700, parents=True, exist_ok=True)
     st = path.stat()
+    if st.st_uid == os.getuid() and st.st_mode & 0o077:  # ours, made by another umask (the image's mirror)
+        os.chmod(path, 0o700)
+        st = path.stat()
     if st.st_uid != os.getuid() or st.st_mode & 0o022:  # numba unpickles what it finds here: ours alone
         raise PermissionError(f"{path}: not a folder of this user alone")
     return path

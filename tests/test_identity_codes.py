@@ -263,7 +263,7 @@ def test_a_wrong_code_says_nothing_of_who_exists_and_codes_are_rate_limited(tmp_
         # a malformed code is said so and not counted (it cannot be anybody's)
         for bad in ("ABC", "ABCD-EFG0", "IIII-LLLL"):
             r = guesser.post("/api/student/code", json={"code": bad})
-            assert r.status_code == 422 and "8 letras" in r.json()["detail"]
+            assert r.status_code == 422 and "8 letras" in r.json()["detail"][0]["msg"]  # FastAPI's 422 shape
         assert guesser.post("/api/student/code", json={"code": "WWWW-WWWW"}).status_code == 403  # 3 free ones
         r = guesser.post("/api/student/code", json={"code": "XXXX-XXXX"})  # the 4th wrong one: the wait starts
         assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1 and "espere" in r.json()["detail"]

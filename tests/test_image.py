@@ -29,7 +29,7 @@ pytestmark = pytest.mark.image
 
 ROOT = Path(__file__).resolve().parent.parent
 IMAGE = "maglev-lab:latest"
-MAX_BYTES = 600e6
+MAX_BYTES = 620e6  # 596 MB before LTI 1.3 (cryptography, requests, PyJWT, jwcrypto, pylti1p3next: +15 MB)
 
 
 def _engine() -> tuple[str, dict]:
@@ -152,7 +152,9 @@ def test_runs_read_only_as_any_uid_and_keeps_answers(engine, image):
         # niced compute process while the service computes the worksheets' values: 8.7 s here, 12 s in a CI
         # run): numba writes a kernel it compiled as a file in the /tmp mirror of the read-only cache
         # (maglev/_kernel_cache.py), where the baked ones are only links.
-        find = "find /tmp -path '*maglev-lab-numba*' -type"
+        # (the students' control laws are compiled at run time by design, into their own folder of the
+        # mirror, maglev/lawbuild.py: a worksheet's solution law at start is one; not kernels)
+        find = "find /tmp -path '*maglev-lab-numba*' ! -path '*/laws/*' ! -path '*/laws_*' -type"
         linked = engine("exec", name, "sh", "-c", f"{find} l").stdout.split()
         compiled = engine("exec", name, "sh", "-c", f"{find} f").stdout.split()
         assert linked and not compiled, f"compiled in the container, not baked: {compiled}"

@@ -69,6 +69,9 @@ def code_login(body: CodeIn, request: Request):
         return JSONResponse(status_code=403, content={"detail": T("origin", body.lang)})
     status, msg, sid, wait = enter_code(request, body.code, body.lang)
     if sid is None:
+        if status == 422:  # a malformed code: FastAPI's own shape of a 422 (the API's schema promises it)
+            return JSONResponse(status_code=422, content={"detail": [{"loc": ["body", "code"], "msg": msg,
+                                                                      "type": "value_error"}]})
         return JSONResponse(status_code=status, content={"detail": msg},
                             headers=retry_after_header(wait) if status == 429 else None)
     progress = request.app.state.progress
