@@ -127,15 +127,14 @@ def touch(resp, request, student: str | None) -> None:
 
 def forget(resp) -> None:
     """Delete every cookie of a student's identity (the language is not the student's: it stays)."""
-    from app.security import BROWSER_COOKIE
+    from app.security import BROWSER_COOKIE, delete_cookie
 
     for name in (BROWSER_COOKIE, ACTIVE_COOKIE):
-        resp.delete_cookie(name, path="/", httponly=True, samesite="lax")
+        delete_cookie(resp, name, cross_site=False, path="/", httponly=True)
         # an LMS's launch (app/routes/lti.py) set them inside its iframe as SameSite=None; Secure; Partitioned:
         # Chromium refuses the Lax deletion there, and "Sair" in Moodle's iframe said "Você saiu" and kept the
         # student (tests/test_lti_browser.py); this one reaches that copy (ignored over plain http)
-        resp.delete_cookie(name, path="/", httponly=True, samesite="none", secure=True)
-        resp.raw_headers[-1] = (resp.raw_headers[-1][0], resp.raw_headers[-1][1] + b"; Partitioned")
+        delete_cookie(resp, name, cross_site=True, path="/", httponly=True)
 
 
 # -- code entry's back-off -------------------------------------------------------------------------------

@@ -865,8 +865,13 @@ class ProgressStore:
             rows.append({k: e["row"].get(k) for k in self._STUDENT_COLS} | {"id": None, "stored": "queued"})
         return rows
 
-    def all_answers(self) -> list[dict]:
-        return self._read(lambda c: [dict(r._mapping) for r in c.execute(sa.select(answers).order_by(answers.c.id))])
+    def all_answers(self, student_id: str | None = None, worksheet: str | None = None) -> list[dict]:
+        q = sa.select(answers)
+        if student_id is not None:
+            q = q.where(answers.c.student_id == student_id)
+        if worksheet is not None:
+            q = q.where(answers.c.worksheet == worksheet)
+        return self._read(lambda c: [dict(r._mapping) for r in c.execute(q.order_by(answers.c.id))])
 
     # -- identity (issue 24): personal codes, the class list, merged records ----------------------
     # None of these is queued while the database is away: StoreUnavailable (a 503 with one line), and the
@@ -1112,14 +1117,14 @@ class ProgressStore:
         return out
 
     # -- the instructor's views --------------------------------------------------------------
-    def grades(self) -> list[dict]:
+    def grades(self, student_id: str | None = None, worksheet: str | None = None) -> list[dict]:
         """One row per (worksheet, student, question): attempts, correct (any attempt), points (best), late
         (the answer that gave them came after the due). A free-text question (kind "text") counts once
         graded by hand: ``correct`` = graded, ``points`` the hand grade's, ``comment`` the instructor's;
-        ``stale`` when the student answered again after the grade."""
+        ``stale`` when the student answered again after the grade. ``student_id``, ``worksheet``: only theirs."""
         out: dict[tuple, dict] = {}
         names: dict[str, str] = {}
-        for a in self.all_answers():
+        for a in self.all_answers(student_id, worksheet):
             names[a["student_id"]] = a["student_name"]
             key = (a["worksheet"], a["student_id"], a["step"], a["question"])
             g = out.get(key)
@@ -1140,7 +1145,7 @@ class ProgressStore:
             g["last_correct"] = a["correct"]
             g["last_answered"] = a["created_at"]
             g["last_id"] = a["id"]
-        for k, hg in self.hand_grades_of().items():
+        for k, hg in self.hand_grades_of(student_id, worksheet).items():
             g = out.get((k[1], k[0], k[2], k[3]))
             if g is None:
                 continue
@@ -1155,6 +1160,14 @@ class ProgressStore:
             g["student_name"] = names[g["student_id"]]  # the latest name the student gave
         return sorted(out.values(), key=lambda g: (g["worksheet"], g["student_name"].lower(), g["student_id"],
                                                    g["first_answered"]))
+
+    def worksheet_score(self, student_id: str, worksheet: str, questions) -> tuple[float, bool]:
+        """A student's points on ``worksheet`` as /instructor counts them (:meth:`grades`), over the
+        ``questions`` ((step, question) pairs) the worksheet has now, and whether any of them waits for a
+        hand grade (answered and not graded, or answered again after the grade)."""
+        rows = [g for g in self.grades(student_id, worksheet) if (g["step"], g["question"]) in questions]
+        pending = any(g["kind"] == "text" and (not g["hand_graded"] or g["stale"]) for g in rows)
+        return sum(float(g["points"]) for g in rows), pending
 
     def progress(self) -> dict:
         """Per worksheet, per student: each question's attempts and result, and the points; ``queued``: the

@@ -360,15 +360,28 @@ def browser_of(cookies) -> str:
     return v if student_valid(v) else ""
 
 
-def set_site_cookie(resp, request, key: str, value: str, **kw) -> None:
-    """A cookie of the lab's pages. Inside an LMS's iframe (LTI on, over https) a Lax cookie is refused as a
-    third-party one: there it is ``SameSite=None; Secure; Partitioned`` (CHIPS), as the launch's own
-    (app/routes/lti.py); else ``Lax``."""
-    framed = request.url.scheme == "https" and getattr(request.app.state, "frame_ancestors", ())
-    resp.set_cookie(key, value, samesite="none" if framed else "lax", secure=bool(framed), **kw)
-    if framed:
+def set_cookie(resp, key: str, value: str, *, cross_site: bool, plain: str | None = "lax", **kw) -> None:
+    """The one place a cookie's SameSite rule is written. ``cross_site``: it must come back inside an LMS's
+    iframe, where a Lax cookie is third-party and refused: ``SameSite=None; Secure; Partitioned`` (CHIPS;
+    Starlette has no Partitioned flag, so it is appended to the header just written). Else ``SameSite``
+    = ``plain`` (None: no attribute)."""
+    resp.set_cookie(key, value, samesite="none" if cross_site else plain, secure=cross_site or kw.pop("secure", False),
+                    **kw)
+    if cross_site:
         name, raw = resp.raw_headers[-1]
         resp.raw_headers[-1] = (name, raw + b"; Partitioned")
+
+
+def delete_cookie(resp, key: str, *, cross_site: bool, **kw) -> None:
+    """Delete ``key`` as :func:`set_cookie` set it (a browser keeps a partitioned copy apart)."""
+    set_cookie(resp, key, "", cross_site=cross_site, max_age=0, expires=0, **kw)
+
+
+def set_site_cookie(resp, request, key: str, value: str, **kw) -> None:
+    """A cookie of the lab's pages: cross-site (:func:`set_cookie`) when LTI is on over https, where the
+    pages may be inside an LMS's iframe; else ``Lax``."""
+    framed = request.url.scheme == "https" and bool(getattr(request.app.state, "frame_ancestors", ()))
+    set_cookie(resp, key, value, cross_site=framed, **kw)
 
 
 def set_browser_cookie(resp, value: str) -> None:

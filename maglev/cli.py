@@ -208,6 +208,22 @@ def cmd_serve(args) -> int:
     return 0
 
 
+def cmd_lti(args) -> int:
+    """``lti rotate-key``: a new active key for the tool; the previous one stays on /lti/jwks for a week."""
+    from app.lti.keys import ToolKeys
+    from app.lti.store import RETIRED_KEPT, LtiStore
+    from app.progress import make_engine
+    from app.settings import Settings
+
+    url = args.database or Settings().database_url
+    keys = ToolKeys(LtiStore(make_engine(url)))
+    old = keys.active().kid
+    new = keys.rotate().kid
+    print(f"new active key {new}; {old} retired, still published {RETIRED_KEPT / 86400:.0f} days."
+          " A running lab reads it at its next start.")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="maglev-lab", description="Maglev Lab: digital control of magnetic levitation")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -245,6 +261,12 @@ def build_parser() -> argparse.ArgumentParser:
     q = labs.add_parser("reference", help="print the reference lists of docs/authoring.md (readouts,"
                                           " computations, controls per preset) as Markdown")
     p.set_defaults(func=cmd_labs)
+
+    p = sub.add_parser("lti", help="the LTI 1.3 tool's keys (docs/lms.md)")
+    lti = p.add_subparsers(dest="lti_command", required=True)
+    q = lti.add_parser("rotate-key", help="a new signing key; the old one stays published a week")
+    q.add_argument("--database", default=None, help="the progress database URL (default: MAGLEV_DATABASE_URL)")
+    p.set_defaults(func=cmd_lti)
 
     p = sub.add_parser("serve", help="serve the live lab")
     p.add_argument("--host", default=None)

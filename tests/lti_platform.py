@@ -190,6 +190,10 @@ class Platform:
                     if claims.get("jti") in self.jwts_seen or not claims.get("jti"):
                         raise ValueError("jti reused")
                     self.jwts_seen.add(claims["jti"])
+                kid = jwt.get_unverified_header(form.get("client_assertion", "")).get("kid")
+                cached = self.registration.get_tool_key_set()
+                if cached and not any(k.get("kid") == kid for k in cached["keys"]):
+                    self.registration.set_tool_key_set(None)  # as Moodle: an unknown kid, the tool's JWKS again
                 body = conf.get_access_token(form)  # verifies the assertion against the tool's JWKS
             except Exception as exc:  # noqa: BLE001
                 self.refused.append((400, f"token: {exc}"))

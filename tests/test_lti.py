@@ -308,3 +308,24 @@ def test_a_launch_on_a_shared_computer_stamps_the_activity(lab):
             assert "Sara Dias" in page.text and "sem atividade" not in page.text
     finally:
         object.__setattr__(settings, "shared_idle_minutes", before)
+
+
+def test_the_tools_key_rotated_from_the_command_line_is_published_with_the_old_one(lab, capsys):
+    """``maglev-lab lti rotate-key``: a new active key; the old one stays on /lti/jwks (Moodle caches a tool's
+    keys), and after the restart the lab reads it at, a grade's token assertion signed with it is taken."""
+    from maglev.cli import main
+
+    before = {k["kid"] for k in httpx.get(lab.base + "/lti/jwks", trust_env=False).json()["keys"]}
+    assert main(["lti", "rotate-key", "--database", lab.settings.database_url]) == 0
+    assert "retired" in capsys.readouterr().out
+    svc = lab.app.state.lti
+    svc.keys._keys = None  # what a restart does: the keys read again
+    svc.grades.tokens._cache.clear()
+    now = {k["kid"] for k in httpx.get(lab.base + "/lti/jwks", trust_env=False).json()["keys"]}
+    assert before < now and svc.keys.active().kid in now - before
+    with lab.browser() as b:
+        _launch(lab, b, "u-rotated", name="Rui Prado")
+        r = b.post(f"/api/worksheets/{WS}/answers", json={"step": STEP, "question": QUESTION, "answer": lab.expected()})
+        assert r.status_code == 200, r.text[:300]
+    until(lambda: [x for x in _scores_of(lab, "u-rotated") if x.get("scoreGiven")], "the score signed with the new"
+          f" key (refused: {lab.platform.refused})", 20)

@@ -51,32 +51,13 @@ def make_service(engine, platforms_file: Path | None, score_of) -> LtiService | 
 
 
 def worksheet_score(progress, settings, student_id: str, worksheet: str) -> tuple[float, float, bool] | None:
-    """(points, the worksheet's points, waits for hand grading) of a student, as /instructor counts them: the
-    best attempt of each question, a free-text one by its hand grade; None when the worksheet is gone."""
+    """(points, the worksheet's points, waits for hand grading) of a student, as /instructor counts them
+    (:meth:`app.progress.ProgressStore.worksheet_score`); None when the worksheet is gone."""
     from app.labs import get_worksheet
 
     ws = get_worksheet(settings, worksheet)
     if ws is None:
         return None
-    questions = {(st.id, q.id): q for st in ws.header.steps for q in st.questions}
-    total = sum(float(q.points) for q in questions.values())
-    best: dict[tuple, float] = {}
-    texts: dict[tuple, int | None] = {}  # a text question: the id of its latest answer
-    for a in progress.answers_of(student_id, worksheet):
-        k = (a["step"], a["question"])
-        if k not in questions:
-            continue
-        if a["kind"] == "text":
-            texts[k] = a["id"]
-        else:
-            best[k] = max(best.get(k, 0.0), float(a["points"] or 0.0))
-    pending = False
-    for (sid, ws_id, step, q), hg in progress.hand_grades_of(student_id, worksheet).items():
-        k = (step, q)
-        if k in questions:
-            best[k] = float(hg["points"])
-            if texts.get(k) not in (None, hg["answer_id"]):
-                pending = True  # answered again after the grade
-            texts.pop(k, None)
-    pending = pending or bool(texts)
-    return sum(best.values()), total, pending
+    points = {(st.id, q.id): float(q.points) for st in ws.header.steps for q in st.questions}
+    got, pending = progress.worksheet_score(student_id, worksheet, points)
+    return got, sum(points.values()), pending

@@ -191,10 +191,3 @@ class GradeSync:
             self._wake.wait(self.period)
             self._wake.clear()
 
-
-def describe(row: dict) -> dict:
-    """An outbox row as /instructor shows it: what reached the LMS and what waits."""
-    score = json.loads(row["score"])
-    return {"worksheet": row["worksheet"], "score": score.get("scoreGiven"), "max": score.get("scoreMaximum"),
-            "grading": score.get("gradingProgress"), "sent": row["sent_at"] is not None, "attempts": row["attempts"],
-            "error": row["last_error"]}

@@ -3,7 +3,7 @@
 The active key signs what the lab sends a platform (the client assertion of a grade's access token,
 a deep-linking answer). :meth:`ToolKeys.rotate` makes a new active key; the old one stays published
 :data:`app.lti.store.RETIRED_KEPT` seconds, so a platform that cached it (Moodle caches a tool's JWKS)
-still verifies (``maglev-lab lti rotate-key``).
+still verifies (``maglev-lab lti rotate-key``, then a restart: each process keeps the keys it loaded).
 """
 
 from __future__ import annotations

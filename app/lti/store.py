@@ -122,10 +122,6 @@ class LtiStore:
             return None
         return json.loads(row.data)
 
-    def drop_state(self, state: str) -> None:
-        with self.engine.begin() as c:
-            c.execute(states.delete().where(states.c.state == state))
-
     def consume_nonce(self, nonce: str) -> bool:
         """True the first time ``nonce`` is seen (one INSERT on its primary key: atomic across replicas)."""
         now = time.time()

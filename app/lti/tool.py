@@ -107,13 +107,11 @@ class Cookies(CookieService):
         launch in a new window was refused (seen in Chromium, tests/test_lti_browser.py). Without the attribute
         Chromium still sends a cookie this young with a top-level cross-site POST (and Firefox and Safari
         always do); the state cookie lives five minutes and only matches the ``state`` of one login."""
+        from app.security import set_cookie
+
         secure = self._request.is_secure()
         for key, (value, exp) in self.to_set.items():
-            kw = {"max_age": exp, "path": "/", "httponly": True, "secure": secure}
-            kw["samesite"] = "none" if secure else None
-            response.set_cookie(key, value, **kw)
-            if secure:  # Starlette has no Partitioned flag: appended to the header it just wrote
-                response.raw_headers[-1] = (response.raw_headers[-1][0], response.raw_headers[-1][1] + b"; Partitioned")
+            set_cookie(response, key, value, cross_site=secure, plain=None, max_age=exp, path="/", httponly=True)
 
 
 class DatabaseStorage(LaunchDataStorage):

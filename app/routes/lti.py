@@ -17,7 +17,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 
 from app.lti.tool import AGS, CLAIM, NRPS, FastAPIRequest, LaunchRefused, is_instructor, run_launch, run_login
-from app.security import BROWSER_COOKIE, new_student_id
+from app.security import BROWSER_COOKIE, new_student_id, set_cookie
 
 router = APIRouter(tags=["lti"])
 
@@ -223,11 +223,7 @@ def _set_identity(resp: Response, student: str, request: Request) -> None:
 
 
 def _cookie(resp: Response, name: str, value: str, max_age: int | None, secure: bool) -> None:
-    resp.set_cookie(name, value, max_age=max_age, httponly=True, path="/", samesite="none" if secure else "lax",
-                    secure=secure)
-    if secure:
-        key, header = resp.raw_headers[-1]
-        resp.raw_headers[-1] = (key, header + b"; Partitioned")
+    set_cookie(resp, name, value, cross_site=secure, max_age=max_age, httponly=True, path="/")
 
 
 @router.get("/lti/jwks", summary="The tool's public keys (JWKS)")
