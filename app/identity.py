@@ -17,8 +17,8 @@ person keeps or leaves that id:
   (cookie ``maglev_active``, signed) is older, so a closed tab does not hand the record to the next person.
 - **Class mode** (``MAGLEV_CLASS_MODE``): ``open`` (a name typed on the page, anonymous use as before, plus
   the personal code) or ``roster`` (only the students of the class list the instructor uploaded answer, each
-  after typing their code). ``lti`` is the LMS launch of issue 24, part 1: refused at start as not yet
-  available, so a deployment that sets it is told at once instead of running open by surprise.
+  after typing their code) or ``lti`` (only the students the LMS launched answer: a course on Moodle; their
+  name comes from the LMS, and there are no personal codes: the LMS is how they come back).
 
 Decisions (a teacher with 40 students and no LMS): the code is shown on every page of the student so it can
 be copied any time; the instructor can download all codes (CSV, and a page to print and cut in slips) and
@@ -38,7 +38,7 @@ from functools import lru_cache
 from app.security import ACTIVE_COOKIE, active_age, client_address, new_active
 from maglev.texts import Texts
 
-MODES = ("open", "roster")  #: the class modes available now; "lti" comes with issue 24, part 1
+MODES = ("open", "roster", "lti")
 
 
 class ClassModeError(ValueError):
@@ -48,12 +48,8 @@ class ClassModeError(ValueError):
 def check_settings(settings) -> None:
     """Refuse, in one line, a ``class_mode`` or ``shared_addresses`` the service cannot use."""
     mode = str(getattr(settings, "class_mode", "open") or "open").strip().lower()
-    if mode == "lti":  # students from the LMS alone: not built yet; launches work in open mode (docs/lms.md)
-        raise ClassModeError("MAGLEV_CLASS_MODE=lti: o modo só-Moodle ainda não está disponível; use open com"
-                             " MAGLEV_LTI_PLATFORMS (as entradas pelo Moodle funcionam nele) / LMS-only mode is not"
-                             " yet available; use open with MAGLEV_LTI_PLATFORMS (LMS launches work there)")
     if mode not in MODES:
-        raise ClassModeError(f"MAGLEV_CLASS_MODE={mode!r}: use open ou roster / use open or roster")
+        raise ClassModeError(f"MAGLEV_CLASS_MODE={mode!r}: use open, roster ou lti / use open, roster or lti")
     try:
         shared_networks(getattr(settings, "shared_addresses", "") or "")
     except ValueError as exc:
@@ -68,6 +64,28 @@ def class_mode(settings) -> str:
 
 def roster_mode(settings) -> bool:
     return class_mode(settings) == "roster"
+
+
+def gated(settings) -> bool:
+    """Do only known students answer (roster: the class list's; lti: the LMS's)?"""
+    return class_mode(settings) in ("roster", "lti")
+
+
+def member_of(app, student: str | None) -> dict | None:
+    """In a gated mode, the student's row where they are known: the class list's (roster) or the LMS user
+    (lti), each with a ``name``; None when the student is nobody there (or the mode is open)."""
+    if not student:
+        return None
+    mode = class_mode(app.state.settings)
+    if mode == "roster":
+        return app.state.progress.roster_of(student)
+    if mode == "lti":
+        svc = getattr(app.state, "lti", None)
+        user = svc.store.user_of_student(student) if svc is not None else None
+        if user is None:
+            return None
+        return {**user, "name": app.state.progress.student_name(student) or user.get("name") or ""}
+    return None
 
 
 # -- shared computers ----------------------------------------------------------------------------------
@@ -205,6 +223,13 @@ T = Texts({
                   " your instructor."),
     "need_code": ("Digite o seu código pessoal acima antes de responder.",
                   "Type your personal code above before answering."),
+    "lti_lead": ("Nesta turma você entra pela atividade no Moodle: abra-a por lá (a sua nota vai para o Moodle).",
+                 "In this class you enter through the activity on the LMS: open it there (your grade goes to the"
+                 " LMS)."),
+    "lti_name": ("Nesta turma o seu nome vem do Moodle.",
+                 "In this class your name comes from the LMS."),
+    "lti_code": ("Nesta turma não há códigos pessoais: entre pela atividade no Moodle, em qualquer computador.",
+                 "This class has no personal codes: enter through the activity on the LMS, on any computer."),
     "roster_name": ("Nesta turma você entra com o seu código pessoal; o nome vem da lista do professor.",
                     "In this class you enter with your personal code; your name comes from the instructor's list."),
     "locked": ("Você já tem respostas como «{name}»: o nome não muda mais. Se você não é {name}, clique em Sair;"

@@ -32,15 +32,14 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     security.configure(settings)  # the key of the signed ids: the same on every replica (docs/security.md)
     from app.identity import check_settings
 
-    check_settings(settings)  # MAGLEV_CLASS_MODE (lti: not yet available), MAGLEV_SHARED_ADDRESSES: one line
+    check_settings(settings)  # MAGLEV_CLASS_MODE, MAGLEV_SHARED_ADDRESSES: one line
 
     @asynccontextmanager
     async def lifespan(app):
         labs = None
         # answers a database outage or a killed service left in the spool go in now; then a retry thread
         await run_in_threadpool(app.state.progress.start)
-        if app.state.lti is not None:
-            app.state.lti.grades.start()  # scores to the LMS, from the outbox
+        app.state.lti.start()  # scores to the LMS, from the outbox (a thread once there is a platform)
         from app.labs import warm
 
         warm(settings)  # the worksheets load (their answers computed) before the first student
@@ -63,8 +62,7 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
             if labs is not None:
                 await run_in_threadpool(labs.stop)
             await run_in_threadpool(app.state.compute.shutdown)
-            if app.state.lti is not None:
-                await run_in_threadpool(app.state.lti.grades.stop)
+            await run_in_threadpool(app.state.lti.stop)
             app.state.progress.close()
 
     # FastAPIOffline serves Swagger UI and ReDoc from files shipped in its wheel: no CDN
@@ -84,12 +82,24 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
     from app.lti import make_service, worksheet_score
 
-    # LTI 1.3 (app/lti/): the LMS platforms of MAGLEV_LTI_PLATFORMS; None without any
-    app.state.lti = make_service(app.state.progress.engine, settings.lti_platforms,
-                                 lambda student, ws: worksheet_score(app.state.progress, settings, student, ws))
-    if app.state.lti is not None:
-        app.state.progress.listeners.append(app.state.lti.grades.changed)
-        app.state.frame_ancestors = tuple(app.state.lti.origins())  # the LMS shows the lab in its iframe
+    # LTI 1.3 (app/lti/): the LMS platforms of MAGLEV_LTI_PLATFORMS and those of dynamic registration (kept in the
+    # database); the service exists without any, so that /lti/register can add the first
+    lti_svc = app.state.lti = make_service(app.state.progress.engine, settings.lti_platforms,
+                                           lambda student, ws: worksheet_score(app.state.progress, settings, student, ws))
+
+    def _lti_changed(student: str, ws: str) -> None:
+        if lti_svc.platforms:  # a lab without LTI asks nothing of the LTI tables on each answer
+            lti_svc.grades.changed(student, ws)
+
+    def _lti_origins() -> None:  # the LMS shows the lab in its iframe (read per request by SecurityHeaders)
+        app.state.frame_ancestors = tuple(lti_svc.origins())
+
+    app.state.progress.listeners.append(_lti_changed)
+    lti_svc.listeners.append(_lti_origins)  # also right after a dynamic registration
+    _lti_origins()
+    from app.lti.register import hide_keys_in_access_log
+
+    hide_keys_in_access_log()  # /lti/register's one-time key and Moodle's registration token stay out of the log
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_middleware(security.BodyLimit, max_bytes=settings.max_body)  # 413 over 64 KB (issue 12, row 5)
     app.add_middleware(security.SecurityHeaders)  # CSP, nosniff, frame-ancestors, Referrer-Policy, Secure

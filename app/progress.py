@@ -201,6 +201,33 @@ def check_storage(database_url: str, answer_spool: str | Path | None = None) -> 
                                    f" gravar / {en}; point it at a file in a folder the service can write")
 
 
+def create_tables(engine: sa.Engine, meta: sa.MetaData, migrate=None) -> None:
+    """``meta``'s tables made (and ``migrate(connection)`` run) where missing.
+
+    Replicas starting together on an empty PostgreSQL: each one's create_all checks the catalog, finds no
+    table and creates them, and all but the first fail (UniqueViolation on pg_type_typname_nsp_index). In
+    one transaction under an advisory lock the others wait for the first's commit, then find the tables. A
+    process that does not take the lock (an older replica) can still collide: the tables are then made,
+    and a second look finds them."""
+    if engine.dialect.name != "postgresql":
+        with engine.begin() as c:
+            meta.create_all(c)
+            if migrate is not None:
+                migrate(c)
+        return
+    for attempt in range(2):
+        try:
+            with engine.begin() as c:
+                c.execute(sa.text("SELECT pg_advisory_xact_lock(:key)"), {"key": TABLES_LOCK_KEY})
+                meta.create_all(c)
+                if migrate is not None:
+                    migrate(c)
+            return
+        except (sa.exc.IntegrityError, sa.exc.ProgrammingError):
+            if attempt:
+                raise
+
+
 def make_engine(url: str) -> sa.Engine:
     """An SQLAlchemy engine; SQLite gets WAL, synchronous=FULL and a busy timeout on every connection."""
     if url.startswith("sqlite"):
@@ -462,27 +489,7 @@ class ProgressStore:
     def _ensure_tables(self) -> None:
         if self._ready:
             return
-        if self.engine.dialect.name != "postgresql":
-            with self.engine.begin() as c:
-                metadata.create_all(c)
-                _migrate(c)
-            self._ready = True
-            return
-        # Replicas starting together on an empty PostgreSQL: each one's create_all checks the catalog,
-        # finds no table and creates them, and all but the first fail (UniqueViolation on
-        # pg_type_typname_nsp_index). In one transaction under an advisory lock the others wait for the
-        # first's commit, then find the tables. A process that does not take the lock (an older
-        # replica) can still collide: the tables are then made, and a second look finds them.
-        for attempt in range(2):
-            try:
-                with self.engine.begin() as c:
-                    c.execute(sa.text("SELECT pg_advisory_xact_lock(:key)"), {"key": TABLES_LOCK_KEY})
-                    metadata.create_all(c)
-                    _migrate(c)
-                break
-            except (sa.exc.IntegrityError, sa.exc.ProgrammingError):
-                if attempt:
-                    raise
+        create_tables(self.engine, metadata, _migrate)
         self._ready = True
 
     def _note_down(self, exc: BaseException) -> None:
@@ -1201,15 +1208,16 @@ class ProgressStore:
                 return sid
         return None
 
-    def grades_csv(self, lang: str = "en", values_of=None, max_of=None) -> str:
+    def grades_csv(self, lang: str = "en", values_of=None, max_of=None, students: set[str] | None = None) -> str:
         """One row per student and question. ``lang = "pt"``: as a pt-BR spreadsheet reads it (``;``
         between fields, a decimal comma, sim/não); the header keeps the column names either way.
         ``values_of(worksheet, student_id)``: the student's own values as text (a worksheet's ``vary``), or "".
         ``matricula`` and ``email`` come from the class list (empty for a student not on it); ``student_total``
         is the student's points on the worksheet (every question, as in /instructor), ``worksheet_max`` the
-        worksheet's points (``max_of(worksheet)``; without it, those of the questions answered)."""
+        worksheet's points (``max_of(worksheet)``; without it, those of the questions answered).
+        ``students``: those alone (an LMS course's instructor); None: every student."""
         pt = lang == "pt"
-        grades = self.grades()
+        grades = [g for g in self.grades() if students is None or g["student_id"] in students]
         listed = self.roster_map()
         totals: dict[tuple, float] = {}
         answered_max: dict[str, dict] = {}

@@ -153,6 +153,24 @@ def login_valid(value: str | None, token: str) -> str | None:
     return nonce
 
 
+# -- a course instructor's login from the LMS (issue 24): course.expiry.mac -------------------------------
+def new_course(course: int, lifetime: float) -> str:
+    """The cookie of an instructor the LMS launched from course ``course`` (an ``lti_contexts`` row): it opens
+    /instructor for that course's students alone, without the lab's token."""
+    exp = str(int(time.time() + lifetime))
+    return f"{int(course)}.{exp}.{mac('course', f'{int(course)}.{exp}', 22)}"
+
+
+def course_valid(value: str | None) -> int | None:
+    """The course of a cookie :func:`new_course` signed and not expired, else None."""
+    parts = (value or "").split(".")
+    if len(parts) != 3 or not parts[0].isdigit() or len(parts[0]) > 12 or not parts[1].isdigit() or len(parts[1]) > 12:
+        return None
+    if int(parts[1]) < time.time() or not hmac.compare_digest(parts[2], mac("course", f"{parts[0]}.{parts[1]}", 22)):
+        return None
+    return int(parts[0])
+
+
 class Backoff:
     """Failed logins per address: ``free`` failures, then each one doubles the wait (1 s, 2 s, ... ``cap``).
 

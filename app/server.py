@@ -27,7 +27,7 @@ def serve(host: str | None = None, port: int | None = None, labs: str | None = N
                          " (e.g. python -c 'import secrets; print(secrets.token_urlsafe(24))')")
     from app.identity import ClassModeError, check_settings
 
-    try:  # MAGLEV_CLASS_MODE=lti is refused here as not yet available (issue 24, part 1), in one line
+    try:  # an unknown MAGLEV_CLASS_MODE is refused here, in one line
         check_settings(settings)
     except ClassModeError as exc:
         raise SystemExit(f"maglev-lab serve: {exc}") from None

@@ -111,8 +111,8 @@ class Settings(BaseSettings):
     # -- who a student is (issue 24; app/identity.py, docs/authoring.md "Turma e identidade") --------------
     class_mode: str = Field("open", description="open: anyone answers under a name they type, and gets a"
                             " personal code to come back on any computer; roster: only the students of the"
-                            " class list the instructor uploads, each with a personal code; lti: not yet"
-                            " available (refused at start)")
+                            " class list the instructor uploads, each with a personal code; lti: only the"
+                            " students the LMS launched (docs/lms.md), named by the LMS, no personal codes")
     shared_idle_minutes: float = Field(0.0, ge=0, le=24 * 60, description="on shared computers (see"
                                        " shared_addresses), a student page with no activity for this many minutes"
                                        " logs its student out, and the server forgets an identity idle that long"

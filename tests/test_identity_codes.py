@@ -9,7 +9,7 @@
 - Roster mode: the class list uploaded (``;``, BOM, Latin-1, a header from Moodle), codes downloaded,
   reissued (the old one stops working), two records of one person merged (the better attempt counts).
 - Shared computers' idle time: the server forgets an identity idle longer than it.
-- ``MAGLEV_CLASS_MODE=lti`` is refused as not yet available, in one line.
+- an unknown ``MAGLEV_CLASS_MODE`` is refused in one line (``lti``: tests/test_lti_roster.py).
 """
 
 from __future__ import annotations
@@ -479,20 +479,18 @@ def test_a_shared_computer_forgets_an_idle_student(tmp_path, monkeypatch):
 
 
 # -- the class mode --------------------------------------------------------------------------------------------
-def test_lti_mode_is_refused_as_not_yet_available_in_one_line(tmp_path, monkeypatch, capsys):
+def test_an_unknown_class_mode_is_refused_in_one_line(tmp_path, monkeypatch, capsys):
     from app.identity import ClassModeError
 
-    with pytest.raises(ClassModeError, match="ainda não está disponível"):
-        make_app(tmp_path, class_mode="lti")
-    with pytest.raises(ClassModeError, match="use open ou roster"):
+    with pytest.raises(ClassModeError, match="use open, roster ou lti"):
         make_app(tmp_path, class_mode="rooster")
     from app.server import serve
 
-    monkeypatch.setenv("MAGLEV_CLASS_MODE", "lti")
+    monkeypatch.setenv("MAGLEV_CLASS_MODE", "moodle")
     monkeypatch.setenv("MAGLEV_DATABASE_URL", f"sqlite:///{tmp_path / 'x.db'}")
     with pytest.raises(SystemExit) as exc:
         serve(port=0)
-    assert str(exc.value).startswith("maglev-lab serve: MAGLEV_CLASS_MODE=lti") and "\n" not in str(exc.value)
+    assert str(exc.value).startswith("maglev-lab serve: MAGLEV_CLASS_MODE='moodle'") and "\n" not in str(exc.value)
 
 
 # -- PostgreSQL: the same tables and statements ---------------------------------------------------------------

@@ -26,7 +26,9 @@ STEP, QUESTION = "equilibrio", "ie"
 class Lab:
     """The lab on 127.0.0.1 (no live lab: LTI and worksheets only), registered with one platform on localhost."""
 
-    def __init__(self, tmp_path):
+    def __init__(self, tmp_path, platforms_file: bool = True, platform: dict | None = None, **settings):
+        """``platforms_file``: the platform in MAGLEV_LTI_PLATFORMS (else none: dynamic registration's tests);
+        ``platform``: the stand-in LMS's arguments (client id, deployment); ``settings``: more of the lab's."""
         import uvicorn
 
         from app.main import create_app
@@ -35,10 +37,12 @@ class Lab:
 
         self.port, plat_port = free_port(), free_port()
         self.base = f"http://127.0.0.1:{self.port}"
-        self.platform = Platform(f"http://localhost:{plat_port}", self.base)
-        (tmp_path / "platforms.toml").write_text(self.platform.toml(), encoding="utf-8")
+        self.platform = Platform(f"http://localhost:{plat_port}", self.base, **(platform or {}))
+        if platforms_file:
+            (tmp_path / "platforms.toml").write_text(self.platform.toml(), encoding="utf-8")
+            settings["lti_platforms"] = tmp_path / "platforms.toml"
         self.settings = Settings(host="127.0.0.1", port=self.port, database_url=f"sqlite:///{tmp_path}/p.db",
-                                 lti_platforms=tmp_path / "platforms.toml", lab_workers=0, compute_slots=1)
+                                 lab_workers=0, compute_slots=1, **settings)
         self.app = create_app(self.settings, live_lab=False)
         self.app.state.lti.grades.period = 0.2
         self.servers = [uvicorn.Server(uvicorn.Config(self.app, **{**uvicorn_options(self.settings),
@@ -150,7 +154,9 @@ def test_an_instructor_launch_is_shown_the_class_panel_not_a_student_record(lab)
     with lab.browser() as b:
         r = _launch(lab, b, "u-prof", name="Prof. Carla",
                     roles=["http://purl.imsglobal.org/vocab/lis/v2/membership#Instructor"])
-        assert r.status_code == 200 and "/instructor" in r.text and "Prof. Carla" in r.text
+        assert r.status_code == 303 and r.headers["location"] == "/instructor", (r.status_code, r.text[:300])
+        page = b.get("/instructor")  # the course's panel, without the lab's token (tests/test_lti_roster.py)
+        assert page.status_code == 200 and "Turma do Moodle" in page.text
     assert lab.app.state.lti.store.student_of(lab.platform.base, lab.platform.client_id, "u-prof") is None
 
 

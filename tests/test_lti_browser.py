@@ -14,7 +14,8 @@ stand-in Moodle (tests/lti_platform.py) on another host name, as a student does.
 
 The lab's calls to the LMS (JWKS, token, scores) go through ``requests``, told to trust the test's
 certificate with ``REQUESTS_CA_BUNDLE`` for this test alone: the lab's TLS checking is not weakened.
-Screenshots: artifacts/lti/iframe-launch.png, answered.png, iframe-blocked.png, new-window.png.
+The course's teacher opens the same activity: the class panel of that course inside the iframe.
+Screenshots: artifacts/lti/iframe-launch.png, answered.png, teacher-panel.png, iframe-blocked.png, new-window.png.
 Everything stays on loopback (the contexts refuse any other address); about 1 min 40 s on 2 cores.
 """
 
@@ -33,7 +34,7 @@ import httpx
 import pytest
 
 from tests.conftest import ARGS, ARTIFACTS, CHROMIUM, CONNECTED, free_port, until
-from tests.lti_platform import COURSE, Platform
+from tests.lti_platform import COURSE, LEARNER, Platform
 
 WS = "pabst-1-malha-aberta"
 STEP, QUESTION = "equilibrio", "ie"
@@ -121,9 +122,10 @@ class Sites:
         for t in self.threads:
             t.join(timeout=15)
 
-    def course(self, user: str, name: str, container: str = "iframe") -> str:
-        """The LMS's page of the activity for ``user`` (``container``: Moodle's "Incorporar" or "Nova janela")."""
-        q = urlencode({"user": user, "worksheet": WS, "name": name, "container": container})
+    def course(self, user: str, name: str, container: str = "iframe", role: str = "student") -> str:
+        """The LMS's page of the activity for ``user`` (``container``: Moodle's "Incorporar" or "Nova janela";
+        ``role``: student or teacher)."""
+        q = urlencode({"user": user, "worksheet": WS, "name": name, "container": container, "role": role})
         return f"{self.platform.base}/course?{q}"
 
     def scores(self, user: str) -> list[dict]:
@@ -248,6 +250,26 @@ def test_a_student_in_the_lms_iframe_answers_and_the_score_reaches_the_line_item
         assert "Ana Souza" not in frame.locator("body").inner_text()
         after = cookie(ctx, sites)
         assert after is None or after["value"] != mine["value"], after
+        ctx.close()
+
+        # the course's teacher opens the same activity: the class panel of this course, inside the iframe, with
+        # what reached Moodle; "Sincronizar turma" lists the enrolled student who has not opened the lab yet
+        sites.platform.members["course-1"] = [
+            {"user_id": "u-ana", "name": "Ana Souza", "email": "ana@ufsc.br", "roles": [LEARNER], "status": "Active"},
+            {"user_id": "u-davi", "name": "Davi Moreira", "email": "davi@ufsc.br", "roles": [LEARNER],
+             "status": "Active"}]
+        ctx = two_sites_context(chromium, sites, outside, errors)
+        page = ctx.new_page()
+        page.goto(sites.course("prof-helena", "Profa. Helena Prado", role="teacher"))
+        panel = lab_frame(page, sites, "/instructor")
+        panel.get_by_role("heading", name=f"Turma do Moodle: {COURSE}").wait_for(timeout=15_000)
+        ana = panel.locator("table.class-grid tr", has_text="Ana Souza")
+        assert ana.locator("td.lms.sent").count() == 1, ana.inner_html()
+        panel.get_by_role("button", name="Sincronizar turma com o Moodle / sync the class").click()
+        panel.get_by_text("Turma sincronizada").wait_for(timeout=15_000)
+        davi = panel.locator("table.roster tr", has_text="Davi Moreira")
+        assert "ainda não" in davi.inner_text()
+        page.screenshot(path=str(SHOTS / "teacher-panel.png"), full_page=True)
         ctx.close()
     assert score["gradingProgress"] == "FullyGraded" and score["scoreGiven"] == pytest.approx(1.0), score
     assert not sites.platform.refused, sites.platform.refused

@@ -27,7 +27,7 @@ import jwt
 import requests
 from pylti1p3.cookie import CookieService
 from pylti1p3.deployment import Deployment
-from pylti1p3.exception import LtiException
+from pylti1p3.exception import LtiException, OIDCException
 from pylti1p3.launch_data_storage.base import LaunchDataStorage
 from pylti1p3.message_launch import MessageLaunch
 from pylti1p3.oidc_login import OIDCLogin
@@ -51,6 +51,9 @@ AGS = "https://purl.imsglobal.org/spec/lti-ags/claim/endpoint"
 NRPS = "https://purl.imsglobal.org/spec/lti-nrps/claim/namesroleservice"
 INSTRUCTOR_ROLES = ("membership#Instructor", "membership#Administrator", "membership/Instructor#TeachingAssistant",
                     "institution/person#Administrator", "membership#ContentDeveloper")
+#: a resource link's launch, and the teacher's content selection (app/lti/deeplink.py); pylti1p3 also takes
+#: privacy and submission-review launches, for which the lab has no page
+MESSAGE_TYPES = ("LtiResourceLinkRequest", "LtiDeepLinkingRequest")
 
 
 class LaunchRefused(Exception):
@@ -158,18 +161,79 @@ class _Redirect(Redirect):
 
 
 class ToolConf(ToolConfAbstract):
-    """The registrations of ``MAGLEV_LTI_PLATFORMS`` (one issuer may have several client ids)."""
+    """The platforms the lab trusts (one issuer may have several client ids): those of ``MAGLEV_LTI_PLATFORMS``
+    and those registered by LTI Dynamic Registration (``lti_registrations``, :mod:`app.lti.register`).
 
-    def __init__(self, platforms: list[Platform], keys: ToolKeys):
-        self.platforms = platforms
+    The file's are fixed at start. The stored ones are read at start (:meth:`reload`), added live by a
+    registration in this process (:meth:`add`), and read again when a lookup finds nothing (at most every
+    :data:`RELOAD_EVERY`): a platform another replica registered is found without a restart. ``platforms`` is
+    replaced whole under a lock, never changed in place, so a reader (a launch, the grades thread) walks a
+    list that stays as it took it. ``on_change()`` is called after the list changed (the frame-ancestors)."""
+
+    RELOAD_EVERY = 5.0  #: [s] an unknown issuer/client id reads the stored registrations again at most this often
+
+    def __init__(self, platforms: list[Platform], keys: ToolKeys, load_stored=None, on_change=None):
+        self.file_platforms = tuple(platforms)
         self.tool_keys = keys
-        self.issuers_relation_types = {}
-        for p in platforms:
-            self.set_iss_has_many_clients(p.issuer)
+        self.on_change = on_change
+        self._load_stored = load_stored  #: () -> the stored registrations as Platforms (the database)
+        self._lock = threading.Lock()
+        self._stored: tuple[Platform, ...] = ()
+        self._loaded_at = float("-inf")
+        self.platforms: list[Platform] = list(self.file_platforms)  # the stored ones join at the first reload()
 
-    def platform(self, iss: str, client_id: str | None) -> Platform | None:
+    # every issuer may have several client ids (pylti1p3 then looks a registration up by issuer and client id):
+    # answered for any issuer, also one registered after start
+    def check_iss_has_one_client(self, iss: str) -> bool:
+        return False
+
+    def check_iss_has_many_clients(self, iss: str) -> bool:
+        return True
+
+    def _merge(self, stored) -> list[Platform]:
+        # A file platform and a stored one with the same (issuer, client id): the file's is used. The file is what
+        # the admin wrote and can correct by hand; a registration (or an old one left in the database) never
+        # overrides it. The stored one stays kept, unused while the file names that client id.
+        in_file = {(p.issuer, p.client_id) for p in self.file_platforms}
+        return [*self.file_platforms, *(p for p in stored if (p.issuer, p.client_id) not in in_file)]
+
+    def _set_stored(self, stored) -> None:
+        with self._lock:
+            changed = tuple(stored) != self._stored
+            self._stored = tuple(stored)
+            self.platforms = self._merge(self._stored)
+        if changed and self.on_change is not None:
+            self.on_change()
+
+    def reload(self) -> None:
+        """The stored registrations read again (the database; raises when it is away)."""
+        self._loaded_at = time.monotonic()
+        self._set_stored(self._load_stored())
+
+    def add(self, platform: Platform) -> Platform:
+        """A registration this process just stored, trusted at once; returns the platform in use for its (issuer,
+        client id): the file's when the file names it too."""
+        with self._lock:
+            stored = [p for p in self._stored if (p.issuer, p.client_id) != (platform.issuer, platform.client_id)]
+        self._set_stored([*stored, platform])
+        return self.platform(platform.issuer, platform.client_id) or platform
+
+    def from_file(self, p: Platform) -> bool:
+        return any((f.issuer, f.client_id) == (p.issuer, p.client_id) for f in self.file_platforms)
+
+    def _find(self, iss: str, client_id: str | None) -> Platform | None:
         found = [p for p in self.platforms if p.issuer == iss and (client_id is None or p.client_id == client_id)]
         return found[0] if len(found) == 1 or (found and client_id) else None
+
+    def platform(self, iss: str, client_id: str | None) -> Platform | None:
+        p = self._find(iss, client_id)
+        if p is None and self._load_stored is not None and time.monotonic() - self._loaded_at > self.RELOAD_EVERY:
+            try:  # registered meanwhile by another replica?
+                self.reload()
+            except Exception:  # noqa: BLE001 - the database away: the platforms known stay
+                return None
+            p = self._find(iss, client_id)
+        return p
 
     def _registration(self, p: Platform) -> Registration:
         key = self.tool_keys.active()
@@ -255,6 +319,12 @@ class Launch(MessageLaunch):
     def _get_request_param(self, key):
         return self._request.get_param(key)
 
+    def validate_message(self):
+        kind = self._get_jwt_body().get(CLAIM + "message_type")
+        if kind not in MESSAGE_TYPES:
+            raise LtiException(f"message type {kind!r} not accepted")
+        return super().validate_message()
+
     def validate_nonce(self):
         nonce = self._get_jwt_body().get("nonce")
         if not nonce or not self._session_service.check_nonce(nonce):
@@ -307,7 +377,7 @@ def run_login(conf: ToolConf, store: LtiStore, request: FastAPIRequest, launch_u
         target = request.get_param("target_link_uri") or ""
         login.pass_params_to_launch({"target_link_uri": target})
         url = login.get_redirect_object(launch_url).get_redirect_url()
-    except LtiException as exc:
+    except (LtiException, OIDCException) as exc:  # pylti1p3's "Could not find registration details" is an OIDCException
         raise LaunchRefused("esta plataforma (LMS) não está registrada no laboratório", "this platform (LMS) is not"
                             " registered with the lab", str(exc)) from None
     return url, cookies
@@ -333,8 +403,8 @@ def run_launch(conf: ToolConf, store: LtiStore, keys: PlatformKeys, request: Fas
         (launch.validate_jwt_signature, "", ""),
         (launch.validate_deployment, "esta implantação (deployment id) da plataforma não está registrada no laboratório",
          "this deployment (deployment id) of the platform is not registered with the lab"),
-        (launch.validate_message, "o tipo de mensagem LTI não é aceito (só lançamentos de recurso)",
-         "the LTI message type is not accepted (resource link launches only)"),
+        (launch.validate_message, "o tipo de mensagem LTI não é aceito (só lançamentos de recurso e seleção de"
+         " conteúdo)", "the LTI message type is not accepted (resource link launches and deep linking only)"),
     )
     for step, pt, en in steps:
         try:

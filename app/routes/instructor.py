@@ -10,6 +10,12 @@ Wrong tokens from one address are slowed down: after ``login_free_failures`` the
 1 s, 2 s, 4 s ... up to 300 s, and a try inside the wait gets 429 with Retry-After, unchecked.
 Without a configured token these routes answer 403. The token is compared with
 :func:`hmac.compare_digest` and never logged.
+
+An LMS course's instructor (issue 24) needs no token: their launch (app/routes/lti.py) sets a course login
+(cookie ``maglev_course``: the course, its expiry, an HMAC; 8 h) that opens ``/instructor``, its CSV and JSON,
+and the hand grading of that course's students alone (:func:`teacher`, :func:`require_teacher`): the
+students whose launch came from that course, or whom its roster lists. The class lists, codes and regrading
+stay the token's (every course's students).
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import threading
 import time
 from urllib.parse import parse_qs
 
+import sqlalchemy as sa
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
@@ -92,9 +99,43 @@ def _throttle_wait(request: Request) -> float:
     return max(1.0, _login_backoff(request).retry_after(client_address(request)))
 
 
-def require_instructor(request: Request) -> None:
-    """The token check of the API routes (the same back-off as the login form and the pages)."""
+# -- the instructor of one course, launched from the LMS (issue 24) ------------------------------------
+COURSE_COOKIE = "maglev_course"
+COURSE_SECONDS = 8 * 3600  #: a course login lasts a working day; the next launch from Moodle makes a new one
+
+
+def course_of(request: Request) -> dict | None:
+    """The LMS course (``lti_contexts`` row) whose instructor this browser is, from their launch's cookie."""
+    from app.security import course_valid
+
+    svc = getattr(request.app.state, "lti", None)
+    cid = course_valid(request.cookies.get(COURSE_COOKIE))
+    if svc is None or cid is None:
+        return None
+    try:
+        return svc.store.context(cid)
+    except Exception:  # noqa: BLE001 - the database away: no course login (the page says log in)
+        return None
+
+
+def teacher(request: Request) -> tuple[str, dict | None]:
+    """(state, course): the lab's instructor (the token: every student, course None), else the instructor of
+    one LMS course (state 'ok', only that course's students), else :func:`instructor_state`'s refusal."""
     state = instructor_state(request)
+    if state == "ok" or state == "throttled":
+        return state, None
+    course = course_of(request)
+    return ("ok", course) if course is not None else (state, None)
+
+
+def course_students(request: Request, course: dict | None) -> set[str] | None:
+    """The student ids a course instructor sees (None: all, the token's instructor)."""
+    if course is None:
+        return None
+    return request.app.state.lti.store.course_students(course["id"])
+
+
+def _raise_for(state: str, request: Request) -> None:
     if state == "throttled":
         wait = _throttle_wait(request)
         raise HTTPException(status_code=429, detail=f"too many wrong tokens: wait {wait:.0f} s",
@@ -108,18 +149,38 @@ def require_instructor(request: Request) -> None:
         raise HTTPException(status_code=403, detail="wrong instructor token")
 
 
+def require_instructor(request: Request) -> None:
+    """The token check of the API routes (the same back-off as the login form and the pages)."""
+    _raise_for(instructor_state(request), request)
+
+
+def require_teacher(request: Request) -> set[str] | None:
+    """The lab's instructor (None: every student) or a course's instructor (the set of their students)."""
+    state, course = teacher(request)
+    _raise_for(state, request)
+    return course_students(request, course)
+
+
+def _only(data: dict, allowed: set[str] | None) -> dict:
+    """``progress()``'s worksheets with the students of ``allowed`` alone (None: all)."""
+    if allowed is None:
+        return data
+    sheets = [{**w, "students": [st for st in w["students"] if st["student_id"] in allowed]} for w in data["worksheets"]]
+    return {**data, "worksheets": [w for w in sheets if w["students"]]}
+
+
 @router.get("/api/instructor/progress", summary="Class progress: per worksheet, who answered what",
-            dependencies=[Depends(require_instructor)], responses=UNAVAILABLE_RESPONSE)
-def progress_json(progress=Depends(get_progress)):
-    data = progress.progress()  # a 503 while the database is away (app.progress.StoreUnavailable)
+            responses=UNAVAILABLE_RESPONSE)
+def progress_json(progress=Depends(get_progress), allowed=Depends(require_teacher)):
+    data = _only(progress.progress(), allowed)  # a 503 while the database is away (app.progress.StoreUnavailable)
     for w in data["worksheets"]:  # each student by the public id, never the identity (issue 23, row 16)
         w["students"] = [{**st, "student_id": public_id(st["student_id"])} for st in w["students"]]
     return data
 
 
 @router.get("/api/instructor/grades.csv", summary="The grades as CSV (one row per student and question)",
-            dependencies=[Depends(require_instructor)], response_class=Response, responses=UNAVAILABLE_RESPONSE)
-def grades_csv(request: Request, progress=Depends(get_progress),
+            response_class=Response, responses=UNAVAILABLE_RESPONSE)
+def grades_csv(request: Request, progress=Depends(get_progress), allowed=Depends(require_teacher),
                lang: str = Query("en", pattern="^(pt|en)$", description="pt: ';' and a decimal comma")):
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     settings = request.app.state.settings
@@ -128,7 +189,7 @@ def grades_csv(request: Request, progress=Depends(get_progress),
         return " · ".join(_values_of(settings, worksheet, student, lang))
     from app.routes.classlist import worksheet_points
 
-    return Response("\ufeff" + progress.grades_csv(lang, values_of, lambda w: worksheet_points(settings, w)),
+    return Response("\ufeff" + progress.grades_csv(lang, values_of, lambda w: worksheet_points(settings, w), allowed),
                     media_type="text/csv; charset=utf-8",
                     headers={"Content-Disposition": f'attachment; filename="maglev-grades-{stamp}.csv"',
                              "Cache-Control": "no-store"})
@@ -156,7 +217,7 @@ def _login(msg: str = "", status: int = 200) -> HTMLResponse:
 
 @router.get("/instructor", response_class=HTMLResponse, summary="The instructor's page (class progress)")
 def instructor_page(request: Request, progress=Depends(get_progress)):
-    state = instructor_state(request)
+    state, course = teacher(request)
     if state == "disabled":
         return _page(f"<h1>Professor · Instructor</h1><p class='error'>{DISABLED}</p>", 403)
     if state == "throttled":
@@ -164,20 +225,35 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
     if state != "ok":
         return _login("token errado / wrong token" if state == "wrong" else "", 403 if state == "wrong" else 200)
     try:
-        data = progress.progress()
+        allowed = course_students(request, course)
+        data = _only(progress.progress(), allowed)
     except StoreUnavailable as exc:
         return _page(f"<h1>Progresso da turma · Class progress</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
-    parts = ["<h1>Progresso da turma · Class progress</h1>",
+    except sa.exc.SQLAlchemyError as exc:  # the LTI tables on a database away
+        return _page(f"<h1>Progresso da turma · Class progress</h1><p class='error'>{html.escape(str(exc)[:200])}</p>",
+                     503)
+    title = ("<h1>Progresso da turma · Class progress</h1>" if course is None else
+             f"<h1>Turma do Moodle: {html.escape(course.get('title') or course['context_id'])}</h1><p class='course'>"
+             "Você entrou pelo Moodle como professor(a) deste curso: aqui estão só os alunos dele / you came from the"
+             " LMS as this course's instructor: only its students are here.</p>")
+    parts = [title,
              "<p><a href='/api/instructor/grades.csv?lang=pt' download>Notas em CSV (planilha em português)</a> · "
              "<a href='/api/instructor/grades.csv' download>grades as CSV (English)</a> · "
              "<a href='/api/instructor/progress'>JSON</a> · <span class='refresh' id='refreshed'>atualiza sozinha a"
-             " cada 20 s / refreshes every 20 s</span></p>",
-             "<p class='class-link'><a href='/instructor/turma'>Turma e códigos pessoais (lista da turma, códigos,"
-             " unir registros) / class list and personal codes</a> · <a href='/api/instructor/totals.csv?lang=pt'"
-             " download>notas por aluno em CSV (matrícula, e-mail, total) / totals per student</a></p>",
-             "<form method='post' action='/instructor/logout'><button type='submit' class='link'>sair / log out"
-             "</button></form>"]
-    parts.append(_labs_errors(request.app.state.settings))
+             " cada 20 s / refreshes every 20 s</span></p>"]
+    if course is None:
+        parts.append("<p class='class-link'><a href='/instructor/turma'>Turma e códigos pessoais (lista da turma,"
+                     " códigos, unir registros) / class list and personal codes</a> · <a href='/api/instructor/"
+                     "totals.csv?lang=pt' download>notas por aluno em CSV (matrícula, e-mail, total) / totals per"
+                     " student</a></p>")
+    parts.append("<form method='post' action='/instructor/logout'><button type='submit' class='link'>sair / log out"
+                 "</button></form>")
+    if course is None:
+        parts.append(_labs_errors(request.app.state.settings))
+    else:
+        from app.routes.lti import roster_section
+
+        parts.append(roster_section(request, course))
     if data.get("queued"):
         parts.append(f"<p class='queued'>{data['queued']} resposta(s) na fila, a caminho do banco de dados / "
                      f"{data['queued']} answer(s) queued on their way to the database.</p>")
@@ -195,13 +271,19 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
     for w in data["worksheets"]:
         for st in w["students"]:
             st["matricula"] = (listed.get(st["student_id"]) or {}).get("matricula")
+    from app.routes.lti import lms_cells
+
+    try:
+        lms = lms_cells(request)
+    except sa.exc.SQLAlchemyError:  # the outbox unreadable: the grid without its LMS column
+        lms = {}
     for w in data["worksheets"]:
         from app.labs import get_worksheet
 
         ws = get_worksheet(settings, w["worksheet"])
-        parts.append(_versions_box(settings, w) + _sheet_section(
+        parts.append((_versions_box(settings, w) if course is None else "") + _sheet_section(
             w, _worksheet_questions(settings, w), lambda student, _w=w["worksheet"]: _values_of(settings, _w, student, "pt"),
-            ws.digest if ws is not None else None))
+            ws.digest if ws is not None else None, lms))
     return _page("".join(parts))
 
 
@@ -377,10 +459,12 @@ def _when(iso: str) -> str:
     return f"<time datetime='{html.escape(iso)}'>{html.escape(iso.replace('T', ' ')[:19])} UTC</time>"
 
 
-def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=None, current: str | None = None) -> str:
+def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=None, current: str | None = None,
+                   lms: dict | None = None) -> str:
     """One worksheet: a students x questions grid with each score out of the worksheet's total, then
     every answer in detail (folded). ``values_of(student_id)``: a student's own values (a worksheet's ``vary``),
-    shown in a column of their own; ``current``: the worksheet's version (answers on another are marked ⟲)."""
+    shown in a column of their own; ``current``: the worksheet's version (answers on another are marked ⟲);
+    ``lms``: (student, worksheet) -> the cell of what reached the LMS and what waits (a column when any)."""
     wid = html.escape(w["worksheet"])
     total = sum(pts for _, _, pts in questions)
     # two students may pick the same name: each shows a short id, and a shared name is flagged. "The same"
@@ -408,6 +492,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
                    f"{html.escape(q)}</code></th>" for s, q, pts in questions)
     grid, detail, waiting = [], [], []
     has_values = bool(values_of and w["students"] and values_of(w["students"][0]["student_id"]))
+    lms = {st: cell for (st, ws_id), cell in (lms or {}).items() if ws_id == w["worksheet"]}
     for st in w["students"]:
         for q in st["questions"]:  # free-text answers not graded yet: listed above the grid, each a link
             if q.get("kind") == "text" and (not q.get("hand_graded") or q.get("stale")):
@@ -443,8 +528,10 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
                  " question'>⚑ precisa de ajuda? / needs help?</span>") if struggling else ""
         vals = values_of(st["student_id"]) if values_of else []
         vals_td = f"<td class='values'>{'<br>'.join(html.escape(v) for v in vals)}</td>" if has_values else ""
+        lms_td = (lms.get(st["student_id"]) or "<td class='lms none' title='não entrou pelo Moodle / not launched"
+                  " from the LMS'>—</td>") if lms else ""
         grid.append(f"<tr><td class='who'>{who(st)}{help_}</td><td class='score'>{_n(st['points'])} / {_n(total)}</td>"
-                    f"<td>{st['answered']} / {len(questions)}</td>{vals_td}{''.join(cells)}</tr>")
+                    f"{lms_td}<td>{st['answered']} / {len(questions)}</td>{vals_td}{''.join(cells)}</tr>")
         for q in st["questions"]:
             ok = "✔" if q["correct"] else ("✎" if q.get("kind") == "text" else "✘")
             cls = "ok" if q["correct"] else ("pending" if q.get("kind") == "text" else "no")
@@ -459,7 +546,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
             + (f"<div class='waiting'><p>{len(waiting)} resposta(s) de texto aguardando correção / text answer(s)"
                f" awaiting grading:</p><ul>{''.join(waiting)}</ul></div>" if waiting else "") +
             "<div class='table-wrap'><table class='class-grid'><thead><tr><th>aluno/student</th>"
-            f"<th>pontos/points</th><th>respondidas/answered</th>"
+            f"<th>pontos/points</th>{'<th>no Moodle/at the LMS</th>' if lms else ''}<th>respondidas/answered</th>"
             f"{'<th>valores do aluno/student values</th>' if has_values else ''}{head}</tr></thead>"
             f"<tbody>{''.join(grid)}</tbody></table></div>"
             "<details><summary>todas as respostas / every answer</summary><div class='table-wrap'>"
@@ -511,6 +598,11 @@ def instructor_logout(request: Request):
             _revoked[nonce] = now + LOGIN_SECONDS
     resp = RedirectResponse("/instructor", status_code=303)
     resp.delete_cookie(COOKIE, path="/")
+    if request.cookies.get(COURSE_COOKIE):  # and a course login from the LMS (its copy inside the iframe too)
+        from app.security import delete_cookie
+
+        for cross in (False, True):
+            delete_cookie(resp, COURSE_COOKIE, cross_site=cross, path="/", httponly=True)
     return resp
 
 
@@ -573,6 +665,19 @@ def _text_question(request: Request, worksheet: str, step: str, question: str):
     return cq.q if cq is not None and cq.q.kind == "text" else None
 
 
+def _teacher_or_login(request: Request, student: str) -> HTMLResponse | None:
+    """As :func:`_instructor_or_login`, and an LMS course's instructor for a student of that course."""
+    state, course = teacher(request)
+    if course is not None and state == "ok":
+        try:
+            mine = student in course_students(request, course)
+        except Exception:  # noqa: BLE001 - the database away
+            mine = False
+        return None if mine else _page("<h1>Professor · Instructor</h1><p class='error'>Este aluno não é da sua"
+                                       " turma do Moodle / this student is not in your LMS course.</p>", 403)
+    return _instructor_or_login(request)
+
+
 def _grade_page(request: Request, progress, worksheet: str, student: str, step: str, question: str,
                 msg: str = "", error: str = "", status: int = 200) -> HTMLResponse:
     t = GT.of(_ilang(request))
@@ -626,7 +731,14 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
 
 
 def _instructor_or_login(request: Request) -> HTMLResponse | None:
+    """None for the lab's instructor (the token); else the page to show: the login form, or for an LMS course's
+    instructor the one line that this page is the lab admin's (class lists, regrading: every course's)."""
     state = instructor_state(request)
+    if state not in ("ok", "throttled") and course_of(request) is not None:
+        return _page("<h1>Professor · Instructor</h1><p class='error'>Esta página é do administrador do laboratório"
+                     " (token do professor); pelo Moodle você vê e corrige a sua turma em <a href='/instructor'>"
+                     "/instructor</a>. / This page is the lab admin's (the instructor token); from the LMS you see and"
+                     " grade your course on /instructor.</p>", 403)
     if state == "disabled":
         return _page(f"<h1>Professor · Instructor</h1><p class='error'>{DISABLED}</p>", 403)
     if state == "throttled":
@@ -640,10 +752,11 @@ def _instructor_or_login(request: Request) -> HTMLResponse | None:
 def grade_form(request: Request, worksheet: str = Query(..., max_length=120), student: str = Query(..., max_length=64),
                step: str = Query(..., max_length=120), question: str = Query(..., max_length=120),
                saved: int = 0, progress=Depends(get_progress)):
-    refused = _instructor_or_login(request)
+    sid = progress.student_of_public(student) or ""
+    refused = _teacher_or_login(request, sid)
     if refused is not None:
         return refused
-    return _grade_page(request, progress, worksheet, progress.student_of_public(student) or "", step, question,
+    return _grade_page(request, progress, worksheet, sid, step, question,
                        msg=GT("saved", _ilang(request)) if saved else "")
 
 
@@ -655,16 +768,16 @@ async def grade_save(request: Request, progress=Depends(get_progress)):
     step, question, points (0 to the question's points), comment."""
     from app.security import origin_allowed
 
-    refused = _instructor_or_login(request)
-    if refused is not None:
-        return refused
-    t = GT.of(_ilang(request))
-    if not origin_allowed(request.headers):
-        return _page(f"<h1>{t['title']}</h1><p class='error'>{t['origin']}</p>", 403)
     raw = (await request.body())[:64 * 1024].decode("utf-8", "replace")
     form = {k: v[0] for k, v in parse_qs(raw, keep_blank_values=True).items()}
     ws_id, student, step, question = (form.get(k, "")[:120] for k in ("worksheet", "student", "step", "question"))
     student = progress.student_of_public(student) or ""  # the form carries the public id (grade_url)
+    refused = _teacher_or_login(request, student)
+    if refused is not None:
+        return refused
+    t = GT.of(_ilang(request))
+    if not origin_allowed(request.headers):  # a course instructor's cookie is SameSite=None inside the LMS
+        return _page(f"<h1>{t['title']}</h1><p class='error'>{t['origin']}</p>", 403)
     q = _text_question(request, ws_id, step, question)
     if q is None:
         return _page(f"<h1>{t['title']}</h1><p class='error'>{t['not_text']}</p>", 404)

@@ -125,7 +125,7 @@ def _sheet_row(folder: Path, name: str, lg: str) -> str:
 def _student_bar(request: Request, lg: str) -> str:
     """The worksheet list's line about the student (issue 24): their name, personal code and "Sair"; or, for
     a browser that is nobody yet, the way in with a personal code."""
-    from app.identity import T as IT, expired, roster_mode
+    from app.identity import T as IT, class_mode, expired, gated, member_of
     from app.progress import StoreUnavailable
 
     t = IT.of(lg)
@@ -134,14 +134,17 @@ def _student_bar(request: Request, lg: str) -> str:
     name = code = None
     if sid and not expired(request, sid):
         try:
-            if roster_mode(request.app.state.settings):
-                row = progress.roster_of(sid)
+            if gated(request.app.state.settings):
+                row = member_of(request.app, sid)
                 name = row["name"] if row else None
             else:
                 name = progress.student_name(sid)
-            code = progress.personal_code(sid, create=False) if name else None
+            lti = class_mode(request.app.state.settings) == "lti"
+            code = progress.personal_code(sid, create=False) if name and not lti else None
         except StoreUnavailable:
             name = None
+    if not name and class_mode(request.app.state.settings) == "lti":
+        return f"<p class='student-bar lti-lead'>{t['lti_lead']}</p>"
     if not name:
         return (f"<p class='student-bar'><a href='/entrar?lang={lg}&amp;next=/%3Flang%3D{lg}'>"
                 f"{t['enter_code_link']}</a></p>")

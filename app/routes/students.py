@@ -38,6 +38,10 @@ def enter_code(request: Request, typed: str, lang: str) -> tuple[int, str, str |
     name to guess with); it counts in the address's back-off, and a try inside the wait is refused unchecked
     (429). A malformed one (another length, a letter codes do not use) is said so and not counted: it cannot
     be anybody's code."""
+    from app.identity import class_mode
+
+    if class_mode(request.app.state.settings) == "lti":  # the LMS is the way back; a code would bypass it
+        return 403, T("lti_code", lang), None, 0.0
     backoff, addr = code_backoff(request), client_address(request)
     wait = backoff.retry_after(addr)
     if wait > 0:

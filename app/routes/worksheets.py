@@ -355,7 +355,8 @@ def _student_html(lang: str, who: dict | None, wid: str) -> str:
 
     t, it = T.of(lang), IT.of(lang)
     who = who or {}
-    roster = who.get("mode") == "roster"
+    lti = who.get("mode") == "lti"
+    roster = who.get("mode") == "roster" or lti  # a gated class: no typed name
     name, code = who.get("name") or "", who.get("code")
     known = bool(name) and (not roster or who.get("listed"))
     note = ""
@@ -379,7 +380,10 @@ def _student_html(lang: str, who: dict | None, wid: str) -> str:
                   f" maxlength='40' autocomplete='off' autocapitalize='characters' spellcheck='false' placeholder='XXXX-XXXX'"
                   f" class='code-input'></label> <button type='submit'>{it['enter']}</button>"
                   f"<p id='code-error' class='feedback invalid' role='alert' hidden></p></form>")
-    if roster:
+    if lti:  # the LMS's launch is the way in: no code to type
+        entry = f"<div id='code-entry'{' hidden' if known else ''}><p class='roster-lead lti-lead'>{it['lti_lead']}</p></div>"
+        code_show = ""
+    elif roster:
         entry = f"<div id='code-entry'{' hidden' if known else ''}><p class='roster-lead'>{it['roster_lead']}</p>{entry_form}</div>"
     else:
         entry = (f"<details id='code-entry' class='code-entry'{' hidden' if known else ''}><summary>{it['have_code']}"
@@ -394,7 +398,7 @@ def _student_html(lang: str, who: dict | None, wid: str) -> str:
               f" class='danger'>{it['logout_yes']}</button></p></dialog>")
     idle = (f"<div id='idle-warn' class='idle-warn' role='alert' hidden><span id='idle-text'></span> <button"
             f" type='button' id='idle-stay'>{it['idle_stay']}</button></div>")
-    return (f"<div id='student' class='student' data-mode='{'roster' if roster else 'open'}'"
+    return (f"<div id='student' class='student' data-mode='{who.get('mode') if roster else 'open'}'"
             f" data-known='{'1' if known else ''}' data-locked='{'1' if who.get('locked') else ''}'>"
             f"{note_html}{name_form}{show}{code_show}{entry}{logout}{idle}</div>")
 
@@ -421,7 +425,7 @@ def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None 
     strings = html.escape(json.dumps({**{k: t[k] for k in ("no_hint", "need_name", "correct", "wrong", "sent",
                                                            "attempts", "attempt1", "hello", "change", "queued", "late",
                                                            "pending")},
-                                      **{k: it[k] for k in ("need_code", "idle_warn", "locked")}}, ensure_ascii=False))
+                                      **{k: it[k] for k in ("need_code", "idle_warn", "locked", "lti_lead")}}, ensure_ascii=False))
     idle = int((who or {}).get("idle") or 0)
     from app.identity import ping_every
 
@@ -459,7 +463,7 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     who = _who(request, lg)
     student = who["student"]
     # the student's own values only for a student who is someone: in roster mode, after the code
-    values = ws.values_for(student) if who["mode"] != "roster" or who.get("listed") else {}
+    values = ws.values_for(student) if who["mode"] == "open" or who.get("listed") else {}
     # no-store: after "Sair", the browser's Back button must not bring the previous student's page back
     mine = _mine(request, ws, student) if not who["new"] or who["merged"] else None
     resp = HTMLResponse(worksheet_page(ws, lg, mine, values, who),
@@ -502,11 +506,14 @@ def _who(request: Request, lang: str) -> dict:
         return who
     try:
         who["name"] = progress.student_name(student)
-        row = progress.roster_of(student)
+        from app.identity import member_of
+
+        row = progress.roster_of(student) if who["mode"] != "lti" else member_of(request.app, student)
         if row is not None:
             who.update(listed=True, name=row["name"])
-        if who["name"] and (who["mode"] != "roster" or row is not None):
-            who["code"] = progress.personal_code(student)
+        if who["name"] and (who["mode"] == "open" or row is not None):
+            # the LMS is how an lti class's student comes back: no personal code there
+            who["code"] = progress.personal_code(student) if who["mode"] != "lti" else None
             who["locked"] = progress.has_answers(student)
     except StoreUnavailable:  # the page opens without them; its script asks for the name again
         pass
@@ -642,12 +649,13 @@ def set_student(body: StudentIn, request: Request, progress=Depends(get_progress
     """Open mode only (roster: the class list names the students: 403). A record's name is fixed once it has
     answers (409, the page says "Sair" if it is somebody else's): a second person on a shared computer cannot
     rename the first one's record into their own. The answer carries the student's personal code."""
-    from app.identity import T as IT, roster_mode, touch
+    from app.identity import T as IT, class_mode, touch
     from app.progress import StoreUnavailable
 
     lang = "en" if request.cookies.get("maglev_lang") == "en" else "pt"
-    if roster_mode(request.app.state.settings):
-        return JSONResponse(status_code=403, content={"detail": IT("roster_name", lang)})
+    mode = class_mode(request.app.state.settings)
+    if mode != "open":
+        return JSONResponse(status_code=403, content={"detail": IT("lti_name" if mode == "lti" else "roster_name", lang)})
     student = _merged(progress, student_of(request)) or student_of(request)
     new = student is None
     if new:
@@ -713,7 +721,7 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
                                          f" question is at most {cq.q.max_length} characters")
     elif cq.q.kind != "controller" and isinstance(body.answer, str) and len(body.answer) > 200:
         return field_error("answer", "an answer to this question is a number or a choice: at most 200 characters")
-    from app.identity import T as IT, roster_mode
+    from app.identity import T as IT, class_mode, gated, member_of
     from app.progress import StoreUnavailable
 
     student = student_of(request)
@@ -722,10 +730,11 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
     moved = _merged(progress, student)
     student = moved or student
     new_student = student is None
-    if roster_mode(settings):  # only the class list's students, each after their code; the list's name
-        row = progress.roster_of(student) if student else None
+    if gated(settings):  # only the class list's students (after their code) or the LMS's; their name
+        row = member_of(request.app, student)
         if row is None:
-            return JSONResponse(status_code=403, content={"detail": IT("need_code", body.lang)})
+            why = "lti_lead" if class_mode(settings) == "lti" else "need_code"
+            return JSONResponse(status_code=403, content={"detail": IT(why, body.lang)})
         name = row["name"]
     else:
         if new_student:
@@ -981,10 +990,10 @@ def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings)
     student = student_of(request)
     if student is None:
         return {"student": None, "answers": []}
-    from app.identity import roster_mode
+    from app.identity import gated, member_of
 
-    if roster_mode(settings) and progress.roster_of(student) is None:
-        return {"student": None, "answers": []}  # a browser that has not typed its code yet: nobody's answers
+    if gated(settings) and member_of(request.app, student) is None:
+        return {"student": None, "answers": []}  # not yet somebody of the class (code, LMS): nobody's answers
     # a 503 while the database is away; queued answers come last with "stored": "queued"
     grades = progress.hand_grades_of(student, ws.id)
     hand = {g["answer_id"]: g for g in grades.values()}

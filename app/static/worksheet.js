@@ -36,10 +36,10 @@
     known = !!n;
     value.textContent = n || "";
     show.hidden = !known;
-    codeShow.hidden = !known;
+    if (codeShow) codeShow.hidden = !known;  // no personal codes in an LMS class (mode "lti")
     codeEntry.hidden = known;
     if (form) form.hidden = known;
-    if (code !== undefined) {
+    if (code !== undefined && codeValue) {
       codeValue.textContent = code || "";
       codeMissing.hidden = !!code;
       document.getElementById("logout-code").textContent = code || "";
@@ -74,7 +74,7 @@
   // "Já tenho um código": that record's id comes into this browser; the page opens again as theirs (what was
   // typed into the questions meanwhile is put back)
   const TYPED = "maglev.typed." + wsId;
-  codeForm.addEventListener("submit", async (ev) => {
+  if (codeForm) codeForm.addEventListener("submit", async (ev) => {
     ev.preventDefault();
     const code = codeInput.value.trim();
     if (!code) { codeInput.focus(); return; }
@@ -92,7 +92,7 @@
     try { sessionStorage.setItem(TYPED, JSON.stringify(typed)); } catch (e) { /* storage blocked */ }
     location.reload();
   });
-  if (mode === "roster" && !known) codeInput.focus();
+  if (mode === "roster" && !known && codeInput) codeInput.focus();
   // "Sair": a warning that the code is needed to come back, then the server forgets this browser's student
   function logout(why) {
     try { sessionStorage.clear(); } catch (e) { /* storage blocked */ }
@@ -100,6 +100,7 @@
     logoutForm.submit();
   }
   document.getElementById("logout-btn").addEventListener("click", () => {
+    if (!codeValue) { logout(""); return; }  // an LMS class: the way back is the LMS's activity, no code to warn of
     const code = codeValue.textContent.trim();
     document.getElementById("logout-warn").hidden = !code;
     document.getElementById("logout-nocode").hidden = !!code;
@@ -246,6 +247,7 @@
     f.addEventListener("submit", async (ev) => {
       ev.preventDefault();
       const box = f.querySelector(".feedback");
+      if (mode === "lti" && !known) { box.className = "feedback invalid"; box.textContent = S.lti_lead; return; }
       if (mode === "roster" && !known) {
         box.className = "feedback invalid"; box.textContent = S.need_code; codeInput.focus(); return;
       }
