@@ -667,15 +667,16 @@ def _text_question(request: Request, worksheet: str, step: str, question: str):
 
 def _teacher_or_login(request: Request, student: str) -> HTMLResponse | None:
     """As :func:`_instructor_or_login`, and an LMS course's instructor for a student of that course."""
-    state, course = teacher(request)
-    if course is not None and state == "ok":
+    state = instructor_state(request)
+    course = course_of(request) if state not in ("ok", "throttled") else None
+    if course is not None:
         try:
             mine = student in course_students(request, course)
         except Exception:  # noqa: BLE001 - the database away
             mine = False
         return None if mine else _page("<h1>Professor · Instructor</h1><p class='error'>Este aluno não é da sua"
                                        " turma do Moodle / this student is not in your LMS course.</p>", 403)
-    return _instructor_or_login(request)
+    return _instructor_or_login(request, state)
 
 
 def _grade_page(request: Request, progress, worksheet: str, student: str, step: str, question: str,
@@ -730,10 +731,12 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
     return _page(head + info + body + form, status)
 
 
-def _instructor_or_login(request: Request) -> HTMLResponse | None:
+def _instructor_or_login(request: Request, state: str | None = None) -> HTMLResponse | None:
     """None for the lab's instructor (the token); else the page to show: the login form, or for an LMS course's
-    instructor the one line that this page is the lab admin's (class lists, regrading: every course's)."""
-    state = instructor_state(request)
+    instructor the one line that this page is the lab admin's (class lists, regrading: every course's).
+    ``state``: :func:`instructor_state` already taken (each comparison of a wrong token counts once in the
+    back-off: tests/test_security_semester.py, row 8)."""
+    state = instructor_state(request) if state is None else state
     if state not in ("ok", "throttled") and course_of(request) is not None:
         return _page("<h1>Professor · Instructor</h1><p class='error'>Esta página é do administrador do laboratório"
                      " (token do professor); pelo Moodle você vê e corrige a sua turma em <a href='/instructor'>"
