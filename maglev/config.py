@@ -113,7 +113,19 @@ PlantConfig = Annotated[Union[PabstPlantConfig, SpechtPlantConfig, EliasPlantCon
 # Common sections
 # --------------------------------------------------------------------------------------------
 class InitialConfig(Section):
-    x: float = _f(0.02, unit="m", desc="initial sphere position (distance below the coil face plane)", ge=0, le=10)
+    x: float = _f(0.02, unit="m", desc="initial sphere position (distance below the coil face plane); \"reference\":"
+                  " the reference's value at t = 0", ge=0, le=10)
+    at_reference: bool = Field(False, description="start at the reference's value at t = 0 (what initial.x ="
+                               " \"reference\" sets): a run without the start-up transient of a sphere placed"
+                               " elsewhere; initial.x then holds that value")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _x_reference(cls, data):
+        if isinstance(data, dict) and isinstance(data.get("x"), str) and data["x"].strip().lower() == "reference":
+            data = {**data, "at_reference": True}
+            data.pop("x")
+        return data
     c: float = _f(0.0, unit="m/s", desc="initial sphere velocity (positive downwards)", ge=-100, le=100)
     i: float = _f(0.0, unit="A", desc="initial coil current", ge=-1e3, le=1e3)
     filters: Literal["steady", "zero"] = Field(
@@ -258,7 +270,7 @@ class FuzzyConfig(Section):
     gains: Literal["designed", "printed"] = Field("designed", description="our LMI gains or the paper's Table 1")
     offset_w: bool = Field(True, description="i0^2 of eq. 10 contains the base force w(t) (the paper's model); "
                                              "False: the controller does not know w")
-    offset_mass: float | None = _f(None, unit="kg", desc="mass in i0^2 of eq. 10 (None: the true plant mass, as in the paper)", gt=0, le=10)
+    offset_mass: float | None = _f(None, unit="kg", desc="mass in i0^2 of eq. 9 (None: the true plant mass; the Elias preset: the nominal 35 g)", gt=0, le=10)
     i_max: float = _f(5.0, unit="A", desc="coil current limit: i^2 = u + i0^2 is clamped to [0, i_max^2]", gt=0, le=1e3)
     relative: bool = Field(True, description="initial.x is the deviation x1 = y - y0 (the source's coordinates); False: absolute y")
 
@@ -346,6 +358,10 @@ class Config(Section):
         expected = {"cascade": "pabst", "state_feedback": "specht", "ts_fuzzy": "elias"}[self.architecture]
         if self.plant.model != expected:
             raise ValueError(f"architecture '{self.architecture}' needs plant.model = '{expected}' (got '{self.plant.model}')")
+        if self.initial.at_reference:  # initial.x = "reference": the reference's value at t = 0, in its coordinates
+            x0 = reference_at_start(self)
+            if self.initial.x != x0:
+                self.initial.x = x0
         if self.architecture == "cascade" and self.initial.x < self.plant.D / 2:
             raise ValueError(f"initial.x = {self.initial.x:g} m is inside the coil; allowed: >= D/2 = {self.plant.D / 2:g} m")
         if self.initial.filters == "zero" and self.architecture != "cascade":
@@ -357,6 +373,17 @@ class Config(Section):
         if self.fuzzy.mass_min > self.fuzzy.mass_max:
             raise ValueError("fuzzy.mass_min must be <= fuzzy.mass_max")
         return self
+
+
+def reference_at_start(cfg: "Config") -> float:
+    """The reference's value at t = 0 in the coordinates of ``initial.x``: r(0) of the profile (cascade,
+    state feedback), 0 for the TS fuzzy regulator in relative coordinates (its reference is y0), else y0."""
+    if cfg.architecture == "ts_fuzzy":
+        return 0.0 if cfg.fuzzy.relative else float(cfg.plant.y0)
+    r = cfg.reference
+    from maglev.engine.common import REF_CODES, reference
+
+    return float(reference(0.0, REF_CODES[r.kind], r.mean, r.amplitude, r.frequency, r.step_time))
 
 
 # --------------------------------------------------------------------------------------------

@@ -103,6 +103,8 @@ class Control:
             return "—"
         if isinstance(value, (list, tuple)):
             return ", ".join(format_number(v * self.scale, lang) for v in value)
+        if isinstance(value, str) and value.strip().lower() == "reference":  # initial.x = "reference"
+            return "the reference's value at t = 0" if lang == "en" else "o valor da referência em t = 0"
         text = format_number(float(value) * self.scale, lang)
         return f"{text} {self.unit}".strip()
 
@@ -302,6 +304,11 @@ CONTROLS: tuple[Control, ...] = (
             applies=lambda cfg: _outer(cfg) and cfg.outer.kind == "pd"),
     Control("outer.x_filter", "Filtro de x antes da amostragem", "Low-pass on x before sampling", "toggle",
             "controller", "outer", applies=_outer),
+    Control("outer.tau_x", "τ do filtro de x", "x filter τ", "number", "controller", "outer", unit="ms", scale=1e3,
+            min=0.01, max=1000.0, designed="gains.outer.tau_x",
+            applies=lambda cfg: _outer(cfg) and cfg.outer.x_filter,
+            hint_pt="vazio: 1/ω_b da malha externa fechada (seção 3.2.2); menor: menos atraso, menos filtragem",
+            hint_en="empty: 1/ω_b of the closed outer loop (section 3.2.2); smaller: less lag, less filtering"),
     Control("outer.kp", "K_p da malha externa", "Outer-loop K_p", "number", "controller", "outer", unit="1/s²",
             designed="gains.outer.kp", applies=_outer),
     Control("outer.ti", "T_i da malha externa", "Outer-loop T_i", "number", "controller", "outer", unit="ms",
@@ -360,6 +367,11 @@ CONTROLS: tuple[Control, ...] = (
             "controller", "fuzzy", applies=lambda cfg: cfg.architecture == "ts_fuzzy",
             hint_pt="i0² da eq. 10 contém a força da base w(t): uma compensação direta da vibração",
             hint_en="i0² of eq. 10 contains the base force w(t): a feedforward of the vibration"),
+    Control("fuzzy.offset_mass", "Massa que o i0² supõe (eq. 9)", "Mass i0² assumes (eq. 9)", "number", "controller",
+            "fuzzy", unit="g", scale=1e3, min=1.0, max=1e4, designed="plant.mass",
+            applies=lambda cfg: cfg.architecture == "ts_fuzzy",
+            hint_pt="a massa do i0² de equilíbrio; vazio: a massa verdadeira (o controlador pesa a esfera)",
+            hint_en="the mass in the equilibrium i0²; empty: the true mass (the controller weighs the ball)"),
     # -- reference --------------------------------------------------------------------------------------------
     Control("digital.adc_bits", "Resolução do ADC de x e i (0: ideal)", "ADC resolution of x and i (0: ideal)", "slider",
             "controller", "digital", unit="bits", min=0, max=16, step=1, applies=_closed_inner,

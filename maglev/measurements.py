@@ -26,21 +26,45 @@ import numpy as np
 
 
 class MeasureError(ValueError):
-    """A measurement that cannot be made on this record (no such signal, an empty window)."""
+    """A measurement that cannot be made on this record (no such signal, an empty window). ``code``: why, for
+    the panel's words (``"unsettled"``, ``"no_contact"``; "" for the rest)."""
+
+    def __init__(self, message: str, code: str = ""):
+        super().__init__(message)
+        self.code = code
+
+
+#: a settling time or an overshoot needs the response settled in its window: the final value is the mean of
+#: the window's last tenth, and the tenth before it must agree with it within this fraction of the step.
+#: A slow pole still moving at the window's end (Elias's 0,95 s read as 0,80 s over [0, 1] s; Specht's slow
+#: -4,8 1/s over [1, 2] s) fails it instead of giving a number that depends on where the window ends.
+SETTLED_FRACTION = 0.005
+
+
+def settled_final(t, y) -> float:
+    """The final value of a response in its window, or :class:`MeasureError` ``"unsettled"`` (module text)."""
+    n = max(1, len(y) // 10)
+    last = float(np.mean(y[-n:]))
+    before = float(np.mean(y[-2 * n:-n])) if len(y) >= 2 * n + 1 else last
+    step = abs(last - float(y[0]))
+    scale = max(step, float(np.max(np.abs(y - last))) * 1e-3, 1e-15)
+    if abs(last - before) > SETTLED_FRACTION * scale:
+        raise MeasureError(f"the response has not settled in the window [{t[0]:g}, {t[-1]:g}] s: its last tenth"
+                           f" ({last:.6g}) and the tenth before ({before:.6g}) differ by more than"
+                           f" {SETTLED_FRACTION:.1%} of the step; take a longer window", "unsettled")
+    return last
 
 
 def _settling(t, y, f_min):
     from maglev.design.loop import response_figures
 
-    n = max(1, len(y) // 10)
-    return response_figures(t - t[0], y, y_start=float(y[0]), y_final=float(np.mean(y[-n:])))["settling_time"]
+    return response_figures(t - t[0], y, y_start=float(y[0]), y_final=settled_final(t, y))["settling_time"]
 
 
 def _overshoot(t, y, f_min):
     from maglev.design.loop import response_figures
 
-    n = max(1, len(y) // 10)
-    return response_figures(t - t[0], y, y_start=float(y[0]), y_final=float(np.mean(y[-n:])))["overshoot"]
+    return response_figures(t - t[0], y, y_start=float(y[0]), y_final=settled_final(t, y))["overshoot"]
 
 
 def _dominant(t, y, f_min):
@@ -126,7 +150,12 @@ def measure(signals: dict[str, np.ndarray], what: str, window: tuple[float, floa
             return float(starts)
         hit = np.nonzero(c != 0)[0]
         if not hit.size:
-            raise MeasureError("the sphere never touches the coil nor leaves the range in this window")
+            raise MeasureError("the sphere never touches the coil nor leaves the range in this window", "no_contact")
+        if hit[0] == 0 and float(t[sel][0]) > 1e-9:
+            # in contact when the window opens: the first contact was before it (a sliding window showed its own
+            # start, 108,2 s, for a contact at 0,17 s)
+            raise MeasureError("the sphere is already in contact when the window opens: the first contact came"
+                               " before it; open the window at the run's start", "contact_before")
         return float(t[sel][hit[0]])
     expr = FIGURES.get(what, what)
     m = STAT_RE.match(expr)
@@ -137,6 +166,11 @@ def measure(signals: dict[str, np.ndarray], what: str, window: tuple[float, floa
     if sig not in signals:
         raise MeasureError(f"unknown signal '{sig}'; signals of this record: {', '.join(signals)}")
     y = np.asarray(signals[sig])[sel]
+    if stat == "dominant_frequency" and sig in ("x", "c") and "contact" in signals \
+            and np.any(np.asarray(signals["contact"])[sel] != 0):
+        # a sphere lying on the coil (or the floor) has no motion to analyse: 20,05 Hz was read off one at rest
+        raise MeasureError("the sphere touches the coil (or lies on the floor) in this window: its motion has no"
+                           " dominant frequency", "in_contact")
     ok = np.isfinite(y)
     if not ok.all():
         raise MeasureError(f"{sig} is not finite in this window (the run diverged)")

@@ -128,10 +128,22 @@ def test_theorem_22_settles_slower_as_the_paper_says():
 
 
 @pytest.mark.parametrize("mass", [0.0226, 0.05])
-def test_stable_across_the_mass_range(mass):
-    sim, ch, s = _run(**{"plant.mass": mass})
+def test_stable_across_the_mass_range_when_i0_knows_the_mass(mass):
+    sim, ch, s = _run(**{"plant.mass": mass, "fuzzy.offset_mass": mass})
     assert ch.status == "tracking" and sim.S[6] == 0
     assert np.abs(s["x1"][s["t"] > 2.5]).max() < 2e-3
+
+
+def test_with_i0_of_the_nominal_mass_the_range_ends_are_off_y0():
+    """The preset's i0^2 uses the nominal 35 g (issue 25): without integral action a 50 g ball hangs ~52 mm
+    below y0 and a 22,6 g one is pulled onto the magnet; at 35 g nothing changes."""
+    assert maglev.load_config("elias-ts-fuzzy").fuzzy.offset_mass == pytest.approx(0.035)
+    _, ch, s = _run(**{"plant.mass": 0.05})
+    assert ch.status == "off_reference" and np.mean(s["x1"][s["t"] > 2.5]) == pytest.approx(0.052, abs=0.001)
+    _, ch, s = _run(**{"plant.mass": 0.0226})
+    assert np.any(s["contact"] != 0)
+    _, ch, s = _run()
+    assert ch.status == "tracking" and np.abs(s["x1"][s["t"] > 2.5]).max() < 2e-3
 
 
 def test_attenuation_of_the_base_vibration():
@@ -161,7 +173,7 @@ def test_current_constraint_clamps_and_counts():
 def test_live_mass_update_keeps_running():
     sim = Simulation(CFG)
     sim.advance(0.5)
-    sim.update({"plant.mass": 0.05, "disturbance.vibration_amplitude": 0.01})
+    sim.update({"plant.mass": 0.05, "fuzzy.offset_mass": 0.05, "disturbance.vibration_amplitude": 0.01})
     ch = sim.advance(1.0)
     assert ch.status == "tracking" and sim.time == pytest.approx(1.5)
 

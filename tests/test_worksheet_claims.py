@@ -284,19 +284,34 @@ def test_pabst3_the_local_gain_halves_and_the_cascade_needs_separate_time_scales
         assert run(ts).metrics["P_ei"] < 0.002
 
 
-def test_elias_theorem_2_2_settles_slower_and_holds_over_the_mass_range():
-    """The paper's trade-off: Theorem 2.2's smaller gains settle later (ours ~0.80 s against ~0.58 s
-    for 2.1 at m = 0.035 kg); at m = 0.05 kg Theorem 2.2 still settles within 1 s."""
+def test_elias_theorem_2_2_settles_slower_and_the_mass_range_is_stability_not_regulation():
+    """Over a settled window (0-3 s, the vibration off in this step) Theorem 2.2's smaller gains settle later
+    (~0,95 s against ~0,59 s for 2.1 at 35 g); at 50 g with i0^2 of the true mass, ~1,16 s. With i0^2 of the
+    nominal 35 g (the preset's, issue 25) a 50 g ball settles ~52 mm below y0 and a 22,6 g one is pulled onto
+    the magnet: the LMIs' robustness is stability, the regulation needs the mass."""
     from maglev.labs.compute import simulate_value
 
-    def ts(theorem, mass=None):
-        ov = {"fuzzy.theorem": theorem, **({"plant.mass": mass} if mass else {})}
-        return simulate_value(cfg("elias-ts-fuzzy", **{k.replace(".", "__"): v for k, v in ov.items()}),
-                              "settling_time(x)", None, [0.0, 1.0], 0.0)
+    s = text("elias-2016-fuzzy")
+    assert "cerca de 1,16 s, contra 0,95 s com 35 g" in s and "about 1.16 s, against 0.95 s at 35 g" in s
+    assert "Cerca de 52 mm abaixo de $y_0 = 40$ mm" in s and "About 52 mm below $y_0 = 40$ mm" in s
+    assert "Com uma esfera de 22,6 g a mesma conta puxa a esfera até o ímã" in s
 
-    t21, t22 = ts("2.1"), ts("2.2")
-    assert t21 < t22 and t21 == pytest.approx(0.58, abs=0.03) and t22 == pytest.approx(0.80, abs=0.03)
-    assert ts("2.2", 0.05) < 1.0
+    def run(**ov):
+        return cfg("elias-ts-fuzzy", disturbance__vibration_amplitude=0.0, **ov)
+
+    def ts(c):
+        return simulate_value(c, "settling_time(x)", None, [0.0, 3.0], 0.0)
+
+    assert run().fuzzy.offset_mass == pytest.approx(0.035)  # the nominal mass, the default
+    t21, t22 = ts(run(fuzzy__theorem="2.1")), ts(run(fuzzy__theorem="2.2"))
+    assert t21 < t22 and t21 == pytest.approx(0.59, abs=0.03) and round(t22, 2) == 0.95
+    assert round(ts(run(plant__mass=0.05, fuzzy__offset_mass=0.05)), 2) == 1.16
+    heavy = maglev.simulate(run(plant__mass=0.05))
+    t = heavy.signals["t"]
+    y_end = float(np.mean(heavy.signals["x"][t >= 2.5]))
+    assert (y_end - 0.04) * 1e3 == pytest.approx(52, abs=1)
+    light = maglev.simulate(run(plant__mass=0.0226))
+    assert np.any(light.signals["contact"] != 0) and float(light.signals["x"][-1]) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_specht_200_hz_is_plenty_for_poles_at_minus_16():
@@ -341,3 +356,27 @@ def test_pabst4_the_incremental_form_keeps_the_saturated_output():
         assert np.max(np.abs(v)) == pytest.approx(50.0)  # the limit is hit
         m = window(r, 0.6)
         assert np.max(np.abs(v[m])) < 49.0 and abs(np.mean(r.signals["x"][m]) - 0.04) < 1e-4
+
+
+# ---------------------------------------------------------------- pabst-6, the margin the x filter takes (issue 25)
+def test_pabst6_the_x_filter_rings_near_19_hz_and_a_faster_filter_gives_the_margin_back():
+    from maglev.design.as_built import as_built
+    from maglev.design.cascade import cascade_design
+
+    s = text("pabst-6-malha-externa")
+    assert "oscilação perto de 19 Hz" in s and "ringing near 19 Hz" in s
+    assert "Um filtro mais rápido devolve a margem" in s and "A faster filter gives the margin back" in s
+
+    def built(**ov):
+        c = cfg("pabst-pid", **ov)
+        p = PabstParams.from_config(c.plant)
+        d = cascade_design(c, p)
+        return d, as_built(c, p, d)
+    d, a = built()
+    dom = max((v for v in a.poles_s if v.imag > 1e-9), key=lambda v: v.real)
+    assert round(dom.imag / (2 * math.pi)) == 19
+    import control as ct
+
+    designed = ct.margin(d.outer.controller() / ct.tf("s") ** 2)[1]
+    _, fast = built(outer__tau_x=0.001)
+    assert a.outer_sampled.phase_margin_deg < designed - 20 and fast.outer_sampled.phase_margin_deg > designed - 3

@@ -53,7 +53,7 @@ def window(r, a, b=None):
 # ---------------------------------------------------------------- the split of pabst-6
 def test_pabst6_is_split_and_keeps_its_step_ids():
     six, six_b = header("pabst-6-malha-externa"), header(P6B)
-    assert [s["id"] for s in six["steps"]] == ["pd", "pid", "amostragem"]
+    assert [s["id"] for s in six["steps"]] == ["pd", "pid", "margem", "amostragem"]  # margem: issue 25
     assert [s["id"] for s in six_b["steps"]] == ["faixa", "tensao", "perfis"]
     for h in (six, six_b):
         assert re.search(r"Duração estimada: cerca de \d+ min\.$", h["summary"]["pt"])

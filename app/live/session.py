@@ -23,7 +23,7 @@ from app.live import i18n
 from maglev.memo import Memo
 
 TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
-STATUSES = ("tracking", "off_reference", "saturated", "on_coil", "fell", "diverged", "law_stopped")
+STATUSES = ("tracking", "open_loop", "off_reference", "saturated", "on_coil", "fell", "diverged", "law_stopped")
 #: least wall time between two new control laws of one session: compiling one takes ~0.1-0.3 s of the
 #: lab worker's CPU (numba, under the GIL) that the other students' frames wait for
 LAW_GAP = 2.0
@@ -456,11 +456,18 @@ class LabSession:
         except MeasureError as exc:
             out["error"] = str(exc)
             return out
+        why: dict[str, str] = {}
         for r in readouts_for(self.history.names):
             try:
                 out[r.key] = measure(rec, r.what, (t0, t1), r.f_min)
-            except (MeasureError, ValueError, FloatingPointError):
+            except MeasureError as exc:
                 out[r.key] = None
+                if exc.code:  # the panel says why in words ("não acomodou na janela", "sem contato na janela")
+                    why[r.key] = exc.code
+            except (ValueError, FloatingPointError):
+                out[r.key] = None
+        if why:
+            out["why"] = why
         return out
 
     def setting_differences(self, wanted: dict[str, Any]) -> list[tuple[str, Any, Any]]:

@@ -860,6 +860,7 @@ class LabView:
             return
         m = self.session.measurements()
         t0, t1 = m.pop("window")
+        why = m.pop("why", {})
         L = self.lang
         head = self._L("window_shown", t0=format_number(t0, L, 4), t1=format_number(t1, L, 4))
         if "error" in m:
@@ -870,7 +871,8 @@ class LabView:
             lines = [head, "", f"| {self._L('measure_what')} | {self._L('measure_value')} |", "|---|---|"]
             for key, v in m.items():
                 r = READOUT_BY_KEY[key]
-                val = "—" if v is None else f"{format_number(v * r.scale, L, 4)} {r.unit}".strip()
+                val = (self._L("why_" + why[key]) if key in why else "—") if v is None else \
+                    f"{format_number(v * r.scale, L, 4)} {r.unit}".strip()
                 lines.append(f"| {r.label(L).replace('|', chr(92) + '|')} | <span data-measure='{key}'>{val}</span> |")
         set_markdown(md, "\n".join(lines))
 
@@ -912,12 +914,15 @@ class LabView:
         st = ses.status
         paused = self._L("idle_paused" if ses.idle_paused else "paused")
         word = self._L(st) if ses.running or st in ("diverged", "law_stopped") else f"{self._L(st)} · {paused}"
-        color = {"tracking": "green", "off_reference": "orange", "saturated": "orange", "on_coil": "orange", "fell": "red",
+        color = {"tracking": "green", "open_loop": "gray", "off_reference": "orange", "saturated": "orange", "on_coil": "orange", "fell": "red",
                  "diverged": "red", "law_stopped": "red"}.get(st, "gray")
         x = r.get("x")
         xr = r.get("x_ref")
         xs = _fmt(x * 1e3 if x is not None else None, lang=self.lang) + " mm"
         xrs = _fmt(xr * 1e3 if xr is not None else None, lang=self.lang) + " mm"
+        if st == "open_loop" or (st in ("on_coil", "fell") and getattr(ses.cfg.inner, "open_loop_x_e", None) is not None
+                                 and ses.cfg.architecture == "cascade"):
+            xrs = self._L("no_reference")  # the open loop holds a voltage: the x_ref column is not a reference
         text = (f"{self._L('status')}: <b style='color:{color}' data-status='{st}'>{word}</b>  \n"
                 f"t = {_fmt(ses.sim.time, 5, lang=self.lang)} s · x = {xs} · x_ref = {xrs}")
         if not ses.conceal_design:  # at rest i, v and u are the equilibrium values questions ask to compute
@@ -1272,6 +1277,7 @@ class LabView:
             lines.append("")
             lines.append(f"**Bode** ({name_of(bode_name, self.lang)})")
             lines += [f"- {line}" for line in self._margin_lines(bode)]
+        lines += self._as_built_lines(figs, bode, poles)
         lines += self._paper_check_lines(rep.get("paper_check") or [])
         md.content = "\n".join(lines) or "—"
         if bode is not None:
@@ -1285,6 +1291,42 @@ class LabView:
                 okp = ok & np.isfinite(ph)
                 if okp.sum() >= 2:
                     self._plots["bode_phase"].data = (w[okp], ph[okp], np.full(int(okp.sum()), -180.0))
+
+    def _as_built_lines(self, figs: dict, bode: dict | None, poles: dict) -> list[str]:
+        """The outer loop as designed (on 1/s^2) beside the loop as simulated (maglev/design/as_built.py): a
+        table, then what differs in words."""
+        built = figs.get("outer_as_built")
+        if not isinstance(built, dict) or not bode:
+            return []
+        L = self.lang
+        samp = built.get("outer_sampled") or {}
+
+        def margin(pm, f):
+            ok = isinstance(pm, (int, float)) and math.isfinite(pm)
+            return f"{_fmt(pm, 3, lang=L)}° @ {_fmt(f, 3, lang=L)} Hz" if ok else "—"
+
+        def pair(ps):
+            cs = [complex(v) if not isinstance(v, dict) else complex(v.get("re", 0), v.get("im", 0)) for v in ps or []]
+            cs = [c for c in cs if c.imag > 1e-9]
+            if not cs:
+                return "—"
+            c = max(cs, key=lambda v: v.real)
+            return f"{_pole(c, L)} (ζ = {_fmt(-c.real / abs(c), 2, lang=L)})"
+
+        step_d = figs.get("outer_step") or {}
+        step_b = built.get("step") or {}
+        wgc = bode.get("w_gain_crossover")
+        designed_pm = margin(bode.get("phase_margin_deg"), wgc / (2 * math.pi) if isinstance(wgc, (int, float)) else None)
+        rows = [(self._L("ab_pm"), designed_pm, margin(samp.get("phase_margin_deg"), samp.get("crossover_hz"))),
+                (self._L("ab_pair"), pair(poles.get("outer_analog")), pair(built.get("poles_s"))),
+                (self._L("ab_ts"), f"{_fmt(_ms(step_d.get('settling_time')), 3, lang=L)} ms",
+                 f"{_fmt(_ms(step_b.get('settling_time')), 3, lang=L)} ms")]
+        out = ["", f"**{self._L('ab_title')}**", "", f"| | {self._L('ab_designed')} | {self._L('ab_built')} |",
+               "|---|---|---|"]
+        out += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+        out.append("")
+        out += [f"- ⚠ {v.get(L) or v.get('en')}" for v in built.get("verdict") or []]
+        return out
 
     def _margin_lines(self, bode: dict) -> list[str]:
         """The margins in words: where each is read and what it means for this loop."""

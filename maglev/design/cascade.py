@@ -449,6 +449,16 @@ def cascade_report(cfg, p: PabstParams, d: "CascadeDesign"):
         bode = loop.bode_data(o.controller() * ct.tf([1.0], [1.0, 0.0, 0.0]), np.logspace(0, 4, 200))
         rep.figures["outer_bode"] = bode
         rep.figures["outer_bandwidth_hz"] = bode["bandwidth"] / (2 * math.pi)
+        # the same loop as the engine runs it (x filter, AA filter, sampling, delay): maglev/design/as_built.py
+        from maglev.design.as_built import as_built, verdict
+
+        try:
+            built = as_built(cfg, p, d)
+        except Exception as exc:  # noqa: BLE001 - a loop python-control cannot assemble: said, not fatal
+            rep.problems.append(f"as built: {type(exc).__name__}: {exc}")
+        else:
+            rep.figures["outer_as_built"] = {**built.as_dict(),
+                                             "verdict": verdict(bode["phase_margin_deg"], o.poles, built)}
     rep.gains["prefilter"] = {"kind": d.prefilter_kind, "tau": d.prefilter_tau}
     rep.paper_check = paper_check()
     rep.notes = [

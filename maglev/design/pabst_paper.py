@@ -177,7 +177,44 @@ def _paper_check(p: PabstParams) -> tuple[PaperEntry, ...]:
                           "a malha fechada com PID K(s+a)^2/(s^3 + K s^2 + 2aK s + a^2 K) cai 3,0 dB em"
                           f" {n(pid.bandwidth, '.2f')} rad/s; o valor impresso difere 0,01 %, como lido numa grade de"
                           " frequências: o nosso está certo")))
+    add(_x_filter_finding(p))
     return tuple(out)
+
+
+def _x_filter_finding(p: PabstParams) -> PaperEntry:
+    """Section 3.2.2 adds the x filter (tau = 1/w_b) to the PID designed on 1/s^2 without designing again, and
+    says it corrected the tracking (Figs. 31-32). The loop the engine runs with it (maglev/design/as_built.py)
+    keeps far less phase margin; the thesis prints no margin, so the "printed" side is the design's own."""
+    from maglev.config import load_config
+    from maglev.design.as_built import as_built
+
+    cfg = load_config("pabst-pid")
+    d = dc.cascade_design(cfg, p)
+    built = as_built(cfg, p, d)
+    import control as ct
+
+    s = ct.tf("s")
+    designed = float(ct.margin(d.outer.controller() / s ** 2)[1])
+    simplified = float(ct.margin(d.outer.controller() / s ** 2 / (d.tau_x * s + 1))[1])
+    pm = built.outer_sampled.phase_margin_deg
+    n = pt_number
+    dom = max((v for v in built.poles_s if v.imag > 1e-9), key=lambda v: v.real)
+    return PaperEntry.make(
+        ("outer phase margin with the x filter (as simulated)", "margem de fase da malha externa com o filtro de x"
+         " (como simulado)"), f"{n(designed, '.1f')} (projeto, sem o filtro)", pm, False, "°",
+        ("section 3.2.2, Figures 31-32", "seção 3.2.2, Figuras 31-32"),
+        (f"The x filter (tau = {d.tau_x * 1e3:.1f} ms) added in section 3.2.2 without redesign lowers the outer loop's"
+         f" phase margin from {designed:.1f} to {pm:.0f} deg (as simulated: sampled at 2 kHz, the filtered x also"
+         f" enters eq. 36's linearization; {simplified:.0f} deg if it did not, C H_x / s^2). The dominant pair goes to"
+         f" {dom.real:.1f} ± {dom.imag:.1f}j (zeta = {built.dominant_zeta:.2f}) and the engine rings there after a"
+         " 0.1 mm step (tests/test_as_built.py). The thesis says the filter corrected the problem of Figures"
+         f" 31-32; the loop it leaves has zeta = {built.dominant_zeta:.2f}.",
+         f"O filtro de x (τ = {n(d.tau_x * 1e3, '.1f')} ms) acrescentado na seção 3.2.2 sem reprojeto reduz a margem de"
+         f" fase da malha externa de {n(designed, '.1f')}° para {n(pm, '.0f')}° (como simulado: amostrado a 2 kHz, e o x"
+         f" filtrado também entra na linearização da eq. 36; {n(simplified, '.0f')}° se não entrasse, C H_x / s²). O par"
+         f" dominante vai a {n(dom.real, '.1f')} ± {n(dom.imag, '.1f')}j (ζ = {n(built.dominant_zeta, '.2f')}) e o"
+         " motor oscila nessa frequência depois de um degrau de 0,1 mm (tests/test_as_built.py). A tese diz que o"
+         f" filtro corrigiu o problema das Figuras 31-32; a malha que ele deixa tem ζ = {n(built.dominant_zeta, '.2f')}."))
 
 
 # --------------------------------------------------------------------------------------------

@@ -526,7 +526,10 @@ class CascadeModel(Model):
         """As every model's, and ``law_stopped`` when a control law's output was not finite."""
         if S[S_LAW_STOP] == 1.0:
             return "law_stopped"
-        return super().describe_status(S, chunk)
+        word = super().describe_status(S, chunk)
+        if word in ("tracking", "off_reference") and self.cfg.inner.open_loop_x_e is not None and self.law is None:
+            return "open_loop"  # a held voltage and no position reference: nothing to track (Figure 11)
+        return word
 
     # -- report -------------------------------------------------------------------------------
     def design(self) -> DesignReport:

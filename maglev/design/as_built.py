@@ -1,0 +1,277 @@
+"""The cascade as the engine runs it, linearized: margins and poles of the loop as built (issue 25).
+
+The design of :mod:`maglev.design.cascade` analyses the outer loop on ``1/s^2`` (the inner loop and the
+feedback linearization taken as perfect) and the inner loop on ``G_vi H_f``. The kernel
+(:mod:`maglev.engine.kernels.cascade`) runs more than that: the x filter before sampling (section 3.2.2),
+the anti-aliasing filter on the current, sampling with a held voltage, the discrete PID forms, the
+feedback linearization of eq. 36 evaluated on the *filtered* x, and where set, one sample of computation
+delay. This module writes that loop down, linearized about the equilibrium ``x_e``, and answers the
+design's questions on it.
+
+Small-signal model (``x_e``, ``c = 0``, ``i_e = x_e sqrt((m g - f_e)/k)``, eq. 60), continuous part with
+the voltage held over each period ``T_0``::
+
+    dx'   = dc
+    dc'   = (2 k i_e^2 / (m x_e^3)) dx - (2 k i_e / (m x_e^2)) di - (3 pi eta D / m) dc     (58)
+    di'   = (dv - R di + 2 k i_e dc / x_e^2) / L(x_e)                                       (59)
+    di_f' = (di - di_f) / tau_f          (anti-aliasing filter, when on)
+    dx_f' = (dx - dx_f) / tau_x          (x filter, when on)
+
+discretized exactly (zero-order hold) at ``T_0``; the controllers at the sampling instants::
+
+    u      = C_o(z) (r - x_s)                               outer PID (velocity form)
+    i_ref  = x_s sqrt(-m_c u / k_c)                         eq. 36, linearized:
+    di_ref = (i_e / x_e) dx_s - (m_c x_e^2 / (2 k_c i_e)) du
+    v      = z^-d C_i(z) (i_ref - i_s)                      inner PID, d = 1 with digital.delay
+
+with ``x_s``, ``i_s`` the filtered signals where the filters are on. Left out, because they are not
+linear: saturation of ``v`` (the margins hold while it does not saturate), the converters' rounding,
+noise and jitter. The integration step's own discretization of the two filters (an exponential per step)
+is taken as continuous: at ``h = 10 us`` it differs by ``h / (2 tau)`` = 0.1 % of ``tau_x``.
+
+:func:`as_built` returns, for the outer and the inner loop broken at the controller's output, the
+gain and phase margins and the crossover of the sampled loop (discrete, at ``T_0``) and of the same loop
+without sampling (continuous filters and controllers: the loop "before sampling", the comparison the
+thesis's continuous design invites); the closed loop's poles in z and as ``s = ln(z) / T_0``, the
+dominant pair's damping, and the 2 % settling time of the sampled closed loop's step from x_ref (the
+prefilter left out, as in the design's own step figures).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+from maglev.design import loop
+
+
+@dataclass
+class LoopFigures:
+    """One loop's margins (the loop broken at its controller's output)."""
+
+    phase_margin_deg: float
+    gain_margin_db: float
+    crossover_hz: float  #: where |L| = 1
+    phase_crossover_hz: float  #: where the phase is -180 degrees (nan: none)
+
+    def as_dict(self) -> dict:
+        return {"phase_margin_deg": self.phase_margin_deg, "gain_margin_db": self.gain_margin_db,
+                "crossover_hz": self.crossover_hz, "phase_crossover_hz": self.phase_crossover_hz}
+
+
+@dataclass
+class AsBuilt:
+    """The loop as the engine runs it (module text)."""
+
+    what: list = field(default_factory=list)  #: the parts included, ``{"pt", "en"}`` each (x filter, delay, ...)
+    outer_sampled: LoopFigures | None = None
+    outer_continuous: LoopFigures | None = None
+    inner_sampled: LoopFigures | None = None
+    poles_z: list = field(default_factory=list)  #: the sampled closed loop, largest |z| first
+    poles_s: list = field(default_factory=list)  #: the same, s = ln(z) / T0, slowest first
+    dominant_zeta: float = float("nan")
+    dominant_hz: float = float("nan")  #: the dominant pair's natural frequency |s| / (2 pi)
+    stable: bool = True
+    step: dict = field(default_factory=dict)  #: loop.step_figures of x / x_ref (no prefilter, as the design's)
+
+    def as_dict(self) -> dict:
+        out = {"what": list(self.what), "poles_z": list(self.poles_z), "poles_s": list(self.poles_s),
+               "dominant_zeta": self.dominant_zeta, "dominant_hz": self.dominant_hz, "stable": self.stable,
+               "step": dict(self.step)}
+        for name in ("outer_sampled", "outer_continuous", "inner_sampled"):
+            f = getattr(self, name)
+            out[name] = f.as_dict() if f is not None else None
+        return out
+
+
+def _figures(L) -> LoopFigures:
+    import warnings
+
+    with warnings.catch_warnings():  # "falling back to 'frd'": python-control picks the accurate method itself
+        warnings.simplefilter("ignore", UserWarning)
+        gm, pm, wpc, wgc = ct.margin(L)
+    return LoopFigures(phase_margin_deg=float(pm), gain_margin_db=float(20 * math.log10(gm)) if gm and math.isfinite(gm)
+                       and gm > 0 else float("inf"), crossover_hz=float(wgc) / (2 * math.pi),
+                       phase_crossover_hz=float(wpc) / (2 * math.pi) if math.isfinite(wpc) else float("nan"))
+
+
+def plant_model(p, x_e: float, tau_f: float | None, tau_x: float | None):
+    """The linearized plant with its filters: input ``v``; outputs ``x_s`` (x filtered where ``tau_x``),
+    ``i_s`` (i filtered where ``tau_f``) and ``x``. A python-control StateSpace (continuous)."""
+    i_e = p.i_e(x_e)
+    Lx = p.L(x_e)
+    n = 3 + (tau_f is not None) + (tau_x is not None)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    A[0, 1] = 1.0
+    A[1, 0] = 2 * p.k * i_e ** 2 / (p.m * x_e ** 3)
+    A[1, 1] = -p.stokes_pole  # Morrison's quadratic part has no slope at c = 0
+    A[1, 2] = -2 * p.k * i_e / (p.m * x_e ** 2)
+    A[2, 1] = 2 * p.k * i_e / (x_e ** 2 * Lx)
+    A[2, 2] = -p.R / Lx
+    B[2, 0] = 1.0 / Lx
+    C = np.zeros((3, n))
+    C[2, 0] = 1.0
+    k = 3
+    if tau_f is not None:
+        A[k, 2], A[k, k] = 1.0 / tau_f, -1.0 / tau_f
+        C[1, k] = 1.0
+        k += 1
+    else:
+        C[1, 2] = 1.0
+    if tau_x is not None:
+        A[k, 0], A[k, k] = 1.0 / tau_x, -1.0 / tau_x
+        C[0, k] = 1.0
+    else:
+        C[0, 0] = 1.0
+    return ct.ss(A, B, C, np.zeros((3, 1)), inputs=["v"], outputs=["xs", "is", "x"], name="plant")
+
+
+def linearization_gains(p, x_e: float, comp_m: float, comp_k: float) -> tuple[float, float]:
+    """``(d i_ref / d x_s, d i_ref / d u)`` of eq. 36 at the equilibrium (``u_e`` that gives ``i_e``)."""
+    i_e = p.i_e(x_e)
+    return i_e / x_e, -comp_m * x_e ** 2 / (2 * comp_k * i_e)
+
+
+def _system(p, x_e, d, cfg, comp, sampled: bool, open_at: str | None):
+    """The closed cascade as one python-control system (``open_at``: "u" or "v" broken there, the loop's
+    input ``<name>_in`` and its output ``<name>``; None: closed, input r, output x)."""
+    tau_f = d.inner_gains["tau_f"] if cfg.inner.anti_aliasing else None
+    tau_x = d.tau_x if (cfg.outer.x_filter and d.outer is not None) else None
+    P = plant_model(p, x_e, tau_f, tau_x)
+    T0 = 1.0 / cfg.sampling.f0
+    ax, au = linearization_gains(p, x_e, *comp)
+    g = d.inner_gains
+    if sampled:
+        P = ct.c2d(P, T0, method="zoh")
+        Co = _io(ct.tf(list(d.outer_pid.num), list(d.outer_pid.den), T0), inputs="ex", outputs="u", name="Co")
+        Ci = _io(d.inner_pid.tf(), inputs="ei", outputs="vc", name="Ci")
+        dly = ct.tf([1.0], [1.0, 0.0], T0) if cfg.digital.delay else ct.tf([1.0], [1.0], T0)
+        dt = T0
+    else:
+        o = d.outer
+        Co = _io(_pid_s(o.kp, o.ti, o.td, tau_d=T0 / 10), inputs="ex", outputs="u", name="Co")
+        Ci = _io(_pid_s(g["kp"], g["ti"], g["td"], tau_d=T0 / 10), inputs="ei", outputs="vc", name="Ci")
+        dly = ct.tf([1.0], [1.0])
+        dt = 0
+    D = _io(dly, inputs="vc", outputs="v", name="delay")
+    lin = ct.ss([], [], [], [[ax, au]], inputs=["xs", "ui"], outputs=["iref"], name="lin", dt=dt)
+    e_o = ct.summing_junction(inputs=["r", "-xs"], output="ex", name="e_o", dt=dt)
+    e_i = ct.summing_junction(inputs=["iref", "-is"], output="ei", name="e_i", dt=dt)
+    if open_at == "u":
+        ui = ct.summing_junction(inputs=["u_in"], output="ui", name="ui", dt=dt)
+        D2 = D
+        sysins, sysouts = ["u_in"], ["u"]
+        blocks = [P, Co, Ci, D2, lin, e_o, e_i, ui]
+        conn_r = "r"
+    elif open_at == "v":  # the current loop alone: u held at its equilibrium (the outer PID not acting)
+        ui = ct.summing_junction(inputs=["u_hold"], output="ui", name="ui", dt=dt)
+        D2 = _io(dly, inputs="vc", outputs="v_out", name="delay")
+        vin = ct.summing_junction(inputs=["v_in"], output="v", name="vin", dt=dt)
+        sysins, sysouts = ["v_in"], ["v_out"]
+        blocks = [P, Ci, D2, lin, e_i, ui, vin]
+        conn_r = "u_hold"
+    else:
+        ui = ct.summing_junction(inputs=["u"], output="ui", name="ui", dt=dt)
+        sysins, sysouts = ["r"], ["x"]
+        blocks = [P, Co, Ci, D, lin, e_o, e_i, ui]
+        conn_r = None
+    inputs = sysins if conn_r is None else sysins + [conn_r]
+    sys = ct.interconnect(blocks, inplist=inputs, outlist=sysouts, check_unused=False)
+    if conn_r is not None:  # the reference at rest: the loop from the break's input to its output
+        sys = sys[:, 0]
+    return sys
+
+
+def _io(sys, **names):
+    """A transfer function as an I/O system with named signals (python-control 0.10: ``ct.tf2ss``)."""
+    return ct.tf2ss(sys, **names)
+
+
+def _pid_s(kp: float, ti: float | None, td: float, tau_d: float):
+    """Eq. 39's PID in s, the derivative with a lag ``tau_d`` (one tenth of T0: proper, and off the band)."""
+    s = ct.tf("s")
+    c = kp * (1 + td * s / (tau_d * s + 1))
+    if ti is not None:
+        c = c + kp / (ti * s)
+    return c
+
+
+def as_built(cfg, p, d) -> AsBuilt:
+    """The cascade of ``cfg`` (designed as ``d``: :class:`maglev.design.cascade.CascadeDesign`) as the engine
+    runs it, linearized at the reference's mean (else the design's x_e)."""
+    from maglev.design.cascade import compensator_model
+
+    out = AsBuilt()
+    if d.outer is None or d.outer_pid is None:
+        return out
+    x_e = float(getattr(cfg.reference, "mean", None) or cfg.inner.design_x or p.x_min)
+    comp = compensator_model(cfg.compensator, p)
+    from maglev.design.report import pt_number as n
+
+    if cfg.outer.x_filter:
+        out.what.append({"pt": f"filtro de x τ = {n(d.tau_x * 1e3, '.4g')} ms", "en": f"x filter tau = {d.tau_x * 1e3:.4g} ms"})
+    if cfg.inner.anti_aliasing:
+        tf = d.inner_gains["tau_f"] * 1e3
+        out.what.append({"pt": f"filtro anti-aliasing τ = {n(tf, '.4g')} ms", "en": f"anti-aliasing filter tau = {tf:.4g} ms"})
+    if cfg.digital.delay:
+        out.what.append({"pt": "um período de atraso de cálculo", "en": "one sample of computation delay"})
+    out.what.append({"pt": f"amostragem a {n(cfg.sampling.f0, 'g')} Hz com a tensão retida",
+                     "en": f"sampling at {cfg.sampling.f0:g} Hz with the voltage held"})
+    Lu = _system(p, x_e, d, cfg, comp, sampled=True, open_at="u")
+    out.outer_sampled = _figures(-Lu)
+    out.outer_continuous = _figures(-_system(p, x_e, d, cfg, comp, sampled=False, open_at="u"))
+    out.inner_sampled = _figures(-_system(p, x_e, d, cfg, comp, sampled=True, open_at="v"))
+    cl = _system(p, x_e, d, cfg, comp, sampled=True, open_at=None)
+    T0 = 1.0 / cfg.sampling.f0
+    z = loop.closed_loop_poles(cl)
+    out.poles_z = [complex(v) for v in z]
+    s = np.log(z.astype(complex)) / T0
+    s = s[np.lexsort((s.imag, -s.real))]
+    out.poles_s = [complex(v) for v in s]
+    out.stable = bool(np.max(np.abs(z)) < 1.0)
+    pairs = [v for v in s if v.imag > 1e-9]
+    if pairs:
+        dom = max(pairs, key=lambda v: v.real)
+        out.dominant_zeta = float(-dom.real / abs(dom))
+        out.dominant_hz = float(abs(dom) / (2 * math.pi))
+    if out.stable:  # without the prefilter, as the design's own step (X/X_ref of the loop on 1/s^2)
+        out.step = loop.step_figures(cl)
+    return out
+
+
+PM_TOLERANCE = 3.0  #: [deg] a margin as built this far from the design's is said in words
+
+
+def verdict(designed_pm: float, designed_poles, built: AsBuilt) -> list[dict]:
+    """What differs between the loop as designed and as built, in words (``{"pt": ..., "en": ...}`` each):
+    a phase margin more than :data:`PM_TOLERANCE` away, a dominant pair that moved, an unstable loop."""
+    from maglev.design.report import pt_number as n
+
+    out = []
+    if not built.stable:
+        out.append({"pt": "A malha como simulada é INSTÁVEL: algum polo de malha fechada está fora do círculo unitário.",
+                    "en": "The loop as simulated is UNSTABLE: a closed-loop pole is outside the unit circle."})
+        return out
+    pm = built.outer_sampled.phase_margin_deg if built.outer_sampled else float("nan")
+    if math.isfinite(designed_pm) and math.isfinite(pm) and abs(pm - designed_pm) > PM_TOLERANCE:
+        why_pt = f" (com {', '.join(w['pt'] for w in built.what)})" if built.what else ""
+        why_en = f" (with the {', '.join(w['en'] for w in built.what)})" if built.what else ""
+        out.append({"pt": f"A margem de fase da malha externa como simulada é {n(pm, '.1f')}°, não os {n(designed_pm, '.1f')}°"
+                          f" do projeto{why_pt}: o projeto vale para 1/s², sem o que a malha acrescenta.",
+                    "en": f"The outer loop's phase margin as simulated is {pm:.1f} deg, not the design's {designed_pm:.1f}"
+                          f" deg{why_en}: the design holds for 1/s^2, without what the loop adds."})
+    dp = [complex(v) for v in designed_poles if complex(v).imag > 1e-9]
+    if dp and math.isfinite(built.dominant_zeta):
+        d0 = max(dp, key=lambda v: v.real)
+        zeta_d = -d0.real / abs(d0)
+        if abs(built.dominant_zeta - zeta_d) > 0.1:
+            b = max((v for v in built.poles_s if v.imag > 1e-9), key=lambda v: v.real)
+            out.append({"pt": f"O par dominante saiu de {n(d0.real, '.4g')} ± {n(d0.imag, '.4g')}j (ζ = {n(zeta_d, '.2f')}) para"
+                              f" {n(b.real, '.4g')} ± {n(b.imag, '.4g')}j (ζ = {n(built.dominant_zeta, '.2f')}).",
+                        "en": f"The dominant pair moved from {d0.real:.4g} ± {d0.imag:.4g}j (zeta = {zeta_d:.2f}) to"
+                              f" {b.real:.4g} ± {b.imag:.4g}j (zeta = {built.dominant_zeta:.2f})."})
+    return out

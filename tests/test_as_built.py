@@ -1,0 +1,121 @@
+"""The cascade as the engine runs it (issue 25, part 1): margins and poles of the loop as built, next to the
+loop as designed, checked against the engine itself and against python-control computed independently.
+
+The thesis's outer PID is designed on ``1/s^2`` (phase margin 42,5° at 22,8 Hz); ``pabst-pid`` runs it with the
+x filter of section 3.2.2 (tau_x = 4,6 ms) before sampling, and eq. 36 takes the *filtered* x. The review that
+filed the issue computed ``C(s) H_x(s) / s^2`` (7,0°); that loop lets the compensator see the unfiltered x, which
+the kernel does not: the engine's ringing after a small step has the damping of the loop as built (17°), not of
+the 7° loop. Both numbers are recomputed here from their definitions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+from scipy.signal import find_peaks
+
+from maglev.config import load_config, with_overrides
+from maglev.design.as_built import as_built
+from maglev.design.cascade import cascade_design
+from maglev.plant import PabstParams
+
+
+def _built(overrides=None):
+    cfg = load_config("pabst-pid")
+    if overrides:
+        cfg = with_overrides(cfg, overrides)
+    p = PabstParams.from_config(cfg.plant)
+    d = cascade_design(cfg, p)
+    return cfg, p, d, as_built(cfg, p, d)
+
+
+def _ringing(overrides) -> tuple[float, float]:
+    """(frequency [Hz], decay rate [1/s]) of x's ringing after a 0,1 mm reference step (no prefilter), from
+    the engine's samples: the peaks of |x - x_final| and a line through their logarithms."""
+    from maglev.engine.base import simulate
+
+    cfg = with_overrides(load_config("pabst-pid"), {"reference.kind": "step", "reference.amplitude": 1e-4,
+                                                     "reference.mean": 0.02, "reference.step_time": 0.5,
+                                                     "reference.prefilter": "none", "duration": 1.5, **overrides})
+    s = simulate(cfg).signals
+    t, x = np.asarray(s["t"]), np.asarray(s["x"])
+    keep = t > 0.5
+    tt, y = t[keep] - 0.5, x[keep] - x[keep][-1]
+    pk, _ = find_peaks(np.abs(y))
+    pk = pk[1:7]  # the first peak is the step's kick (the derivative saturates v): not the linear mode
+    period = 2 * float(np.mean(np.diff(tt[pk])))
+    decay = -float(np.polyfit(tt[pk], np.log(np.abs(y[pk])), 1)[0])
+    return 1.0 / period, decay
+
+
+def test_the_designed_margin_stays_the_papers_and_the_simplified_filtered_loop_is_7_degrees():
+    cfg, p, d, _ = _built()
+    s = ct.tf("s")
+    L = d.outer.controller() / s ** 2
+    gm, pm, wpc, wgc = ct.margin(L)
+    assert pm == pytest.approx(42.5, abs=0.1) and wgc / (2 * math.pi) == pytest.approx(22.8, abs=0.1)
+    gm, pm, wpc, wgc = ct.margin(L / (d.tau_x * s + 1))
+    assert pm == pytest.approx(7.0, abs=0.1) and wgc / (2 * math.pi) == pytest.approx(20.4, abs=0.1)
+
+
+def test_the_loop_as_built_has_the_engines_ringing():
+    _, _, d, a = _built()
+    assert a.stable and 15 < a.outer_sampled.phase_margin_deg < 20, a.outer_sampled
+    dom = max((v for v in a.poles_s if v.imag > 1e-9), key=lambda v: v.real)
+    f_model, decay_model = abs(dom.imag) / (2 * math.pi), -dom.real
+    f_engine, decay_engine = _ringing({})
+    assert f_engine == pytest.approx(f_model, rel=0.05), (f_engine, f_model)
+    assert decay_engine == pytest.approx(decay_model, rel=0.15), (decay_engine, decay_model)
+    # the 7° loop (C H_x / s^2 closed) would ring with a decay of ~9 1/s: the engine's is 2,5x that
+    cl = ct.feedback(d.outer.controller() / ct.tf("s") ** 2 / (d.tau_x * ct.tf("s") + 1), 1)
+    seven = max((v for v in ct.poles(cl) if v.imag > 1e-9), key=lambda v: v.real)
+    assert decay_engine > 2.0 * -seven.real, (decay_engine, seven)
+
+
+def test_without_the_x_filter_the_margin_as_built_is_the_designs_or_better():
+    _, _, _, with_f = _built()
+    _, _, _, without = _built({"outer.x_filter": False})
+    assert without.outer_sampled.phase_margin_deg > 42.5
+    assert without.outer_sampled.phase_margin_deg - with_f.outer_sampled.phase_margin_deg > 35
+
+
+def test_the_sampled_loop_tends_to_the_continuous_one_as_f0_grows():
+    """The sampled loop (discrete PID forms, the held voltage) against the same loop in s: the phase it loses
+    grows with the period, and vanishes as f0 grows."""
+    lost = {}
+    for f0 in (500.0, 2000.0, 20000.0):
+        _, _, _, a = _built({"sampling.f0": f0})
+        lost[f0] = a.outer_continuous.phase_margin_deg - a.outer_sampled.phase_margin_deg
+    # at 20 kHz what is left (0,7°) is of the order of w T0 at the crossover: the discrete forms' own error
+    assert lost[500.0] > lost[2000.0] > 0 and abs(lost[20000.0]) < 1.0, lost
+
+
+def test_the_design_report_and_the_projeto_tab_show_both_columns_and_say_what_differs():
+    """The report carries the loop as built; the Projeto tab's text puts it beside the design's in a table
+    (pt-BR) and says the margin dropped and the pair moved; the paper check has the finding."""
+    from types import SimpleNamespace
+
+    from app.live.view import LabView
+    from maglev.design.cascade import cascade_report
+    from maglev.jsonable import jsonable
+
+    cfg, p, d, a = _built()
+    rep = jsonable(cascade_report(cfg, p, d).to_json())
+    built = rep["figures"]["outer_as_built"]
+    assert built["outer_sampled"]["phase_margin_deg"] == pytest.approx(a.outer_sampled.phase_margin_deg)
+    stub = SimpleNamespace(lang="pt", _L=lambda key, **kw: LabView._L(SimpleNamespace(lang="pt"), key, **kw))
+    lines = LabView._as_built_lines(stub, rep["figures"], rep["figures"]["outer_bode"], rep["poles"])
+    text = "\n".join(lines)
+    assert "projetado (1/s²)" in text and "como simulado" in text
+    assert "42,5° @ 22,8 Hz" in text and "17,4° @ 21 Hz" in text, text
+    assert "não os 42,5° do projeto" in text and "O par dominante saiu de" in text
+    finding = next(e for e in rep["paper_check"] if e["quantity"].startswith("outer phase margin with the x filter"))
+    assert not finding["agrees"] and "de 42,5° para 17°" in finding["note_pt"] and "7° se não entrasse" in finding["note_pt"]
+    # without the filter the loop as built differs from 1/s^2 the other way (57°): said too
+    cfg, p, d, _ = _built({"outer.x_filter": False})
+    rep = jsonable(cascade_report(cfg, p, d).to_json())
+    said = " ".join(v["pt"] for v in rep["figures"]["outer_as_built"]["verdict"])
+    assert "como simulada é 57," in said, said
