@@ -64,7 +64,8 @@ def test_the_designed_margin_stays_the_papers_and_the_simplified_filtered_loop_i
 def test_the_loop_as_built_has_the_engines_ringing():
     _, _, d, a = _built()
     assert a.stable and 15 < a.outer_sampled.phase_margin_deg < 20, a.outer_sampled
-    dom = max((v for v in a.poles_s if v.imag > 1e-9), key=lambda v: v.real)
+    dom = a.outer_pair
+    assert dom == max((v for v in a.poles_s if v.imag > 1e-9), key=lambda v: v.real)  # also the slowest pair
     f_model, decay_model = abs(dom.imag) / (2 * math.pi), -dom.real
     f_engine, decay_engine = _ringing({})
     assert f_engine == pytest.approx(f_model, rel=0.05), (f_engine, f_model)
@@ -119,3 +120,16 @@ def test_the_design_report_and_the_projeto_tab_show_both_columns_and_say_what_di
     rep = jsonable(cascade_report(cfg, p, d).to_json())
     said = " ".join(v["pt"] for v in rep["figures"]["outer_as_built"]["verdict"])
     assert "como simulada é 57," in said, said
+
+
+def test_a_pd_loop_as_built_has_no_pole_on_the_unit_circle_and_keeps_its_own_pair():
+    """pabst-pd: the velocity form's cancelled z = 1 pair left the loop marginal (and its step 4e13 samples
+    long); the outer pair is the one nearest the design's, not the current loop's 427 Hz ringing."""
+    cfg, p, d, a = _built()  # warm
+    cfg = load_config("pabst-pd")
+    p = PabstParams.from_config(cfg.plant)
+    d = cascade_design(cfg, p)
+    a = as_built(cfg, p, d)
+    assert a.stable and max(abs(z) for z in a.poles_z) < 1 - 1e-6 and a.step["stable"]
+    designed = next(complex(v) for v in d.outer.poles if complex(v).imag > 0)
+    assert abs(a.outer_pair - designed) < 0.3 * abs(designed) and a.dominant_zeta > 0.5

@@ -373,7 +373,7 @@ def test_pabst6_the_x_filter_rings_near_19_hz_and_a_faster_filter_gives_the_marg
         d = cascade_design(c, p)
         return d, as_built(c, p, d)
     d, a = built()
-    dom = max((v for v in a.poles_s if v.imag > 1e-9), key=lambda v: v.real)
+    dom = a.outer_pair
     assert round(dom.imag / (2 * math.pi)) == 19
     import control as ct
 

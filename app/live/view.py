@@ -1306,7 +1306,8 @@ class LabView:
             return f"{_fmt(pm, 3, lang=L)}° @ {_fmt(f, 3, lang=L)} Hz" if ok else "—"
 
         def pair(ps):
-            cs = [complex(v) if not isinstance(v, dict) else complex(v.get("re", 0), v.get("im", 0)) for v in ps or []]
+            cs = [complex(v) if not isinstance(v, dict) else complex(v.get("re", 0), v.get("im", 0)) for v in ps or []
+                  if v is not None]
             cs = [c for c in cs if c.imag > 1e-9]
             if not cs:
                 return "—"
@@ -1318,7 +1319,7 @@ class LabView:
         wgc = bode.get("w_gain_crossover")
         designed_pm = margin(bode.get("phase_margin_deg"), wgc / (2 * math.pi) if isinstance(wgc, (int, float)) else None)
         rows = [(self._L("ab_pm"), designed_pm, margin(samp.get("phase_margin_deg"), samp.get("crossover_hz"))),
-                (self._L("ab_pair"), pair(poles.get("outer_analog")), pair(built.get("poles_s"))),
+                (self._L("ab_pair"), pair(poles.get("outer_analog")), pair([built.get("outer_pair")])),
                 (self._L("ab_ts"), f"{_fmt(_ms(step_d.get('settling_time')), 3, lang=L)} ms",
                  f"{_fmt(_ms(step_b.get('settling_time')), 3, lang=L)} ms")]
         out = ["", f"**{self._L('ab_title')}**", "", f"| | {self._L('ab_designed')} | {self._L('ab_built')} |",

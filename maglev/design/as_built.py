@@ -72,13 +72,15 @@ class AsBuilt:
     inner_sampled: LoopFigures | None = None
     poles_z: list = field(default_factory=list)  #: the sampled closed loop, largest |z| first
     poles_s: list = field(default_factory=list)  #: the same, s = ln(z) / T0, slowest first
-    dominant_zeta: float = float("nan")
+    outer_pair: complex | None = None  #: the closed loop's pair nearest the design's dominant pair (upper half)
+    dominant_zeta: float = float("nan")  #: its damping
     dominant_hz: float = float("nan")  #: the dominant pair's natural frequency |s| / (2 pi)
     stable: bool = True
     step: dict = field(default_factory=dict)  #: loop.step_figures of x / x_ref (no prefilter, as the design's)
 
     def as_dict(self) -> dict:
         out = {"what": list(self.what), "poles_z": list(self.poles_z), "poles_s": list(self.poles_s),
+               "outer_pair": self.outer_pair,
                "dominant_zeta": self.dominant_zeta, "dominant_hz": self.dominant_hz, "stable": self.stable,
                "step": dict(self.step)}
         for name in ("outer_sampled", "outer_continuous", "inner_sampled"):
@@ -147,8 +149,10 @@ def _system(p, x_e, d, cfg, comp, sampled: bool, open_at: str | None):
     g = d.inner_gains
     if sampled:
         P = ct.c2d(P, T0, method="zoh")
-        Co = _io(ct.tf(list(d.outer_pid.num), list(d.outer_pid.den), T0), inputs="ex", outputs="u", name="Co")
-        Ci = _io(d.inner_pid.tf(), inputs="ei", outputs="vc", name="Ci")
+        # minreal: a PD in the velocity form is (q0 + q1 z^-1 + q2 z^-2) / (1 - z^-1) with a zero at z = 1 too; the
+        # cancelled pair would stay in the loop's state space as a pole on the unit circle
+        Co = _io(_minreal(ct.tf(list(d.outer_pid.num), list(d.outer_pid.den), T0)), inputs="ex", outputs="u", name="Co")
+        Ci = _io(_minreal(d.inner_pid.tf()), inputs="ei", outputs="vc", name="Ci")
         dly = ct.tf([1.0], [1.0, 0.0], T0) if cfg.digital.delay else ct.tf([1.0], [1.0], T0)
         dt = T0
     else:
@@ -184,6 +188,14 @@ def _system(p, x_e, d, cfg, comp, sampled: bool, open_at: str | None):
     if conn_r is not None:  # the reference at rest: the loop from the break's input to its output
         sys = sys[:, 0]
     return sys
+
+
+def _minreal(sys):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ct.minreal(sys, tol=1e-9, verbose=False)
 
 
 def _io(sys, **names):
@@ -234,11 +246,15 @@ def as_built(cfg, p, d) -> AsBuilt:
     out.poles_s = [complex(v) for v in s]
     out.stable = bool(np.max(np.abs(z)) < 1.0)
     pairs = [v for v in s if v.imag > 1e-9]
+    designed = [complex(v) for v in d.outer.poles if complex(v).imag > 1e-9]
     if pairs:
-        dom = max(pairs, key=lambda v: v.real)
+        # the outer loop's pair: the one nearest the design's (pabst-pd's current loop rings at 427 Hz with
+        # zeta 0.03, a pair that decays about as slowly but belongs to the inner loop); else the slowest pair
+        dom = min(pairs, key=lambda v: abs(v - designed[0])) if designed else max(pairs, key=lambda v: v.real)
+        out.outer_pair = dom
         out.dominant_zeta = float(-dom.real / abs(dom))
         out.dominant_hz = float(abs(dom) / (2 * math.pi))
-    if out.stable:  # without the prefilter, as the design's own step (X/X_ref of the loop on 1/s^2)
+    if out.stable and np.max(np.abs(z)) < 1.0 - 1e-7:  # without the prefilter, as the design's own step
         out.step = loop.step_figures(cl)
     return out
 
@@ -265,11 +281,11 @@ def verdict(designed_pm: float, designed_poles, built: AsBuilt) -> list[dict]:
                     "en": f"The outer loop's phase margin as simulated is {pm:.1f} deg, not the design's {designed_pm:.1f}"
                           f" deg{why_en}: the design holds for 1/s^2, without what the loop adds."})
     dp = [complex(v) for v in designed_poles if complex(v).imag > 1e-9]
-    if dp and math.isfinite(built.dominant_zeta):
+    if dp and built.outer_pair is not None:
         d0 = max(dp, key=lambda v: v.real)
         zeta_d = -d0.real / abs(d0)
         if abs(built.dominant_zeta - zeta_d) > 0.1:
-            b = max((v for v in built.poles_s if v.imag > 1e-9), key=lambda v: v.real)
+            b = built.outer_pair
             out.append({"pt": f"O par dominante saiu de {n(d0.real, '.4g')} ± {n(d0.imag, '.4g')}j (ζ = {n(zeta_d, '.2f')}) para"
                               f" {n(b.real, '.4g')} ± {n(b.imag, '.4g')}j (ζ = {n(built.dominant_zeta, '.2f')}).",
                         "en": f"The dominant pair moved from {d0.real:.4g} ± {d0.imag:.4g}j (zeta = {zeta_d:.2f}) to"

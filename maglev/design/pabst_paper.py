@@ -198,7 +198,7 @@ def _x_filter_finding(p: PabstParams) -> PaperEntry:
     simplified = float(ct.margin(d.outer.controller() / s ** 2 / (d.tau_x * s + 1))[1])
     pm = built.outer_sampled.phase_margin_deg
     n = pt_number
-    dom = max((v for v in built.poles_s if v.imag > 1e-9), key=lambda v: v.real)
+    dom = built.outer_pair
     return PaperEntry.make(
         ("outer phase margin with the x filter (as simulated)", "margem de fase da malha externa com o filtro de x"
          " (como simulado)"), f"{n(designed, '.1f')} (projeto, sem o filtro)", pm, False, "°",
