@@ -42,7 +42,10 @@ def workers():
 @pytest.fixture(scope="module")
 def single():
     warm_core()
-    with LiveServer(max_sessions=SINGLE_MAX, design_process=False, unused_session_ttl=3.0, session_ttl=600) as s:
+    # unused_session_ttl: an unused session none of whose viewers reads is dropped this long after it stopped
+    # reading. At 3 s the row-7 pause test raced it: between the pause being seen and n1.resume() it samples,
+    # sleeps 2 s and polls, and under load n1 was gone first (2 of 3 full runs here, session_state None)
+    with LiveServer(max_sessions=SINGLE_MAX, design_process=False, unused_session_ttl=8.0, session_ttl=600) as s:
         yield s
 
 
