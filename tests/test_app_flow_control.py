@@ -18,7 +18,7 @@ import pytest
 from app.live.probe import ProbeClient
 from app.live.view import ACK_PROBE, FRAME_WINDOW
 from app.live.viser_compat import queued_messages
-from tests.conftest import LiveServer, issued_lab, warm_core, until
+from tests.conftest import LiveServer, issued_lab, warm_core
 
 SECONDS = 12.0
 
@@ -30,9 +30,12 @@ def server():
         yield srv
 
 
-def _view_of(srv, sid: str):
-    return until(lambda: next((v for v in list(srv.labs.views.values()) if v.session.sid == sid), None),
-                 f"the view of {sid}", 20)
+async def until_async(pred, what: str, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > end:
+            raise AssertionError(f"{what}: not within {timeout:g} s")
+        await asyncio.sleep(0.05)
 
 
 def test_a_slow_client_gets_fewer_frames_never_a_backlog_and_a_prompt_one_keeps_its_rate(server):
@@ -96,7 +99,24 @@ def test_a_client_that_never_acknowledges_is_not_held(server):
     tests/test_security_seats.py)."""
     sid, headers = issued_lab(server.base)
     probe = ProbeClient(server.ws(f"/lab/pabst-pid/{sid}"), headers=headers)
-    asyncio.run(probe.run(4.0))
-    view = _view_of(server, sid)
-    assert view._acked is None and view.held == 0
-    assert probe.fps() >= 30, probe.fps()
+    seen = []  # (acked, held) of its view while it is connected: a view goes once its client leaves
+
+    async def main() -> None:
+        task = asyncio.ensure_future(probe.run(60.0))
+        # four seconds from its first frame (on a loaded machine a view may take seconds to open)
+        await until_async(lambda: probe.sphere_updates, "its first frame", 30)
+        end = time.monotonic() + 4.0
+        while time.monotonic() < end:
+            v = next((v for v in list(server.labs.views.values()) if v.session.sid == sid), None)
+            if v is not None:
+                seen.append((v._acked, v.held))
+            await asyncio.sleep(0.2)
+        probe.stop()
+        await task
+
+    asyncio.run(main())
+    assert seen, f"no view of {sid} seen while its client was connected"
+    assert all(acked is None and held == 0 for acked, held in seen), seen
+    # a held client gets one probe frame every ACK_PROBE s (0,5 frames/s); 36 frames/s is the rate on a quiet
+    # machine, 15 leaves room for a loaded one and still tells the two apart
+    assert probe.fps() >= 15, probe.fps()

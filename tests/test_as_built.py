@@ -133,3 +133,91 @@ def test_a_pd_loop_as_built_has_no_pole_on_the_unit_circle_and_keeps_its_own_pai
     assert a.stable and max(abs(z) for z in a.poles_z) < 1 - 1e-6 and a.step["stable"]
     designed = next(complex(v) for v in d.outer.poles if complex(v).imag > 0)
     assert abs(a.outer_pair - designed) < 0.3 * abs(designed) and a.dominant_zeta > 0.5
+
+
+def _sampled_loops(overrides):
+    """The loops as_built analyses for ``overrides`` (outer sampled, outer unsampled, inner sampled)."""
+    from maglev.design import as_built as ab
+
+    seen, real = [], ab._figures
+    ab._figures = lambda L: (seen.append(L), real(L))[1]
+    try:
+        _built(overrides)
+    finally:
+        ab._figures = real
+    return seen
+
+
+def test_margins_come_from_the_loops_own_response_where_python_controls_polynomials_fail():
+    """pabst-pid at 5 kHz without the x filter: python-control's polynomial method gives the outer loop a phase
+    margin at a frequency where |L| is not 1 (benchmarks/bench_design.py: 33-39 deg); loop.margins's crossover
+    is one (|L| = 1 there), its phase is the margin, and the unsampled loop agrees within the sampling's loss."""
+    import warnings
+
+    from maglev.design.loop import margins
+
+    outer, unsampled, inner = _sampled_loops({"sampling.f0": 5000.0, "outer.x_filter": False})
+    for L in (outer, inner):
+        m = margins(L)
+        h = complex(L(np.exp(1j * m["w_gain_crossover"] * L.dt)))
+        assert abs(h) == pytest.approx(1.0, abs=1e-6)
+        assert m["phase_margin_deg"] == pytest.approx(math.degrees(np.angle(h)) % 360 - 180, abs=1e-6)
+        if m["w_phase_crossover"] == m["w_phase_crossover"]:  # a -180 deg crossing: L real and negative there
+            g = complex(L(np.exp(1j * m["w_phase_crossover"] * L.dt)))
+            assert g.real < 0 and abs(g.imag) < 1e-6 * abs(g.real)
+            assert m["gain_margin"] == pytest.approx(1 / abs(g))
+    m_out, m_cont = margins(outer), margins(unsampled)
+    assert m_out["phase_margin_deg"] == pytest.approx(57.5, abs=0.1)
+    assert 0 < m_cont["phase_margin_deg"] - m_out["phase_margin_deg"] < 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _gm, pm_ct, _sm, _wpc, wgc_ct, _ = ct.stability_margins(outer)
+    # what python-control says is not a crossover of this loop (if a future version fixes it, this says so)
+    assert abs(abs(complex(outer(np.exp(1j * wgc_ct * outer.dt)))) - 1) > 0.01 or pm_ct == pytest.approx(57.5, abs=0.1)
+
+
+def test_margins_agree_with_python_control_where_its_polynomials_hold():
+    """A continuous loop of low order (the design's PID on 1/s^2) and the same loop of an unstable plant whose
+    phase is -180 deg at w = 0 (the state feedback's input loop): the same figures as python-control's."""
+    from maglev.design.loop import margins
+
+    _, _, d, _ = _built()
+    s = ct.tf("s")
+    for L in (d.outer.controller() / s ** 2, ct.tf([40.0], [1.0, 2.0, -10.0])):  # L(0) = -4: gm 0,25 at w = 0
+        gm, pm, _sm, wpc, wgc, _ = ct.stability_margins(L)
+        m = margins(L)
+        assert m["phase_margin_deg"] == pytest.approx(pm, abs=1e-6)
+        assert m["w_gain_crossover"] == pytest.approx(wgc, rel=1e-6)
+        assert m["gain_margin"] == pytest.approx(gm, rel=1e-6)
+        assert m["w_phase_crossover"] == pytest.approx(wpc, abs=1e-6)
+    assert m["gain_margin"] == pytest.approx(0.25) and m["w_phase_crossover"] == 0.0
+
+
+def test_the_hand_joined_loop_is_python_controls_interconnect():
+    """as_built.connect joins the blocks by name with matrix algebra (0,9 ms against 3-6 ms): the same system
+    as control.interconnect, poles and frequency response."""
+    from maglev.design import as_built as ab
+
+    joined, real = [], ab.connect
+
+    def both(blocks, ins, outs):
+        joined.append((blocks, ins, outs))
+        return real(blocks, ins, outs)
+
+    ab.connect = both
+    try:
+        _built({"digital.delay": True})
+    finally:
+        ab.connect = real
+    assert len(joined) == 4
+    w = np.geomspace(1.0, 1e4, 40)
+    for blocks, ins, outs in joined:
+        ours = real(blocks, ins, outs)
+        produced = {n for b in blocks for n in b.output_labels}
+        rest = [n for b in blocks for n in b.input_labels if n not in produced and n not in ins]
+        theirs = ct.interconnect(blocks, inplist=ins + rest, outlist=outs, check_unused=False)[:, :len(ins)]
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(ours.A)),
+                                   np.sort_complex(np.linalg.eigvals(theirs.A)), atol=1e-8)
+        h1 = np.asarray(ct.frequency_response(ours, w).complex).ravel()
+        h2 = np.asarray(ct.frequency_response(theirs, w).complex).ravel()
+        np.testing.assert_allclose(h1, h2, rtol=1e-8)

@@ -90,14 +90,12 @@ class AsBuilt:
 
 
 def _figures(L) -> LoopFigures:
-    import warnings
-
-    with warnings.catch_warnings():  # "falling back to 'frd'": python-control picks the accurate method itself
-        warnings.simplefilter("ignore", UserWarning)
-        gm, pm, wpc, wgc = ct.margin(L)
-    return LoopFigures(phase_margin_deg=float(pm), gain_margin_db=float(20 * math.log10(gm)) if gm and math.isfinite(gm)
-                       and gm > 0 else float("inf"), crossover_hz=float(wgc) / (2 * math.pi),
-                       phase_crossover_hz=float(wpc) / (2 * math.pi) if math.isfinite(wpc) else float("nan"))
+    m = loop.margins(L)
+    gm = m["gain_margin"]
+    return LoopFigures(phase_margin_deg=m["phase_margin_deg"],
+                       gain_margin_db=float(20 * math.log10(gm)) if math.isfinite(gm) and gm > 0 else float("inf"),
+                       crossover_hz=m["w_gain_crossover"] / (2 * math.pi),
+                       phase_crossover_hz=m["w_phase_crossover"] / (2 * math.pi))
 
 
 def plant_model(p, x_e: float, tau_f: float | None, tau_x: float | None):
@@ -167,27 +165,49 @@ def _system(p, x_e, d, cfg, comp, sampled: bool, open_at: str | None):
     e_i = ct.summing_junction(inputs=["iref", "-is"], output="ei", name="e_i", dt=dt)
     if open_at == "u":
         ui = ct.summing_junction(inputs=["u_in"], output="ui", name="ui", dt=dt)
-        D2 = D
         sysins, sysouts = ["u_in"], ["u"]
-        blocks = [P, Co, Ci, D2, lin, e_o, e_i, ui]
-        conn_r = "r"
+        blocks = [P, Co, Ci, D, lin, e_o, e_i, ui]
     elif open_at == "v":  # the current loop alone: u held at its equilibrium (the outer PID not acting)
         ui = ct.summing_junction(inputs=["u_hold"], output="ui", name="ui", dt=dt)
         D2 = _io(dly, inputs="vc", outputs="v_out", name="delay")
         vin = ct.summing_junction(inputs=["v_in"], output="v", name="vin", dt=dt)
         sysins, sysouts = ["v_in"], ["v_out"]
         blocks = [P, Ci, D2, lin, e_i, ui, vin]
-        conn_r = "u_hold"
     else:
         ui = ct.summing_junction(inputs=["u"], output="ui", name="ui", dt=dt)
         sysins, sysouts = ["r"], ["x"]
         blocks = [P, Co, Ci, D, lin, e_o, e_i, ui]
-        conn_r = None
-    inputs = sysins if conn_r is None else sysins + [conn_r]
-    sys = ct.interconnect(blocks, inplist=inputs, outlist=sysouts, check_unused=False)
-    if conn_r is not None:  # the reference at rest: the loop from the break's input to its output
-        sys = sys[:, 0]
-    return sys
+    return connect(blocks, sysins, sysouts)  # r (or u_hold) at rest: the loop from the break's input to its output
+
+
+def connect(blocks, inputs: list[str], outputs: list[str]):
+    """Linear blocks joined by signal name: each block input driven by the block output of the same name,
+    ``inputs`` the system's inputs, any other undriven input held at zero; ``outputs`` picked by name.
+
+    ``control.interconnect`` does the same (and a test checks the two agree), through its nonlinear
+    machinery: 3-6 ms a system here against 0,9 ms by this algebra (``y = C x + D u``, ``u = Q y + R w``, so
+    ``y = (I - D Q)^-1 (C x + D R w)``), and as_built asks for four systems on every design."""
+    As, Bs, Cs, Ds = zip(*((np.atleast_2d(b.A), np.atleast_2d(b.B), np.atleast_2d(b.C), np.atleast_2d(b.D))
+                           for b in blocks))
+    import scipy.linalg as sl
+
+    A, B, C, D = (sl.block_diag(*m) for m in (As, Bs, Cs, Ds))
+    ins = [n for b in blocks for n in b.input_labels]
+    outs = [n for b in blocks for n in b.output_labels]
+    Q = np.zeros((len(ins), len(outs)))
+    R = np.zeros((len(ins), len(inputs)))
+    for j, name in enumerate(ins):
+        if name in outs:
+            Q[j, outs.index(name)] = 1.0
+        elif name in inputs:
+            R[j, inputs.index(name)] = 1.0
+    M = np.linalg.inv(np.eye(len(outs)) - D @ Q)
+    S = np.zeros((len(outputs), len(outs)))
+    for k, name in enumerate(outputs):
+        S[k, outs.index(name)] = 1.0
+    Ac = A + B @ Q @ M @ C
+    Bc = B @ (Q @ M @ D @ R + R)
+    return ct.ss(Ac, Bc, S @ M @ C, S @ M @ D @ R, blocks[0].dt, inputs=inputs, outputs=outputs)
 
 
 def _minreal(sys):

@@ -13,6 +13,7 @@ is the loop stable?                      :func:`is_stable`
 overshoot, rise and settling time?       :func:`step_figures` (of a system)
 ... of a recorded/simulated response?    :func:`response_figures` (of samples ``t, y``)
 Bode plot, margins, crossover?           :func:`bode_data` (of an open loop ``L``)
+... the margins alone?                   :func:`margins` (from the state space, on a grid)
 loop broken at the plant input?          :func:`input_loop` (state feedback ``u = -K x``)
 the plant sampled with a held input?     :func:`zoh` (``(e^{A T}, int_0^T e^{A s} ds B)``)
 =======================================  ===================================================
@@ -39,7 +40,8 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
-__all__ = ["closed_loop_poles", "is_stable", "step_figures", "step_samples", "response_figures", "bode_data", "input_loop"]
+__all__ = ["closed_loop_poles", "is_stable", "step_figures", "step_samples", "response_figures", "bode_data", "margins",
+           "input_loop"]
 
 
 def zoh(A, B, T: float) -> tuple[np.ndarray, np.ndarray]:
@@ -251,6 +253,99 @@ def step_figures(sys, *, t_final: float | None = None, band: float = 0.02, n_poi
     return fig
 
 
+MARGIN_GRID = 1000  #: log-spaced points on which :func:`margins` looks for crossings before refining them
+
+
+def _response(A, B, C, D, s: np.ndarray) -> np.ndarray:
+    """``C (s I - A)^-1 B + D`` at each complex ``s`` (``z`` for a discrete loop), one LU solve per point."""
+    n = A.shape[0]
+    if n == 0:
+        return np.full(s.shape, D[0, 0], dtype=complex)
+    M = s[:, None, None] * np.eye(n) - A[None]
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (s.size, n, 1)))
+    return (C.astype(complex) @ X)[:, 0, 0] + D[0, 0]
+
+
+def margins(loop, w_min: float = 1e-2, w_max: float | None = None, n_points: int = MARGIN_GRID) -> dict[str, float]:
+    """Gain and phase margins of an open loop ``L`` (SISO, unity negative feedback), from its state space.
+
+    ``L(jw)`` (or ``L(e^{jwT})``) is evaluated on ``n_points`` log-spaced frequencies from ``w_min`` to
+    ``w_max`` [rad/s] (default: the Nyquist frequency ``pi / T`` of a discrete loop, else 10^6 rad/s or 100
+    times its fastest pole); each crossing of ``|L| = 1`` and of the negative real axis between two points is then
+    refined to ``1e-10`` relative (Brent); ``w = 0`` counts as a phase crossover where ``L(0)`` is real and
+    negative (an unstable plant's loop: the gain may not fall below ``1 / |L(0)|``). Of several, the phase margin is the one smallest in size and
+    the gain margin the one nearest 0 dB, python-control's rule.
+
+    Why not ``control.stability_margins``: it works on the transfer function's polynomials, and on the
+    cascade's sampled loops (order 6-9, poles near ``z = 1``) 13 of 40 of them come out wrong
+    (``benchmarks/bench_design.py``): pabst-pid at 5 kHz without the x filter, 33-39 deg at a frequency
+    where ``|L|`` is 1,06, for a loop whose response crosses 1 at 149,6 rad/s with 57,5 deg (this
+    function; the same loop unsampled: 57,6 deg); the inner loops' figures at frequencies where ``|L|`` is
+    200-570. Where python-control sees the risk it falls back to splines: 40-130 ms a loop, 3 ms here.
+
+    Returns
+    -------
+    dict
+        ``gain_margin`` [1] (``inf``: the phase never crosses -180 deg), ``phase_margin_deg`` [deg] (``inf``:
+        ``|L|`` never crosses 1), ``w_gain_crossover`` and ``w_phase_crossover`` [rad/s] (``nan``: none),
+        ``stability_margin`` [1] (the minimum of ``|1 + L|`` on the grid).
+    """
+    from scipy.optimize import brentq
+
+    sys = ct.ss(loop)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    dt = sys.dt if sys.isdtime(strict=True) else None
+    if w_max is None:
+        if dt:
+            w_max = math.pi / dt * (1 - 1e-9)
+        else:
+            fastest = max((abs(v) for v in np.linalg.eigvals(A)), default=0.0) if A.size else 0.0
+            w_max = max(1e6, 100 * fastest)
+    w = np.geomspace(w_min, w_max, n_points)
+
+    def at(wv):
+        wv = np.atleast_1d(np.asarray(wv, dtype=float))
+        return _response(A, B, C, D, np.exp(1j * wv * dt) if dt else 1j * wv)
+
+    out = {"gain_margin": math.inf, "phase_margin_deg": math.inf, "w_gain_crossover": math.nan,
+           "w_phase_crossover": math.nan, "stability_margin": math.nan}
+    with np.errstate(all="ignore"):
+        try:
+            h = at(w)
+        except np.linalg.LinAlgError:  # a pole on the grid (a degenerate loop): nothing to say
+            return {k: math.nan for k in out}
+        ok = np.isfinite(h)
+        if not ok.all():
+            return {k: math.nan for k in out}
+        out["stability_margin"] = float(np.min(np.abs(1.0 + h)))
+
+        def refine(f, i):
+            return brentq(lambda x: f(at(x)[0]), w[i], w[i + 1], xtol=1e-10 * w[i])
+
+        mag = np.abs(h) - 1.0
+        wc = np.array([refine(lambda v: abs(v) - 1.0, i) for i in np.nonzero(np.diff(np.sign(mag)))[0]])
+        # -180 deg: Im L changes sign where Re L < 0 (no phase unwrapping)
+        im = np.sign(h.imag)
+        cross = [i for i in np.nonzero(np.diff(im))[0] if h[i].real + h[i + 1].real < 0]
+        w180 = [refine(lambda v: v.imag, i) for i in cross]
+        try:  # at w = 0 too, as python-control counts it: an unstable plant's L(0) < -1 limits a gain reduction
+            h0 = complex(_response(A, B, C, D, np.array([1.0 if dt else 0.0]))[0])
+        except np.linalg.LinAlgError:  # an integrator: |L(0)| infinite
+            h0 = complex(math.nan)
+        if math.isfinite(h0.real) and h0.real < 0 and abs(h0.imag) <= 1e-9 * abs(h0.real):
+            w180.insert(0, 0.0)
+        w180 = np.array(w180)
+        if wc.size:
+            pm = np.remainder(np.angle(at(wc), deg=True), 360.0) - 180.0
+            k = int(np.argmin(np.abs(pm)))
+            out["phase_margin_deg"], out["w_gain_crossover"] = float(pm[k]), float(wc[k])
+        if w180.size:
+            gm = 1.0 / np.abs(at(w180))
+            k = int(np.argmin(np.abs(np.log(gm))))
+            out["gain_margin"], out["w_phase_crossover"] = float(gm[k]), float(w180[k])
+    return out
+
+
 def bode_data(loop, omega=None, *, n_points: int = 400) -> dict[str, Any]:
     """Bode data and margins of an open loop ``L`` (SISO), for unity negative feedback.
 
@@ -285,12 +380,12 @@ def bode_data(loop, omega=None, *, n_points: int = 400) -> dict[str, Any]:
     mag = np.abs(np.asarray(r.complex).ravel())
     Lj = np.asarray(r.complex).ravel()
     phase = np.degrees(np.unwrap(np.angle(Lj)))
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        try:
-            gm, pm, sm, wpc, wgc, _wms = ct.stability_margins(loop)
-        except (np.linalg.LinAlgError, ValueError):  # a degenerate loop (e.g. a student's extreme gains)
-            gm = pm = sm = wpc = wgc = math.nan
+    try:
+        m = margins(loop, w_min=min(1e-2, float(w[0])) if w.size else 1e-2)
+    except (np.linalg.LinAlgError, ValueError):  # a degenerate loop (e.g. a student's extreme gains)
+        m = dict.fromkeys(("gain_margin", "phase_margin_deg", "w_gain_crossover", "w_phase_crossover"), math.nan)
+    gm, pm, wpc, wgc = m["gain_margin"], m["phase_margin_deg"], m["w_phase_crossover"], m["w_gain_crossover"]
+    with np.errstate(all="ignore"):
         Tj = Lj / (1.0 + Lj)
     Tmag = np.abs(Tj)
     bw = math.nan
