@@ -194,8 +194,10 @@ def _x_filter_finding(p: PabstParams) -> PaperEntry:
     import control as ct
 
     s = ct.tf("s")
-    designed = float(ct.margin(d.outer.controller() / s ** 2)[1])
-    simplified = float(ct.margin(d.outer.controller() / s ** 2 / (d.tau_x * s + 1))[1])
+    from maglev.design.loop import margins
+
+    designed = margins(d.outer.controller() / s ** 2)["phase_margin_deg"]
+    simplified = margins(d.outer.controller() / s ** 2 / (d.tau_x * s + 1))["phase_margin_deg"]
     pm = built.outer_sampled.phase_margin_deg
     n = pt_number
     dom = built.outer_pair
