@@ -378,6 +378,10 @@ def browser_of(cookies) -> str:
     return v if student_valid(v) else ""
 
 
+#: the attributes :func:`set_cookie` gives a ``cross_site`` cookie, for a page's own script that tries one
+CROSS_SITE_ATTRS = "; SameSite=None; Secure; Partitioned"
+
+
 def set_cookie(resp, key: str, value: str, *, cross_site: bool, plain: str | None = "lax", **kw) -> None:
     """The one place a cookie's SameSite rule is written. ``cross_site``: it must come back inside an LMS's
     iframe, where a Lax cookie is third-party and refused: ``SameSite=None; Secure; Partitioned`` (CHIPS;

@@ -221,3 +221,19 @@ def test_the_hand_joined_loop_is_python_controls_interconnect():
         h1 = np.asarray(ct.frequency_response(ours, w).complex).ravel()
         h2 = np.asarray(ct.frequency_response(theirs, w).complex).ravel()
         np.testing.assert_allclose(h1, h2, rtol=1e-8)
+
+
+def test_the_presets_description_says_the_margins_the_design_computes():
+    """pabst-pid's description (shown with the preset) names both margins: each is the code's, rounded as printed."""
+    import re
+
+    from maglev.design.loop import margins
+
+    cfg, _, d, a = _built()
+    text = " ".join(cfg.description.split())
+    designed = re.search(r"([\d.]+) deg as designed on 1/s\^2", text)
+    simulated = re.search(r"([\d.]+) deg as simulated", text)
+    assert designed and simulated, text
+    s = ct.tf("s")
+    assert float(designed.group(1)) == round(margins(d.outer.controller() / s ** 2)["phase_margin_deg"], 1)
+    assert float(simulated.group(1)) == round(a.outer_sampled.phase_margin_deg)

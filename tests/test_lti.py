@@ -335,3 +335,20 @@ def test_the_tools_key_rotated_from_the_command_line_is_published_with_the_old_o
         assert r.status_code == 200, r.text[:300]
     until(lambda: [x for x in _scores_of(lab, "u-rotated") if x.get("scoreGiven")], "the score signed with the new"
           f" key (refused: {lab.platform.refused})", 20)
+
+
+def test_the_page_script_tries_the_cookie_set_cookie_writes():
+    """The iframe's cookie check (a script) and the server's cross-site cookie carry the same attributes: one
+    constant, and the header set_cookie writes has each of them."""
+    from starlette.responses import Response
+
+    from app.routes.lti import _cookie_check
+    from app.security import CROSS_SITE_ATTRS, set_cookie
+
+    resp = Response()
+    set_cookie(resp, "maglev_x", "1", cross_site=True)
+    header = resp.headers["set-cookie"].lower()
+    for attr in filter(None, (a.strip().lower() for a in CROSS_SITE_ATTRS.split(";"))):
+        assert attr in header, (attr, header)
+    page = _cookie_check("https://lms.example/auth?x=1", {"iss": "https://lms.example"}, secure=True).body.decode()
+    assert CROSS_SITE_ATTRS in page

@@ -142,7 +142,9 @@ def test_sync_lists_every_enrolled_student_also_those_who_never_opened_the_lab(l
     duda = next(r for r in section.split("<tr>") if "Eduarda Lopes" in r)
     assert "ainda não" in duda  # enrolled, never opened the lab
     ana = next(r for r in section.split("<tr>") if "Ana Paula Reis" in r)
-    assert "sim" in ana
+    assert "sim" in ana and "ativo / active" in ana and "Active<" not in section
+    ines = next(r for r in section.split("<tr>") if "Inês Moura" in r)
+    assert "inativo / inactive" in ines  # the LMS's status in the teacher's words
     assert "4 aluno(s), 2 abriram" in section
 
 

@@ -108,12 +108,11 @@ def course_of(request: Request) -> dict | None:
     """The LMS course (``lti_contexts`` row) whose instructor this browser is, from their launch's cookie."""
     from app.security import course_valid
 
-    svc = getattr(request.app.state, "lti", None)
     cid = course_valid(request.cookies.get(COURSE_COOKIE))
-    if svc is None or cid is None:
+    if cid is None:
         return None
     try:
-        return svc.store.context(cid)
+        return request.app.state.lti.store.context(cid)
     except Exception:  # noqa: BLE001 - the database away: no course login (the page says log in)
         return None
 

@@ -30,7 +30,8 @@ WORKSHEET_ID = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 
 
 def _service(request: Request):
-    return getattr(request.app.state, "lti", None)
+    """The app's LTI service (always there: without platforms it is "no LTI", ``not svc.platforms``)."""
+    return request.app.state.lti
 
 
 def _base(request: Request) -> str:
@@ -61,12 +62,6 @@ def _refused(exc: LaunchRefused) -> HTMLResponse:
                  f"<p lang='en'>{html.escape(exc.en)}.</p>{extra}", status=403 if "cookie" not in exc.en else 400)
 
 
-def _not_configured() -> HTMLResponse:
-    return _page("Maglev Lab: LTI", "<h1>LTI não configurado</h1><p>Nenhuma plataforma (Moodle) está registrada: veja "
-                 "<a href='/lti/config'>/lti/config</a> e docs/lms.md.</p><p lang='en'>No LMS platform is registered "
-                 "(MAGLEV_LTI_PLATFORMS).</p>", status=404)
-
-
 async def _params(request: Request) -> dict:
     """The query (GET) or the url-encoded form (POST: ``response_mode = form_post``; read as the instructor's
     login form is, without python-multipart)."""
@@ -85,8 +80,6 @@ def _secure(request: Request) -> bool:
 @router.api_route("/lti/login", methods=["GET", "POST"], summary="LTI 1.3 OIDC third-party initiated login")
 async def lti_login(request: Request):
     svc = _service(request)
-    if svc is None:
-        return _not_configured()
     params = await _params(request)
     req = FastAPIRequest(params, request.cookies, _secure(request))
     try:
@@ -119,7 +112,9 @@ def _cookie_check(url: str, params: dict, secure: bool) -> HTMLResponse:
     from urllib.parse import urlencode
 
     again = "/lti/login?" + urlencode({**{k: v for k, v in params.items() if k != NEW_WINDOW}, NEW_WINDOW: "1"})
-    attrs = "; SameSite=None; Secure; Partitioned" if secure else ""
+    from app.security import CROSS_SITE_ATTRS
+
+    attrs = CROSS_SITE_ATTRS if secure else ""
     script = ("<script>(function () {"
               f"var go = {_js(url)}, attrs = {_js(attrs)}, ok = false;"
               "try { document.cookie = 'maglev_lti_check=1; Max-Age=60; Path=/' + attrs;"
@@ -158,8 +153,6 @@ def _js(value: str) -> str:
 @router.post("/lti/launch", summary="LTI 1.3 resource link launch (the id_token of the platform)")
 async def lti_launch(request: Request):
     svc = _service(request)
-    if svc is None:
-        return _not_configured()
     req = FastAPIRequest(await _params(request), request.cookies, _secure(request))
     try:
         claims, cookies = await run_in_threadpool(run_launch, svc.conf, svc.store, svc.platform_keys, req)
@@ -252,13 +245,21 @@ async def _instructor_launch(request: Request, svc, claims: dict, cookies) -> Re
     return resp
 
 
+#: the Names and Roles service's membership status (LTI NRPS 2.0, "status"), as the roster says it
+STATUS = {"active": "ativo / active", "inactive": "inativo / inactive", "deleted": "removido / deleted"}
+
+
+def _status(raw: str | None) -> str:
+    return STATUS.get((raw or "active").strip().lower(), raw or "")
+
+
 def roster_section(request: Request, course: dict) -> str:
     """The course's roster on /instructor: every member the LMS listed at the last sync (also those who have
     not opened the lab yet), and the button that syncs it again."""
     from app.lti.roster import is_learner
 
     svc = _service(request)
-    rows = svc.store.members_of(course["id"]) if svc else []
+    rows = svc.store.members_of(course["id"])
     learners = [m for m in rows if is_learner(m)]
     msg = ""
     q = request.query_params
@@ -276,7 +277,7 @@ def roster_section(request: Request, course: dict) -> str:
     body = "".join(
         f"<tr><td><bdi>{html.escape(m['name'] or '(sem nome / no name)')}</bdi></td><td>{html.escape(m['email'] or '')}"
         f"</td><td>{'✔ sim / yes' if m['student_id'] else '— ainda não / not yet'}</td>"
-        f"<td>{html.escape(m['status'] or '')}</td></tr>" for m in learners)
+        f"<td>{html.escape(_status(m['status']))}</td></tr>" for m in learners)
     opened = sum(1 for m in learners if m["student_id"])
     table = (f"<div class='table-wrap'><table class='roster'><thead><tr><th>aluno/student</th><th>e-mail</th><th>abriu o"
              f" laboratório/opened the lab</th><th>situação/status</th></tr></thead><tbody>{body}</tbody></table></div>"
@@ -297,7 +298,7 @@ def lms_cells(request: Request) -> dict:
     import json
 
     svc = _service(request)
-    if svc is None or not svc.platforms:  # a lab without LTI asks nothing of the LTI tables
+    if not svc.platforms:  # a lab without LTI asks nothing of the LTI tables
         return {}
     out = {}
     for row in svc.store.outbox_rows():
@@ -335,7 +336,7 @@ async def sync_roster(request: Request):
     from app.security import origin_allowed
 
     svc, course = _service(request), course_of(request)
-    if svc is None or course is None:
+    if course is None:
         return _page("Maglev Lab", "<h1>Professor · Instructor</h1><p class='error'>Entre pela atividade no Moodle para"
                      " sincronizar a turma / launch from the LMS to sync the class.</p>", status=403)
     if not origin_allowed(request.headers):
@@ -356,8 +357,6 @@ async def sync_roster(request: Request):
 @router.get("/lti/jwks", summary="The tool's public keys (JWKS)")
 async def lti_jwks(request: Request):
     svc = _service(request)
-    if svc is None:
-        return JSONResponse({"keys": []})
     return JSONResponse(await run_in_threadpool(svc.keys.jwks))
 
 
@@ -371,7 +370,7 @@ async def lti_config(request: Request, format: str = "html"):
               "services": ["IMS LTI Assignment and Grade Services: usar este serviço para sincronizar notas",
                            "IMS LTI Names and Role Provisioning: usar este serviço para obter a lista de membros"],
               "platforms": [{"name": p.name, "issuer": p.issuer, "client_id": p.client_id,
-                             "source": p.extra.get("source", "file")} for p in (svc.platforms if svc else [])]}
+                             "source": p.extra.get("source", "file")} for p in svc.platforms]}
     if format == "json":
         return JSONResponse(values)
     rows = [("URL da ferramenta / Tool URL", values["tool_url"]),
@@ -429,8 +428,6 @@ async def _deep_link_launch(request: Request, svc, claims: dict, cookies) -> Res
 @router.post("/lti/deeplink", summary="LTI Deep Linking: the teacher's pick, answered to the LMS (signed)")
 async def lti_deeplink(request: Request):
     svc = _service(request)
-    if svc is None:
-        return _not_configured()
     params = await _params(request)
     try:
         url, token = await run_in_threadpool(deeplink.answer, svc.store, svc.keys, request.app.state.settings,
@@ -525,8 +522,6 @@ async def lti_register(request: Request):
     from app.security import CSP
 
     svc = _service(request)
-    if svc is None:
-        return _not_configured()
     params = dict(request.query_params)
     try:
         done = await run_in_threadpool(register, svc, _base(request), params)
