@@ -55,7 +55,7 @@ def sampled_loops():
                     cfg = maglev.load_config(preset, overrides={"sampling.f0": f0, "outer.x_filter": xf})
                     seen.clear()
                     run_design(maglev, cfg)
-                    for name, L in zip(("outer", "outer unsampled", "inner"), list(seen)):
+                    for name, L in zip(("outer", "inner", "outer unsampled"), list(seen)):
                         if L.isdtime(strict=True):
                             out.append((f"{preset} {f0:>5} Hz x filter {'on ' if xf else 'off'} {name}", L))
     finally:

@@ -577,6 +577,29 @@ def compile_law(source: str, output: str, state_base: int, slots: tuple[tuple[st
     return CompiledLaw(law, lawbuild.native(code), code)
 
 
+def parameters(cfg, p, comp: tuple[float, float]) -> dict[str, float]:
+    """T0 and :data:`PARAMETERS` as the controller knows them: ``comp`` the (m, k) of eq. 36's model, ``p`` the
+    plant (:class:`maglev.plant.PabstParams`), ``cfg`` the run's configuration."""
+    return {"T0": 1.0 / cfg.sampling.f0, "m": comp[0], "k": comp[1], "g": p.g, "R": p.R, "L1": p.L1, "D": p.D,
+            "f_e": p.f_e, "x_min": p.x_min, "v_max": cfg.limits.v_max}
+
+
+PY_SLOTS = (("u", 0), ("i_ref", 1))  #: where :func:`python_law` records u and i_ref: ``S[0]``, ``S[1]``
+PY_STATE_BASE = 2  #: ... and the law's states from ``S[2]`` on
+
+
+@lru_cache(maxsize=KEPT_LAWS)
+def python_law(source: str, output: str):
+    """The checked law as plain Python (no numba): ``(law, fn)``, ``fn(inp, S) -> output`` with ``S`` laid out as
+    :data:`PY_SLOTS` and :data:`PY_STATE_BASE` say. For analysis (maglev/design/as_built.py linearizes it), not
+    for runs: the same source numba compiles, the names renamed as there, run with no builtins."""
+    law = check(source, output)
+    code = python_source(law, PY_STATE_BASE, dict(PY_SLOTS))
+    env = {"__builtins__": {}, **_HELPERS_PY}
+    exec(compile(code, "<law>", "exec"), env)  # the checked tree, every name renamed
+    return law, env["law"]
+
+
 # ---- shipped examples ------------------------------------------------------------------------------
 EXAMPLES = Path(__file__).parent / "laws"  #: ``NAME.law``: a preset's controller written in the language
 

@@ -136,7 +136,7 @@ def test_a_pd_loop_as_built_has_no_pole_on_the_unit_circle_and_keeps_its_own_pai
 
 
 def _sampled_loops(overrides):
-    """The loops as_built analyses for ``overrides`` (outer sampled, outer unsampled, inner sampled)."""
+    """The loops as_built analyses for ``overrides`` (outer sampled, inner sampled, outer unsampled)."""
     from maglev.design import as_built as ab
 
     seen, real = [], ab._figures
@@ -156,7 +156,7 @@ def test_margins_come_from_the_loops_own_response_where_python_controls_polynomi
 
     from maglev.design.loop import margins
 
-    outer, unsampled, inner = _sampled_loops({"sampling.f0": 5000.0, "outer.x_filter": False})
+    outer, inner, unsampled = _sampled_loops({"sampling.f0": 5000.0, "outer.x_filter": False})
     for L in (outer, inner):
         m = margins(L)
         h = complex(L(np.exp(1j * m["w_gain_crossover"] * L.dt)))
@@ -237,3 +237,95 @@ def test_the_presets_description_says_the_margins_the_design_computes():
     s = ct.tf("s")
     assert float(designed.group(1)) == round(margins(d.outer.controller() / s ** 2)["phase_margin_deg"], 1)
     assert float(simulated.group(1)) == round(a.outer_sampled.phase_margin_deg)
+
+
+def _with_law(preset: str, source: str, output: str):
+    cfg = with_overrides(load_config(preset), {"law.source": source, "law.output": output})
+    p = PabstParams.from_config(cfg.plant)
+    d = cascade_design(cfg, p)
+    return cfg, p, d, as_built(cfg, p, d)
+
+
+def test_a_from_control_law_of_the_designs_own_pid_is_the_same_loop():
+    """The outer PID written as a law (maglev.law.from_control, output u): linear, and the loop as built with
+    it is the built-in's: margin, crossover, the closed loop's poles."""
+    from maglev import law as law_lang
+
+    cfg, p, d, builtin = _built()
+    C = ct.tf(list(d.outer_pid.num), list(d.outer_pid.den), 1.0 / cfg.sampling.f0)
+    *_, a = _with_law("pabst-pid", law_lang.from_control(1.0 / cfg.sampling.f0, outer=C), "u")
+    assert a.law == {"output": "u", "linear": True, "at_rest": True}
+    assert a.outer_sampled.phase_margin_deg == pytest.approx(builtin.outer_sampled.phase_margin_deg, abs=1e-5)
+    assert a.outer_sampled.crossover_hz == pytest.approx(builtin.outer_sampled.crossover_hz, rel=1e-6)
+    np.testing.assert_allclose(sorted(a.poles_z, key=lambda z: (round(abs(z), 6), z.imag)),
+                               sorted(builtin.poles_z, key=lambda z: (round(abs(z), 6), z.imag)), atol=1e-6)
+    assert a.outer_continuous is None  # a law has no continuous form
+
+
+def test_a_from_control_laws_margin_is_where_python_controls_loop_crosses_one():
+    """Another controller (the PID at 0,7 of its gain) as a law: python-control's own loop C(z) G_u(z), joined by
+    ct.interconnect from the plant sampled, eq. 36 and the inner PID, crosses |L| = 1 where the lab says, with
+    the lab's phase margin."""
+    from maglev import law as law_lang
+    from maglev.design import as_built as ab
+    from maglev.design.cascade import compensator_model
+
+    cfg, p, d, _ = _built()
+    T0 = 1.0 / cfg.sampling.f0
+    C = 0.7 * ct.tf(list(d.outer_pid.num), list(d.outer_pid.den), T0)
+    *_, a = _with_law("pabst-pid", law_lang.from_control(T0, outer=C), "u")
+    x_e = float(cfg.reference.mean)
+    P = ct.c2d(ab.plant_model(p, x_e, d.inner_gains["tau_f"], d.tau_x), T0, method="zoh")
+    ax, au = ab.linearization_gains(p, x_e, *compensator_model(cfg.compensator, p))
+    Ci = ct.tf2ss(ct.minreal(d.inner_pid.tf(), verbose=False), inputs="ei", outputs="v")
+    lin = ct.ss([], [], [], [[ax, au]], inputs=["xs", "u"], outputs=["iref"], dt=T0)
+    e_i = ct.summing_junction(inputs=["iref", "-is"], output="ei", dt=T0)
+    Gu = ct.interconnect([P, Ci, lin, e_i], inplist=["u"], outlist=["xs"], check_unused=False)
+    L = ct.series(Gu, ct.tf2ss(ct.minreal(C, verbose=False)))  # u = -C(z) xs: the loop L = C G_u, broken at u
+    w = 2 * math.pi * a.outer_sampled.crossover_hz
+    h = complex(L(np.exp(1j * w * T0)))
+    assert abs(h) == pytest.approx(1.0, abs=1e-6)
+    assert math.degrees(np.angle(h)) % 360 - 180 == pytest.approx(a.outer_sampled.phase_margin_deg, abs=1e-4)
+
+
+def test_a_nonlinear_law_is_linearized_where_its_loop_rests_or_the_lab_says_it_found_no_rest():
+    """The shipped pabst-pid law (the whole controller, eq. 36's square root in it): not linear, linearized at
+    the loop's rest, its dominant pair within 2 % of the built-in controller's. The shipped pabst-pd law (a PD in
+    the velocity form: no rest near x_ref from its zero states; the engine's run drifts 6 mm) gets no table,
+    and says why."""
+    from maglev import law as law_lang
+    from maglev.design.as_built import verdict
+
+    _, _, _, builtin = _built()
+    *_, a = _with_law("pabst-pid", law_lang.example("pabst-pid"), "v")
+    assert a.law == {"output": "v", "linear": False, "at_rest": True} and a.stable
+    assert abs(a.outer_pair - builtin.outer_pair) / abs(builtin.outer_pair) < 0.02, (a.outer_pair, builtin.outer_pair)
+    assert "linearizada" in verdict(42.5, [], a)[0]["pt"]
+    *_, b = _with_law("pabst-pd", law_lang.example("pabst-pd"), "v")
+    assert b.law == {"output": "v", "linear": False, "at_rest": False} and b.outer_sampled is None and not b.poles_z
+    assert "sem margens" in verdict(42.5, [], b)[0]["pt"]
+
+
+def test_the_projeto_tab_names_the_law_column_and_the_current_loop_row():
+    """With a law the right-hand column is "com a sua lei"; a law that sets v has its one loop broken at v (no
+    designed figure beside it); the current loop's sampled margin has its own row."""
+    from types import SimpleNamespace
+
+    from app.live.view import LabView
+    from maglev import law as law_lang
+    from maglev.design.cascade import cascade_report
+    from maglev.jsonable import jsonable
+
+    stub = SimpleNamespace(lang="pt", _L=lambda key, **kw: LabView._L(SimpleNamespace(lang="pt"), key, **kw))
+
+    def text(cfg, p, d):
+        rep = jsonable(cascade_report(cfg, p, d).to_json())
+        return "\n".join(LabView._as_built_lines(stub, rep["figures"], rep["figures"]["outer_bode"], rep["poles"]))
+
+    cfg, p, d, a = _built()
+    plain = text(cfg, p, d)
+    assert "margem de fase da malha de corrente (u parado)" in plain and "com a sua lei" not in plain
+    cfg, p, d, a = _with_law("pabst-pid", law_lang.example("pabst-pid"), "v")
+    shown = text(cfg, p, d)
+    assert "com a sua lei, como simulado" in shown and "| margem de fase (malha aberta em v) | — |" in shown, shown
+    assert "linearizada" in shown and "não os 42,5° do projeto" not in shown

@@ -1318,12 +1318,18 @@ class LabView:
         step_b = built.get("step") or {}
         wgc = bode.get("w_gain_crossover")
         designed_pm = margin(bode.get("phase_margin_deg"), wgc / (2 * math.pi) if isinstance(wgc, (int, float)) else None)
-        rows = [(self._L("ab_pm"), designed_pm, margin(samp.get("phase_margin_deg"), samp.get("crossover_hz"))),
+        law = built.get("law") or {}
+        at_v = law.get("output") == "v"  # a law that is the whole controller: its one loop, broken at v
+        rows = [(self._L("ab_pm_v" if at_v else "ab_pm"), "—" if at_v else designed_pm,
+                 margin(samp.get("phase_margin_deg"), samp.get("crossover_hz"))),
                 (self._L("ab_pair"), pair(poles.get("outer_analog")), pair([built.get("outer_pair")])),
                 (self._L("ab_ts"), f"{_fmt(_ms(step_d.get('settling_time')), 3, lang=L)} ms",
                  f"{_fmt(_ms(step_b.get('settling_time')), 3, lang=L)} ms")]
-        out = ["", f"**{self._L('ab_title')}**", "", f"| | {self._L('ab_designed')} | {self._L('ab_built')} |",
-               "|---|---|---|"]
+        inner = built.get("inner_sampled") or {}
+        if inner:  # the current loop as sampled (designed by its poles, not by a margin: no left-hand figure)
+            rows.append((self._L("ab_pm_inner"), "—", margin(inner.get("phase_margin_deg"), inner.get("crossover_hz"))))
+        out = ["", f"**{self._L('ab_title')}**", "",
+               f"| | {self._L('ab_designed')} | {self._L('ab_built_law' if law else 'ab_built')} |", "|---|---|---|"]
         out += [f"| {a} | {b} | {c} |" for a, b, c in rows]
         out.append("")
         out += [f"- ⚠ {v.get(L) or v.get('en')}" for v in built.get("verdict") or []]

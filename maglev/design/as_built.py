@@ -77,9 +77,10 @@ class AsBuilt:
     dominant_hz: float = float("nan")  #: the dominant pair's natural frequency |s| / (2 pi)
     stable: bool = True
     step: dict = field(default_factory=dict)  #: loop.step_figures of x / x_ref (no prefilter, as the design's)
+    law: dict | None = None  #: the student's law in the loop: ``{"output": "u" | "v", "linear": bool}``
 
     def as_dict(self) -> dict:
-        out = {"what": list(self.what), "poles_z": list(self.poles_z), "poles_s": list(self.poles_s),
+        out = {"what": list(self.what), "poles_z": list(self.poles_z), "poles_s": list(self.poles_s), "law": self.law,
                "outer_pair": self.outer_pair,
                "dominant_zeta": self.dominant_zeta, "dominant_hz": self.dominant_hz, "stable": self.stable,
                "step": dict(self.step)}
@@ -136,9 +137,10 @@ def linearization_gains(p, x_e: float, comp_m: float, comp_k: float) -> tuple[fl
     return i_e / x_e, -comp_m * x_e ** 2 / (2 * comp_k * i_e)
 
 
-def _system(p, x_e, d, cfg, comp, sampled: bool, open_at: str | None):
+def _system(p, x_e, d, cfg, comp, sampled: bool, open_at: str | None, law=None):
     """The closed cascade as one python-control system (``open_at``: "u" or "v" broken there, the loop's
-    input ``<name>_in`` and its output ``<name>``; None: closed, input r, output x)."""
+    input ``<name>_in`` and its output ``<name>``; None: closed, input r, output x). ``law``: the block of
+    :func:`law_block` in place of the outer PID (a law that sets u) or of the whole controller (one that sets v)."""
     tau_f = d.inner_gains["tau_f"] if cfg.inner.anti_aliasing else None
     tau_x = d.tau_x if (cfg.outer.x_filter and d.outer is not None) else None
     P = plant_model(p, x_e, tau_f, tau_x)
@@ -163,10 +165,22 @@ def _system(p, x_e, d, cfg, comp, sampled: bool, open_at: str | None):
     lin = ct.ss([], [], [], [[ax, au]], inputs=["xs", "ui"], outputs=["iref"], name="lin", dt=dt)
     e_o = ct.summing_junction(inputs=["r", "-xs"], output="ex", name="e_o", dt=dt)
     e_i = ct.summing_junction(inputs=["iref", "-is"], output="ei", name="e_i", dt=dt)
+    if open_at == "v_down":  # what a controller that sets v drives: the (held, delayed) voltage to xs and is
+        vin = ct.summing_junction(inputs=["vc_in"], output="vc", name="vin", dt=dt)
+        return connect([P, D, vin], ["vc_in"], ["xs", "is"])
+    if open_at == "u_down":  # what a controller that sets u drives: eq. 36, the inner PID, the plant
+        ui = ct.summing_junction(inputs=["u_in"], output="ui", name="ui", dt=dt)
+        return connect([P, Ci, D, lin, e_i, ui], ["u_in"], ["xs", "is"])
+    if law is not None and law.output_labels == ["vc"]:  # the law is the whole controller
+        if open_at == "v":
+            vin = ct.summing_junction(inputs=["v_in"], output="v", name="vin", dt=dt)
+            return connect([P, law, _io(dly, inputs="vc", outputs="v_out", name="delay"), vin], ["v_in"], ["v_out"])
+        return connect([P, law, D], ["r"], ["x"])
+    outer = [Co, e_o] if law is None else [law]  # a law that sets u: eq. 36 and the configured inner PID do the rest
     if open_at == "u":
         ui = ct.summing_junction(inputs=["u_in"], output="ui", name="ui", dt=dt)
         sysins, sysouts = ["u_in"], ["u"]
-        blocks = [P, Co, Ci, D, lin, e_o, e_i, ui]
+        blocks = [P, *outer, Ci, D, lin, e_i, ui]
     elif open_at == "v":  # the current loop alone: u held at its equilibrium (the outer PID not acting)
         ui = ct.summing_junction(inputs=["u_hold"], output="ui", name="ui", dt=dt)
         D2 = _io(dly, inputs="vc", outputs="v_out", name="delay")
@@ -176,7 +190,7 @@ def _system(p, x_e, d, cfg, comp, sampled: bool, open_at: str | None):
     else:
         ui = ct.summing_junction(inputs=["u"], output="ui", name="ui", dt=dt)
         sysins, sysouts = ["r"], ["x"]
-        blocks = [P, Co, Ci, D, lin, e_o, e_i, ui]
+        blocks = [P, *outer, Ci, D, lin, e_i, ui]
     return connect(blocks, sysins, sysouts)  # r (or u_hold) at rest: the loop from the break's input to its output
 
 
@@ -208,6 +222,110 @@ def connect(blocks, inputs: list[str], outputs: list[str]):
     Ac = A + B @ Q @ M @ C
     Bc = B @ (Q @ M @ D @ R + R)
     return ct.ss(Ac, Bc, S @ M @ C, S @ M @ D @ R, blocks[0].dt, inputs=inputs, outputs=outputs)
+
+
+SETTLE_SECONDS = 2.0  #: [s] the longest :func:`law_block` lets the loop with a law run to find its rest
+
+
+def law_block(cfg, p, d, x_e: float, comp, rel: float = 1e-6):
+    """The student's law (``cfg.law``) as a discrete linear block at ``T0``: inputs ``xs``, ``is``, ``r``, output
+    ``u`` (a law that sets u) or ``vc`` (one that sets v); whether the law is linear; and the position ``x_op``
+    where the loop with it comes to rest with the reference at ``x_e`` (``x_e`` for a law with integral action;
+    None where no rest was found: a nonlinear law's loop about its declared states is not the loop that runs).
+
+    The law runs as plain Python (:func:`maglev.law.python_law`, the same source numba compiles) and is
+    differentiated by central differences about the loop's rest: the sampled loop run with the law and the rest
+    linearized at ``x_e`` until it settles (at most :data:`SETTLE_SECONDS`), then polished by least squares
+    (the states repeat, the output holds ``i_e(x_op)``, the reference at ``x_e``). A law that is linear and
+    time-invariant (``maglev.law.from_control``'s) gives its own matrices; for another the derivatives differ at a second point (1 mm, 0,1 A, the states moved,
+    ``t`` = 1 s) by more than ``rel``, and ``linear`` is False: the loop about that point."""
+    from maglev import law as law_lang
+
+    law, fn = law_lang.python_law(cfg.law.source, cfg.law.output)
+    params = law_lang.parameters(cfg, p, comp)
+    down = _system(p, x_e, d, cfg, comp, sampled=True, open_at="v_down" if law.output == "v" else "u_down")
+    base = {"x": x_e, "i": p.i_e(x_e), "r": x_e, "t": 0.0, **params}
+    inp0 = np.array([float(base[n]) for n in law_lang.INPUTS])
+    s0 = np.array(law.initial_state(params), dtype=float)
+    n = s0.size
+    at = (0, 1, 2)  # x, i, r in the law's input vector
+
+    def f(z: np.ndarray, inp: np.ndarray) -> np.ndarray:
+        """(output, next states) of one sample from inputs ``inp`` (x, i, r set from ``z[:3]``) and states ``z[3:]``."""
+        v = inp.copy()
+        v[list(at)] = z[:3]
+        S = np.zeros(law_lang.PY_STATE_BASE + n)
+        S[law_lang.PY_STATE_BASE:] = z[3:]
+        y = fn(v, S)
+        return np.concatenate([[y], S[law_lang.PY_STATE_BASE:]])
+
+    def jacobian(z0: np.ndarray, inp: np.ndarray) -> np.ndarray:
+        cols = []
+        for j, h in enumerate(steps):
+            e = np.zeros_like(z0)
+            e[j] = h
+            cols.append((f(z0 + e, inp) - f(z0 - e, inp)) / (2 * h))
+        return np.array(cols).T  # rows: y, s_next; columns: x, i, r, states
+
+    def settle(z: np.ndarray) -> np.ndarray:
+        """The law in the sampled loop, the rest of it linearized at x_e (``down``), from the sphere at rest at x_e
+        and the law's initial states, as a run starting at the reference would begin: the states where it
+        comes to rest (the start for the solver below, away from the kinks of a law's min, clip or sqrt)."""
+        A, B, C = (np.asarray(m, dtype=float) for m in (down.A, down.B, down.C))
+        w = np.zeros(A.shape[0])
+        y_e = p.R * p.i_e(x_e) if law.output == "v" else -comp[1] * p.i_e(x_e) ** 2 / (comp[0] * x_e ** 2)
+        vmax = cfg.limits.v_max
+        still = 0
+        for _ in range(int(SETTLE_SECONDS * cfg.sampling.f0)):
+            dxs, dis = C @ w
+            out = f(np.concatenate([[z[0] + dxs, z[1] + dis, x_e], z[3:]]), inp0)
+            y = min(max(out[0], -vmax), vmax) if law.output == "v" else min(out[0], 0.0)
+            if not (np.all(np.isfinite(out)) and abs(dxs) < 15e-3):
+                return z  # the loop about x_e does not hold the sphere: no rest to start from
+            moved = float(np.max(np.abs(out[1:] - z[3:]) / np.maximum(1.0, np.abs(z[3:])), initial=0.0))
+            z = np.concatenate([z[:3], out[1:]])
+            w = A @ w + B[:, 0] * (y - y_e)
+            still = still + 1 if moved < 1e-12 and abs(dxs) < 1e-10 else 0
+            if still > 50:
+                break
+        return z
+
+    def rest(q: np.ndarray) -> np.ndarray:
+        """At rest with the sphere at ``x = q[0]``: the states repeat, and the output holds i = i_e(x) (v = R i;
+        or u such that eq. 36 asks for i_e), the reference at x_e. Zero at the loop's equilibrium."""
+        x = float(q[0])
+        i = p.i_e(x)
+        y_rest = p.R * i if law.output == "v" else -comp[1] * i ** 2 / (comp[0] * x ** 2)
+        got = f(np.concatenate([[x, i, x_e], q[1:]]), inp0)
+        return np.concatenate([[(got[0] - y_rest) / max(1.0, abs(y_rest))], (got[1:] - q[1:]) / np.maximum(1.0, np.abs(q[1:]))])
+
+    from scipy.optimize import least_squares
+
+    # the states of the loop at rest (an integrator's or a previous output's: the initial zeros would
+    # linearize eq. 36's square root at u = 0); a linear law's matrices do not depend on them
+    with np.errstate(all="ignore"):
+        s_run = settle(np.concatenate([[x_e, p.i_e(x_e), x_e], s0]))[3:]
+        sol = least_squares(rest, np.concatenate([[x_e], s_run]), x_scale=np.concatenate([[1e-3], np.maximum(1.0, np.abs(s_run))]),
+                            bounds=(np.concatenate([[p.x_min], np.full(n, -np.inf)]), np.full(n + 1, np.inf)))
+    x_op = float(sol.x[0])
+    at_rest = bool(sol.success and np.all(np.isfinite(sol.x)) and float(np.max(np.abs(sol.fun), initial=0)) < 1e-6)
+    s_op = sol.x[1:] if at_rest else s0
+    steps = np.concatenate([[1e-7, 1e-5, 1e-7], 1e-6 * np.maximum(1.0, np.abs(s_op))])
+    z0 = np.concatenate([[x_op, p.i_e(x_op), x_e], s_op])
+    with np.errstate(all="ignore"):
+        J = jacobian(z0, inp0)
+        far = inp0.copy()
+        far[3] = 1.0
+        J2 = jacobian(z0 + np.concatenate([[1e-3, 0.1, 1e-3], 0.1 * np.maximum(1.0, np.abs(s_op))]), far)
+    if not np.all(np.isfinite(J)):
+        raise ValueError("the law's output is not finite about the equilibrium")
+    linear = at_rest and bool(np.all(np.isfinite(J2)) and np.max(np.abs(J2 - J)) <= rel * max(1.0, float(np.max(np.abs(J)))))
+    Dm, Cm = J[:1, :3], J[:1, 3:]
+    Bm, Am = J[1:, :3], J[1:, 3:]
+    out = "u" if law.output == "u" else "vc"
+    blk = ct.ss(Am.reshape(n, n), Bm.reshape(n, 3), Cm.reshape(1, n), Dm, 1.0 / cfg.sampling.f0,
+                inputs=["xs", "is", "r"], outputs=[out], name="law")
+    return blk, linear, x_op if at_rest else None
 
 
 def _minreal(sys):
@@ -253,11 +371,26 @@ def as_built(cfg, p, d) -> AsBuilt:
         out.what.append({"pt": "um período de atraso de cálculo", "en": "one sample of computation delay"})
     out.what.append({"pt": f"amostragem a {n(cfg.sampling.f0, 'g')} Hz com a tensão retida",
                      "en": f"sampling at {cfg.sampling.f0:g} Hz with the voltage held"})
-    Lu = _system(p, x_e, d, cfg, comp, sampled=True, open_at="u")
-    out.outer_sampled = _figures(-Lu)
-    out.outer_continuous = _figures(-_system(p, x_e, d, cfg, comp, sampled=False, open_at="u"))
-    out.inner_sampled = _figures(-_system(p, x_e, d, cfg, comp, sampled=True, open_at="v"))
-    cl = _system(p, x_e, d, cfg, comp, sampled=True, open_at=None)
+    law = None
+    if cfg.law.source.strip():
+        try:
+            law, linear, x_op = law_block(cfg, p, d, x_e, comp)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):  # not finite about the rest: no loop to show
+            law, linear, x_op = None, False, None
+        out.law = {"output": cfg.law.output, "linear": linear, "at_rest": x_op is not None}
+        if x_op is None and not linear:
+            return out  # verdict() says why there is no table
+        x_e = x_op if x_op is not None else x_e  # the plant linearized where the law brings it to rest
+        out.what.append({"pt": "a sua lei" + (" (linear)" if linear else f" (linearizada em x = {n(x_e * 1e3, '.4g')} mm)"),
+                         "en": "your law" + (" (linear)" if linear else f" (linearized at x = {x_e * 1e3:.4g} mm)")})
+    if law is None or cfg.law.output == "u":  # broken at u: the outer loop
+        out.outer_sampled = _figures(-_system(p, x_e, d, cfg, comp, sampled=True, open_at="u", law=law))
+        out.inner_sampled = _figures(-_system(p, x_e, d, cfg, comp, sampled=True, open_at="v"))
+    else:  # a law that sets v is the whole controller: the one loop, broken at v
+        out.outer_sampled = _figures(-_system(p, x_e, d, cfg, comp, sampled=True, open_at="v", law=law))
+    if law is None:  # the design's controllers have a continuous form; a law has none
+        out.outer_continuous = _figures(-_system(p, x_e, d, cfg, comp, sampled=False, open_at="u"))
+    cl = _system(p, x_e, d, cfg, comp, sampled=True, open_at=None, law=law)
     T0 = 1.0 / cfg.sampling.f0
     z = loop.closed_loop_poles(cl)
     out.poles_z = [complex(v) for v in z]
@@ -266,7 +399,7 @@ def as_built(cfg, p, d) -> AsBuilt:
     out.poles_s = [complex(v) for v in s]
     out.stable = bool(np.max(np.abs(z)) < 1.0)
     pairs = [v for v in s if v.imag > 1e-9]
-    designed = [complex(v) for v in d.outer.poles if complex(v).imag > 1e-9]
+    designed = [complex(v) for v in d.outer.poles if complex(v).imag > 1e-9] if law is None else []
     if pairs:
         # the outer loop's pair: the one nearest the design's (pabst-pd's current loop rings at 427 Hz with
         # zeta 0.03, a pair that decays about as slowly but belongs to the inner loop); else the slowest pair
@@ -288,9 +421,28 @@ def verdict(designed_pm: float, designed_poles, built: AsBuilt) -> list[dict]:
     from maglev.design.report import pt_number as n
 
     out = []
+    if built.law is not None and not built.law["linear"] and not built.law.get("at_rest", True):
+        return [{"pt": "A malha com a sua lei não tem um repouso encontrado perto de x_ref (a lei não é linear e, dos"
+                       " estados iniciais que declara, a malha linearizada não assenta): sem margens a mostrar. Uma lei"
+                       " com ação integral, ou escrita com from_control, tem.",
+                 "en": "No rest of the loop with your law was found near x_ref (the law is not linear and, from the"
+                       " initial states it declares, the linearized loop does not settle): no margins to show. A law"
+                       " with integral action, or one written with from_control, has one."}]
     if not built.stable:
         out.append({"pt": "A malha como simulada é INSTÁVEL: algum polo de malha fechada está fora do círculo unitário.",
                     "en": "The loop as simulated is UNSTABLE: a closed-loop pole is outside the unit circle."})
+        return out
+    if built.law is not None:  # the design's PID is not running: what there is to say is about the law
+        if built.law["linear"]:
+            out.append({"pt": "A sua lei é linear: a coluna da direita é a da malha com ela, exata para pequenos sinais"
+                              " em torno do equilíbrio.",
+                        "en": "Your law is linear: the right-hand column is the loop with it, exact for small signals"
+                              " about the equilibrium."})
+        else:
+            out.append({"pt": "A sua lei não é linear (ou depende de t): a coluna da direita é a da lei linearizada no"
+                              " repouso a que a malha com ela chega; longe dele a malha pode ser outra.",
+                        "en": "Your law is not linear (or depends on t): the right-hand column is the law linearized at"
+                              " the rest the loop with it reaches; away from it the loop may differ."})
         return out
     pm = built.outer_sampled.phase_margin_deg if built.outer_sampled else float("nan")
     if math.isfinite(designed_pm) and math.isfinite(pm) and abs(pm - designed_pm) > PM_TOLERANCE:

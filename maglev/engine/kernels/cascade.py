@@ -366,10 +366,7 @@ class CascadeModel(Model):
 
     def law_parameters(self) -> dict[str, float]:
         """T0 and the parameters a control law reads (:data:`maglev.law.PARAMETERS`), as the controller knows them."""
-        cfg, p = self.cfg, self.plant
-        return {"T0": 1.0 / cfg.sampling.f0,
-                "m": self.compensator[0], "k": self.compensator[1],
-                "g": p.g, "R": p.R, "L1": p.L1, "D": p.D, "f_e": p.f_e, "x_min": p.x_min, "v_max": cfg.limits.v_max}
+        return law_lang.parameters(self.cfg, self.plant, self.compensator)
 
     # -- design: gains from the specification, or the user's overrides (maglev/design/cascade.py) -----
     def _design(self) -> None:
