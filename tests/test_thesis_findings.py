@@ -229,3 +229,29 @@ def test_table_3_reproduction_runs_the_thesis_start_and_table_2_is_unchanged_by_
         zero = run("pabst-inner", sampling__f0=f0, initial__filters="zero")
         assert zero.metrics["P_ei"] == steady.metrics["P_ei"]
         assert np.array_equal(zero.signals["e_i"], steady.signals["e_i"])
+
+
+def test_table_3_square_p_ea_is_reproduced_only_by_an_unfiltered_square_from_a_levitating_start():
+    """Issue 25, part 5. Under the thesis's start our square's P_ea is 3e-4 to 5e-4 of the printed. An unfiltered
+    square with the sphere at r(0) and the filters at rest (pabst_paper.SQUARE_START) comes within 5x of it at
+    2 and 4 kHz (2,1x and 2,2x: the velocity-form PID remembers u clipped to 0 at the upward switch, and the
+    next sample throws the sphere at the coil), not at 1 kHz; the same start takes the triangle's and sine's
+    P_ex to a few percent of the printed: no single start gives Table 3. The paper check says so, with these
+    numbers (recomputed here from the engine)."""
+    from maglev.config import with_overrides
+    from maglev.design.pabst_paper import SQUARE_START, TABLE_3, _plant_config, paper_check, table_3_config
+    from maglev.engine.base import simulate
+
+    base = _plant_config(P)
+    ratio = {}
+    for kind, f0, col, k in (("square", 1000, "P_ea", 3), ("square", 2000, "P_ea", 3), ("square", 4000, "P_ea", 3),
+                             ("triangle", 2000, "P_ex", 0), ("sine", 2000, "P_ex", 0)):
+        m = simulate(with_overrides(table_3_config(base, kind, f0), SQUARE_START), 1.0).metrics
+        ratio[kind, f0] = m[col] / float(TABLE_3[(kind, f0)][k].replace(",", "."))
+    assert 0.2 < ratio["square", 2000] < 5 and 0.2 < ratio["square", 4000] < 5, ratio
+    assert ratio["square", 1000] < 0.2 and ratio["triangle", 2000] < 0.2 and ratio["sine", 2000] < 0.2, ratio
+    e = next(e for e in paper_check() if e.quantity.startswith("Table 3's square P_ea"))
+    assert not e.agrees and e.ratio == pytest.approx(ratio["square", 2000])
+    for (kind, f0), r in ratio.items():
+        assert f"{r:.2g}x" in e.note, (kind, f0, r, e.note)
+    assert "nenhum início único reproduz a Tabela 3" in e.note_pt

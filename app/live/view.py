@@ -1270,7 +1270,9 @@ class LabView:
                              f" T_d = {_fmt(_ms(gl.get('td')), lang=self.lang)} ms")
         self._show_designed_values()
         if rep.get("problems"):
-            lines.append("⚠ " + "; ".join(map(str, rep["problems"])))
+            said = rep.get("problems_pt") if self.lang == "pt" and len(rep.get("problems_pt") or []) == len(rep["problems"]) \
+                else rep["problems"]
+            lines.append("⚠ " + "; ".join(map(str, said)))
         bode_name, bode = next(((k, v) for k, v in figs.items() if isinstance(v, dict) and "omega" in v
                                 and "magnitude_db" in v), (None, None))
         if bode is not None:

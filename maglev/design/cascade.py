@@ -33,6 +33,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from maglev.design.loop import zoh
+from maglev.design.report import pt_number
 from maglev.linear import cutoff_frequency
 from maglev.plant import PabstParams
 
@@ -334,6 +335,11 @@ class CascadeDesign:
     their discrete forms, the x filter's and the reference prefilter's time constants, and the problems."""
 
     problems: list = field(default_factory=list)
+    problems_pt: list = field(default_factory=list)  #: the same lines in Portuguese
+
+    def problem(self, en: str, pt: str) -> None:
+        self.problems.append(en)
+        self.problems_pt.append(pt)
     inner: "InnerDesign | None" = None
     inner_gains: dict = field(default_factory=dict)
     inner_pid: "DiscretePID | None" = None
@@ -354,7 +360,7 @@ def cascade_design(cfg, p: PabstParams) -> "CascadeDesign":
         d.inner = design_inner(p, ic.settling_time, ic.bandwidth_hz, ic.design_x, ic.tau_f)
     except DesignError as exc:
         d.inner = None
-        d.problems.append(f"inner: {exc}")
+        d.problem(f"inner: {exc}", f"malha interna: {exc}")
     di = d.inner
     kp = ic.kp if ic.kp is not None else (di.kp if di else 0.0)
     ti = ic.ti if ic.ti is not None else (di.ti if di else 1.0)
@@ -364,7 +370,7 @@ def cascade_design(cfg, p: PabstParams) -> "CascadeDesign":
     try:
         d.inner_pid = pid_discrete(kp, ti, td, T0, ic.discretization, ic.t1_ratio, ic.literal_eq41, ic.literal_eq53)
     except DesignError as exc:
-        d.problems.append(f"inner: {exc}")
+        d.problem(f"inner: {exc}", f"malha interna: {exc}")
         d.inner_pid = pid_discrete(kp, ti, td, T0, 2)
 
     d.outer = None
@@ -381,7 +387,8 @@ def cascade_design(cfg, p: PabstParams) -> "CascadeDesign":
             bw = d.outer.bandwidth
         except ValueError:
             bw = float("nan")
-            d.problems.append("outer: the closed outer loop has no 3 dB point (it is unstable): set tau_x by hand")
+            d.problem("outer: the closed outer loop has no 3 dB point (it is unstable): set tau_x by hand",
+                      "malha externa: a malha externa fechada não tem ponto de 3 dB (é instável): dê tau_x à mão")
         d.tau_x = oc.tau_x if oc.tau_x is not None else (1.0 / bw if math.isfinite(bw) and bw > 0 else 1e-3)
     else:
         d.outer_pid = None
@@ -404,10 +411,12 @@ def cascade_design(cfg, p: PabstParams) -> "CascadeDesign":
         else:
             d.prefilter_tau = 1e-3
     if kind == "first_order" and not d.prefilter_tau > 0:
-        d.problems.append("reference.prefilter: the first-order prefilter needs tau > 0 (T_d = 0?); using none")
+        d.problem("reference.prefilter: the first-order prefilter needs tau > 0 (T_d = 0?); using none",
+                  "reference.prefilter: o pré-filtro de primeira ordem precisa de tau > 0 (T_d = 0?); sem pré-filtro")
         d.prefilter_kind = kind = "none"
     if kind == "hz" and (d.outer is None or d.outer.kind != "pid"):
-        d.problems.append("reference.prefilter: 'hz' needs the outer PID (it is the reciprocal of its zeros); using none")
+        d.problem("reference.prefilter: 'hz' needs the outer PID (it is the reciprocal of its zeros); using none",
+                  "reference.prefilter: 'hz' precisa do PID externo (é o inverso dos zeros dele); sem pré-filtro")
         d.prefilter_kind = kind = "none"
     return d
 
@@ -423,7 +432,7 @@ def cascade_report(cfg, p: PabstParams, d: "CascadeDesign"):
 
     g = d.inner_gains
     rep = DesignReport(architecture="cascade")
-    rep.problems = list(d.problems)
+    rep.problems, rep.problems_pt = list(d.problems), list(d.problems_pt)
     if d.inner is not None:
         rep.gains["inner_spec"] = {"zeta": d.inner.zeta, "wn": d.inner.wn, "x_e": d.inner.x_e,
                                    "L_e": d.inner.L_e}
@@ -436,9 +445,11 @@ def cascade_report(cfg, p: PabstParams, d: "CascadeDesign"):
     rep.figures["inner_max_abs_z"] = float(np.max(np.abs(zp))) if len(zp) else 0.0
     rep.figures["inner_discrete_stable"] = bool(rep.figures["inner_max_abs_z"] < 1.0)
     if not rep.figures["inner_discrete_stable"]:
-        rep.problems.append(
-            f"inner: the sampled current loop is unstable at f0 = {cfg.sampling.f0:g} Hz"
-            f" (a closed-loop pole at |z| = {rep.figures['inner_max_abs_z']:.4f} > 1)")
+        zmax = rep.figures["inner_max_abs_z"]
+        rep.problem(f"inner: the sampled current loop is unstable at f0 = {cfg.sampling.f0:g} Hz"
+                    f" (a closed-loop pole at |z| = {zmax:.4f} > 1)",
+                    f"malha interna: a malha de corrente amostrada é instável a f0 = {pt_number(cfg.sampling.f0, 'g')} Hz"
+                    f" (um polo de malha fechada em |z| = {pt_number(zmax, '.4f')} > 1)")
     if d.outer is not None:
         o = d.outer
         rep.gains["outer"] = {"kind": o.kind, "kp": o.kp, "ti": o.ti, "td": o.td, "K": o.K, "a": o.a,
@@ -455,7 +466,7 @@ def cascade_report(cfg, p: PabstParams, d: "CascadeDesign"):
         try:
             built = as_built(cfg, p, d)
         except Exception as exc:  # noqa: BLE001 - a loop python-control cannot assemble: said, not fatal
-            rep.problems.append(f"as built: {type(exc).__name__}: {exc}")
+            rep.problem(f"as built: {type(exc).__name__}: {exc}", f"como simulado: {type(exc).__name__}: {exc}")
         else:
             rep.figures["outer_as_built"] = {**built.as_dict(),
                                              "verdict": verdict(bode["phase_margin_deg"], o.poles, built)}

@@ -34,7 +34,7 @@ import numpy as np
 
 from maglev.design import loop
 
-from maglev.design.report import DesignReport, PaperEntry
+from maglev.design.report import DesignReport, PaperEntry, pt_number
 from maglev.elias import N_RULES, PRINTED_GAINS, EliasParams, TSModel, eq11, ts_model
 from maglev.memo import Memo
 
@@ -130,6 +130,7 @@ def solve_lmi(model: TSModel, theorem: str = "2.2", gamma: float = 0.7071, beta:
         out.update(K=K, X=X, gamma=g, l2_gain_bound=math.sqrt(max(g, 0.0)), message="")
         if status == cp.OPTIMAL_INACCURATE:
             out["message"] = "solver reports an inaccurate solution; check the local closed loops"
+            out["message_pt"] = "o solver diz que a solução é imprecisa; confira as malhas fechadas locais"
     else:
         out.update(K=np.full((N_RULES, 2), math.nan), X=None, gamma=gamma, l2_gain_bound=math.nan)
         what = (f"Theorem {theorem} LMIs are infeasible (solver status '{status}') for γ = {gamma:g}"
@@ -140,6 +141,15 @@ def solve_lmi(model: TSModel, theorem: str = "2.2", gamma: float = 0.7071, beta:
             what += ", raise fuzzy.beta or lower fuzzy.sigma (larger gains allowed)"
         what += ", narrow the mass range (fuzzy.mass_min/mass_max) or the sector range (fuzzy.y_lo/y_hi)"
         out["message"] = what
+        n = pt_number
+        pt = (f"as LMIs do Teorema {theorem} são infactíveis (situação do solver '{status}') para γ = {n(gamma, 'g')}"
+              + (f", β = {n(beta, 'g')}, σ = {n(sigma, 'g')} (limite de ganho |K| < sqrt(β)/σ = "
+                 f"{n(math.sqrt(beta) / sigma, '.4g')})" if theorem == "2.2" else "")
+              + f", massas {n(model.masses[0], 'g')}..{n(model.masses[-1], 'g')} kg, y em [{n(model.x1_lo + model.params.y0, 'g')}; "
+                f"{n(model.x1_hi + model.params.y0, 'g')}] m. Relaxe: aumente fuzzy.gamma (atenuação mais fraca)")
+        if theorem == "2.2":
+            pt += ", aumente fuzzy.beta ou diminua fuzzy.sigma (ganhos maiores permitidos)"
+        out["message_pt"] = pt + ", estreite a faixa de massas (fuzzy.mass_min/mass_max) ou a de setores (fuzzy.y_lo/y_hi)"
     return out
 
 
@@ -256,7 +266,7 @@ def design_elias(cfg) -> DesignReport:
                                       "max_gain_norm": float(np.max(np.linalg.norm(rr["K"], axis=1))) if rr["feasible"] else math.nan}
         if not rr["feasible"] and th == fz.theorem:
             rep.realizable = False
-            rep.problems.append(rr["message"])
+            rep.problem(rr["message"], rr.get("message_pt") or rr["message"])
         elif not rr["feasible"]:
             rep.notes.append(rr["message"])
     if res["2.1"]["feasible"] and res["2.2"]["feasible"]:
@@ -275,7 +285,9 @@ def design_elias(cfg) -> DesignReport:
                                           "worst_rule": st["worst"][0] + 1, "worst_mass": st["worst"][1]}
         if not st["stable"]:
             rep.realizable = False
-            rep.problems.append(f"local closed loop of rule {st['worst'][0] + 1} is unstable at m = {st['worst'][1]:.4g} kg")
+            rule, mass = st["worst"][0] + 1, st["worst"][1]
+            rep.problem(f"local closed loop of rule {rule} is unstable at m = {mass:.4g} kg",
+                        f"a malha fechada local da regra {rule} é instável em m = {pt_number(mass, '.4g')} kg")
         rep.figures["hinf_local_at_plant_mass"] = hinf_local(model, K, cfg.plant.mass, fz.output)
         # the loop at the operating point x1 = 0 (gains blended by h_r(0)) for the plant mass
         A0, B0, _E0 = eq11(0.0, cfg.plant.mass, model.params)

@@ -27,7 +27,7 @@ def paper_check(p: PabstParams | None = None) -> list[PaperEntry]:
     is imported, the nine 1-s runs of Table 3 0.2-0.3 s on one core) and the entries are immutable.
     """
     p = p or PabstParams()
-    return list(_paper_check(p)) + list(_table_3_check(p))
+    return list(_paper_check(p)) + list(_table_3_check(p)) + [_table_3_square_finding(p)]
 
 
 @lru_cache(maxsize=8)
@@ -310,6 +310,63 @@ def table_3_note(kind: str, f0: float, column: str, res) -> tuple[str, str]:
                 " que a tese só descreve como 'nulas, com exceção da posição'")
     return (f"{start[0]}; the rest is the tracking after the start, which the thesis does not break down",
             f"{start[1]}; o resto é o seguimento depois do início, que a tese não detalha")
+
+
+#: the start under which our square comes within a factor of 5 of Table 3's P_ea at 2 and 4 kHz (issue 25, part 5:
+#: of the 25 hypotheses tried, CHANGELOG.md, the one recomputed by _table_3_square_finding): the square unfiltered,
+#: the sphere at r(0), every filter at rest there
+SQUARE_START = {"reference.prefilter": "none", "initial.x": "reference", "initial.filters": "steady"}
+
+
+@lru_cache(maxsize=8)
+def _table_3_square_finding(p: PabstParams) -> PaperEntry:
+    """Table 3's square P_ea is 3e-4 to 5e-4 of ours under the thesis's start (the square prefiltered); which run
+    gives it? Only an unfiltered square with the sphere levitating at the first switch: there the velocity-form
+    outer PID remembers the u clipped to 0 at the upward switch, the next sample asks for i_ref ~ 19 A and the
+    sphere hits the coil at ~7,6 m/s with e_a ~ 21 V, "comparável à tensão de controle" (section 3.2.2). The
+    same start takes the triangle's and the sine's P_ex far below the printed: no one start gives the table."""
+    from maglev.config import with_overrides
+    from maglev.engine.base import simulate
+
+    base = _plant_config(p)
+    got = {}
+    for f0 in (1000, 2000, 4000):
+        res = simulate(with_overrides(table_3_config(base, "square", f0), SQUARE_START), TABLE_3_DURATION)
+        got[f0] = res.metrics["P_ea"] / _printed(TABLE_3[("square", f0)][3])
+    other = {kind: simulate(with_overrides(table_3_config(base, kind, 2000), SQUARE_START), TABLE_3_DURATION)
+             .metrics["P_ex"] / _printed(TABLE_3[(kind, 2000)][0]) for kind in ("triangle", "sine")}
+    within = [f0 for f0, r in got.items() if 0.2 <= r <= 5.0]
+    n = pt_number
+    rs_en = ", ".join(f"{r:.2g}x at {f0 / 1000:g} kHz" for f0, r in got.items())
+    rs_pt = ", ".join(f"{n(r, '.2g')}x a {n(f0 / 1000, 'g')} kHz" for f0, r in got.items())
+    oe = " and ".join(f"{v:.2g}x ({k})" for k, v in other.items())
+    op = " e ".join(f"{n(v, '.2g')}x ({KIND_PT[k]})" for k, v in other.items())
+    return PaperEntry.make(
+        ("Table 3's square P_ea: the start that reproduces it", "P_ea da quadrada na Tabela 3: o início que o reproduz"),
+        TABLE_3[("square", 2000)][3], got[2000] * _printed(TABLE_3[("square", 2000)][3]), False, "V^2",
+        ("Table 3, section 3.2.2", "Tabela 3, seção 3.2.2"),
+        (f"Under the thesis's start our square's P_ea is far below the printed (the cells above). An unfiltered"
+         f" square with the sphere at r(0) and the filters at rest gives {rs_en} of the printed P_ea: at the"
+         " upward switch the velocity-form outer PID remembers the u clipped to 0, the next sample asks for a large"
+         " i_ref and the sphere is thrown onto the coil, as section 3.2.2 describes. The same start takes P_ex to"
+         f" {oe} of the printed at 2 kHz: no single start reproduces Table 3, and the thesis gives only 'zero"
+         " initial conditions but the position'.",
+         f"Com o início da tese o P_ea da nossa quadrada fica muito abaixo do impresso (as células acima). Uma quadrada sem"
+         f" pré-filtro, com a esfera em r(0) e os filtros em repouso, dá {rs_pt} do P_ea impresso: na troca para"
+         " cima o PID externo na forma de velocidade guarda o u cortado em 0, a amostra seguinte pede um i_ref grande"
+         " e a esfera é lançada contra a bobina, como a seção 3.2.2 descreve. O mesmo início leva o P_ex a"
+         f" {op} do impresso a 2 kHz: nenhum início único reproduz a Tabela 3, e a tese só diz"
+         " 'condições iniciais nulas, com exceção da posição'."),
+        ratio=got[2000]) if within else PaperEntry.make(
+        ("Table 3's square P_ea: the start that reproduces it", "P_ea da quadrada na Tabela 3: o início que o reproduz"),
+        TABLE_3[("square", 2000)][3], got[2000] * _printed(TABLE_3[("square", 2000)][3]), False, "V^2",
+        ("Table 3, section 3.2.2", "Tabela 3, seção 3.2.2"),
+        (f"No start found reproduces the square's P_ea: {rs_en}.", f"Nenhum início encontrado reproduz o P_ea da quadrada:"
+         f" {rs_pt}."), ratio=got[2000])
+
+
+def _printed(text: str) -> float:
+    return float(text.replace(",", "."))
 
 
 @lru_cache(maxsize=8)

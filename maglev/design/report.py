@@ -116,6 +116,12 @@ class DesignReport:
     notes: list[str] = field(default_factory=list)
     realizable: bool = True
     problems: list[str] = field(default_factory=list)
+    problems_pt: list[str] = field(default_factory=list)  #: the same lines in Portuguese, in order
+
+    def problem(self, en: str, pt: str) -> None:
+        """A problem of this design, in English and in Portuguese (the lab shows the student's language)."""
+        self.problems.append(en)
+        self.problems_pt.append(pt)
 
     def to_json(self) -> dict:
         d = asdict(self)

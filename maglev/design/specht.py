@@ -113,18 +113,21 @@ def design_specht(cfg) -> DesignReport:
     # ---- controllability / observability
     if np.linalg.matrix_rank(ct.ctrb(A, B)) < n:
         rep.realizable = False
-        rep.problems.append("(A, B) is not controllable: no state feedback can place all poles")
+        rep.problem("(A, B) is not controllable: no state feedback can place all poles",
+                    "(A, B) não é controlável: nenhuma realimentação de estados posiciona todos os polos")
     observable = np.linalg.matrix_rank(ct.obsv(A, C)) == n
     if ob.enabled and not observable:
         rep.realizable = False
-        rep.problems.append("(A, C) is not observable: no observer can place all error poles")
+        rep.problem("(A, C) is not observable: no observer can place all error poles",
+                    "(A, C) não é observável: nenhum observador posiciona todos os polos do erro")
 
     # ---- state feedback
     lam_d = desired_pole(n, sf.settling_time)
     poles_d = list(sf.poles) if sf.poles is not None else [lam_d] * n
     if len(poles_d) != n:
         rep.realizable = False
-        rep.problems.append(f"state_feedback.poles: need {n} poles (got {len(poles_d)})")
+        rep.problem(f"state_feedback.poles: need {n} poles (got {len(poles_d)})",
+                    f"state_feedback.poles: são precisos {n} polos (vieram {len(poles_d)})")
         poles_d = [lam_d] * n
     if sf.k is not None:
         K = np.array([sf.k], dtype=float)
@@ -145,7 +148,8 @@ def design_specht(cfg) -> DesignReport:
     alpha = sf.alpha if sf.alpha is not None else reference_gain(A, B, C, K)
     if not math.isfinite(alpha):
         rep.realizable = False
-        rep.problems.append("BK - A is singular or C (BK - A)^-1 B = 0: no reference gain gives zero steady error")
+        rep.problem("BK - A is singular or C (BK - A)^-1 B = 0: no reference gain gives zero steady error",
+                    "BK - A é singular ou C (BK - A)^-1 B = 0: nenhum ganho de referência zera o erro em regime")
         alpha = 0.0
     rep.gains.update(K=K.ravel(), alpha=alpha, design=how, lambda_d=lam_d, desired_poles=poles_d)
     Acl = A - B @ K
@@ -155,7 +159,9 @@ def design_specht(cfg) -> DesignReport:
     rep.poles["closed_loop_digital_z"] = list(np.linalg.eigvals(Phi - Gam @ K))
     if not np.all(np.abs(rep.poles["closed_loop_digital_z"]) < 1):
         rep.realizable = False
-        rep.problems.append(f"the digital loop at f0 = {cfg.sampling.f0:g} Hz is unstable (|z| >= 1): raise f0 or slow the poles")
+        rep.problem(f"the digital loop at f0 = {cfg.sampling.f0:g} Hz is unstable (|z| >= 1): raise f0 or slow the poles",
+                    f"a malha digital a f0 = {pt_number(cfg.sampling.f0, 'g')} Hz é instável (|z| >= 1): aumente f0 ou"
+                    " torne os polos mais lentos")
     fig = loop.step_figures(cl)
     rep.figures["step"] = fig
     rep.figures["settling_time_spec"] = sf.settling_time
@@ -172,10 +178,14 @@ def design_specht(cfg) -> DesignReport:
     for what, du in (("initial state", du0), ("reference step", du_step)):
         if du > headroom_up or -du > headroom_dn:
             rep.realizable = False
-            rep.problems.append(
+            what_pt = {"initial state": "o estado inicial", "reference step": "o degrau de referência"}[what]
+            rep.problem(
                 f"the {what} alone asks for Δu = {du:.4g} V, beyond the voltage limit (v0 = {par.v0:.4g} V, "
                 f"v_max = {cfg.limits.v_max:g} V): the input saturates at once; slow the poles (raise "
-                "state_feedback.settling_time) or raise limits.v_max")
+                "state_feedback.settling_time) or raise limits.v_max",
+                f"{what_pt} sozinho pede Δu = {pt_number(du, '.4g')} V, além do limite de tensão (v0 = "
+                f"{pt_number(par.v0, '.4g')} V, v_max = {pt_number(cfg.limits.v_max, 'g')} V): a entrada satura de"
+                " imediato; torne os polos mais lentos (aumente state_feedback.settling_time) ou aumente limits.v_max")
 
     # ---- observer
     t_obs = ob.time_factor * sf.settling_time
