@@ -307,8 +307,10 @@ CONTROLS: tuple[Control, ...] = (
     Control("outer.tau_x", "τ do filtro de x", "x filter τ", "number", "controller", "outer", unit="ms", scale=1e3,
             min=0.01, max=1000.0, designed="gains.outer.tau_x",
             applies=lambda cfg: _outer(cfg) and cfg.outer.x_filter,
-            hint_pt="vazio: 1/ω_b da malha externa fechada (seção 3.2.2); menor: menos atraso, menos filtragem",
-            hint_en="empty: 1/ω_b of the closed outer loop (section 3.2.2); smaller: less lag, less filtering"),
+            hint_pt="projetado: 1/ω_b da malha externa fechada (seção 3.2.2; o botão «Voltar aos ganhos projetados»"
+                    " o restaura); menor: menos atraso, menos filtragem",
+            hint_en="designed: 1/ω_b of the closed outer loop (section 3.2.2; «Back to the designed gains» restores"
+                    " it); smaller: less lag, less filtering"),
     Control("outer.kp", "K_p da malha externa", "Outer-loop K_p", "number", "controller", "outer", unit="1/s²",
             designed="gains.outer.kp", applies=_outer),
     Control("outer.ti", "T_i da malha externa", "Outer-loop T_i", "number", "controller", "outer", unit="ms",
@@ -370,8 +372,10 @@ CONTROLS: tuple[Control, ...] = (
     Control("fuzzy.offset_mass", "Massa que o i0² supõe (eq. 9)", "Mass i0² assumes (eq. 9)", "number", "controller",
             "fuzzy", unit="g", scale=1e3, min=1.0, max=1e4, designed="plant.mass",
             applies=lambda cfg: cfg.architecture == "ts_fuzzy",
-            hint_pt="a massa do i0² de equilíbrio; vazio: a massa verdadeira (o controlador pesa a esfera)",
-            hint_en="the mass in the equilibrium i0²; empty: the true mass (the controller weighs the ball)"),
+            hint_pt="a massa do i0² de equilíbrio (35 g: a nominal do artigo); a da esfera (Perturbações › Planta):"
+                    " o controlador a pesa",
+            hint_en="the mass in the equilibrium i0² (35 g: the paper's nominal); the sphere's own (Disturbances ›"
+                    " Plant): the controller weighs it"),
     # -- reference --------------------------------------------------------------------------------------------
     Control("digital.adc_bits", "Resolução do ADC de x e i (0: ideal)", "ADC resolution of x and i (0: ideal)", "slider",
             "controller", "digital", unit="bits", min=0, max=16, step=1, applies=_closed_inner,
@@ -460,7 +464,7 @@ GROUPS = {
 }
 
 #: the designed-gains buttons: what each resets to the design (disabled if any of its keys is locked)
-DESIGNED_GAINS = {"inner": ("inner.kp", "inner.ti", "inner.td"), "outer": ("outer.kp", "outer.ti", "outer.td"),
+DESIGNED_GAINS = {"inner": ("inner.kp", "inner.ti", "inner.td"), "outer": ("outer.kp", "outer.ti", "outer.td", "outer.tau_x"),
                   "state_feedback": ("state_feedback.k", "state_feedback.alpha")}
 
 

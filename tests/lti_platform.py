@@ -400,8 +400,7 @@ class Platform:
             raise ValueError("data is not the request's")
         if query.get("sesskey") != req["sesskey"] or query.get("course") != req["course"]:
             raise ValueError("sesskey or course of the return URL")
-        if not items:
-            raise ValueError("no content item")
+        # no item is a cancel: Moodle's contentitem_return.php closes the dialogue and makes nothing
         for item in items:
             _check_item(item, self.tool_base + "/lti/launch")
         with self._lock:

@@ -81,3 +81,15 @@ def test_controls_api_serves_the_table():
         assert items["sampling.f0"]["unit"] == "Hz" and items["sampling.f0"]["min"] == 200.0 and items["sampling.f0"]["max"] == 20000.0
         assert c.get("/api/presets/nope/controls").status_code == 404
     assert len({(c.key, c.tab) for c in CONTROLS}) >= 40 and all(math.isfinite(c.scale) for c in CONTROLS)
+
+
+def test_no_single_number_box_promises_what_an_empty_box_does():
+    """viser's number box ignores an empty input (viser/client/.../NumberInput.tsx: "Ignore empty / partial
+    input"): a hint or label that says "vazio: ..." on a ``number`` control promised what the box cannot do
+    (the walk emptied the offset-mass box: the session kept 50 g). Text boxes (``numbers``) can be empty."""
+    from maglev.controls import CONTROLS
+
+    for c in CONTROLS:
+        if c.kind == "number":
+            words = " ".join(filter(None, (c.pt, c.en, c.hint_pt, c.hint_en))).lower()
+            assert "vazio" not in words and "empty" not in words, (c.key, words)

@@ -116,6 +116,8 @@ def test_a_student_launch_opens_the_worksheet_and_a_correct_answer_reaches_the_l
         assert r.status_code == 303 and r.headers["location"] == f"/worksheet/{WS}", (r.status_code, r.text[:300])
         page = b.get(r.headers["location"])
         assert page.status_code == 200 and "Ana Souza" in page.text
+        # Moodle named her and brings her back: no personal code to note, no name to change
+        assert "id='code-show'" not in page.text and "data-locked='1'" in page.text, page.text[:2000]
         ans = b.post(f"/api/worksheets/{WS}/answers", json={"step": STEP, "question": QUESTION,
                                                             "answer": lab.expected(), "lang": "pt"})
         assert ans.status_code == 200 and ans.json()["feedback"]["correct"], ans.text[:300]

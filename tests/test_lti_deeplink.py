@@ -188,3 +188,20 @@ def test_a_message_type_other_than_resource_link_or_deep_linking_is_refused(lab)
     with lab.browser() as b:
         r = lab.platform.launch(b, lab.platform.start_url("u-review", worksheet=WS))
     assert r.status_code == 403 and "tipo de mensagem" in r.text, r.text[:500]
+
+
+def test_the_teacher_may_cancel_and_go_back_to_the_lms_without_a_pick(lab):
+    """The picker's "Cancelar": a signed answer with no content item (Moodle closes its dialogue and makes no
+    activity), the pick id used up as a pick would."""
+    with lab.browser() as b:
+        page, pick = _picker(lab, b)
+        assert "Cancelar" in page.text
+        answer = _pick(b, pick, "-cancel")
+        assert answer.status_code == 200, answer.text[:300]
+        links_before = len(lab.platform.dl_links)
+        assert lab.platform.post_return_form(answer.text).status_code == 200, lab.platform.refused
+        assert len(lab.platform.dl_links) == links_before  # nothing made
+        claims = lab.platform.dl_answers[-1]["claims"]
+        assert claims["https://purl.imsglobal.org/spec/lti-dl/claim/content_items"] == []
+        again = _pick(b, pick, WS)  # the page is good for one answer
+        assert again.status_code != 200 or "JWT" not in again.text

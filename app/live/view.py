@@ -28,6 +28,7 @@ from maglev.controls import DESIGNED_GAINS, GROUPS, Control, controls_for, forma
 from maglev.law import example as example_law
 
 log = logging.getLogger("maglev.view")
+NUMBER_STEP = 1e-3  #: a number box's step (and so its decimals) where its control gives none, in shown units
 
 STEEL = (170, 176, 186)
 COPPER = (196, 112, 52)
@@ -554,7 +555,9 @@ class LabView:
             self._on(h, c, bool)
         elif c.kind == "number":
             shown = value if value is not None else self._designed(c)
-            h = g.add_number(label, _finite(shown) * c.scale, hint=hint,
+            # the box's step sets its decimals (viser: precision from the step): left to viser, a box made while
+            # the design was computed (value 0) kept 0 decimals and showed K_p 191,62 as 192 and T_i 2,735 ms as 3
+            h = g.add_number(label, _finite(shown) * c.scale, hint=hint, step=c.step or NUMBER_STEP,
                              visible=shown is not None)  # hidden while the design is computed
             if shown is None:
                 wait = "design_hidden" if self.session.conceal_design else "design_wait"
@@ -1307,6 +1310,10 @@ class LabView:
             ok = isinstance(pm, (int, float)) and math.isfinite(pm)
             return f"{_fmt(pm, 3, lang=L)}° @ {_fmt(f, 3, lang=L)} Hz" if ok else "—"
 
+        def ms(v):
+            ok = isinstance(v, (int, float)) and math.isfinite(v)
+            return f"{_fmt(v * 1e3, 3, lang=L)} ms" if ok else "—"
+
         def pair(ps):
             cs = [complex(v) if not isinstance(v, dict) else complex(v.get("re", 0), v.get("im", 0)) for v in ps or []
                   if v is not None]
@@ -1325,8 +1332,11 @@ class LabView:
         rows = [(self._L("ab_pm_v" if at_v else "ab_pm"), "—" if at_v else designed_pm,
                  margin(samp.get("phase_margin_deg"), samp.get("crossover_hz"))),
                 (self._L("ab_pair"), pair(poles.get("outer_analog")), pair([built.get("outer_pair")])),
-                (self._L("ab_ts"), f"{_fmt(_ms(step_d.get('settling_time')), 3, lang=L)} ms",
-                 f"{_fmt(_ms(step_b.get('settling_time')), 3, lang=L)} ms")]
+                (self._L("ab_ts"), ms(step_d.get("settling_time")), ms(step_b.get("settling_time")))]
+        zs = [abs(complex(v) if not isinstance(v, dict) else complex(v.get("re", 0), v.get("im", 0)))
+              for v in built.get("poles_z") or [] if v is not None]
+        if zs and max(zs) >= 1.0:  # the table's other rows would look like a working loop
+            rows.append((self._L("ab_zmax"), "—", f"{_fmt(max(zs), 4, lang=L)} ({self._L('ab_unstable')})"))
         inner = built.get("inner_sampled") or {}
         if inner:  # the current loop as sampled (designed by its poles, not by a margin: no left-hand figure)
             rows.append((self._L("ab_pm_inner"), "—", margin(inner.get("phase_margin_deg"), inner.get("crossover_hz"))))

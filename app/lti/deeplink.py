@@ -138,6 +138,10 @@ def answer(store, keys, settings, pick: str, worksheet: str, base: str) -> tuple
     kept = store.get_state(PICK_PREFIX + pick) if PICK_ID.match(pick or "") else None
     if kept is None:
         raise PickRefused(*_UNKNOWN, "unknown or expired pick id")
+    if worksheet == CANCEL:  # the teacher went back without a pick: an answer with no item (LTI DL 1.3, 4.2)
+        if not store.consume_nonce(PICK_PREFIX + pick):
+            raise PickRefused(*_USED, "replayed pick id")
+        return kept["return_url"], response_token(keys.active(), kept, None)
     ws = get_worksheet(settings, worksheet) if re.match(r"^[A-Za-z0-9_-]{1,64}$", worksheet or "") else None
     if ws is None:
         raise PickRefused("este roteiro não está (mais) no laboratório; escolha outro na lista",
@@ -167,13 +171,17 @@ def content_item(choice: Choice, base: str) -> dict:
     return item
 
 
-def response_token(key, kept: dict, item: dict) -> str:
+CANCEL = "-cancel"  #: the picker's "Cancelar" (not a worksheet id: those start with a letter or digit)
+
+
+def response_token(key, kept: dict, item: dict | None) -> str:
     """The ``LtiDeepLinkingResponse``, signed RS256 by the tool's active key (``kid`` in the header: the LMS
     finds it on ``/lti/jwks``); from the tool (``iss`` = our client id) to the platform (``aud`` = its issuer)."""
     now = int(time.time())
     claims = {"iss": kept["client_id"], "aud": kept["iss"], "iat": now, "exp": now + RESPONSE_LIFE,
               "nonce": secrets.token_urlsafe(24), CLAIM + "deployment_id": kept["deployment_id"],
-              CLAIM + "message_type": RESPONSE, CLAIM + "version": "1.3.0", CONTENT_ITEMS: [item]}
+              CLAIM + "message_type": RESPONSE, CLAIM + "version": "1.3.0",
+              CONTENT_ITEMS: [item] if item is not None else []}
     if "data" in kept:
         claims[DATA] = kept["data"]
     return jwt.encode(claims, key.private_pem, algorithm="RS256", headers={"kid": key.kid})
@@ -201,7 +209,8 @@ def picker_html(items: list[Choice], pick: str) -> str:
             " máxima, a soma dos seus pontos. <span lang='en'>The LMS creates the activity with the worksheet picked"
             " and a grade column with its name and, as maximum, its points.</span></p>"
             f"<form method='post' action='/lti/deeplink'><input type='hidden' name='pick' value='{html.escape(pick)}'>"
-            f"<ul class='dl-worksheets'>{listing}</ul></form>"
+            f"<ul class='dl-worksheets'>{listing}</ul><p><button type='submit' name='worksheet' value='{CANCEL}'"
+            " class='secondary'>Cancelar: voltar ao Moodle sem escolher / Cancel</button></p></form>"
             "<p class='note'>Esta página vale 10 minutos e uma escolha. <span lang='en'>This page is good for 10"
             " minutes and one pick.</span></p>")
 

@@ -54,8 +54,7 @@ def _refused(exc: LaunchRefused) -> HTMLResponse:
     if "cookie" in exc.en:
         # not "open the Moodle link with the right button": Moodle's activity page embeds the tool again
         extra = ("<p>Volte à página da atividade no Moodle e abra-a de novo. Se esta mensagem voltar, peça ao"
-                 " professor que configure a atividade com <b>Recipiente de abertura: Nova janela</b>"
-                 " (docs/lms.md).</p>"
+                 " professor que configure a atividade com <b>Recipiente de abertura: Nova janela</b>.</p>"
                  "<p lang='en'>Open the activity again from Moodle; if this comes back, ask the teacher to set the"
                  " activity's <b>Launch container: New window</b>.</p>")
     return _page("Maglev Lab: entrada recusada", f"<h1>Não foi possível entrar</h1><p>{html.escape(exc.pt)}.</p>"
@@ -135,7 +134,7 @@ def _cookie_check(url: str, params: dict, secure: bool) -> HTMLResponse:
             "<p lang='en'>This browser blocks the lab's cookies inside the LMS's page (third-party cookies): open"
             " the activity in a new window.</p>"
             "<p class='note'>Para o professor: no Moodle, configure a atividade com <b>Recipiente de abertura: Nova"
-            " janela</b> (docs/lms.md).</p></div>"
+            " janela</b>.</p></div>"
             f"<noscript><p><a href='{html.escape(url)}'>Continuar aqui</a> · <a href='{html.escape(again)}'"
             " target='_blank' rel='noopener'>Abrir em nova janela</a></p></noscript>")
     resp = _page("Maglev Lab: entrando", body + script)
@@ -283,7 +282,7 @@ def roster_section(request: Request, course: dict) -> str:
              f" laboratório/opened the lab</th><th>situação/status</th></tr></thead><tbody>{body}</tbody></table></div>"
              if learners else "<p>Nenhum aluno listado ainda: sincronize / no student listed yet: sync.</p>")
     return (f"<section class='lms-roster' id='turma-moodle'><h2>Turma no Moodle / LMS roster <small>{len(learners)}"
-            f" aluno(s), {opened} abriram o laboratório / opened the lab{when}</small></h2>{msg}"
+            f" aluno(s), {opened} {'abriu' if opened == 1 else 'abriram'} o laboratório / opened the lab{when}</small></h2>{msg}"
             "<form method='post' action='/instructor/sincronizar'><button type='submit'>Sincronizar turma com o Moodle"
             " / sync the class</button></form><p class='note'>A lista vem do serviço de nomes e papéis do Moodle: todos"
             " os inscritos no curso, também quem ainda não abriu o laboratório. O Moodle só envia nome e e-mail se a"
@@ -391,7 +390,7 @@ async def lti_config(request: Request, format: str = "html"):
                  "<h1>Registrar o laboratório no Moodle (LTI 1.3)</h1>" + _dynamic_box(request) +
                  "<h2>Registro à mão / Manual registration</h2><p>Administração do site → Plugins → Ferramenta"
                  " externa → Gerenciar ferramentas → <b>configurar uma ferramenta manualmente</b>, versão LTI 1.3,"
-                 " com estes valores (docs/lms.md):</p>"
+                 " com estes valores .</p>"
                  f"<table class='lti-config'>{table}</table><h2>Plataformas registradas / Registered platforms</h2>"
                  f"<ul>{plats}</ul>")
 

@@ -380,6 +380,8 @@ def _student_html(lang: str, who: dict | None, wid: str) -> str:
                   f" maxlength='40' autocomplete='off' autocapitalize='characters' spellcheck='false' placeholder='XXXX-XXXX'"
                   f" class='code-input'></label> <button type='submit'>{it['enter']}</button>"
                   f"<p id='code-error' class='feedback invalid' role='alert' hidden></p></form>")
+    if who.get("lms"):  # a student the LMS launched comes back through it: no code to note
+        code_show = ""
     if lti:  # the LMS's launch is the way in: no code to type
         entry = f"<div id='code-entry'{' hidden' if known else ''}><p class='roster-lead lti-lead'>{it['lti_lead']}</p></div>"
         code_show = ""
@@ -515,9 +517,24 @@ def _who(request: Request, lang: str) -> dict:
             # the LMS is how an lti class's student comes back: no personal code there
             who["code"] = progress.personal_code(student) if who["mode"] != "lti" else None
             who["locked"] = progress.has_answers(student)
+        if who["name"] and who["mode"] != "lti" and _from_lms(request, student):
+            # the LMS named this student and brings them back: no code to note, no name to change (the walk saw
+            # "trocar" and "anote-o para continuar em outro computador" beside a name Moodle gave)
+            who.update(code=None, locked=True, lms=True)
     except StoreUnavailable:  # the page opens without them; its script asks for the name again
         pass
     return who
+
+
+def _from_lms(request: Request, student: str) -> bool:
+    """Did an LMS's launch make this student (app/lti: its ``lti_users`` row)?"""
+    svc = request.app.state.lti
+    if not svc.platforms:
+        return False
+    try:
+        return svc.store.user_of_student(student) is not None
+    except Exception:  # noqa: BLE001 - the database away: the page as for any student
+        return False
 
 
 def _mine(request: Request, ws, student: str | None = None) -> dict | None:

@@ -429,8 +429,15 @@ def verdict(designed_pm: float, designed_poles, built: AsBuilt) -> list[dict]:
                        " initial states it declares, the linearized loop does not settle): no margins to show. A law"
                        " with integral action, or one written with from_control, has one."}]
     if not built.stable:
-        out.append({"pt": "A malha como simulada é INSTÁVEL: algum polo de malha fechada está fora do círculo unitário.",
-                    "en": "The loop as simulated is UNSTABLE: a closed-loop pole is outside the unit circle."})
+        z = max(built.poles_z, key=abs)
+        s = built.poles_s[0] if built.poles_s else complex("nan")  # the slowest first: the one growing fastest
+        hz = abs(s.imag) / (2 * math.pi)
+        out.append({"pt": f"A malha como simulada é INSTÁVEL: um polo de malha fechada em |z| = {n(abs(z), '.4f')} > 1"
+                          f" (cresce a {n(s.real, '.4g')} 1/s" + (f", oscilando a {n(hz, '.4g')} Hz)" if hz > 0.5 else ")")
+                          + ". Com esse polo a malha diverge; as margens acima não a descrevem.",
+                    "en": f"The loop as simulated is UNSTABLE: a closed-loop pole at |z| = {abs(z):.4f} > 1 (growing at"
+                          f" {s.real:.4g} 1/s" + (f", oscillating at {hz:.4g} Hz)" if hz > 0.5 else ")")
+                          + ". With that pole the loop diverges; the margins above do not describe it."})
         return out
     if built.law is not None:  # the design's PID is not running: what there is to say is about the law
         if built.law["linear"]:
