@@ -146,7 +146,8 @@ _NAMES = {
     ast.With: ("with", "with"), ast.Try: ("try", "try"), ast.Raise: ("raise", "raise"),
     ast.Global: ("global", "global"), ast.Nonlocal: ("nonlocal", "nonlocal"), ast.Delete: ("del", "del"),
     ast.Assert: ("assert", "assert"), ast.NamedExpr: ("the := operator", "o operador :="),
-    ast.List: ("a list", "uma lista"), ast.Tuple: ("a tuple", "uma tupla"), ast.Dict: ("a dict", "um dicionário"),
+    ast.List: ("a list", "uma lista"), ast.Tuple: ("a tuple (a comma: the decimal mark is a point, 1.5)",
+                                                              "uma tupla (uma vírgula: o decimal é com ponto, 1.5)"), ast.Dict: ("a dict", "um dicionário"),
     ast.Set: ("a set", "um conjunto"), ast.Starred: ("*", "*"), ast.Await: ("await", "await"),
     ast.Yield: ("yield", "yield"), ast.YieldFrom: ("yield", "yield"),
     ast.Pass: ("pass", "pass"), ast.Break: ("break", "break"), ast.Continue: ("continue", "continue"),
@@ -279,7 +280,8 @@ def _check(source: str, output: str) -> Law:
         tree = ast.parse(text, mode="exec")
     except SyntaxError as exc:
         line, col = exc.lineno or 1, (exc.offset or 1) - 1 + shift.get(exc.lineno or 1, 0)
-        raise _Refused((line, col), f"not valid syntax ({exc.msg})", f"sintaxe inválida ({exc.msg})") from None
+        pt = _syntax_pt(exc.msg)
+        raise _Refused((line, col), f"not valid syntax ({exc.msg})", f"sintaxe inválida: {pt}" if pt else "sintaxe inválida") from None
     except (RecursionError, MemoryError):  # Python's own parser gave up on the nesting
         raise _Refused((1, 0), f"nested more than {MAX_DEPTH} levels", f"aninhada em mais de {MAX_DEPTH} níveis") from None
     except ValueError as exc:
@@ -380,6 +382,31 @@ def _check(source: str, output: str) -> Law:
         last = len(lines)
         raise _Refused((last, 0), en, pt)
     return Law(source, output, tuple(states), tuple(inits), tuple(body), frozenset(sets))
+
+
+#: CPython 3.11's syntax messages a law meets, in Portuguese (a student reading pt-BR saw "(invalid syntax)")
+_SYNTAX_PT = (
+    (re.compile(r"^invalid syntax\. Perhaps you forgot a comma\?$"), "faltou uma vírgula?"),
+    (re.compile(r"^invalid syntax$"), ""),
+    (re.compile(r"^unexpected indent$"), "recuo inesperado no começo da linha"),
+    (re.compile(r"^unindent does not match any outer indentation level$"), "recuo que não bate com o das linhas acima"),
+    (re.compile(r"^'(.)' was never closed$"), "o '{0}' não foi fechado"),
+    (re.compile(r"^unmatched '(.)'$"), "'{0}' sem o par que ele fecha"),
+    (re.compile(r"^closing parenthesis '(.)' does not match opening parenthesis '(.)'.*$"), "o '{0}' não fecha o '{1}'"),
+    (re.compile(r"^invalid decimal literal$"), "número mal escrito (2 * x, não 2x; decimal com ponto, 0.5)"),
+    (re.compile(r"^unterminated string literal.*$"), "aspas sem fim (a linguagem não tem textos)"),
+    (re.compile(r"^cannot assign to .*$"), "à esquerda do = só vai um nome: nome = expressão"),
+    (re.compile(r"^expected '(.)'$"), "faltou '{0}'"),
+)
+
+
+def _syntax_pt(msg: str) -> str:
+    """Python's syntax message in Portuguese, or "" (the line and column are said anyway)."""
+    for pattern, pt in _SYNTAX_PT:
+        m = pattern.match(msg or "")
+        if m:
+            return pt.format(*m.groups())
+    return ""
 
 
 def _name_ok(node: ast.Name) -> None:

@@ -220,7 +220,8 @@ def test_instructor_disabled_without_token(db):
 def test_csv_export(app):
     c = TestClient(app)
     _answer(c, "planta", "gvi", str(_expected("planta", "gvi")), name="Ana")
-    _answer(TestClient(app), "planta", "gvi", "=1+1", name="=HYPERLINK()")
+    # an unreadable "=1+1" is no longer stored (not a try, issue 26): the name carries the formula; "+1" is a number
+    _answer(TestClient(app), "planta", "gvi", "+1", name="=HYPERLINK()")
     r = c.get("/api/instructor/grades.csv", headers={"Authorization": f"Bearer {TOKEN}"})
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
     assert "attachment" in r.headers["content-disposition"]
@@ -228,7 +229,7 @@ def test_csv_export(app):
     assert len(rows) == 2
     by = {row["student_name"]: row for row in rows}
     assert by["Ana"]["correct"] == "yes" and by["Ana"]["attempts"] == "1" and by["Ana"]["points"] == "1"
-    assert by["'=HYPERLINK()"]["correct"] == "no" and by["'=HYPERLINK()"]["last_answer"] == "'=1+1"
+    assert by["'=HYPERLINK()"]["correct"] == "no" and by["'=HYPERLINK()"]["last_answer"] == "+1"
     # the same as a pt-BR spreadsheet reads it: ';' between fields, sim/não
     r = c.get("/api/instructor/grades.csv?lang=pt", headers={"Authorization": f"Bearer {TOKEN}"})
     rows = list(csv.DictReader(io.StringIO(r.text.lstrip("\ufeff")), delimiter=";"))
@@ -319,3 +320,26 @@ def test_a_decimal_comma_in_math_is_one_number():
     out = str(render_plain(r"$g = 9{,}81$ e $k = 1{,}5236\times10^{-6}$"))
     assert "<mn>9,81</mn>" in out and "<mn>1,5236</mn>" in out and "&#x0002C;" not in out
     assert "<mo>&#x0002C;</mo>" in str(render_plain(r"$f(x, y)$"))  # a comma between arguments stays one
+
+
+def test_after_a_reload_the_lab_opens_at_the_students_step(app):
+    """Issue 26, row 13: a reload (or another computer) opened the lab at step 1 and its settings. The page opens
+    the lab at the step of the student's latest answer."""
+    c = TestClient(app)
+    page = c.get(f"/worksheet/{WS}").text
+    assert "data-first-step=\"planta\"" in page and f"/worksheet/{WS}/lab?step=planta&amp;" in page
+    _answer(c, "projeto", "zeta", "0.7", name="Lia")
+    page = c.get(f"/worksheet/{WS}").text
+    assert "data-first-step=\"projeto\"" in page and f"/worksheet/{WS}/lab?step=projeto&amp;" in page
+    assert "<strong id=\"lab-step\">2 " in page
+
+
+def test_the_page_has_an_icon_and_draws_its_marks_without_an_emoji_font(app):
+    """Issue 26, row 13: every page asked for /favicon.ico (404); ⏰ 💡 ⏳ were empty boxes without an emoji font."""
+    c = TestClient(app)
+    r = c.get("/favicon.ico")
+    assert r.status_code == 200 and r.headers["content-type"] == "image/x-icon" and r.content[:4] == b"\x00\x00\x01\x00"
+    page = c.get(f"/worksheet/{WS}").text
+    assert not any(ch in page for ch in "⏰💡⏳") and "svg class=" in page  # the icons, in the page script's strings
+    js = (Path(__file__).resolve().parent.parent / "app" / "static" / "worksheet.js").read_text(encoding="utf-8")
+    assert not any(ch in js for ch in "⏰💡⏳")

@@ -62,8 +62,11 @@ def test_attempts_limit_refuses_more_wrong_tries_with_409(tmp_path):
     app = make_app(tmp_path, header="attempts = 2", text_extra="attempts = 1")
     try:
         c = TestClient(app)
-        assert answer(c, "equilibrio", "ie", "abc", name="Caio").status_code == 200  # unreadable: not a try
-        assert answer(c, "equilibrio", "ie", "1", name="Caio").status_code == 200
+        r = answer(c, "equilibrio", "ie", "abc", name="Caio")  # unreadable: not a try, not stored (issue 26, row 11)
+        assert r.status_code == 200 and r.json()["stored"] == "not_read" and r.json()["attempt"] is None
+        assert "não é um número" in r.json()["feedback"]["message"]
+        r = answer(c, "equilibrio", "ie", "1", name="Caio")
+        assert r.status_code == 200 and r.json()["attempt"] == 1
         assert answer(c, "equilibrio", "ie", "2", name="Caio").status_code == 200
         r = answer(c, "equilibrio", "ie", str(expected_ie(app)), name="Caio")
         assert r.status_code == 409
@@ -71,7 +74,7 @@ def test_attempts_limit_refuses_more_wrong_tries_with_409(tmp_path):
         assert r.json()["attempts_allowed"] == 2 and r.json()["attempts_used"] == 2
         r = answer(c, "equilibrio", "ie", "3", name="Caio", lang="en")
         assert r.status_code == 409 and "You have used the 2 tries allowed" in r.json()["detail"]
-        assert len(app.state.progress.all_answers()) == 3  # the refused ones are not stored
+        assert len(app.state.progress.all_answers()) == 2  # the refused and the unreadable ones are not stored
         # another student has their own tries; a right answer within them is fine
         other = TestClient(app)
         assert answer(other, "equilibrio", "ie", str(expected_ie(app)), name="Duda").json()["feedback"]["correct"]
@@ -97,3 +100,37 @@ def test_due_needs_its_offset_and_is_a_known_field(tmp_path):
     with pytest.raises(LabError) as exc:
         load_worksheet(tmp_path / f"{WS}.md")
     assert "graded by hand" in str(exc.value)
+
+
+def test_a_text_answer_that_is_a_formula_is_neutralized_in_the_csv(tmp_path):
+    """CSV injection (issue 6): a student's text starting with = + - @ reaches the spreadsheet as text."""
+    app = make_app(tmp_path)
+    try:
+        c = TestClient(app)
+        assert answer(c, "equilibrio", "explique", '=HYPERLINK("http://x.example")', name="Eva").status_code == 200
+        rows = list(csv.DictReader(io.StringIO(c.get("/api/instructor/grades.csv", headers=AUTH).text.lstrip("\ufeff"))))
+        (row,) = [r for r in rows if r["question"] == "explique"]
+        assert row["last_answer"].startswith("'=HYPERLINK"), row
+    finally:
+        _close(app)
+
+
+def test_the_attempts_left_are_shown_before_the_first_try_and_in_good_portuguese(tmp_path):
+    """Issue 26, row 12: the limit was said only once used up, as "as 1 tentativas". Now each question with a
+    limit says it before the first try ("2 tentativas"), then what is left ("resta 1 de 2"); one try is singular."""
+    app = make_app(tmp_path, header="attempts = 2", text_extra="attempts = 1")
+    try:
+        c = TestClient(app)
+        page = c.get(f"/worksheet/{WS}").text
+        ie = page.split("data-question='ie'")[1].split("</form>")[0]
+        assert "<p class='q-attempts' data-allowed='2'>2 tentativas</p>" in ie
+        assert "1 tentativa</p>" in page.split("data-question='explique'")[1].split("</form>")[0]
+        answer(c, "equilibrio", "ie", "1", name="Gil")
+        page = c.get(f"/worksheet/{WS}").text
+        assert "resta 1 de 2" in page.split("data-question='ie'")[1].split("</form>")[0]
+        assert answer(c, "equilibrio", "explique", "um texto", name="Gil").status_code == 200
+        r = answer(c, "equilibrio", "explique", "outro", name="Gil")
+        assert r.status_code == 409 and r.json()["detail"].startswith("Você já usou a única tentativa permitida")
+        assert "nenhuma tentativa restante</p>" in c.get(f"/worksheet/{WS}").text
+    finally:
+        _close(app)

@@ -101,3 +101,33 @@ def test_a_concealed_step_hides_the_design_until_its_questions_are_answered(tmp_
                              "name": "Ana Souza", "session": sid, "lang": "pt"})
             assert r.json()["feedback"]["correct"], r.text
             assert ses.conceal_design is (i == 0)  # shown once both are answered
+
+
+def test_a_window_that_ran_before_the_last_change_is_not_checked_and_not_a_try(tmp_path):
+    """Issue 26, row 10: the window (t = 0-0,1 s) had run with a setting the student changed afterwards (to the
+    step's); the session now matched the step, so the answer was checked on a record of other settings, marked
+    "muito alto" and counted. Now it is not checked, says so, and is not a try; after Reiniciar it is."""
+    with LiveServer(labs=LABS, database_url=f"sqlite:///{tmp_path / 'p.db'}") as srv, httpx.Client(timeout=60) as c:
+        sid = _own_session(srv, c)
+        ses = srv.labs.get_or_create(sid, "pabst-inner", "pt",
+                                     overrides=step_settings(srv.settings, f"{WS}.{STEP}", "pabst-inner"))
+        with ses.lock:
+            ses.running = False
+        assert ses.apply({"sampling.f0": 1000.0}) == []
+        with ses.lock:
+            ses.reset()
+            ses._advance(0.12)  # the window runs at 1000 Hz
+        assert ses.apply({"sampling.f0": 2000.0}) == []  # now the step's: the session matches it
+        with ses.lock:
+            ses._advance(0.05)
+        out = _answer(srv, sid, "1", c)
+        assert out["stored"] == "not_checked" and out["attempt"] is None, out
+        assert "antes da sua última mudança de ajuste" in out["feedback"]["message"]
+        assert "não contou como tentativa" in out["feedback"]["message"]
+        assert srv.app.state.progress.all_answers() == []
+        with ses.lock:  # Reiniciar, and the window runs with the step's settings
+            ses.reset()
+            ses._advance(0.12)
+            v = ses.measure("P_ei", (0.0, 0.1))
+        out = _answer(srv, sid, f"{v:.4g}", c)
+        assert out["feedback"]["correct"] and out["attempt"] == 1, out

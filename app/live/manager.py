@@ -213,14 +213,15 @@ class LabManager:
         """A measurement on a session's own record, for checking a student's answer (None: no session).
 
         ``{"value": float | None, "error": str | None, "differs": [[key, current, wanted], ...],
-        "time": now}``: ``differs`` lists the settings of ``wanted`` the session does not run with.
+        "time": now, "since": t}``: ``differs`` lists the settings of ``wanted`` the session does not run with;
+        ``since`` is the simulated time of its last change of settings (its record before ran with others).
         """
         from maglev.measurements import MeasureError
 
         ses = self.sessions.get(sid)
         if ses is None:
             return None
-        out: dict = {"value": None, "error": None, "time": float(ses.sim.time),
+        out: dict = {"value": None, "error": None, "time": float(ses.sim.time), "since": float(ses.measure_from),
                      "differs": [[k, jsonable(a), jsonable(b)] for k, a, b in ses.setting_differences(wanted or {})]}
         try:
             out["value"] = ses.measure(what, tuple(window) if window else None, f_min)

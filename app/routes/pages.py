@@ -243,3 +243,10 @@ def lab_page(preset: str, sid: str, request: Request, engine=Depends(get_engine)
         headers["Content-Encoding"] = "gzip"
         return Response(_page_gz(), media_type="text/html; charset=utf-8", headers=headers)
     return Response(_page(), media_type="text/html; charset=utf-8", headers=headers)
+
+
+@router.get("/favicon.ico", include_in_schema=False)
+def favicon():
+    """The lab's icon (the coil above the sphere): every page's browser asked for it and got a 404."""
+    return Response((Path(__file__).resolve().parent.parent / "static" / "favicon.ico").read_bytes(),
+                    media_type="image/x-icon", headers={"Cache-Control": "public, max-age=86400"})

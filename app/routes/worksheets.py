@@ -178,6 +178,18 @@ T = Texts({
               "up to {n} characters"),
     "no_more": ("Você já usou as {n} tentativas permitidas nesta questão; não é possível enviar outra resposta.",
                 "You have used the {n} tries allowed on this question; no further answer can be sent."),
+    "no_more_1": ("Você já usou a única tentativa permitida nesta questão; não é possível enviar outra resposta.",
+                  "You have used the one try allowed on this question; no further answer can be sent."),
+    "tries_1": ("1 tentativa",
+                "1 try"),
+    "tries_n": ("{n} tentativas",
+                "{n} tries"),
+    "tries_left_1": ("resta 1 de {n}",
+                     "1 of {n} left"),
+    "tries_left": ("restam {left} de {n}",
+                   "{left} of {n} left"),
+    "tries_none": ("nenhuma tentativa restante",
+                   "no tries left"),
     "values_h": ("Os seus valores",
                  "Your values"),
     "values_p": ("Sorteados para você neste roteiro (cada aluno tem os seus): o seu laboratório roda com eles "
@@ -233,6 +245,20 @@ def _num(v: float, lang: str) -> str:
     return f"{v:g}".replace(".", ",") if lang == "pt" else f"{v:g}"
 
 
+#: the page's marks as inline SVG: ⏰ 💡 ⏳ are emoji that a school PC without an emoji font draws as empty boxes
+#: (Debian's fonts-dejavu has ✔ ✘ ✎, not these); currentColor, so each takes its text's colour
+_SVG = "<svg class='icon' viewBox='0 0 16 16' width='1em' height='1em' aria-hidden='true' focusable='false'>{}</svg>"
+ICONS = {
+    "late": _SVG.format("<circle cx='8' cy='8.5' r='6' fill='none' stroke='currentColor' stroke-width='1.6'/>"
+                        "<path d='M8 5v3.7l2.6 1.6' fill='none' stroke='currentColor' stroke-width='1.6' stroke-linecap='round'/>"),
+    "hint": _SVG.format("<path d='M8 1.5a4.5 4.5 0 0 0-2.6 8.2c.4.3.6.8.6 1.3v.5h4v-.5c0-.5.2-1 .6-1.3A4.5 4.5 0 0 0 8 1.5z'"
+                        " fill='none' stroke='currentColor' stroke-width='1.4'/><path d='M6.2 13.5h3.6M6.7 15h2.6'"
+                        " stroke='currentColor' stroke-width='1.4' stroke-linecap='round'/>"),
+    "queued": _SVG.format("<path d='M4 1.5h8M4 14.5h8M5 1.5c0 4 6 4 6 6.5s-6 2.5-6 6.5M11 1.5c0 4-6 4-6 6.5s6 2.5 6 6.5'"
+                          " fill='none' stroke='currentColor' stroke-width='1.4' stroke-linecap='round'/>"),
+}
+
+
 def _mine_html(q: dict, mine: dict | None, lang: str) -> str:
     """The student's own state of a question, server-rendered (escaped): late, and a hand grade with its comment."""
     if not mine:
@@ -250,7 +276,7 @@ def _mine_html(q: dict, mine: dict | None, lang: str) -> str:
     elif q["kind"] == "text":
         out += f"<p class='hand-pending'>✎ {t['pending']}</p>"
     if mine.get("late"):
-        out += f"<p class='late-mark'>⏰ {t['late']}</p>"
+        out += f"<p class='late-mark'>{ICONS['late']} {t['late']}</p>"
     return out
 
 
@@ -283,11 +309,32 @@ def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None 
     hint = (f"<button type='button' class='hint-btn' data-n='0' data-max='{q['n_hints']}'>{t['hint']}</button>"
             if q.get("n_hints") else "")
     pts = f"<p class='q-points'>({_num(q['points'], lang)} pt)</p>" if q["kind"] == "text" else ""
+    if q.get("attempts"):  # the author's limit, before the first try (issue 26, row 12); the page's script updates it
+        n = int(q["attempts"])
+        pts += (f"<p class='q-attempts' data-allowed='{n}'>{html.escape(tries_text(n, int((mine or {}).get('attempt') or 0), lang))}"
+                "</p>")
     return (f"<form class='question' data-step='{html.escape(step)}' data-question='{qid}' data-kind='{q['kind']}'>"
             f"<div class='prompt'>{render_text(q['prompt'])}{pts}</div>{readout}<div class='answer-row'>{box}"
             f"<button type='submit' class='check-btn'>{t['send'] if q['kind'] == 'text' else t['check']}</button>{hint}"
             f"</div><div class='hints'></div><div class='feedback' aria-live='polite'></div>"
             f"<div class='mine'>{_mine_html(q, mine, lang)}</div></form>")
+
+
+def resume_step(steps: list[dict], mine: dict | None) -> int:
+    """Index of the step of the student's latest answer (answers' ids grow), 0 without one."""
+    ids = [st["id"] for st in steps]
+    latest = max(((a.get("id") or 0, step) for (step, _q), a in (mine or {}).items() if step in ids), default=None)
+    return ids.index(latest[1]) if latest else 0
+
+
+def tries_text(allowed: int, used: int, lang: str) -> str:
+    """"3 tentativas" before the first, "restam 2 de 3" after, "nenhuma tentativa restante" at the end."""
+    if used <= 0:
+        return T("tries_1" if allowed == 1 else "tries_n", lang).format(n=allowed)
+    left = max(allowed - used, 0)
+    if left == 0:
+        return T("tries_none", lang).format(n=allowed)
+    return T("tries_left_1" if left == 1 else "tries_left", lang).format(left=left, n=allowed)
 
 
 def _own_html(q: dict, lang: str) -> str:
@@ -419,15 +466,20 @@ def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None 
     due = ws.header.due
     due_html = (f"<p class='due'>{t['due']} <time datetime='{html.escape(due.isoformat())}'>"
                 f"{html.escape(due_text(due, lang))}</time></p>") if due is not None else ""
-    first = html.escape(j["steps"][0]["id"]) if j["steps"] else ""
-    first_title = html.escape(f"1 {j['steps'][0]['title'] or ''}") if j["steps"] else ""
+    # the lab opens at the student's step: the one of their latest answer (a reload, or another computer, opened
+    # step 1 and its settings: issue 26, row 13), else the first
+    k = resume_step(j["steps"], mine)
+    first = html.escape(j["steps"][k]["id"]) if j["steps"] else ""
+    first_title = html.escape(f"{k + 1} {j['steps'][k]['title'] or ''}") if j["steps"] else ""
     meta = " · ".join(html.escape(str(x)) for x in (j.get("source"), j.get("section")) if x)
     summary = f"<p class='summary'>{html.escape(j['summary'])}</p>" if j.get("summary") else ""
     it = IT.of(lang)
     strings = html.escape(json.dumps({**{k: t[k] for k in ("no_hint", "need_name", "correct", "wrong", "sent",
                                                            "attempts", "attempt1", "hello", "change", "queued", "late",
+                                                           "tries_1", "tries_n", "tries_left_1", "tries_left", "tries_none",
                                                            "pending")},
-                                      **{k: it[k] for k in ("need_code", "idle_warn", "locked", "lti_lead")}}, ensure_ascii=False))
+                                      **{k: it[k] for k in ("need_code", "idle_warn", "locked", "lti_lead")},
+                                      "icons": ICONS}, ensure_ascii=False))
     idle = int((who or {}).get("idle") or 0)
     from app.identity import ping_every
 
@@ -553,7 +605,8 @@ def _mine(request: Request, ws, student: str | None = None) -> dict | None:
         return None
     mine: dict = {}
     for a in rows:
-        mine[(a["step"], a["question"])] = {"id": a["id"], "answer": a["answer"], "late": bool(a.get("late"))}
+        mine[(a["step"], a["question"])] = {"id": a["id"], "answer": a["answer"], "late": bool(a.get("late")),
+                                            "attempt": a.get("attempt")}
     for (_s, _w, step, q), g in grades.items():
         if (step, q) in mine:
             mine[(step, q)]["grade"] = g
@@ -780,7 +833,8 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
         except StoreUnavailable:  # the database away: the answer is queued, not refused on a count unknown
             used = 0
         if used >= limit:
-            return JSONResponse(status_code=409, content={"detail": T("no_more", body.lang).format(n=limit),
+            return JSONResponse(status_code=409, content={"detail": T("no_more_1" if limit == 1 else "no_more",
+                                                                        body.lang).format(n=limit),
                                                           "attempts_allowed": limit, "attempts_used": used})
     attempt = progress.attempts(student, ws.id, body.step, body.question) + 1
     from maglev.labs import AnswerError
@@ -842,6 +896,8 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
         expected = measured if measured is not None else ws.expected(body.step, body.question, chosen, values)
     except AnswerError as exc:
         return JSONResponse(status_code=409, content={"detail": f"this question cannot be checked now: {exc}"})
+    if not fb.valid:  # an answer that cannot be read (not a number, a law refused by the language) is no try
+        return JSONResponse({"id": None, "attempt": None, "stored": "not_read", "feedback": jsonable(fb.to_student())})
     out = fb.to_json(reveal=False)
     # the record says what the answer was graded on: the student's own values and chosen settings
     graded_on = {k: v for k, v in (("values", values), ("chosen", chosen)) if v} or None
@@ -893,6 +949,12 @@ def _not_checked(message: str) -> JSONResponse:
 
 
 _MEASURE_T = Texts({
+    "changed": ("A janela desta pergunta (de {t0} s a {t1} s) rodou, ao menos em parte, antes da sua última mudança de"
+                " ajuste (em t = {t} s): com outros ajustes. Aperte Reiniciar no laboratório e responda quando a"
+                " simulação passar de {t1} s. Esta resposta não contou como tentativa.",
+                "This question's window ({t0} s to {t1} s) ran, at least in part, before your last change of settings"
+                " (at t = {t} s): with other settings. Press Reset in the lab and answer once the simulation is past"
+                " {t1} s. This answer did not count as a try."),
     "differs": ("{label} está em {cur}; esta etapa pede {want}.",
                 "{label} is at {cur}; this step asks for {want}."),
     "gone": ("A janela desta pergunta (de {t0} s a {t1} s) já saiu do registro da sua sessão: aperte "
@@ -995,6 +1057,12 @@ def _measure_in_session(request: Request, ws, body, values: dict | None = None,
         t0, t1 = (format_number(v, body.lang, 4) for v in spec["window"])
         return _not_checked(L[kind].format(t0=t0, t1=t1) if kind in ("gone", "not_yet") else
                             L["other"].format(e=got["error"]))
+    since = float(got.get("since") or 0.0)
+    if spec["window"] and spec["window"][0] < since - 1e-9:
+        # the window ran (in part) before the student's last change: with other settings (issue 26, row 10: the
+        # delay turned on after t = 0-0,1 s had run without it was checked, "muito alto", and counted)
+        t0, t1 = (format_number(v, body.lang, 4) for v in spec["window"])
+        return _not_checked(L["changed"].format(t0=t0, t1=t1, t=format_number(since, body.lang, 4)))
     return got["value"] * spec["scale"]  # in the question's unit, as the panel shows it
 
 

@@ -185,6 +185,13 @@
   function formOf(step, q) {
     return document.querySelector(`form.question[data-step="${CSS.escape(step)}"][data-question="${CSS.escape(q)}"]`);
   }
+  // "3 tentativas" before the first try, "restam 2 de 3" after (the server's words: app/routes/worksheets.py tries_text)
+  function triesText(allowed, used) {
+    if (used <= 0) return (allowed === 1 ? S.tries_1 : S.tries_n).replace("{n}", allowed);
+    const left = Math.max(allowed - used, 0);
+    if (left === 0) return S.tries_none.replaceAll("{n}", allowed);
+    return (left === 1 ? S.tries_left_1 : S.tries_left).replace("{left}", left).replace("{n}", allowed);
+  }
   function showFeedback(f, fb, attempt, stored, late) {
     const box = f.querySelector(".feedback");
     box.className = "feedback " + (fb.correct ? "ok" : (fb.valid === false ? "invalid" : "no"));
@@ -197,7 +204,8 @@
     box.appendChild(document.createTextNode(fb.message || ""));
     if (fb.hint && !fb.correct) {
       const h = document.createElement("div"); h.className = "auto-hint";
-      if (fb.hint_html) h.innerHTML = "💡 " + fb.hint_html; else h.textContent = "💡 " + fb.hint;  // server-rendered
+      h.innerHTML = S.icons.hint + " ";  // our own SVG (S comes from the server)
+      if (fb.hint_html) h.insertAdjacentHTML("beforeend", fb.hint_html); else h.appendChild(document.createTextNode(fb.hint));  // server-rendered
       box.appendChild(h);
     }
     if (fb.explain && fb.correct) {
@@ -205,17 +213,21 @@
       if (fb.explain_html) e.innerHTML = fb.explain_html; else e.textContent = fb.explain;  // server-rendered
       box.appendChild(e);
     }
+    const tries = f.querySelector(".q-attempts");
+    if (attempt && tries) tries.textContent = triesText(Number(tries.dataset.allowed), attempt);
     if (attempt) {
       const a = document.createElement("small"); a.className = "attempts";
       a.textContent = " (" + (attempt === 1 ? S.attempt1 : S.attempts.replace("{n}", attempt)) + ")";
       box.appendChild(a);
     }
     if (late) {  // after the worksheet's due: stored, and marked
-      const l = document.createElement("div"); l.className = "late-mark"; l.textContent = "⏰ " + S.late;
+      const l = document.createElement("div"); l.className = "late-mark"; l.innerHTML = S.icons.late + " ";
+      l.appendChild(document.createTextNode(S.late));
       box.appendChild(l);
     }
     if (stored === "queued") {  // checked, fsynced on the server; the database takes it when it is back
-      const q = document.createElement("div"); q.className = "queued"; q.textContent = "⏳ " + S.queued;
+      const q = document.createElement("div"); q.className = "queued"; q.innerHTML = S.icons.queued + " ";
+      q.appendChild(document.createTextNode(S.queued));
       box.appendChild(q);
     }
     f.classList.toggle("done", !!fb.correct);
@@ -261,10 +273,16 @@
                               session: labSession(), lang: lang})});
       const data = await r.json().catch(() => ({}));
       if (!r.ok) {
+        const tries = f.querySelector(".q-attempts");
+        if (r.status === 409 && tries && data.attempts_allowed) tries.textContent = triesText(data.attempts_allowed, data.attempts_allowed);
         box.className = "feedback invalid";
         const d = data.detail;
         box.textContent = Array.isArray(d) ? d.map((x) => (x.loc || []).slice(-1)[0] + ": " + x.msg).join("; ")
                                            : (d || r.statusText);
+        return;
+      }
+      if (data.stored === "not_read" || data.stored === "not_checked") {  // not a try: nothing stored
+        showFeedback(f, data.feedback, null, data.stored, false);
         return;
       }
       studentBox.dataset.locked = "1";  // the record has an answer now: its name is fixed
@@ -283,7 +301,7 @@
       if (!r.ok) return;
       const d = await r.json();
       const p = document.createElement("p"); p.className = "hint";
-      p.innerHTML = "💡 " + (d.html || "");  // rendered (escaped Markdown + MathML) by the server
+      p.innerHTML = S.icons.hint + " " + (d.html || "");  // our icon; the hint rendered (escaped Markdown + MathML) by the server
       hints.appendChild(p);
       hb.dataset.n = String(n);
       if (n >= max) hb.disabled = true;
