@@ -252,8 +252,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("labs", help="lab worksheets: check a folder, scaffold a new one")
     labs = p.add_subparsers(dest="labs_command", required=True)
-    q = labs.add_parser("check", help="validate every worksheet of a folder (schema, presets, controls, answers)")
-    q.add_argument("path", nargs="?", default="labs")
+    q = labs.add_parser("check", help="validate every worksheet of a folder (schema, presets, controls, answers)",
+                        description="Validate worksheets: one line per problem, file:line: ..., in Portuguese with the"
+                                    " English in brackets on a Portuguese worksheet; 'aviso:'/'note:' lines warn"
+                                    " without failing. Exit status 0 all pass, 1 problems, 2 no worksheet found."
+                                    " / Confere os roteiros: uma linha por problema, com arquivo e linha.")
+    q.add_argument("path", nargs="?", default="labs",
+                   help="a folder of worksheets (every *.md in it) or one worksheet file (default: labs)"
+                        " / a pasta de roteiros ou um arquivo de roteiro")
     q = labs.add_parser("new", help="scaffold a worksheet that passes check")
     q.add_argument("name", help="the worksheet's id and file name, e.g. meu-roteiro")
     q.add_argument("folder", nargs="?", default=None, help="the folder to write it in (default: labs)")

@@ -126,13 +126,21 @@ def format_number(v: float, lang: str = "pt", digits: int = 5) -> str:
 _NUM_RE = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)(e[+-]?\d+)?$", re.I)
 
 
+class NumberError(ValueError):
+    """A number that cannot be read: ``pt`` and ``en`` apart (``str()`` is both, "pt / en")."""
+
+    def __init__(self, pt: str, en: str):
+        super().__init__(f"{pt} / {en}")
+        self.pt, self.en = pt, en
+
+
 def parse_number(text: Any) -> float:
     """A number as a student types it: ``0.0123``, ``0,0123``, ``1,23e-2``, ``1.23 x 10^-2``, ``1.23·10⁻²``.
 
-    Raises ValueError for anything else (the message is in both languages).
+    Raises :class:`NumberError` (a ValueError) for anything else (the message in both languages).
     """
     if isinstance(text, bool):
-        raise ValueError("não é um número / not a number")
+        raise NumberError("não é um número", "not a number")
     if isinstance(text, (int, float)):
         v = float(text)
     else:
@@ -144,13 +152,13 @@ def parse_number(text: Any) -> float:
         if s.count(",") == 1 and "." not in s:
             s = s.replace(",", ".")
         elif "," in s:
-            raise ValueError(f"'{text}': use vírgula ou ponto decimal, sem separador de milhar / "
-                             "use one decimal comma or point, no thousands separator")
+            raise NumberError(f"'{text}': use vírgula ou ponto decimal, sem separador de milhar",
+                              f"'{text}': use one decimal comma or point, no thousands separator")
         if not _NUM_RE.match(s):
-            raise ValueError(f"'{text}': não é um número / not a number")
+            raise NumberError(f"'{text}': não é um número", f"'{text}': not a number")
         v = float(s)
     if not math.isfinite(v):
-        raise ValueError("o número deve ser finito / the number must be finite")
+        raise NumberError("o número deve ser finito", "the number must be finite")
     return v
 
 

@@ -32,7 +32,8 @@ def test_a_key_without_a_control_is_refused_with_its_line(tmp_path):
     name = "pabst-1-malha-aberta.md"
     out = _check(tmp_path, name, lambda t: t.replace('open = ["initial.x"', 'open = ["integration.dt", "initial.x"', 1))
     line = _line_of(tmp_path, name, '"integration.dt"')
-    assert re.search(rf"{name}:{line}: open: 'integration.dt' has no control in the lab", out), out
+    assert re.search(rf"{name}:{line}: open: 'integration.dt' não tem controle no laboratório .*\[en: open:"
+                     rf" 'integration.dt' has no control in the lab", out), out
 
 
 def test_a_readout_the_lab_does_not_show_is_refused(tmp_path):
@@ -53,4 +54,5 @@ def test_an_answer_shown_before_its_question_is_refused(tmp_path):
     out = _check(tmp_path, name, lambda t: t.replace(
         "Calcule $G_{vi}$ com os valores da Tabela 1;", "A tese dá $16{,}211/(s + 8{,}1055)$;", 1))
     line = _line_of(tmp_path, name, "::: planta pt")
-    assert f"{name}:{line}: step 'planta' shows 16.211 before question 'planta/gvi' asks for it" in out, out
+    assert f"{name}:{line}: a etapa 1 'planta' mostra 16.211 antes de a pergunta 'planta/gvi'" in out, out
+    assert "[en: step 'planta' shows 16.211 before question 'planta/gvi' asks for it" in out, out

@@ -28,8 +28,8 @@ def check_paths(path: str | Path) -> list[Path]:
 def check_worksheets(path: str | Path, reproduce: bool = True, counts: dict | None = None,
                      notes: dict | None = None) -> dict[str, list[str]]:
     """Problems per file (empty list: the file passes). ``reproduce`` also runs the steps' figures/tables;
-    ``counts`` (if given) receives the number of questions per file, ``notes`` the questions whose value
-    the lab's design panel shows, unmarked (``lab = 'read' | 'conceal'``): listed, not failing."""
+    ``counts`` (if given) receives the number of questions per file, ``notes`` its warnings
+    (:meth:`Worksheet.warnings`: unmarked design values, a past deadline, unit slips): listed, not failing."""
     out: dict[str, list[str]] = {}
     ids: dict[str, str] = {}
     for f in check_paths(path):
@@ -42,7 +42,7 @@ def check_worksheets(path: str | Path, reproduce: bool = True, counts: dict | No
         if counts is not None:
             counts[str(f)] = len(ws.questions)
         if notes is not None:
-            notes[str(f)] = ws.unmarked()
+            notes[str(f)] = ws.warnings()
         if ws.id in ids:  # the service serves the first by file name (LabLibrary._shadow): both named
             probs.append(duplicate_id_problem(ws, ids[ws.id]))
         ids.setdefault(ws.id, str(f))
@@ -71,8 +71,8 @@ def labs_check(path, out: TextIO | None = None) -> int:
     results = check_worksheets(path, counts=counts, notes=notes)
     bad = 0
     for f, probs in results.items():
-        for n in notes.get(f, []):
-            print(f"note: {n}", file=out)
+        for n in notes.get(f, []):  # "aviso:" on a Portuguese worksheet (its line reads "... [en: ...]")
+            print(f"{'aviso' if '[en: ' in n else 'note'}: {n}", file=out)
         if probs:
             bad += 1
             for p in probs:

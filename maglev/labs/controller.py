@@ -160,36 +160,48 @@ def grade(ws, step: str, q, source: str, lang: str, values: dict | None = None) 
     return not bad, [v.line() for v in verdicts], summary
 
 
-def check_criteria(ws, step: str, q) -> list[str]:
-    """An author's mistakes in a controller question's criteria, found on the step's built-in run."""
+def check_criteria(ws, step: str, q) -> list[tuple[str, str]]:
+    """An author's mistakes in a controller question's criteria, found on the step's built-in run:
+    (English, Portuguese) pairs."""
     problems = []
     cfg = ws.config(step)
     if cfg.architecture != "cascade":
-        return [f"a controller question runs a law in the cascade architecture; this step's is '{cfg.architecture}'"]
+        return [(f"a controller question runs a law in the cascade architecture; this step's is '{cfg.architecture}'",
+                 f"uma pergunta controller roda uma lei na arquitetura cascade; a desta etapa é '{cfg.architecture}'")]
     run = cached_simulate(cfg, q.duration or ws.header.duration or cfg.duration)
     for c in q.criteria:
         if c.simulate is not None:
             try:
                 run_value(run, c.simulate, c.window, c.f_min)
             except AnswerError as exc:
-                problems.append(f"criterion simulate = '{c.simulate}': {exc}")
+                from maglev.labs.messages import answer_pt
+
+                problems.append((f"criterion simulate = '{c.simulate}': {exc}",
+                                 f"critério simulate = '{c.simulate}': {answer_pt(str(exc))}"))
         if c.matches:
             missing = [s for s in c.signals if s not in run.signals]
             if missing:
-                problems.append(f"criterion matches: unknown signals {', '.join(missing)}; signals: {', '.join(run.signals)}")
+                problems.append((f"criterion matches: unknown signals {', '.join(missing)}; signals: {', '.join(run.signals)}",
+                                 f"critério matches: sinais desconhecidos {', '.join(missing)}; sinais:"
+                                 f" {', '.join(run.signals)}"))
     if q.solution:
         if q.solution.startswith("shipped:") and not (EXAMPLES / f"{q.solution.removeprefix('shipped:')}.law").is_file():
-            problems.append(f"solution: no shipped law '{q.solution}' (maglev/laws/: "
-                            f"{', '.join(sorted(p.stem for p in EXAMPLES.glob('*.law')))})")
+            laws = ", ".join(sorted(p.stem for p in EXAMPLES.glob("*.law")))
+            problems.append((f"solution: no shipped law '{q.solution}' (maglev/laws/: {laws})",
+                             f"solution: não há a lei '{q.solution}' (maglev/laws/: {laws})"))
         else:
             passed, lines, _ = grade(ws, step, q, q.solution_text(), "en")
             if not passed:
-                problems.append("the solution does not pass: " + "; ".join(ln for ln in lines if not ln.startswith("✓")))
+                _, lines_pt, _ = grade(ws, step, q, q.solution_text(), "pt")
+                failed = "; ".join(ln for ln in lines if not ln.startswith("✓"))
+                failed_pt = "; ".join(ln for ln in lines_pt if not ln.startswith("✓"))
+                problems.append(("solution: the solution does not pass: " + failed,
+                                 "solution: a solução não passa: " + failed_pt))
     if q.starter:
         from maglev.law import LawError, check
 
         try:
             check(q.starter, q.output)
         except LawError as exc:
-            problems.append(f"starter: {'; '.join(exc.problems)}")
+            problems.append((f"starter: {'; '.join(exc.problems)}", f"starter: {'; '.join(exc.problems_pt)}"))
     return problems

@@ -44,24 +44,29 @@ def math_segments(text: str) -> list[dict]:
     return out
 
 
-def _dollar_problem(text: str) -> str | None:
+def _dollar_problem(text: str) -> tuple[str, str] | None:
+    """(English, Portuguese) of an unclosed equation in a text, or None."""
     bare = text.replace("\\$", "")
     n2 = bare.count("$$")
     if n2 % 2:
-        return "an unclosed $$ ... $$ equation"
+        return "has an unclosed $$ ... $$ equation", "tem uma equação $$ ... $$ sem fechamento"
     if bare.replace("$$", "").count("$") % 2:
-        return "an unclosed $ ... $ equation"
+        return "has an unclosed $ ... $ equation", "tem uma equação $ ... $ sem fechamento"
     return None
 
 
 _CTRL = {"\x08": "\\b", "\x0c": "\\f", "\r": "\\r", "\t": "\\t", "\x07": "\\a"}
 
 
-def _escape_problem(text: str) -> str | None:
+def _escape_problem(text: str) -> tuple[str, str] | None:
+    """(English, Portuguese) of a LaTeX command eaten by a double-quoted TOML string, or None."""
     for ch, esc in _CTRL.items():
         if ch in text:
+            tq = "'" * 3
             return (f"contains a control character ({esc}...): a LaTeX command like \\frac or \\beta was written in a"
-                    " double-quoted TOML string; write the text in single quotes '...' or '''...'''")
+                    f" double-quoted TOML string; write the text in single quotes '...' or {tq}...{tq}",
+                    f"contém um caractere de controle ({esc}...): um comando LaTeX como \\frac ou \\beta foi escrito"
+                    f" num texto TOML entre aspas duplas; escreva o texto entre aspas simples '...' ou {tq}...{tq}")
     return None
 
 
@@ -270,24 +275,57 @@ class Worksheet:
 
     def unmarked(self) -> list[str]:
         """Questions whose answer the lab's design panel shows, marked neither 'read' nor 'conceal'."""
+        from maglev.labs.messages import is_portuguese, say
+
+        pt = is_portuguese(self.parsed.header)
         out = []
         for si, s in enumerate(self.header.steps):
             for qi, q in enumerate(s.questions):
-                a = q.answer
+                a = q.spec
                 if q.kind == "number" and a is not None and (a.design or a.paper_check) and q.lab is None:
-                    out.append(f"{self.parsed.where(('steps', si, 'questions', qi))}: question '{s.id}/{q.id}':"
-                               " the lab's design panel shows this value; mark it lab = 'read' or lab = 'conceal'")
+                    out.append(f"{self.parsed.where(('steps', si, 'questions', qi))}: " + say(
+                        f"question '{s.id}/{q.id}': the lab's design panel shows this value; mark it lab = 'read'"
+                        " or lab = 'conceal'",
+                        f"pergunta '{s.id}/{q.id}': o painel Projeto do laboratório mostra este valor; marque"
+                        " lab = 'read' ou lab = 'conceal'", pt))
+        return out
+
+    def warnings(self, now: float | None = None) -> list[str]:
+        """What ``labs check`` points out without failing: unmarked design values (:meth:`unmarked`), a deadline
+        already past, a setting outside its control's range, an answer asked in a prefixed unit without the scale."""
+        import time
+
+        from maglev.labs.messages import is_portuguese, say
+
+        P, h = self.parsed, self.header
+        pt = is_portuguese(P.header)
+        out = self.unmarked()
+        if h.due is not None and h.due.timestamp() < (time.time() if now is None else now):
+            off = h.due.utcoffset()
+            mins = int(off.total_seconds() // 60) if off is not None else 0
+            zone = f"UTC{'+' if mins >= 0 else '−'}{abs(mins) // 60:02d}:{abs(mins) % 60:02d}"
+            out.append(f"{P.where(('due',))}: " + say(
+                f"the deadline (due = {h.due:%Y-%m-%d %H:%M}, {zone}) has already passed: every answer will be"
+                " marked late; for a new class, set a date ahead",
+                f"o prazo (due = {h.due:%d/%m/%Y %H:%M}, {zone}) já passou: toda resposta será marcada como"
+                " atrasada; para uma turma nova, ponha uma data futura", pt))
+        out += _range_warnings(self, pt) + _unit_warnings(self, pt)
         return out
 
     def open_controls(self, step: str | None = None) -> list[str]:
-        """Controls the student may move (the worksheet's, plus the step's); everything else is locked."""
+        """Controls the student may move (the worksheet's, less the step's ``close``, plus the step's ``open``);
+        everything else is locked."""
         out = list(self.header.open)
         if step is not None:
-            out += [k for k in self.step(step).open if k not in out]
+            s = self.step(step)
+            out = [k for k in out if k not in s.close] + [k for k in s.open if k not in out]
         return out
 
     # -- answers -------------------------------------------------------------------------------
     def compute_answers(self) -> None:
+        from maglev.labs.messages import answer_pt, is_portuguese, say
+
+        pt = is_portuguese(self.parsed.header)
         for s in self.header.steps:
             for i, q in enumerate(s.questions):
                 cq = ComputedQuestion(step=s.id, q=q)
@@ -301,21 +339,32 @@ class Worksheet:
                     try:
                         found = check_criteria(self, s.id, q)
                     except (ConfigError, KeyError, ValueError) as exc:
-                        found = ["; ".join(exc.problems) if isinstance(exc, ConfigError) else str(exc)]
-                    for msg in found:
-                        self.problems.append(f"{self.parsed.where(('steps', si, 'questions', i))}:"
-                                             f" question '{s.id}/{q.id}': {msg}")
+                        msg = "; ".join(exc.problems) if isinstance(exc, ConfigError) else str(exc)
+                        found = [(msg, answer_pt(msg))]
+                    for en, ptt in found:
+                        loc = ('steps', si, 'questions', i) + (("solution",) if en.startswith("solution") or
+                                                                en.startswith("the solution") else ())
+                        self.problems.append(f"{self.parsed.where(loc)}: " + say(
+                            f"question '{s.id}/{q.id}': {en}", f"pergunta '{s.id}/{q.id}': {ptt}", pt))
                     self.questions[(s.id, q.id)] = cq
                     continue
+                if q.fixed is not None:  # a choice question's right choice, as the author wrote it
+                    cq.expected = q.fixed
+                    self.questions[(s.id, q.id)] = cq
+                    continue
+                # own: the reference answer at a setting the student can choose (the step's may be outside)
+                inside = {k: min(max(self.reference_at(s.id, k), lo), hi) for k, (lo, hi) in q.own.items()
+                          if isinstance(self.reference_at(s.id, k), (int, float))
+                          and not lo <= self.reference_at(s.id, k) <= hi}
                 try:
                     if q.kind == "choice" and q.pick is not None:
                         vals = {}
                         for c in q.choices:
-                            vals[c.id] = self._value(s.id, c.value, cq)
+                            vals[c.id] = self._value(s.id, c.value, cq, inside)
                         cq.option_values = vals
                         cq.expected = _pick(q.pick, vals)
                     else:
-                        val = self._value(s.id, q.answer, cq)
+                        val = self._value(s.id, q.spec, cq, inside)
                         if q.kind == "choice":
                             cq.expected = _choice_id(q, val)
                         else:
@@ -325,13 +374,25 @@ class Worksheet:
                 except (C.AnswerError, ConfigError, KeyError, ValueError, ZeroDivisionError) as exc:
                     msg = "; ".join(exc.problems) if isinstance(exc, ConfigError) else str(exc)
                     cq.error = msg
-                    self.problems.append(f"{self.parsed.where(('steps', si, 'questions', i, 'answer'))}:"
-                                         f" question '{s.id}/{q.id}': the expected answer cannot be computed: {msg}")
+                    at = "".join(f" at {k} = {v:g}" for k, v in inside.items())
+                    at_pt = "".join(f" com {k} = {v:g}" for k, v in inside.items())
+                    self.problems.append(f"{self.parsed.where(('steps', si, 'questions', i, 'answer'))}: " + say(
+                        f"question '{s.id}/{q.id}': the expected answer cannot be computed{at}: {msg}",
+                        f"pergunta '{s.id}/{q.id}': a resposta esperada não pode ser calculada{at_pt}: {answer_pt(msg)}",
+                        pt))
                 self.questions[(s.id, q.id)] = cq
 
-    def _value(self, step_id: str, spec, cq: ComputedQuestion):
-        cfg = self.config(step_id, spec.set)
-        cq.overrides = self.overrides(step_id, spec.set)
+    def reference_at(self, step_id: str, key: str) -> Any:
+        """A setting's value in a step's reference configuration (None where the key is no setting)."""
+        try:
+            return config_value(self.config(step_id), key)
+        except (KeyError, ConfigError):
+            return None
+
+    def _value(self, step_id: str, spec, cq: ComputedQuestion, inside: dict | None = None):
+        extra = {**(inside or {}), **spec.set}
+        cfg = self.config(step_id, extra)
+        cq.overrides = self.overrides(step_id, extra)
         return C.evaluate(spec, cfg, self.header.duration)
 
     def expected(self, step: str, question: str, extra: dict | None = None, values: dict | None = None) -> Any:
@@ -368,12 +429,14 @@ class Worksheet:
     def _compute_for(self, q: Question, step: str, extra: dict, values: dict) -> Any:
         """A question's expected answer on the step's configuration with ``values`` and ``extra`` (an
         :class:`AnswerError` returned, not raised, so that it is kept like a value)."""
+        if q.fixed is not None:
+            return q.fixed
         try:
             if q.kind == "choice" and q.pick is not None:
                 vals = {c.id: C.evaluate(c.value, self.config(step, {**c.value.set, **extra}, values),
                                          self.header.duration) for c in q.choices}
                 return _pick(q.pick, vals)
-            val = C.evaluate(q.answer, self.config(step, {**q.answer.set, **extra}, values), self.header.duration)
+            val = C.evaluate(q.spec, self.config(step, {**q.spec.set, **extra}, values), self.header.duration)
             if q.kind == "choice":
                 return _choice_id(q, val)
             if isinstance(val, (bool, str)):
@@ -427,7 +490,7 @@ class Worksheet:
             v = parse_number(answer)
         except ValueError as exc:
             return Feedback(question, q.kind, False, answer, expected, valid=False,
-                            message=_MSG("nan", lang).format(e=exc))
+                            message=_MSG("nan", lang).format(e=getattr(exc, lang, exc)))  # the student's language only
         e = float(expected)
         tol = q.rel_tol * abs(e) + q.abs_tolerance
         ok = abs(v - e) <= tol
@@ -492,9 +555,9 @@ class Worksheet:
         from maglev.measurements import default_window, known, readout_of
 
         cq = self.questions.get((step, question))
-        if cq is None or cq.q.kind != "measure" or cq.q.answer is None:
+        if cq is None or cq.q.kind != "measure" or cq.q.spec is None:
             return None
-        spec = cq.q.answer
+        spec = cq.q.spec
         what = spec.simulate if spec.simulate is not None else spec.compute
         if what is None or not known(what):
             return None
@@ -604,13 +667,24 @@ def _choice_id(q: Question, val: Any) -> str:
 # ------------------------------------------------------------------------------------------
 # loading
 # ------------------------------------------------------------------------------------------
+REFERENCE = ("; the lists of presets, controls, readouts and computations: maglev-lab labs reference",
+             "; as listas de presets, controles, leituras e cálculos: maglev-lab labs reference")
+
+
 def _config_keys_problems(ws: Worksheet) -> list[str]:
     """Presets, controls and starting values that do not exist or do not validate, with their lines."""
+    from maglev.labs.messages import did_you_mean, is_portuguese, pt_words, say, where_name
+
     P = ws.parsed
     h = ws.header
+    pt = is_portuguese(P.header)
     out = []
     if h.preset not in list_presets():
-        out.append(f"{P.where(('preset',))}: preset: unknown preset '{h.preset}'; allowed: {', '.join(list_presets())}")
+        en, ptt = did_you_mean(h.preset, list_presets())
+        if "did you" in en:
+            en, ptt = en + f" (allowed: {', '.join(list_presets())})", ptt + f" (permitidos: {', '.join(list_presets())})"
+        out.append(f"{P.where(('preset',))}: " + say(f"preset: unknown preset '{h.preset}'{en}{REFERENCE[0]}",
+                                                     f"preset: preset desconhecido '{h.preset}'{ptt}{REFERENCE[1]}", pt))
         return out
     base = load_config(h.preset).model_dump(mode="json")
 
@@ -622,9 +696,6 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
             cur = cur[part]
         return not isinstance(cur, dict)
 
-    from maglev.labs.messages import did_you_mean, is_portuguese, say, where_name
-
-    pt = is_portuguese(P.header)
     leaves = _leaves(base)
 
     def unknown_key(loc, where_en, where_pt, k, what_en="a field of the configuration",
@@ -633,10 +704,10 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
         out.append(f"{P.where(loc)}: " + say(f"{where_en}'{k}' is not {what_en}{en}",
                                              f"{where_pt}'{k}' não é {what_pt}{ptt}", pt))
 
-    def check_keys(keys, loc, what):
+    def check_keys(keys, loc, what, what_pt=None):
         for j, k in enumerate(keys):
             if not exists(k):
-                unknown_key(loc + (j,), f"{what}: ", f"{what}: ", k, "a control of the configuration",
+                unknown_key(loc + (j,), f"{what}: ", f"{what_pt or what}: ", k, "a control of the configuration",
                             "um controle da configuração")
 
     def drop_reported(problems, bad):  # one line per mistake: the key is already reported above
@@ -652,20 +723,36 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
     except ConfigError as exc:
         for prob in drop_reported(exc.problems, bad):
             key = prob.split(":")[0]
-            out.append(f"{P.where(('set', key))}: set: {prob}")
+            out.append(f"{P.where(('set', key))}: " + say(f"set: {prob}", f"set: {pt_words(prob)}", pt))
         return out
     for si, s in enumerate(h.steps):
         sen, spt = where_name(P.header, ("steps", si))
-        check_keys(s.open, ("steps", si, "open"), f"{sen}: open")
+        check_keys(s.open, ("steps", si, "open"), f"{sen}: open", f"{spt}: open")
+        check_keys(s.close, ("steps", si, "close"), f"{sen}: close", f"{spt}: close")
+        for j, k in enumerate(s.close):
+            if exists(k) and k not in h.open:
+                out.append(f"{P.where(('steps', si, 'close', j))}: " + say(
+                    f"{sen}: close: '{k}' is not in the header's open: there is nothing to close"
+                    + (" (this step opens it too)" if k in s.open else ""),
+                    f"{spt}: close: '{k}' não está em open do cabeçalho: não há o que fechar"
+                    + (" (e esta etapa também o abre)" if k in s.open else ""), pt))
         bad = [k for k in s.set if not exists(k)]
         for k in bad:
             unknown_key(("steps", si, "set", k), f"{sen}: set: ", f"{spt}: set: ", k)
         try:
             ws.config(s.id)
         except ConfigError as exc:
-            out += [f"{P.where(('steps', si, 'set'))}: step '{s.id}': {p}" for p in drop_reported(exc.problems, bad)]
+            out += [f"{P.where(('steps', si, 'set'))}: " + say(f"{sen}: {p}", f"{spt}: {pt_words(p)}", pt)
+                    for p in drop_reported(exc.problems, bad)]
         for qi, q in enumerate(s.questions):
-            specs = [("answer", q.answer)] + [(f"choices.{c.id}.value", c.value) for c in q.choices]
+            ids = [c.id for c in q.choices]
+            if q.fixed is not None and q.fixed not in ids:
+                qen, qpt = where_name(P.header, ("steps", si, "questions", qi))
+                en, ptt = did_you_mean(q.fixed, ids)
+                out.append(f"{P.where(('steps', si, 'questions', qi, 'answer'))}: " + say(
+                    f"{qen}: answer: '{q.fixed}' is not the id of a choice{en}",
+                    f"{qpt}: answer: '{q.fixed}' não é o id de uma alternativa{ptt}", pt))
+            specs = [("answer", q.spec)] + [(f"choices.{c.id}.value", c.value) for c in q.choices]
             qen, qpt = where_name(P.header, ("steps", si, "questions", qi))
             for name, spec in specs:
                 if spec is None:
@@ -680,8 +767,10 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
                                + say(f"{qen}: {name}: unknown computation '{spec.compute}'{en}",
                                      f"{qpt}: {name}: cálculo desconhecido '{spec.compute}'{ptt}", pt))
         if s.reproduce is not None and s.reproduce not in C.REPRODUCTIONS:
-            out.append(f"{P.where(('steps', si, 'reproduce'))}: step '{s.id}': reproduce: unknown figure or table"
-                       f" '{s.reproduce}'; registered: {', '.join(sorted(C.REPRODUCTIONS))}")
+            en, ptt = did_you_mean(s.reproduce, C.REPRODUCTIONS)
+            out.append(f"{P.where(('steps', si, 'reproduce'))}: " + say(
+                f"{sen}: reproduce: unknown figure or table '{s.reproduce}'{en}",
+                f"{spt}: reproduce: figura ou tabela desconhecida '{s.reproduce}'{ptt}", pt))
     return out
 
 
@@ -700,7 +789,7 @@ def _vary_problems(ws: Worksheet) -> list[str]:
         elsewhere[("steps", si, "open")] = s.open
         elsewhere[("steps", si, "set")] = list(s.set)
         for qi, q in enumerate(s.questions):
-            specs = [q.answer] + [c.value for c in q.choices]
+            specs = [q.spec] + [c.value for c in q.choices]
             elsewhere[("steps", si, "questions", qi)] = [k for sp in specs if sp is not None for k in sp.set] + list(q.own)
     for key, var in h.vary.items():
         loc = ("vary", key)
@@ -760,6 +849,74 @@ def _vary_problems(ws: Worksheet) -> list[str]:
                         out.append(f"{P.where(loc)}: " + say(f"{name}: {v:g} is refused: {'; '.join(exc.problems)}",
                                                              f"{name_pt}: {v:g} é recusado: {'; '.join(exc.problems)}", pt))
                         break
+    return out
+
+
+def _range_warnings(ws: Worksheet, pt: bool) -> list[str]:
+    """Settings (the header's and the steps' ``set``) outside the range their control offers in the lab:
+    ``"sampling.f0" = 2.0`` meant 2 kHz, a slip the configuration accepts and the student cannot reproduce."""
+    from maglev.controls import control_for, format_number
+    from maglev.labs.messages import say, where_name
+
+    P, h = ws.parsed, ws.header
+    out = []
+    places = [(("set",), h.set, None)] + [(("steps", si, "set"), s.set, s.id) for si, s in enumerate(h.steps)]
+    for loc, values, step in places:
+        try:
+            cfg = ws.config(step)
+        except ConfigError:
+            continue
+        for key, v in values.items():
+            c = control_for(cfg, key)
+            if c is None or isinstance(v, bool) or not isinstance(v, (int, float)) or c.kind not in ("slider", "number"):
+                continue
+            lo, hi = c.range(cfg)
+            shown = float(v) * c.scale
+            if (lo is None or shown >= lo * (1 - 1e-9)) and (hi is None or shown <= hi * (1 + 1e-9)):
+                continue
+            rng_pt = f"{format_number(lo, 'pt') if lo is not None else '−∞'} a {format_number(hi, 'pt') if hi is not None else '∞'} {c.unit}".strip()
+            rng_en = f"{format_number(lo, 'en') if lo is not None else '-inf'} to {format_number(hi, 'en') if hi is not None else 'inf'} {c.unit}".strip()
+            en_where, pt_where = where_name(P.header, loc)
+            far = (lo is not None and lo > 0 and 0 <= shown < lo / 10) or (hi is not None and hi > 0 and shown > 10 * hi)
+            why_en = (f": a unit slip? (the value is in SI units; the lab shows it x {c.scale:g})" if far else
+                      ": a student who moves the control cannot come back to it")
+            why_pt = (f": um erro de unidade? (o valor vai em unidades SI; o laboratório o mostra x {c.scale:g})" if far
+                      else ": o aluno que mexer no controle não consegue voltar a ele")
+            out.append(f"{P.where(loc + (key,))}: " + say(
+                f"{en_where}: '{key}' = {format_number(shown, 'en')} {c.unit} is outside the range of the control"
+                f" '{c.en}' ({rng_en}){why_en}",
+                f"{pt_where}: '{key}' = {format_number(shown, 'pt')} {c.unit} está fora da faixa do controle '{c.pt}'"
+                f" ({rng_pt}){why_pt}", pt))
+    return out
+
+
+_PREFIX = {"m": 1e3, "µ": 1e6, "u": 1e6, "μ": 1e6, "n": 1e9, "k": 1e-3, "M": 1e-6}
+_UNIT_RE = re.compile(r"^([mµuμnkM])(s|A|V|m|N|W|H|Hz|Ω|F)(²|³|\^2|\^3)?$")
+
+
+def _unit_warnings(ws: Worksheet, pt: bool) -> list[str]:
+    """A number question asked in a prefixed unit (ms, mA, kHz) whose answer has no ``scale``: every source
+    gives SI units, so the expected value is 1000 times off what the student computes."""
+    from maglev.labs.messages import say
+
+    P, h = ws.parsed, ws.header
+    out = []
+    for si, s in enumerate(h.steps):
+        for qi, q in enumerate(s.questions):
+            spec = q.spec
+            m = _UNIT_RE.match((q.unit or "").replace(" ", ""))
+            if q.kind != "number" or spec is None or m is None or spec.greater_than is not None or spec.less_than is not None:
+                continue
+            power = {"²": 2, "^2": 2, "³": 3, "^3": 3}.get(m.group(3) or "", 1)
+            want = _PREFIX[m.group(1)] ** power
+            if math.isclose(spec.scale, want, rel_tol=1e-9):
+                continue
+            base = m.group(2) + (m.group(3) or "")
+            out.append(f"{P.where(('steps', si, 'questions', qi, 'unit'))}: " + say(
+                f"question '{s.id}/{q.id}': the answer is computed in {base} (SI) and asked in {q.unit} with"
+                f" scale = {spec.scale:g}: for {q.unit}, scale = {want:g} in the answer",
+                f"pergunta '{s.id}/{q.id}': a resposta é calculada em {base} (SI) e pedida em {q.unit} com"
+                f" scale = {spec.scale:g}: para {q.unit}, use scale = {want:g} na resposta", pt))
     return out
 
 
@@ -844,18 +1001,36 @@ def _lab_problems(ws: Worksheet) -> list[str]:
     out: list[str] = []
     cfgs = {s.id: ws.config(s.id) for s in h.steps}
 
+    from maglev.controls import controls_for
+    from maglev.labs.messages import did_you_mean, is_portuguese, say, where_name
+
+    pt = is_portuguese(P.header)
+
     def has_control(key: str) -> bool:
         return any(control_for(cfg, key) is not None for cfg in cfgs.values())
 
+    def no_control(loc, k, en_where="", pt_where=""):
+        keys = {c.key for cfg in cfgs.values() for c in controls_for(cfg)}
+        en, ptt = did_you_mean(k, keys)
+        if "did you" not in en:
+            en = ptt = ""
+        others = [name for name in list_presets() if control_for(load_config(name), k) is not None]
+        en += f" (the presets whose lab has it: {', '.join(others)})" if others else ""
+        ptt += f" (presets cujo laboratório o tem: {', '.join(others)})" if others else ""
+        out.append(f"{P.where(loc)}: " + say(
+            f"{en_where}open: '{k}' has no control in the lab of preset '{h.preset}': a student could not change it"
+            f"{en}; the controls of each preset: maglev-lab labs reference",
+            f"{pt_where}open: '{k}' não tem controle no laboratório do preset '{h.preset}': o aluno não poderia"
+            f" mudá-lo{ptt}; os controles de cada preset: maglev-lab labs reference", pt))
+
     for j, k in enumerate(h.open):
         if not has_control(k):
-            out.append(f"{P.where(('open', j))}: open: '{k}' has no control in the lab of preset '{h.preset}';"
-                       " a student could not change it (see the control table, maglev/controls.py)")
+            no_control(("open", j), k)
     for si, s in enumerate(h.steps):
+        sen, spt = where_name(P.header, ("steps", si))
         for j, k in enumerate(s.open):
             if not has_control(k):
-                out.append(f"{P.where(('steps', si, 'open', j))}: step '{s.id}': open: '{k}' has no control in the"
-                           f" lab of preset '{h.preset}'")
+                no_control(("steps", si, "open", j), k, f"{sen}: ", f"{spt}: ")
     fields = set()
 
     def walk_fields(model, prefix=""):
@@ -870,13 +1045,15 @@ def _lab_problems(ws: Worksheet) -> list[str]:
             for m in _KEY_IN_TEXT_RE.finditer(text):
                 key = m.group(1)
                 if key.split(".")[0] in fields and any_control(key) is not None:
-                    out.append(f"{P.where(loc)}: step '{s.id}': the text names the raw key '{key}'; name the control"
-                               f" as the lab shows it: '{any_control(key).pt}' / '{any_control(key).en}'")
+                    sen, spt = where_name(P.header, loc)
+                    out.append(f"{P.where(loc)}: " + say(
+                        f"{sen}: the text names the raw key '{key}'; name the control as the lab shows it:"
+                        f" '{any_control(key).pt}' / '{any_control(key).en}'",
+                        f"{spt}: o texto usa a chave crua '{key}'; chame o controle como o laboratório o mostra:"
+                        f" '{any_control(key).pt}' / '{any_control(key).en}'", pt))
         for qi, q in enumerate(s.questions):
             loc = ("steps", si, "questions", qi)
             if q.readout is not None and q.readout not in READOUT_BY_KEY or q.kind == "measure" and q.readout is None:
-                from maglev.labs.messages import did_you_mean, is_portuguese, say
-
                 en, ptt = (did_you_mean(q.readout, READOUT_BY_KEY) if q.readout is not None else
                            (f"; valid: {', '.join(READOUT_BY_KEY)}", f"; válidos: {', '.join(READOUT_BY_KEY)}"))
                 out.append(f"{P.where(loc + ('readout',))}: " + say(
@@ -885,20 +1062,30 @@ def _lab_problems(ws: Worksheet) -> list[str]:
                     f" laboratório{ptt}", is_portuguese(P.header)))
                 continue
             if q.kind == "measure":
-                spec = q.answer
+                spec = q.spec
                 what = spec.simulate if spec.simulate is not None else spec.compute
                 r = readout_of(what or "", spec.f_min)
                 if r is None or r.key != q.readout:
-                    out.append(f"{P.where(loc + ('answer',))}: question '{s.id}/{q.id}': the answer measures '{what}',"
-                               f" which the panel line '{q.readout}' ({READOUT_BY_KEY[q.readout].what}) does not show"
-                               + (f"; use readout = '{r.key}'" if r is not None else "; the panel shows no such measurement"))
+                    out.append(f"{P.where(loc + ('answer',))}: " + say(
+                        f"question '{s.id}/{q.id}': the answer measures '{what}', which the panel line '{q.readout}'"
+                        f" ({READOUT_BY_KEY[q.readout].what}) does not show"
+                        + (f"; use readout = '{r.key}'" if r is not None else "; the panel shows no such measurement"),
+                        f"pergunta '{s.id}/{q.id}': a resposta mede '{what}', que a linha '{q.readout}' do painel"
+                        f" ({READOUT_BY_KEY[q.readout].what}) não mostra"
+                        + (f"; use readout = '{r.key}'" if r is not None else "; o painel não mostra esta medição"), pt))
                 elif _unit(q.unit) != _unit(r.unit) or not math.isclose(spec.scale, r.scale):
-                    out.append(f"{P.where(loc + ('unit',))}: question '{s.id}/{q.id}': the Measurements panel shows"
-                               f" '{q.readout}' in {r.unit or 'no unit'} (the SI value x {r.scale:g}); ask for it in"
-                               f" that unit: unit = '{r.unit}' and scale = {r.scale:g} in the answer")
+                    out.append(f"{P.where(loc + ('unit',))}: " + say(
+                        f"question '{s.id}/{q.id}': the Measurements panel shows '{q.readout}' in {r.unit or 'no unit'}"
+                        f" (the SI value x {r.scale:g}); ask for it in that unit: unit = '{r.unit}' and scale ="
+                        f" {r.scale:g} in the answer",
+                        f"pergunta '{s.id}/{q.id}': o painel Medições mostra '{q.readout}' em {r.unit or 'sem unidade'}"
+                        f" (o valor SI x {r.scale:g}); peça nessa unidade: unit = '{r.unit}' e scale = {r.scale:g}"
+                        " na resposta", pt))
                 elif not set(r.signals) <= set(_signals_of(cfgs[s.id])):
-                    out.append(f"{P.where(loc + ('readout',))}: question '{s.id}/{q.id}': the lab of preset"
-                               f" '{h.preset}' records no {', '.join(r.signals)}")
+                    out.append(f"{P.where(loc + ('readout',))}: " + say(
+                        f"question '{s.id}/{q.id}': the lab of preset '{h.preset}' records no {', '.join(r.signals)}",
+                        f"pergunta '{s.id}/{q.id}': o laboratório do preset '{h.preset}' não registra"
+                        f" {', '.join(r.signals)}", pt))
     return out
 
 
@@ -936,19 +1123,30 @@ def giveaway_problems(ws: Worksheet) -> list[str]:
             for line, text in shown:
                 hit = next((v for v in numbers_in(text) if abs(v - e) <= tol and v != 0), None)
                 if hit is not None:
-                    out.append(f"{P.path}:{line}: step '{s.id}' shows {hit:g} before question '{s.id}/{q.id}' asks for"
-                               f" it (expected {e:.5g}); move it to the question's explanation or a later step")
+                    from maglev.labs.messages import is_portuguese, say
+
+                    out.append(f"{P.path}:{line}: " + say(
+                        f"step '{s.id}' shows {hit:g} before question '{s.id}/{q.id}' asks for it (expected {e:.5g});"
+                        " move it to the question's explanation or a later step",
+                        f"a etapa {si + 1} '{s.id}' mostra {hit:g} antes de a pergunta '{s.id}/{q.id}' pedi-lo"
+                        f" (esperado {e:.5g}); passe-o para a explicação da pergunta ou para uma etapa seguinte",
+                        is_portuguese(P.header)))
                     break
     return out
 
 
 def _text_problems(ws: Worksheet) -> list[str]:
+    from maglev.labs.messages import did_you_mean, is_portuguese, say, where_name
+
     P, h = ws.parsed, ws.header
+    pt = is_portuguese(P.header)
     out = []
     known = {"intro"} | {s.id for s in h.steps}
     for (sec, lang), line in P.section_lines.items():
         if sec not in known:
-            out.append(f"{P.path}:{line}: text for '{sec}', which is not a step id ({', '.join(sorted(known))})")
+            en, ptt = did_you_mean(sec, known)
+            out.append(f"{P.path}:{line}: " + say(f"text for '{sec}', which is not a step id{en}",
+                                                  f"texto de '{sec}', que não é o id de uma etapa{ptt}", pt))
     for sec in known:
         have = [lg for lg in LANGS if (sec, lg) in P.sections and P.sections[(sec, lg)].strip()]
         if sec == "intro" and not have:
@@ -958,15 +1156,18 @@ def _text_problems(ws: Worksheet) -> list[str]:
                 other = [l2 for l2 in have if l2 != lg]
                 where = P.section_lines.get((sec, other[0])) if other else None
                 line = where if where else P.line_of(("steps",))
-                out.append(f"{P.path}:{line}: missing translation: no text '::: {sec} {lg}'")
+                out.append(f"{P.path}:{line}: " + say(f"missing translation: no text '::: {sec} {lg}'",
+                                                      f"falta a tradução: não há texto '::: {sec} {lg}'", pt))
     for (sec, lang), body in P.sections.items():
         prob = _dollar_problem(body)
         if prob:
-            out.append(f"{P.path}:{P.section_lines[(sec, lang)]}: the text of '{sec}' ({lang}) has {prob}")
+            out.append(f"{P.path}:{P.section_lines[(sec, lang)]}: " + say(
+                f"the text of '{sec}' ({lang}) {prob[0]}", f"o texto de '{sec}' ({lang}) {prob[1]}", pt))
     for loc, text in P.header_texts():
         prob = _escape_problem(text) or _dollar_problem(text)
         if prob:
-            out.append(f"{P.where(loc)}: {'.'.join(map(str, loc))}: {prob}")
+            en, ptt = where_name(P.header, loc)
+            out.append(f"{P.where(loc)}: " + say(f"{en}: {prob[0]}", f"{ptt}: {prob[1]}", pt))
     return out
 
 

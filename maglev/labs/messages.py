@@ -56,7 +56,8 @@ def where_name(header: dict, loc: tuple) -> tuple[str, str]:
     """A location as a teacher names it: ``question 'step/q': answer.desing`` / ``pergunta 'step/q': ...``.
 
     ``("steps", 0, "questions", 1, "answer", "desing")`` -> ("question 'passo/ie': answer.desing",
-    "pergunta 'passo/ie': answer.desing"); outside the steps, the dotted key.
+    "pergunta 'passo/ie': answer.desing"); ``("steps", 1, "open")`` -> ("step 'b': open", "etapa 2 'b': open");
+    outside the steps, the dotted key.
     """
     loc = tuple(loc)
     steps = header.get("steps") if isinstance(header, dict) else None
@@ -72,7 +73,8 @@ def where_name(header: dict, loc: tuple) -> tuple[str, str]:
             return (f"question '{sid}/{qid}'" + (f": {tail}" if tail else ""),
                     f"pergunta '{sid}/{qid}'" + (f": {tail}" if tail else ""))
         tail = ".".join(str(p) for p in rest)
-        return f"step '{sid}'" + (f": {tail}" if tail else ""), f"passo '{sid}'" + (f": {tail}" if tail else "")
+        return (f"step '{sid}'" + (f": {tail}" if tail else ""),
+                f"etapa {loc[1] + 1} '{sid}'" + (f": {tail}" if tail else ""))
     name = ".".join(str(p) for p in loc) or "header"
     return name, name if name != "header" else "cabeçalho"
 
@@ -174,7 +176,47 @@ def schema_problem(parsed, e: dict, portuguese: bool) -> str:
         return say(f"{en_name}: '{e.get('input')}': use lower-case letters, digits, '-' and '_' (e.g. meu-passo)",
                    f"{pt_name}: '{e.get('input')}': use letras minúsculas, números, '-' e '_' (ex.: meu-passo)",
                    portuguese)
-    return say(f"{en_name}: {msg}", f"{pt_name}: {msg}", portuguese)
+    if t == "value_error":  # the schema's own refusals carry their Portuguese (schema.Refusal)
+        err = (e.get("ctx") or {}).get("error")
+        return say(f"{en_name}: {msg}", f"{pt_name}: {getattr(err, 'pt', None) or pt_words(msg)}", portuguese)
+    return say(f"{en_name}: {msg}", f"{pt_name}: {pt_words(msg)}", portuguese)
+
+
+#: pydantic's and maglev.config's English phrases, in Portuguese: a message keeps its English in
+#: brackets, these make its Portuguese half Portuguese ("input should be less than or equal to 10")
+_PT_WORDS = (
+    (r"[Ii]nput should be less than or equal to ", "deve ser menor ou igual a "),
+    (r"[Ii]nput should be greater than or equal to ", "deve ser maior ou igual a "),
+    (r"[Ii]nput should be less than ", "deve ser menor que "),
+    (r"[Ii]nput should be greater than ", "deve ser maior que "),
+    (r"[Ii]nput should be a valid number, unable to parse string as a number", "deve ser um número"),
+    (r"[Ii]nput should be a finite number", "deve ser um número finito"),
+    (r"[Ii]nput should be a valid number", "deve ser um número"),
+    (r"[Ii]nput should be a valid integer[^;(]*", "deve ser um número inteiro"),
+    (r"[Ii]nput should be a valid boolean[^;(]*", "deve ser true ou false"),
+    (r"[Ii]nput should be a valid string", "deve ser um texto entre aspas"),
+    (r"[Ii]nput should be a valid list", "deve ser uma lista [ ... ]"),
+    (r"[Ii]nput should be a valid dictionary( or instance of \w+)?", "deve ser uma tabela { ... }"),
+    (r"[Ii]nput should be a valid datetime[^;(]*", "deve ser data e hora com o fuso (2026-12-20T23:59:00-03:00)"),
+    (r"[Ii]nput should be ", "deve ser "),
+    (r"List should have at least (\d+) items? after validation, not (\d+)",
+     r"a lista precisa de pelo menos \1 item(ns), tem \2"),
+    (r"List should have at most (\d+) items? after validation, not (\d+)",
+     r"a lista aceita no máximo \1 item(ns), tem \2"),
+    (r"String should have at most (\d+) characters?", r"o texto aceita no máximo \1 caracteres"),
+    (r"\bunknown field\b", "campo desconhecido"),
+    (r"\bmust be a finite number\b", "deve ser um número finito"),
+    (r"\(got ", "(recebido "),
+    (r"; allowed: (.*?) and ", r"; permitido: \1 e "),
+    (r"; allowed: ", "; permitido: "),
+)
+
+
+def pt_words(msg: str) -> str:
+    """A message of pydantic or of :mod:`maglev.config` with its stock English phrases in Portuguese."""
+    for pat, rep in _PT_WORDS:
+        msg = re.sub(pat, rep, msg)
+    return msg
 
 
 _TOML_PLAIN = (
@@ -210,6 +252,14 @@ def toml_problem(path: str, head_lines: list[str], exc: Exception, portuguese: b
     if hline > 1 and col == 1 and "\\n" in bare and hline - 2 < len(head_lines):
         hline -= 1
     line = hline + 1  # the header starts on the file's line 2
+    at = apostrophe_column(head_lines[hline - 1]) if 0 < hline <= len(head_lines) else None
+    if at is not None:  # Portuguese is full of them: 'a bola d'água' ends at "d'"
+        tq = "'" * 3
+        return f"{path}:{line}: " + say(
+            f"the header is not valid TOML: column {at}: an apostrophe closed the text: use {tq}...{tq} or"
+            f' double quotes "..." (with LaTeX backslashes, {tq}...{tq})',
+            f"o cabeçalho não é TOML válido: coluna {at}: um apóstrofo fechou o texto: use {tq}...{tq} ou aspas"
+            f' duplas "..." (com barras invertidas de LaTeX, {tq}...{tq})', portuguese)
     en = pt = None
     for needle, e_txt, p_txt in _TOML_PLAIN:
         if needle.lower() in bare.lower():
@@ -219,3 +269,74 @@ def toml_problem(path: str, head_lines: list[str], exc: Exception, portuguese: b
         en, pt = f"not valid TOML ({bare})", f"TOML inválido ({bare})"
     return f"{path}:{line}: " + say(f"the header is not valid TOML: {en}",
                                     f"o cabeçalho não é TOML válido: {pt}", portuguese)
+
+
+def apostrophe_column(line: str) -> int | None:
+    """The column (1-based) of an apostrophe that closed a single-quoted TOML text too early: a quote
+    between two letters (``d'água``) that ends a '...' text. None when the line has no such quote."""
+    i, n = 0, len(line)
+    while i < n:
+        ch = line[i]
+        if ch == "#":
+            return None
+        if line.startswith("'''", i) or line.startswith('"""', i):
+            return None  # a multi-line string: an apostrophe is allowed inside
+        if ch == '"':
+            j = i + 1
+            while j < n and line[j] != '"':
+                j += 2 if line[j] == "\\" else 1
+            i = j + 1
+            continue
+        if ch == "'":
+            j = line.find("'", i + 1)
+            if j < 0:
+                return None
+            if j > i + 1 and line[j - 1].isalpha() and j + 1 < n and line[j + 1].isalpha():
+                return j + 1
+            i = j + 1
+            continue
+        i += 1
+    return None
+
+
+#: why an expected answer cannot be computed (maglev/labs/compute), in Portuguese: the usual ones
+_ANSWER_PT = (
+    (r"the sampled current loop is not stable here \(max \|z\| >= 1\)",
+     "a malha de corrente amostrada não é estável aqui (max |z| >= 1)"),
+    (r"'([^']*)' not found \(known here: ", r"'\1' não existe (existem aqui: "),
+    (r"'([^']*)' is a value, not a section", r"'\1' é um valor, não uma seção"),
+    (r"design: '([^']*)' is neither in gains nor in figures of the (\w+) design",
+     r"design: '\1' não está nos ganhos nem nas figuras do projeto \2"),
+    (r"paper_check: no entry '([^']*)' \(entries: ", r"paper_check: não há a entrada '\1' (entradas: "),
+    (r"simulate: unknown statistic '([^']*)'; allowed: ", r"simulate: estatística desconhecida '\1'; permitidas: "),
+    (r"unknown signal '([^']*)'; signals of this run: ", r"sinal desconhecido '\1'; sinais desta corrida: "),
+    (r"simulate: the window (.*) holds no samples of a (.*) s run",
+     r"simulate: a janela \1 não tem amostras de uma corrida de \2 s"),
+    (r"compute: unknown computation '([^']*)'; registered: ", r"compute: cálculo desconhecido '\1'; registrados: "),
+    (r"the computed value is (.*) \(not finite\): the configuration does not give this quantity",
+     r"o valor calculado é \1 (não finito): a configuração não dá esta grandeza"),
+    (r"the computed value is empty \(null\): the configuration does not give this quantity",
+     "o valor calculado é vazio (null): a configuração não dá esta grandeza"),
+    (r"args\.(\w+) = '([^']*)': '([^']*)' is not a setting of the configuration",
+     r"args.\1 = '\2': '\3' não é um ajuste da configuração"),
+    (r"this computation needs the Pabst plant \(plant\.model = 'pabst'\), not '([^']*)'",
+     r"este cálculo precisa da planta de Pabst (plant.model = 'pabst'), não '\1'"),
+    (r"the loop must be unstable at f_lo = (\S+) Hz and stable at f_hi = (\S+) Hz",
+     r"a malha deve ser instável em f_lo = \1 Hz e estável em f_hi = \2 Hz"),
+    (r"the sphere never touches the coil nor leaves the range in this run",
+     "a esfera não toca a bobina nem sai da faixa nesta corrida"),
+    (r"the response has not settled in the window (\[[^\]]*\]) s", r"a resposta não acomodou na janela \1 s"),
+    (r"the answer gives '([^']*)', which is not a choice id \(", r"a resposta dá '\1', que não é o id de uma alternativa ("),
+    (r"a (\w+) question needs a number; the answer gives ", r"uma pergunta \1 precisa de um número; a resposta dá "),
+    (r"pick = '(\w+)' needs exactly one true option; the values are ",
+     r"pick = '\1' precisa de exatamente uma alternativa verdadeira; os valores são "),
+    (r"pick = '(\w+)': options '([^']*)' and '([^']*)' tie at ", r"pick = '\1': as alternativas '\2' e '\3' empatam em "),
+    (r"no (\w+) loop in this design", r"não há malha \1 neste projeto"),
+)
+
+
+def answer_pt(msg: str) -> str:
+    """Why an expected answer cannot be computed, in Portuguese where the reason is a usual one."""
+    for pat, rep in _ANSWER_PT:
+        msg = re.sub(pat, rep, msg)
+    return pt_words(msg)

@@ -69,6 +69,15 @@ class LabError(ValueError):
         super().__init__("\n".join(problems))
 
 
+class Refusal(ValueError):
+    """A validator's refusal in both languages: ``str()`` is the English, ``pt`` the Portuguese
+    (labs check shows ``pt [en: English]`` on a Portuguese worksheet, maglev/labs/messages.py)."""
+
+    def __init__(self, en: str, pt: str):
+        super().__init__(en)
+        self.pt = pt
+
+
 class _M(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=False)
 
@@ -92,9 +101,10 @@ class TextList(_M):
     @model_validator(mode="after")
     def _same_length(self):
         if len(self.pt) != len(self.en):
-            raise ValueError(f"missing translation: {len(self.pt)} items in .pt but {len(self.en)} in .en")
+            raise Refusal(f"missing translation: {len(self.pt)} items in .pt but {len(self.en)} in .en",
+                          f"falta a tradução: {len(self.pt)} itens em .pt mas {len(self.en)} em .en")
         if any(not s.strip() for s in self.pt + self.en):
-            raise ValueError("empty item")
+            raise Refusal("empty item", "um item está vazio")
         return self
 
     def get(self, lang: str) -> list[str]:
@@ -140,13 +150,16 @@ class AnswerSpec(_M):
     def _one_source(self):
         given = [k for k in ("design", "paper_check", "simulate", "compute") if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError("an answer names exactly one of design, paper_check, simulate, compute"
-                             f" (got {', '.join(given) or 'none'})")
+            raise Refusal("an answer names exactly one of design, paper_check, simulate, compute"
+                          f" (got {', '.join(given) or 'none'})",
+                          "uma resposta diz exatamente uma fonte: design, paper_check, simulate ou compute"
+                          f" (recebido: {', '.join(given) or 'nenhuma'})")
         if self.window is not None and not (1 <= len(self.window) <= 2):
-            raise ValueError("window = [t0] or [t0, t1] in seconds")
+            raise Refusal("window = [t0] or [t0, t1] in seconds", "window = [t0] ou [t0, t1] em segundos")
         for k, v in self.args.items():
             if not isinstance(v, (int, float, str, bool)):
-                raise ValueError(f"args.{k}: only numbers, text and true/false are allowed")
+                raise Refusal(f"args.{k}: only numbers, text and true/false are allowed",
+                              f"args.{k}: só números, textos e true/false")
         return self
 
     @field_validator("set", mode="before")
@@ -186,12 +199,16 @@ class Criterion(_M):
     def _one(self):
         given = [k for k in ("levitates", "simulate", "matches") if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError("a criterion names exactly one of levitates, simulate, matches"
-                             f" (got {', '.join(given) or 'none'})")
+            raise Refusal("a criterion names exactly one of levitates, simulate, matches"
+                          f" (got {', '.join(given) or 'none'})",
+                          "um critério diz exatamente um de levitates, simulate, matches"
+                          f" (recebido: {', '.join(given) or 'nenhum'})")
         if self.simulate is not None and self.max is None and self.min is None:
-            raise ValueError(f"criterion simulate = '{self.simulate}' needs max and/or min")
+            raise Refusal(f"criterion simulate = '{self.simulate}' needs max and/or min",
+                          f"o critério simulate = '{self.simulate}' precisa de max e/ou min")
         if self.levitates is False:
-            raise ValueError("levitates = true (a criterion that the sphere falls is not one)")
+            raise Refusal("levitates = true (a criterion that the sphere falls is not one)",
+                          "levitates = true (que a esfera caia não é um critério)")
         return self
 
 
@@ -202,7 +219,7 @@ class Question(_M):
     unit: str = ""
     tolerance: float | None = Field(None, gt=0, le=10, description="relative tolerance (default 0.02; measure 0.10)")
     abs_tolerance: float = Field(0.0, ge=0, description="absolute tolerance, added to the relative one")
-    answer: AnswerSpec | None = None
+    answer: AnswerSpec | str | None = None  #: a str: a choice question's fixed right answer, a choice id
     choices: list[Choice] = Field(default_factory=list)
     pick: Literal["max", "min", "true"] | None = None
     readout: str | None = Field(None, description="measure: the live signal or readout to read the value from")
@@ -231,44 +248,85 @@ class Question(_M):
             return example(self.solution.removeprefix("shipped:"))
         return self.solution
 
+    @field_validator("answer", mode="before")
+    @classmethod
+    def _fixed_or_spec(cls, v):  # a number is never typed in: the answer is computed (or a choice's id)
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            raise Refusal(f"answer = {v!r}: an expected number is computed, never typed: answer = {{ compute = ... }}"
+                          " (or design, paper_check, simulate); a choice question may give its right choice's id,"
+                          ' answer = "id"',
+                          f"answer = {v!r}: o número esperado é calculado, nunca digitado: answer = {{ compute = ... }}"
+                          " (ou design, paper_check, simulate); uma pergunta choice pode dar o id da alternativa"
+                          ' certa, answer = "id"')
+        return v
+
+    @property
+    def fixed(self) -> str | None:
+        """A choice question's fixed right answer (``answer = "f4k"``), else None."""
+        return self.answer if isinstance(self.answer, str) else None
+
+    @property
+    def spec(self) -> AnswerSpec | None:
+        """The answer to compute (None for a fixed choice, a text or a controller question)."""
+        return self.answer if isinstance(self.answer, AnswerSpec) else None
+
     @model_validator(mode="after")
     def _consistent(self):
         for k, v in self.own.items():
             if len(v) != 2 or not v[0] <= v[1]:
-                raise ValueError(f"own: '{k}' = [lo, hi] with lo <= hi (got {v})")
+                raise Refusal(f"own: '{k}' = [lo, hi] with lo <= hi (got {v})",
+                              f"own: '{k}' = [lo, hi] com lo <= hi (recebido {v})")
         if self.own and self.kind not in ("number", "measure", "choice"):
-            raise ValueError(f"own: a {self.kind} question has no expected answer to compute for the student's setting")
+            raise Refusal(f"own: a {self.kind} question has no expected answer to compute for the student's setting",
+                          f"own: uma pergunta {self.kind} não tem resposta esperada a calcular para o ajuste do aluno")
+        if self.fixed is not None and self.kind != "choice":
+            raise Refusal(f'answer = "{self.fixed}": a fixed answer (answer = "id") is only for a choice question;'
+                          f" a {self.kind} question computes its answer: answer = {{ compute = ... }}",
+                          f'answer = "{self.fixed}": uma resposta fixa (answer = "id") só existe numa pergunta choice;'
+                          f" uma pergunta {self.kind} calcula a sua: answer = {{ compute = ... }}")
         if self.kind == "text":  # free text, graded by hand in /instructor: nothing to compute or compare
             if self.answer is not None or self.choices or self.pick or self.criteria:
-                raise ValueError("a text question is graded by hand: no answer, choices, pick or criteria")
+                raise Refusal("a text question is graded by hand: no answer, choices, pick or criteria",
+                              "uma pergunta text é corrigida à mão: sem answer, choices, pick ou criteria")
             return self
         if self.kind == "controller":
             if not self.criteria:
-                raise ValueError("a controller question needs criteria = [ { ... } ]")
+                raise Refusal("a controller question needs criteria = [ { ... } ]",
+                              "uma pergunta controller precisa de criteria = [ { ... } ]")
             if self.answer is not None or self.choices or self.pick:
-                raise ValueError("a controller question has criteria, no answer, choices or pick")
+                raise Refusal("a controller question has criteria, no answer, choices or pick",
+                              "uma pergunta controller tem criteria, e não answer, choices ou pick")
             return self
         if self.criteria:
-            raise ValueError(f"a {self.kind} question has no criteria (they grade a controller question)")
+            raise Refusal(f"a {self.kind} question has no criteria (they grade a controller question)",
+                          f"uma pergunta {self.kind} não tem criteria (eles corrigem uma pergunta controller)")
         if self.kind in ("number", "measure"):
             if self.answer is None:
-                raise ValueError(f"a {self.kind} question needs an answer = {{ ... }}")
+                raise Refusal(f"a {self.kind} question needs an answer = {{ ... }}",
+                              f"uma pergunta {self.kind} precisa de uma resposta: answer = {{ ... }}")
             if self.choices or self.pick:
-                raise ValueError(f"a {self.kind} question has no choices or pick")
+                raise Refusal(f"a {self.kind} question has no choices or pick",
+                              f"uma pergunta {self.kind} não tem choices nem pick")
         else:
             if len(self.choices) < 2:
-                raise ValueError("a choice question needs at least two choices")
+                raise Refusal("a choice question needs at least two choices",
+                              "uma pergunta choice precisa de pelo menos duas alternativas")
             ids = [c.id for c in self.choices]
             if len(set(ids)) != len(ids):
-                raise ValueError("choice ids must be unique")
+                raise Refusal("choice ids must be unique", "os ids das alternativas devem ser únicos")
             valued = [c.value is not None for c in self.choices]
             if self.pick is not None:
                 if self.answer is not None or not all(valued):
-                    raise ValueError("with pick, every choice has a value = { ... } and the question no answer")
+                    raise Refusal("with pick, every choice has a value = { ... } and the question no answer",
+                                  "com pick, toda alternativa tem value = { ... } e a pergunta não tem answer")
             elif self.answer is None or any(valued):
-                raise ValueError("a choice question needs either answer = { ... } (giving a choice id or true/false)"
-                                 " or pick = 'max' | 'min' | 'true' with a value on every choice")
-        return self
+                raise Refusal('a choice question needs either answer = "id" (its right choice), answer = { ... }'
+                              " (computing a choice id or true/false) or pick = 'max' | 'min' | 'true' with a value"
+                              " on every choice",
+                              'uma pergunta choice precisa de answer = "id" (a alternativa certa), answer = { ... }'
+                              " (que calcula o id de uma alternativa ou verdadeiro/falso) ou pick = 'max' | 'min' |"
+                              " 'true' com value em toda alternativa")
+        return self  # a fixed answer that is no choice id: labs check names it at its line (core.py)
 
     @property
     def rel_tol(self) -> float:
@@ -280,7 +338,8 @@ class Step(_M):
     title: Text
     do: TextList | None = None
     set: dict[str, Any] = Field(default_factory=dict)
-    open: list[str] = Field(default_factory=list)
+    open: list[str] = Field(default_factory=list, description="controls opened in this step, besides the header's")
+    close: list[str] = Field(default_factory=list, description="controls of the header's open locked in this step")
     reproduce: str | None = None
     questions: list[Question] = Field(default_factory=list)
 
@@ -293,7 +352,7 @@ class Step(_M):
     def _unique(self):
         ids = [q.id for q in self.questions]
         if len(set(ids)) != len(ids):
-            raise ValueError("question ids must be unique within a step")
+            raise Refusal("question ids must be unique within a step", "os ids das perguntas devem ser únicos na etapa")
         return self
 
 
@@ -322,16 +381,19 @@ class Variation(_M):
     def _one(self):
         given = [k for k in ("scale", "range", "among") if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError("a variation names exactly one of scale = [lo, hi], range = [lo, hi], among = [a, b, ...]"
-                             f" (got {', '.join(given) or 'none'})")
+            raise Refusal("a variation names exactly one of scale = [lo, hi], range = [lo, hi], among = [a, b, ...]"
+                          f" (got {', '.join(given) or 'none'})",
+                          "uma variação diz exatamente um de scale = [lo, hi], range = [lo, hi], among = [a, b, ...]"
+                          f" (recebido: {', '.join(given) or 'nenhum'})")
         for k in ("scale", "range"):
             v = getattr(self, k)
             if v is not None and (len(v) != 2 or not v[0] < v[1]):
-                raise ValueError(f"{k} = [lo, hi] with lo < hi (got {v})")
+                raise Refusal(f"{k} = [lo, hi] with lo < hi (got {v})", f"{k} = [lo, hi] com lo < hi (recebido {v})")
         if self.scale is not None and self.scale[0] <= 0:
-            raise ValueError(f"scale = [lo, hi] are factors > 0 (got {self.scale})")
+            raise Refusal(f"scale = [lo, hi] are factors > 0 (got {self.scale})",
+                          f"scale = [lo, hi] são fatores > 0 (recebido {self.scale})")
         if self.among is not None and len(self.among) < 2:
-            raise ValueError("among = [a, b, ...] needs at least two values")
+            raise Refusal("among = [a, b, ...] needs at least two values", "among = [a, b, ...] precisa de dois valores ou mais")
         return self
 
     def pick(self, u: float, reference: Any) -> Any:
@@ -390,7 +452,8 @@ class Header(_M):
     @classmethod
     def _due_has_offset(cls, v):
         if v is not None and v.tzinfo is None:
-            raise ValueError("due needs its UTC offset, e.g. due = 2026-12-20T23:59:00-03:00")
+            raise Refusal("due needs its UTC offset, e.g. due = 2026-12-20T23:59:00-03:00",
+                          "due precisa do fuso horário, ex.: due = 2026-12-20T23:59:00-03:00")
         return v
 
     @field_validator("set", mode="before")
@@ -402,9 +465,10 @@ class Header(_M):
     def _unique(self):
         ids = [s.id for s in self.steps]
         if len(set(ids)) != len(ids):
-            raise ValueError("step ids must be unique")
+            raise Refusal("step ids must be unique", "os ids das etapas devem ser únicos")
         if "intro" in ids:
-            raise ValueError("'intro' is reserved for the opening text; choose another step id")
+            raise Refusal("'intro' is reserved for the opening text; choose another step id",
+                          "'intro' é reservado para o texto de abertura; escolha outro id de etapa")
         return self
 
 
@@ -443,6 +507,10 @@ class Parsed:
         while loc:
             if loc in self.key_lines:
                 return self.header_line0 + self.key_lines[loc] - 1
+            # a table written as dotted keys (hints.pt = ..., hints.en = ...): its first line
+            inner = [n for k, n in self.key_lines.items() if k[:len(loc)] == loc]
+            if inner:
+                return self.header_line0 + min(inner) - 1
             loc = loc[:-1]
         return self.header_line0
 
