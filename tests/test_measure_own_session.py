@@ -131,3 +131,18 @@ def test_a_window_that_ran_before_the_last_change_is_not_checked_and_not_a_try(t
             v = ses.measure("P_ei", (0.0, 0.1))
         out = _answer(srv, sid, f"{v:.4g}", c)
         assert out["feedback"]["correct"] and out["attempt"] == 1, out
+
+
+def test_a_paused_step_opens_its_lab_at_t_0_until_the_student_presses_run(tmp_path):
+    """Issue 26, row 24: pabst-1's first step says "calcule primeiro", and its lab ran by itself to "encostada na
+    bobina" before the prediction. A step with ``paused = true`` opens its session paused at t = 0."""
+    import time as _t
+
+    with LiveServer(labs=LABS, database_url=f"sqlite:///{tmp_path / 'p.db'}") as srv, httpx.Client(timeout=60) as c:
+        sid = _own_session(srv, c)
+        got = step_settings(srv.settings, "pabst-1-malha-aberta.equilibrio", "pabst-open-loop")
+        ses = srv.labs.get_or_create(sid, "pabst-open-loop", "pt", overrides=got)
+        _t.sleep(1.0)
+        assert not ses.running and ses.sim.time == 0.0
+        other = step_settings(srv.settings, "pabst-1-malha-aberta.instavel", "pabst-open-loop") or {}
+        assert other.get("__paused__") is False

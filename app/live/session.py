@@ -30,6 +30,7 @@ LAW_GAP = 2.0
 STATUS_SECONDS = 0.005  #: a shorter chunk (one Passo) is judged on the record's last 5 ms, not on its few rows
 OPEN_KEY = "__open__"  #: in a new session's overrides: the dotted keys a worksheet step leaves open
 CONCEAL_KEY = "__conceal__"  #: in a new session's overrides: True hides the design panel's values (a step asks for them)
+PAUSED_KEY = "__paused__"  #: in a new session's overrides: True opens it paused at t = 0 (the step asks a prediction first)
 
 
 _DESIGNS: Memo = Memo(128)  # the design process's last reports, by configuration
@@ -113,6 +114,8 @@ class LabSession:
         self.open_keys: frozenset[str] | None = (frozenset(str(k) for k in open_keys)
                                                   if isinstance(open_keys, list) else None)
         self.conceal_design = overrides.pop(CONCEAL_KEY, False) is True
+        if overrides.pop(PAUSED_KEY, False) is True:  # until the student presses Rodar (a prediction first)
+            self.running = False
         self._load(preset, overrides)  # e.g. a worksheet step's settings
 
     # -- configuration ----------------------------------------------------------------------

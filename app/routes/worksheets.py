@@ -32,7 +32,7 @@ from pydantic import AfterValidator, BaseModel, Field, StringConstraints
 from app.dependencies import get_app_settings, get_progress
 from app.labs import get_worksheet, labs_folder, library  # noqa: F401 - the names this module's users import
 from app.live.manager import SID_RE, new_session_id
-from app.live.session import CONCEAL_KEY, OPEN_KEY
+from app.live.session import CONCEAL_KEY, OPEN_KEY, PAUSED_KEY
 from app.names import clean_name
 from app.progress import UNAVAILABLE_RESPONSE
 from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie, set_site_cookie
@@ -667,7 +667,7 @@ def step_settings(settings, cookie: str | None, preset: str, student: str | None
         if ws.preset != preset:
             return None
         return {**ws.overrides(step, values=ws.values_for(student)), OPEN_KEY: list(ws.open_controls(step)),
-                CONCEAL_KEY: ws.conceals(step)}
+                CONCEAL_KEY: ws.conceals(step), PAUSED_KEY: bool(ws.step(step).paused)}
     except KeyError:
         return None
 

@@ -340,6 +340,8 @@ class Step(_M):
     set: dict[str, Any] = Field(default_factory=dict)
     open: list[str] = Field(default_factory=list, description="controls opened in this step, besides the header's")
     close: list[str] = Field(default_factory=list, description="controls of the header's open locked in this step")
+    paused: bool = Field(False, description="the step's lab opens paused at t = 0 until the student presses Rodar"
+                                            " (a step that asks for a prediction before the run)")
     reproduce: str | None = None
     questions: list[Question] = Field(default_factory=list)
 
