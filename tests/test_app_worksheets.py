@@ -91,6 +91,7 @@ def test_lab_opens_with_the_step_settings(app):
     got = step_settings(app.state.settings, f"{WS}.discretizacoes", "pabst-inner")
     assert got.pop("__open__") == ws.open_controls("discretizacoes")  # the rest is locked in the session
     assert got.pop("__conceal__") is False  # no question of this step asks for a design panel value
+    assert got.pop("__paused__") is False  # the step does not ask for a prediction before the run
     assert got == ws.overrides("discretizacoes")
     bad = c.get(f"/worksheet/{WS}/lab?step=nope", follow_redirects=False)
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "step"]
@@ -103,7 +104,8 @@ def test_an_edited_step_cookie_opens_nothing_a_worksheet_does_not(app):
     s = app.state.settings
     whole = step_settings(s, WS, "pabst-inner")  # the worksheet without a step: its own settings and opens
     ws = library(Settings(labs=LABS)).get(WS)
-    assert whole.pop("__open__") == ws.open_controls() and whole.pop("__conceal__") is False and whole == ws.overrides()
+    assert whole.pop("__open__") == ws.open_controls() and whole.pop("__conceal__") is False
+    assert whole.pop("__paused__") is False and whole == ws.overrides()
     for forged in (f"{WS}.nope", "no-such-sheet.planta", f"{WS}.planta.extra", f"{WS}.PLANTA",
                    '{"__open__":["limits.v_max"]}', "../labs", "", f"{WS}.planta;x", "x" * 200):
         assert step_settings(s, forged, "pabst-inner") is None, forged  # an ordinary lab, as /lab/<preset> gives
@@ -233,8 +235,8 @@ def test_csv_export(app):
     # the same as a pt-BR spreadsheet reads it: ';' between fields, sim/não
     r = c.get("/api/instructor/grades.csv?lang=pt", headers={"Authorization": f"Bearer {TOKEN}"})
     rows = list(csv.DictReader(io.StringIO(r.text.lstrip("\ufeff")), delimiter=";"))
-    by = {row["student_name"]: row for row in rows}
-    assert by["Ana"]["correct"] == "sim" and by["'=HYPERLINK()"]["correct"] == "não"
+    by = {row["nome do aluno"]: row for row in rows}
+    assert by["Ana"]["certa"] == "sim" and by["'=HYPERLINK()"]["certa"] == "não"
 
 
 def test_the_class_view_flags_a_student_who_keeps_missing(app):

@@ -82,8 +82,8 @@ def test_student_text_graded_by_hand_with_a_comment_the_student_sees(app):
     rows = list(csv.DictReader(io.StringIO(teacher.get("/api/instructor/grades.csv?lang=pt").text.lstrip("\ufeff")),
                                delimiter=";"))
     (row,) = rows
-    assert row["points"] == "2,5" and row["max_points"] == "3" and row["hand_graded"] == "sim"
-    assert row["comment"].startswith("Boa ideia") and row["late"] == "não" and row["last_answer"] == EVIL
+    assert row["pontos"] == "2,5" and row["pontos máximos"] == "3" and row["corrigida à mão"] == "sim"
+    assert row["comentário"].startswith("Boa ideia") and row["atrasada"] == "não" and row["última resposta"] == EVIL
 
     # a new answer after the grade: the grade stays, the instructor is told it predates the new text
     answer(student, "equilibrio", "explique", "Uma versão melhor.", name="Ana")

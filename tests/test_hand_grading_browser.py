@@ -1,6 +1,9 @@
 """A real browser (Debian chromium, headless): a student writes a free-text answer in Portuguese on the
 shipped worksheet pabst-7, the instructor grades it on /instructor with points and a comment, the student
-reloads and sees both beside the question. Screenshots: artifacts/hand-grading-*.png."""
+reloads and sees both beside the question. The grade is typed "1,5" as a pt-BR teacher types it (issue 26, row 14:
+a type=number box turned "2,5" into 25) and saved with Ctrl+Enter (row 15); the class page at 1366 px uses the
+window's width and shows its grid whole or in a box that scrolls sideways (row 23).
+Screenshots: artifacts/hand-grading-*.png."""
 
 from __future__ import annotations
 
@@ -10,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, loopback_context
+from tests.conftest import ARTIFACTS, CHROMIUM, LiveServer, loopback_context, until
 
 LABS = Path(__file__).resolve().parent.parent / "labs"
 WS = "pabst-7-conclusoes"
@@ -49,6 +52,7 @@ def test_student_writes_instructor_grades_student_sees_the_grade(browser, tmp_pa
 
         # the instructor: the grid's "grade it" link, the text (escaped), points and a comment
         ip = ctx.new_page()
+        ip.set_viewport_size({"width": 1366, "height": 768})  # a school laptop's screen
         ip.goto(f"{srv.base}/instructor")
         ip.locator("input[name=token]").fill(TOKEN)
         ip.get_by_role("button", name="Entrar / Log in").click()
@@ -56,14 +60,26 @@ def test_student_writes_instructor_grades_student_sees_the_grade(browser, tmp_pa
         row.wait_for()
         ip.screenshot(path=str(ARTIFACTS / "hand-grading-instructor-grid.png"), full_page=True)
         assert row.get_by_role("link", name="✎ corrigir").count() == 1  # in the grid, and listed above it
-        ip.locator(".waiting", has_text="aguardando correção").get_by_role("link", name="✎ corrigir / grade").click()
+        # not cut off on the right: the page uses the window's width, a wider grid scrolls in its own box
+        fit = ip.evaluate("""() => [...document.querySelectorAll('.table-wrap')].filter((w) => w.offsetParent)
+            .map((w) => ({right: w.getBoundingClientRect().right, inner: innerWidth, fits: w.scrollWidth <= w.clientWidth,
+                          scrolls: ['auto', 'scroll'].includes(getComputedStyle(w).overflowX)}))""")
+        assert fit and all(f["right"] <= f["inner"] and (f["fits"] or f["scrolls"]) for f in fit), fit
+        assert ip.evaluate("document.documentElement.scrollWidth <= innerWidth")
+        assert ip.locator("main").bounding_box()["width"] > 1200, ip.locator("main").bounding_box()
+        assert ip.locator("table.class-grid th", has_text="aluno/student").count() == 0  # Portuguese only
+        ip.locator(".waiting", has_text="aguardando correção").get_by_role("link", name="✎ corrigir").click()
         ip.locator(".answer-text").wait_for()
         assert ip.locator(".answer-text").inner_text() == TEXT  # the student's text as written, "<para baixo>" too
-        ip.get_by_label("Nota (de 0 a 2)").fill("1.5")
+        points = ip.get_by_label("Nota (de 0 a 2)")
+        until(lambda: points.evaluate("el => el === document.activeElement"), "the grade field focused", 5)
+        points.press_sequentially("1,5")  # keystrokes, as the teacher types them in pt-BR
+        assert points.input_value() == "1,5"
         ip.get_by_label("Comentário para o aluno").fill(COMMENT)
         ip.screenshot(path=str(ARTIFACTS / "hand-grading-instructor-form.png"), full_page=True)
-        ip.get_by_role("button", name="Salvar nota").click()
+        ip.keyboard.press("Control+Enter")  # saves and goes on (nothing else waits: stays here)
         ip.get_by_text("Nota salva").wait_for()
+        assert "Não há mais respostas de texto aguardando correção" in ip.locator(".saved").inner_text()
         assert "1,5 / 2" in ip.locator(".current").inner_text()
         ip.goto(f"{srv.base}/instructor")
         ip.locator("table.class-grid td.graded").wait_for()

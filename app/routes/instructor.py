@@ -177,10 +177,15 @@ def progress_json(progress=Depends(get_progress), allowed=Depends(require_teache
     return data
 
 
+DEFAULT_ZONE = "America/Sao_Paulo"  #: the Portuguese CSV's times when the browser names no zone
+
+
 @router.get("/api/instructor/grades.csv", summary="The grades as CSV (one row per student and question)",
             response_class=Response, responses=UNAVAILABLE_RESPONSE)
 def grades_csv(request: Request, progress=Depends(get_progress), allowed=Depends(require_teacher),
-               lang: str = Query("en", pattern="^(pt|en)$", description="pt: ';' and a decimal comma")):
+               lang: str = Query("en", pattern="^(pt|en)$", description="pt: ';' and a decimal comma"),
+               tz: str = Query(DEFAULT_ZONE, max_length=64, description="pt: the time zone of the times (the page"
+                               " sends the browser's, as its grid shows them)")):
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     settings = request.app.state.settings
 
@@ -188,19 +193,122 @@ def grades_csv(request: Request, progress=Depends(get_progress), allowed=Depends
         return " · ".join(_values_of(settings, worksheet, student, lang))
     from app.routes.classlist import worksheet_points
 
-    return Response("\ufeff" + progress.grades_csv(lang, values_of, lambda w: worksheet_points(settings, w), allowed),
-                    media_type="text/csv; charset=utf-8",
-                    headers={"Content-Disposition": f'attachment; filename="maglev-grades-{stamp}.csv"',
-                             "Cache-Control": "no-store"})
+    if lang == "pt":
+        body = grades_csv_pt(settings, progress, values_of, lambda w: worksheet_points(settings, w), allowed, tz)
+    else:
+        body = progress.grades_csv(lang, values_of, lambda w: worksheet_points(settings, w), allowed)
+    return Response("\ufeff" + body, media_type="text/csv; charset=utf-8",
+                    headers={"Content-Disposition": f'attachment; filename="maglev-{"notas" if lang == "pt" else "grades"}'
+                                                    f'-{stamp}.csv"', "Cache-Control": "no-store"})
+
+
+#: the Portuguese CSV's columns, in the English CSV's order (app.progress.CSV_COLUMNS); ``{tz}``: the zone
+CSV_COLUMNS_PT = ["roteiro", "id do aluno", "nome do aluno", "etapa", "questão", "tentativas", "certa", "pontos",
+                  "pontos máximos", "última resposta", "primeira resposta em ({tz})", "última resposta em ({tz})",
+                  "atrasada", "corrigida à mão", "comentário", "valores do aluno", "versões do roteiro", "matrícula",
+                  "e-mail", "total do aluno no roteiro", "total do roteiro", "título do roteiro", "questão (título)"]
+PENDING = "aguardando"  #: a free-text answer not graded yet: neither right nor 0 points
+
+
+def zone_of(name: str | None):
+    """The time zone ``name`` (IANA: America/Sao_Paulo, Europe/Lisbon), else :data:`DEFAULT_ZONE`, as
+    (name, tzinfo)."""
+    import datetime as dt
+    from zoneinfo import ZoneInfo
+
+    for n in (name, DEFAULT_ZONE):
+        if n and re.fullmatch(r"[A-Za-z][A-Za-z0-9_+-]*(/[A-Za-z0-9_+-]+){0,2}", n):
+            try:
+                return n, ZoneInfo(n)
+            except (ValueError, OSError, KeyError):
+                continue
+    return "UTC-03:00", dt.timezone(dt.timedelta(hours=-3))
+
+
+def _local(t: float | None, zone) -> str:
+    """A time as a pt-BR spreadsheet reads it (dd/mm/aaaa hh:mm:ss), in ``zone``."""
+    import datetime as dt
+
+    return dt.datetime.fromtimestamp(t, zone).strftime("%d/%m/%Y %H:%M:%S") if t else ""
+
+
+def _pt_number(text) -> str:
+    """A number answer as Portuguese writes it ("0.25" and "0,25" both "0,25"); a text that is no number as typed."""
+    from maglev.controls import parse_number
+
+    try:
+        v = parse_number(text)
+    except (ValueError, TypeError):
+        return str(text)
+    return f"{v:.12g}".replace(".", ",")
+
+
+def grades_csv_pt(settings, progress, values_of=None, max_of=None, students: set[str] | None = None,
+                  tz: str | None = None) -> str:
+    """The grades as a pt-BR spreadsheet reads them (issue 26, row 18): one row per student and question, ``;``
+    between fields, a decimal comma (in the points and in a number answer), sim/não, Portuguese column names,
+    times in ``tz`` (named in the header), a choice answer by its option's label, and a free-text answer not
+    graded yet "aguardando" (neither "não" nor 0 points). The columns of :meth:`ProgressStore.grades_csv`, in
+    its order, then the worksheet's and the question's titles."""
+    import csv
+    import io
+
+    from app.labs import get_worksheet
+    from app.progress import _csv_safe
+
+    zone_name, zone = zone_of(tz)
+    grades = [g for g in progress.grades() if students is None or g["student_id"] in students]
+    listed = progress.roster_map()
+    totals: dict[tuple, float] = {}
+    answered_max: dict[str, dict] = {}
+    for g in grades:
+        totals[(g["worksheet"], g["student_id"])] = totals.get((g["worksheet"], g["student_id"]), 0.0) + g["points"]
+        answered_max.setdefault(g["worksheet"], {})[(g["step"], g["question"])] = g["max_points"]
+    sheets: dict[str, tuple] = {}
+    for wid in answered_max:
+        ws = get_worksheet(settings, wid)
+        sheets[wid] = (ws, _question_titles(ws, [(s, q, 0.0) for s, q in answered_max[wid]], "pt"))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\r\n", delimiter=";")
+    w.writerow([c.format(tz=zone_name) for c in CSV_COLUMNS_PT])
+    for g in grades:
+        r = listed.get(g["student_id"]) or {}
+        top = max_of(g["worksheet"]) if max_of else None
+        if top is None:
+            top = sum(answered_max[g["worksheet"]].values())
+        ws, titles = sheets[g["worksheet"]]
+        info = titles.get((g["step"], g["question"]))
+        text = g["kind"] == "text"
+        pending = text and not g["hand_graded"]
+        if g["kind"] in ("number", "measure"):
+            last = _pt_number(g["last_answer"])
+        else:
+            last = _shown_answer(info, g["kind"], g["last_answer"])
+        hand = ""
+        if text:
+            hand = PENDING if pending else ("sim, e uma resposta nova aguardando" if g["stale"] else "sim")
+        w.writerow([_csv_safe(g["worksheet"]), public_id(g["student_id"]), _csv_safe(g["student_name"]),
+                    _csv_safe(g["step"]), _csv_safe(g["question"]), g["attempts"],
+                    PENDING if pending else ("sim" if g["correct"] else "não"),
+                    PENDING if pending else _n(g["points"]), _n(g["max_points"]), _csv_safe(last),
+                    _local(g["first_answered"], zone), _local(g["last_answered"], zone),
+                    "sim" if g["late"] else "não", hand, _csv_safe(g["comment"]),
+                    _csv_safe(values_of(g["worksheet"], g["student_id"]) if values_of else ""),
+                    _csv_safe(" ".join(v or "?" for v in g["versions"])),
+                    _csv_safe(r.get("matricula") or ""), _csv_safe(r.get("email") or ""),
+                    _n(totals[(g["worksheet"], g["student_id"])]), _n(top),
+                    _csv_safe(ws.header.title.pt if ws is not None else ""),
+                    _csv_safe(f"{info['n']} {info['step']}" if info and ws is not None else "")])
+    return buf.getvalue()
 
 
 # ---------------------------------------------------------------------------------------------
 # the page
 # ---------------------------------------------------------------------------------------------
-def _page(body: str, status: int = 200, headers: dict | None = None) -> HTMLResponse:
-    return HTMLResponse(f"""<!doctype html><html lang="pt-BR"><head><meta charset="utf-8">
+def _page(body: str, status: int = 200, headers: dict | None = None, lang: str = "pt") -> HTMLResponse:
+    return HTMLResponse(f"""<!doctype html><html lang="{'en' if lang == 'en' else 'pt-BR'}"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>Professor — Maglev Lab</title>
-<link rel="stylesheet" href="/static/worksheet.css"></head><body class="instructor"><main>
+<link rel="stylesheet" href="/static/worksheet.css"><link rel="stylesheet" href="/static/instructor.css"></head><body class="instructor"><main>
 <nav class="top"><a href="/">Maglev Lab</a></nav>{body}</main>
 <script src="/static/instructor.js" defer></script></body></html>""", status_code=status,
                         headers={"Cache-Control": "no-store", **(headers or {})})
@@ -214,6 +322,55 @@ def _login(msg: str = "", status: int = 200) -> HTMLResponse:
 <button type="submit">Entrar / Log in</button></form>""", status)
 
 
+#: the class page's words (issue 26, row 23: Portuguese, not "aluno/student"; English with ?lang=en). A few
+#: lines stay in both languages where other pages' tests read them (the regrade box, the late mark, the LMS
+#: column, the "every answer" fold, a repeated name): see those tests before changing them.
+PT = Texts({
+    "title": ("Progresso da turma", "Class progress"),
+    "course": ("Turma do Moodle: {c}", "LMS course: {c}"),
+    "course_note": ("Você entrou pelo Moodle como professor(a) deste curso: aqui estão só os alunos dele.",
+                    "You came from the LMS as this course's instructor: only its students are here."),
+    "csv_pt": ("Notas em CSV (planilha em português)", "Grades as CSV (Portuguese spreadsheet)"),
+    "csv_en": ("CSV em inglês", "Grades as CSV (English)"),
+    "refresh": ("atualiza sozinha a cada 20 s", "refreshes every 20 s"),
+    "other_lang": ("English", "Português"),
+    "class_link": ("Turma e códigos pessoais (lista da turma, códigos, unir registros)",
+                   "Class list and personal codes (roster, codes, merging records)"),
+    "totals": ("notas por aluno em CSV (matrícula, e-mail, total)", "totals per student as CSV (matrícula, e-mail)"),
+    "logout": ("sair", "log out"),
+    "queued": ("{n} resposta(s) na fila, a caminho do banco de dados.", "{n} answer(s) queued on their way to the"
+               " database."),
+    "none": ("Nenhuma resposta ainda.", "No answers yet."),
+    "regraded": ("{n} resposta(s) corrigida(s) de novo com a versão atual do roteiro.",
+                 "{n} answer(s) regraded against the current version of the worksheet."),
+    "queue": ("Corrigir as {n} resposta(s) de texto aguardando, uma após a outra",
+              "Grade the {n} text answer(s) waiting, one after the other"),
+    "students": ("{n} aluno(s)", "{n} student(s)"),
+    "points_of": ("{p} pontos", "{p} points"),
+    "waiting": ("{n} resposta(s) de texto aguardando correção:", "{n} text answer(s) awaiting grading:"),
+    "grade_it": ("✎ corrigir", "✎ grade"),
+    "student": ("aluno", "student"),
+    "points": ("pontos", "points"),
+    "answered": ("respondidas", "answered"),
+    "question": ("questão", "question"),
+    "correct": ("certa", "correct"),
+    "attempts": ("tentativas", "attempts"),
+    "last": ("última resposta", "last answer"),
+    "when": ("quando", "when"),
+    "every": ("todas as respostas", "every answer"),
+    "not_answered": ("sem resposta", "not answered"),
+    "late": ("entregue com atraso", "handed in late"),
+    "old": ("corrigida com uma versão anterior do roteiro", "graded against an earlier version"),
+    "graded_t": ("nota dada; rever", "graded; review"),
+    "pending_t": ("aguardando correção; corrigir", "awaiting grading; grade it"),
+    "tries_t": ("tentativas: {n}", "attempts: {n}"),
+    "last_t": ("última resposta: {a}", "last answer: {a}"),
+    "help": ("⚑ precisa de ajuda?", "⚑ needs help?"),
+    "help_t": ("várias tentativas erradas numa questão", "many wrong tries on a question"),
+    "q_n": ("questão {n}", "question {n}"),
+})
+
+
 @router.get("/instructor", response_class=HTMLResponse, summary="The instructor's page (class progress)")
 def instructor_page(request: Request, progress=Depends(get_progress)):
     state, course = teacher(request)
@@ -223,29 +380,28 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
         return _too_many(_throttle_wait(request))
     if state != "ok":
         return _login("token errado / wrong token" if state == "wrong" else "", 403 if state == "wrong" else 200)
+    lang = _ilang(request)
+    t = PT.of(lang)
     try:
         allowed = course_students(request, course)
         data = _only(progress.progress(), allowed)
     except StoreUnavailable as exc:
-        return _page(f"<h1>Progresso da turma · Class progress</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
+        return _page(f"<h1>{t['title']}</h1><p class='error'>{html.escape(str(exc))}</p>", 503, lang=lang)
     except sa.exc.SQLAlchemyError as exc:  # the LTI tables on a database away
-        return _page(f"<h1>Progresso da turma · Class progress</h1><p class='error'>{html.escape(str(exc)[:200])}</p>",
-                     503)
-    title = ("<h1>Progresso da turma · Class progress</h1>" if course is None else
-             f"<h1>Turma do Moodle: {html.escape(course.get('title') or course['context_id'])}</h1><p class='course'>"
-             "Você entrou pelo Moodle como professor(a) deste curso: aqui estão só os alunos dele / you came from the"
-             " LMS as this course's instructor: only its students are here.</p>")
+        return _page(f"<h1>{t['title']}</h1><p class='error'>{html.escape(str(exc)[:200])}</p>", 503, lang=lang)
+    title = (f"<h1>{t['title']}</h1>" if course is None else
+             f"<h1>{t['course'].format(c=html.escape(course.get('title') or course['context_id']))}</h1>"
+             f"<p class='course'>{t['course_note']}</p>")
+    other = "en" if lang == "pt" else "pt"
     parts = [title,
-             "<p><a href='/api/instructor/grades.csv?lang=pt' download>Notas em CSV (planilha em português)</a> · "
-             "<a href='/api/instructor/grades.csv' download>grades as CSV (English)</a> · "
-             "<a href='/api/instructor/progress'>JSON</a> · <span class='refresh' id='refreshed'>atualiza sozinha a"
-             " cada 20 s / refreshes every 20 s</span></p>"]
+             f"<p class='csv-links'><a href='/api/instructor/grades.csv?lang=pt' download>{t['csv_pt']}</a> · "
+             f"<a href='/api/instructor/grades.csv' download>{t['csv_en']}</a> · "
+             "<a href='/api/instructor/progress'>JSON</a> · <span class='refresh' id='refreshed'>"
+             f"{t['refresh']}</span> · <a href='/instructor?lang={other}' lang='{other}'>{t['other_lang']}</a></p>"]
     if course is None:
-        parts.append("<p class='class-link'><a href='/instructor/turma'>Turma e códigos pessoais (lista da turma,"
-                     " códigos, unir registros) / class list and personal codes</a> · <a href='/api/instructor/"
-                     "totals.csv?lang=pt' download>notas por aluno em CSV (matrícula, e-mail, total) / totals per"
-                     " student</a></p>")
-    parts.append("<form method='post' action='/instructor/logout'><button type='submit' class='link'>sair / log out"
+        parts.append(f"<p class='class-link'><a href='/instructor/turma'>{t['class_link']}</a> · <a href='/api/"
+                     f"instructor/totals.csv?lang=pt' download>{t['totals']}</a></p>")
+    parts.append(f"<form method='post' action='/instructor/logout'><button type='submit' class='link'>{t['logout']}"
                  "</button></form>")
     if course is None:
         parts.append(_labs_errors(request.app.state.settings))
@@ -254,15 +410,18 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
 
         parts.append(roster_section(request, course))
     if data.get("queued"):
-        parts.append(f"<p class='queued'>{data['queued']} resposta(s) na fila, a caminho do banco de dados / "
-                     f"{data['queued']} answer(s) queued on their way to the database.</p>")
+        parts.append(f"<p class='queued'>{t['queued'].format(n=data['queued'])}</p>")
     if not data["worksheets"]:
-        parts.append("<p>Nenhuma resposta ainda / no answers yet.</p>")
+        parts.append(f"<p>{t['none']}</p>")
     settings = request.app.state.settings
     regraded = request.query_params.get("regraded")
     if regraded is not None and regraded.isdigit():
-        parts.append(f"<p class='saved' role='status'>{int(regraded)} resposta(s) corrigida(s) de novo com a versão"
-                     f" atual do roteiro / answer(s) regraded against the current version.</p>")
+        parts.append(f"<p class='saved' role='status'>{t['regraded'].format(n=int(regraded))}</p>")
+    queue = _grading_queue(settings, data)
+    if queue:
+        first = grade_url(*queue[0]) + ("&lang=en" if lang == "en" else "")
+        parts.append(f"<p class='queue-link'><a href='{html.escape(first)}'>✎ {t['queue'].format(n=len(queue))}</a>"
+                     "</p>")
     try:  # the class list's matrícula beside each name (issue 24)
         listed = progress.roster_map()
     except StoreUnavailable:
@@ -281,9 +440,49 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
 
         ws = get_worksheet(settings, w["worksheet"])
         parts.append((_versions_box(settings, w) if course is None else "") + _sheet_section(
-            w, _worksheet_questions(settings, w), lambda student, _w=w["worksheet"]: _values_of(settings, _w, student, "pt"),
-            ws.digest if ws is not None else None, lms))
-    return _page("".join(parts))
+            w, _worksheet_questions(settings, w), lambda student, _w=w["worksheet"]: _values_of(settings, _w, student, lang),
+            ws.digest if ws is not None else None, lms, ws=ws, lang=lang))
+    return _page("".join(parts), lang=lang)
+
+
+def _grading_queue(settings, data: dict) -> list[tuple[str, str, str, str]]:
+    """The free-text answers waiting for a hand grade (never graded, or answered again after the grade) among
+    ``data`` (:meth:`app.progress.ProgressStore.progress`, already the teacher's students alone), as
+    (worksheet, student, step, question) in the order the teacher walks them (issue 26, row 15): worksheet by
+    worksheet as the page lists them, question by question in the worksheet's order, the students by name."""
+    out = []
+    for w in data["worksheets"]:
+        order = {(s, q): i for i, (s, q, _p) in enumerate(_worksheet_questions(settings, w))}
+        items = []
+        for st in w["students"]:
+            for q in st["questions"]:
+                if q.get("kind") == "text" and (not q.get("hand_graded") or q.get("stale")):
+                    items.append((order.get((q["step"], q["question"]), len(order)), name_key(st["name"]),
+                                  st["student_id"], q["step"], q["question"]))
+        out.extend((w["worksheet"], sid, s, q) for _o, _n, sid, s, q in sorted(items))
+    return out
+
+
+def _next_in(queue: list[tuple], here: tuple, now: list[tuple] | None = None) -> tuple | None:
+    """The answer to grade after ``here``: the first after it in ``queue`` still waiting in ``now`` (the queue
+    once ``here`` is saved; default ``queue``), else from the start again; None when nothing else waits."""
+    now = queue if now is None else now
+    live = [k for k in now if k != here]
+    if not live:
+        return None
+    if here in queue:
+        waiting = set(live)
+        for k in queue[queue.index(here) + 1:]:
+            if k in waiting:
+                return k
+    return live[0]
+
+
+def _teacher_queue(request: Request, progress) -> list[tuple[str, str, str, str]]:
+    """:func:`_grading_queue` of this teacher's students (the course's alone for an LMS course's instructor;
+    the course as :func:`_teacher_or_login` found it, so a token is compared once)."""
+    course = getattr(request.state, "grading_course", None)
+    return _grading_queue(request.app.state.settings, _only(progress.progress(), course_students(request, course)))
 
 
 def _labs_errors(settings) -> str:
@@ -458,14 +657,46 @@ def _when(iso: str) -> str:
     return f"<time datetime='{html.escape(iso)}'>{html.escape(iso.replace('T', ' ')[:19])} UTC</time>"
 
 
+def _question_titles(ws, questions: list[tuple[str, str, float]], lang: str) -> dict[tuple[str, str], dict]:
+    """(step, question) -> what the page and the CSV call a question: ``n`` "2.1" (step 2, its 1st question),
+    ``step`` the step's title, ``prompt`` the prompt (a tooltip), ``choices`` option id -> label. Without the
+    worksheet (removed, renamed) the ids alone."""
+    out: dict[tuple[str, str], dict] = {}
+    if ws is not None:
+        for i, st in enumerate(ws.header.steps, 1):
+            for j, q in enumerate(st.questions, 1):
+                out[(st.id, q.id)] = {"n": f"{i}.{j}", "step": st.title.get(lang), "prompt": q.prompt.get(lang),
+                                      "choices": {c.id: c.label.get(lang) for c in q.choices}}
+    for s, q, _pts in questions:
+        out.setdefault((s, q), {"n": f"{s}/{q}", "step": s, "prompt": "", "choices": {}})
+    return out
+
+
+def _shown_answer(info: dict | None, kind: str | None, answer) -> str:
+    """A stored answer as the instructor reads it: a choice by its option's label (its id when the option is gone)."""
+    text = "" if answer is None else str(answer)
+    if kind == "choice" and info and text in info["choices"]:
+        return info["choices"][text]
+    return text
+
+
+def _tip(text: str, n: int = 220) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= n else text[: n - 1] + "…"
+
+
 def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=None, current: str | None = None,
-                   lms: dict | None = None) -> str:
+                   lms: dict | None = None, ws=None, lang: str = "pt") -> str:
     """One worksheet: a students x questions grid with each score out of the worksheet's total, then
     every answer in detail (folded). ``values_of(student_id)``: a student's own values (a worksheet's ``vary``),
     shown in a column of their own; ``current``: the worksheet's version (answers on another are marked ⟲);
-    ``lms``: (student, worksheet) -> the cell of what reached the LMS and what waits (a column when any)."""
+    ``lms``: (student, worksheet) -> the cell of what reached the LMS and what waits (a column when any).
+    Columns are named by the worksheet's step titles and question numbers (the ids in a tooltip); a choice
+    answer by its option's label (issue 26, row 23)."""
+    t = PT.of(lang)
     wid = html.escape(w["worksheet"])
     total = sum(pts for _, _, pts in questions)
+    titles = _question_titles(ws, questions, lang)
     # two students may pick the same name: each shows a short id, and a shared name is flagged. "The same"
     # also when it only looks the same (case, spaces, invisible characters, a Cyrillic "а": app/names.py);
     # <bdi> keeps a name stored before bidi controls were refused from turning the id after it around
@@ -487,71 +718,99 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
         return (f"<bdi>{html.escape(st['name'])}</bdi> <small class='sid'>#{html.escape(public_id(st['student_id'])[:6])}"
                 f"</small>{flag}{mat}")
 
-    head = "".join(f"<th title='{html.escape(s)}/{html.escape(q)} ({_n(pts)} pt)'><code>{html.escape(s)}/"
-                   f"{html.escape(q)}</code></th>" for s, q, pts in questions)
+    def qname(s: str, q: str) -> str:
+        info = titles[(s, q)]
+        return (f"<span class='qn'>{html.escape(info['n'])}</span> {html.escape(info['step'])} "
+                f"<small><code>{html.escape(s)}/{html.escape(q)}</code></small>")
+
+    def qtip(s: str, q: str, pts: float) -> str:
+        info = titles[(s, q)]
+        return html.escape(f"{s}/{q} ({_n(pts, lang)} pt)" + (f": {_tip(info['prompt'])}" if info["prompt"] else ""))
+
+    # two header rows: each step's title over its questions' numbers (the ids and the prompt in the tooltip)
+    groups: list[list] = []
+    for s, q, pts in questions:
+        if groups and groups[-1][0] == s:
+            groups[-1][1].append((q, pts))
+        else:
+            groups.append([s, [(q, pts)]])
+    step_head = "".join(f"<th colspan='{len(qs)}' class='step' title='{html.escape(s)}'>"
+                        f"{html.escape(titles[(s, qs[0][0])]['step'])}</th>" for s, qs in groups)
+    head = "".join(f"<th class='q' title='{qtip(s, q, pts)}'>{html.escape(titles[(s, q)]['n'])}</th>"
+                   for s, q, pts in questions)
     grid, detail, waiting = [], [], []
     has_values = bool(values_of and w["students"] and values_of(w["students"][0]["student_id"]))
     lms = {st: cell for (st, ws_id), cell in (lms or {}).items() if ws_id == w["worksheet"]}
+    suffix = "&lang=en" if lang == "en" else ""
     for st in w["students"]:
         for q in st["questions"]:  # free-text answers not graded yet: listed above the grid, each a link
             if q.get("kind") == "text" and (not q.get("hand_graded") or q.get("stale")):
-                link = html.escape(grade_url(w["worksheet"], st["student_id"], q["step"], q["question"]))
-                waiting.append(f"<li>{who(st)} · <code>{html.escape(q['step'])}/{html.escape(q['question'])}</code>"
-                               f" <a href='{link}'>✎ corrigir / grade</a></li>")
+                link = html.escape(grade_url(w["worksheet"], st["student_id"], q["step"], q["question"]) + suffix)
+                waiting.append(f"<li>{who(st)} · {qname(q['step'], q['question'])} <a href='{link}'>{t['grade_it']}"
+                               "</a></li>")
         by = {(q["step"], q["question"]): q for q in st["questions"]}
         cells, struggling = [], False
         for s, qid, _pts in questions:
             q = by.get((s, qid))
             if q is None:
-                cells.append("<td class='none' title='sem resposta / not answered'>·</td>")
+                cells.append(f"<td class='none' title='{t['not_answered']}'>·</td>")
                 continue
-            late = " <span class='late' title='entregue com atraso / handed in late'>⏰</span>" if q.get("late") else ""
+            late = f" <span class='late' title='{t['late']}'>⏰</span>" if q.get("late") else ""
             if q.get("kind") == "text":  # graded by hand: a link to the grading form
-                link = html.escape(grade_url(w["worksheet"], st["student_id"], s, qid))
+                link = html.escape(grade_url(w["worksheet"], st["student_id"], s, qid) + suffix)
                 if q.get("hand_graded"):
-                    cells.append(f"<td class='ok graded'><a href='{link}' title='nota dada; rever / graded; review'>"
-                                 f"✔<small>{_n(q['points'])}</small></a>{late}</td>")
+                    cells.append(f"<td class='ok graded'><a href='{link}' title='{t['graded_t']}'>"
+                                 f"✔<small>{_n(q['points'], lang)}</small></a>{late}</td>")
                 else:
-                    cells.append(f"<td class='pending'><a href='{link}' title='aguardando correção; corrigir /"
-                                 f" awaiting grading; grade it'>✎ corrigir</a>{late}</td>")
+                    cells.append(f"<td class='pending'><a href='{link}' title='{t['pending_t']}'>{t['grade_it']}</a>"
+                                 f"{late}</td>")
                 continue
             if current and any(v != current for v in q.get("versions") or []):
-                late += (" <span class='old-version' title='corrigida com uma versão anterior do roteiro / graded"
-                         " against an earlier version'>⟲</span>")
+                late += f" <span class='old-version' title='{t['old']}'>⟲</span>"
             bad = not q["correct"] and q["attempts"] >= STRUGGLING
             struggling |= bad
             mark, cls = ("✔", "ok") if q["correct"] else ("✘", "no")
-            cells.append(f"<td class='{cls}{' help' if bad else ''}' title='tentativas / attempts: {q['attempts']}'>"
+            tip = t["tries_t"].format(n=q["attempts"]) + " · " + t["last_t"].format(
+                a=_tip(_shown_answer(titles.get((s, qid)), q.get("kind"), q.get("last_answer")), 80))
+            cells.append(f"<td class='{cls}{' help' if bad else ''}' title='{html.escape(tip)}'>"
                          f"{mark}<small>{q['attempts']}</small>{late}</td>")
-        help_ = (" <span class='help' title='várias tentativas erradas numa questão / many wrong tries on a"
-                 " question'>⚑ precisa de ajuda? / needs help?</span>") if struggling else ""
+        help_ = (f" <span class='help' title='{t['help_t']}'>{t['help']}</span>") if struggling else ""
         vals = values_of(st["student_id"]) if values_of else []
         vals_td = f"<td class='values'>{'<br>'.join(html.escape(v) for v in vals)}</td>" if has_values else ""
         lms_td = (lms.get(st["student_id"]) or "<td class='lms none' title='não entrou pelo Moodle / not launched"
                   " from the LMS'>—</td>") if lms else ""
-        grid.append(f"<tr><td class='who'>{who(st)}{help_}</td><td class='score'>{_n(st['points'])} / {_n(total)}</td>"
-                    f"{lms_td}<td>{st['answered']} / {len(questions)}</td>{vals_td}{''.join(cells)}</tr>")
+        grid.append(f"<tr><td class='who'>{who(st)}{help_}</td><td class='score'>{_n(st['points'], lang)} / "
+                    f"{_n(total, lang)}</td>{lms_td}<td>{st['answered']} / {len(questions)}</td>{vals_td}"
+                    f"{''.join(cells)}</tr>")
         for q in st["questions"]:
             ok = "✔" if q["correct"] else ("✎" if q.get("kind") == "text" else "✘")
             cls = "ok" if q["correct"] else ("pending" if q.get("kind") == "text" else "no")
             if q.get("late"):
                 ok += " <span class='late'>⏰ atrasada / late</span>"
-            detail.append(f"<tr class='{cls}'><td>{who(st)}</td><td><code>{html.escape(q['step'])}"
-                          f"/{html.escape(q['question'])}</code></td><td class='res'>{ok}</td>"
-                          f"<td>{q['attempts']}</td><td>{html.escape(str(q['last_answer']))}</td>"
-                          f"<td>{_n(q['points'])} / {_n(q['max_points'])}</td><td>{_when(q['last_answered'])}</td></tr>")
-    return (f"<section class='sheet' data-worksheet='{wid}'><h2><a href='/worksheet/{wid}'>{wid}</a> "
-            f"<small>{len(w['students'])} aluno(s) / student(s) · {_n(total)} pontos / points</small></h2>"
-            + (f"<div class='waiting'><p>{len(waiting)} resposta(s) de texto aguardando correção / text answer(s)"
-               f" awaiting grading:</p><ul>{''.join(waiting)}</ul></div>" if waiting else "") +
-            "<div class='table-wrap'><table class='class-grid'><thead><tr><th>aluno/student</th>"
-            f"<th>pontos/points</th>{'<th>no Moodle/at the LMS</th>' if lms else ''}<th>respondidas/answered</th>"
-            f"{'<th>valores do aluno/student values</th>' if has_values else ''}{head}</tr></thead>"
-            f"<tbody>{''.join(grid)}</tbody></table></div>"
+            info = titles.get((q["step"], q["question"]))
+            shown = _shown_answer(info, q.get("kind"), q.get("last_answer"))
+            name = qname(q["step"], q["question"]) if info else (f"<code>{html.escape(q['step'])}/"
+                                                                  f"{html.escape(q['question'])}</code>")
+            detail.append(f"<tr class='{cls}'><td>{who(st)}</td><td class='qname'>{name}</td><td class='res'>{ok}</td>"
+                          f"<td>{q['attempts']}</td><td class='answer'>{html.escape(shown)}</td>"
+                          f"<td>{_n(q['points'], lang)} / {_n(q['max_points'], lang)}</td>"
+                          f"<td>{_when(q['last_answered'])}</td></tr>")
+    title = ws.header.title.get(lang) if ws is not None else w["worksheet"]
+    fixed = (f"<th rowspan='2'>{t['student']}</th><th rowspan='2'>{t['points']}</th>"
+             + ("<th rowspan='2'>no Moodle/at the LMS</th>" if lms else "")
+             + f"<th rowspan='2'>{t['answered']}</th>"
+             + (f"<th rowspan='2'>valores do aluno/student values</th>" if has_values else ""))
+    return (f"<section class='sheet' data-worksheet='{wid}'><h2><a href='/worksheet/{wid}' title='{wid}'>"
+            f"{html.escape(title)}</a> <small>{t['students'].format(n=len(w['students']))} · "
+            f"{t['points_of'].format(p=_n(total, lang))}</small></h2>"
+            + (f"<div class='waiting'><p>{t['waiting'].format(n=len(waiting))}</p><ul>{''.join(waiting)}</ul></div>"
+               if waiting else "") +
+            f"<div class='table-wrap'><table class='class-grid'><thead><tr>{fixed}{step_head}</tr><tr>{head}</tr>"
+            f"</thead><tbody>{''.join(grid)}</tbody></table></div>"
             "<details><summary>todas as respostas / every answer</summary><div class='table-wrap'>"
-            "<table class='grades'><thead><tr><th>aluno/student</th><th>questão/question</th><th>certo/correct</th>"
-            "<th>tentativas/attempts</th><th>última resposta/last answer</th><th>pontos/points</th>"
-            f"<th>quando/when</th></tr></thead><tbody>{''.join(detail)}</tbody></table></div></details></section>")
+            f"<table class='grades'><thead><tr><th>{t['student']}</th><th>{t['question']}</th><th>{t['correct']}</th>"
+            f"<th>{t['attempts']}</th><th>{t['last']}</th><th>{t['points']}</th>"
+            f"<th>{t['when']}</th></tr></thead><tbody>{''.join(detail)}</tbody></table></div></details></section>")
 
 
 @router.post("/instructor/login", summary="Log in with the instructor token (sets an HttpOnly cookie)")
@@ -647,6 +906,25 @@ GT = Texts({
                  "submission(s)"),
     "history": ("respostas anteriores",
                 "earlier answers"),
+    "number": ("Escreva a nota com vírgula ou ponto decimal (2,5 ou 2.5).",
+               "Write the grade with a decimal point or comma (2.5 or 2,5)."),
+    "stay": ("Só salvar, sem ir à próxima",
+             "Save only, stay on this answer"),
+    "queue": ("Fila de correção: {n} resposta(s) de texto aguardando nota{here}.",
+              "Grading queue: {n} text answer(s) waiting for a grade{here}."),
+    "queue_here": (", esta inclusa", ", this one included"),
+    "queue_empty": ("Nenhuma resposta de texto aguardando correção.",
+                    "No text answer is waiting for a grade."),
+    "skip": ("pular para a próxima sem salvar →",
+             "skip to the next without saving →"),
+    "keys": ("Atalhos: Ctrl+Enter salva e vai para a próxima; Ctrl+Shift+Enter pula para a próxima sem salvar.",
+             "Shortcuts: Ctrl+Enter saves and goes to the next; Ctrl+Shift+Enter skips to the next without saving."),
+    "saved_next": ("Nota salva ({who} · {q}). Esta é a próxima resposta a corrigir.",
+                   "Grade saved ({who} · {q}). This is the next answer to grade."),
+    "review": ("rever a anterior",
+               "review the previous one"),
+    "saved_last": ("Nota salva: o aluno a vê na página do roteiro. Não há mais respostas de texto aguardando correção.",
+                   "Grade saved: the student sees it on the worksheet page. No more text answers wait for a grade."),
 })
 
 
@@ -668,6 +946,7 @@ def _teacher_or_login(request: Request, student: str) -> HTMLResponse | None:
     """As :func:`_instructor_or_login`, and an LMS course's instructor for a student of that course."""
     state = instructor_state(request)
     course = course_of(request) if state not in ("ok", "throttled") else None
+    request.state.grading_course = course
     if course is not None:
         try:
             mine = student in course_students(request, course)
@@ -679,11 +958,17 @@ def _teacher_or_login(request: Request, student: str) -> HTMLResponse | None:
 
 
 def _grade_page(request: Request, progress, worksheet: str, student: str, step: str, question: str,
-                msg: str = "", error: str = "", status: int = 200) -> HTMLResponse:
+                msg: str = "", error: str = "", status: int = 200, typed: str | None = None,
+                msg_html: str = "") -> HTMLResponse:
+    """The grading form of one answer; ``typed``: the points as the teacher typed them (a refused value kept
+    in the field); ``msg_html``: a message already escaped (the saved one, with its link back)."""
     t = GT.of(_ilang(request))
+    lang = _ilang(request)
     q = _text_question(request, worksheet, step, question)
-    head = (f"<h1>{t['title']}</h1><p><a href='/instructor'>← {t['back']}</a></p>"
-            + (f"<p class='ok saved'>{html.escape(msg)}</p>" if msg else "")
+    back = "/instructor" + ("?lang=en" if lang == "en" else "")
+    head = (f"<h1>{t['title']}</h1><p><a href='{back}'>← {t['back']}</a></p>"
+            + (f"<p class='ok saved' role='status'>{html.escape(msg)}</p>" if msg else "")
+            + (f"<p class='ok saved' role='status'>{msg_html}</p>" if msg_html else "")
             + (f"<p class='error'>{html.escape(error)}</p>" if error else ""))
     if q is None:
         return _page(head + f"<p class='error'>{t['not_text']}</p>", 404)
@@ -691,9 +976,9 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
         mine = [a for a in progress.answers_of(student, worksheet) if a["step"] == step and a["question"] == question]
         grade = progress.hand_grades_of(student, worksheet).get((student, worksheet, step, question))
         name = progress.student_name(student) or ""
+        queue = _teacher_queue(request, progress)
     except StoreUnavailable as exc:
         return _page(head + f"<p class='error'>{html.escape(str(exc))}</p>", 503)
-    lang = _ilang(request)
     prompt = html.escape(q.prompt.get(lang))
     info = (f"<p><strong>{t['student']}:</strong> <bdi>{html.escape(name)}</bdi> <small class='sid'>#{html.escape(public_id(student)[:6])}"
             f"</small> · <strong>{t['question']}:</strong> <code>{html.escape(worksheet)} {html.escape(step)}/"
@@ -716,18 +1001,31 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
         if grade["answer_id"] != last["id"]:
             cur += f" · <span class='late'>{t['stale']}</span>"
         cur += "</p>"
-    pts = "" if grade is None else f"{grade['points']:g}"
+    pts = typed if typed is not None else ("" if grade is None else _n(grade["points"], lang))
     comment = "" if grade is None else html.escape(grade["comment"])
-    form = (f"{cur}<form method='post' action='/instructor/grade' class='hand-grade-form'>"
+    here = (worksheet, student, step, question)
+    nxt = _next_in(queue, here)
+    suffix = "&lang=en" if lang == "en" else ""
+    if queue:
+        skip = (f" <a class='skip' id='skip-next' href='{html.escape(grade_url(*nxt) + suffix)}'>{t['skip']}</a>"
+                if nxt is not None else "")
+        box = (f"<div class='grading-queue' data-left='{len(queue)}'><p><strong>{t['queue'].format(n=len(queue), here=t['queue_here'] if here in queue else '')}"
+               f"</strong>{skip}</p><p class='keys'><small>{t['keys']}</small></p></div>")
+    else:
+        box = f"<div class='grading-queue' data-left='0'><p>{t['queue_empty']}</p></div>"
+    action = "/instructor/grade" + ("?lang=en" if request.query_params.get("lang") == "en" else "")
+    form = (f"{cur}<form method='post' action='{action}' class='hand-grade-form'>"
             f"<input type='hidden' name='worksheet' value='{html.escape(worksheet)}'>"
             f"<input type='hidden' name='student' value='{html.escape(public_id(student))}'>"
             f"<input type='hidden' name='step' value='{html.escape(step)}'>"
             f"<input type='hidden' name='question' value='{html.escape(question)}'>"
-            f"<label>{t['points'].format(max=_n(q.points, lang))} <input type='number' name='points' min='0' max='{q.points:g}'"
-            f" step='any' required value='{pts}' inputmode='decimal'></label>"
-            f"<label>{t['comment']}<br><textarea name='comment' rows='5' maxlength='4000'>{comment}</textarea></label>"
-            f"<button type='submit'>{t['save']}</button></form>")
-    return _page(head + info + body + form, status)
+            f"<label>{t['points'].format(max=_n(q.points, lang))} <input type='text' name='points' required"
+            f" value='{html.escape(pts)}' inputmode='decimal' autocomplete='off' size='6' autofocus"
+            f" aria-describedby='points-hint' data-max='{q.points:g}'></label> <small id='points-hint'>{t['number']}"
+            f"</small><label>{t['comment']}<br><textarea name='comment' rows='5' maxlength='4000'>{comment}</textarea>"
+            f"</label><button type='submit' name='then' value='next'>{t['save']}</button> "
+            f"<button type='submit' name='then' value='stay' class='secondary'>{t['stay']}</button></form>")
+    return _page(head + info + body + box + form, status, lang=lang)
 
 
 def _instructor_or_login(request: Request, state: str | None = None) -> HTMLResponse | None:
@@ -753,13 +1051,37 @@ def _instructor_or_login(request: Request, state: str | None = None) -> HTMLResp
 @router.get("/instructor/grade", response_class=HTMLResponse, summary="A free-text answer and the form to grade it")
 def grade_form(request: Request, worksheet: str = Query(..., max_length=120), student: str = Query(..., max_length=64),
                step: str = Query(..., max_length=120), question: str = Query(..., max_length=120),
-               saved: int = 0, progress=Depends(get_progress)):
+               saved: int = 0, last: int = 0, pw: str = Query("", max_length=120), ps: str = Query("", max_length=64),
+               pst: str = Query("", max_length=120), pq: str = Query("", max_length=120),
+               progress=Depends(get_progress)):
+    """``saved=1``: the grade was saved (``last=1``: and nothing else waits); ``pw, ps, pst, pq``: the answer just
+    saved when this is the next one of the queue (a link back to it)."""
     sid = progress.student_of_public(student) or ""
     refused = _teacher_or_login(request, sid)
     if refused is not None:
         return refused
-    return _grade_page(request, progress, worksheet, sid, step, question,
-                       msg=GT("saved", _ilang(request)) if saved else "")
+    lang = _ilang(request)
+    t = GT.of(lang)
+    msg, msg_html = "", ""
+    if saved and pw and ps and pst and pq:
+        prev = progress.student_of_public(ps)
+        course = getattr(request.state, "grading_course", None)
+        if prev and course is not None and prev not in course_students(request, course):
+            prev = None  # a course's instructor reads the names of their students alone
+        who = (progress.student_name(prev) or "") if prev else ""
+        url = "/instructor/grade?" + _grade_query({"worksheet": pw, "student": ps, "step": pst, "question": pq},
+                                                  lang)
+        msg_html = (html.escape(t["saved_next"].format(who=who, q=f"{pst}/{pq}")) +
+                    f" <a href='{html.escape(url)}' class='prev'>{t['review']}</a>")
+    elif saved:
+        msg = t["saved_last"] if last else t["saved"]
+    return _grade_page(request, progress, worksheet, sid, step, question, msg=msg, msg_html=msg_html)
+
+
+def _grade_query(params: dict, lang: str) -> str:
+    from urllib.parse import urlencode
+
+    return urlencode({**params, **({"lang": "en"} if lang == "en" else {})})
 
 
 @router.post("/instructor/grade", response_class=HTMLResponse, summary="Save a hand grade (points and a comment)",
@@ -784,18 +1106,35 @@ async def grade_save(request: Request, progress=Depends(get_progress)):
     if q is None:
         return _page(f"<h1>{t['title']}</h1><p class='error'>{t['not_text']}</p>", 404)
     comment = form.get("comment", "").replace("\r\n", "\n")[:4000]
-    try:
-        points = float(form.get("points", "").strip().replace(",", "."))
+    from maglev.controls import parse_number
+
+    typed = form.get("points", "")[:40]
+    try:  # as a number answer is read: "2,5", "2.5" (issue 26, row 14: the field is text, inputmode=decimal)
+        points = parse_number(typed)
     except ValueError:
         points = float("nan")
     if not (0 <= points <= q.points):  # also NaN
-        return _grade_page(request, progress, ws_id, student, step, question,
+        return _grade_page(request, progress, ws_id, student, step, question, typed=typed,
                            error=t["range"].format(max=_n(q.points, _ilang(request))), status=422)
+    here = (ws_id, student, step, question)
     try:
+        before = _teacher_queue(request, progress)
         progress.set_hand_grade(student_id=student, worksheet=ws_id, step=step, question=question, points=points,
                                 max_points=q.points, comment=comment)
     except KeyError:
         return _grade_page(request, progress, ws_id, student, step, question, status=404)
     except StoreUnavailable as exc:  # not queued: the instructor saves again when the database is back
         return _page(f"<h1>{t['title']}</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
-    return RedirectResponse(grade_url(ws_id, student, step, question) + "&saved=1", status_code=303)
+    suffix = "&lang=en" if request.query_params.get("lang") == "en" else ""
+    if form.get("then") != "stay":  # on to the next answer waiting (issue 26, row 15)
+        try:
+            nxt = _next_in(before, here, _teacher_queue(request, progress))
+        except StoreUnavailable:
+            nxt = None
+        if nxt is not None:
+            from urllib.parse import urlencode
+
+            prev = urlencode({"pw": ws_id, "ps": public_id(student), "pst": step, "pq": question})
+            return RedirectResponse(grade_url(*nxt) + f"&saved=1&{prev}{suffix}", status_code=303)
+        return RedirectResponse(grade_url(*here) + f"&saved=1&last=1{suffix}", status_code=303)
+    return RedirectResponse(grade_url(*here) + f"&saved=1{suffix}", status_code=303)

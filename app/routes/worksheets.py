@@ -667,7 +667,7 @@ def step_settings(settings, cookie: str | None, preset: str, student: str | None
         if ws.preset != preset:
             return None
         return {**ws.overrides(step, values=ws.values_for(student)), OPEN_KEY: list(ws.open_controls(step)),
-                CONCEAL_KEY: ws.conceals(step), PAUSED_KEY: bool(ws.step(step).paused)}
+                CONCEAL_KEY: ws.conceals(step), PAUSED_KEY: bool(step and ws.step(step).paused)}
     except KeyError:
         return None
 
