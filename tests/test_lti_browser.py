@@ -243,8 +243,8 @@ def test_a_student_in_the_lms_iframe_answers_and_the_score_reaches_the_line_item
         page.screenshot(path=str(SHOTS / "answered.png"))
 
         # "Sair" inside the iframe: the partitioned identity goes (a Lax deletion alone does not reach it)
+        # (no dialog: the LMS brings her back, there is no personal code to warn of)
         frame.locator("#logout-btn").click()
-        frame.locator("#logout-yes").click()
         frame.get_by_text("Você saiu").wait_for(timeout=15_000)
         frame.locator("#name-form").wait_for(timeout=5_000)
         assert "Ana Souza" not in frame.locator("body").inner_text()

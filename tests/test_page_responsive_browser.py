@@ -91,6 +91,10 @@ def test_the_worksheet_page_keeps_answering_beside_its_live_lab(server, browser,
         lab = page.frame_locator("#lab")
         lab.get_by_text(CONNECTED).first.wait_for(timeout=60_000)
         lab.get_by_text("Maglev Lab").first.wait_for(timeout=60_000)  # the lab's own panel is built
+        # this step's lab opens paused at t = 0 (paused = true: compute first); the student presses Rodar
+        page.evaluate("document.getElementById('lab').scrollIntoView({block: 'end'})")  # on a phone it is far down
+        lab.get_by_role("button", name="Rodar").first.click()
+        page.evaluate("window.scrollTo(0, 0)")
         t0 = time.monotonic()
         loaded = t0 - t_load
         latencies: list[tuple[float, float]] = []
