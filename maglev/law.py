@@ -56,6 +56,7 @@ from __future__ import annotations
 import ast
 import math
 import re
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -73,6 +74,12 @@ MAX_EXPONENT = 100.0  #: the largest |p| of ``a ** p``
 MAX_STATES = 32  #: states of one law
 MAX_STATEMENTS = 200  #: statements of one law
 MAX_CHAIN = 150  #: operations chained in one expression (a + b + ... : each ``+`` one)
+# CPython 3.11 keeps one recursion counter for building and reading syntax trees (``ast.parse``,
+# ``compile`` of a tree) per interpreter, not per thread: two labs checking laws at once could leave it
+# off and the next parse raised "SystemError: AST constructor recursion depth mismatch" (CPython
+# gh-106905; seen in CI with two laws applied together, reproduced in tests/test_law.py). One lock
+# around every such call: a law is parsed in milliseconds.
+_AST_LOCK = threading.Lock()
 MAX_BRANCHES = 80  #: branching operations of one law: ``a if c else b``, and/or, chained comparisons,
 #: ``%``, and the branching functions min, max, clip, sign
 
@@ -175,7 +182,8 @@ class Law:
         env.update(_HELPERS_PY)
         for expr in self.state_init:
             tree = ast.fix_missing_locations(ast.Expression(_Rename().visit(_copy(expr))))
-            code = compile(tree, "<law state>", "eval")
+            with _AST_LOCK:
+                code = compile(tree, "<law state>", "eval")
             try:
                 value = eval(code, {"__builtins__": {}}, env)  # the checked tree, every name renamed
                 values.append(float(value) if isinstance(value, (int, float)) else math.nan)
@@ -277,7 +285,8 @@ def _check(source: str, output: str) -> Law:
     text = "\n".join(ln.lstrip() if (k + 1) in state_lines else ln for k, ln in enumerate(lines))
     shift = {k + 1: len(ln) - len(ln.lstrip()) for k, ln in enumerate(lines) if (k + 1) in state_lines}
     try:
-        tree = ast.parse(text, mode="exec")
+        with _AST_LOCK:
+            tree = ast.parse(text, mode="exec")
     except SyntaxError as exc:
         line, col = exc.lineno or 1, (exc.offset or 1) - 1 + shift.get(exc.lineno or 1, 0)
         pt = _syntax_pt(exc.msg)

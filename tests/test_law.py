@@ -241,3 +241,47 @@ def test_a_live_session_compiles_at_most_one_new_law_every_two_seconds(monkeypat
     assert ses.apply({"law.source": ""}) == []  # back to the preset's controller: always
     clock[0] += 2.0
     assert ses.apply({"law.source": "v = 20 * (r - x)"}) == []
+
+
+def test_laws_checked_in_several_threads_at_once_never_raise_a_system_error():
+    """CPython 3.11 counts syntax-tree recursion per interpreter (gh-106905): a parse interrupted by a
+    collection that runs a finalizer, while another thread parses, raised "AST constructor recursion
+    depth mismatch" from a student's Aplicar (CI, two laws applied together). Replayed here: threads
+    check laws while garbage with finalizers makes the collector run Python inside their parses; without
+    maglev.law's lock this gives several SystemErrors a run on this machine."""
+    import gc
+    import sys
+    import threading
+    import time
+
+    class Finalized:
+        def __del__(self):
+            time.sleep(0)  # Python code in the collector: a point where another thread may take over
+
+    source = "a = x\n" + "a = a * 0.99 + sqrt(abs(a))\n" * 150 + "v = a\n"
+    errors: list[str] = []
+
+    def checker() -> None:
+        for _ in range(60):
+            for _ in range(20):
+                f = Finalized()
+                f.cycle = f
+            try:
+                check(source, "v")
+            except SystemError as exc:
+                errors.append(str(exc))
+
+    interval, threshold = sys.getswitchinterval(), gc.get_threshold()
+    sys.setswitchinterval(1e-6)
+    gc.set_threshold(100)
+    try:
+        threads = [threading.Thread(target=checker) for _ in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+        gc.set_threshold(*threshold)
+        gc.collect()
+    assert errors == []

@@ -231,6 +231,10 @@ _T = Texts({
                     "**In use:** the preset's controller. Write a law and press Apply, or load the Example."),
     "law_refused": ("**Lei recusada** (a anterior continua rodando):",
                     "**Law refused** (the previous one keeps running):"),
+    "law_failed": ("**A lei não foi aplicada** por uma falha do servidor (a anterior continua rodando): "
+                   "aperte Aplicar de novo.",
+                   "**The law was not applied** because of a server fault (the previous one keeps running): "
+                   "press Apply again."),
     "law_example_loaded": ("Exemplo carregado no editor: aperte Aplicar para rodá-lo.",
                            "Example loaded into the editor: press Apply to run it."),
     "paused": ("pausado",

@@ -629,8 +629,9 @@ class LabView:
                 elif which == actions[2]:
                     self._apply({"law.source": ""})
                     status.content = self._law_status()
-            except Exception:  # never let a callback take the lab down
+            except Exception:  # never let a callback take the lab down; the student learns it did nothing
                 log.exception("law editor")
+                status.content = self._law_status() + "  \n" + self._L("law_failed")
 
     def _law_status(self, problems: list[str] | None = None, source: str = "") -> str:
         """What runs now, or why the text was refused: the line quoted, a caret under the column."""
