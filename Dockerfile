@@ -88,6 +88,6 @@ WORKDIR /data
 VOLUME /data
 EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
-    CMD python -c "import os, sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:%s/healthz' % os.environ.get('MAGLEV_PORT', '8000'), timeout=4).status == 200 else 1)"
+    CMD ["python", "-m", "app.healthcheck"]
 
 CMD ["maglev-lab", "serve", "--host", "0.0.0.0"]

@@ -43,10 +43,42 @@ def serve(host: str | None = None, port: int | None = None, labs: str | None = N
         load_platforms(settings.lti_platforms)
     except PlatformsError as exc:
         raise SystemExit(f"maglev-lab serve: {exc}") from None
+    try:
+        check_tls(settings)
+    except TlsError as exc:
+        raise SystemExit(f"maglev-lab serve: {exc}") from None
     app = create_app(settings)
-    print(f"Maglev Lab: http://{'localhost' if settings.host in ('127.0.0.1', '0.0.0.0') else settings.host}"
+    scheme = "https" if settings.tls_cert else "http"
+    print(f"Maglev Lab: {scheme}://{'localhost' if settings.host in ('127.0.0.1', '0.0.0.0') else settings.host}"
           f":{settings.port}/  (listening on {settings.host}:{settings.port})", flush=True)
     uvicorn.run(app, **uvicorn_options(settings))
+
+
+class TlsError(ValueError):
+    """MAGLEV_TLS_CERT / MAGLEV_TLS_KEY that cannot serve https (one line, Portuguese / English)."""
+
+
+def check_tls(settings: Settings) -> None:
+    """Both files or neither, each readable, and a key that belongs to the certificate: else :class:`TlsError`
+    (ssl's own message would come as a traceback from inside uvicorn, after the app had started)."""
+    import ssl
+
+    cert, key = settings.tls_cert, settings.tls_key
+    if cert is None and key is None:
+        return
+    if cert is None or key is None:
+        given, missing = ("MAGLEV_TLS_CERT", "MAGLEV_TLS_KEY") if key is None else ("MAGLEV_TLS_KEY", "MAGLEV_TLS_CERT")
+        raise TlsError(f"{given} sem {missing}: https precisa dos dois / {given} without {missing}: https needs both")
+    for name, path in (("MAGLEV_TLS_CERT", cert), ("MAGLEV_TLS_KEY", key)):
+        try:
+            path.open("rb").close()
+        except OSError as exc:
+            raise TlsError(f"{name}={path}: não pôde ser lido ({exc.strerror}) / cannot be read") from None
+    try:
+        ssl.create_default_context(ssl.Purpose.CLIENT_AUTH).load_cert_chain(str(cert), str(key))
+    except ssl.SSLError as exc:
+        raise TlsError(f"{cert} e {key} não formam um par certificado/chave PEM ({exc.reason or exc}) / "
+                       "are not a PEM certificate and its key") from None
 
 
 def uvicorn_options(settings: Settings) -> dict:
@@ -55,6 +87,8 @@ def uvicorn_options(settings: Settings) -> dict:
     ``ws_max_size``: a browser's websocket message over ``ws_max_message`` (1 MiB) is refused by uvicorn
     before it is whole in memory (it was 50 MiB: six 45 MB messages cost +740 MB). ``forwarded_allow_ips``:
     the proxies whose X-Forwarded-For / -Proto are believed (https through them gives Secure cookies).
+    ``ssl_certfile``/``ssl_keyfile``: https on the port itself (``tls_cert``, ``tls_key``); the request's
+    scheme is then https and the cookies Secure, as behind a proxy.
     ``http``: uvicorn's own protocol with a deadline on the headers and on pauses in a body (uvicorn has
     none: 1100 connections that sent half a request were held, none closed; app/http_deadlines.py), and
     h11's limit on unfinished headers at the same 64 KB."""
@@ -64,7 +98,9 @@ def uvicorn_options(settings: Settings) -> dict:
                 ws_max_size=settings.ws_max_message, lifespan="on", proxy_headers=True,
                 forwarded_allow_ips=settings.forwarded_allow_ips,
                 http=protocol_class(settings.header_timeout, settings.read_timeout),
-                h11_max_incomplete_event_size=MAX_HEADER_BYTES)
+                h11_max_incomplete_event_size=MAX_HEADER_BYTES,
+                **({"ssl_certfile": str(settings.tls_cert), "ssl_keyfile": str(settings.tls_key)}
+                   if settings.tls_cert and settings.tls_key else {}))
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -101,6 +101,10 @@ class Settings(BaseSettings):
                                   " one); past it the connection is closed (app/http_deadlines.py)")
     read_timeout: float = Field(10.0, ge=0.5, le=600, description="longest pause in a request body being"
                                 " read [s]; past it the connection is closed")
+    tls_cert: Path | None = Field(None, description="certificate file (PEM, the chain after it) to serve https"
+                                  " on the port itself, with tls_key: HTTPS on one machine with no proxy in front"
+                                  " (docs/deploy.md); none: plain http")
+    tls_key: Path | None = Field(None, description="the certificate's private key file (PEM), with tls_cert")
     # -- LTI 1.3 (issue 24; app/lti/, docs/lms.md) -------------------------------------------------------
     lti_platforms: Path | None = Field(None, description="TOML file of the LMS platforms (Moodle) that may"
                                        " launch the lab: issuer, client_id, URLs, deployment_ids (app/lti/config.py);"

@@ -32,7 +32,7 @@ x-replica: &replica
   read_only: true
   tmpfs: [/tmp]
   healthcheck:
-    test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=4).status == 200 else 1)"]
+    test: ["CMD", "python", "-m", "app.healthcheck"]  # the image's own: /healthz over http (or https with MAGLEV_TLS_CERT)
     interval: 15s
     timeout: 5s
     start_period: 60s

@@ -224,6 +224,22 @@ def cmd_lti(args) -> int:
     return 0
 
 
+def cmd_backup(args) -> int:
+    """``backup DIR``: the database (SQLite's online backup), its key and the answer spool, while serving."""
+    from app.backup import BackupError, backup
+    from app.settings import Settings
+
+    settings = Settings()
+    try:
+        written = backup(args.database or settings.database_url, Path(args.dest), settings.answer_spool)
+    except (BackupError, OSError) as exc:
+        print(f"maglev-lab backup: {exc}", file=sys.stderr)
+        return 1
+    for path in written:
+        print(path)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="maglev-lab", description="Maglev Lab: digital control of magnetic levitation")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -273,6 +289,12 @@ def build_parser() -> argparse.ArgumentParser:
     q = lti.add_parser("rotate-key", help="a new signing key; the old one stays published a week")
     q.add_argument("--database", default=None, help="the progress database URL (default: MAGLEV_DATABASE_URL)")
     p.set_defaults(func=cmd_lti)
+
+    p = sub.add_parser("backup", help="copy the answers database, its key and the answer spool into a folder"
+                       " (while the lab runs; docs/deploy.md)")
+    p.add_argument("dest", help="folder for the copies (made if missing)")
+    p.add_argument("--database", default=None, help="the progress database URL (default: MAGLEV_DATABASE_URL)")
+    p.set_defaults(func=cmd_backup)
 
     p = sub.add_parser("serve", help="serve the live lab")
     p.add_argument("--host", default=None)

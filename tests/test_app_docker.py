@@ -59,7 +59,7 @@ def test_dockerfile_shape():
     assert d["user"] and d["user"].split(":")[0] not in ("root", "0")
     assert d["cmd"] == ["maglev-lab", "serve", "--host", "0.0.0.0"]
     assert d["expose"] == ["8000"]
-    assert "/healthz" in d["healthcheck"]
+    assert d["healthcheck"].endswith('CMD ["python", "-m", "app.healthcheck"]')  # asks /healthz (tests/test_tls.py)
     assert any("--require-hashes -r /opt/maglev/requirements.lock" in cmd for _, cmd in d["run"])
     # layers: the lock, then maglev/ and its kernels, then app/, then the worksheets (a service edit
     # rebuilds seconds, not the 936 MB pip layer and the kernels)

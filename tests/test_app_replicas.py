@@ -337,7 +337,7 @@ def test_the_template_and_the_compose_file_agree():
                 "MAGLEV_ANSWER_SPOOL"} <= set(e) & set(ours)
         assert all(port == e["MAGLEV_PORT"] for _, port in servers)
         assert s["build"] == {"context": "..", "dockerfile": "Dockerfile"} and "command" not in s  # the image's CMD
-        assert "/healthz" in " ".join(s["healthcheck"]["test"]) and s["depends_on"]["postgres"]["condition"] == "service_healthy"
+        assert "app.healthcheck" in " ".join(s["healthcheck"]["test"]) and s["depends_on"]["postgres"]["condition"] == "service_healthy"
     # each replica's answer spool on a volume of its own
     spool_dir = str(Path(next(iter(replicas.values()))["environment"]["MAGLEV_ANSWER_SPOOL"]).parent)
     vols = [next(v.split(":")[0] for v in s["volumes"] if v.endswith(":" + spool_dir)) for s in replicas.values()]
