@@ -255,3 +255,31 @@ def test_table_3_square_p_ea_is_reproduced_only_by_an_unfiltered_square_from_a_l
     for (kind, f0), r in ratio.items():
         assert f"{r:.2g}x" in e.note, (kind, f0, r, e.note)
     assert "nenhum início único reproduz a Tabela 3" in e.note_pt
+
+
+def test_the_square_finding_says_how_the_sphere_is_thrown_as_the_run_does_it():
+    """The mechanism the paper check's note states, recomputed from the 2 kHz run it names: at the first switch
+    away from the coil (x_ref 15 -> 25 mm; x grows downward) u and i_ref are 0 (the clip: a magnet cannot push),
+    within the next millisecond the outer loop asks for over 15 A, and the sphere reaches the coil within 20 ms
+    at several m/s, with e_a of the order of the control voltage (|e_a| > 10 V)."""
+    from maglev.config import with_overrides
+    from maglev.design.pabst_paper import SQUARE_START, _plant_config, paper_check, square_throw, table_3_config
+    from maglev.design.report import pt_number
+    from maglev.engine.base import simulate
+
+    s = simulate(with_overrides(table_3_config(_plant_config(P), "square", 2000), SQUARE_START), 1.0).signals
+    t, r = s["t"], s["x_ref"]
+    k = int(np.flatnonzero(np.diff(r) > 0)[0]) + 1
+    assert r[k - 1] == pytest.approx(0.015) and r[k] == pytest.approx(0.025)
+    assert s["u"][k] == 0 and s["i_ref"][k] == 0
+    soon = (t >= t[k]) & (t < t[k] + 1e-3)
+    assert s["i_ref"][soon].max() > 15
+    c = k + int(np.flatnonzero(s["contact"][k:] > 0)[0])
+    assert t[c] - t[k] < 0.02 and s["x"][c] <= s["x"][k] - 0.009  # thrown up the whole 10 mm, to the coil
+    assert np.max(np.abs(s["e_a"][k:c + 1])) > 10
+    th = square_throw(s)
+    assert th["clipped"] and th["t"] == t[k] and th["speed"] > 3
+    e = next(e for e in paper_check() if e.quantity.startswith("Table 3's square P_ea"))
+    assert "away from the coil" in e.note and "afasta a referência da bobina" in e.note_pt
+    for v, fmt in ((th["i_ref"], ".1f"), (th["speed"], ".1f"), (th["e_a"], ".1f")):
+        assert f"{v:{fmt}}" in e.note and pt_number(v, fmt) in e.note_pt, (v, e.note)

@@ -320,11 +320,13 @@ SQUARE_START = {"reference.prefilter": "none", "initial.x": "reference", "initia
 
 @lru_cache(maxsize=8)
 def _table_3_square_finding(p: PabstParams) -> PaperEntry:
-    """Table 3's square P_ea is 3e-4 to 5e-4 of ours under the thesis's start (the square prefiltered); which run
-    gives it? Only an unfiltered square with the sphere levitating at the first switch: there the velocity-form
-    outer PID remembers the u clipped to 0 at the upward switch, the next sample asks for i_ref ~ 19 A and the
-    sphere hits the coil at ~7,6 m/s with e_a ~ 21 V, "comparável à tensão de controle" (section 3.2.2). The
-    same start takes the triangle's and the sine's P_ex far below the printed: no one start gives the table."""
+    """Ours under the thesis's start (the square prefiltered) is 3e-4 to 5e-4 of Table 3's square P_ea; which run
+    gives it? Only an unfiltered square with the sphere levitating at the first switch: at the switch that takes
+    the reference away from the coil (x_ref 15 -> 25 mm) the linearization clips u at 0 (i_ref = 0: a magnet
+    cannot push), the velocity-form outer PID keeps that sample, the next one asks for ~19 A and the sphere is
+    thrown onto the coil at ~7 m/s with e_a ~ -21 V, "comparável à tensão de controle" (section 3.2.2). The
+    numbers in the note come from the run (:func:`square_throw`). The same start takes the triangle's and the
+    sine's P_ex far below the printed: no one start gives the table."""
     from maglev.config import with_overrides
     from maglev.engine.base import simulate
 
@@ -333,6 +335,8 @@ def _table_3_square_finding(p: PabstParams) -> PaperEntry:
     for f0 in (1000, 2000, 4000):
         res = simulate(with_overrides(table_3_config(base, "square", f0), SQUARE_START), TABLE_3_DURATION)
         got[f0] = res.metrics["P_ea"] / _printed(TABLE_3[("square", f0)][3])
+        if f0 == 2000:
+            th = square_throw(res.signals)
     other = {kind: simulate(with_overrides(table_3_config(base, kind, 2000), SQUARE_START), TABLE_3_DURATION)
              .metrics["P_ex"] / _printed(TABLE_3[(kind, 2000)][0]) for kind in ("triangle", "sine")}
     within = [f0 for f0, r in got.items() if 0.2 <= r <= 5.0]
@@ -346,15 +350,19 @@ def _table_3_square_finding(p: PabstParams) -> PaperEntry:
         TABLE_3[("square", 2000)][3], got[2000] * _printed(TABLE_3[("square", 2000)][3]), False, "V^2",
         ("Table 3, section 3.2.2", "Tabela 3, seção 3.2.2"),
         (f"Under the thesis's start our square's P_ea is far below the printed (the cells above). An unfiltered"
-         f" square with the sphere at r(0) and the filters at rest gives {rs_en} of the printed P_ea: at the"
-         " upward switch the velocity-form outer PID remembers the u clipped to 0, the next sample asks for a large"
-         " i_ref and the sphere is thrown onto the coil, as section 3.2.2 describes. The same start takes P_ex to"
+         f" square with the sphere at r(0) and the filters at rest gives {rs_en} of the printed P_ea. At 2 kHz, at"
+         f" the switch that takes the reference away from the coil (t = {th['t']:.3f} s) u is clipped at 0 (i_ref ="
+         f" 0), the velocity-form outer PID keeps that sample, the next one asks for i_ref = {th['i_ref']:.1f} A and"
+         f" the sphere is thrown onto the coil at {th['speed']:.1f} m/s {th['after'] * 1e3:.1f} ms later, with e_a"
+         f" peaking at {th['e_a']:.1f} V, as section 3.2.2 describes. The same start takes P_ex to"
          f" {oe} of the printed at 2 kHz: no single start reproduces Table 3, and the thesis gives only 'zero"
          " initial conditions but the position'.",
          f"Com o início da tese o P_ea da nossa quadrada fica muito abaixo do impresso (as células acima). Uma quadrada sem"
-         f" pré-filtro, com a esfera em r(0) e os filtros em repouso, dá {rs_pt} do P_ea impresso: na troca para"
-         " cima o PID externo na forma de velocidade guarda o u cortado em 0, a amostra seguinte pede um i_ref grande"
-         " e a esfera é lançada contra a bobina, como a seção 3.2.2 descreve. O mesmo início leva o P_ex a"
+         f" pré-filtro, com a esfera em r(0) e os filtros em repouso, dá {rs_pt} do P_ea impresso. A 2 kHz, na troca"
+         f" que afasta a referência da bobina (t = {n(th['t'], '.3f')} s), u é cortado em 0 (i_ref = 0), o PID externo"
+         f" na forma de velocidade guarda essa amostra, a seguinte pede i_ref = {n(th['i_ref'], '.1f')} A e a esfera"
+         f" é lançada contra a bobina a {n(th['speed'], '.1f')} m/s, {n(th['after'] * 1e3, '.1f')} ms depois, com"
+         f" e_a chegando a {n(th['e_a'], '.1f')} V, como a seção 3.2.2 descreve. O mesmo início leva o P_ex a"
          f" {op} do impresso a 2 kHz: nenhum início único reproduz a Tabela 3, e a tese só diz"
          " 'condições iniciais nulas, com exceção da posição'."),
         ratio=got[2000]) if within else PaperEntry.make(
@@ -363,6 +371,24 @@ def _table_3_square_finding(p: PabstParams) -> PaperEntry:
         ("Table 3, section 3.2.2", "Tabela 3, seção 3.2.2"),
         (f"No start found reproduces the square's P_ea: {rs_en}.", f"Nenhum início encontrado reproduz o P_ea da quadrada:"
          f" {rs_pt}."), ratio=got[2000])
+
+
+def square_throw(signals: dict) -> dict:
+    """What a square run does at its first switch away from the coil (x_ref grows: x is measured downward
+    from the coil face): ``t`` of the switch, ``clipped`` (u = 0 and i_ref = 0 at it), ``i_ref`` the next
+    sample asks [A], ``after`` the time to the next contact [s], ``speed`` toward the coil just before it
+    [m/s], ``e_a`` the extreme of e_a between the switch and the contact [V]."""
+    import numpy as np
+
+    t, r, u, i_ref = (np.asarray(signals[k]) for k in ("t", "x_ref", "u", "i_ref"))
+    k = int(np.flatnonzero(np.diff(r) > 0)[0]) + 1
+    nxt = k + int(np.flatnonzero(i_ref[k:] != i_ref[k])[0])  # the next controller sample
+    c = k + int(np.flatnonzero(np.asarray(signals["contact"])[k:] > 0)[0])
+    x = np.asarray(signals["x"])
+    ea = np.asarray(signals["e_a"])[k:c + 1]
+    return {"t": float(t[k]), "clipped": bool(u[k] == 0 and abs(i_ref[k]) < 1e-9), "i_ref": float(i_ref[nxt]),
+            "after": float(t[c] - t[k]), "speed": float(-(x[c - 1] - x[c - 2]) / (t[c - 1] - t[c - 2])),
+            "e_a": float(ea[np.argmax(np.abs(ea))])}
 
 
 def _printed(text: str) -> float:
