@@ -165,3 +165,21 @@ def test_broken_live_edit_logged_once_and_shown_on_instructor(tmp_path, caplog):
         assert "roteiro.md" in c.get("/api/worksheets").json()["errors"]
     finally:
         app.state.progress.close()
+
+
+def test_every_portuguese_answer_translation_still_matches_a_message_the_code_raises():
+    """maglev.labs.messages._ANSWER_PT translates the English reasons maglev/labs raises by pattern: a
+    reworded message would silently stay English on a Portuguese worksheet. Each pattern's longest fixed
+    part (at least 10 characters) must still be in the source of maglev/ outside messages.py."""
+    import pathlib
+    import re
+
+    from maglev.labs.messages import _ANSWER_PT
+
+    root = pathlib.Path(__file__).resolve().parents[1] / "maglev"
+    src = "\n".join(p.read_text() for p in root.rglob("*.py") if p.name != "messages.py")
+    meta = r"\([^)]*\)|\\[()\[\]|.]|\[[^\]]*\]|\\S\+|\\w\+|\.\*"
+    for pat, _pt in _ANSWER_PT:
+        fixed = max((c.replace("\\", "") for c in re.split(meta, pat)), key=len)
+        assert len(fixed) >= 10, pat
+        assert fixed in src, f"no message of maglev/ says {fixed!r} any more (pattern {pat!r})"
