@@ -114,3 +114,63 @@ def test_a_killed_design_process_is_replaced_at_the_next_design(srv):
     print("\n/healthz:", problems)
     new = [c for c in _children(w.proc.pid) if b"spawn_main" in open(f"/proc/{c}/cmdline", "rb").read()]
     assert new and not set(new) & set(design)
+
+
+def test_a_student_with_their_own_law_gets_its_design_when_the_design_process_is_killed(srv):
+    """kill -9 of the design process while a student's own law is being analysed (the as-built loop runs the
+    law's Python form in the design process, maglev/design/as_built.py): the design panel still comes, made
+    with the student's law ("com a sua lei, como simulado"), and the next one too once a new process is up."""
+    from app.live.i18n import t
+
+    sid, headers = issued_lab(srv.base)
+    assert len(_stream(srv, sid, headers, 2.0).sphere_updates) > 10
+    w = srv.labs.workers[srv.labs.assign[sid]]
+
+    def design_children() -> list[int]:
+        return [c for c in _children(w.proc.pid) if b"spawn_main" in open(f"/proc/{c}/cmdline", "rb").read()]
+    old = until(design_children, "the worker's design process", 60)
+    with_law = t("ab_built_law", "pt")
+    p = ProbeClient(srv.ws(f"/lab/pabst-pid/{sid}"), headers=headers)
+    seen: dict[str, float] = {}
+
+    async def run():
+        task = asyncio.ensure_future(p.run(60.0))
+        await asyncio.wait_for(p.connected.wait(), 20)
+        until_t = time.monotonic() + 10
+        while "law.source" not in p.controls and time.monotonic() < until_t:
+            await asyncio.sleep(0.2)
+        await p.press(t("law_actions", "pt"), t("law_example", "pt"))
+        await asyncio.sleep(0.5)
+        await p.press(t("law_actions", "pt"), t("law_apply", "pt"))
+        await asyncio.sleep(0.3)  # the law's design is asked for (debounce 0.2 s): kill its process now
+        for c in old:
+            os.kill(c, signal.SIGKILL)
+        seen["killed"] = time.monotonic()
+        end = time.monotonic() + 30
+        while time.monotonic() < end and "first" not in seen:
+            if any(with_law in m for m in p.markdown.values()):
+                seen["first"] = time.monotonic()
+            await asyncio.sleep(0.1)
+        new = await asyncio.to_thread(until, lambda: [c for c in design_children() if c not in old],
+                                      "a new design process", 120)
+        await asyncio.to_thread(time.sleep, 1.0)
+        for m in list(p.markdown):  # forget what came; the next design must bring the law again
+            p.markdown[m] = ""
+        await p.set_control("sampling.f0", 3000.0)
+        end = time.monotonic() + 30
+        while time.monotonic() < end and "second" not in seen:
+            if any(with_law in m for m in p.markdown.values()):
+                seen["second"] = time.monotonic()
+            await asyncio.sleep(0.1)
+        seen["new"] = bool(new)
+        p.stop()
+        await task
+
+    asyncio.run(run())
+    print(f"\nlaw design {seen['first'] - seen['killed']:.1f} s after kill -9 of the design process; again with the"
+          " new process")
+    assert "first" in seen, "no design with the student's law came after kill -9 of the design process"
+    assert seen["first"] - seen["killed"] < 10, seen
+    assert seen.get("new") and "second" in seen, f"after the new design process started: {seen}"
+    problems = [x for x in _health(srv)["problems"] if "design process died" in x]
+    assert problems, "/healthz did not report the design loss"
