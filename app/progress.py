@@ -77,6 +77,9 @@ answers = sa.Table(
     sa.Column("graded_on", sa.Text, nullable=True),
     # when /instructor regraded it against a newer version of its worksheet (digest is then that version's)
     sa.Column("regraded_at", sa.Float, nullable=True),
+    # when the instructor reset the student's attempts on its question (issue 26, row 19): the answer stays as
+    # history (shown, its points still count) but no longer counts against the question's ``attempts`` limit
+    sa.Column("reset_at", sa.Float, nullable=True),
 )
 sa.Index("ix_answers_question", answers.c.student_id, answers.c.worksheet, answers.c.step, answers.c.question)
 
@@ -137,11 +140,22 @@ student_merges = sa.Table(
     sa.Column("merged_at", sa.Float, nullable=False),
 )
 
+# one student's later deadline on one worksheet, given by the instructor (issue 26, rows 16 and 19); the
+# deadline that applies to the student is the later of the worksheet's ``due`` and this: see effective_deadline
+extensions = sa.Table(
+    "extensions", metadata,
+    sa.Column("student_id", sa.String(64), primary_key=True),
+    sa.Column("worksheet", sa.String(120), primary_key=True),
+    sa.Column("due", sa.Float, nullable=False),  # unix time
+    sa.Column("granted_at", sa.Float, nullable=False),
+)
+
 #: columns added after a database was first made: (table, column, DDL per dialect), added in place
 MIGRATIONS = [
     ("answers", "late", {"postgresql": "BOOLEAN NOT NULL DEFAULT false", "sqlite": "BOOLEAN NOT NULL DEFAULT 0"}),
     ("answers", "graded_on", {"postgresql": "TEXT", "sqlite": "TEXT"}),
     ("answers", "regraded_at", {"postgresql": "DOUBLE PRECISION", "sqlite": "FLOAT"}),
+    ("answers", "reset_at", {"postgresql": "DOUBLE PRECISION", "sqlite": "FLOAT"}),
 ]
 
 # the columns of issue 24 (the class list's matrícula and e-mail, the student's total on the worksheet and the
@@ -149,6 +163,60 @@ MIGRATIONS = [
 CSV_COLUMNS = ["worksheet", "student_id", "student_name", "step", "question", "attempts", "correct", "points",
                "max_points", "last_answer", "first_answered", "last_answered", "late", "hand_graded", "comment",
                "student_values", "worksheet_versions", "matricula", "email", "student_total", "worksheet_max"]
+
+
+def effective_deadline(due, extended: float | None) -> float | None:
+    """The deadline (unix time) that applies to one student on one worksheet: the worksheet's ``due`` (a
+    datetime, None: no deadline), or the student's extension (unix time) when that is later. The one rule
+    of lateness (issue 26, row 16): an answer is late when it came after this, so an extension, or a due
+    moved later in the file, clears the mark of the answers it covers. A worksheet without a due has no
+    deadline for anybody (an extension only moves a due later)."""
+    if due is None:
+        return None
+    base = due.timestamp()
+    return base if extended is None else max(base, float(extended))
+
+
+def grading_version(ws) -> str:
+    """The version of worksheet ``ws`` its answers are graded on (stored in ``answers.digest``): a hash of what
+    can change a grade, not of the file (issue 26, row 17). It covers each question's kind, unit, expected
+    answer, tolerances, choices' ids and values, criteria, points and own settings, and the configuration
+    (preset, set, a step's set, vary, duration); it leaves out every text (titles, prompts, hints, the
+    summary, the steps' Markdown), the due, the attempt limits and what only shapes the lab (open, close,
+    locked, paused, reproduce, lab, starter, solution). So a changed deadline or a reworded prompt marks no
+    answer ⟲. A key added to the format later counts as grading until it is named here."""
+    got = _grading_versions.get(ws.digest)
+    if got is None:
+        import hashlib
+
+        text = json.dumps(_graded_part(ws.header), sort_keys=True, default=str, separators=(",", ":"))
+        got = _grading_versions[ws.digest] = hashlib.sha256(text.encode()).hexdigest()[:16]
+        if len(_grading_versions) > 4096:
+            _grading_versions.pop(next(iter(_grading_versions)))
+    return got
+
+
+_grading_versions: dict[str, str] = {}  # the file's digest -> its grading version
+#: the fields of a worksheet's header that cannot change a stored answer's grade (besides every text)
+NOT_GRADED = frozenset({"title", "summary", "source", "section", "due", "opens", "closes", "draft", "order",
+                        "attempts", "open", "close", "locked",
+                        "paused", "reproduce", "lab", "starter", "solution", "max_length", "do", "prompt", "hints",
+                        "explain", "label", "name"})
+
+
+def _graded_part(v):
+    from pydantic import BaseModel
+
+    from maglev.labs.schema import Text, TextList
+
+    if isinstance(v, BaseModel):
+        return {k: _graded_part(getattr(v, k)) for k in type(v).model_fields
+                if k not in NOT_GRADED and not isinstance(getattr(v, k), (Text, TextList))}
+    if isinstance(v, (list, tuple)):
+        return [_graded_part(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _graded_part(x) for k, x in v.items()}
+    return v
 
 
 def _iso(t: float | None) -> str:
@@ -455,6 +523,7 @@ class ProgressStore:
         self._names: Memo[str] = Memo(20_000)  # student id -> latest name known (for a write while the database is away)
         self._counts: Memo[int] = Memo(100_000)  # (student, worksheet, step, question) -> attempts in the database
         self._listed: Memo[dict] = Memo(20_000)  # student id -> class list row last read (for the database away)
+        self._dues: dict = {}  # worksheet id -> its due as a page last read it from the file (deadline_for)
         self._ready = False
         self._down = False
         self._stop = threading.Event()
@@ -730,6 +799,7 @@ class ProgressStore:
         q = sa.select(sa.func.count()).select_from(answers).where(
             answers.c.student_id == student_id, answers.c.worksheet == worksheet,
             answers.c.step == step, answers.c.question == question)
+        q = q.where(answers.c.reset_at.is_(None))  # the instructor reset them: history, not tries (row 19)
         if not every:
             q = q.where(answers.c.valid == sa.true(), answers.c.correct == sa.false())
         n = self._read(lambda c: int(c.execute(q).scalar() or 0))
@@ -858,9 +928,9 @@ class ProgressStore:
     _STUDENT_COLS = ("id", "worksheet", "step", "question", "kind", "answer", "correct", "valid",
                      "direction", "points", "attempt", "message", "created_at", "late")
 
-    def answers_of(self, student_id: str, worksheet: str | None = None) -> list[dict]:
+    def answers_of(self, student_id: str, worksheet: str | None = None, dues: dict | None = None) -> list[dict]:
         """One student's answers (oldest first; the queued ones last, ``"stored": "queued"``), without the
-        expected values."""
+        expected values; ``late`` by the deadline that applies to the student now (:meth:`_late_now`)."""
         q = sa.select(*[answers.c[k] for k in self._STUDENT_COLS]).where(answers.c.student_id == student_id)
         if worksheet is not None:
             q = q.where(answers.c.worksheet == worksheet)
@@ -870,6 +940,9 @@ class ProgressStore:
                        and (worksheet is None or e["row"]["worksheet"] == worksheet)]
         for e in pending:
             rows.append({k: e["row"].get(k) for k in self._STUDENT_COLS} | {"id": None, "stored": "queued"})
+        ext = self.extensions_of(student_id, worksheet)
+        for a in rows:
+            a["late"] = self._late_now(a, ext.get((student_id, a["worksheet"])), dues)
         return rows
 
     def all_answers(self, student_id: str | None = None, worksheet: str | None = None) -> list[dict]:
@@ -1123,15 +1196,135 @@ class ProgressStore:
             self._changed(keep, ws)
         return out
 
+    # -- one student's deadline, attempts and record (issue 26, rows 16 and 19) -----------------------
+    # Not queued while the database is away, as the identity actions: StoreUnavailable, the teacher does it again.
+    def extensions_of(self, student_id: str | None = None, worksheet: str | None = None) -> dict[tuple, float]:
+        """(student, worksheet) -> the student's extended deadline (unix time)."""
+        q = sa.select(extensions)
+        if student_id is not None:
+            q = q.where(extensions.c.student_id == student_id)
+        if worksheet is not None:
+            q = q.where(extensions.c.worksheet == worksheet)
+        return self._read(lambda c: {(r.student_id, r.worksheet): float(r.due) for r in c.execute(q)})
+
+    def deadline_for(self, worksheet_id: str, student_id: str | None, due):
+        """The deadline (an aware datetime, UTC) that applies to ``student_id`` on the worksheet whose ``due``
+        (datetime or None) the caller has at hand, by :func:`effective_deadline`; None: no deadline. It also
+        notes ``due`` as the worksheet's current one, for the reads that do not know it (:meth:`_late_now`).
+        While the database is away, the worksheet's due alone (a late mark is never a reason to refuse)."""
+        import datetime as dt
+
+        with self._lock:
+            self._dues[worksheet_id] = due
+        ext = None
+        if student_id is not None and due is not None:
+            try:
+                ext = self.extensions_of(student_id, worksheet_id).get((student_id, worksheet_id))
+            except StoreUnavailable:
+                ext = None
+        limit = effective_deadline(due, ext)
+        return None if limit is None else dt.datetime.fromtimestamp(limit, dt.timezone.utc)
+
+    def _late_now(self, a: dict, extended: float | None, dues: dict | None = None) -> bool:
+        """Is answer ``a`` late by the deadline that applies to its student now (:func:`effective_deadline`)?
+        The worksheet's due comes from ``dues`` (worksheet id -> due), else the one :meth:`deadline_for` last
+        saw; for a worksheet this service has not seen (removed from the folder), the mark stored with the
+        answer, less what an extension covers."""
+        wid = a.get("worksheet")
+        with self._lock:
+            self._dues.update(dues or {})  # the file's due as a caller read it: for the reads that do not know it
+            known = dict(self._dues)
+        when = float(a.get("created_at") or 0.0)
+        if wid not in known:
+            return bool(a.get("late")) and (extended is None or when > extended)
+        limit = effective_deadline(known[wid], extended)
+        return limit is not None and when > limit
+
+    def set_extension(self, student_id: str, worksheet: str, due: float | None) -> None:
+        """Give ``student_id`` the deadline ``due`` (unix time) on ``worksheet``, replacing an earlier one;
+        None takes it away (the worksheet's due applies again)."""
+        keys = (extensions.c.student_id == student_id, extensions.c.worksheet == worksheet)
+
+        def run(c):
+            c.execute(extensions.delete().where(*keys))
+            if due is not None:
+                c.execute(extensions.insert().values(student_id=student_id, worksheet=worksheet, due=float(due),
+                                                     granted_at=time.time()))
+        self._write(run)
+        self._changed(student_id, worksheet)  # a late mark may have gone (an LMS is told the score again)
+
+    def reset_attempts(self, student_id: str, worksheet: str, step: str | None = None,
+                       question: str | None = None) -> int:
+        """Let the student try again: their answers on the worksheet (or one question: ``step`` and
+        ``question``) stop counting against the ``attempts`` limit. They stay, marked ``reset_at``, as history:
+        shown to the teacher, numbered on, and their best points still count (a reset never lowers a grade).
+        The number of answers reset."""
+        where = [answers.c.student_id == student_id, answers.c.worksheet == worksheet, answers.c.reset_at.is_(None)]
+        if step is not None and question is not None:
+            where += [answers.c.step == step, answers.c.question == question]
+        now = time.time()
+        return int(self._write(lambda c: c.execute(answers.update().where(*where).values(reset_at=now)).rowcount
+                               or 0))
+
+    def student_footprint(self, student_id: str) -> dict:
+        """What deleting the record would take away: ``answers`` (per worksheet), ``hand_grades``, ``listed``
+        (on the class list), ``code`` (has a personal code), ``extensions``, ``name``."""
+        def run(c):
+            per = {r[0]: int(r[1]) for r in c.execute(sa.select(answers.c.worksheet, sa.func.count())
+                                                      .where(answers.c.student_id == student_id)
+                                                      .group_by(answers.c.worksheet))}
+            count = lambda t: int(c.execute(sa.select(sa.func.count()).select_from(t)  # noqa: E731
+                                            .where(t.c.student_id == student_id)).scalar() or 0)
+            return {"answers": per, "hand_grades": count(hand_grades), "listed": bool(count(roster)),
+                    "code": bool(count(student_codes)), "extensions": count(extensions)}
+        out = self._read(run)
+        out["name"] = self.student_name(student_id) or ""
+        return out
+
+    def delete_student(self, student_id: str) -> dict:
+        """Delete a record for good (a test student): every answer, hand grade, extension, its name, code, row of
+        the class list and the records merged into it, in one transaction; the answers still in the spool are
+        dropped too. The LMS is not told (a test student's scores are not sent). Returns ``answers`` (deleted)."""
+        merged = [student_id]
+
+        def run(c):
+            merged.extend(r[0] for r in c.execute(sa.select(student_merges.c.from_id)
+                                                  .where(student_merges.c.into_id == student_id)))
+            ids = [r[0] for r in c.execute(sa.select(answers.c.id).where(answers.c.student_id == student_id))]
+            if ids:  # their keys go too (a replay of the same key would store nothing anyway: they are deleted)
+                c.execute(answer_keys.delete().where(answer_keys.c.answer_id.in_(ids)))
+            n = c.execute(answers.delete().where(answers.c.student_id == student_id)).rowcount or 0
+            for t in (hand_grades, extensions, roster, student_codes):
+                c.execute(t.delete().where(t.c.student_id == student_id))
+            c.execute(students.delete().where(students.c.id == student_id))
+            c.execute(student_merges.delete().where(sa.or_(student_merges.c.into_id == student_id,
+                                                           student_merges.c.from_id == student_id)))
+            return {"answers": int(n)}
+        out = self._write(run)
+        with self._lock:
+            rest = [e for e in self.spool.entries if not ((e["op"] == "answer" and e["row"]["student_id"] in merged)
+                                                          or (e["op"] == "student" and e["id"] in merged))]
+            if len(rest) != len(self.spool.entries):
+                self.spool._rewrite(rest)
+                self.spool.entries = rest
+            self._names.clear()
+            self._counts.clear()
+            self._listed.clear()
+        return out
+
     # -- the instructor's views --------------------------------------------------------------
-    def grades(self, student_id: str | None = None, worksheet: str | None = None) -> list[dict]:
+    def grades(self, student_id: str | None = None, worksheet: str | None = None,
+               dues: dict | None = None) -> list[dict]:
         """One row per (worksheet, student, question): attempts, correct (any attempt), points (best), late
-        (the answer that gave them came after the due). A free-text question (kind "text") counts once
+        (the answer that gave them came after the deadline that applies to the student now: :meth:`_late_now`,
+        ``dues`` worksheet id -> its due). A free-text question (kind "text") counts once
         graded by hand: ``correct`` = graded, ``points`` the hand grade's, ``comment`` the instructor's;
         ``stale`` when the student answered again after the grade. ``student_id``, ``worksheet``: only theirs."""
         out: dict[tuple, dict] = {}
         names: dict[str, str] = {}
+        ext = self.extensions_of(student_id, worksheet)
         for a in self.all_answers(student_id, worksheet):
+            a["late"] = self._late_now(a, ext.get((a["student_id"], a["worksheet"])), dues)
             names[a["student_id"]] = a["student_name"]
             key = (a["worksheet"], a["student_id"], a["step"], a["question"])
             g = out.get(key)
@@ -1176,11 +1369,12 @@ class ProgressStore:
         pending = any(g["kind"] == "text" and (not g["hand_graded"] or g["stale"]) for g in rows)
         return sum(float(g["points"]) for g in rows), pending
 
-    def progress(self) -> dict:
+    def progress(self, dues: dict | None = None) -> dict:
         """Per worksheet, per student: each question's attempts and result, and the points; ``queued``: the
-        answers checked but still in the spool (they appear here when they reach the database)."""
+        answers checked but still in the spool (they appear here when they reach the database). ``dues``: as
+        for :meth:`grades`."""
         sheets: dict[str, dict] = {}
-        for g in self.grades():
+        for g in self.grades(dues=dues):
             ws = sheets.setdefault(g["worksheet"], {"worksheet": g["worksheet"], "students": {}})
             st = ws["students"].setdefault(g["student_id"], {"student_id": g["student_id"],
                                                             "name": g["student_name"], "points": 0.0,
@@ -1208,45 +1402,51 @@ class ProgressStore:
                 return sid
         return None
 
-    def grades_csv(self, lang: str = "en", values_of=None, max_of=None, students: set[str] | None = None) -> str:
-        """One row per student and question. ``lang = "pt"``: as a pt-BR spreadsheet reads it (``;``
-        between fields, a decimal comma, sim/não); the header keeps the column names either way.
-        ``values_of(worksheet, student_id)``: the student's own values as text (a worksheet's ``vary``), or "".
-        ``matricula`` and ``email`` come from the class list (empty for a student not on it); ``student_total``
-        is the student's points on the worksheet (every question, as in /instructor), ``worksheet_max`` the
-        worksheet's points (``max_of(worksheet)``; without it, those of the questions answered).
-        ``students``: those alone (an LMS course's instructor); None: every student."""
-        pt = lang == "pt"
-        grades = [g for g in self.grades() if students is None or g["student_id"] in students]
+    def grade_rows(self, students: set[str] | None = None, max_of=None, dues: dict | None = None) -> list[dict]:
+        """The rows of both grade CSVs (the English :meth:`grades_csv`, the Portuguese
+        app.routes.instructor.grades_csv_pt): :meth:`grades`'s, each with ``matricula`` and ``email`` from the
+        class list (empty for a student not on it), ``student_total`` the student's points on the worksheet
+        (every question, as in /instructor) and ``worksheet_max`` the worksheet's points (``max_of(worksheet)``;
+        None or without it, those of the questions answered). ``students``: those alone (an LMS course's
+        instructor); None: every student. ``dues``: as for :meth:`grades`."""
+        grades = [g for g in self.grades(dues=dues) if students is None or g["student_id"] in students]
         listed = self.roster_map()
         totals: dict[tuple, float] = {}
         answered_max: dict[str, dict] = {}
         for g in grades:
             totals[(g["worksheet"], g["student_id"])] = totals.get((g["worksheet"], g["student_id"]), 0.0) + g["points"]
             answered_max.setdefault(g["worksheet"], {})[(g["step"], g["question"])] = g["max_points"]
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\r\n", delimiter=";" if pt else ",")
-
-        def num(v: float) -> str:
-            return f"{v:g}".replace(".", ",") if pt else f"{v:g}"
-        yes, no = ("sim", "não") if pt else ("yes", "no")
-        w.writerow(CSV_COLUMNS)
         for g in grades:
             r = listed.get(g["student_id"]) or {}
             top = max_of(g["worksheet"]) if max_of else None
-            if top is None:
-                top = sum(answered_max[g["worksheet"]].values())
+            g.update(matricula=r.get("matricula") or "", email=r.get("email") or "",
+                     student_total=totals[(g["worksheet"], g["student_id"])],
+                     worksheet_max=top if top is not None else sum(answered_max[g["worksheet"]].values()))
+        return grades
+
+    def grades_csv(self, values_of=None, max_of=None, students: set[str] | None = None,
+                   dues: dict | None = None) -> str:
+        """One row per student and question (:meth:`grade_rows`), as the English spreadsheet reads it: ``,``,
+        a decimal point, yes/no, times in UTC (the Portuguese one is app.routes.instructor.grades_csv_pt).
+        ``values_of(worksheet, student_id)``: the student's own values as text (a worksheet's ``vary``), or ""."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\r\n")
+
+        def yes(b) -> str:
+            return "yes" if b else "no"
+        w.writerow(CSV_COLUMNS)
+        for g in self.grade_rows(students, max_of, dues):
             # every text column neutralized (issue 12, row 10: a forged id "-A1-A1-A1" reached a cell)
             w.writerow([_csv_safe(g["worksheet"]), public_id(g["student_id"]), _csv_safe(g["student_name"]),
                         _csv_safe(g["step"]), _csv_safe(g["question"]),
-                        g["attempts"], yes if g["correct"] else no, num(g["points"]), num(g["max_points"]),
+                        g["attempts"], yes(g["correct"]), f"{g['points']:g}", f"{g['max_points']:g}",
                         _csv_safe(g["last_answer"]), _iso(g["first_answered"]), _iso(g["last_answered"]),
-                        yes if g["late"] else no, (yes if g["hand_graded"] else no) if g["kind"] == "text" else "",
+                        yes(g["late"]), yes(g["hand_graded"]) if g["kind"] == "text" else "",
                         _csv_safe(g["comment"]),
                         _csv_safe(values_of(g["worksheet"], g["student_id"]) if values_of else ""),
                         _csv_safe(" ".join(v or "?" for v in g["versions"])),
-                        _csv_safe(r.get("matricula") or ""), _csv_safe(r.get("email") or ""),
-                        num(totals[(g["worksheet"], g["student_id"])]), num(top)])
+                        _csv_safe(g["matricula"]), _csv_safe(g["email"]),
+                        f"{g['student_total']:g}", f"{g['worksheet_max']:g}"])
         return buf.getvalue()
 
 

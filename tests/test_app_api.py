@@ -124,7 +124,7 @@ def test_landing_page_lists_presets_in_both_languages(client):
     en = client.get("/?lang=en").text
     for name in maglev.list_presets():
         assert f"/lab/{name}" in pt
-    assert "Laboratórios" in pt and "Labs (presets)" in en
+    assert "Laboratórios" in pt and "Labs on their own" in en
     # each lab's title in the page's language (every preset has a title_pt)
     for name in maglev.list_presets():
         cfg = maglev.load_config(name)

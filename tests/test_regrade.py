@@ -11,6 +11,7 @@ import time
 
 from fastapi.testclient import TestClient
 
+from app.progress import grading_version
 from app.routes.worksheets import get_worksheet
 from tests.handgrade_helpers import TOKEN, WS, answer, make_app
 
@@ -32,7 +33,7 @@ def test_a_changed_worksheet_is_flagged_and_regraded_on_demand(tmp_path):
         assert answer(ana, "equilibrio", "ie", f"{at_20:.5f}", name="Ana").json()["feedback"]["correct"]
         assert not answer(bia, "equilibrio", "ie", f"{at_25:.5f}", name="Bia").json()["feedback"]["correct"]
         assert answer(bia, "equilibrio", "explique", "porque sim", name="Bia").status_code == 200
-        assert {r["worksheet_versions"] for r in _rows(ana)} == {old.digest}
+        assert {r["worksheet_versions"] for r in _rows(ana)} == {grading_version(old)}
         c = TestClient(app)
         assert "mudou desde" not in c.get("/instructor", headers=AUTH).text  # one version: nothing to say
 
@@ -45,16 +46,16 @@ def test_a_changed_worksheet_is_flagged_and_regraded_on_demand(tmp_path):
         new = get_worksheet(settings, WS)
         assert new.digest != old.digest
         page = c.get("/instructor", headers=AUTH).text
-        assert "mudou desde algumas respostas: 2 questão(ões) de aluno (de número ou de escolha)" in page and "⟲" in page
+        assert "mudou desde algumas respostas: 2 questão(ões) de aluno" in page and "⟲" in page
         assert "Corrigir de novo com a versão atual" in page
         # regraded on demand: Ana's answer (right for 20 mm) is now wrong, Bia's (right for 25 mm) right;
         # the text answer is the instructor's to grade by hand and stays as it was
         r = c.post("/instructor/regrade", data={"worksheet": WS}, headers=AUTH, follow_redirects=False)
-        assert r.status_code == 303 and r.headers["location"] == "/instructor?regraded=2"
+        assert r.status_code == 200 and "2 resposta(s) de «Roteiro curto» corrigida(s) de novo" in r.text
         rows = {(x["student_name"], x["question"]): x for x in _rows(c)}
         assert rows[("Ana", "ie")]["correct"] == "no" and rows[("Bia", "ie")]["correct"] == "yes"
-        assert rows[("Ana", "ie")]["worksheet_versions"] == new.digest
-        assert rows[("Bia", "explique")]["worksheet_versions"] == old.digest
+        assert rows[("Ana", "ie")]["worksheet_versions"] == grading_version(new)
+        assert rows[("Bia", "explique")]["worksheet_versions"] == grading_version(old)
         page = c.get("/instructor?regraded=2", headers=AUTH).text
         assert "2 resposta(s) corrigida(s) de novo" in page
         assert "mudou desde" not in page  # the text answer is older, but the instructor's to grade by hand
@@ -104,9 +105,9 @@ def test_a_regrade_keeps_the_values_each_answer_was_graded_on(tmp_path):
         assert ws.header.vary
         c = TestClient(app)
         r = c.post("/instructor/regrade", data={"worksheet": WS}, headers=AUTH, follow_redirects=False)
-        assert r.headers["location"] == "/instructor?regraded=1"
+        assert "1 resposta(s) de «Roteiro curto» corrigida(s) de novo" in r.text
         row = next(x for x in _rows(c) if x["student_name"] == "Ana" and x["question"] == "ie")
-        assert row["correct"] == "yes" and row["worksheet_versions"] == ws.digest
+        assert row["correct"] == "yes" and row["worksheet_versions"] == grading_version(ws)
         # now Ana's answer is checked on her own, lighter sphere: the reference answer is no longer hers
         assert not answer(ana, "equilibrio", "ie", f"{right:.5f}", name="Ana").json()["feedback"]["correct"]
         from app.security import browser_of

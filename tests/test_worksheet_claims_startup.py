@@ -50,7 +50,7 @@ def _moved() -> list[tuple[str, str, str, object, object]]:
                 specs = [(c.id, c.value) for c in q.choices if c.value is not None] if picked else [(None, q.answer)]
                 now, later = {}, {}
                 for cid, spec in specs:
-                    if spec is None or spec.simulate is None:
+                    if spec is None or isinstance(spec, str) or spec.simulate is None:  # a fixed choice (answer = "id"): no run
                         continue
                     cfg = ws.config(st.id, dict(spec.set), {})
                     s1, cfg1 = _later(spec, cfg)

@@ -31,6 +31,7 @@ from app.names import name_key
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable, _csv_safe
 from app.routes.instructor import _instructor_or_login, _n, _page, require_instructor
 from app.security import origin_allowed, public_id
+from maglev.texts import Texts
 
 router = APIRouter(tags=["instructor"])
 
@@ -130,7 +131,8 @@ again updates the list; each student keeps their code.</p>
                    f" atual de {html.escape(r['name'])} deixa de valer. Emitir um novo? / The current code stops"
                    f" working. Issue a new one?'><input type='hidden' name='student' value='{pid}'><button"
                    f" type='submit' class='link'>novo código / reissue</button></form>")
-        rows.append(f"<tr data-student='{pid}'><td>{i}</td><td class='who'>{_who(r)}</td><td>{html.escape(r['email'] or '')}"
+        manage = f" <a class='manage' href='/instructor/aluno?student={pid}'>prazo, tentativas, excluir</a>"
+        rows.append(f"<tr data-student='{pid}'><td>{i}</td><td class='who'>{_who(r)}{manage}</td><td>{html.escape(r['email'] or '')}"
                     f"</td><td>{code}</td><td>{r['answers']}</td><td>{origin}</td><td>{reissue}</td></tr>")
     table = (f"<section class='records'><h2>Alunos · Students ({len(records)}; {len(listed)} na lista / on the list)</h2>"
              "<p><a href='/instructor/turma/codigos.csv?lang=pt' download>Baixar os códigos em CSV (planilha em"
@@ -193,7 +195,10 @@ def class_page(request: Request, progress=Depends(get_progress)):
     msg = ""
     q = request.query_params
     try:
-        if q.get("imported"):
+        if q.get("deleted") is not None and q["deleted"].isdigit():
+            msg = (f"Aluno excluído: {int(q['deleted'])} resposta(s) apagada(s). / Student deleted:"
+                   f" {int(q['deleted'])} answer(s) removed.")
+        elif q.get("imported"):
             n = dict(zip(("new", "updated", "unchanged", "absent"), (int(x) for x in q["imported"].split(".")[:4])))
             msg = _import_message(n) if len(n) == 4 else ""
         elif q.get("reissued") or q.get("merged"):
@@ -369,6 +374,293 @@ fica. Não dá para desfazer. / The other code stops working. This cannot be und
         return _err_page(str(exc), 422)
     return RedirectResponse("/instructor/turma?" + urlencode({"merged": public_id(keep["student_id"]),
                                                                "n": out["answers"]}), status_code=303)
+
+
+# -- one student: a deadline extension, a reset of attempts, deleting a test student (issue 26, row 19) ----------
+ST = Texts({
+    "title": ("Aluno(a): {name}", "Student: {name}"),
+    "back": ("← progresso da turma", "← class progress"),
+    "back_class": ("turma e códigos", "class list and codes"),
+    "none": ("aluno não encontrado", "no such student"),
+    "origin": ("pedido de outro site recusado", "a request from another site was refused"),
+    "deadlines": ("Prazo deste aluno", "This student's deadline"),
+    "deadlines_note": ("Prorrogar o prazo de um roteiro só para este aluno: as respostas dadas até a nova data deixam de"
+                       " ficar «atrasadas», também as já enviadas.",
+                       "Extend one worksheet's deadline for this student alone: answers given up to the new date are no"
+                       " longer late, those already sent too."),
+    "worksheet": ("roteiro", "worksheet"),
+    "due": ("prazo do roteiro", "worksheet's deadline"),
+    "own_due": ("prazo deste aluno", "this student's deadline"),
+    "no_due": ("sem prazo", "no deadline"),
+    "same": ("o do roteiro", "the worksheet's"),
+    "extend": ("Prorrogar até", "Extend to"),
+    "extend_btn": ("Prorrogar", "Extend"),
+    "remove": ("tirar a prorrogação", "remove the extension"),
+    "attempts": ("Tentativas", "Attempts"),
+    "attempts_note": ("Zerar as tentativas deixa o aluno tentar de novo uma questão que já recusava respostas (o limite"
+                      " de tentativas volta a contar do zero). As respostas anteriores ficam no histórico e a melhor"
+                      " nota delas continua valendo.",
+                      "Resetting the attempts lets the student try again a question that refused answers (the limit"
+                      " counts from zero again). The earlier answers stay as history and their best score still counts."),
+    "all_q": ("todas as questões do roteiro", "every question of the worksheet"),
+    "reset_btn": ("Zerar tentativas", "Reset attempts"),
+    "no_answers": ("Este aluno ainda não respondeu nada.", "This student has not answered anything yet."),
+    "delete": ("Excluir este aluno", "Delete this student"),
+    "delete_note": ("Para um aluno de teste: apaga o registro e todas as respostas dele. Uma página pede a confirmação.",
+                    "For a test student: deletes the record and all their answers. A page asks to confirm."),
+    "delete_btn": ("Excluir…", "Delete…"),
+    "bad_date": ("Data inválida: escreva como 20/12/2026 23:59.", "Invalid date: write it as 2026-12-20 23:59."),
+    "no_ws_due": ("Este roteiro não tem prazo: não há o que prorrogar.", "This worksheet has no deadline to extend."),
+    "before_due": ("A nova data precisa ser depois do prazo do roteiro ({due}).",
+                   "The new date must be after the worksheet's deadline ({due})."),
+    "no_ws": ("não há esse roteiro", "no such worksheet"),
+    "extended": ("Prazo de {name} em «{ws}» prorrogado até {due}.", "{name}'s deadline on “{ws}” extended to {due}."),
+    "unextended": ("{name} voltou ao prazo do roteiro em «{ws}».", "{name} is back on the worksheet's deadline on “{ws}”."),
+    "reset": ("{n} resposta(s) de {name} em «{ws}» agora são histórico: as tentativas contam do zero.",
+              "{n} answer(s) of {name} on “{ws}” are history now: the attempts count from zero."),
+})
+
+
+def _student_of(progress, pid: str) -> str | None:
+    return progress.student_of_public(str(pid or "")[:64])
+
+
+def _zone_of_due(due):
+    """The zone a typed date means: the worksheet's due's (its UTC offset), else the class's (São Paulo)."""
+    from app.routes.instructor import zone_of
+
+    return due.tzinfo if due is not None and due.tzinfo is not None else zone_of(None)[1]
+
+
+def parse_local(text: str, zone):
+    """A date and time as the form sends it (``2026-12-20T23:59``, a browser's datetime-local) or as a teacher types
+    it (``20/12/2026 23:59``, ``20/12/2026 às 23h59``, ``2026-12-20 23:59``), in ``zone``; ValueError otherwise."""
+    import datetime as dt
+    import re
+
+    t = re.sub(r"\s+(às|as|at)\s+", " ", text.strip()).replace("h", ":").replace("T", " ")
+    for fmt in ("%Y-%m-%d %H:%M", "%Y-%m-%d %H:%M:%S", "%d/%m/%Y %H:%M", "%d/%m/%Y %H:%M:%S", "%d/%m/%Y"):
+        try:
+            got = dt.datetime.strptime(t, fmt)
+        except ValueError:
+            continue
+        if fmt == "%d/%m/%Y":
+            got = got.replace(hour=23, minute=59)  # a day alone: to its end, as a deadline is read
+        return got.replace(tzinfo=zone)
+    raise ValueError(text)
+
+
+def _student_page(request: Request, progress, sid: str, msg: str = "", error: str = "", status: int = 200):
+    import datetime as dt
+
+    from app.labs import library
+    from app.routes.instructor import _ilang
+    from app.routes.worksheets import due_text
+
+    lang = _ilang(request)
+    t = ST.of(lang)
+    suffix = "?lang=en" if lang == "en" else ""
+    try:
+        name = progress.student_name(sid) or ""
+        ext = progress.extensions_of(sid)
+        grades = progress.grades(sid)
+    except StoreUnavailable as exc:
+        return _err_page(str(exc), 503)
+    pid = html.escape(public_id(sid))
+    lib = library(request.app.state.settings)
+    sheets = lib.list() if lib is not None else []
+    hidden = f"<input type='hidden' name='student' value='{pid}'>"
+    rows = []
+    for ws in sheets:
+        due = ws.header.due
+        wid = html.escape(ws.id)
+        mine = ext.get((sid, ws.id))
+        if due is None:
+            own, form = t["same"], t["no_due"]
+        else:
+            zone = _zone_of_due(due)
+            limit = dt.datetime.fromtimestamp(mine, zone) if mine is not None else due.astimezone(zone)
+            own = html.escape(due_text(limit, lang)) if mine is not None else t["same"]
+            undo = (f" <button type='submit' name='remove' value='1' class='link'>{t['remove']}</button>"
+                    if mine is not None else "")
+            form = (f"<form method='post' action='/instructor/aluno/prazo{suffix}' class='inline extend'>{hidden}"
+                    f"<input type='hidden' name='worksheet' value='{wid}'><label>{t['extend']} <input"
+                    f" type='datetime-local' name='due' value='{limit:%Y-%m-%dT%H:%M}' required></label>"
+                    f" <button type='submit'>{t['extend_btn']}</button>{undo}</form>")
+        shown_due = html.escape(due_text(due, lang)) if due is not None else t["no_due"]
+        rows.append(f"<tr data-worksheet='{wid}'><td>{html.escape(ws.header.title.get(lang))}</td><td>{shown_due}</td>"
+                    f"<td class='own-due'>{own}</td><td>{form}</td></tr>")
+    deadlines = (f"<section class='deadlines'><h2>{t['deadlines']}</h2><p>{t['deadlines_note']}</p>"
+                 f"<div class='table-wrap'><table><thead><tr><th>{t['worksheet']}</th><th>{t['due']}</th>"
+                 f"<th>{t['own_due']}</th><th></th></tr></thead><tbody>{''.join(rows)}</tbody></table></div></section>")
+    by_ws: dict[str, list[dict]] = {}
+    for g in grades:
+        by_ws.setdefault(g["worksheet"], []).append(g)
+    resets = []
+    titles = {ws.id: ws.header.title.get(lang) for ws in sheets}
+    for wid, gs in by_ws.items():
+        opts = f"<option value=''>{t['all_q']}</option>" + "".join(
+            f"<option value='{html.escape(g['step'])}/{html.escape(g['question'])}'>{html.escape(g['step'])}/"
+            f"{html.escape(g['question'])} ({g['attempts']})</option>" for g in gs)
+        resets.append(f"<form method='post' action='/instructor/aluno/tentativas{suffix}' class='reset'>{hidden}"
+                      f"<input type='hidden' name='worksheet' value='{html.escape(wid)}'><strong>"
+                      f"{html.escape(titles.get(wid, wid))}</strong> <select name='question'>{opts}</select> "
+                      f"<button type='submit'>{t['reset_btn']}</button></form>")
+    attempts = (f"<section class='attempts'><h2>{t['attempts']}</h2><p>{t['attempts_note']}</p>"
+                + ("".join(resets) or f"<p>{t['no_answers']}</p>") + "</section>")
+    delete = (f"<section class='delete'><h2>{t['delete']}</h2><p>{t['delete_note']}</p><form method='post'"
+              f" action='/instructor/aluno/excluir'>{hidden}<button type='submit' class='danger'>{t['delete_btn']}"
+              "</button></form></section>")
+    head = (f"<h1>{html.escape(t['title'].format(name=name or '—'))} <small class='sid'>#{pid[:6]}</small></h1>"
+            f"<p><a href='/instructor{suffix}'>{t['back']}</a> · <a href='/instructor/turma'>{t['back_class']}</a></p>"
+            + (f"<p class='saved' role='status'>{html.escape(msg)}</p>" if msg else "")
+            + (ERR.format(html.escape(error)) if error else ""))
+    return _page(f"<div class='no-refresh student-page'>{head}{deadlines}{attempts}{delete}</div>", status, lang=lang)
+
+
+@router.get("/instructor/aluno", response_class=HTMLResponse, summary="One student: deadline, attempts, delete")
+def student_page(request: Request, student: str = Query(..., max_length=64), done: str = Query("", max_length=20),
+                 worksheet: str = Query("", max_length=120), n: int = 0, progress=Depends(get_progress)):
+    """``done``: what the last form did (``prazo``, ``tentativas``), told from the database and counts, never from
+    words in the address."""
+    refused = _instructor_or_login(request)
+    if refused is not None:
+        return refused
+    sid = _student_of(progress, student)
+    if sid is None:
+        return _err_page(ST("none"), 404)
+    return _student_page(request, progress, sid, _done_message(request, progress, sid, done, worksheet, n))
+
+
+def _done_message(request: Request, progress, sid: str, done: str, wid: str, n: int) -> str:
+    import datetime as dt
+
+    from app.labs import get_worksheet
+    from app.routes.instructor import _ilang
+    from app.routes.worksheets import due_text
+
+    lang = _ilang(request)
+    ws = get_worksheet(request.app.state.settings, wid) if wid else None
+    if ws is None or done not in ("prazo", "tentativas"):
+        return ""
+    name, title = progress.student_name(sid) or "", ws.header.title.get(lang)
+    if done == "tentativas":
+        return ST("reset", lang, n=n, name=name, ws=title)
+    mine = progress.extensions_of(sid, ws.id).get((sid, ws.id))
+    if mine is None:
+        return ST("unextended", lang, name=name, ws=title)
+    due = dt.datetime.fromtimestamp(mine, _zone_of_due(ws.header.due))
+    return ST("extended", lang, name=name, ws=title, due=due_text(due, lang))
+
+
+async def _student_form(request: Request, progress):
+    """(student id, form, None) for a teacher's POST from this site, else (None, None, the refusal page)."""
+    from app.routes.instructor import _ilang
+
+    refused = _instructor_or_login(request)
+    if refused is not None:
+        return None, None, refused
+    if not origin_allowed(request.headers):
+        return None, None, _err_page(ST("origin", _ilang(request)), 403)
+    form = await _form(request)
+    try:
+        sid = _student_of(progress, form.get("student", ""))
+    except StoreUnavailable as exc:
+        return None, None, _err_page(str(exc), 503)
+    if sid is None:
+        return None, None, _err_page(ST("none", _ilang(request)), 404)
+    return sid, form, None
+
+
+def _back_to(request: Request, sid: str, **params) -> RedirectResponse:
+    lang = {"lang": "en"} if request.query_params.get("lang") == "en" else {}
+    return RedirectResponse("/instructor/aluno?" + urlencode({"student": public_id(sid), **params, **lang}),
+                            status_code=303)
+
+
+@router.post("/instructor/aluno/prazo", response_class=HTMLResponse, summary="Extend one student's deadline",
+             responses=UNAVAILABLE_RESPONSE)
+async def extend_deadline(request: Request, progress=Depends(get_progress)):
+    """Fields ``student`` (public id), ``worksheet``, ``due`` (a date and time in the worksheet's zone, later than its
+    due), or ``remove=1``: back to the worksheet's due."""
+    from app.labs import get_worksheet
+    from app.routes.instructor import _ilang
+    from app.routes.worksheets import due_text
+
+    sid, form, refused = await _student_form(request, progress)
+    if refused is not None:
+        return refused
+    lang = _ilang(request)
+    ws = get_worksheet(request.app.state.settings, form.get("worksheet", "")[:120])
+    if ws is None:
+        return _student_page(request, progress, sid, error=ST("no_ws", lang), status=404)
+    due = ws.header.due
+    when = None
+    if form.get("remove") != "1":
+        if due is None:
+            return _student_page(request, progress, sid, error=ST("no_ws_due", lang), status=422)
+        try:
+            when = parse_local(form.get("due", "")[:40], _zone_of_due(due))
+        except ValueError:
+            return _student_page(request, progress, sid, error=ST("bad_date", lang), status=422)
+        if when <= due:
+            return _student_page(request, progress, sid, error=ST("before_due", lang, due=due_text(due, lang)),
+                                 status=422)
+    try:
+        progress.set_extension(sid, ws.id, when.timestamp() if when is not None else None)
+    except StoreUnavailable as exc:
+        return _err_page(str(exc), 503)
+    return _back_to(request, sid, done="prazo", worksheet=ws.id)
+
+
+@router.post("/instructor/aluno/tentativas", response_class=HTMLResponse, summary="Reset one student's attempts",
+             responses=UNAVAILABLE_RESPONSE)
+async def reset_attempts(request: Request, progress=Depends(get_progress)):
+    """Fields ``student`` (public id), ``worksheet`` and ``question`` (``step/question``; empty: every question)."""
+    sid, form, refused = await _student_form(request, progress)
+    if refused is not None:
+        return refused
+    wid = form.get("worksheet", "")[:120]
+    step, _, question = form.get("question", "")[:241].partition("/")
+    try:
+        n = progress.reset_attempts(sid, wid, step or None, question or None)
+    except StoreUnavailable as exc:
+        return _err_page(str(exc), 503)
+    return _back_to(request, sid, done="tentativas", worksheet=wid, n=n)
+
+
+@router.post("/instructor/aluno/excluir", response_class=HTMLResponse, summary="Delete a (test) student",
+             responses=UNAVAILABLE_RESPONSE)
+async def delete_student(request: Request, progress=Depends(get_progress)):
+    """Field ``student`` (public id); without ``confirm=1`` a page says what will be deleted and asks."""
+    sid, form, refused = await _student_form(request, progress)
+    if refused is not None:
+        return refused
+    if form.get("confirm") != "1":
+        try:
+            f = progress.student_footprint(sid)
+        except StoreUnavailable as exc:
+            return _err_page(str(exc), 503)
+        name = html.escape(f["name"] or "—")
+        per = "".join(f"<li><code>{html.escape(w)}</code>: {k} resposta(s)</li>" for w, k in sorted(f["answers"].items()))
+        total = sum(f["answers"].values())
+        pid = html.escape(public_id(sid))
+        return _page(f"""<div class='no-refresh'><h1>Excluir <bdi>{name}</bdi>? · Delete this student?</h1>
+<p><a href='/instructor/aluno?student={pid}'>← voltar ao aluno / back</a></p>
+<p>Será apagado para sempre / to be deleted for good:</p>
+<ul class='delete-what'><li>{total} resposta(s) de <bdi>{name}</bdi> <small class='sid'>#{pid[:6]}</small>{'<ul>' + per + '</ul>' if per else ''}</li>
+<li>{f['hand_grades']} nota(s) dada(s) à mão e {f['extensions']} prorrogação(ões) de prazo</li>
+<li>o nome{', o código pessoal' if f['code'] else ''}{' e a linha na lista da turma' if f['listed'] else ''}</li></ul>
+<p>O aluno some da grade e das planilhas (CSV). Não dá para desfazer. Use para alunos de teste; para a mesma pessoa em
+dois registros, use «unir». / The student leaves the grid and the CSVs. This cannot be undone.</p>
+<form method='post' action='/instructor/aluno/excluir'><input type='hidden' name='student' value='{pid}'>
+<input type='hidden' name='confirm' value='1'><button type='submit' class='danger'>Confirmar a exclusão / confirm the
+deletion</button> <a href='/instructor/aluno?student={pid}'>cancelar / cancel</a></form></div>""")
+    try:
+        out = progress.delete_student(sid)
+    except StoreUnavailable as exc:
+        return _err_page(str(exc), 503)
+    return RedirectResponse("/instructor/turma?" + urlencode({"deleted": out["answers"]}), status_code=303)
 
 
 @router.get("/api/instructor/totals.csv", summary="One row per student: matrícula, e-mail, each worksheet's points, total",

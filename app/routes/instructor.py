@@ -168,10 +168,19 @@ def _only(data: dict, allowed: set[str] | None) -> dict:
     return {**data, "worksheets": [w for w in sheets if w["students"]]}
 
 
+def worksheet_dues(settings) -> dict:
+    """Worksheet id -> its ``due`` as the file says now (None: no deadline), for every worksheet served: what
+    the late marks follow (app.progress.effective_deadline), so moving a due in the file moves them."""
+    from app.labs import library
+
+    lib = library(settings)
+    return {ws.id: ws.header.due for ws in (lib.list() if lib is not None else [])}
+
+
 @router.get("/api/instructor/progress", summary="Class progress: per worksheet, who answered what",
             responses=UNAVAILABLE_RESPONSE)
-def progress_json(progress=Depends(get_progress), allowed=Depends(require_teacher)):
-    data = _only(progress.progress(), allowed)  # a 503 while the database is away (app.progress.StoreUnavailable)
+def progress_json(request: Request, progress=Depends(get_progress), allowed=Depends(require_teacher)):
+    data = _only(progress.progress(worksheet_dues(request.app.state.settings)), allowed)  # a 503 while the database is away (app.progress.StoreUnavailable)
     for w in data["worksheets"]:  # each student by the public id, never the identity (issue 23, row 16)
         w["students"] = [{**st, "student_id": public_id(st["student_id"])} for st in w["students"]]
     return data
@@ -196,7 +205,8 @@ def grades_csv(request: Request, progress=Depends(get_progress), allowed=Depends
     if lang == "pt":
         body = grades_csv_pt(settings, progress, values_of, lambda w: worksheet_points(settings, w), allowed, tz)
     else:
-        body = progress.grades_csv(lang, values_of, lambda w: worksheet_points(settings, w), allowed)
+        body = progress.grades_csv(values_of, lambda w: worksheet_points(settings, w), allowed,
+                                   worksheet_dues(settings))
     return Response("\ufeff" + body, media_type="text/csv; charset=utf-8",
                     headers={"Content-Disposition": f'attachment; filename="maglev-{"notas" if lang == "pt" else "grades"}'
                                                     f'-{stamp}.csv"', "Cache-Control": "no-store"})
@@ -248,8 +258,8 @@ def grades_csv_pt(settings, progress, values_of=None, max_of=None, students: set
     """The grades as a pt-BR spreadsheet reads them (issue 26, row 18): one row per student and question, ``;``
     between fields, a decimal comma (in the points and in a number answer), sim/não, Portuguese column names,
     times in ``tz`` (named in the header), a choice answer by its option's label, and a free-text answer not
-    graded yet "aguardando" (neither "não" nor 0 points). The columns of :meth:`ProgressStore.grades_csv`, in
-    its order, then the worksheet's and the question's titles."""
+    graded yet "aguardando" (neither "não" nor 0 points). The rows of :meth:`ProgressStore.grade_rows` (those
+    of the English CSV), in its columns' order, then the worksheet's and the question's titles."""
     import csv
     import io
 
@@ -257,25 +267,18 @@ def grades_csv_pt(settings, progress, values_of=None, max_of=None, students: set
     from app.progress import _csv_safe
 
     zone_name, zone = zone_of(tz)
-    grades = [g for g in progress.grades() if students is None or g["student_id"] in students]
-    listed = progress.roster_map()
-    totals: dict[tuple, float] = {}
-    answered_max: dict[str, dict] = {}
+    grades = progress.grade_rows(students, max_of, worksheet_dues(settings))
+    answered: dict[str, list] = {}
     for g in grades:
-        totals[(g["worksheet"], g["student_id"])] = totals.get((g["worksheet"], g["student_id"]), 0.0) + g["points"]
-        answered_max.setdefault(g["worksheet"], {})[(g["step"], g["question"])] = g["max_points"]
+        answered.setdefault(g["worksheet"], []).append((g["step"], g["question"], 0.0))
     sheets: dict[str, tuple] = {}
-    for wid in answered_max:
+    for wid, qs in answered.items():
         ws = get_worksheet(settings, wid)
-        sheets[wid] = (ws, _question_titles(ws, [(s, q, 0.0) for s, q in answered_max[wid]], "pt"))
+        sheets[wid] = (ws, _question_titles(ws, qs, "pt"))
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\r\n", delimiter=";")
     w.writerow([c.format(tz=zone_name) for c in CSV_COLUMNS_PT])
     for g in grades:
-        r = listed.get(g["student_id"]) or {}
-        top = max_of(g["worksheet"]) if max_of else None
-        if top is None:
-            top = sum(answered_max[g["worksheet"]].values())
         ws, titles = sheets[g["worksheet"]]
         info = titles.get((g["step"], g["question"]))
         text = g["kind"] == "text"
@@ -295,8 +298,7 @@ def grades_csv_pt(settings, progress, values_of=None, max_of=None, students: set
                     "sim" if g["late"] else "não", hand, _csv_safe(g["comment"]),
                     _csv_safe(values_of(g["worksheet"], g["student_id"]) if values_of else ""),
                     _csv_safe(" ".join(v or "?" for v in g["versions"])),
-                    _csv_safe(r.get("matricula") or ""), _csv_safe(r.get("email") or ""),
-                    _n(totals[(g["worksheet"], g["student_id"])]), _n(top),
+                    _csv_safe(g["matricula"]), _csv_safe(g["email"]), _n(g["student_total"]), _n(g["worksheet_max"]),
                     _csv_safe(ws.header.title.pt if ws is not None else ""),
                     _csv_safe(f"{info['n']} {info['step']}" if info and ws is not None else "")])
     return buf.getvalue()
@@ -368,6 +370,9 @@ PT = Texts({
     "help": ("⚑ precisa de ajuda?", "⚑ needs help?"),
     "help_t": ("várias tentativas erradas numa questão", "many wrong tries on a question"),
     "q_n": ("questão {n}", "question {n}"),
+    "manage": ("prazo/tentativas", "deadline/attempts"),
+    "manage_t": ("prorrogar o prazo, zerar tentativas ou excluir este aluno",
+                 "extend the deadline, reset attempts or delete this student"),
 })
 
 
@@ -384,7 +389,7 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
     t = PT.of(lang)
     try:
         allowed = course_students(request, course)
-        data = _only(progress.progress(), allowed)
+        data = _only(progress.progress(worksheet_dues(request.app.state.settings)), allowed)
     except StoreUnavailable as exc:
         return _page(f"<h1>{t['title']}</h1><p class='error'>{html.escape(str(exc))}</p>", 503, lang=lang)
     except sa.exc.SQLAlchemyError as exc:  # the LTI tables on a database away
@@ -437,11 +442,12 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
         lms = {}
     for w in data["worksheets"]:
         from app.labs import get_worksheet
+        from app.progress import grading_version
 
         ws = get_worksheet(settings, w["worksheet"])
         parts.append((_versions_box(settings, w) if course is None else "") + _sheet_section(
             w, _worksheet_questions(settings, w), lambda student, _w=w["worksheet"]: _values_of(settings, _w, student, lang),
-            ws.digest if ws is not None else None, lms, ws=ws, lang=lang))
+            grading_version(ws) if ws is not None else None, lms, ws=ws, lang=lang, manage=course is None))
     return _page("".join(parts), lang=lang)
 
 
@@ -543,67 +549,173 @@ def _values_of(settings, worksheet: str, student: str, lang: str) -> list[str]:
 
 
 def _versions_box(settings, w: dict) -> str:
-    """Where answers were checked on an older version of the worksheet (its file changed since): how many, and
-    the button that checks them again against the current one."""
+    """Where answers were graded on an older version of the worksheet (what grades them changed since: app.progress.
+    grading_version; a new deadline or text changes nothing): how many, and the button that grades them again."""
     from app.labs import get_worksheet
+    from app.progress import grading_version
 
     ws = get_worksheet(settings, w["worksheet"])
     if ws is None:
         return ""
+    current = grading_version(ws)
     old = sum(1 for st in w["students"] for q in st["questions"]
-              if q.get("kind") in REGRADED_KINDS and any(v != ws.digest for v in q.get("versions") or []))
+              if q.get("kind") in REGRADED_KINDS and any(v != current for v in q.get("versions") or []))
     if not old:
         return ""
     wid = html.escape(w["worksheet"])
     return (f"<div class='versions' role='alert' data-worksheet='{wid}'><p>⚠ O roteiro <code>{wid}</code> mudou desde"
-            f" algumas respostas: {old} questão(ões) de aluno (de número ou de escolha) têm respostas corrigidas com uma"
-            f" versão anterior (versão atual: <code>{html.escape(ws.digest[:8])}</code>). / The worksheet changed"
-            f" since some answers: {old} student question(s) (number or choice) hold answers graded against an"
+            f" algumas respostas: {old} questão(ões) de aluno têm respostas corrigidas com uma versão anterior"
+            f" (resposta esperada, tolerância, pontos ou ajustes; versão atual: <code>{html.escape(current[:8])}</code>)."
+            f" / The worksheet changed since some answers: {old} student question(s) hold answers graded against an"
             " earlier version.</p>"
             f"<form method='post' action='/instructor/regrade'><input type='hidden' name='worksheet' value='{wid}'>"
             "<button type='submit'>Corrigir de novo com a versão atual / regrade against the current version</button>"
             "</form><p class='note'>Perguntas de número e de escolha são conferidas de novo, cada uma com os valores com"
-            " que o aluno respondeu; medições (lidas na sessão do aluno), leis de controle e textos ficam com a nota"
-            " que tiveram, marcadas ⟲ na grade. / Number and choice questions are checked again, each on the values"
-            " the student answered with; measurements (read in the student's session), control laws and texts keep"
-            " their grade, marked ⟲ in the grid.</p></div>")
+            " que o aluno respondeu; uma medição, com o valor lido na sessão do aluno (a tolerância e os pontos novos);"
+            " uma lei de controle roda de novo com os critérios novos. Textos ficam com a nota dada à mão. / Number and"
+            " choice questions are checked again on the values the student answered with; a measurement on the value"
+            " read in the student's session; a control law is run again; texts keep their hand grade.</p></div>")
 
 
-REGRADED_KINDS = ("number", "choice")  #: what a regrade checks again (app.labs.regrade_job)
+#: what a regrade checks again: a number or choice and a law in the compute queue (app.labs.regrade_job), a
+#: measurement read in the student's session here, against the value it read (:func:`_regrade_measured`)
+REGRADED_KINDS = ("number", "choice", "measure", "controller")
 REGRADE_TIMEOUT = 900.0  #: [s] the longest a regrade of one worksheet may run in the compute queue
 _regrading: set[str] = set()  # worksheets being regraded in this process: one regrade at a time each
 _regrading_lock = threading.Lock()
 
 
-def regrade_worksheet(request: Request, ws, progress) -> int | None:
-    """Check again, against the current version of ``ws``, its stored number and choice answers checked on
-    another version, in the compute queue (each is a design or a run); None when another regrade of it is
-    under way. Raises :class:`app.compute.Busy` when the queue is full."""
+def _measured_in_session(a: dict) -> bool:
+    """A measure answer checked on the value read in the student's own session (app.routes.worksheets keeps
+    that value as the answer's ``expected``): the session is gone, so a regrade checks against that value."""
+    return a["kind"] == "measure" and bool(a.get("session")) and a.get("expected") is not None
+
+
+def _regrade_measured(ws, rows: list[dict]) -> list[dict]:
+    """:func:`app.labs.regrade_job` for measurements read in a session: the value the session gave, the new
+    version's tolerance and points (no run of the engine, so here and not in the compute queue)."""
+    import json
+
+    from maglev.labs import AnswerError
+
+    updates = []
+    for a in rows:
+        cq = ws.questions.get((a["step"], a["question"]))
+        if cq is None:
+            continue
+        on = json.loads(a["graded_on"]) if a.get("graded_on") else {}
+        try:
+            fb = ws.check(a["step"], a["question"], a["answer"], lang=a["lang"], attempt=a["attempt"],
+                          expected=json.loads(a["expected"]),
+                          extra={k: v for k, v in (on.get("chosen") or {}).items() if k in cq.q.own},
+                          values={k: v for k, v in (on.get("values") or {}).items() if k in ws.header.vary})
+        except (AnswerError, ValueError, TypeError):
+            continue  # keeps its grade (and its ⟲)
+        updates.append({"id": a["id"], "correct": fb.correct, "valid": fb.valid, "points": fb.points,
+                        "relative_error": fb.relative_error, "direction": fb.direction, "message": fb.message,
+                        "expected": json.loads(a["expected"])})
+    return updates
+
+
+def regrade_worksheet(request: Request, ws, progress) -> dict | None:
+    """Check again, against the current version of ``ws``, its stored answers graded on another version (each
+    number or choice a design or a run, each law a run: in the compute queue); None when another regrade of it
+    is under way. Returns ``n`` (answers regraded) and ``changes`` (:func:`_score_changes`). Raises
+    :class:`app.compute.Busy` when the queue is full."""
     from app.labs import labs_folder, regrade_job
+    from app.progress import grading_version
 
     with _regrading_lock:
         if ws.id in _regrading:
             return None
         _regrading.add(ws.id)
     try:
-        rows = [a for a in progress.answers_to_regrade(ws.id, ws.digest) if a["kind"] in REGRADED_KINDS]
+        version = grading_version(ws)
+        rows = [a for a in progress.answers_to_regrade(ws.id, version) if a["kind"] in REGRADED_KINDS]
         if not rows:
-            return 0
+            return {"n": 0, "changes": []}
+        before = progress.grades(worksheet=ws.id)
         keep = ("id", "student_id", "step", "question", "answer", "lang", "attempt", "graded_on")
-        queue = request.app.state.compute
-        updates = queue.run_blocking(  # a whole class's answers: longer than one student's job may take
-            regrade_job, str(labs_folder(request.app.state.settings)), ws.id, ws.digest,
-            [{k: a.get(k) for k in keep} for a in rows], timeout=max(queue.timeout, REGRADE_TIMEOUT))
-        return progress.regrade(updates, ws.digest)
+        queued = [a for a in rows if not _measured_in_session(a)]
+        updates = _regrade_measured(ws, [a for a in rows if _measured_in_session(a)])
+        if queued:
+            queue = request.app.state.compute
+            updates += queue.run_blocking(  # a whole class's answers: longer than one student's job may take
+                regrade_job, str(labs_folder(request.app.state.settings)), ws.id, ws.digest,
+                [{k: a.get(k) for k in keep} for a in queued], timeout=max(queue.timeout, REGRADE_TIMEOUT))
+        n = progress.regrade(updates, version)
+        return {"n": n, "changes": _score_changes(before, progress.grades(worksheet=ws.id))}
     finally:
         with _regrading_lock:
             _regrading.discard(ws.id)
 
 
+def _score_changes(before: list[dict], after: list[dict]) -> list[dict]:
+    """Per student whose points changed: ``student_id``, ``name``, ``total`` (old, new) and ``questions``: each
+    (step, question, old points, new points, old correct, new correct) that changed."""
+    old = {(g["student_id"], g["step"], g["question"]): g for g in before}
+    out: dict[str, dict] = {}
+    for g in after:
+        o = old.get((g["student_id"], g["step"], g["question"]))
+        if o is None or (o["points"], o["correct"]) == (g["points"], g["correct"]):
+            continue
+        st = out.setdefault(g["student_id"], {"student_id": g["student_id"], "name": g["student_name"],
+                                              "questions": []})
+        st["questions"].append((g["step"], g["question"], o["points"], g["points"], o["correct"], g["correct"]))
+    for sid, st in out.items():
+        st["total"] = (sum(g["points"] for g in before if g["student_id"] == sid),
+                       sum(g["points"] for g in after if g["student_id"] == sid))
+    return sorted(out.values(), key=lambda st: name_key(st["name"]))
+
+
+RT = Texts({
+    "title": ("Correção refeita", "Regraded"),
+    "back": ("voltar ao progresso da turma", "back to the class progress"),
+    "done": ("{n} resposta(s) de «{w}» corrigida(s) de novo com a versão atual do roteiro.",
+             "{n} answer(s) of “{w}” regraded against the current version of the worksheet."),
+    "none": ("Nenhuma nota mudou.", "No score changed."),
+    "some": ("A nota de {n} aluno(s) mudou:", "{n} student(s)' score changed:"),
+    "total": ("total {a} → {b} pontos", "total {a} → {b} points"),
+    "q": ("questão {n} ({step}): {a} → {b} pontos ({why})", "question {n} ({step}): {a} → {b} points ({why})"),
+    "right": ("certa", "right"),
+    "wrong": ("errada", "wrong"),
+    "gained": ("ganhou", "gained"),
+    "lost": ("perdeu", "lost"),
+})
+
+
+def _regrade_page(ws, out: dict, lang: str) -> HTMLResponse:
+    """What a regrade changed (issue 26, row 17): per student who gained or lost points, on which question, from
+    what to what, and whether the answer turned right or wrong."""
+    t = RT.of(lang)
+    titles = _question_titles(ws, [], lang)
+    items = []
+    for st in out["changes"]:
+        a, b = st["total"]
+        qs = []
+        for step, q, pa, pb, ca, cb in st["questions"]:
+            info = titles.get((step, q)) or {"n": f"{step}/{q}", "step": step}
+            why = f"{t['right'] if ca else t['wrong']} → {t['right'] if cb else t['wrong']}"
+            qs.append(f"<li>{html.escape(t['q'].format(n=info['n'], step=info['step'], a=_n(pa, lang), b=_n(pb, lang), why=why))}"
+                      "</li>")
+        cls = "gained" if b > a else "lost"
+        items.append(f"<li class='{cls}'><bdi>{html.escape(st['name'])}</bdi> <small class='sid'>#"
+                     f"{html.escape(public_id(st['student_id'])[:6])}</small>: {t[cls]} · "
+                     f"{html.escape(t['total'].format(a=_n(a, lang), b=_n(b, lang)))}<ul>{''.join(qs)}</ul></li>")
+    back = "/instructor" + ("?lang=en" if lang == "en" else "")
+    title = ws.header.title.get(lang)
+    body = (f"<div class='no-refresh regrade-result'><h1>{t['title']}</h1><p><a href='{back}'>← {t['back']}</a></p>"
+            f"<p class='saved' role='status'>{html.escape(t['done'].format(n=out['n'], w=title))}</p>"
+            + (f"<p>{t['some'].format(n=len(items))}</p><ul class='changes'>{''.join(items)}</ul>" if items
+               else f"<p>{t['none']}</p>") + "</div>")
+    return _page(body, lang=lang)
+
+
 @router.post("/instructor/regrade", summary="Check a worksheet's stored answers again against its current version",
              responses=UNAVAILABLE_RESPONSE)
 async def regrade(request: Request, progress=Depends(get_progress)):
-    """The login cookie or the Bearer token, and this host's ``Origin`` (as the hand-grading form)."""
+    """The login cookie or the Bearer token, and this host's ``Origin`` (as the hand-grading form). The answer
+    is the page of what changed (not a redirect: the changes are not put in an address)."""
     from app.labs import get_worksheet
     from app.security import origin_allowed
 
@@ -624,7 +736,7 @@ async def regrade(request: Request, progress=Depends(get_progress)):
     from app.compute import Busy
 
     try:
-        n = await run_in_threadpool(regrade_worksheet, request, ws, progress)
+        out = await run_in_threadpool(regrade_worksheet, request, ws, progress)
     except StoreUnavailable as exc:
         return _page(f"<h1>Professor</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
     except Busy as exc:
@@ -633,10 +745,10 @@ async def regrade(request: Request, progress=Depends(get_progress)):
                      headers=retry_after_header(exc.retry_after))
     except ValueError as exc:  # the file changed again while the regrade was queued
         return _page(f"<h1>Professor</h1><p class='error'>{html.escape(str(exc))}</p>", 409)
-    if n is None:
+    if out is None:
         return _page("<h1>Professor</h1><p class='error'>este roteiro já está sendo corrigido de novo; aguarde e"
                      " recarregue / this worksheet is being regraded already; wait and reload</p>", 409)
-    return RedirectResponse(f"/instructor?regraded={n}", status_code=303)
+    return _regrade_page(ws, out, _ilang(request))
 
 
 def _n(v: float, lang: str = "pt") -> str:
@@ -686,13 +798,14 @@ def _tip(text: str, n: int = 220) -> str:
 
 
 def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=None, current: str | None = None,
-                   lms: dict | None = None, ws=None, lang: str = "pt") -> str:
+                   lms: dict | None = None, ws=None, lang: str = "pt", manage: bool = False) -> str:
     """One worksheet: a students x questions grid with each score out of the worksheet's total, then
     every answer in detail (folded). ``values_of(student_id)``: a student's own values (a worksheet's ``vary``),
     shown in a column of their own; ``current``: the worksheet's version (answers on another are marked ⟲);
     ``lms``: (student, worksheet) -> the cell of what reached the LMS and what waits (a column when any).
     Columns are named by the worksheet's step titles and question numbers (the ids in a tooltip); a choice
-    answer by its option's label (issue 26, row 23)."""
+    answer by its option's label (issue 26, row 23). ``manage``: each name links to the student's page (deadline,
+    attempts, delete: the lab's instructor alone, issue 26, row 19)."""
     t = PT.of(lang)
     wid = html.escape(w["worksheet"])
     total = sum(pts for _, _, pts in questions)
@@ -779,6 +892,9 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
         vals_td = f"<td class='values'>{'<br>'.join(html.escape(v) for v in vals)}</td>" if has_values else ""
         lms_td = (lms.get(st["student_id"]) or "<td class='lms none' title='não entrou pelo Moodle / not launched"
                   " from the LMS'>—</td>") if lms else ""
+        if manage:
+            help_ += (f" <a class='manage' href='/instructor/aluno?student={html.escape(public_id(st['student_id']))}"
+                      f"{suffix}' title='{t['manage_t']}'>{t['manage']}</a>")
         grid.append(f"<tr><td class='who'>{who(st)}{help_}</td><td class='score'>{_n(st['points'], lang)} / "
                     f"{_n(total, lang)}</td>{lms_td}<td>{st['answered']} / {len(questions)}</td>{vals_td}"
                     f"{''.join(cells)}</tr>")
@@ -796,6 +912,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
                           f"<td>{_n(q['points'], lang)} / {_n(q['max_points'], lang)}</td>"
                           f"<td>{_when(q['last_answered'])}</td></tr>")
     title = ws.header.title.get(lang) if ws is not None else w["worksheet"]
+    title += (" (rascunho)" if lang == "pt" else " (draft)") if ws is not None and ws.header.draft else ""  # issue 26, row 20 (visibility helper)
     fixed = (f"<th rowspan='2'>{t['student']}</th><th rowspan='2'>{t['points']}</th>"
              + ("<th rowspan='2'>no Moodle/at the LMS</th>" if lms else "")
              + f"<th rowspan='2'>{t['answered']}</th>"
@@ -973,7 +1090,8 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
     if q is None:
         return _page(head + f"<p class='error'>{t['not_text']}</p>", 404)
     try:
-        mine = [a for a in progress.answers_of(student, worksheet) if a["step"] == step and a["question"] == question]
+        mine = [a for a in progress.answers_of(student, worksheet, worksheet_dues(request.app.state.settings))
+                if a["step"] == step and a["question"] == question]
         grade = progress.hand_grades_of(student, worksheet).get((student, worksheet, step, question))
         name = progress.student_name(student) or ""
         queue = _teacher_queue(request, progress)

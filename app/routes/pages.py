@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gzip
 import html
+import time
 from functools import lru_cache
 from pathlib import Path
 
@@ -74,14 +75,32 @@ def worksheets(settings) -> list[str]:
 _TEXT = Texts({
     "title": ("Maglev Lab — laboratório virtual de levitação magnética",
               "Maglev Lab — a virtual lab of magnetic levitation"),
-    "labs": ("Laboratórios (presets)",
-             "Labs (presets)"),
+    "labs": ("Laboratórios livres (sem roteiro)",
+             "Labs on their own (no worksheet)"),
     "open": ("abrir",
              "open"),
     "sheets": ("Roteiros",
                "Worksheets"),
     "none": ("nenhum roteiro na pasta de laboratórios",
              "no worksheet in the labs folder"),
+    "due": ("Prazo:",
+            "Due:"),
+    "late_until": ("aceita respostas com atraso até {when}",
+                   "late answers accepted until {when}"),
+    "late": ("prazo vencido: respostas marcadas como atrasadas",
+             "past the deadline: answers are marked late"),
+    "closed": ("Encerrado em {when}",
+               "Closed on {when}"),
+    "closes": ("encerra em {when}",
+               "closes on {when}"),
+    "draft": ("rascunho",
+              "draft"),
+    "draft_note": ("só o professor vê",
+                   "only the instructor sees it"),
+    "opens": ("abre em {when}",
+              "opens on {when}"),
+    "opens_note": ("os alunos ainda não o veem",
+                   "students do not see it yet"),
     "api": ("API REST",
             "REST API"),
     "docs": ("documentação da API (offline)",
@@ -106,20 +125,56 @@ def _sheet_header(path: str, mtime_ns: int):
         return None
 
 
-def _sheet_row(folder: Path, name: str, lg: str) -> str:
-    """A worksheet by its title: its page beside the live lab (a Markdown source is never linked: it holds
-    the answers' recipes, tolerances and hints; issue 11, 3a); other files of the folder themselves."""
-    if name.lower().endswith(".md"):
-        wid = html.escape(name[:-3])
+def course(settings) -> list[tuple[int, str, object]]:
+    """The folder's worksheet files in the course's order, numbered (maglev.labs.schema.course_order), each with
+    its header (None: one that does not read, listed by its file name)."""
+    from maglev.labs.schema import course_order
+
+    folder = labs_folder(settings)
+    if folder is None:
+        return []
+    heads = []
+    for name in worksheets(settings):
         path = folder / name
         try:
-            head = _sheet_header(str(path), path.stat().st_mtime_ns)
+            heads.append((name, _sheet_header(str(path), path.stat().st_mtime_ns)))
         except OSError:
-            head = None
-        title = html.escape(head.title.get(lg)) if head is not None else wid
-        source = f"<br><small>{html.escape(head.source)}</small>" if head is not None and head.source else ""
-        return f"<li><a class='worksheet' href='/worksheet/{wid}?lang={lg}'>{title}</a>{source}</li>"
-    return f"<li><a href='/labs/{html.escape(name)}'>{html.escape(name)}</a></li>"
+            heads.append((name, None))
+    return course_order(heads)
+
+
+def _sheet_row(n: int, name: str, head, lg: str, now: float) -> str:
+    """A worksheet by its number and title: its page beside the live lab (a Markdown source is never linked: it
+    holds the answers' recipes, tolerances and hints; issue 11, 3a), its deadline and window (issue 26, row 20)."""
+    from app.routes.worksheets import due_text
+
+    T = _TEXT.of(lg)
+    wid = html.escape(name[:-3])
+    title = html.escape(head.title.get(lg)) if head is not None else wid
+    source = f"<small class='source'>{html.escape(head.source)}</small>" if head is not None and head.source else ""
+    when, cls = [], "worksheet-row"
+    if head is not None:
+        state = head.state(now)
+        cls += f" {state}"
+        if state == "draft":
+            when.append(f"<span class='badge draft'>{T['draft']}</span> {T['draft_note']}")
+        elif state == "scheduled":
+            when.append(f"<span class='badge scheduled'>{T['opens'].format(when=due_text(head.opens, lg))}</span>"
+                        f" {T['opens_note']}")
+        if state == "closed":
+            when.append(f"<span class='badge closed'>{T['closed'].format(when=due_text(head.closes, lg))}</span>")
+        else:
+            if head.due is not None:
+                due = f"{T['due']} <time datetime='{html.escape(head.due.isoformat())}'>{due_text(head.due, lg)}</time>"
+                if head.is_late(now):
+                    due += " · " + (T["late_until"].format(when=due_text(head.closes, lg)) if head.closes is not None
+                                    else T["late"])
+                when.append(due)
+            if head.closes is not None and not head.is_late(now):
+                when.append(T["closes"].format(when=due_text(head.closes, lg)))
+    when_html = f"<small class='when'>{' · '.join(when)}</small>" if when else ""
+    return (f"<li class='{cls}'><span class='n'>{n}</span><span class='sheet'><a class='worksheet'"
+            f" href='/worksheet/{wid}?lang={lg}'>{title}</a>{source}{when_html}</span></li>")
 
 
 def _student_bar(request: Request, lg: str) -> str:
@@ -161,13 +216,18 @@ def landing(request: Request, lang: str | None = None, engine=Depends(get_engine
     lg = lang if lang in ("pt", "en") else lang_from_header(request.headers.get("accept-language"))
     T = _TEXT.of(lg)
     rows = []
-    for name in engine.list_presets():
+    for name in engine.list_presets():  # a lab by its title (the preset's title_pt / title), its id in the address
         info = preset_info(engine, name)
-        title = (info.title_pt if lg == "pt" else "") or info.title or ""
-        rows.append(f"<li><a class='lab' href='/lab/{html.escape(name)}?lang={lg}'>{html.escape(name)}</a>"
-                    f" — {html.escape(title)}<br><small>{html.escape((info.source_pt if lg == 'pt' else '') or info.source or '')}</small></li>")
-    sheets = worksheets(settings)
-    sheet_rows = "".join(_sheet_row(labs_folder(settings), s, lg) for s in sheets) \
+        title = (info.title_pt if lg == "pt" else "") or info.title or name
+        rows.append(f"<li><a class='lab' href='/lab/{html.escape(name)}?lang={lg}'>{html.escape(title)}</a>"
+                    f"<br><small>{html.escape((info.source_pt if lg == 'pt' else '') or info.source or '')}</small></li>")
+    # the worksheets in the course's order, numbered, first (what a class comes for); a student sees the
+    # published, opened ones (issue 26, row 20)
+    from app.routes.worksheets import is_teacher
+
+    now, teacher = time.time(), is_teacher(request)
+    sheet_rows = "".join(_sheet_row(n, name, head, lg, now) for n, name, head in course(settings)
+                         if teacher or head is None or head.is_listed(now)) \
         or f"<li><small>{T['none']}</small></li>"
     other = "en" if lg == "pt" else "pt"
     from app.identity import T as IT
@@ -178,8 +238,8 @@ def landing(request: Request, lang: str | None = None, engine=Depends(get_engine
 <link rel="stylesheet" href="/static/style.css"></head><body><main>
 <p class="lang"><a href="/?lang={other}">{T['other']}</a></p>
 <h1>{T['title']}</h1><p>{T['lead']}</p>
+<h2>{T['sheets']}</h2>{_student_bar(request, lg)}{left}<ul class="sheets">{sheet_rows}</ul>
 <h2>{T['labs']}</h2><ul class="labs">{''.join(rows)}</ul>
-<h2>{T['sheets']}</h2>{_student_bar(request, lg)}{left}<ul>{sheet_rows}</ul>
 <h2>{T['api']}</h2><ul><li><a href="/docs">{T['docs']}</a> · <a href="/redoc">ReDoc</a> ·
 <a href="/openapi.json">openapi.json</a></li><li><code>POST /api/simulate</code>, <code>POST /api/design</code>,
 <code>GET /api/presets</code>, <code>GET /healthz</code></li></ul>

@@ -452,10 +452,12 @@ def _student_html(lang: str, who: dict | None, wid: str) -> str:
             f"{note_html}{name_form}{show}{code_show}{entry}{logout}{idle}</div>")
 
 
-def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None = None, who: dict | None = None) -> str:
+def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None = None, who: dict | None = None,
+                   window: tuple[str, bool] = ("", False)) -> str:
     """The page; ``mine``: the student's own state per (step, question) (last answer, late, hand grade);
     ``values``: the student's own values where the worksheet varies them (:meth:`Worksheet.values_for`);
-    ``who``: the student's identity as :func:`_who` tells it (name, code, class mode, idle time)."""
+    ``who``: the student's identity as :func:`_who` tells it (name, code, class mode, idle time); ``window``:
+    the visibility window's notice and whether the worksheet is closed (read-only), :func:`window_notice`."""
     from app.identity import T as IT
 
     t = T.of(lang)
@@ -466,6 +468,9 @@ def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None 
     due = ws.header.due
     due_html = (f"<p class='due'>{t['due']} <time datetime='{html.escape(due.isoformat())}'>"
                 f"{html.escape(due_text(due, lang))}</time></p>") if due is not None else ""
+    due_html += _closes_html(ws, lang) + window[0]  # the hard close, and the window's notice (issue 26, row 20)
+    if window[1]:
+        steps = read_only(steps)
     # the lab opens at the student's step: the one of their latest answer (a reload, or another computer, opened
     # step 1 and its settings: issue 26, row 13), else the first
     k = resume_step(j["steps"], mine)
@@ -488,18 +493,139 @@ def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None 
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>{html.escape(j['title'])} — Maglev Lab</title>
 <link rel="stylesheet" href="/static/worksheet.css"></head>
 <body class="worksheet" data-worksheet="{wid}" data-lang="{lang}" data-first-step="{first}" data-strings="{strings}"{idle_attr}>
-<div class="ws-grid"><article class="ws-text">
+<nav class="ws-tabs" role="tablist" hidden><button type="button" role="tab" id="tab-text" data-tab="text" aria-controls="ws-text" aria-selected="true">{'Texto' if lang == 'pt' else 'Text'}</button><button type="button" role="tab" id="tab-lab" data-tab="lab" aria-controls="ws-lab" aria-selected="false">{'Laboratório' if lang == 'pt' else 'Lab'}</button></nav>
+<div class="ws-grid"><article class="ws-text" id="ws-text">
 <nav class="top"><a href="/?lang={lang}">{t['home']}</a> · <a href="/worksheet/{wid}?lang={other}">{t['other']}</a></nav>
-<header><h1>{html.escape(j['title'])}</h1><p class="meta">{meta} · <code>{html.escape(j['preset'])}</code></p>{summary}{due_html}
+<header><h1>{html.escape(j['title'])}</h1><p class="meta">{meta} · {'Laboratório' if lang == 'pt' else 'Lab'}: <span class="preset" title="{html.escape(j['preset'])}">{html.escape(preset_title(j['preset'], lang))}</span></p>{summary}{due_html}
 {_values_html(ws, values or {}, lang)}
 {_student_html(lang, who, wid)}</header>
 <section class="intro"><div class="md">{render_text(j['intro'])}</div></section>
 {steps}
 </article>
-<aside class="ws-lab"><div class="lab-bar">{t['lab']} · {t['lab_of']} <strong id="lab-step">{first_title}</strong>
+<aside class="ws-lab" id="ws-lab"><div class="lab-bar">{t['lab']} · {t['lab_of']} <strong id="lab-step">{first_title}</strong>
 <button type="button" id="lab-wide" class="wide" aria-pressed="false">{t['wide']}</button></div>
 <iframe id="lab" title="{t['lab']}" src="/worksheet/{wid}/lab?step={first}&amp;lang={lang}"></iframe></aside>
 </div><script src="/static/worksheet.js"></script></body></html>"""
+
+
+# ---------------------------------------------------------------------------------------------
+# the visibility window (issue 26, row 20): draft, opens, due, closes. The rule is
+# maglev.labs.schema.Header's (is_listed, is_open, is_closed, state); these say it to the student.
+# ---------------------------------------------------------------------------------------------
+WINDOW_T = Texts({
+    "draft": ("Este roteiro ainda não foi publicado pelo professor.",
+              "This worksheet has not been published by the instructor yet."),
+    "opens": ("Este roteiro abre em {when}.",
+              "This worksheet opens on {when}."),
+    "back": ("Voltar à lista de roteiros",
+             "Back to the list of worksheets"),
+    "closes": ("Encerramento:",
+               "Closes:"),
+    "closes_note": ("depois disso, nenhuma resposta é aceita",
+                    "no answer is accepted after that"),
+    "closes_late": ("depois do prazo e até o encerramento, as respostas são aceitas e marcadas como atrasadas",
+                    "after the deadline and until then, answers are accepted and marked late"),
+    "closed": ("Roteiro encerrado em {when}: você pode rever as perguntas e as suas respostas, mas não enviar novas.",
+               "Worksheet closed on {when}: you can review the questions and your answers, but not send new ones."),
+    "teacher_draft": ("Rascunho: só o professor vê este roteiro; os alunos não o veem na lista nem conseguem abri-lo"
+                      " (para publicar, tire draft = true do cabeçalho).",
+                      "Draft: only the instructor sees this worksheet; students do not see it listed and cannot open"
+                      " it (to publish it, remove draft = true from its header)."),
+    "teacher_opens": ("Os alunos veem este roteiro a partir de {when}; até lá, só o professor o vê.",
+                      "Students see this worksheet from {when}; until then, only the instructor does."),
+    "no_draft": ("Este roteiro ainda não foi publicado: ainda não aceita respostas.",
+                 "This worksheet is not published yet: it does not accept answers yet."),
+    "no_opens": ("Este roteiro abre em {when}: ainda não aceita respostas.",
+                 "This worksheet opens on {when}: it does not accept answers yet."),
+    "no_closed": ("Este roteiro foi encerrado em {when}: não aceita mais respostas.",
+                  "This worksheet closed on {when}: it no longer accepts answers."),
+})
+
+
+def is_teacher(request: Request) -> bool:
+    """The lab's instructor or an LMS course's (app/routes/instructor.py's token, cookie or course login)."""
+    from app.routes.instructor import teacher
+
+    try:
+        return teacher(request)[0] == "ok"
+    except Exception:  # noqa: BLE001 - the database away: as a student
+        return False
+
+
+def preset_title(preset: str, lang: str) -> str:
+    """A lab's title in the page's language (its preset's ``title_pt`` / ``title``), else its id."""
+    from maglev.config import load_config
+
+    try:
+        cfg = load_config(preset)
+    except Exception:  # noqa: BLE001 - a preset being written: its id
+        return preset
+    return (cfg.title_pt if lang == "pt" else "") or cfg.title or preset
+
+
+def not_open_page(ws, lang: str) -> HTMLResponse:
+    """A draft's page, or a page before ``opens``, as a student sees it: the title and when (403)."""
+    h, w = ws.header, WINDOW_T.of(lang)
+    msg = w["draft"] if h.draft else w["opens"].format(when=due_text(h.opens, lang))
+    title = html.escape(h.title.get(lang))
+    return HTMLResponse(f"""<!doctype html><html lang="{'pt-BR' if lang == 'pt' else 'en'}"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1"><title>{title} — Maglev Lab</title>
+<link rel="stylesheet" href="/static/worksheet.css"></head><body class="worksheet not-open"><article class="ws-text">
+<header><h1>{title}</h1><p class="window-note" role="status">{html.escape(msg)}</p></header>
+<p><a href="/?lang={lang}">{w['back']}</a></p></article></body></html>""",
+                        status_code=403, headers={"Cache-Control": "no-store"})
+
+
+def _closes_html(ws, lang: str) -> str:
+    c = ws.header.closes
+    if c is None:
+        return ""
+    w = WINDOW_T.of(lang)
+    note = w["closes_late"] if ws.header.due is not None and c > ws.header.due else w["closes_note"]
+    return (f"<p class='closes'>{w['closes']} <time datetime='{html.escape(c.isoformat())}'>"
+            f"{html.escape(due_text(c, lang))}</time> <small>({note})</small></p>")
+
+
+def window_notice(ws, lang: str, teacher: bool = False, now: float | None = None) -> tuple[str, bool]:
+    """The page's notice of the window (a draft or an unopened worksheet: the teacher's view; closed: the
+    date) and whether the page is read-only."""
+    h, w = ws.header, WINDOW_T.of(lang)
+    now = time.time() if now is None else now
+    state = h.state(now)
+    if state == "closed":
+        return (f"<p class='window-note closed' role='status'>{html.escape(w['closed'].format(when=due_text(h.closes, lang)))}"
+                "</p>"), True
+    if teacher and state == "draft":
+        return f"<p class='window-note teacher'>{html.escape(w['teacher_draft'])}</p>", False
+    if teacher and state == "scheduled":
+        return (f"<p class='window-note teacher'>{html.escape(w['teacher_opens'].format(when=due_text(h.opens, lang)))}"
+                "</p>"), False
+    return "", False
+
+
+def window_refusal(ws, request: Request, lang: str, now: float | None = None, due=None,
+                   closed: bool = True) -> JSONResponse | None:
+    """403 with the reason in the student's language, or None: a draft or before ``opens`` (the instructor's own
+    tries pass: a preview), after the hard close (``closed``; everyone's; ``due``: the student's own deadline,
+    which moves it: maglev.labs.schema.Header.closes_for)."""
+    h, w = ws.header, WINDOW_T.of(lang)
+    now = time.time() if now is None else now
+    if not h.is_listed(now) and not is_teacher(request):
+        msg = w["no_draft"] if h.draft else w["no_opens"].format(when=due_text(h.opens, lang))
+        return JSONResponse(status_code=403, content={"detail": msg, "state": h.state(now)})
+    if closed and h.is_closed(now, due):
+        return JSONResponse(status_code=403, content={"detail": w["no_closed"].format(
+            when=due_text(h.closes_for(due), lang)), "state": "closed"})
+    return None
+
+
+_READ_ONLY_RE = re.compile(r"<form class='question'.*?</form>", re.S)
+_CONTROL_RE = re.compile(r"<(input|textarea|button type='submit')(?=[ >])")
+
+
+def read_only(steps_html: str) -> str:
+    """The questions' answer fields and send buttons disabled (a closed worksheet; hints still open)."""
+    return _READ_ONLY_RE.sub(lambda m: _CONTROL_RE.sub(r"<\1 disabled", m.group(0)), steps_html)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -514,13 +640,16 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     if ws is None:
         return HTMLResponse(f"<p>{html.escape(ws_id)}: no such worksheet</p><p><a href='/'>Maglev Lab</a></p>",
                             status_code=404)
+    teacher = is_teacher(request)  # the visibility window (issue 26, row 20): a draft, or before opens
+    if not teacher and not ws.header.is_listed(time.time()):
+        return not_open_page(ws, lg)
     who = _who(request, lg)
     student = who["student"]
     # the student's own values only for a student who is someone: in roster mode, after the code
     values = ws.values_for(student) if who["mode"] == "open" or who.get("listed") else {}
     # no-store: after "Sair", the browser's Back button must not bring the previous student's page back
     mine = _mine(request, ws, student) if not who["new"] or who["merged"] else None
-    resp = HTMLResponse(worksheet_page(ws, lg, mine, values, who),
+    resp = HTMLResponse(worksheet_page(ws, lg, mine, values, who, window_notice(ws, lg, teacher)),
                         headers={"Cache-Control": "no-store"})
     if lang in ("pt", "en"):
         resp.set_cookie("maglev_lang", lang, max_age=365 * 86400, samesite="lax")
@@ -599,7 +728,7 @@ def _mine(request: Request, ws, student: str | None = None) -> dict | None:
 
     progress = request.app.state.progress
     try:
-        rows = progress.answers_of(student, ws.id)
+        rows = progress.answers_of(student, ws.id, {ws.id: ws.header.due})  # late by today's due (row 16)
         grades = progress.hand_grades_of(student, ws.id)
     except StoreUnavailable:
         return None
@@ -619,6 +748,8 @@ def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: s
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return not_found(ws_id)
+    if not ws.header.is_listed(time.time()) and not is_teacher(request):  # a draft's or unopened sheet's lab
+        return not_open_page(ws, lang_of(request, lang))
     try:
         ws.config(step) if step else ws.config()  # the step exists; its settings pass maglev.load_config
     except KeyError:
@@ -697,20 +828,33 @@ class StudentIn(BaseModel):
 
 
 @router.get("/api/worksheets", summary="The worksheets of the labs folder")
-def list_worksheets(lang: str = Query("pt", pattern="^(pt|en)$"), settings=Depends(get_app_settings)):
+def list_worksheets(request: Request, lang: str = Query("pt", pattern="^(pt|en)$"), settings=Depends(get_app_settings)):
+    """In the course's order (``order``, then the file name), numbered; a student gets the published, opened
+    ones, the instructor every one with its ``state`` (maglev.labs.schema.Header.state)."""
+    from maglev.labs.schema import course_order
+
     lib = library(settings)
+    now, teacher = time.time(), is_teacher(request)
+    sheets = {ws.path.name: ws for ws in (lib.list() if lib is not None else [])}
     out = []
-    for ws in (lib.list() if lib is not None else []):
-        j = ws.to_json(lang)
+    for n, name, h in course_order([(k, w.header) for k, w in sheets.items()]):
+        if not teacher and not h.is_listed(now):
+            continue
+        j = sheets[name].to_json(lang)
         out.append({"id": j["id"], "title": j["title"], "source": j["source"], "section": j["section"],
-                    "preset": j["preset"], "url": f"/worksheet/{j['id']}?lang={lang}"})
+                    "preset": j["preset"], "url": f"/worksheet/{j['id']}?lang={lang}", "number": n,
+                    "state": h.state(now), **{k: getattr(h, k).isoformat() if getattr(h, k) else None
+                                              for k in ("opens", "due", "closes")}})
     return {"worksheets": out, "errors": dict(lib.errors) if lib is not None else {}}
 
 
 @router.get("/api/worksheets/{ws_id}", summary="One worksheet as JSON (no expected answers)")
-def worksheet_json(ws_id: str, lang: str = Query("pt", pattern="^(pt|en)$"), settings=Depends(get_app_settings)):
+def worksheet_json(ws_id: str, request: Request, lang: str = Query("pt", pattern="^(pt|en)$"),
+                   settings=Depends(get_app_settings)):
     ws = get_worksheet(settings, ws_id)
-    return not_found(ws_id) if ws is None else ws.to_json(lang)
+    if ws is None:
+        return not_found(ws_id)
+    return window_refusal(ws, request, lang, closed=False) or ws.to_json(lang)  # a draft's questions: the teacher's
 
 
 @router.post("/api/student", summary="Set the student's display name (gives a student id cookie if none)",
@@ -800,6 +944,13 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
     moved = _merged(progress, student)
     student = moved or student
     new_student = student is None
+    # a draft, before opens, after closes (moved by the student's own extension): 403 before anything is checked
+    # or stored (issue 26, row 20)
+    own_due = (progress.deadline_for(ws.id, student, ws.header.due)
+               if ws.header.closes is not None and student is not None else None)
+    refused = window_refusal(ws, request, body.lang, due=own_due)
+    if refused is not None:
+        return refused
     if gated(settings):  # only the class list's students (after their code) or the LMS's; their name
         row = member_of(request.app, student)
         if row is None:
@@ -901,10 +1052,13 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
     out = fb.to_json(reveal=False)
     # the record says what the answer was graded on: the student's own values and chosen settings
     graded_on = {k: v for k, v in (("values", values), ("chosen", chosen)) if v} or None
-    late = ws.is_late(time.time())  # stored and marked, not refused
+    from app.progress import grading_version
+
+    # after the deadline that applies to this student (their extension, if later: issue 26, row 16)
+    late = ws.header.is_late(time.time(), progress.deadline_for(ws.id, student, ws.header.due))  # marked, not refused
     # saved in the database, or queued (fsynced in the spool) while it is away: the feedback either way
     stored = progress.record(student_id=student, student_name=name, session=body.session, worksheet=ws.id,
-                             digest=ws.digest, step=body.step, question=body.question, kind=cq.q.kind,
+                             digest=grading_version(ws), step=body.step, question=body.question, kind=cq.q.kind,
                              answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
                              attempt=attempt, lang=body.lang, late=late, graded_on=graded_on)
     if fb.correct and body.session and cq.q.lab == "conceal":
@@ -1118,11 +1272,14 @@ def get_reproduction(ws_id: str, step: str, request: Request, lang: str = Query(
 
 
 @router.get("/api/worksheets/{ws_id}/hint", summary="A question's n-th hint (1, 2, ...), on request")
-def get_hint(ws_id: str, step: str, question: str, n: int = Query(1, ge=1, le=20),
+def get_hint(ws_id: str, step: str, question: str, request: Request, n: int = Query(1, ge=1, le=20),
              lang: str = Query("pt", pattern="^(pt|en)$"), settings=Depends(get_app_settings)):
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return not_found(ws_id)
+    refused = window_refusal(ws, request, lang, closed=False)  # a draft's hints: the teacher's (issue 26, row 20)
+    if refused is not None:
+        return refused
     cq = ws.questions.get((step, question))
     if cq is None:
         return field_error("question", f"no question '{step}/{question}'", where="query")

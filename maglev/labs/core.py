@@ -539,10 +539,6 @@ class Worksheet:
         """Wrong tries allowed on a question (submissions for a text question): its own, else the worksheet's."""
         return q.attempts if q.attempts is not None else self.header.attempts
 
-    def is_late(self, when: float) -> bool:
-        """True for an answer given (unix time ``when``) after the worksheet's ``due``."""
-        return self.header.due is not None and when > self.header.due.timestamp()
-
     # -- measurements in the student's own session -------------------------------------------
     def measurement(self, step: str, question: str, values: dict | None = None, extra: dict | None = None) -> dict | None:
         """What a measure question reads in the lab: ``{"what", "window", "f_min", "readout", "wanted"}``.

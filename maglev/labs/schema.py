@@ -54,7 +54,7 @@ import tomllib
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 LANGS = ("pt", "en")
 TEXT_MAX = 4000  #: the longest answer to a free-text question (kind = "text"), in characters
@@ -426,8 +426,17 @@ class Header(_M):
     set: dict[str, Any] = Field(default_factory=dict)
     duration: float | None = Field(None, gt=0, le=60, description="simulated time of the answer runs (default: preset's)")
     summary: Text | None = None
+    # the visibility window (issue 26, row 20): draft, opens, due, closes; the rule is the methods below
+    draft: bool = Field(False, description="a draft: not listed for the students and its page says it is not"
+                        " published yet; the instructor sees it")
+    order: int | None = Field(None, ge=0, le=100_000, description="place in the course: the landing page lists the"
+                              " worksheets by order, then by file name, and numbers them")
+    opens: datetime | None = Field(None, description="opening, with its UTC offset: before it the students do not see"
+                                   " the worksheet listed and no answer is accepted")
     due: datetime | None = Field(None, description="deadline, with its UTC offset (2026-12-20T23:59:00-03:00):"
                                  " later answers are stored and marked late")
+    closes: datetime | None = Field(None, description="hard close, with its UTC offset, not before due: later answers"
+                                    " are refused and the page is read-only")
     attempts: int | None = Field(None, ge=1, le=100, description="wrong tries allowed per question (a question's"
                                  " own attempts wins)")
     vary: dict[str, Variation] = Field(default_factory=dict, description="values drawn per student (seeded by the"
@@ -450,13 +459,73 @@ class Header(_M):
         walk(v, "")
         return out
 
-    @field_validator("due")
+    @field_validator("opens", "due", "closes")
     @classmethod
-    def _due_has_offset(cls, v):
+    def _due_has_offset(cls, v, info: ValidationInfo):
+        k = info.field_name
         if v is not None and v.tzinfo is None:
-            raise Refusal("due needs its UTC offset, e.g. due = 2026-12-20T23:59:00-03:00",
-                          "due precisa do fuso horário, ex.: due = 2026-12-20T23:59:00-03:00")
+            raise Refusal(f"{k} needs its UTC offset, e.g. {k} = 2026-12-20T23:59:00-03:00",
+                          f"{k} precisa do fuso horário, ex.: {k} = 2026-12-20T23:59:00-03:00")
+        if v is None:
+            return v
+        # opens < due <= closes (each against the earlier ones given; a field that failed is not in info.data)
+        opens, due = info.data.get("opens"), info.data.get("due")
+        if k in ("due", "closes") and opens is not None and v <= opens:
+            what_en, what_pt = ("the deadline", "o prazo") if k == "due" else ("the hard close", "o encerramento")
+            raise Refusal(f"{what_en} ({v:%Y-%m-%d %H:%M}) must come after the opening, opens ({opens:%Y-%m-%d %H:%M})",
+                          f"{what_pt} ({v:%d/%m/%Y %H:%M}) deve vir depois da abertura, opens ({opens:%d/%m/%Y %H:%M})")
+        if k == "closes" and due is not None and v < due:
+            raise Refusal(f"the hard close ({v:%Y-%m-%d %H:%M}) cannot come before the deadline, due"
+                          f" ({due:%Y-%m-%d %H:%M}): between the two, answers are accepted and marked late; for no"
+                          " late answers, set closes equal to due",
+                          f"o encerramento ({v:%d/%m/%Y %H:%M}) não pode vir antes do prazo, due ({due:%d/%m/%Y %H:%M}):"
+                          " entre os dois, as respostas são aceitas e marcadas como atrasadas; para não aceitar"
+                          " atrasos, use closes igual a due")
         return v
+
+    # -- the visibility window: the one place of its rule (the routes, the landing page and the instructor's
+    # pages ask these). ``now``: unix seconds or an aware datetime. ``due``: a student's own deadline (an
+    # extension the instructor gave, app/progress.py), None for the worksheet's. An extension moves the hard
+    # close by as much as it moves the deadline (closes + (due - self.due), never earlier than closes), so the
+    # student keeps the class's late window; without a worksheet due, closes applies to max(closes, due).
+    def is_listed(self, now) -> bool:
+        """Shown to the students: not a draft, and opened."""
+        return not self.draft and self.is_open(now)
+
+    def is_open(self, now) -> bool:
+        """Past ``opens`` (or none): the worksheet may be seen and answered (drafts aside: :meth:`is_listed`)."""
+        return self.opens is None or _ts(now) >= self.opens.timestamp()
+
+    def closes_for(self, due=None) -> datetime | None:
+        """The hard close for a student whose own deadline is ``due`` (None: the worksheet's)."""
+        if self.closes is None:
+            return None
+        if due is None:
+            return self.closes
+        due = due if isinstance(due, datetime) else datetime.fromtimestamp(float(due), tz=self.closes.tzinfo)
+        if self.due is not None and due > self.due:
+            return self.closes + (due - self.due)
+        return max(self.closes, due)
+
+    def is_closed(self, now, due=None) -> bool:
+        """Past the hard close (:meth:`closes_for`): no answer is accepted."""
+        c = self.closes_for(due)
+        return c is not None and _ts(now) > c.timestamp()
+
+    def is_late(self, now, due=None) -> bool:
+        """Past the deadline (the student's own ``due``, else the worksheet's): accepted and marked late."""
+        d = self.due if due is None else due
+        return d is not None and _ts(now) > _ts(d)
+
+    def state(self, now, due=None) -> str:
+        """'draft', 'scheduled' (before opens), 'open', 'late' (past due, before any close) or 'closed'."""
+        if self.draft:
+            return "draft"
+        if not self.is_open(now):
+            return "scheduled"
+        if self.is_closed(now, due):
+            return "closed"
+        return "late" if self.is_late(now, due) else "open"
 
     @field_validator("set", mode="before")
     @classmethod
@@ -472,6 +541,23 @@ class Header(_M):
             raise Refusal("'intro' is reserved for the opening text; choose another step id",
                           "'intro' é reservado para o texto de abertura; escolha outro id de etapa")
         return self
+
+
+def course_order(sheets) -> list[tuple[int, str, Any]]:
+    """``(file name, header or None)`` pairs in the course's order, numbered from 1: by ``order``, then by file
+    name (the ones without an ``order``, and files whose header does not read, after them). The number is the
+    place among every worksheet of the folder, drafts and unopened ones too, so that "Roteiro 4" keeps its
+    number all semester (a student may see 1, 2, 4 while 3 is a draft)."""
+    def key(item):
+        name, h = item
+        o = getattr(h, "order", None)
+        return (o is None, o or 0, name)
+    return [(i + 1, name, h) for i, (name, h) in enumerate(sorted(sheets, key=key))]
+
+
+def _ts(t) -> float:
+    """Unix seconds of a time given as seconds or as an aware datetime."""
+    return t.timestamp() if isinstance(t, datetime) else float(t)
 
 
 def flatten(d: dict, prefix: str = "") -> dict:
