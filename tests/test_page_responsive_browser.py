@@ -73,6 +73,18 @@ def expected_answer():
     return f"{ws.expected(STEP, QUESTION):.5g}".replace(".", ",")  # typed the Brazilian way
 
 
+def _show(page, which: str) -> None:
+    """The lab (``"lab"``) or the text in sight: on a phone the tab of that name ("Texto" / "Laboratório",
+    issue 26, row 25), on a wide screen the page scrolled to it (the lab is beside the text)."""
+    tab = page.get_by_role("tab", name="Laboratório" if which == "lab" else "Texto")
+    if tab.count() and tab.first.is_visible():
+        tab.first.click()
+    elif which == "lab":
+        page.evaluate("document.getElementById('lab').scrollIntoView({block: 'end'})")
+    else:
+        page.evaluate("window.scrollTo(0, 0)")
+
+
 def _lab_frame(page):
     return page.locator("#lab").element_handle().content_frame()
 
@@ -89,12 +101,12 @@ def test_the_worksheet_page_keeps_answering_beside_its_live_lab(server, browser,
         t_load = time.monotonic()
         page.goto(f"{server.base}/worksheet/{WS}?lang=pt")
         lab = page.frame_locator("#lab")
+        _show(page, "lab")  # on a phone: its tab
         lab.get_by_text(CONNECTED).first.wait_for(timeout=60_000)
         lab.get_by_text("Maglev Lab").first.wait_for(timeout=60_000)  # the lab's own panel is built
         # this step's lab opens paused at t = 0 (paused = true: compute first); the student presses Rodar
-        page.evaluate("document.getElementById('lab').scrollIntoView({block: 'end'})")  # on a phone it is far down
         lab.get_by_role("button", name="Rodar").first.click()
-        page.evaluate("window.scrollTo(0, 0)")
+        _show(page, "text")  # back to the question while the lab runs (on a phone: hidden, still running)
         t0 = time.monotonic()
         loaded = t0 - t_load
         latencies: list[tuple[float, float]] = []
@@ -113,7 +125,7 @@ def test_the_worksheet_page_keeps_answering_beside_its_live_lab(server, browser,
         f, t_sim = _lab_frame(page).evaluate(LAB_STATE)
         lab_states.append((time.monotonic() - t0, f, t_sim))
         # the student restarts the run: the sphere leaves its place again and the 3D view draws it
-        page.evaluate("document.getElementById('lab').scrollIntoView({block: 'end'})")  # the whole lab in sight
+        _show(page, "lab")  # the whole lab in sight
         lab.get_by_role("button", name="Reiniciar").first.click()
         time.sleep(3.0)
         after_reset = _lab_frame(page).evaluate(LAB_STATE)[0] - f

@@ -118,3 +118,80 @@ def test_each_lab_speaks_portuguese(browser, server, preset):
     page.screenshot(path=str(SHOTS / f"lab-{preset}-pt-1366x768.png"))
     assert not outside, outside
     ctx.close()
+
+
+#: what a student read in the pt-BR lab panel before issue 26 (row 22): viser's own status and
+#: developer view, and hints that were code names; none may show in a Portuguese lab
+DEV_TEXTS = ("Inactive", "/WorldAxes", "Scene tree", "Árvore da cena", "ws://", "Server URL")
+CODE_HINTS = ("lang", "preset", "time_scale", "law_output")
+#: the page's own Worker (viser's websocket), caught so that the test can drop its connection
+CATCH_WORKER = """(() => {
+  const W = window.Worker;
+  function Caught(url, options) { const w = new W(url, options); (window.__labWorkers = window.__labWorkers || []).push(w); return w; }
+  Caught.prototype = W.prototype;
+  window.Worker = Caught;
+  document.hasFocus = () => false;  // a lab in a worksheet's frame that the student has not clicked
+})();"""
+
+
+def _tooltip_of(page, label: str) -> str:
+    """The hint viser shows on hovering the input of the control labelled ``label`` ('' if none)."""
+    for_id = page.get_by_text(label, exact=True).first.get_attribute("for")
+    page.locator(f"[id='{for_id}']").first.hover()
+    tips = page.locator("[role=tooltip]")
+    try:
+        tips.first.wait_for(state="visible", timeout=3000)
+    except PlaywrightTimeout:
+        return ""
+    text = " ".join(tips.all_inner_texts()).strip()
+    page.mouse.move(700, 700)
+    until(lambda: page.locator("[role=tooltip]:visible").count() == 0, "the tooltip closed", 10)
+    return text
+
+
+def _dev_texts(page) -> list[str]:
+    text = page.locator("body").inner_text()
+    shown = [s for s in DEV_TEXTS if s in text]
+    shown += [v for v in page.evaluate("Array.from(document.querySelectorAll('input')).filter(i => i.offsetParent"
+                                       " !== null).map(i => i.value)") if v.startswith(("ws://", "wss://"))]
+    return shown
+
+
+def test_the_lab_panel_shows_a_student_no_code_and_no_developer_view(browser, server):
+    """pt-BR lab: hints in Portuguese (not ``lang``, ``preset``, ``time_scale``), the experiments by their
+    titles, and neither viser's server address, its scene tree (``/WorldAxes``) nor "Inactive", also when the
+    connection drops while the page has no focus (viser then shows its own panel)."""
+    import maglev
+
+    outside: list[str] = []
+    ctx = loopback_context(browser, outside, width=1366, height=768)
+    ctx.set_default_timeout(WAIT_MS)
+    ctx.add_init_script(CATCH_WORKER)
+    page = ctx.new_page()
+    page.goto(f"{server.base}/lab/pabst-open-loop?lang=pt")
+    page.get_by_text("Estado:").first.wait_for()
+    time.sleep(1)
+    hints = {lab: _tooltip_of(page, lab) for lab in ("Idioma / Language", "Experimento (preset)",
+                                                      "Escala de tempo (câmera lenta → tempo real)")}
+    assert all(h and h not in CODE_HINTS for h in hints.values()), hints
+    assert "Segundos simulados" in hints["Escala de tempo (câmera lenta → tempo real)"], hints
+    # the experiments by title
+    chosen = page.locator(f"[id='{page.get_by_text('Experimento (preset)', exact=True).get_attribute('for')}']")
+    assert chosen.input_value() == "Pabst (2018): malha aberta (Figura 11)"
+    chosen.click()
+    options = page.locator("[role=option]").all_inner_texts()
+    page.keyboard.press("Escape")
+    assert len(options) >= 3 and not set(options) & set(maglev.list_presets()), options
+    # the gear: viser's own panel
+    page.locator("svg.tabler-icon-adjustments").first.click()
+    page.get_by_text("Salvar imagem do 3D").first.wait_for()
+    assert not _dev_texts(page), _dev_texts(page)
+    page.screenshot(path=str(SHOTS / "lab-gear-pt-1366x768.png"))
+    # the connection drops while the page has no focus: viser shows "Inactive" and its panel again
+    page.evaluate("window.__labWorkers.forEach(w => w.postMessage({type: 'set_server', server: 'ws://127.0.0.1:9/'}))")
+    until(lambda: "Sem conexão" in page.locator("body").inner_text(), "the status 'Sem conexão'", 30)
+    time.sleep(1)
+    assert not _dev_texts(page), _dev_texts(page)
+    page.screenshot(path=str(SHOTS / "lab-disconnected-pt-1366x768.png"))
+    ctx.close()
+    assert not outside, outside

@@ -39,6 +39,20 @@ _T = Texts({
                   "Step: advances one sampling period 1/f0 (and pauses)"),
     "time_scale": ("Escala de tempo (câmera lenta → tempo real)",
                    "Time scale (slow motion → real time)"),
+    "language_hint": ("O idioma do laboratório (os controles, os textos e os números)",
+                      "The lab's language (its controls, texts and numbers)"),
+    "preset_hint": ("Troca o experimento: a simulação recomeça com os valores dele",
+                    "Switches the experiment: the simulation starts again with its values"),
+    "preset_locked_hint": ("Este passo do roteiro usa este experimento",
+                           "This worksheet step uses this experiment"),
+    "time_scale_hint": ("Segundos simulados por segundo de relógio: 1/10 mostra 0,1 s de simulação a cada "
+                        "segundo (câmera lenta)",
+                        "Simulated seconds per second of wall time: 1/10 shows 0.1 s of simulation each "
+                        "second (slow motion)"),
+    "law_output_hint": ("O que a sua lei calcula a cada amostra",
+                        "What your law computes every sample"),
+    "run_ended": ("fim da corrida ({s} s, a duração deste passo) — Rodar recomeça de t = 0",
+                  "end of the run ({s} s, this step's run length) — Run starts again from t = 0"),
     "ref_regulation": ("Este controlador regula a posição em y0 = {y0} mm: não segue uma referência. Use as "
                        "perturbações (vibração da base, massa).",
                        "This controller regulates the position at y0 = {y0} mm: it follows no reference. Use "

@@ -93,6 +93,7 @@ class LabSession:
         self.addr = addr
         self.idle_paused = False  # paused by the manager: no input for settings.idle_pause s
         self.running = True
+        self.ended = False  # paused at the end of the run (a step's "duration": run_length); Rodar starts at t = 0
         self.time_scale = 1.0
         self.plot_window = 2.0  # [s] of wall time on the live plots (set_plot_window)
         self.spectrum_signal = "x"
@@ -138,10 +139,35 @@ class LabSession:
         self.problems = []
         self.version += 1
         self._cpu_per_sim_s = 0.0
+        self.ended = False
 
     @property
     def cfg(self):
         return self.sim.cfg
+
+    @property
+    def run_length(self) -> float | None:
+        """Where the live clock stops [s]: the ``duration`` a worksheet step sets ("Duração da corrida:
+        0,6 s", the simulated time its questions look at), None for a free lab. A preset's own
+        ``duration`` is the length of its batch runs (the CLI's, the API's): the live lab of a preset runs on.
+
+        At that time the session pauses (``ended``); Rodar or Passo then start the run again from
+        t = 0 (:meth:`set_running`, :meth:`step_once`), with whatever the student changed meanwhile."""
+        d = self.overrides.get("duration")
+        return float(d) if isinstance(d, (int, float)) and not isinstance(d, bool) and d > 0 else None
+
+    def _left(self) -> float | None:
+        """Simulated seconds left before ``run_length`` (0 at the end, within half a step); None: no end."""
+        end = self.run_length
+        if end is None:
+            return None
+        left = end - float(self.sim.time)
+        return 0.0 if left <= 0.5 * float(self.cfg.integration.dt) else left
+
+    def _end_if_done(self) -> None:
+        if self._left() == 0.0:
+            self.running = False
+            self.ended = True
 
     def switch_preset(self, preset: str) -> None:
         if self.open_keys is not None and preset != self.preset:
@@ -258,6 +284,7 @@ class LabSession:
             self.status = "tracking"
             self.events = []
             self._last_tick = None
+            self.ended = False
 
     # -- time -------------------------------------------------------------------------------
     def tick(self, now: float) -> bool:
@@ -272,8 +299,14 @@ class LabSession:
             last, self._last_tick = self._last_tick, now
             if not self.running or last is None:
                 return False
+            left = self._left()
+            if left == 0.0:  # the run's end (a step's duration): paused there, the clock stays put
+                self._end_if_done()
+                return False
             wall = min(max(now - last, 0.0), 0.1)  # a stall never makes a huge jump
             want = wall * self.time_scale
+            if left is not None:
+                want = min(want, left)  # the last chunk ends at the run's end
             budget = self.settings.session_cpu_budget * wall
             seconds = want
             if self._cpu_per_sim_s > 0.0 and self._cpu_per_sim_s * want > budget:
@@ -287,13 +320,19 @@ class LabSession:
             if seconds > 0:
                 cost = (time.thread_time() - c0) / seconds
                 self._cpu_per_sim_s = cost if self._cpu_per_sim_s == 0.0 else 0.7 * self._cpu_per_sim_s + 0.3 * cost
+            self._end_if_done()
             return moved
 
     def step_once(self) -> None:
         """One controller sampling period (1/f0), while paused."""
         with self.lock:
             self.running = False
-            self._advance(1.0 / self.cfg.sampling.f0)
+            if self.ended or self._left() == 0.0:  # at the run's end: the run again, from t = 0
+                self.reset()
+            left = self._left()
+            period = 1.0 / self.cfg.sampling.f0
+            self._advance(period if left is None else min(period, left))
+            self._end_if_done()
 
     def _advance(self, seconds: float) -> bool:
         if seconds <= 0:
@@ -318,8 +357,11 @@ class LabSession:
         return float(min(self.settings.history_seconds, max(0.02, self.plot_window * self.time_scale)))
 
     def set_running(self, running: bool) -> None:
-        """Run or pause the simulation (the lab's Rodar / Pausar)."""
+        """Run or pause the simulation (the lab's Rodar / Pausar). Rodar at the run's end (``ended``)
+        starts the run again from t = 0."""
         with self.lock:
+            if running and (self.ended or self._left() == 0.0):
+                self.reset()
             self.running = bool(running)
 
     def set_time_scale(self, scale: float) -> None:
@@ -551,4 +593,5 @@ class LabSession:
                     "running": self.running, "time_scale": self.time_scale, "lang": self.lang,
                     "status": self.status, "time": float(self.sim.time), "viewers": len(self.viewers),
                     "version": self.version, "problems": list(self.problems), "idle_paused": self.idle_paused,
+                    "ended": self.ended, "run_length": self.run_length,
                     "cpu_limited": bool(self.cpu_limited), "speed": round(float(self.speed), 4)}

@@ -292,12 +292,13 @@ class LabView:
 
         def frame(narrow: bool) -> None:
             # position first: viser moves look_at along with it; then the point to look at. On a
-            # screen taller than wide (a phone: viser's bottom sheet covers its lower half) the
-            # camera looks lower, so the coil and the first ~50 mm, where the sphere
-            # floats, sit in the upper half
-            down, dist = (0.2 * span, 1.25) if narrow else (0.0, 1.05)
-            cam.position = (span * dist, span * 0.3 * dist / 1.05, mid - down + span * 0.1)
-            cam.look_at = (0.0, 0.0, mid - down)
+            # screen taller than wide (a phone: viser's panel covers the right two thirds of its lower
+            # 60 %) the camera looks lower, so the coil and the first ~30 mm, where the sphere floats,
+            # sit in the upper part, and to the right of the scene (side), so the scale beside the path
+            # stays left of the panel down to the floor (it covered 30-80 mm: issue 26, row 25)
+            down, dist, side = (0.2 * span, 1.4, 1.3 * Rc) if narrow else (0.0, 1.05, 0.0)
+            cam.position = (span * dist, span * 0.3 * dist / 1.05 + side, mid - down + span * 0.1)
+            cam.look_at = (0.0, side, mid - down)
         frame(False)
 
         @cam.on_update
@@ -439,15 +440,21 @@ class LabView:
     # -- tabs ---------------------------------------------------------------------------------
     def _build_lab_tab(self, g) -> None:
         ses = self.session
-        lang = g.add_dropdown(self._L("language"), tuple(LANGS.values()), initial_value=LANGS[self.lang], hint="lang")
+        lang = g.add_dropdown(self._L("language"), tuple(LANGS.values()), initial_value=LANGS[self.lang],
+                              hint=self._L("language_hint"))
         self._handles["lang"] = lang
         self._on(lang, None, lambda v: self._set_lang(next(k for k, name in LANGS.items() if name == v)))
         presets = tuple(self.manager.presets())
         if ses.preset not in presets:
             presets = (ses.preset,) + presets
-        pre = g.add_dropdown(self._L("preset"), presets, initial_value=ses.preset, hint="preset")
+        # the experiments by their titles in the student's language (a preset id is a file name)
+        titles = preset_titles(ses.engine, presets, self.lang)
+        locked = ses.open_keys is not None
+        pre = g.add_dropdown(self._L("preset"), tuple(titles.values()), initial_value=titles[ses.preset],
+                             hint=self._L("preset_locked_hint" if locked else "preset_hint"))
         self._handles["preset"] = pre
-        self._on(pre, None, lambda v: self.manager.switch_preset(ses, v))
+        self._on(pre, None, lambda v: self.manager.switch_preset(
+            ses, next((k for k, title in titles.items() if title == v), ses.preset)))
         tb = g.add_button_group(self._L("time"), (self._L("run"), self._L("pause"), self._L("step"), self._L("reset")),
                                 hint=self._L("step_hint"))
         self._handles["time_buttons"] = tb
@@ -467,7 +474,7 @@ class LabView:
             self.manager.push_now(ses)
 
         ts = g.add_dropdown(self._L("time_scale"), tuple(_SCALE_LABELS.values()),
-                            initial_value=_SCALE_LABELS.get(ses.time_scale, "1"), hint="time_scale")
+                            initial_value=_SCALE_LABELS.get(ses.time_scale, "1"), hint=self._L("time_scale_hint"))
         self._handles["time_scale"] = ts
 
         def set_scale(v):
@@ -601,7 +608,8 @@ class LabView:
         out = None
         if out_c is not None:
             out = g.add_dropdown(self._label(out_c), tuple(ch.label(self.lang) for ch in out_c.choices),
-                                 initial_value=out_c.choice_label(ses.cfg.law.output, self.lang), hint="law_output")
+                                 initial_value=out_c.choice_label(ses.cfg.law.output, self.lang),
+                                 hint=out_c.hint(self.lang) or self._L("law_output_hint"))
             self._handles["law.output"] = out
         text = g.add_text(self._label(src_c), initial_value=ses.cfg.law.source, multiline=True,
                           hint=src_c.hint(self.lang))
@@ -916,7 +924,10 @@ class LabView:
         ses = self.session
         r = ses.readout()
         st = ses.status
-        paused = self._L("idle_paused" if ses.idle_paused else "paused")
+        if getattr(ses, "ended", False) and not ses.running:  # a step's run length reached: Rodar starts again
+            paused = self._L("run_ended", s=_fmt(ses.run_length, lang=self.lang))
+        else:
+            paused = self._L("idle_paused" if ses.idle_paused else "paused")
         word = self._L(st) if ses.running or st in ("diverged", "law_stopped") else f"{self._L(st)} · {paused}"
         color = {"tracking": "green", "open_loop": "gray", "off_reference": "orange", "saturated": "orange", "on_coil": "orange", "fell": "red",
                  "diverged": "red", "law_stopped": "red"}.get(st, "gray")
@@ -1368,6 +1379,34 @@ class LabView:
             out.append(self._L(key, gm=_fmt(gm, 3, lang=L), agm=_fmt(abs(gm), 3, lang=L),
                                fp=hz(wpc) if isinstance(wpc, (int, float)) and math.isfinite(wpc) else "0"))
         return out
+
+
+#: (engine, preset) -> (title_pt, title_en): a preset's titles, read once per process
+_TITLES: dict[tuple[int, str], tuple[str, str]] = {}
+
+
+def preset_titles(engine, presets, lang: str) -> dict[str, str]:
+    """``{preset id: its title in lang}``, in the order given: the lab's "Experimento" dropdown shows
+    titles, never file names (a preset that does not load, or has no title, by its id); two presets of
+    one title are told apart by their ids."""
+    out: dict[str, str] = {}
+    for name in presets:
+        key = (id(engine), name)
+        if key not in _TITLES:
+            try:
+                cfg = engine.load_config(name)
+                en = str(getattr(cfg, "title", "") or "").strip()
+                pt = str(getattr(cfg, "title_pt", "") or "").strip() or en
+                _TITLES[key] = (pt or name, en or name)
+            except Exception:  # a preset being written: by its id (not kept: it may load next time)
+                out[name] = name
+                continue
+        pt, en = _TITLES[key]
+        out[name] = en if lang == "en" else pt
+    seen: dict[str, int] = {}
+    for title in out.values():
+        seen[title] = seen.get(title, 0) + 1
+    return {k: (f"{v} ({k})" if seen[v] > 1 else v) for k, v in out.items()}
 
 
 def _entry_text(entry: dict, name: str, lang: str) -> str:

@@ -53,6 +53,9 @@ CLIENT_TEXTS_PT = {
     "Connected": "Conectado",
     "Disconnected": "Desconectado",
     "Connecting...": "Conectando…",
+    # not connected while the page has no focus (viser then stops retrying; a click on the lab retries)
+    "Inactive": "Sem conexão: clique aqui para reconectar",
+    "Connection rejected": "Conexão recusada",
     "Software WebGL rendering detected": "O 3D está sendo desenhado sem placa de vídeo",
     ("WebGL is running in software mode, not on your GPU. Performance may be degraded. If this is unexpected,"
      " check that hardware acceleration is enabled in your browser settings."):
@@ -89,6 +92,27 @@ CLIENT_TEXTS_PT = {
     "Close props": "Fechar propriedades",
 }
 
+#: viser's own texts that read as code or say nothing to a student in an English lab (a pt lab: CLIENT_TEXTS_PT)
+CLIENT_TEXTS_EN = {
+    "Inactive": "Not connected: click here to reconnect",
+}
+
+#: What a student never sees of viser's panel behind the gear ("Configuração e diagnóstico"), hidden
+#: by :data:`CLIENT_PATCH` (viser 1.1.1 has no option for either; its ``configure_theme`` hides only the
+#: share button and the logo): the server-address box (the relay's ``ws://.../lab/<preset>/<session>``,
+#: an address a student must not change) and the scene tree (viser's node names, ``/WorldAxes``,
+#: ``/coil``, ``/sphere``: a developer's view of the scene). Both are also shown by viser while the page
+#: has no controls (connecting, disconnected).
+HIDDEN_CSS = ("[class*='mantine-TextInput-root']:has(input[value^='ws://']),"
+              "[class*='mantine-TextInput-root']:has(input[value^='wss://']),"
+              "[data-maglev-hidden]{display:none!important}")
+
+#: On a phone (a lab narrower than 700 px: the worksheet's "Laboratório" tab) the software-rendering notice
+#: sits at the top of the lab and shows only its title: at the bottom it covered Rodar/Pausar until closed
+#: (issue 26, row 25); ``data-maglev-close`` marks that notice (:data:`CLIENT_PATCH`'s ``later``).
+NARROW_CSS = ("@media (max-width:700px){[class*='mantine-Notifications-root']{top:6px!important;bottom:auto!important}"
+              "[data-maglev-close] [class*='mantine-Notification-description']{display:none}}")
+
 #: The label of the hidden number each live view stamps its frames into (:func:`set_gui_value`); the
 #: client page's script (:data:`CLIENT_PATCH`) finds it by this label and sends each stamp back, negated,
 #: once the page has drawn that frame (app/live/view.py holds back frames the browser has not drawn).
@@ -119,7 +143,8 @@ ACK_INTERVAL_MS = 100
 #:   after the batch that carried it, at most every ACK_INTERVAL_MS), and the server sends a view a new
 #:   frame only while few are undrawn (app/live/view.py, FRAME_WINDOW).
 CLIENT_PATCH = (
-    b"<style>[class*='mantine-Notifications-root']{top:auto!important;bottom:12px!important}</style><script>"
+    b"<style>[class*='mantine-Notifications-root']{top:auto!important;bottom:12px!important}"
+    + HIDDEN_CSS.encode("ascii") + NARROW_CSS.encode("ascii") + b"</style><script>"
     + ("""(function () {
   var getContext = HTMLCanvasElement.prototype.getContext;
   HTMLCanvasElement.prototype.getContext = function (type, options) {
@@ -157,7 +182,7 @@ CLIENT_PATCH = (
   var q = new URLSearchParams(location.search).get("lang");
   var c = (document.cookie.match(/(?:^|; )maglev_lang=(pt|en)/) || [])[1];
   var lang = q === "pt" || q === "en" ? q : c || ((navigator.language || "pt").toLowerCase().indexOf("en") === 0 ? "en" : "pt");
-  var PT = %s;
+  var PT = %s, EN = %s, TREE = "Scene tree";
   // uPlot formats axis ticks and legend values with `new Intl.NumberFormat(navigator.language)`,
   // made once when it loads: in a pt-BR browser 2500 read "2.500" (2.5 to a student), in an English
   // one on a Portuguese lab a decimal point. Every number format of this page follows the lab's
@@ -176,12 +201,22 @@ CLIENT_PATCH = (
     if (node.nodeType === 3) {
       var t = node.nodeValue.trim();
       if (t === SOFT || t === PT[SOFT]) later(node.parentElement);
+      if (t === TREE || t === PT[TREE]) hide(node.parentElement);
       if (lang === "pt" && PT.hasOwnProperty(t)) node.nodeValue = PT[t];
+      else if (lang === "en" && EN.hasOwnProperty(t)) node.nodeValue = EN[t];
       return;
     }
     if (node.nodeType !== 1) return;
     var w = document.createTreeWalker(node, NodeFilter.SHOW_TEXT), n;
     while ((n = w.nextNode())) if (n.nodeValue.length < 300) fix(n);
+  }
+  // the scene tree: its title's block (the title and the table) and the divider above it
+  function hide(title) {
+    var block = title && title.parentElement;
+    if (!block || block.dataset.maglevHidden) return;
+    block.dataset.maglevHidden = "1";
+    var above = block.previousElementSibling;
+    if (above && /Divider/.test(above.className)) above.dataset.maglevHidden = "1";
   }
   function later(el) {
     var box = el && el.closest("[class*='mantine-Notification-root']");
@@ -199,7 +234,8 @@ CLIENT_PATCH = (
       else for (var j = 0; j < m.addedNodes.length; j++) fix(m.addedNodes[j]);
     }
   }).observe(document.documentElement, {childList: true, subtree: true, characterData: true});
-})();""" % (json.dumps(FRAME_ACK_LABEL), ACK_INTERVAL_MS, json.dumps(CLIENT_TEXTS_PT, ensure_ascii=False))).encode("utf-8")
+})();""" % (json.dumps(FRAME_ACK_LABEL), ACK_INTERVAL_MS, json.dumps(CLIENT_TEXTS_PT, ensure_ascii=False),
+                    json.dumps(CLIENT_TEXTS_EN, ensure_ascii=False))).encode("utf-8")
     + b"</script>")
 
 

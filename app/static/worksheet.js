@@ -353,3 +353,41 @@
     });
   }
 })();
+
+// -- phones and narrow windows (issue 26, row 25): "Texto" / "Laboratório" tabs (worksheet.css shows them below
+// 900 px). Each tab keeps its place: the text its scroll position (also over a reload of this tab), the lab its
+// session and its panel (the iframe stays loaded, only hidden). "Abrir esta etapa no laboratório" goes to the lab.
+(function () {
+  "use strict";
+  const body = document.body;
+  const bar = document.querySelector("nav.ws-tabs");
+  if (!bar) return;
+  const narrow = window.matchMedia("(max-width: 900px)");
+  const KEY = "maglev.tab." + (body.dataset.worksheet || "");
+  let textY = 0;
+  let current = "text";
+  function save() {
+    try { sessionStorage.setItem(KEY, JSON.stringify({tab: current, y: textY})); } catch (e) { /* storage blocked */ }
+  }
+  function show(tab, keep) {
+    if (tab === current && !keep) return;
+    if (current === "text" && narrow.matches) textY = window.scrollY;
+    current = tab;
+    body.classList.toggle("tab-lab", tab === "lab");
+    bar.querySelectorAll("button[data-tab]").forEach((b) => b.setAttribute("aria-selected", b.dataset.tab === tab ? "true" : "false"));
+    if (tab === "text") window.scrollTo(0, textY);
+    save();
+  }
+  bar.querySelectorAll("button[data-tab]").forEach((b) => b.addEventListener("click", () => show(b.dataset.tab)));
+  // on a phone a step's "open in the lab" is the way to the lab: the tab follows (after the page's own handler)
+  document.querySelectorAll("button.to-lab").forEach((b) => b.addEventListener("click", () => { if (narrow.matches) show("lab"); }));
+  window.addEventListener("scroll", () => { if (current === "text" && narrow.matches) textY = window.scrollY; }, {passive: true});
+  window.addEventListener("pagehide", save);
+  let kept = null;
+  try { kept = JSON.parse(sessionStorage.getItem(KEY) || "null"); } catch (e) { /* storage blocked */ }
+  bar.hidden = false;
+  body.classList.add("tabs");
+  if (kept && typeof kept.y === "number") textY = kept.y;
+  if (kept && kept.tab === "lab" && narrow.matches) show("lab", true);
+  else if (textY && narrow.matches) window.scrollTo(0, textY);
+})();
