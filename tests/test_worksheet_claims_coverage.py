@@ -92,7 +92,7 @@ def test_pabst5_the_closed_loop_amplifies_100_to_500_hz_and_attenuates_below_100
     amp = explain(P5, "perturbacao", "banda-amplificada")
     att = explain(P5, "perturbacao", "banda-atenuada")
     assert "+7 dB" in amp and "+2 dB" in amp and "425 Hz" in amp
-    assert "cerca de 20 dB" in att and "some 20 dB" in att
+    assert "cerca de 21 dB" in att and "some 21 dB" in att  # -21 dB, issue 27 row 15
     c = _p5()
 
     def g(lo, hi):
@@ -205,7 +205,7 @@ def test_pabst6b_the_emf_of_the_sine_stays_below_the_nyquist_frequency():
 # ---------------------------------------------------------------- pabst-6b: Figure 39
 def test_pabst6b_the_square_at_1_khz_leaves_the_sphere_on_the_coil_and_i_about_zero():
     e = explain(P6B, "perfis", "quadrada-1k")
-    assert "±0,4 A" in e and "±0.4 A" in e
+    assert "valor eficaz de cerca de 0,4 A" in e and "RMS value of about 0.4 A" in e  # RMS, peaks ±0,9 A (issue 27 row 20)
     c = cfg("pabst-pid", sampling__f0=1000.0, reference__kind="square")
     r = cached_simulate(c)
     m = window(r, 0.5, 1.0)
