@@ -394,6 +394,18 @@ def list_presets() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 
 
+def preset_title(name: str, lang: str = "pt") -> str:
+    """A preset's title as a student reads it: ``title_pt`` in Portuguese (``title`` when it has none),
+    ``title`` in English; its id when it has no title or does not load (a preset being written)."""
+    try:
+        cfg = load_config(name)
+    except Exception:  # noqa: BLE001 - listed by its id, as before
+        return name
+    en = str(cfg.title or "").strip()
+    pt = str(cfg.title_pt or "").strip() or en
+    return (en if lang == "en" else pt) or name
+
+
 MAX_DEPTH = 32  # nesting levels a configuration may have (the deepest real one has 3)
 
 

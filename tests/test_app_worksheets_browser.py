@@ -122,7 +122,7 @@ def test_student_answers_and_instructor_sees_both_after_restart(browser, tmp_pat
         grid.wait_for()
         assert " / " in grid.locator("td.score").inner_text()
         assert "UTC" not in ip.locator("time").first.inner_text()  # the page's script localized it
-        ip.get_by_text("todas as respostas / every answer").first.click()
+        ip.get_by_text("todas as respostas").first.click()
         row_ok = ip.locator("tr.ok", has_text=f"{STEP}/z-1k")
         row_no = ip.locator("tr.no", has_text=f"{STEP}/instavel-2k")
         row_ok.wait_for()
@@ -132,7 +132,7 @@ def test_student_answers_and_instructor_sees_both_after_restart(browser, tmp_pat
     # a restart of the service (a new process state on the same database file)
     with _server(db) as srv2:
         ip.goto(f"{srv2.base}/instructor")  # the cookie holds for the host; same token
-        ip.get_by_text("todas as respostas / every answer").first.click()
+        ip.get_by_text("todas as respostas").first.click()
         ip.locator("tr.ok", has_text=f"{STEP}/z-1k").wait_for()
         assert ip.locator("tr.no", has_text=f"{STEP}/instavel-2k").count() == 1
         page.goto(f"{srv2.base}/worksheet/{WS}")

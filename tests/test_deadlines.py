@@ -37,7 +37,9 @@ def test_an_answer_after_the_due_is_stored_and_marked_late(tmp_path):
         assert "entregue com atraso" in page.split("data-question='explique'")[1]
         # the instructor: the grid and the CSV
         login(c)
-        assert "atrasada / late" in c.get("/instructor").text
+        grid = c.get("/instructor").text
+        assert "atrasada" in grid and "atrasada / late" not in grid
+        assert "⏰" not in grid and "<svg class='icon'" in grid  # drawn: no emoji font on a school's Linux
         rows = list(csv.DictReader(io.StringIO(c.get("/api/instructor/grades.csv", headers=AUTH).text.lstrip("\ufeff"))))
         assert {r["question"]: r["late"] for r in rows} == {"ie": "yes", "explique": "yes"}
         assert {r["question"]: r["hand_graded"] for r in rows} == {"ie": "", "explique": "no"}

@@ -81,7 +81,7 @@ def test_image_size_and_shape(engine, image):
     cfg = _inspect(engine, image, ".Config")
     # kept by --format docker (podman's OCI default drops it); podman shows it beside Config, docker in it
     health = cfg.get("Healthcheck") or json.loads(engine("image", "inspect", image).stdout)[0].get("Healthcheck")
-    assert health and "/healthz" in " ".join(health["Test"])
+    assert health and "app.healthcheck" in " ".join(health["Test"])  # asks /healthz (app/healthcheck.py)
     assert "/data" in (cfg.get("Volumes") or {})
     assert cfg["User"] not in ("", "0", "root", "0:0")
     env = dict(e.split("=", 1) for e in cfg["Env"])

@@ -157,7 +157,7 @@ def test_two_students_get_their_own_values_and_each_is_graded_on_their_own(tmp_p
         # the instructor sees each student's values: the page's column and the CSV's
         login(a)
         page = a.get("/instructor").text
-        assert "valores do aluno/student values" in page
+        assert "valores do aluno" in page and "student values" not in page
         grid = page.split("class='class-grid'")[1].split("</table>")[0]
         ana = next(r for r in grid.split("<tr>") if "Ana" in r)
         assert f"Massa da esfera: {va['mass'] * 1000:.4g}".replace(".", ",") in ana

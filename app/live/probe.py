@@ -43,14 +43,23 @@ def gui_update_message(uuid: str, value: Any) -> bytes:
     return msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
 
 
+#: the lab's own controls (not configuration keys), by the i18n key of their label: the name a probe uses
+VIEW_CONTROLS = {"language": "lang", "preset": "preset", "time_scale": "time_scale"}
+
+
 def _labels() -> dict[str, str]:
+    """Label -> the key a probe names a control by: a configuration control's dotted key, or a view control's
+    name (:data:`VIEW_CONTROLS`). By label: a student reads labels, and the tooltips say what a control does."""
+    from app.live.i18n import t
     from maglev.controls import CONTROLS
 
     out = {}
-    for c in CONTROLS:
-        for lang in ("pt", "en"):
+    for lang in ("pt", "en"):
+        for c in CONTROLS:
             lab = c.label(lang)
             out[f"{lab} [{c.unit}]" if c.unit else lab] = c.key
+        for i18n_key, name in VIEW_CONTROLS.items():
+            out[t(i18n_key, lang)] = name
     return out
 
 
@@ -64,7 +73,7 @@ class ProbeClient:
     sphere_updates: list[float] = field(default_factory=list)  #: arrival times of sphere moves
     marker_z: float | None = None  #: latest reference-marker height [m]
     marker_times: list[tuple[float, float]] = field(default_factory=list)
-    controls: dict[str, dict] = field(default_factory=dict)  #: hint (dotted key) -> creation message
+    controls: dict[str, dict] = field(default_factory=dict)  #: dotted key (or view control, else hint) -> message
     by_label: dict[str, dict] = field(default_factory=dict)  #: label -> creation message (buttons, any control)
     markdown: dict[str, str] = field(default_factory=dict)  #: uuid -> content
     plot_updates: list[float] = field(default_factory=list)  #: arrival times of new plot data (any plot)
@@ -165,13 +174,19 @@ class ProbeClient:
     async def set_control(self, hint: str, value: Any) -> float:
         """Move the control of configuration key (or hint) ``hint``; returns the send time.
 
-        A choice may be given by its configuration value (``"constant"``): it is sent as the label
-        the dropdown shows, as a student's click would.
+        A choice may be given by its configuration value (``"constant"``, a preset's id): it is sent as the
+        label the dropdown shows, as a student's click would.
         """
         m = self.controls[hint]
         uuid = m["uuid"]
         options = m["props"].get("options")
-        if options is not None and value not in options:
+        if options is not None and value not in options and hint == "preset":
+            import maglev
+            from app.live.view import preset_titles
+
+            value = next((v for lang in ("pt", "en") for v in preset_titles(maglev, (value,), lang).values()
+                          if v in options), value)
+        elif options is not None and value not in options:
             from maglev.controls import CONTROLS
 
             for c in CONTROLS:

@@ -24,6 +24,7 @@ from app.live.zplane import format_pole as _pole, largest_z as _largest_z, zplan
 from app.live.viser_compat import (FRAME_ACK_LABEL, FrameBatch, is_removed, send_progress, set_gui_value, set_markdown,
                                    set_position, set_uplot_data)
 from app.live.session import TIME_SCALES, LabSession
+from maglev.config import preset_title
 from maglev.controls import DESIGNED_GAINS, GROUPS, Control, controls_for, format_number, parse_numbers
 from maglev.law import example as example_law
 
@@ -1393,14 +1394,11 @@ def preset_titles(engine, presets, lang: str) -> dict[str, str]:
     for name in presets:
         key = (id(engine), name)
         if key not in _TITLES:
-            try:
-                cfg = engine.load_config(name)
-                en = str(getattr(cfg, "title", "") or "").strip()
-                pt = str(getattr(cfg, "title_pt", "") or "").strip() or en
-                _TITLES[key] = (pt or name, en or name)
-            except Exception:  # a preset being written: by its id (not kept: it may load next time)
+            pt, en = preset_title(name, "pt"), preset_title(name, "en")
+            if pt == en == name:  # a preset being written: by its id (not kept: it may load next time)
                 out[name] = name
                 continue
+            _TITLES[key] = (pt, en)
         pt, en = _TITLES[key]
         out[name] = en if lang == "en" else pt
     seen: dict[str, int] = {}

@@ -34,6 +34,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
 from app.dependencies import get_progress
 from app.names import mixed_scripts, name_key
+from app.routes.worksheets import ICONS  # one drawing of each mark (no emoji font on a school's Linux)
 from app.security import Backoff, client_address, login_valid, new_login, public_id, retry_after_header
 from maglev.texts import Texts
 
@@ -324,9 +325,8 @@ def _login(msg: str = "", status: int = 200) -> HTMLResponse:
 <button type="submit">Entrar / Log in</button></form>""", status)
 
 
-#: the class page's words (issue 26, row 23: Portuguese, not "aluno/student"; English with ?lang=en). A few
-#: lines stay in both languages where other pages' tests read them (the regrade box, the late mark, the LMS
-#: column, the "every answer" fold, a repeated name): see those tests before changing them.
+#: the class page's words (issue 26, row 23: Portuguese, not "aluno/student"; English with ?lang=en). The
+#: regrade box and a repeated name's warning stay in both languages (other pages' tests read them).
 PT = Texts({
     "title": ("Progresso da turma", "Class progress"),
     "course": ("Turma do Moodle: {c}", "LMS course: {c}"),
@@ -362,6 +362,9 @@ PT = Texts({
     "every": ("todas as respostas", "every answer"),
     "not_answered": ("sem resposta", "not answered"),
     "late": ("entregue com atraso", "handed in late"),
+    "late_short": ("atrasada", "late"),
+    "at_lms": ("no Moodle", "at the LMS"),
+    "values": ("valores do aluno", "student values"),
     "old": ("corrigida com uma versão anterior do roteiro", "graded against an earlier version"),
     "graded_t": ("nota dada; rever", "graded; review"),
     "pending_t": ("aguardando correção; corrigir", "awaiting grading; grade it"),
@@ -868,7 +871,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
             if q is None:
                 cells.append(f"<td class='none' title='{t['not_answered']}'>·</td>")
                 continue
-            late = f" <span class='late' title='{t['late']}'>⏰</span>" if q.get("late") else ""
+            late = f" <span class='late' title='{t['late']}'>{ICONS['late']}</span>" if q.get("late") else ""
             if q.get("kind") == "text":  # graded by hand: a link to the grading form
                 link = html.escape(grade_url(w["worksheet"], st["student_id"], s, qid) + suffix)
                 if q.get("hand_graded"):
@@ -902,7 +905,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
             ok = "✔" if q["correct"] else ("✎" if q.get("kind") == "text" else "✘")
             cls = "ok" if q["correct"] else ("pending" if q.get("kind") == "text" else "no")
             if q.get("late"):
-                ok += " <span class='late'>⏰ atrasada / late</span>"
+                ok += f" <span class='late'>{ICONS['late']} {t['late_short']}</span>"
             info = titles.get((q["step"], q["question"]))
             shown = _shown_answer(info, q.get("kind"), q.get("last_answer"))
             name = qname(q["step"], q["question"]) if info else (f"<code>{html.escape(q['step'])}/"
@@ -914,9 +917,9 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
     title = ws.header.title.get(lang) if ws is not None else w["worksheet"]
     title += (" (rascunho)" if lang == "pt" else " (draft)") if ws is not None and ws.header.draft else ""  # issue 26, row 20 (visibility helper)
     fixed = (f"<th rowspan='2'>{t['student']}</th><th rowspan='2'>{t['points']}</th>"
-             + ("<th rowspan='2'>no Moodle/at the LMS</th>" if lms else "")
+             + (f"<th rowspan='2'>{t['at_lms']}</th>" if lms else "")
              + f"<th rowspan='2'>{t['answered']}</th>"
-             + (f"<th rowspan='2'>valores do aluno/student values</th>" if has_values else ""))
+             + (f"<th rowspan='2'>{t['values']}</th>" if has_values else ""))
     return (f"<section class='sheet' data-worksheet='{wid}'><h2><a href='/worksheet/{wid}' title='{wid}'>"
             f"{html.escape(title)}</a> <small>{t['students'].format(n=len(w['students']))} · "
             f"{t['points_of'].format(p=_n(total, lang))}</small></h2>"
@@ -924,7 +927,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
                if waiting else "") +
             f"<div class='table-wrap'><table class='class-grid'><thead><tr>{fixed}{step_head}</tr><tr>{head}</tr>"
             f"</thead><tbody>{''.join(grid)}</tbody></table></div>"
-            "<details><summary>todas as respostas / every answer</summary><div class='table-wrap'>"
+            f"<details><summary>{t['every']}</summary><div class='table-wrap'>"
             f"<table class='grades'><thead><tr><th>{t['student']}</th><th>{t['question']}</th><th>{t['correct']}</th>"
             f"<th>{t['attempts']}</th><th>{t['last']}</th><th>{t['points']}</th>"
             f"<th>{t['when']}</th></tr></thead><tbody>{''.join(detail)}</tbody></table></div></details></section>")
@@ -1104,7 +1107,7 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
     if not mine:
         return _page(head + info + f"<p class='error'>{t['none']}</p>", 404)
     last = mine[-1]
-    late = f" · <span class='late'>⏰ {t['late']}</span>" if last.get("late") else ""
+    late = f" · <span class='late'>{ICONS['late']} {t['late']}</span>" if last.get("late") else ""
     from app.progress import _iso
 
     body = (f"<h2>{t['answer']}</h2><p><small>{t['when']} {_when(_iso(last['created_at']))} · {len(mine)}"

@@ -37,6 +37,7 @@ from app.names import clean_name
 from app.progress import UNAVAILABLE_RESPONSE
 from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie, set_site_cookie
 from app.worksheet_render import render_plain, render_reproduction, render_text
+from maglev.config import preset_title
 from maglev.jsonable import jsonable
 from maglev.memo import Memo
 from maglev.texts import Texts
@@ -550,17 +551,6 @@ def is_teacher(request: Request) -> bool:
         return teacher(request)[0] == "ok"
     except Exception:  # noqa: BLE001 - the database away: as a student
         return False
-
-
-def preset_title(preset: str, lang: str) -> str:
-    """A lab's title in the page's language (its preset's ``title_pt`` / ``title``), else its id."""
-    from maglev.config import load_config
-
-    try:
-        cfg = load_config(preset)
-    except Exception:  # noqa: BLE001 - a preset being written: its id
-        return preset
-    return (cfg.title_pt if lang == "pt" else "") or cfg.title or preset
 
 
 def not_open_page(ws, lang: str) -> HTMLResponse:
