@@ -60,7 +60,7 @@ def get_worksheet(settings, ws_id: str):
 
 
 def grade_job(folder: str, ws_id: str, step: str, question: str, law: str, lang: str, attempt: int,
-              student: str | None = None):
+              student: str | None = None, tries: int | None = None):
     """Entry point in a compute process: a controller question's law run and graded (a Feedback).
 
     A law is compiled (~0.1-0.3 s) and run (the question's duration, <= 5 s simulated): a student's
@@ -70,7 +70,7 @@ def grade_job(folder: str, ws_id: str, step: str, question: str, law: str, lang:
     from app.settings import Settings
 
     ws = library(Settings(labs=folder)).get(ws_id)  # the student's own plant where the worksheet varies it
-    return ws.check(step, question, law, lang=lang, attempt=attempt, values=ws.values_for(student))
+    return ws.check(step, question, law, lang=lang, attempt=attempt, values=ws.values_for(student), tries=tries)
 
 
 def expected_job(folder: str, ws_id: str, step: str, question: str, extra: dict, values: dict) -> Any:

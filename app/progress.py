@@ -202,6 +202,9 @@ NOT_GRADED = frozenset({"title", "summary", "source", "section", "due", "opens",
                         "attempts", "open", "close", "locked",
                         "paused", "reproduce", "lab", "starter", "solution", "max_length", "do", "prompt", "hints",
                         "explain", "label", "name"})
+#: keys added to the format after answers were stored, left out while unset (the old rule), so that a worksheet
+#: without them keeps its version and its answers are not all marked ⟲ by an update of the lab
+ADDED_LATER = frozenset({"points_per_attempt"})
 
 
 def _graded_part(v):
@@ -211,7 +214,8 @@ def _graded_part(v):
 
     if isinstance(v, BaseModel):
         return {k: _graded_part(getattr(v, k)) for k in type(v).model_fields
-                if k not in NOT_GRADED and not isinstance(getattr(v, k), (Text, TextList))}
+                if k not in NOT_GRADED and not isinstance(getattr(v, k), (Text, TextList))
+                and not (k in ADDED_LATER and getattr(v, k) is None)}
     if isinstance(v, (list, tuple)):
         return [_graded_part(x) for x in v]
     if isinstance(v, dict):
@@ -926,7 +930,7 @@ class ProgressStore:
     # what a student reads back of their own answers: never relative_error (the expected value follows
     # from it and the answer; issue 11, 3c), which the table keeps for the instructor
     _STUDENT_COLS = ("id", "worksheet", "step", "question", "kind", "answer", "correct", "valid",
-                     "direction", "points", "attempt", "message", "created_at", "late")
+                     "direction", "points", "attempt", "message", "created_at", "late", "reset_at")
 
     def answers_of(self, student_id: str, worksheet: str | None = None, dues: dict | None = None) -> list[dict]:
         """One student's answers (oldest first; the queued ones last, ``"stored": "queued"``), without the

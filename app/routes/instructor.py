@@ -620,6 +620,23 @@ def _regrade_measured(ws, rows: list[dict]) -> list[dict]:
     return updates
 
 
+def _points_at_try(ws, stored: list[dict], updates: list[dict]) -> None:
+    """Each regraded right answer's points for the try it was (issue 27), in place: 1 + the wrong answers the
+    student gave the question before it since the last reset (those sharing its ``reset_at``), as the live
+    check counted them, on the new grades (a regrade may turn an earlier answer right or wrong)."""
+    new = {u["id"]: u for u in updates}
+    wrong: dict[tuple, int] = {}
+    for a in stored:  # oldest first
+        key = (a["student_id"], a["step"], a["question"], a.get("reset_at"))
+        u = new.get(a["id"])
+        cq = ws.questions.get((a["step"], a["question"]))
+        if u is not None and u["correct"] and cq is not None:
+            u["points"] = ws.points_for(cq.q, wrong.get(key, 0) + 1)
+        valid, correct = (u["valid"], u["correct"]) if u is not None else (a["valid"], a["correct"])
+        if valid and not correct:
+            wrong[key] = wrong.get(key, 0) + 1
+
+
 def regrade_worksheet(request: Request, ws, progress) -> dict | None:
     """Check again, against the current version of ``ws``, its stored answers graded on another version (each
     number or choice a design or a run, each law a run: in the compute queue); None when another regrade of it
@@ -646,6 +663,7 @@ def regrade_worksheet(request: Request, ws, progress) -> dict | None:
             updates += queue.run_blocking(  # a whole class's answers: longer than one student's job may take
                 regrade_job, str(labs_folder(request.app.state.settings)), ws.id, ws.digest,
                 [{k: a.get(k) for k in keep} for a in queued], timeout=max(queue.timeout, REGRADE_TIMEOUT))
+        _points_at_try(ws, progress.all_answers(worksheet=ws.id), updates)
         n = progress.regrade(updates, version)
         return {"n": n, "changes": _score_changes(before, progress.grades(worksheet=ws.id))}
     finally:
@@ -888,6 +906,8 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
             mark, cls = ("✔", "ok") if q["correct"] else ("✘", "no")
             tip = t["tries_t"].format(n=q["attempts"]) + " · " + t["last_t"].format(
                 a=_tip(_shown_answer(titles.get((s, qid)), q.get("kind"), q.get("last_answer")), 80))
+            if q["correct"] and q["points"] < q["max_points"]:  # right at a later try: fewer points (issue 27)
+                tip += f" · {_n(q['points'], lang)} / {_n(q['max_points'], lang)} pt"
             cells.append(f"<td class='{cls}{' help' if bad else ''}' title='{html.escape(tip)}'>"
                          f"{mark}<small>{q['attempts']}</small>{late}</td>")
         help_ = (f" <span class='help' title='{t['help_t']}'>{t['help']}</span>") if struggling else ""

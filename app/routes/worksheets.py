@@ -191,6 +191,10 @@ T = Texts({
                    "{left} of {n} left"),
     "tries_none": ("nenhuma tentativa restante",
                    "no tries left"),
+    "worth": ("vale {p} pt nesta tentativa",
+              "worth {p} pt at this try"),
+    "points_got": ("{p} de {of} pt.",
+                   "{p} of {of} pt."),
     "values_h": ("Os seus valores",
                  "Your values"),
     "values_p": ("Sorteados para você neste roteiro (cada aluno tem os seus): o seu laboratório roda com eles "
@@ -314,6 +318,9 @@ def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None 
         n = int(q["attempts"])
         pts += (f"<p class='q-attempts' data-allowed='{n}'>{html.escape(tries_text(n, int((mine or {}).get('attempt') or 0), lang))}"
                 "</p>")
+    worth = None if (mine or {}).get("correct") else worth_text(q, int((mine or {}).get("wrong") or 0), lang)
+    if worth:  # what a right answer earns now, before answering (issue 27); the page's script updates it
+        pts += f"<p class='q-worth'>{html.escape(worth)}</p>"
     return (f"<form class='question' data-step='{html.escape(step)}' data-question='{qid}' data-kind='{q['kind']}'>"
             f"<div class='prompt'>{render_text(q['prompt'])}{pts}</div>{readout}<div class='answer-row'>{box}"
             f"<button type='submit' class='check-btn'>{t['send'] if q['kind'] == 'text' else t['check']}</button>{hint}"
@@ -326,6 +333,18 @@ def resume_step(steps: list[dict], mine: dict | None) -> int:
     ids = [st["id"] for st in steps]
     latest = max(((a.get("id") or 0, step) for (step, _q), a in (mine or {}).items() if step in ids), default=None)
     return ids.index(latest[1]) if latest else 0
+
+
+def worth_text(q: dict, used: int, lang: str) -> str | None:
+    """"vale 0,5 pt nesta tentativa": what a right answer at the next try earns, for a question whose points fall
+    with the tries (issue 27; None otherwise, with a single try, where it never changes, or once the tries are
+    used up). ``q``: the question as :meth:`Worksheet.to_json` gives it; ``used``: the wrong tries so far."""
+    from maglev.labs.core import scaled_points
+
+    scale, limit = q.get("points_per_attempt"), q.get("attempts")
+    if scale is None or limit == 1 or (limit is not None and used >= limit):
+        return None
+    return T("worth", lang).format(p=_num(round(scaled_points(q["points"], scale, used + 1), 2), lang))  # 0,67
 
 
 def tries_text(allowed: int, used: int, lang: str) -> str:
@@ -724,8 +743,13 @@ def _mine(request: Request, ws, student: str | None = None) -> dict | None:
         return None
     mine: dict = {}
     for a in rows:
-        mine[(a["step"], a["question"])] = {"id": a["id"], "answer": a["answer"], "late": bool(a.get("late")),
-                                            "attempt": a.get("attempt")}
+        k = (a["step"], a["question"])
+        # the wrong tries as the attempts limit counts them (a reset's are history): what a right answer earns now
+        wrong = (mine.get(k, {}).get("wrong", 0)
+                 + int(bool(a.get("valid")) and not a.get("correct") and a.get("reset_at") is None))
+        right = mine.get(k, {}).get("correct", False) or bool(a.get("correct"))
+        mine[k] = {"id": a["id"], "answer": a["answer"], "late": bool(a.get("late")), "attempt": a.get("attempt"),
+                   "wrong": wrong, "correct": right}
     for (_s, _w, step, q), g in grades.items():
         if (step, q) in mine:
             mine[(step, q)]["grade"] = g
@@ -966,13 +990,15 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
             if not name:
                 return field_error("name", "give your name once (the instructor sees it with your answers)")
     limit = ws.attempts_allowed(cq.q)
-    if limit is not None:  # the author's attempts: refused with 409 once used up (a state, not a rate)
+    used = 0  # the tries counted so far: against the limit, and for a right answer's points (issue 27)
+    if limit is not None or ws.points_scale(cq.q) is not None:
         from app.progress import StoreUnavailable
 
         try:
             used = progress.tries_counted(student, ws.id, body.step, body.question, every=cq.q.kind == "text")
         except StoreUnavailable:  # the database away: the answer is queued, not refused on a count unknown
             used = 0
+    if limit is not None:  # the author's attempts: refused with 409 once used up (a state, not a rate)
         if used >= limit:
             return JSONResponse(status_code=409, content={"detail": T("no_more_1" if limit == 1 else "no_more",
                                                                         body.lang).format(n=limit),
@@ -1002,7 +1028,7 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
             try:
                 fb = request.app.state.compute.run_blocking(grade_job, str(labs_folder(settings)), ws.id, body.step,
                                                             body.question, str(body.answer), body.lang, attempt,
-                                                            student, owner=student)
+                                                            student, used + 1, owner=student)
             except Busy as exc:
                 from app.security import retry_after_header
 
@@ -1033,7 +1059,7 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
                                   f" the server is busy; submit again in {exc.retry_after:.0f} s"})
                 ws.keep_expected(body.step, body.question, chosen, values, own)
             fb = ws.check(body.step, body.question, body.answer, lang=body.lang, attempt=attempt, expected=measured,
-                          extra=chosen, values=values)
+                          extra=chosen, values=values, tries=used + 1)
         expected = measured if measured is not None else ws.expected(body.step, body.question, chosen, values)
     except AnswerError as exc:
         return JSONResponse(status_code=409, content={"detail": f"this question cannot be checked now: {exc}"})
@@ -1059,8 +1085,13 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
             shown[f"{k}_html"] = render_plain(shown[k])
     if cq.q.kind == "text":
         shown["pending"] = True  # awaiting the instructor's grade
+    elif fb.correct:  # the points given: fewer than the question's once its points fall with the tries (issue 27)
+        shown["points_text"] = T("points_got", body.lang).format(p=_num(round(fb.points, 2), body.lang),
+                                                                 of=_num(cq.q.points, body.lang))
+    worth = worth_text({"points": cq.q.points, "points_per_attempt": ws.points_scale(cq.q), "attempts": limit},
+                       used + (not fb.correct), body.lang)  # at the next try: the page's "vale ..." line
     resp = JSONResponse({"id": stored.id, "attempt": attempt, "feedback": shown, "stored": stored.status,
-                         "late": late})
+                         "late": late, "worth": worth})
     if new_student or moved:
         _set_student_cookie(resp, student)
     from app.identity import touch

@@ -202,6 +202,7 @@
     head.textContent = pending ? "✎ " : (fb.correct ? "✔ " : "✘ ");
     box.appendChild(head);
     box.appendChild(document.createTextNode(fb.message || ""));
+    if (fb.correct && fb.points_text) box.appendChild(document.createTextNode(" " + fb.points_text));  // the points given
     if (fb.hint && !fb.correct) {
       const h = document.createElement("div"); h.className = "auto-hint";
       h.innerHTML = S.icons.hint + " ";  // our own SVG (S comes from the server)
@@ -275,6 +276,8 @@
       if (!r.ok) {
         const tries = f.querySelector(".q-attempts");
         if (r.status === 409 && tries && data.attempts_allowed) tries.textContent = triesText(data.attempts_allowed, data.attempts_allowed);
+        const worth = f.querySelector(".q-worth");
+        if (r.status === 409 && worth && data.attempts_allowed) worth.remove();  // no try left: worth nothing more
         box.className = "feedback invalid";
         const d = data.detail;
         box.textContent = Array.isArray(d) ? d.map((x) => (x.loc || []).slice(-1)[0] + ": " + x.msg).join("; ")
@@ -290,6 +293,9 @@
       const mine = f.querySelector(".mine");
       if (mine) mine.textContent = "";  // the server's earlier state (a grade of an older text) is superseded
       showFeedback(f, data.feedback, data.attempt, data.stored, data.late);
+      const worth = f.querySelector(".q-worth");  // what a right answer earns at the next try (server's text)
+      if (worth && (data.feedback.correct || !data.worth)) worth.remove();
+      else if (worth) worth.textContent = data.worth;
     });
     const hb = f.querySelector(".hint-btn");
     if (hb) hb.addEventListener("click", async () => {

@@ -447,12 +447,15 @@ class Worksheet:
                 "; ".join(exc.problems) if isinstance(exc, ConfigError) else str(exc))
 
     def check(self, step: str, question: str, answer: Any, lang: str = "pt", attempt: int = 1,
-              extra: dict | None = None, expected: Any = None, values: dict | None = None) -> Feedback:
+              extra: dict | None = None, expected: Any = None, values: dict | None = None,
+              tries: int | None = None) -> Feedback:
         """Check a student's answer (a number or text for number/measure; a choice id for choice).
 
-        ``attempt`` (1, 2, ...) selects the hint shown after a wrong answer; ``values`` (the student's
-        draw, :meth:`values_for`) and ``extra`` overrides (the settings the student chose, a question's
-        ``own``) make the expected value that of the student's own configuration.
+        ``attempt`` (1, 2, ...) selects the hint shown after a wrong answer; ``tries`` (1 + the wrong tries
+        before, as the ``attempts`` limit counts them; default ``attempt``) the points of a right one
+        (:meth:`points_for`); ``values`` (the student's draw, :meth:`values_for`) and ``extra`` overrides (the
+        settings the student chose, a question's ``own``) make the expected value that of the student's own
+        configuration.
         """
         lang = "en" if lang == "en" else "pt"
         cq = self.questions.get((step, question))
@@ -466,6 +469,7 @@ class Worksheet:
             hs = q.hints.get(lang)
             hint = hs[min(max(attempt, 1), len(hs)) - 1] if hs else None
         explain = q.explain.get(lang) if q.explain else None
+        worth = self.points_for(q, tries or attempt)  # a right answer's points at this try
         if q.kind == "text":  # stored for the instructor, who grades it by hand: neither right nor wrong yet
             return Feedback(question, q.kind, False, str(answer), None, message=_MSG("text_pending", lang))
         if q.kind == "controller":
@@ -476,7 +480,7 @@ class Worksheet:
                 return Feedback(question, q.kind, False, answer, None, valid=False, message="\n".join(lines))
             return Feedback(question, q.kind, passed, answer, None, message="\n".join([summary, *lines]),
                             hint=None if passed else hint, explain=explain if passed else None,
-                            points=q.points if passed else 0.0)
+                            points=worth if passed else 0.0)
         if q.kind == "choice":
             ids = [c.id for c in q.choices]
             g = str(answer).strip()
@@ -485,7 +489,7 @@ class Worksheet:
                                 message=_MSG("choice_bad", lang).format(g=g, ids=", ".join(ids)))
             ok = g == expected
             return Feedback(question, q.kind, ok, g, expected, message=_MSG("ok" if ok else "choice_no", lang),
-                            hint=None if ok else hint, explain=explain if ok else None, points=q.points if ok else 0.0)
+                            hint=None if ok else hint, explain=explain if ok else None, points=worth if ok else 0.0)
         try:
             v = parse_number(answer)
         except ValueError as exc:
@@ -502,7 +506,7 @@ class Worksheet:
             f" + {format_number(q.abs_tolerance, lang, 6)} {q.unit}" if q.abs_tolerance else "")
         if ok:
             msg = _MSG("ok_near" if v != e else "ok", lang).format(tol=tol_txt)
-            return Feedback(question, q.kind, True, v, e, rel, None, None, msg, None, explain, q.points)
+            return Feedback(question, q.kind, True, v, e, rel, None, None, msg, None, explain, worth)
         # The student reads a direction and a band (issue 11, 3c). The "sign is wrong" hint stays: it carries
         # no number, and is given only when the magnitude is right (the student did the work) or with the
         # magnitude's band. The "differs by a factor of about 1000: check the units" hint went: with the
@@ -536,8 +540,31 @@ class Worksheet:
         return Feedback(question, q.kind, False, v, e, rel, direction, factor, msg, hint, None, 0.0)
 
     def attempts_allowed(self, q: Question) -> int | None:
-        """Wrong tries allowed on a question (submissions for a text question): its own, else the worksheet's."""
-        return q.attempts if q.attempts is not None else self.header.attempts
+        """Wrong tries allowed on a question (submissions for a text question): its own, else the worksheet's;
+        a choice between two options (sim/não) one, where the author set none: its second try is no answer
+        of the student's but the other option (issue 27)."""
+        if q.attempts is not None or self.header.attempts is not None:
+            return q.attempts if q.attempts is not None else self.header.attempts
+        return 1 if q.kind == "choice" and len(q.choices) == 2 else None
+
+    def points_scale(self, q: Question) -> list[float] | None:
+        """The fractions of a question's points for a right answer at try 1, 2, ... (the last holds on), None for
+        full points at any try: its own ``points_per_attempt``, else the worksheet's; where the author set
+        none, a choice's fall linearly to 0 after (options - 1) wrong tries ([1, 0.5, 0] for three options), so
+        that going through the options blindly earns half the points on average, whatever their number; a
+        number's answer is not one of a few options, so it keeps full points unless the author sets a scale
+        (or ``attempts``) against bisection on the feedback. A text question is graded by hand (None)."""
+        if q.kind == "text":
+            return None
+        scale = q.points_per_attempt if q.points_per_attempt is not None else self.header.points_per_attempt
+        if scale is None and q.kind == "choice":
+            n = len(q.choices)
+            scale = [1 - k / (n - 1) for k in range(n)]
+        return None if scale is None or all(f == 1 for f in scale) else list(scale)
+
+    def points_for(self, q: Question, tries: int) -> float:
+        """The points of a right answer at try ``tries`` (1, 2, ...): the question's, times its scale's fraction."""
+        return scaled_points(q.points, self.points_scale(q), tries)
 
     # -- measurements in the student's own session -------------------------------------------
     def measurement(self, step: str, question: str, values: dict | None = None, extra: dict | None = None) -> dict | None:
@@ -608,6 +635,7 @@ class Worksheet:
                 if q.kind == "text":
                     item["max_length"] = q.max_length
                 item["attempts"] = self.attempts_allowed(q)
+                item["points_per_attempt"] = self.points_scale(q)
                 if q.own:
                     item["own"] = {k: list(v) for k, v in q.own.items()}
                 if answers and q.kind == "controller":
@@ -629,6 +657,13 @@ class Worksheet:
                 "vary": sorted(h.vary),
                 "intro": txt(self.text("intro", lang)), "steps": steps, "digest": self.digest,
                 "file": self.path.name}
+
+
+def scaled_points(points: float, scale: list[float] | None, tries: int) -> float:
+    """``points`` times the fraction of ``scale`` (None: full points) for try ``tries``; the last holds on."""
+    if scale is None:
+        return points
+    return round(points * scale[min(max(tries, 1), len(scale)) - 1], 6)  # a third of a point: 0.333333
 
 
 def _pick(how: str, vals: dict) -> str:

@@ -236,9 +236,18 @@ class Question(_M):
     solution: str = Field("", max_length=10_000, description="controller: a law that passes (never shown to a"
                           " student; labs check runs it): its text, or 'shipped:NAME' for maglev/laws/NAME.law")
     max_length: int = Field(TEXT_MAX, ge=1, le=TEXT_MAX, description="text: the longest answer accepted (characters)")
-    attempts: int | None = Field(None, ge=1, le=100, description="wrong tries allowed (text: submissions); then refused")
+    attempts: int | None = Field(None, ge=1, le=100, description="wrong tries allowed (text: submissions); then refused"
+                                 " (default: the header's; a choice between two options, 1)")
+    points_per_attempt: list[float] | None = Field(None, description="fractions of the points for a right answer at"
+                                                   " try 1, 2, ... (the last holds on); default: the header's; a"
+                                                   " choice, 0 after (options - 1) wrong tries; else full points")
     own: dict[str, list[float]] = Field(default_factory=dict, description="number/measure: settings the student"
                                         " chooses in the lab within [lo, hi]; the answer is computed for the choice")
+
+    @field_validator("points_per_attempt")
+    @classmethod
+    def _scale(cls, v):
+        return check_points_per_attempt(v)
 
     def solution_text(self) -> str:
         """The solution's law text (a shipped law by name, or the text itself)."""
@@ -284,6 +293,9 @@ class Question(_M):
                           f" a {self.kind} question computes its answer: answer = {{ compute = ... }}",
                           f'answer = "{self.fixed}": uma resposta fixa (answer = "id") só existe numa pergunta choice;'
                           f" uma pergunta {self.kind} calcula a sua: answer = {{ compute = ... }}")
+        if self.kind == "text" and self.points_per_attempt is not None:  # the teacher gives its points by hand
+            raise Refusal("a text question is graded by hand: no points_per_attempt",
+                          "uma pergunta text é corrigida à mão: sem points_per_attempt")
         if self.kind == "text":  # free text, graded by hand in /instructor: nothing to compute or compare
             if self.answer is not None or self.choices or self.pick or self.criteria:
                 raise Refusal("a text question is graded by hand: no answer, choices, pick or criteria",
@@ -439,9 +451,16 @@ class Header(_M):
                                     " are refused and the page is read-only")
     attempts: int | None = Field(None, ge=1, le=100, description="wrong tries allowed per question (a question's"
                                  " own attempts wins)")
+    points_per_attempt: list[float] | None = Field(None, description="each question's points_per_attempt unless"
+                                                   " it sets its own (text questions aside)")
     vary: dict[str, Variation] = Field(default_factory=dict, description="values drawn per student (seeded by the"
                                        " student and the worksheet); every expected answer is computed for them")
     steps: list[Step] = Field(min_length=1)
+
+    @field_validator("points_per_attempt")
+    @classmethod
+    def _scale(cls, v):
+        return check_points_per_attempt(v)
 
     @field_validator("vary", mode="before")
     @classmethod
@@ -553,6 +572,20 @@ def course_order(sheets) -> list[tuple[int, str, Any]]:
         o = getattr(h, "order", None)
         return (o is None, o or 0, name)
     return [(i + 1, name, h) for i, (name, h) in enumerate(sorted(sheets, key=key))]
+
+
+def check_points_per_attempt(v: list[float] | None) -> list[float] | None:
+    """``points_per_attempt``: one fraction or more, each in [0, 1], never rising (a later try worth more than an
+    earlier one would reward a blind first guess)."""
+    if v is None:
+        return v
+    if not 1 <= len(v) <= 100 or any(not 0 <= f <= 1 for f in v) or any(b > a for a, b in zip(v, v[1:])):
+        got = ", ".join(f"{f:g}" for f in v[:12]) + (", ..." if len(v) > 12 else "")
+        raise Refusal(f"the fractions of the points for a right answer at try 1, 2, ... (e.g. [1.0, 0.5, 0.25]):"
+                      f" 1 to 100 values, each between 0 and 1, never rising (got [{got}])",
+                      f"as frações dos pontos de uma resposta certa na tentativa 1, 2, ... (ex.: [1.0, 0.5, 0.25]):"
+                      f" de 1 a 100 valores, cada um entre 0 e 1, sem crescer (recebido [{got}])")
+    return v
 
 
 def _ts(t) -> float:
