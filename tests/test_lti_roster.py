@@ -82,7 +82,7 @@ def test_an_instructor_launch_opens_the_class_panel_of_that_course_alone(lab, st
 def test_the_panel_says_what_reached_the_lms_and_what_waits(lab, students):
     with closing(_teacher(lab)) as t:
         page = t.get("/instructor").text
-    assert "no Moodle/at the LMS" in page
+    assert "<th rowspan='2'>no Moodle</th>" in page and "at the LMS" not in page  # the panel in Portuguese
     row = next(r for r in page.split("<tr>") if "Ana Paula Reis" in r and "class='who'" in r)
     assert "lms sent" in row and "✔" in row and "1 / " in row, row[:600]
     # the LMS down: the next score waits, and the panel says so with the tries and the error
@@ -96,7 +96,7 @@ def test_the_panel_says_what_reached_the_lms_and_what_waits(lab, students):
         with closing(_teacher(lab)) as t:
             page = t.get("/instructor").text
         row = next(r for r in page.split("<tr>") if "Caio Nunes" in r and "class='who'" in r)
-        assert "lms waiting" in row and "⏳" in row and "503" in row, row[:800]
+        assert "lms waiting" in row and "<svg class='icon'" in row and "503" in row, row[:800]  # drawn, no emoji
     finally:
         lab.platform.token_failures = 0
     lab.app.state.lti.grades.send_due()  # the back-off's next try, now

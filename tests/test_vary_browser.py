@@ -133,7 +133,11 @@ def test_each_student_their_own_sphere_through_the_screen(browser, tmp_path):
         box.wait_for()
         ip.screenshot(path=str(ARTIFACTS / "vary-instructor-versions.png"), full_page=True)
         box.get_by_role("button", name="Corrigir de novo com a versão atual / regrade against the current version").click()
-        ip.get_by_text("3 resposta(s) corrigida(s) de novo com a versão atual").wait_for()
+        done = ip.get_by_text("corrigida(s) de novo com a versão atual")  # the regrade's result page
+        done.wait_for()
+        assert done.inner_text().startswith("3 resposta(s)"), done.inner_text()
+        ip.get_by_role("link", name="voltar ao progresso da turma").click()
+        ip.locator("table.class-grid").first.wait_for()
         assert ip.locator(".versions").count() == 0
         row = ip.locator("table.class-grid tr", has_text="Ana Sorteio")
         assert "✔" in row.inner_text() and "1 / 4" in row.locator("td.score").inner_text()  # still right, to 0.1 %

@@ -311,7 +311,9 @@ def lms_cells(request: Request) -> dict:
                      + (": aguarda correção à mão, o Moodle mostra sem nota / awaits hand grading, the LMS shows no"
                         " grade yet" if manual else ""))
         else:
-            cls, mark = "lms waiting", "⏳"
+            from app.routes.worksheets import ICONS  # drawn: ⏳ is an emoji a school's Linux shows as a box
+
+            cls, mark = "lms waiting", ICONS["queued"]
             err = f"; último erro / last error: {row['last_error']}" if row["last_error"] else ""
             title = f"aguardando envio ao Moodle / waiting for the LMS ({row['attempts']} tentativa(s)/tries{err})"
         note = " ✎" if manual else ""
