@@ -7,7 +7,6 @@ up in the seed text when the seed is on this machine.
 
 import math
 import re
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -19,25 +18,16 @@ from maglev.labs.compute import COMPUTATIONS, cached_design, cached_simulate
 from maglev.labs.core import load_worksheet
 from maglev.plant import PabstParams
 
-LABS = Path(__file__).resolve().parent.parent / "labs"
-SEEDS = Path("/work/shared/seeds")
+from tests.test_worksheet_claims_coverage import LABS, header, question, text
+
+ROOT = Path(__file__).resolve().parent.parent
+#: the sources beside the checkout (../shared/seeds, as the project's guide places them), else this machine's
+SEEDS = next((p for p in (ROOT.parent / "shared" / "seeds", Path("/work/shared/seeds")) if p.is_dir()),
+             ROOT.parent / "shared" / "seeds")
 P1, P2, P2B, P3, P4, P5 = ("pabst-1-malha-aberta", "pabst-2-modelagem", "pabst-2b-sua-esfera", "pabst-3-linearizacao",
                            "pabst-4-controle-discreto", "pabst-5-malha-interna")
 P6, P6B, P7, EL, SP = ("pabst-6-malha-externa", "pabst-6b-faixa-e-perfis", "pabst-7-conclusoes", "elias-2016-fuzzy",
                        "specht-2025-estados")
-
-
-def text(name: str) -> str:
-    return (LABS / f"{name}.md").read_text(encoding="utf-8")
-
-
-def header(name: str) -> dict:
-    return tomllib.loads(text(name).split("+++")[1])
-
-
-def question(name: str, step: str, qid: str) -> dict:
-    st = next(s for s in header(name)["steps"] if s["id"] == step)
-    return next(q for q in st["questions"] if q["id"] == qid)
 
 
 def explain(name: str, step: str, qid: str, lang: str | None = None) -> str:
