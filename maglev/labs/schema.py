@@ -243,6 +243,12 @@ class Question(_M):
                                                    " choice, 0 after (options - 1) wrong tries; else full points")
     own: dict[str, list[float]] = Field(default_factory=dict, description="number/measure: settings the student"
                                         " chooses in the lab within [lo, hi]; the answer is computed for the choice")
+    predicts: str | None = Field(None, pattern=r"^[a-z0-9][a-z0-9_-]*(/[a-z0-9][a-z0-9_-]*)?$",
+                                 description="a prediction: the measure or number question, later in the worksheet,"
+                                 " that measures what this one predicts ('qid' in this step, or 'step/qid'); labs"
+                                 " check flags a pair whose measurement would accept the predicted value")
+    rubric: Text | None = Field(None, description="text: what a full answer says, for the teacher who grades it"
+                                " (shown on the grading page, never to a student)")
 
     @field_validator("points_per_attempt")
     @classmethod
@@ -296,6 +302,12 @@ class Question(_M):
         if self.kind == "text" and self.points_per_attempt is not None:  # the teacher gives its points by hand
             raise Refusal("a text question is graded by hand: no points_per_attempt",
                           "uma pergunta text é corrigida à mão: sem points_per_attempt")
+        if self.rubric is not None and self.kind != "text":
+            raise Refusal(f"rubric: only a text question is graded by hand (this one is {self.kind})",
+                          f"rubric: só uma pergunta text é corrigida à mão (esta é {self.kind})")
+        if self.predicts is not None and self.kind not in ("number", "choice"):
+            raise Refusal(f"predicts: a prediction is a number or choice question (this one is {self.kind})",
+                          f"predicts: uma previsão é uma pergunta number ou choice (esta é {self.kind})")
         if self.kind == "text":  # free text, graded by hand in /instructor: nothing to compute or compare
             if self.answer is not None or self.choices or self.pick or self.criteria:
                 raise Refusal("a text question is graded by hand: no answer, choices, pick or criteria",
@@ -559,6 +571,18 @@ class Header(_M):
         if "intro" in ids:
             raise Refusal("'intro' is reserved for the opening text; choose another step id",
                           "'intro' é reservado para o texto de abertura; escolha outro id de etapa")
+        order = [(s.id, q) for s in self.steps for q in s.questions]
+        place = {f"{sid}/{q.id}": n for n, (sid, q) in enumerate(order)}
+        for n, (sid, q) in enumerate(order):
+            if q.predicts is None:
+                continue
+            target = q.predicts if "/" in q.predicts else f"{sid}/{q.predicts}"
+            m = place.get(target)
+            if m is None or m <= n or order[m][1].kind not in ("number", "measure", "choice"):
+                raise Refusal(f"question '{sid}/{q.id}': predicts = '{q.predicts}' names no number, measure or"
+                              " choice question after it in this worksheet",
+                              f"pergunta '{sid}/{q.id}': predicts = '{q.predicts}' não é uma pergunta number,"
+                              " measure ou choice depois dela neste roteiro")
         return self
 
 
