@@ -1,12 +1,12 @@
 """Signed ids, the login back-off, request-size limits and the security headers (docs/security.md).
 
 Keys. Every signed value (a live session id, a student id, the instructor's login) is an HMAC with a
-key derived from one master secret: ``MAGLEV_SECRET`` when set; else, derived from
-``MAGLEV_INSTRUCTOR_TOKEN`` (the replicas of deploy/ share it already, so a value signed by one
-replica verifies on every other without shared state); else, with SQLite, a random key kept in a file
-beside the database (``x.db`` -> ``x.key``, mode 0600), so a restart or a new container on the same
-volume keeps every student's id (a key per process made the students of a restarted container new
-students, their stored answers out of their reach); else random per process.
+key derived from one master secret: ``MAGLEV_SECRET`` when set; else a random key kept with the answers:
+with SQLite in a file beside the database (``x.db`` -> ``x.key``, mode 0600), with PostgreSQL in a row
+every replica reads (so a value signed by one replica verifies on every other); else random per process.
+A restart or a new container on the same volume keeps every student's id (a key per process made the
+students of a restarted container new students, their stored answers out of their reach), and so does a
+new instructor token (the token once derived the key: changing it made every student new).
 
 Why signed ids and not a server-side table: the replicas share only PostgreSQL, and a lab websocket
 must be checked on whichever replica nginx hashes it to. An HMAC needs no look-up: 16 base64
@@ -36,32 +36,61 @@ SID_MAC = 16  # characters of mac (96 bits); a session id is SID_RANDOM + SID_MA
 
 
 def configure(settings) -> str:
-    """Take the master secret from the settings (called by :func:`app.main.create_app`); returns its origin."""
+    """Take the master secret from the settings (called by :func:`app.main.create_app`); returns its origin.
+
+    ``MAGLEV_SECRET`` when set; else the key kept with the answers (:func:`_kept_key`: a file beside the SQLite
+    database, a row of PostgreSQL that every replica reads); else random per process. The instructor's token
+    never signs an identity (issue 28, row 3: adding or changing it made every student new); it only
+    authorizes the instructor (a login cookie carries an HMAC of it, so a new token logs the teacher out)."""
     global _master, _master_origin
     secret = getattr(settings, "secret", None)
     token = getattr(settings, "instructor_token", None)
     value = secret.get_secret_value() if secret is not None else ""
+    legacy = _token_master(token.get_secret_value()) if token is not None and token.get_secret_value() else None
     with _lock:
         if value:
             _master, _master_origin = hashlib.sha256(b"maglev-secret-v1\0" + value.encode()).digest(), "MAGLEV_SECRET"
-        elif token is not None and token.get_secret_value():
-            _master = hashlib.sha256(b"maglev-token-derived-v1\0" + token.get_secret_value().encode()).digest()
-            _master_origin = "MAGLEV_INSTRUCTOR_TOKEN"
-        elif (kept := _kept_key(getattr(settings, "database_url", ""))) is not None:
+        elif (kept := _kept_key(getattr(settings, "database_url", ""), legacy)) is not None:
             _master, _master_origin = kept
         elif _master is None or _master_origin != "random":
             _master, _master_origin = secrets.token_bytes(32), "random"
         return _master_origin
 
 
-def _kept_key(database_url: str) -> tuple[bytes, str] | None:
-    """The random key kept beside the SQLite file, made on first use; None without a file database."""
+def _token_master(token: str) -> bytes:
+    """The key earlier releases derived from ``MAGLEV_INSTRUCTOR_TOKEN``: a deployment that ran with a token
+    keeps its students when the kept key is first made (it is made equal to this one), and never again after."""
+    return hashlib.sha256(b"maglev-token-derived-v1\0" + token.encode()).digest()
+
+
+def _from_text(text: str) -> bytes | None:
+    """A kept key's text: 64 hex digits (a random key) or ``m1:`` and 64 hex digits (a master as it is)."""
+    text = text.strip()
+    try:
+        if len(text) == 64:
+            return hashlib.sha256(b"maglev-kept-v1\0" + bytes.fromhex(text)).digest()
+        if text.startswith("m1:") and len(text) == 67:
+            return bytes.fromhex(text[3:])
+    except ValueError:
+        return None
+    return None
+
+
+def _new_text(legacy: bytes | None) -> str:
+    return f"m1:{legacy.hex()}" if legacy is not None else secrets.token_hex(32)
+
+
+def _kept_key(database_url: str, legacy: bytes | None = None) -> tuple[bytes, str] | None:
+    """The key kept with the answers, made on first use (from ``legacy``, the token's key, when given)."""
     from app.progress import sqlite_file
 
+    if database_url.startswith(("postgres://", "postgresql")):
+        return _kept_in_postgres(database_url, legacy)
     db = sqlite_file(database_url or "")
     if db is None:
         return None
     path = db.with_name(db.stem + ".key")
+    made = False
     try:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)  # the first process makes it
     except FileExistsError:
@@ -70,21 +99,87 @@ def _kept_key(database_url: str) -> tuple[bytes, str] | None:
         log.warning("cannot keep the signing key in %s (%s): ids will not survive a restart", path, exc)
         return None
     else:
+        made = True
         with os.fdopen(fd, "w") as f:
-            f.write(secrets.token_hex(32))
+            f.write(_new_text(legacy))
             f.flush()
             os.fsync(f.fileno())
     for _ in range(50):  # another process may be writing it this moment
         try:
-            text = path.read_text().strip()
+            key = _from_text(path.read_text())
         except OSError as exc:
             log.warning("cannot read the signing key %s (%s): ids will not survive a restart", path, exc)
             return None
-        if len(text) == 64:
-            return hashlib.sha256(b"maglev-kept-v1\0" + bytes.fromhex(text)).digest(), str(path)
+        if key is not None:
+            if legacy is not None and not made and key != legacy:
+                key = _live_key(db, path, key, legacy)
+            return key, str(path)
         time.sleep(0.02)
     log.warning("the signing key file %s is damaged: ids will not survive a restart", path)
     return None
+
+
+def _signs(master: bytes, student_id: str) -> bool:
+    r, _, m = student_id.partition(".")
+    want = base64.urlsafe_b64encode(hmac.new(hmac.new(master, b"student", hashlib.sha256).digest(), r.encode(),
+                                             hashlib.sha256).digest()).decode().rstrip("=")[:10]
+    return len(student_id) == 33 and hmac.compare_digest(m, want)
+
+
+def _live_key(db, path, kept: bytes, legacy: bytes) -> bytes:
+    """A key file made while the service ran without a token, then a release that signed with the token: the
+    key that signed the class's latest students wins, once, and is kept (``m1:``) so the token no longer matters."""
+    import sqlite3
+
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5) as c:
+            ids = [r[0] for r in c.execute("SELECT id FROM students ORDER BY updated_at DESC LIMIT 50")]
+    except sqlite3.Error:
+        return kept
+    if sum(_signs(legacy, i) for i in ids) <= sum(_signs(kept, i) for i in ids):
+        return kept
+    tmp = path.with_name(path.name + ".new")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(_new_text(legacy))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        log.warning("the signing key in %s is now the one the instructor's token gave (the class's students were"
+                    " signed by it); changing the token no longer changes any student", path)
+    except OSError as exc:
+        log.warning("cannot rewrite the signing key %s (%s)", path, exc)
+    return legacy
+
+
+def _kept_in_postgres(database_url: str, legacy: bytes | None) -> tuple[bytes, str] | None:
+    """The replicas' one key, a row of PostgreSQL (``maglev_signing_key``): the first replica inserts it."""
+    import sqlalchemy as sa
+
+    from app.progress import make_engine
+
+    meta = sa.MetaData()
+    table = sa.Table("maglev_signing_key", meta, sa.Column("id", sa.Integer, primary_key=True),
+                     sa.Column("value", sa.String(80), nullable=False))
+    try:
+        eng = make_engine(database_url)
+        try:
+            with eng.begin() as c:
+                meta.create_all(c, checkfirst=True)
+            with eng.begin() as c:
+                from sqlalchemy.dialects.postgresql import insert
+
+                c.execute(insert(table).values(id=1, value=_new_text(legacy)).on_conflict_do_nothing())
+                text = c.execute(sa.select(table.c.value).where(table.c.id == 1)).scalar_one()
+        finally:
+            eng.dispose()
+    except Exception as exc:  # noqa: BLE001 - the database away at start: ids of this run (logged)
+        log.warning("cannot read the signing key from the database (%s): ids will not survive a restart",
+                    str(exc).splitlines()[0][:200])
+        return None
+    key = _from_text(text)
+    return (key, "database") if key is not None else None
 
 
 def _key(purpose: str) -> bytes:

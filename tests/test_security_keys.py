@@ -54,3 +54,77 @@ def test_another_database_is_another_key(tmp_path):
 def test_a_folder_it_cannot_write_falls_back_to_a_key_of_this_run(tmp_path):
     origin, valid = _student_id_then_valid(tmp_path / "missing" / "p.db")  # no such folder: cannot keep it
     assert origin == "random" and valid == "False"
+
+
+# -- issue 28, row 3: a new instructor token never makes the students new -------------------------------------
+_SIGN = ("from app import security; from app.settings import Settings; import sys; "
+         "o = security.configure(Settings()); "
+         "print(o, security.new_student_id() if len(sys.argv) < 2 else security.student_valid(sys.argv[1]))")
+
+
+def _run(db_url, token, *args):
+    env = {**os.environ, "MAGLEV_DATABASE_URL": db_url}
+    env.pop("MAGLEV_SECRET", None)
+    env.pop("MAGLEV_INSTRUCTOR_TOKEN", None)
+    if token:
+        env["MAGLEV_INSTRUCTOR_TOKEN"] = token
+    out = subprocess.run([sys.executable, "-c", _SIGN, *args], env=env, capture_output=True, text=True, check=True)
+    return out.stdout.split()
+
+
+def test_adding_then_changing_the_instructor_token_keeps_every_student(tmp_path):
+    url = f"sqlite:///{tmp_path / 'p.db'}"
+    _, sid = _run(url, None)  # the class starts with no token
+    assert _run(url, "um-token-longo-de-verdade", sid)[1] == "True"  # the admin adds one
+    origin, valid = _run(url, "outro-token-longo-de-verdade", sid)  # and changes it
+    assert valid == "True" and origin == str(tmp_path / "p.key")
+
+
+def test_a_deployment_signed_by_its_token_keeps_its_students_after_the_upgrade(tmp_path):
+    """Earlier releases derived the key from the token: the kept key is made from it, then the token may change."""
+    import hashlib
+
+    from app import security
+
+    token = "token-da-escola-2026"
+    security._master = hashlib.sha256(b"maglev-token-derived-v1\0" + token.encode()).digest()  # the old release
+    old_id = security.new_student_id()
+    url = f"sqlite:///{tmp_path / 'p.db'}"
+    assert _run(url, token, old_id)[1] == "True"
+    assert (tmp_path / "p.key").read_text().startswith("m1:")
+    assert _run(url, "um-token-novo-e-longo", old_id)[1] == "True"
+    security._master = None
+
+
+def test_a_key_file_from_a_tokenless_start_yields_to_the_token_that_signed_the_class(tmp_path):
+    """A key file made before the admin set a token, then an old release that signed every student with the
+    token: the key that signed the class's latest students wins once, and is kept."""
+    import hashlib
+    import sqlite3
+
+    from app import security
+
+    url = f"sqlite:///{tmp_path / 'p.db'}"
+    _run(url, None)  # the key file of a tokenless first start
+    random_text = (tmp_path / "p.key").read_text()
+    token = "token-da-escola-2026"
+    security._master = hashlib.sha256(b"maglev-token-derived-v1\0" + token.encode()).digest()
+    ids = [security.new_student_id() for _ in range(3)]
+    security._master = None
+    with sqlite3.connect(tmp_path / "p.db") as c:
+        c.execute("CREATE TABLE students (id TEXT PRIMARY KEY, name TEXT, created_at REAL, updated_at REAL)")
+        c.executemany("INSERT INTO students VALUES (?, 'x', 0, ?)", [(i, n) for n, i in enumerate(ids)])
+    assert _run(url, token, ids[0])[1] == "True"
+    assert (tmp_path / "p.key").read_text() != random_text
+    assert _run(url, "um-token-novo-e-longo", ids[2])[1] == "True"
+    assert _run(url, None, ids[1])[1] == "True"
+
+
+def test_replicas_on_postgres_share_one_key_whatever_their_tokens():
+    from tests.pgcluster import pg_cluster  # skips when there is no PostgreSQL
+
+    with pg_cluster() as pg:
+        origin, sid = _run(pg.url, "token-da-replica-a-2026")
+        assert origin == "database"
+        assert _run(pg.url, "token-da-replica-a-2026", sid)[1] == "True"  # another replica, same token
+        assert _run(pg.url, "um-token-novo-e-longo", sid)[1] == "True"  # the token rotated
