@@ -248,12 +248,36 @@ def path_problem(path: str | Path) -> tuple[str, str] | None:
     except OSError as exc:
         why = exc.strerror or type(exc).__name__
         return f"não foi possível criar a pasta {p.parent} ({why})", f"cannot make the folder {p.parent} ({why})"
+    who = f"uid {os.getuid()}, gid {os.getgid()}"
+    fix = f"chgrp -R 0 {p.parent} && chmod -R g+rwX {p.parent} && chmod g+s {p.parent}"
     if not os.access(p.parent, os.W_OK | os.X_OK):
-        return (f"a pasta {p.parent} não pode ser gravada por este usuário",
-                f"the folder {p.parent} is not writable by this user")
-    if p.exists() and not os.access(p, os.R_OK | os.W_OK):
-        return f"o arquivo {p} não pode ser lido e gravado", f"the file {p} cannot be read and written"
+        return (f"a pasta {p.parent} não pode ser gravada por este usuário ({who}); no computador: {fix}",
+                f"the folder {p.parent} is not writable by this user ({who}); on the host: {fix}")
+    for f in (p, p.with_name(p.name + "-wal"), p.with_name(p.name + "-shm")):  # SQLite writes all three
+        if f.exists() and not os.access(f, os.R_OK | os.W_OK):
+            return (f"o arquivo {f} não pode ser lido e gravado ({who}); no computador: {fix}",
+                    f"the file {f} cannot be read and written ({who}); on the host: {fix}")
     return None
+
+
+def group_writable(db: Path) -> None:
+    """Make the SQLite file (and its -wal/-shm, which SQLite creates with the file's mode) group-writable: SQLite
+    makes them 0644 whatever the umask, so a second uid of group 0 on the same volume got "attempt to write a
+    readonly database" (issue 28, row 2). The files of an earlier release this uid owns are mended too."""
+    try:
+        fd = os.open(db, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o664)
+        os.close(fd)
+    except FileExistsError:
+        pass
+    except OSError:
+        return  # path_problem has said why
+    for f in (db, db.with_name(db.name + "-wal"), db.with_name(db.name + "-shm")):
+        try:
+            st = f.stat()
+            if st.st_uid == os.geteuid() and st.st_mode & 0o060 != 0o060:
+                f.chmod((st.st_mode & 0o7777) | 0o060)
+        except OSError:
+            pass
 
 
 def check_storage(database_url: str, answer_spool: str | Path | None = None) -> None:
@@ -304,6 +328,8 @@ def make_engine(url: str) -> sa.Engine:
     """An SQLAlchemy engine; SQLite gets WAL, synchronous=FULL and a busy timeout on every connection."""
     if url.startswith("sqlite"):
         check_storage(url)  # its folder made, or one line naming MAGLEV_DATABASE_URL
+        if (db := sqlite_file(url)) is not None:
+            group_writable(db)
         eng = sa.create_engine(url, connect_args={"check_same_thread": False, "timeout": 15})
 
         @sa.event.listens_for(eng, "connect")
@@ -370,6 +396,24 @@ def is_unavailable(exc: BaseException) -> bool:
 def _one_line(exc: BaseException) -> str:
     text = str(getattr(exc, "orig", None) or exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0] if text else ''}"[:300]
+
+
+def storage_hint(database_url: str) -> str:
+    """For a SQLite folder or file this process cannot write: the folder, this process's uid/gid and the fix
+    (the image runs any uid of group 0: docs/deploy.md). Empty when the storage is writable or not SQLite."""
+    db = sqlite_file(database_url)
+    if db is None:
+        return ""
+    folder = db.expanduser().resolve().parent
+    bad = [p for p in (folder, db, db.with_name(db.name + "-wal"), db.with_name(db.name + "-shm"))
+           if p.exists() and not os.access(p, os.W_OK, effective_ids=True)]
+    if not folder.exists():
+        bad = [folder]
+    if not bad:
+        return ""
+    return (f"{', '.join(map(str, bad))} not writable by uid {os.geteuid()} gid {os.getegid()}: on the host,"
+            f" chgrp -R 0 {folder} && chmod -R g+rwX {folder} && chmod g+s {folder}"
+            f" (or run the container with --user <the folder's owner>)")
 
 
 def new_key() -> str:
@@ -530,6 +574,8 @@ class ProgressStore:
         self._dues: dict = {}  # worksheet id -> its due as a page last read it from the file (deadline_for)
         self._ready = False
         self._down = False
+        self._down_since = 0.0
+        self._why_down = ""
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         #: called with (student id, worksheet) once a score may have changed (an answer stored, graded by
@@ -566,13 +612,36 @@ class ProgressStore:
         self._ready = True
 
     def _note_down(self, exc: BaseException) -> None:
+        self._why_down = _one_line(exc)
+        if "readonly" in self._why_down or "read-only" in self._why_down:
+            # SQLite opened the file read-only and keeps it so on a pooled connection: after the admin's chmod
+            # the service queued until a restart (issue 28, row 2). Fresh connections see the new modes.
+            self.engine.dispose()
         if not self._down:
             self._down = True
-            log.warning("progress database unavailable (%s): answers are kept in %s and stored when it is back",
-                        _one_line(exc), self.spool.path)
+            self._down_since = time.time()
+            hint = storage_hint(self.url)
+            log.warning("progress database unavailable (%s): answers are kept in %s and stored when it is back%s",
+                        self._why_down, self.spool.path, f"; {hint}" if hint else "")
 
     def _note_up(self) -> None:
         self._down = False
+
+    def problems(self) -> list[str]:
+        """What /healthz reports about storage (issue 28, rows 1-2): the database refusing writes, and the
+        answers waiting in the spool with the age of the oldest (an empty list when all is stored)."""
+        out = []
+        with self._lock:
+            waiting = [e for e in self.spool.entries if e["op"] == "answer"]
+        if self._down:
+            hint = storage_hint(self.url)
+            out.append(f"storage: the database refuses writes since {time.time() - self._down_since:.0f} s"
+                       f" ({self._why_down}){'; ' + hint if hint else ''}")
+        if waiting:
+            oldest = min(float(e["row"].get("created_at") or time.time()) for e in waiting)
+            out.append(f"storage: {len(waiting)} answers queued in {self.spool.path}, the oldest"
+                       f" {max(0.0, time.time() - oldest):.0f} s ago")
+        return out
 
     def _read(self, fn):
         """Run a read; an unavailable database becomes StoreUnavailable (a 503), other errors stay bugs."""

@@ -15,10 +15,15 @@ def build_settings(host: str | None = None, port: int | None = None, labs: str |
 
 def serve(host: str | None = None, port: int | None = None, labs: str | None = None, **more) -> None:
     """Run the service until interrupted (``maglev-lab serve [--host --port --labs DIR]``)."""
+    import os
+
     import uvicorn
 
     from app.main import create_app
 
+    # Files and folders the service makes are group-writable (0664/0775): the image runs as any uid of group 0,
+    # and with 0644 a second uid on the same volume got "attempt to write a readonly database" (issue 28, row 2).
+    os.umask(0o002)
     settings = build_settings(host, port, labs, **more)
     tok = settings.instructor_token.get_secret_value() if settings.instructor_token is not None else ""
     if tok and len(tok) < MIN_TOKEN:

@@ -26,7 +26,9 @@ def healthz(request: Request, settings=Depends(get_app_settings), labs=Depends(g
     # the lab processes' collector pauses and this process's own (it relays every frame)
     pauses = sorted([*st.get("gc_pauses", []), *pause_log()])
     missing = list(st.get("viser_missing", []))
-    problems = list(st.get("problems", [])) + request.app.state.compute.problems()
+    store = getattr(request.app.state, "progress", None)
+    problems = (list(st.get("problems", [])) + request.app.state.compute.problems()
+                + (store.problems() if hasattr(store, "problems") else []))
     return Health(status="degraded" if problems else "ok", problems=problems,
                   version=version, viser=viser.__version__, live_sessions=st["live_sessions"],
                   max_sessions=settings.max_sessions, frame_rate=settings.frame_rate,
