@@ -2,7 +2,7 @@
 
 Keys. Every signed value (a live session id, a student id, the instructor's login) is an HMAC with a
 key derived from one master secret: ``MAGLEV_SECRET`` when set; else a random key kept with the answers:
-with SQLite in a file beside the database (``x.db`` -> ``x.key``, mode 0600), with PostgreSQL in a row
+with SQLite in a file beside the database (``x.db`` -> ``x.key``, mode 0640), with PostgreSQL in a row
 every replica reads (so a value signed by one replica verifies on every other); else random per process.
 A restart or a new container on the same volume keeps every student's id (a key per process made the
 students of a restarted container new students, their stored answers out of their reach), and so does a
@@ -92,7 +92,8 @@ def _kept_key(database_url: str, legacy: bytes | None = None) -> tuple[bytes, st
     path = db.with_name(db.stem + ".key")
     made = False
     try:
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)  # the first process makes it
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o640)  # the first process makes it; read by the
+        # group too: the image runs any uid of group 0 on one volume (issue 28, row 2), never by others
     except FileExistsError:
         pass
     except OSError as exc:  # a folder it cannot write: the ids of this run only
@@ -140,7 +141,7 @@ def _live_key(db, path, kept: bytes, legacy: bytes) -> bytes:
         return kept
     tmp = path.with_name(path.name + ".new")
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o640)
         with os.fdopen(fd, "w") as f:
             f.write(_new_text(legacy))
             f.flush()
@@ -157,7 +158,7 @@ def _kept_in_postgres(database_url: str, legacy: bytes | None) -> tuple[bytes, s
     """The replicas' one key, a row of PostgreSQL (``maglev_signing_key``): the first replica inserts it."""
     import sqlalchemy as sa
 
-    from app.progress import make_engine
+    from app.progress import create_tables, make_engine
 
     meta = sa.MetaData()
     table = sa.Table("maglev_signing_key", meta, sa.Column("id", sa.Integer, primary_key=True),
@@ -165,8 +166,7 @@ def _kept_in_postgres(database_url: str, legacy: bytes | None) -> tuple[bytes, s
     try:
         eng = make_engine(database_url)
         try:
-            with eng.begin() as c:
-                meta.create_all(c, checkfirst=True)
+            create_tables(eng, meta)  # replicas starting together: under the tables' advisory lock
             with eng.begin() as c:
                 from sqlalchemy.dialects.postgresql import insert
 

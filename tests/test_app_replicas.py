@@ -194,8 +194,8 @@ def cluster(nginx, pg_url):  # nginx first: no database started for a test that 
             user = f"{me.pw_name} {grp.getgrgid(me.pw_gid).gr_name}"  # ignored by nginx when not root
         conf = render(TEMPLATE.read_text(), {
             "MAGLEV_NGINX_USER": user, "MAGLEV_NGINX_LISTEN": f"127.0.0.1:{nginx_port}",
-            "MAGLEV_NGINX_LOGS": str(d / "logs"),
-            "MAGLEV_UPSTREAM_SERVERS": " ".join(f"server 127.0.0.1:{p};" for p in ports)})
+            "MAGLEV_NGINX_LOGS": str(d / "logs"), "MAGLEV_NGINX_TLS": "# no TLS",
+            "MAGLEV_UPSTREAM_SERVERS": " ".join(f"server 127.0.0.1:{p} max_fails=1 fail_timeout=10s;" for p in ports)})
         (d / "nginx.conf").write_text(conf)
         out = open(d / "logs" / "nginx.out", "wb")
         cmd = [nginx, "-p", str(d), "-c", str(d / "nginx.conf"), "-e", str(d / "logs" / "error.log"),
@@ -324,9 +324,16 @@ def test_the_template_and_the_compose_file_agree():
     assert "./nginx.conf:/etc/nginx/templates/nginx.conf.template:ro" in ngx["volumes"]
     replicas = {name: s for name, s in services.items() if name.startswith("maglev-")}
     assert len(replicas) == 2
-    servers = re.findall(r"server ([\w.-]+):(\d+);", env["MAGLEV_UPSTREAM_SERVERS"])
+    servers = re.findall(r"server ([\w.-]+):(\d+)[^;]*;", env["MAGLEV_UPSTREAM_SERVERS"])
     assert sorted(h for h, _ in servers) == sorted(replicas)
     assert set(ngx["depends_on"]) == set(replicas)
+    # issue 28, row 6: one sick replica does not keep the public port down (nginx skips it), and nginx
+    # starts once the replicas have started, not once both are healthy
+    assert all(v["condition"] == "service_started" for v in ngx["depends_on"].values())
+    assert all("max_fails=" in line for line in env["MAGLEV_UPSTREAM_SERVERS"].split(";") if line.strip())
+    assert "http_502" in TEMPLATE.read_text() and "${MAGLEV_NGINX_TLS}" in TEMPLATE.read_text()
+    assert all(s["image"].startswith("docker.io/") for n, s in services.items() if n in ("postgres", "nginx"))
+    assert all("no-new-privileges:true" in s["security_opt"] for s in services.values())
     fields = {f"MAGLEV_{k.upper()}" for k in Settings.model_fields}
     ours = replica_env("postgresql://u@h/db", 8000, Path("/data"))
     for s in replicas.values():
@@ -336,6 +343,15 @@ def test_the_template_and_the_compose_file_agree():
         assert {"MAGLEV_DATABASE_URL", "MAGLEV_LABS", "MAGLEV_INSTRUCTOR_TOKEN", "MAGLEV_PORT",
                 "MAGLEV_ANSWER_SPOOL"} <= set(e) & set(ours)
         assert all(port == e["MAGLEV_PORT"] for _, port in servers)
+        assert s["cap_drop"] == ["ALL"] and s["read_only"] is True and s["cpus"] and s["mem_limit"]
+        # issue 28, row 5: the replicas trust X-Forwarded-* from nginx's fixed address, and get MAGLEV_SECRET
+        allow = re.fullmatch(r"\$\{MAGLEV_FORWARDED_ALLOW_IPS:-([^}]*)\}", e["MAGLEV_FORWARDED_ALLOW_IPS"]).group(1)
+        assert allow == ngx["networks"]["maglev"]["ipv4_address"]
+        assert e["MAGLEV_SECRET"].startswith("${MAGLEV_SECRET")
+    # every setting env.example tells the admin to set reaches the service that reads it
+    text = (ROOT / "deploy" / "compose.yaml").read_text()
+    for name in re.findall(r"^#?\s*(MAGLEV_[A-Z0-9_]+|POSTGRES_PASSWORD)=", (ROOT / "deploy" / "env.example").read_text(), re.M):
+        assert "${" + name in text, f"{name} of env.example is never passed on by compose.yaml"
         assert s["build"] == {"context": "..", "dockerfile": "Dockerfile"} and "command" not in s  # the image's CMD
         assert "app.healthcheck" in " ".join(s["healthcheck"]["test"]) and s["depends_on"]["postgres"]["condition"] == "service_healthy"
     # each replica's answer spool on a volume of its own
@@ -486,3 +502,34 @@ def test_a_worksheet_step_keeps_its_settings_and_locks_on_any_replica(cluster):
         assert p.after["overrides"] == {**expected, "sampling.f0": 3000.0}
         assert "limits.v_max" not in p.after["overrides"]
         assert p.controls["limits.v_max"]["props"].get("disabled") is True  # shown locked, too
+
+
+def test_the_template_serves_https_with_the_schools_certificate(tmp_path):
+    """Issue 28, row 6: the replica layout's nginx takes the school's certificate (MAGLEV_NGINX_TLS as
+    deploy/env.example writes it) and nginx accepts the configuration; without it the line is a comment."""
+    from tests.test_tls import _self_signed
+
+    nginx = nginx_binary()
+    if nginx is None:
+        pytest.skip("no nginx on this machine")
+    import yaml
+
+    env = yaml.safe_load((ROOT / "deploy" / "compose.yaml").read_text())["services"]["nginx"]["environment"]
+    example = re.search(r'^# MAGLEV_NGINX_TLS="([^"]+)"', (ROOT / "deploy" / "env.example").read_text(), re.M).group(1)
+    cert, key = _self_signed(tmp_path)
+    tls = example.replace("/etc/nginx/tls/fullchain.pem", str(cert)).replace("/etc/nginx/tls/privkey.pem", str(key))
+    tls = tls.replace("listen 443 ssl", f"listen 127.0.0.1:{free_port()} ssl")
+    (tmp_path / "logs").mkdir()
+    off = re.fullmatch(r'\$\{MAGLEV_NGINX_TLS:-([^}]*)\}', env["MAGLEV_NGINX_TLS"]).group(1)
+    for line in (tls, off):
+        conf = render(TEMPLATE.read_text(), {
+            "MAGLEV_NGINX_USER": "nobody nogroup", "MAGLEV_NGINX_LISTEN": f"127.0.0.1:{free_port()}",
+            "MAGLEV_NGINX_LOGS": str(tmp_path / "logs"), "MAGLEV_NGINX_TLS": line,
+            "MAGLEV_UPSTREAM_SERVERS": "server 127.0.0.1:9 max_fails=1 fail_timeout=10s;"})
+        (tmp_path / "nginx.conf").write_text(conf)
+        out = subprocess.run([nginx, "-t", "-p", str(tmp_path), "-c", str(tmp_path / "nginx.conf"), "-e",
+                              str(tmp_path / "logs" / "error.log"), "-g", f"pid {tmp_path / 'nginx.pid'};"],
+                             capture_output=True, text=True, timeout=30)
+        assert out.returncode == 0, out.stderr
+        served = re.search(r"^\s+listen \S+ ssl; ssl_certificate ", conf, re.M) is not None  # not the comments
+        assert served == (line is tls)

@@ -29,7 +29,7 @@ def test_a_student_id_verifies_after_a_restart_on_the_same_database(tmp_path):
     origin, valid = _student_id_then_valid(db)
     key = tmp_path / "progress.key"
     assert origin == str(key) and valid == "True"
-    assert key.stat().st_mode & 0o777 == 0o600  # the key file is the service's alone
+    assert key.stat().st_mode & 0o777 == 0o640  # the service's group reads it (any uid of group 0), others never
     assert len(key.read_text().strip()) == 64
 
 
@@ -128,3 +128,19 @@ def test_replicas_on_postgres_share_one_key_whatever_their_tokens():
         assert origin == "database"
         assert _run(pg.url, "token-da-replica-a-2026", sid)[1] == "True"  # another replica, same token
         assert _run(pg.url, "um-token-novo-e-longo", sid)[1] == "True"  # the token rotated
+
+
+def test_replicas_starting_together_on_an_empty_postgres_agree_on_the_key():
+    """Two replicas at once on a new database both make the key's table: under the lock, one key for both."""
+    from tests.pgcluster import pg_cluster  # skips when there is no PostgreSQL
+
+    code = ("from app import security; from app.settings import Settings; "
+            "o = security.configure(Settings()); print(o, security._master.hex())")
+    with pg_cluster() as pg:
+        env = {**os.environ, "MAGLEV_DATABASE_URL": pg.url}
+        env.pop("MAGLEV_SECRET", None)
+        env.pop("MAGLEV_INSTRUCTOR_TOKEN", None)
+        procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
+                 for _ in range(4)]
+        outs = [p.communicate(timeout=120)[0].split() for p in procs]
+        assert all(o[0] == "database" for o in outs) and len({o[1] for o in outs}) == 1, outs
