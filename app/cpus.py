@@ -106,3 +106,45 @@ def available_cpus() -> int:
     if limit is not None:
         n = min(n, math.ceil(limit - 1e-9))
     return max(1, n)
+
+
+def parse_memory_limit(text: str | None) -> int | None:
+    """cgroup v2 ``memory.max`` ("max" or bytes) or v1 ``memory.limit_in_bytes`` -> bytes, or None when
+    unlimited (v1 writes "unlimited" as a number near 2**63)."""
+    if text is None or text.strip() in ("", "max"):
+        return None
+    try:
+        n = int(text.strip())
+    except ValueError:
+        return None
+    return n if 0 < n < 2**60 else None
+
+
+def cgroup_memory_limit(root: Path = CGROUP_ROOT, proc_self_cgroup: str | None = None) -> int | None:
+    """The memory limit of this process's cgroup in bytes (the tightest on its path up to the root), or None.
+
+    ``--memory=1g`` is invisible to the process otherwise: with 2 lab workers and ``max_sessions`` 60 a 1 GB
+    container idled at 1,06 GB and was killed by 10 students at once (issue 28, row 4)."""
+    if proc_self_cgroup is None:
+        proc_self_cgroup = _read(Path("/proc/self/cgroup")) or ""
+    groups = _own_cgroups(proc_self_cgroup)
+    limits = []
+    for rel in {"/"} | ({groups[""]} if "" in groups else set()):  # v2
+        d = root / rel.lstrip("/")
+        while True:
+            if (lim := parse_memory_limit(_read(d / "memory.max"))) is not None:
+                limits.append(lim)
+            if d == root or root not in d.parents:
+                break
+            d = d.parent
+    base = root / "memory"  # v1
+    if base.is_dir():
+        rel = groups.get("memory", "/")
+        for d in {base, base / rel.lstrip("/")}:
+            while True:
+                if (lim := parse_memory_limit(_read(d / "memory.limit_in_bytes"))) is not None:
+                    limits.append(lim)
+                if d == base or base not in d.parents:
+                    break
+                d = d.parent
+    return min(limits) if limits else None

@@ -25,6 +25,10 @@ STATIC = Path(__file__).parent / "static"
 def create_app(settings: Settings | None = None, engine=None, live_lab: bool = True):
     """Build the app. ``engine`` defaults to the simulation core ``maglev``; ``live_lab=False`` skips viser."""
     settings = settings or get_settings()
+    from app.capacity import sized
+
+    settings, capacity = sized(settings)  # the CPUs and the memory limit found: workers and sessions that fit
+    log.info("%s", capacity.line())
     tune_malloc()  # large freed blocks go back to the system, here and in every process started from here
     engine = engine or default_engine()
     from app import security
@@ -36,13 +40,25 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
 
     @asynccontextmanager
     async def lifespan(app):
+        import time
+
         labs = None
+        t0 = last = time.monotonic()
+
+        def phase(name: str) -> None:  # the start log says what it did and how long (issue 28, row 8: 14-31 s
+            nonlocal last  # on a loaded 2-core host with nothing said meanwhile)
+            now = time.monotonic()
+            log.info("start: %s in %.1f s", name, now - last)
+            last = now
+
         # answers a database outage or a killed service left in the spool go in now; then a retry thread
         await run_in_threadpool(app.state.progress.start)
         app.state.lti.start()  # scores to the LMS, from the outbox (a thread once there is a platform)
+        phase("answers database and spool")
         from app.labs import warm
 
         warm(settings)  # the worksheets load (their answers computed) before the first student
+        phase("worksheets loaded, their answers computed")
         if live_lab:
             n = settings.worker_count()
             if n >= 1 and getattr(engine, "__name__", "") == "maglev":
@@ -54,8 +70,10 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
 
                 labs = LabManager(settings, engine)
             await run_in_threadpool(labs.start)
+            phase(f"live lab ({settings.worker_count()} worker process(es))")
         app.state.labs = labs
         freeze_startup_heap()  # short collector pauses from now on (app/heap.py)
+        log.info("start: ready in %.1f s", time.monotonic() - t0)
         try:
             yield
         finally:
@@ -75,6 +93,7 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
     from app.compute import ComputeQueue
 
     # REST computations: a bounded queue in niced processes (the real core) or threads (a test's engine)
+    app.state.capacity = capacity
     app.state.compute = ComputeQueue(settings.compute_slots, settings.compute_queue, settings.compute_niceness,
                                      processes=getattr(engine, "__name__", "") == "maglev",
                                      timeout=settings.compute_timeout, memory_mb=settings.compute_memory_mb,

@@ -54,7 +54,10 @@ class Health(BaseModel):
     version: str
     viser: str
     live_sessions: int
-    max_sessions: int
+    max_sessions: int  #: the capacity: MAGLEV_MAX_SESSIONS, lowered to what the memory limit holds (app/capacity.py)
+    cpus: int | None = None  #: CPUs this process may use (affinity, cgroup quota)
+    memory_limit_mb: float | None = None  #: the cgroup's memory limit (None: none)
+    lab_workers: int | None = None  #: lab worker processes (0: the sessions run in the service process)
     frame_rate: float = 0.0
     frame_loop_ms_p50: float | None = None  #: wall time of one pass of the frame loop (all sessions)
     frame_loop_ms_p95: float | None = None

@@ -24,6 +24,17 @@ def serve(host: str | None = None, port: int | None = None, labs: str | None = N
     # Files and folders the service makes are group-writable (0664/0775): the image runs as any uid of group 0,
     # and with 0644 a second uid on the same volume got "attempt to write a readonly database" (issue 28, row 2).
     os.umask(0o002)
+    import logging
+
+    # the service's own lines (capacity, the start's phases, workers restarted, sessions reclaimed) at INFO beside
+    # uvicorn's; unconfigured, Python showed only its warnings
+    lg = logging.getLogger("maglev")
+    if not lg.handlers:
+        h = logging.StreamHandler()
+        h.setFormatter(logging.Formatter("%(levelname)s:     %(name)s: %(message)s"))
+        lg.addHandler(h)
+        lg.setLevel(logging.INFO)
+        lg.propagate = False
     settings = build_settings(host, port, labs, **more)
     tok = settings.instructor_token.get_secret_value() if settings.instructor_token is not None else ""
     if tok and len(tok) < MIN_TOKEN:

@@ -27,11 +27,14 @@ def healthz(request: Request, settings=Depends(get_app_settings), labs=Depends(g
     pauses = sorted([*st.get("gc_pauses", []), *pause_log()])
     missing = list(st.get("viser_missing", []))
     store = getattr(request.app.state, "progress", None)
+    cap = getattr(request.app.state, "capacity", None)
     problems = (list(st.get("problems", [])) + request.app.state.compute.problems()
                 + (store.problems() if hasattr(store, "problems") else []))
     return Health(status="degraded" if problems else "ok", problems=problems,
                   version=version, viser=viser.__version__, live_sessions=st["live_sessions"],
                   max_sessions=settings.max_sessions, frame_rate=settings.frame_rate,
+                  cpus=cap.cpus if cap else None, memory_limit_mb=cap.memory_limit_mb if cap else None,
+                  lab_workers=cap.lab_workers if cap else None,
                   frame_loop_ms_p50=p50, frame_loop_ms_p95=p95, cpu_seconds=st.get("cpu", {}),
                   gc_pauses=[{"t": t, "ms": round(d * 1e3, 2), "generation": g} for t, d, g in pauses],
                   viser_fast_paths="off" if labs is None else "fallback" if missing else "ok", viser_missing=missing)
