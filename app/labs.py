@@ -112,3 +112,27 @@ def regrade_job(folder: str, ws_id: str, digest: str, rows: list[dict]) -> list[
                         "relative_error": fb.relative_error, "direction": fb.direction, "message": fb.message,
                         "expected": fb.expected})
     return updates
+
+
+def concealing_worksheets(settings, preset: str | None = None, now: float | None = None) -> list:
+    """The served worksheets open to the students now (listed: published and past ``opens``; not past
+    ``closes``) that conceal a quantity (a question with ``lab = "conceal"``: its answer is a value the
+    design report shows), of ``preset`` or of any. While one is, the design report is the teacher's: a
+    student's ``POST /api/design`` is refused (app/routes/api.py) and a student's free lab of that preset
+    hides its design panel (app/routes/live.py). Blocks while the worksheets load (seconds): until they are
+    known, nothing is answered, rather than the concealed values. A closed worksheet no longer asks (a
+    student's own extension aside: the class's close is the one counted)."""
+    import time as _time
+
+    lib = library(settings)
+    if lib is None:
+        return []
+    now = _time.time() if now is None else now
+    out = []
+    for ws in lib.list():
+        h = ws.header
+        if not h.is_listed(now) or h.is_closed(now) or (preset is not None and ws.preset != preset):
+            continue
+        if any(q.lab == "conceal" for s in h.steps for q in s.questions):
+            out.append(ws)
+    return out

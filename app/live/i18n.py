@@ -293,6 +293,12 @@ _T = Texts({
                          "the next step."),
     "design_hidden": ("oculto nesta etapa",
                       "hidden in this step"),
+    "design_concealed_free": ("Enquanto um roteiro deste laboratório estiver aberto, os valores do projeto ficam "
+                              "ocultos no laboratório livre: o roteiro pede que você os calcule.",
+                              "While a worksheet of this lab is open, the design's values are hidden in the free "
+                              "lab: the worksheet asks you to compute them."),
+    "design_hidden_free": ("oculto enquanto o roteiro estiver aberto",
+                           "hidden while the worksheet is open"),
     "tab_measure": ("Medições",
                     "Measurements"),
     "measure_wait": ("medindo…",

@@ -29,7 +29,7 @@ STATUSES = ("tracking", "open_loop", "off_reference", "saturated", "on_coil", "f
 LAW_GAP = 2.0
 STATUS_SECONDS = 0.005  #: a shorter chunk (one Passo) is judged on the record's last 5 ms, not on its few rows
 OPEN_KEY = "__open__"  #: in a new session's overrides: the dotted keys a worksheet step leaves open
-CONCEAL_KEY = "__conceal__"  #: in a new session's overrides: True hides the design panel's values (a step asks for them)
+CONCEAL_KEY = "__conceal__"  #: in a new session's overrides: True hides the design panel's values (a step asks for them); a list of presets: a free lab's (open worksheets do)
 PAUSED_KEY = "__paused__"  #: in a new session's overrides: True opens it paused at t = 0 (the step asks a prediction first)
 
 
@@ -114,7 +114,12 @@ class LabSession:
         open_keys = overrides.pop(OPEN_KEY, None)
         self.open_keys: frozenset[str] | None = (frozenset(str(k) for k in open_keys)
                                                   if isinstance(open_keys, list) else None)
-        self.conceal_design = overrides.pop(CONCEAL_KEY, False) is True
+        conceal = overrides.pop(CONCEAL_KEY, False)
+        # a list: a free lab's, the presets whose open worksheets conceal design values (app/routes/live.py);
+        # kept for a switch of preset in the lab, which would otherwise reach them
+        self.conceal_presets = frozenset(map(str, conceal)) if isinstance(conceal, list) else None
+        self.conceal_free = self.conceal_presets is not None
+        self.conceal_design = conceal is True or (self.conceal_free and preset in self.conceal_presets)
         if overrides.pop(PAUSED_KEY, False) is True:  # until the student presses Rodar (a prediction first)
             self.running = False
         self._load(preset, overrides)  # e.g. a worksheet step's settings
@@ -175,6 +180,8 @@ class LabSession:
         with self.lock:
             self._load(preset, {})
             self.design = None  # the other preset's: the panel waits for this one's
+            if self.conceal_free:
+                self.conceal_design = preset in self.conceal_presets
 
     def is_open(self, key: str) -> bool:
         """May the student move this control? (All are open unless a worksheet step locked some.)"""
@@ -248,7 +255,8 @@ class LabSession:
     def show_design(self) -> None:
         """The design panel's values shown again (the step's questions that asked for them are answered)."""
         with self.lock:
-            self.conceal_design = False
+            if not self.conceal_free:  # a free lab reaches every setting: what another step conceals, too
+                self.conceal_design = False
 
     def touch(self, used: bool = True) -> None:
         """The student did something (a control, a button, a reload): note it and undo an idle pause.

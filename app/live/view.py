@@ -568,7 +568,8 @@ class LabView:
             h = g.add_number(label, _finite(shown) * c.scale, hint=hint, step=c.step or NUMBER_STEP,
                              visible=shown is not None)  # hidden while the design is computed
             if shown is None:
-                wait = "design_hidden" if self.session.conceal_design else "design_wait"
+                wait = (("design_hidden_free" if self.session.conceal_free else "design_hidden")
+                        if self.session.conceal_design else "design_wait")
                 self._pending[c.key] = g.add_markdown(f"{label}: *{self._L(wait)}*")
             self._on(h, c, lambda v: float(v) / c.scale)
         elif c.kind == "numbers":
@@ -1241,7 +1242,7 @@ class LabView:
             return
         zp = self._handles.get("zplane")
         if ses.conceal_design:  # a question of this step asks for these values: the student computes them
-            md.content = f"*{self._L('design_concealed')}*"
+            md.content = f"*{self._L('design_concealed_free' if ses.conceal_free else 'design_concealed')}*"
             if zp is not None:
                 zp.visible = False
             return

@@ -164,9 +164,38 @@ async def simulate(req: SimulateRequest, request: Request,
     return Response(body, media_type="application/json")
 
 
+def concealed_response(sheets: list) -> JSONResponse:
+    """403 for a student while worksheets that conceal design values are open (:func:`design`)."""
+    ids = ", ".join(ws.id for ws in sheets)
+    one = len(sheets) == 1
+    msg = (f"o relatório de projeto fica com o professor enquanto {'o roteiro' if one else 'os roteiros'} {ids}"
+           f" {'estiver aberto' if one else 'estiverem abertos'}: {'ele pede' if one else 'eles pedem'} aos alunos"
+           " valores que este relatório mostra (ganhos, polos, a conferência com a tese); o token do professor"
+           " (Authorization: Bearer ...) ou o login de professor dá acesso"
+           f" / the design report is the instructor's while {'worksheet' if one else 'worksheets'} {ids}"
+           f" {'is' if one else 'are'} open: {'it asks' if one else 'they ask'} students for values this report"
+           " shows (gains, poles, the paper check); the instructor's token (Authorization: Bearer ...) or login gives it")
+    return JSONResponse(status_code=403, content={"detail": [{"loc": ["body", "preset"], "type": "concealed",
+                                                              "msg": msg}], "worksheets": [ws.id for ws in sheets]})
+
+
 @router.post("/design", summary="Design report of a preset's controller (gains, poles, paper check)",
-             responses={422: {"model": ProblemResponse}, 429: {"description": "every compute slot is busy"}})
-async def design(req: DesignRequest, request: Request, engine=Depends(get_engine)):
+             responses={403: {"description": "a student, while a worksheet that conceals design values is open"},
+                        422: {"model": ProblemResponse}, 429: {"description": "every compute slot is busy"}})
+async def design(req: DesignRequest, request: Request, engine=Depends(get_engine),
+                 settings=Depends(get_app_settings)):
+    """The design report for any overrides answers what a worksheet conceals (issue 27): a student picks
+    ``sampling.f0`` and reads the poles whose |z| a question asks for. A partial redaction would not hold
+    (the concealed number follows from the others), so while any worksheet open to the students conceals a
+    quantity (:func:`app.labs.concealing_worksheets`), only the teacher (the instructor's token or login, an
+    LMS course's instructor) gets the report; with none open (or no worksheets) it is everyone's."""
+    from app.labs import concealing_worksheets
+    from app.routes.worksheets import is_teacher
+
+    if not is_teacher(request):
+        hiding = await run_in_threadpool(concealing_worksheets, settings)
+        if hiding:
+            return concealed_response(hiding)
     got = await _compute(request, engine, "design_result", req.preset, req.overrides)
     if isinstance(got, Response):
         return got

@@ -12,6 +12,9 @@ A worksheet step's lab (``/worksheet/<id>/lab?step=..``) redirects here with the
 in the labs folder when the websocket comes (any replica has that folder) and handed to the lab
 process over its control pipe (``prepare``) before the websocket is relayed: settings never travel in
 a URL a client can write. A session that already exists ignores them (its own settings are kept).
+
+A free lab (no step cookie) of a student hides its design panel while it runs a preset of which a worksheet
+open to the students conceals design values (:func:`free_lab_settings`, issue 27); the teacher's shows it.
 """
 
 from __future__ import annotations
@@ -21,12 +24,26 @@ from fastapi.concurrency import run_in_threadpool
 
 from app.live.i18n import lang_from_header
 from app.live.manager import PRESET_RE, SID_RE
+from app.live.session import CONCEAL_KEY
 from app.live.relay import relay
 from app.live.workers import LabRestarting
 from app.routes.worksheets import STEP_COOKIE, step_settings
 from app.security import browser_of, client_address, origin_allowed, session_bound
 
 router = APIRouter(tags=["live"])
+
+
+def free_lab_settings(conn, settings, preset: str) -> dict | None:
+    """A student's free lab hides its design panel, as a concealing step does (:data:`CONCEAL_KEY`), while it
+    runs a preset of which an open worksheet conceals design values: else the student sets the step's
+    settings here and reads the answers (issue 27). The teacher's free lab keeps it; None: nothing to hide."""
+    from app.labs import concealing_worksheets
+    from app.routes.worksheets import is_teacher
+
+    if is_teacher(conn):
+        return None
+    presets = sorted({w.preset for w in concealing_worksheets(settings)})  # a switch of preset in the lab too
+    return {CONCEAL_KEY: presets} if presets else None
 
 
 @router.websocket("/lab/{preset}/{sid}")
@@ -47,6 +64,8 @@ async def lab_socket(ws: WebSocket, preset: str, sid: str) -> None:
     overrides = None
     if cookie:  # a worksheet step's lab: its settings, from the labs folder (may wait for them to load)
         overrides = await run_in_threadpool(step_settings, settings, cookie, preset, browser_of(ws.cookies))
+    if overrides is None:  # a free lab ("Laboratórios livres"): any settings, its design panel for any of them
+        overrides = await run_in_threadpool(free_lab_settings, ws, settings, preset)
     try:
         await run_in_threadpool(labs.prepare, sid, preset, lang, overrides, browser_of(ws.cookies),
                                 client_address(ws))
