@@ -192,7 +192,7 @@ async def design(req: DesignRequest, request: Request, engine=Depends(get_engine
     from app.labs import concealing_worksheets
     from app.routes.worksheets import is_teacher
 
-    if not is_teacher(request):
+    if req.preset in engine.list_presets() and not is_teacher(request):  # an unknown preset: its 422 as before
         hiding = await run_in_threadpool(concealing_worksheets, settings)
         if hiding:
             return concealed_response(hiding)

@@ -292,7 +292,9 @@ class Worksheet:
 
     def warnings(self, now: float | None = None) -> list[str]:
         """What ``labs check`` points out without failing: unmarked design values (:meth:`unmarked`), a deadline
-        already past, a setting outside its control's range, an answer asked in a prefixed unit without the scale."""
+        already past, a setting outside its control's range, an answer asked in a prefixed unit without the scale,
+        and :mod:`maglev.labs.lint`'s: a prediction the measurement accepts, a number shown before the question
+        it answers, an answer ``POST /api/design`` returns."""
         import time
 
         from maglev.labs.messages import is_portuguese, say
@@ -310,6 +312,9 @@ class Worksheet:
                 f"o prazo (due = {h.due:%d/%m/%Y %H:%M}, {zone}) já passou: toda resposta será marcada como"
                 " atrasada; para uma turma nova, ponha uma data futura", pt))
         out += _range_warnings(self, pt) + _unit_warnings(self, pt)
+        from maglev.labs import lint  # answers a student obtains without the work (issue 27)
+
+        out += lint.warnings(self)
         return out
 
     def open_controls(self, step: str | None = None) -> list[str]:
