@@ -22,9 +22,12 @@ HEAVY = {"preset": "pabst-pid", "duration": 5.0, "overrides": {"integration.dt":
 
 
 @pytest.fixture(scope="module")
-def srv():
+def srv(tmp_path_factory):
     warm_core()
-    with LiveServer(max_sessions=8, compute_slots=2, compute_queue=2) as s:
+    # no worksheets (a research deployment): /api/design is everyone's; open worksheets that conceal design
+    # values make it the teacher's (tests/test_security_api_design.py)
+    with LiveServer(max_sessions=8, compute_slots=2, compute_queue=2,
+                    labs=tmp_path_factory.mktemp("no-labs")) as s:
         yield s
 
 

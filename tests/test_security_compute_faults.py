@@ -26,9 +26,12 @@ LONG = {"preset": "pabst-pid", "duration": 60.0, "overrides": {"integration.dt":
 
 
 @pytest.fixture(scope="module")
-def srv():
+def srv(tmp_path_factory):
     warm_core()
-    with LiveServer(max_sessions=4, compute_slots=2, compute_queue=2, compute_timeout=4.0, compute_per_owner=2) as s:
+    # no worksheets (a research deployment): /api/design is everyone's; open worksheets that conceal design
+    # values make it the teacher's (tests/test_security_api_design.py)
+    with LiveServer(max_sessions=4, compute_slots=2, compute_queue=2,
+                    labs=tmp_path_factory.mktemp("no-labs"), compute_timeout=4.0, compute_per_owner=2) as s:
         yield s
 
 

@@ -1032,6 +1032,8 @@ GT = Texts({
               "Grade saved: the student sees it on the worksheet page."),
     "none": ("Este aluno ainda não respondeu esta questão.",
              "This student has not answered this question yet."),
+    "rubric": ("Rubrica (o que diz uma resposta completa; o aluno não a vê)",
+               "Rubric (what a full answer says; the student does not see it)"),
     "not_text": ("Só questões de texto livre (kind = \"text\") são corrigidas à mão.",
                  "Only free-text questions (kind = \"text\") are graded by hand."),
     "range": ("A nota vai de 0 a {max}.",
@@ -1124,6 +1126,9 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
     info = (f"<p><strong>{t['student']}:</strong> <bdi>{html.escape(name)}</bdi> <small class='sid'>#{html.escape(public_id(student)[:6])}"
             f"</small> · <strong>{t['question']}:</strong> <code>{html.escape(worksheet)} {html.escape(step)}/"
             f"{html.escape(question)}</code> ({_n(q.points, lang)} pt)</p><blockquote class='prompt'>{prompt}</blockquote>")
+    if q.rubric is not None:  # the author's rubric (issue 27): here, where the answer is graded, and nowhere a student reads
+        info += (f"<div class='rubric'><p><strong>{t['rubric']}</strong></p>"
+                 f"<blockquote class='rubric-text'>{html.escape(q.rubric.get(lang))}</blockquote></div>")
     if not mine:
         return _page(head + info + f"<p class='error'>{t['none']}</p>", 404)
     last = mine[-1]
