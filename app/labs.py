@@ -114,25 +114,52 @@ def regrade_job(folder: str, ws_id: str, digest: str, rows: list[dict]) -> list[
     return updates
 
 
+_HEADERS: dict[str, tuple[str, list]] = {}  #: folder -> (its signature, the headers of its worksheets)
+
+
+def _headers(folder: Path) -> list:
+    """The validated headers of a folder's worksheets, read without computing their answers (milliseconds; the
+    library computes for seconds to a minute after a start): the files whose header does not validate are not
+    served either. Kept until a file of the folder changes (maglev.labs.folder_signature)."""
+    from maglev.labs.core import folder_signature
+    from maglev.labs.schema import split_file, validate_header
+
+    key = str(Path(folder).resolve())
+    sig = folder_signature(folder)
+    with _LIBS_LOCK:
+        got = _HEADERS.get(key)
+    if got is not None and got[0] == sig:
+        return got[1]
+    out = []
+    for p in sorted(Path(folder).glob("*.md")):
+        try:
+            out.append(validate_header(split_file(p.read_text(encoding="utf-8"), str(p))))
+        except Exception:  # noqa: BLE001 - a file that does not load is not served
+            continue
+    with _LIBS_LOCK:
+        _HEADERS[key] = (sig, out)
+    return out
+
+
 def concealing_worksheets(settings, preset: str | None = None, now: float | None = None) -> list:
-    """The served worksheets open to the students now (listed: published and past ``opens``; not past
-    ``closes``) that conceal a quantity (a question with ``lab = "conceal"``: its answer is a value the
-    design report shows), of ``preset`` or of any. While one is, the design report is the teacher's: a
-    student's ``POST /api/design`` is refused (app/routes/api.py) and a student's free lab of that preset
-    hides its design panel (app/routes/live.py). Blocks while the worksheets load (seconds): until they are
-    known, nothing is answered, rather than the concealed values. A closed worksheet no longer asks (a
-    student's own extension aside: the class's close is the one counted)."""
+    """The headers of the worksheets open to the students now (listed: published and past ``opens``; not past
+    ``closes``) that conceal a quantity (a question with ``lab = "conceal"``: its answer is a value the design
+    report shows), of ``preset`` or of any. While one is, the design report is the teacher's: a student's
+    ``POST /api/design`` is refused (app/routes/api.py) and a student's free lab of that preset hides its design
+    panel (app/routes/live.py). Read from the files' headers, not the library: right after a start, while the
+    library still computes the answers, the concealed values are withheld already. A closed worksheet no longer
+    asks (a student's own extension aside: the class's close is the one counted); two files with one id both
+    count (the served one is among them)."""
     import time as _time
 
-    lib = library(settings)
-    if lib is None:
+    folder = labs_folder(settings)
+    if folder is None:
         return []
     now = _time.time() if now is None else now
     out = []
-    for ws in lib.list():
-        h = ws.header
-        if not h.is_listed(now) or h.is_closed(now) or (preset is not None and ws.preset != preset):
+    for h in _headers(folder):
+        if not h.is_listed(now) or h.is_closed(now) or (preset is not None and h.preset != preset):
             continue
         if any(q.lab == "conceal" for s in h.steps for q in s.questions):
-            out.append(ws)
+            out.append(h)
     return out

@@ -166,8 +166,8 @@ async def simulate(req: SimulateRequest, request: Request,
 
 def concealed_response(sheets: list) -> JSONResponse:
     """403 for a student while worksheets that conceal design values are open (:func:`design`)."""
-    ids = ", ".join(ws.id for ws in sheets)
-    one = len(sheets) == 1
+    names = list(dict.fromkeys(ws.id for ws in sheets))
+    ids, one = ", ".join(names), len(names) == 1
     msg = (f"o relatório de projeto fica com o professor enquanto {'o roteiro' if one else 'os roteiros'} {ids}"
            f" {'estiver aberto' if one else 'estiverem abertos'}: {'ele pede' if one else 'eles pedem'} aos alunos"
            " valores que este relatório mostra (ganhos, polos, a conferência com a tese); o token do professor"
@@ -176,7 +176,7 @@ def concealed_response(sheets: list) -> JSONResponse:
            f" {'is' if one else 'are'} open: {'it asks' if one else 'they ask'} students for values this report"
            " shows (gains, poles, the paper check); the instructor's token (Authorization: Bearer ...) or login gives it")
     return JSONResponse(status_code=403, content={"detail": [{"loc": ["body", "preset"], "type": "concealed",
-                                                              "msg": msg}], "worksheets": [ws.id for ws in sheets]})
+                                                              "msg": msg}], "worksheets": names})
 
 
 @router.post("/design", summary="Design report of a preset's controller (gains, poles, paper check)",
