@@ -30,9 +30,11 @@ pytestmark = [pytest.mark.browser,
 
 
 @pytest.fixture(scope="module")
-def server():
+def server(tmp_path_factory):
     warm_core()
-    with LiveServer(max_sessions=8) as srv:
+    # no worksheets (a research deployment): a free lab shows its design panel; while a worksheet that conceals
+    # design values is open, a student's free lab of its preset hides it (tests/test_security_api_design.py)
+    with LiveServer(max_sessions=8, labs=tmp_path_factory.mktemp("no-labs")) as srv:
         yield srv
 
 
