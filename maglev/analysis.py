@@ -113,3 +113,15 @@ def run_metrics(signals: dict[str, np.ndarray], cfg) -> dict:
             fig = response_figures(t[sel], y[sel], y_final=ref_after)
             out["step"] = {k: (v if math.isfinite(v) else None) for k, v in fig.items()}
     return out
+
+
+def quantization_step(span: float, bits: int) -> float:
+    """Step (one code, the LSB) of a converter of ``bits`` bits over an input span ``span``: span / 2^bits
+    (the lab's ADC: x over [0, x_range], i over [-i_range, i_range]; its DAC: v over [-v_max, v_max])."""
+    return span / 2 ** bits
+
+
+def quantization_rms(step: float) -> float:
+    """RMS of the rounding error of a converter of step ``step`` on a signal that moves over many codes: a
+    uniform error in [-step/2, step/2], so step / sqrt(12)."""
+    return step / math.sqrt(12.0)

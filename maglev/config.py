@@ -170,6 +170,15 @@ class DisturbanceConfig(Section):
     noise_x: float = _f(0.0, unit="m", desc="sensor noise (standard deviation) on sampled position", ge=0, le=1)
     noise_i: float = _f(0.0, unit="A", desc="sensor noise (standard deviation) on sampled current", ge=0, le=100)
     seed: int = Field(0, ge=0, le=2**62, description="seed of the noise generators")
+    tone_x: float = _f(0.0, unit="m", desc="sensor tone: amplitude of a sinusoid picked up by the position"
+                       " measurement before its analog filter (cascade; 0: none)", ge=0, le=0.1)
+    tone_i: float = _f(0.0, unit="A", desc="sensor tone: amplitude of a sinusoid picked up by the current"
+                       " measurement before the anti-aliasing filter H_f, eq. 75 (cascade; 0: none)", ge=0, le=100)
+    tone_frequency: float = _f(1900.0, unit="Hz", desc="frequency of the sensor tone", gt=0, le=1e5)
+    tone_start: float = _f(0.0, unit="s", desc="the sensor tone acts from this time on", ge=0, le=1e6)
+
+    def has_tone(self) -> bool:
+        return self.tone_x > 0.0 or self.tone_i > 0.0
 
 
 class OutputConfig(Section):
@@ -370,6 +379,14 @@ class Config(Section):
         if self.architecture != "cascade" and not self.digital.is_ideal():
             raise ValueError(f"digital: the ADC, DAC, delay and jitter effects act on the cascade's controller; the"
                              f" {self.architecture} architecture runs an ideal one; allowed: the defaults")
+        if self.architecture != "cascade" and self.disturbance.has_tone():
+            raise ValueError(f"disturbance.tone_x, tone_i: the sensor tone enters before the cascade's analog filters"
+                             f" (H_f, eq. 75, and the x filter); the {self.architecture} architecture samples without"
+                             f" them; allowed: 0")
+        if self.disturbance.has_tone() and self.disturbance.tone_frequency * self.integration.dt > 0.1 + 1e-12:
+            raise ValueError(f"disturbance.tone_frequency = {self.disturbance.tone_frequency:g} Hz has fewer than 10"
+                             f" integration steps per period (the analog filters would see a staircase, not a tone);"
+                             f" allowed: <= 0.1/integration.dt = {0.1 / self.integration.dt:g} Hz")
         if self.fuzzy.mass_min > self.fuzzy.mass_max:
             raise ValueError("fuzzy.mass_min must be <= fuzzy.mass_max")
         return self

@@ -225,6 +225,7 @@ READOUTS: tuple[Readout, ...] = (
        "dominant_frequency(c)", "Hz", f_min=20.0),
     _R("freq_i", "Frequência dominante de i acima de 20 Hz", "Dominant frequency of i above 20 Hz",
        "dominant_frequency(i)", "Hz", f_min=20.0),
+    _R("std_v", "Desvio padrão da tensão v na janela", "Standard deviation of the voltage v in the window", "std(v)", "V"),
     _R("settling_x", "Tempo de acomodação (2 %) de x na janela", "Settling time (2 %) of x in the window",
        "settling_time(x)", "s"),
     _R("overshoot_x", "Sobressinal de x na janela", "Overshoot of x in the window", "overshoot(x)", "%", 100.0),

@@ -27,6 +27,7 @@ import math
 import numpy as np
 from numba import njit, types
 
+from maglev.analysis import quantization_step
 from maglev.config import Config
 from maglev.design import cascade as dc
 from maglev.design.report import DesignReport
@@ -58,6 +59,7 @@ def _drag_table() -> np.ndarray:
  P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0, P_REF_CW, P_REF_SW,
  P_LAW, P_LAW_T0, _l1, _l2, _l3, _l4, _l5, _l6, _l7, _l8, _l9,
  P_ADC_QX, P_ADC_XR, P_ADC_QI, P_ADC_IR, P_DAC_QV, P_DELAY, P_JITTER,
+ P_TONE_ON, P_TONE_X, P_TONE_I, P_TONE_W, P_TONE_T0,
  NP, *_free) = range(256)  # the layout, written once: NP (the first free index) counts the slots
 
 # ---- S: state beyond the common header ----------------------------------------------------
@@ -113,6 +115,11 @@ def _advance(P, S, out, events, n_steps, decim, law):
         t = S[L.T]
         step = S[L.STEP]
         x, c, i = S[S_X], S[S_C], S[S_I]
+        # the sensor tone: a pickup on the measured x and i before their analog filters (off: 0, and
+        # the arithmetic below is the same as without it, bit for bit)
+        tone = 0.0
+        if P[P_TONE_ON] == 1.0 and t >= P[P_TONE_T0]:
+            tone = math.sin(P[P_TONE_W] * (t - P[P_TONE_T0]))
 
         # 1. reference and its prefilter
         r = reference_step(t, step, ref_kind, P[P_REF_MEAN], P[P_REF_AMP], P[P_REF_FREQ], P[P_REF_TSTEP],
@@ -137,6 +144,11 @@ def _advance(P, S, out, events, n_steps, decim, law):
             S[L.N_SAMPLES] += 1.0
             xs = S[S_XF] if P[P_XF_ON] == 1.0 else x
             i_s = S[S_IF] if P[P_IN_AA] == 1.0 else i
+            if tone != 0.0:  # unfiltered, the sampler sees the tone itself (filtered, it is in S_XF, S_IF)
+                if P[P_XF_ON] != 1.0:
+                    xs += P[P_TONE_X] * tone
+                if P[P_IN_AA] != 1.0:
+                    i_s += P[P_TONE_I] * tone
             if P[P_NOISE_X] > 0.0:
                 xs += P[P_NOISE_X] * normal(S, L.RNG)
             if P[P_NOISE_I] > 0.0:
@@ -298,8 +310,12 @@ def _advance(P, S, out, events, n_steps, decim, law):
             S[L.ACC_EA] += e_a * e_a * h
 
         # 7. analog filters before the samplers (exact for a first-order section)
-        S[S_XF] += P[P_XF_ALPHA] * (x - S[S_XF])
-        S[S_IF] += P[P_IN_AA_ALPHA] * (i - S[S_IF])
+        if tone != 0.0:
+            S[S_XF] += P[P_XF_ALPHA] * (x + P[P_TONE_X] * tone - S[S_XF])
+            S[S_IF] += P[P_IN_AA_ALPHA] * (i + P[P_TONE_I] * tone - S[S_IF])
+        else:
+            S[S_XF] += P[P_XF_ALPHA] * (x - S[S_XF])
+            S[S_IF] += P[P_IN_AA_ALPHA] * (i - S[S_IF])
 
         # 8. limits of travel (inelastic), 9. divergence: stop before a non-finite number is stored
         t_new = t + h
@@ -428,15 +444,18 @@ class CascadeModel(Model):
         ds = cfg.disturbance
         pack_forces(P, P_FORCES, ds)
         P[P_NOISE_X], P[P_NOISE_I] = ds.noise_x, ds.noise_i
+        if ds.has_tone():
+            P[P_TONE_ON], P[P_TONE_X], P[P_TONE_I] = 1.0, ds.tone_x, ds.tone_i
+            P[P_TONE_W], P[P_TONE_T0] = 2.0 * math.pi * ds.tone_frequency, ds.tone_start
         P[P_METRIC_T0] = cfg.metrics.t_start
         if cfg.inner.open_loop_x_e is not None and self.law is None:
             P[P_IN_OPEN], P[P_IN_VOPEN] = 1.0, p.v_e(cfg.inner.open_loop_x_e)
         dg = cfg.digital
         if dg.adc_bits > 0:
-            P[P_ADC_QX], P[P_ADC_XR] = dg.x_range / 2 ** dg.adc_bits, dg.x_range
-            P[P_ADC_QI], P[P_ADC_IR] = 2 * dg.i_range / 2 ** dg.adc_bits, dg.i_range
+            P[P_ADC_QX], P[P_ADC_XR] = quantization_step(dg.x_range, dg.adc_bits), dg.x_range
+            P[P_ADC_QI], P[P_ADC_IR] = quantization_step(2 * dg.i_range, dg.adc_bits), dg.i_range
         if dg.dac_bits > 0:
-            P[P_DAC_QV] = 2 * cfg.limits.v_max / 2 ** dg.dac_bits
+            P[P_DAC_QV] = quantization_step(2 * cfg.limits.v_max, dg.dac_bits)
         P[P_DELAY] = 1.0 if dg.delay else 0.0
         P[P_JITTER] = dg.jitter * P[P_T0S]  # in integration steps
         if self.law is not None:
