@@ -38,7 +38,7 @@ def run(ws, step, **ov):
     c = ws.config(step)
     if ov:
         c = with_overrides(c, {k.replace("__", "."): v for k, v in ov.items()})
-    return cached_simulate(c, 0.3)
+    return cached_simulate(c)  # the step's run length (0.35 s: the walk reads its window up to 0.3 s)
 
 
 def m(res, what, f_min=0.0):
