@@ -5,7 +5,9 @@ Per integration step ``h`` (10 us by default):
 1. the analog reference ``r(t)`` (step, square, triangle, sine) passes its prefilter (exact ZOH
    discretization at ``h``) to give ``x_ref``;
 2. at each sampling instant ``n T_0`` the controller samples ``x_s`` (x, or x through its low-pass
-   filter) and ``i_s`` (i through the anti-aliasing filter, eq. 75) synchronously, plus sensor noise;
+   filter) and ``i_s`` (i through the anti-aliasing filter, eq. 75) synchronously, plus sensor noise
+   (a sensor tone, ``disturbance.tone_x``/``tone_i``, enters before those filters, so it is aliased as
+   a real pickup would be);
    the outer PD/PID (velocity form, eqs. 42-45) gives the magnetic acceleration ``u <= 0``; the
    feedback linearization gives ``i_ref = x_s sqrt(-m u / k)`` (eq. 36); the inner PID (one of the
    three discretizations) gives ``v``, saturated to ``+-v_max`` and held (ZOH) until the next sample;
