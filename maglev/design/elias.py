@@ -373,3 +373,42 @@ def paper_check(model: TSModel) -> list[PaperEntry]:
                                            " maior K_r K_r' da Tabela 1" + ("; os ganhos impressos passam do limite"
                                                                             if over else ""))))
     return E
+
+
+# ------------------------------------------------------------------------------------------
+# For the worksheet's primer and its linear baseline (issue 27, "Elias needs a primer")
+# ------------------------------------------------------------------------------------------
+def lmi_gamma_for_l2_gain(l2_gain: float) -> float:
+    """The γ to write into LMI (3) as printed so that it certifies the L2 gain ``l2_gain`` of eq. (2).
+
+    LMI (3) has γ where the bounded-real lemma has γ^2 (module docstring): it certifies ``sqrt(γ)``,
+    so eq. (2)'s 0.7071 needs γ = 0.5 in the LMI.
+    """
+    if not l2_gain > 0:
+        raise ValueError(f"the L2 gain bound must be > 0 (got {l2_gain!r})")
+    return float(l2_gain) ** 2
+
+
+def component_ratio(K_big: np.ndarray, K_small: np.ndarray) -> float:
+    """Largest ``|K_big[r, c]| / |K_small[r, c]|`` over the 16 gain components (the paper's "dez vezes
+    menor" is such a component ratio: Table 1's K5 k1, 228.7529 / 21.1117 = 10.84)."""
+    return float(np.max(np.abs(np.asarray(K_big)) / np.abs(np.asarray(K_small))))
+
+
+def single_gain_baseline(cfg) -> dict:
+    """One linear state feedback at the operating point: pole placement on eq. 11 linearized at
+    ``x1 = 0`` for the plant mass, with the poles the design panel shows for the PDC loop there.
+
+    For two states and one input the placement is unique, so the gain is ``K(0) = sum_r h_r(0) K_r``,
+    the PDC's own blend at ``x1 = 0`` (the design report's ``K_at_x1_0``). Returns ``K`` (1 x 2),
+    ``poles`` and ``gamma_certified``: the smallest γ of LMI (3) with ``K_j = K`` for all eight rules
+    over both mass vertices (``inf`` if no common X exists).
+    """
+    from maglev.design.lqr import elias_model
+
+    rep = design_elias(cfg)
+    poles = np.asarray(rep.poles["at_operating_point"], dtype=complex)
+    A, B, _C = elias_model(cfg.plant)
+    K = np.atleast_2d(np.asarray(ct.place(A, B, poles), dtype=float))
+    model = model_from_config(cfg)
+    return {"K": K, "poles": poles, "gamma_certified": certified_gamma(model, np.tile(K, (N_RULES, 1)), cfg.fuzzy.output)}
