@@ -15,7 +15,7 @@ from maglev.labs.compute.sources import run_value
 from maglev.labs.core import load_worksheet
 
 from tests.test_worksheet_claims_coverage import LABS, header, question
-from tests.test_worksheet_claims_issue27 import body, explain, flat, seed
+from tests.test_worksheet_claims_issue27 import body, explain, seed
 
 EL = "elias-2016-fuzzy"
 
@@ -77,6 +77,8 @@ def test_the_lab_re_solves_the_lmis_with_the_students_sigma_beta_gamma():
 
     st = next(s for s in header(EL)["steps"] if s["id"] == "sigma-beta")
     assert "o laboratório resolve as LMIs de novo a cada mudança" in st["do"]["pt"][0]
+    assert '"oferecem graus de liberdade para o projetista obter o desempenho desejado"' in body(EL)
+    assert "oferecem graus de liberdade para o projetista obter o desempenho desejado" in seed("001")
     assert "the lab solves the LMIs again at every change" in st["do"]["en"][0]
     sim = Simulation(still())
     before = sim.P[P_KGAIN:].copy()
