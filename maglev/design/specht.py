@@ -342,3 +342,22 @@ def paper_check(A, B, C) -> list[PaperEntry]:
     for j, (txt, v) in enumerate(zip(P["L"], Lc.ravel())):
         E.append(PaperEntry.check(f"L[{j}] = l{j + 1}", txt, v, ["1/s", "A/(m s)", "1/s^2"][j], "3.2"))
     return E
+
+
+def digital_loop(A, B, C, K, L_d, T: float) -> np.ndarray:
+    """The lab's whole digital loop in ``(x, x̂)``: the plant sampled with a zero-order hold
+    (``Φ, Γ`` at ``T``), ``Δu[k] = -K x̂[k]`` and the predictor observer of the kernel
+    ``x̂[k+1] = Φ x̂ + Γ Δu + L_d (C x - C x̂)``::
+
+        [x ]+   [ Φ        -Γ K            ] [x ]
+        [x̂ ]  = [ L_d C    Φ - Γ K - L_d C ] [x̂ ]
+
+    In ``(x, e = x - x̂)`` it is block triangular, so its 2n eigenvalues are those of ``Φ - Γ K``
+    and of ``Φ - L_d C`` (the separation principle); tests check it against this matrix.
+    """
+    Phi, Gam = loop.zoh(A, B, T)
+    Gam = Gam.reshape(-1, 1)
+    K = np.asarray(K, dtype=float).reshape(1, -1)
+    L_d = np.asarray(L_d, dtype=float).reshape(-1, 1)
+    C = np.asarray(C, dtype=float).reshape(1, -1)
+    return np.block([[Phi, -Gam @ K], [L_d @ C, Phi - Gam @ K - L_d @ C]])

@@ -422,3 +422,4 @@ def _dist_gain(cfg, f_lo: float, f_hi: float, signal: str = "i", t0: float = 0.0
     return 10.0 * math.log10(closed / open_)
 
 
+from maglev.labs.compute import specht_extra as _specht_extra  # noqa: E402,F401  (Specht's extra steps register here)
