@@ -341,3 +341,17 @@ def test_lqr_with_unit_weights_is_slower_and_mirrors_the_unstable_pole():
     from maglev.controls import control_for
 
     assert control_for(c, "state_feedback.lqr_q") is None  # "esse peso não é um controle do laboratório"
+
+
+# ---------------------------------------------------------------- the Design tab does not answer a measurement
+def test_the_design_tabs_linear_settling_time_is_outside_the_measured_tolerance():
+    """The Design tab shows the linear loop's t_s (0,470 s; with LQR 0,675 s); the settling times the student
+    measures on the nonlinear plant (0,428 s; 0,616 s) are 9-10 % away: their 5 % tolerance excludes it."""
+    for step, qid, ov in (("simulacao", "ts", {}), ("simulacao", "ts-200hz", {"sampling.f0": 200.0}),
+                          ("lqr", "ts-lqr", {"state_feedback.design": "lqr"})):
+        q = question(step, qid)
+        got = expected(step, qid)
+        lin = cached_design(with_overrides(step_cfg(step), ov)).figures["step"]["settling_time"]
+        assert abs(lin - got) > q["tolerance"] * abs(got), (qid, got, lin)
+    for step, qid in (("digital", "prever-z"), ("lqr", "prever-lqr"), ("cenario-1", "prever-sep")):
+        assert question(step, qid)["lab"] == "conceal"
