@@ -355,3 +355,23 @@ def test_the_design_tabs_linear_settling_time_is_outside_the_measured_tolerance(
         assert abs(lin - got) > q["tolerance"] * abs(got), (qid, got, lin)
     for step, qid in (("digital", "prever-z"), ("lqr", "prever-lqr"), ("cenario-1", "prever-sep")):
         assert question(step, qid)["lab"] == "conceal"
+
+
+def test_a_measure_question_names_every_setting_an_earlier_question_of_its_step_changed():
+    """The student's session is checked on the keys a question sets (its step's and its own): a setting an
+    earlier question changed and this one leaves to its default is not seen (the walk read 0,8633 s, the printed
+    K's, as ts-200hz's answer). So within a step the questions that change a setting come in an order where
+    each later measure question names it again, or changes only what no later question leaves out."""
+    h = header()
+    for st in h["steps"]:
+        step_set = set(st.get("set", {}))
+        changed: set[str] = set()
+        for q in st.get("questions", []):
+            ans = q.get("answer")
+            if not isinstance(ans, dict):
+                continue
+            own = set(ans.get("set", {}))
+            if q["kind"] == "measure":
+                leftover = changed - own - step_set
+                assert not leftover, (st["id"], q["id"], leftover)
+            changed |= own
