@@ -424,3 +424,4 @@ def _dist_gain(cfg, f_lo: float, f_hi: float, signal: str = "i", t0: float = 0.0
 
 from maglev.labs.compute import digital_effects as _digital_effects  # noqa: E402,F401 - registers its computations
 from maglev.labs.compute import elias_extra as _elias_extra  # noqa: E402,F401 - registers the Elias worksheet's computations
+from maglev.labs.compute import specht_extra as _specht_extra  # noqa: E402,F401  (Specht's extra steps register here)
