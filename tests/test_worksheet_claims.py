@@ -150,7 +150,7 @@ def test_pabst4_lagged_derivative_pole_and_p2_with_the_panels_and_the_printed_ga
 
 
 def test_pabst4_the_hold_costs_45_degrees_and_under_1_db_at_a_quarter_of_f0():
-    s = text("pabst-4-controle-discreto")
+    s = text("pabst-4a-amostragem-plano-z")
     assert "−45°" in s and "10 a 30 vezes" in s
     for f0 in (1000.0, 2000.0, 4000.0):
         c = cfg("pabst-inner", sampling__f0=f0)
@@ -167,19 +167,36 @@ def test_pabst4_the_hold_costs_45_degrees_and_under_1_db_at_a_quarter_of_f0():
 
 
 def test_pabst4_the_spectrum_peak_is_the_sampled_loops_425_hz_pair():
-    s = text("pabst-4-controle-discreto")
-    assert "0{,}187 \\pm 0{,}778j" in s and "approx 425$ Hz" in s and "415 Hz" in s
+    """pabst-4a (issue 27): the pole printed in the prediction gives 425 Hz, the lab measures 416.7 Hz.
+    The prediction is a band that holds both; the measurement's tolerance excludes the pole's 425 Hz, so
+    a student who types the prediction into the measurement is told to read the lab."""
+    from tests.test_worksheet_claims_coverage import question as q_of
+
+    s = text("pabst-4a-amostragem-plano-z")
+    assert "0{,}187 \\pm 0{,}778j" in s and "\\approx 425$ Hz" in s
+    assert "Cerca de 417 Hz, uns 8 Hz abaixo dos 425 Hz previstos" in s and "resolução do espectro de uma janela de 70 ms (14 Hz)" in s
     c = cfg("pabst-inner", sampling__f0=2000.0, inner__discretization=2)
     z = np.asarray(maglev.design_report(c).poles["inner_discrete_z"])
     fast = z[np.argmax(np.abs(np.angle(z)))]
     assert fast.real == pytest.approx(0.187, abs=0.001) and abs(fast.imag) == pytest.approx(0.778, abs=0.001)
+    assert abs(np.angle(fast)) == pytest.approx(1.335, abs=0.001)  # the explanation's theta
     f_pole = abs(np.angle(fast)) * 2000.0 / (2 * math.pi)
-    assert f_pole == pytest.approx(425.0, abs=1.0)
+    assert round(f_pole) == 425
     r = maglev.simulate(c, duration=0.1)
     m = window(r, 0.03, 0.1)
     f_meas = dominant_frequency(r.signals["t"][m], r.signals["i"][m], f_min=20.0)
-    assert f_meas == pytest.approx(415.0, abs=2.0)
-    assert abs(f_pole - f_meas) / f_meas < 0.05  # the prediction question's tolerance
+    assert round(f_meas) == 417 and round(f_pole - f_meas) == 8 and f_pole - f_meas < 1 / 0.07
+    pred = q_of("pabst-4a-amostragem-plano-z", "shannon", "espectro-previsto")
+    assert pred["predicts"] == "espectro"
+    band = next(ch["value"] for ch in pred["choices"] if ch["id"] == "polo")
+    assert band["greater_than"] < f_meas < band["less_than"] and band["greater_than"] < f_pole < band["less_than"]
+    for ch in pred["choices"]:  # the other bands hold neither
+        if ch["id"] != "polo":
+            v = ch["value"]
+            assert not (v["greater_than"] < f_pole < v["less_than"]) and not (v["greater_than"] < f_meas < v["less_than"])
+    meas = q_of("pabst-4a-amostragem-plano-z", "shannon", "espectro")
+    assert abs(f_pole - f_meas) > meas["tolerance"] * f_meas  # the prediction is not accepted as the measurement
+    assert "1,2 %" in meas["prompt"]["pt"] and meas["tolerance"] == 0.012
 
 
 # ---------------------------------------------------------------- pabst-5
@@ -239,7 +256,7 @@ def test_pabst2_a_40_mm_reference_from_20_mm_pulls_the_sphere_to_the_coil():
 def test_pabst4_without_the_anti_aliasing_filter_the_designed_loop_flips_every_sample():
     """The gains count on H_f (eqs. 77-78): without it a pole sits at z ~ -4.8 (q0 T0 / L ~ 5) and
     the current oscillates at f0/2."""
-    s = text("pabst-4-controle-discreto")
+    s = text("pabst-4a-amostragem-plano-z")
     assert "z \\\\approx -4{,}8" in s and "q_0 T_0/L \\\\approx 5" in s
     c = cfg("pabst-inner", sampling__f0=2000.0, inner__anti_aliasing=False)
     rep = maglev.design_report(c)

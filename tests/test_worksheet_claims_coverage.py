@@ -68,7 +68,7 @@ def _p5():
 
 def test_pabst5_the_emf_is_larger_than_the_voltage_that_holds_the_current():
     """sqrt(P_ea) ~ 0.74 V against R * 1 A = 0.5 V."""
-    e = explain(P5, "perturbacao", "pea")
+    e = explain(P5, "perturbacao", "pea-compara")
     assert "0{,}74" in e and "0.74" in e and "0{,}5$ V" in e and "0.5$ V" in e
     c = _p5()
     p = PabstParams.from_config(c.plant)
@@ -218,13 +218,13 @@ def test_pabst6b_the_square_at_1_khz_leaves_the_sphere_on_the_coil_and_i_about_z
 
 
 def test_pabst4_the_z_plane_sweep_crosses_the_circle_near_1_36_khz():
-    """pabst-4's plano-z step: max |z| ~ 1.2 at 1 kHz; all poles inside from ~1.36 kHz (13.6 times
+    """pabst-4a's plano-z step: max |z| ~ 1.2 at 1 kHz; all poles inside from ~1.36 kHz (13.6 times
     the 100 Hz bandwidth); at 4 kHz |z| ~ 0.91 > 0.83 at 2 kHz, yet the slowest pole's time constant
     is nearly the same (~2.6 ms): the mapping z = e^{sT0}, not a loop closer to instability."""
     from maglev.config import load_config
     from maglev.labs.compute import cached_design
 
-    p4 = "pabst-4-controle-discreto"
+    p4 = "pabst-4a-amostragem-plano-z"  # the z-plane step moved with pabst-4's split (issue 27)
     zmax = {f: cached_design(load_config("pabst-inner", overrides={"sampling.f0": f})).figures["inner_max_abs_z"]
             for f in (1000.0, 2000.0, 4000.0)}
     assert "Cerca de 1,2" in explain(p4, "plano-z", "z-1k") and round(zmax[1000.0], 1) == 1.2

@@ -26,6 +26,7 @@ SEEDS = next((p for p in (ROOT.parent / "shared" / "seeds", Path("/work/shared/s
              ROOT.parent / "shared" / "seeds")
 P1, P2, P2B, P3, P4, P5 = ("pabst-1-malha-aberta", "pabst-2-modelagem", "pabst-2b-sua-esfera", "pabst-3-linearizacao",
                            "pabst-4-controle-discreto", "pabst-5-malha-interna")
+P4A = "pabst-4a-amostragem-plano-z"  #: pabst-4's sampling, aliasing and z-plane steps (issue 27: the split)
 P6, P6B, P7, EL, SP = ("pabst-6-malha-externa", "pabst-6b-faixa-e-perfis", "pabst-7-conclusoes", "elias-2016-fuzzy",
                        "specht-2025-estados")
 
@@ -192,7 +193,7 @@ def test_row7_under_saturation_the_current_rises_at_about_800_a_per_s():
 
 # ---------------------------------------------------------------- row 8: H_f is inside the continuous design
 def test_row8_the_continuous_design_with_hf_is_stable_sampling_moves_the_poles_out():
-    e = explain(P4, "plano-z", "z-1k")
+    e = explain(P4A, "plano-z", "z-1k")
     assert "eq. 78 usa $G = G_{vi}H_f$" in e and "a emulação do PID pelas eqs. 43-45" in e
     assert "o retentor e o filtro" not in e
     rep = maglev.design_report(cfg("pabst-inner", sampling__f0=1000.0))
@@ -203,7 +204,7 @@ def test_row8_the_continuous_design_with_hf_is_stable_sampling_moves_the_poles_o
 
 # ---------------------------------------------------------------- row 9: the loop's bandwidth is not the signal's band
 def test_row9_2fb_is_the_nyquist_rate_and_the_current_is_not_band_limited():
-    q = question(P4, "shannon", "taxa-min")
+    q = question(P4A, "shannon", "taxa-min")
     assert "Se a corrente tivesse banda limitada" in q["prompt"]["pt"]
     e = q["explain"]["pt"]
     assert "a taxa de Nyquist $2f_b$" in e and "a frequência de Nyquist é outra coisa, $f_0/2$" in e
@@ -254,7 +255,7 @@ def test_row11_the_thesis_keeps_its_gains_and_raises_f0():
 
 # ---------------------------------------------------------------- row 12: the EMF's figures depend on the lab's drive
 def test_row12_the_emf_figures_depend_on_the_drive_and_the_coil_filters_the_current():
-    pea, sh = explain(P5, "perturbacao", "pea", "pt"), explain(P5, "perturbacao", "ea-shannon", "pt")
+    pea, sh = explain(P5, "perturbacao", "pea-compara", "pt"), explain(P5, "perturbacao", "ea-shannon", "pt")
     assert "0{,}74" in pea and "cerca de 0,20 V" in pea and "cerca de 3,7 V" in pea and "A tese não dá a banda" in pea
     assert "cerca de metade" in sh and "cerca de 28 %" in sh and "93 %" in sh and "0,26 %" in sh
     assert "sendo as componentes de maior amplitude abaixo de 300 Hz" in sh
@@ -301,7 +302,7 @@ def test_row13_the_thesiss_sampling_zero_hypothesis_and_what_the_model_shows():
     import control as ct
     from maglev.design.cascade import cascade_design
 
-    e = explain(P5, "impressas", "q0-d3", "pt")
+    e = explain(P5, "impressas", "d3-por-que", "pt")
     assert "Isermann, 1997" in e and "$z \\approx -0{,}81$, $-0{,}90$ e $-0{,}95$" in e
     assert "resultam em plantas de transferência discretas com zeros instáveis" in seed("000")
     c = cfg("pabst-inner")

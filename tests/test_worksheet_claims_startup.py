@@ -24,9 +24,12 @@ DROP = 0.05  #: [s]
 
 #: (worksheet, step, question) -> the words of the worksheet that say the start is the point
 JUSTIFIED = {
-    ("pabst-4-controle-discreto", "shannon", "espectro"): "o par de polos oscila excitado pela partida e depois se apaga",
-    ("pabst-4-controle-discreto", "shannon", "espectro-previsto"): "o par de polos oscila excitado pela partida",
+    ("pabst-4a-amostragem-plano-z", "shannon", "espectro"): "o par de polos oscila excitado pela partida e depois se apaga",
+    ("pabst-4a-amostragem-plano-z", "shannon", "espectro-previsto"): "logo depois da partida?",
     ("pabst-5-malha-interna", "discretizacoes", "pei"): "inclui a partida com os filtros em zero, que domina o número",
+    # D1 against D2: the start is the point (after it the two forms are one algorithm, issue 27)
+    ("pabst-5-malha-interna", "discretizacoes", "prever-pei-d1"): "o degrau de 1 A satura $v$ na partida",
+    ("pabst-5-malha-interna", "discretizacoes", "pei-d1"): "inclui a partida com os filtros em zero, que domina o número",
 }
 
 
