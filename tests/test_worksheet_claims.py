@@ -196,7 +196,7 @@ def test_pabst4_the_spectrum_peak_is_the_sampled_loops_425_hz_pair():
             assert not (v["greater_than"] < f_pole < v["less_than"]) and not (v["greater_than"] < f_meas < v["less_than"])
     meas = q_of("pabst-4a-amostragem-plano-z", "shannon", "espectro")
     assert abs(f_pole - f_meas) > meas["tolerance"] * f_meas  # the prediction is not accepted as the measurement
-    assert "1,2 %" in meas["prompt"]["pt"] and meas["tolerance"] == 0.012
+    assert "1,5 %" in meas["prompt"]["pt"] and meas["tolerance"] == 0.015
 
 
 # ---------------------------------------------------------------- pabst-5

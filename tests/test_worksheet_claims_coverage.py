@@ -227,7 +227,7 @@ def test_pabst4_the_z_plane_sweep_crosses_the_circle_near_1_36_khz():
     p4 = "pabst-4a-amostragem-plano-z"  # the z-plane step moved with pabst-4's split (issue 27)
     zmax = {f: cached_design(load_config("pabst-inner", overrides={"sampling.f0": f})).figures["inner_max_abs_z"]
             for f in (1000.0, 2000.0, 4000.0)}
-    assert "Cerca de 1,2" in explain(p4, "plano-z", "z-1k") and round(zmax[1000.0], 1) == 1.2
+    assert "Maior que 1: o par mais rápido" in explain(p4, "plano-z", "z-1k") and zmax[1000.0] > 1.0  # no "1,2": atraso-z (1,19) comes later
     f_lim = COMPUTATIONS["stability_limit_f0"](load_config("pabst-inner"), f_lo=1000.0, f_hi=4000.0)
     assert "1,36 kHz: 13,6 vezes" in explain(p4, "plano-z", "f0-limite") and f_lim == pytest.approx(1360, abs=10)
     assert zmax[1000.0] > 1 > cached_design(load_config("pabst-inner", overrides={"sampling.f0": f_lim})).figures["inner_max_abs_z"]

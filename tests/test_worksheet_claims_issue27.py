@@ -282,7 +282,7 @@ def test_row13_what_the_table_2_runs_reproduce_of_the_thesis():
     b = body(P5)
     assert "o laboratório dá cerca de 2,5 A² com o $\\gamma$ correto e 27 A² com o $\\gamma$ impresso" in b
     assert "explica dois achados" not in b and "explains two findings" not in b
-    d3 = explain(P5, "impressas", "d3-2k-certo", "pt")
+    d3 = explain(P5, "discretizacoes", "d3-2k-certo", "pt")  # moved before Table 2 shows its stability (issue 27)
     assert "o erro de impressão não é a causa" not in d3
     assert "a tese imprime 1,0466 A², o laboratório dá cerca de 1,06 A² com o $\\\\gamma$ impresso (1 % acima) e 0,18 A²".replace("\\\\", "\\") in d3
     e53 = explain(P5, "impressas", "eq53-4k", "pt")
@@ -302,7 +302,7 @@ def test_row13_the_thesiss_sampling_zero_hypothesis_and_what_the_model_shows():
     import control as ct
     from maglev.design.cascade import cascade_design
 
-    e = explain(P5, "impressas", "d3-por-que", "pt")
+    e = explain(P5, "discretizacoes", "d3-por-que", "pt")
     assert "Isermann, 1997" in e and "$z \\approx -0{,}81$, $-0{,}90$ e $-0{,}95$" in e
     assert "resultam em plantas de transferência discretas com zeros instáveis" in seed("000")
     c = cfg("pabst-inner")
