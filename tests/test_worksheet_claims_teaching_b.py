@@ -255,6 +255,11 @@ def test_pabst5_d2_loses_to_d1_at_the_start_not_by_overshoot():
                    "O modelo reproduz a ordem da Tabela 2 a 2 kHz, mas não a razão que a tese dá"):
         assert needle in e, needle
     src = seed("000")
+    assert "as Figuras 18 e 19 da tese mostram $i$ e $i_f$ de cada uma, nas três frequências" in question(
+        P5, "discretizacoes", "d2-por-que")["prompt"]["pt"]
+    assert "apresentam a corrente na bobina i e a corrente filtrada i_f para cada uma das frequências" in src
+    assert "Figura 18: Sistema de controle auxiliar - Discretização 1" in src
+    assert "Figura 19: Sistema de controle auxiliar - Discretização 2" in src
     assert "Para a Discretização 2 a corrente *i* apresenta um pico de sobressinal" in src
     assert "Para intervalos de tempo maiores o algoritmo de controle obtido através da Discretização 2 tende a" in src
     runs = _d12()
