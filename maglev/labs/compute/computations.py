@@ -422,3 +422,6 @@ def _dist_gain(cfg, f_lo: float, f_hi: float, signal: str = "i", t0: float = 0.0
     return 10.0 * math.log10(closed / open_)
 
 
+
+
+from maglev.labs.compute import zdomain as _zdomain  # noqa: E402,F401 - registers the margins and z-domain computations
