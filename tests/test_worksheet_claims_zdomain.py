@@ -83,7 +83,10 @@ def test_the_deadbeat_prediction_is_a_real_one_the_two_samples_are_not_what_the_
     lim = C["zdomain_law_step"](cfg("projeto-z"), "deadbeat", False, "settling_samples")
     q = question(WS, "projeto-z", "amostras")
     assert "em duas amostras (uma por polo em $z = 0$)" in prompt("projeto-z", "prev-amostras")
-    assert two == pytest.approx(2.0, abs=0.1)
+    # the design's own plant (x at D/2, where L(D/2) holds) settles in two; the lab's (x = D, L 0.8 % smaller) in about two
+    nominal = cfg("projeto-z", limits__v_max=1000.0, drive__mean=0.00317, initial__x=0.00317)
+    assert C["zdomain_law_step"](nominal, "deadbeat", False, "settling_samples") == pytest.approx(2.0, abs=0.05)
+    assert two == pytest.approx(2.0, abs=0.2)
     assert abs(lim - two) > q["abs_tolerance"] and 2.3 < lim < 4.0
 
 
@@ -229,9 +232,13 @@ def test_the_z_plant_is_the_c2d_of_gvi_and_the_deadbeat_places_both_poles_at_zer
     Cz = ct.tf([q0, q1], [1.0, -1.0], T0)
     assert np.max(np.abs(ct.poles(ct.feedback(Cz * Gd, 1)))) < 1e-6
     # the step at rest: x held at D/2 (no EMF), the plant G_vi alone
-    assert "a esfera parada em x = D/2 (sem f.e.m.)" in " ".join(step_set_do("projeto-z"))
+    do = " ".join(step_set_do("projeto-z"))
+    assert "a esfera parada em x = D, a posição média da Figura 16 (sem f.e.m.)" in do
+    assert "em x = D, L(x) difere dele menos de 1 %" in do
     r = cached_simulate(c)
     assert r.metrics["P_ea"] == pytest.approx(0.0, abs=1e-12) and not c.inner.anti_aliasing
+    assert np.allclose(r.signals["x"], p.D) and c.drive.mean == pytest.approx(p.D, rel=1e-3)
+    assert abs(p.L(p.D) - p.L(p.x_min)) / p.L(p.x_min) < 0.01
 
 
 def step_set_do(step: str) -> list[str]:
@@ -250,7 +257,9 @@ def test_the_emulated_q0_is_larger_and_both_ask_far_more_than_50_volts():
 def test_the_unlimited_deadbeat_overshoots_almost_100_percent():
     assert "na primeira amostra a corrente vai a $1 + a \\\\approx 2$ A" in open(LABS / f"{WS}.md", encoding="utf-8").read()
     c = cfg("projeto-z", limits__v_max=1000.0)
-    assert C["zdomain_law_step"](c, "deadbeat", False, "overshoot") == pytest.approx(C["zdomain_plant"](c, "a"), abs=0.01)
+    assert C["zdomain_law_step"](c, "deadbeat", False, "overshoot") == pytest.approx(1.0, abs=0.05)  # "quase 100 %"
+    nominal = cfg("projeto-z", limits__v_max=1000.0, drive__mean=0.00317, initial__x=0.00317)
+    assert C["zdomain_law_step"](nominal, "deadbeat", False, "overshoot") == pytest.approx(C["zdomain_plant"](c, "a"), abs=0.01)
 
 
 def test_under_the_limit_about_three_samples_no_overshoot_and_no_design_is_faster():
