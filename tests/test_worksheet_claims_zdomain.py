@@ -72,7 +72,7 @@ def test_the_measurements_exclude_what_the_numeric_prediction_gives():
     r = cached_simulate(cfg("degrau", outer__x_filter=True))
     from maglev.labs.compute.sources import run_value
 
-    measured = run_value(r, "overshoot(x)", [0.3, 0.8], 0.0) * 100
+    measured = run_value(r, "overshoot(x)", [0.3, 0.75], 0.0) * 100
     tol = question(WS, "degrau", "sobressinal")["tolerance"]
     assert abs(predicted - measured) > tol * abs(measured)
     assert measured > predicted  # the rule underestimates here (the text question asks why)
@@ -145,8 +145,8 @@ def test_without_the_filter_the_overshoot_halves_and_the_settling_too():
     from maglev.labs.compute.sources import run_value
 
     on, off = cached_simulate(cfg("degrau", outer__x_filter=True)), cached_simulate(cfg("degrau", outer__x_filter=False))
-    os_on, os_off = (run_value(r, "overshoot(x)", [0.3, 0.8], 0.0) for r in (on, off))
-    ts_on, ts_off = (run_value(r, "settling_time(x)", [0.3, 0.8], 0.0) for r in (on, off))
+    os_on, os_off = (run_value(r, "overshoot(x)", [0.3, 0.75], 0.0) for r in (on, off))
+    ts_on, ts_off = (run_value(r, "settling_time(x)", [0.3, 0.75], 0.0) for r in (on, off))
     assert 0.4 < os_off / os_on < 0.65
     assert ts_on == pytest.approx(0.20, abs=0.02) and ts_off == pytest.approx(0.10, abs=0.01)
 
