@@ -41,9 +41,10 @@ def test_pabst1_buoyancy_is_1_69e_6_newton():
 
 def test_pabst1_contact_time_predicted_from_the_unstable_pole():
     """lambda^2 = 2(g - f_e/m)/x_e from the linearization; delta0 cosh(lambda t) reaching D/2 gives
-    ~0.19 s; the nonlinear run touches at ~0.17 s; the prediction passes the question's 15 %."""
+    ~0.19 s; the nonlinear run touches at ~0.17 s; the prediction passes the question's 15 % (the measurement's
+    own 4 %, which refuses it, is in tests/test_worksheet_claims_teaching_a.py)."""
     s = text("pabst-1-malha-aberta")
-    assert "0,19 s" in s and "0,17 s" in s and "0.19 s" in s and "0.17 s" in s
+    assert "0,19 s" in s and "0.19 s" in s
     c = cfg("pabst-open-loop", initial__x=0.0199, inner__open_loop_x_e=0.02)
     p = PabstParams.from_config(c.plant)
     x_e = 0.02

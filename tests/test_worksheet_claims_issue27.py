@@ -141,7 +141,7 @@ def test_row4_the_pd_error_is_the_uncancelled_gravity_and_the_thesis_writes_rho_
 
 # ---------------------------------------------------------------- row 5: unstable, not slow
 def test_row5_the_current_loop_at_1_khz_is_unstable_not_slow():
-    e = explain(P3, "amostragem", "com-filtro")
+    e = explain(P3, "amostragem", "filtro-por-que")  # the why is graded now: a choice after com-filtro
     assert "instável a 1 kHz na forma amostrada" in e and "não é lentidão, é instabilidade" in e
     assert "lenta demais" not in e and "too slow" not in e and "unstable at 1 kHz in its sampled form" in e
     assert "baixo desempenho do sistema de controle auxiliar" in seed("000")
@@ -461,7 +461,9 @@ def test_row20_the_21_v_is_the_start_and_the_1_khz_current_is_0_4_a_rms():
     assert 100 <= r1.metrics["contacts"] < 1000
     assert contact_starts(r1, p)[0] < 0.05  # pulled to the coil right at the start
     assert "calcule o número de Reynolds como no roteiro 2" in question(P6B, "perfis", "fd-previsto")["prompt"]["pt"]
-    assert "reynolds" in text(P2) and "drag_force" not in text(P2).split("+++")[1]  # worksheet 2 stops at R_e
+    # worksheet 2 stops at R_e and Stokes' law (eq. 25): it computes no f_d by Morrison's eqs. 26-29
+    p2 = text(P2).split("+++")[1]
+    assert "reynolds" in text(P2) and all('model = "stokes"' in line for line in p2.splitlines() if "drag_force" in line)
 
 
 # ---------------------------------------------------------------- rows 21-23: pabst-7
