@@ -496,7 +496,7 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
             w.passed.append(f"{step}/{q.id}={value}")
         return wrong_done
     # number and choice: the settings the answer names are made in the lab (a student looks there)
-    specs = [q.answer] if q.answer is not None else []
+    specs = [q.spec] if q.spec is not None else []  # a fixed choice (answer = "id") has no run to set up
     if q.kind == "choice" and q.pick is not None:
         specs = [c.value for c in q.choices if c.value is not None]
     for spec in specs:
