@@ -316,6 +316,10 @@ def test_p2b_the_start_at_20_mm_pulls_some_spheres_to_the_coil_by_the_jump_not_t
     lo, hi = h["vary"]["plant.mass"]["scale"]
     m0 = cfg("pabst-pid").plant.mass
     assert cfg("pabst-pid").initial.x == pytest.approx(0.02)  # the preset's start, whatever the draw
+    assert "(a tese não diz de onde parte)" in question(P2B, "equilibrio", "partida")["prompt"]["pt"]
+    # the thesis: zero initial conditions "com exceção da posição da esfera", which it does not give
+    assert "Todas as simulações serão realizadas com condições iniciais nulas, com exceção da posição da esfera" in seed("000")
+    assert cfg("pabst-pid").initial.filters == "steady"  # and the lab's filters do not start at zero either
     contacts = {}
     for x_e in h["vary"]["reference.mean"]["among"]:
         seen = set()
