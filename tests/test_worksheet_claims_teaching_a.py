@@ -123,7 +123,7 @@ def test_p1_the_linear_prediction_passes_its_question_and_fails_the_measurement(
 
 def test_p1_earlier_because_the_force_is_convex_not_drag_nor_buoyancy_nor_the_current():
     q = question(P1, "instavel", "por-que-antes")
-    assert q["answer"] == "curvatura" and "cresce mais depressa que a reta tangente em $x_e$" in q["choices"][0]["label"]["pt"]
+    assert q["answer"] == "curvatura" and "cresce mais depressa que a reta tangente em $x_e$" in next(c for c in q["choices"] if c["id"] == "curvatura")["label"]["pt"]
     c = _p1()
     p = PabstParams.from_config(c.plant)
     ie = p.i_e(0.02)
