@@ -281,29 +281,30 @@ def test_p2_the_kick_paragraph_says_what_a_pid_is_first_and_the_text_gives_no_ve
 
 def test_p2_stokes_prediction_is_refused_as_the_reading_and_the_transition_explains_it():
     w = ws(P2)
-    assert q_of(w, "arrasto", "fd-stokes").predicts == "fd-pico"
-    c = w.config("arrasto", {"reference.kind": "sine"}, {})
+    assert q_of(w, "arrasto", "fd-stokes").predicts == "senoide/fd-pico"
+    c = w.config("senoide", {}, {})
     assert c.reference.kind == "sine"
     c_peak = 2 * math.pi * c.reference.frequency * c.reference.amplitude
     assert question(P2, "arrasto", "fd-stokes")["answer"]["args"]["c"] == pytest.approx(c_peak, rel=1e-12)
     assert round(c_peak, 4) == 0.0628
     stokes = COMPUTATIONS["drag_force"](c, c=c_peak, model="stokes") * 1e3
     assert expected(w, "arrasto", "fd-stokes") == pytest.approx(stokes)
-    measured = expected(w, "arrasto", "fd-pico")
-    assert not accepts(q_of(w, "arrasto", "fd-pico"), measured, stokes)
-    assert "passa de duas vezes a previsão de Stokes" in question(P2, "arrasto", "fd-por-que")["prompt"]["pt"]
+    measured = expected(w, "senoide", "fd-pico")
+    assert not accepts(q_of(w, "senoide", "fd-pico"), measured, stokes)
+    assert "passa de duas vezes a previsão de Stokes" in question(P2, "senoide", "fd-por-que")["prompt"]["pt"]
     assert measured / stokes > 2
     re_peak = COMPUTATIONS["reynolds"](c, c=c_peak)
     assert round(re_peak, -1) == 30 and COMPUTATIONS["drag_regime"](c, c=c_peak) == "transition"
-    e = question(P2, "arrasto", "fd-por-que")["explain"]["pt"]
+    e = question(P2, "senoide", "fd-por-que")["explain"]["pt"]
     assert "$R_e \\approx 30$" in e and "anda um pouco mais devagar que a referência" in e
     r = cached_simulate(c, 1.0)
-    assert np.max(np.abs(r.signals["c"][window(r, 0.25)])) < c_peak  # no overshoot of the speed: distractor wrong
-    assert question(P2, "arrasto", "fd-por-que")["answer"] == "transicao"
+    assert 0.9 * c_peak < np.max(np.abs(r.signals["c"][window(r, 0.25)])) < c_peak  # close to it, no overshoot
+    assert "a velocidade da esfera chega\nperto da velocidade de pico da referência" in text(P2)
+    assert question(P2, "senoide", "fd-por-que")["answer"] == "transicao"
     # the ratio to the weight, "cerca de 10 mN": order 1e-5
     weight = COMPUTATIONS["weight"](c) * 1e3
-    assert round(weight) == 10 and "(cerca de 10 mN)" in question(P2, "arrasto", "fd-peso")["prompt"]["pt"]
-    assert round(math.log10(measured / weight)) == -5 and question(P2, "arrasto", "fd-peso")["answer"] == "e-5"
+    assert round(weight) == 10 and "(cerca de 10 mN)" in question(P2, "senoide", "fd-peso")["prompt"]["pt"]
+    assert round(math.log10(measured / weight)) == -5 and question(P2, "senoide", "fd-peso")["answer"] == "e-5"
     assert "Quantas vezes" not in text(P2)  # the compare is a graded choice now
 
 
