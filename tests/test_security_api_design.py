@@ -42,7 +42,7 @@ def _client(folder: Path) -> TestClient:
 
 @pytest.fixture(scope="module")
 def open_folder(tmp_path_factory):
-    return _catalogue(tmp_path_factory.mktemp("open"), ["pabst-4-controle-discreto.md", "pabst-5-malha-interna.md"])
+    return _catalogue(tmp_path_factory.mktemp("open"), ["pabst-4a-amostragem-plano-z.md", "pabst-5-malha-interna.md"])
 
 
 def _max_z(report: dict) -> float:
@@ -73,10 +73,10 @@ def test_the_teacher_gets_the_poles_the_student_was_refused(open_folder):
         assert r.status_code == 200, r.text
         rep = r.json()
         assert rep["poles"] and rep["gains"]
-        # pabst-4's z-1k (the largest |z| at 1 kHz, ~1,2026), read off the poles as the student would have
+        # pabst-4a's z-1k (the largest |z| at 1 kHz, ~1,2026), read off the poles as the student would have
         from maglev.labs import load_worksheet
 
-        ws = load_worksheet(open_folder / "pabst-4-controle-discreto.md")
+        ws = load_worksheet(open_folder / "pabst-4a-amostragem-plano-z.md")
         z1k = next(cq for (s, q), cq in ws.questions.items() if q == "z-1k")
         assert abs(_max_z(rep) - z1k.expected) <= 1e-6 * z1k.expected, (_max_z(rep), z1k.expected)
         assert z1k.expected > 1.1 and rep["figures"]["inner_max_abs_z"] == pytest.approx(z1k.expected)
