@@ -54,7 +54,7 @@ def window(r, a, b=None):
 def test_pabst6_is_split_and_keeps_its_step_ids():
     six, six_b = header("pabst-6-malha-externa"), header(P6B)
     assert [s["id"] for s in six["steps"]] == ["pd", "pid", "margem", "amostragem"]  # margem: issue 25
-    assert [s["id"] for s in six_b["steps"]] == ["faixa", "tensao", "perfis"]
+    assert [s["id"] for s in six_b["steps"]] == ["faixa", "tensao", "perfis", "degraus"]  # degraus: issue 27
     for h in (six, six_b):
         assert re.search(r"Duração estimada: cerca de \d+ min\.$", h["summary"]["pt"])
         assert re.search(r"Estimated time: about \d+ min\.$", h["summary"]["en"])
@@ -120,7 +120,7 @@ def test_pabst5_the_closed_loop_amplifies_100_to_500_hz_and_attenuates_below_100
 
 # ---------------------------------------------------------------- pabst-6b: Figure 34
 def test_pabst6b_twice_the_voltage_makes_the_limit_cycle_move_the_sphere_more_at_1_khz():
-    e = explain(P6B, "tensao", "vmax-100")
+    e = explain(P6B, "tensao", "por-que-vmax")  # after the prediction and the two measurements (issue 27)
     assert "0,24 mm, contra 0,02 mm" in e and "0.24 mm, against 0.02 mm" in e
 
     def run(v_max):

@@ -344,9 +344,10 @@ def test_row15_the_thesis_quote_and_bodes_integral():
 
 # ---------------------------------------------------------------- row 16: the plant's integrators do not reject gravity
 def test_row16_a_controller_integrator_rejects_gravity_the_plants_do_not():
-    b = body(P6)
+    b = explain(P6, "pd", "por-que-pd", "pt")  # the reason, after the student chose it (issue 27, Teaching)
     assert "Os dois integradores da planta $1/s^2$ ficam depois da perturbação" in b
-    assert "Quem o remove é um integrador no controlador" in b and "Dois polos na origem" not in b
+    assert "Quem o remove é um integrador no controlador" in b and "Dois polos na origem" not in body(P6)
+    assert question(P6, "pd", "por-que-pd")["answer"] == "depois"  # the old wrong claim is now a distractor, "tipo"
     over = {"outer.settling_time": 0.05, "outer.overshoot": 0.03, "outer.x_filter": False,
             "reference.kind": "step", "reference.step_time": 0.1}
     err = {}
@@ -370,7 +371,7 @@ def _fig33_runs():
 
 
 def test_row17_the_oscillation_is_not_monotonic_in_distance_and_no_offset_below_the_reference():
-    e = explain(P6B, "tensao", "vmax-100", "pt")
+    e = explain(P6B, "tensao", "por-que-vmax", "pt")
     assert "não varia de forma monótona com a distância" in e
     assert "cerca de 0,035, 0,19, 0,14, 0,11 e 0,065 mm pico a pico em 20, 30, 40, 50 e 60 mm" in e
     assert "diminui com a distância" not in e
@@ -405,7 +406,7 @@ def _square(**extra):
 
 def test_row19_only_the_velocity_jumps_and_contacts_follow_upward_switches():
     e = explain(P6B, "perfis", "perde", "pt")
-    assert "só a velocidade salta, cerca de 0,4 m/s" in e and "Os contatos vêm depois das comutações para cima" in e
+    assert "só a velocidade salta, cerca de 0,4 m/s" in e and "comutações para cima" not in e  # pabst-6b degraus asks it
     assert "um contato na partida" in e and "tende ao infinito e $u$ satura" not in e
     assert "(perder o equilíbrio)" not in question(P6B, "perfis", "perde")["prompt"]["pt"]
     c = _square()
@@ -420,14 +421,7 @@ def test_row19_only_the_velocity_jumps_and_contacts_follow_upward_switches():
     starts = contact_starts(r, p)
     assert starts[0] < 0.05  # the start: the sphere at 20 mm, the square at 25 mm
     assert xr[0] == pytest.approx(0.025) and c.initial.x == pytest.approx(0.02)
-    switch_t = t[1:][np.abs(np.diff(vr)) > 0.2]
-    for ts in starts[1:]:
-        last = switch_t[switch_t < ts].max()
-        k = np.searchsorted(t, last) + 2
-        assert vr[k] < 0 and ts - last < 0.1  # just after a switch upward (x smaller)
-    # started at the reference, the contacts left are those after the upward switches
-    r_ref = cached_simulate(_square(**{"initial.x": "reference"}))
-    assert r_ref.metrics["contacts"] == 2 and all(ts > 0.05 for ts in contact_starts(r_ref, p))
+    # which switch brings the contacts is pabst-6b's step "degraus" (tests/test_worksheet_claims_teaching_c.py)
     assert "Nestes pontos apenas a aceleração do perfil diverge" in seed("000")
 
 
@@ -466,7 +460,7 @@ def test_row20_the_21_v_is_the_start_and_the_1_khz_current_is_0_4_a_rms():
 
 # ---------------------------------------------------------------- rows 21-23: pabst-7
 def test_row21_with_hz_the_pid_is_already_an_i_pd():
-    e = explain(P7, "desafio", "melhor")
+    e = explain(P7, "desafio", "contatos-hz")  # after the measurement; "melhor" is now the prediction
     assert "Com o $H_z$ o controlador já é um I-PD" in e and "$C\\,H_z = K a^2/s$" in e
     assert "derivada sobre a medida" not in e
     g = maglev.design_report(cfg("pabst-pid")).gains["outer"]
@@ -484,9 +478,9 @@ def test_row21_with_hz_the_pid_is_already_an_i_pd():
 
 
 def test_row22_neither_pid_depends_on_the_mass_only_eq36_does():
-    b = body(P7)
-    assert "Nenhum dos dois PIDs depende de $m$" in b and "o ganho da malha de posição fica multiplicado por $m_c/m$" in b
-    assert "e os ganhos foram calculados com a massa de projeto" not in b
+    b = question(P7, "incerteza", "por-que")["rubric"]["pt"]  # the teacher's rubric: the student writes the reason
+    assert "nenhum dos dois PIDs depende de $m$" in b and "o ganho da malha de posição fica multiplicado por $m_c/m" in b
+    assert "e os ganhos foram calculados com a massa de projeto" not in body(P7) + b
     g0 = maglev.design_report(cfg("pabst-pid")).gains
     g2 = maglev.design_report(cfg("pabst-pid", plant__mass=2 * PabstParams().m)).gains
     for loop in ("inner", "outer"):

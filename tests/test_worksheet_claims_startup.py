@@ -27,6 +27,9 @@ JUSTIFIED = {
     ("pabst-4-controle-discreto", "shannon", "espectro"): "o par de polos oscila excitado pela partida e depois se apaga",
     ("pabst-4-controle-discreto", "shannon", "espectro-previsto"): "o par de polos oscila excitado pela partida",
     ("pabst-5-malha-interna", "discretizacoes", "pei"): "inclui a partida com os filtros em zero, que domina o número",
+    # Table 3 is averaged from t = 0 under the thesis's start; the explanation gives the numbers from 0,25 s on
+    ("pabst-6-malha-externa", "amostragem", "pex-1k"): "E a partida da tese domina esses números",
+    ("pabst-6-malha-externa", "amostragem", "pex-4k"): "E a partida da tese domina esses números",
 }
 
 
