@@ -500,6 +500,8 @@ def _walk_question(w: Walk, step: str, q, wrong_done: bool) -> bool:
     if q.kind == "choice" and q.pick is not None:
         specs = [c.value for c in q.choices if c.value is not None]
     for spec in specs:
+        if isinstance(spec, str):  # a fixed answer (answer = "id", a concept question): no run, no settings
+            continue
         if spec.set:
             w.apply_settings(where, ws.overrides(step, spec.set, w.values))
     # the student's own answer where the worksheet varies the plant or the question takes their setting

@@ -106,6 +106,7 @@ def test_pabst6_the_pd_prediction_and_its_why():
     w = ws(P6)
     q = question(P6, "pd", "pd-prever")
     assert q["predicts"] == "erro-pd-medido" and q["answer"]["less_than"] == -0.0001
+    assert q["answer"]["window"] == question(P6, "pd", "erro-pd-medido")["answer"]["window"]
     assert "maior que 0,1 mm (em módulo)" in q["prompt"]["pt"] and "larger than 0.1 mm (in magnitude)" in q["prompt"]["en"]
     assert w.expected("pd", "pd-prever") == "yes"
     measured = w.expected("pd", "erro-pd-medido") / 1000.0
@@ -191,6 +192,9 @@ def test_pabst6_table3_what_the_runs_show_about_f0():
     assert cached_design(c1).figures["inner_max_abs_z"] > 1.0
     r1 = cached_simulate(c1)
     assert np.mean(np.abs(r1.signals["v"][r1.signals["t"] > 0.2]) >= 0.999 * c1.limits.v_max) > 0.2
+    assert "O ciclo-limite de 1 kHz oscila em centenas de hertz" in e
+    f_cycle = measure(r1.signals, "dominant_frequency(i)", (0.2, 1.0))
+    assert 100.0 < f_cycle < 500.0  # ~266 Hz, below the 500 Hz Nyquist frequency of 1 kHz
 
 
 def test_pabst6_the_x_filter_at_2_khz_and_figure_30():
@@ -328,3 +332,23 @@ def test_pabst7_the_mass_prediction_is_outside_the_measurements_tolerance():
     m15 = w.expected("incerteza", "pico-ex")
     tol = question(P7, "incerteza", "pico-ex")["tolerance"]
     assert m15 > m1 and abs(m1 - m15) > tol * m15  # the design mass's peak is not accepted for the heavier one
+
+
+# ---------------------------------------------------------------- the texts read before answering
+def test_the_step_texts_do_not_hand_over_the_later_answers():
+    six_b = step_text(P6B, "degraus")
+    assert "decremento" not in six_b and "decrement" not in six_b  # qual-troca asks which jump
+    assert "não foi suficiente para o seguimento de referência de onda quadrada" in six_b
+    assert "A frequência de amostragem $f_0 = 1,0$ kHz não foi suficiente para o seguimento de referência de onda quadrada" in seed("000")
+    seven = step_text(P7, "desafio")
+    assert "impulso" not in seven and "impulse" not in seven  # the cause is the conclusion the student writes
+    assert "ponderação da referência" not in seven
+
+
+def test_a_window_the_lab_can_read_ends_before_the_run():
+    """The pd step's run stops at 0,5 s; a measurement window must end before it for the student (and the walk,
+    which waits until the run passes the window) to read it."""
+    w = ws(P6)
+    dur = w.config("pd", {}, {}).duration
+    for qid in ("pd-prever", "erro-pd-medido"):
+        assert question(P6, "pd", qid)["answer"]["window"][1] < dur
