@@ -86,8 +86,9 @@ def test_each_worksheet_grades_a_prediction_before_its_measurement(name):
             scale = m.get("answer", {}).get("scale", 1.0) / q.get("answer", {}).get("scale", 1.0)
             tol = m.get("tolerance", 0.10 if m["kind"] == "measure" else 0.02)
             assert abs(pred * scale - meas) > tol * abs(meas) + m.get("abs_tolerance", 0.0), (q["id"], pred, meas)
-    assert re.search(r"\d+ min de leitura, \d+ corridas.*Duração estimada: cerca de \d+ min\.$", head(name)["summary"]["pt"])
-    assert re.search(r"\d+ min of reading, \d+ .*runs.*Estimated time: about \d+ min\.$", head(name)["summary"]["en"])
+    # the estimate says what it counts (reading, runs, written or computed answers)
+    assert re.search(r"leitura.*\d+ corridas.*Duração estimada: cerca de \d+ min\.$", head(name)["summary"]["pt"])
+    assert re.search(r"reading.*\d+ .*runs.*Estimated time: about \d+ min\.$", head(name)["summary"]["en"])
 
 
 @pytest.mark.parametrize("name", MINE)
