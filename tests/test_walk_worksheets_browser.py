@@ -302,9 +302,12 @@ class Walk:
         """Make the session run ``wanted`` (only what differs), with the lab's widgets."""
         from maglev.config import load_config
 
-        cur = load_config(self.ws.preset, overrides=self.state()["overrides"])
+        raw = self.state()["overrides"]
+        cur = load_config(self.ws.preset, overrides=raw)
         ok = True
         for key, v in wanted.items():
+            if key in raw and _same(raw[key], v):  # as the step set it ("initial.x" = "reference" reads 25 mm)
+                continue
             try:
                 now = _dotted(cur, key)
             except AttributeError:
