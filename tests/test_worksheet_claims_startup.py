@@ -30,6 +30,9 @@ JUSTIFIED = {
     # D1 against D2: the start is the point (after it the two forms are one algorithm, issue 27)
     ("pabst-5-malha-interna", "discretizacoes", "prever-pei-d1"): "o degrau de 1 A satura $v$ na partida",
     ("pabst-5-malha-interna", "discretizacoes", "pei-d1"): "inclui a partida com os filtros em zero, que domina o número",
+    # Table 3 is averaged from t = 0 under the thesis's start; the explanation gives the numbers from 0,25 s on
+    ("pabst-6-malha-externa", "amostragem", "pex-1k"): "E a partida da tese domina esses números",
+    ("pabst-6-malha-externa", "amostragem", "pex-4k"): "E a partida da tese domina esses números",
 }
 
 
