@@ -182,8 +182,9 @@ def test_after_closes_answers_are_refused_and_the_page_is_read_only(tmp_path):
 
 # ------------------------------------------------------------------ the landing page: order, numbers, titles
 COURSE = ["pabst-1-malha-aberta", "pabst-2-modelagem", "pabst-2b-sua-esfera", "pabst-3-linearizacao",
-          "pabst-4-controle-discreto", "pabst-5-malha-interna", "pabst-6-malha-externa", "pabst-6b-faixa-e-perfis",
-          "pabst-7-conclusoes", "specht-2025-estados", "elias-2016-fuzzy", "exemplo-prazos"]
+          "pabst-4-controle-discreto", "pabst-4a-amostragem-plano-z", "pabst-4b-efeitos-digitais",
+          "pabst-5-malha-interna", "pabst-5b-margens-e-projeto-em-z", "pabst-6-malha-externa",
+          "pabst-6b-faixa-e-perfis", "pabst-7-conclusoes", "specht-2025-estados", "elias-2016-fuzzy", "exemplo-prazos"]
 
 
 @pytest.fixture(scope="module")

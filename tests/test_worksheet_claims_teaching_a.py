@@ -88,9 +88,7 @@ def test_each_worksheet_has_a_graded_prediction_before_its_measurement(name):
         assert place[target] > n
         tq = order[place[target]][1]
         assert tq.kind in ("measure", "number", "choice")
-        if q.kind == "number" and (name, sid, q.id) != (P1, "instavel", "tempo-previsto"):
-            # the measurement refuses the predicted value (tempo-previsto is graded against the run, with the
-            # linear model's value inside its 15 %: its own test recomputes that value and the refusal)
+        if q.kind == "number":  # the measurement refuses the predicted value
             assert not accepts(tq, expected(w, *target.split("/")), expected(w, sid, q.id)), target
 
 
@@ -113,7 +111,8 @@ def test_p1_the_linear_prediction_passes_its_question_and_fails_the_measurement(
     t_run = expected(w, "instavel", "tempo")
     assert t_run == pytest.approx(COMPUTATIONS["contact_time"](c))
     assert round(t_lin, 3) == 0.186 and round(t_run, 3) == 0.170
-    assert accepts(pred, expected(w, "instavel", "tempo-previsto"), t_lin)  # the linear model's answer is taken
+    assert expected(w, "instavel", "tempo-previsto") == pytest.approx(t_lin)  # graded against the linear model
+    assert not accepts(pred, t_lin, t_run)  # the run's value, read before predicting, is not the prediction
     assert not accepts(meas, t_run, t_lin) and not accepts(meas, t_run, round(t_lin, 2))  # and refused as a reading
     assert accepts(meas, t_run, round(t_run, 3))
     e = question(P1, "instavel", "tempo-previsto")["explain"]

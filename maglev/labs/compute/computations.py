@@ -377,6 +377,19 @@ def _tcontact(cfg, duration: float | None = None):
     return float(res.signals["t"][hit[0]])
 
 
+@computation("linear_contact_time")
+def _tcontact_linear(cfg):
+    """Contact time [s] the linearization predicts: delta x(t) = delta x0 cosh(lambda t) from x(0) to the coil
+    face D/2, lambda^2 = 2 (g - f_e/m) / x_e (the open loop's x_e); the nonlinear run touches earlier."""
+    p = _pabst(cfg)
+    x_e = cfg.inner.open_loop_x_e if cfg.inner.open_loop_x_e is not None else cfg.reference.mean
+    lam = math.sqrt(-2.0 * p.hover_acceleration / x_e)
+    dx0, reach = cfg.initial.x - x_e, p.x_min - x_e
+    if dx0 >= 0 or reach >= 0:
+        raise AnswerError("linear_contact_time: x(0) must lie between the coil face and x_e")
+    return math.acosh(reach / dx0) / lam
+
+
 def _band_power(res, signal: str, f_lo: float, f_hi: float, t0: float) -> float:
     """Power of ``signal`` (its mean removed) in [f_lo, f_hi) Hz from ``t0`` on: Parseval on the
     Hann-windowed amplitude spectrum of :func:`maglev.analysis.spectrum` (the lab's spectrum)."""
