@@ -48,7 +48,7 @@ def test_pabst4_is_split_and_keeps_every_question_id():
     four, four_a = header(P4), header(P4A)
     assert [s["id"] for s in four["steps"]] == ["pid-digital", "windup", "sua-discretizacao", "transformada-z"]
     assert [s["id"] for s in four_a["steps"]] == ["shannon", "plano-z", "atraso"]
-    assert four_a["order"] == 99  # the lead places it in the course
+    assert four["order"] < four_a["order"] < 8  # right after pabst-4, before the inner loop (pabst-5, order 8)
     ids = {q["id"] for h in (four, four_a) for s in h["steps"] for q in s.get("questions", [])}
     before = {"t0", "q0", "q2", "pico-com", "prever-d1", "pico-sem", "prever-d2", "minha-d2", "gamma-certo",
               "gamma-impresso", "taxa-min", "estavel-1k", "alias", "filtro", "zoh", "zoh-fase", "espectro-previsto",

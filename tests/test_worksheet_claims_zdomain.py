@@ -57,7 +57,7 @@ def ws():
 # ---------------------------------------------------------------- the worksheet's frame
 def test_summary_time_and_every_prediction_comes_before_what_it_predicts():
     h = header(WS)
-    assert h["order"] == 99 and "Duração estimada: cerca de 85 min." in h["summary"]["pt"]
+    assert h["order"] == 9 and "Duração estimada: cerca de 85 min." in h["summary"]["pt"]
     assert "Estimated time: about 85 min." in h["summary"]["en"]
     for st in h["steps"]:
         ids = [q["id"] for q in st["questions"]]
