@@ -23,9 +23,11 @@ from tests.conftest import LiveServer, issued_lab, until, warm_core
 
 
 @pytest.fixture(scope="module")
-def srv():
+def srv(tmp_path_factory):
     warm_core()
-    with LiveServer(max_sessions=12, lab_workers=2) as s:
+    # no worksheets: a student's free lab shows its design panel (open worksheets that conceal design values
+    # would hide it, app/routes/live.py), which the law's design test reads
+    with LiveServer(max_sessions=12, lab_workers=2, labs=tmp_path_factory.mktemp("no-labs")) as s:
         yield s
 
 

@@ -282,9 +282,12 @@ def test_a_reproduction_holding_answers_is_shown_only_after_they_are_answered(ap
     c.get(f"/worksheet/{WS}")  # the student cookie
     url = f"/api/worksheets/{WS}/reproduction?step=discretizacoes&lang=pt"
     r = c.get(url)
-    assert r.status_code == 403 and set(r.json()["missing"]) == {"pei", "instavel-2k", "z-1k"}
+    missing = set(r.json()["missing"])
     ws = library(app.state.settings).get(WS)
-    for q in ("pei", "instavel-2k", "z-1k"):
+    step_qs = {q.id for q in ws.step("discretizacoes").questions}
+    # every answer the table shows is held: the step's P_ei, its stability verdicts and the D1/D2 comparison
+    assert r.status_code == 403 and {"pei", "instavel-2k", "z-1k", "pei-d1"} <= missing <= step_qs, missing
+    for q in sorted(missing):
         exp = ws.expected("discretizacoes", q)
         ans = exp if isinstance(exp, str) else f"{exp:.6g}"
         fb = c.post(f"/api/worksheets/{WS}/answers", json={"step": "discretizacoes", "question": q, "answer": ans,

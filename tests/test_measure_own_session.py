@@ -95,12 +95,14 @@ def test_a_concealed_step_hides_the_design_until_its_questions_are_answered(tmp_
         from app.routes.worksheets import library
 
         ws = library(srv.settings).get(WS)
-        for i, q in enumerate(("gvi", "polo")):
+        hidden = [q.id for q in ws.step("planta").questions if q.lab == "conceal"]
+        assert hidden[:2] == ["gvi", "polo"], hidden
+        for i, q in enumerate(hidden):
             r = c.post(f"{srv.base}/api/worksheets/{WS}/answers",
                        json={"step": "planta", "question": q, "answer": f"{ws.expected('planta', q):.6g}",
                              "name": "Ana Souza", "session": sid, "lang": "pt"})
             assert r.json()["feedback"]["correct"], r.text
-            assert ses.conceal_design is (i == 0)  # shown once both are answered
+            assert ses.conceal_design is (i < len(hidden) - 1)  # shown once all of them are answered
 
 
 def test_a_window_that_ran_before_the_last_change_is_not_checked_and_not_a_try(tmp_path):
@@ -144,5 +146,5 @@ def test_a_paused_step_opens_its_lab_at_t_0_until_the_student_presses_run(tmp_pa
         ses = srv.labs.get_or_create(sid, "pabst-open-loop", "pt", overrides=got)
         _t.sleep(1.0)
         assert not ses.running and ses.sim.time == 0.0
-        other = step_settings(srv.settings, "pabst-1-malha-aberta.instavel", "pabst-open-loop") or {}
+        other = step_settings(srv.settings, "pabst-1-malha-aberta.modelo-e-fonte", "pabst-open-loop") or {}
         assert other.get("__paused__") is False

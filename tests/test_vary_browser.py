@@ -140,5 +140,8 @@ def test_each_student_their_own_sphere_through_the_screen(browser, tmp_path):
         ip.locator("table.class-grid").first.wait_for()
         assert ip.locator(".versions").count() == 0
         row = ip.locator("table.class-grid tr", has_text="Ana Sorteio")
-        assert "✔" in row.inner_text() and "1 / 4" in row.locator("td.score").inner_text()  # still right, to 0.1 %
+        from maglev.labs import load_worksheet
+
+        total = sum(q.points for st in load_worksheet(sheet).header.steps for q in st.questions)
+        assert "✔" in row.inner_text() and f"1 / {total:g}" in row.locator("td.score").inner_text()  # still right
     assert outside == [], f"requests left the machine: {outside}"

@@ -536,7 +536,9 @@ class LabSession:
                 except AttributeError:
                     continue
                 same = obj == v
-                if isinstance(obj, (int, float)) and isinstance(v, (int, float)) and not isinstance(v, bool):
+                if k == "initial.x" and isinstance(v, str) and v.strip().lower() == "reference":
+                    same = bool(cur.initial.at_reference)  # x(0) = the reference at t = 0, read as a number
+                elif isinstance(obj, (int, float)) and isinstance(v, (int, float)) and not isinstance(v, bool):
                     same = math.isclose(float(obj), float(v), rel_tol=1e-9, abs_tol=1e-15)
                 if not same:
                     out.append((k, obj, v))
