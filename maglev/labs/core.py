@@ -798,7 +798,7 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
                         unknown_key(("steps", si, "questions", qi, "answer"), f"{qen}: {name}.set: ",
                                     f"{qpt}: {name}.set: ", k)
                 if spec.compute is not None and spec.compute not in C.COMPUTATIONS:
-                    en, ptt = did_you_mean(spec.compute, C.COMPUTATIONS)
+                    en, ptt = did_you_mean(spec.compute, C.COMPUTATIONS, show_all=len(C.COMPUTATIONS))
                     out.append(f"{P.where(('steps', si, 'questions', qi, 'answer'))}: "
                                + say(f"{qen}: {name}: unknown computation '{spec.compute}'{en}",
                                      f"{qpt}: {name}: cálculo desconhecido '{spec.compute}'{ptt}", pt))
