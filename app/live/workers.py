@@ -7,17 +7,20 @@ loopback port and a :class:`~app.live.manager.LabManager` for its share of the s
 process keeps the one port: pages, REST API and the relay, which sends each session's websocket to
 the worker that holds it (sticky by session id, so a reload finds its session).
 
-The control channel to a worker is a pipe: state and export of a session, and frame statistics.
+The control channel to a worker is a pipe: state, export and measurements of a session, and frame
+statistics. Several requests are in flight at once (each answer carries its request's number): an
+export answered from a worker's thread never holds back another student's start.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import os
 import multiprocessing
+import os
 import threading
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 from urllib.parse import quote
 
@@ -33,52 +36,75 @@ def _worker_main(settings_data: dict, conn, parent_pid: int) -> None:
 
     tune_malloc()  # before the sessions' buffers: their memory goes back to the system when they expire
     exit_with_parent(parent_pid)
-    import maglev
-
     from app.live.manager import LabManager
     from app.settings import Settings
 
     settings = Settings(**settings_data)
     # its settings' max_sessions is this worker's share; the refusal names the service's (LabRouter)
-    labs = LabManager(settings, maglev, capacity=settings_data.get("service_max_sessions"))
+    labs = LabManager(settings, capacity=settings_data.get("service_max_sessions"))
     labs.start()
     from app.heap import freeze_startup_heap
 
     freeze_startup_heap()  # short collector pauses for this worker's sessions (app/heap.py)
     conn.send({"ok": True, "viser_port": labs.viser_port})
+    send_lock = threading.Lock()  # answers go back from this thread and from the slow requests' threads
+
+    def answer(req: dict) -> None:
+        op = req.get("op")
+        try:
+            out = _serve(labs, op, req)
+            msg = {"ok": True, "result": out, "seq": req.get("seq")}
+        except Exception as exc:  # answer, never die on one bad request
+            msg = {"ok": False, "error": f"{type(exc).__name__}: {exc}", "seq": req.get("seq")}
+        with send_lock:
+            try:
+                conn.send(msg)
+            except (OSError, ValueError):  # the service end closed: it is stopping
+                pass
+
+    # an export or a measurement reads seconds of record (tens to hundreds of ms): answered from threads
+    # of their own, so a new student's "prepare" (the relay waits for it) never queues behind them
+    slow = ThreadPoolExecutor(max_workers=2, thread_name_prefix="maglev-rpc")
     try:
         while True:
             try:
                 req = conn.recv()
             except (EOFError, OSError):
                 break
-            op = req.get("op")
-            try:
-                if op == "stop":
-                    break
-                if op == "state":
-                    out = labs.session_state(req["sid"])
-                elif op == "prepare":
-                    out = labs.prepare(req["sid"], req["preset"], req["lang"], req.get("overrides"),
-                                       req.get("client", ""), req.get("addr", ""), restarted=req.get("restarted", False))
-                elif op == "sids":
-                    out = list(labs.sessions)
-                elif op == "export":
-                    out = labs.session_export(req["sid"], req["fmt"], req.get("seconds"))
-                elif op == "measure":
-                    out = labs.session_measure(req["sid"], req["what"], req.get("window"), req.get("f_min", 0.0),
-                                               req.get("wanted"))
-                elif op == "reveal":
-                    out = labs.session_reveal(req["sid"])
-                elif op == "stats":
-                    out = labs.stats()
-                else:
-                    out = None
-                conn.send({"ok": True, "result": out, "seq": req.get("seq")})
-            except Exception as exc:  # answer, never die on one bad request
-                conn.send({"ok": False, "error": f"{type(exc).__name__}: {exc}", "seq": req.get("seq")})
+            if req.get("op") == "stop":
+                break
+            if req.get("op") in SLOW_OPS:
+                slow.submit(answer, req)
+            else:
+                answer(req)
     finally:
+        slow.shutdown(wait=False, cancel_futures=True)
         labs.stop()
+
+
+#: the requests a worker answers from other threads than its pipe's reader (see _worker_main)
+SLOW_OPS = frozenset({"export", "measure"})
+
+
+def _serve(labs, op: str | None, req: dict) -> Any:
+    """One request of the service to a worker's LabManager: its answer."""
+    if op == "state":
+        return labs.session_state(req["sid"])
+    if op == "prepare":
+        return labs.prepare(req["sid"], req["preset"], req["lang"], req.get("overrides"),
+                            req.get("client", ""), req.get("addr", ""), restarted=req.get("restarted", False))
+    if op == "sids":
+        return list(labs.sessions)
+    if op == "export":
+        return labs.session_export(req["sid"], req["fmt"], req.get("seconds"))
+    if op == "measure":
+        return labs.session_measure(req["sid"], req["what"], req.get("window"), req.get("f_min", 0.0),
+                                    req.get("wanted"))
+    if op == "reveal":
+        return labs.session_reveal(req["sid"])
+    if op == "stats":
+        return labs.stats()
+    return None
 
 
 class LabRestarting(RuntimeError):
@@ -92,10 +118,14 @@ class _Worker:
         # not a daemon: it has a child of its own (its design process); it ends when this pipe closes
         self.proc = ctx.Process(target=_worker_main, args=(settings_data, child, os.getpid()),
                                 name=f"maglev-lab-{index}")
-        self.lock = threading.Lock()
+        self.lock = threading.Lock()  # one sender at a time
         self.viser_port: int | None = None
         self.assigned = 0
         self._seq = 0  # number of the last request sent (under ``lock``)
+        # requests in flight by number: a reader thread hands each answer to its caller, so a slow request
+        # (an export) does not hold the pipe while another caller's "prepare" or "stats" waits
+        self._waiting: dict[int, Future] = {}
+        self._ended: str | None = None  # why the pipe ended (then every call fails at once)
 
     def start(self) -> None:
         with sigint_blocked():
@@ -106,6 +136,24 @@ class _Worker:
             raise RuntimeError(f"lab worker {self.index} did not start within {timeout:g} s")
         hello = self.conn.recv()
         self.viser_port = hello["viser_port"]
+        threading.Thread(target=self._read_answers, name=f"maglev-lab-{self.index}-answers", daemon=True).start()
+
+    def _read_answers(self) -> None:
+        """Each answer to the caller waiting for its number; a late answer (its caller gave up) is dropped."""
+        while True:
+            try:
+                ans = self.conn.recv()
+            except (EOFError, OSError, ValueError) as exc:  # the worker ended (or this end was closed)
+                with self.lock:
+                    self._ended = f"lab worker {self.index} ended ({type(exc).__name__})"
+                    waiting, self._waiting = self._waiting, {}
+                for fut in waiting.values():
+                    fut.set_exception(EOFError(self._ended))
+                return
+            with self.lock:
+                fut = self._waiting.pop(ans.get("seq"), None)
+            if fut is not None:
+                fut.set_result(ans)
 
     def request_stop(self) -> None:
         """Tell the worker to stop (it answers nothing: it stops its sessions and exits)."""
@@ -131,19 +179,27 @@ class _Worker:
 
     def call(self, op: str, timeout: float = 10.0, **kw) -> Any:
         """One request and its answer. Each request carries a number its answer repeats: the late answer
-        to a request that timed out (a busy worker still sends it) is dropped, never taken for the next
-        request's (which shifted every later answer by one: a session's state read as frame statistics)."""
+        to a request that timed out (a busy worker still sends it) is dropped, never taken for another
+        request's (which shifted every later answer by one: a session's state read as frame statistics).
+        Requests of several callers are in flight at once; EOFError once the worker has ended."""
+        fut: Future = Future()
         with self.lock:
+            if self._ended is not None:
+                raise EOFError(self._ended)
             self._seq += 1
             seq = self._seq
-            self.conn.send({"op": op, "seq": seq, **kw})
-            end = time.monotonic() + timeout
-            while True:
-                if not self.conn.poll(max(0.0, end - time.monotonic())):
-                    raise TimeoutError(f"lab worker {self.index}: no answer to {op}")
-                ans = self.conn.recv()
-                if ans.get("seq") == seq:
-                    break
+            self._waiting[seq] = fut
+            try:
+                self.conn.send({"op": op, "seq": seq, **kw})
+            except BaseException:
+                self._waiting.pop(seq, None)
+                raise
+        try:
+            ans = fut.result(timeout)
+        except TimeoutError:
+            with self.lock:
+                self._waiting.pop(seq, None)
+            raise TimeoutError(f"lab worker {self.index}: no answer to {op}") from None
         if not ans.get("ok"):
             raise RuntimeError(ans.get("error"))
         return ans.get("result")
