@@ -57,14 +57,14 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
             if live_lab:
                 n = settings.worker_count()
                 startup.begin(f"live lab ({n} worker process(es))")
-                if n >= 1 and getattr(engine, "__name__", "") == "maglev":
+                if n >= 1:
                     from app.live.workers import LabRouter
 
                     labs = LabRouter(settings, n)
                 else:
                     from app.live.manager import LabManager
 
-                    labs = LabManager(settings, engine)
+                    labs = LabManager(settings)
                 app.state.labs = labs  # set before its start: the lifespan's end stops what it started
                 await run_in_threadpool(labs.start)
                 startup.done()

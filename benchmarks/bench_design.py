@@ -28,11 +28,11 @@ from maglev.design import loop
 
 def design_ms(preset: str, repeat: int) -> float:
     cfg = maglev.load_config(preset)
-    run_design(maglev, cfg)
+    run_design(cfg)
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
-        run_design(maglev, cfg)
+        run_design(cfg)
         times.append(time.perf_counter() - t)
     return statistics.median(times) * 1e3
 
@@ -54,7 +54,7 @@ def sampled_loops():
                 for xf in (True, False):
                     cfg = maglev.load_config(preset, overrides={"sampling.f0": f0, "outer.x_filter": xf})
                     seen.clear()
-                    run_design(maglev, cfg)
+                    run_design(cfg)
                     for name, L in zip(("outer", "inner", "outer unsampled"), list(seen)):
                         if L.isdtime(strict=True):
                             out.append((f"{preset} {f0:>5} Hz x filter {'on ' if xf else 'off'} {name}", L))

@@ -71,7 +71,7 @@ def warm_core() -> None:
     from app.live.session import run_design
 
     maglev.simulate("pabst-pid", duration=0.01)
-    run_design(maglev, maglev.load_config("pabst-pid"))
+    run_design(maglev.load_config("pabst-pid"))
 
 
 @pytest.fixture(scope="module")

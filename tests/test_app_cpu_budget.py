@@ -19,7 +19,7 @@ def _run(ses: LabSession, wall_seconds: float, fps: float = 30.0) -> None:
 
 def test_costly_session_is_slowed_to_its_budget():
     # 1 us steps cost ~10x the preset's: with a budget of 0.2 % of a core it cannot keep up
-    ses = LabSession("costly01", "pabst-pid", maglev, Settings(session_cpu_budget=0.002),
+    ses = LabSession("costly01", "pabst-pid", Settings(session_cpu_budget=0.002),
                      overrides={"integration.dt": 1e-6})
     _run(ses, 1.0)
     st = ses.state()
@@ -31,7 +31,7 @@ def test_costly_session_is_slowed_to_its_budget():
 
 
 def test_normal_session_keeps_real_time():
-    ses = LabSession("normal01", "pabst-pid", maglev, Settings())
+    ses = LabSession("normal01", "pabst-pid", Settings())
     _run(ses, 1.0)
     st = ses.state()
     assert st["cpu_limited"] is False
@@ -40,7 +40,7 @@ def test_normal_session_keeps_real_time():
 
 
 def test_budget_is_measured_again_after_a_change():
-    ses = LabSession("change01", "pabst-pid", maglev, Settings(session_cpu_budget=0.002),
+    ses = LabSession("change01", "pabst-pid", Settings(session_cpu_budget=0.002),
                      overrides={"integration.dt": 1e-6})
     _run(ses, 0.5)
     assert ses.cpu_limited
@@ -66,7 +66,7 @@ def test_the_measurements_panels_share_a_cpu_budget():
 
     from app.live.manager import LabManager
 
-    m = LabManager(Settings(measure_cpu_budget=0.1, design_process=False), maglev)
+    m = LabManager(Settings(measure_cpu_budget=0.1, design_process=False))
     m.note_measure_cost(0.02)
     m.sessions = {f"s{k}": SimpleNamespace(viewers=[object()]) for k in range(30)}
     assert m.measure_period(2.0) == pytest.approx(30 * 0.02 / 0.1)  # 6 s: 30 x 20 ms every 6 s = 0.1 core

@@ -108,7 +108,7 @@ def test_a_stop_does_not_wait_for_a_running_design():
     from app.live.manager import LabManager
     from app.settings import Settings
 
-    labs = LabManager(Settings(design_process=True, viser_port=0), maglev)
+    labs = LabManager(Settings(design_process=True, viser_port=0))
     labs.start()
     stopper = None
     try:

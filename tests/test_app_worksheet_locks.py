@@ -6,7 +6,7 @@ from app.settings import Settings
 
 
 def test_locked_controls_are_refused_and_open_ones_act():
-    ses = LabSession("abcdefgh", "pabst-pid", maglev, Settings(),
+    ses = LabSession("abcdefgh", "pabst-pid", Settings(),
                      overrides={"sampling.f0": 3000.0, OPEN_KEY: ["sampling.f0", "reference.mean"]})
     assert ses.cfg.sampling.f0 == 3000.0 and ses.overrides == {"sampling.f0": 3000.0}
     assert ses.apply({"limits.v_max": 5.0}) == ["Limite de tensão v_max: travado nesta etapa do roteiro"]
@@ -17,5 +17,5 @@ def test_locked_controls_are_refused_and_open_ones_act():
 
 
 def test_a_session_without_a_worksheet_has_every_control_open():
-    ses = LabSession("abcdefgi", "pabst-pid", maglev, Settings())
+    ses = LabSession("abcdefgi", "pabst-pid", Settings())
     assert ses.open_keys is None and ses.apply({"limits.v_max": 80.0}) == []

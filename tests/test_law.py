@@ -233,7 +233,7 @@ def test_a_live_session_compiles_at_most_one_new_law_every_two_seconds(monkeypat
 
     clock = [1000.0]
     monkeypatch.setattr(live.time, "monotonic", lambda: clock[0])
-    ses = live.LabSession("lawgap01", "pabst-pd", maglev, Settings())
+    ses = live.LabSession("lawgap01", "pabst-pd", Settings())
     assert ses.apply({"law.source": "v = x.y"})  # refused by the language: no compile, no wait after it
     assert ses.apply({"law.source": "v = 10 * (r - x)"}) == []
     clock[0] += 0.5

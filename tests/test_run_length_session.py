@@ -34,7 +34,7 @@ def _readout(ses: LabSession, lang: str = "pt") -> str:
 
 
 def test_the_live_clock_stops_at_the_steps_run_length():
-    ses = LabSession("runlen01", "pabst-pid", maglev, Settings(), overrides=dict(STEP))
+    ses = LabSession("runlen01", "pabst-pid", Settings(), overrides=dict(STEP))
     assert ses.run_length == pytest.approx(0.6)
     now = _run(ses, 2.0)  # two wall seconds at real time: the clock went on to 2 s before
     st = ses.state()
@@ -61,7 +61,7 @@ def test_the_live_clock_stops_at_the_steps_run_length():
 
 
 def test_a_lab_without_a_steps_duration_runs_on():
-    ses = LabSession("runlen02", "pabst-pid", maglev, Settings())
+    ses = LabSession("runlen02", "pabst-pid", Settings())
     assert ses.run_length is None  # the preset's duration (1 s) is its batch runs'
     _run(ses, 1.5)
     assert ses.sim.time > 1.2 and ses.running and not ses.ended

@@ -152,7 +152,7 @@ def test_a_free_lab_switched_to_a_concealing_preset_hides_it():
     from app.settings import Settings as S
     import maglev
 
-    ses = LabSession("s", "pabst-pid", maglev, S(), overrides={CONCEAL_KEY: ["pabst-inner"]})
+    ses = LabSession("s", "pabst-pid", S(), overrides={CONCEAL_KEY: ["pabst-inner"]})
     assert not ses.conceal_design
     ses.switch_preset("pabst-inner")
     assert ses.conceal_design

@@ -68,7 +68,7 @@ def test_the_panel_says_not_settled_and_no_contact_in_words():
     from app.live.session import LabSession
     from app.settings import Settings
 
-    ses = LabSession("settled1", "elias-ts-fuzzy", maglev, Settings(),
+    ses = LabSession("settled1", "elias-ts-fuzzy", Settings(),
                      overrides={"disturbance.vibration_amplitude": 0.0})
     now = 1000.0
     ses.tick(now)

@@ -13,21 +13,21 @@ from __future__ import annotations
 
 import gc
 import logging
+import multiprocessing
 import os
 import re
 import sys
 import threading
 import time
-
-from app.exporting import jsonable
 import warnings
-import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from urllib.parse import parse_qs, quote, urlsplit
 
 import viser
 
+import maglev
+from app.exporting import jsonable
 from app.heap import pause_log
 from app.live import viser_compat
 from app.live.i18n import t
@@ -72,9 +72,8 @@ VISER_SEND_BUFFER = 128 * 1024
 
 
 class LabManager:
-    def __init__(self, settings, engine, capacity: int | None = None):
+    def __init__(self, settings, capacity: int | None = None):
         self.settings = settings
-        self.engine = engine
         #: the service's sessions at most (settings.max_sessions of the service, which a worker's settings
         #: split between the workers): what the refusal "the lab is full (N sessions)" names
         self.capacity = int(capacity or settings.max_sessions)
@@ -82,6 +81,11 @@ class LabManager:
         self.views: dict[int, LabView] = {}
         self._lock = threading.RLock()
         self._stop = threading.Event()
+        # a message for a session's writer (LabSession.post) wakes the frame loop: its session runs at once,
+        # not at the next frame (a slider's effect on the screen within a pass, as a tick on the callback
+        # thread used to give it, but on the one writer)
+        self._wake = threading.Event()
+        self._stats_lock = threading.Lock()  # frames, cpu, measure_cost: summed from the step threads
         self._thread: threading.Thread | None = None
         self._pool: ThreadPoolExecutor | None = None
         self._design_pool: ThreadPoolExecutor | None = None
@@ -138,7 +142,7 @@ class LabManager:
         # Designs (python-control, cvxpy: tens of ms of pure Python each) run in a process of their own,
         # so a student's slider never holds the service's GIL for them while others' frames wait.
         self._design_proc = None
-        if self.settings.design_process and getattr(self.engine, "__name__", "") == "maglev":
+        if self.settings.design_process:
             self._design_proc = self._new_design_process()
         self._warm_frame_path()
         self._stop.clear()
@@ -153,7 +157,7 @@ class LabManager:
         Medições' step figures import python-control, scipy.signal and matplotlib: 2-3 s holding this
         process's GIL, measured with py-spy under benchmarks/bench_live.py) then stall nobody's frames."""
         try:
-            ses = LabSession("warm-up", self.settings.default_preset, self.engine, self.settings)
+            ses = LabSession("warm-up", self.settings.default_preset, self.settings)
             ses.step_once()
             ses.step_once()
             ses.measurements()
@@ -163,6 +167,7 @@ class LabManager:
 
     def stop(self) -> None:
         self._stop.set()
+        self._wake.set()
         with self._design_cv:
             self._design_cv.notify_all()
         if self._thread is not None:
@@ -188,7 +193,7 @@ class LabManager:
 
     def presets(self) -> list[str]:
         if self._presets is None:
-            self._presets = list(self.engine.list_presets())
+            self._presets = list(maglev.list_presets())
         return self._presets
 
     # -- the interface the routes use (also served by app.live.workers.LabRouter) ---------------
@@ -236,12 +241,11 @@ class LabManager:
         ses = self.sessions.get(sid)
         if ses is None:
             return False
-        ses.show_design()
-        for v in list(ses.viewers):
-            try:
+        def reveal() -> None:
+            ses.show_design()
+            for v in list(ses.viewers):
                 v.reveal_design()
-            except Exception:
-                log.exception("design panel")
+        ses.post(reveal)
         return True
 
     def stats(self) -> dict:
@@ -301,11 +305,13 @@ class LabManager:
                     return "address"
                 if not self._make_room(lambda x: True, s.max_sessions, fair_to=addr or ""):
                     return "full"
-                ses = LabSession(sid, preset, self.engine, self.settings, lang=lang, overrides=overrides,
+                ses = LabSession(sid, preset, self.settings, lang=lang, overrides=overrides,
                                  client=client or "", addr=addr or "")
+                ses.wake = self._wake.set  # from now on its writer is this frame loop
                 self.sessions[sid] = ses
         finally:
-            self._finish_drops()  # the tabs of sessions dropped to make room (outside the lock)
+            if self._retiring:  # the tabs of sessions dropped to make room: told by the frame loop at once
+                self._wake.set()
         self.design_soon(ses, delay=0.0)  # the view opens now; its design panel fills in when ready
         return ses
 
@@ -384,14 +390,15 @@ class LabManager:
             for v in list(ses.viewers):  # taken back while a tab still shows it
                 self.views.pop(v.client.client_id, None)
                 ses.detach(v)
-                v.closed = True  # no frame more; the tab is told once the lock is released (_finish_drops)
+                v.closed = True  # no frame more; the frame loop tells the tab between two passes (_finish_drops)
                 self._retiring.append(v)
+            self._wake.set()
         self._design_pending.pop(sid, None)  # a design still waiting for it is of no use
 
     def _finish_drops(self) -> None:
-        """Tell the tabs of the sessions just dropped (called without the lock: a view's lock is taken
-        while it holds the manager's, in push_frame): a tab that reads says so and offers a reload; the
-        connection to one that reads nothing is closed (it would read nothing of a notice)."""
+        """Tell the tabs of the sessions just dropped (the frame loop's thread, between two passes, without
+        the lock): a tab that reads says so and offers a reload; the connection to one that reads nothing is
+        closed (it would read nothing of a notice)."""
         with self._lock:
             views, self._retiring = self._retiring, []
         for v in views:
@@ -458,6 +465,7 @@ class LabManager:
         self.design_soon(ses, delay=0.0)
 
     def rebuild_views(self, ses: LabSession) -> None:
+        """Every view of ``ses`` built again (each on the session's writer)."""
         for v in list(ses.viewers):
             v.rebuild()
 
@@ -504,14 +512,19 @@ class LabManager:
             if self._left_early.pop(client.client_id, None) is not None:
                 # its browser left while the session was being made: a view registered now would never be
                 # removed, keep its session alive and queue every frame into a closed connection's buffer,
-                # which viser keeps (issue 23, row 6: ~230 MB a worker per round of 50-60 sessions)
+                # which viser keeps (~230 MB a worker per round of 50-60 sessions)
                 return
             self.views[client.client_id] = view
-            ses.attach(view)
-        try:
-            view.build()
-        except Exception:
-            log.exception("view of session %s", sid)
+            ses.attach(view)  # the frame loop draws it once built (LabView.built)
+
+        def open_view() -> None:  # on the session's writer: the first frame follows the build in its pass
+            if view.closed:
+                return
+            try:
+                view.build()
+            except Exception:
+                log.exception("view of session %s", sid)
+        ses.post(open_view)
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
@@ -533,7 +546,7 @@ class LabManager:
         proc = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
                                    initializer=design_process_init, initargs=(os.getpid(), self.settings.design_niceness))
         with sigint_blocked():  # the first submit starts the process: deaf to a Ctrl-C from its birth
-            proc.submit(design_of_dict, self.engine.load_config(self.settings.default_preset)
+            proc.submit(design_of_dict, maglev.load_config(self.settings.default_preset)
                         .model_dump(mode="json"))  # warm: imports and compiles now
         return proc
 
@@ -547,7 +560,7 @@ class LabManager:
         from app.live.session import run_design
 
         # no design process (none configured, or its replacement still starting): this design here, at once
-        return run_design(self.engine, cfg)
+        return run_design(cfg)
 
     @staticmethod
     def _design_dead(proc: ProcessPoolExecutor | None) -> bool:
@@ -630,12 +643,7 @@ class LabManager:
             ses = self.sessions.get(sid)
         if ses is None:  # expired while it waited
             return
-        ses.redesign(self.designer)
-        for v in list(ses.viewers):
-            try:
-                v.refresh_design()
-            except Exception:
-                log.exception("design panel")
+        ses.redesign(self.designer)  # its views show the report at their next frame (posted to the writer)
 
     # -- frames ---------------------------------------------------------------------------------
     def measure_period(self, base: float) -> float:
@@ -647,42 +655,54 @@ class LabManager:
         return max(base, viewed * self.measure_cost / self.settings.measure_cpu_budget)
 
     def note_measure_cost(self, seconds: float) -> None:
-        self.measure_cost = seconds if self.measure_cost == 0.0 else 0.8 * self.measure_cost + 0.2 * seconds
+        with self._stats_lock:  # from the step threads, several at once
+            self.measure_cost = seconds if self.measure_cost == 0.0 else 0.8 * self.measure_cost + 0.2 * seconds
 
-    def push_now(self, ses: LabSession) -> None:
-        now = time.monotonic()
-        for v in list(ses.viewers):
-            v.push_frame(now)
-
-    def _tick_session(self, ses: LabSession, now: float, batch: viser_compat.FrameBatch) -> None:
+    def _tick_session(self, ses: LabSession, now: float, batch: viser_compat.FrameBatch, active: bool,
+                      cpu: list[float]) -> None:
+        """One pass of one session on its writer (this step thread): its messages, then (``active``: one of
+        its viewers reads it) a step and a frame for each view. ``cpu`` sums [stepping, building frames]."""
+        ses.begin_pass()
         try:
             c0 = time.thread_time()
+            ses.drain()
+            if not active:
+                return
             ses.tick(now)
             c1 = time.thread_time()
             for v in list(ses.viewers):
                 v.push_frame(now, batch)
-            self.cpu["step"] += c1 - c0
-            self.cpu["push"] += time.thread_time() - c1
+            cpu[0] += c1 - c0
+            cpu[1] += time.thread_time() - c1
         except Exception:
             log.exception("frame of session %s", ses.sid)
+        finally:
+            ses.end_pass()
 
-    def kick(self, ses: LabSession) -> None:
-        """An extra frame for one session right after a student's change (from a callback thread)."""
-        if ses.running:
-            batch = viser_compat.FrameBatch()
-            self._tick_session(ses, time.monotonic(), batch)
-            batch.release()
-        else:
-            self.push_now(ses)
-
-    def _tick_group(self, group: list[LabSession], now: float) -> None:
-        """Step and draw a share of the sessions; their frames go to viser together at the end."""
+    def _tick_group(self, group: list[tuple[LabSession, bool]], now: float) -> list[float]:
+        """Run a share of the sessions; their frames go to viser together at the end. Returns the CPU
+        seconds [stepping, building frames] it spent."""
         batch = viser_compat.FrameBatch()
+        cpu = [0.0, 0.0]
         try:
-            for ses in group:
-                self._tick_session(ses, now, batch)
+            for ses, active in group:
+                self._tick_session(ses, now, batch, active, cpu)
         finally:
             batch.release()
+        return cpu
+
+    def _run_pass(self, todo: list[tuple[LabSession, bool]], now: float) -> None:
+        """The sessions of ``todo`` on the step threads, each wholly on one of them (its writer for the pass)."""
+        k = self.settings.step_workers
+        futs = [self._pool.submit(self._tick_group, todo[i::k], now) for i in range(min(k, len(todo)))]
+        wait(futs)
+        step = push = 0.0
+        for f in futs:
+            if f.exception() is None:
+                step, push = step + f.result()[0], push + f.result()[1]
+        with self._stats_lock:
+            self.cpu["step"] += step
+            self.cpu["push"] += push
 
     def _frame_loop(self) -> None:
         period = 1.0 / self.settings.frame_rate
@@ -690,17 +710,31 @@ class LabManager:
         last_gc = next_t
         while not self._stop.is_set():
             now = time.monotonic()
+            self._wake.clear()
+            if self._retiring:
+                self._finish_drops()
             with self._lock:
-                watched = [s for s in self.sessions.values() if s.viewers]
+                sessions = list(self.sessions.values())
+            if now < next_t:  # woken early by a message: only the sessions that have one (a student's change)
+                todo = [(s, any(v.unread is None for v in list(s.viewers))) for s in sessions if s.inbox]
+                if todo:
+                    self._run_pass(todo, now)
+                self._wake.wait(max(0.0, next_t - time.monotonic()))
+                continue
             # a session is stepped while one of its viewers reads it (LabView.check_reading: every viewer is
-            # asked, each pass; a viewer that reads nothing is paused, and resumes when its socket drains)
-            active = [s for s in watched if [v for v in list(s.viewers) if v.check_reading(now)]]
-            if active:
-                k = self.settings.step_workers
-                futs = [self._pool.submit(self._tick_group, active[i::k], now) for i in range(min(k, len(active)))]
-                wait(futs)
-                self.frame_times = (self.frame_times + [time.monotonic() - now])[-200:]
-                self.frames += len(active)
+            # asked, each pass; a viewer that reads nothing is paused, and resumes when its socket drains);
+            # one nobody reads runs its messages all the same (an RPC's reveal, a touch)
+            todo = []
+            for s in sessions:
+                reading = bool(s.viewers) and bool([v for v in list(s.viewers) if v.check_reading(now)])
+                if reading or s.inbox:
+                    todo.append((s, reading))
+            if todo:
+                self._run_pass(todo, now)
+                drawn = sum(1 for _s, reading in todo if reading)
+                if drawn:
+                    self.frame_times = (self.frame_times + [time.monotonic() - now])[-200:]
+                    self.frames += drawn
             if now - last_gc > 5.0:
                 last_gc = now
                 with self._lock:
@@ -714,4 +748,4 @@ class LabManager:
                 next_t = time.monotonic()
                 delay = 0.0
             if delay > 0:
-                self._stop.wait(delay)
+                self._wake.wait(delay)

@@ -181,10 +181,9 @@ class ProbeClient:
         uuid = m["uuid"]
         options = m["props"].get("options")
         if options is not None and value not in options and hint == "preset":
-            import maglev
             from app.live.view import preset_titles
 
-            value = next((v for lang in ("pt", "en") for v in preset_titles(maglev, (value,), lang).values()
+            value = next((v for lang in ("pt", "en") for v in preset_titles((value,), lang).values()
                           if v in options), value)
         elif options is not None and value not in options:
             from maglev.controls import CONTROLS

@@ -2,25 +2,39 @@
 
 A session lives on the server keyed by its id (in the lab URL), not by viser's client: a reload or
 reconnect is a new viser client that finds the same session and rebuilds the view from it.
-Stepping happens in the frame loop's worker threads (the compiled kernel releases the GIL); a GUI
-change calls :meth:`LabSession.apply` from viser's callback threads. One lock orders the two.
+One writer: a session's state (and its views' viser handles) is changed only by the thread that runs
+it in the frame loop (:class:`app.live.manager.LabManager`). Another thread (a viser callback, the
+design thread, a request over the worker's pipe) hands it the change as a message (:meth:`LabSession.post`,
+or :meth:`LabSession.call` to wait for its result), run at the start of the session's next pass. What
+is slow and pure is built where the request came from: a change of settings (a control law's compile,
+a model) is prepared on the caller's thread and only put in place by the writer (:meth:`LabSession.apply`).
+Readers on other threads (an export, a measurement, the state) take :attr:`LabSession.lock`, which the
+writer holds while it steps or changes the record. A session no frame loop runs (a test's, a warm-up's)
+has no writer: its messages run at once on the caller's thread.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import threading
 import time
-from typing import Any
+from collections import deque
+from concurrent.futures import Future
+from typing import Any, Callable
 
 import numpy as np
 
 from app.exporting import jsonable, signals_csv, signals_json
 from app.live.history import History
 from app.live import i18n
+import maglev
+from maglev.config import ConfigError, load_config
 from maglev.memo import Memo
+
+log = logging.getLogger("maglev.session")
 
 TIME_SCALES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 STATUSES = ("tracking", "open_loop", "off_reference", "saturated", "on_coil", "fell", "diverged", "law_stopped")
@@ -42,11 +56,10 @@ def design_of_dict(cfg_data: dict) -> dict:
     A report depends on the configuration alone, so the last 128 are kept by their configuration's
     JSON: a slider moved back, a reset, a class on the same preset cost nothing.
     """
-    import maglev
     from maglev.config import build_config
 
     key = json.dumps(cfg_data, sort_keys=True, separators=(",", ":"))
-    return _DESIGNS.get(key, lambda: run_design(maglev, build_config(cfg_data)))
+    return _DESIGNS.get(key, lambda: run_design(build_config(cfg_data)))
 
 
 def design_process_init(parent_pid: int, niceness: int) -> None:
@@ -66,23 +79,24 @@ def design_process_init(parent_pid: int, niceness: int) -> None:
             pass
 
 
-def run_design(engine, cfg) -> dict:
-    """The design report of ``cfg`` as JSON (``engine.design_report``)."""
-    return jsonable(engine.design_report(cfg).to_json())
+def run_design(cfg) -> dict:
+    """The design report of ``cfg`` as JSON (:func:`maglev.design_report`)."""
+    return jsonable(maglev.design_report(cfg).to_json())
 
 
 class LabSession:
-    def __init__(self, sid: str, preset: str, engine, settings, lang: str = "pt", overrides: dict | None = None,
+    def __init__(self, sid: str, preset: str, settings, lang: str = "pt", overrides: dict | None = None,
                  client: str = "", addr: str = ""):
         self.sid = sid
-        self.engine = engine
         self.settings = settings
         self.lang = lang
-        self.lock = threading.RLock()
-        # one change at a time, built outside ``lock``: a control law compiles for up to seconds (in
-        # maglev.lawbuild's compiler process), and the frame loop waits for ``lock`` at every tick, so
-        # building it under ``lock`` stopped every lab of the worker for 18 s (two laws compiling; issue 23, row 2)
+        self.lock = threading.RLock()  # held by the writer while it steps or changes the record; readers take it
+        # one change at a time, prepared outside the writer: a control law compiles for up to seconds (in
+        # maglev.lawbuild's compiler process), and every lab of the worker waits for a writer that compiles
         self._apply_lock = threading.Lock()
+        self.inbox: deque[Callable[[], Any]] = deque()  # messages for the writer (post, call)
+        self.wake: Callable[[], None] | None = None  # set by the frame loop that runs this session (its writer)
+        self._writing: int | None = None  # the thread running this session's pass now (its writer), if any
         self.viewers: set = set()
         self.created = time.monotonic()
         self.last_seen = self.created
@@ -124,15 +138,63 @@ class LabSession:
             self.running = False
         self._load(preset, overrides)  # e.g. a worksheet step's settings
 
+    # -- the writer's messages --------------------------------------------------------------
+    def on_writer(self) -> bool:
+        """Is this thread the session's writer now (or has the session none: a bare session)?"""
+        return self.wake is None or self._writing == threading.get_ident()
+
+    def post(self, fn: Callable[[], Any], wake: bool = True) -> None:
+        """Run ``fn`` on the writer at the start of the session's next pass (at once on the writer itself,
+        or when the session has none). Messages run in the order they were posted; one that raises is
+        logged and the next ones run. ``wake``: the pass comes now, not at the next frame (a student's
+        change); a frame's acknowledgement, ten a second from every browser, waits for the frame."""
+        if self.on_writer():
+            fn()
+            return
+        self.inbox.append(fn)
+        hurry = self.wake
+        if wake and hurry is not None:
+            hurry()
+
+    def call(self, fn: Callable[[], Any], timeout: float = 10.0) -> Any:
+        """:meth:`post` ``fn`` and wait for its result (or its exception) from another thread."""
+        if self.on_writer():
+            return fn()
+        fut: Future = Future()
+
+        def run() -> None:
+            try:
+                fut.set_result(fn())
+            except BaseException as exc:  # the caller gets it
+                fut.set_exception(exc)
+        self.post(run)
+        return fut.result(timeout)
+
+    def drain(self) -> None:
+        """Run the messages waiting for the writer (the frame loop, before it steps the session)."""
+        while self.inbox:
+            fn = self.inbox.popleft()
+            try:
+                fn()
+            except Exception:
+                log.exception("session %s: message %s", self.sid, getattr(fn, "__qualname__", fn))
+
+    def begin_pass(self) -> None:
+        """The calling thread is this session's writer until :meth:`end_pass` (the frame loop's pass)."""
+        self._writing = threading.get_ident()
+
+    def end_pass(self) -> None:
+        self._writing = None
+
     # -- configuration ----------------------------------------------------------------------
     def _load(self, preset: str, overrides: dict[str, Any]) -> None:
         rate = self.settings.record_rate
-        cfg = self.engine.load_config(preset, overrides=overrides)
+        cfg = load_config(preset, overrides=overrides)
         rate = min(rate, 1.0 / cfg.integration.dt)
-        cfg = self.engine.load_config(preset, overrides={**overrides, "output.sample_rate": rate})
+        cfg = load_config(preset, overrides={**overrides, "output.sample_rate": rate})
         self.preset = preset
         self.overrides = dict(overrides)
-        self.sim = self.engine.Simulation(cfg)
+        self.sim = maglev.Simulation(cfg)
         self.record_rate = rate
         self.history = History(tuple(self.sim.signals), int(self.settings.history_seconds * rate) + 1)
         # the first seconds after a reset stay measurable after the ring has moved on: a worksheet's
@@ -190,43 +252,45 @@ class LabSession:
     def apply(self, overrides: dict[str, Any]) -> list[str]:
         """Change the running simulation; returns the problems (and changes nothing) on bad input.
 
-        The change is built (:meth:`maglev.engine.base.Simulation.prepare`) while the simulation runs and
-        put in place between two ticks; an engine without ``prepare`` (a test's) is updated under the lock."""
+        From any thread but the writer: the change is built here (:meth:`maglev.engine.base.Simulation.prepare`:
+        a law's compile, a model) while the simulation runs, then put in place by the writer between two
+        ticks (:meth:`call`); one change of a session at a time, in the order they came."""
         with self._apply_lock:
-            return self._apply(overrides)
+            problems = self._apply(overrides)
+        if problems:
+            self.post(lambda: setattr(self, "problems", problems))
+        return problems
 
     def _apply(self, overrides: dict[str, Any]) -> list[str]:
-        err_type = getattr(self.engine, "ConfigError", ValueError)
         locked = sorted(k for k in overrides if not self.is_open(k))
         if locked:  # named by the control's label, in the student's language (never the raw key)
-            from app.live.i18n import t
             from maglev.controls import label_of
 
-            self.problems = [f"{label_of(k, self.lang, self.cfg)}: {t('locked', self.lang)}" for k in locked]
-            return self.problems
+            return [f"{label_of(k, self.lang, self.cfg)}: {i18n.t('locked', self.lang)}" for k in locked]
         new_law = "law.source" in overrides and overrides["law.source"] != self.cfg.law.source \
             and str(overrides["law.source"]).strip()
         if new_law and time.monotonic() - self._last_law < LAW_GAP:
-            from app.live.i18n import t
-
-            self.problems = [t("law_wait", self.lang, s=f"{LAW_GAP:g}")]
-            return self.problems
-        prepare = getattr(self.sim, "prepare", None)
+            return [i18n.t("law_wait", self.lang, s=f"{LAW_GAP:g}")]
         try:
-            prepared = prepare(overrides) if prepare is not None else None
-            with self.lock:
-                if prepared is None:
+            prepared = self.sim.prepare(overrides)
+        except ConfigError as exc:  # in the student's language where the lines were written so (a law's)
+            pt = exc.problems_pt
+            return list(pt if (pt and self.lang == "pt") else exc.problems)
+        return self.call(lambda: self._commit(prepared, overrides, new_law))
+
+    def _commit(self, prepared, overrides: dict[str, Any], new_law) -> list[str]:
+        """On the writer: the prepared change in place (or, when the configuration moved since it was
+        prepared, a preset switched meanwhile, built again on the new one here)."""
+        with self.lock:
+            try:
+                self.sim.commit(prepared)
+            except ValueError:
+                try:
                     self.sim.update(overrides)
-                else:
-                    try:
-                        self.sim.commit(prepared)
-                    except ValueError:  # the configuration changed meanwhile (a redesign): built again, on it
-                        self.sim.update(overrides)
-                return self._applied(overrides, new_law)
-        except err_type as exc:  # in the student's language where the lines were written so (a law's)
-            pt = getattr(exc, "problems_pt", None)
-            self.problems = list(pt if (pt and self.lang == "pt") else getattr(exc, "problems", [str(exc)]))
-            return self.problems
+                except ConfigError as exc:
+                    pt = exc.problems_pt
+                    return list(pt if (pt and self.lang == "pt") else exc.problems)
+            return self._applied(overrides, new_law)
 
     def _applied(self, overrides: dict[str, Any], new_law) -> list[str]:
         self.overrides.update(overrides)
@@ -253,20 +317,24 @@ class LabSession:
         self.last_seen = time.monotonic()
 
     def show_design(self) -> None:
-        """The design panel's values shown again (the step's questions that asked for them are answered)."""
-        with self.lock:
-            if not self.conceal_free:  # a free lab reaches every setting: what another step conceals, too
-                self.conceal_design = False
+        """The design panel's values shown again (the step's questions that asked for them are answered).
+        On the writer (its views then refresh their design panels)."""
+        if not self.conceal_free:  # a free lab reaches every setting: what another step conceals, too
+            self.conceal_design = False
 
     def touch(self, used: bool = True) -> None:
         """The student did something (a control, a button, a reload): note it and undo an idle pause.
-        ``used=False``: a reload, which keeps a session that never had any input an unused one."""
-        with self.lock:
-            self.last_input = time.monotonic()
+        ``used=False``: a reload, which keeps a session that never had any input an unused one.
+        From any thread: the time is taken now, the rest is the writer's."""
+        now = time.monotonic()
+
+        def note() -> None:
+            self.last_input = max(self.last_input, now)
             self.used = self.used or used
             if self.idle_paused:
                 self.idle_paused = False
                 self.running = True
+        self.post(note)
 
     def pause_if_idle(self, after: float) -> bool:
         """Pause if running with no input for ``after`` seconds (the manager's idle check); True if paused."""
@@ -552,13 +620,15 @@ class LabSession:
         """
         cfg, version = self.cfg, self.version
         try:
-            rep = designer(cfg) if designer is not None else run_design(self.engine, cfg)
+            rep = designer(cfg) if designer is not None else run_design(cfg)
             err = None
         except Exception as exc:  # a design that cannot be made is shown, not raised
             rep, err = None, f"{type(exc).__name__}: {exc}"
-        with self.lock:
+
+        def ready() -> None:  # on the writer; its views show it at their next frame (LabView.push_frame)
             if version == self.version or self.design is None:
                 self.design, self.design_error = rep, err
+        self.post(ready)
         return rep
 
     # -- export -----------------------------------------------------------------------------
@@ -571,7 +641,7 @@ class LabSession:
                     "time": float(self.sim.time), "status": self.status, "seconds": seconds,
                     "config": self.cfg.model_dump(mode="json")}
         stamp = f"{self.preset}-t{meta['time']:.3f}s"
-        units = self.engine.signal_units(self.cfg) if hasattr(self.engine, "signal_units") else {}
+        units = maglev.signal_units(self.cfg)
         meta["units"] = {n: units.get(n, "") for n in names}
         if fmt == "json":
             return f"maglev-{stamp}.json", signals_json(data, names, **meta).encode()
@@ -589,7 +659,7 @@ class LabSession:
         L, cfg = self.lang, self.cfg
         when = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
         changes = "; ".join(setting_text(k, v, L, cfg) for k, v in sorted(meta["overrides"].items()))
-        return [i18n.t("export_head", L, version=getattr(self.engine, "__version__", "?"), preset=self.preset),
+        return [i18n.t("export_head", L, version=maglev.__version__, preset=self.preset),
                 i18n.t("export_when", L, when=when, time=format_number(meta["time"], L, 6),
                   f0=format_number(cfg.sampling.f0, L, 6), seed=cfg.disturbance.seed),
                 i18n.t("export_changed", L, changes=changes) if changes else i18n.t("export_unchanged", L),

@@ -3,6 +3,12 @@
 Everything here is per viser client (``client.scene`` / ``client.gui``): nothing a student does
 reaches another student's view. The view holds no lab state of its own: it reads the session, and a
 control writes to the session (so a reload rebuilds the same view from the session).
+
+One writer (app/live/session.py): a view's handles are touched only by its session's writer, the frame
+loop's thread that runs the session. A viser callback runs on viser's thread pool; it reads the value the
+student gave, applies a change of settings (prepared there, put in place by the writer), and hands the
+rest to the writer as a message (:meth:`LabView._later`). The design thread's report, a rebuild, a reveal
+and the frame acknowledgements arrive the same way.
 """
 
 from __future__ import annotations
@@ -11,7 +17,6 @@ import logging
 import math
 import random
 import re
-import threading
 import time
 from typing import Any, Callable, Protocol
 
@@ -131,8 +136,6 @@ class ViewHost(Protocol):
     settings: Any
 
     def design_soon(self, session: LabSession) -> None: ...
-    def kick(self, session: LabSession) -> None: ...
-    def push_now(self, session: LabSession) -> None: ...
     def rebuild_views(self, session: LabSession) -> None: ...
     def switch_preset(self, session: LabSession, preset: str) -> None: ...
     def presets(self) -> list[str]: ...
@@ -152,7 +155,7 @@ class LabView:
         self.manager = manager
         self.lang = session.lang
         self.settings = manager.settings
-        self._lock = threading.RLock()
+        self.built = False  # its GUI and scene exist (built on the writer before its first frame)
         self._handles: dict[str, Any] = {}
         self._locked: dict[str, Any] = {}  # locked controls (text showing the value): key -> handle
         self._pending: dict[str, Any] = {}  # "computing the design..." notes of gains shown once designed
@@ -163,7 +166,8 @@ class LabView:
         # callback has not run yet (it runs in viser's thread pool, after the widget took the value)
         self._seen: dict[str, Any] = {}
         self._last_readout = 0.0
-        self._design_shown: dict | None = None
+        self._design_shown: Any = _UNSEEN  # the report (and error) the design panel shows
+        self._error_shown: str | None = None
         self.frames = 0
         self.narrow: bool | None = None  # the screen is taller than wide (a phone); None until its camera reports
         self.closed = False
@@ -198,17 +202,26 @@ class LabView:
     # ------------------------------------------------------------------------------------
     # building
     # ------------------------------------------------------------------------------------
+    def _later(self, fn: Callable[[], Any], wake: bool = True) -> None:
+        """Run ``fn`` on the session's writer (at once if this is it), unless this view has closed by then."""
+        def run() -> None:
+            if not self.closed:
+                fn()
+        run.__qualname__ = getattr(fn, "__qualname__", "view message")
+        self.session.post(run, wake)
+
     def build(self) -> None:
-        with self._lock:
-            c = self.client
-            c.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
-                                  brand_color=(30, 90, 170))
-            with c.atomic():
-                self._build_scene()
-                self._build_gui()
-            self._built_version = self.session.version
-            self._sync_controls(write=False)
-            self.refresh_design()
+        """The GUI and the scene, from the session (on the writer: the manager posts it)."""
+        c = self.client
+        c.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
+                              brand_color=(30, 90, 170))
+        with c.atomic():
+            self._build_scene()
+            self._build_gui()
+        self._built_version = self.session.version
+        self._sync_controls(write=False)
+        self.refresh_design()
+        self.built = True
 
     @property
     def _current_ref(self) -> bool:
@@ -217,17 +230,21 @@ class LabView:
         return cfg.architecture == "cascade" and cfg.outer.kind == "none"
 
     def rebuild(self) -> None:
-        with self._lock:
-            self.client.gui.reset()
-            self.client.scene.reset()
-            self._handles.clear()
-            self._locked.clear()
-            self._pending.clear()
-            self._seen.clear()
-            self._plots.clear()
-            self._design_shown = None
-            self._last_x = self._last_xr = math.nan  # new scene: send the positions again
-            self.build()
+        """The view again from its session (a preset switched, a language, a control that reshapes the GUI)."""
+        self._later(self._rebuild)
+
+    def _rebuild(self) -> None:
+        self.built = False
+        self.client.gui.reset()
+        self.client.scene.reset()
+        self._handles.clear()
+        self._locked.clear()
+        self._pending.clear()
+        self._seen.clear()
+        self._plots.clear()
+        self._design_shown = _UNSEEN
+        self._last_x = self._last_xr = math.nan  # new scene: send the positions again
+        self.build()
 
     def _L(self, key: str, **fmt) -> str:
         return t(key, self.lang, **fmt)
@@ -307,9 +324,9 @@ class LabView:
             if self.narrow is None and c.aspect:
                 self.narrow = c.aspect < 0.8
                 if self.narrow:
-                    frame(True)
+                    self._later(lambda: frame(True))
             elif self.narrow is False and not self.stacked and c.aspect and c.aspect < STACK_BELOW_ASPECT:
-                self._stack_plots()
+                self._later(self._stack_plots)
 
     def _build_gui(self) -> None:
         g = self.client.gui
@@ -350,11 +367,10 @@ class LabView:
 
     def _stack_plots(self) -> None:
         """The plots, measurements and design under the controls, in one column on the left."""
-        with self._lock:
-            if self.stacked or self.closed:
-                return
-            self.stacked = True
-            self._panel.dock_below(self.client.gui.main_panel)
+        if self.stacked or not self.built:
+            return
+        self.stacked = True
+        self._panel.dock_below(self.client.gui.main_panel)
 
     def _on_ack(self, event) -> None:
         if event.client_id is None:
@@ -363,41 +379,52 @@ class LabView:
             n = -int(event.target.value)
         except (TypeError, ValueError, OverflowError):
             return
-        if 0 < n <= self.frames:
-            now = time.monotonic()
-            if now - self._last_ack > ACK_PROBE:  # back from hidden (a tab or an iframe off screen draws nothing)
-                self._rate_mark = (now, self.frames, self.held)
-                self.slow = None
-            self._last_ack = now
-            self._acked = n
+        now = time.monotonic()
+
+        def acked() -> None:
+            if 0 < n <= self.frames:
+                if now - self._last_ack > ACK_PROBE:  # back from hidden (a tab or an iframe off screen draws nothing)
+                    self._rate_mark = (now, self.frames, self.held)
+                    self.slow = None
+                self._last_ack = now
+                self._acked = n
+        self._later(acked, wake=False)
 
     # -- one control, bound to a dotted configuration key -------------------------------------
     def _on(self, handle, c: Control | None, convert: Callable[[Any], Any]):
-        """On a student's move: the converted value goes to the session; a refusal puts the widget back."""
+        """On a student's move: the converted value goes to the session; a refusal puts the widget back.
+
+        A configuration control's change is applied here (prepared on this callback thread, put in place
+        by the writer); everything else (a view's own setting, the widgets' answer) runs on the writer."""
         @handle.on_update
         def _(event) -> None:
             if event.client is None:  # a value the server set (never a student's move)
                 return
+            given = handle.value  # what the student gave (viser set it before this callback)
             self.session.touch()
             try:
                 if c is None:
-                    convert(handle.value)
+                    self._later(lambda: convert(given))
                     return
-                if c.kind == "slider" and not (handle.min <= float(handle.value) <= handle.max):
+                if c.kind == "slider" and not (handle.min <= float(given) <= handle.max):
                     # a value typed into the slider's box passes through its first digits (200 Hz is
                     # typed 2, 20, 200): one outside the slider's range is not applied (the walk saw
                     # f0 = 2 Hz applied and the rest of the typing lost); the box clamps it on leaving
                     return
                 try:
-                    value = convert(handle.value)
+                    value = convert(given)
                 except ValueError as exc:
-                    self._show_problems([f"{self._label(c)}: {exc}"])
+                    said = [f"{self._label(c)}: {exc}"]
+                    self._later(lambda: self._show_problems(said))
                     return
                 problems = self._apply({c.key: value})
-                if problems:
-                    self._restore(c, handle)
-                elif c.rebuild:
-                    self.manager.rebuild_views(self.session)
+
+                def answered() -> None:
+                    if problems:
+                        self._restore(c, handle)
+                    elif c.rebuild:
+                        self.manager.rebuild_views(self.session)
+                self._later(answered)
             except Exception:  # never let a callback take the lab down
                 log.exception("control %s", getattr(handle, "label", "?"))
         return handle
@@ -420,12 +447,13 @@ class LabView:
             pass
 
     def _apply(self, overrides: dict[str, Any]) -> list[str]:
+        """A change of settings from a callback thread; the problems shown by the writer (the frame that
+        shows the change follows at once: the writer's message wakes the frame loop)."""
         self.session.touch()  # the buttons that apply (designed gains) come here without _on
         problems = self.session.apply(overrides)
-        self._show_problems(problems)
+        self._later(lambda: self._show_problems(problems))
         if not problems:
             self.manager.design_soon(self.session)
-            self.manager.kick(self.session)  # show the effect now, not at the next frame
         return problems
 
     def _show_problems(self, problems: list[str]) -> None:
@@ -449,7 +477,7 @@ class LabView:
         if ses.preset not in presets:
             presets = (ses.preset,) + presets
         # the experiments by their titles in the student's language (a preset id is a file name)
-        titles = preset_titles(ses.engine, presets, self.lang)
+        titles = preset_titles(presets, self.lang)
         locked = ses.open_keys is not None
         pre = g.add_dropdown(self._L("preset"), tuple(titles.values()), initial_value=titles[ses.preset],
                              hint=self._L("preset_locked_hint" if locked else "preset_hint"))
@@ -464,15 +492,17 @@ class LabView:
         def _(event) -> None:
             ses.touch()  # before the button: Pause after an idle pause stays a plain pause
             v = event.target.value
-            if v == self._L("run"):
-                ses.set_running(True)
-            elif v == self._L("pause"):
-                ses.set_running(False)
-            elif v == self._L("step"):
-                ses.step_once()
-            elif v == self._L("reset"):
-                ses.reset()
-            self.manager.push_now(ses)
+
+            def pressed() -> None:
+                if v == self._L("run"):
+                    ses.set_running(True)
+                elif v == self._L("pause"):
+                    ses.set_running(False)
+                elif v == self._L("step"):
+                    ses.step_once()
+                elif v == self._L("reset"):
+                    ses.reset()
+            self._later(pressed)
 
         ts = g.add_dropdown(self._L("time_scale"), tuple(_SCALE_LABELS.values()),
                             initial_value=_SCALE_LABELS.get(ses.time_scale, "1"), hint=self._L("time_scale_hint"))
@@ -491,8 +521,9 @@ class LabView:
                 b.on_click(lambda event, fmt=fmt: self._export(event, fmt))
 
     def _export(self, event, fmt: str) -> None:
+        """Built here, off the frame loop (it reads the record under the session's lock); sent by the writer."""
         name, data = self.session.export(fmt)
-        (event.client or self.client).send_file_download(name, data, save_immediately=True)
+        self._later(lambda: (event.client or self.client).send_file_download(name, data, save_immediately=True))
 
     def _set_lang(self, lang: str) -> None:
         self.session.set_lang(lang)
@@ -543,8 +574,12 @@ class LabView:
             def _(event) -> None:  # a client that edits it anyway: the session refuses, the text comes back
                 if event.client is None:
                     return
-                self._show_problems(self.session.apply({c.key: _dotted(self.session.cfg, c.key)}))
-                h.value = self._locked_text(c, _dotted(self.session.cfg, c.key))
+                problems = self.session.apply({c.key: _dotted(self.session.cfg, c.key)})
+
+                def refused() -> None:
+                    self._show_problems(problems)
+                    h.value = self._locked_text(c, _dotted(self.session.cfg, c.key))
+                self._later(refused)
             return h
         if c.kind == "slider":
             lo, hi = c.range(cfg)
@@ -627,21 +662,24 @@ class LabView:
             ses.touch()
             try:
                 which = event.target.value
-                if which == actions[0]:
+                if which == actions[0]:  # compiled here, on the callback thread (seconds at most), not on the writer
                     output = "v"
                     if out is not None and out_c is not None:
                         output = next(ch.value for ch in out_c.choices if ch.label(self.lang) == out.value)
-                    problems = self._apply({"law.source": text.value, "law.output": output})
-                    status.content = self._law_status(problems, text.value)
+                    source = text.value
+                    problems = self._apply({"law.source": source, "law.output": output})
+                    self._later(lambda: setattr(status, "content", self._law_status(problems, source)))
                 elif which == actions[1]:
-                    text.value = example_law(ses.preset)
-                    status.content = self._law_status() + "  \n" + self._L("law_example_loaded")
+                    def example() -> None:
+                        text.value = example_law(ses.preset)
+                        status.content = self._law_status() + "  \n" + self._L("law_example_loaded")
+                    self._later(example)
                 elif which == actions[2]:
                     self._apply({"law.source": ""})
-                    status.content = self._law_status()
+                    self._later(lambda: setattr(status, "content", self._law_status()))
             except Exception:  # never let a callback take the lab down; the student learns it did nothing
                 log.exception("law editor")
-                status.content = self._law_status() + "  \n" + self._L("law_failed")
+                self._later(lambda: setattr(status, "content", self._law_status() + "  \n" + self._L("law_failed")))
 
     def _law_status(self, problems: list[str] | None = None, source: str = "") -> str:
         """What runs now, or why the text was refused: the line quoted, a caret under the column."""
@@ -725,10 +763,9 @@ class LabView:
         return out
 
     def reveal_design(self) -> None:
-        """The step's concealed values may be shown now: the design panel and the gains again."""
-        with self._lock:
-            self._design_shown = None
-            self.refresh_design()  # also fills the gains that showed "hidden in this step"
+        """The step's concealed values may be shown now: the design panel and the gains again (on the writer)."""
+        self._design_shown = _UNSEEN
+        self.refresh_design()  # also fills the gains that showed "hidden in this step"
 
     def _show_designed_values(self) -> None:
         """Controls whose field is None show the design's value once it is known."""
@@ -782,7 +819,8 @@ class LabView:
                 @b.on_click
                 def _(_e) -> None:
                     ses.touch()
-                    self._show_problems(ses.poke(f.value * 1e-3, d.value * 1e-3))
+                    problems = ses.poke(f.value * 1e-3, d.value * 1e-3)
+                    self._later(lambda: self._show_problems(problems))
         self._build_controls(g, cfg, "disturbance")
 
     # -- plots ------------------------------------------------------------------------------------
@@ -851,20 +889,22 @@ class LabView:
         @b.on_click
         def _(event) -> None:
             ses.touch()
-            v = event.target.value
-            if v == self._L("window_set"):
-                a, z = float(t0.value), float(t1.value)
-                if z and z <= a:
-                    self._show_problems([self._L("window_bad")])
-                    return
-                ses.set_measure_window(a, z or None)
-            elif v == self._L("window_now"):
-                ses.set_measure_window(None, from_now=True)
-            else:
-                ses.set_measure_window(0.0, None)
-            self._show_problems([])
-            self._measure_stamp = None
-            self._push_measurements()
+            v, a, z = event.target.value, float(t0.value), float(t1.value)
+
+            def pressed() -> None:
+                if v == self._L("window_set"):
+                    if z and z <= a:
+                        self._show_problems([self._L("window_bad")])
+                        return
+                    ses.set_measure_window(a, z or None)
+                elif v == self._L("window_now"):
+                    ses.set_measure_window(None, from_now=True)
+                else:
+                    ses.set_measure_window(0.0, None)
+                self._show_problems([])
+                self._measure_stamp = None
+                self._push_measurements()
+            self._later(pressed)
 
     def _push_measurements(self) -> None:
         from maglev.measurements import READOUT_BY_KEY
@@ -995,17 +1035,17 @@ class LabView:
         return self.unread is None
 
     def retire(self, text: str) -> None:
-        """This viewer's session was taken back for another student: the page says so, and nothing more."""
-        with self._lock:
-            self.closed = True
-            c = self.client
-            try:
-                c.gui.reset()
-                c.scene.reset()
-                c.gui.configure_theme(show_share_button=False, show_logo=False)
-                c.gui.add_markdown(text)
-            except Exception:  # a connection that is gone already
-                log.debug("retire", exc_info=True)
+        """This viewer's session was taken back for another student: the page says so, and nothing more.
+        (The frame loop's thread calls it, between two passes: the session has no writer any more.)"""
+        self.closed = True
+        c = self.client
+        try:
+            c.gui.reset()
+            c.scene.reset()
+            c.gui.configure_theme(show_share_button=False, show_logo=False)
+            c.gui.add_markdown(text)
+        except Exception:  # a connection that is gone already
+            log.debug("retire", exc_info=True)
 
     def push_frame(self, now: float, batch: FrameBatch | None = None) -> None:
         """Send this frame: sphere and markers, plots, and (at ``readout_rate``) the readout.
@@ -1013,7 +1053,7 @@ class LabView:
         With a ``batch`` the frame is released to viser with the others of the batch (one wake-up of
         its loop for a pass of the frame loop), else at once.
         """
-        if self.closed or self.unread is not None:  # a viewer that reads nothing gets nothing (check_reading)
+        if self.closed or not self.built or self.unread is not None:  # a viewer that reads nothing gets nothing
             return
         self._count_rate(now)
         undrawn = (self.frames - self._acked >= FRAME_WINDOW if self._acked is not None
@@ -1026,6 +1066,8 @@ class LabView:
         if self._built_version != ses.version:
             self._keep_previous()
             self._sync_controls()
+        if ses.design is not self._design_shown or ses.design_error is not self._error_shown:  # a design finished
+            self.refresh_design()
         plot_period, readout_period = 1.0 / self.settings.plot_rate, 1.0 / self.settings.readout_rate
         if self.slow is not None:  # a lagging browser: its frames go to the sphere, the dearer plots and text less often
             plot_period = max(plot_period, SLOW_PLOT_FRAMES / max(self.slow, 0.5))
@@ -1038,7 +1080,7 @@ class LabView:
                 self._last_plot = now
             else:
                 self._plot_stamp = stamp
-        with self._lock, (batch.frame(self.client) if batch is not None else self.client.atomic()):
+        with batch.frame(self.client) if batch is not None else self.client.atomic():
             lay = self.layout
             if plots_due:
                 block = ses.plot_block(self.settings.plot_points, _PLOT_COLUMNS)
@@ -1231,9 +1273,9 @@ class LabView:
     def refresh_design(self) -> None:
         ses = self.session
         rep, err = ses.design, ses.design_error
-        if rep is self._design_shown:
+        if rep is self._design_shown and err is self._error_shown:
             return
-        self._design_shown = rep
+        self._design_shown, self._error_shown = rep, err
         md = self._handles.get("design_md")
         if md is None:
             return
@@ -1383,17 +1425,17 @@ class LabView:
         return out
 
 
-#: (engine, preset) -> (title_pt, title_en): a preset's titles, read once per process
-_TITLES: dict[tuple[int, str], tuple[str, str]] = {}
+#: preset -> (title_pt, title_en): a preset's titles, read once per process
+_TITLES: dict[str, tuple[str, str]] = {}
 
 
-def preset_titles(engine, presets, lang: str) -> dict[str, str]:
+def preset_titles(presets, lang: str) -> dict[str, str]:
     """``{preset id: its title in lang}``, in the order given: the lab's "Experimento" dropdown shows
     titles, never file names (a preset that does not load, or has no title, by its id); two presets of
     one title are told apart by their ids."""
     out: dict[str, str] = {}
     for name in presets:
-        key = (id(engine), name)
+        key = name
         if key not in _TITLES:
             pt, en = preset_title(name, "pt"), preset_title(name, "en")
             if pt == en == name:  # a preset being written: by its id (not kept: it may load next time)

@@ -109,7 +109,7 @@ def design_result(engine, preset: str, overrides: dict) -> tuple:
     err = config_error_type(engine)
     try:
         cfg = engine.load_config(preset, overrides=overrides)
-        rep = run_design(engine, cfg)
+        rep = run_design(cfg)
     except err as exc:
         return ("problems", list(getattr(exc, "problems", [str(exc)])))
     return ("json", encode_json(rep))
