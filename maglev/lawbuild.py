@@ -129,20 +129,27 @@ def _write(code: str) -> tuple[Path, str]:
     return path, f"_maglev_law_{digest}"
 
 
+#: one law module imported at a time: a module is in sys.modules before its code has run, and two students
+#: applying the same law at once made the second read the first's half-made module ("module
+#: '_maglev_law_...' has no attribute 'law'", tests/test_live_concurrency.py)
+_IMPORT_LOCK = threading.Lock()
+
+
 def _import(path: Path, name: str):
     """The module of a law file, registered under ``name`` (numba finds a loaded function's globals by it)."""
     import importlib.util
 
-    mod = sys.modules.get(name)
-    if mod is None:
-        spec = importlib.util.spec_from_file_location(name, path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        try:
-            spec.loader.exec_module(mod)  # imports and one def: the source this module generated
-        except BaseException:
-            sys.modules.pop(name, None)
-            raise
+    with _IMPORT_LOCK:
+        mod = sys.modules.get(name)
+        if mod is None:
+            spec = importlib.util.spec_from_file_location(name, path)
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[name] = mod
+            try:
+                spec.loader.exec_module(mod)  # imports and one def: the source this module generated
+            except BaseException:
+                sys.modules.pop(name, None)
+                raise
     return mod
 
 

@@ -196,6 +196,7 @@ class ProbeClient:
                     break
         t0 = time.monotonic()
         await self._ws.send(gui_update_message(uuid, value))
+        m["value"] = value  # the widget shows what the student gave (until the server writes another)
         return t0
 
     async def press(self, label: str, option: str | None = None) -> float:

@@ -249,14 +249,17 @@ class LabSession:
         """May the student move this control? (All are open unless a worksheet step locked some.)"""
         return self.open_keys is None or key in self.open_keys
 
-    def apply(self, overrides: dict[str, Any]) -> list[str]:
+    def apply(self, overrides: dict[str, Any] | Callable[[], dict[str, Any]]) -> list[str]:
         """Change the running simulation; returns the problems (and changes nothing) on bad input.
 
         From any thread but the writer: the change is built here (:meth:`maglev.engine.base.Simulation.prepare`:
         a law's compile, a model) while the simulation runs, then put in place by the writer between two
-        ticks (:meth:`call`); one change of a session at a time, in the order they came."""
+        ticks (:meth:`call`); one change of a session at a time. ``overrides`` may be a function, called
+        when this change's turn comes: a widget's latest value then wins, whatever order viser's callback
+        threads take the turn in (behind a law's compile, five moves of a slider waited and the third
+        was applied last: tests/test_live_concurrency.py)."""
         with self._apply_lock:
-            problems = self._apply(overrides)
+            problems = self._apply(overrides() if callable(overrides) else overrides)
         if problems:
             self.post(lambda: setattr(self, "problems", problems))
         return problems

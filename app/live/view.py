@@ -202,11 +202,21 @@ class LabView:
     # ------------------------------------------------------------------------------------
     # building
     # ------------------------------------------------------------------------------------
-    def _later(self, fn: Callable[[], Any], wake: bool = True) -> None:
-        """Run ``fn`` on the session's writer (at once if this is it), unless this view has closed by then."""
+    def _later(self, fn: Callable[[], Any], wake: bool = True, source: Any = None) -> None:
+        """Run ``fn`` on the session's writer (at once if this is it), unless this view has closed by then.
+
+        ``source``: the widget whose callback posts it. A student's click on a widget a rebuild has removed
+        since (the rebuild's message ran first) still acts on the session; its writes to the removed
+        build's other widgets (a law's status, the problems line) are dropped."""
         def run() -> None:
-            if not self.closed:
+            if self.closed:
+                return
+            try:
                 fn()
+            except RuntimeError:
+                if source is None or not is_removed(source):
+                    raise
+                log.debug("a message of a removed widget wrote to another removed one", exc_info=True)
         run.__qualname__ = getattr(fn, "__qualname__", "view message")
         self.session.post(run, wake)
 
@@ -404,7 +414,7 @@ class LabView:
             self.session.touch()
             try:
                 if c is None:
-                    self._later(lambda: convert(given))
+                    self._later(lambda: convert(given), source=handle)
                     return
                 if c.kind == "slider" and not (handle.min <= float(given) <= handle.max):
                     # a value typed into the slider's box passes through its first digits (200 Hz is
@@ -415,16 +425,24 @@ class LabView:
                     value = convert(given)
                 except ValueError as exc:
                     said = [f"{self._label(c)}: {exc}"]
-                    self._later(lambda: self._show_problems(said))
+                    self._later(lambda: self._show_problems(said), source=handle)
                     return
-                problems = self._apply({c.key: value})
+                def latest() -> dict[str, Any]:  # the widget's value when this change's turn comes (the last move)
+                    now = handle.value
+                    if now == given or (c.kind == "slider" and not (handle.min <= float(now) <= handle.max)):
+                        return {c.key: value}
+                    try:
+                        return {c.key: convert(now)}
+                    except ValueError:
+                        return {c.key: value}
+                problems = self._apply(latest, source=handle)
 
                 def answered() -> None:
                     if problems:
                         self._restore(c, handle)
                     elif c.rebuild:
                         self.manager.rebuild_views(self.session)
-                self._later(answered)
+                self._later(answered, source=handle)
             except Exception:  # never let a callback take the lab down
                 log.exception("control %s", getattr(handle, "label", "?"))
         return handle
@@ -446,12 +464,12 @@ class LabView:
         except Exception:  # a removed handle (a rebuild in between)
             pass
 
-    def _apply(self, overrides: dict[str, Any]) -> list[str]:
+    def _apply(self, overrides: dict[str, Any] | Callable[[], dict[str, Any]], source: Any = None) -> list[str]:
         """A change of settings from a callback thread; the problems shown by the writer (the frame that
         shows the change follows at once: the writer's message wakes the frame loop)."""
         self.session.touch()  # the buttons that apply (designed gains) come here without _on
         problems = self.session.apply(overrides)
-        self._later(lambda: self._show_problems(problems))
+        self._later(lambda: self._show_problems(problems), source=source)
         if not problems:
             self.manager.design_soon(self.session)
         return problems
@@ -502,7 +520,7 @@ class LabView:
                     ses.step_once()
                 elif v == self._L("reset"):
                     ses.reset()
-            self._later(pressed)
+            self._later(pressed, source=tb)
 
         ts = g.add_dropdown(self._L("time_scale"), tuple(_SCALE_LABELS.values()),
                             initial_value=_SCALE_LABELS.get(ses.time_scale, "1"), hint=self._L("time_scale_hint"))
@@ -523,7 +541,8 @@ class LabView:
     def _export(self, event, fmt: str) -> None:
         """Built here, off the frame loop (it reads the record under the session's lock); sent by the writer."""
         name, data = self.session.export(fmt)
-        self._later(lambda: (event.client or self.client).send_file_download(name, data, save_immediately=True))
+        self._later(lambda: (event.client or self.client).send_file_download(name, data, save_immediately=True),
+                    source=event.target)
 
     def _set_lang(self, lang: str) -> None:
         self.session.set_lang(lang)
@@ -579,7 +598,7 @@ class LabView:
                 def refused() -> None:
                     self._show_problems(problems)
                     h.value = self._locked_text(c, _dotted(self.session.cfg, c.key))
-                self._later(refused)
+                self._later(refused, source=h)
             return h
         if c.kind == "slider":
             lo, hi = c.range(cfg)
@@ -666,20 +685,21 @@ class LabView:
                     output = "v"
                     if out is not None and out_c is not None:
                         output = next(ch.value for ch in out_c.choices if ch.label(self.lang) == out.value)
-                    source = text.value
-                    problems = self._apply({"law.source": source, "law.output": output})
-                    self._later(lambda: setattr(status, "content", self._law_status(problems, source)))
+                    code = text.value
+                    problems = self._apply({"law.source": code, "law.output": output}, source=buttons)
+                    self._later(lambda: setattr(status, "content", self._law_status(problems, code)), source=buttons)
                 elif which == actions[1]:
                     def example() -> None:
                         text.value = example_law(ses.preset)
                         status.content = self._law_status() + "  \n" + self._L("law_example_loaded")
-                    self._later(example)
+                    self._later(example, source=buttons)
                 elif which == actions[2]:
-                    self._apply({"law.source": ""})
-                    self._later(lambda: setattr(status, "content", self._law_status()))
+                    self._apply({"law.source": ""}, source=buttons)
+                    self._later(lambda: setattr(status, "content", self._law_status()), source=buttons)
             except Exception:  # never let a callback take the lab down; the student learns it did nothing
                 log.exception("law editor")
-                self._later(lambda: setattr(status, "content", self._law_status() + "  \n" + self._L("law_failed")))
+                self._later(lambda: setattr(status, "content", self._law_status() + "  \n" + self._L("law_failed")),
+                            source=buttons)
 
     def _law_status(self, problems: list[str] | None = None, source: str = "") -> str:
         """What runs now, or why the text was refused: the line quoted, a caret under the column."""
@@ -795,7 +815,7 @@ class LabView:
         @b.on_click
         def _(_e) -> None:
             if all(self.session.is_open(k) for k in keys):
-                self._apply({k: None for k in keys})
+                self._apply({k: None for k in keys}, source=b)
 
     def _build_reference_tab(self, g, cfg) -> None:
         if not any(c.tab == "reference" for c in controls_for(cfg)):  # a regulator, or the open loop
@@ -820,7 +840,7 @@ class LabView:
                 def _(_e) -> None:
                     ses.touch()
                     problems = ses.poke(f.value * 1e-3, d.value * 1e-3)
-                    self._later(lambda: self._show_problems(problems))
+                    self._later(lambda: self._show_problems(problems), source=b)
         self._build_controls(g, cfg, "disturbance")
 
     # -- plots ------------------------------------------------------------------------------------
@@ -904,7 +924,7 @@ class LabView:
                 self._show_problems([])
                 self._measure_stamp = None
                 self._push_measurements()
-            self._later(pressed)
+            self._later(pressed, source=b)
 
     def _push_measurements(self) -> None:
         from maglev.measurements import READOUT_BY_KEY
