@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
+
+from app.cli import serve_arguments
 from app.settings import Settings
 
 MIN_TOKEN = 16  # characters of the instructor token, at least (1000 guesses took 5.2 s before the back-off)
@@ -120,13 +123,9 @@ def uvicorn_options(settings: Settings) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m app.server [--host H] [--port P] [--labs DIR]`` (the same as ``maglev-lab serve``)."""
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m app.server", description=serve.__doc__)
-    ap.add_argument("--host")
-    ap.add_argument("--port", type=int)
-    ap.add_argument("--labs")
+    """``python -m app.server [--host H] [--port P] [--labs DIR]``: ``maglev-lab serve`` (its options are
+    :func:`app.cli.serve_arguments`, one list for both)."""
+    ap = serve_arguments(argparse.ArgumentParser(prog="python -m app.server", description=serve.__doc__))
     a = ap.parse_args(argv)
     serve(a.host, a.port, a.labs)
 

@@ -17,6 +17,7 @@ import csv
 import json
 import math
 import sys
+from importlib.metadata import entry_points
 from pathlib import Path
 
 from maglev.jsonable import jsonable
@@ -190,54 +191,39 @@ def cmd_labs(args) -> int:
     return labs_new(args.name, args.folder or args.directory or "labs")
 
 
-#: the top-level modules of pyproject.toml's "web" extra
-_WEB_PACKAGES = {"fastapi", "starlette", "uvicorn", "viser", "websockets", "sqlalchemy", "latex2mathml", "markdown_it",
-                 "pydantic_settings", "fastapi_offline"}
+#: the entry-point group through which another package (the service, ``app``) adds subcommands: each entry a
+#: function taking the ``add_subparsers()`` action, adding its parser and ``set_defaults(func=...)``
+COMMANDS_GROUP = "maglev_lab.commands"
+
+#: the commands the ``web`` extra adds (``app.cli``): where none registers them, each says what to install
+EXTRA_COMMANDS = {"serve": "serve the live lab", "lti": "the LTI 1.3 tool's keys (docs/lms.md)",
+                  "backup": "copy the answers database, its key and the answer spool into a folder"}
 
 
-def cmd_serve(args) -> int:
-    try:
-        from app.server import serve
-    except ModuleNotFoundError as exc:  # the core installed alone: the service is the "web" extra
-        if (exc.name or "").split(".")[0] not in _WEB_PACKAGES:
-            raise
-        print(f"serve: the live lab needs the service's packages ({exc.name} is not installed): "
-              "pip install 'maglev-lab[web]'", file=sys.stderr)
-        return 2
-    serve(host=args.host, port=args.port, labs=args.labs)
-    return 0
+def _not_installed(args) -> int:
+    print(f"{args.command}: the live lab needs the service's packages (its commands are not installed): "
+          "pip install 'maglev-lab[web]'", file=sys.stderr)
+    return 2
 
 
-def cmd_lti(args) -> int:
-    """``lti rotate-key``: a new active key for the tool; the previous one stays on /lti/jwks for a week."""
-    from app.lti.keys import ToolKeys
-    from app.lti.store import RETIRED_KEPT, LtiStore
-    from app.progress import make_engine
-    from app.settings import Settings
-
-    url = args.database or Settings().database_url
-    keys = ToolKeys(LtiStore(make_engine(url)))
-    old = keys.active().kid
-    new = keys.rotate().kid
-    print(f"new active key {new}; {old} retired, still published {RETIRED_KEPT / 86400:.0f} days."
-          " A running lab reads it at its next start.")
-    return 0
-
-
-def cmd_backup(args) -> int:
-    """``backup DIR``: the database (SQLite's online backup), its key and the answer spool, while serving."""
-    from app.backup import BackupError, backup
-    from app.settings import Settings
-
-    settings = Settings()
-    try:
-        written = backup(args.database or settings.database_url, Path(args.dest), settings.answer_spool)
-    except (BackupError, OSError) as exc:
-        print(f"maglev-lab backup: {exc}", file=sys.stderr)
-        return 1
-    for path in written:
-        print(path)
-    return 0
+def add_plugin_commands(sub) -> None:
+    """The subcommands registered in :data:`COMMANDS_GROUP` (by name), then a one-line stand-in for each of
+    :data:`EXTRA_COMMANDS` that none registered. An entry that fails to load is reported on stderr and left
+    out: the core's own commands still run."""
+    added = set()
+    for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
+        if ep.name in added or ep.name in sub.choices:
+            continue
+        try:
+            ep.load()(sub)
+        except Exception as exc:  # a broken plugin: named, and the rest of the CLI still works
+            print(f"maglev-lab: the command '{ep.name}' ({ep.value}) could not be added: {exc}", file=sys.stderr)
+            continue
+        added.add(ep.name)
+    for name, help_ in EXTRA_COMMANDS.items():
+        if name not in sub.choices:
+            sub.add_parser(name, help=f"{help_} (needs maglev-lab[web])", add_help=False).set_defaults(
+                func=_not_installed)  # its options, whatever they are, are let through (main)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -284,23 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
                                           " computations, controls per preset) as Markdown")
     p.set_defaults(func=cmd_labs)
 
-    p = sub.add_parser("lti", help="the LTI 1.3 tool's keys (docs/lms.md)")
-    lti = p.add_subparsers(dest="lti_command", required=True)
-    q = lti.add_parser("rotate-key", help="a new signing key; the old one stays published a week")
-    q.add_argument("--database", default=None, help="the progress database URL (default: MAGLEV_DATABASE_URL)")
-    p.set_defaults(func=cmd_lti)
-
-    p = sub.add_parser("backup", help="copy the answers database, its key and the answer spool into a folder"
-                       " (while the lab runs; docs/deploy.md)")
-    p.add_argument("dest", help="folder for the copies (made if missing)")
-    p.add_argument("--database", default=None, help="the progress database URL (default: MAGLEV_DATABASE_URL)")
-    p.set_defaults(func=cmd_backup)
-
-    p = sub.add_parser("serve", help="serve the live lab")
-    p.add_argument("--host", default=None)
-    p.add_argument("--port", type=int, default=None)
-    p.add_argument("--labs", default=None, help="folder of lab worksheets")
-    p.set_defaults(func=cmd_serve)
+    add_plugin_commands(sub)
     return ap
 
 
@@ -308,7 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     from maglev.config import ConfigError
 
     ap = build_parser()
-    args = ap.parse_args(argv)
+    args, unknown = ap.parse_known_args(argv)
+    if unknown and args.func is not _not_installed:  # what parse_args says; a stand-in takes any options
+        ap.error(f"unrecognized arguments: {' '.join(unknown)}")
     try:
         return args.func(args)
     except (ConfigError, UsageError) as exc:
