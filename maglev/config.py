@@ -19,20 +19,10 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from maglev.errors import ConfigError  # its home is maglev.errors (maglev.law raises it too); users import it here
+from maglev.law import check as check_law
+
 PRESET_DIR = Path(__file__).parent / "presets"
-
-
-class ConfigError(ValueError):
-    """A configuration could not be built; ``str(err)`` is one line per problem, naming the field.
-
-    ``problems_pt`` holds the same lines in Portuguese where they were written so (a control law's
-    refusals), else None.
-    """
-
-    def __init__(self, problems: list[str], problems_pt: list[str] | None = None):
-        self.problems = problems
-        self.problems_pt = problems_pt
-        super().__init__("; ".join(problems))
 
 
 class Section(BaseModel):
@@ -575,9 +565,7 @@ def build_config(data: dict) -> Config:
         if cfg.architecture != "cascade":
             raise ConfigError([f"law.source: a control law runs in the cascade architecture (got '{cfg.architecture}')"],
                               [f"law.source: uma lei de controle roda na arquitetura cascade (recebido '{cfg.architecture}')"])
-        from maglev.law import check
-
-        check(cfg.law.source, cfg.law.output)  # a LawError is a ConfigError, with its lines in Portuguese
+        check_law(cfg.law.source, cfg.law.output)  # a LawError is a ConfigError, with its lines in Portuguese
     return cfg
 
 

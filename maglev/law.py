@@ -54,6 +54,7 @@ instant. The text itself is never evaluated.
 from __future__ import annotations
 
 import ast
+import copy
 import math
 import re
 import threading
@@ -61,7 +62,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from maglev.config import ConfigError
+import numpy as np
+
+from maglev.errors import LawError  # its home is maglev.errors (lawbuild raises it too); users import it from here
 
 MAX_SOURCE = 10_000  #: characters of a law's source
 MAX_DEPTH = 50  #: nesting of a law's syntax tree, as the student sees it (a + b + c is one level)
@@ -106,17 +109,6 @@ FUNCTIONS = {  # name -> (lowest, highest) number of arguments
 }
 
 _STATE = re.compile(r"^(\s*)state(\s+)")
-
-
-class LawError(ConfigError):
-    """A law was refused: ``problems`` in English, ``problems_pt`` the same lines in Portuguese.
-
-    It is a :class:`~maglev.config.ConfigError` of the field ``law.source``: whoever reports a bad
-    configuration reports it, in the student's language where ``problems_pt`` is read.
-    """
-
-    def __init__(self, problems: list[str], problems_pt: list[str]):
-        super().__init__(problems, problems_pt)
 
 
 def _where(line: int, col: int) -> tuple[str, str]:
@@ -193,8 +185,6 @@ class Law:
 
 
 def _copy(node):
-    import copy
-
     return copy.deepcopy(node)
 
 
@@ -581,10 +571,10 @@ def python_source(law: Law, state_base: int, slots: dict[str, int]) -> str:
 
 
 def numba_signature():
-    """``float64(inp, S)``: the type of every compiled law, as the kernel that calls it declares it."""
-    from numba import types
+    """``float64(inp, S)``: the type of every compiled law (:func:`maglev.lawbuild.numba_signature`)."""
+    from maglev.lawbuild import numba_signature as signature  # lazy: numba's import waits for the first law
 
-    return types.float64(types.float64[::1], types.float64[::1])
+    return signature()
 
 
 @dataclass(frozen=True)
@@ -608,7 +598,7 @@ def compile_law(source: str, output: str, state_base: int, slots: tuple[tuple[st
     """
     law = check(source, output)
     code = python_source(law, state_base, dict(slots))
-    from maglev import lawbuild
+    from maglev import lawbuild  # lazy: numba's import (~0.3 s) waits for the first law, so `import maglev` is fast
 
     return CompiledLaw(law, lawbuild.native(code), code)
 
@@ -688,8 +678,7 @@ def from_control(T0: float, outer=None, inner=None, method: str = "zoh") -> str:
 
 
 def _discrete_ss(sys, T0: float, method: str, which: str):
-    import control as ct
-    import numpy as np
+    import control as ct  # lazy: python-control (~0.5 s) for from_control only; `import maglev` stays fast
 
     if not (isinstance(sys, (ct.TransferFunction, ct.StateSpace)) and sys.ninputs == 1 and sys.noutputs == 1):
         raise ValueError(f"from_control: {which} must be a SISO control.TransferFunction or StateSpace")

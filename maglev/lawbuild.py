@@ -27,8 +27,10 @@ at once. ``MAGLEV_LAW_COMPILE_SECONDS`` and ``MAGLEV_LAW_COMPILE_MB`` change the
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
+import resource
 import selectors
 import signal
 import subprocess
@@ -38,9 +40,9 @@ import threading
 import time
 from pathlib import Path
 
-from numba import njit
+from numba import njit, types
 
-from maglev.config import ConfigError
+from maglev.errors import ConfigError, LawError
 
 #: [s] the most CPU time the compile of one law may take (the worst law within the bounds takes 2.8 s on
 #: a core at half its usual speed). CPU, not wall-clock time: the compiler is niced, and on a server busy
@@ -88,10 +90,9 @@ def _options() -> dict:
     return {"nogil": True, "error_model": "numpy", "cache": True}
 
 
-def _signature():
-    from maglev.law import numba_signature
-
-    return numba_signature()
+def numba_signature():
+    """``float64(inp, S)``: the type of every compiled law, as the kernel that calls it declares it."""
+    return types.float64(types.float64[::1], types.float64[::1])
 
 
 # ---- the law folder ----------------------------------------------------------------------------------
@@ -131,8 +132,6 @@ def _write(code: str) -> tuple[Path, str]:
 
 def _import(path: Path, name: str):
     """The module of a law file, registered under ``name`` (numba finds a loaded function's globals by it)."""
-    import importlib.util
-
     mod = sys.modules.get(name)
     if mod is None:
         spec = importlib.util.spec_from_file_location(name, path)
@@ -154,7 +153,7 @@ def _load(path: Path, name: str):
     cache is asked directly, as ``Dispatcher.compile`` does first (numba 0.6x: ``_cache.load_overload``,
     ``insert_user_function``, ``add_overload``), and compiling is then disabled."""
     disp = njit(**_options())(_import(path, name).law)
-    sig = _signature()
+    sig = numba_signature()
     cres = disp._cache.load_overload(sig, disp.targetctx)
     if cres is None:
         return None
@@ -258,8 +257,6 @@ _failed: dict[str, ConfigError] = {}
 
 
 def _refusal(why: str) -> ConfigError:
-    from maglev.law import LawError
-
     where_en, where_pt = "law.source: line 1, column 1", "law.source: linha 1, coluna 1"
     if why == "time":
         return LawError([f"{where_en}: the law took more than {COMPILE_SECONDS:g} s to compile and was stopped:"
@@ -300,8 +297,6 @@ def native(code: str):
 # ---- the compiler's own side -------------------------------------------------------------------------
 def _serve(memory_mb: int, parent: int) -> None:
     """``python -m maglev.lawbuild MB PARENT``: compile the law files named on stdin, one JSON line each."""
-    import resource
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service's Ctrl-C is for the service: it ends us
     try:
         os.nice(NICENESS)
@@ -322,7 +317,7 @@ def _serve(memory_mb: int, parent: int) -> None:
     threading.Thread(target=orphaned, daemon=True).start()
     # numba's first compile sets up LLVM and its type system (~1 s): before "ready", so a law's limit
     # counts the law's own time
-    njit(_signature(), nogil=True)(lambda inp, S: inp[0])
+    njit(numba_signature(), nogil=True)(lambda inp, S: inp[0])
     out = sys.stdout.buffer
     out.write(b'{"ready": true}\n')
     out.flush()
@@ -335,7 +330,7 @@ def _serve(memory_mb: int, parent: int) -> None:
             return
         req = json.loads(line)
         try:
-            njit(_signature(), **_options())(_import(Path(req["path"]), req["name"]).law)
+            njit(numba_signature(), **_options())(_import(Path(req["path"]), req["name"]).law)
             reply = {}
         except MemoryError:
             reply = {"error": "memory"}
