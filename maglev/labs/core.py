@@ -7,15 +7,24 @@ import logging
 import math
 import re
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from maglev.config import Config, ConfigError, config_value, list_presets, load_config
+from maglev.controls import any_control, control_for, controls_for, format_number
 from maglev.controls import parse_number  # noqa: F401 - maglev.labs exports it
+from maglev.engine.base import make_model
 from maglev.labs import compute as C
-from maglev.texts import Texts
-from maglev.labs.schema import LANGS, Header, LabError, Parsed, Question, split_file, validate_header
+from maglev.labs import lint  # answers a student obtains without the work
+from maglev.labs.assets import asset_problems
+from maglev.labs.controller import check_criteria, criterion_label, grade
+from maglev.labs.messages import answer_pt, did_you_mean, is_portuguese, pt_words, say, where_name
+from maglev.labs.schema import Header, LabError, Parsed, Question, split_file, validate_header
+from maglev.measurements import READOUT_BY_KEY, default_window, known, readout_of
+from maglev.memo import Memo
+from maglev.texts import LANGS, Texts
 
 # ------------------------------------------------------------------------------------------
 # text helpers
@@ -185,7 +194,6 @@ class Worksheet:
         self.problems: list[str] = []  #: load problems that do not stop the worksheet (check reports them)
         self._reproduced: dict[str, dict] = {}
         self._lock = threading.Lock()
-        from maglev.memo import Memo
 
         # expected answers for a student's own values (vary, own): a simulation each, kept per values;
         # 2048 ~ a class of 40 x 50 questions, each entry a number
@@ -245,8 +253,6 @@ class Worksheet:
     def values_text(self, values: dict, lang: str) -> list[str]:
         """A student's values as they read them: ``Massa da esfera m: 22,1 g`` (the control's label, else the
         variation's ``name``), in the header's order."""
-        from maglev.controls import any_control, format_number
-
         out = []
         for key, var in self.header.vary.items():
             if key not in values:
@@ -275,8 +281,6 @@ class Worksheet:
 
     def unmarked(self) -> list[str]:
         """Questions whose answer the lab's design panel shows, marked neither 'read' nor 'conceal'."""
-        from maglev.labs.messages import is_portuguese, say
-
         pt = is_portuguese(self.parsed.header)
         out = []
         for si, s in enumerate(self.header.steps):
@@ -295,10 +299,6 @@ class Worksheet:
         already past, a setting outside its control's range, an answer asked in a prefixed unit without the scale,
         and :mod:`maglev.labs.lint`'s: a prediction the measurement accepts, a number shown before the question
         it answers, an answer ``POST /api/design`` returns."""
-        import time
-
-        from maglev.labs.messages import is_portuguese, say
-
         P, h = self.parsed, self.header
         pt = is_portuguese(P.header)
         out = self.unmarked()
@@ -312,7 +312,6 @@ class Worksheet:
                 f"o prazo (due = {h.due:%d/%m/%Y %H:%M}, {zone}) já passou: toda resposta será marcada como"
                 " atrasada; para uma turma nova, ponha uma data futura", pt))
         out += _range_warnings(self, pt) + _unit_warnings(self, pt)
-        from maglev.labs import lint  # answers a student obtains without the work (issue 27)
 
         out += lint.warnings(self)
         return out
@@ -328,8 +327,6 @@ class Worksheet:
 
     # -- answers -------------------------------------------------------------------------------
     def compute_answers(self) -> None:
-        from maglev.labs.messages import answer_pt, is_portuguese, say
-
         pt = is_portuguese(self.parsed.header)
         for s in self.header.steps:
             for i, q in enumerate(s.questions):
@@ -339,8 +336,6 @@ class Worksheet:
                     self.questions[(s.id, q.id)] = cq
                     continue
                 if q.kind == "controller":  # graded by running the student's law: nothing to compute now
-                    from maglev.labs.controller import check_criteria
-
                     try:
                         found = check_criteria(self, s.id, q)
                     except (ConfigError, KeyError, ValueError) as exc:
@@ -478,8 +473,6 @@ class Worksheet:
         if q.kind == "text":  # stored for the instructor, who grades it by hand: neither right nor wrong yet
             return Feedback(question, q.kind, False, str(answer), None, message=_MSG("text_pending", lang))
         if q.kind == "controller":
-            from maglev.labs.controller import grade
-
             passed, lines, summary = grade(self, step, q, str(answer), lang, values)
             if passed is None:  # refused by the language: not an attempt at the criteria
                 return Feedback(question, q.kind, False, answer, None, valid=False, message="\n".join(lines))
@@ -505,7 +498,6 @@ class Worksheet:
         ok = abs(v - e) <= tol
         rel = (v - e) / abs(e) if e != 0 else None
         direction = None if abs(v - e) <= tol else ("high" if v > e else "low")
-        from maglev.controls import format_number  # the language's decimal mark ("0,1 %" in pt-BR)
 
         tol_txt = f"{format_number(q.rel_tol * 100, lang, 6)} %" + (
             f" + {format_number(q.abs_tolerance, lang, 6)} {q.unit}" if q.abs_tolerance else "")
@@ -580,8 +572,6 @@ class Worksheet:
         the settings the student's session must run with (the step's and the answer's). None for a
         question whose answer is not a measurement of a run.
         """
-        from maglev.measurements import default_window, known, readout_of
-
         cq = self.questions.get((step, question))
         if cq is None or cq.q.kind != "measure" or cq.q.spec is None:
             return None
@@ -633,8 +623,6 @@ class Worksheet:
                         "points": q.points, "n_hints": len(q.hints.get(lang)) if q.hints else 0,
                         "choices": [{"id": c.id, "label": txt(c.label.get(lang))} for c in q.choices]}
                 if q.kind == "controller":
-                    from maglev.labs.controller import criterion_label
-
                     item.update(output=q.output, starter=q.starter,
                                 criteria=[criterion_label(c, lang) for c in q.criteria])
                 if q.kind == "text":
@@ -709,8 +697,6 @@ REFERENCE = ("; the lists of presets, controls, readouts and computations: magle
 
 def _config_keys_problems(ws: Worksheet) -> list[str]:
     """Presets, controls and starting values that do not exist or do not validate, with their lines."""
-    from maglev.labs.messages import did_you_mean, is_portuguese, pt_words, say, where_name
-
     P = ws.parsed
     h = ws.header
     pt = is_portuguese(P.header)
@@ -813,9 +799,6 @@ def _config_keys_problems(ws: Worksheet) -> list[str]:
 def _vary_problems(ws: Worksheet) -> list[str]:
     """The header's ``vary`` and the questions' ``own``: keys that exist, values the configuration accepts at
     every extreme, a name the student reads, and no other place that would set or free a varied value."""
-    from maglev.controls import any_control
-    from maglev.labs.messages import is_portuguese, say
-
     P, h = ws.parsed, ws.header
     pt = is_portuguese(P.header)
     out: list[str] = []
@@ -832,8 +815,6 @@ def _vary_problems(ws: Worksheet) -> list[str]:
         try:
             reference = config_value(ref, key)
         except KeyError:
-            from maglev.labs.messages import did_you_mean
-
             en, ptt = did_you_mean(key, _leaves(ref.model_dump(mode="json")))
             out.append(f"{P.where(loc)}: " + say(f"vary: '{key}' is not a field of the configuration{en}",
                                                  f"vary: '{key}' não é um campo da configuração{ptt}", pt))
@@ -891,9 +872,6 @@ def _vary_problems(ws: Worksheet) -> list[str]:
 def _range_warnings(ws: Worksheet, pt: bool) -> list[str]:
     """Settings (the header's and the steps' ``set``) outside the range their control offers in the lab:
     ``"sampling.f0" = 2.0`` meant 2 kHz, a slip the configuration accepts and the student cannot reproduce."""
-    from maglev.controls import control_for, format_number
-    from maglev.labs.messages import say, where_name
-
     P, h = ws.parsed, ws.header
     out = []
     places = [(("set",), h.set, None)] + [(("steps", si, "set"), s.set, s.id) for si, s in enumerate(h.steps)]
@@ -933,8 +911,6 @@ _UNIT_RE = re.compile(r"^([mµuμnkM])(s|A|V|m|N|W|H|Hz|Ω|F)(²|³|\^2|\^3)?$")
 def _unit_warnings(ws: Worksheet, pt: bool) -> list[str]:
     """A number question asked in a prefixed unit (ms, mA, kHz) whose answer has no ``scale``: every source
     gives SI units, so the expected value is 1000 times off what the student computes."""
-    from maglev.labs.messages import say
-
     P, h = ws.parsed, ws.header
     out = []
     for si, s in enumerate(h.steps):
@@ -968,8 +944,6 @@ def _corner_problems(ws: Worksheet) -> list[str]:
     """Every expected answer computed at two corners of what students can get: the header's ``vary`` all at
     its lowest and all at its highest (``among``: its first and its last item), each with the question's ``own``
     range at its ends. A mixed draw is not computed: an answer that breaks only there is met by its student."""
-    from maglev.labs.messages import is_portuguese, say
-
     h = ws.header
     pt = is_portuguese(ws.parsed.header)
     corners: list[dict] = [{}]
@@ -1029,16 +1003,9 @@ def _lab_problems(ws: Worksheet) -> list[str]:
     * a step shows no value, before its questions, that one of its questions asks for (within the
       question's tolerance): its text, its "do" list and the prompts of its questions.
     """
-    from maglev.config import Config
-    from maglev.controls import any_control, control_for
-    from maglev.measurements import READOUT_BY_KEY, readout_of
-
     P, h = ws.parsed, ws.header
     out: list[str] = []
     cfgs = {s.id: ws.config(s.id) for s in h.steps}
-
-    from maglev.controls import controls_for
-    from maglev.labs.messages import did_you_mean, is_portuguese, say, where_name
 
     pt = is_portuguese(P.header)
 
@@ -1131,8 +1098,6 @@ def _unit(u: str) -> str:
 
 
 def _signals_of(cfg) -> tuple[str, ...]:
-    from maglev.engine.base import make_model
-
     return tuple(make_model(cfg).signals)
 
 
@@ -1159,8 +1124,6 @@ def giveaway_problems(ws: Worksheet) -> list[str]:
             for line, text in shown:
                 hit = next((v for v in numbers_in(text) if abs(v - e) <= tol and v != 0), None)
                 if hit is not None:
-                    from maglev.labs.messages import is_portuguese, say
-
                     out.append(f"{P.path}:{line}: " + say(
                         f"step '{s.id}' shows {hit:g} before question '{s.id}/{q.id}' asks for it (expected {e:.5g});"
                         " move it to the question's explanation or a later step",
@@ -1172,8 +1135,6 @@ def giveaway_problems(ws: Worksheet) -> list[str]:
 
 
 def _text_problems(ws: Worksheet) -> list[str]:
-    from maglev.labs.messages import did_you_mean, is_portuguese, say, where_name
-
     P, h = ws.parsed, ws.header
     pt = is_portuguese(P.header)
     out = []
@@ -1227,7 +1188,6 @@ def load_worksheet(path: str | Path, compute: bool = True) -> Worksheet:
     parsed = split_file(text, str(path))
     header = validate_header(parsed)
     ws = Worksheet(path, parsed, header, hashlib.sha256(raw).hexdigest()[:16])
-    from maglev.labs.assets import asset_problems
 
     problems = _config_keys_problems(ws) + _text_problems(ws) + asset_problems(parsed, path.parent)
     if not problems:
@@ -1258,8 +1218,6 @@ def folder_signature(directory: str | Path) -> str:
 
 def duplicate_id_problem(ws: Worksheet, first: str | Path) -> str:
     """The line of a worksheet whose ``id`` the file ``first`` (earlier by file name) already has."""
-    from maglev.labs.messages import is_portuguese, say
-
     return f"{ws.parsed.where(('id',))}: " + say(
         f"id '{ws.id}' is also the id of {first}: the service serves only that one (the first by file name)"
         f" and not this file; give this one an id of its own",

@@ -11,7 +11,12 @@ from __future__ import annotations
 
 import difflib
 import re
+import typing
 from typing import Any, Iterable
+
+from pydantic import BaseModel
+
+from maglev.texts import LANGS
 
 _PT_RE = re.compile(r"(?m)^\s*[\w.\"-]*\.pt\s*=|\bpt\s*=")
 
@@ -82,11 +87,9 @@ def where_name(header: dict, loc: tuple) -> tuple[str, str]:
 ANSWER_SOURCES = ("design", "paper_check", "simulate", "compute")
 
 
-def _model_at(loc: tuple):
-    """The pydantic model of the worksheet schema that holds the last key of ``loc`` (or None)."""
-    from maglev.labs import schema as S
-
-    model = S.Header
+def _model_at(root: type[BaseModel], loc: tuple):
+    """The pydantic model under ``root`` (the worksheet header's) that holds the last key of ``loc`` (or None)."""
+    model = root
     for part in loc[:-1]:
         if isinstance(part, int):
             continue
@@ -95,7 +98,7 @@ def _model_at(loc: tuple):
             return None
         nxt = None
         for t in _types(f.annotation):
-            if isinstance(t, type) and issubclass(t, S._M):
+            if isinstance(t, type) and issubclass(t, BaseModel):
                 nxt = t
                 break
         if nxt is None:
@@ -105,8 +108,6 @@ def _model_at(loc: tuple):
 
 
 def _types(ann) -> list:
-    import typing
-
     args = typing.get_args(ann)
     if not args:
         return [ann]
@@ -125,10 +126,8 @@ def clean_loc(loc) -> tuple:
     return tuple(p for p in loc if not (isinstance(p, str) and _TAG_RE.match(p)))
 
 
-def schema_problem(parsed, e: dict, portuguese: bool) -> str:
-    """One pydantic error of the worksheet header as one line a teacher reads."""
-    from maglev.labs.schema import LANGS
-
+def schema_problem(parsed, e: dict, portuguese: bool, root: type[BaseModel]) -> str:
+    """One pydantic error of the worksheet header (validated as ``root``) as one line a teacher reads."""
     loc = clean_loc(e["loc"])
     header = parsed.header
     en_name, pt_name = where_name(header, loc)
@@ -136,7 +135,7 @@ def schema_problem(parsed, e: dict, portuguese: bool) -> str:
     t = e["type"]
     if t == "extra_forbidden":
         key = str(loc[-1])
-        model = _model_at(loc)
+        model = _model_at(root, loc)
         fields = [k for k in (model.model_fields if model is not None else {})]
         ctx_en, ctx_pt = where_name(header, loc[:-1])
         if model is not None and model.__name__ == "AnswerSpec" and key not in fields:

@@ -56,7 +56,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
-LANGS = ("pt", "en")
+from maglev.labs.messages import clean_loc, is_portuguese, schema_problem, toml_problem
+from maglev.law import example
+
 TEXT_MAX = 4000  #: the longest answer to a free-text question (kind = "text"), in characters
 ID_RE = r"^[a-z0-9][a-z0-9_-]{0,63}$"
 
@@ -258,8 +260,6 @@ class Question(_M):
     def solution_text(self) -> str:
         """The solution's law text (a shipped law by name, or the text itself)."""
         if self.solution.startswith("shipped:"):
-            from maglev.law import example
-
             return example(self.solution.removeprefix("shipped:"))
         return self.solution
 
@@ -697,14 +697,10 @@ def split_file(text: str, path: str) -> Parsed:
     try:
         header = tomllib.loads(head)
     except RecursionError:  # 5000 nested '[' : tomllib recurses once per level
-        from maglev.labs.messages import is_portuguese
-
         raise LabError([f"{path}:2: o cabeçalho aninha listas ou tabelas fundo demais (use poucos níveis)"
                         if is_portuguese(head) else
                         f"{path}:2: the header nests lists or tables too deep (keep to a few levels)"]) from None
     except tomllib.TOMLDecodeError as exc:
-        from maglev.labs.messages import is_portuguese, toml_problem
-
         raise LabError([toml_problem(path, lines[1:end], exc, is_portuguese(head))]) from None
     key_lines = toml_key_lines(lines[1:end])
     sections: dict = {}
@@ -815,8 +811,6 @@ def validate_header(parsed: Parsed) -> Header:
     try:
         return Header.model_validate(parsed.header)
     except ValidationError as err:
-        from maglev.labs.messages import clean_loc, is_portuguese, schema_problem
-
         pt = is_portuguese(parsed.header)
         problems, seen = [], set()
         errs = err.errors()
@@ -828,5 +822,5 @@ def validate_header(parsed: Parsed) -> Header:
                 continue  # the other member's error says more (section = {pt, en} missing .en)
             if loc not in seen:
                 seen.add(loc)
-                problems.append(f"{parsed.where(loc)}: {schema_problem(parsed, e, pt)}")
+                problems.append(f"{parsed.where(loc)}: {schema_problem(parsed, e, pt, Header)}")
         raise LabError(problems) from None
