@@ -8,11 +8,19 @@ from __future__ import annotations
 import math
 from typing import Any, Callable
 
+import control as ct
 import numpy as np
 
-from maglev.config import Config, load_config
-
+from maglev.analysis import spectrum
+from maglev.config import Config, load_config, with_overrides
+from maglev.design import loop
+from maglev.design.cascade import compensator_current, compensator_model, pid_discrete, zeta_from_overshoot
+from maglev.design.specht import PRINTED_K, reference_gain
+from maglev.elias import PRINTED_GAINS
 from maglev.labs.compute.sources import AnswerError, cached_design, cached_simulate
+from maglev.linear import gxi_gain
+from maglev.plant import PabstParams, drag_coefficient, drag_force_direct
+from maglev.specht import SpechtParams, linear_model
 
 
 # ------------------------------------------------------------------------------------------
@@ -33,8 +41,6 @@ def computation(name: str):
 
 
 def _pabst(cfg: Config):
-    from maglev.plant import PabstParams
-
     if cfg.plant.model != "pabst":
         raise AnswerError(f"this computation needs the Pabst plant (plant.model = 'pabst'), not '{cfg.plant.model}'")
     return PabstParams.from_config(cfg.plant)
@@ -103,16 +109,12 @@ def _re(cfg, c: float):
 @computation("drag_coefficient")
 def _cd(cfg, c: float):
     """Morrison's C_d(Re) (eqs. 26-29) at speed c [m/s]."""
-    from maglev.plant import drag_coefficient
-
     return drag_coefficient(_re(cfg, c))
 
 
 @computation("drag_force")
 def _fd(cfg, c: float, model: str = "morrison"):
     """Drag force [N] at speed c [m/s]: model 'morrison' (eqs. 26-29) or 'stokes' (eq. 25, 3 pi eta c D)."""
-    from maglev.plant import drag_force_direct
-
     p = _pabst(cfg)
     if model == "stokes":
         return p.stokes_drag(float(c))
@@ -149,8 +151,6 @@ def _u_e(cfg):
 @computation("compensator_current")
 def _iref(cfg, x: float, u: float | None = None):
     """Feedback linearization i_ref = x sqrt(-m u / k) [A] (eq. 36); u [m/s^2] defaults to the hover value."""
-    from maglev.design.cascade import compensator_current, compensator_model
-
     p = _pabst(cfg)
     u = p.hover_acceleration if u is None else float(u)
     if u > 0:
@@ -175,8 +175,6 @@ def _gvi_p(cfg, x_e: float | None = None):
 @computation("gxi_gain")
 def _gxi_k(cfg, x_e: float | None = None):
     """High-frequency gain 2 sqrt(m g k)/(x_e L(x_e)) of G_xi [A/m] (eq. 70, without buoyancy)."""
-    from maglev.linear import gxi_gain
-
     p = _pabst(cfg)
     return gxi_gain(p, p.x_min if x_e is None else float(x_e))
 
@@ -229,8 +227,6 @@ def _pidq(cfg, form: int, coefficient: str, loop: str = "inner", literal: bool =
 
     ``literal = true`` uses eq. 53 as printed (gamma from T_i) for form 3.
     """
-    from maglev.design.cascade import pid_discrete
-
     rep = cached_design(cfg)
     g = rep.gains.get(loop)
     if not g or "kp" not in g:
@@ -254,8 +250,6 @@ def _pd_err(cfg):
 @computation("zeta_from_overshoot")
 def _zos(cfg, overshoot: float):
     """Damping ratio of a second-order step with the given overshoot (fraction)."""
-    from maglev.design.cascade import zeta_from_overshoot
-
     return zeta_from_overshoot(float(overshoot))
 
 
@@ -269,12 +263,6 @@ def _osz(cfg, zeta: float):
 @computation("specht_printed_k")
 def _sp_k(cfg, what: str = "settling_time"):
     """The printed K of Specht (2025) on the configured model: 'settling_time' [s], 'slowest_pole' [1/s] or 'alpha'."""
-    import control as ct
-
-    from maglev.design import loop
-    from maglev.design.specht import PRINTED_K, reference_gain
-    from maglev.specht import SpechtParams, linear_model
-
     if cfg.plant.model != "specht":
         raise AnswerError("specht_printed_k needs the Specht plant")
     A, B, C = linear_model(SpechtParams.from_config(cfg.plant, cfg.disturbance.mass_factor))
@@ -311,8 +299,6 @@ def _el_i0(cfg, w: float = 0.0):
 @computation("elias_gain_norm")
 def _el_kn(cfg, theorem: str = "2.2", gains: str = "designed"):
     """Largest |K_j| entry over the eight rules of Theorem 2.1 or 2.2: 'designed' (ours) or 'printed' (Table 1)."""
-    from maglev.elias import PRINTED_GAINS
-
     if gains == "printed":
         return float(np.max(np.abs(np.asarray(PRINTED_GAINS[str(theorem)]))))
     rep = cached_design(cfg)
@@ -392,8 +378,6 @@ def _tcontact_linear(cfg):
 def _band_power(res, signal: str, f_lo: float, f_hi: float, t0: float) -> float:
     """Power of ``signal`` (its mean removed) in [f_lo, f_hi) Hz from ``t0`` on: Parseval on the
     Hann-windowed amplitude spectrum of :func:`maglev.analysis.spectrum` (the lab's spectrum)."""
-    from maglev.analysis import spectrum
-
     if signal not in res.signals:
         raise AnswerError(f"unknown signal '{signal}'; signals of this run: {', '.join(res.signals)}")
     sp = spectrum(res.signals["t"], res.signals[signal], t0)
@@ -418,7 +402,6 @@ def _open_loop_twin(cfg: Config, res, t0: float) -> Config:
     if cfg.architecture != "cascade" or cfg.inner.open_loop_x_e is not None:
         raise AnswerError("disturbance_gain_db needs the closed current loop of the cascade")
     x_e = p.x_e_for_current(float(np.mean(res.signals["i"][res.signals["t"] >= t0])))
-    from maglev.config import with_overrides
 
     return with_overrides(cfg, {"inner.open_loop_x_e": x_e})
 
@@ -433,9 +416,3 @@ def _dist_gain(cfg, f_lo: float, f_hi: float, signal: str = "i", t0: float = 0.0
         raise AnswerError(f"disturbance_gain_db: no power of '{signal}' between {f_lo:g} and {f_hi:g} Hz")
     return 10.0 * math.log10(closed / open_)
 
-
-# the computations of single worksheets, in modules of their own: importing them registers them here
-from maglev.labs.compute import digital_effects as _digital_effects  # noqa: E402,F401 - pabst-4b
-from maglev.labs.compute import elias_extra as _elias_extra  # noqa: E402,F401 - elias-2016-fuzzy
-from maglev.labs.compute import specht_extra as _specht_extra  # noqa: E402,F401 - specht-2025-estados
-from maglev.labs.compute import zdomain as _zdomain  # noqa: E402,F401 - pabst-5b

@@ -12,6 +12,7 @@ from maglev.analysis import converter_span, quantization_rms, quantization_step
 from maglev.config import Config, ConfigError, with_overrides
 from maglev.labs.compute.computations import computation
 from maglev.labs.compute.sources import AnswerError, cached_design, cached_simulate, design_value
+from maglev.measurements import MeasureError, measure
 
 
 def _span(cfg: Config, quantity: str) -> float:
@@ -69,8 +70,6 @@ def _design_ratio(cfg, path: str, key: str, a: float, b: float):
 def _measure_ratio(cfg, what: str, key: str, a: float, b: float, t0: float = 0.0, t1: float | None = None,
                    duration: float | None = None):
     """A measurement of the run (what, e.g. std(v), over [t0, t1] s) with key = b over the same with key = a."""
-    from maglev.measurements import MeasureError, measure
-
     vals = []
     for value in (b, a):
         c = _at(cfg, key, value)

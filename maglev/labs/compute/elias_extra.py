@@ -1,7 +1,9 @@
 """Computations of the Elias et al. (2016) worksheet's primer, trade-offs and baseline (issue 27).
 
 Each calls the formula's one home (:mod:`maglev.design.elias`, the engine); registered in the same
-table as :mod:`maglev.labs.compute.computations` (imported at its end).
+table as :mod:`maglev.labs.compute.computations` (imported by the package, :mod:`maglev.labs.compute`).
+:mod:`maglev.design.elias` is imported inside each computation: it imports cvxpy (~1 s), which loading the
+worksheets, or any worksheet but this one, does not need.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import math
 import numpy as np
 
 from maglev.config import with_overrides
+from maglev.elias import PRINTED_GAINS
+from maglev.engine.base import Simulation
 from maglev.labs.compute.computations import computation
 from maglev.labs.compute.sources import AnswerError, cached_design, cached_simulate, run_value
 
@@ -35,7 +39,6 @@ def _lmi_gamma(cfg, bound: float):
 def _ratio(cfg, gains: str = "printed"):
     """Largest |k| ratio Theorem 2.1 / Theorem 2.2 over the 16 gain components: 'printed' (Table 1) or 'designed' (ours)."""
     from maglev.design.elias import component_ratio
-    from maglev.elias import PRINTED_GAINS
 
     if gains == "printed":
         return component_ratio(PRINTED_GAINS["2.1"], PRINTED_GAINS["2.2"])
@@ -120,8 +123,7 @@ def _baseline_gamma(cfg):
 def _baseline_p2p(cfg, t0: float = 2.0, t1: float = 3.0):
     """Peak-to-peak of x1 [m] in [t0, t1] with that one linear gain in place of the PDC (the engine, all rules K)."""
     from maglev.design.elias import single_gain_baseline
-    from maglev.engine.base import Simulation
-    from maglev.engine.kernels.ts_fuzzy import P_KGAIN
+    from maglev.engine.kernels.ts_fuzzy import P_KGAIN  # imports maglev.design.elias: lazy as the rest
 
     _elias(cfg)
     K = single_gain_baseline(cfg)["K"]

@@ -7,8 +7,10 @@ import math
 
 import numpy as np
 
+from maglev.design.specht import digital_loop
 from maglev.labs.compute.computations import computation
 from maglev.labs.compute.sources import AnswerError, cached_design
+from maglev.specht import SpechtParams, linear_model
 
 
 def _specht(cfg, name: str):
@@ -18,16 +20,12 @@ def _specht(cfg, name: str):
 
 
 def _model(cfg):
-    from maglev.specht import SpechtParams, linear_model
-
     return linear_model(SpechtParams.from_config(cfg.plant, cfg.disturbance.mass_factor))
 
 
 @computation("specht_loop_poles")
 def _sp_loop(cfg, what: str = "max_abs"):
     """The six poles z of the whole digital loop (plant, K, observer L_d): 'max_abs' (largest |z|), 'slowest_s' (f0 ln|z| of it, 1/s) or 'separation_gap' (largest distance to the poles of K and L_d)."""
-    from maglev.design.specht import digital_loop
-
     rep = _specht(cfg, "specht_loop_poles")
     A, B, C = _model(cfg)
     T = 1.0 / cfg.sampling.f0

@@ -12,6 +12,7 @@ import numpy as np
 
 from maglev.config import with_overrides
 from maglev.design import zdomain as zd
+from maglev.design.loop import response_figures
 from maglev.labs.compute.computations import _pabst, _osz, computation
 from maglev.labs.compute.sources import AnswerError, cached_design, cached_simulate
 
@@ -67,8 +68,6 @@ def _law_run(cfg, poles: str, predictor: bool):
 def _zstep(cfg, poles: str = "deadbeat", predictor: bool = False, what: str = "settling_samples"):
     """The law of the PI placed in z run on the step's configuration: what = 'settling_samples' (2 % settling of i,
     in samples T0), 'overshoot' (of i, fraction), 'saturated_fraction' or 'max_v' [V]."""
-    from maglev.design.loop import response_figures
-
     if poles not in _POLES:
         raise AnswerError(f"poles is one of {', '.join(_POLES)}, not '{poles}'")
     res = _law_run(cfg, poles, predictor)
