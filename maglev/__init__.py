@@ -22,10 +22,11 @@ from maglev import law  # noqa: E402  (the control-law language: maglev.law.from
 
 
 def design_report(cfg: Config):
-    """Design report (gains, closed-loop poles, paper check) of a configuration's controller."""
-    from maglev.engine import make_model
+    """Design report (gains, closed-loop poles, paper check) of a configuration's controller
+    (:func:`maglev.report.design_report`)."""
+    from maglev.report import design_report as report  # lazy: python-control waits for the first report
 
-    return make_model(cfg).design()
+    return report(cfg)
 
 
 __all__ = ["Config", "ConfigError", "Result", "Simulation", "design_report", "law", "list_presets", "load_config",

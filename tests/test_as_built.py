@@ -100,7 +100,7 @@ def test_the_design_report_and_the_projeto_tab_show_both_columns_and_say_what_di
     from types import SimpleNamespace
 
     from app.live.view import LabView
-    from maglev.design.cascade import cascade_report
+    from maglev.report import cascade_report
     from maglev.jsonable import jsonable
 
     cfg, p, d, a = _built()
@@ -313,7 +313,7 @@ def test_the_projeto_tab_names_the_law_column_and_the_current_loop_row():
 
     from app.live.view import LabView
     from maglev import law as law_lang
-    from maglev.design.cascade import cascade_report
+    from maglev.report import cascade_report
     from maglev.jsonable import jsonable
 
     stub = SimpleNamespace(lang="pt", _L=lambda key, **kw: LabView._L(SimpleNamespace(lang="pt"), key, **kw))

@@ -33,10 +33,10 @@ def test_every_name_a_design_report_gives_is_translated():
     from app.live.i18n import name_of
     from app.live.view import _pole
     from maglev.config import load_config
-    from maglev.engine import make_model
+    from maglev import design_report
 
     for preset in ("pabst-pid", "pabst-pd", "pabst-inner", "specht-state-feedback", "specht-observer"):
-        rep = make_model(load_config(preset)).design()
+        rep = design_report(load_config(preset))
         for name in list(rep.poles) + [k for k, v in rep.figures.items() if isinstance(v, dict) and ("omega" in v or "overshoot" in v)]:
             assert ("name_" + name) in _T, (preset, name)
     assert _pole({"re": -16.0, "im": -1.339e-4}, "pt") == "-16"  # eigen-solver round-off: a real pole
@@ -56,11 +56,11 @@ def test_the_paper_check_speaks_portuguese():
     from app.live.i18n import _T
     from app.live.view import LabView
     from maglev.config import load_config
-    from maglev.engine import make_model
+    from maglev import design_report
 
     seen = 0
     for preset in ("pabst-pid", "specht-observer", "elias-ts-fuzzy"):
-        entries = make_model(load_config(preset)).design().paper_check
+        entries = design_report(load_config(preset)).paper_check
         assert entries, preset
         for e in entries:
             for name in ("quantity", "where", "note"):

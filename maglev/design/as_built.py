@@ -40,12 +40,18 @@ prefilter left out, as in the design's own step figures).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
+import scipy.linalg as sl
+from scipy.optimize import least_squares
 
+from maglev import law as law_lang
 from maglev.design import loop
+from maglev.design.cascade import compensator_model
+from maglev.design.report import pt_number
 
 
 @dataclass
@@ -203,7 +209,6 @@ def connect(blocks, inputs: list[str], outputs: list[str]):
     ``y = (I - D Q)^-1 (C x + D R w)``), and as_built asks for four systems on every design."""
     As, Bs, Cs, Ds = zip(*((np.atleast_2d(b.A), np.atleast_2d(b.B), np.atleast_2d(b.C), np.atleast_2d(b.D))
                            for b in blocks))
-    import scipy.linalg as sl
 
     A, B, C, D = (sl.block_diag(*m) for m in (As, Bs, Cs, Ds))
     ins = [n for b in blocks for n in b.input_labels]
@@ -239,8 +244,6 @@ def law_block(cfg, p, d, x_e: float, comp, rel: float = 1e-6):
     (the states repeat, the output holds ``i_e(x_op)``, the reference at ``x_e``). A law that is linear and
     time-invariant (``maglev.law.from_control``'s) gives its own matrices; for another the derivatives differ at a second point (1 mm, 0,1 A, the states moved,
     ``t`` = 1 s) by more than ``rel``, and ``linear`` is False: the loop about that point."""
-    from maglev import law as law_lang
-
     law, fn = law_lang.python_law(cfg.law.source, cfg.law.output)
     params = law_lang.parameters(cfg, p, comp)
     down = _system(p, x_e, d, cfg, comp, sampled=True, open_at="v_down" if law.output == "v" else "u_down")
@@ -299,8 +302,6 @@ def law_block(cfg, p, d, x_e: float, comp, rel: float = 1e-6):
         got = f(np.concatenate([[x, i, x_e], q[1:]]), inp0)
         return np.concatenate([[(got[0] - y_rest) / max(1.0, abs(y_rest))], (got[1:] - q[1:]) / np.maximum(1.0, np.abs(q[1:]))])
 
-    from scipy.optimize import least_squares
-
     # the states of the loop at rest (an integrator's or a previous output's: the initial zeros would
     # linearize eq. 36's square root at u = 0); a linear law's matrices do not depend on them
     with np.errstate(all="ignore"):
@@ -329,8 +330,6 @@ def law_block(cfg, p, d, x_e: float, comp, rel: float = 1e-6):
 
 
 def _minreal(sys):
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return ct.minreal(sys, tol=1e-9, verbose=False)
@@ -353,23 +352,20 @@ def _pid_s(kp: float, ti: float | None, td: float, tau_d: float):
 def as_built(cfg, p, d) -> AsBuilt:
     """The cascade of ``cfg`` (designed as ``d``: :class:`maglev.design.cascade.CascadeDesign`) as the engine
     runs it, linearized at the reference's mean (else the design's x_e)."""
-    from maglev.design.cascade import compensator_model
-
     out = AsBuilt()
     if d.outer is None or d.outer_pid is None:
         return out
     x_e = float(getattr(cfg.reference, "mean", None) or cfg.inner.design_x or p.x_min)
     comp = compensator_model(cfg.compensator, p)
-    from maglev.design.report import pt_number as n
 
     if cfg.outer.x_filter:
-        out.what.append({"pt": f"filtro de x τ = {n(d.tau_x * 1e3, '.4g')} ms", "en": f"x filter tau = {d.tau_x * 1e3:.4g} ms"})
+        out.what.append({"pt": f"filtro de x τ = {pt_number(d.tau_x * 1e3, '.4g')} ms", "en": f"x filter tau = {d.tau_x * 1e3:.4g} ms"})
     if cfg.inner.anti_aliasing:
         tf = d.inner_gains["tau_f"] * 1e3
-        out.what.append({"pt": f"filtro anti-aliasing τ = {n(tf, '.4g')} ms", "en": f"anti-aliasing filter tau = {tf:.4g} ms"})
+        out.what.append({"pt": f"filtro anti-aliasing τ = {pt_number(tf, '.4g')} ms", "en": f"anti-aliasing filter tau = {tf:.4g} ms"})
     if cfg.digital.delay:
         out.what.append({"pt": "um período de atraso de cálculo", "en": "one sample of computation delay"})
-    out.what.append({"pt": f"amostragem a {n(cfg.sampling.f0, 'g')} Hz com a tensão retida",
+    out.what.append({"pt": f"amostragem a {pt_number(cfg.sampling.f0, 'g')} Hz com a tensão retida",
                      "en": f"sampling at {cfg.sampling.f0:g} Hz with the voltage held"})
     law = None
     if cfg.law.source.strip():
@@ -381,7 +377,7 @@ def as_built(cfg, p, d) -> AsBuilt:
         if x_op is None and not linear:
             return out  # verdict() says why there is no table
         x_e = x_op if x_op is not None else x_e  # the plant linearized where the law brings it to rest
-        out.what.append({"pt": "a sua lei" + (" (linear)" if linear else f" (linearizada em x = {n(x_e * 1e3, '.4g')} mm)"),
+        out.what.append({"pt": "a sua lei" + (" (linear)" if linear else f" (linearizada em x = {pt_number(x_e * 1e3, '.4g')} mm)"),
                          "en": "your law" + (" (linear)" if linear else f" (linearized at x = {x_e * 1e3:.4g} mm)")})
     if law is None or cfg.law.output == "u":  # broken at u: the outer loop
         out.outer_sampled = _figures(-_system(p, x_e, d, cfg, comp, sampled=True, open_at="u", law=law))
@@ -418,8 +414,6 @@ PM_TOLERANCE = 3.0  #: [deg] a margin as built this far from the design's is sai
 def verdict(designed_pm: float, designed_poles, built: AsBuilt) -> list[dict]:
     """What differs between the loop as designed and as built, in words (``{"pt": ..., "en": ...}`` each):
     a phase margin more than :data:`PM_TOLERANCE` away, a dominant pair that moved, an unstable loop."""
-    from maglev.design.report import pt_number as n
-
     out = []
     if built.law is not None and not built.law["linear"] and not built.law.get("at_rest", True):
         return [{"pt": "A malha com a sua lei não tem um repouso encontrado perto de x_ref (a lei não é linear e, dos"
@@ -432,8 +426,8 @@ def verdict(designed_pm: float, designed_poles, built: AsBuilt) -> list[dict]:
         z = max(built.poles_z, key=abs)
         s = built.poles_s[0] if built.poles_s else complex("nan")  # the slowest first: the one growing fastest
         hz = abs(s.imag) / (2 * math.pi)
-        out.append({"pt": f"A malha como simulada é INSTÁVEL: um polo de malha fechada em |z| = {n(abs(z), '.4f')} > 1"
-                          f" (cresce a {n(s.real, '.4g')} 1/s" + (f", oscilando a {n(hz, '.4g')} Hz)" if hz > 0.5 else ")")
+        out.append({"pt": f"A malha como simulada é INSTÁVEL: um polo de malha fechada em |z| = {pt_number(abs(z), '.4f')} > 1"
+                          f" (cresce a {pt_number(s.real, '.4g')} 1/s" + (f", oscilando a {pt_number(hz, '.4g')} Hz)" if hz > 0.5 else ")")
                           + ". Com esse polo a malha diverge; as margens acima não a descrevem.",
                     "en": f"The loop as simulated is UNSTABLE: a closed-loop pole at |z| = {abs(z):.4f} > 1 (growing at"
                           f" {s.real:.4g} 1/s" + (f", oscillating at {hz:.4g} Hz)" if hz > 0.5 else ")")
@@ -455,7 +449,7 @@ def verdict(designed_pm: float, designed_poles, built: AsBuilt) -> list[dict]:
     if math.isfinite(designed_pm) and math.isfinite(pm) and abs(pm - designed_pm) > PM_TOLERANCE:
         why_pt = f" (com {', '.join(w['pt'] for w in built.what)})" if built.what else ""
         why_en = f" (with the {', '.join(w['en'] for w in built.what)})" if built.what else ""
-        out.append({"pt": f"A margem de fase da malha externa como simulada é {n(pm, '.1f')}°, não os {n(designed_pm, '.1f')}°"
+        out.append({"pt": f"A margem de fase da malha externa como simulada é {pt_number(pm, '.1f')}°, não os {pt_number(designed_pm, '.1f')}°"
                           f" do projeto{why_pt}: o projeto vale para 1/s², sem o que a malha acrescenta.",
                     "en": f"The outer loop's phase margin as simulated is {pm:.1f} deg, not the design's {designed_pm:.1f}"
                           f" deg{why_en}: the design holds for 1/s^2, without what the loop adds."})
@@ -465,8 +459,8 @@ def verdict(designed_pm: float, designed_poles, built: AsBuilt) -> list[dict]:
         zeta_d = -d0.real / abs(d0)
         if abs(built.dominant_zeta - zeta_d) > 0.1:
             b = built.outer_pair
-            out.append({"pt": f"O par dominante saiu de {n(d0.real, '.4g')} ± {n(d0.imag, '.4g')}j (ζ = {n(zeta_d, '.2f')}) para"
-                              f" {n(b.real, '.4g')} ± {n(b.imag, '.4g')}j (ζ = {n(built.dominant_zeta, '.2f')}).",
+            out.append({"pt": f"O par dominante saiu de {pt_number(d0.real, '.4g')} ± {pt_number(d0.imag, '.4g')}j (ζ = {pt_number(zeta_d, '.2f')}) para"
+                              f" {pt_number(b.real, '.4g')} ± {pt_number(b.imag, '.4g')}j (ζ = {pt_number(built.dominant_zeta, '.2f')}).",
                         "en": f"The dominant pair moved from {d0.real:.4g} ± {d0.imag:.4g}j (zeta = {zeta_d:.2f}) to"
                               f" {b.real:.4g} ± {b.imag:.4g}j (zeta = {built.dominant_zeta:.2f})."})
     return out

@@ -11,8 +11,15 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
+import control as ct
+import numpy as np
+
+from maglev.config import load_config, with_overrides
 from maglev.design import cascade as dc
+from maglev.design.as_built import as_built
+from maglev.design.loop import margins
 from maglev.design.report import PaperEntry, pt_number
+from maglev.engine.base import simulate
 from maglev.linear import G_vi, G_xi, cutoff_frequency, gxi_gain, monic_first_order, passband_gain_db
 from maglev.plant import PabstParams
 
@@ -185,16 +192,11 @@ def _x_filter_finding(p: PabstParams) -> PaperEntry:
     """Section 3.2.2 adds the x filter (tau = 1/w_b) to the PID designed on 1/s^2 without designing again, and
     says it corrected the tracking (Figs. 31-32). The loop the engine runs with it (maglev/design/as_built.py)
     keeps far less phase margin; the thesis prints no margin, so the "printed" side is the design's own."""
-    from maglev.config import load_config
-    from maglev.design.as_built import as_built
-
     cfg = load_config("pabst-pid")
     d = dc.cascade_design(cfg, p)
     built = as_built(cfg, p, d)
-    import control as ct
 
     s = ct.tf("s")
-    from maglev.design.loop import margins
 
     designed = margins(d.outer.controller() / s ** 2)["phase_margin_deg"]
     simplified = margins(d.outer.controller() / s ** 2 / (d.tau_x * s + 1))["phase_margin_deg"]
@@ -263,14 +265,10 @@ def thesis_start(cfg, position: bool = True) -> dict:
 
 def table_3_config(cfg, kind: str, f0: float):
     """``cfg`` with Table 3's reference ``kind`` and sampling rate ``f0`` [Hz], started as the thesis starts."""
-    from maglev.config import with_overrides
-
     return with_overrides(cfg, {"reference.kind": kind, "sampling.f0": float(f0), **thesis_start(cfg)})
 
 
 def _plant_config(p: PabstParams):
-    from maglev.config import load_config
-
     return load_config("pabst-pid", overrides={
         "plant.R": p.R, "plant.L1": p.L1, "plant.k": p.k, "plant.mass": p.m, "plant.D": p.D, "plant.g": p.g,
         "plant.rho": p.rho, "plant.eta": p.eta, "plant.buoyancy": p.buoyancy, "plant.x_max": p.x_max})
@@ -282,8 +280,6 @@ KIND_PT = {"square": "quadrada", "triangle": "triangular", "sine": "senoidal"}
 
 def table_3_note(kind: str, f0: float, column: str, res) -> tuple[str, str]:
     """One line (English, pt-BR) on why our cell of Table 3 differs from the printed one, from what our run ``res`` shows."""
-    import numpy as np
-
     sig = {c: s for c, s, _ in TABLE_3_COLUMNS}[column]
     t, y2 = res.signals["t"], res.signals[sig] ** 2
     share = float(np.sum(y2[t < START_WINDOW]) / np.sum(y2)) if np.sum(y2) > 0 else 0.0
@@ -327,9 +323,6 @@ def _table_3_square_finding(p: PabstParams) -> PaperEntry:
     thrown onto the coil at ~7 m/s with e_a ~ -21 V, "comparável à tensão de controle" (section 3.2.2). The
     numbers in the note come from the run (:func:`square_throw`). The same start takes the triangle's and the
     sine's P_ex far below the printed: no one start gives the table."""
-    from maglev.config import with_overrides
-    from maglev.engine.base import simulate
-
     base = _plant_config(p)
     got = {}
     for f0 in (1000, 2000, 4000):
@@ -378,8 +371,6 @@ def square_throw(signals: dict) -> dict:
     from the coil face): ``t`` of the switch, ``clipped`` (u = 0 and i_ref = 0 at it), ``i_ref`` the next
     sample asks [A], ``after`` the time to the next contact [s], ``speed`` toward the coil just before it
     [m/s], ``e_a`` the extreme of e_a between the switch and the contact [V]."""
-    import numpy as np
-
     t, r, u, i_ref = (np.asarray(signals[k]) for k in ("t", "x_ref", "u", "i_ref"))
     k = int(np.flatnonzero(np.diff(r) > 0)[0]) + 1
     nxt = k + int(np.flatnonzero(i_ref[k:] != i_ref[k])[0])  # the next controller sample
@@ -397,8 +388,6 @@ def _printed(text: str) -> float:
 
 @lru_cache(maxsize=8)
 def _table_3_check(p: PabstParams) -> tuple[PaperEntry, ...]:
-    from maglev.engine.base import simulate
-
     base = _plant_config(p)
     out = []
     for (kind, f0), printed in TABLE_3.items():

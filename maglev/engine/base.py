@@ -26,6 +26,7 @@ import numpy as np
 
 from maglev.config import Config, ConfigError, load_config, with_overrides
 from maglev.engine import layout as L
+from maglev.law import overrides as law_overrides
 
 
 class Model:
@@ -49,6 +50,9 @@ class Model:
         return old_S
 
     def design(self):  # pragma: no cover - abstract
+        """The design report the model's gains come from (state feedback, TS fuzzy). The cascade's model has
+        none: its report is assembled above the engine (:func:`maglev.report.design_report`; its paper check
+        runs the engine). Ask :func:`maglev.design_report` for any architecture's."""
         raise NotImplementedError
 
     def run_kernel(self, P, S, out, events, n_steps, decim) -> int:
@@ -274,8 +278,6 @@ def simulate(preset_or_config: str | Config, duration: float | None = None,
     ``"v"`` or ``"u"`` (default: v if the text sets v, else u).
     """
     if law is not None:
-        from maglev.law import overrides as law_overrides
-
         overrides = {**(overrides or {}), **law_overrides(law, law_output)}
     if isinstance(preset_or_config, Config):
         cfg = with_overrides(preset_or_config, overrides) if overrides else preset_or_config
@@ -302,7 +304,8 @@ def simulate(preset_or_config: str | Config, duration: float | None = None,
     # caller's .view() or a buffer handed to C needs them contiguous), ~14 ms of a 10 s pabst-pid run
     signals = {name: np.concatenate([p.signals[name] for p in pieces]) for name in sim.signals}
     events = [e for p in pieces for e in p.events]
-    from maglev.analysis import run_metrics
+    from maglev.analysis import run_metrics  # lazy: scipy.fft (~0.25 s) waits for the first run's metrics
+
     metrics = sim.metrics()
     metrics.update(run_metrics(signals, cfg))
     return Result(config=cfg, signals=signals, metrics=metrics, events=events, status=pieces[-1].status)

@@ -32,7 +32,6 @@ from numba import njit, types
 from maglev.analysis import converter_span, quantization_step
 from maglev.config import Config
 from maglev.design import cascade as dc
-from maglev.design.report import DesignReport
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
 from maglev.engine.common import (REF_CODES, event, external_force, forces_set, free_flight, pack_forces, pack_rotation,
@@ -540,7 +539,3 @@ class CascadeModel(Model):
         if word in ("tracking", "off_reference") and self.cfg.inner.open_loop_x_e is not None and self.law is None:
             return "open_loop"  # a held voltage and no position reference: nothing to track (Figure 11)
         return word
-
-    # -- report -------------------------------------------------------------------------------
-    def design(self) -> DesignReport:
-        return dc.cascade_report(self.cfg, self.plant, self.decided)
