@@ -107,7 +107,7 @@ def run_metrics(signals: dict[str, np.ndarray], cfg) -> dict:
     if y is not None and cfg.reference.kind == "step":
         sel = t >= cfg.reference.step_time
         if np.count_nonzero(sel) > 2:
-            from maglev.design.loop import response_figures
+            from maglev.design.loop import response_figures  # lazy: python-control, for a step only
 
             ref_after = cfg.reference.mean + cfg.reference.amplitude
             fig = response_figures(t[sel], y[sel], y_final=ref_after)

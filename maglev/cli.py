@@ -20,15 +20,17 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
+from maglev import design_report
+from maglev.config import ConfigError, list_presets, load_config, parse_value, preset_data
+from maglev.engine import signal_units, simulate
 from maglev.jsonable import jsonable
+from maglev.law import overrides as law_overrides
 
 class UsageError(Exception):
     pass
 
 
 def _overrides(pairs: list[str] | None) -> dict:
-    from maglev.config import parse_value
-
     out = {}
     for pair in pairs or []:
         if "=" not in pair:
@@ -42,8 +44,6 @@ def _overrides(pairs: list[str] | None) -> dict:
 
 
 def _load(args):
-    from maglev.config import load_config
-
     if args.preset is None and args.config is None:
         raise UsageError("give --preset NAME or --config FILE (see 'maglev-lab presets')")
     overrides = _overrides(args.set)
@@ -54,15 +54,13 @@ def _load(args):
 
 def _law_overrides(path: str, output: str | None) -> dict:
     """``--law FILE``: the file's law replaces the preset's digital controller (its output found from the text)."""
-    from maglev.law import overrides
-
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise UsageError(f"--law {path}: cannot be read ({exc.strerror})") from None
     except UnicodeDecodeError as exc:
         raise UsageError(f"--law {path}: not UTF-8 text (byte {exc.start})") from None
-    return overrides(text, output)  # a refused law: a ConfigError (exit 2, one line naming line and column)
+    return law_overrides(text, output)  # a refused law: a ConfigError (exit 2, one line naming line and column)
 
 
 def result_json(result) -> dict:
@@ -79,8 +77,6 @@ def result_json(result) -> dict:
 
 
 def _units(result) -> dict[str, str]:
-    from maglev.engine import signal_units
-
     units = signal_units(result.config)
     return {k: units.get(k, "") for k in result.signals}
 
@@ -96,8 +92,6 @@ def write_csv(result, fh) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from maglev.engine import simulate
-
     cfg = _load(args)
     out_path = Path(args.output) if args.output else None
     if out_path is not None and out_path.suffix.lower() not in (".json", ".csv"):
@@ -129,9 +123,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_design(args) -> int:
-    import maglev
-
-    report = maglev.design_report(_load(args)).to_json()
+    report = design_report(_load(args)).to_json()
     if args.json:
         print(json.dumps(jsonable(report), indent=2))
         return 0
@@ -167,21 +159,18 @@ def _short(value):
 
 
 def cmd_presets(args) -> int:
-    from maglev.config import list_presets, preset_data
-
     for name in list_presets():
         print(f"{name:24s} {preset_data(name).get('title', '')}")
     return 0
 
 
 def cmd_labs(args) -> int:
-    from maglev.labs import labs_check, labs_new
+    from maglev.labs import labs_check, labs_new  # lazy: the worksheets' machinery (python-control) only for labs
+    from maglev.labs.reference import reference_markdown
 
     if args.labs_command == "check":
         return labs_check(args.path)
     if args.labs_command == "reference":
-        from maglev.labs.reference import reference_markdown
-
         print(reference_markdown(), end="")
         return 0
     if args.folder and args.directory and args.folder != args.directory:
@@ -275,8 +264,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from maglev.config import ConfigError
-
     ap = build_parser()
     args, unknown = ap.parse_known_args(argv)
     if unknown and args.func is not _not_installed:  # what parse_args says; a stand-in takes any options

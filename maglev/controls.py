@@ -169,8 +169,6 @@ def parse_numbers(text: str, count: int | None = None) -> list[float]:
     the items are separated otherwise (``-0,5; 1,25``) or when one number is asked for
     (``count = 1``: ``0,5`` is one half). Raises ValueError (pt-BR and English) on anything else.
     """
-    import re
-
 
     s = re.sub(r",\s+", ";", str(text).strip())
     if not s:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 
+import control as ct
 import numpy as np
 from scipy.optimize import brentq
 
@@ -28,8 +29,6 @@ from maglev.plant import PabstParams
 
 def G_vi(p: PabstParams, x_e: float):
     """Voltage-to-current transfer function 1 / (s L(x_e) + R) [A/V] (eq. 71)."""
-    import control as ct
-
     return ct.tf([1.0], [p.L(x_e), p.R])
 
 
@@ -41,8 +40,6 @@ def gxi_gain(p: PabstParams, x_e: float, buoyancy_in_gxi: bool = False) -> float
 
 def G_xi(p: PabstParams, x_e: float, buoyancy_in_gxi: bool = False):
     """Position-to-current (motional EMF) transfer function [A/m] (eq. 71)."""
-    import control as ct
-
     weight = p.m * p.g - (p.f_e if buoyancy_in_gxi else 0.0)
     return ct.tf([2.0 * math.sqrt(weight * p.k), 0.0], [x_e * p.L(x_e), x_e * p.R])
 
@@ -61,8 +58,6 @@ def gain_db(sys, w):
         num, den = sys
         val = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
     else:
-        import control as ct
-
         val = np.asarray(ct.frequency_response(sys, np.atleast_1d(w)).complex).reshape(w.shape)
     with np.errstate(divide="ignore"):
         db = 20 * np.log10(np.abs(val))
@@ -115,15 +110,11 @@ def sensitivity_numeric(p: PabstParams, x_e: float, s: complex, dV: complex, X: 
 
 def mechanics_stokes(p: PabstParams):
     """dX/dU = 1 / (s (s + 3 pi eta D / m)) (eq. 94)."""
-    import control as ct
-
     return ct.tf([1.0], [1.0, p.stokes_pole, 0.0])
 
 
 def bode_data(sys, w: np.ndarray | None = None) -> dict:
     """Magnitude [dB] and phase [deg] over w [rad/s] (default 0.01 .. 1e5 rad/s, 300 points)."""
-    import control as ct
-
     if w is None:
         w = np.logspace(-2, 5, 300)
     resp = ct.frequency_response(sys, w)

@@ -24,6 +24,9 @@ from typing import Callable
 
 import numpy as np
 
+from maglev.analysis import dominant_frequency, signal_power
+from maglev.design.loop import response_figures
+
 
 class MeasureError(ValueError):
     """A measurement that cannot be made on this record (no such signal, an empty window). ``code``: why, for
@@ -56,26 +59,18 @@ def settled_final(t, y) -> float:
 
 
 def _settling(t, y, f_min):
-    from maglev.design.loop import response_figures
-
     return response_figures(t - t[0], y, y_start=float(y[0]), y_final=settled_final(t, y))["settling_time"]
 
 
 def _overshoot(t, y, f_min):
-    from maglev.design.loop import response_figures
-
     return response_figures(t - t[0], y, y_start=float(y[0]), y_final=settled_final(t, y))["overshoot"]
 
 
 def _dominant(t, y, f_min):
-    from maglev.analysis import dominant_frequency
-
     return dominant_frequency(t, y, None, f_min=f_min)
 
 
 def _power(t, y, f_min):
-    from maglev.analysis import signal_power
-
     return signal_power(t, y)
 
 

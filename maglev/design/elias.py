@@ -33,7 +33,7 @@ import cvxpy as cp
 import numpy as np
 
 from maglev.design import loop
-
+from maglev.design.lqr import elias_model
 from maglev.design.report import DesignReport, PaperEntry, pt_number
 from maglev.elias import N_RULES, PRINTED_GAINS, EliasParams, TSModel, eq11, ts_model
 from maglev.memo import Memo
@@ -404,8 +404,6 @@ def single_gain_baseline(cfg) -> dict:
     ``poles`` and ``gamma_certified``: the smallest γ of LMI (3) with ``K_j = K`` for all eight rules
     over both mass vertices (``inf`` if no common X exists).
     """
-    from maglev.design.lqr import elias_model
-
     rep = design_elias(cfg)
     poles = np.asarray(rep.poles["at_operating_point"], dtype=complex)
     A, B, _C = elias_model(cfg.plant)

@@ -36,9 +36,10 @@ import warnings
 from typing import Any
 
 import control as ct
+from numba import njit
 import numpy as np
 import scipy.linalg
-from numba import njit
+from scipy.optimize import brentq
 
 __all__ = ["closed_loop_poles", "is_stable", "step_figures", "step_samples", "response_figures", "bode_data", "margins",
            "input_loop"]
@@ -290,8 +291,6 @@ def margins(loop, w_min: float = 1e-2, w_max: float | None = None, n_points: int
         ``|L|`` never crosses 1), ``w_gain_crossover`` and ``w_phase_crossover`` [rad/s] (``nan``: none),
         ``stability_margin`` [1] (the minimum of ``|1 + L|`` on the grid).
     """
-    from scipy.optimize import brentq
-
     sys = ct.ss(loop)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
     dt = sys.dt if sys.isdtime(strict=True) else None

@@ -17,6 +17,8 @@ import control as ct
 import numpy as np
 
 from maglev.design import loop
+from maglev.elias import EliasParams, eq11
+from maglev.specht import SpechtParams, linear_model
 
 
 def lqr_design(A, B, Q, R) -> dict:
@@ -54,16 +56,12 @@ def lqr_design(A, B, Q, R) -> dict:
 
 def specht_model(plant_cfg=None):
     """``(A, B, C)`` of Specht (2025) from a :class:`~maglev.config.SpechtPlantConfig` (default: printed)."""
-    from maglev.specht import SpechtParams, linear_model
-
     p = SpechtParams() if plant_cfg is None else SpechtParams.from_config(plant_cfg)
     return linear_model(p)
 
 
 def elias_model(plant_cfg=None, mass: float | None = None):
     """``(A, B, C)`` of eq. 11 at ``x1 = 0`` (``C = [1 0]``) for ``mass`` [kg] (default: the plant's)."""
-    from maglev.elias import EliasParams, eq11
-
     p = EliasParams() if plant_cfg is None else EliasParams.from_config(plant_cfg)
     A, B, _E = eq11(0.0, p.m if mass is None else mass, p)
     return A, B, np.array([[1.0, 0.0]])

@@ -33,6 +33,7 @@ import control as ct
 import numpy as np
 
 from maglev.design import loop
+from maglev.design.lqr import lqr_design
 from maglev.design.report import DesignReport, PaperEntry, pt_number
 from maglev.specht import STATE_ORDER, SpechtParams, linear_model
 
@@ -135,7 +136,6 @@ def design_specht(cfg) -> DesignReport:
             raise ValueError(f"state_feedback.k: need {n} gains in the order {STATE_ORDER}")
         how = "given (state_feedback.k)"
     elif sf.design == "lqr":
-        from maglev.design.lqr import lqr_design
         lq = lqr_design(A, B, np.diag(sf.lqr_q), sf.lqr_r)
         K = lq["K"]
         how = "LQR"

@@ -11,6 +11,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from maglev.labs.messages import is_portuguese, say
+
 #: extension -> the content type it is served with (an SVG also gets :data:`SVG_CSP`)
 ASSET_TYPES = {
     ".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".gif": "image/gif",
@@ -63,8 +65,6 @@ def referenced_files(text: str) -> list[tuple[str, bool]]:
 
 def asset_problems(parsed, folder: str | Path) -> list[str]:
     """A worksheet's references to files that would not load: missing, not an asset type, or out of the folder."""
-    from maglev.labs.messages import is_portuguese, say
-
     pt = is_portuguese(parsed.header)
     texts: list[tuple[int, str]] = [(line, parsed.sections.get(key, "")) for key, line in parsed.section_lines.items()]
     texts += [(parsed.line_of(loc), text) for loc, text in parsed.header_texts() if "](" in text]

@@ -13,10 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import maglev
 from maglev.config import ConfigError
 from maglev.controls import format_number
 from maglev.labs.compute import AnswerError, cached_simulate, run_value
-from maglev.law import EXAMPLES
+from maglev.labs.messages import answer_pt
+from maglev.law import EXAMPLES, LawError, check
 from maglev.texts import Texts
 
 _T = Texts({
@@ -140,9 +142,6 @@ def judge(c, run, built_in, lang: str) -> Verdict:
 def grade(ws, step: str, q, source: str, lang: str, values: dict | None = None) -> tuple[bool | None, list[str], str]:
     """(passed, one line per criterion, the summary); ``passed`` is None when the law was refused.
     ``values``: the student's own plant (the worksheet's ``vary``): the law runs on it."""
-    import maglev
-    from maglev.law import LawError, check
-
     try:
         check(source, q.output)
     except LawError as exc:  # the student's own text: no field name in front of its line
@@ -174,8 +173,6 @@ def check_criteria(ws, step: str, q) -> list[tuple[str, str]]:
             try:
                 run_value(run, c.simulate, c.window, c.f_min)
             except AnswerError as exc:
-                from maglev.labs.messages import answer_pt
-
                 problems.append((f"criterion simulate = '{c.simulate}': {exc}",
                                  f"critério simulate = '{c.simulate}': {answer_pt(str(exc))}"))
         if c.matches:
@@ -198,8 +195,6 @@ def check_criteria(ws, step: str, q) -> list[tuple[str, str]]:
                 problems.append(("solution: the solution does not pass: " + failed,
                                  "solution: a solução não passa: " + failed_pt))
     if q.starter:
-        from maglev.law import LawError, check
-
         try:
             check(q.starter, q.output)
         except LawError as exc:

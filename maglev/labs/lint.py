@@ -21,6 +21,9 @@ import math
 import re
 from typing import Any, Iterator
 
+from maglev.config import ConfigError, load_config
+from maglev.jsonable import jsonable
+from maglev.labs.compute.sources import cached_design
 from maglev.labs.messages import is_portuguese, say
 
 
@@ -375,9 +378,6 @@ _NUMBERS: dict[str, list[tuple[str, float]]] = {}  #: config JSON -> its report'
 def _report_numbers_of(cfg) -> list[tuple[str, float]]:
     """The numbers ``POST /api/design`` returns for ``cfg`` (app/live/session.py run_design: the design report's
     JSON), from the design cache; kept per configuration (the JSON of a cascade report costs ~0.1 s)."""
-    from maglev.jsonable import jsonable
-    from maglev.labs.compute.sources import cached_design
-
     key = cfg.model_dump_json()
     got = _NUMBERS.get(key)
     if got is None:
@@ -389,8 +389,6 @@ def _report_numbers_of(cfg) -> list[tuple[str, float]]:
 
 def design_route_warnings(ws) -> list[str]:
     """Questions whose expected number ``POST /api/design`` returns, for the question's own configuration."""
-    from maglev.config import ConfigError, load_config
-
     P = ws.parsed
     pt = is_portuguese(P.header)
     conceals = ws.header.conceals()

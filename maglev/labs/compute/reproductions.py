@@ -9,9 +9,11 @@ from typing import Callable
 
 import numpy as np
 
-from maglev.config import Config
+from maglev.analysis import spectrum
+from maglev.config import Config, with_overrides
+from maglev.elias import PRINTED_GAINS
+from maglev.engine import signal_units
 from maglev.jsonable import jsonable
-
 from maglev.labs.compute.computations import _open_loop_twin
 from maglev.labs.compute.sources import AnswerError, cached_design, cached_simulate, paper_entries
 
@@ -37,8 +39,6 @@ def _thin(t: np.ndarray, n: int = 1500) -> slice:
 
 
 def _series(res, names: list[str], scale: dict | None = None) -> dict:
-    from maglev.engine import signal_units
-
     t = res.signals["t"]
     sl = _thin(t)
     scale = scale or {}
@@ -49,8 +49,6 @@ def _series(res, names: list[str], scale: dict | None = None) -> dict:
 
 
 def _with(cfg: Config, **ov) -> Config:
-    from maglev.config import with_overrides
-
     return with_overrides(cfg, {k.replace("__", "."): v for k, v in ov.items()})
 
 
@@ -90,8 +88,6 @@ def _tab2(cfg):
 @reproduction("pabst-figure-21", "Figuras 17 e 21: espectro da corrente em malha aberta e fechada",
               "Figures 17 and 21: spectrum of the current in open and closed loop")
 def _fig21(cfg):
-    from maglev.analysis import spectrum
-
     t0 = 0.03
     closed = cached_simulate(cfg, 0.5)
     opened = cached_simulate(_open_loop_twin(cfg, closed, t0), 0.5)
@@ -206,8 +202,6 @@ def _el3(cfg):
 
 @reproduction("elias-table-1", "Tabela 1: ganhos dos Teoremas 2.1 e 2.2", "Table 1: gains of Theorems 2.1 and 2.2")
 def _el_t1(cfg):
-    from maglev.elias import PRINTED_GAINS
-
     rep = cached_design(cfg).to_json()["gains"]
     rows = []
     for th in ("2.1", "2.2"):

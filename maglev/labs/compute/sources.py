@@ -7,8 +7,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import maglev
 from maglev.config import Config
+from maglev.design.pabst_paper import paper_check
+from maglev.design.report import printed_value
 from maglev.memo import Memo
+from maglev.plant import PabstParams
 
 
 # ------------------------------------------------------------------------------------------
@@ -25,15 +29,11 @@ def _key(cfg: Config) -> str:
 
 
 def cached_simulate(cfg: Config, duration: float | None = None):
-    import maglev
-
     d = float(duration if duration is not None else cfg.duration)
     return _runs.get((_key(cfg), d), lambda: maglev.simulate(cfg, duration=d))
 
 
 def cached_design(cfg: Config):
-    import maglev
-
     return _designs.get(_key(cfg), lambda: maglev.design_report(cfg))
 
 
@@ -98,8 +98,6 @@ def design_value(cfg: Config, path: str) -> Any:
 
 def paper_entries(cfg: Config) -> list:
     if cfg.architecture == "cascade":
-        from maglev.design.pabst_paper import paper_check
-        from maglev.plant import PabstParams
 
         return paper_check(PabstParams.from_config(cfg.plant))
     return cached_design(cfg).paper_check
@@ -110,8 +108,6 @@ def paper_value(cfg: Config, quantity: str, field: str) -> Any:
     for e in entries:
         if e.quantity == quantity:
             if field == "paper":
-                from maglev.design.report import printed_value
-
                 return printed_value(e.paper)[0]
             return e.agrees if field == "agrees" else e.computed
     names = "; ".join(e.quantity for e in entries)[:600]
