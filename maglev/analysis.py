@@ -103,7 +103,7 @@ def run_metrics(signals: dict[str, np.ndarray], cfg) -> dict:
             out[f"peak_{name}"] = peak_error(t, signals[name], transient_end)
             tail = t >= t[0] + 0.8 * T
             out[f"mean_{name}_tail"] = float(np.mean(signals[name][tail]))
-    y = signals.get("x") if cfg.outer.kind != "none" or cfg.architecture != "cascade" else signals.get("i")
+    y = signals.get("i") if cfg.current_loop_only else signals.get("x")
     if y is not None and cfg.reference.kind == "step":
         sel = t >= cfg.reference.step_time
         if np.count_nonzero(sel) > 2:

@@ -15,13 +15,12 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
 from maglev import design_report
-from maglev.config import ConfigError, list_presets, load_config, parse_value, preset_data
+from maglev.config import ConfigError, check_duration, list_presets, load_config, parse_value, preset_data
 from maglev.engine import signal_units, simulate
 from maglev.jsonable import jsonable
 from maglev.law import overrides as law_overrides
@@ -97,8 +96,7 @@ def cmd_simulate(args) -> int:
     if out_path is not None and out_path.suffix.lower() not in (".json", ".csv"):
         raise UsageError(f"--output {args.output}: the file must end in .json or .csv")
     duration = args.duration if args.duration is not None else cfg.duration
-    if not (math.isfinite(duration) and 0 < duration <= 3600):
-        raise UsageError(f"--duration: must be in (0, 3600] s (got {duration!r})")
+    check_duration(duration, "--duration")  # before the run: named as the user wrote it
     result = simulate(cfg, duration=duration)
     if out_path is not None:
         tmp = out_path.with_name(out_path.name + ".part")

@@ -305,10 +305,24 @@ class LawConfig(Section):
 
 
 ARCHITECTURES = ("cascade", "state_feedback", "ts_fuzzy")
+MAX_DURATION = 3600  #: [s] the longest run: a preset's ``duration``, ``simulate(duration=)``, ``--duration``
+
+
+def check_duration(duration: float, name: str = "duration") -> float:
+    """A run's length, finite and in (0, :data:`MAX_DURATION`] s; else a :class:`ConfigError` naming ``name``."""
+    if not (math.isfinite(duration) and 0 < duration <= MAX_DURATION):
+        raise ConfigError([f"{name}: must be a number in (0, {MAX_DURATION}] s (got {duration!r})"])
+    return duration
 
 
 class Config(Section):
     """One run: plant, digital controller, reference, disturbances, integration and output."""
+
+    @property
+    def current_loop_only(self) -> bool:
+        """The cascade without its outer loop (``outer.kind = "none"``): the current loop alone, tracking a
+        current reference; no position reference to follow."""
+        return self.architecture == "cascade" and self.outer.kind == "none"
 
     name: str = Field("custom", max_length=80)
     title: str = Field("", max_length=200)
@@ -317,7 +331,7 @@ class Config(Section):
     source: str = Field("", max_length=200, description="source document and section")
     source_pt: str = Field("", max_length=200, description="the source and section in pt-BR (the landing page's Portuguese)")
     architecture: Literal["cascade", "state_feedback", "ts_fuzzy"] = "cascade"
-    duration: float = _f(1.0, unit="s", desc="default length of a batch run", gt=0, le=3600)
+    duration: float = _f(1.0, unit="s", desc="default length of a batch run", gt=0, le=MAX_DURATION)
 
     plant: PlantConfig = Field(default_factory=PabstPlantConfig)
     initial: InitialConfig = Field(default_factory=InitialConfig)

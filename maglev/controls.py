@@ -201,11 +201,11 @@ def _open_loop(cfg) -> bool:
 
 
 def _outer(cfg) -> bool:
-    return _closed_inner(cfg) and cfg.outer.kind != "none"
+    return _closed_inner(cfg) and not cfg.current_loop_only
 
 
 def _current_only(cfg) -> bool:
-    return _closed_inner(cfg) and cfg.outer.kind == "none"
+    return _closed_inner(cfg) and cfg.current_loop_only
 
 
 def _pabst(cfg) -> bool:
@@ -214,7 +214,7 @@ def _pabst(cfg) -> bool:
 
 def _mechanics(cfg) -> bool:
     """The sphere moves by eqs. 57-58 (not the random position that drives the current loop of Figure 16)."""
-    return not (_cascade(cfg) and cfg.outer.kind == "none" and cfg.drive.mode == "random")
+    return not (cfg.current_loop_only and cfg.drive.mode == "random")
 
 
 def _follows_reference(cfg) -> bool:

@@ -42,27 +42,32 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 from numba import njit
+
+from maglev.config import PabstPlantConfig
 
 DRAG_NONE, DRAG_STOKES, DRAG_MORRISON = 0, 1, 2
 DRAG_CODES = {"none": DRAG_NONE, "stokes": DRAG_STOKES, "morrison": DRAG_MORRISON}
 
+_TABLE_1 = PabstPlantConfig()  # Pabst (2018), Table 1: the configuration's defaults
 
 
 @dataclass(frozen=True)
 class PabstParams:
-    """Table 1 of Pabst (2018), SI units. Derived values are properties."""
+    """Table 1 of Pabst (2018), SI units (the defaults of ``plant`` in maglev/config.py, its one home, with
+    each field's unit, meaning and range). Derived values are properties."""
 
-    R: float = 5.0e-1  #: coil resistance [ohm]
-    L1: float = 6.0725e-2  #: inductance with the sphere removed [H]
-    k: float = 1.5236e-6  #: magnetic force constant k = L0 x0 / 2 [N m^2 / A^2]
-    m: float = 1.0448e-3  #: sphere mass [kg]
-    D: float = 6.340e-3  #: sphere diameter [m]
-    g: float = 9.810  #: gravitational acceleration [m/s^2]
-    rho: float = 1.2928  #: air density [kg/m^3]
-    eta: float = 1.720e-5  #: air dynamic viscosity [N s/m^2]
-    buoyancy: bool = True  #: include f_e
-    x_max: float = 0.08  #: lower travel limit [m]
+    R: float = _TABLE_1.R  #: coil resistance [ohm]
+    L1: float = _TABLE_1.L1  #: inductance with the sphere removed [H]
+    k: float = _TABLE_1.k  #: magnetic force constant k = L0 x0 / 2 [N m^2 / A^2]
+    m: float = _TABLE_1.mass  #: sphere mass [kg]
+    D: float = _TABLE_1.D  #: sphere diameter [m]
+    g: float = _TABLE_1.g  #: gravitational acceleration [m/s^2]
+    rho: float = _TABLE_1.rho  #: air density [kg/m^3]
+    eta: float = _TABLE_1.eta  #: air dynamic viscosity [N s/m^2]
+    buoyancy: bool = _TABLE_1.buoyancy  #: include f_e
+    x_max: float = _TABLE_1.x_max  #: lower travel limit [m]
 
     @classmethod
     def from_config(cls, plant) -> "PabstParams":
@@ -170,8 +175,6 @@ DRAG_TABLE_SIZE = (DRAG_OCT_HI - DRAG_OCT_LO) * DRAG_ROW
 
 def phi_direct(re):
     """phi(Re) = C_d Re / 24 from eqs. 26-29 (numpy), with eq. 28 written without overflow."""
-    import numpy as np
-
     re = np.asarray(re, float)
     r2 = re / 263000.0
     rest = 2.6 * (re / 5.0) / (1 + (re / 5.0) ** 1.52) + 0.411 * r2 ** 0.06 / (1 + r2 ** 8) + 0.25 * (re / 1e6) / (1 + re / 1e6)
@@ -180,8 +183,6 @@ def phi_direct(re):
 
 def drag_table():
     """Nodes of phi over Re in [2^-21, 2^30): per octave, DRAG_CELLS cells of the mantissa plus guards."""
-    import numpy as np
-
     tab = np.empty((DRAG_OCT_HI - DRAG_OCT_LO, DRAG_ROW))
     j = np.arange(-1, DRAG_CELLS + 2)
     for row, e in enumerate(range(DRAG_OCT_LO, DRAG_OCT_HI)):

@@ -24,7 +24,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from maglev.config import Config, ConfigError, load_config, with_overrides
+from maglev.config import Config, ConfigError, check_duration, load_config, with_overrides
 from maglev.engine import layout as L
 from maglev.law import overrides as law_overrides
 
@@ -78,7 +78,7 @@ class Model:
         x, xr = chunk.get("x"), chunk.get("x_ref")
         if x is None or xr is None or len(x) == 0 or not np.isfinite(xr[-1]):
             return True
-        if self.cfg.architecture == "cascade" and self.cfg.outer.kind == "none":
+        if self.cfg.current_loop_only:
             return True
         band = max(1e-3, 0.2 * abs(self.cfg.reference.amplitude))
         return bool(abs(x[-1] - xr[-1]) <= band)
@@ -285,8 +285,7 @@ def simulate(preset_or_config: str | Config, duration: float | None = None,
         cfg = load_config(preset_or_config, overrides=overrides)
     if duration is None:
         duration = cfg.duration
-    if not (math.isfinite(duration) and 0 < duration <= 3600):
-        raise ConfigError([f"duration: must be a number in (0, 3600] s (got {duration!r})"])
+    check_duration(duration)
     sim = Simulation(cfg)
     if chunk is None:
         pieces = [sim.advance(duration)]
