@@ -445,8 +445,8 @@ def _too_deep(value: Any, limit: int = MAX_DEPTH) -> bool:
 
 
 def _read_file(path: Path) -> dict:
-    """A TOML or JSON file; one ConfigError line for anything wrong with it (issue 12, row 13: a
-    non-UTF-8 file, 1000 nested levels or a 5000-digit integer gave a traceback)."""
+    """A TOML or JSON file; one ConfigError line for anything wrong with it, never a traceback (a non-UTF-8
+    file, 1000 nested levels, a 5000-digit integer included)."""
     kind = path.suffix.lstrip(".") or "TOML"
     try:
         text = path.read_text(encoding="utf-8")

@@ -1,10 +1,10 @@
 """A checked law built to native code in a compiler process bounded in time and memory, loaded from numba's cache.
 
 Why a process of its own: numba's compile time is not bounded by a law's size. Within the bounds of
-:mod:`maglev.law` a text can still find a slow path of the compiler (issue 23, row 1: 1600 ``%``, not
-counted then, compiled for 6.7 s here and 27 s on a loaded machine; 67 lines of 148 ``%`` for 89.6 s and
-550 MB), and a compile inside a lab worker took a third student's lab from 35.5 frames/s to 0 for 14 s
-(row 2). So no law is compiled in the process that asks for it:
+:mod:`maglev.law` a text can still find a slow path of the compiler (a chain of ``%`` takes seconds to
+minutes and hundreds of MB), and a compile inside a lab worker would stop every other student's lab in
+that worker while it runs. So no law is compiled in the process that asks for it; a compile past
+:data:`COMPILE_SECONDS` or :data:`COMPILE_MB` is refused, and the lab that asked goes on:
 
 1. the generated source (:func:`maglev.law.python_source`) is written once to a file of the law folder
    named by its hash (``<NUMBA_CACHE_DIR>/laws``, made 0700: numba unpickles what its cache holds);

@@ -1,4 +1,4 @@
-"""The cascade as the engine runs it, linearized: margins and poles of the loop as built (issue 25).
+"""The cascade as the engine runs it, linearized: margins and poles of the loop as built.
 
 The design of :mod:`maglev.design.cascade` analyses the outer loop on ``1/s^2`` (the inner loop and the
 feedback linearization taken as perfect) and the inner loop on ``G_vi H_f``. The kernel

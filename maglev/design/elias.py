@@ -376,7 +376,7 @@ def paper_check(model: TSModel) -> list[PaperEntry]:
 
 
 # ------------------------------------------------------------------------------------------
-# For the worksheet's primer and its linear baseline (issue 27, "Elias needs a primer")
+# For the worksheet's primer and its linear baseline: the LMI's gamma, the theorems' gains side by side
 # ------------------------------------------------------------------------------------------
 def lmi_gamma_for_l2_gain(l2_gain: float) -> float:
     """The γ to write into LMI (3) as printed so that it certifies the L2 gain ``l2_gain`` of eq. (2).

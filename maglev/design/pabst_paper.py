@@ -308,9 +308,9 @@ def table_3_note(kind: str, f0: float, column: str, res) -> tuple[str, str]:
             f"{start[1]}; o resto é o seguimento depois do início, que a tese não detalha")
 
 
-#: the start under which our square comes within a factor of 5 of Table 3's P_ea at 2 and 4 kHz (issue 25, part 5:
-#: of the 25 hypotheses tried, CHANGELOG.md, the one recomputed by _table_3_square_finding): the square unfiltered,
-#: the sphere at r(0), every filter at rest there
+#: the start under which our square comes within a factor of 5 of Table 3's P_ea at 2 and 4 kHz (the hypotheses
+#: tried are in CHANGELOG.md; this one is recomputed by _table_3_square_finding): the square unfiltered, the
+#: sphere at r(0), every filter at rest there
 SQUARE_START = {"reference.prefilter": "none", "initial.x": "reference", "initial.filters": "steady"}
 
 

@@ -109,7 +109,7 @@ class Feedback:
     def to_student(self) -> dict:
         """What the student sees: no expected value (unless correct), and neither ``relative_error`` nor
         ``factor``: with them the expected value was given / (1 + relative_error), a correct second
-        attempt with full points (issue 11, 3c). The message says a direction and a coarse band."""
+        attempt with full points. The message says a direction and a coarse band, never the expected value."""
         d = self.to_json(reveal=False)
         d.pop("relative_error", None)
         d.pop("factor", None)
@@ -504,7 +504,7 @@ class Worksheet:
         if ok:
             msg = _MSG("ok_near" if v != e else "ok", lang).format(tol=tol_txt)
             return Feedback(question, q.kind, True, v, e, rel, None, None, msg, None, explain, worth)
-        # The student reads a direction and a band (issue 11, 3c). The "sign is wrong" hint stays: it carries
+        # The student reads a direction and a band, never a number to divide by. The "sign is wrong" hint stays: it carries
         # no number, and is given only when the magnitude is right (the student did the work) or with the
         # magnitude's band. The "differs by a factor of about 1000: check the units" hint went: with the
         # factor named, given / 1000 is the expected value within any tolerance under 2 %, and even an
@@ -522,7 +522,7 @@ class Worksheet:
         else:
             msg = _MSG(f"{direction}_{_band(v, e) + 1}", lang)
         # a round factor (a unit or formula slip) is plausible where the student computes a number, not where
-        # they read one off the lab (a measurement 28 % off is no slip of sqrt(2): issue 18)
+        # they read one off the lab (a measurement 28 % off is no slip of sqrt(2))
         if e != 0 and msg != _MSG("sign", lang).strip() and q.kind == "number":
             ratio = abs(v / e) if v != 0 else 0.0
             for f, _name in _FACTORS:
@@ -539,7 +539,7 @@ class Worksheet:
     def attempts_allowed(self, q: Question) -> int | None:
         """Wrong tries allowed on a question (submissions for a text question): its own, else the worksheet's;
         a choice between two options (sim/não) one, where the author set none: its second try is no answer
-        of the student's but the other option (issue 27)."""
+        of the student's but the other option."""
         if q.attempts is not None or self.header.attempts is not None:
             return q.attempts if q.attempts is not None else self.header.attempts
         return 1 if q.kind == "choice" and len(q.choices) == 2 else None

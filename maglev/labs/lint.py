@@ -1,5 +1,5 @@
-"""What ``labs check`` points out about a worksheet's teaching, without failing it (issue 27): answers a
-student obtains without the work.
+"""What ``labs check`` points out about a worksheet's teaching, without failing it: answers a student
+obtains without the work.
 
 * :func:`prediction_warnings`: a prediction (``predicts = "qid"``) whose expected value the measurement's
   tolerance accepts (the student types the prediction again and is marked right: pabst-4 ``espectro`` took

@@ -454,7 +454,7 @@ class Header(_M):
     set: dict[str, Any] = Field(default_factory=dict)
     duration: float | None = Field(None, gt=0, le=60, description="simulated time of the answer runs (default: preset's)")
     summary: Text | None = None
-    # the visibility window (issue 26, row 20): draft, opens, due, closes; the rule is the methods below
+    # the visibility window: draft, opens, due, closes; the rule is the methods below
     draft: bool = Field(False, description="a draft: not listed for the students and its page says it is not"
                         " published yet; the instructor sees it")
     order: int | None = Field(None, ge=0, le=100_000, description="place in the course: the landing page lists the"

@@ -1,4 +1,4 @@
-"""Computations of the Elias et al. (2016) worksheet's primer, trade-offs and baseline (issue 27).
+"""Computations of the Elias et al. (2016) worksheet's primer, trade-offs and baseline.
 
 Each calls the formula's one home (:mod:`maglev.design.elias`, the engine); registered in the same
 table as :mod:`maglev.labs.compute.computations` (imported by the package, :mod:`maglev.labs.compute`).

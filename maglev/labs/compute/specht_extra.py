@@ -1,5 +1,5 @@
-"""Computations of the Specht worksheet's steps on separation, digital poles and the (2n+2)/t_a rule
-(issue 27, Coverage): each calls the design of :mod:`maglev.design.specht`, the formulas' one home."""
+"""Computations of the Specht worksheet's steps on separation, digital poles and the (2n+2)/t_a rule: each
+calls the design of :mod:`maglev.design.specht`, the formulas' one home."""
 
 from __future__ import annotations
 
