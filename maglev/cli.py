@@ -15,19 +15,21 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import sys
+from importlib.metadata import entry_points
 from pathlib import Path
 
+from maglev import design_report
+from maglev.config import ConfigError, check_duration, list_presets, load_config, parse_value, preset_data
+from maglev.engine import signal_units, simulate
 from maglev.jsonable import jsonable
+from maglev.law import overrides as law_overrides
 
 class UsageError(Exception):
     pass
 
 
 def _overrides(pairs: list[str] | None) -> dict:
-    from maglev.config import parse_value
-
     out = {}
     for pair in pairs or []:
         if "=" not in pair:
@@ -41,8 +43,6 @@ def _overrides(pairs: list[str] | None) -> dict:
 
 
 def _load(args):
-    from maglev.config import load_config
-
     if args.preset is None and args.config is None:
         raise UsageError("give --preset NAME or --config FILE (see 'maglev-lab presets')")
     overrides = _overrides(args.set)
@@ -53,15 +53,13 @@ def _load(args):
 
 def _law_overrides(path: str, output: str | None) -> dict:
     """``--law FILE``: the file's law replaces the preset's digital controller (its output found from the text)."""
-    from maglev.law import overrides
-
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise UsageError(f"--law {path}: cannot be read ({exc.strerror})") from None
     except UnicodeDecodeError as exc:
         raise UsageError(f"--law {path}: not UTF-8 text (byte {exc.start})") from None
-    return overrides(text, output)  # a refused law: a ConfigError (exit 2, one line naming line and column)
+    return law_overrides(text, output)  # a refused law: a ConfigError (exit 2, one line naming line and column)
 
 
 def result_json(result) -> dict:
@@ -78,8 +76,6 @@ def result_json(result) -> dict:
 
 
 def _units(result) -> dict[str, str]:
-    from maglev.engine import signal_units
-
     units = signal_units(result.config)
     return {k: units.get(k, "") for k in result.signals}
 
@@ -95,15 +91,12 @@ def write_csv(result, fh) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from maglev.engine import simulate
-
     cfg = _load(args)
     out_path = Path(args.output) if args.output else None
     if out_path is not None and out_path.suffix.lower() not in (".json", ".csv"):
         raise UsageError(f"--output {args.output}: the file must end in .json or .csv")
     duration = args.duration if args.duration is not None else cfg.duration
-    if not (math.isfinite(duration) and 0 < duration <= 3600):
-        raise UsageError(f"--duration: must be in (0, 3600] s (got {duration!r})")
+    check_duration(duration, "--duration")  # before the run: named as the user wrote it
     result = simulate(cfg, duration=duration)
     if out_path is not None:
         tmp = out_path.with_name(out_path.name + ".part")
@@ -128,9 +121,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_design(args) -> int:
-    import maglev
-
-    report = maglev.design_report(_load(args)).to_json()
+    report = design_report(_load(args)).to_json()
     if args.json:
         print(json.dumps(jsonable(report), indent=2))
         return 0
@@ -166,21 +157,18 @@ def _short(value):
 
 
 def cmd_presets(args) -> int:
-    from maglev.config import list_presets, preset_data
-
     for name in list_presets():
         print(f"{name:24s} {preset_data(name).get('title', '')}")
     return 0
 
 
 def cmd_labs(args) -> int:
-    from maglev.labs import labs_check, labs_new
+    from maglev.labs import labs_check, labs_new  # lazy: the worksheets' machinery (python-control) only for labs
+    from maglev.labs.reference import reference_markdown
 
     if args.labs_command == "check":
         return labs_check(args.path)
     if args.labs_command == "reference":
-        from maglev.labs.reference import reference_markdown
-
         print(reference_markdown(), end="")
         return 0
     if args.folder and args.directory and args.folder != args.directory:
@@ -190,54 +178,39 @@ def cmd_labs(args) -> int:
     return labs_new(args.name, args.folder or args.directory or "labs")
 
 
-#: the top-level modules of pyproject.toml's "web" extra
-_WEB_PACKAGES = {"fastapi", "starlette", "uvicorn", "viser", "websockets", "sqlalchemy", "latex2mathml", "markdown_it",
-                 "pydantic_settings", "fastapi_offline"}
+#: the entry-point group through which another package (the service, ``app``) adds subcommands: each entry a
+#: function taking the ``add_subparsers()`` action, adding its parser and ``set_defaults(func=...)``
+COMMANDS_GROUP = "maglev_lab.commands"
+
+#: the commands the ``web`` extra adds (``app.cli``): where none registers them, each says what to install
+EXTRA_COMMANDS = {"serve": "serve the live lab", "lti": "the LTI 1.3 tool's keys (docs/lms.md)",
+                  "backup": "copy the answers database, its key and the answer spool into a folder"}
 
 
-def cmd_serve(args) -> int:
-    try:
-        from app.server import serve
-    except ModuleNotFoundError as exc:  # the core installed alone: the service is the "web" extra
-        if (exc.name or "").split(".")[0] not in _WEB_PACKAGES:
-            raise
-        print(f"serve: the live lab needs the service's packages ({exc.name} is not installed): "
-              "pip install 'maglev-lab[web]'", file=sys.stderr)
-        return 2
-    serve(host=args.host, port=args.port, labs=args.labs)
-    return 0
+def _not_installed(args) -> int:
+    print(f"{args.command}: the live lab needs the service's packages (its commands are not installed): "
+          "pip install 'maglev-lab[web]'", file=sys.stderr)
+    return 2
 
 
-def cmd_lti(args) -> int:
-    """``lti rotate-key``: a new active key for the tool; the previous one stays on /lti/jwks for a week."""
-    from app.lti.keys import ToolKeys
-    from app.lti.store import RETIRED_KEPT, LtiStore
-    from app.progress import make_engine
-    from app.settings import Settings
-
-    url = args.database or Settings().database_url
-    keys = ToolKeys(LtiStore(make_engine(url)))
-    old = keys.active().kid
-    new = keys.rotate().kid
-    print(f"new active key {new}; {old} retired, still published {RETIRED_KEPT / 86400:.0f} days."
-          " A running lab reads it at its next start.")
-    return 0
-
-
-def cmd_backup(args) -> int:
-    """``backup DIR``: the database (SQLite's online backup), its key and the answer spool, while serving."""
-    from app.backup import BackupError, backup
-    from app.settings import Settings
-
-    settings = Settings()
-    try:
-        written = backup(args.database or settings.database_url, Path(args.dest), settings.answer_spool)
-    except (BackupError, OSError) as exc:
-        print(f"maglev-lab backup: {exc}", file=sys.stderr)
-        return 1
-    for path in written:
-        print(path)
-    return 0
+def add_plugin_commands(sub) -> None:
+    """The subcommands registered in :data:`COMMANDS_GROUP` (by name), then a one-line stand-in for each of
+    :data:`EXTRA_COMMANDS` that none registered. An entry that fails to load is reported on stderr and left
+    out: the core's own commands still run."""
+    added = set()
+    for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
+        if ep.name in added or ep.name in sub.choices:
+            continue
+        try:
+            ep.load()(sub)
+        except Exception as exc:  # a broken plugin: named, and the rest of the CLI still works
+            print(f"maglev-lab: the command '{ep.name}' ({ep.value}) could not be added: {exc}", file=sys.stderr)
+            continue
+        added.add(ep.name)
+    for name, help_ in EXTRA_COMMANDS.items():
+        if name not in sub.choices:
+            sub.add_parser(name, help=f"{help_} (needs maglev-lab[web])", add_help=False).set_defaults(
+                func=_not_installed)  # its options, whatever they are, are let through (main)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -284,31 +257,15 @@ def build_parser() -> argparse.ArgumentParser:
                                           " computations, controls per preset) as Markdown")
     p.set_defaults(func=cmd_labs)
 
-    p = sub.add_parser("lti", help="the LTI 1.3 tool's keys (docs/lms.md)")
-    lti = p.add_subparsers(dest="lti_command", required=True)
-    q = lti.add_parser("rotate-key", help="a new signing key; the old one stays published a week")
-    q.add_argument("--database", default=None, help="the progress database URL (default: MAGLEV_DATABASE_URL)")
-    p.set_defaults(func=cmd_lti)
-
-    p = sub.add_parser("backup", help="copy the answers database, its key and the answer spool into a folder"
-                       " (while the lab runs; docs/deploy.md)")
-    p.add_argument("dest", help="folder for the copies (made if missing)")
-    p.add_argument("--database", default=None, help="the progress database URL (default: MAGLEV_DATABASE_URL)")
-    p.set_defaults(func=cmd_backup)
-
-    p = sub.add_parser("serve", help="serve the live lab")
-    p.add_argument("--host", default=None)
-    p.add_argument("--port", type=int, default=None)
-    p.add_argument("--labs", default=None, help="folder of lab worksheets")
-    p.set_defaults(func=cmd_serve)
+    add_plugin_commands(sub)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
-    from maglev.config import ConfigError
-
     ap = build_parser()
-    args = ap.parse_args(argv)
+    args, unknown = ap.parse_known_args(argv)
+    if unknown and args.func is not _not_installed:  # what parse_args says; a stand-in takes any options
+        ap.error(f"unrecognized arguments: {' '.join(unknown)}")
     try:
         return args.func(args)
     except (ConfigError, UsageError) as exc:

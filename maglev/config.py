@@ -19,20 +19,10 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from maglev.errors import ConfigError  # its home is maglev.errors (maglev.law raises it too); users import it here
+from maglev.law import check as check_law
+
 PRESET_DIR = Path(__file__).parent / "presets"
-
-
-class ConfigError(ValueError):
-    """A configuration could not be built; ``str(err)`` is one line per problem, naming the field.
-
-    ``problems_pt`` holds the same lines in Portuguese where they were written so (a control law's
-    refusals), else None.
-    """
-
-    def __init__(self, problems: list[str], problems_pt: list[str] | None = None):
-        self.problems = problems
-        self.problems_pt = problems_pt
-        super().__init__("; ".join(problems))
 
 
 class Section(BaseModel):
@@ -315,10 +305,24 @@ class LawConfig(Section):
 
 
 ARCHITECTURES = ("cascade", "state_feedback", "ts_fuzzy")
+MAX_DURATION = 3600  #: [s] the longest run: a preset's ``duration``, ``simulate(duration=)``, ``--duration``
+
+
+def check_duration(duration: float, name: str = "duration") -> float:
+    """A run's length, finite and in (0, :data:`MAX_DURATION`] s; else a :class:`ConfigError` naming ``name``."""
+    if not (math.isfinite(duration) and 0 < duration <= MAX_DURATION):
+        raise ConfigError([f"{name}: must be a number in (0, {MAX_DURATION}] s (got {duration!r})"])
+    return duration
 
 
 class Config(Section):
     """One run: plant, digital controller, reference, disturbances, integration and output."""
+
+    @property
+    def current_loop_only(self) -> bool:
+        """The cascade without its outer loop (``outer.kind = "none"``): the current loop alone, tracking a
+        current reference; no position reference to follow."""
+        return self.architecture == "cascade" and self.outer.kind == "none"
 
     name: str = Field("custom", max_length=80)
     title: str = Field("", max_length=200)
@@ -327,7 +331,7 @@ class Config(Section):
     source: str = Field("", max_length=200, description="source document and section")
     source_pt: str = Field("", max_length=200, description="the source and section in pt-BR (the landing page's Portuguese)")
     architecture: Literal["cascade", "state_feedback", "ts_fuzzy"] = "cascade"
-    duration: float = _f(1.0, unit="s", desc="default length of a batch run", gt=0, le=3600)
+    duration: float = _f(1.0, unit="s", desc="default length of a batch run", gt=0, le=MAX_DURATION)
 
     plant: PlantConfig = Field(default_factory=PabstPlantConfig)
     initial: InitialConfig = Field(default_factory=InitialConfig)
@@ -441,8 +445,8 @@ def _too_deep(value: Any, limit: int = MAX_DEPTH) -> bool:
 
 
 def _read_file(path: Path) -> dict:
-    """A TOML or JSON file; one ConfigError line for anything wrong with it (issue 12, row 13: a
-    non-UTF-8 file, 1000 nested levels or a 5000-digit integer gave a traceback)."""
+    """A TOML or JSON file; one ConfigError line for anything wrong with it, never a traceback (a non-UTF-8
+    file, 1000 nested levels, a 5000-digit integer included)."""
     kind = path.suffix.lstrip(".") or "TOML"
     try:
         text = path.read_text(encoding="utf-8")
@@ -575,9 +579,7 @@ def build_config(data: dict) -> Config:
         if cfg.architecture != "cascade":
             raise ConfigError([f"law.source: a control law runs in the cascade architecture (got '{cfg.architecture}')"],
                               [f"law.source: uma lei de controle roda na arquitetura cascade (recebido '{cfg.architecture}')"])
-        from maglev.law import check
-
-        check(cfg.law.source, cfg.law.output)  # a LawError is a ConfigError, with its lines in Portuguese
+        check_law(cfg.law.source, cfg.law.output)  # a LawError is a ConfigError, with its lines in Portuguese
     return cfg
 
 

@@ -1,10 +1,10 @@
 """A checked law built to native code in a compiler process bounded in time and memory, loaded from numba's cache.
 
 Why a process of its own: numba's compile time is not bounded by a law's size. Within the bounds of
-:mod:`maglev.law` a text can still find a slow path of the compiler (issue 23, row 1: 1600 ``%``, not
-counted then, compiled for 6.7 s here and 27 s on a loaded machine; 67 lines of 148 ``%`` for 89.6 s and
-550 MB), and a compile inside a lab worker took a third student's lab from 35.5 frames/s to 0 for 14 s
-(row 2). So no law is compiled in the process that asks for it:
+:mod:`maglev.law` a text can still find a slow path of the compiler (a chain of ``%`` takes seconds to
+minutes and hundreds of MB), and a compile inside a lab worker would stop every other student's lab in
+that worker while it runs. So no law is compiled in the process that asks for it; a compile past
+:data:`COMPILE_SECONDS` or :data:`COMPILE_MB` is refused, and the lab that asked goes on:
 
 1. the generated source (:func:`maglev.law.python_source`) is written once to a file of the law folder
    named by its hash (``<NUMBA_CACHE_DIR>/laws``, made 0700: numba unpickles what its cache holds);
@@ -27,8 +27,10 @@ at once. ``MAGLEV_LAW_COMPILE_SECONDS`` and ``MAGLEV_LAW_COMPILE_MB`` change the
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
+import resource
 import selectors
 import signal
 import subprocess
@@ -38,9 +40,9 @@ import threading
 import time
 from pathlib import Path
 
-from numba import njit
+from numba import njit, types
 
-from maglev.config import ConfigError
+from maglev.errors import ConfigError, LawError
 
 #: [s] the most CPU time the compile of one law may take (the worst law within the bounds takes 2.8 s on
 #: a core at half its usual speed). CPU, not wall-clock time: the compiler is niced, and on a server busy
@@ -88,10 +90,9 @@ def _options() -> dict:
     return {"nogil": True, "error_model": "numpy", "cache": True}
 
 
-def _signature():
-    from maglev.law import numba_signature
-
-    return numba_signature()
+def numba_signature():
+    """``float64(inp, S)``: the type of every compiled law, as the kernel that calls it declares it."""
+    return types.float64(types.float64[::1], types.float64[::1])
 
 
 # ---- the law folder ----------------------------------------------------------------------------------
@@ -137,8 +138,6 @@ _IMPORT_LOCK = threading.Lock()
 
 def _import(path: Path, name: str):
     """The module of a law file, registered under ``name`` (numba finds a loaded function's globals by it)."""
-    import importlib.util
-
     with _IMPORT_LOCK:
         mod = sys.modules.get(name)
         if mod is None:
@@ -161,7 +160,7 @@ def _load(path: Path, name: str):
     cache is asked directly, as ``Dispatcher.compile`` does first (numba 0.6x: ``_cache.load_overload``,
     ``insert_user_function``, ``add_overload``), and compiling is then disabled."""
     disp = njit(**_options())(_import(path, name).law)
-    sig = _signature()
+    sig = numba_signature()
     cres = disp._cache.load_overload(sig, disp.targetctx)
     if cres is None:
         return None
@@ -265,8 +264,6 @@ _failed: dict[str, ConfigError] = {}
 
 
 def _refusal(why: str) -> ConfigError:
-    from maglev.law import LawError
-
     where_en, where_pt = "law.source: line 1, column 1", "law.source: linha 1, coluna 1"
     if why == "time":
         return LawError([f"{where_en}: the law took more than {COMPILE_SECONDS:g} s to compile and was stopped:"
@@ -307,8 +304,6 @@ def native(code: str):
 # ---- the compiler's own side -------------------------------------------------------------------------
 def _serve(memory_mb: int, parent: int) -> None:
     """``python -m maglev.lawbuild MB PARENT``: compile the law files named on stdin, one JSON line each."""
-    import resource
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service's Ctrl-C is for the service: it ends us
     try:
         os.nice(NICENESS)
@@ -329,7 +324,7 @@ def _serve(memory_mb: int, parent: int) -> None:
     threading.Thread(target=orphaned, daemon=True).start()
     # numba's first compile sets up LLVM and its type system (~1 s): before "ready", so a law's limit
     # counts the law's own time
-    njit(_signature(), nogil=True)(lambda inp, S: inp[0])
+    njit(numba_signature(), nogil=True)(lambda inp, S: inp[0])
     out = sys.stdout.buffer
     out.write(b'{"ready": true}\n')
     out.flush()
@@ -342,7 +337,7 @@ def _serve(memory_mb: int, parent: int) -> None:
             return
         req = json.loads(line)
         try:
-            njit(_signature(), **_options())(_import(Path(req["path"]), req["name"]).law)
+            njit(numba_signature(), **_options())(_import(Path(req["path"]), req["name"]).law)
             reply = {}
         except MemoryError:
             reply = {"error": "memory"}
