@@ -149,7 +149,8 @@ class LimitsConfig(Section):
 
 
 class ReferenceConfig(Section):
-    kind: Literal["constant", "step", "square", "triangle", "sine"] = Field("sine", description="reference profile")
+    kind: Literal["constant", "step", "square", "triangle", "sine", "staircase"] = Field(
+        "sine", description="reference profile (staircase: the cascade's static-law experiment, see stairs)")
     mean: float = _f(0.02, unit="m (A for the current loop alone)", desc="mean value", ge=-1e3, le=1e3)
     amplitude: float = _f(0.005, unit="m (A for the current loop alone)", desc="amplitude (step: size of the step)", ge=-1e3, le=1e3)
     frequency: float = _f(2.0, unit="Hz", desc="frequency of square, triangle and sine", gt=0, le=1e4)
@@ -157,6 +158,8 @@ class ReferenceConfig(Section):
     prefilter: Literal["auto", "none", "first_order", "hz"] = Field(
         "auto", description="prefilter in front of the loop: auto = the thesis's choice for the outer controller")
     prefilter_tau: float | None = _f(None, unit="s", desc="first-order prefilter time constant (None: from the design)", gt=0, le=100)
+    stairs: int = Field(5, ge=1, le=1000, description="staircase: mean until step_time, then one stair of amplitude"
+                        " every 1/frequency s, stairs of them, the last held [1]")
 
 
 class DisturbanceConfig(Section):
@@ -179,6 +182,37 @@ class DisturbanceConfig(Section):
 
     def has_tone(self) -> bool:
         return self.tone_x > 0.0 or self.tone_i > 0.0
+
+
+class ExcitationConfig(Section):
+    """Test signals for identification (cascade; off by default): computed at each controller sample, held
+    (ZOH) until the next, added to the coil voltage (before its +-v_max clip), to i_ref or to the position
+    reference. ``held``: the sphere is held at ``held_x`` (x fixed, c = 0, only eq. 59 evolves) and the coil
+    voltage is the excitation alone (the controller's output is not applied): R and L from a voltage step."""
+
+    kind: Literal["off", "prbs", "multisine", "chirp", "step"] = Field(
+        "off", description="test signal: prbs = +-amplitude from a maximum-length shift register; multisine ="
+        " n_sines log-spaced sines in [f_min, f_max] (Schroeder phases), peak <= amplitude; chirp = a linear sweep"
+        " f_min -> f_max in sweep_time, repeated; step = amplitude from start on")
+    target: Literal["v", "i_ref", "reference"] = Field(
+        "v", description="where it is added: v = the coil voltage [V], i_ref = the current reference [A],"
+        " reference = the position reference x_ref [m] (the current loop alone: its current reference [A])")
+    amplitude: float = _f(1.0, unit="V, A or m (by target)", desc="amplitude of the test signal", ge=-1e3, le=1e3)
+    start: float = _f(0.0, unit="s", desc="the test signal acts from this time on (0 before)", ge=0, le=1e6)
+    prbs_order: int = Field(10, ge=2, le=20, description="prbs: length n of the shift register; the sequence"
+                            " repeats every 2^n - 1 bits [1]")
+    prbs_bit_samples: int = Field(1, ge=1, le=100000, description="prbs: bit period in controller samples"
+                                  " (a bit lasts prbs_bit_samples / sampling.f0 s) [1]")
+    seed: int = Field(1, ge=0, le=2**62, description="prbs: seed of the register's initial state [1]")
+    f_min: float = _f(1.0, unit="Hz", desc="multisine: lowest frequency; chirp: start frequency", gt=0, le=1e5)
+    f_max: float = _f(100.0, unit="Hz", desc="multisine: highest frequency; chirp: end frequency", gt=0, le=1e5)
+    n_sines: int = Field(10, ge=1, le=32, description="multisine: number of sines [1]")
+    sweep_time: float = _f(1.0, unit="s", desc="chirp: length of one sweep f_min -> f_max", gt=0, le=1e5)
+    held: bool = Field(False, description="held sphere: x fixed at held_x, the coil voltage is the excitation alone")
+    held_x: float = _f(0.02, unit="m", desc="held sphere: the gap x at which the sphere is held", gt=0, le=1)
+
+    def is_off(self) -> bool:
+        return self.kind == "off" and not self.held
 
 
 class OutputConfig(Section):
@@ -349,6 +383,7 @@ class Config(Section):
     fuzzy: FuzzyConfig = Field(default_factory=FuzzyConfig)
     law: LawConfig = Field(default_factory=LawConfig)
     digital: DigitalConfig = Field(default_factory=DigitalConfig)
+    excitation: ExcitationConfig = Field(default_factory=ExcitationConfig)
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -387,9 +422,32 @@ class Config(Section):
             raise ValueError(f"disturbance.tone_frequency = {self.disturbance.tone_frequency:g} Hz has fewer than 10"
                              f" integration steps per period (the analog filters would see a staircase, not a tone);"
                              f" allowed: <= 0.1/integration.dt = {0.1 / self.integration.dt:g} Hz")
+        _check_excitation(self)
         if self.fuzzy.mass_min > self.fuzzy.mass_max:
             raise ValueError("fuzzy.mass_min must be <= fuzzy.mass_max")
         return self
+
+
+def _check_excitation(cfg: "Config") -> None:
+    """The excitation and the staircase are the cascade's (the identification experiments of the Pabst plant)."""
+    ex = cfg.excitation
+    if cfg.architecture != "cascade" and (not ex.is_off() or cfg.reference.kind == "staircase"):
+        raise ValueError(f"excitation, reference.kind = 'staircase': the identification experiments run in the cascade"
+                         f" architecture (got '{cfg.architecture}'); allowed: excitation.kind = 'off', held = false")
+    if ex.held and ex.target != "v":
+        raise ValueError(f"excitation.held: with the sphere held the coil voltage is the excitation; allowed:"
+                         f" excitation.target = 'v' (got '{ex.target}')")
+    if ex.held and not cfg.plant.D / 2 < ex.held_x < cfg.plant.x_max:
+        raise ValueError(f"excitation.held_x = {ex.held_x:g} m is outside the travel; allowed: D/2 = {cfg.plant.D / 2:g}"
+                         f" m < held_x < plant.x_max = {cfg.plant.x_max:g} m")
+    if ex.kind in ("multisine", "chirp") and not ex.f_max > ex.f_min:
+        raise ValueError(f"excitation.f_max must be > excitation.f_min (got [{ex.f_min:g}, {ex.f_max:g}] Hz)")
+    if ex.kind in ("multisine", "chirp") and ex.f_max > 0.5 * cfg.sampling.f0:
+        raise ValueError(f"excitation.f_max = {ex.f_max:g} Hz is above the Nyquist frequency; allowed: <= f0/2 ="
+                         f" {0.5 * cfg.sampling.f0:g} Hz")
+    if ex.target == "i_ref" and ex.kind != "off" and cfg.law.source.strip() and cfg.law.output == "v":
+        raise ValueError("excitation.target = 'i_ref': a control law that sets v has no i_ref of the cascade's;"
+                         " allowed: target 'v' or 'reference', or law.output = 'u'")
 
 
 def reference_at_start(cfg: "Config") -> float:
@@ -398,8 +456,10 @@ def reference_at_start(cfg: "Config") -> float:
     if cfg.architecture == "ts_fuzzy":
         return 0.0 if cfg.fuzzy.relative else float(cfg.plant.y0)
     r = cfg.reference
-    from maglev.engine.common import REF_CODES, reference
+    from maglev.engine.common import REF_CODES, reference, staircase
 
+    if r.kind == "staircase":
+        return float(staircase(0.0, r.mean, r.amplitude, r.frequency, r.step_time, r.stairs))
     return float(reference(0.0, REF_CODES[r.kind], r.mean, r.amplitude, r.frequency, r.step_time))
 
 

@@ -14,7 +14,8 @@ from numba import njit
 
 from maglev.engine import layout as L
 
-REF_CODES = {"constant": 0, "step": 1, "square": 2, "triangle": 3, "sine": 4}
+REF_CODES = {"constant": 0, "step": 1, "square": 2, "triangle": 3, "sine": 4, "staircase": 5}
+REF_STAIRCASE = 5  #: the cascade evaluates it with :func:`staircase` (its stair count is a parameter of its own)
 FORCE_BLOCK = 6
 REF_RESYNC = 64  #: steps between exact evaluations of the rotated reference sine (a power of two)
 
@@ -33,6 +34,16 @@ def reference(t, kind, mean, amp, freq, t_step):
     if kind == 3:
         return mean + amp * (2.0 / math.pi) * math.asin(math.sin(ph))
     return mean + amp * math.sin(ph)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def staircase(t, mean, amp, freq, t_step, stairs):
+    """Staircase reference: ``mean`` before ``t_step``, then ``mean + j amp`` on the j-th stair, a stair every
+    ``1/freq`` s (j = 1, 2, ..., ``stairs``; the last one held): the equilibria of a static law, one a stair."""
+    if t < t_step:
+        return mean
+    j = math.floor((t - t_step) * freq) + 1.0
+    return mean + amp * min(j, stairs)
 
 
 def pack_rotation(P, base: int, frequency: float, h: float) -> None:

@@ -35,8 +35,9 @@ from maglev.design import cascade as dc
 from maglev.design.report import DesignReport
 from maglev.engine import layout as L
 from maglev.engine.base import Model, register
-from maglev.engine.common import (REF_CODES, event, external_force, forces_set, free_flight, pack_forces, pack_rotation,
-                                  reference, reference_step, stop_diverged, travel_limits)
+from maglev.engine import excitation as exc
+from maglev.engine.common import (REF_CODES, REF_STAIRCASE, event, external_force, forces_set, free_flight, pack_forces,
+                                  pack_rotation, reference, reference_step, staircase, stop_diverged, travel_limits)
 from maglev.engine.rng import normal, seed_state
 from maglev import law as law_lang
 from maglev.plant import DRAG_CODES, DRAG_TABLE_SIZE, PabstParams, derivatives, drag_table
@@ -61,8 +62,9 @@ def _drag_table() -> np.ndarray:
  P_FORCES, _f1, _f2, _f3, _f4, _f5, P_NOISE_X, P_NOISE_I, P_METRIC_T0, P_REF_CW, P_REF_SW,
  P_LAW, P_LAW_T0, _l1, _l2, _l3, _l4, _l5, _l6, _l7, _l8, _l9,
  P_ADC_QX, P_ADC_XR, P_ADC_QI, P_ADC_IR, P_DAC_QV, P_DELAY, P_JITTER,
- P_TONE_ON, P_TONE_X, P_TONE_I, P_TONE_W, P_TONE_T0,
+ P_TONE_ON, P_TONE_X, P_TONE_I, P_TONE_W, P_TONE_T0, P_REF_STAIRS,
  NP, *_free) = range(256)  # the layout, written once: NP (the first free index) counts the slots
+P_EXC = NP + DRAG_TABLE_SIZE  #: the excitation's block (maglev.engine.excitation) follows the drag table
 
 # ---- S: state beyond the common header ----------------------------------------------------
 S_X, S_C, S_I, S_XF, S_IF, S_PF0, S_PF1, S_XREF, S_NEXT = range(L.HEADER, L.HEADER + 9)
@@ -73,7 +75,8 @@ S_DPREV, S_DNEXT, S_DK = range(L.HEADER + 20, L.HEADER + 23)
 S_LAW_STOP = L.HEADER + 23  #: 1 once a control law's output was not finite (the run stopped)
 S_NOMINAL = L.HEADER + 24  #: the nominal step of the next sample (with jitter, S_NEXT is this one moved)
 S_VPEND = L.HEADER + 25  #: with a computation delay: the v computed at the last sample, applied at this one
-NS = L.HEADER + 26  #: a control law's states follow, from S[NS] on
+S_EXC, S_EXC_REG, S_EXC_N = range(L.HEADER + 26, L.HEADER + 29)  #: the excitation held, its register, its samples
+NS = L.HEADER + 29  #: a control law's states follow, from S[NS] on
 
 #: a law's inputs, in the order of the vector the kernel hands it: sampled x, i, r, t, then T0 and
 #: the parameters, which sit in P from P_LAW_T0 on in the same order
@@ -109,6 +112,10 @@ def _advance(P, S, out, events, n_steps, decim, law):
     driven = P[P_DRV_MODE] == 1.0
     forces = forces_set(P, P_FORCES)  # else the external force is 0 all chunk
     law_mode = P[P_LAW]
+    exc_on = P[P_EXC + exc.E_KIND] != 0.0  # an identification experiment's test signal (else none of it runs)
+    exc_target = int(P[P_EXC + exc.E_TARGET])
+    held = P[P_EXC + exc.E_HELD] == 1.0  # the sphere held: x fixed, the coil voltage the excitation alone
+    exc_v = exc_on or held
     inp = np.empty(N_LAW_IN)
     for j in range(N_LAW_IN - 4):
         inp[4 + j] = P[P_LAW_T0 + j]
@@ -125,8 +132,11 @@ def _advance(P, S, out, events, n_steps, decim, law):
             x_meas, i_meas = x + P[P_TONE_X] * tone, i + P[P_TONE_I] * tone
 
         # 1. reference and its prefilter
-        r = reference_step(t, step, ref_kind, P[P_REF_MEAN], P[P_REF_AMP], P[P_REF_FREQ], P[P_REF_TSTEP],
-                           P[P_REF_CW], P[P_REF_SW], S)
+        if ref_kind == REF_STAIRCASE:
+            r = staircase(t, P[P_REF_MEAN], P[P_REF_AMP], P[P_REF_FREQ], P[P_REF_TSTEP], P[P_REF_STAIRS])
+        else:
+            r = reference_step(t, step, ref_kind, P[P_REF_MEAN], P[P_REF_AMP], P[P_REF_FREQ], P[P_REF_TSTEP],
+                               P[P_REF_CW], P[P_REF_SW], S)
         if P[P_PF_ON] == 1.0:
             z0, z1 = S[S_PF0], S[S_PF1]
             S[S_XREF] = P[P_PF_C0] * z0 + P[P_PF_C1] * z1
@@ -135,6 +145,11 @@ def _advance(P, S, out, events, n_steps, decim, law):
         else:
             S[S_XREF] = r
         xref = S[S_XREF]
+        if exc_on:  # the test signal's new sample at a sampling instant, held in between
+            if step >= S[S_NEXT] - 0.5:
+                S[S_EXC] = exc.next_value(P, P_EXC, S, S_EXC_REG, S_EXC_N, t)
+            if exc_target == 2:
+                xref = xref + S[S_EXC]
 
         # 2. sampling instant: outer loop, feedback linearization, inner loop
         if step >= S[S_NEXT] - 0.5:
@@ -195,6 +210,8 @@ def _advance(P, S, out, events, n_steps, decim, law):
             else:
                 S[S_U] = 0.0
                 S[S_IREF] = xref
+            if exc_on and exc_target == 1:
+                S[S_IREF] += S[S_EXC]
             ei = S[S_IREF] - i_s
             if law_mode == LAW_ON_V:
                 pass
@@ -216,6 +233,10 @@ def _advance(P, S, out, events, n_steps, decim, law):
                 v = min(max(v_raw, -vmax), vmax)
                 S[S_IU2] = S[S_IU1]
                 S[S_IU1] = v if in_aw else v_raw  # anti-windup: the recursion remembers what the coil got
+            if exc_v and exc_target == 0:  # added to the controller's output (held: in its place), then clipped
+                v_raw = S[S_EXC] if held else v + S[S_EXC]
+                sat = v_raw > vmax or v_raw < -vmax
+                v = min(max(v_raw, -vmax), vmax)
             if sat:
                 S[L.N_SATURATED] += 1.0
             if law_mode != LAW_ON_V:
@@ -232,7 +253,18 @@ def _advance(P, S, out, events, n_steps, decim, law):
         f_ext = external_force(t, P, P_FORCES) if forces else 0.0
 
         # 4. plant
-        if driven:
+        if held:  # x fixed at the held gap, c = 0: eq. 59 alone
+            c = 0.0
+            dx1, dc1, di1, f_d, e_a = derivatives(x, c, i, v, f_ext, R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+            if rk4:
+                _, _, di2, _, _ = derivatives(x, c, i + 0.5 * h * di1, v, f_ext, R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+                _, _, di3, _, _ = derivatives(x, c, i + 0.5 * h * di2, v, f_ext, R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+                _, _, di4, _, _ = derivatives(x, c, i + h * di3, v, f_ext, R, L1, k, inv_m, g, f_e, ks, kre, drag, P, NP)
+                i_new = i + h / 6.0 * (di1 + 2.0 * di2 + 2.0 * di3 + di4)
+            else:
+                i_new = i + h * di1
+            x_new, c_new = x, c
+        elif driven:
             steps = P[P_DRV_STEPS]
             kk = S[S_DK]
             if kk >= steps:
@@ -389,14 +421,14 @@ class CascadeModel(Model):
     def params(self) -> np.ndarray:
         cfg, p = self.cfg, self.plant
         h = cfg.integration.dt
-        P = np.zeros(NP + DRAG_TABLE_SIZE)
+        P = np.zeros(NP + DRAG_TABLE_SIZE + exc.BLOCK)
         P[P_R], P[P_L1], P[P_K] = p.R, p.L1, p.k
         P[P_INV_M] = 1.0 / (p.m * cfg.disturbance.mass_factor)
         P[P_G], P[P_FE] = p.g, p.f_e
         P[P_KSTOKES] = 3 * math.pi * p.eta * p.D
         P[P_KRE] = p.rho * p.D / p.eta if p.eta > 0 else 0.0
         P[P_DRAG] = DRAG_CODES[cfg.plant.drag]
-        P[NP:] = _drag_table()
+        P[NP:P_EXC] = _drag_table()
         P[P_XMIN], P[P_XMAX] = p.x_min, p.x_max
         P[P_DT] = h
         P[P_METHOD] = 1.0 if cfg.integration.method == "rk4" else 0.0
@@ -405,6 +437,7 @@ class CascadeModel(Model):
         rc = cfg.reference
         P[P_REF_KIND], P[P_REF_MEAN], P[P_REF_AMP] = REF_CODES[rc.kind], rc.mean, rc.amplitude
         P[P_REF_FREQ], P[P_REF_TSTEP] = rc.frequency, rc.step_time
+        P[P_REF_STAIRS] = rc.stairs
         pack_rotation(P, P_REF_CW, rc.frequency, h)
         Ad, Bd, Cd, on = self.prefilter
         P[P_PF_ON] = 1.0 if on else 0.0
@@ -431,13 +464,14 @@ class CascadeModel(Model):
         P[P_COMP_M], P[P_COMP_K] = comp_m, comp_k
         P[P_U_FF] = -(p.g - p.f_e / comp_m) if cfg.outer.gravity_feedforward else 0.0
         dv = cfg.drive
-        P[P_DRV_MODE] = 1.0 if (self.outer is None and dv.mode == "random") else 0.0
+        P[P_DRV_MODE] = 1.0 if (self.outer is None and dv.mode == "random" and not cfg.excitation.held) else 0.0
         P[P_DRV_MEAN] = dv.mean if dv.mean is not None else p.D
         P[P_DRV_STD] = dv.std if dv.std is not None else p.D / 2
         P[P_DRV_STEPS] = self.drive_steps
         ds = cfg.disturbance
         pack_forces(P, P_FORCES, ds)
         P[P_NOISE_X], P[P_NOISE_I] = ds.noise_x, ds.noise_i
+        exc.pack(P, P_EXC, cfg.excitation)
         if ds.has_tone():
             P[P_TONE_ON], P[P_TONE_X], P[P_TONE_I] = 1.0, ds.tone_x, ds.tone_i
             P[P_TONE_W], P[P_TONE_T0] = 2.0 * math.pi * ds.tone_frequency, ds.tone_start
@@ -492,12 +526,15 @@ class CascadeModel(Model):
         if self.law is not None:
             S[NS:] = self.law.law.initial_state(self.law_parameters())
         S[L.RNG] = seed_state(cfg.disturbance.seed)
-        x0 = min(max(cfg.initial.x, p.x_min), p.x_max)
+        x0 = cfg.excitation.held_x if cfg.excitation.held else min(max(cfg.initial.x, p.x_min), p.x_max)
         i0 = cfg.initial.i if cfg.inner.open_loop_x_e is None else p.i_e(cfg.inner.open_loop_x_e)
-        S[S_X], S[S_C], S[S_I] = x0, cfg.initial.c, i0
+        S[S_X], S[S_C], S[S_I] = x0, (0.0 if cfg.excitation.held else cfg.initial.c), i0
+        S[S_EXC_REG] = exc.initial_register(cfg.excitation.seed, cfg.excitation.prbs_order)
         if cfg.initial.filters == "steady":
             rc = cfg.reference
-            r0 = float(reference(0.0, REF_CODES[rc.kind], rc.mean, rc.amplitude, rc.frequency, rc.step_time))
+            r0 = float(staircase(0.0, rc.mean, rc.amplitude, rc.frequency, rc.step_time, rc.stairs)
+                       if rc.kind == "staircase" else
+                       reference(0.0, REF_CODES[rc.kind], rc.mean, rc.amplitude, rc.frequency, rc.step_time))
             S[S_PF0], S[S_PF1] = self._prefilter_steady(r0)
             S[S_XREF] = r0
             S[S_XF], S[S_IF] = x0, i0
@@ -511,6 +548,12 @@ class CascadeModel(Model):
 
     def carry_state(self, old_S: np.ndarray, old_model: "Model") -> np.ndarray:
         S = old_S[:NS]
+        old_ex, ex = old_model.cfg.excitation, self.cfg.excitation
+        if (old_ex.kind, old_ex.seed, old_ex.prbs_order, old_ex.start) != (ex.kind, ex.seed, ex.prbs_order, ex.start):
+            S[S_EXC], S[S_EXC_N] = 0.0, 0.0  # a new experiment starts its signal from its beginning
+            S[S_EXC_REG] = exc.initial_register(ex.seed, ex.prbs_order)
+        if ex.held and (not old_ex.held or old_ex.held_x != ex.held_x):
+            S[S_X], S[S_C] = ex.held_x, 0.0
         if self.law is not None:  # the same law keeps its states; a new one starts from its declared values
             same = old_model.law is not None and old_model.law.law.source == self.law.law.source \
                 and old_model.law.law.output == self.law.law.output
