@@ -1,7 +1,7 @@
 """Test signals for identification experiments (``[excitation]`` of a configuration), compiled for the cascade.
 
-The signal ``d[n]`` is computed at each controller sample ``n T_0`` (``t_n >= start``; 0 before) and held
-until the next one, as a digital output would be:
+The signal ``d[n]`` is computed at each controller sample ``n`` (from the first sample at or after ``start``;
+0 before) and held until the next one, as a digital output would be:
 
 - ``prbs``: ``d[n] = +-a`` from the last bit of an ``n_r``-bit Fibonacci shift register with the taps of a
   maximum-length sequence (period ``2^n_r - 1`` bits; Xilinx XAPP052's table), shifted every
@@ -12,7 +12,8 @@ until the next one, as a digital output would be:
   (a linear sweep of ``T_s = sweep_time`` s, repeated);
 - ``step``: ``d = a``.
 
-with ``tau = t_n - start``. The parameters are a block of :data:`BLOCK` numbers of ``P`` at a kernel's
+with ``tau = (n - n_s) T_0`` the nominal time since the first active sample ``n_s = ceil(start f_0)`` (so a
+run's signal is a function of the sample count alone, whatever its jitter or its chunks). The parameters are a block of :data:`BLOCK` numbers of ``P`` at a kernel's
 offset ``b`` (:func:`pack`); the register, the sample count and the held value are three slots of ``S``.
 With ``kind = off`` the block is zeros and the kernel never calls :func:`next_value`.
 """
@@ -28,8 +29,9 @@ KIND_CODES = {"off": 0, "prbs": 1, "multisine": 2, "chirp": 3, "step": 4}
 TARGET_CODES = {"v": 0, "i_ref": 1, "reference": 2}
 MAX_SINES = 32
 (E_KIND, E_TARGET, E_AMP, E_START, E_BITS, E_TAPS, E_MASK, E_FMIN, E_FMAX, E_SWEEP, E_NSINES, E_HELD, E_HELD_X,
- E_SINES) = range(14)
-BLOCK = E_SINES + 2 * MAX_SINES  #: [kind, target, a, start, N_b, taps, mask, f_min, f_max, T_s, N, held, x_h, (w_k, phi_k) * 32]
+ E_T0, E_SINES) = range(15)
+#: [kind, target, a, n_s, N_b, taps, mask, f_min, f_max, T_s, N, held, x_h, T_0, (w_k, phi_k) * 32]
+BLOCK = E_SINES + 2 * MAX_SINES
 
 #: taps (1-based bit positions) of a maximum-length sequence for each register length (XAPP052)
 PRBS_TAPS = {2: (2, 1), 3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4), 9: (9, 5),
@@ -59,10 +61,10 @@ def prbs_shift(reg, taps, mask):
 
 
 @njit(cache=True, nogil=True)
-def next_value(P, b, S, i_reg, i_n, t):
-    """The excitation at the sample of time ``t`` [s]; advances the register ``S[i_reg]`` and the count ``S[i_n]``."""
-    start = P[b + E_START]
-    if t < start:
+def next_value(P, b, S, i_reg, i_n, j):
+    """The excitation at the controller's sample number ``j`` (0 at t = 0); advances the register ``S[i_reg]``
+    and the count of active samples ``S[i_n]``."""
+    if j < P[b + E_START]:
         return 0.0
     kind = int(P[b + E_KIND])
     a = P[b + E_AMP]
@@ -72,7 +74,7 @@ def next_value(P, b, S, i_reg, i_n, t):
         if n % P[b + E_BITS] == 0.0:
             S[i_reg] = float(prbs_shift(int(S[i_reg]), int(P[b + E_TAPS]), int(P[b + E_MASK])))
         return a if (int(S[i_reg]) & 1) == 1 else -a
-    tau = t - start
+    tau = n * P[b + E_T0]
     if kind == 2:
         nk = int(P[b + E_NSINES])
         d = 0.0
@@ -96,13 +98,20 @@ def multisine_frequencies(ex) -> np.ndarray:
     return np.geomspace(ex.f_min, ex.f_max, ex.n_sines)
 
 
-def pack(P, b: int, ex) -> None:
-    """Write the block of an :class:`~maglev.config.ExcitationConfig` at ``P[b:b + BLOCK]`` (zeros when off)."""
+def start_sample(start: float, f0: float) -> float:
+    """``n_s = ceil(start f0)``: the first sample at or after ``start`` [s] (to 1e-9 of a sample)."""
+    return float(math.ceil(start * f0 - 1e-9))
+
+
+def pack(P, b: int, ex, f0: float) -> None:
+    """Write the block of an :class:`~maglev.config.ExcitationConfig` at ``P[b:b + BLOCK]`` (zeros when off);
+    ``f0`` is the controller's sampling frequency [Hz]."""
     P[b:b + BLOCK] = 0.0
     if ex.is_off():
         return
     P[b + E_KIND], P[b + E_TARGET] = KIND_CODES[ex.kind], TARGET_CODES[ex.target]
-    P[b + E_AMP], P[b + E_START], P[b + E_BITS] = ex.amplitude, ex.start, ex.prbs_bit_samples
+    P[b + E_AMP], P[b + E_START], P[b + E_BITS] = ex.amplitude, start_sample(ex.start, f0), ex.prbs_bit_samples
+    P[b + E_T0] = 1.0 / f0
     P[b + E_TAPS], P[b + E_MASK] = taps_mask(ex.prbs_order), (1 << ex.prbs_order) - 1
     P[b + E_FMIN], P[b + E_FMAX], P[b + E_SWEEP] = ex.f_min, ex.f_max, ex.sweep_time
     P[b + E_HELD], P[b + E_HELD_X] = (1.0 if ex.held else 0.0), ex.held_x
@@ -115,19 +124,17 @@ def pack(P, b: int, ex) -> None:
 
 
 def signal(cfg, duration: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(t_n, d[n])``: the excitation of ``cfg`` at the nominal sample instants ``n / f0`` in ``[0, duration)``.
-
-    The same function as the kernel's (:func:`next_value`); its times are ``n T_0`` where the kernel's are sums
-    of integration steps, so a multisine or chirp agrees with a run to rounding (~1e-12), a PRBS or step exactly.
-    """
+    """``(t_n, d[n])``: the excitation of ``cfg`` at the sample instants ``n / f0`` in ``[0, duration)``, the
+    kernel's own function (:func:`next_value`), so equal to a run's, bit for bit (without jitter, whose
+    instants move but whose samples are the same)."""
     ex = cfg.excitation
     P = np.zeros(BLOCK)
-    pack(P, 0, ex)
+    pack(P, 0, ex, cfg.sampling.f0)
     t = np.arange(int(math.floor(duration * cfg.sampling.f0 + 1e-9))) / cfg.sampling.f0
     d = np.zeros_like(t)
     if ex.kind == "off":
         return t, d
     S = np.array([float(initial_register(ex.seed, ex.prbs_order)), 0.0])
-    for j, tj in enumerate(t):
-        d[j] = next_value(P, 0, S, 0, 1, tj)
+    for j in range(len(t)):
+        d[j] = next_value(P, 0, S, 0, 1, float(j))
     return t, d

@@ -147,7 +147,7 @@ def _advance(P, S, out, events, n_steps, decim, law):
         xref = S[S_XREF]
         if exc_on:  # the test signal's new sample at a sampling instant, held in between
             if step >= S[S_NEXT] - 0.5:
-                S[S_EXC] = exc.next_value(P, P_EXC, S, S_EXC_REG, S_EXC_N, t)
+                S[S_EXC] = exc.next_value(P, P_EXC, S, S_EXC_REG, S_EXC_N, S[L.N_SAMPLES])
             if exc_target == 2:
                 xref = xref + S[S_EXC]
 
@@ -471,7 +471,7 @@ class CascadeModel(Model):
         ds = cfg.disturbance
         pack_forces(P, P_FORCES, ds)
         P[P_NOISE_X], P[P_NOISE_I] = ds.noise_x, ds.noise_i
-        exc.pack(P, P_EXC, cfg.excitation)
+        exc.pack(P, P_EXC, cfg.excitation, cfg.sampling.f0)
         if ds.has_tone():
             P[P_TONE_ON], P[P_TONE_X], P[P_TONE_I] = 1.0, ds.tone_x, ds.tone_i
             P[P_TONE_W], P[P_TONE_T0] = 2.0 * math.pi * ds.tone_frequency, ds.tone_start
