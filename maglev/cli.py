@@ -3,6 +3,7 @@
     maglev-lab simulate --preset pabst-pid --set sampling.f0=4000 --duration 1 --output run.json
     maglev-lab design --preset pabst-pid --json
     maglev-lab presets
+    maglev-lab identify run.csv --model static|electrical|arx|greybox [--preset P --set KEY=VALUE]
     maglev-lab labs check labs/        maglev-lab labs new my-worksheet
     maglev-lab serve [--host H] [--port P] [--labs DIR]
 
@@ -190,6 +191,78 @@ def cmd_labs(args) -> int:
     return labs_new(args.name, args.folder or args.directory or "labs")
 
 
+def cmd_identify(args) -> int:
+    """``identify RUN.csv --model static|electrical|arx|greybox``: a fit of maglev.sysid on a run's signals."""
+    from maglev import sysid
+    from maglev.config import load_config
+
+    try:
+        data = sysid.read_csv(args.run)
+    except sysid.SysidError as exc:
+        raise UsageError(f"identify {args.run}: {exc}") from None
+    cfg = load_config(args.preset, config_file=args.config, overrides=_overrides(args.set))
+    need = {"static": ("t", "x", "i", "x_ref"), "electrical": ("t", "v", "i"), "arx": ("t", args.output, args.input),
+            "greybox": ("t", "x", "i")}[args.model]
+    missing = [c for c in need if c not in data]
+    if missing:
+        raise UsageError(f"identify {args.run}: --model {args.model} needs the column '{missing[0]}'"
+                         f" (the file has: {', '.join(data)})")
+    try:
+        report = _identify(args, cfg, data, sysid)
+    except sysid.SysidError as exc:
+        raise UsageError(f"identify {args.run}: {exc}") from None
+    if args.json:
+        print(json.dumps(jsonable(report), indent=2))
+    else:
+        for key, value in report.items():
+            print(f"{key} = {_short(value)}")
+    return 0
+
+
+def _identify(args, cfg, data, sysid) -> dict:
+    """The report of one ``identify`` model: numbers and their intervals, SI units."""
+    import numpy as np
+
+    from maglev.config import with_overrides
+    from maglev.plant import PabstParams
+
+    if cfg.architecture != "cascade":
+        raise sysid.SysidError(f"the fits are of the Pabst plant (the cascade); got architecture '{cfg.architecture}'")
+    p = PabstParams.from_config(cfg.plant)
+    if args.model == "static":
+        x0, i0 = sysid.staircase_equilibria(data["t"], data["x"], data["i"], data["x_ref"])
+        f = sysid.static_fit(x0, i0, m=p.m, g=p.g, f_e=p.f_e)
+        return {"model": "static: i0 = sqrt((m g - f_e)/k) (x0 + delta)", "k": f.k, "k_ci95": list(f.k_ci),
+                "delta": f.delta, "delta_ci95": list(f.delta_ci), "r2": f.r2, "equilibria": f.n,
+                "x0": x0.tolist(), "i0": i0.tolist(), "units": "k N m^2/A^2, delta m, x0 m, i0 A"}
+    if args.model == "electrical":
+        x_h = cfg.excitation.held_x
+        f = sysid.electrical_fit(data["t"], data["v"], data["i"], x_held=x_h, k=p.k)
+        return {"model": "electrical: L di/dt = v - R i (sphere held)", "R": f.R, "R_ci95": list(f.R_ci), "L": f.L,
+                "L_ci95": list(f.L_ci), "tau": f.tau, "held_x": x_h, "L1": f.L1, "nrmse": f.nrmse,
+                "units": "R ohm, L and L1 = L - 2 k / held_x H (k of the configuration), tau s, held_x m"}
+    if args.model == "arx":
+        g = sysid.on_controller_grid(data, cfg.sampling.f0)
+        y, u = g[args.output], g[args.input]
+        T = 1.0 / cfg.sampling.f0
+        f = sysid.arx_fit(y - y.mean(), u - u.mean(), args.na, args.nb, args.nk, T)
+        z = f.poles()
+        s_poles = np.log(z.astype(complex)) / T
+        return {"model": f"arx({args.na},{args.nb},{args.nk}): A(q) {args.output} = B(q) {args.input} + e, T0 = {T:g} s",
+                "a": f.a.tolist(), "b": f.b.tolist(), "one-step NRMSE": f.nrmse, "fit_percent": f.fit_percent,
+                "poles_z": [{"re": float(c.real), "im": float(c.imag)} for c in z],
+                "poles_s": [{"re": float(c.real), "im": float(c.imag)} for c in s_poles],
+                "warning": "closed-loop data: least squares is biased by the fed-back noise (see maglev.sysid.arx_fit)"}
+    pinned = with_overrides(cfg, sysid.controller_overrides(cfg))
+    f = sysid.greybox_fit(pinned, data, t_from=args.t_from)
+    x_e = float(np.mean(np.asarray(data["x"])[np.asarray(data["t"]) >= args.t_from])) + f.params.get("delta", 0.0)
+    fitted = PabstParams(**{**p.__dict__, "k": f.params.get("k", p.k), "L1": f.params.get("L1", p.L1)})
+    return {"model": "greybox: eqs. 57-59 in closed loop with the configuration's controller (simulation error)",
+            "params": f.params, "ci95": {k: list(v) for k, v in f.ci.items()}, "nrmse": f.nrmse, "runs": f.nfev,
+            "x_e": x_e, "unstable_pole": float(np.max(sysid.linearized_poles(fitted, x_e).real)),
+            "pole_theory": fitted.open_loop_pole(x_e), "units": "k N m^2/A^2, L1 H, delta m, x_e m, poles 1/s"}
+
+
 #: the top-level modules of pyproject.toml's "web" extra
 _WEB_PACKAGES = {"fastapi", "starlette", "uvicorn", "viser", "websockets", "sqlalchemy", "latex2mathml", "markdown_it",
                  "pydantic_settings", "fastapi_offline"}
@@ -265,6 +338,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("presets", help="list the shipped presets")
     p.set_defaults(func=cmd_presets)
+
+    p = sub.add_parser("identify", help="fit the plant to a run's CSV: static law, R and L, ARX, grey-box"
+                                        " (docs/identification.md)")
+    p.add_argument("run", help="a CSV the lab wrote (simulate --output run.csv, or the live lab's export)")
+    p.add_argument("--model", required=True, choices=("static", "electrical", "arx", "greybox"),
+                   help="static: k, delta from a staircase; electrical: R, L with the sphere held; arx: a linear"
+                        " model of the closed-loop data; greybox: k, L1, delta through our engine and the controller")
+    config_args(p)
+    p.add_argument("--na", type=int, default=3, help="arx: order of A")
+    p.add_argument("--nb", type=int, default=3, help="arx: order of B")
+    p.add_argument("--nk", type=int, default=1, help="arx: input delay [samples]")
+    p.add_argument("--input", default="v", help="arx: the input column (default v)")
+    p.add_argument("--output", default="x", help="arx: the output column (default x)")
+    p.add_argument("--t-from", type=float, default=0.1, help="greybox: leave out the samples before this time [s]")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser("labs", help="lab worksheets: check a folder, scaffold a new one")
     labs = p.add_subparsers(dest="labs_command", required=True)
