@@ -136,9 +136,15 @@ def static_fit(x0: Sequence[float], i0: Sequence[float], m: float, g: float = 9.
                      n=len(x0), residuals=resid)
 
 
-def staircase_equilibria(t, x, i, x_ref, settle: float = 0.5, min_samples: int = 10) -> tuple[np.ndarray, np.ndarray]:
+def staircase_equilibria(t, x, i, x_ref, settle: float = 0.5, min_samples: int = 10,
+                         still: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
     """Equilibria ``(x0, i0)`` of a staircase run: the mean of ``x`` and ``i`` over the last ``1 - settle`` of
-    each stair (a run of constant ``x_ref``), where the loop has settled.
+    each stair, where the loop has settled.
+
+    A stair is a run of samples over which the reference is still: its change from one sample to the next is
+    below ``still`` times its largest change in the record (a raw staircase jumps once per stair; through the
+    lab's first-order prefilter it moves for a few time constants after each jump, then is still; a CSV's
+    10 significant digits stay far below the threshold).
 
     Parameters
     ----------
@@ -148,10 +154,14 @@ def staircase_equilibria(t, x, i, x_ref, settle: float = 0.5, min_samples: int =
         Fraction of each stair left out at its start (the transient).
     min_samples : int, optional
         A stair with fewer samples is skipped.
+    still : float, optional
+        Threshold of a still reference, relative to its largest step-to-step change.
     """
     t, x, i, r = (np.asarray(a, float) for a in (t, x, i, x_ref))
-    scale = max(float(np.ptp(r)), 1e-12)
-    edges = np.flatnonzero(np.abs(np.diff(r)) > 1e-9 * scale) + 1
+    dr = np.abs(np.diff(r))
+    top = float(dr.max()) if len(dr) else 0.0
+    moving = dr > still * top if top > 0 else np.zeros(len(dr), bool)
+    edges = np.flatnonzero(moving) + 1
     bounds = np.concatenate([[0], edges, [len(r)]])
     xs, is_ = [], []
     for lo, hi in zip(bounds[:-1], bounds[1:]):
@@ -190,7 +200,7 @@ def first_order_response(v, i0: float, R: float, L: float, T: float) -> np.ndarr
 
     v = np.asarray(v, float)
     a = math.exp(-T * R / L)
-    y, _ = lfilter([0.0, (1 - a) / R], [1.0, -a], v, zi=[a * i0])
+    y, _ = lfilter([(1 - a) / R], [1.0, -a], v, zi=[a * i0])  # y[n] = i[n+1] = a i[n] + (1 - a) v[n] / R
     out = np.empty_like(v)
     out[0] = i0
     out[1:] = y[:-1]
@@ -418,6 +428,28 @@ def simulate_model(cfg, params: dict[str, float], duration: float, quiet: bool =
     return sig
 
 
+def model_outputs(cfg, params: dict[str, float], t, outputs: Sequence[str] = ("x", "i")) -> dict[str, np.ndarray]:
+    """:func:`simulate_model` from t = 0 to ``t[-1]``, each output at the data's times ``t`` (linear interpolation
+    between the run's rows, exact where they coincide); NaN past the end of a run that diverged.
+
+    The experiment is reproduced from its start: the data must be a run from t = 0 (``maglev-lab simulate
+    --output``), not a window cut from the middle of a live session."""
+    t = np.asarray(t, float)
+    full = {"k": cfg.plant.k, "L1": cfg.plant.L1, "R": cfg.plant.R, "delta": 0.0, **params}
+    dt_run = 1.0 / cfg.output.sample_rate
+    sim = simulate_model(cfg, full, float(t[-1]) + 2 * dt_run)
+    ts = sim["t"]
+    out = {}
+    for y in outputs:
+        if len(ts) < 2:
+            out[y] = np.full(len(t), np.nan)
+            continue
+        v = np.interp(t, ts, sim[y])
+        v[t > ts[-1] + 1e-9] = np.nan
+        out[y] = v
+    return out
+
+
 @dataclass
 class GreyBoxFit:
     """Result of :func:`greybox_fit`: the parameters, their intervals and the fit on the estimation data."""
@@ -480,7 +512,6 @@ def greybox_fit(cfg, data: dict[str, np.ndarray], start: dict[str, float] | None
     n = len(t)
     if n < 20:
         raise SysidError(f"grey-box: {n} samples are too few")
-    duration = float(t[-1] - t[0]) + float(np.median(np.diff(t)))
     mask = t >= t_from
     meas = {y: np.asarray(data[y], float) for y in outputs}
     sigma = {y: max(float(np.std(meas[y][mask])), 1e-12) for y in outputs}
@@ -497,12 +528,11 @@ def greybox_fit(cfg, data: dict[str, np.ndarray], start: dict[str, float] | None
 
     def resid(z):
         p = {**start, **theta(z)}
-        sim = simulate_model(cfg, {k: p[k] for k in ("k", "L1", "R", "delta")}, duration)
+        sim = model_outputs(cfg, {k: p[k] for k in ("k", "L1", "R", "delta")}, t, outputs)
         out = []
         for y in outputs:
-            s = np.asarray(sim[y][:n])
-            r = np.full(n, big)
-            r[:len(s)] = (s - meas[y][:len(s)]) / sigma[y]
+            r = (sim[y] - meas[y]) / sigma[y]
+            r[~np.isfinite(r)] = big  # the run diverged before the data's end: a large, finite misfit
             out.append(np.clip(r[mask], -1e3, 1e3))
         return np.concatenate(out)
 
@@ -568,22 +598,18 @@ def validate(cfg, data: dict[str, np.ndarray], params: dict[str, float], outputs
     ``sqrt(2 (g - f_e/m) / x_e)``.
     """
     t = np.asarray(data["t"], float)
-    n = len(t)
     dt_out = float(np.median(np.diff(t)))
-    sim = simulate_model(cfg, {**{"k": cfg.plant.k, "L1": cfg.plant.L1, "R": cfg.plant.R, "delta": 0.0}, **params},
-                         float(t[-1] - t[0]) + dt_out)
+    sim = model_outputs(cfg, params, t, outputs)
     mask = t >= t_from
     step = max(1, int(round(1.0 / (cfg.sampling.f0 * dt_out)))) if f0_grid else 1
     out_nrmse, fitp, white = {}, {}, {}
     for y in outputs:
-        m_ = np.asarray(data[y], float)[:n]
-        s_ = np.asarray(sim[y], float)[:n]
-        k = min(len(m_), len(s_))
-        sel = mask[:k]
-        out_nrmse[y] = nrmse(m_[:k][sel], s_[:k][sel])
+        m_ = np.asarray(data[y], float)
+        sel = mask & np.isfinite(sim[y])
+        out_nrmse[y] = nrmse(m_[sel], sim[y][sel])
         fitp[y] = 100 * (1 - out_nrmse[y])
-        e = (m_[:k] - s_[:k])[sel][::step]
-        u = np.asarray(data[input_name], float)[:k][sel][::step]
+        e = (m_ - sim[y])[sel][::step]
+        u = np.asarray(data[input_name], float)[sel][::step]
         white[y] = residual_tests(e, u, max_lag=max_lag)
     full = {**{"k": cfg.plant.k, "L1": cfg.plant.L1, "R": cfg.plant.R, "delta": 0.0}, **params}
     x_e = float(np.mean(np.asarray(data["x"], float)[mask])) + full["delta"]
@@ -640,4 +666,4 @@ def on_controller_grid(signals: dict[str, np.ndarray], f0: float) -> dict[str, n
 __all__ = ["ARXFit", "ElectricalFit", "GREYBOX_PARAMETERS", "GreyBoxFit", "StaticFit", "SysidError", "Validation",
            "Whiteness", "arx_fit", "controller_overrides", "electrical_fit", "first_order_response", "greybox_fit",
            "linearized_poles", "nrmse", "on_controller_grid", "plant_overrides", "read_csv", "residual_tests",
-           "simulate_model", "staircase_equilibria", "static_fit", "validate"]
+           "model_outputs", "simulate_model", "staircase_equilibria", "static_fit", "validate"]
