@@ -307,7 +307,7 @@ def arx_fit(y, u, na: int = 3, nb: int = 3, nk: int = 1, dt: float = 1.0) -> ARX
     --------
     On closed-loop data the input is correlated with past noise (the controller feeds the noise back), and
     least squares is consistent only if the noise is exactly the white equation error ``e`` of the model
-    (Ljung 1999, section 13.4; Forssell and Ljung 1999). A sensor noise on ``y`` is output error, not
+    (Ljung, *System Identification*, 2nd ed. 1999, ch. 13; Forssell and Ljung, *Automatica* 35, 1999). A sensor noise on ``y`` is output error, not
     equation error: its filtered part enters the regressors and **biases** ``a`` and ``b`` (toward the
     inverse of the controller, where the excitation is weak against the noise). Keep an external excitation
     (PRBS, multisine) well above the noise, judge the model by simulation and validation, not by its
@@ -367,7 +367,7 @@ class Whiteness:
 
 
 def residual_tests(e, u, max_lag: int = 25, alpha: float = 0.01) -> Whiteness:
-    """The classical validation of a model's residual ``e`` (Ljung 1999, section 16.6)::
+    """The classical validation of a model's residual ``e`` (residual analysis, Ljung 1999, ch. 16)::
 
         r_ee(tau) = sum e[n] e[n+tau] / sum e[n]^2,     r_eu(tau) = sum e[n+tau] u[n] / sqrt(sum e^2 sum u^2)
 
@@ -460,11 +460,7 @@ class GreyBoxFit:
     cost: float
     nfev: int
     message: str
-    fixed: dict[str, Any]  #: the configuration the fit simulated (with the controller pinned)
-
-
-def _on_grid(sig: dict, n: int) -> dict:
-    return {k: np.asarray(v)[:n] for k, v in sig.items() if np.ndim(v) == 1 and len(v) >= n}
+    fixed: dict[str, Any]  #: the plant parameters held at their start values (not fitted)
 
 
 def greybox_fit(cfg, data: dict[str, np.ndarray], start: dict[str, float] | None = None,
@@ -478,10 +474,16 @@ def greybox_fit(cfg, data: dict[str, np.ndarray], start: dict[str, float] | None
 
     .. math:: V(\\theta) = \\sum_{y \\in outputs} \\sum_n \\left(\\frac{y[n] - \\hat y[n; \\theta]}{\\sigma_y}\\right)^2
 
-    with ``sigma_y`` the spread of each measured output. A simulation error, unlike a one-step prediction
-    error, stays unbiased under the closed-loop feedback of the measurement noise (the model's input is the
-    known reference and excitation, not the noisy measured signals), and fitting through the known
-    controller keeps the unstable plant's simulation bounded, which a pre-stabilized open-loop fit lacks.
+    with ``sigma_y`` the spread of each measured output. The model is driven only by the known reference and
+    excitation, never by the measured (noisy, fed-back) signals: the measured output is the noise-free closed
+    loop's response plus the loop's response to the noise, uncorrelated with what drives the model, so the
+    estimate is consistent when the model contains the plant (to first order in the noise for this nonlinear
+    plant), where a one-step predictor of closed-loop data is biased (:func:`arx_fit`). Simulating the whole
+    closed loop, the known controller included, keeps the unstable plant's simulation bounded for every trial
+    ``theta``: AutomationShield's nonlinear grey-box fit of pre-stabilized data failed there (their issue #90).
+
+    The intervals come from the Jacobian at the optimum as if the residuals were white; in closed loop they
+    are not (:func:`validate`'s residual tests show it), so they are narrower than the true uncertainty.
 
     Parameters
     ----------
@@ -499,7 +501,7 @@ def greybox_fit(cfg, data: dict[str, np.ndarray], start: dict[str, float] | None
     t_from : float, optional
         Samples before this time are left out (a start-up transient).
     alpha : float, optional
-        The intervals are ``1 - alpha`` confidence intervals (from the Jacobian at the optimum).
+        The intervals are ``1 - alpha`` confidence intervals (from the Jacobian at the optimum; optimistic).
     max_nfev : int, optional
         Budget of simulations.
     """

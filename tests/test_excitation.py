@@ -148,3 +148,12 @@ def test_experiments_are_the_cascades():
         load_config("specht-state-feedback", overrides={"excitation.kind": "prbs"})
     with pytest.raises(ConfigError, match="staircase"):
         load_config("specht-state-feedback", overrides={"reference.kind": "staircase"})
+
+
+def test_amplitude_is_shown_as_a_share_of_saturation():
+    cfg = load_config("pabst-pid", overrides={"excitation.kind": "prbs", "excitation.amplitude": 5.0})
+    assert exc.saturation_share(cfg) == pytest.approx(0.1)  # 5 V of +-50 V
+    cfg = load_config("pabst-pid", overrides={"excitation.kind": "prbs", "excitation.target": "i_ref",
+                                              "excitation.amplitude": 10.0})
+    assert exc.saturation_share(cfg) == pytest.approx(0.1)  # 10 A of v_max / R = 100 A
+    assert exc.saturation_share(load_config("pabst-pid")) is None

@@ -123,6 +123,21 @@ def pack(P, b: int, ex, f0: float) -> None:
         P[b + E_SINES + 1:b + E_SINES + 2 * len(f):2] = -np.pi * k * (k - 1) / len(f)
 
 
+def saturation_share(cfg) -> float | None:
+    """The excitation's amplitude as a fraction of what saturates [1]: of ``limits.v_max`` on v (and with the
+    sphere held), of the saturation current ``v_max / R`` on i_ref; None on the reference (a position) or off.
+    A study of active magnetic bearings found ~0.10-0.12 of the saturation current a good balance of
+    coherence and signal-to-noise ratio (issue 31)."""
+    ex = cfg.excitation
+    if ex.kind == "off":
+        return None
+    if ex.target == "v":
+        return abs(ex.amplitude) / cfg.limits.v_max
+    if ex.target == "i_ref":
+        return abs(ex.amplitude) / (cfg.limits.v_max / cfg.plant.R)
+    return None
+
+
 def signal(cfg, duration: float) -> tuple[np.ndarray, np.ndarray]:
     """``(t_n, d[n])``: the excitation of ``cfg`` at the sample instants ``n / f0`` in ``[0, duration)``, the
     kernel's own function (:func:`next_value`), so equal to a run's, bit for bit (without jitter, whose
