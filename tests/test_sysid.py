@@ -137,6 +137,15 @@ def test_greybox_closed_loop_fit_recovers_k_and_L1_within_5_percent_and_validate
     assert val.pole_theory == pytest.approx(math.sqrt(2 * (9.81 - PabstParams().f_e / PabstParams().m) / val.x_e))
 
 
+def test_greybox_finds_the_position_offset_of_the_data():
+    plant, delta = _true(CASES[0])
+    d = _measured(maglev.simulate(with_overrides(NOM, {**PIN, **plant, **_prbs(0.02, 4)}), duration=1.0), 4, delta)
+    known = with_overrides(NOM, {**PIN, **_prbs(0.02, 4), "plant.R": plant["plant.R"]})
+    fit = sysid.greybox_fit(known, d, t_from=0.1)
+    assert fit.params["delta"] == pytest.approx(delta, rel=0.02)
+    assert fit.params["k"] == pytest.approx(plant["plant.k"], rel=0.05)
+
+
 def test_static_fit_line_and_intervals_on_exact_data():
     p = PabstParams()
     x0 = np.linspace(0.008, 0.02, 5)
