@@ -19,6 +19,13 @@ section 3.2.1) and ``x`` is a Gaussian random position (Figure 16) or follows th
 Anti-windup (``inner.anti_windup``, on by default): the velocity forms store the saturated output;
 form 1 integrates conditionally. Off, the textbook without protection: form 1 integrates always and
 forms 2-3 keep the unsaturated output in their recursion, so both wind up while v is clipped.
+
+Identification experiments (``[excitation]``, :mod:`maglev.engine.excitation`; off by default, and then none
+of it runs): at each sample a test signal is computed and held; it is added to ``x_ref`` (target
+``reference``), to ``i_ref`` before the inner PID (``i_ref``) or to the controller's ``v`` before the
+``+-v_max`` clip (``v``; the PID's own recursion keeps its own output). With the sphere held
+(``excitation.held``) x stays at ``held_x``, c = 0, only eq. 59 advances and v is the test signal alone.
+``reference.kind = "staircase"`` is evaluated by :func:`~maglev.engine.common.staircase`.
 """
 
 from __future__ import annotations
