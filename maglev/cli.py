@@ -257,10 +257,24 @@ def _identify(args, cfg, data, sysid) -> dict:
     f = sysid.greybox_fit(pinned, data, t_from=args.t_from)
     x_e = float(np.mean(np.asarray(data["x"])[np.asarray(data["t"]) >= args.t_from])) + f.params.get("delta", 0.0)
     fitted = PabstParams(**{**p.__dict__, "k": f.params.get("k", p.k), "L1": f.params.get("L1", p.L1)})
-    return {"model": "greybox: eqs. 57-59 in closed loop with the configuration's controller (simulation error)",
-            "params": f.params, "ci95": {k: list(v) for k, v in f.ci.items()}, "nrmse": f.nrmse, "runs": f.nfev,
-            "x_e": x_e, "unstable_pole": float(np.max(sysid.linearized_poles(fitted, x_e).real)),
-            "pole_theory": fitted.open_loop_pole(x_e), "units": "k N m^2/A^2, L1 H, delta m, x_e m, poles 1/s"}
+    report = {"model": "greybox: eqs. 57-59 in closed loop with the configuration's controller (simulation error)",
+              "params": f.params, "ci95": {k: list(v) for k, v in f.ci.items()}, "nrmse": f.nrmse, "runs": f.nfev,
+              "x_e": x_e, "unstable_pole": float(np.max(sysid.linearized_poles(fitted, x_e).real)),
+              "pole_theory": fitted.open_loop_pole(x_e), "units": "k N m^2/A^2, L1 H, delta m, x_e m, poles 1/s"}
+    if args.validate:
+        fresh = sysid.read_csv(args.validate)
+        missing = [c for c in ("t", "x", "i", "v") if c not in fresh]
+        if missing:
+            raise sysid.SysidError(f"--validate {args.validate}: no column '{missing[0]}'")
+        vcfg = with_overrides(pinned, _overrides(args.validate_set))
+        val = sysid.validate(vcfg, fresh, f.params, t_from=args.t_from)
+        report["validation"] = {
+            "fit_percent": val.fit_percent, "nrmse": val.nrmse, "x_e": val.x_e,
+            "unstable_pole": val.pole_identified, "pole_theory": val.pole_theory,
+            "r_ee_outside": {y: w.outside_ee for y, w in val.whiteness.items()},
+            "r_eu_outside": {y: w.outside_eu for y, w in val.whiteness.items()},
+            "band": next(iter(val.whiteness.values())).band}
+    return report
 
 
 #: the top-level modules of pyproject.toml's "web" extra
@@ -352,6 +366,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--input", default="v", help="arx: the input column (default v)")
     p.add_argument("--output", default="x", help="arx: the output column (default x)")
     p.add_argument("--t-from", type=float, default=0.1, help="greybox: leave out the samples before this time [s]")
+    p.add_argument("--validate", metavar="FRESH.csv", help="greybox: validate the fit on a fresh run (another setpoint:"
+                                                           " what differs, --validate-set)")
+    p.add_argument("--validate-set", action="append", metavar="KEY=VALUE",
+                   help="greybox: a setting of the fresh run that differs (e.g. reference.mean=0.015)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_identify)
 

@@ -220,13 +220,21 @@ def test_cli_identify_arx_and_greybox(tmp_path, capsys):
     path = _csv(tmp_path, res, "prbs.csv")
     assert main(["identify", str(path), "--model", "arx", "--preset", "pabst-pid"]) == 0
     assert "one-step NRMSE" in capsys.readouterr().out
+    fresh = maglev.simulate(with_overrides(NOM, {**PIN, **plant, **exp, "reference.mean": 0.015, "initial.x": 0.015}),
+                            duration=1.0)
+    fresh_path = _csv(tmp_path, fresh, "fresh.csv")
     sets = sum((["--set", f"{k}={v}"] for k, v in exp.items()), [])
-    assert main(["identify", str(path), "--model", "greybox", "--preset", "pabst-pid", "--json", *sets]) == 0
+    assert main(["identify", str(path), "--model", "greybox", "--preset", "pabst-pid", "--json", *sets,
+                 "--validate", str(fresh_path), "--validate-set", "reference.mean=0.015",
+                 "--validate-set", "initial.x=0.015"]) == 0
     import json
 
     out = json.loads(capsys.readouterr().out)
     assert out["params"]["k"] == pytest.approx(plant["plant.k"], rel=0.05)
     assert out["params"]["L1"] == pytest.approx(plant["plant.L1"], rel=0.05)
+    val = out["validation"]
+    assert val["fit_percent"]["x"] > 90 and val["x_e"] == pytest.approx(0.015, abs=1e-4)
+    assert val["unstable_pole"] == pytest.approx(val["pole_theory"], rel=0.01)
 
 
 @pytest.mark.parametrize("argv, words", [
