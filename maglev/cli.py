@@ -187,6 +187,7 @@ COMMANDS_GROUP = "maglev_lab.commands"
 EXTRA_COMMANDS = {"serve": "serve the live lab", "lti": "the LTI 1.3 tool's keys (docs/lms.md)",
                   "backup": "copy the answers database, its key and the answer spool into a folder"}
 
+
 def cmd_identify(args) -> int:
     """``identify RUN.csv --model static|electrical|arx|greybox``: a fit of maglev.sysid on a run's signals."""
     from maglev import sysid
