@@ -241,7 +241,7 @@ def _identify(args, cfg, data, sysid) -> dict:
     if args.model == "arx":
         g = sysid.on_controller_grid(data, cfg.sampling.f0)
         y, u = g[args.output], g[args.input]
-        T = 1.0 / cfg.sampling.f0
+        T = cfg.sampling.T0
         f = sysid.arx_fit(y - y.mean(), u - u.mean(), args.na, args.nb, args.nk, T)
         z = f.poles()
         s_poles = np.log(z.astype(complex)) / T

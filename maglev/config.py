@@ -127,6 +127,11 @@ class InitialConfig(Section):
 class SamplingConfig(Section):
     f0: float = _f(2000.0, unit="Hz", desc="sampling frequency of the digital controllers", gt=0, le=1e6)
 
+    @property
+    def T0(self) -> float:
+        """The sampling period T0 = 1/f0 [s]: its one home (every design and kernel reads it here)."""
+        return 1.0 / self.f0
+
 
 class IntegrationConfig(Section):
     method: Literal["euler", "rk4"] = Field("euler", description="fixed-step integrator (the thesis uses Euler)")
@@ -391,7 +396,7 @@ class Config(Section):
 
     @model_validator(mode="after")
     def _consistent(self):
-        T0 = 1.0 / self.sampling.f0
+        T0 = self.sampling.T0
         if self.integration.dt > T0 * (1 + 1e-9):
             raise ValueError(
                 f"integration.dt = {self.integration.dt:g} s is longer than the sampling period 1/sampling.f0 = {T0:g} s;"

@@ -606,7 +606,7 @@ def compile_law(source: str, output: str, state_base: int, slots: tuple[tuple[st
 def parameters(cfg, p, comp: tuple[float, float]) -> dict[str, float]:
     """T0 and :data:`PARAMETERS` as the controller knows them: ``comp`` the (m, k) of eq. 36's model, ``p`` the
     plant (:class:`maglev.plant.PabstParams`), ``cfg`` the run's configuration."""
-    return {"T0": 1.0 / cfg.sampling.f0, "m": comp[0], "k": comp[1], "g": p.g, "R": p.R, "L1": p.L1, "D": p.D,
+    return {"T0": cfg.sampling.T0, "m": comp[0], "k": comp[1], "g": p.g, "R": p.R, "L1": p.L1, "D": p.D,
             "f_e": p.f_e, "x_min": p.x_min, "v_max": cfg.limits.v_max}
 
 

@@ -409,7 +409,7 @@ class LabSession:
             if self.ended or self._left() == 0.0:  # at the run's end: the run again, from t = 0
                 self.reset()
             left = self._left()
-            period = 1.0 / self.cfg.sampling.f0
+            period = self.cfg.sampling.T0
             self._advance(period if left is None else min(period, left))
             self._end_if_done()
 

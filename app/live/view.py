@@ -1310,7 +1310,7 @@ class LabView:
             return
         if zp is not None:
             g_ = rep.get("gains") or {}  # the T0 the report was designed at (the config may be newer)
-            T0 = (g_.get("inner") or {}).get("T0") or g_.get("T") or 1.0 / ses.cfg.sampling.f0
+            T0 = (g_.get("inner") or {}).get("T0") or g_.get("T0") or ses.cfg.sampling.T0
             svg = zplane_svg(rep.get("poles") or {}, T0, self.lang)
             zp.content = f"<b>{self._L('zplane_title')}</b>{svg}" if svg else ""
             zp.visible = svg is not None

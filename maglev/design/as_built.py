@@ -150,7 +150,7 @@ def _system(p, x_e, d, cfg, comp, sampled: bool, open_at: str | None, law=None):
     tau_f = d.inner_gains["tau_f"] if cfg.inner.anti_aliasing else None
     tau_x = d.tau_x if (cfg.outer.x_filter and d.outer is not None) else None
     P = plant_model(p, x_e, tau_f, tau_x)
-    T0 = 1.0 / cfg.sampling.f0
+    T0 = cfg.sampling.T0
     ax, au = linearization_gains(p, x_e, *comp)
     g = d.inner_gains
     if sampled:
@@ -324,7 +324,7 @@ def law_block(cfg, p, d, x_e: float, comp, rel: float = 1e-6):
     Dm, Cm = J[:1, :3], J[:1, 3:]
     Bm, Am = J[1:, :3], J[1:, 3:]
     out = "u" if law.output == "u" else "vc"
-    blk = ct.ss(Am.reshape(n, n), Bm.reshape(n, 3), Cm.reshape(1, n), Dm, 1.0 / cfg.sampling.f0,
+    blk = ct.ss(Am.reshape(n, n), Bm.reshape(n, 3), Cm.reshape(1, n), Dm, cfg.sampling.T0,
                 inputs=["xs", "is", "r"], outputs=[out], name="law")
     return blk, linear, x_op if at_rest else None
 
@@ -387,7 +387,7 @@ def as_built(cfg, p, d) -> AsBuilt:
     if law is None:  # the design's controllers have a continuous form; a law has none
         out.outer_continuous = _figures(-_system(p, x_e, d, cfg, comp, sampled=False, open_at="u"))
     cl = _system(p, x_e, d, cfg, comp, sampled=True, open_at=None, law=law)
-    T0 = 1.0 / cfg.sampling.f0
+    T0 = cfg.sampling.T0
     z = loop.closed_loop_poles(cl)
     out.poles_z = [complex(v) for v in z]
     s = np.log(z.astype(complex)) / T0

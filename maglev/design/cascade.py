@@ -347,7 +347,7 @@ def cascade_design(cfg, p: PabstParams) -> "CascadeDesign":
     """The controllers of the cascade from a configuration: the thesis's design from its specification
     (section 3.2), or the gains the user typed; each problem found is a line of ``problems``."""
     ic, oc = cfg.inner, cfg.outer
-    T0 = 1.0 / cfg.sampling.f0
+    T0 = cfg.sampling.T0
     d = CascadeDesign()
     try:
         d.inner = design_inner(p, ic.settling_time, ic.bandwidth_hz, ic.design_x, ic.tau_f)

@@ -105,7 +105,7 @@ def design_specht(cfg) -> DesignReport:
     par = SpechtParams.from_config(cfg.plant, cfg.disturbance.mass_factor)
     A, B, C = linear_model(par)
     n = A.shape[0]
-    T = 1.0 / cfg.sampling.f0
+    T = cfg.sampling.T0
     rep = DesignReport(architecture="state_feedback")
     rep.notes.append("state order [Δp, Δi, Δṗ] (the order of the printed A and B; the text says (Δp, Δṗ, Δi))")
     rep.gains["state_order"] = list(STATE_ORDER)
@@ -197,7 +197,7 @@ def design_specht(cfg) -> DesignReport:
     else:
         Lc = np.zeros((n, 1))
         Ld = np.zeros((n, 1))
-    rep.gains.update(L=Lc.ravel(), L_d=Ld.ravel(), t_obs=t_obs, lambda_obs=lam_obs, T=T)
+    rep.gains.update(L=Lc.ravel(), L_d=Ld.ravel(), t_obs=t_obs, lambda_obs=lam_obs, T0=T)
     rep.poles["observer"] = list(np.linalg.eigvals(A - Lc @ C))
     rep.poles["observer_digital_z"] = list(np.linalg.eigvals(Phi - Ld @ C))
 

@@ -183,7 +183,7 @@ class StateFeedbackModel(Model):
         rep = self.design()
         K = np.asarray(rep.gains["K"], dtype=float)
         A, B, _C = linear_model(mo)
-        T = 1.0 / cfg.sampling.f0
+        T = cfg.sampling.T0
         Phi, Gam = zoh(A, B, T)
         h = cfg.integration.dt
         P = np.zeros(NP)

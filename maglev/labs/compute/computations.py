@@ -182,7 +182,7 @@ def _gxi_k(cfg, x_e: float | None = None):
 @computation("sampling_period")
 def _T0(cfg):
     """T_0 = 1/f_0 [s]."""
-    return 1.0 / cfg.sampling.f0
+    return cfg.sampling.T0
 
 
 @computation("nyquist_frequency")
@@ -202,7 +202,7 @@ def _alias(cfg, f: float):
 @computation("zoh_gain_db")
 def _zoh_db(cfg, f: float):
     """|H_ZOH(j 2 pi f)| / T_0 in dB (eq. 55): the hold's attenuation at f [Hz]."""
-    T0 = 1.0 / cfg.sampling.f0
+    T0 = cfg.sampling.T0
     w = 2 * math.pi * float(f)
     mag = abs(math.sin(w * T0 / 2) / (w * T0 / 2)) if w > 0 else 1.0
     return 20 * math.log10(max(mag, 1e-300))
@@ -232,7 +232,7 @@ def _pidq(cfg, form: int, coefficient: str, loop: str = "inner", literal: bool =
     if not g or "kp" not in g:
         raise AnswerError(f"pid_coefficient: no {loop} loop in this design")
     form = int(form)
-    pid = pid_discrete(g["kp"], g["ti"], g["td"] or 0.0, 1.0 / cfg.sampling.f0, form, cfg.inner.t1_ratio,
+    pid = pid_discrete(g["kp"], g["ti"], g["td"] or 0.0, cfg.sampling.T0, form, cfg.inner.t1_ratio,
                        literal_eq53=bool(literal))
     table = {"q0": pid.num[0], "q1": pid.num[1], "q2": pid.num[2], "p1": pid.den[1], "p2": pid.den[2]}
     if coefficient not in table:

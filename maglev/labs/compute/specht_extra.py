@@ -28,7 +28,7 @@ def _sp_loop(cfg, what: str = "max_abs"):
     """The six poles z of the whole digital loop (plant, K, observer L_d): 'max_abs' (largest |z|), 'slowest_s' (f0 ln|z| of it, 1/s) or 'separation_gap' (largest distance to the poles of K and L_d)."""
     rep = _specht(cfg, "specht_loop_poles")
     A, B, C = _model(cfg)
-    T = 1.0 / cfg.sampling.f0
+    T = cfg.sampling.T0
     z = np.linalg.eigvals(digital_loop(A, B, C, rep.gains["K"], rep.gains["L_d"], T))
     if what == "max_abs":
         return float(np.max(np.abs(z)))
@@ -44,7 +44,7 @@ def _sp_loop(cfg, what: str = "max_abs"):
 def _sp_dig(cfg, what: str = "image"):
     """The controller's digital poles at f0: 'image' e^{λ_d T} of the designed pole, 'max_abs' (largest |z| of Φ - ΓK), 'slowest_s' / 'fastest_s' (f0 ln|z|, 1/s)."""
     rep = _specht(cfg, "specht_digital_pole")
-    T = 1.0 / cfg.sampling.f0
+    T = cfg.sampling.T0
     if what == "image":
         return float(math.exp(rep.gains["lambda_d"] * T))
     z = np.abs(np.asarray(rep.poles["closed_loop_digital_z"]))

@@ -22,7 +22,7 @@ _POLES = ("deadbeat", "cancel")
 def _plant_z(cfg) -> tuple[float, float]:
     p = _pabst(cfg)
     x_e = cfg.inner.design_x or p.x_min
-    return zd.first_order_zoh(p.R, p.L(x_e), 1.0 / cfg.sampling.f0)
+    return zd.first_order_zoh(p.R, p.L(x_e), cfg.sampling.T0)
 
 
 def _pi(cfg, poles: str) -> tuple[float, float]:
@@ -97,7 +97,7 @@ def _dpole(cfg, method: str = "tustin", lag: bool = True):
     Td = float(g["td"])
     T1 = cfg.inner.t1_ratio * Td if lag else 0.0
     try:
-        return zd.derivative_pole(Td, T1, 1.0 / cfg.sampling.f0, method)
+        return zd.derivative_pole(Td, T1, cfg.sampling.T0, method)
     except ValueError as exc:
         raise AnswerError(str(exc)) from None
 
