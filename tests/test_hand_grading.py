@@ -40,7 +40,8 @@ def test_student_text_graded_by_hand_with_a_comment_the_student_sees(app):
     assert "expected" not in fb
     # the page the student reloads: the text back in its box (escaped), "awaiting grading"
     page = student.get(f"/worksheet/{WS}").text
-    assert "<script>alert" not in page and "&lt;script&gt;alert(&#x27;x&#x27;)&lt;/script&gt;" in page
+    assert "<script>alert" not in page  # the quotes as &#39; (the templates' autoescape) or &#x27; (html.escape)
+    assert re.search(r"&lt;script&gt;alert\((&#39;|&#x27;)x(&#39;|&#x27;)\)&lt;/script&gt;", page)
     assert "aguardando correção do professor" in page
 
     # the instructor: the grid links the answer awaiting grading; the form shows it escaped

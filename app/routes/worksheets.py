@@ -17,7 +17,6 @@ app/routes/students.py). Nobody reads another id's answers.
 
 from __future__ import annotations
 
-import html
 import json
 import re
 import threading
@@ -36,11 +35,13 @@ from app.live.session import CONCEAL_KEY, OPEN_KEY, PAUSED_KEY
 from app.names import clean_name
 from app.progress import UNAVAILABLE_RESPONSE
 from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie, set_site_cookie
-from app.worksheet_render import render_plain, render_reproduction, render_text
-from maglev.config import preset_title
+from app.routes.templating import render
+from app.routes.worksheet_page import (ICONS, not_open_page_html, reproduction_html as _reproduction_html,  # noqa: F401
+                                       resume_step, tries_text, window_notice, worksheet_page, worth_text)
+from app.routes.worksheet_texts import MEASURE_T as _MEASURE_T, T, WINDOW_T, due_text, num as _num  # noqa: F401
+from app.worksheet_render import render_plain
 from maglev.jsonable import jsonable
 from maglev.memo import Memo
-from maglev.texts import Texts
 
 router = APIRouter(tags=["worksheets"])
 
@@ -95,473 +96,9 @@ def not_found(ws_id: str) -> JSONResponse:
 
 
 # ---------------------------------------------------------------------------------------------
-# texts of the page
+# the visibility window: draft, opens, due, closes. The rule is maglev.labs.schema.Header's (is_listed, is_open,
+# is_closed, state); these say it to the student.
 # ---------------------------------------------------------------------------------------------
-T = Texts({
-    "other": ("English",
-              "Português"),
-    "home": ("Maglev Lab",
-             "Maglev Lab"),
-    "name_q": ("Seu nome (como o professor verá):",
-               "Your name (as the instructor will see it):"),
-    "name_save": ("Salvar",
-                  "Save"),
-    "hello": ("Aluno(a):",
-              "Student:"),
-    "change": ("trocar",
-               "change"),
-    "do": ("No laboratório",
-           "In the lab"),
-    "to_lab": ("Abrir esta etapa no laboratório",
-               "Open this step in the lab"),
-    "check": ("Verificar",
-              "Check"),
-    "hint": ("Dica",
-             "Hint"),
-    "answer": ("Sua resposta",
-               "Your answer"),
-    "settings": ("Ajustes desta etapa",
-                 "Settings of this step"),
-    "criteria": ("A sua lei roda no cenário desta etapa e deve passar em:",
-                 "Your law runs in this step's scenario and must pass:"),
-    "law": ("Sua lei de controle",
-            "Your control law"),
-    "lab": ("Laboratório ao vivo",
-            "Live lab"),
-    "lab_of": ("etapa",
-               "step"),
-    "attempts": ("{n}ª tentativa",
-                 "attempt {n}"),
-    "attempt1": ("1ª tentativa",
-                 "first attempt"),
-    "reproduce": ("Da fonte, calculado pelo simulador",
-                  "From the source, computed by the simulator"),
-    "readout": ("leia no laboratório, na aba Medições:",
-                "read in the lab, Measurements tab:"),
-    "window": ("(janela de medição: de t = {t0} s a t = {t1} s)",
-               "(measurement window: from t = {t0} s to t = {t1} s)"),
-    "no_hint": ("Não há mais dicas.",
-                "No more hints."),
-    "need_name": ("Informe seu nome acima antes de responder.",
-                  "Give your name above before answering."),
-    "intro": ("Introdução",
-              "Introduction"),
-    "step": ("Etapa",
-             "Step"),
-    "correct": ("Correto",
-                "Correct"),
-    "wrong": ("Ainda não",
-              "Not yet"),
-    "repro_later": ("A tabela da fonte aparece aqui quando você acertar as perguntas desta etapa.",
-                    "The source's table appears here once you have answered this step's questions right."),
-    "wide": ("⇔ ampliar o laboratório",
-             "⇔ widen the lab"),
-    "sent": ("enviando…",
-             "sending…"),
-    "none": ("nenhum",
-             "none"),
-    "queued": ("Resposta guardada; chegará ao professor em instantes (o banco de dados está indisponível "
-               "agora).",
-               "Answer saved; it will reach the instructor shortly (the database is unavailable right now)."),
-    "due": ("Prazo de entrega:",
-            "Due:"),
-    "late": ("entregue com atraso",
-             "handed in late"),
-    "pending": ("aguardando correção do professor",
-                "awaiting the instructor's grading"),
-    "grade": ("Nota do professor:",
-              "Instructor's grade:"),
-    "comment": ("Comentário:",
-                "Comment:"),
-    "send": ("Enviar",
-             "Submit"),
-    "chars": ("até {n} caracteres",
-              "up to {n} characters"),
-    "no_more": ("Você já usou as {n} tentativas permitidas nesta questão; não é possível enviar outra resposta.",
-                "You have used the {n} tries allowed on this question; no further answer can be sent."),
-    "no_more_1": ("Você já usou a única tentativa permitida nesta questão; não é possível enviar outra resposta.",
-                  "You have used the one try allowed on this question; no further answer can be sent."),
-    "tries_1": ("1 tentativa",
-                "1 try"),
-    "tries_n": ("{n} tentativas",
-                "{n} tries"),
-    "tries_left_1": ("resta 1 de {n}",
-                     "1 of {n} left"),
-    "tries_left": ("restam {left} de {n}",
-                   "{left} of {n} left"),
-    "tries_none": ("nenhuma tentativa restante",
-                   "no tries left"),
-    "worth": ("vale {p} pt nesta tentativa",
-              "worth {p} pt at this try"),
-    "points_got": ("{p} de {of} pt.",
-                   "{p} of {of} pt."),
-    "values_h": ("Os seus valores",
-                 "Your values"),
-    "values_p": ("Sorteados para você neste roteiro (cada aluno tem os seus): o seu laboratório roda com eles "
-                 "e as suas respostas são conferidas com eles.",
-                 "Drawn for you in this worksheet (each student has their own): your lab runs with them and "
-                 "your answers are checked against them."),
-    "own": ("Escolha no laboratório: {items}. A resposta é conferida com o ajuste do seu laboratório no "
-            "momento em que você responder.",
-            "Choose in the lab: {items}. The answer is checked against your lab's setting when you answer."),
-    "own_item": ("{label} entre {lo} e {hi}",
-                 "{label} between {lo} and {hi}"),
-})
-
-
-_SUPERSCRIPT = {"^2": "²", "^3": "³", "^-1": "⁻¹", "^-2": "⁻²", "^(1/2)": "^½"}
-
-
-def _unit(u: str) -> str:
-    for a, b in _SUPERSCRIPT.items():
-        u = u.replace(a, b)
-    return u
-
-
-def _readout_html(q: dict, meas: dict | None, lang: str) -> str:
-    """Where to read a measured answer: the Measurements panel's line by its label, and the window."""
-    from maglev.controls import format_number
-    from maglev.measurements import READOUT_BY_KEY
-
-    if q["kind"] != "measure":
-        return ""
-    t = T.of(lang)
-    r = READOUT_BY_KEY.get((meas or {}).get("readout") or q.get("readout") or "")
-    name = html.escape(r.label(lang)) if r is not None else html.escape(q.get("readout") or "")
-    win = ""
-    if meas:
-        t0, t1 = (format_number(v, lang, 4) for v in meas["window"])
-        win = " " + t["window"].format(t0=t0, t1=t1)
-    return (f"<p class='readout'>{t['readout']} <strong data-readout='{html.escape(r.key if r else '')}'>{name}</strong>"
-            f"{html.escape(win)}</p>")
-
-
-def due_text(due, lang: str) -> str:
-    """A deadline in its own time zone, as pt-BR (``20/12/2026 às 23:59 (UTC−03:00)``) or English writes it."""
-    off = due.utcoffset()
-    mins = int(off.total_seconds() // 60) if off is not None else 0
-    zone = "UTC" if mins == 0 else f"UTC{'+' if mins > 0 else '−'}{abs(mins) // 60:02d}:{abs(mins) % 60:02d}"
-    if lang == "pt":
-        return f"{due:%d/%m/%Y} às {due:%H:%M} ({zone})"
-    return f"{due:%Y-%m-%d} at {due:%H:%M} ({zone})"
-
-
-def _num(v: float, lang: str) -> str:
-    return f"{v:g}".replace(".", ",") if lang == "pt" else f"{v:g}"
-
-
-#: the page's marks as inline SVG: ⏰ 💡 ⏳ are emoji that a school PC without an emoji font draws as empty boxes
-#: (Debian's fonts-dejavu has ✔ ✘ ✎, not these); currentColor, so each takes its text's colour
-_SVG = "<svg class='icon' viewBox='0 0 16 16' width='1em' height='1em' aria-hidden='true' focusable='false'>{}</svg>"
-ICONS = {
-    "late": _SVG.format("<circle cx='8' cy='8.5' r='6' fill='none' stroke='currentColor' stroke-width='1.6'/>"
-                        "<path d='M8 5v3.7l2.6 1.6' fill='none' stroke='currentColor' stroke-width='1.6' stroke-linecap='round'/>"),
-    "hint": _SVG.format("<path d='M8 1.5a4.5 4.5 0 0 0-2.6 8.2c.4.3.6.8.6 1.3v.5h4v-.5c0-.5.2-1 .6-1.3A4.5 4.5 0 0 0 8 1.5z'"
-                        " fill='none' stroke='currentColor' stroke-width='1.4'/><path d='M6.2 13.5h3.6M6.7 15h2.6'"
-                        " stroke='currentColor' stroke-width='1.4' stroke-linecap='round'/>"),
-    "queued": _SVG.format("<path d='M4 1.5h8M4 14.5h8M5 1.5c0 4 6 4 6 6.5s-6 2.5-6 6.5M11 1.5c0 4-6 4-6 6.5s6 2.5 6 6.5'"
-                          " fill='none' stroke='currentColor' stroke-width='1.4' stroke-linecap='round'/>"),
-}
-
-
-def _mine_html(q: dict, mine: dict | None, lang: str) -> str:
-    """The student's own state of a question, server-rendered (escaped): late, and a hand grade with its comment."""
-    if not mine:
-        return ""
-    t = T.of(lang)
-    out = ""
-    g = mine.get("grade")
-    if q["kind"] == "text" and g is not None:
-        stale = "" if g["answer_id"] == mine.get("id") else f" <small>({html.escape(t['pending'])})</small>"
-        comment = (f"<p class='hand-comment'><strong>{t['comment']}</strong> <span class='comment-text'>"
-                   f"{html.escape(g['comment'])}</span></p>") if g.get("comment") else ""
-        out += (f"<div class='hand-grade' data-answer-id='{int(g['answer_id'])}'><p><strong>{t['grade']}</strong> "
-                f"<span class='hand-points'>{_num(g['points'], lang)} / {_num(g['max_points'], lang)}</span>{stale}</p>"
-                f"{comment}</div>")
-    elif q["kind"] == "text":
-        out += f"<p class='hand-pending'>✎ {t['pending']}</p>"
-    if mine.get("late"):
-        out += f"<p class='late-mark'>{ICONS['late']} {t['late']}</p>"
-    return out
-
-
-def _question_html(ws_id: str, step: str, q: dict, lang: str, meas: dict | None = None,
-                   mine: dict | None = None) -> str:
-    t = T.of(lang)
-    qid = html.escape(q["id"])
-    name = f"a-{html.escape(step)}-{qid}"
-    if q["kind"] == "text":  # free text graded by hand; the student's own text put back escaped
-        n = int(q.get("max_length") or 4000)
-        text = html.escape((mine or {}).get("answer") or "")
-        box = (f"<label class='free'><span class='sr'>{t['answer']}</span><textarea name='{name}' rows='6' cols='60'"
-               f" maxlength='{n}' class='free-text' placeholder='{html.escape(t['chars'].format(n=n))}'>{text}"
-               f"</textarea></label>")
-    elif q["kind"] == "controller":
-        crit = "".join(f"<li>{html.escape(c)}</li>" for c in q.get("criteria") or [])
-        box = (f"<div class='law'><p class='criteria-h'>{t['criteria']}</p><ul class='criteria'>{crit}</ul>"
-               f"<label><span class='sr'>{t['law']}</span><textarea name='{name}' rows='14' cols='60' spellcheck='false'"
-               f" autocomplete='off' maxlength='10000' class='law-text'>{html.escape(q.get('starter') or '')}</textarea>"
-               f"</label></div>")
-    elif q["kind"] == "choice":
-        opts = "".join(f"<label class='choice'><input type='radio' name='{name}' value='{html.escape(c['id'])}'> "
-                       f"{render_text(c['label'], inline=True)}</label>" for c in q["choices"])
-        box = f"<div class='choices' role='radiogroup'>{opts}</div>"
-    else:
-        unit = f"<span class='unit'>{html.escape(_unit(q['unit']))}</span>" if q.get("unit") else ""
-        box = (f"<label class='num'><span class='sr'>{t['answer']}</span><input type='text' name='{name}' "
-               f"inputmode='decimal' autocomplete='off' placeholder='{t['answer']}' size='14'> {unit}</label>")
-    readout = _readout_html(q, meas, lang) + _own_html(q, lang)
-    hint = (f"<button type='button' class='hint-btn' data-n='0' data-max='{q['n_hints']}'>{t['hint']}</button>"
-            if q.get("n_hints") else "")
-    pts = f"<p class='q-points'>({_num(q['points'], lang)} pt)</p>" if q["kind"] == "text" else ""
-    if q.get("attempts"):  # the author's limit, before the first try (issue 26, row 12); the page's script updates it
-        n = int(q["attempts"])
-        pts += (f"<p class='q-attempts' data-allowed='{n}'>{html.escape(tries_text(n, int((mine or {}).get('attempt') or 0), lang))}"
-                "</p>")
-    worth = None if (mine or {}).get("correct") else worth_text(q, int((mine or {}).get("wrong") or 0), lang)
-    if worth:  # what a right answer earns now, before answering (issue 27); the page's script updates it
-        pts += f"<p class='q-worth'>{html.escape(worth)}</p>"
-    return (f"<form class='question' data-step='{html.escape(step)}' data-question='{qid}' data-kind='{q['kind']}'>"
-            f"<div class='prompt'>{render_text(q['prompt'])}{pts}</div>{readout}<div class='answer-row'>{box}"
-            f"<button type='submit' class='check-btn'>{t['send'] if q['kind'] == 'text' else t['check']}</button>{hint}"
-            f"</div><div class='hints'></div><div class='feedback' aria-live='polite'></div>"
-            f"<div class='mine'>{_mine_html(q, mine, lang)}</div></form>")
-
-
-def resume_step(steps: list[dict], mine: dict | None) -> int:
-    """Index of the step of the student's latest answer (answers' ids grow), 0 without one."""
-    ids = [st["id"] for st in steps]
-    latest = max(((a.get("id") or 0, step) for (step, _q), a in (mine or {}).items() if step in ids), default=None)
-    return ids.index(latest[1]) if latest else 0
-
-
-def worth_text(q: dict, used: int, lang: str) -> str | None:
-    """"vale 0,5 pt nesta tentativa": what a right answer at the next try earns, for a question whose points fall
-    with the tries (issue 27; None otherwise, with a single try, where it never changes, or once the tries are
-    used up). ``q``: the question as :meth:`Worksheet.to_json` gives it; ``used``: the wrong tries so far."""
-    from maglev.labs.core import scaled_points
-
-    scale, limit = q.get("points_per_attempt"), q.get("attempts")
-    if scale is None or limit == 1 or (limit is not None and used >= limit):
-        return None
-    return T("worth", lang).format(p=_num(round(scaled_points(q["points"], scale, used + 1), 2), lang))  # 0,67
-
-
-def tries_text(allowed: int, used: int, lang: str) -> str:
-    """"3 tentativas" before the first, "restam 2 de 3" after, "nenhuma tentativa restante" at the end."""
-    if used <= 0:
-        return T("tries_1" if allowed == 1 else "tries_n", lang).format(n=allowed)
-    left = max(allowed - used, 0)
-    if left == 0:
-        return T("tries_none", lang).format(n=allowed)
-    return T("tries_left_1" if left == 1 else "tries_left", lang).format(left=left, n=allowed)
-
-
-def _own_html(q: dict, lang: str) -> str:
-    """A question answered for a setting the student chooses (its ``own``): which, and within what."""
-    from maglev.controls import any_control, format_number, label_of
-
-    items = []
-    for key, (lo, hi) in (q.get("own") or {}).items():
-        c = any_control(key)
-        shown = (lambda x: c.shown(x, lang)) if c is not None else (lambda x: format_number(x, lang))
-        items.append(T("own_item", lang).format(label=html.escape(label_of(key, lang)), lo=html.escape(shown(lo)),
-                                                hi=html.escape(shown(hi))))
-    return f"<p class='own'>{T('own', lang).format(items='; '.join(items))}</p>" if items else ""
-
-
-def _values_html(ws, values: dict, lang: str) -> str:
-    """The student's own values (the worksheet's ``vary``), as the top of the page shows them."""
-    if not values:
-        return ""
-    items = "".join(f"<li>{html.escape(v)}</li>" for v in ws.values_text(values, lang))
-    return (f"<div class='my-values' id='my-values'><h2>{T('values_h', lang)}</h2><p>{T('values_p', lang)}</p>"
-            f"<ul>{items}</ul></div>")
-
-
-def _step_html(ws, ws_id: str, n: int, s: dict, lang: str, mine: dict | None = None) -> str:
-    t = T.of(lang)
-    sid = html.escape(s["id"])
-    do = "".join(f"<li><label><input type='checkbox'> {render_plain(d)}</label></li>" for d in s.get("do") or [])
-    do_html = f"<div class='do'><h3>{t['do']}</h3><ul>{do}</ul></div>" if do else ""
-    from maglev.controls import setting_text
-
-    try:
-        cfg = ws.config(s["id"])
-    except Exception:  # noqa: BLE001 - a step whose settings do not build: its labels without the plant
-        cfg = None
-    sets = "; ".join(f"<span class='set'>{html.escape(setting_text(k, v, lang, cfg))}</span>" for k, v in s["set"].items())
-    sets_html = f"<p class='sets'>{t['settings']}: {sets}</p>" if sets else ""
-    repro = ""
-    if s.get("reproduce"):
-        if s["questions"]:  # the source's table holds this step's answers: shown once they are answered
-            repro = (f"<details class='repro-box' data-step='{sid}' data-later='1'><summary>{t['reproduce']}</summary>"
-                     f"<div class='repro-body'><p class='repro-later'>{t['repro_later']}</p></div></details>")
-        else:
-            repro = (f"<details class='repro-box' open><summary>{t['reproduce']}</summary>"
-                     f"{_reproduction_html(ws, s['id'], lang)}</details>")
-    qs = "".join(_question_html(ws_id, s["id"], q, lang, ws.measurement(s["id"], q["id"]),
-                                (mine or {}).get((s["id"], q["id"]))) for q in s["questions"])
-    return (f"<section class='step' id='step-{sid}' data-step='{sid}'><h2><span class='n'>{n}</span> "
-            f"{html.escape(s['title'] or s['id'])}</h2><div class='md'>{render_text(s['text'])}</div>{do_html}"
-            f"<p><button type='button' class='to-lab' data-step='{sid}'>{t['to_lab']}</button></p>{sets_html}"
-            f"{repro}{qs}</section>")
-
-
-def _reproduction_html(ws, step: str, lang: str) -> str:
-    try:
-        return render_reproduction(ws.reproduce(step), lang)
-    except Exception as exc:  # noqa: BLE001 - shown, not fatal
-        return f"<p class='error'>{html.escape(str(exc))}</p>"
-
-
-def _student_html(lang: str, who: dict | None, wid: str) -> str:
-    """The student's box: the name (or the form to give it: open mode), the personal code, "Já tenho um código",
-    "Sair" and its warning; ``who`` as :func:`_who` makes it (None: open mode, nothing known)."""
-    from app.identity import T as IT
-
-    t, it = T.of(lang), IT.of(lang)
-    who = who or {}
-    lti = who.get("mode") == "lti"
-    roster = who.get("mode") == "roster" or lti  # a gated class: no typed name
-    name, code = who.get("name") or "", who.get("code")
-    known = bool(name) and (not roster or who.get("listed"))
-    note = ""
-    if who.get("note") == "idle":
-        note = IT("left_idle", lang, n=_num(who.get("idle_minutes") or 0, lang))
-    elif who.get("note") == "1":
-        note = it["left"]
-    note_html = f"<p class='left-note' role='status'>{html.escape(note)}</p>" if note else ""
-    name_form = "" if roster else (
-        f"<form id='name-form'{' hidden' if known else ''}><label>{t['name_q']} <input id='student-name' name='name'"
-        f" maxlength='80' required autocomplete='name'></label> <button type='submit'>{t['name_save']}</button>"
-        f"<p id='name-error' class='feedback invalid' role='alert' hidden></p></form>")
-    change = "" if roster else (f" <button type='button' id='name-change' class='link'"
-                                f"{' hidden' if who.get('locked') else ''}>{t['change']}</button>")
-    show = (f"<p id='name-show'{'' if known else ' hidden'}>{t['hello']} <strong id='name-value'>{html.escape(name if known else '')}"
-            f"</strong>{change} · <button type='button' id='logout-btn' class='logout'>{it['logout']}</button></p>")
-    code_show = (f"<p id='code-show' class='code-show'{'' if known else ' hidden'}>{it['your_code']} <strong id='code-value'"
-                 f" class='code'>{html.escape(code or '')}</strong><span id='code-missing'{' hidden' if code else ''}>"
-                 f" {it['no_code']}</span> <span class='code-note'>— {it['note_code']}</span></p>")
-    entry_form = (f"<form id='code-form' class='code-form'><label>{it['code_label']} <input id='code-input' name='code'"
-                  f" maxlength='40' autocomplete='off' autocapitalize='characters' spellcheck='false' placeholder='XXXX-XXXX'"
-                  f" class='code-input'></label> <button type='submit'>{it['enter']}</button>"
-                  f"<p id='code-error' class='feedback invalid' role='alert' hidden></p></form>")
-    if who.get("lms"):  # a student the LMS launched comes back through it: no code to note
-        code_show = ""
-    if lti:  # the LMS's launch is the way in: no code to type
-        entry = f"<div id='code-entry'{' hidden' if known else ''}><p class='roster-lead lti-lead'>{it['lti_lead']}</p></div>"
-        code_show = ""
-    elif roster:
-        entry = f"<div id='code-entry'{' hidden' if known else ''}><p class='roster-lead'>{it['roster_lead']}</p>{entry_form}</div>"
-    else:
-        entry = (f"<details id='code-entry' class='code-entry'{' hidden' if known else ''}><summary>{it['have_code']}"
-                 f"</summary>{entry_form}</details>")
-    nxt = html.escape(f"/worksheet/{wid}?lang={lang}")
-    logout = (f"<form id='logout-form' method='post' action='/sair' hidden><input type='hidden' name='next'"
-              f" value='{nxt}'><input type='hidden' name='why' value=''></form>"
-              f"<dialog id='logout-dialog' class='logout-dialog'><h2>{it['logout_q']}</h2>"
-              f"<p id='logout-warn'>{it['logout_warn']} <strong class='code' id='logout-code'>{html.escape(code or '')}"
-              f"</strong></p><p id='logout-nocode' hidden>{it['logout_nocode']}</p><p class='buttons'>"
-              f"<button type='button' id='logout-no'>{it['logout_no']}</button> <button type='button' id='logout-yes'"
-              f" class='danger'>{it['logout_yes']}</button></p></dialog>")
-    idle = (f"<div id='idle-warn' class='idle-warn' role='alert' hidden><span id='idle-text'></span> <button"
-            f" type='button' id='idle-stay'>{it['idle_stay']}</button></div>")
-    return (f"<div id='student' class='student' data-mode='{who.get('mode') if roster else 'open'}'"
-            f" data-known='{'1' if known else ''}' data-locked='{'1' if who.get('locked') else ''}'>"
-            f"{note_html}{name_form}{show}{code_show}{entry}{logout}{idle}</div>")
-
-
-def worksheet_page(ws, lang: str, mine: dict | None = None, values: dict | None = None, who: dict | None = None,
-                   window: tuple[str, bool] = ("", False)) -> str:
-    """The page; ``mine``: the student's own state per (step, question) (last answer, late, hand grade);
-    ``values``: the student's own values where the worksheet varies them (:meth:`Worksheet.values_for`);
-    ``who``: the student's identity as :func:`_who` tells it (name, code, class mode, idle time); ``window``:
-    the visibility window's notice and whether the worksheet is closed (read-only), :func:`window_notice`."""
-    from app.identity import T as IT
-
-    t = T.of(lang)
-    j = ws.to_json(lang)
-    other = "en" if lang == "pt" else "pt"
-    wid = html.escape(j["id"])
-    steps = "".join(_step_html(ws, j["id"], i + 1, s, lang, mine) for i, s in enumerate(j["steps"]))
-    due = ws.header.due
-    due_html = (f"<p class='due'>{t['due']} <time datetime='{html.escape(due.isoformat())}'>"
-                f"{html.escape(due_text(due, lang))}</time></p>") if due is not None else ""
-    due_html += _closes_html(ws, lang) + window[0]  # the hard close, and the window's notice (issue 26, row 20)
-    if window[1]:
-        steps = read_only(steps)
-    # the lab opens at the student's step: the one of their latest answer (a reload, or another computer, opened
-    # step 1 and its settings: issue 26, row 13), else the first
-    k = resume_step(j["steps"], mine)
-    first = html.escape(j["steps"][k]["id"]) if j["steps"] else ""
-    first_title = html.escape(f"{k + 1} {j['steps'][k]['title'] or ''}") if j["steps"] else ""
-    meta = " · ".join(html.escape(str(x)) for x in (j.get("source"), j.get("section")) if x)
-    summary = f"<p class='summary'>{html.escape(j['summary'])}</p>" if j.get("summary") else ""
-    it = IT.of(lang)
-    strings = html.escape(json.dumps({**{k: t[k] for k in ("no_hint", "need_name", "correct", "wrong", "sent",
-                                                           "attempts", "attempt1", "hello", "change", "queued", "late",
-                                                           "tries_1", "tries_n", "tries_left_1", "tries_left", "tries_none",
-                                                           "pending")},
-                                      **{k: it[k] for k in ("need_code", "idle_warn", "locked", "lti_lead")},
-                                      "icons": ICONS}, ensure_ascii=False))
-    idle = int((who or {}).get("idle") or 0)
-    from app.identity import ping_every
-
-    idle_attr = f' data-idle="{idle}" data-ping="{int(ping_every(idle))}"' if idle else ""
-    return f"""<!doctype html><html lang="{'pt-BR' if lang == 'pt' else 'en'}"><head><meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1"><title>{html.escape(j['title'])} — Maglev Lab</title>
-<link rel="stylesheet" href="/static/worksheet.css"></head>
-<body class="worksheet" data-worksheet="{wid}" data-lang="{lang}" data-first-step="{first}" data-strings="{strings}"{idle_attr}>
-<nav class="ws-tabs" role="tablist" hidden><button type="button" role="tab" id="tab-text" data-tab="text" aria-controls="ws-text" aria-selected="true">{'Texto' if lang == 'pt' else 'Text'}</button><button type="button" role="tab" id="tab-lab" data-tab="lab" aria-controls="ws-lab" aria-selected="false">{'Laboratório' if lang == 'pt' else 'Lab'}</button></nav>
-<div class="ws-grid"><article class="ws-text" id="ws-text">
-<nav class="top"><a href="/?lang={lang}">{t['home']}</a> · <a href="/worksheet/{wid}?lang={other}">{t['other']}</a></nav>
-<header><h1>{html.escape(j['title'])}</h1><p class="meta">{meta} · {'Laboratório' if lang == 'pt' else 'Lab'}: <span class="preset" title="{html.escape(j['preset'])}">{html.escape(preset_title(j['preset'], lang))}</span></p>{summary}{due_html}
-{_values_html(ws, values or {}, lang)}
-{_student_html(lang, who, wid)}</header>
-<section class="intro"><div class="md">{render_text(j['intro'])}</div></section>
-{steps}
-</article>
-<aside class="ws-lab" id="ws-lab"><div class="lab-bar">{t['lab']} · {t['lab_of']} <strong id="lab-step">{first_title}</strong>
-<button type="button" id="lab-wide" class="wide" aria-pressed="false">{t['wide']}</button></div>
-<iframe id="lab" title="{t['lab']}" src="/worksheet/{wid}/lab?step={first}&amp;lang={lang}"></iframe></aside>
-</div><script src="/static/worksheet.js"></script></body></html>"""
-
-
-# ---------------------------------------------------------------------------------------------
-# the visibility window (issue 26, row 20): draft, opens, due, closes. The rule is
-# maglev.labs.schema.Header's (is_listed, is_open, is_closed, state); these say it to the student.
-# ---------------------------------------------------------------------------------------------
-WINDOW_T = Texts({
-    "draft": ("Este roteiro ainda não foi publicado pelo professor.",
-              "This worksheet has not been published by the instructor yet."),
-    "opens": ("Este roteiro abre em {when}.",
-              "This worksheet opens on {when}."),
-    "back": ("Voltar à lista de roteiros",
-             "Back to the list of worksheets"),
-    "closes": ("Encerramento:",
-               "Closes:"),
-    "closes_note": ("depois disso, nenhuma resposta é aceita",
-                    "no answer is accepted after that"),
-    "closes_late": ("depois do prazo e até o encerramento, as respostas são aceitas e marcadas como atrasadas",
-                    "after the deadline and until then, answers are accepted and marked late"),
-    "closed": ("Roteiro encerrado em {when}: você pode rever as perguntas e as suas respostas, mas não enviar novas.",
-               "Worksheet closed on {when}: you can review the questions and your answers, but not send new ones."),
-    "teacher_draft": ("Rascunho: só o professor vê este roteiro; os alunos não o veem na lista nem conseguem abri-lo"
-                      " (para publicar, tire draft = true do cabeçalho).",
-                      "Draft: only the instructor sees this worksheet; students do not see it listed and cannot open"
-                      " it (to publish it, remove draft = true from its header)."),
-    "teacher_opens": ("Os alunos veem este roteiro a partir de {when}; até lá, só o professor o vê.",
-                      "Students see this worksheet from {when}; until then, only the instructor does."),
-    "no_draft": ("Este roteiro ainda não foi publicado: ainda não aceita respostas.",
-                 "This worksheet is not published yet: it does not accept answers yet."),
-    "no_opens": ("Este roteiro abre em {when}: ainda não aceita respostas.",
-                 "This worksheet opens on {when}: it does not accept answers yet."),
-    "no_closed": ("Este roteiro foi encerrado em {when}: não aceita mais respostas.",
-                  "This worksheet closed on {when}: it no longer accepts answers."),
-})
-
-
 def is_teacher(request: Request) -> bool:
     """The lab's instructor or an LMS course's (app/routes/instructor.py's token, cookie or course login)."""
     from app.routes.instructor import teacher
@@ -574,42 +111,7 @@ def is_teacher(request: Request) -> bool:
 
 def not_open_page(ws, lang: str) -> HTMLResponse:
     """A draft's page, or a page before ``opens``, as a student sees it: the title and when (403)."""
-    h, w = ws.header, WINDOW_T.of(lang)
-    msg = w["draft"] if h.draft else w["opens"].format(when=due_text(h.opens, lang))
-    title = html.escape(h.title.get(lang))
-    return HTMLResponse(f"""<!doctype html><html lang="{'pt-BR' if lang == 'pt' else 'en'}"><head><meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1"><title>{title} — Maglev Lab</title>
-<link rel="stylesheet" href="/static/worksheet.css"></head><body class="worksheet not-open"><article class="ws-text">
-<header><h1>{title}</h1><p class="window-note" role="status">{html.escape(msg)}</p></header>
-<p><a href="/?lang={lang}">{w['back']}</a></p></article></body></html>""",
-                        status_code=403, headers={"Cache-Control": "no-store"})
-
-
-def _closes_html(ws, lang: str) -> str:
-    c = ws.header.closes
-    if c is None:
-        return ""
-    w = WINDOW_T.of(lang)
-    note = w["closes_late"] if ws.header.due is not None and c > ws.header.due else w["closes_note"]
-    return (f"<p class='closes'>{w['closes']} <time datetime='{html.escape(c.isoformat())}'>"
-            f"{html.escape(due_text(c, lang))}</time> <small>({note})</small></p>")
-
-
-def window_notice(ws, lang: str, teacher: bool = False, now: float | None = None) -> tuple[str, bool]:
-    """The page's notice of the window (a draft or an unopened worksheet: the teacher's view; closed: the
-    date) and whether the page is read-only."""
-    h, w = ws.header, WINDOW_T.of(lang)
-    now = time.time() if now is None else now
-    state = h.state(now)
-    if state == "closed":
-        return (f"<p class='window-note closed' role='status'>{html.escape(w['closed'].format(when=due_text(h.closes, lang)))}"
-                "</p>"), True
-    if teacher and state == "draft":
-        return f"<p class='window-note teacher'>{html.escape(w['teacher_draft'])}</p>", False
-    if teacher and state == "scheduled":
-        return (f"<p class='window-note teacher'>{html.escape(w['teacher_opens'].format(when=due_text(h.opens, lang)))}"
-                "</p>"), False
-    return "", False
+    return HTMLResponse(not_open_page_html(ws, lang), status_code=403, headers={"Cache-Control": "no-store"})
 
 
 def window_refusal(ws, request: Request, lang: str, now: float | None = None, due=None,
@@ -628,15 +130,6 @@ def window_refusal(ws, request: Request, lang: str, now: float | None = None, du
     return None
 
 
-_READ_ONLY_RE = re.compile(r"<form class='question'.*?</form>", re.S)
-_CONTROL_RE = re.compile(r"<(input|textarea|button type='submit')(?=[ >])")
-
-
-def read_only(steps_html: str) -> str:
-    """The questions' answer fields and send buttons disabled (a closed worksheet; hints still open)."""
-    return _READ_ONLY_RE.sub(lambda m: _CONTROL_RE.sub(r"<\1 disabled", m.group(0)), steps_html)
-
-
 # ---------------------------------------------------------------------------------------------
 # pages
 # ---------------------------------------------------------------------------------------------
@@ -647,8 +140,7 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     lg = lang_of(request, lang)
     ws = get_worksheet(settings, ws_id)
     if ws is None:
-        return HTMLResponse(f"<p>{html.escape(ws_id)}: no such worksheet</p><p><a href='/'>Maglev Lab</a></p>",
-                            status_code=404)
+        return HTMLResponse(render("worksheet_missing.html", ws_id=ws_id), status_code=404)
     teacher = is_teacher(request)  # the visibility window (issue 26, row 20): a draft, or before opens
     if not teacher and not ws.header.is_listed(time.time()):
         return not_open_page(ws, lg)
@@ -1122,32 +614,6 @@ def _not_checked(message: str) -> JSONResponse:
     return JSONResponse({"id": None, "attempt": None, "stored": "not_checked",
                          "feedback": {"correct": False, "valid": False, "message": message, "points": 0.0}})
 
-
-_MEASURE_T = Texts({
-    "changed": ("A janela desta pergunta (de {t0} s a {t1} s) rodou, ao menos em parte, antes da sua última mudança de"
-                " ajuste (em t = {t} s): com outros ajustes. Aperte Reiniciar no laboratório e responda quando a"
-                " simulação passar de {t1} s. Esta resposta não contou como tentativa.",
-                "This question's window ({t0} s to {t1} s) ran, at least in part, before your last change of settings"
-                " (at t = {t} s): with other settings. Press Reset in the lab and answer once the simulation is past"
-                " {t1} s. This answer did not count as a try."),
-    "differs": ("{label} está em {cur}; esta etapa pede {want}.",
-                "{label} is at {cur}; this step asks for {want}."),
-    "gone": ("A janela desta pergunta (de {t0} s a {t1} s) já saiu do registro da sua sessão: aperte "
-             "Reiniciar no laboratório e meça de novo.",
-             "This question's window ({t0} s to {t1} s) has left your session's record: press Reset in the "
-             "lab and measure again."),
-    "not_yet": ("Sua simulação ainda não chegou a t = {t1} s: deixe rodar e leia de novo.",
-                "Your simulation has not reached t = {t1} s yet: let it run and read again."),
-    "no_session": ("Sua sessão do laboratório terminou: abra a etapa no laboratório de novo e meça.",
-                   "Your lab session has ended: open the step in the lab again and measure."),
-    "other": ("Não foi possível medir na sua sessão: {e}",
-              "Could not measure in your session: {e}"),
-    "own_lab": ("Esta resposta depende do ajuste que você escolher: abra esta etapa no laboratório, escolha e "
-                "responda.",
-                "This answer depends on the setting you choose: open this step in the lab, choose, then answer."),
-    "own_range": ("Escolha {label} entre {lo} e {hi} no laboratório (agora: {cur}).",
-                  "Choose {label} between {lo} and {hi} in the lab (now: {cur})."),
-})
 
 
 OWN_NEW_PER_MINUTE = 6  #: new settings of a question's own a student may have computed in a minute
