@@ -27,7 +27,7 @@ from app.live.manager import PRESET_RE, SID_RE
 from app.live.session import CONCEAL_KEY
 from app.live.relay import relay
 from app.live.workers import LabRestarting
-from app.routes.worksheets import STEP_COOKIE, step_settings
+from app.routes.step_cookie import STEP_COOKIE, step_settings
 from app.security import browser_of, client_address, origin_allowed, session_bound
 
 router = APIRouter(tags=["live"])

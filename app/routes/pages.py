@@ -253,7 +253,7 @@ def worksheet(name: str, request: Request, settings=Depends(get_app_settings)):
     if folder is None:
         return Response("not found", status_code=404)
     if not name.lower().endswith(".md"):  # an image of a worksheet (also at /worksheet/<name>): assets only
-        from app.routes.worksheets import asset_response
+        from app.routes.worksheet_assets import asset_response
 
         return asset_response(settings, name)
     if name not in worksheets(settings):

@@ -18,7 +18,6 @@ app/routes/students.py). Nobody reads another id's answers.
 from __future__ import annotations
 
 import json
-import re
 import threading
 import time
 import weakref
@@ -31,11 +30,13 @@ from pydantic import AfterValidator, BaseModel, Field, StringConstraints
 from app.dependencies import get_app_settings, get_progress
 from app.labs import get_worksheet, labs_folder, library  # noqa: F401 - the names this module's users import
 from app.live.manager import SID_RE, new_session_id
-from app.live.session import CONCEAL_KEY, OPEN_KEY, PAUSED_KEY
 from app.names import clean_name
 from app.progress import UNAVAILABLE_RESPONSE
 from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie, set_site_cookie
+from app.routes.step_cookie import (STEP_COOKIE, STEP_COOKIE_MAX_AGE, STEP_COOKIE_RE,  # noqa: F401
+                                   step_cookie, step_settings)
 from app.routes.templating import render
+from app.routes.worksheet_assets import asset_response
 from app.routes.worksheet_page import (ICONS, not_open_page_html, reproduction_html as _reproduction_html,  # noqa: F401
                                        resume_step, tries_text, window_notice, worksheet_page, worth_text)
 from app.routes.worksheet_texts import MEASURE_T as _MEASURE_T, T, WINDOW_T, due_text, num as _num  # noqa: F401
@@ -46,9 +47,6 @@ from maglev.memo import Memo
 router = APIRouter(tags=["worksheets"])
 
 STUDENT_COOKIE = BROWSER_COOKIE  # "maglev_student": the browser's signed id, also its live sessions' owner
-STEP_COOKIE = "maglev_step"  # "<worksheet id>[.<step id>]", only on the path of one lab session
-STEP_COOKIE_RE = re.compile(r"^([a-z0-9][a-z0-9_-]{0,63})(?:\.([a-z0-9][a-z0-9_-]{0,63}))?$")  # ids: maglev.labs
-STEP_COOKIE_MAX_AGE = 86400  # at most; normally the session's reload time (settings.session_ttl)
 
 def lang_of(request: Request, lang: str | None) -> str:
     if lang in ("pt", "en"):
@@ -273,40 +271,6 @@ def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: s
     set_site_cookie(resp, request, STEP_COOKIE, step_cookie(ws.id, step), path=f"/lab/{ws.preset}/{sid}",
                     max_age=int(min(settings.session_ttl, STEP_COOKIE_MAX_AGE)), httponly=True)
     return resp
-
-
-def step_cookie(ws_id: str, step: str | None) -> str:
-    """The value of :data:`STEP_COOKIE`: names only (a worksheet id, a step id), never settings.
-
-    Why a cookie that names the step and not one that carries its settings: whoever serves the
-    session's websocket looks the settings and the open controls up in its own labs folder. Editing
-    the cookie can therefore only name another step of a worksheet of the same preset (a lab the
-    student may open anyway from that worksheet), or drop the worksheet (an ordinary lab, which
-    ``/lab/<preset>`` gives anyone); it cannot open a control that no step of a worksheet opens, nor
-    set a value no step sets. The cookie is HttpOnly and scoped to the one session's path.
-    """
-    return ws_id if step is None else f"{ws_id}.{step}"
-
-
-def step_settings(settings, cookie: str | None, preset: str, student: str | None = None) -> dict | None:
-    """A new session's settings from its :data:`STEP_COOKIE` (the step's overrides and its open
-    controls under ``OPEN_KEY``), or None: no cookie, a malformed one, an unknown worksheet or step,
-    or a worksheet of another preset than the lab's address. Blocks while the labs load (seconds)."""
-    m = STEP_COOKIE_RE.match(cookie or "")
-    if m is None:
-        return None
-    lib = library(settings)
-    if lib is None:
-        return None
-    ws_id, step = m.group(1), m.group(2)
-    try:
-        ws = lib.get(ws_id)  # by id only (not by file name)
-        if ws.preset != preset:
-            return None
-        return {**ws.overrides(step, values=ws.values_for(student)), OPEN_KEY: list(ws.open_controls(step)),
-                CONCEAL_KEY: ws.conceals(step), PAUSED_KEY: bool(step and ws.step(step).paused)}
-    except KeyError:
-        return None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -779,23 +743,6 @@ def get_hint(ws_id: str, step: str, question: str, request: Request, n: int = Qu
 # ---------------------------------------------------------------------------------------------
 # files beside the worksheets (issue 18): registered last, after every /worksheet/<id>/... route
 # ---------------------------------------------------------------------------------------------
-def asset_response(settings, rel: str) -> Response:
-    """An image, PDF or data file of the labs folder (:mod:`maglev.labs.assets`), or 404: never a
-    worksheet's source, a hidden file, or anything out of the folder."""
-    from fastapi.responses import FileResponse
-
-    from maglev.labs.assets import ASSET_TYPES, SVG_CSP, asset_file
-
-    folder = labs_folder(settings)
-    f = asset_file(folder, rel) if folder is not None else None
-    if f is None:
-        return Response("not found", status_code=404, media_type="text/plain")
-    headers = {"Cache-Control": "no-cache"}
-    if f.suffix.lower() == ".svg":
-        headers["Content-Security-Policy"] = SVG_CSP
-    return FileResponse(f, media_type=ASSET_TYPES[f.suffix.lower()], headers=headers)
-
-
 @router.get("/worksheet/{rel:path}", summary="A file beside the worksheets (an image a worksheet shows)",
             include_in_schema=False)
 def worksheet_asset(rel: str, settings=Depends(get_app_settings)):
