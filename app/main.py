@@ -110,6 +110,10 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
                                      timeout=settings.compute_timeout, memory_mb=settings.compute_memory_mb,
                                      per_owner=settings.compute_per_owner)
     app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
+    from app.routes.worksheets import OWN_NEW_PER_MINUTE
+    from app.security import RecentLimit
+
+    app.state.own_limit = RecentLimit(OWN_NEW_PER_MINUTE)  # a student's own settings computed, per minute
     from app.lti import make_service, worksheet_score
 
     # LTI 1.3 (app/lti/): the LMS platforms of MAGLEV_LTI_PLATFORMS and those of dynamic registration (kept in the

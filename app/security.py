@@ -268,6 +268,34 @@ def course_valid(value: str | None) -> int | None:
     return int(parts[0])
 
 
+class RecentLimit:
+    """At most ``per_window`` events per key in any ``window`` seconds (a sliding window), for one app: ``wait(key)``
+    reads the key's past events and counts the new one under one lock, so two requests at once cannot both pass
+    on the same last free place; at most ``keys`` keys kept, the least recently used dropped first."""
+
+    def __init__(self, per_window: int, window: float = 60.0, keys: int = 20_000, clock=time.monotonic):
+        from collections import OrderedDict
+
+        self.per_window, self.window, self.keys, self._clock = per_window, window, keys, clock
+        self._times: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def wait(self, key) -> float:
+        """Seconds before another event of ``key`` may happen (0: now, and it is counted)."""
+        now = self._clock()
+        with self._lock:
+            recent = [t for t in self._times.get(key, ()) if now - t < self.window]
+            if len(recent) >= self.per_window:
+                self._times[key] = recent
+                self._times.move_to_end(key)
+                return max(1.0, self.window - (now - recent[0]))
+            self._times[key] = recent + [now]
+            self._times.move_to_end(key)
+            while len(self._times) > self.keys:
+                self._times.popitem(last=False)
+            return 0.0
+
+
 class Backoff:
     """Failed logins per address: ``free`` failures, then each one doubles the wait (1 s, 2 s, ... ``cap``).
 

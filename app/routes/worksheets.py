@@ -23,16 +23,18 @@ import time
 import weakref
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Request
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from pydantic import AfterValidator, BaseModel, Field, StringConstraints
 
-from app.dependencies import get_app_settings, get_progress
+from app.compute import ComputeQueue
+from app.deps import ComputeDep, LiveLab, LiveLabDep, ProgressDep, SettingsDep, get_lti
 from app.labs import get_worksheet, labs_folder, library  # noqa: F401 - the names this module's users import
 from app.live.manager import SID_RE, new_session_id
 from app.names import clean_name
-from app.progress import UNAVAILABLE_RESPONSE
-from app.security import BROWSER_COOKIE, browser_of, new_student_id, set_browser_cookie, set_site_cookie
+from app.progress import UNAVAILABLE_RESPONSE, ProgressStore
+from app.settings import Settings
+from app.security import BROWSER_COOKIE, RecentLimit, browser_of, new_student_id, set_browser_cookie, set_site_cookie
 from app.routes.step_cookie import (STEP_COOKIE, STEP_COOKIE_MAX_AGE, STEP_COOKIE_RE,  # noqa: F401
                                    step_cookie, step_settings)
 from app.routes.templating import render
@@ -42,7 +44,6 @@ from app.routes.worksheet_page import (ICONS, not_open_page_html, reproduction_h
 from app.routes.worksheet_texts import MEASURE_T as _MEASURE_T, T, WINDOW_T, due_text, num as _num  # noqa: F401
 from app.worksheet_render import render_plain
 from maglev.jsonable import jsonable
-from maglev.memo import Memo
 
 router = APIRouter(tags=["worksheets"])
 
@@ -132,7 +133,7 @@ def window_refusal(ws, request: Request, lang: str, now: float | None = None, du
 # pages
 # ---------------------------------------------------------------------------------------------
 @router.get("/worksheet/{ws_id}", response_class=HTMLResponse, summary="A worksheet beside the live lab")
-def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settings=Depends(get_app_settings)):
+def worksheet_view(ws_id: str, request: Request, settings: SettingsDep, progress: ProgressDep, lang: str | None = None):
     if "." in ws_id:  # not a worksheet id (maglev.labs.schema.ID_RE): a file beside the worksheets
         return asset_response(settings, ws_id)
     lg = lang_of(request, lang)
@@ -142,12 +143,12 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     teacher = is_teacher(request)  # the visibility window (issue 26, row 20): a draft, or before opens
     if not teacher and not ws.header.is_listed(time.time()):
         return not_open_page(ws, lg)
-    who = _who(request, lg)
+    who = _who(request, settings, progress)
     student = who["student"]
     # the student's own values only for a student who is someone: in roster mode, after the code
     values = ws.values_for(student) if who["mode"] == "open" or who.get("listed") else {}
     # no-store: after "Sair", the browser's Back button must not bring the previous student's page back
-    mine = _mine(request, ws, student) if not who["new"] or who["merged"] else None
+    mine = _mine(request, progress, ws, student) if not who["new"] or who["merged"] else None
     resp = HTMLResponse(worksheet_page(ws, lg, mine, values, who, window_notice(ws, lg, teacher)),
                         headers={"Cache-Control": "no-store"})
     if lang in ("pt", "en"):
@@ -160,14 +161,13 @@ def worksheet_view(ws_id: str, request: Request, lang: str | None = None, settin
     return resp
 
 
-def _who(request: Request, lang: str) -> dict:
+def _who(request: Request, settings: Settings, progress: ProgressStore) -> dict:
     """Who this page is for: the browser's student (a new id when it has none, when a shared computer forgot
     it, or the kept record when the instructor merged it into another), with their name, personal code, class
     list row and whether they have answers (the name is then fixed); the class mode and the idle time."""
     from app.identity import class_mode, expired, idle_seconds
     from app.progress import StoreUnavailable
 
-    progress = request.app.state.progress
     note = request.query_params.get("saiu")
     note = note if note in ("1", "idle") else ""
     raw = browser_of(request.cookies)
@@ -180,9 +180,9 @@ def _who(request: Request, lang: str) -> dict:
     if not student:
         student, new = new_student_id(), True
     idle = idle_seconds(request)
-    who = {"student": student, "new": new, "mode": class_mode(request.app.state.settings), "note": note,
+    who = {"student": student, "new": new, "mode": class_mode(settings), "note": note,
            "idle": idle, "idle_minutes": round(idle / 60.0, 2) if idle else
-           float(getattr(request.app.state.settings, "shared_idle_minutes", 0) or 0),
+           float(getattr(settings, "shared_idle_minutes", 0) or 0),
            "name": None, "code": None, "listed": False, "locked": False, "merged": bool(into)}
     if new and not into:
         return who
@@ -208,7 +208,7 @@ def _who(request: Request, lang: str) -> dict:
 
 def _from_lms(request: Request, student: str) -> bool:
     """Did an LMS's launch make this student (app/lti: its ``lti_users`` row)?"""
-    svc = request.app.state.lti
+    svc = get_lti(request)
     if not svc.platforms:
         return False
     try:
@@ -217,7 +217,7 @@ def _from_lms(request: Request, student: str) -> bool:
         return False
 
 
-def _mine(request: Request, ws, student: str | None = None) -> dict | None:
+def _mine(request: Request, progress: ProgressStore, ws, student: str | None = None) -> dict | None:
     """The student's own last answers and hand grades, for the page (None: no student yet, or a database away:
     the page still opens, and its script asks again)."""
     student = student or student_of(request)
@@ -225,7 +225,6 @@ def _mine(request: Request, ws, student: str | None = None) -> dict | None:
         return None
     from app.progress import StoreUnavailable
 
-    progress = request.app.state.progress
     try:
         rows = progress.answers_of(student, ws.id, {ws.id: ws.header.due})  # late by today's due (row 16)
         grades = progress.hand_grades_of(student, ws.id)
@@ -247,8 +246,7 @@ def _mine(request: Request, ws, student: str | None = None) -> dict | None:
 
 
 @router.get("/worksheet/{ws_id}/lab", summary="Open a live session with a worksheet step's settings (redirect)")
-def worksheet_lab(ws_id: str, request: Request, step: str | None = None, lang: str | None = None,
-                  settings=Depends(get_app_settings)):
+def worksheet_lab(ws_id: str, request: Request, settings: SettingsDep, step: str | None = None, lang: str | None = None):
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return not_found(ws_id)
@@ -298,7 +296,7 @@ class StudentIn(BaseModel):
 
 
 @router.get("/api/worksheets", summary="The worksheets of the labs folder")
-def list_worksheets(request: Request, lang: str = Query("pt", pattern="^(pt|en)$"), settings=Depends(get_app_settings)):
+def list_worksheets(request: Request, settings: SettingsDep, lang: str = Query("pt", pattern="^(pt|en)$")):
     """In the course's order (``order``, then the file name), numbered; a student gets the published, opened
     ones, the instructor every one with its ``state`` (maglev.labs.schema.Header.state)."""
     from maglev.labs.schema import course_order
@@ -319,8 +317,7 @@ def list_worksheets(request: Request, lang: str = Query("pt", pattern="^(pt|en)$
 
 
 @router.get("/api/worksheets/{ws_id}", summary="One worksheet as JSON (no expected answers)")
-def worksheet_json(ws_id: str, request: Request, lang: str = Query("pt", pattern="^(pt|en)$"),
-                   settings=Depends(get_app_settings)):
+def worksheet_json(ws_id: str, request: Request, settings: SettingsDep, lang: str = Query("pt", pattern="^(pt|en)$")):
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return not_found(ws_id)
@@ -329,7 +326,7 @@ def worksheet_json(ws_id: str, request: Request, lang: str = Query("pt", pattern
 
 @router.post("/api/student", summary="Set the student's display name (gives a student id cookie if none)",
              responses=UNAVAILABLE_RESPONSE)
-def set_student(body: StudentIn, request: Request, progress=Depends(get_progress)):
+def set_student(body: StudentIn, request: Request, settings: SettingsDep, progress: ProgressDep):
     """Open mode only (roster: the class list names the students: 403). A record's name is fixed once it has
     answers (409, the page says "Sair" if it is somebody else's): a second person on a shared computer cannot
     rename the first one's record into their own. The answer carries the student's personal code."""
@@ -337,7 +334,7 @@ def set_student(body: StudentIn, request: Request, progress=Depends(get_progress
     from app.progress import StoreUnavailable
 
     lang = "en" if request.cookies.get("maglev_lang") == "en" else "pt"
-    mode = class_mode(request.app.state.settings)
+    mode = class_mode(settings)
     if mode != "open":
         return JSONResponse(status_code=403, content={"detail": IT("lti_name" if mode == "lti" else "roster_name", lang)})
     student = _merged(progress, student_of(request)) or student_of(request)
@@ -380,17 +377,18 @@ def _answer_lock(key: tuple) -> threading.Lock:
 
 @router.post("/api/worksheets/{ws_id}/answers", summary="Check an answer and store it (feedback, no solution)",
              responses=UNAVAILABLE_RESPONSE)
-def post_answer(ws_id: str, body: AnswerIn, request: Request, settings=Depends(get_app_settings),
-                progress=Depends(get_progress)):
+def post_answer(ws_id: str, body: AnswerIn, request: Request, settings: SettingsDep, progress: ProgressDep,
+                labs: LiveLabDep, compute: ComputeDep):
     student = student_of(request)
     if student is None:  # a new student: a new id, nothing to race with
-        return _post_answer(ws_id, body, request, settings, progress)
+        return _post_answer(ws_id, body, request, settings, progress, labs, compute)
     lock = _answer_lock((student, ws_id, body.step, body.question))
     with lock:
-        return _post_answer(ws_id, body, request, settings, progress)
+        return _post_answer(ws_id, body, request, settings, progress, labs, compute)
 
 
-def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progress):
+def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings: Settings, progress: ProgressStore,
+                 labs: LiveLab | None, compute: ComputeQueue):
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return not_found(ws_id)
@@ -465,14 +463,14 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
     values = ws.values_for(student)  # the student's own plant and scenario (the worksheet's vary), {} if none
     chosen: dict = {}
     if cq.q.own:  # the student chose these settings in the lab: the answer is computed for them
-        got = _own_settings(request, ws, body)
+        got = _own_settings(request, labs, ws, body)
         if isinstance(got, JSONResponse):
             return got
         chosen = got
     measured = None
     if cq.q.kind == "measure" and body.session:
         # a measurement is checked on the student's own session, as the lab showed it
-        got = _measure_in_session(request, ws, body, values, chosen)
+        got = _measure_in_session(request, labs, ws, body, values, chosen)
         if isinstance(got, JSONResponse):
             return got
         measured = got
@@ -482,7 +480,7 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
             from app.labs import grade_job
 
             try:
-                fb = request.app.state.compute.run_blocking(grade_job, str(labs_folder(settings)), ws.id, body.step,
+                fb = compute.run_blocking(grade_job, str(labs_folder(settings)), ws.id, body.step,
                                                             body.question, str(body.answer), body.lang, attempt,
                                                             student, used + 1, owner=student)
             except Busy as exc:
@@ -501,13 +499,13 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
                 from app.labs import expected_job
                 from app.security import retry_after_header
 
-                wait = _own_wait((student, ws.id, body.step, body.question)) if chosen else 0.0
+                wait = get_own_limit(request).wait((student, ws.id, body.step, body.question)) if chosen else 0.0
                 if wait > 0:
                     return JSONResponse(status_code=429, headers=retry_after_header(wait), content={
                         "detail": f"você mudou o ajuste muitas vezes; responda de novo em {wait:.0f} s /"
                                   f" you changed the setting many times; answer again in {wait:.0f} s"})
                 try:
-                    own = request.app.state.compute.run_blocking(expected_job, str(labs_folder(settings)), ws.id,
+                    own = compute.run_blocking(expected_job, str(labs_folder(settings)), ws.id,
                                                                  body.step, body.question, chosen, values, owner=student)
                 except Busy as exc:
                     return JSONResponse(status_code=429, headers=retry_after_header(exc.retry_after), content={
@@ -534,7 +532,7 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
                              answer=str(body.answer), feedback=out, expected=expected, max_points=cq.q.points,
                              attempt=attempt, lang=body.lang, late=late, graded_on=graded_on)
     if fb.correct and body.session and cq.q.lab == "conceal":
-        _reveal_if_done(request, ws, body, student, progress)
+        _reveal_if_done(request, labs, ws, body, student, progress)
     shown = jsonable(fb.to_student())
     for k in ("hint", "explain"):  # math rendered as in the prompts (MathML), not raw LaTeX
         if shown.get(k):
@@ -556,13 +554,12 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings, progres
     return resp
 
 
-def _reveal_if_done(request: Request, ws, body, student: str, progress) -> None:
+def _reveal_if_done(request: Request, labs: LiveLab | None, ws, body, student: str, progress) -> None:
     """Once every concealed question of the step is answered right, its lab shows the design's values."""
     hidden = [q.id for q in ws.step(body.step).questions if q.lab == "conceal"]
     done = {a["question"] for a in progress.answers_of(student, ws.id) if a["step"] == body.step and a.get("correct")}
     from app.security import browser_of, session_bound
 
-    labs = getattr(request.app.state, "labs", None)
     if not session_bound(body.session, browser_of(request.cookies)):
         return  # another browser's session: not this student's lab
     if labs is not None and hasattr(labs, "session_reveal") and set(hidden) <= done | {body.question}:
@@ -581,21 +578,15 @@ def _not_checked(message: str) -> JSONResponse:
 
 
 OWN_NEW_PER_MINUTE = 6  #: new settings of a question's own a student may have computed in a minute
-_own_recent: Memo = Memo(20_000)  # (student, worksheet, step, question) -> times of its last new computations
 
 
-def _own_wait(key: tuple) -> float:
-    """Seconds before this student may have another new own setting of this question computed (0: now, and
-    it is counted)."""
-    now = time.monotonic()
-    recent = [t for t in (_own_recent.peek(key) or []) if now - t < 60.0]
-    if len(recent) >= OWN_NEW_PER_MINUTE:
-        return max(1.0, 60.0 - (now - recent[0]))
-    _own_recent.put(key, recent + [now])
-    return 0.0
+def get_own_limit(request: Request) -> RecentLimit:
+    """The app's count of each (student, worksheet, step, question)'s new own settings computed in the last minute
+    (app/main.py makes it; one per app, not one per process)."""
+    return request.app.state.own_limit
 
 
-def _own_settings(request: Request, ws, body) -> dict | JSONResponse:
+def _own_settings(request: Request, labs: LiveLab | None, ws, body) -> dict | JSONResponse:
     """The settings a question's ``own`` lets the student choose, read from the student's own session, each
     within the author's range; else feedback saying what to do (nothing stored)."""
     from maglev.controls import any_control, format_number, label_of
@@ -606,7 +597,6 @@ def _own_settings(request: Request, ws, body) -> dict | JSONResponse:
     L = _MEASURE_T.of(body.lang)
     q = ws.step(body.step)
     q = next(x for x in q.questions if x.id == body.question)
-    labs = getattr(request.app.state, "labs", None)
     if not body.session or labs is None or not session_bound(body.session, browser_of(request.cookies)):
         return _not_checked(L["own_lab"])
     try:
@@ -630,7 +620,7 @@ def _own_settings(request: Request, ws, body) -> dict | JSONResponse:
     return out
 
 
-def _measure_in_session(request: Request, ws, body, values: dict | None = None,
+def _measure_in_session(request: Request, labs: LiveLab | None, ws, body, values: dict | None = None,
                         chosen: dict | None = None) -> float | JSONResponse | None:
     """The question's measurement on the student's session, or feedback saying why it cannot be made."""
     from maglev.controls import any_control, format_number, label_of
@@ -638,7 +628,6 @@ def _measure_in_session(request: Request, ws, body, values: dict | None = None,
     from app.security import browser_of, session_bound
 
     spec = ws.measurement(body.step, body.question, values, chosen)
-    labs = getattr(request.app.state, "labs", None)
     if spec is None or labs is None or not hasattr(labs, "session_measure"):
         return None
     L = _MEASURE_T.of(body.lang)
@@ -673,7 +662,7 @@ def _measure_in_session(request: Request, ws, body, values: dict | None = None,
 
 @router.get("/api/worksheets/{ws_id}/answers", summary="The student's own answers to a worksheet",
             responses=UNAVAILABLE_RESPONSE)
-def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings), progress=Depends(get_progress)):
+def get_answers(ws_id: str, request: Request, settings: SettingsDep, progress: ProgressDep):
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return not_found(ws_id)
@@ -698,8 +687,8 @@ def get_answers(ws_id: str, request: Request, settings=Depends(get_app_settings)
 
 @router.get("/api/worksheets/{ws_id}/reproduction", summary="A step's reproduction of the source, once its questions are answered",
             responses=UNAVAILABLE_RESPONSE)
-def get_reproduction(ws_id: str, step: str, request: Request, lang: str = Query("pt", pattern="^(pt|en)$"),
-                     settings=Depends(get_app_settings), progress=Depends(get_progress)):
+def get_reproduction(ws_id: str, step: str, request: Request, settings: SettingsDep, progress: ProgressDep,
+                     lang: str = Query("pt", pattern="^(pt|en)$")):
     """The figure or table a step reproduces, as HTML: only for a student who has answered every
     question of the step correctly (the table holds the answers; before that it would give them away)."""
     ws = get_worksheet(settings, ws_id)
@@ -723,8 +712,8 @@ def get_reproduction(ws_id: str, step: str, request: Request, lang: str = Query(
 
 
 @router.get("/api/worksheets/{ws_id}/hint", summary="A question's n-th hint (1, 2, ...), on request")
-def get_hint(ws_id: str, step: str, question: str, request: Request, n: int = Query(1, ge=1, le=20),
-             lang: str = Query("pt", pattern="^(pt|en)$"), settings=Depends(get_app_settings)):
+def get_hint(ws_id: str, step: str, question: str, request: Request, settings: SettingsDep,
+             n: int = Query(1, ge=1, le=20), lang: str = Query("pt", pattern="^(pt|en)$")):
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return not_found(ws_id)
@@ -745,5 +734,5 @@ def get_hint(ws_id: str, step: str, question: str, request: Request, n: int = Qu
 # ---------------------------------------------------------------------------------------------
 @router.get("/worksheet/{rel:path}", summary="A file beside the worksheets (an image a worksheet shows)",
             include_in_schema=False)
-def worksheet_asset(rel: str, settings=Depends(get_app_settings)):
+def worksheet_asset(rel: str, settings: SettingsDep):
     return asset_response(settings, rel)
