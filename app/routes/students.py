@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import html
 import math
 from urllib.parse import parse_qs
 
@@ -18,8 +17,11 @@ from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from pydantic import BaseModel, Field
 
+from app.deps import ProgressDep
+from app.dependencies import get_app_settings, get_progress
 from app.identity import T, code_backoff, expired, forget, safe_next, touch, with_query
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
+from app.routes.templating import render
 from app.security import (BROWSER_COOKIE, browser_of, client_address, normalize_code, origin_allowed,
                           retry_after_header, set_browser_cookie, student_valid)
 
@@ -40,7 +42,7 @@ def enter_code(request: Request, typed: str, lang: str) -> tuple[int, str, str |
     be anybody's code."""
     from app.identity import class_mode
 
-    if class_mode(request.app.state.settings) == "lti":  # the LMS is the way back; a code would bypass it
+    if class_mode(get_app_settings(request)) == "lti":  # the LMS is the way back; a code would bypass it
         return 403, T("lti_code", lang), None, 0.0
     backoff, addr = code_backoff(request), client_address(request)
     wait = backoff.retry_after(addr)
@@ -49,7 +51,7 @@ def enter_code(request: Request, typed: str, lang: str) -> tuple[int, str, str |
     code = normalize_code(typed)
     if code is None:
         return 422, T("malformed", lang), None, 0.0
-    sid = request.app.state.progress.student_by_code(code)  # StoreUnavailable: a 503
+    sid = get_progress(request).student_by_code(code)  # StoreUnavailable: a 503
     if sid is None:
         wait = backoff.failed(addr)
         if wait > 0:
@@ -68,7 +70,7 @@ def _signed_in(resp: Response, request: Request, student: str) -> Response:
 
 @router.post("/api/student/code", summary="Come back as the student whose personal code this is (sets the cookie)",
              responses=UNAVAILABLE_RESPONSE)
-def code_login(body: CodeIn, request: Request):
+def code_login(body: CodeIn, request: Request, progress: ProgressDep):
     if not origin_allowed(request.headers):  # another site cannot put its own record into this browser
         return JSONResponse(status_code=403, content={"detail": T("origin", body.lang)})
     status, msg, sid, wait = enter_code(request, body.code, body.lang)
@@ -78,7 +80,6 @@ def code_login(body: CodeIn, request: Request):
                                                                       "type": "value_error"}]})
         return JSONResponse(status_code=status, content={"detail": msg},
                             headers=retry_after_header(wait) if status == 429 else None)
-    progress = request.app.state.progress
     name = progress.student_name(sid) or ""
     return _signed_in(JSONResponse({"name": name, "code": normalize_code(body.code)}), request, sid)
 
@@ -91,23 +92,8 @@ def _lang(request: Request, lang: str | None = None) -> str:
 
 
 def _enter_page(lang: str, nxt: str, typed: str = "", error: str = "", status: int = 200) -> HTMLResponse:
-    t = T.of(lang)
-    other = "en" if lang == "pt" else "pt"
-    err = f"<p class='feedback invalid' role='alert'>{html.escape(error)}</p>" if error else ""
-    # the link of the codes' CSV carries the code in the fragment: put in the box, then out of the address
-    fill = ("<script>(function(){var h=decodeURIComponent(location.hash.slice(1));if(h){"
-            "document.getElementById('code-input').value=h;history.replaceState(null,'',location.pathname+"
-            "location.search);}})();</script>")
-    body = f"""<!doctype html><html lang="{'pt-BR' if lang == 'pt' else 'en'}"><head><meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1"><title>{t['enter_title']} — Maglev Lab</title>
-<link rel="stylesheet" href="/static/worksheet.css"></head><body class="enter"><main class="enter-box">
-<nav class="top"><a href="/?lang={lang}">Maglev Lab</a> · <a href="/entrar?lang={other}&amp;next={html.escape(nxt)}">{'English' if lang == 'pt' else 'Português'}</a></nav>
-<h1>{t['enter_title']}</h1><p>{t['enter_lead']}</p>{err}
-<form method="post" action="/entrar" class="code-form"><input type="hidden" name="next" value="{html.escape(nxt)}">
-<input type="hidden" name="lang" value="{lang}"><label>{t['code_label']} <input id="code-input" name="code"
- value="{html.escape(typed)}" maxlength="40" autocomplete="off" autocapitalize="characters" spellcheck="false"
- placeholder="XXXX-XXXX" required class="code-input"></label> <button type="submit">{t['enter']}</button></form>
-</main>{fill}</body></html>"""
+    body = render("enter.html", t=T.of(lang), lang=lang, html_lang="pt-BR" if lang == "pt" else "en",
+                  other="en" if lang == "pt" else "pt", next=nxt, typed=typed, error=error)
     return HTMLResponse(body, status_code=status, headers={"Cache-Control": "no-store"})
 
 
@@ -146,7 +132,7 @@ async def logout(request: Request):
     raw = (await request.body())[:4096].decode("utf-8", "replace")
     form = {k: v[0] for k, v in parse_qs(raw, keep_blank_values=True).items()}
     if not origin_allowed(request.headers):
-        return HTMLResponse(f"<p>{T('origin', _lang(request))}</p>", status_code=403)
+        return HTMLResponse(render("message.html", message=T("origin", _lang(request))), status_code=403)
     why = "idle" if form.get("why") == "idle" else "1"
     resp = RedirectResponse(with_query(safe_next(form.get("next")), "saiu", why), status_code=303)
     forget(resp)
