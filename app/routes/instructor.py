@@ -32,6 +32,7 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
 from app.progress import UNAVAILABLE_RESPONSE, StoreUnavailable
+from app.deps import InstructorDep, ProgressDep, SettingsDep
 from app.dependencies import get_progress
 from app.names import mixed_scripts, name_key
 from app.routes.worksheets import ICONS  # one drawing of each mark (no emoji font on a school's Linux)
@@ -180,8 +181,8 @@ def worksheet_dues(settings) -> dict:
 
 @router.get("/api/instructor/progress", summary="Class progress: per worksheet, who answered what",
             responses=UNAVAILABLE_RESPONSE)
-def progress_json(request: Request, progress=Depends(get_progress), allowed=Depends(require_teacher)):
-    data = _only(progress.progress(worksheet_dues(request.app.state.settings)), allowed)  # a 503 while the database is away (app.progress.StoreUnavailable)
+def progress_json(progress: ProgressDep, allowed: InstructorDep, settings: SettingsDep):
+    data = _only(progress.progress(worksheet_dues(settings)), allowed)  # a 503 while the database is away (app.progress.StoreUnavailable)
     for w in data["worksheets"]:  # each student by the public id, never the identity (issue 23, row 16)
         w["students"] = [{**st, "student_id": public_id(st["student_id"])} for st in w["students"]]
     return data
@@ -192,12 +193,11 @@ DEFAULT_ZONE = "America/Sao_Paulo"  #: the Portuguese CSV's times when the brows
 
 @router.get("/api/instructor/grades.csv", summary="The grades as CSV (one row per student and question)",
             response_class=Response, responses=UNAVAILABLE_RESPONSE)
-def grades_csv(request: Request, progress=Depends(get_progress), allowed=Depends(require_teacher),
+def grades_csv(request: Request, progress: ProgressDep, allowed: InstructorDep, settings: SettingsDep,
                lang: str = Query("en", pattern="^(pt|en)$", description="pt: ';' and a decimal comma"),
                tz: str = Query(DEFAULT_ZONE, max_length=64, description="pt: the time zone of the times (the page"
                                " sends the browser's, as its grid shows them)")):
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    settings = request.app.state.settings
 
     def values_of(worksheet: str, student: str) -> str:
         return " · ".join(_values_of(settings, worksheet, student, lang))
