@@ -30,25 +30,9 @@ router = APIRouter(tags=["pages"])
 WORKSHEET_SUFFIXES = {".md"}  # the landing page lists worksheets only; their images are assets (maglev.labs.assets)
 
 
-# One session per browser tab. The session id is in the URL (a reload keeps it); a URL copied into
-# another tab, a bookmark or a link shared with a neighbour would open the same session, and two
-# students would steer one sphere. A tab remembers the sessions it opened in its sessionStorage
-# (per tab, kept over a reload): /lab/<preset> and a worksheet step hand a new session over with
-# the marker #new; a session id this tab did not open starts a new session of the same preset.
-# Without sessionStorage (blocked) the tab keeps the URL's session, as before.
-TAB_SCRIPT = b"""<script>(function () {
-  var m = location.pathname.match(/^\\/lab\\/([^\\/]+)\\/([^\\/]+)\\/?$/);
-  if (!m) return;
-  var key = "maglev-lab-sessions", own;
-  try { own = JSON.parse(sessionStorage.getItem(key) || "[]"); } catch (e) { return; }
-  if (location.hash === "#new") {
-    own.push(m[2]);
-    try { sessionStorage.setItem(key, JSON.stringify(own.slice(-50))); } catch (e) { return; }
-    history.replaceState(null, "", location.pathname + location.search);
-  } else if (own.indexOf(m[2]) < 0) {
-    location.replace("/lab/" + m[1] + location.search);
-  }
-})();</script>"""
+# One session per browser tab: app/static/lab-tab.js (why, there). A classic script without defer or async, first in
+# the head: it runs before viser's client (a module script) connects.
+TAB_SCRIPT = b'<script src="/static/lab-tab.js"></script>'
 
 
 @lru_cache(maxsize=1)
