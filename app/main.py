@@ -111,9 +111,11 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
                                      per_owner=settings.compute_per_owner)
     app.state.progress = ProgressStore(settings.database_url, spool=settings.answer_spool)  # tables made here
     from app.routes.worksheets import OWN_NEW_PER_MINUTE
-    from app.security import RecentLimit
+    from app.security import Claims, RecentLimit, RevokedLogins
 
     app.state.own_limit = RecentLimit(OWN_NEW_PER_MINUTE)  # a student's own settings computed, per minute
+    app.state.revoked_logins = RevokedLogins()  # instructor logins logged out before their end
+    app.state.regrading = Claims()  # the worksheets being regraded: one regrade at a time each
     from app.lti import make_service, worksheet_score
 
     # LTI 1.3 (app/lti/): the LMS platforms of MAGLEV_LTI_PLATFORMS and those of dynamic registration (kept in the

@@ -268,6 +268,48 @@ def course_valid(value: str | None) -> int | None:
     return int(parts[0])
 
 
+class RevokedLogins:
+    """The logins logged out before their end (their nonces, app/routes/instructor.py), each kept until the time it
+    would have expired anyway and then forgotten; one per app (``app.state.revoked_logins``)."""
+
+    def __init__(self, clock=time.time):
+        self._until: dict[str, float] = {}
+        self._lock = threading.Lock()
+        self._clock = clock
+
+    def revoke(self, nonce: str, seconds: float) -> None:
+        now = self._clock()
+        with self._lock:
+            for k, exp in list(self._until.items()):
+                if exp < now:
+                    del self._until[k]
+            self._until[nonce] = now + seconds
+
+    def __contains__(self, nonce: str) -> bool:
+        with self._lock:
+            return nonce in self._until
+
+
+class Claims:
+    """One at a time per key (a worksheet being regraded): ``claim`` is True for the first asker until ``release``;
+    one per app (``app.state.regrading``)."""
+
+    def __init__(self):
+        self._held: set = set()
+        self._lock = threading.Lock()
+
+    def claim(self, key) -> bool:
+        with self._lock:
+            if key in self._held:
+                return False
+            self._held.add(key)
+            return True
+
+    def release(self, key) -> None:
+        with self._lock:
+            self._held.discard(key)
+
+
 class RecentLimit:
     """At most ``per_window`` events per key in any ``window`` seconds (a sliding window), for one app: ``wait(key)``
     reads the key's past events and counts the new one under one lock, so two requests at once cannot both pass

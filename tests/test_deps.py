@@ -1,5 +1,5 @@
-"""The routes' typed dependencies (app/deps.py): the live lab's Protocol is what both kinds of live lab provide, and
-the answers' rate of new own settings is counted per app, atomically (app.security.RecentLimit)."""
+"""The routes' typed dependencies (app/deps.py): the live lab's Protocol is what both kinds of live lab provide; the
+app's tables (own settings computed per minute, logins logged out, regrades under way) are each app's own."""
 
 from __future__ import annotations
 
@@ -49,14 +49,31 @@ def test_recent_limit_counts_each_key_once_under_races():
     assert lim.wait("k") == 0.0  # a minute later the window has moved on
 
 
-def test_each_app_has_its_own_count(tmp_path):
+def test_claims_and_revoked_logins():
+    from app.security import Claims, RevokedLogins
+
+    c = Claims()
+    assert c.claim("ws") and not c.claim("ws") and c.claim("other")
+    c.release("ws")
+    assert c.claim("ws")
+    now = [0.0]
+    r = RevokedLogins(clock=lambda: now[0])
+    r.revoke("n1", 10)
+    assert "n1" in r and "n2" not in r
+    now[0] = 11.0
+    r.revoke("n2", 10)  # a revoke forgets the nonces past their end
+    assert "n1" not in r and "n2" in r
+
+
+def test_each_app_has_its_own_state(tmp_path):
     from app.main import create_app
     from app.settings import Settings
 
     a = create_app(Settings(database_url=f"sqlite:///{tmp_path / 'a.db'}"), live_lab=False)
     b = create_app(Settings(database_url=f"sqlite:///{tmp_path / 'b.db'}"), live_lab=False)
     try:
-        assert a.state.own_limit is not b.state.own_limit
+        for name in ("own_limit", "revoked_logins", "regrading"):  # nothing of one app outlives it in another
+            assert getattr(a.state, name) is not getattr(b.state, name), name
     finally:
         a.state.progress.close()
         b.state.progress.close()

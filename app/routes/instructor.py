@@ -23,7 +23,6 @@ from __future__ import annotations
 import hmac
 import html
 import re
-import threading
 import time
 from urllib.parse import parse_qs
 
@@ -36,7 +35,7 @@ from app.deps import InstructorDep, ProgressDep, SettingsDep
 from app.dependencies import get_progress
 from app.names import mixed_scripts, name_key
 from app.routes.worksheets import ICONS  # one drawing of each mark (no emoji font on a school's Linux)
-from app.security import Backoff, client_address, login_valid, new_login, public_id, retry_after_header
+from app.security import Backoff, RevokedLogins, client_address, login_valid, new_login, public_id, retry_after_header
 from maglev.texts import Texts
 
 router = APIRouter(tags=["instructor"])
@@ -53,8 +52,11 @@ def _token(request: Request) -> str | None:
 
 
 LOGIN_SECONDS = 12 * 3600
-_revoked: dict[str, float] = {}  # nonce -> when its login would expire (wall clock)
-_revoked_lock = threading.Lock()
+
+
+def _revoked(request: Request) -> RevokedLogins:
+    """This app's logins logged out before their end (app/main.py makes it)."""
+    return request.app.state.revoked_logins
 
 
 def _login_backoff(request: Request) -> Backoff:
@@ -66,12 +68,9 @@ def _login_backoff(request: Request) -> Backoff:
     return b
 
 
-def _login_ok(cookie: str, token: str) -> bool:
+def _login_ok(request: Request, cookie: str, token: str) -> bool:
     nonce = login_valid(cookie, token)
-    if nonce is None:
-        return False
-    with _revoked_lock:
-        return nonce not in _revoked
+    return nonce is not None and nonce not in _revoked(request)
 
 
 def instructor_state(request: Request) -> str:
@@ -93,7 +92,7 @@ def instructor_state(request: Request) -> str:
         return "wrong"
     cookie = request.cookies.get(COOKIE)
     if cookie:
-        return "ok" if _login_ok(cookie, token) else "wrong"
+        return "ok" if _login_ok(request, cookie, token) else "wrong"
     return "missing"
 
 
@@ -584,8 +583,6 @@ def _versions_box(settings, w: dict) -> str:
 #: measurement read in the student's session here, against the value it read (:func:`_regrade_measured`)
 REGRADED_KINDS = ("number", "choice", "measure", "controller")
 REGRADE_TIMEOUT = 900.0  #: [s] the longest a regrade of one worksheet may run in the compute queue
-_regrading: set[str] = set()  # worksheets being regraded in this process: one regrade at a time each
-_regrading_lock = threading.Lock()
 
 
 def _measured_in_session(a: dict) -> bool:
@@ -645,10 +642,9 @@ def regrade_worksheet(request: Request, ws, progress) -> dict | None:
     from app.labs import labs_folder, regrade_job
     from app.progress import grading_version
 
-    with _regrading_lock:
-        if ws.id in _regrading:
-            return None
-        _regrading.add(ws.id)
+    regrading = request.app.state.regrading  # the worksheets being regraded by this app: one regrade at a time each
+    if not regrading.claim(ws.id):
+        return None
     try:
         version = grading_version(ws)
         rows = [a for a in progress.answers_to_regrade(ws.id, version) if a["kind"] in REGRADED_KINDS]
@@ -667,8 +663,7 @@ def regrade_worksheet(request: Request, ws, progress) -> dict | None:
         n = progress.regrade(updates, version)
         return {"n": n, "changes": _score_changes(before, progress.grades(worksheet=ws.id))}
     finally:
-        with _regrading_lock:
-            _regrading.discard(ws.id)
+        regrading.release(ws.id)
 
 
 def _score_changes(before: list[dict], after: list[dict]) -> list[dict]:
@@ -988,12 +983,7 @@ def instructor_logout(request: Request):
     token = _token(request)
     nonce = login_valid(request.cookies.get(COOKIE), token) if token else None
     if nonce is not None:
-        now = time.time()
-        with _revoked_lock:
-            for k, exp in list(_revoked.items()):
-                if exp < now:
-                    del _revoked[k]
-            _revoked[nonce] = now + LOGIN_SECONDS
+        _revoked(request).revoke(nonce, LOGIN_SECONDS)
     resp = RedirectResponse("/instructor", status_code=303)
     resp.delete_cookie(COOKIE, path="/")
     if request.cookies.get(COURSE_COOKIE):  # and a course login from the LMS (its copy inside the iframe too)
