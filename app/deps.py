@@ -9,12 +9,13 @@ The live lab is a :class:`LiveLab`: what the routes ask of it, which both :class
 
 from __future__ import annotations
 
-from typing import Annotated, Protocol, runtime_checkable
+from types import ModuleType
+from typing import Annotated, Any, Protocol, runtime_checkable
 
 from fastapi import Depends, Request
 
 from app.compute import ComputeQueue
-from app.dependencies import get_app_settings, get_lab_manager, get_progress
+from app.dependencies import get_app_settings, get_engine, get_lab_manager, get_progress
 from app.progress import ProgressStore
 from app.settings import Settings
 
@@ -51,6 +52,8 @@ SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 ProgressDep = Annotated[ProgressStore, Depends(get_progress)]
 LiveLabDep = Annotated[LiveLab | None, Depends(get_live_lab)]
 ComputeDep = Annotated[ComputeQueue, Depends(get_compute)]
+#: the simulation core: the ``maglev`` package, or a test's stand-in with the same functions
+EngineDep = Annotated[ModuleType | Any, Depends(get_engine)]
 
 
 def _require_teacher(request: Request) -> set[str] | None:

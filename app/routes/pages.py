@@ -8,20 +8,21 @@ the page address, so the relay listens on the same path (:mod:`app.routes.live`)
 from __future__ import annotations
 
 import gzip
-import html
 import time
 from functools import lru_cache
 from pathlib import Path
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
-from app.dependencies import get_app_settings, get_engine
+from app.dependencies import get_app_settings, get_progress
+from app.deps import EngineDep, SettingsDep
 from app.labs import labs_folder
 from app.live import viser_compat
 from app.live.i18n import lang_from_header
 from app.live.manager import PRESET_RE, SID_RE, new_session_id
 from app.routes.api import preset_info
+from app.routes.templating import render
 from app.security import CSP_LAB, BROWSER_COOKIE, browser_of, new_student_id, session_bound, set_browser_cookie
 from maglev.texts import Texts
 
@@ -127,112 +128,90 @@ def course(settings) -> list[tuple[int, str, object]]:
     return course_order(heads)
 
 
-def _sheet_row(n: int, name: str, head, lg: str, now: float) -> str:
+def _sheet_row(n: int, name: str, head, lg: str, now: float) -> dict:
     """A worksheet by its number and title: its page beside the live lab (a Markdown source is never linked: it
-    holds the answers' recipes, tolerances and hints; issue 11, 3a), its deadline and window (issue 26, row 20)."""
-    from app.routes.worksheets import due_text
+    holds the answers' recipes, tolerances and hints), its deadline and window (landing.html shows them)."""
+    from app.routes.worksheet_texts import due_text
 
     T = _TEXT.of(lg)
-    wid = html.escape(name[:-3])
-    title = html.escape(head.title.get(lg)) if head is not None else wid
-    source = f"<small class='source'>{html.escape(head.source)}</small>" if head is not None and head.source else ""
-    when, cls = [], "worksheet-row"
-    if head is not None:
-        state = head.state(now)
-        cls += f" {state}"
-        if state == "draft":
-            when.append(f"<span class='badge draft'>{T['draft']}</span> {T['draft_note']}")
-        elif state == "scheduled":
-            when.append(f"<span class='badge scheduled'>{T['opens'].format(when=due_text(head.opens, lg))}</span>"
-                        f" {T['opens_note']}")
-        if state == "closed":
-            when.append(f"<span class='badge closed'>{T['closed'].format(when=due_text(head.closes, lg))}</span>")
-        else:
-            if head.due is not None:
-                due = f"{T['due']} <time datetime='{html.escape(head.due.isoformat())}'>{due_text(head.due, lg)}</time>"
-                if head.is_late(now):
-                    due += " · " + (T["late_until"].format(when=due_text(head.closes, lg)) if head.closes is not None
-                                    else T["late"])
-                when.append(due)
-            if head.closes is not None and not head.is_late(now):
-                when.append(T["closes"].format(when=due_text(head.closes, lg)))
-    when_html = f"<small class='when'>{' · '.join(when)}</small>" if when else ""
-    return (f"<li class='{cls}'><span class='n'>{n}</span><span class='sheet'><a class='worksheet'"
-            f" href='/worksheet/{wid}?lang={lg}'>{title}</a>{source}{when_html}</span></li>")
+    wid = name[:-3]
+    row = {"n": n, "wid": wid, "title": head.title.get(lg) if head is not None else wid,
+           "source": head.source if head is not None and head.source else "", "cls": "worksheet-row", "when": []}
+    if head is None:
+        return row
+    state = head.state(now)
+    row["cls"] += f" {state}"
+    when = row["when"]
+    if state == "draft":
+        when.append({"kind": "badge", "state": "draft", "text": T["draft"], "note": T["draft_note"]})
+    elif state == "scheduled":
+        when.append({"kind": "badge", "state": "scheduled", "text": T["opens"].format(when=due_text(head.opens, lg)),
+                     "note": T["opens_note"]})
+    if state == "closed":
+        when.append({"kind": "badge", "state": "closed", "text": T["closed"].format(when=due_text(head.closes, lg)),
+                     "note": ""})
+    else:
+        if head.due is not None:
+            late = ""
+            if head.is_late(now):
+                late = T["late_until"].format(when=due_text(head.closes, lg)) if head.closes is not None else T["late"]
+            when.append({"kind": "due", "iso": head.due.isoformat(), "text": due_text(head.due, lg), "late": late})
+        if head.closes is not None and not head.is_late(now):
+            when.append({"kind": "text", "text": T["closes"].format(when=due_text(head.closes, lg))})
+    return row
 
 
-def _student_bar(request: Request, lg: str) -> str:
-    """The worksheet list's line about the student (issue 24): their name, personal code and "Sair"; or, for
-    a browser that is nobody yet, the way in with a personal code."""
+def _student_bar(request: Request, lg: str) -> dict:
+    """The worksheet list's line about the student: their name, personal code and "Sair"; or, for a browser that is
+    nobody yet, the way in with a personal code (``kind``: "student", "enter" or "lti")."""
     from app.identity import T as IT, class_mode, expired, gated, member_of
     from app.progress import StoreUnavailable
 
-    t = IT.of(lg)
+    settings, progress = get_app_settings(request), get_progress(request)
     sid = browser_of(request.cookies)
-    progress = request.app.state.progress
     name = code = None
     if sid and not expired(request, sid):
         try:
-            if gated(request.app.state.settings):
+            if gated(settings):
                 row = member_of(request.app, sid)
                 name = row["name"] if row else None
             else:
                 name = progress.student_name(sid)
-            lti = class_mode(request.app.state.settings) == "lti"
+            lti = class_mode(settings) == "lti"
             code = progress.personal_code(sid, create=False) if name and not lti else None
         except StoreUnavailable:
             name = None
-    if not name and class_mode(request.app.state.settings) == "lti":
-        return f"<p class='student-bar lti-lead'>{t['lti_lead']}</p>"
     if not name:
-        return (f"<p class='student-bar'><a href='/entrar?lang={lg}&amp;next=/%3Flang%3D{lg}'>"
-                f"{t['enter_code_link']}</a></p>")
-    warn = f"{t['logout_warn']} {code}" if code else t["logout_nocode"]
-    code_html = f" · {t['your_code']} <strong class='code'>{html.escape(code)}</strong>" if code else ""
-    return (f"<form class='student-bar' method='post' action='/sair' data-warn='{html.escape(warn)}'"
-            " onsubmit='return confirm(this.dataset.warn)'>"
-            f"{t['student']} <strong>{html.escape(name)}</strong>{code_html} · <input type='hidden' name='next'"
-            f" value='/?lang={lg}'><button type='submit' class='link'>{t['logout']}</button></form>")
+        return {"kind": "lti" if class_mode(settings) == "lti" else "enter"}
+    t = IT.of(lg)
+    return {"kind": "student", "name": name, "code": code,
+            "warn": f"{t['logout_warn']} {code}" if code else t["logout_nocode"]}
 
 
 @router.get("/", response_class=HTMLResponse, summary="Landing page: presets and worksheets")
-def landing(request: Request, lang: str | None = None, engine=Depends(get_engine), settings=Depends(get_app_settings)):
-    lg = lang if lang in ("pt", "en") else lang_from_header(request.headers.get("accept-language"))
-    T = _TEXT.of(lg)
-    rows = []
-    for name in engine.list_presets():  # a lab by its title (the preset's title_pt / title), its id in the address
-        info = preset_info(engine, name)
-        title = (info.title_pt if lg == "pt" else "") or info.title or name
-        rows.append(f"<li><a class='lab' href='/lab/{html.escape(name)}?lang={lg}'>{html.escape(title)}</a>"
-                    f"<br><small>{html.escape((info.source_pt if lg == 'pt' else '') or info.source or '')}</small></li>")
-    # the worksheets in the course's order, numbered, first (what a class comes for); a student sees the
-    # published, opened ones (issue 26, row 20)
+def landing(request: Request, engine: EngineDep, settings: SettingsDep, lang: str | None = None):
+    from app.identity import T as IT
     from app.routes.worksheets import is_teacher
 
+    lg = lang if lang in ("pt", "en") else lang_from_header(request.headers.get("accept-language"))
+    labs = []
+    for name in engine.list_presets():  # a lab by its title (the preset's title_pt / title), its id in the address
+        info = preset_info(engine, name)
+        labs.append({"name": name, "title": (info.title_pt if lg == "pt" else "") or info.title or name,
+                     "source": (info.source_pt if lg == "pt" else "") or info.source or ""})
+    # the worksheets in the course's order, numbered, first (what a class comes for); a student sees the
+    # published, opened ones
     now, teacher = time.time(), is_teacher(request)
-    sheet_rows = "".join(_sheet_row(n, name, head, lg, now) for n, name, head in course(settings)
-                         if teacher or head is None or head.is_listed(now)) \
-        or f"<li><small>{T['none']}</small></li>"
-    other = "en" if lg == "pt" else "pt"
-    from app.identity import T as IT
-
-    left = f"<p class='left-note'>{IT('left', lg)}</p>" if request.query_params.get("saiu") else ""
-    body = f"""<!doctype html><html lang="{'pt-BR' if lg == 'pt' else 'en'}"><head><meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1"><title>Maglev Lab</title>
-<link rel="stylesheet" href="/static/style.css"></head><body><main>
-<p class="lang"><a href="/?lang={other}">{T['other']}</a></p>
-<h1>{T['title']}</h1><p>{T['lead']}</p>
-<h2>{T['sheets']}</h2>{_student_bar(request, lg)}{left}<ul class="sheets">{sheet_rows}</ul>
-<h2>{T['labs']}</h2><ul class="labs">{''.join(rows)}</ul>
-<h2>{T['api']}</h2><ul><li><a href="/docs">{T['docs']}</a> · <a href="/redoc">ReDoc</a> ·
-<a href="/openapi.json">openapi.json</a></li><li><code>POST /api/simulate</code>, <code>POST /api/design</code>,
-<code>GET /api/presets</code>, <code>GET /healthz</code></li></ul>
-</main></body></html>"""
-    return HTMLResponse(body, headers={"Cache-Control": "no-store"})  # it names the student (issue 24)
+    sheets = [_sheet_row(n, name, head, lg, now) for n, name, head in course(settings)
+              if teacher or head is None or head.is_listed(now)]
+    body = render("landing.html", T=_TEXT.of(lg), it=IT.of(lg), lang=lg, html_lang="pt-BR" if lg == "pt" else "en",
+                  other="en" if lg == "pt" else "pt", bar=_student_bar(request, lg), sheets=sheets, labs=labs,
+                  left=bool(request.query_params.get("saiu")))
+    return HTMLResponse(body, headers={"Cache-Control": "no-store"})  # it names the student
 
 
 @router.get("/labs/{name}", summary="A worksheet from the labs folder", include_in_schema=False)
-def worksheet(name: str, request: Request, settings=Depends(get_app_settings)):
+def worksheet(name: str, request: Request, settings: SettingsDep):
     folder = labs_folder(settings)
     if folder is None:
         return Response("not found", status_code=404)
@@ -258,11 +237,10 @@ def worksheet(name: str, request: Request, settings=Depends(get_app_settings)):
 
 
 @router.get("/lab/{preset}", summary="Open a new lab session of a preset (redirect)")
-def open_lab(preset: str, request: Request, lang: str | None = None, engine=Depends(get_engine)):
+def open_lab(preset: str, request: Request, engine: EngineDep, lang: str | None = None):
     if not PRESET_RE.match(preset) or preset not in engine.list_presets():
         names = ", ".join(engine.list_presets())
-        return HTMLResponse(f"<p>unknown preset {html.escape(preset)!r}; allowed: {html.escape(names)}</p>"
-                            "<p><a href='/'>Maglev Lab</a></p>", status_code=404)
+        return HTMLResponse(render("unknown_preset.html", preset=repr(preset), names=names), status_code=404)
     browser = browser_of(request.cookies) or new_student_id()
     sid = new_session_id(browser)  # signed for this browser: only ids the service issued make sessions
     q = f"?lang={lang}" if lang in ("pt", "en") else ""
@@ -275,7 +253,7 @@ def open_lab(preset: str, request: Request, lang: str | None = None, engine=Depe
 
 
 @router.get("/lab/{preset}/{sid}", summary="The live lab page of one session (viser's bundled client)")
-def lab_page(preset: str, sid: str, request: Request, engine=Depends(get_engine)):
+def lab_page(preset: str, sid: str, request: Request, engine: EngineDep):
     if not PRESET_RE.match(preset) or not SID_RE.match(sid):
         return HTMLResponse("<p>bad lab address</p><p><a href='/'>Maglev Lab</a></p>", status_code=404)
     if not session_bound(sid, browser_of(request.cookies)):
