@@ -15,7 +15,8 @@ from pathlib import Path
 
 #: the top-level modules of pyproject.toml's "web" extra
 WEB_PACKAGES = frozenset({"fastapi", "starlette", "uvicorn", "viser", "websockets", "sqlalchemy", "latex2mathml",
-                          "markdown_it", "pydantic_settings", "fastapi_offline", "pylti1p3", "prometheus_client"})
+                          "markdown_it", "pydantic_settings", "fastapi_offline", "pylti1p3", "prometheus_client",
+                          "jinja2"})
 
 
 def _needs_web(command: str, exc: ModuleNotFoundError) -> int:

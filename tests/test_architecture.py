@@ -18,12 +18,13 @@ from pathlib import Path
 
 import pytest
 
+from app.cli import WEB_PACKAGES
+
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 
-#: the top-level modules of pyproject.toml's "web" extra (app/cli.py keeps the same list for its message)
-WEB = {"fastapi", "starlette", "uvicorn", "viser", "websockets", "sqlalchemy", "latex2mathml", "markdown_it",
-       "pydantic_settings", "fastapi_offline", "pylti1p3", "prometheus_client"}
+#: the web extra's top-level modules: one list, the one the service's CLI names in its "install maglev-lab[web]"
+WEB = set(WEB_PACKAGES)
 
 
 def _module_name(path: Path) -> str:
@@ -130,15 +131,12 @@ def test_the_core_imports_nothing_of_the_service_nor_of_the_web_extra():
 def test_the_web_list_is_the_web_extra():
     import tomllib
 
-    from app.cli import WEB_PACKAGES
-
-    assert WEB == set(WEB_PACKAGES)
     extra = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]["optional-dependencies"]
     dists = {d.split(">")[0].split("=")[0].split("<")[0].split("[")[0].strip().lower() for d in extra["web"]}
     # distribution -> the module it installs, where the names differ
     as_module = {"markdown-it-py": "markdown_it", "pydantic-settings": "pydantic_settings",
                  "fastapi-offline": "fastapi_offline", "pylti1p3next": "pylti1p3", "prometheus-client": "prometheus_client"}
-    assert {as_module.get(d, d) for d in dists} <= WEB
+    assert {as_module.get(d, d) for d in dists} == WEB - {"starlette"}  # starlette comes with fastapi
 
 
 def test_no_import_circle_inside_the_core():
