@@ -21,7 +21,7 @@ if str(ROOT) not in sys.path:
 import httpx  # noqa: E402
 import websockets  # noqa: E402
 
-from app.live.probe import ProbeClient, camera_message  # noqa: E402
+from tests.live_probe import ProbeClient, camera_message  # noqa: E402
 from app.live.viser_compat import SUBPROTOCOL  # noqa: E402
 
 MAX_SESSIONS = 200  #: hard cap of synthetic sessions of any load script

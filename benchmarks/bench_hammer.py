@@ -26,7 +26,7 @@ import httpx
 from _live_load import (cpu_by_role, free_port, process_tree, settle, start_service, stop_service,
                         wait_healthy)
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient, percentile
+from tests.live_probe import ProbeClient, percentile
 
 HEAVY = {"preset": "pabst-pid", "duration": 5.0, "overrides": {"integration.dt": 1e-6, "output.sample_rate": 20000},
          "signals": ["x", "i", "v"]}  # 5e6 steps, 100k rows of JSON (the security test's run)

@@ -31,7 +31,7 @@ import httpx
 from _live_load import (MAX_SESSIONS, CountingClient, cpu_by_role, free_port, latency_probe, process_tree,
                         settle, start_service, stop_service, tree_cpu_seconds, tree_rss_mb, wait_healthy)
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient, percentile
+from tests.live_probe import ProbeClient, percentile
 
 MAX_SECONDS = 300
 

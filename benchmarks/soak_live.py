@@ -54,7 +54,7 @@ import httpx
 from _live_load import (MAX_SESSIONS, CountingClient, free_port, latency_probe, proc_cpu_seconds, process_tree,
                         settle, start_service, stop_service, tree_rss_mb, wait_healthy)
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient, percentile
+from tests.live_probe import ProbeClient, percentile
 
 MAX_MINUTES = 120
 FLAT = 0.05  # memory growth within 5 %: flat

@@ -18,7 +18,7 @@ import time
 import httpx
 import pytest
 
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from tests.conftest import LiveServer, issued_lab, until, warm_core
 
 # the fast tier (`make check`) leaves this module out: ~70 s of servers, processes or long runs

@@ -16,7 +16,7 @@ import pytest
 import websockets
 
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient, camera_message
+from tests.live_probe import ProbeClient, camera_message
 from app.live.viser_compat import SUBPROTOCOL
 
 # the fast tier (`make check`) leaves this module out: ~19 s of servers, processes or long runs

@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from app.live.view import ACK_PROBE, FRAME_WINDOW
 from app.live.viser_compat import queued_messages
 from tests.conftest import LiveServer, issued_lab, warm_core

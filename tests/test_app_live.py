@@ -1,6 +1,6 @@
 """The live lab end to end on loopback: relay, per-tab sessions, slider effect, reload, limits.
 
-A synthetic viser client (:mod:`app.live.probe`) talks to a real uvicorn server through the relay.
+A synthetic viser client (:mod:`tests.live_probe`) talks to a real uvicorn server through the relay.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 import websockets
 
 from app.live.manager import new_session_id, parse_lab_path
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from app.live.viser_compat import SUBPROTOCOL
 from tests.conftest import LiveServer
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from maglev.controls import label_of
 from tests.test_app_live import _until, state
 

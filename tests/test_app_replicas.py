@@ -30,7 +30,7 @@ import httpx
 import pytest
 import websockets
 
-from app.live.probe import ProbeClient, camera_message, decode_frame
+from tests.live_probe import ProbeClient, camera_message, decode_frame
 from app.live.viser_compat import SUBPROTOCOL
 from tests.conftest import free_port, until
 
@@ -217,7 +217,7 @@ def cluster(nginx, pg_url):  # nginx first: no database started for a test that 
         shutil.rmtree(d, ignore_errors=True)
 
 
-# ---- a viser client through nginx (the probe of app.live.probe, with the browser's cookies) ----------
+# ---- a viser client through nginx (the probe of tests.live_probe, with the browser's cookies) ----------
 # sid -> the browser id (cookie maglev_student) that opened it: a live session is that browser's only
 # (docs/security.md), so the probes and the state requests of a session carry it
 _BROWSER: dict[str, str] = {}

@@ -20,7 +20,7 @@ import pytest
 
 from app.live.i18n import t
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from app.settings import Settings
 from tests.conftest import LiveServer, warm_core
 

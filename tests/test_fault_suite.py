@@ -42,7 +42,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from tests.conftest import free_port, issued_lab
 
 pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")]

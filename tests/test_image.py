@@ -177,7 +177,7 @@ def _run(engine, name, volume, port, user: str | None = "12345:0", env: dict | N
 
 
 async def _one_frame(url: str, headers: dict) -> int:
-    from app.live.probe import ProbeClient
+    from tests.live_probe import ProbeClient
 
     probe = ProbeClient(url, headers=headers)
     task = asyncio.ensure_future(probe.run(30))
@@ -374,7 +374,7 @@ def test_a_1g_container_refuses_a_session_past_its_capacity_instead_of_being_kil
     one reads the capacity message ("O laboratório está cheio (N sessões)"). The container still runs, was not
     killed for memory, and /healthz answers. Where the engine cannot apply a memory limit here it skips with
     the engine's own reason."""
-    from app.live.probe import ProbeClient
+    from tests.live_probe import ProbeClient
 
     name, volume, port = f"maglev-test-mem-{os.getpid()}", f"maglev-test-data-mem-{os.getpid()}", free_port()
     engine("volume", "create", volume)

@@ -20,7 +20,7 @@ import pytest
 
 from app.live.i18n import LANGS, t
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from maglev.config import config_value
 from maglev.controls import CONTROLS
 from maglev.law import example as example_law

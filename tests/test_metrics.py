@@ -11,7 +11,7 @@ import pytest
 from prometheus_client.parser import text_string_to_metric_families
 
 import app.metrics
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from tests.conftest import LiveServer, issued_lab, warm_core
 
 # the fast tier (`make check`) leaves this module out: ~10 s of servers, processes or long runs

@@ -105,7 +105,7 @@ def test_worksheets_that_conceal_nothing_leave_the_api_open(tmp_path):
 
 def _design_text(srv, headers: dict, preset: str = "pabst-inner") -> tuple[str, str, bool]:
     """A free lab's session as a probe sees it: its markdown once the design is shown or concealed."""
-    from app.live.probe import ProbeClient
+    from tests.live_probe import ProbeClient
     from tests.conftest import issued_lab
 
     sid, h = issued_lab(srv.base, preset)

@@ -14,7 +14,7 @@ import httpx
 import pytest
 
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from tests.conftest import LiveServer, warm_core
 
 # the fast tier (`make check`) leaves this module out: ~18 s of servers, processes or long runs

@@ -147,7 +147,7 @@ def server():
 
 def test_row2_other_labs_keep_their_frames_while_two_laws_compile(server):
     from app.live.i18n import t
-    from app.live.probe import ProbeClient, gui_update_message
+    from tests.live_probe import ProbeClient, gui_update_message
     from tests.conftest import issued_lab
 
     def probe() -> ProbeClient:

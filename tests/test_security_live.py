@@ -15,7 +15,7 @@ import pytest
 import websockets
 
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient
+from tests.live_probe import ProbeClient
 from tests.conftest import LiveServer, issued_lab, warm_core
 
 # the fast tier (`make check`) leaves this module out: ~10 s of servers, processes or long runs

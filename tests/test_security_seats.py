@@ -24,7 +24,7 @@ import time
 import pytest
 import websockets
 
-from app.live.probe import ProbeClient, camera_message
+from tests.live_probe import ProbeClient, camera_message
 from app.live.viser_compat import SUBPROTOCOL
 from tests.conftest import LiveServer, issued_lab, warm_core
 

@@ -92,7 +92,7 @@ def test_pages_and_cookies_come_over_https_and_the_cookies_are_secure(https_serv
 def test_the_live_lab_websocket_runs_over_wss(https_server):
     from websockets.sync.client import connect
 
-    from app.live.probe import SUBPROTOCOL
+    from tests.live_probe import SUBPROTOCOL
 
     base, port, cert = https_server
     r = httpx.get(base + "/lab/pabst-pid", verify=ssl.create_default_context(cafile=str(cert)), follow_redirects=False, timeout=10)

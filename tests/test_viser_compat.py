@@ -18,7 +18,7 @@ from viser._assignable_props_api import AssignablePropsBase
 
 from app.live import viser_compat
 from app.live.manager import new_session_id
-from app.live.probe import ProbeClient, camera_message, decode_frame
+from tests.live_probe import ProbeClient, camera_message, decode_frame
 from tests.conftest import LiveServer, free_port, warm_core
 
 pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
