@@ -5,9 +5,7 @@ from __future__ import annotations
 import argparse
 
 from app.cli import serve_arguments
-from app.settings import Settings
-
-MIN_TOKEN = 16  # characters of the instructor token, at least (1000 guesses took 5.2 s before the back-off)
+from app.settings import MIN_TOKEN, Settings  # noqa: F401  (MIN_TOKEN: its home is the settings' validator)
 
 
 def build_settings(host: str | None = None, port: int | None = None, labs: str | None = None, **more) -> Settings:
@@ -38,12 +36,14 @@ def serve(host: str | None = None, port: int | None = None, labs: str | None = N
         lg.addHandler(h)
         lg.setLevel(logging.INFO)
         lg.propagate = False
-    settings = build_settings(host, port, labs, **more)
-    tok = settings.instructor_token.get_secret_value() if settings.instructor_token is not None else ""
-    if tok and len(tok) < MIN_TOKEN:
-        raise SystemExit(f"maglev-lab serve: MAGLEV_INSTRUCTOR_TOKEN tem {len(tok)} caracteres; use ao menos "
-                         f"{MIN_TOKEN} / the instructor token has {len(tok)} characters; use at least {MIN_TOKEN}"
-                         " (e.g. python -c 'import secrets; print(secrets.token_urlsafe(24))')")
+    from pydantic import ValidationError
+
+    try:
+        settings = build_settings(host, port, labs, **more)
+    except ValidationError as exc:  # a setting out of its range (a short token, a port): one line each, no traceback
+        raise SystemExit("maglev-lab serve: " + "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or 'settings'}: {e['msg'].removeprefix('Value error, ')}"
+            for e in exc.errors())) from None
     from app.identity import ClassModeError, check_settings
 
     try:  # an unknown MAGLEV_CLASS_MODE is refused here, in one line

@@ -6,8 +6,10 @@ import os
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+MIN_TOKEN = 16  # characters of the instructor token, at least (1000 guesses took 5.2 s before the back-off)
 
 
 class Settings(BaseSettings):
@@ -64,7 +66,7 @@ class Settings(BaseSettings):
                                       "./maglev-answer-spool.jsonl)")
     instructor_token: SecretStr | None = Field(None, description="token of the instructor page and "
                                                "/api/instructor/ (unset: those routes are disabled; "
-                                               "`maglev-lab serve` refuses one shorter than 16 characters)")
+                                               "one shorter than 16 characters is refused)")
     secret: SecretStr | None = Field(None, description="master key of the signed ids and logins (app/security.py);"
                                      " every replica must have the same (unset or empty: a random key kept with the"
                                      " answers, beside the SQLite file or in PostgreSQL; never the instructor token)")
@@ -130,6 +132,17 @@ class Settings(BaseSettings):
                                     " back-off (1 s, doubling up to 300 s; 429); a class behind one NAT address"
                                     " shares it")
 
+
+    @field_validator("instructor_token")
+    @classmethod
+    def _token_long_enough(cls, v: SecretStr | None) -> SecretStr | None:
+        """A short token is guessed: refused wherever settings are made (the service, a test's app, a replica)."""
+        n = len(v.get_secret_value()) if v is not None else 0
+        if 0 < n < MIN_TOKEN:
+            raise ValueError(f"MAGLEV_INSTRUCTOR_TOKEN tem {n} caracteres; use ao menos {MIN_TOKEN} / the instructor"
+                             f" token has {n} characters; use at least {MIN_TOKEN} (e.g. python -c 'import secrets;"
+                             " print(secrets.token_urlsafe(24))')")
+        return v
 
     def worker_count(self) -> int:
         if self.lab_workers >= 0:

@@ -107,8 +107,8 @@ def test_design(client):
     # (issue 27, tests/test_security_api_design.py), the instructor's token gets the report
     r = client.post("/api/design", json={"preset": "pabst-pid", "overrides": {"inner.bandwidth_hz": 120}})
     assert r.status_code == 403 and r.json()["detail"][0]["type"] == "concealed", r.text
-    with TestClient(create_app(Settings(instructor_token="t0ken-27"), live_lab=False)) as c:
-        auth = {"Authorization": "Bearer t0ken-27"}
+    with TestClient(create_app(Settings(instructor_token="t0ken-27-of-the-api"), live_lab=False)) as c:
+        auth = {"Authorization": "Bearer t0ken-27-of-the-api"}
         r = c.post("/api/design", json={"preset": "pabst-pid", "overrides": {"inner.bandwidth_hz": 120}}, headers=auth)
         assert r.status_code == 200, r.text
         rep = r.json()
@@ -151,7 +151,9 @@ def test_lab_redirects_to_a_session_and_serves_viser(client):
     page = client.get(loc)
     assert page.status_code == 200 and page.headers["cache-control"] == "no-cache"
     assert page.text.startswith("<!doctype html>") and len(page.content) > 100_000
-    assert page.text.index("maglev-lab-sessions") < page.text.index("<script data-p")  # before viser's client
+    # the one-session-per-tab script (app/static/lab-tab.js) runs before viser's client
+    assert page.text.index('<script src="/static/lab-tab.js">') < page.text.index("<script data-p")
+    assert "maglev-lab-sessions" in client.get("/static/lab-tab.js").text
     assert client.get("/lab/no-such-lab", follow_redirects=False).status_code == 404
     assert client.get("/lab/pabst-pid/x").status_code == 404  # malformed session id
 

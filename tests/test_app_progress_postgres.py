@@ -30,7 +30,7 @@ def test_answers_survive_a_restart_on_postgres(pg_url):
     from app.settings import Settings
 
     def app():
-        return create_app(Settings(database_url=pg_url, instructor_token="t", labs=LABS), live_lab=False)
+        return create_app(Settings(database_url=pg_url, instructor_token="t0ken-of-postgres-tests", labs=LABS), live_lab=False)
 
     exp = library(Settings(labs=LABS)).get(WS).expected("planta", "gvi")
     a1 = app()

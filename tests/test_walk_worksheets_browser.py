@@ -42,7 +42,7 @@ from tests.conftest import CONNECTED, ARTIFACTS, CHROMIUM, LiveServer, loopback_
 LABS = Path(__file__).resolve().parent.parent / "labs"
 WORKSHEETS = sorted(p.stem for p in LABS.glob("*.md"))  # file stem = worksheet id (checked below)
 SHOTS = ARTIFACTS / "walk"
-TOKEN = "walk-test-token"
+TOKEN = "walk-test-token-0"
 WAIT_MS = 180_000  # a loaded 2-core machine: the lab takes 10-40 s to connect, a screenshot up to a minute
 WAIT_S = WAIT_MS / 1000
 TABS = {"controller": "Controlador", "reference": "Referência", "disturbance": "Perturbações"}
