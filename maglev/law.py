@@ -637,7 +637,8 @@ def example(preset: str) -> str:
 
 
 # ---- from python-control -------------------------------------------------------------------------
-def from_control(T0: float, outer=None, inner=None, method: str = "zoh") -> str:
+def from_control(T0: float, outer=None, inner=None, method: str = "zoh", outer_sets: str = "u",
+                 bias: dict | None = None) -> str:
     """The law of controllers designed with python-control, as text (read it, edit it, run it).
 
     ``outer`` acts on ``e = r - x`` and gives ``u`` [m/s^2]; ``inner`` acts on ``e = i_ref - i`` and
@@ -647,12 +648,23 @@ def from_control(T0: float, outer=None, inner=None, method: str = "zoh") -> str:
     both it is the whole controller, the feedback linearization of eq. 36 between them; with the inner
     alone ``i_ref = r`` (the current loop alone, ``outer.kind = "none"``).
 
+    ``outer_sets = "i_ref"`` (with ``inner``): the outer controller gives the current reference itself, a
+    linear design about an operating point with no eq. 36 between the two (the z-plane designer's outer
+    loop, :mod:`maglev.design.zdesigner`, designs on ``i_ref -> x``). ``bias`` adds the operating point's
+    values to the outputs (``{"u": u_e, "i_ref": i_e, "v": v_e}``): a controller designed on deviations
+    then holds the equilibrium from its first sample with its states at 0.
+
     >>> import control as ct
     >>> C = ct.tf([331537.1, -651537.1, 320000.0], [1.0, -1.0, 0.0], 1 / 2000)  # a PD, eqs. 43-45
     >>> text = from_control(1 / 2000, outer=C)
     """
     if outer is None and inner is None:
         raise ValueError("from_control: give outer, inner or both")
+    if outer_sets not in ("u", "i_ref") or (outer_sets == "i_ref" and (outer is None or inner is None)):
+        raise ValueError("from_control: outer_sets is 'u', or 'i_ref' with both outer and inner given")
+    bias = {k: float(v) for k, v in (bias or {}).items()}
+    if not set(bias) <= {"u", "i_ref", "v"} or not all(math.isfinite(v) for v in bias.values()):
+        raise ValueError("from_control: bias takes finite values for 'u', 'i_ref' and 'v'")
     lines = [f"# from python-control, T0 = {T0!r} s"]
     states, body = [], []
     for name, sys, err in (("o", outer, "r - x"), ("n", inner, "i_ref - i" if outer is not None else "r - i")):
@@ -661,15 +673,17 @@ def from_control(T0: float, outer=None, inner=None, method: str = "zoh") -> str:
         A, B, C, D = _discrete_ss(sys, T0, method, "outer" if name == "o" else "inner")
         n = A.shape[0]
         states += [f"state {name}{j} = 0" for j in range(n)]
-        y = "u" if name == "o" else "v"
+        y = (outer_sets if name == "o" else "v")
         body.append(f"e_{name} = {err}")
         terms = [f"{float(C[0, j])!r} * {name}{j}" for j in range(n)] + [f"{float(D[0, 0])!r} * e_{name}"]
+        if bias.get(y, 0.0):
+            terms.insert(0, repr(bias[y]))
         body.append(f"{y} = " + " + ".join(terms))
         for j in range(n):
             body.append(f"{name}{j}_next = " + " + ".join([f"{float(A[j, k])!r} * {name}{k}" for k in range(n)]
                                                           + [f"{float(B[j, 0])!r} * e_{name}"]))
         body += [f"{name}{j} = {name}{j}_next" for j in range(n)]
-        if name == "o" and inner is not None:
+        if name == "o" and inner is not None and outer_sets == "u":
             body.append("u = min(u, 0)   # the magnet can only pull")
             body.append("i_ref = max(x, 0) * sqrt(-m * u / k)   # eq. 36")
     text = "\n".join(lines + states + body) + "\n"
