@@ -76,6 +76,16 @@ def test_identified_model_feeds_the_plant(cfg):
     assert math.isclose(pl.i_e, 0.021 * math.sqrt((m.params.m * m.params.g - m.params.f_e) / 3.0e-5), rel_tol=1e-12)
 
 
+def test_linearized_plant_is_as_builts(cfg):
+    """zdesigner may not import maglev.design.as_built (a layer above the engine): its copy of the equations must
+    stay the same matrices."""
+    p = PabstParams.from_config(cfg.plant)
+    for tau_f, tau_x in ((None, None), (1.6e-3, None), (None, 4.6e-3), (1.6e-3, 4.6e-3)):
+        a, b = zd.linearized_plant(p, X_E, tau_f, tau_x), as_built.plant_model(p, X_E, tau_f, tau_x)
+        for m in ("A", "B", "C", "D"):
+            assert np.array_equal(getattr(a, m), getattr(b, m)), (m, tau_f, tau_x)
+
+
 def test_outer_plant_has_the_unstable_pole_of_the_mechanics(cfg, outer):
     """The open loop i_ref -> x keeps the mechanics' unstable pole near e^{sqrt(2g/x_e) T0}."""
     p = PabstParams.from_config(cfg.plant)
@@ -149,7 +159,11 @@ def test_deadbeat(cur, outer):
     G = ct.ss(outer.G)
     K = zd.deadbeat(G.A, G.B)
     assert np.allclose(K, ct.acker(G.A, G.B, np.zeros(G.nstates)), rtol=1e-9, atol=0)
-    assert np.max(np.abs(np.linalg.eigvals(G.A - G.B @ K))) < 0.05  # a 7-fold root at 0 is sensitive: |z| ~ eps^(1/7)
+    # a 7-fold root at 0 is sensitive (a coefficient eps moves it to eps^(1/7): |z| ~ 0.05 here), so the
+    # characteristic polynomial of A - BK is checked instead: z^7 and coefficients of rounding size
+    coeffs = np.poly(G.A - G.B @ K)
+    print(f"\ndeadbeat on the outer plant: largest coefficient of det(zI - A + BK) after z^n: {np.max(np.abs(coeffs[1:])):.1e}")
+    assert np.max(np.abs(coeffs[1:])) < 1e-6
 
 
 def test_observer_controller_poles_are_the_union(outer, cfg):

@@ -36,7 +36,6 @@ import numpy as np
 
 from maglev import law as law_lang
 from maglev.design import loop
-from maglev.design.as_built import _io, _minreal, connect, plant_model
 from maglev.design.cascade import cascade_design
 from maglev.plant import PabstParams
 
@@ -103,8 +102,6 @@ def identified_model(cfg, static=None, electrical=None, greybox=None, *, x_held:
         got["_L"] = got.pop("L")
     delta = got.pop("delta", 0.0)
     L_held = got.pop("_L", None)
-    if "m" in got:
-        got["m"] = got.pop("m")
     p = replace(p, **{k: v for k, v in got.items() if k in ("R", "L1", "k", "m")})
     if L_held is not None:
         if x_held is None:
@@ -116,6 +113,52 @@ def identified_model(cfg, static=None, electrical=None, greybox=None, *, x_held:
 # ------------------------------------------------------------------------------------------
 # the discrete plants
 # ------------------------------------------------------------------------------------------
+def _minreal(sys):
+    """``control.minreal`` without its printout (a velocity-form PD's pole and zero at z = 1 cancel)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ct.minreal(sys, tol=1e-9, verbose=False)
+
+
+def linearized_plant(p: PabstParams, x_e: float, tau_f: float | None, tau_x: float | None):
+    """Eqs. 57-59 linearized at rest at the gap ``x_e`` [m], with the analog filters: input ``v`` [V]; outputs
+    ``xs`` (x through the x filter where ``tau_x`` [s]), ``is`` (i through the anti-aliasing filter where ``tau_f``
+    [s]) and ``x`` [m]. Continuous ``control.StateSpace``, states ``[Δx, Δc, Δi, (i_f), (x_f)]``.
+
+    The same equations as :func:`maglev.design.as_built.plant_model`, which this module may not import (it sits
+    above the engine; tests/test_architecture.py); tests/test_zdesigner.py checks the two loops' poles agree.
+    """
+    i_e = p.i_e(x_e)
+    Lx = p.L(x_e)
+    n = 3 + (tau_f is not None) + (tau_x is not None)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    A[0, 1] = 1.0
+    A[1, 0] = 2 * p.k * i_e ** 2 / (p.m * x_e ** 3)
+    A[1, 1] = -p.stokes_pole  # Morrison's quadratic part has no slope at c = 0
+    A[1, 2] = -2 * p.k * i_e / (p.m * x_e ** 2)
+    A[2, 1] = 2 * p.k * i_e / (x_e ** 2 * Lx)
+    A[2, 2] = -p.R / Lx
+    B[2, 0] = 1.0 / Lx
+    C = np.zeros((3, n))
+    C[2, 0] = 1.0
+    k = 3
+    if tau_f is not None:
+        A[k, 2], A[k, k] = 1.0 / tau_f, -1.0 / tau_f
+        C[1, k] = 1.0
+        k += 1
+    else:
+        C[1, 2] = 1.0
+    if tau_x is not None:
+        A[k, 0], A[k, k] = 1.0 / tau_x, -1.0 / tau_x
+        C[0, k] = 1.0
+    else:
+        C[0, 0] = 1.0
+    return ct.ss(A, B, C, np.zeros((3, 1)), inputs=["v"], outputs=["xs", "is", "x"], name="plant")
+
+
 @dataclass
 class Plant:
     """A loop's discrete plant at ``T0``: ``G`` the SISO ``control`` system the controller sees (input the
@@ -173,7 +216,7 @@ def outer_plant(cfg, model: DesignModel | None = None, x_e: float | None = None,
     configured inner PID, discrete, on the sampled current), the coil voltage held over each period, the
     nonlinear mechanics, and the analog filters the configuration has on. Linearized about the equilibrium
     (:math:`c = 0`, :math:`i_e = (x_e + \\delta)\\sqrt{(m g - f_e)/k}`, eq. 60) the continuous part is
-    (:func:`maglev.design.as_built.plant_model`)
+    (:func:`linearized_plant`, the equations of :func:`maglev.design.as_built.plant_model`)
 
     .. math::
         \\dot{\\Delta x} = \\Delta c, \\qquad
@@ -208,15 +251,16 @@ def outer_plant(cfg, model: DesignModel | None = None, x_e: float | None = None,
     d = cascade_design(cfg, model.params)
     tau_f = d.inner_gains["tau_f"] if cfg.inner.anti_aliasing else None
     tau_x = d.tau_x if (cfg.outer.x_filter and d.outer is not None) else None
-    P = ct.c2d(plant_model(model.params, model.gap(x_e), tau_f, tau_x), T0, method="zoh")
+    P = ct.c2d(linearized_plant(model.params, model.gap(x_e), tau_f, tau_x), T0, method="zoh")
     Ci_tf = d.inner_pid.tf() if inner is None else inner
-    Ci = _io(_minreal(Ci_tf), inputs="ei", outputs="vc", name="Ci")
+    Ci = ct.tf2ss(_minreal(ct.tf(Ci_tf)), inputs="ei", outputs="vc", name="Ci")
     dly = ct.tf([1.0], [1.0, 0.0], T0) if cfg.digital.delay else ct.tf([1.0], [1.0], T0)
-    D = _io(dly, inputs="vc", outputs="v", name="delay")
+    D = ct.tf2ss(dly, inputs="vc", outputs="v", name="delay")
     e_i = ct.summing_junction(inputs=["iref", "-is"], output="ei", name="e_i", dt=T0)
-    both = connect([P, Ci, D, e_i], ["iref"], ["xs", "x"])
-    G = ct.ss(both.A, both.B, both.C[:1], both.D[:1], T0)
-    G_x = ct.ss(both.A, both.B, both.C[1:], both.D[1:], T0)
+    both = ct.interconnect([P, Ci, D, e_i], inplist=["iref"], outlist=["xs", "x"], dt=T0)
+    A, B, C, Dm = (np.asarray(m, float) for m in (both.A, both.B, both.C, both.D))
+    G = ct.ss(A, B, C[:1], Dm[:1], T0)
+    G_x = ct.ss(A, B, C[1:], Dm[1:], T0)
     i_e = model.i_e(x_e)
     notes = [f"linearized at x_e = {x_e * 1e3:.4g} mm (i_e = {i_e:.4g} A), sampled at T0 = {T0:.6g} s"]
     if tau_f is not None:
@@ -548,5 +592,6 @@ def run_overrides(plant: Plant, text: str, step: float, step_time: float = 0.05)
 
 
 __all__ = ["DesignModel", "Plant", "STRUCTURES", "closed_loop_poles", "controller", "current_law", "current_plant",
-           "current_state_feedback", "deadbeat", "gain_at", "identified_model", "observer_controller", "outer_law",
+           "current_state_feedback", "deadbeat", "gain_at", "identified_model", "linearized_plant", "observer_controller",
+           "outer_law",
            "outer_plant", "place_poles", "prediction", "root_locus", "run_overrides", "spec_model"]
