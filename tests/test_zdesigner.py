@@ -302,3 +302,35 @@ def test_outer_law_runs_and_its_poles_match(outer, cfg):
           f"settling predicted {fp['settling_time'] * 1e3:.2f} ms, engine {fe['settling_time'] * 1e3:.2f} ms")
     assert abs(fe["overshoot"] - fp["overshoot"]) < 0.02
     assert abs(fe["settling_time"] - fp["settling_time"]) < 0.1 * fp["settling_time"] + 2 * T0
+
+
+def test_a_design_on_the_identified_plant_is_the_loop_that_runs(cfg):
+    """The engine's plant has R and L1 20 % off the spec sheet (what a student's fits found: maglev.sysid's
+    electrical fit gives R and L): the PI placed on the identified model has its designed poles in the engine's
+    loop (1 %); the same PI placed on the spec sheet's model does not (its pole at 0.5 lands elsewhere)."""
+    T0 = cfg.sampling.T0
+    true = {"plant.R": cfg.plant.R * 1.2, "plant.L1": cfg.plant.L1 * 0.8}
+    run_cfg = with_overrides(cfg, true)
+    ident = zd.identified_model(cfg, R=true["plant.R"], L1=true["plant.L1"])
+    assert ident.source == "identified"
+    C = zd.controller(T0, zeros=[0.9], kind="PI")
+    designs = {}
+    for name, model in (("identified", ident), ("spec", zd.spec_model(cfg))):
+        pl = zd.current_plant(model, X_E, T0)
+        Cz = zd.gain_at(pl.G, C, 0.5)["K"] * C
+        designs[name] = (pl, Cz, zd.prediction(pl, Cz)["poles"])
+    pl, Cz, designed = designs["identified"]
+    step, t_step = 0.2, 0.01
+    res = maglev.simulate(run_cfg, duration=t_step + 0.06, overrides=zd.run_overrides(pl, zd.current_law(pl, Cz), step, t_step))
+    s = _sampled(res, cfg, t_step)
+    # the loop holds the true i_e (the law's v_e is the identified R i_e: the integrator makes up any difference)
+    y = s["i"] - s["i"][0]
+    got = _poles_from_step(y, np.where(s["t"] >= t_step - 1e-12, step, 0.0), 2)
+    err = matched_relative_error(got, designed)
+    # the spec-sheet design's gain in the true loop: where its poles really are
+    spec_K = designs["spec"][1]
+    spec_true = zd.prediction(pl, spec_K)["poles"]
+    print(f"\nidentified design: {np.round(designed, 5)} engine {np.round(got, 5)} (error {err:.1e}); the spec sheet's "
+          f"design predicted {np.round(designs['spec'][2], 5)}, in the true loop {np.round(spec_true, 5)}")
+    assert err < 0.01
+    assert matched_relative_error(spec_true, designs["spec"][2]) > 0.05
