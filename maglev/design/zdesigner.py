@@ -80,8 +80,9 @@ def identified_model(cfg, static=None, electrical=None, greybox=None, *, x_held:
     """The plant the student identified, the spec sheet's values where nothing was identified.
 
     Precedence (last wins): the spec sheet (``cfg.plant``), then ``static`` (:class:`maglev.sysid.StaticFit`:
-    ``k``, ``delta``), ``electrical`` (:class:`maglev.sysid.ElectricalFit`: ``R``, and ``L1`` from its ``L1``,
-    or from ``L`` at ``x_held`` by eq. 56, :math:`L_1 = L(x_h) - 2k/(x_h + \\delta)`), ``greybox``
+    ``k``, ``delta``), ``electrical`` (:class:`maglev.sysid.ElectricalFit`: ``R``, and ``L1`` from ``L`` at
+    ``x_held`` by eq. 56, :math:`L_1 = L(x_h) - 2k/(x_h + \\delta)` with this model's ``k`` and ``delta``, else
+    the fit's own ``L1``), ``greybox``
     (:class:`maglev.sysid.GreyBoxFit`: its ``params``), then keywords (``k``, ``delta``, ``R``, ``L1``, ``m``;
     ``L`` [H] with ``x_held`` [m]).
     """
@@ -91,13 +92,17 @@ def identified_model(cfg, static=None, electrical=None, greybox=None, *, x_held:
         got.update(k=float(static.k), delta=float(static.delta))
     if electrical is not None:
         got["R"] = float(electrical.R)
-        if getattr(electrical, "L1", None) is not None:
-            got["L1"] = float(electrical.L1)
-        elif x_held is not None:
+        if x_held is not None:  # L(x_h) with this model's k and delta (the fit's own L1 used the k it was given)
             got["_L"] = float(electrical.L)
-    if greybox is not None:
-        got.update({k: float(v) for k, v in greybox.params.items()})
-    got.update({k: float(v) for k, v in values.items()})
+        elif getattr(electrical, "L1", None) is not None:
+            got["L1"] = float(electrical.L1)
+    unknown = set(values) - {"k", "delta", "R", "L1", "m", "L"}
+    if unknown:
+        raise ValueError(f"identified_model: unknown parameter(s) {', '.join(sorted(unknown))}")
+    for later in ((greybox.params if greybox is not None else {}), values):
+        if "L1" in later or "L" in later:
+            got.pop("_L", None)  # a later L1 wins over the electrical fit's L(x_h)
+        got.update({k: float(v) for k, v in later.items()})
     if "L" in got:
         got["_L"] = got.pop("L")
     delta = got.pop("delta", 0.0)
