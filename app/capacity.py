@@ -1,4 +1,4 @@
-"""How many lab workers and live sessions this service can hold: its CPUs and its memory limit (issue 28, row 4).
+"""How many lab workers and live sessions this service can hold: its CPUs and its memory limit.
 
 The CPUs (app/cpus.py) set the number of lab workers; a cgroup memory limit (``--memory``, a Kubernetes limit,
 compose's ``mem_limit``) may lower both, so that a class past the capacity is refused with the capacity

@@ -1,7 +1,7 @@
 """The REST API's computations (``POST /api/simulate``, ``POST /api/design``, and the grading of a student's
 control law): a bounded queue, at lower priority.
 
-Measured before (issue 12, row 6; 2 cores): 4 parallel 60 s simulations at dt = 3e-7 took 6 live
+Measured without it (2 cores): 4 parallel 60 s simulations at dt = 3e-7 took 6 live
 sessions from 34 to 21 frames/s, and 4 parallel 200k-row JSON runs made ``/healthz`` take 8.2 s
 (json.dumps of a large result is one C call that holds the public process's GIL for seconds).
 

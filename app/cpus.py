@@ -127,6 +127,6 @@ def cgroup_memory_limit(root: Path = CGROUP_ROOT, proc_self_cgroup: str | None =
     v2's ``memory.max``, v1's ``memory.limit_in_bytes``.
 
     ``--memory=1g`` is invisible to the process otherwise: with 2 lab workers and ``max_sessions`` 60 a 1 GB
-    container idled at 1,06 GB and was killed by 10 students at once (issue 28, row 4)."""
+    container idled at 1,06 GB and was killed by 10 students at once."""
     return _tightest(root, proc_self_cgroup, lambda d: parse_memory_limit(_read(d / "memory.max")), ("memory",),
                      "memory", lambda d: parse_memory_limit(_read(d / "memory.limit_in_bytes")))

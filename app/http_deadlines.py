@@ -1,4 +1,4 @@
-"""Deadlines on what a client sends: a connection that dribbles its request is closed (issue 23, row 13).
+"""Deadlines on what a client sends: a connection that dribbles its request is closed.
 
 uvicorn has no header timeout of its own: its only timer, ``timeout_keep_alive`` (5 s), is armed after a
 response and cancelled by the first byte of the next request, and nothing is armed when a connection opens.

@@ -1,4 +1,4 @@
-"""Who a student is (issue 24): the class mode, personal codes, shared computers, the class list's CSV.
+"""Who a student is: the class mode, personal codes, shared computers, the class list's CSV.
 
 A student is the signed id in the cookie ``maglev_student`` (app/security.py); the worksheet's ``vary``
 draw, the stored answers and the live lab's owner are all keyed by that id. This module adds the ways a

@@ -137,7 +137,7 @@ def create_app(settings: Settings | None = None, engine=None, live_lab: bool = T
 
     hide_keys_in_access_log()  # /lti/register's one-time key and Moodle's registration token stay out of the log
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
-    app.add_middleware(security.BodyLimit, max_bytes=settings.max_body)  # 413 over 64 KB (issue 12, row 5)
+    app.add_middleware(security.BodyLimit, max_bytes=settings.max_body)  # 413 over 64 KB
     app.add_middleware(security.SecurityHeaders)  # CSP, nosniff, frame-ancestors, Referrer-Policy, Secure
     app.add_middleware(HoldUntilReady, startup=startup, hold=settings.start_hold)  # wait for the start, or 503
     app.include_router(health.router)

@@ -1,4 +1,4 @@
-"""``GET /metrics``: the service's figures in Prometheus's text format (issue 28, "monitoring").
+"""``GET /metrics``: the service's figures in Prometheus's text format.
 
 Read at each scrape from what the service keeps anyway (the live lab's stats, the answers' spool, the
 compute queue, the start), through prometheus-client's own exposition code; nothing is counted twice.

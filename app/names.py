@@ -1,4 +1,4 @@
-"""Students' display names: one spelling stored, look-alikes told apart (issue 23, row 12).
+"""Students' display names: one spelling stored, look-alikes told apart.
 
 A name is what the instructor reads beside a student's answers, in ``/instructor`` and the grades' CSV.
 The attack run gave two students the "same" name four ways the grid did not flag: a zero-width space

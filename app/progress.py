@@ -77,7 +77,7 @@ answers = sa.Table(
     sa.Column("graded_on", sa.Text, nullable=True),
     # when /instructor regraded it against a newer version of its worksheet (digest is then that version's)
     sa.Column("regraded_at", sa.Float, nullable=True),
-    # when the instructor reset the student's attempts on its question (issue 26, row 19): the answer stays as
+    # when the instructor reset the student's attempts on its question: the answer stays as
     # history (shown, its points still count) but no longer counts against the question's ``attempts`` limit
     sa.Column("reset_at", sa.Float, nullable=True),
 )
@@ -107,7 +107,7 @@ hand_grades = sa.Table(
     sa.Column("graded_at", sa.Float, nullable=False),
 )
 
-# -- identity without an LMS (issue 24): personal codes, the class list, merged records -------------------
+# -- identity without an LMS: personal codes, the class list, merged records -------------------
 # New tables, so ``create_all`` makes them in an older database too (no column of an existing table changes).
 # A student's personal code, as its hash (app/security.py code_hash): the code itself is derived from the
 # id and the generation (app.security.personal_code); a reissue is the next generation, the old hash gone
@@ -140,7 +140,7 @@ student_merges = sa.Table(
     sa.Column("merged_at", sa.Float, nullable=False),
 )
 
-# one student's later deadline on one worksheet, given by the instructor (issue 26, rows 16 and 19); the
+# one student's later deadline on one worksheet, given by the instructor; the
 # deadline that applies to the student is the later of the worksheet's ``due`` and this: see effective_deadline
 extensions = sa.Table(
     "extensions", metadata,
@@ -158,7 +158,7 @@ MIGRATIONS = [
     ("answers", "reset_at", {"postgresql": "DOUBLE PRECISION", "sqlite": "FLOAT"}),
 ]
 
-# the columns of issue 24 (the class list's matrícula and e-mail, the student's total on the worksheet and the
+# the identity columns (the class list's matrícula and e-mail, the student's total on the worksheet and the
 # worksheet's points) come last: a spreadsheet built on the earlier columns reads them where they were
 CSV_COLUMNS = ["worksheet", "student_id", "student_name", "step", "question", "attempts", "correct", "points",
                "max_points", "last_answer", "first_answered", "last_answered", "late", "hand_graded", "comment",
@@ -168,7 +168,7 @@ CSV_COLUMNS = ["worksheet", "student_id", "student_name", "step", "question", "a
 def effective_deadline(due, extended: float | None) -> float | None:
     """The deadline (unix time) that applies to one student on one worksheet: the worksheet's ``due`` (a
     datetime, None: no deadline), or the student's extension (unix time) when that is later. The one rule
-    of lateness (issue 26, row 16): an answer is late when it came after this, so an extension, or a due
+    of lateness: an answer is late when it came after this, so an extension, or a due
     moved later in the file, clears the mark of the answers it covers. A worksheet without a due has no
     deadline for anybody (an extension only moves a due later)."""
     if due is None:
@@ -179,7 +179,7 @@ def effective_deadline(due, extended: float | None) -> float | None:
 
 def grading_version(ws) -> str:
     """The version of worksheet ``ws`` its answers are graded on (stored in ``answers.digest``): a hash of what
-    can change a grade, not of the file (issue 26, row 17). It covers each question's kind, unit, expected
+    can change a grade, not of the file. It covers each question's kind, unit, expected
     answer, tolerances, choices' ids and values, criteria, points and own settings, and the configuration
     (preset, set, a step's set, vary, duration); it leaves out every text (titles, prompts, hints, the
     summary, the steps' Markdown), the due, the attempt limits and what only shapes the lab (open, close,
@@ -229,7 +229,7 @@ def _iso(t: float | None) -> str:
 
 class StoragePathError(ValueError):
     """A setting names a file the service cannot make or write: one line naming the setting, pt and en
-    (a database path under a file was a FileExistsError traceback at start: issue 23, row 14)."""
+    (a database path under a file was a FileExistsError traceback at start)."""
 
 
 def _sqlite_files(db: Path) -> tuple[Path, Path, Path]:
@@ -273,7 +273,7 @@ def path_problem(path: str | Path) -> tuple[str, str] | None:
 def group_writable(db: Path) -> None:
     """Make the SQLite file (and its -wal/-shm, which SQLite creates with the file's mode) group-writable: SQLite
     makes them 0644 whatever the umask, so a second uid of group 0 on the same volume got "attempt to write a
-    readonly database" (issue 28, row 2). The files of an earlier release this uid owns are mended too."""
+    readonly database". The files of an earlier release this uid owns are mended too."""
     try:
         fd = os.open(db, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o664)
         os.close(fd)
@@ -624,7 +624,7 @@ class ProgressStore:
         self._why_down = _one_line(exc)
         if "readonly" in self._why_down or "read-only" in self._why_down:
             # SQLite opened the file read-only and keeps it so on a pooled connection: after the admin's chmod
-            # the service queued until a restart (issue 28, row 2). Fresh connections see the new modes.
+            # the service queued until a restart. Fresh connections see the new modes.
             self.engine.dispose()
         if not self._down:
             self._down = True
@@ -649,7 +649,7 @@ class ProgressStore:
         return self._down
 
     def problems(self) -> list[str]:
-        """What /healthz reports about storage (issue 28, rows 1-2): the database refusing writes, and the
+        """What /healthz reports about storage: the database refusing writes, and the
         answers waiting in the spool with the age of the oldest (an empty list when all is stored)."""
         out = []
         n, age = self.waiting()
@@ -890,7 +890,7 @@ class ProgressStore:
         q = sa.select(sa.func.count()).select_from(answers).where(
             answers.c.student_id == student_id, answers.c.worksheet == worksheet,
             answers.c.step == step, answers.c.question == question)
-        q = q.where(answers.c.reset_at.is_(None))  # the instructor reset them: history, not tries (row 19)
+        q = q.where(answers.c.reset_at.is_(None))  # the instructor reset them: history, not tries
         if not every:
             q = q.where(answers.c.valid == sa.true(), answers.c.correct == sa.false())
         n = self._read(lambda c: int(c.execute(q).scalar() or 0))
@@ -1015,7 +1015,7 @@ class ProgressStore:
         return Stored("queued", None, key)
 
     # what a student reads back of their own answers: never relative_error (the expected value follows
-    # from it and the answer; issue 11, 3c), which the table keeps for the instructor
+    # from it and the answer), which the table keeps for the instructor
     _STUDENT_COLS = ("id", "worksheet", "step", "question", "kind", "answer", "correct", "valid",
                      "direction", "points", "attempt", "message", "created_at", "late", "reset_at")
 
@@ -1044,7 +1044,7 @@ class ProgressStore:
             q = q.where(answers.c.worksheet == worksheet)
         return self._read(lambda c: [dict(r._mapping) for r in c.execute(q.order_by(answers.c.id))])
 
-    # -- identity (issue 24): personal codes, the class list, merged records ----------------------
+    # -- identity: personal codes, the class list, merged records ----------------------
     # None of these is queued while the database is away: StoreUnavailable (a 503 with one line), and the
     # student or the instructor does it again; only answers and names are kept in the spool.
     def _write(self, fn):
@@ -1287,7 +1287,7 @@ class ProgressStore:
             self._changed(keep, ws)
         return out
 
-    # -- one student's deadline, attempts and record (issue 26, rows 16 and 19) -----------------------
+    # -- one student's deadline, attempts and record -----------------------
     # Not queued while the database is away, as the identity actions: StoreUnavailable, the teacher does it again.
     def extensions_of(self, student_id: str | None = None, worksheet: str | None = None) -> dict[tuple, float]:
         """(student, worksheet) -> the student's extended deadline (unix time)."""
@@ -1527,7 +1527,7 @@ class ProgressStore:
             return "yes" if b else "no"
         w.writerow(CSV_COLUMNS)
         for g in self.grade_rows(students, max_of, dues):
-            # every text column neutralized (issue 12, row 10: a forged id "-A1-A1-A1" reached a cell)
+            # every text column neutralized (a forged id "-A1-A1-A1" would reach a cell)
             w.writerow([_csv_safe(g["worksheet"]), public_id(g["student_id"]), _csv_safe(g["student_name"]),
                         _csv_safe(g["step"]), _csv_safe(g["question"]),
                         g["attempts"], yes(g["correct"]), f"{g['points']:g}", f"{g['max_points']:g}",

@@ -40,7 +40,7 @@ def configure(settings) -> str:
 
     ``MAGLEV_SECRET`` when set; else the key kept with the answers (:func:`_kept_key`: a file beside the SQLite
     database, a row of PostgreSQL that every replica reads); else random per process. The instructor's token
-    never signs an identity (issue 28, row 3: adding or changing it made every student new); it only
+    never signs an identity (else adding or changing it would make every student new); it only
     authorizes the instructor (a login cookie carries an HMAC of it, so a new token logs the teacher out)."""
     global _master, _master_origin
     secret = getattr(settings, "secret", None)
@@ -93,7 +93,7 @@ def _kept_key(database_url: str, legacy: bytes | None = None) -> tuple[bytes, st
     made = False
     try:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o640)  # the first process makes it; read by the
-        # group too: the image runs any uid of group 0 on one volume (issue 28, row 2), never by others
+        # group too: the image runs any uid of group 0 on one volume, never by others
     except FileExistsError:
         pass
     except OSError as exc:  # a folder it cannot write: the ids of this run only
@@ -250,7 +250,7 @@ def login_valid(value: str | None, token: str) -> str | None:
     return nonce
 
 
-# -- a course instructor's login from the LMS (issue 24): course.expiry.mac -------------------------------
+# -- a course instructor's login from the LMS: course.expiry.mac ------------------------------------------
 def new_course(course: int, lifetime: float) -> str:
     """The cookie of an instructor the LMS launched from course ``course`` (an ``lti_contexts`` row): it opens
     /instructor for that course's students alone, without the lab's token."""
@@ -398,7 +398,7 @@ class BodyLimit:
     """ASGI middleware: an HTTP request body over ``max_bytes`` gets 413, by Content-Length before it
     is read and, without one (chunked), as soon as the bytes received pass the limit.
 
-    Measured before it (issue 12, row 5): 8 parallel 200 MB bodies to /api/simulate took the public
+    Measured without it: 8 parallel 200 MB bodies to /api/simulate took the public
     process from 639 MB to 4.9 GB. The API's bodies are small (an answer, a simulation's overrides:
     under 2 KB); 64 KB leaves room for any honest request."""
 
@@ -534,7 +534,7 @@ BROWSER_COOKIE = "maglev_student"
 
 def public_id(student: str) -> str:
     """The id an instructor sees and exports for a student: one-way from the identity (whoever gets the CSV
-    cannot pose as the student: the cookie value is never shown or exported; issue 23, row 16)."""
+    cannot pose as the student: the cookie value is never shown or exported)."""
     digest = hashlib.sha256(b"maglev-public-id\0" + str(student).encode("utf-8")).digest()
     return "a" + base64.b32encode(digest).decode("ascii")[:11].lower()
 
@@ -578,7 +578,7 @@ def set_browser_cookie(resp, value: str) -> None:
     resp.set_cookie(BROWSER_COOKIE, value, max_age=2 * 365 * 86400, httponly=True, samesite="lax", path="/")
 
 
-# -- personal codes (issue 24): a student's way back to their identity on any computer ----------------
+# -- personal codes: a student's way back to their identity on any computer ----------------
 # 31 symbols, none of the pairs read or typed alike (no 0/O, no 1/I/L): 8 of them are 39.6 bits, shown
 # and printed as XXXX-XXXX. Entry is rate-limited per address (Backoff, MAGLEV_CODE_FREE_FAILURES): at
 # one guess per 300 s after the free ones, a guesser needs ~10^9 tries per student of a class of 400.

@@ -25,7 +25,7 @@ def serve(host: str | None = None, port: int | None = None, labs: str | None = N
     from app.main import create_app
 
     # Files and folders the service makes are group-writable (0664/0775): the image runs as any uid of group 0,
-    # and with 0644 a second uid on the same volume got "attempt to write a readonly database" (issue 28, row 2).
+    # and with 0644 a second uid on the same volume got "attempt to write a readonly database".
     os.umask(0o002)
     import logging
 

@@ -107,14 +107,14 @@ class Settings(BaseSettings):
                                   " on the port itself, with tls_key: HTTPS on one machine with no proxy in front"
                                   " (docs/deploy.md); none: plain http")
     tls_key: Path | None = Field(None, description="the certificate's private key file (PEM), with tls_cert")
-    # -- LTI 1.3 (issue 24; app/lti/, docs/lms.md) -------------------------------------------------------
+    # -- LTI 1.3 (app/lti/, docs/lms.md) -----------------------------------------------------------------
     lti_platforms: Path | None = Field(None, description="TOML file of the LMS platforms (Moodle) that may"
                                        " launch the lab: issuer, client_id, URLs, deployment_ids (app/lti/config.py);"
                                        " none: LTI off")
     public_url: str | None = Field(None, description="the lab's address as browsers and the LMS reach it (e.g."
                                    " https://lab.escola.br): the LTI URLs on /lti/config; none: as each request"
                                    " came")
-    # -- who a student is (issue 24; app/identity.py, docs/authoring.md "Turma e identidade") --------------
+    # -- who a student is (app/identity.py, docs/authoring.md "Turma e identidade") --------------
     class_mode: str = Field("open", description="open: anyone answers under a name they type, and gets a"
                             " personal code to come back on any computer; roster: only the students of the"
                             " class list the instructor uploads, each with a personal code; lti: only the"

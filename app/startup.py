@@ -1,4 +1,4 @@
-"""The service's start, said while it happens (issue 28, row 8).
+"""The service's start, said while it happens.
 
 On a loaded 2-core host the start took 14-31 s to ``/healthz`` (the answers' database and spool, the lab
 worker processes, each importing numba's kernels), and uvicorn serves nothing until its lifespan

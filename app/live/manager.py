@@ -67,7 +67,7 @@ PREPARED_TTL = 60.0  # seconds a prepared session waits for its websocket (the r
 
 #: [bytes] kernel send buffer of viser's socket to the relay (loopback), locked: autotuned it grew to ~4 MB,
 #: seconds of frames parked for a browser that had stopped reading before viser saw its queue stand still
-#: (issue 23, row 7). 128 kB is ~0,5 s of one session's frames and no limit to a reading one on loopback.
+#: (measured). 128 kB is ~0,5 s of one session's frames and no limit to a reading one on loopback.
 VISER_SEND_BUFFER = 128 * 1024
 
 
@@ -91,7 +91,7 @@ class LabManager:
         self._design_pool: ThreadPoolExecutor | None = None
         self._design_proc: ProcessPoolExecutor | None = None
         # sid -> [due, first asked]: a design is due at the debounced time, and at the latest design_max_wait
-        # after its first request (issue 12, row 2); the scheduler thread hands due ones to the design thread
+        # after its first request; the scheduler thread hands due ones to the design thread
         self._design_pending: dict[str, list[float]] = {}
         self._design_queued: set[str] = set()
         self._design_cv = threading.Condition(self._lock)
@@ -204,7 +204,7 @@ class LabManager:
         out = ses.state()
         now = time.monotonic()
         views = list(ses.viewers)
-        # how its viewers read it (issue 23, row 7): drawing = acknowledged a frame lately; unread = reads nothing
+        # how its viewers read it: drawing = acknowledged a frame lately; unread = reads nothing
         out["viewers_drawing"] = sum(1 for v in views if v.drawing(now))
         out["viewers_unread"] = sum(1 for v in views if v.unread is not None)
         out["stepped"] = bool(views) and any(v.unread is None for v in views)
@@ -277,7 +277,7 @@ class LabManager:
                 addr: str = "", restarted: bool = False) -> None:
         """The relay checked ``sid`` (signed for ``client``) and is about to connect: a session of this id may be
         created, with these settings. Settings reach a session only this way (over the worker's pipe), never
-        in a URL a client can write (issue 12, row 3)."""
+        in a URL a client can write."""
         now = time.monotonic()
         with self._lock:
             for k, v in list(self._prepared.items()):
@@ -342,10 +342,10 @@ class LabManager:
         """Room for one more session among those ``mine`` selects (lock held): when they are ``cap`` already,
         drop theirs nobody reads, never used first, then the longest unread. False: all are read.
 
-        Nobody reads a session without a browser (a slot is reclaimed before a student is refused: issue
-        12, row 1, 70 sessions opened and closed in 3 s used to keep a class of 60 out for an hour) or one
-        whose every viewer reads nothing (LabView.check_reading; issue 23, row 7: 60 websockets that said
-        hello and never read held every seat).
+        Nobody reads a session without a browser (a slot is reclaimed before a student is refused:
+        else 70 sessions opened and closed in 3 s kept a class of 60 out for an hour) or one
+        whose every viewer reads nothing (LabView.check_reading; else 60 websockets that said hello and
+        never read held every seat).
 
         ``fair_to`` (the whole service's cap; the new session's address): then, when all are still read,
         the fair share. The address with the most sessions gives its longest idle one (:meth:`_idle_since`),
@@ -417,7 +417,7 @@ class LabManager:
         cycles: only the cyclic collector frees them, and with the young-generation threshold raised and
         the start-up heap frozen (app/heap.py) a full collection almost never comes by itself. Every
         closed session stayed, ~8.7 MB each: a lab worker grew 260-290 MB per round of 30 sessions, and
-        its viser connections' tasks with it (issue 23, row 6; benchmarks/soak_live.py --rounds). The
+        its viser connections' tasks with it (measured: benchmarks/soak_live.py --rounds). The
         start-up heap is frozen, so the pause is the live sessions' share (in /healthz, gc_pauses).
         """
         if self.dropped == self._collected_at_drops:
@@ -600,7 +600,7 @@ class LabManager:
         """A design of ``ses`` after ``delay`` s without another request, and at most ``design_max_wait`` s
         after the first one: a slider moved 10 times a second is designed about once a second.
 
-        Measured before (issue 12, row 2): the one design thread slept in one session's job while that
+        Measured without the scheduler: the one design thread slept in one session's job while that
         session's slider kept pushing its due time forward; the other sessions of its worker got no design
         for 20 s (0.25 s without the slider). Now the waiting is the scheduler's (its own thread, which
         only waits), and the design thread computes the due designs in the order they fell due."""

@@ -22,7 +22,7 @@ log = logging.getLogger("maglev.relay")
 _RESERVED = {1005: 1000, 1006: 1011, 1015: 1011}
 
 
-#: What the relay holds of viser's frames for one browser that does not take them (issue 23, row 7): the frames
+#: What the relay holds of viser's frames for one browser that does not take them: the frames
 #: websockets queues as received, and the kernel receive buffer of the loopback socket from viser (locked: it
 #: autotuned to megabytes: a client that stopped reading had its frames sent for 16 s more after the relay's
 #: send to it blocked, measured). Now viser's sender for it stops about when its own socket is full, and the
@@ -80,7 +80,7 @@ async def relay(ws: WebSocket, upstream_url: str, *, max_size: int = 50 * 1024 *
                 max_rate: float = 200.0, max_message: int = 1024 * 1024) -> None:
     """Relay until either side closes. A browser's message over ``max_message`` bytes closes the connection
     with 1009 (message too big) before it reaches viser: viser's client sends GUI updates of a few hundred
-    bytes, and six 45 MB messages cost viser +740 MB and a traceback each (issue 12, row 5). uvicorn
+    bytes, and six 45 MB messages cost viser +740 MB and a traceback each. uvicorn
     refuses larger frames itself (``ws_max_size``, app/server.py); this is the check behind another server."""
     proto = pick_subprotocol(list(ws.scope.get("subprotocols") or []))
     if proto is None:

@@ -108,8 +108,8 @@ HIDDEN_CSS = ("[class*='mantine-TextInput-root']:has(input[value^='ws://']),"
               "[data-maglev-hidden]{display:none!important}")
 
 #: On a phone (a lab narrower than 700 px: the worksheet's "Laboratório" tab) the software-rendering notice
-#: sits at the top of the lab and shows only its title: at the bottom it covered Rodar/Pausar until closed
-#: (issue 26, row 25); ``data-maglev-close`` marks that notice (:data:`CLIENT_PATCH`'s ``later``).
+#: sits at the top of the lab and shows only its title: at the bottom it covered Rodar/Pausar until
+#: closed; ``data-maglev-close`` marks that notice (:data:`CLIENT_PATCH`'s ``later``).
 NARROW_CSS = ("@media (max-width:700px){[class*='mantine-Notifications-root']{top:6px!important;bottom:auto!important}"
               "[data-maglev-close] [class*='mantine-Notification-description']{display:none}}")
 

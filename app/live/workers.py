@@ -214,7 +214,7 @@ class LabRouter:
         per = max(1, math.ceil(settings.max_sessions / n_workers))
         data = settings.model_dump(mode="json")
         # a worker refuses past its share, and says the service's capacity ("cheio (60 sessões)", not the 30 of
-        # its share: issue 23, row 7); Settings ignores the extra key, LabManager takes it as ``capacity``
+        # its share); Settings ignores the extra key, LabManager takes it as ``capacity``
         data.update(max_sessions=per, lab_workers=0, service_max_sessions=settings.max_sessions)
         self._data = data
         self._ctx = multiprocessing.get_context("spawn")

@@ -184,7 +184,7 @@ def concealed_response(sheets: list) -> JSONResponse:
                         422: {"model": ProblemResponse}, 429: {"description": "every compute slot is busy"}})
 async def design(req: DesignRequest, request: Request, engine=Depends(get_engine),
                  settings=Depends(get_app_settings)):
-    """The design report for any overrides answers what a worksheet conceals (issue 27): a student picks
+    """The design report for any overrides answers what a worksheet conceals: a student picks
     ``sampling.f0`` and reads the poles whose |z| a question asks for. A partial redaction would not hold
     (the concealed number follows from the others), so while any worksheet open to the students conceals a
     quantity (:func:`app.labs.concealing_worksheets`), only the teacher (the instructor's token or login, an
@@ -204,7 +204,7 @@ async def design(req: DesignRequest, request: Request, engine=Depends(get_engine
 
 
 def _mine(request: Request, sid: str) -> bool:
-    """A live session is its browser's only (issue 12, row 11): the id must be signed for this cookie."""
+    """A live session is its browser's only: the id must be signed for this cookie."""
     return session_bound(sid, browser_of(request.cookies))
 
 

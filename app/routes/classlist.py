@@ -1,4 +1,4 @@
-"""The instructor's class list (issue 24): upload, personal codes, reissue, merge, and the totals' CSV.
+"""The instructor's class list: upload, personal codes, reissue, merge, and the totals' CSV.
 
 * ``GET /instructor/turma``: every student record (the class list's first), its code, its answers; the
   upload form, the merge form and the records that look like one person twice;
@@ -376,7 +376,7 @@ fica. Não dá para desfazer. / The other code stops working. This cannot be und
                                                                "n": out["answers"]}), status_code=303)
 
 
-# -- one student: a deadline extension, a reset of attempts, deleting a test student (issue 26, row 19) ----------
+# -- one student: a deadline extension, a reset of attempts, deleting a test student ------------------------------
 ST = Texts({
     "title": ("Aluno(a): {name}", "Student: {name}"),
     "back": ("← progresso da turma", "← class progress"),

@@ -11,7 +11,7 @@ Wrong tokens from one address are slowed down: after ``login_free_failures`` the
 Without a configured token these routes answer 403. The token is compared with
 :func:`hmac.compare_digest` and never logged.
 
-An LMS course's instructor (issue 24) needs no token: their launch (app/routes/lti.py) sets a course login
+An LMS course's instructor needs no token: their launch (app/routes/lti.py) sets a course login
 (cookie ``maglev_course``: the course, its expiry, an HMAC; 8 h) that opens ``/instructor``, its CSV and JSON,
 and the hand grading of that course's students alone (:func:`teacher`, :func:`require_teacher`): the
 students whose launch came from that course, or whom its roster lists. The class lists, codes and regrading
@@ -76,7 +76,7 @@ def _login_ok(request: Request, cookie: str, token: str) -> bool:
 def instructor_state(request: Request) -> str:
     """'ok', 'disabled', 'missing', 'wrong' or 'throttled'. A Bearer token is compared only outside its
     address's back-off, and a wrong one counts in it: one back-off with the login form for every route
-    that compares the token (issue 23, row 8: 1253 wrong guesses in 3 s on the HTML routes, never a 429)."""
+    that compares the token (without it, 1253 wrong guesses in 3 s on the HTML routes and never a 429)."""
     token = _token(request)
     if token is None:
         return "disabled"
@@ -100,7 +100,7 @@ def _throttle_wait(request: Request) -> float:
     return max(1.0, _login_backoff(request).retry_after(client_address(request)))
 
 
-# -- the instructor of one course, launched from the LMS (issue 24) ------------------------------------
+# -- the instructor of one course, launched from the LMS -----------------------------------------------
 COURSE_COOKIE = "maglev_course"
 COURSE_SECONDS = 8 * 3600  #: a course login lasts a working day; the next launch from Moodle makes a new one
 
@@ -182,7 +182,7 @@ def worksheet_dues(settings) -> dict:
             responses=UNAVAILABLE_RESPONSE)
 def progress_json(progress: ProgressDep, allowed: InstructorDep, settings: SettingsDep):
     data = _only(progress.progress(worksheet_dues(settings)), allowed)  # a 503 while the database is away (app.progress.StoreUnavailable)
-    for w in data["worksheets"]:  # each student by the public id, never the identity (issue 23, row 16)
+    for w in data["worksheets"]:  # each student by the public id, never the identity
         w["students"] = [{**st, "student_id": public_id(st["student_id"])} for st in w["students"]]
     return data
 
@@ -255,7 +255,7 @@ def _pt_number(text) -> str:
 
 def grades_csv_pt(settings, progress, values_of=None, max_of=None, students: set[str] | None = None,
                   tz: str | None = None) -> str:
-    """The grades as a pt-BR spreadsheet reads them (issue 26, row 18): one row per student and question, ``;``
+    """The grades as a pt-BR spreadsheet reads them: one row per student and question, ``;``
     between fields, a decimal comma (in the points and in a number answer), sim/não, Portuguese column names,
     times in ``tz`` (named in the header), a choice answer by its option's label, and a free-text answer not
     graded yet "aguardando" (neither "não" nor 0 points). The rows of :meth:`ProgressStore.grade_rows` (those
@@ -324,7 +324,7 @@ def _login(msg: str = "", status: int = 200) -> HTMLResponse:
 <button type="submit">Entrar / Log in</button></form>""", status)
 
 
-#: the class page's words (issue 26, row 23: Portuguese, not "aluno/student"; English with ?lang=en). The
+#: the class page's words (Portuguese, not "aluno/student"; English with ?lang=en). The
 #: regrade box and a repeated name's warning stay in both languages (other pages' tests read them).
 PT = Texts({
     "title": ("Progresso da turma", "Class progress"),
@@ -429,7 +429,7 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
         first = grade_url(*queue[0]) + ("&lang=en" if lang == "en" else "")
         parts.append(f"<p class='queue-link'><a href='{html.escape(first)}'>✎ {t['queue'].format(n=len(queue))}</a>"
                      "</p>")
-    try:  # the class list's matrícula beside each name (issue 24)
+    try:  # the class list's matrícula beside each name
         listed = progress.roster_map()
     except StoreUnavailable:
         listed = {}
@@ -456,7 +456,7 @@ def instructor_page(request: Request, progress=Depends(get_progress)):
 def _grading_queue(settings, data: dict) -> list[tuple[str, str, str, str]]:
     """The free-text answers waiting for a hand grade (never graded, or answered again after the grade) among
     ``data`` (:meth:`app.progress.ProgressStore.progress`, already the teacher's students alone), as
-    (worksheet, student, step, question) in the order the teacher walks them (issue 26, row 15): worksheet by
+    (worksheet, student, step, question) in the order the teacher walks them: worksheet by
     worksheet as the page lists them, question by question in the worksheet's order, the students by name."""
     out = []
     for w in data["worksheets"]:
@@ -618,7 +618,7 @@ def _regrade_measured(ws, rows: list[dict]) -> list[dict]:
 
 
 def _points_at_try(ws, stored: list[dict], updates: list[dict]) -> None:
-    """Each regraded right answer's points for the try it was (issue 27), in place: 1 + the wrong answers the
+    """Each regraded right answer's points for the try it was, in place: 1 + the wrong answers the
     student gave the question before it since the last reset (those sharing its ``reset_at``), as the live
     check counted them, on the new grades (a regrade may turn an earlier answer right or wrong)."""
     new = {u["id"]: u for u in updates}
@@ -701,7 +701,7 @@ RT = Texts({
 
 
 def _regrade_page(ws, out: dict, lang: str) -> HTMLResponse:
-    """What a regrade changed (issue 26, row 17): per student who gained or lost points, on which question, from
+    """What a regrade changed: per student who gained or lost points, on which question, from
     what to what, and whether the answer turned right or wrong."""
     t = RT.of(lang)
     titles = _question_titles(ws, [], lang)
@@ -820,8 +820,8 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
     shown in a column of their own; ``current``: the worksheet's version (answers on another are marked ⟲);
     ``lms``: (student, worksheet) -> the cell of what reached the LMS and what waits (a column when any).
     Columns are named by the worksheet's step titles and question numbers (the ids in a tooltip); a choice
-    answer by its option's label (issue 26, row 23). ``manage``: each name links to the student's page (deadline,
-    attempts, delete: the lab's instructor alone, issue 26, row 19)."""
+    answer by its option's label. ``manage``: each name links to the student's page (deadline,
+    attempts, delete: the lab's instructor alone)."""
     t = PT.of(lang)
     wid = html.escape(w["worksheet"])
     total = sum(pts for _, _, pts in questions)
@@ -841,7 +841,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
             flag += (" <span class='dup mixed' title='letras de alfabetos diferentes numa palavra (ex.: um а"
                      " cirílico) / letters of different alphabets in one word (e.g. a Cyrillic а)'>⚠ letras"
                      " misturadas / mixed alphabets</span>")
-        if dup:  # the class list's page shows them side by side and merges them (issue 24)
+        if dup:  # the class list's page shows them side by side and merges them
             flag += " <a class='merge-link' href='/instructor/turma#unir'>unir? / merge?</a>"
         mat = f" <small class='mat'>mat. {html.escape(st['matricula'])}</small>" if st.get("matricula") else ""
         return (f"<bdi>{html.escape(st['name'])}</bdi> <small class='sid'>#{html.escape(public_id(st['student_id'])[:6])}"
@@ -901,7 +901,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
             mark, cls = ("✔", "ok") if q["correct"] else ("✘", "no")
             tip = t["tries_t"].format(n=q["attempts"]) + " · " + t["last_t"].format(
                 a=_tip(_shown_answer(titles.get((s, qid)), q.get("kind"), q.get("last_answer")), 80))
-            if q["correct"] and q["points"] < q["max_points"]:  # right at a later try: fewer points (issue 27)
+            if q["correct"] and q["points"] < q["max_points"]:  # right at a later try: fewer points
                 tip += f" · {_n(q['points'], lang)} / {_n(q['max_points'], lang)} pt"
             cells.append(f"<td class='{cls}{' help' if bad else ''}' title='{html.escape(tip)}'>"
                          f"{mark}<small>{q['attempts']}</small>{late}</td>")
@@ -930,7 +930,7 @@ def _sheet_section(w: dict, questions: list[tuple[str, str, float]], values_of=N
                           f"<td>{_n(q['points'], lang)} / {_n(q['max_points'], lang)}</td>"
                           f"<td>{_when(q['last_answered'])}</td></tr>")
     title = ws.header.title.get(lang) if ws is not None else w["worksheet"]
-    title += (" (rascunho)" if lang == "pt" else " (draft)") if ws is not None and ws.header.draft else ""  # issue 26, row 20 (visibility helper)
+    title += (" (rascunho)" if lang == "pt" else " (draft)") if ws is not None and ws.header.draft else ""  # a draft says so
     fixed = (f"<th rowspan='2'>{t['student']}</th><th rowspan='2'>{t['points']}</th>"
              + (f"<th rowspan='2'>{t['at_lms']}</th>" if lms else "")
              + f"<th rowspan='2'>{t['answered']}</th>"
@@ -1116,7 +1116,7 @@ def _grade_page(request: Request, progress, worksheet: str, student: str, step: 
     info = (f"<p><strong>{t['student']}:</strong> <bdi>{html.escape(name)}</bdi> <small class='sid'>#{html.escape(public_id(student)[:6])}"
             f"</small> · <strong>{t['question']}:</strong> <code>{html.escape(worksheet)} {html.escape(step)}/"
             f"{html.escape(question)}</code> ({_n(q.points, lang)} pt)</p><blockquote class='prompt'>{prompt}</blockquote>")
-    if q.rubric is not None:  # the author's rubric (issue 27): here, where the answer is graded, and nowhere a student reads
+    if q.rubric is not None:  # the author's rubric: here, where the answer is graded, and nowhere a student reads
         info += (f"<div class='rubric'><p><strong>{t['rubric']}</strong></p>"
                  f"<blockquote class='rubric-text'>{html.escape(q.rubric.get(lang))}</blockquote></div>")
     if not mine:
@@ -1245,7 +1245,7 @@ async def grade_save(request: Request, progress=Depends(get_progress)):
     from maglev.controls import parse_number
 
     typed = form.get("points", "")[:40]
-    try:  # as a number answer is read: "2,5", "2.5" (issue 26, row 14: the field is text, inputmode=decimal)
+    try:  # as a number answer is read: "2,5", "2.5" (the field is text, inputmode=decimal)
         points = parse_number(typed)
     except ValueError:
         points = float("nan")
@@ -1262,7 +1262,7 @@ async def grade_save(request: Request, progress=Depends(get_progress)):
     except StoreUnavailable as exc:  # not queued: the instructor saves again when the database is back
         return _page(f"<h1>{t['title']}</h1><p class='error'>{html.escape(str(exc))}</p>", 503)
     suffix = "&lang=en" if request.query_params.get("lang") == "en" else ""
-    if form.get("then") != "stay":  # on to the next answer waiting (issue 26, row 15)
+    if form.get("then") != "stay":  # on to the next answer waiting
         try:
             nxt = _next_in(before, here, _teacher_queue(request, progress))
         except StoreUnavailable:

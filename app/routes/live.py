@@ -14,7 +14,7 @@ process over its control pipe (``prepare``) before the websocket is relayed: set
 a URL a client can write. A session that already exists ignores them (its own settings are kept).
 
 A free lab (no step cookie) of a student hides its design panel while it runs a preset of which a worksheet
-open to the students conceals design values (:func:`free_lab_settings`, issue 27); the teacher's shows it.
+open to the students conceals design values (:func:`free_lab_settings`); the teacher's shows it.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ router = APIRouter(tags=["live"])
 def free_lab_settings(conn, settings, preset: str) -> dict | None:
     """A student's free lab hides its design panel, as a concealing step does (:data:`CONCEAL_KEY`), while it
     runs a preset of which an open worksheet conceals design values: else the student sets the step's
-    settings here and reads the answers (issue 27). The teacher's free lab keeps it; None: nothing to hide."""
+    settings here and reads the answers. The teacher's free lab keeps it; None: nothing to hide."""
     from app.labs import concealing_worksheets
     from app.routes.worksheets import is_teacher
 

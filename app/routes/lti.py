@@ -219,7 +219,7 @@ def _cookie(resp: Response, name: str, value: str, max_age: int | None, secure: 
     set_cookie(resp, name, value, cross_site=secure, max_age=max_age, httponly=True, path="/")
 
 
-# ---- the instructor of a course (issue 24): /instructor for that course alone ---------------------------
+# ---- the instructor of a course: /instructor for that course alone ---------------------------
 async def _instructor_launch(request: Request, svc, claims: dict, cookies) -> Response:
     """An instructor's (or teaching assistant's) launch opens /instructor for the launch's course (LTI
     context) alone, without the lab's token: its students, their grades and what reached the LMS, the

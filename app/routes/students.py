@@ -1,4 +1,4 @@
-"""A student's identity through the screen (issue 24; app/identity.py says what and why).
+"""A student's identity through the screen (app/identity.py says what and why).
 
 * ``POST /api/student/code``: a personal code typed on the worksheet page ("Já tenho um código"): that
   record's id goes into this browser's cookie (its answers, its ``vary`` values and its lab follow);

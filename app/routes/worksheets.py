@@ -57,7 +57,7 @@ def lang_of(request: Request, lang: str | None) -> str:
 
 
 def student_of(request: Request) -> str | None:
-    """The student's id: only one this service issued and signed (app/security.py; issue 12, row 10); None
+    """The student's id: only one this service issued and signed (app/security.py); None
     also for an identity a shared computer has forgotten after its idle time (app/identity.py)."""
     from app.identity import expired
 
@@ -140,7 +140,7 @@ def worksheet_view(ws_id: str, request: Request, settings: SettingsDep, progress
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return HTMLResponse(render("worksheet_missing.html", ws_id=ws_id), status_code=404)
-    teacher = is_teacher(request)  # the visibility window (issue 26, row 20): a draft, or before opens
+    teacher = is_teacher(request)  # the visibility window: a draft, or before opens
     if not teacher and not ws.header.is_listed(time.time()):
         return not_open_page(ws, lg)
     who = _who(request, settings, progress)
@@ -226,7 +226,7 @@ def _mine(request: Request, progress: ProgressStore, ws, student: str | None = N
     from app.progress import StoreUnavailable
 
     try:
-        rows = progress.answers_of(student, ws.id, {ws.id: ws.header.due})  # late by today's due (row 16)
+        rows = progress.answers_of(student, ws.id, {ws.id: ws.header.due})  # late by today's due
         grades = progress.hand_grades_of(student, ws.id)
     except StoreUnavailable:
         return None
@@ -360,7 +360,7 @@ def set_student(body: StudentIn, request: Request, settings: SettingsDep, progre
 
 
 # One answer at a time per student and question: the attempts are counted and the answer stored under it, so
-# that 12 parallel wrong answers to a question with attempts = 1 store one, not 5 (issue 23, row 9). The
+# that 12 parallel wrong answers to a question with attempts = 1 store one, not 5. The
 # locks live in this process (the service's one public process; replicas behind nginx keep a student on
 # one replica only if the proxy is sticky: docs/deploy.md).
 _answer_locks: "weakref.WeakValueDictionary[tuple, threading.Lock]" = weakref.WeakValueDictionary()
@@ -413,7 +413,7 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings: Setting
     student = moved or student
     new_student = student is None
     # a draft, before opens, after closes (moved by the student's own extension): 403 before anything is checked
-    # or stored (issue 26, row 20)
+    # or stored
     own_due = (progress.deadline_for(ws.id, student, ws.header.due)
                if ws.header.closes is not None and student is not None else None)
     refused = window_refusal(ws, request, body.lang, due=own_due)
@@ -444,7 +444,7 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings: Setting
             if not name:
                 return field_error("name", "give your name once (the instructor sees it with your answers)")
     limit = ws.attempts_allowed(cq.q)
-    used = 0  # the tries counted so far: against the limit, and for a right answer's points (issue 27)
+    used = 0  # the tries counted so far: against the limit, and for a right answer's points
     if limit is not None or ws.points_scale(cq.q) is not None:
         from app.progress import StoreUnavailable
 
@@ -524,7 +524,7 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings: Setting
     graded_on = {k: v for k, v in (("values", values), ("chosen", chosen)) if v} or None
     from app.progress import grading_version
 
-    # after the deadline that applies to this student (their extension, if later: issue 26, row 16)
+    # after the deadline that applies to this student (their extension, if later)
     late = ws.header.is_late(time.time(), progress.deadline_for(ws.id, student, ws.header.due))  # marked, not refused
     # saved in the database, or queued (fsynced in the spool) while it is away: the feedback either way
     stored = progress.record(student_id=student, student_name=name, session=body.session, worksheet=ws.id,
@@ -539,7 +539,7 @@ def _post_answer(ws_id: str, body: AnswerIn, request: Request, settings: Setting
             shown[f"{k}_html"] = render_plain(shown[k])
     if cq.q.kind == "text":
         shown["pending"] = True  # awaiting the instructor's grade
-    elif fb.correct:  # the points given: fewer than the question's once its points fall with the tries (issue 27)
+    elif fb.correct:  # the points given: fewer than the question's once its points fall with the tries
         shown["points_text"] = T("points_got", body.lang).format(p=_num(round(fb.points, 2), body.lang),
                                                                  of=_num(cq.q.points, body.lang))
     worth = worth_text({"points": cq.q.points, "points_per_attempt": ws.points_scale(cq.q), "attempts": limit},
@@ -653,8 +653,8 @@ def _measure_in_session(request: Request, labs: LiveLab | None, ws, body, values
                             L["other"].format(e=got["error"]))
     since = float(got.get("since") or 0.0)
     if spec["window"] and spec["window"][0] < since - 1e-9:
-        # the window ran (in part) before the student's last change: with other settings (issue 26, row 10: the
-        # delay turned on after t = 0-0,1 s had run without it was checked, "muito alto", and counted)
+        # the window ran (in part) before the student's last change: with other settings (else
+        # a delay turned on after t = 0-0,1 s had run without it is checked, "muito alto", and counted)
         t0, t1 = (format_number(v, body.lang, 4) for v in spec["window"])
         return _not_checked(L["changed"].format(t0=t0, t1=t1, t=format_number(since, body.lang, 4)))
     return got["value"] * spec["scale"]  # in the question's unit, as the panel shows it
@@ -717,7 +717,7 @@ def get_hint(ws_id: str, step: str, question: str, request: Request, settings: S
     ws = get_worksheet(settings, ws_id)
     if ws is None:
         return not_found(ws_id)
-    refused = window_refusal(ws, request, lang, closed=False)  # a draft's hints: the teacher's (issue 26, row 20)
+    refused = window_refusal(ws, request, lang, closed=False)  # a draft's hints: the teacher's
     if refused is not None:
         return refused
     cq = ws.questions.get((step, question))
@@ -730,7 +730,7 @@ def get_hint(ws_id: str, step: str, question: str, request: Request, settings: S
 
 
 # ---------------------------------------------------------------------------------------------
-# files beside the worksheets (issue 18): registered last, after every /worksheet/<id>/... route
+# files beside the worksheets: registered last, after every /worksheet/<id>/... route
 # ---------------------------------------------------------------------------------------------
 @router.get("/worksheet/{rel:path}", summary="A file beside the worksheets (an image a worksheet shows)",
             include_in_schema=False)
