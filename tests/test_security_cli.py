@@ -42,7 +42,7 @@ def _cases(tmp_path):
 
 @pytest.mark.parametrize("case", ["config", "deep_toml", "deep_json", "digits_file", "set_deep",
                                   "set_deep_closed", "set_digits"])
-def test_row13_hostile_config_is_one_line_exit_2_nothing_written(case, tmp_path):
+def test_hostile_config_is_one_line_exit_2_nothing_written(case, tmp_path):
     p, out = run(_cases(tmp_path)[case], tmp_path)
     assert p.returncode == 2, (p.returncode, p.stderr[-500:])
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]

@@ -34,7 +34,7 @@ def srv(tmp_path_factory):
         yield s
 
 
-def test_row6_hammered_api_gets_429_and_healthz_and_live_frames_stay_fast(srv):
+def test_hammered_api_gets_429_and_healthz_and_live_frames_stay_fast(srv):
     # the compute processes start with the first request (spawn, imports, kernels): not part of the replay
     for body in (HEAVY, HEAVY):
         assert httpx.post(f"{srv.base}/api/simulate", json=body, timeout=300).status_code == 200

@@ -47,7 +47,7 @@ def _watch(ctx, console: list[str]):
     return on_console
 
 
-def test_row14_the_lab_connects_and_draws_under_the_csp(browser, server):
+def test_the_lab_connects_and_draws_under_the_csp(browser, server):
     outside: list[str] = []
     console: list[str] = []
     ctx = loopback_context(browser, outside)
@@ -81,7 +81,7 @@ def test_row14_the_lab_connects_and_draws_under_the_csp(browser, server):
     ctx.close()
 
 
-def test_row14_a_worksheet_and_its_lab_work_under_the_csp(browser, server):
+def test_a_worksheet_and_its_lab_work_under_the_csp(browser, server):
     outside: list[str] = []
     console: list[str] = []
     ctx = loopback_context(browser, outside, height=950)

@@ -103,7 +103,7 @@ def test_3a_worksheet_sources_are_not_served_to_students(client):
 
 
 # -- row 4: coarse feedback -------------------------------------------------------------------------
-def test_row4_wrong_answer_feedback_gives_no_number_that_yields_the_expected_value(client):
+def test_wrong_answer_feedback_gives_no_number_that_yields_the_expected_value(client):
     """Before: expected = given / (1 + relative_error), correct at attempt 2 with full points."""
     client.get(f"/worksheet/{WS}")
     e = _expected("planta", "polo")
@@ -124,7 +124,7 @@ def test_row4_wrong_answer_feedback_gives_no_number_that_yields_the_expected_val
 
 
 # -- row 5: request size ----------------------------------------------------------------------------
-def test_row5_bodies_over_64kb_are_refused_by_length_and_while_streaming(tmp_path):
+def test_bodies_over_64kb_are_refused_by_length_and_while_streaming(tmp_path):
     with Served(tmp_path) as s:
         big = b'{"preset": "pabst-pid", "overrides": {"x": "' + b"a" * (1024 * 1024) + b'"}}'
         r = httpx.post(s.base + "/api/simulate", content=big, headers={"content-type": "application/json"},
@@ -146,7 +146,7 @@ def test_row5_bodies_over_64kb_are_refused_by_length_and_while_streaming(tmp_pat
 
 
 # -- rows 7, 8: the instructor's login ----------------------------------------------------------------
-def test_row7_wrong_logins_are_slowed_down_with_429(client):
+def test_wrong_logins_are_slowed_down_with_429(client):
     """Before: 1000 wrong logins in 5.2 s, no 429, no delay."""
     codes, t0 = [], time.monotonic()
     for k in range(30):
@@ -161,7 +161,7 @@ def test_row7_wrong_logins_are_slowed_down_with_429(client):
     assert r.status_code == 429
 
 
-def test_row7_serve_refuses_a_short_token():
+def test_serve_refuses_a_short_token():
     env = dict(os.environ, MAGLEV_INSTRUCTOR_TOKEN="short", MAGLEV_LAB_WORKERS="0", MAGLEV_LOG_LEVEL="warning")
     p = subprocess.Popen([sys.executable, "-m", "app.server", "--host", "127.0.0.1", "--port", str(free_port())],
                          cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -175,7 +175,7 @@ def test_row7_serve_refuses_a_short_token():
     assert p.returncode != 0 and "16" in err and "Traceback" not in err, err
 
 
-def test_row8_each_login_is_its_own_cookie_and_logout_revokes_it(client):
+def test_each_login_is_its_own_cookie_and_logout_revokes_it(client):
     """Before: the cookie was HMAC(token, constant): the same on every login, valid after logout."""
     def login():
         r = client.post("/instructor/login", data={"token": TOKEN}, follow_redirects=False)
@@ -196,7 +196,7 @@ def test_row8_each_login_is_its_own_cookie_and_logout_revokes_it(client):
 
 
 # -- rows 9, 10, 15: students -------------------------------------------------------------------------
-def test_row9_two_students_with_one_name_are_told_apart(app):
+def test_two_students_with_one_name_are_told_apart(app):
     for _ in range(2):
         with TestClient(app) as c:
             c.get(f"/worksheet/{WS}")
@@ -207,7 +207,7 @@ def test_row9_two_students_with_one_name_are_told_apart(app):
     assert len(ids) == 2 and "nome repetido" in page
 
 
-def test_row10_the_student_id_is_server_issued_and_csv_cells_are_neutral(app):
+def test_the_student_id_is_server_issued_and_csv_cells_are_neutral(app):
     """Before: the cookie value ``-A1-A1-A1...`` reached a CSV cell as the student id."""
     forged = "-A1-A1-A1-A1-A1-A1-A1"
     with TestClient(app) as c:
@@ -226,7 +226,7 @@ def test_row10_the_student_id_is_server_issued_and_csv_cells_are_neutral(app):
                                                                     re.fullmatch(r"-?[\d.eE+-]+", cell)), row
 
 
-def test_row15_a_name_with_nul_is_refused_in_both_languages(client):
+def test_a_name_with_nul_is_refused_in_both_languages(client):
     r = client.post("/api/student", json={"name": "Bob\x00Silva"})
     assert r.status_code == 422
     msg = " ".join(d["msg"] for d in r.json()["detail"])
@@ -237,7 +237,7 @@ def test_row15_a_name_with_nul_is_refused_in_both_languages(client):
 
 
 # -- row 12 -----------------------------------------------------------------------------------------
-def test_row12_export_seconds_out_of_range_is_a_422_naming_the_field(client):
+def test_export_seconds_out_of_range_is_a_422_naming_the_field(client):
     for bad in ("inf", "1e308", "nan", "-1"):
         r = client.get(f"/api/sessions/abcdefgh12/export?seconds={bad}")
         assert r.status_code == 422, (bad, r.status_code)
@@ -245,7 +245,7 @@ def test_row12_export_seconds_out_of_range_is_a_422_naming_the_field(client):
 
 
 # -- row 14: headers and Secure cookies ---------------------------------------------------------------
-def test_row14_security_headers_on_every_page(client):
+def test_security_headers_on_every_page(client):
     for path in ("/", f"/worksheet/{WS}", "/lab/pabst-pid/abcdefgh1234", "/api/presets", "/docs", "/healthz",
                  "/static/style.css", "/instructor"):
         h = client.get(path, follow_redirects=False).headers
@@ -255,7 +255,7 @@ def test_row14_security_headers_on_every_page(client):
         assert h.get("referrer-policy") == "same-origin", path
 
 
-def test_row14_cookies_are_secure_over_https_through_a_trusted_proxy(tmp_path):
+def test_cookies_are_secure_over_https_through_a_trusted_proxy(tmp_path):
     with Served(tmp_path) as s:  # 127.0.0.1 is the trusted proxy (forwarded_allow_ips)
         plain = httpx.get(f"{s.base}/worksheet/{WS}", timeout=30)
         https = httpx.get(f"{s.base}/worksheet/{WS}", headers={"X-Forwarded-Proto": "https"}, timeout=30)

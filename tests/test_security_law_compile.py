@@ -50,7 +50,7 @@ def limits(monkeypatch):
 
 
 @pytest.mark.parametrize("law", [_mod_law(40, 40), _mod_law(33, 148)], ids=["40x40-mod", "33x148-mod"])
-def test_row1_modulo_counts_as_branching_and_the_attack_laws_are_refused_at_once(law):
+def test_modulo_counts_as_branching_and_the_attack_laws_are_refused_at_once(law):
     assert len(law) <= law_lang.MAX_SOURCE
     t0 = time.monotonic()
     with pytest.raises(LawError) as err:
@@ -59,14 +59,14 @@ def test_row1_modulo_counts_as_branching_and_the_attack_laws_are_refused_at_once
     assert "%" in err.value.problems_pt[0] and "ramificam" in err.value.problems_pt[0], err.value.problems_pt
 
 
-def test_row1_a_law_using_modulo_within_the_bounds_still_runs():
+def test_a_law_using_modulo_within_the_bounds_still_runs():
     import maglev
 
     run = maglev.simulate("pabst-pd", law="state n = 0\nn = n + 1\nv = 5 if n % 2 < 1 else 4", duration=0.02)
     assert run.status != "law_stopped" and set(run.signals["v"][50:]) <= {4.0, 5.0}
 
 
-def test_row1_a_compile_past_the_time_limit_is_stopped_and_refused_and_the_next_law_compiles(limits):
+def test_a_compile_past_the_time_limit_is_stopped_and_refused_and_the_next_law_compiles(limits):
     limits.setattr(lawbuild, "COMPILE_SECONDS", 0.3)
     law = _fresh(SLOW)
     compile_law(_fresh("v = x * 0.99"), "v", NS, SLOTS)  # the compiler started (its start is not in a law's limit)
@@ -88,7 +88,7 @@ def test_row1_a_compile_past_the_time_limit_is_stopped_and_refused_and_the_next_
     assert compiled.fn is not None and lawbuild._compiler._proc.pid != pid
 
 
-def test_row1_the_compiler_runs_niced_in_a_limited_address_space(limits):
+def test_the_compiler_runs_niced_in_a_limited_address_space(limits):
     limits.setattr(lawbuild, "COMPILE_MB", 1100)
     compile_law(_fresh("a = x * 0.99\nv = a\n"), "v", NS, SLOTS)
     pid = lawbuild._compiler._proc.pid
@@ -99,7 +99,7 @@ def test_row1_the_compiler_runs_niced_in_a_limited_address_space(limits):
     assert os.getppid() != pid and pid != os.getpid()
 
 
-def test_row1_a_compiler_killed_mid_compile_refuses_that_law_and_the_next_compiles(limits):
+def test_a_compiler_killed_mid_compile_refuses_that_law_and_the_next_compiles(limits):
     compile_law(_fresh("v = x * 0.99"), "v", NS, SLOTS)
     pid = lawbuild._compiler._proc.pid
     killer = threading.Timer(0.3, os.kill, (pid, signal.SIGKILL))  # as the kernel's out-of-memory killer would
@@ -111,7 +111,7 @@ def test_row1_a_compiler_killed_mid_compile_refuses_that_law_and_the_next_compil
     assert compile_law(_fresh("a = x * 0.99\nv = a\n"), "v", NS, SLOTS).fn is not None
 
 
-def test_row2_the_asking_process_never_compiles_a_law(monkeypatch):
+def test_the_asking_process_never_compiles_a_law(monkeypatch):
     """numba's compiler entry point made to fail here: a new law still compiles (elsewhere) and runs."""
     import numba.core.compiler as nc
     import numpy as np
@@ -128,7 +128,7 @@ def test_row2_the_asking_process_never_compiles_a_law(monkeypatch):
     assert not compiled.fn._can_compile
 
 
-def test_row2_compiled_laws_are_evicted():
+def test_compiled_laws_are_evicted():
     assert compile_law.cache_info().maxsize == law_lang.KEPT_LAWS <= 16
     for k in range(law_lang.KEPT_LAWS + 4):
         compile_law(f"v = x * {k + 0.5}", "v", NS, SLOTS)
@@ -145,7 +145,7 @@ def server():
         yield srv
 
 
-def test_row2_other_labs_keep_their_frames_while_two_laws_compile(server):
+def test_other_labs_keep_their_frames_while_two_laws_compile(server):
     from app.live.i18n import t
     from tests.live_probe import ProbeClient, gui_update_message
     from tests.conftest import issued_lab

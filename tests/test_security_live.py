@@ -73,7 +73,7 @@ def poll(pred, timeout=30.0, every=0.2) -> bool:
     return pred()
 
 
-def test_row1_ids_visits_and_abandoned_slots_do_not_lock_the_class_out(srv):
+def test_ids_visits_and_abandoned_slots_do_not_lock_the_class_out(srv):
     """Row 1: client-chosen ids make no session; server-issued ones opened and closed at once are
     reclaimed; a real student still gets a session after the visits (before: 'O laboratório está cheio')."""
 
@@ -99,7 +99,7 @@ def test_row1_ids_visits_and_abandoned_slots_do_not_lock_the_class_out(srv):
     assert state(srv, sid, h).status_code == 200
 
 
-def test_row1_a_session_nobody_used_expires_in_seconds(srv):
+def test_a_session_nobody_used_expires_in_seconds(srv):
     sid, h = issued(srv)
     asyncio.run(visit(srv.ws(f"/lab/pabst-pid/{sid}"), h))
     assert state(srv, sid, h).status_code == 200  # kept for a reload, for a moment
@@ -108,7 +108,7 @@ def test_row1_a_session_nobody_used_expires_in_seconds(srv):
     assert time.monotonic() - t0 < 15
 
 
-def test_row1_a_cap_per_browser(srv):
+def test_a_cap_per_browser(srv):
     """The fourth tab of one browser (cap 3 here) is refused while the three are open; closing one lets it in."""
     _sid, h = issued(srv)
     sids = []
@@ -140,7 +140,7 @@ def test_row1_a_cap_per_browser(srv):
     assert ok, "a tab closed, its slot was not given to the browser's next one"
 
 
-def test_row2_a_busy_slider_does_not_starve_other_sessions_designs(srv):
+def test_a_busy_slider_does_not_starve_other_sessions_designs(srv):
     """Row 2: session A moves limits.v_max 10 times a second; session B's design arrives within 1 s
     (before: 20 s, the design thread slept in A's job while A's debounce kept moving)."""
     a, b = new_session_id(), new_session_id()
@@ -179,7 +179,7 @@ def test_row2_a_busy_slider_does_not_starve_other_sessions_designs(srv):
     assert got and waited < 1.5, f"B's design took {waited:.1f} s under A's slider"
 
 
-def test_row3_a_cookie_cannot_write_the_upstream_url(srv):
+def test_a_cookie_cannot_write_the_upstream_url(srv):
     """Row 3: ``maglev_lang=pt&set={...}`` replaced a step's settings and unlocked limits.v_max."""
     sid = new_session_id()
     payload = quote('{"__open__":["limits.v_max"],"limits.v_max":77}', safe="")
@@ -198,7 +198,7 @@ def test_row3_a_cookie_cannot_write_the_upstream_url(srv):
     assert ses.lang == "pt"
 
 
-def test_row5_a_websocket_message_over_1mib_is_refused(srv):
+def test_a_websocket_message_over_1mib_is_refused(srv):
     """Row 5: six 45 MB messages cost viser +740 MB and a traceback each; now 1009 at 1 MiB."""
     sid = new_session_id()
 
@@ -217,7 +217,7 @@ def test_row5_a_websocket_message_over_1mib_is_refused(srv):
     assert asyncio.run(main()) == 1009
 
 
-def test_row11_a_session_is_its_browsers_and_origin_is_checked(srv):
+def test_a_session_is_its_browsers_and_origin_is_checked(srv):
     """Row 11: with B's session id, A read its state, exported its CSV and drove it; a websocket from
     another site's page was accepted."""
     sid, mine = issued(srv)

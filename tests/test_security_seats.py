@@ -147,7 +147,7 @@ async def finish(*items) -> None:
 # ---------------------------------------------------------------------------------------------------------
 # the service with two lab workers
 # ---------------------------------------------------------------------------------------------------------
-def test_row7_the_full_message_names_the_services_capacity(workers):
+def test_the_full_message_names_the_services_capacity(workers):
     """Eight students who draw fill the 8 seats (4 in each worker); the ninth reads the service's 8, in
     pt and in en (before: each worker's share, 4)."""
 
@@ -171,7 +171,7 @@ def test_row7_the_full_message_names_the_services_capacity(workers):
     assert f"The lab is full ({MAX} sessions)" in en, en
 
 
-def test_row7_clients_that_never_read_do_not_keep_a_student_out(workers):
+def test_clients_that_never_read_do_not_keep_a_student_out(workers):
     """From one address, 14 websockets with fresh cookies say hello and never read: 8 take every seat. Ten
     seconds on (they drew nothing) a student from another address gets a lab within seconds, and so does
     a classmate behind the attacker's own address; a student beside such clients keeps its frame rate."""
@@ -228,7 +228,7 @@ def test_row7_clients_that_never_read_do_not_keep_a_student_out(workers):
 # ---------------------------------------------------------------------------------------------------------
 # one process
 # ---------------------------------------------------------------------------------------------------------
-def test_row7_a_viewer_that_reads_nothing_is_paused_resumes_and_gives_its_seat_first(single):
+def test_a_viewer_that_reads_nothing_is_paused_resumes_and_gives_its_seat_first(single):
     """Two clients on this machine (not held for acknowledging nothing: they get every frame) stop reading;
     once the sockets between them and viser are full and 10 s pass, each session is paused (not stepped).
     One reads again and resumes. The service full, a newcomer takes the seat of the one that still
@@ -281,7 +281,7 @@ def test_row7_a_viewer_that_reads_nothing_is_paused_resumes_and_gives_its_seat_f
     assert r["after"] == {"n1": True, "n2": False, "hidden": True, "s0": True, "s1": True, "s2": True}, r["after"]
 
 
-def test_row7_a_class_behind_one_address_is_served_and_the_fair_share_when_full(single):
+def test_a_class_behind_one_address_is_served_and_the_fair_share_when_full(single):
     """A class behind one NAT address opens 5 labs (one tab then hidden) and another student 1: all served
     while there is room, for longer than a tab takes to count as idle. Full, a classmate's new lab takes the
     class's hidden tab (which says so), never a student's who draws; a newcomer from elsewhere is refused
@@ -317,7 +317,7 @@ def test_row7_a_class_behind_one_address_is_served_and_the_fair_share_when_full(
     assert not r["other_lab"] and f"({SINGLE_MAX} sessões)" in r["other_text"], r["other_text"]
 
 
-def test_row7_a_page_opened_in_a_background_tab_gets_every_frame_once_shown(single):
+def test_a_page_opened_in_a_background_tab_gets_every_frame_once_shown(single):
     """A remote viewer that acknowledges nothing gets one frame every 2 s after 5 s (a tab opened in the
     background draws nothing); once it draws and acknowledges (shown), it gets every frame again."""
 

@@ -47,7 +47,7 @@ def _client(tmp_path, labs):
     return app, TestClient(app)
 
 
-def test_row10_a_deeply_nested_header_is_one_line_and_the_others_are_served(tmp_path, folder):
+def test_a_deeply_nested_header_is_one_line_and_the_others_are_served(tmp_path, folder):
     (folder / "fundo.md").write_text("+++\nid = 'fundo'\nx = " + "[" * 5000 + "\n+++\n# texto\n", encoding="utf-8")
     app, c = _client(tmp_path, folder)
     with c:
@@ -64,7 +64,7 @@ def test_row10_a_deeply_nested_header_is_one_line_and_the_others_are_served(tmp_
     assert "RecursionError" not in problems
 
 
-def test_row11_a_symbolic_link_out_of_the_labs_folder_is_not_served(tmp_path, folder):
+def test_a_symbolic_link_out_of_the_labs_folder_is_not_served(tmp_path, folder):
     secret = tmp_path / "secret.txt"
     secret.write_text("root:x:0:0:the instructor must never get this", encoding="utf-8")
     (folder / "passwd.md").symlink_to(secret)
@@ -77,7 +77,7 @@ def test_row11_a_symbolic_link_out_of_the_labs_folder_is_not_served(tmp_path, fo
     app.state.progress.close()
 
 
-def test_row16_the_csv_and_the_instructor_never_show_the_identity(tmp_path, folder):
+def test_the_csv_and_the_instructor_never_show_the_identity(tmp_path, folder):
     import csv
     import io
 
@@ -112,7 +112,7 @@ def test_row16_the_csv_and_the_instructor_never_show_the_identity(tmp_path, fold
                                          ("GET", "/instructor/grade?worksheet=w&student=s&step=a&question=b"),
                                          ("POST", "/instructor/grade"), ("POST", "/instructor/regrade"),
                                          ("GET", "/api/instructor/progress")])
-def test_row8_wrong_bearer_tokens_meet_the_login_back_off_on_every_route(tmp_path, folder, method, path):
+def test_wrong_bearer_tokens_meet_the_login_back_off_on_every_route(tmp_path, folder, method, path):
     app, c = _client(tmp_path, folder)
     with c:
         codes = [c.request(method, path, headers={"Authorization": f"Bearer guess-{k}"}).status_code
@@ -128,7 +128,7 @@ def test_row8_wrong_bearer_tokens_meet_the_login_back_off_on_every_route(tmp_pat
     app.state.progress.close()
 
 
-def test_row9_parallel_answers_do_not_pass_the_attempts(tmp_path, folder):
+def test_parallel_answers_do_not_pass_the_attempts(tmp_path, folder):
     import threading
 
     src = folder / f"{GOOD}.md"

@@ -68,7 +68,7 @@ LOOKALIKES = {"zero-width space": "An\u200ba Silva", "double space": "Ana  Silva
               "case and a no-break space": "ANA\u00a0SILVA"}
 
 
-def test_row12_look_alike_names_are_flagged_and_bidi_controls_refused(tmp_path, folder):
+def test_look_alike_names_are_flagged_and_bidi_controls_refused(tmp_path, folder):
     from app.security import public_id
 
     app, c = _client(tmp_path, folder)
@@ -109,7 +109,7 @@ def test_row12_look_alike_names_are_flagged_and_bidi_controls_refused(tmp_path, 
     app.state.progress.close()
 
 
-def test_row12_the_comparison_key_reads_look_alikes_as_one_name():
+def test_the_comparison_key_reads_look_alikes_as_one_name():
     from app.names import clean_name, mixed_scripts, name_key
 
     key = name_key("Ana Silva")
@@ -198,7 +198,7 @@ async def _partial_headers(port: int, n: int, hold: float, dribble: int) -> tupl
     return closed, results.count(False)
 
 
-def test_row13_connections_with_partial_headers_are_closed_within_the_header_timeout(tmp_path):
+def test_connections_with_partial_headers_are_closed_within_the_header_timeout(tmp_path):
     with Served(tmp_path, read_timeout=2.0) as s:
         limit = getattr(s.settings, "header_timeout", 5.0)  # the default: 5 s
         assert limit <= 5
@@ -249,7 +249,7 @@ def test_row13_connections_with_partial_headers_are_closed_within_the_header_tim
 
 # -- row 14: a database path under a file ------------------------------------------------------------
 @pytest.mark.parametrize("under", ["afile/p.db", "afile/sub/p.db"])
-def test_row14_a_database_path_under_a_file_is_one_line_naming_the_setting(tmp_path, under):
+def test_a_database_path_under_a_file_is_one_line_naming_the_setting(tmp_path, under):
     (tmp_path / "afile").write_text("not a folder")
     env = {k: v for k, v in os.environ.items() if not k.startswith("MAGLEV_")}
     env.update(MAGLEV_DATABASE_URL=f"sqlite:///{tmp_path / under}", MAGLEV_LAB_WORKERS="0", PYTHONUNBUFFERED="1")
@@ -272,7 +272,7 @@ def test_row14_a_database_path_under_a_file_is_one_line_naming_the_setting(tmp_p
 
 
 # -- row 15: two files, one id ----------------------------------------------------------------------
-def test_row15_two_files_with_one_id_both_named_and_one_served(tmp_path, folder):
+def test_two_files_with_one_id_both_named_and_one_served(tmp_path, folder):
     text = (folder / f"{GOOD}.md").read_text(encoding="utf-8")
     copy = "zz-copia.md"  # after the original by file name
     (folder / copy).write_text(text.replace('title.pt = "Introdução', 'title.pt = "CÓPIA Introdução', 1),

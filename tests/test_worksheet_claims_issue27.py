@@ -68,7 +68,7 @@ def contact_starts(r, p):
 
 
 # ---------------------------------------------------------------- row 1: the sign convention of x
-def test_row1_x_is_measured_downward_and_eq24_keeps_its_sign():
+def test_x_is_measured_downward_and_eq24_keeps_its_sign():
     b = body(P1)
     assert "medida para baixo: $x$ cresce quando a esfera desce" in b and "measured downward: $x$ grows" in b
     assert "$f_{mag} = -k\\,(i/x)^2$ (eq. 24)" in b
@@ -93,7 +93,7 @@ def test_row1_x_is_measured_downward_and_eq24_keeps_its_sign():
 
 
 # ---------------------------------------------------------------- row 2: fmag asks before eq. 60's form is shown
-def test_row2_the_force_question_comes_before_eq60s_form():
+def test_the_force_question_comes_before_eq60s_form():
     s = text(P2)
     before = s.split('id = "fmag"')[0].split("+++", 1)[1] + s.split('id = "fmag"')[1].split("answer")[0]
     forca = s.split("::: forca pt")[1].split("::: arrasto pt")[0]
@@ -108,7 +108,7 @@ def test_row2_the_force_question_comes_before_eq60s_form():
 
 
 # ---------------------------------------------------------------- row 3: buoyancy some 6 thousand times below the weight
-def test_row3_the_buoyancy_is_6_thousand_times_below_the_weight_over_the_draws():
+def test_the_buoyancy_is_6_thousand_times_below_the_weight_over_the_draws():
     q = question(P2B, "equilibrio", "ie")
     assert "cerca de 6 mil vezes menor" in q["hints"]["pt"][0] and "de 5 a 7 mil" in q["hints"]["pt"][0]
     assert "about 6 thousand times" in q["hints"]["en"][0]
@@ -120,7 +120,7 @@ def test_row3_the_buoyancy_is_6_thousand_times_below_the_weight_over_the_draws()
 
 
 # ---------------------------------------------------------------- row 4: the PD's error is eq. 36's choice
-def test_row4_the_pd_error_is_the_uncancelled_gravity_and_the_thesis_writes_rho_ge_r():
+def test_the_pd_error_is_the_uncancelled_gravity_and_the_thesis_writes_rho_ge_r():
     b = body(P3)
     assert "A tese escreve que $\\rho \\ge r$ é necessária" in b and "$\\rho > r$" in b
     assert "$i_{ref} = x\\sqrt{m(g - f_e/m - u_c)/k}$" in b and "O erro de regime vem de uma escolha de projeto" in b
@@ -141,7 +141,7 @@ def test_row4_the_pd_error_is_the_uncancelled_gravity_and_the_thesis_writes_rho_
 
 
 # ---------------------------------------------------------------- row 5: unstable, not slow
-def test_row5_the_current_loop_at_1_khz_is_unstable_not_slow():
+def test_the_current_loop_at_1_khz_is_unstable_not_slow():
     e = explain(P3, "amostragem", "filtro-por-que")  # the why is graded now: a choice after com-filtro
     assert "instável a 1 kHz na forma amostrada" in e and "não é lentidão, é instabilidade" in e
     assert "lenta demais" not in e and "too slow" not in e and "unstable at 1 kHz in its sampled form" in e
@@ -156,7 +156,7 @@ def test_row5_the_current_loop_at_1_khz_is_unstable_not_slow():
 
 
 # ---------------------------------------------------------------- row 6: the cascade without separate time scales
-def test_row6_with_20_ms_the_sampled_cascade_is_unstable_and_with_25_ms_stable():
+def test_with_20_ms_the_sampled_cascade_is_unstable_and_with_25_ms_stable():
     from maglev.design.as_built import as_built
     from maglev.design.cascade import cascade_design
 
@@ -176,7 +176,7 @@ def test_row6_with_20_ms_the_sampled_cascade_is_unstable_and_with_25_ms_stable()
 
 
 # ---------------------------------------------------------------- row 7: a rate, not a current
-def test_row7_under_saturation_the_current_rises_at_about_800_a_per_s():
+def test_under_saturation_the_current_rises_at_about_800_a_per_s():
     e = explain(P4, "windup", "pico-com")
     assert "à taxa de $(v_{max} - Ri)/L$, cerca de 800 A/s" in e and "about 800 A/s" in e
     ws = load_worksheet(LABS / f"{P4}.md")
@@ -192,7 +192,7 @@ def test_row7_under_saturation_the_current_rises_at_about_800_a_per_s():
 
 
 # ---------------------------------------------------------------- row 8: H_f is inside the continuous design
-def test_row8_the_continuous_design_with_hf_is_stable_sampling_moves_the_poles_out():
+def test_the_continuous_design_with_hf_is_stable_sampling_moves_the_poles_out():
     e = explain(P4A, "plano-z", "z-1k")
     assert "eq. 78 usa $G = G_{vi}H_f$" in e and "a emulação do PID pelas eqs. 43-45" in e
     assert "o retentor e o filtro" not in e
@@ -203,7 +203,7 @@ def test_row8_the_continuous_design_with_hf_is_stable_sampling_moves_the_poles_o
 
 
 # ---------------------------------------------------------------- row 9: the loop's bandwidth is not the signal's band
-def test_row9_2fb_is_the_nyquist_rate_and_the_current_is_not_band_limited():
+def test_2fb_is_the_nyquist_rate_and_the_current_is_not_band_limited():
     q = question(P4A, "shannon", "taxa-min")
     assert "Se a corrente tivesse banda limitada" in q["prompt"]["pt"]
     e = q["explain"]["pt"]
@@ -217,7 +217,7 @@ def test_row9_2fb_is_the_nyquist_rate_and_the_current_is_not_band_limited():
 
 
 # ---------------------------------------------------------------- rows 10, 11: the hint at 1 kHz and the thesis's trade
-def test_row10_q2_halves_the_gain_per_sample_grows_and_the_panel_shows_the_designed_pid():
+def test_q2_halves_the_gain_per_sample_grows_and_the_panel_shows_the_designed_pid():
     q = question(P5, "projete-1k", "lei-1k")
     h = q["hints"]["pt"][0]
     assert "cai à metade (de cerca de 425 para 212 V/A)" in h and "cerca de 5,1 a 2 kHz e 7,1 a 1 kHz" in h
@@ -241,7 +241,7 @@ def test_row10_q2_halves_the_gain_per_sample_grows_and_the_panel_shows_the_desig
     assert np.mean(np.abs(r.signals["v"]) >= 0.999 * 50.0) < 0.05  # the hint's check: v leaves the limits
 
 
-def test_row11_the_thesis_keeps_its_gains_and_raises_f0():
+def test_the_thesis_keeps_its_gains_and_raises_f0():
     e = explain(P5, "projete-1k", "lei-1k")
     assert "A tese faz a troca oposta: mantém os ganhos do projeto e sobe $f_0$ para 2 kHz" in e
     assert "opposite trade" in e
@@ -254,7 +254,7 @@ def test_row11_the_thesis_keeps_its_gains_and_raises_f0():
 
 
 # ---------------------------------------------------------------- row 12: the EMF's figures depend on the lab's drive
-def test_row12_the_emf_figures_depend_on_the_drive_and_the_coil_filters_the_current():
+def test_the_emf_figures_depend_on_the_drive_and_the_coil_filters_the_current():
     pea, sh = explain(P5, "perturbacao", "pea-compara", "pt"), explain(P5, "perturbacao", "ea-shannon", "pt")
     assert "0{,}74" in pea and "cerca de 0,20 V" in pea and "cerca de 3,7 V" in pea and "A tese não dá a banda" in pea
     assert "cerca de metade" in sh and "cerca de 28 %" in sh and "93 %" in sh and "0,26 %" in sh
@@ -276,7 +276,7 @@ def test_row12_the_emf_figures_depend_on_the_drive_and_the_coil_filters_the_curr
 
 
 # ---------------------------------------------------------------- rows 13, 14: Table 2 and the printed equations
-def test_row13_what_the_table_2_runs_reproduce_of_the_thesis():
+def test_what_the_table_2_runs_reproduce_of_the_thesis():
     from maglev.labs.compute.reproductions import REPRODUCTIONS
 
     b = body(P5)
@@ -298,7 +298,7 @@ def test_row13_what_the_table_2_runs_reproduce_of_the_thesis():
     assert round(four[4], 2) == 0.71 and round(four[3], 3) == 0.027 and four[5] and not two[5]
 
 
-def test_row13_the_thesiss_sampling_zero_hypothesis_and_what_the_model_shows():
+def test_the_thesiss_sampling_zero_hypothesis_and_what_the_model_shows():
     import control as ct
     from maglev.design.cascade import cascade_design
 
@@ -317,7 +317,7 @@ def test_row13_the_thesiss_sampling_zero_hypothesis_and_what_the_model_shows():
     assert zs == {1000.0: -0.81, 2000.0: -0.90, 4000.0: -0.95}
 
 
-def test_row14_eq41_as_printed_leaves_2_ma_a_hypothesis():
+def test_eq41_as_printed_leaves_2_ma_a_hypothesis():
     e = explain(P5, "impressas", "erro-eq41", "pt")
     assert "cerca de 2,0 mA em 1 A (0,2 %)" in e and "É uma hipótese" in e
     assert "Não foi possível relacionar o desempenho inferior do algoritmo 1" in seed("000")
@@ -329,7 +329,7 @@ def test_row14_eq41_as_printed_leaves_2_ma_a_hypothesis():
 
 
 # ---------------------------------------------------------------- row 15: Figure 21 quoted, Bode's integral
-def test_row15_the_thesis_quote_and_bodes_integral():
+def test_the_thesis_quote_and_bodes_integral():
     e = explain(P5, "perturbacao", "banda-atenuada")
     assert '"Não há uma banda em que a perturbação seja atenuada"' in e
     assert "cerca de −21 dB abaixo de 100 Hz são pagos com cerca de +6,9 dB de 100 a 500 Hz" in e
@@ -344,7 +344,7 @@ def test_row15_the_thesis_quote_and_bodes_integral():
 
 
 # ---------------------------------------------------------------- row 16: the plant's integrators do not reject gravity
-def test_row16_a_controller_integrator_rejects_gravity_the_plants_do_not():
+def test_a_controller_integrator_rejects_gravity_the_plants_do_not():
     b = explain(P6, "pd", "por-que-pd", "pt")  # the reason, after the student chose it (issue 27, Teaching)
     assert "Os dois integradores da planta $1/s^2$ ficam depois da perturbação" in b
     assert "Quem o remove é um integrador no controlador" in b and "Dois polos na origem" not in body(P6)
@@ -371,7 +371,7 @@ def _fig33_runs():
     return c, out
 
 
-def test_row17_the_oscillation_is_not_monotonic_in_distance_and_no_offset_below_the_reference():
+def test_the_oscillation_is_not_monotonic_in_distance_and_no_offset_below_the_reference():
     e = explain(P6B, "tensao", "por-que-vmax", "pt")
     assert "não varia de forma monótona com a distância" in e
     assert "cerca de 0,035, 0,19, 0,14, 0,11 e 0,065 mm pico a pico em 20, 30, 40, 50 e 60 mm" in e
@@ -386,7 +386,7 @@ def test_row17_the_oscillation_is_not_monotonic_in_distance_and_no_offset_below_
         assert r.metrics["contacts"] == 0  # and no loss of stability
 
 
-def test_row18_the_lab_shows_no_upper_limit_and_1_2_m_is_outside_the_force_model():
+def test_the_lab_shows_no_upper_limit_and_1_2_m_is_outside_the_force_model():
     e = explain(P6B, "faixa", "xe-max", "pt")
     assert "Cerca de 1,2 m" in e and "a esfera se mantém até 60 mm" in e
     assert "apenas ao longo de alguns milimetros na vizinhança do atuador" in e
@@ -405,7 +405,7 @@ def _square(**extra):
     return ws.config("perfis", {"reference.kind": "square", **extra}, {})
 
 
-def test_row19_only_the_velocity_jumps_and_contacts_follow_upward_switches():
+def test_only_the_velocity_jumps_and_contacts_follow_upward_switches():
     e = explain(P6B, "perfis", "perde", "pt")
     assert "só a velocidade salta, cerca de 0,4 m/s" in e and "comutações para cima" not in e  # pabst-6b degraus asks it
     assert "um contato na partida" in e and "tende ao infinito e $u$ satura" not in e
@@ -426,7 +426,7 @@ def test_row19_only_the_velocity_jumps_and_contacts_follow_upward_switches():
     assert "Nestes pontos apenas a aceleração do perfil diverge" in seed("000")
 
 
-def test_row20_the_21_v_is_the_start_and_the_1_khz_current_is_0_4_a_rms():
+def test_the_21_v_is_the_start_and_the_1_khz_current_is_0_4_a_rms():
     e = explain(P6B, "perfis", "pea-perfil", "pt")
     assert "quase tudo vem da partida" in e and "cerca de 21 V em 17,6 ms" in e and "cerca de 15 mV" in e
     assert "só cerca de 30 vezes acima" in e and "No primeiro salto" not in e
@@ -462,7 +462,7 @@ def test_row20_the_21_v_is_the_start_and_the_1_khz_current_is_0_4_a_rms():
 
 
 # ---------------------------------------------------------------- rows 21-23: pabst-7
-def test_row21_with_hz_the_pid_is_already_an_i_pd():
+def test_with_hz_the_pid_is_already_an_i_pd():
     e = explain(P7, "desafio", "contatos-hz")  # after the measurement; "melhor" is now the prediction
     assert "Com o $H_z$ o controlador já é um I-PD" in e and "$C\\,H_z = K a^2/s$" in e
     assert "derivada sobre a medida" not in e
@@ -480,7 +480,7 @@ def test_row21_with_hz_the_pid_is_already_an_i_pd():
     assert kp == pytest.approx(2 * a * K)
 
 
-def test_row22_neither_pid_depends_on_the_mass_only_eq36_does():
+def test_neither_pid_depends_on_the_mass_only_eq36_does():
     b = question(P7, "incerteza", "por-que")["rubric"]["pt"]  # the teacher's rubric: the student writes the reason
     assert "nenhum dos dois PIDs depende de $m$" in b and "o ganho da malha de posição fica multiplicado por $m_c/m" in b
     assert "e os ganhos foram calculados com a massa de projeto" not in body(P7) + b
@@ -496,7 +496,7 @@ def test_row22_neither_pid_depends_on_the_mass_only_eq36_does():
     assert -p.magnetic_force(i_ref, 0.02) / m == pytest.approx(u * m_c / m)
 
 
-def test_row23_the_thesis_cites_ann_and_fuzzy_identification():
+def test_the_thesis_cites_ann_and_fuzzy_identification():
     b = body(P7)
     assert "(Yadav et al., 2012; Qin et al., 2014)" in b and "não-linearidade de setor" in b
     assert "uma reescrita exata de um modelo físico (eq. 11)" in b
@@ -509,7 +509,7 @@ def test_row23_the_thesis_cites_ann_and_fuzzy_identification():
 
 
 # ---------------------------------------------------------------- rows 24, 25: Elias
-def test_row24_local_stability_is_not_the_pdc_test_the_lmi_certificate_is():
+def test_local_stability_is_not_the_pdc_test_the_lmi_certificate_is():
     e = explain(EL, "ganhos", "estavel-impresso", "pt")
     assert "isso não prova que a malha PDC é estável" in e and "certificado da LMI (3)" in e
     c = cfg("elias-ts-fuzzy", fuzzy__gains="printed", fuzzy__theorem="2.2")
@@ -519,7 +519,7 @@ def test_row24_local_stability_is_not_the_pdc_test_the_lmi_certificate_is():
     assert f["l2_gain_bound"] == pytest.approx(math.sqrt(f["gamma_attained"]))
 
 
-def test_row25_the_range_of_y_c_and_gamma_squared_are_said_up_front():
+def test_the_range_of_y_c_and_gamma_squared_are_said_up_front():
     b = body(EL)
     intro = b.split("::: intro en")[0]
     assert "o ganho certificado é $\\sqrt{\\gamma}$" in intro and "$\\gamma^2 I$" in intro
@@ -533,7 +533,7 @@ def test_row25_the_range_of_y_c_and_gamma_squared_are_said_up_front():
 
 
 # ---------------------------------------------------------------- row 26: Specht's plant is the lab's construction
-def test_row26_the_nonlinear_plant_the_state_order_and_the_sign_are_disclosed():
+def test_the_nonlinear_plant_the_state_order_and_the_sign_are_disclosed():
     from maglev.specht import STATE_ORDER, SpechtParams
 
     b = body(SP)

@@ -1168,7 +1168,8 @@ def _instructor_or_login(request: Request, state: str | None = None) -> HTMLResp
     """None for the lab's instructor (the token); else the page to show: the login form, or for an LMS course's
     instructor the one line that this page is the lab admin's (class lists, regrading: every course's).
     ``state``: :func:`instructor_state` already taken (each comparison of a wrong token counts once in the
-    back-off: tests/test_security_semester.py, row 8)."""
+    back-off: tests/test_security_semester.py::
+    test_wrong_bearer_tokens_meet_the_login_back_off_on_every_route)."""
     state = instructor_state(request) if state is None else state
     if state not in ("ok", "throttled") and course_of(request) is not None:
         return _page("<h1>Professor · Instructor</h1><p class='error'>Esta página é do administrador do laboratório"
