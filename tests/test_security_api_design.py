@@ -1,4 +1,4 @@
-"""Issue 27, "Answers obtained without the work": ``POST /api/design`` gave a student the design report and
+"""Answers are not obtained without the work: ``POST /api/design`` gave a student the design report and
 the paper check for any overrides, so pabst-4's concealed ``z-1k`` (max |z| at 1 kHz) was one request away
 (``sampling.f0 = 1000`` on pabst-inner, read the poles). These tests replay that request: while a worksheet
 open to the students conceals a design value, a student gets 403 (Portuguese first, English), the teacher

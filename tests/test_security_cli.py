@@ -1,4 +1,4 @@
-"""CLI promise (issue 12, row 13): hostile configuration input is one line naming the field, exit 2, nothing written.
+"""CLI promise: hostile configuration input is one line naming the field, exit 2, nothing written.
 
 Before: a non-UTF-8 ``--config``, TOML/JSON nested over 1000 levels, ``--set sampling.f0=[[[...`` and a
 5000-digit integer each ended in a traceback with exit 1.

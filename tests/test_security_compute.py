@@ -1,4 +1,4 @@
-"""Promise (issue 12, row 6): REST computations are a bounded queue at lower priority; the class keeps its lab.
+"""Promise: REST computations are a bounded queue at lower priority; the class keeps its lab.
 
 Before (2 cores): 4 parallel 60 s simulations at dt = 3e-7 took 6 live sessions from 34 to 21 frames/s;
 4 parallel 200k-row JSON runs made /healthz take 8.2 s. Replayed bounded: 8 clients hammer
@@ -83,6 +83,6 @@ def test_hammered_api_gets_429_and_healthz_and_live_frames_stay_fast(srv):
     assert codes.count(200) > 0 and set(codes) <= {200, 429}, codes
     assert max(health) < 0.5, f"/healthz took {max(health):.2f} s (median {sorted(health)[len(health) // 2]:.3f})"
     # frames keep flowing; the 30 frames/s target is a benchmark's figure, not a timed assert (this
-    # machine gave 21-25 frames/s here with the API hammered, 34 without: issue 12's note)
+    # machine gave 21-25 frames/s here with the API hammered, 34 without)
     print(f"live sessions at {[round(f, 1) for f in fps]} frames/s while the API was hammered")
     assert min(fps) >= 10, f"live sessions at {[round(f, 1) for f in fps]} frames/s while the API was hammered"

@@ -1,4 +1,4 @@
-"""Promises (issue 23, rows 3-4): a compute process that dies is replaced, a job past its time limit is
+"""Promises: a compute process that dies is replaced, a job past its time limit is
 killed alone, one client holds at most its share of the queue; /healthz says degraded meanwhile.
 
 Before: ``kill -9`` of one compute process left the pool broken (``BrokenProcessPool``): every later

@@ -1,4 +1,4 @@
-"""Promise (issue 12, row 14): the lab works under its Content-Security-Policy (headless Chromium).
+"""Promise: the lab works under its Content-Security-Policy (headless Chromium).
 
 viser's bundled client is one index.html with inline module scripts and styles, workers and images
 from blob:/data: URLs and WebGL: the policy of app/security.py must let all of it run. The test opens

@@ -1,4 +1,4 @@
-"""Promises of the HTTP side against a hostile client (issue 12 rows 4, 5, 7-10, 12, 14, 15; issue 11 3a).
+"""Promises of the HTTP side against a hostile client.
 
 Each test replays what worked before the fix, bounded (tens of requests, seconds), on loopback or
 in-process (TestClient). docs/security.md lists them.
@@ -91,7 +91,7 @@ def _expected(step, q):
     return library(Settings(labs=LABS)).get(WS).expected(step, q)
 
 
-# -- issue 11, 3a: worksheet sources ----------------------------------------------------------------
+# -- worksheet sources ----------------------------------------------------------------
 def test_3a_worksheet_sources_are_not_served_to_students(client):
     page = client.get("/").text
     assert not re.search(r"href=['\"]/labs/[^'\"]+\.md", page), "the landing page links a worksheet's source"
@@ -102,7 +102,7 @@ def test_3a_worksheet_sources_are_not_served_to_students(client):
     assert ok.status_code == 200 and "answer" in ok.text.lower()
 
 
-# -- row 4: coarse feedback -------------------------------------------------------------------------
+# -- coarse feedback -------------------------------------------------------------------------
 def test_wrong_answer_feedback_gives_no_number_that_yields_the_expected_value(client):
     """Before: expected = given / (1 + relative_error), correct at attempt 2 with full points."""
     client.get(f"/worksheet/{WS}")
@@ -123,7 +123,7 @@ def test_wrong_answer_feedback_gives_no_number_that_yields_the_expected_value(cl
     assert "muito alto" in fb["message"]
 
 
-# -- row 5: request size ----------------------------------------------------------------------------
+# -- request size ----------------------------------------------------------------------------
 def test_bodies_over_64kb_are_refused_by_length_and_while_streaming(tmp_path):
     with Served(tmp_path) as s:
         big = b'{"preset": "pabst-pid", "overrides": {"x": "' + b"a" * (1024 * 1024) + b'"}}'
@@ -145,7 +145,7 @@ def test_bodies_over_64kb_are_refused_by_length_and_while_streaming(tmp_path):
         assert small.status_code == 422  # an ordinary body still reaches the route
 
 
-# -- rows 7, 8: the instructor's login ----------------------------------------------------------------
+# -- the instructor's login ----------------------------------------------------------------
 def test_wrong_logins_are_slowed_down_with_429(client):
     """Before: 1000 wrong logins in 5.2 s, no 429, no delay."""
     codes, t0 = [], time.monotonic()
@@ -195,7 +195,7 @@ def test_each_login_is_its_own_cookie_and_logout_revokes_it(client):
     assert client.get("/api/instructor/progress").status_code == 200
 
 
-# -- rows 9, 10, 15: students -------------------------------------------------------------------------
+# -- students -------------------------------------------------------------------------
 def test_two_students_with_one_name_are_told_apart(app):
     for _ in range(2):
         with TestClient(app) as c:
@@ -236,7 +236,7 @@ def test_a_name_with_nul_is_refused_in_both_languages(client):
     assert client.post("/api/student", json={"name": "Bob Silva"}).status_code == 200  # nothing else lost
 
 
-# -- row 12 -----------------------------------------------------------------------------------------
+# -- an export's length ---------------------------------------------------------------------------
 def test_export_seconds_out_of_range_is_a_422_naming_the_field(client):
     for bad in ("inf", "1e308", "nan", "-1"):
         r = client.get(f"/api/sessions/abcdefgh12/export?seconds={bad}")
@@ -244,7 +244,7 @@ def test_export_seconds_out_of_range_is_a_422_naming_the_field(client):
         assert "seconds" in r.text
 
 
-# -- row 14: headers and Secure cookies ---------------------------------------------------------------
+# -- headers and Secure cookies ---------------------------------------------------------------
 def test_security_headers_on_every_page(client):
     for path in ("/", f"/worksheet/{WS}", "/lab/pabst-pid/abcdefgh1234", "/api/presets", "/docs", "/healthz",
                  "/static/style.css", "/instructor"):

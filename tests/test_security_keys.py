@@ -61,7 +61,7 @@ def test_a_folder_it_cannot_write_falls_back_to_a_key_of_this_run(tmp_path):
     assert origin == "random" and valid == "False"
 
 
-# -- issue 28, row 3: a new instructor token never makes the students new -------------------------------------
+# -- a new instructor token never makes the students new -------------------------------------
 _SIGN = ("from app import security; from app.settings import Settings; import sys; "
          "o = security.configure(Settings()); "
          "print(o, security.new_student_id() if len(sys.argv) < 2 else security.student_valid(sys.argv[1]))")

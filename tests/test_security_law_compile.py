@@ -1,4 +1,4 @@
-"""Issue 23, rows 1-2: no law compiles for long, none in the process that serves frames, none stays in memory.
+"""No law compiles for long, none in the process that serves frames, none stays in memory.
 
 Replayed: a law of 40 lines of 40 ``%`` passed every bound and compiled for 27 s (6.7 s on a quiet
 machine); 67 lines of 148 ``%`` for 89.6 s and 550 MB; two students pressing "Aplicar" with such a law
@@ -135,7 +135,7 @@ def test_compiled_laws_are_evicted():
     assert compile_law.cache_info().currsize == law_lang.KEPT_LAWS
 
 
-# ---- row 2 through the live lab: two students apply slow laws, a third keeps its frames --------------
+# ---- through the live lab: two students apply slow laws, a third keeps its frames --------------
 @pytest.fixture(scope="module")
 def server():
     from tests.conftest import LiveServer, warm_core

@@ -1,4 +1,4 @@
-"""Promises of the live lab against a hostile client (issue 12, rows 1, 2, 3, 5, 11), replayed on loopback.
+"""Promises of the live lab against a hostile client, replayed on loopback.
 
 Each test replays an attack that worked before the fix, bounded in count and time: a handful of
 websockets (not 70: the class is scaled down to ``max_sessions=6``), seconds, not minutes.
@@ -74,7 +74,7 @@ def poll(pred, timeout=30.0, every=0.2) -> bool:
 
 
 def test_ids_visits_and_abandoned_slots_do_not_lock_the_class_out(srv):
-    """Row 1: client-chosen ids make no session; server-issued ones opened and closed at once are
+    """Client-chosen ids make no session; server-issued ones opened and closed at once are
     reclaimed; a real student still gets a session after the visits (before: 'O laboratório está cheio')."""
 
     async def main():
@@ -141,7 +141,7 @@ def test_a_cap_per_browser(srv):
 
 
 def test_a_busy_slider_does_not_starve_other_sessions_designs(srv):
-    """Row 2: session A moves limits.v_max 10 times a second; session B's design arrives within 1 s
+    """Session A moves limits.v_max 10 times a second; session B's design arrives within 1 s
     (before: 20 s, the design thread slept in A's job while A's debounce kept moving)."""
     a, b = new_session_id(), new_session_id()
     labs = srv.labs
@@ -180,7 +180,7 @@ def test_a_busy_slider_does_not_starve_other_sessions_designs(srv):
 
 
 def test_a_cookie_cannot_write_the_upstream_url(srv):
-    """Row 3: ``maglev_lang=pt&set={...}`` replaced a step's settings and unlocked limits.v_max."""
+    """``maglev_lang=pt&set={...}`` replaced a step's settings and unlocked limits.v_max."""
     sid = new_session_id()
     payload = quote('{"__open__":["limits.v_max"],"limits.v_max":77}', safe="")
     h = {"Cookie": f"maglev_lang=pt&set={payload}"}
@@ -199,7 +199,7 @@ def test_a_cookie_cannot_write_the_upstream_url(srv):
 
 
 def test_a_websocket_message_over_1mib_is_refused(srv):
-    """Row 5: six 45 MB messages cost viser +740 MB and a traceback each; now 1009 at 1 MiB."""
+    """Six 45 MB messages cost viser +740 MB and a traceback each; now 1009 at 1 MiB."""
     sid = new_session_id()
 
     async def main():
@@ -218,7 +218,7 @@ def test_a_websocket_message_over_1mib_is_refused(srv):
 
 
 def test_a_session_is_its_browsers_and_origin_is_checked(srv):
-    """Row 11: with B's session id, A read its state, exported its CSV and drove it; a websocket from
+    """With B's session id, A read its state, exported its CSV and drove it; a websocket from
     another site's page was accepted."""
     sid, mine = issued(srv)
     _other_sid, theirs = issued(srv)

@@ -1,4 +1,4 @@
-"""Issue 23, row 7: clients that never read their frames hold no seat, and one address cannot hold every seat.
+"""Clients that never read their frames hold no seat, and one address cannot hold every seat.
 
 Replayed on loopback, bounded in count and time. Before: from one address, with a fresh cookie each,
 websockets that said hello and never read held every seat for as long as they stayed open; a real

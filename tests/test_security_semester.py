@@ -1,18 +1,18 @@
-"""Promises of a service that lasts a semester (issue 23, rows 8, 9, 10, 11 and 16), replayed in-process.
+"""Promises of a service that lasts a semester, replayed in-process.
 
-- Row 8: wrong instructor Bearer tokens on ``GET /instructor``, ``/labs/*.md``, ``GET``/``POST
+- wrong instructor Bearer tokens on ``GET /instructor``, ``/labs/*.md``, ``GET``/``POST
   /instructor/grade`` and ``POST /instructor/regrade`` got 403 every time, never 429 (1253 guesses in
   3 s), and during the login form's back-off the right token still got 200. Now one back-off for every
   route that compares the token.
 
-- Row 9: 12 parallel wrong answers to a question with ``attempts = 1`` stored 5 attempts. Now the count
+- 12 parallel wrong answers to a question with ``attempts = 1`` stored 5 attempts. Now the count
   is checked and the answer stored under one lock per student and question: one is stored, 11 get 409.
-- Row 10: one worksheet in ``--labs`` with 5000 nested ``[`` in its header raised RecursionError, and
+- one worksheet in ``--labs`` with 5000 nested ``[`` in its header raised RecursionError, and
   ``/api/worksheets`` and every ``/worksheet/<id>`` gave 500. Now it is one line naming the file and
   the nesting, and every other worksheet is served.
-- Row 11: ``/labs/<name>.md`` followed a symbolic link out of the labs folder for the instructor
+- ``/labs/<name>.md`` followed a symbolic link out of the labs folder for the instructor
   (``passwd.md -> /etc/passwd`` served with the token). Now 404, as assets.
-- Row 16: the grades CSV's ``student_id`` column was the student's identity cookie value itself: whoever
+- the grades CSV's ``student_id`` column was the student's identity cookie value itself: whoever
   got the CSV could pose as any student. Now the CSV, ``/instructor`` and its API show a short public id
   derived one-way from it, and the grading form takes that id.
 """

@@ -1,15 +1,15 @@
-"""Promises of a service that lasts a semester, the small rows (issue 23, rows 12, 13, 14 and 15).
+"""Promises of a service that lasts a semester, the small rows.
 
-- Row 12: look-alike student names were not flagged: a zero-width space, a double space, a Cyrillic "а",
+- look-alike student names were not flagged: a zero-width space, a double space, a Cyrillic "а",
   and a right-to-left override (which also turned the short id after the name around). Now a name is
   stored cleaned (NFKC, no invisible characters, single spaces), bidi controls are refused, and the
   grid compares names case-folded with Cyrillic/Greek look-alikes read as Latin, flagging mixed alphabets.
-- Row 13: 1100 connections that sent part of their headers were held for 16 s and more, none closed.
+- 1100 connections that sent part of their headers were held for 16 s and more, none closed.
   Now a connection has ``header_timeout`` (5 s) to finish its headers, 64 KB of them at most, and a body
   may pause ``read_timeout`` at most (a real uvicorn server on loopback: the deadline is in its protocol).
-- Row 14: a database path whose parent is a file was a ``FileExistsError`` traceback at start. Now one
+- a database path whose parent is a file was a ``FileExistsError`` traceback at start. Now one
   line naming ``MAGLEV_DATABASE_URL`` and what is wrong, exit status 1.
-- Row 15: two worksheet files with the same ``id`` were both listed. Now ``labs check`` and the service
+- two worksheet files with the same ``id`` were both listed. Now ``labs check`` and the service
   name both files, and the service serves the first by file name only.
 """
 
@@ -63,7 +63,7 @@ def _answer(c, name: str):
                                                            "name": name})
 
 
-# -- row 12: look-alike names -----------------------------------------------------------------------
+# -- look-alike names -----------------------------------------------------------------------
 LOOKALIKES = {"zero-width space": "An\u200ba Silva", "double space": "Ana  Silva", "Cyrillic а": "\u0410na Silva",
               "case and a no-break space": "ANA\u00a0SILVA"}
 
@@ -121,7 +121,7 @@ def test_the_comparison_key_reads_look_alikes_as_one_name():
     assert mixed_scripts("\u0410na") and not mixed_scripts("Олег Petrov") and not mixed_scripts("José Ολγα")
 
 
-# -- row 13: partial headers ------------------------------------------------------------------------
+# -- partial headers ------------------------------------------------------------------------
 class Served:
     """The app (no live lab, an empty labs folder) under the service's own uvicorn options on loopback,
     with a websocket route of the test's (a websocket is not bound by the header deadline)."""
@@ -247,7 +247,7 @@ def test_connections_with_partial_headers_are_closed_within_the_header_timeout(t
             assert ws.recv(timeout=5) == "still here"
 
 
-# -- row 14: a database path under a file ------------------------------------------------------------
+# -- a database path under a file ------------------------------------------------------------
 @pytest.mark.parametrize("under", ["afile/p.db", "afile/sub/p.db"])
 def test_a_database_path_under_a_file_is_one_line_naming_the_setting(tmp_path, under):
     (tmp_path / "afile").write_text("not a folder")
@@ -271,7 +271,7 @@ def test_a_database_path_under_a_file_is_one_line_naming_the_setting(tmp_path, u
         ProgressStore(f"sqlite:///{tmp_path / under}")
 
 
-# -- row 15: two files, one id ----------------------------------------------------------------------
+# -- two files, one id ----------------------------------------------------------------------
 def test_two_files_with_one_id_both_named_and_one_served(tmp_path, folder):
     text = (folder / f"{GOOD}.md").read_text(encoding="utf-8")
     copy = "zz-copia.md"  # after the original by file name

@@ -26,7 +26,7 @@ SEEDS = next((p for p in (ROOT.parent / "shared" / "seeds", Path("/work/shared/s
              ROOT.parent / "shared" / "seeds")
 P1, P2, P2B, P3, P4, P5 = ("pabst-1-malha-aberta", "pabst-2-modelagem", "pabst-2b-sua-esfera", "pabst-3-linearizacao",
                            "pabst-4-controle-discreto", "pabst-5-malha-interna")
-P4A = "pabst-4a-amostragem-plano-z"  #: pabst-4's sampling, aliasing and z-plane steps (issue 27: the split)
+P4A = "pabst-4a-amostragem-plano-z"  #: pabst-4's sampling, aliasing and z-plane steps (pabst-4 split in two)
 P6, P6B, P7, EL, SP = ("pabst-6-malha-externa", "pabst-6b-faixa-e-perfis", "pabst-7-conclusoes", "elias-2016-fuzzy",
                        "specht-2025-estados")
 
@@ -67,7 +67,7 @@ def contact_starts(r, p):
     return t[1:][np.diff(on) == 1]
 
 
-# ---------------------------------------------------------------- row 1: the sign convention of x
+# ---------------------------------------------------------------- the sign convention of x
 def test_x_is_measured_downward_and_eq24_keeps_its_sign():
     b = body(P1)
     assert "medida para baixo: $x$ cresce quando a esfera desce" in b and "measured downward: $x$ grows" in b
@@ -92,7 +92,7 @@ def test_x_is_measured_downward_and_eq24_keeps_its_sign():
     assert r.signals["x"][-1] == pytest.approx(p.x_min, abs=1e-6) and p.x_min == pytest.approx(p.D / 2)  # up = smaller x
 
 
-# ---------------------------------------------------------------- row 2: fmag asks before eq. 60's form is shown
+# ---------------------------------------------------------------- fmag asks before eq. 60's form is shown
 def test_the_force_question_comes_before_eq60s_form():
     s = text(P2)
     before = s.split('id = "fmag"')[0].split("+++", 1)[1] + s.split('id = "fmag"')[1].split("answer")[0]
@@ -107,7 +107,7 @@ def test_the_force_question_comes_before_eq60s_form():
     assert round(COMPUTATIONS["weight"](c) / COMPUTATIONS["buoyancy_force"](c), -3) == 6000
 
 
-# ---------------------------------------------------------------- row 3: buoyancy some 6 thousand times below the weight
+# ---------------------------------------------------------------- buoyancy some 6 thousand times below the weight
 def test_the_buoyancy_is_6_thousand_times_below_the_weight_over_the_draws():
     q = question(P2B, "equilibrio", "ie")
     assert "cerca de 6 mil vezes menor" in q["hints"]["pt"][0] and "de 5 a 7 mil" in q["hints"]["pt"][0]
@@ -119,7 +119,7 @@ def test_the_buoyancy_is_6_thousand_times_below_the_weight_over_the_draws():
     assert 5000 <= lo * ratio < hi * ratio <= 7000  # the draws scale the mass, not the sphere's volume
 
 
-# ---------------------------------------------------------------- row 4: the PD's error is eq. 36's choice
+# ---------------------------------------------------------------- the PD's error is eq. 36's choice
 def test_the_pd_error_is_the_uncancelled_gravity_and_the_thesis_writes_rho_ge_r():
     b = body(P3)
     assert "A tese escreve que $\\rho \\ge r$ é necessária" in b and "$\\rho > r$" in b
@@ -140,7 +140,7 @@ def test_the_pd_error_is_the_uncancelled_gravity_and_the_thesis_writes_rho_ge_r(
     assert p.g - p.magnetic_force(i_alt, 0.02) / p.m - p.f_e / p.m == pytest.approx(u_c)
 
 
-# ---------------------------------------------------------------- row 5: unstable, not slow
+# ---------------------------------------------------------------- unstable, not slow
 def test_the_current_loop_at_1_khz_is_unstable_not_slow():
     e = explain(P3, "amostragem", "filtro-por-que")  # the why is graded now: a choice after com-filtro
     assert "instável a 1 kHz na forma amostrada" in e and "não é lentidão, é instabilidade" in e
@@ -155,7 +155,7 @@ def test_the_current_loop_at_1_khz_is_unstable_not_slow():
     assert np.mean(np.abs(r.signals["v"][m]) >= 0.999 * 50.0) > 0.3  # the ±50 V bound the oscillation
 
 
-# ---------------------------------------------------------------- row 6: the cascade without separate time scales
+# ---------------------------------------------------------------- the cascade without separate time scales
 def test_with_20_ms_the_sampled_cascade_is_unstable_and_with_25_ms_stable():
     from maglev.design.as_built import as_built
     from maglev.design.cascade import cascade_design
@@ -175,7 +175,7 @@ def test_with_20_ms_the_sampled_cascade_is_unstable_and_with_25_ms_stable():
     assert maglev.design_report(cfg("pabst-pid", outer__settling_time=0.02)).figures["inner_discrete_stable"]  # the inner loop alone is fine
 
 
-# ---------------------------------------------------------------- row 7: a rate, not a current
+# ---------------------------------------------------------------- a rate, not a current
 def test_under_saturation_the_current_rises_at_about_800_a_per_s():
     e = explain(P4, "windup", "pico-com")
     assert "à taxa de $(v_{max} - Ri)/L$, cerca de 800 A/s" in e and "about 800 A/s" in e
@@ -191,7 +191,7 @@ def test_under_saturation_the_current_rises_at_about_800_a_per_s():
     assert np.median(np.gradient(s["i"], t)[m]) == pytest.approx(np.median(rate), rel=0.05)  # e_a is small here
 
 
-# ---------------------------------------------------------------- row 8: H_f is inside the continuous design
+# ---------------------------------------------------------------- H_f is inside the continuous design
 def test_the_continuous_design_with_hf_is_stable_sampling_moves_the_poles_out():
     e = explain(P4A, "plano-z", "z-1k")
     assert "eq. 78 usa $G = G_{vi}H_f$" in e and "a emulação do PID pelas eqs. 43-45" in e
@@ -202,7 +202,7 @@ def test_the_continuous_design_with_hf_is_stable_sampling_moves_the_poles_out():
     assert rep.figures["inner_max_abs_z"] > 1.0
 
 
-# ---------------------------------------------------------------- row 9: the loop's bandwidth is not the signal's band
+# ---------------------------------------------------------------- the loop's bandwidth is not the signal's band
 def test_2fb_is_the_nyquist_rate_and_the_current_is_not_band_limited():
     q = question(P4A, "shannon", "taxa-min")
     assert "Se a corrente tivesse banda limitada" in q["prompt"]["pt"]
@@ -216,7 +216,7 @@ def test_2fb_is_the_nyquist_rate_and_the_current_is_not_band_limited():
     assert COMPUTATIONS["band_power_fraction"](c, signal="i", f=100.0) > 0.01  # i has power above the loop's 100 Hz
 
 
-# ---------------------------------------------------------------- rows 10, 11: the hint at 1 kHz and the thesis's trade
+# ---------------------------------------------------------------- the hint at 1 kHz and the thesis's trade
 def test_q2_halves_the_gain_per_sample_grows_and_the_panel_shows_the_designed_pid():
     q = question(P5, "projete-1k", "lei-1k")
     h = q["hints"]["pt"][0]
@@ -253,7 +253,7 @@ def test_the_thesis_keeps_its_gains_and_raises_f0():
     assert maglev.design_report(cfg("pabst-inner", sampling__f0=2000.0)).figures["inner_discrete_stable"]
 
 
-# ---------------------------------------------------------------- row 12: the EMF's figures depend on the lab's drive
+# ---------------------------------------------------------------- the EMF's figures depend on the lab's drive
 def test_the_emf_figures_depend_on_the_drive_and_the_coil_filters_the_current():
     pea, sh = explain(P5, "perturbacao", "pea-compara", "pt"), explain(P5, "perturbacao", "ea-shannon", "pt")
     assert "0{,}74" in pea and "cerca de 0,20 V" in pea and "cerca de 3,7 V" in pea and "A tese não dá a banda" in pea
@@ -275,14 +275,14 @@ def test_the_emf_figures_depend_on_the_drive_and_the_coil_filters_the_current():
     assert round(100 * f_i, 2) == 0.26
 
 
-# ---------------------------------------------------------------- rows 13, 14: Table 2 and the printed equations
+# ---------------------------------------------------------------- Table 2 and the printed equations
 def test_what_the_table_2_runs_reproduce_of_the_thesis():
     from maglev.labs.compute.reproductions import REPRODUCTIONS
 
     b = body(P5)
     assert "o laboratório dá cerca de 2,5 A² com o $\\gamma$ correto e 27 A² com o $\\gamma$ impresso" in b
     assert "explica dois achados" not in b and "explains two findings" not in b
-    d3 = explain(P5, "discretizacoes", "d3-2k-certo", "pt")  # moved before Table 2 shows its stability (issue 27)
+    d3 = explain(P5, "discretizacoes", "d3-2k-certo", "pt")  # moved before Table 2 shows its stability
     assert "o erro de impressão não é a causa" not in d3
     assert "a tese imprime 1,0466 A², o laboratório dá cerca de 1,06 A² com o $\\\\gamma$ impresso (1 % acima) e 0,18 A²".replace("\\\\", "\\") in d3
     e53 = explain(P5, "impressas", "eq53-4k", "pt")
@@ -328,7 +328,7 @@ def test_eq41_as_printed_leaves_2_ma_a_hypothesis():
     assert abs(np.mean(r.signals["e_i"][window(r, 0.06, 0.1)])) < 0.2 * err  # with the running sum: about none
 
 
-# ---------------------------------------------------------------- row 15: Figure 21 quoted, Bode's integral
+# ---------------------------------------------------------------- Figure 21 quoted, Bode's integral
 def test_the_thesis_quote_and_bodes_integral():
     e = explain(P5, "perturbacao", "banda-atenuada")
     assert '"Não há uma banda em que a perturbação seja atenuada"' in e
@@ -343,9 +343,9 @@ def test_the_thesis_quote_and_bodes_integral():
     assert round(g(1.0, 100.0)) == -21 and round(g(100.0, 500.0), 1) == pytest.approx(6.9, abs=0.15)
 
 
-# ---------------------------------------------------------------- row 16: the plant's integrators do not reject gravity
+# ---------------------------------------------------------------- the plant's integrators do not reject gravity
 def test_a_controller_integrator_rejects_gravity_the_plants_do_not():
-    b = explain(P6, "pd", "por-que-pd", "pt")  # the reason, after the student chose it (issue 27, Teaching)
+    b = explain(P6, "pd", "por-que-pd", "pt")  # the reason, after the student chose it
     assert "Os dois integradores da planta $1/s^2$ ficam depois da perturbação" in b
     assert "Quem o remove é um integrador no controlador" in b and "Dois polos na origem" not in body(P6)
     assert question(P6, "pd", "por-que-pd")["answer"] == "depois"  # the old wrong claim is now a distractor, "tipo"
@@ -359,7 +359,7 @@ def test_a_controller_integrator_rejects_gravity_the_plants_do_not():
     assert err["pd"] > 0.5e-3 and err["pid"] < 0.02 * err["pd"]
 
 
-# ---------------------------------------------------------------- rows 17, 18: Figure 33 and the upper limit
+# ---------------------------------------------------------------- Figure 33 and the upper limit
 def _fig33_runs():
     ws = load_worksheet(LABS / f"{P6B}.md")
     c = ws.config("faixa", {}, {})
@@ -399,7 +399,7 @@ def test_the_lab_shows_no_upper_limit_and_1_2_m_is_outside_the_force_model():
     assert abs(np.mean(r60.signals["x"][window(r60, 0.5)]) - 0.06) < 0.1e-3
 
 
-# ---------------------------------------------------------------- rows 19, 20: the square wave
+# ---------------------------------------------------------------- the square wave
 def _square(**extra):
     ws = load_worksheet(LABS / f"{P6B}.md")
     return ws.config("perfis", {"reference.kind": "square", **extra}, {})
@@ -461,7 +461,7 @@ def test_the_21_v_is_the_start_and_the_1_khz_current_is_0_4_a_rms():
     assert "reynolds" in text(P2) and all('model = "stokes"' in line for line in p2.splitlines() if "drag_force" in line)
 
 
-# ---------------------------------------------------------------- rows 21-23: pabst-7
+# ---------------------------------------------------------------- pabst-7
 def test_with_hz_the_pid_is_already_an_i_pd():
     e = explain(P7, "desafio", "contatos-hz")  # after the measurement; "melhor" is now the prediction
     assert "Com o $H_z$ o controlador já é um I-PD" in e and "$C\\,H_z = K a^2/s$" in e
@@ -508,7 +508,7 @@ def test_the_thesis_cites_ann_and_fuzzy_identification():
     assert a21 == pytest.approx([40.7680, 27.6024], abs=1e-4)
 
 
-# ---------------------------------------------------------------- rows 24, 25: Elias
+# ---------------------------------------------------------------- Elias
 def test_local_stability_is_not_the_pdc_test_the_lmi_certificate_is():
     e = explain(EL, "ganhos", "estavel-impresso", "pt")
     assert "isso não prova que a malha PDC é estável" in e and "certificado da LMI (3)" in e
@@ -532,7 +532,7 @@ def test_the_range_of_y_c_and_gamma_squared_are_said_up_front():
     assert f["l2_gain_bound"] == pytest.approx(math.sqrt(f["gamma_attained"]))
 
 
-# ---------------------------------------------------------------- row 26: Specht's plant is the lab's construction
+# ---------------------------------------------------------------- Specht's plant is the lab's construction
 def test_the_nonlinear_plant_the_state_order_and_the_sign_are_disclosed():
     from maglev.specht import STATE_ORDER, SpechtParams
 
