@@ -315,7 +315,7 @@ def test_database_unavailable_answers_are_queued_then_stored_once(tmp_path, labs
             assert r.status_code == 200 and r.json()["stored"] == "queued" and r.json()["attempt"] == 3
             r = _post(bia, "4", name="Bia")  # a new student during the outage
             assert r.status_code == 200 and r.json()["stored"] == "queued" and r.json()["attempt"] == 1
-            # a record with an answer (here a queued one) keeps its name (issue 24: a rename is no new identity);
+            # a record with an answer (here a queued one) keeps its name (a rename is no new identity);
             # a new student's name is queued like an answer
             r = bia.post("/api/student", json={"name": "Bia S."})
             assert r.status_code == 409 and "Bia" in r.json()["detail"]

@@ -1,4 +1,4 @@
-"""Promise (issue 23, row 5): a lab worker that dies is replaced, and its students get a working lab again.
+"""Promise: a lab worker that dies is replaced, and its students get a working lab again.
 
 Before: ``kill -9`` of one lab worker left it dead until a restart: 3 of 6 new students got a 500 on
 the websocket, every new tab of a browser whose sessions lived there failed, and /healthz said ok.

@@ -507,7 +507,7 @@ def test_a_worksheet_step_keeps_its_settings_and_locks_on_any_replica(cluster):
 
 
 def test_the_template_serves_https_with_the_schools_certificate(tmp_path):
-    """Issue 28, row 6: the replica layout's nginx takes the school's certificate (MAGLEV_NGINX_TLS as
+    """The replica layout's nginx takes the school's certificate (MAGLEV_NGINX_TLS as
     deploy/env.example writes it) and nginx accepts the configuration; without it the line is a comment."""
     from tests.test_tls import _self_signed
 

@@ -222,7 +222,7 @@ def test_instructor_disabled_without_token(db):
 def test_csv_export(app):
     c = TestClient(app)
     _answer(c, "planta", "gvi", str(_expected("planta", "gvi")), name="Ana")
-    # an unreadable "=1+1" is no longer stored (not a try, issue 26): the name carries the formula; "+1" is a number
+    # an unreadable "=1+1" is no longer stored (not a try): the name carries the formula; "+1" is a number
     _answer(TestClient(app), "planta", "gvi", "+1", name="=HYPERLINK()")
     r = c.get("/api/instructor/grades.csv", headers={"Authorization": f"Bearer {TOKEN}"})
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
@@ -298,7 +298,7 @@ def test_a_reproduction_holding_answers_is_shown_only_after_they_are_answered(ap
 
 
 def test_a_steps_settings_are_shown_by_their_labels_not_raw_keys(app):
-    """Issue 13: no raw configuration key on a student's screen (pabst-6 showed `outer.kind = "pd"`)."""
+    """No raw configuration key on a student's screen (pabst-6 showed `outer.kind = "pd"`)."""
     c = TestClient(app)
     page = c.get("/worksheet/pabst-6-malha-externa?lang=pt").text
     sets = " ".join(re.findall(r"<p class='sets'>(.*?)</p>", page, re.S))
@@ -328,7 +328,7 @@ def test_a_decimal_comma_in_math_is_one_number():
 
 
 def test_after_a_reload_the_lab_opens_at_the_students_step(app):
-    """Issue 26, row 13: a reload (or another computer) opened the lab at step 1 and its settings. The page opens
+    """A reload (or another computer) opened the lab at step 1 and its settings. The page opens
     the lab at the step of the student's latest answer."""
     c = TestClient(app)
     page = c.get(f"/worksheet/{WS}").text
@@ -340,7 +340,7 @@ def test_after_a_reload_the_lab_opens_at_the_students_step(app):
 
 
 def test_the_page_has_an_icon_and_draws_its_marks_without_an_emoji_font(app):
-    """Issue 26, row 13: every page asked for /favicon.ico (404); ⏰ 💡 ⏳ were empty boxes without an emoji font."""
+    """Every page asked for /favicon.ico (404); ⏰ 💡 ⏳ were empty boxes without an emoji font."""
     c = TestClient(app)
     r = c.get("/favicon.ico")
     assert r.status_code == 200 and r.headers["content-type"] == "image/x-icon" and r.content[:4] == b"\x00\x00\x01\x00"

@@ -1,4 +1,4 @@
-"""The cascade as the engine runs it (issue 25, part 1): margins and poles of the loop as built, next to the
+"""The cascade as the engine runs it: margins and poles of the loop as built, next to the
 loop as designed, checked against the engine itself and against python-control computed independently.
 
 The thesis's outer PID is designed on ``1/s^2`` (phase margin 42,5° at 22,8 Hz); ``pabst-pid`` runs it with the

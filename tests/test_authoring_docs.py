@@ -1,4 +1,4 @@
-"""docs/authoring.md cannot rot (issue 18, Docs): every ``maglev-lab`` command of its code blocks runs as
+"""docs/authoring.md cannot rot: every ``maglev-lab`` command of its code blocks runs as
 a teacher would type it, in order, in an empty folder; its generated reference lists are the code's."""
 
 from __future__ import annotations

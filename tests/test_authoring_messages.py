@@ -1,4 +1,4 @@
-"""``labs check`` messages a teacher understands (issue 18, "Messages"): the instructor makes a worksheet
+"""``labs check`` messages a teacher understands: the instructor makes a worksheet
 with ``labs new``, makes one slip, and reads one line that names the question and suggests the fix."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""``labs check`` on a Portuguese worksheet speaks Portuguese first (issue 26, rows 1-9 of "Authoring"):
+"""``labs check`` on a Portuguese worksheet speaks Portuguese first:
 each typical mistake of a new teacher, made on the ``labs new`` scaffold, gives a pt-BR line that names
 the step or question (never ``steps.0.questions.1...``), the line, and the likely fix, with the English
 after it in brackets (docs/authoring.md §5)."""
@@ -73,69 +73,69 @@ def _own(t):
 
 # (case, edit of the scaffold, labs check's exit status, fragments of the pt-BR line, the line's anchor text)
 CASES = [
-    ("controle-sem-laboratorio",  # row 1, 2: a key with no control in the preset's lab
+    ("controle-sem-laboratorio",  # a key with no control in the preset's lab
      _replace('open = ["reference.mean", "sampling.f0"]', 'open = ["reference.mean", "sampling.f0", "integration.dt"]'),
      1, ["open: 'integration.dt' não tem controle no laboratório do preset 'pabst-pid'", "maglev-lab labs reference"],
      "integration.dt"),
-    ("controle-de-outro-preset",  # row 2: "você quis dizer" among the preset's controls, the presets that have it
+    ("controle-de-outro-preset",  # "você quis dizer" among the preset's controls, the presets that have it
      lambda t: t.replace('preset = "pabst-pid"', 'preset = "pabst-inner"').replace(
          'open = ["reference.mean", "sampling.f0"]', 'open = ["reference.mean", "sampling.f0", "outer.kp"]'),
      1, ["'outer.kp' não tem controle no laboratório do preset 'pabst-inner'", "você quis dizer 'outer.kind'?",
          "pabst-pid"], "outer.kp"),
-    ("preset-errado",  # row 1, 2
+    ("preset-errado",
      _replace('preset = "pabst-pid"', 'preset = "pabst-interna"'),
      1, ["preset desconhecido 'pabst-interna'; você quis dizer 'pabst-inner'?", "maglev-lab labs reference"],
      "pabst-interna"),
-    ("latex-entre-aspas-duplas",  # row 1, 6
+    ("latex-entre-aspas-duplas",
      _replace("prompt.pt = 'Calcule a corrente de equilíbrio $i_e$ para $x_e = 20$ mm (eq. 60).'",
               'prompt.pt = "Calcule $\\frac{m g}{k}$ para $x_e = 20$ mm."'),
      1, ["pergunta 'equilibrio/ie': prompt.pt: contém um caractere de controle", "aspas simples"], "\\frac"),
-    ("dolar-sem-par",  # row 6: no steps.0.questions.0.prompt.pt
+    ("dolar-sem-par",  # no steps.0.questions.0.prompt.pt
      _replace("para $x_e = 20$ mm (eq. 60).'", "para $x_e = 20 mm (eq. 60).'"),
      1, ["pergunta 'equilibrio/ie': prompt.pt: tem uma equação $ ... $ sem fechamento"], "$x_e = 20 mm"),
-    ("solucao-do-controlador-falha",  # row 1
+    ("solucao-do-controlador-falha",
      _add_question(CONTROLLER),
      1, ["pergunta 'equilibrio/lei': solution: a solução não passa", "a esfera levita"], "solution = "),
-    ("traducao-faltando",  # row 1
+    ("traducao-faltando",
      _replace("::: equilibrio en\nText of the step: what to look at and why.", ""),
      1, ["falta a tradução: não há texto '::: equilibrio en'"], "::: equilibrio pt"),
-    ("resposta-nao-calculavel",  # row 1
+    ("resposta-nao-calculavel",
      _replace('answer = { compute = "equilibrium_current", args = { x_e = 0.02 } }',
               'answer = { compute = "discrete_time_constant", set = { "sampling.f0" = 500.0 } }'),
      1, ["pergunta 'equilibrio/ie': a resposta esperada não pode ser calculada",
          "a malha de corrente amostrada não é estável aqui"], "discrete_time_constant"),
-    ("numero-sem-resposta",  # row 1: no "needs an answer" inside the Portuguese
+    ("numero-sem-resposta",  # no "needs an answer" inside the Portuguese
      _replace('answer = { compute = "equilibrium_current", args = { x_e = 0.02 } }\n', ""),
      1, ["pergunta 'equilibrio/ie': uma pergunta number precisa de uma resposta: answer = { ... }"],
      "[[steps.questions]]"),
-    ("tolerancia-demais",  # row 1: no "input should be" inside the Portuguese
+    ("tolerancia-demais",  # no "input should be" inside the Portuguese
      _replace("tolerance = 0.02", "tolerance = 1000"),
      1, ["pergunta 'equilibrio/ie': tolerance: deve ser menor ou igual a 10"], "tolerance = 1000"),
-    ("limite-da-configuracao",  # row 1: a configuration's bound, in Portuguese
+    ("limite-da-configuracao",  # a configuration's bound, in Portuguese
      _replace('"reference.mean" = 0.02', '"reference.mean" = 0.02\n"sampling.f0" = -5.0'),
      1, ["set: sampling.f0: deve ser maior que 0 (recebido -5.0); permitido: > 0 e"], '"sampling.f0" = -5.0'),
-    ("traducao-de-lista",  # row 1, 6: a validator's own message, in Portuguese, at the question
+    ("traducao-de-lista",  # a validator's own message, in Portuguese, at the question
      _replace("hints.pt = ['$i_e = x_e", "hints.pt = ['Use a eq. 60.', '$i_e = x_e"),
      1, ["pergunta 'equilibrio/ie': hints: falta a tradução: 2 itens em .pt mas 1 em .en"], "hints.pt"),
-    ("apostrofo",  # row 4
+    ("apostrofo",
      _replace("prompt.pt = 'Calcule a corrente de equilíbrio", "prompt.pt = 'Calcule a corrente d'água de equilíbrio"),
      1, ["um apóstrofo fechou o texto: use '''...''' ou aspas duplas", "coluna"], "d'água"),
-    ("escolha-fixa-errada",  # row 5: a fixed choice that is no choice id
+    ("escolha-fixa-errada",  # a fixed choice that is no choice id
      _add_question(CHOICE.replace("{answer}", "f4")),
      1, ["pergunta 'equilibrio/por-que': answer: 'f4' não é o id de uma alternativa; você quis dizer 'f4k'?"],
      'answer = "f4"'),
-    ("etapa-sem-controle",  # row 6: a step named by number and id
+    ("etapa-sem-controle",  # a step named by number and id
      _replace('do.en = ["Let the sphere', 'open = ["integration.dt"]\ndo.en = ["Let the sphere'),
      1, ["etapa 1 'equilibrio': open: 'integration.dt' não tem controle"], 'open = ["integration.dt"]'),
-    ("own-fora-do-inicio",  # row 7: the step starts at 1000 Hz, own offers 2000-8000 Hz: no false error
+    ("own-fora-do-inicio",  # the step starts at 1000 Hz, own offers 2000-8000 Hz: no false error
      _own, 0, ["ok ("], None),
-    ("prazo-passado",  # row 8: a warning, not an error
+    ("prazo-passado",  # a warning, not an error
      _replace('preset = "pabst-pid"', 'preset = "pabst-pid"\ndue = 2020-03-01T23:59:00-03:00'),
      0, ["aviso:", "o prazo (due = 01/03/2020 23:59, UTC−03:00) já passou"], "due ="),
-    ("ajuste-fora-do-controle",  # row 3: 2.0 meant 2 kHz
+    ("ajuste-fora-do-controle",  # 2.0 meant 2 kHz
      _replace('"reference.mean" = 0.02', '"reference.mean" = 0.02\n"sampling.f0" = 2.0'),
      0, ["aviso:", "'sampling.f0' = 2 Hz está fora da faixa do controle 'Taxa de amostragem f0'", "um erro de unidade?"], '"sampling.f0" = 2.0'),
-    ("unidade-sem-escala",  # row 3: an answer in A asked in mA
+    ("unidade-sem-escala",  # an answer in A asked in mA
      _replace('unit = "A"\ntolerance = 0.02', 'unit = "mA"\ntolerance = 0.02'),
      0, ["aviso:", "pergunta 'equilibrio/ie': a resposta é calculada em A", "scale = 1000"], 'unit = "mA"'),
 ]
@@ -167,7 +167,7 @@ def test_a_teachers_mistake_reads_in_portuguese(tmp_path, case, edit, status, fr
             assert english not in pt, (english, ln)
 
 
-# -- a choice question with a fixed right answer (row 5) --------------------------------------------
+# -- a choice question with a fixed right answer --------------------------------------------
 def test_a_fixed_choice_is_graded(tmp_path):
     assert labs_new("roteiro", tmp_path, out=io.StringIO()) == 0
     sheet = tmp_path / "roteiro.md"
@@ -194,7 +194,7 @@ def test_a_fixed_answer_on_a_number_question_is_refused_in_portuguese(tmp_path):
     assert "uma resposta fixa (answer = \"id\") só existe numa pergunta choice" in out.getvalue(), out.getvalue()
 
 
-# -- a step may close a control the header opens (row 9) ---------------------------------------------
+# -- a step may close a control the header opens ---------------------------------------------
 def test_a_step_closes_a_header_control(tmp_path):
     assert labs_new("roteiro", tmp_path, out=io.StringIO()) == 0
     sheet = tmp_path / "roteiro.md"

@@ -1,4 +1,4 @@
-"""The workers and sessions follow the cgroup's memory limit as they follow its CPUs (issue 28, row 4).
+"""The workers and sessions follow the cgroup's memory limit as they follow its CPUs.
 
 Replayed: ``--memory=1g`` with 2 lab workers idled at 1,063 of 1,074 GB and 10 students killed it (exit 137);
 ``max_sessions`` stayed 60 whatever the limits. Now the limit is read (cgroup v2 ``memory.max``, v1

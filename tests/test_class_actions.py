@@ -1,4 +1,4 @@
-"""The teacher's per-student class management (issue 26, rows 16, 17 and 19): one student's deadline extended
+"""The teacher's per-student class management: one student's deadline extended
 (their answers up to it are no longer late, on every page and in both CSVs), their attempts reset (a refused
 question answers again, the old answers kept as history), a test student deleted (after a confirmation page);
 a worksheet edit that cannot change a grade (the deadline, a text) marks no answer ⟲, and a regrade says whose

@@ -1,4 +1,4 @@
-"""Deadlines and attempts limits (issue 18), through the HTTP API: an answer after the worksheet's ``due``
+"""Deadlines and attempts limits, through the HTTP API: an answer after the worksheet's ``due``
 is stored and marked late (the student's page and /instructor and the CSV say so), the page shows the
 deadline in its own time zone, pt-BR style; after ``attempts`` wrong tries the server answers 409."""
 
@@ -64,7 +64,7 @@ def test_attempts_limit_refuses_more_wrong_tries_with_409(tmp_path):
     app = make_app(tmp_path, header="attempts = 2", text_extra="attempts = 1")
     try:
         c = TestClient(app)
-        r = answer(c, "equilibrio", "ie", "abc", name="Caio")  # unreadable: not a try, not stored (issue 26, row 11)
+        r = answer(c, "equilibrio", "ie", "abc", name="Caio")  # unreadable: not a try, not stored
         assert r.status_code == 200 and r.json()["stored"] == "not_read" and r.json()["attempt"] is None
         assert "não é um número" in r.json()["feedback"]["message"]
         r = answer(c, "equilibrio", "ie", "1", name="Caio")
@@ -105,7 +105,7 @@ def test_due_needs_its_offset_and_is_a_known_field(tmp_path):
 
 
 def test_a_text_answer_that_is_a_formula_is_neutralized_in_the_csv(tmp_path):
-    """CSV injection (issue 6): a student's text starting with = + - @ reaches the spreadsheet as text."""
+    """CSV injection: a student's text starting with = + - @ reaches the spreadsheet as text."""
     app = make_app(tmp_path)
     try:
         c = TestClient(app)
@@ -118,7 +118,7 @@ def test_a_text_answer_that_is_a_formula_is_neutralized_in_the_csv(tmp_path):
 
 
 def test_the_attempts_left_are_shown_before_the_first_try_and_in_good_portuguese(tmp_path):
-    """Issue 26, row 12: the limit was said only once used up, as "as 1 tentativas". Now each question with a
+    """The limit was said only once used up, as "as 1 tentativas". Now each question with a
     limit says it before the first try ("2 tentativas"), then what is left ("resta 1 de 2"); one try is singular."""
     app = make_app(tmp_path, header="attempts = 2", text_extra="attempts = 1")
     try:

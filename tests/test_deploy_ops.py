@@ -1,4 +1,4 @@
-"""The operations docs/deploy.md gives an admin (issue 28), checked where this machine can check them."""
+"""The operations docs/deploy.md gives an admin, checked where this machine can check them."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def test_the_unit_runs_the_container_as_the_docs_harden_it():
 
 
 def test_every_example_token_in_the_docs_is_one_the_service_accepts():
-    """Issue 28: the docs' examples had 12- and 14-character tokens, which `maglev-lab serve` refuses (16)."""
+    """The docs' examples had 12- and 14-character tokens, which `maglev-lab serve` refuses (16)."""
     import re
 
     root = Path(__file__).resolve().parent.parent
@@ -54,7 +54,7 @@ def test_every_example_token_in_the_docs_is_one_the_service_accepts():
 
 
 def test_the_sizing_sections_give_the_same_figures_in_both_languages():
-    """Issue 28: the Portuguese sizing section had other measurements than the English one."""
+    """The Portuguese sizing section had other measurements than the English one."""
     from collections import Counter
 
     text = (Path(__file__).resolve().parent.parent / "docs" / "deploy.md").read_text(encoding="utf-8")

@@ -135,7 +135,7 @@ def test_stable_across_the_mass_range_when_i0_knows_the_mass(mass):
 
 
 def test_with_i0_of_the_nominal_mass_the_range_ends_are_off_y0():
-    """The preset's i0^2 uses the nominal 35 g (issue 25): without integral action a 50 g ball hangs ~52 mm
+    """The preset's i0^2 uses the nominal 35 g: without integral action a 50 g ball hangs ~52 mm
     below y0 and a 22,6 g one is pulled onto the magnet; at 35 g nothing changes."""
     assert maglev.load_config("elias-ts-fuzzy").fuzzy.offset_mass == pytest.approx(0.035)
     _, ch, s = _run(**{"plant.mass": 0.05})

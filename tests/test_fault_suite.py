@@ -1,4 +1,4 @@
-"""The fault suite (issue 23, rows 4-6): ``kill -9`` of each kind of process while a class uses the lab.
+"""The fault suite: ``kill -9`` of each kind of process while a class uses the lab.
 
 One real service (``python -m app.server``: two lab workers, each with its design process, and the compute
 processes), a class on it the whole time: 6 students whose labs stream frames (websockets through the

@@ -1,4 +1,4 @@
-"""A free-text question graded by hand (issue 18), through the HTTP API as the browser does it: the student
+"""A free-text question graded by hand, through the HTTP API as the browser does it: the student
 submits a text (stored as awaiting grading, never right or wrong), the instructor opens it on /instructor,
 gives points and a comment, the student sees both on the worksheet page; a student's text is escaped on
 both pages; the grading route is the instructor's only; an older database gains the new column in place."""

@@ -1,4 +1,4 @@
-"""A free-text question's rubric (issue 27: "why" questions graded by hand, with what a full answer says) is on
+"""A free-text question's rubric ("why" questions graded by hand, with what a full answer says) is on
 the teacher's grading page, in the teacher's language, and in nothing a student gets: the worksheet page,
 its JSON, the list of worksheets, the hints, the answer's feedback."""
 

@@ -105,7 +105,7 @@ def test_the_design_panel_explains_the_margins_and_the_z_poles():
 
 
 def test_every_table_of_texts_has_one_shape():
-    """Issue 16: the tables of texts a student or instructor reads are one kind, key -> (pt-BR, English),
+    """The tables of texts a student or instructor reads are one kind, key -> (pt-BR, English),
     checked when made (maglev/texts.py), not five tables in four shapes."""
     import importlib
 

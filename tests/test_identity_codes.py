@@ -1,4 +1,4 @@
-"""A student's identity without an LMS (issue 24, parts 2 and 3), through the HTTP API (TestClient).
+"""A student's identity without an LMS, through the HTTP API (TestClient).
 
 - Shared computer: student A answers (and is graded, with a comment), logs out ("Sair"); student B on the
   same browser sees none of A's answers, values, grade or comment, and B's answers are B's.

@@ -1,4 +1,4 @@
-"""The container image, built and run the way operators run containers (issue 15).
+"""The container image, built and run the way operators run containers.
 
 ``make image`` (deploy/image.sh: docker if a daemon answers, else podman; the stand-in base made once
 where no registry is reachable), then the image run ``--read-only --user 12345:0 --tmpfs /tmp`` with a
@@ -101,7 +101,7 @@ def test_image_size_and_shape(engine, image):
     assert int(lines[-1]) >= 1  # kernels baked in
 
 
-# what the image must not hold (issue 28, row 7): the installer and the base's wheels of it, the build's mount
+# what the image must not hold: the installer and the base's wheels of it, the build's mount
 # targets (they tell the build host's mirror layout), Python's own test suite and the libraries' test helpers
 # the service never imports (numpy.testing stays: scipy's array-API layer imports it with `from numpy import *`)
 SITE = "/usr/local/lib/python3.11/site-packages"
@@ -135,7 +135,7 @@ print(json.dumps({"found": found, "orphans": sorted(orphans), "listing": listing
 
 
 def test_no_installer_build_leftovers_or_unused_test_code(engine, image):
-    """Issue 28, row 7: the image's top-level contents hold none of the unwanted paths, every dist-info's
+    """The image's top-level contents hold none of the unwanted paths, every dist-info's
     package is there, pip is gone and the HEALTHCHECK's command (python -m app.healthcheck) still imports."""
     r = engine("run", "--rm", "--network", "none", "--entrypoint", "python", image, "-c", _LEFTOVERS, SITE,
                json.dumps(UNWANTED))
@@ -269,7 +269,7 @@ def _host_folder(mode: int, gid: int = 0) -> Path:
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="the folder is made root's, 0755, by the test: needs root")
 def test_a_data_folder_it_cannot_write_refuses_the_start_in_one_line_and_its_fix_works(engine, image):
-    """Issue 28, row 1, with the image: a bind-mounted /data that is root's, 0755, and the hardened run
+    """With the image: a bind-mounted /data that is root's, 0755, and the hardened run
     (``--user 12345:0``). The service does not start half-working: it exits 1 with one line naming the
     folder, the uid/gid and the fix (app/progress.py: path_problem; docs/deploy.md). The fix it names, run on
     the host folder, lets the same container command start (/healthz ok) and make group-writable files."""
@@ -308,7 +308,7 @@ def test_a_data_folder_it_cannot_write_refuses_the_start_in_one_line_and_its_fix
 
 
 def test_two_uids_and_a_new_instructor_token_on_one_volume(engine, image):
-    """Issue 28, rows 2 and 3, with the image: the hardened run (``--user 12345:0``, instructor token A)
+    """With the image: the hardened run (``--user 12345:0``, instructor token A)
     stores a student's answer; then the plain run (the image's uid 10001, group 0) with token B on the same
     named volume: the student's own answers view still shows it (the same cookie, the same student: the
     signing key is the one kept beside the database, not the token), and the student's next answer is stored,

@@ -1,4 +1,4 @@
-"""The instructor's side of a semester (issue 26, rows 14, 15, 18, 23), through the HTTP API as the browser
+"""The instructor's side of a semester, through the HTTP API as the browser
 does it: a hand grade typed with a decimal comma; the queue that walks the text answers waiting for a grade;
 the Portuguese CSV (local times, decimal commas in the answers, "aguardando", Portuguese column names, a
 choice by its label); /instructor in Portuguese with titles as headers. The pt-BR Chromium side:

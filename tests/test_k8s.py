@@ -1,4 +1,4 @@
-"""deploy/k8s/ (issue 28, "When a school outgrows one machine"), checked without a cluster.
+"""deploy/k8s/, checked without a cluster.
 
 Every manifest is validated against the Kubernetes API's own schemas (kubernetes_validate, strict: an unknown
 field fails) and checked against what the rest of the project says: the image's hardening (docs/deploy.md),

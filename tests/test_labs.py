@@ -100,7 +100,7 @@ def test_feedback_says_how_far_off_and_shows_hints(sheets):
     second = ws.check("equilibrio", "ie", e * 0.9, lang="en", attempt=2)
     assert second.hint != low.hint and "Buoyancy" in second.hint
     milli = ws.check("equilibrio", "ie", e * 1000, lang="en")
-    # the factor is the instructor's (on the object); the student's message names none (issue 11, 3c)
+    # the factor is the instructor's (on the object); the student's message names none
     assert milli.factor == pytest.approx(1000) and "1000" not in milli.message and "much too high" in milli.message
     ok = ws.check("equilibrio", "ie", f"{e:.4g}", lang="en")
     assert ok.correct and ok.to_json()["expected"] == pytest.approx(e)

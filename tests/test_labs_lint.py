@@ -1,4 +1,4 @@
-"""maglev/labs/lint.py (issue 27, "Answers obtained without the work"): the warnings ``labs check`` lists for
+"""maglev/labs/lint.py: the warnings ``labs check`` lists for
 a prediction its measurement accepts, a number shown before the question it answers, and an answer
 ``POST /api/design`` returns; each on small worksheets written here, flagging what it should and quiet
 otherwise (the false positives a text is full of: steps, equations, years, other units, thousands)."""

@@ -1,4 +1,4 @@
-"""LTI 1.3 end to end on loopback (issue 24, part 1): the lab (pylti1p3 behind app/lti/) launched by an
+"""LTI 1.3 end to end on loopback: the lab (pylti1p3 behind app/lti/) launched by an
 independent platform (``lti1p3platform`` with Moodle's checks, tests/lti_platform.py) on another host name,
 an httpx client with a cookie jar as the browser.
 

@@ -1,4 +1,4 @@
-"""LTI 1.3 in a real browser (issue 24): headless Chromium, pt-BR, launches the lab from a course page of the
+"""LTI 1.3 in a real browser: headless Chromium, pt-BR, launches the lab from a course page of the
 stand-in Moodle (tests/lti_platform.py) on another host name, as a student does.
 
 - **https, iframe**: the LMS on ``https://localhost``, the lab on ``https://127.0.0.1`` (two sites), one

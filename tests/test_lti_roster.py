@@ -1,4 +1,4 @@
-"""An LMS course's instructor on /instructor (issue 24, part 1): the launch opens the class panel for that
+"""An LMS course's instructor on /instructor: the launch opens the class panel for that
 course alone, without the lab's token; it shows what reached the LMS and what waits, per student; "sincronizar
 turma" lists everyone the LMS enrols (Names and Roles, paged), also those who have not opened the lab.
 

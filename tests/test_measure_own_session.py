@@ -106,7 +106,7 @@ def test_a_concealed_step_hides_the_design_until_its_questions_are_answered(tmp_
 
 
 def test_a_window_that_ran_before_the_last_change_is_not_checked_and_not_a_try(tmp_path):
-    """Issue 26, row 10: the window (t = 0-0,1 s) had run with a setting the student changed afterwards (to the
+    """The window (t = 0-0,1 s) had run with a setting the student changed afterwards (to the
     step's); the session now matched the step, so the answer was checked on a record of other settings, marked
     "muito alto" and counted. Now it is not checked, says so, and is not a try; after Reiniciar it is."""
     with LiveServer(labs=LABS, database_url=f"sqlite:///{tmp_path / 'p.db'}") as srv, httpx.Client(timeout=60) as c:
@@ -136,7 +136,7 @@ def test_a_window_that_ran_before_the_last_change_is_not_checked_and_not_a_try(t
 
 
 def test_a_paused_step_opens_its_lab_at_t_0_until_the_student_presses_run(tmp_path):
-    """Issue 26, row 24: pabst-1's first step says "calcule primeiro", and its lab ran by itself to "encostada na
+    """pabst-1's first step says "calcule primeiro", and its lab ran by itself to "encostada na
     bobina" before the prediction. A step with ``paused = true`` opens its session paused at t = 0."""
     import time as _t
 

@@ -1,4 +1,4 @@
-"""``GET /metrics`` (issue 28, monitoring): Prometheus's text format, the figures the docs list, read from
+"""``GET /metrics``: Prometheus's text format, the figures the docs list, read from
 the running service. A worker killed with kill -9 counts as a restart: tests/test_app_fault_workers.py."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""A worksheet on a phone (issue 26, row 25): "Texto" / "Laboratório" tabs instead of the lab ~4300 px
+"""A worksheet on a phone: "Texto" / "Laboratório" tabs instead of the lab ~4300 px
 down the page; one tap shows the lab on the whole screen below the tabs, Rodar/Pausar not covered by
 the software-rendering notice; back on "Texto" the text is where the student left it. At 1366 px the
 page is as it was: the text beside the lab, no tabs. Screenshots /tmp/a3-phone-*.png (look at them).

@@ -1,4 +1,4 @@
-"""Guessing costs points (issue 27, "Answers obtained without the work"): a right answer's points fall with the
+"""Guessing costs points: a right answer's points fall with the
 tries it took, as the author sets them (``points_per_attempt``, a question's or the header's), and by default a
 choice between two options has one try and any other choice falls to 0 after (options - 1) wrong tries. The
 student reads what a right answer is worth before answering, and the points given after it; the teacher's

@@ -1,4 +1,4 @@
-"""Worksheet versions (issue 18): every stored answer records the version (digest) of the worksheet it was
+"""Worksheet versions: every stored answer records the version (digest) of the worksheet it was
 checked on; after the file changes, /instructor says which answers came from an older version and regrades
 them on demand against the current one, keeping each student's own values; the CSV names the versions."""
 

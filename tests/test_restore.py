@@ -1,5 +1,5 @@
 """A backup restored as docs/deploy.md says gives the class back: every answer, and every student still
-theirs (issue 28: "a restore that is tested"; "a lost key forgets every student").
+theirs ("a restore that is tested"; "a lost key forgets every student").
 
 SQLite: ``maglev-lab backup DIR``, then the docs' restore (the copy as ``maglev-progress.db``, the key as
 ``maglev-progress.key``, no old ``-wal``/``-shm``) into an empty folder. PostgreSQL: the docs' ``pg_dump -Fc``

@@ -1,4 +1,4 @@
-"""A worksheet step's "Duração da corrida" (its ``duration``) ends the live run there (issue 26, row 24).
+"""A worksheet step's "Duração da corrida" (its ``duration``) ends the live run there.
 
 The step's questions look at t = 0 .. duration: the live clock pauses at that time, the readout says
 so, and Rodar (or Passo) starts the run again from t = 0. A lab without a step's duration runs on

@@ -1,4 +1,4 @@
-"""Every screen as a student, an instructor and a visitor see it (issue 13's "Tests"): the landing
+"""Every screen as a student, an instructor and a visitor see it: the landing
 page, a worksheet and the instructor page in Portuguese and English at 1366x768, 1920x1080 and
 390x844, and a lab of each architecture in Portuguese; screenshots under artifacts/screens/ (look at them).
 

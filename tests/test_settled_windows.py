@@ -1,4 +1,4 @@
-"""Measurements over settled windows (issue 25, part 2), and readouts that say when they do not apply.
+"""Measurements over settled windows, and readouts that say when they do not apply.
 
 A settling time or an overshoot is a number only where the response has settled in its window (the
 window's last tenth and the tenth before it agree within 0,5 % of the step); otherwise the measurement

@@ -1,4 +1,4 @@
-"""The start said while it happens (issue 28, row 8; app/startup.py).
+"""The start said while it happens (app/startup.py).
 
 ``/healthz`` answers during the start: 503 ``starting`` with the phase under way, then 200 ``ok``; a page
 asked for meanwhile waits for the start and is served; past ``MAGLEV_START_HOLD`` it gets a 503 in both

@@ -1,4 +1,4 @@
-"""Storage that says when it is broken (issue 28, rows 1-2), replayed with two uids of group 0 on one folder.
+"""Storage that says when it is broken, replayed with two uids of group 0 on one folder.
 
 Replayed: the hardened run (uid 12345, group 0) made the database 0644, a second uid of the same group then got
 "attempt to write a readonly database" while /healthz said ok, and after the admin's chmod the running service

@@ -1,4 +1,4 @@
-"""Per-student variations and answers from the student's own setting (issue 18), through the HTTP API.
+"""Per-student variations and answers from the student's own setting, through the HTTP API.
 
 A worksheet's ``vary`` gives each student a fixed draw (by the student's signed id and the worksheet);
 the lab opens with it, every expected answer is computed for it, the page shows it to the student and

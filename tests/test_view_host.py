@@ -1,4 +1,4 @@
-"""The view knows the manager only through ViewHost (app/live/view.py; issue 16, item 3): every call a
+"""The view knows the manager only through ViewHost (app/live/view.py): every call a
 view makes on its manager is declared there, and the manager has each of them."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""A worksheet's visibility window (issue 26, rows 20 and 22): ``draft``, ``opens``, ``due``, ``closes`` and
+"""A worksheet's visibility window: ``draft``, ``opens``, ``due``, ``closes`` and
 ``order``. A draft and a worksheet before its opening are not listed for the students and their pages say why
 (the instructor sees them, marked); answers are refused before ``opens`` and after ``closes`` with a pt-BR
 message, accepted and marked late between ``due`` and ``closes``; the landing page lists the worksheets in the

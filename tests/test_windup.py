@@ -1,4 +1,4 @@
-"""The inner PID's anti-windup switch (``inner.anti_windup``, issue 17) and pabst-4's windup step.
+"""The inner PID's anti-windup switch (``inner.anti_windup``) and pabst-4's windup step.
 
 The scenario is the worksheet's: the pabst-pd cascade, a 20 -> 40 mm reference step at t = 0.1 s, the
 thesis's +-50 V. With the switch on (the default, the engine as it always was) v sits at the limit

@@ -1,4 +1,4 @@
-"""Files beside a worksheet (issue 18): the instructor puts ``cascata.png`` beside the worksheet and writes
+"""Files beside a worksheet: the instructor puts ``cascata.png`` beside the worksheet and writes
 ``![Cascata](cascata.png)``; the student's page loads it; worksheet sources and files outside the labs
 folder are never served; the landing page lists worksheets only; ``labs check`` refuses a missing image."""
 

@@ -1,4 +1,4 @@
-"""The numbers the worksheets state, recomputed with the engine (issue 17).
+"""The numbers the worksheets state, recomputed with the engine.
 
 Each test finds the claim in the worksheet's text (so a reworded claim fails here too) and computes
 the number with the design or the simulation; none restates a constant as its own evidence.
@@ -168,7 +168,7 @@ def test_pabst4_the_hold_costs_45_degrees_and_under_1_db_at_a_quarter_of_f0():
 
 
 def test_pabst4_the_spectrum_peak_is_the_sampled_loops_425_hz_pair():
-    """pabst-4a (issue 27): the pole printed in the prediction gives 425 Hz, the lab measures 416.7 Hz.
+    """pabst-4a: the pole printed in the prediction gives 425 Hz, the lab measures 416.7 Hz.
     The prediction is a band that holds both; the measurement's tolerance excludes the pole's 425 Hz, so
     a student who types the prediction into the measurement is told to read the lab."""
     from tests.test_worksheet_claims_coverage import question as q_of
@@ -305,7 +305,7 @@ def test_pabst3_the_local_gain_halves_and_the_cascade_needs_separate_time_scales
 def test_elias_theorem_2_2_settles_slower_and_the_mass_range_is_stability_not_regulation():
     """Over a settled window (0-3 s, the vibration off in this step) Theorem 2.2's smaller gains settle later
     (~0,95 s against ~0,59 s for 2.1 at 35 g); at 50 g with i0^2 of the true mass, ~1,16 s. With i0^2 of the
-    nominal 35 g (the preset's, issue 25) a 50 g ball settles ~52 mm below y0 and a 22,6 g one is pulled onto
+    nominal 35 g (the preset's) a 50 g ball settles ~52 mm below y0 and a 22,6 g one is pulled onto
     the magnet: the LMIs' robustness is stability, the regulation needs the mass."""
     from maglev.labs.compute import simulate_value
 
@@ -376,7 +376,7 @@ def test_pabst4_the_incremental_form_keeps_the_saturated_output():
         assert np.max(np.abs(v[m])) < 49.0 and abs(np.mean(r.signals["x"][m]) - 0.04) < 1e-4
 
 
-# ---------------------------------------------------------------- pabst-6, the margin the x filter takes (issue 25)
+# ---------------------------------------------------------------- pabst-6, the margin the x filter takes
 def test_pabst6_the_x_filter_rings_near_19_hz_and_a_faster_filter_gives_the_margin_back():
     from maglev.design.as_built import as_built
     from maglev.design.cascade import cascade_design

@@ -1,6 +1,5 @@
-"""The numbers of the questions that cover what the worksheets skipped (issue 17, "Coverage the sheets
-skip"): P_fd and P_ea of Tables 2-3, the back-EMF e_a and Shannon's condition, the spectra of
-Figures 16-17 and 21, and Figures 34 and 37-39.
+"""The numbers of the questions that cover what the worksheets skipped: P_fd and P_ea of Tables 2-3,
+the back-EMF e_a and Shannon's condition, the spectra of Figures 16-17 and 21, and Figures 34 and 37-39.
 
 As in tests/test_worksheet_claims.py, each test finds the claim in the worksheet's text (a reworded
 claim fails here too) and computes its number with the design or the simulation.
@@ -120,7 +119,7 @@ def test_pabst5_the_closed_loop_amplifies_100_to_500_hz_and_attenuates_below_100
 
 # ---------------------------------------------------------------- pabst-6b: Figure 34
 def test_pabst6b_twice_the_voltage_makes_the_limit_cycle_move_the_sphere_more_at_1_khz():
-    e = explain(P6B, "tensao", "por-que-vmax")  # after the prediction and the two measurements (issue 27)
+    e = explain(P6B, "tensao", "por-que-vmax")  # after the prediction and the two measurements
     assert "0,24 mm, contra 0,02 mm" in e and "0.24 mm, against 0.02 mm" in e
 
     def run(v_max):
@@ -205,7 +204,7 @@ def test_pabst6b_the_emf_of_the_sine_stays_below_the_nyquist_frequency():
 # ---------------------------------------------------------------- pabst-6b: Figure 39
 def test_pabst6b_the_square_at_1_khz_leaves_the_sphere_on_the_coil_and_i_about_zero():
     e = explain(P6B, "perfis", "quadrada-1k")
-    assert "valor eficaz de cerca de 0,4 A" in e and "RMS value of about 0.4 A" in e  # RMS, peaks ±0,9 A (issue 27 row 20)
+    assert "valor eficaz de cerca de 0,4 A" in e and "RMS value of about 0.4 A" in e  # RMS, peaks ±0,9 A
     c = cfg("pabst-pid", sampling__f0=1000.0, reference__kind="square")
     r = cached_simulate(c)
     m = window(r, 0.5, 1.0)
@@ -224,7 +223,7 @@ def test_pabst4_the_z_plane_sweep_crosses_the_circle_near_1_36_khz():
     from maglev.config import load_config
     from maglev.labs.compute import cached_design
 
-    p4 = "pabst-4a-amostragem-plano-z"  # the z-plane step moved with pabst-4's split (issue 27)
+    p4 = "pabst-4a-amostragem-plano-z"  # the z-plane step moved with pabst-4's split
     zmax = {f: cached_design(load_config("pabst-inner", overrides={"sampling.f0": f})).figures["inner_max_abs_z"]
             for f in (1000.0, 2000.0, 4000.0)}
     assert "Maior que 1: o par mais rápido" in explain(p4, "plano-z", "z-1k") and zmax[1000.0] > 1.0  # no "1,2": atraso-z (1,19) comes later

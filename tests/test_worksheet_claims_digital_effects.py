@@ -1,5 +1,5 @@
-"""The claims of labs/pabst-4b-efeitos-digitais.md (issue 27, "Coverage the sources offer and the worksheets
-skip": aliasing observed, quantization, jitter, the computation delay, noise amplification), recomputed.
+"""The claims of labs/pabst-4b-efeitos-digitais.md (aliasing observed, quantization, jitter, the computation
+delay, noise amplification), recomputed.
 
 Each test finds the sentence in the worksheet (a quoted fragment: a reworded claim fails here) and recomputes
 its number or its direction with the engine, in the configuration of the worksheet's own step; a quote of the

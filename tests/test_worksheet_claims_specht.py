@@ -1,4 +1,4 @@
-"""The claims of the Specht worksheet's steps on what the paper leaves out (issue 27, Coverage: scenario 1,
+"""The claims of the Specht worksheet's steps on what the paper leaves out (scenario 1,
 the separation principle, the observer against sensor noise, zero error only for the nominal model, the
 digital poles, LQR and the (2n+2)/t_a rule).
 

@@ -1,4 +1,4 @@
-"""Start-up transients are not read as behaviour (issue 25, part 3).
+"""Start-up transients are not read as behaviour.
 
 Every simulated answer of the shipped worksheets is computed again with the first 50 ms dropped (a window
 that starts before 50 ms starts at 50 ms; a run metric averaged from t = 0 is averaged from
@@ -27,7 +27,7 @@ JUSTIFIED = {
     ("pabst-4a-amostragem-plano-z", "shannon", "espectro"): "o par de polos oscila excitado pela partida e depois se apaga",
     ("pabst-4a-amostragem-plano-z", "shannon", "espectro-previsto"): "logo depois da partida?",
     ("pabst-5-malha-interna", "discretizacoes", "pei"): "inclui a partida com os filtros em zero, que domina o número",
-    # D1 against D2: the start is the point (after it the two forms are one algorithm, issue 27)
+    # D1 against D2: the start is the point (after it the two forms are one algorithm)
     ("pabst-5-malha-interna", "discretizacoes", "prever-pei-d1"): "o degrau de 1 A satura $v$ na partida",
     ("pabst-5-malha-interna", "discretizacoes", "pei-d1"): "inclui a partida com os filtros em zero, que domina o número",
     # Table 3 is averaged from t = 0 under the thesis's start; the explanation gives the numbers from 0,25 s on

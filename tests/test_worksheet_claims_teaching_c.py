@@ -80,7 +80,7 @@ def test_each_worksheet_grades_a_prediction_before_its_measurement(name):
         m = order[place[target]][2]
         assert m["kind"] in ("measure", "number", "choice")
         if q["kind"] == "number" and m["kind"] in ("measure", "number"):
-            # the measurement's tolerance must exclude the predicted value (issue 27)
+            # the measurement's tolerance must exclude the predicted value
             pred = w.expected(s, q["id"])
             meas = w.expected(*target.split("/"))
             scale = m.get("answer", {}).get("scale", 1.0) / q.get("answer", {}).get("scale", 1.0)
