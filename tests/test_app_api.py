@@ -104,7 +104,7 @@ def test_simulate_bad_request_shape_is_422(client):
 
 def test_design(client):
     # labs/ (the service's folder here) has open worksheets that conceal design values: a student is refused
-    # (issue 27, tests/test_security_api_design.py), the instructor's token gets the report
+    # (tests/test_security_api_design.py), the instructor's token gets the report
     r = client.post("/api/design", json={"preset": "pabst-pid", "overrides": {"inner.bandwidth_hz": 120}})
     assert r.status_code == 403 and r.json()["detail"][0]["type"] == "concealed", r.text
     with TestClient(create_app(Settings(instructor_token="t0ken-27"), live_lab=False)) as c:

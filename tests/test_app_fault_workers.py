@@ -4,7 +4,7 @@ Before: ``kill -9`` of one lab worker left it dead until a restart: 3 of 6 new s
 the websocket, every new tab of a browser whose sessions lived there failed, and /healthz said ok.
 Now the public process notices within a second, sends new sessions to the other worker while it
 starts a new one, and a student whose session was lost gets a new session at once (viser's page
-reconnects by itself) whose readout says the lab restarted. Also the design process (row 4's kin): a
+reconnects by itself) whose readout says the lab restarted. Also the design process: a
 killed one is replaced at the next design. Loopback only, bounded in time.
 """
 

@@ -329,7 +329,7 @@ def test_the_template_and_the_compose_file_agree():
     servers = re.findall(r"server ([\w.-]+):(\d+)[^;]*;", env["MAGLEV_UPSTREAM_SERVERS"])
     assert sorted(h for h, _ in servers) == sorted(replicas)
     assert set(ngx["depends_on"]) == set(replicas)
-    # issue 28, row 6: one sick replica does not keep the public port down (nginx skips it), and nginx
+    # one sick replica does not keep the public port down (nginx skips it), and nginx
     # starts once the replicas have started, not once both are healthy
     assert all(v["condition"] == "service_started" for v in ngx["depends_on"].values())
     assert all("max_fails=" in line for line in env["MAGLEV_UPSTREAM_SERVERS"].split(";") if line.strip())
@@ -346,7 +346,7 @@ def test_the_template_and_the_compose_file_agree():
                 "MAGLEV_ANSWER_SPOOL"} <= set(e) & set(ours)
         assert all(port == e["MAGLEV_PORT"] for _, port in servers)
         assert s["cap_drop"] == ["ALL"] and s["read_only"] is True and s["cpus"] and s["mem_limit"]
-        # issue 28, row 5: the replicas trust X-Forwarded-* from nginx's fixed address, and get MAGLEV_SECRET
+        # the replicas trust X-Forwarded-* from nginx's fixed address, and get MAGLEV_SECRET
         allow = re.fullmatch(r"\$\{MAGLEV_FORWARDED_ALLOW_IPS:-([^}]*)\}", e["MAGLEV_FORWARDED_ALLOW_IPS"]).group(1)
         assert allow == ngx["networks"]["maglev"]["ipv4_address"]
         assert e["MAGLEV_SECRET"].startswith("${MAGLEV_SECRET")

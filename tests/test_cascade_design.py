@@ -96,7 +96,7 @@ EXPECTED_DISAGREEMENTS = {
     "PD zeta (3 % overshoot)", "PD K_p = w_n^2", "PD loop bandwidth f_b", "PD bandwidth of the poles alone",
     "PID a", "PID K_p = 2 a K", "PID T_i = 2/a", "PID T_d = 1/(2a)",
     "H_z bandwidth", "first-order reference prefilter tau", "x filter tau = 1/w_b of the PID loop",
-    "outer phase margin with the x filter (as simulated)",  # a finding of issue 25, not a misprint
+    "outer phase margin with the x filter (as simulated)",  # a finding of the model, not a misprint
 }
 
 

@@ -91,7 +91,7 @@ def test_an_extension_clears_late_for_that_student_alone(tmp_path):
 
 
 def test_moving_the_due_in_the_file_moves_the_late_marks(tmp_path):
-    """The complaint of row 16: the author moved the deadline later; the marks follow (no regrade needed)."""
+    """The author moved the deadline later; the marks follow (no regrade needed)."""
     app = make_app(tmp_path, header=PAST_DUE)
     try:
         ana = TestClient(app)

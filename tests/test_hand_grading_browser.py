@@ -1,8 +1,8 @@
 """A real browser (Debian chromium, headless): a student writes a free-text answer in Portuguese on the
 shipped worksheet pabst-7, the instructor grades it on /instructor with points and a comment, the student
-reloads and sees both beside the question. The grade is typed "1,5" as a pt-BR teacher types it (issue 26, row 14:
-a type=number box turned "2,5" into 25) and saved with Ctrl+Enter (row 15); the class page at 1366 px uses the
-window's width and shows its grid whole or in a box that scrolls sideways (row 23).
+reloads and sees both beside the question. The grade is typed "1,5" as a pt-BR teacher types it (a
+type=number box turned "2,5" into 25) and saved with Ctrl+Enter; the class page at 1366 px uses the
+window's width and shows its grid whole or in a box that scrolls sideways.
 Screenshots: artifacts/hand-grading-*.png."""
 
 from __future__ import annotations

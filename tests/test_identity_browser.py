@@ -1,4 +1,4 @@
-"""Issue 24 through the screen (Debian chromium, headless, pt-BR): the shared lab computer, the personal code on
+"""A student's identity through the screen (Debian chromium, headless, pt-BR): the shared lab computer, the personal code on
 a second computer, a wrong code, the teacher's class list (upload with ``;`` and BOM, codes to print,
 reissue, merge), roster mode, and the idle log-out of a shared computer. Screenshots: artifacts/identity/."""
 

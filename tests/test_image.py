@@ -4,10 +4,10 @@
 where no registry is reachable), then the image run ``--read-only --user 12345:0 --tmpfs /tmp`` with a
 named volume on /data: /healthz, a live websocket frame, a simulation, an answer that outlives the
 container, the HEALTHCHECK command, and a clean stop within 5 s. ``pytest -m image`` runs it alone.
-Issue 28 with the image: nothing in it that does not run (row 7: no pip, no build mount targets, no unused
+With the image: nothing in it that does not run (no pip, no build mount targets, no unused
 test code, no dist-info without its package); a /data it cannot write refuses the start in one line whose
-fix works (row 1); two uids and a new instructor token on one volume keep storing and keep the student
-(rows 2-3); ``--memory=1g --cpus=1`` refuses a session past its capacity instead of being killed (row 4).
+fix works; two uids and a new instructor token on one volume keep storing and keep the student;
+``--memory=1g --cpus=1`` refuses a session past its capacity instead of being killed.
 
 The build is cached between runs (the engine's layer cache, the stand-in base): with the lock and
 maglev/ unchanged it takes seconds. Where the machine cannot run containers at all (no engine, or the
@@ -367,7 +367,7 @@ def _cgroup_memory_limit(engine, name) -> str:
 
 @pytest.mark.parametrize("workers", [None, "2"], ids=["default", "2-workers-asked"])
 def test_a_1g_container_refuses_a_session_past_its_capacity_instead_of_being_killed(engine, image, workers):
-    """Issue 28, row 4, with the image: ``--memory=1g --cpus=1``, as it comes (one CPU: the sessions run in the
+    """With the image: ``--memory=1g --cpus=1``, as it comes (one CPU: the sessions run in the
     service's process) and with the 2 lab workers the admin had asked for (MAGLEV_LAB_WORKERS=2: lowered to
     what 1 GB holds). The service reads the limit, plans its workers and sessions (app/capacity.py) and
     /healthz says them; students who draw open sessions one after another up to that capacity, and the next

@@ -63,7 +63,7 @@ def _name_on(page: str) -> str:
     return re.search(r"<strong>Aluno\(a\):</strong> <bdi>([^<]*)</bdi>", page).group(1)
 
 
-# -- row 14 ------------------------------------------------------------------------------------------------
+# -- a decimal comma ---------------------------------------------------------------------------------------
 def test_the_grade_field_takes_a_decimal_comma(app):
     _class(app, ("Ana",))
     t = _teacher(app)
@@ -84,7 +84,7 @@ def test_the_grade_field_takes_a_decimal_comma(app):
     assert "value='0,5'" in t.get(link).text
 
 
-# -- row 15 ------------------------------------------------------------------------------------------------
+# -- the grading queue -------------------------------------------------------------------------------------
 def test_saving_goes_on_to_the_next_answer_waiting(app):
     _class(app)
     t = _teacher(app)
@@ -125,7 +125,7 @@ def test_saving_goes_on_to_the_next_answer_waiting(app):
     assert "✎ Corrigir as 1 resposta(s)" in t.get("/instructor").text
 
 
-# -- row 18 ------------------------------------------------------------------------------------------------
+# -- the Portuguese CSV ------------------------------------------------------------------------------------
 def _rows(t: TestClient, query: str = "") -> tuple[list[str], list[dict]]:
     r = t.get(f"/api/instructor/grades.csv?lang=pt{query}")
     assert r.status_code == 200 and r.text.startswith("\ufeff")
@@ -177,7 +177,7 @@ def test_the_portuguese_csv(app):
     assert en.startswith("worksheet,student_id,student_name,")
 
 
-# -- row 23 ------------------------------------------------------------------------------------------------
+# -- the class page in Portuguese --------------------------------------------------------------------------
 def test_the_class_page_in_portuguese_with_titles(app):
     cs = _class(app, ("Ana",))
     answer(cs["Ana"], "equilibrio", "qual", "perto", name="Ana")

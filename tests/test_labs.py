@@ -130,7 +130,7 @@ def test_a_step_reproduces_a_table_of_its_source(sheets):
     assert tab["kind"] == "table" and len(tab["rows"]) == 9
     d3_2k = next(r for r in tab["rows"] if r[0] == 3 and r[1] == 2.0)
     assert d3_2k[4] == pytest.approx(1.0466, rel=0.1)  # eq. 53 as printed: the thesis's P_ei
-    fig = sheets["pabst-1-malha-aberta.md"].reproduce("modelo-e-fonte")  # issue 27: shown once the contact is predicted and measured
+    fig = sheets["pabst-1-malha-aberta.md"].reproduce("modelo-e-fonte")  # shown once the contact is predicted and measured
     assert fig["kind"] == "series" and len(fig["x"]["values"]) == len(fig["series"][0]["values"]) > 100
 
 

@@ -74,8 +74,8 @@ def expected_answer():
 
 
 def _show(page, which: str) -> None:
-    """The lab (``"lab"``) or the text in sight: on a phone the tab of that name ("Texto" / "Laboratório",
-    issue 26, row 25), on a wide screen the page scrolled to it (the lab is beside the text)."""
+    """The lab (``"lab"``) or the text in sight: on a phone the tab of that name ("Texto" / "Laboratório"),
+    on a wide screen the page scrolled to it (the lab is beside the text)."""
     tab = page.get_by_role("tab", name="Laboratório" if which == "lab" else "Texto")
     if tab.count() and tab.first.is_visible():
         tab.first.click()

@@ -120,7 +120,7 @@ def test_each_lab_speaks_portuguese(browser, server, preset):
     ctx.close()
 
 
-#: what a student read in the pt-BR lab panel before issue 26 (row 22): viser's own status and
+#: what a student once read in the pt-BR lab panel: viser's own status and
 #: developer view, and hints that were code names; none may show in a Portuguese lab
 DEV_TEXTS = ("Inactive", "/WorldAxes", "Scene tree", "Árvore da cena", "ws://", "Server URL")
 CODE_HINTS = ("lang", "preset", "time_scale", "law_output")

@@ -232,7 +232,7 @@ def test_table_3_reproduction_runs_the_thesis_start_and_table_2_is_unchanged_by_
 
 
 def test_table_3_square_p_ea_is_reproduced_only_by_an_unfiltered_square_from_a_levitating_start():
-    """Issue 25, part 5. Under the thesis's start our square's P_ea is 3e-4 to 5e-4 of the printed. An unfiltered
+    """Under the thesis's start our square's P_ea is 3e-4 to 5e-4 of the printed. An unfiltered
     square with the sphere at r(0) and the filters at rest (pabst_paper.SQUARE_START) comes within 5x of it at
     2 and 4 kHz (2,1x and 2,2x: the velocity-form PID remembers u clipped to 0 at the upward switch, and the
     next sample throws the sphere at the coil), not at 1 kHz; the same start takes the triangle's and sine's

@@ -1,5 +1,5 @@
 """A student walks every step of every worksheet in a real browser (Debian chromium, headless,
-1366x768, Portuguese): issue 11, "a headless-Chromium walk of every step of all 9 worksheets".
+1366x768, Portuguese).
 
 For each worksheet in labs/*.md (one test each: ``-k pabst-5`` runs one), as a student would:
 
@@ -559,7 +559,7 @@ def _shows(text: str, v: float) -> bool:
 
 
 def _shown_before(w: Walk, step) -> None:
-    """Issue 11, 3(b) and 3(d): before a step's questions are answered, neither the step's text on the
+    """Before a step's questions are answered, neither the step's text on the
     page nor its lab (controls, design panel) shows a value one of its questions asks for. The page is
     a failure; the lab is one unless the author marked the question "read it in the lab"."""
     ws = w.ws

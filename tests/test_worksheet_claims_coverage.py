@@ -52,8 +52,8 @@ def window(r, a, b=None):
 # ---------------------------------------------------------------- the split of pabst-6
 def test_pabst6_is_split_and_keeps_its_step_ids():
     six, six_b = header("pabst-6-malha-externa"), header(P6B)
-    assert [s["id"] for s in six["steps"]] == ["pd", "pid", "margem", "amostragem"]  # margem: issue 25
-    assert [s["id"] for s in six_b["steps"]] == ["faixa", "tensao", "perfis", "degraus"]  # degraus: issue 27
+    assert [s["id"] for s in six["steps"]] == ["pd", "pid", "margem", "amostragem"]
+    assert [s["id"] for s in six_b["steps"]] == ["faixa", "tensao", "perfis", "degraus"]
     for h in (six, six_b):
         assert re.search(r"Duração estimada: cerca de \d+ min\.$", h["summary"]["pt"])
         assert re.search(r"Estimated time: about \d+ min\.$", h["summary"]["en"])
@@ -91,7 +91,7 @@ def test_pabst5_the_closed_loop_amplifies_100_to_500_hz_and_attenuates_below_100
     amp = explain(P5, "perturbacao", "banda-amplificada")
     att = explain(P5, "perturbacao", "banda-atenuada")
     assert "+7 dB" in amp and "+2 dB" in amp and "425 Hz" in amp
-    assert "cerca de 21 dB" in att and "some 21 dB" in att  # -21 dB, issue 27 row 15
+    assert "cerca de 21 dB" in att and "some 21 dB" in att  # -21 dB
     c = _p5()
 
     def g(lo, hi):

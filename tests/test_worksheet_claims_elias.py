@@ -1,5 +1,5 @@
-"""The Elias et al. (2016) worksheet's primer, trade-offs and coverage (issue 27, "Elias needs a primer",
-"Coverage ... Elias"): each claim found in the worksheet (a reworded one fails here) and recomputed with the
+"""The Elias et al. (2016) worksheet's primer, trade-offs and coverage: each
+claim found in the worksheet (a reworded one fails here) and recomputed with the
 TS model, the LMI design or the engine.
 """
 

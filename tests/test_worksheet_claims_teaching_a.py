@@ -1,4 +1,4 @@
-"""Issue 27, "Teaching" and "Answers obtained without the work", for worksheets 1, 2, 2b and 3.
+"""Teaching, and no answer obtained without the work, for worksheets 1, 2, 2b and 3.
 
 Each worksheet has a graded prediction before the lab shows the result (``predicts``), a measurement whose
 tolerance excludes the predicted value, and the "why" graded as a choice among explanations. Each test finds

@@ -1,4 +1,4 @@
-"""Issue 27, "Teaching" and "Answers obtained without the work", for pabst-4 (now split: pabst-4 the
+"""Teaching, and no answer obtained without the work, for pabst-4 (now split: pabst-4 the
 discretizations and windup, pabst-4a sampling, aliasing and the z-plane) and pabst-5.
 
 Each test finds the sentence in the worksheet (a quoted fragment: a reworded claim fails here) and
@@ -307,7 +307,8 @@ def test_pabst5_d3_fails_by_its_gain_per_sample_and_the_distractors_are_false():
     assert rep[2000.0].figures["inner_max_abs_z"] > 1 > rep[4000.0].figures["inner_max_abs_z"]
     g = rep[2000.0].gains["inner"]
     assert 0.1 * g["td"] < 1 / 2000.0 and g["q"][0] == pytest.approx(11 * g["kp"])
-    # the sampling zeros stay inside (tests/test_worksheet_claims_issue27.py, row 13); the lab's gamma is T_1's
+    # the sampling zeros stay inside (tests/test_worksheet_claims_issue27.py::
+    # test_the_thesiss_sampling_zero_hypothesis_and_what_the_model_shows); the lab's gamma is T_1's
     assert cfg("pabst-inner").inner.literal_eq53 is False
     assert COMPUTATIONS["pid_coefficient"](cfg("pabst-inner", sampling__f0=2000.0), form=3, coefficient="p2") < 0.05
 

@@ -1,4 +1,4 @@
-"""Issue 27, Teaching, for pabst-6, pabst-6b and pabst-7: the predictions graded before the runs, the "why"
+"""Teaching, for pabst-6, pabst-6b and pabst-7: the predictions graded before the runs, the "why"
 questions turned into choices among explanations (or hand-graded texts with a rubric), the reasoning moved
 out of the texts a student reads before answering, and the claims those new explanations make.
 

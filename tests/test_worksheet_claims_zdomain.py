@@ -1,4 +1,4 @@
-"""The claims of labs/pabst-5b-margens-e-projeto-em-z.md (issue 27, coverage: margins with and without the x
+"""The claims of labs/pabst-5b-margens-e-projeto-em-z.md (what it covers: margins with and without the x
 filter, Tustin's pole and the lagged derivative, the sampling zeros, a PI placed in z, the computation delay).
 
 As in tests/test_worksheet_claims_issue27.py, each test finds its sentence in the worksheet (a reworded claim
