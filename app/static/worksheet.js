@@ -360,7 +360,7 @@
   }
 })();
 
-// -- phones and narrow windows (issue 26, row 25): "Texto" / "Laboratório" tabs (worksheet.css shows them below
+// -- phones and narrow windows: "Texto" / "Laboratório" tabs (worksheet.css shows them below
 // 900 px). Each tab keeps its place: the text its scroll position (also over a reload of this tab), the lab its
 // session and its panel (the iframe stays loaded, only hidden). "Abrir esta etapa no laboratório" goes to the lab.
 (function () {
