@@ -100,7 +100,7 @@ def test_feedback_says_how_far_off_and_shows_hints(sheets):
     second = ws.check("equilibrio", "ie", e * 0.9, lang="en", attempt=2)
     assert second.hint != low.hint and "Buoyancy" in second.hint
     milli = ws.check("equilibrio", "ie", e * 1000, lang="en")
-    # the factor is the instructor's (on the object); the student's message names none (issue 11, 3c)
+    # the factor is the instructor's (on the object); the student's message names none
     assert milli.factor == pytest.approx(1000) and "1000" not in milli.message and "much too high" in milli.message
     ok = ws.check("equilibrio", "ie", f"{e:.4g}", lang="en")
     assert ok.correct and ok.to_json()["expected"] == pytest.approx(e)
@@ -130,7 +130,7 @@ def test_a_step_reproduces_a_table_of_its_source(sheets):
     assert tab["kind"] == "table" and len(tab["rows"]) == 9
     d3_2k = next(r for r in tab["rows"] if r[0] == 3 and r[1] == 2.0)
     assert d3_2k[4] == pytest.approx(1.0466, rel=0.1)  # eq. 53 as printed: the thesis's P_ei
-    fig = sheets["pabst-1-malha-aberta.md"].reproduce("modelo-e-fonte")  # issue 27: shown once the contact is predicted and measured
+    fig = sheets["pabst-1-malha-aberta.md"].reproduce("modelo-e-fonte")  # shown once the contact is predicted and measured
     assert fig["kind"] == "series" and len(fig["x"]["values"]) == len(fig["series"][0]["values"]) > 100
 
 

@@ -1,4 +1,4 @@
-"""Every screen as a student, an instructor and a visitor see it (issue 13's "Tests"): the landing
+"""Every screen as a student, an instructor and a visitor see it: the landing
 page, a worksheet and the instructor page in Portuguese and English at 1366x768, 1920x1080 and
 390x844, and a lab of each architecture in Portuguese; screenshots under artifacts/screens/ (look at them).
 
@@ -120,7 +120,7 @@ def test_each_lab_speaks_portuguese(browser, server, preset):
     ctx.close()
 
 
-#: what a student read in the pt-BR lab panel before issue 26 (row 22): viser's own status and
+#: what a student once read in the pt-BR lab panel: viser's own status and
 #: developer view, and hints that were code names; none may show in a Portuguese lab
 DEV_TEXTS = ("Inactive", "/WorldAxes", "Scene tree", "Árvore da cena", "ws://", "Server URL")
 CODE_HINTS = ("lang", "preset", "time_scale", "law_output")

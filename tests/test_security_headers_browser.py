@@ -1,4 +1,4 @@
-"""Promise (issue 12, row 14): the lab works under its Content-Security-Policy (headless Chromium).
+"""Promise: the lab works under its Content-Security-Policy (headless Chromium).
 
 viser's bundled client is one index.html with inline module scripts and styles, workers and images
 from blob:/data: URLs and WebGL: the policy of app/security.py must let all of it run. The test opens
@@ -47,7 +47,7 @@ def _watch(ctx, console: list[str]):
     return on_console
 
 
-def test_row14_the_lab_connects_and_draws_under_the_csp(browser, server):
+def test_the_lab_connects_and_draws_under_the_csp(browser, server):
     outside: list[str] = []
     console: list[str] = []
     ctx = loopback_context(browser, outside)
@@ -81,7 +81,7 @@ def test_row14_the_lab_connects_and_draws_under_the_csp(browser, server):
     ctx.close()
 
 
-def test_row14_a_worksheet_and_its_lab_work_under_the_csp(browser, server):
+def test_a_worksheet_and_its_lab_work_under_the_csp(browser, server):
     outside: list[str] = []
     console: list[str] = []
     ctx = loopback_context(browser, outside, height=950)

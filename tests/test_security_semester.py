@@ -1,18 +1,18 @@
-"""Promises of a service that lasts a semester (issue 23, rows 8, 9, 10, 11 and 16), replayed in-process.
+"""Promises of a service that lasts a semester, replayed in-process.
 
-- Row 8: wrong instructor Bearer tokens on ``GET /instructor``, ``/labs/*.md``, ``GET``/``POST
+- wrong instructor Bearer tokens on ``GET /instructor``, ``/labs/*.md``, ``GET``/``POST
   /instructor/grade`` and ``POST /instructor/regrade`` got 403 every time, never 429 (1253 guesses in
   3 s), and during the login form's back-off the right token still got 200. Now one back-off for every
   route that compares the token.
 
-- Row 9: 12 parallel wrong answers to a question with ``attempts = 1`` stored 5 attempts. Now the count
+- 12 parallel wrong answers to a question with ``attempts = 1`` stored 5 attempts. Now the count
   is checked and the answer stored under one lock per student and question: one is stored, 11 get 409.
-- Row 10: one worksheet in ``--labs`` with 5000 nested ``[`` in its header raised RecursionError, and
+- one worksheet in ``--labs`` with 5000 nested ``[`` in its header raised RecursionError, and
   ``/api/worksheets`` and every ``/worksheet/<id>`` gave 500. Now it is one line naming the file and
   the nesting, and every other worksheet is served.
-- Row 11: ``/labs/<name>.md`` followed a symbolic link out of the labs folder for the instructor
+- ``/labs/<name>.md`` followed a symbolic link out of the labs folder for the instructor
   (``passwd.md -> /etc/passwd`` served with the token). Now 404, as assets.
-- Row 16: the grades CSV's ``student_id`` column was the student's identity cookie value itself: whoever
+- the grades CSV's ``student_id`` column was the student's identity cookie value itself: whoever
   got the CSV could pose as any student. Now the CSV, ``/instructor`` and its API show a short public id
   derived one-way from it, and the grading form takes that id.
 """
@@ -47,7 +47,7 @@ def _client(tmp_path, labs):
     return app, TestClient(app)
 
 
-def test_row10_a_deeply_nested_header_is_one_line_and_the_others_are_served(tmp_path, folder):
+def test_a_deeply_nested_header_is_one_line_and_the_others_are_served(tmp_path, folder):
     (folder / "fundo.md").write_text("+++\nid = 'fundo'\nx = " + "[" * 5000 + "\n+++\n# texto\n", encoding="utf-8")
     app, c = _client(tmp_path, folder)
     with c:
@@ -64,7 +64,7 @@ def test_row10_a_deeply_nested_header_is_one_line_and_the_others_are_served(tmp_
     assert "RecursionError" not in problems
 
 
-def test_row11_a_symbolic_link_out_of_the_labs_folder_is_not_served(tmp_path, folder):
+def test_a_symbolic_link_out_of_the_labs_folder_is_not_served(tmp_path, folder):
     secret = tmp_path / "secret.txt"
     secret.write_text("root:x:0:0:the instructor must never get this", encoding="utf-8")
     (folder / "passwd.md").symlink_to(secret)
@@ -77,7 +77,7 @@ def test_row11_a_symbolic_link_out_of_the_labs_folder_is_not_served(tmp_path, fo
     app.state.progress.close()
 
 
-def test_row16_the_csv_and_the_instructor_never_show_the_identity(tmp_path, folder):
+def test_the_csv_and_the_instructor_never_show_the_identity(tmp_path, folder):
     import csv
     import io
 
@@ -112,7 +112,7 @@ def test_row16_the_csv_and_the_instructor_never_show_the_identity(tmp_path, fold
                                          ("GET", "/instructor/grade?worksheet=w&student=s&step=a&question=b"),
                                          ("POST", "/instructor/grade"), ("POST", "/instructor/regrade"),
                                          ("GET", "/api/instructor/progress")])
-def test_row8_wrong_bearer_tokens_meet_the_login_back_off_on_every_route(tmp_path, folder, method, path):
+def test_wrong_bearer_tokens_meet_the_login_back_off_on_every_route(tmp_path, folder, method, path):
     app, c = _client(tmp_path, folder)
     with c:
         codes = [c.request(method, path, headers={"Authorization": f"Bearer guess-{k}"}).status_code
@@ -128,7 +128,7 @@ def test_row8_wrong_bearer_tokens_meet_the_login_back_off_on_every_route(tmp_pat
     app.state.progress.close()
 
 
-def test_row9_parallel_answers_do_not_pass_the_attempts(tmp_path, folder):
+def test_parallel_answers_do_not_pass_the_attempts(tmp_path, folder):
     import threading
 
     src = folder / f"{GOOD}.md"
