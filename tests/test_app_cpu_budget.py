@@ -52,11 +52,9 @@ def test_budget_is_measured_again_after_a_change():
 
 
 def _readout(ses: LabSession) -> str:
-    from app.live.view import LabView
+    from app.live.panels.readout import readout_text
 
-    view = LabView.__new__(LabView)  # only the text of the readout: no viser client needed
-    view.session, view.lang = ses, "en"
-    return view._readout_text()
+    return readout_text(ses, "en")  # only the text of the readout: no viser client needed
 
 
 def test_the_measurements_panels_share_a_cpu_budget():

@@ -23,15 +23,17 @@ def test_every_translation_has_both_languages():
 
 
 def test_every_label_the_view_asks_for_exists():
-    src = (Path(__file__).resolve().parent.parent / "app" / "live" / "view.py").read_text(encoding="utf-8")
-    asked = set(re.findall(r"""_L\(\s*["']([a-z0-9_]+)["']\s*[,)]""", src))  # whole keys, not prefixes
+    live = Path(__file__).resolve().parent.parent / "app" / "live"
+    src = "\n".join(p.read_text(encoding="utf-8") for p in [live / "view.py", *sorted((live / "panels").glob("*.py"))])
+    # L("key"), ctx.L("key"), self._L("key") and t("key", lang): whole keys, not prefixes
+    asked = set(re.findall(r"""(?:\b_?L|\bt)\(\s*["']([a-z0-9_]+)["']\s*[,)]""", src))
     assert asked and not (asked - set(_T)), sorted(asked - set(_T))
 
 
 def test_every_name_a_design_report_gives_is_translated():
     """The Projeto tab names pole sets and figures in the student's language, never by a raw key."""
     from app.live.i18n import name_of
-    from app.live.view import _pole
+    from app.live.zplane import format_pole as _pole
     from maglev.config import load_config
     from maglev import design_report
 
@@ -51,10 +53,7 @@ ENGLISH = re.compile(r"\b(the|of|from|with|is|and|not|gain|pole|printed|ours|rig
 def test_the_paper_check_speaks_portuguese():
     """Every entry of every source's paper check has its quantity, place and note in pt-BR too (the lab's
     Projeto tab and the worksheet pages show them), and the design panel picks the student's language."""
-    from types import SimpleNamespace
-
-    from app.live.i18n import _T
-    from app.live.view import LabView
+    from app.live.panels.design import paper_check_lines
     from maglev.config import load_config
     from maglev import design_report
 
@@ -69,9 +68,8 @@ def test_the_paper_check_speaks_portuguese():
                 assert not ENGLISH.search(pt), (preset, e.quantity, name, pt)
             seen += 1
         doc = [dict(vars(e)) for e in entries]
-        for lang, k in (("pt", 0), ("en", 1)):
-            stub = SimpleNamespace(lang=lang, _L=lambda key, _k=k: _T[key][_k])
-            table = "\n".join(LabView._paper_check_lines(stub, doc))
+        for lang in ("pt", "en"):
+            table = "\n".join(paper_check_lines(doc, lang))
             first = entries[0]
             assert first.text("quantity", lang).replace("|", "\\|") in table
             wrong = [e for e in entries if not e.agrees][:1]
@@ -82,18 +80,15 @@ def test_the_paper_check_speaks_portuguese():
 def test_the_design_panel_explains_the_margins_and_the_z_poles():
     """GM and PM named, with where they are read and what they mean (pabst-pid's outer loop is
     conditionally stable: GM < 0 dB), and the largest |z| of a digital pole set judged."""
-    from types import SimpleNamespace
-
-    from app.live.i18n import t
+    from app.live.panels.context import fmt as _fmt
+    from app.live.panels.design import margin_lines
     from app.live.session import design_of_dict
-    from app.live.view import LabView, _largest_z
+    from app.live.zplane import largest_z as _largest_z
     from maglev.config import load_config
 
     rep = design_of_dict(load_config("pabst-pid").model_dump(mode="json"))
     bode = rep["figures"]["outer_bode"]
-    stub = SimpleNamespace(lang="pt", _L=lambda k, **f: t(k, "pt", **f))
-    pm, gm = LabView._margin_lines(stub, bode)
-    from app.live.view import _fmt
+    pm, gm = margin_lines(bode, "pt")
 
     fc = _fmt(bode["w_gain_crossover"] / (2 * math.pi), 4, lang="pt")
     assert pm.startswith(f"Margem de fase PM = {_fmt(bode['phase_margin_deg'], 3, lang='pt')}° em f_c = {fc} Hz")
