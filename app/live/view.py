@@ -33,8 +33,7 @@ import viser
 
 from app.live.panels.context import ViewContext, ViewHost, fmt as _fmt  # noqa: F401  (re-exported)
 from app.live.panels.controls import ControlsPanel, preset_titles  # noqa: F401  (re-exported)
-from app.live.panels.design import DesignPanel, as_built_lines, margin_lines, paper_check_lines
-from app.live.panels.law import law_status
+from app.live.panels.design import DesignPanel, as_built_lines
 from app.live.panels.measurements import MEASURE_ACTIVE, MEASURE_IDLE_PERIOD, MEASURE_PERIOD, MeasurePanel  # noqa: F401
 from app.live.panels.plots import MIN_SPAN, PLOT_COLUMNS, PLOT_WINDOWS, PlotsPanel, overlay  # noqa: F401
 from app.live.panels.readout import RESTART_NOTICE, readout_text  # noqa: F401
@@ -361,27 +360,16 @@ class LabView:
             if self._ack is not None:
                 set_gui_value(self._ack, self.frames)
 
-    # -- the panels' texts, by the names the tests and the worksheets' tools know -----------------------
-    def _readout_text(self) -> str:
-        slow = self.slow
-        return readout_text(self.session, self.lang, slow, self.settings.frame_rate if slow is not None else None)
-
-    def refresh_design(self) -> None:
-        self.design.refresh()
-
     def reveal_design(self) -> None:
         """The step's concealed values may be shown now: the design panel and the gains again (on the writer)."""
         self.design.forget()
         self.design.refresh()  # also fills the gains that showed "hidden in this step"
 
-    def _law_status(self, problems: list[str] | None = None, source: str = "") -> str:
-        return law_status(self.session.cfg.law, self.lang, problems, source)
+    # -- the panels' texts by their old names (tests/test_as_built.py and test_run_length_session.py call
+    # them on stubs; new code calls the pure functions of app/live/panels/) ------------------------------
+    def _readout_text(self) -> str:
+        slow = self.slow
+        return readout_text(self.session, self.lang, slow, self.settings.frame_rate if slow is not None else None)
 
     def _as_built_lines(self, figs: dict, bode: dict | None, poles: dict) -> list[str]:
         return as_built_lines(figs, bode, poles, self.lang)
-
-    def _margin_lines(self, bode: dict) -> list[str]:
-        return margin_lines(bode, self.lang)
-
-    def _paper_check_lines(self, entries: list) -> list[str]:
-        return paper_check_lines(entries, self.lang)

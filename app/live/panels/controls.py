@@ -65,9 +65,9 @@ def control_value(session, c: Control, locked: bool, lang: str) -> Any:
 
 
 class ControlsPanel:
-    def __init__(self, ctx: ViewContext, rebuild: Callable[[], None]):
+    def __init__(self, ctx: ViewContext, set_lang: Callable[[str], None]):
         self.ctx = ctx
-        self.rebuild = rebuild  # the whole view again (a language)
+        self.set_lang = set_lang  # the view's: the session's language, then the whole view again
         # the value each control last showed from the configuration: a sync writes a widget only when
         # the configuration moved since (a change from elsewhere), never over a student's move whose
         # callback has not run yet (it runs in viser's thread pool, after the widget took the value)
@@ -81,7 +81,7 @@ class ControlsPanel:
         lang = g.add_dropdown(ctx.L("language"), tuple(LANGS.values()), initial_value=LANGS[ctx.lang],
                               hint=ctx.L("language_hint"))
         ctx.handles["lang"] = lang
-        ctx.on(lang, None, lambda v: self._set_lang(next(k for k, name in LANGS.items() if name == v)))
+        ctx.on(lang, None, lambda v: self.set_lang(next(k for k, name in LANGS.items() if name == v)))
         presets = tuple(ctx.manager.presets())
         if ses.preset not in presets:
             presets = (ses.preset,) + presets
@@ -135,11 +135,6 @@ class ControlsPanel:
         name, data = ctx.session.export(fmt)
         ctx.later(lambda: (event.client or ctx.client).send_file_download(name, data, save_immediately=True),
                   source=event.target)
-
-    def _set_lang(self, lang: str) -> None:
-        self.ctx.session.set_lang(lang)
-        self.ctx.lang = lang
-        self.rebuild()
 
     # -- the controls, from maglev.controls ----------------------------------------------------------
     def build_controls(self, g, cfg, tab: str) -> None:
