@@ -38,6 +38,17 @@ def test_a_view_asks_its_manager_only_what_view_host_declares():
         assert hasattr(LabManager, name) or f"self.{name} =" in init, name
 
 
+def test_the_panels_are_typed_with_view_host():
+    """The view and every panel reach the manager through the context, typed ViewHost (not LabManager)."""
+    import typing
+
+    from app.live.panels.context import ViewContext
+    from app.live.view import LabView
+
+    assert typing.get_type_hints(ViewContext.__init__)["manager"] is ViewHost
+    assert typing.get_type_hints(LabView.__init__)["manager"] is ViewHost
+
+
 def test_the_panels_never_import_the_view():
     """No import circle: a panel imports the context (and other panels), never app/live/view.py."""
     for path in sorted((LIVE / "panels").glob("*.py")):
