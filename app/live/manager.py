@@ -717,24 +717,27 @@ class LabManager:
                 sessions = list(self.sessions.values())
             if now < next_t:  # woken early by a message: only the sessions that have one (a student's change)
                 todo = [(s, any(v.unread is None for v in list(s.viewers))) for s in sessions if s.inbox]
+                del sessions
                 if todo:
                     self._run_pass(todo, now)
+                del todo
                 self._wake.wait(max(0.0, next_t - time.monotonic()))
                 continue
             # a session is stepped while one of its viewers reads it (LabView.check_reading: every viewer is
             # asked, each pass; a viewer that reads nothing is paused, and resumes when its socket drains);
             # one nobody reads runs its messages all the same (an RPC's reveal, a touch)
-            todo = []
-            for s in sessions:
-                reading = bool(s.viewers) and bool([v for v in list(s.viewers) if v.check_reading(now)])
-                if reading or s.inbox:
-                    todo.append((s, reading))
+            # (comprehensions, not a for loop: a loop variable would keep the last session alive while the loop
+            # waits, after the session was dropped: tests/test_app_session_lifecycle.py)
+            reading = [bool(s.viewers) and bool([v for v in list(s.viewers) if v.check_reading(now)]) for s in sessions]
+            todo = [(s, r) for s, r in zip(sessions, reading) if r or s.inbox]
+            del sessions, reading
             if todo:
                 self._run_pass(todo, now)
                 drawn = sum(1 for _s, reading in todo if reading)
                 if drawn:
                     self.frame_times = (self.frame_times + [time.monotonic() - now])[-200:]
                     self.frames += drawn
+            del todo  # before the housekeeping below drops and collects sessions
             if now - last_gc > 5.0:
                 last_gc = now
                 with self._lock:
