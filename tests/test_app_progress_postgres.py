@@ -46,6 +46,6 @@ def test_answers_survive_a_restart_on_postgres(pg_url):
     c2 = TestClient(a2, cookies=cookies)
     mine = c2.get(f"/api/worksheets/{WS}/answers").json()["answers"]
     assert [(x["attempt"], x["correct"]) for x in mine] == [(1, True), (2, False)]
-    csv = c2.get("/api/instructor/grades.csv", headers={"Authorization": "Bearer t"}).text
+    csv = c2.get("/api/instructor/grades.csv", headers={"Authorization": "Bearer t0ken-of-postgres-tests"}).text
     assert f"{WS}," in csv and ",Ana,planta,gvi,2,yes," in csv
     a2.state.progress.close()

@@ -216,6 +216,9 @@ class LabRouter:
         # a worker refuses past its share, and says the service's capacity ("cheio (60 sessões)", not the 30 of
         # its share); Settings ignores the extra key, LabManager takes it as ``capacity``
         data.update(max_sessions=per, lab_workers=0, service_max_sessions=settings.max_sessions)
+        # the secrets stay in the public process (the relay checks the signed ids; a worker needs neither): their
+        # JSON dump is the mask '**********', which a worker's Settings would take for a 10-character token
+        data.update(instructor_token=None, secret=None)
         self._data = data
         self._ctx = multiprocessing.get_context("spawn")
         self.workers = [_Worker(i, data, self._ctx) for i in range(n_workers)]
