@@ -245,7 +245,7 @@ class LabManager:
             ses.show_design()
             for v in list(ses.viewers):
                 v.reveal_design()
-        ses.post(reveal)
+        ses.call(reveal, timeout=10.0)  # done when the answer's response leaves: the student's panel shows it
         return True
 
     def stats(self) -> dict:
