@@ -91,7 +91,7 @@ RUN PYTHONDONTWRITEBYTECODE= python -X no_debug_ranges -m app.warm \
 # 3. the service and the worksheets: an edit here rebuilds only these layers (seconds)
 COPY app ./app
 RUN python -m compileall -q app \
- && printf '#!/bin/sh\nexec python -m maglev.cli "$@"\n' > /usr/local/bin/maglev-lab \
+ && printf '#!/bin/sh\nexec python -m app.cli "$@"\n' > /usr/local/bin/maglev-lab \
  && chmod 755 /usr/local/bin/maglev-lab && rm -rf /tmp/* /tmp/.[!.]*
 COPY labs ./labs
 

@@ -104,3 +104,15 @@ def add_backup(sub) -> None:
     p.add_argument("dest", help="folder for the copies (made if missing)")
     p.add_argument("--database", default=None, help="the progress database URL (default: MAGLEV_DATABASE_URL)")
     p.set_defaults(func=cmd_backup)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``maglev-lab`` with the service's commands added here, not found through installed metadata: what the
+    image runs (its code is on PYTHONPATH, not pip-installed, so no entry point is registered there)."""
+    from maglev.cli import main as core_main
+
+    return core_main(argv, extra=(add_serve, add_lti, add_backup))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -305,7 +305,9 @@ def add_plugin_commands(sub) -> None:
                 func=_not_installed)  # its options, whatever they are, are let through (main)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(extra=()) -> argparse.ArgumentParser:
+    """The CLI's parser; ``extra``: functions adding subcommands (a package's own, where no installed metadata
+    names its entry points: the image runs from its source, ``python -m app.cli``)."""
     ap = argparse.ArgumentParser(prog="maglev-lab", description="Maglev Lab: digital control of magnetic levitation")
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -369,12 +371,14 @@ def build_parser() -> argparse.ArgumentParser:
                                           " computations, controls per preset) as Markdown")
     p.set_defaults(func=cmd_labs)
 
+    for add in extra:
+        add(sub)
     add_plugin_commands(sub)
     return ap
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = build_parser()
+def main(argv: list[str] | None = None, extra=()) -> int:
+    ap = build_parser(extra)
     args, unknown = ap.parse_known_args(argv)
     if unknown and args.func is not _not_installed:  # what parse_args says; a stand-in takes any options
         ap.error(f"unrecognized arguments: {' '.join(unknown)}")
