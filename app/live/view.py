@@ -322,6 +322,8 @@ class LabView:
         """
         if self.closed or not self.built or self.unread is not None:  # a viewer that reads nothing gets nothing
             return
+        if self.design.changed():  # a design finished: sent even to a browser held by flow control (once per
+            self.design.refresh()  # design, not per frame: the design thread used to send it at once)
         self._count_rate(now)
         undrawn = (self.frames - self._acked >= FRAME_WINDOW if self._acked is not None
                    else not self.local and now - self.opened >= NO_ACK_GRACE)
@@ -334,8 +336,6 @@ class LabView:
             self.plots.keep_previous()
             self._built_version = ses.version
             self.controls.sync()
-        if self.design.changed():  # a design finished
-            self.design.refresh()
         plot_period, readout_period = 1.0 / self.settings.plot_rate, 1.0 / self.settings.readout_rate
         if self.slow is not None:  # a lagging browser: its frames go to the sphere, the dearer plots and text less often
             plot_period = max(plot_period, SLOW_PLOT_FRAMES / max(self.slow, 0.5))
