@@ -142,6 +142,18 @@ def issued_lab(base: str, preset: str = "pabst-pid") -> tuple[str, dict]:
     return sid, ({"Cookie": cookie} if cookie else {})
 
 
+async def apoll(pred, timeout: float = 10.0, every: float = 0.05) -> bool:
+    """Inside an event loop (the live probes'): wait until ``pred()`` is true; False after ``timeout`` s."""
+    import asyncio
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        await asyncio.sleep(every)
+    return False
+
+
 def until(pred, what: str, timeout: float, every: float = 0.2):
     """Poll ``pred`` until it returns something true (returned) or fail naming ``what`` after ``timeout`` s."""
     end = time.monotonic() + timeout

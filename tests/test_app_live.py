@@ -15,7 +15,7 @@ import websockets
 from app.live.manager import new_session_id, parse_lab_path
 from tests.live_probe import ProbeClient
 from app.live.viser_compat import SUBPROTOCOL
-from tests.conftest import LiveServer
+from tests.conftest import LiveServer, apoll as _until
 
 # the fast tier (`make check`) leaves this module out: ~47 s of servers, processes or long runs
 pytestmark = [pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection"), pytest.mark.slow]
@@ -23,15 +23,6 @@ pytestmark = [pytest.mark.filterwarnings("ignore:Queued a .* on a closed connect
 
 def state(srv, sid):
     return httpx.get(f"{srv.base}/api/sessions/{sid}", timeout=5).json()
-
-
-async def _until(pred, timeout=10.0, every=0.05):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        await asyncio.sleep(every)
-    return False
 
 
 def test_parse_lab_path():

@@ -24,7 +24,7 @@ from tests.live_probe import ProbeClient
 from maglev.config import config_value
 from maglev.controls import CONTROLS
 from maglev.law import example as example_law
-from tests.conftest import LiveServer
+from tests.conftest import LiveServer, apoll
 
 pytestmark = [pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection"), pytest.mark.slow]
 
@@ -35,15 +35,6 @@ SLIDERS = {  # key -> values a student moves it through (in the slider's shown u
     "sampling.f0": (1000.0, 1500.0, 2000.0, 3000.0, 4000.0),  # a new design each time
 }
 SCALE = {c.key: c.scale for c in CONTROLS}
-
-
-async def _until(pred, timeout=30.0, every=0.05) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        await asyncio.sleep(every)
-    return False
 
 
 async def _busy(p: ProbeClient, rng: random.Random, end: float, law: bool, rebuild: bool) -> dict:
@@ -88,7 +79,7 @@ def test_six_sessions_busy_browsers_designs_laws_rebuilds_one_writer(caplog):
             for p in probes:
                 await p.connected.wait()
             for p in probes:
-                assert await _until(lambda p=p: all(k in p.controls for k in SLIDERS)), "a lab never built its view"
+                assert await apoll(lambda p=p: all(k in p.controls for k in SLIDERS), timeout=30.0), "a lab never built its view"
             end = time.monotonic() + SECONDS
             done.extend(await asyncio.gather(
                 _busy(probes[0], rng, end, law=True, rebuild=False),
